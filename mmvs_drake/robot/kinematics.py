@@ -1,0 +1,135 @@
+"""Kinematics of the mobile manipulator from its MultibodyPlant.
+
+``RobotKinematics`` keeps a private, continuous MultibodyPlant of the robot
+model (no SceneGraph) and evaluates the camera pose ``X_WC(q)``, the camera
+Jacobian ``J_g(q)`` of eq. (1) and the arm's manipulability (eq. 10).
+
+``q = [x, y, ψ, θ1, θ2, θ3]`` and ``v = [u, ω, θ̇1, θ̇2, θ̇3]``. The plant's own
+generalized velocities are ``v_plant = [ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]``; the
+nonholonomic (unicycle) constraint of the platform gives
+``v_plant = N(q) v`` with ``ẋ = u cos ψ``, ``ẏ = u sin ψ``, ``ψ̇ = ω``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+from scipy.optimize import minimize
+
+from mmvs_drake.robot.models import CAMERA_FRAME, add_mobile_manipulator
+
+NUM_POSITIONS = 6
+NUM_VELOCITIES = 5
+
+
+def nonholonomic_map(q: np.ndarray) -> np.ndarray:
+    """N(q) (6×5) with ``v_plant = N(q) v`` for the unicycle platform and the arm."""
+    psi = float(q[2])
+    n = np.zeros((6, 5))
+    n[0, 0] = np.cos(psi)
+    n[1, 0] = np.sin(psi)
+    n[2, 1] = 1.0
+    n[3:, 2:] = np.eye(3)
+    return n
+
+
+def q_dot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Time derivative of q (6) for the velocity v (5): ``q̇ = N(q) v``."""
+    return nonholonomic_map(q) @ np.asarray(v, dtype=float)
+
+
+class RobotKinematics:
+    """Camera pose, camera Jacobian and manipulability of the mobile manipulator.
+
+    Examples
+    --------
+    >>> kin = RobotKinematics()
+    >>> J_g = kin.camera_jacobian(np.zeros(6))   # 6×5, [linear; angular] in W
+    """
+
+    def __init__(self) -> None:
+        plant = MultibodyPlant(0.0)
+        self._instance = add_mobile_manipulator(plant)
+        plant.Finalize()
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._camera = plant.GetFrameByName(CAMERA_FRAME, self._instance)
+        self._camera_link = plant.GetBodyByName("camera_link", self._instance)
+        joints = [plant.GetJointByName(n, self._instance) for n in ("theta1", "theta2", "theta3")]
+        self.joint_lower_limits = np.array([j.position_lower_limits()[0] for j in joints])
+        self.joint_upper_limits = np.array([j.position_upper_limits()[0] for j in joints])
+        self.joint_velocity_limits = np.array([j.velocity_upper_limits()[0] for j in joints])
+
+    @property
+    def plant(self) -> MultibodyPlant:
+        """The private MultibodyPlant (positions in the order of ``q``)."""
+        return self._plant
+
+    def _set_q(self, q: np.ndarray) -> None:
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.size != NUM_POSITIONS:
+            raise ValueError(f"q must have {NUM_POSITIONS} entries, got {q.size}")
+        self._plant.SetPositions(self._context, q)
+
+    def X_WC(self, q: np.ndarray) -> RigidTransform:
+        """Pose of the camera frame C in the world W at configuration q."""
+        self._set_q(q)
+        return self._camera.CalcPoseInWorld(self._context)
+
+    def camera_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J_g(q) (6×5): camera spatial velocity ``[v_WC; w_WC]`` = J_g v.
+
+        The rows are in the paper's order **[linear; angular]** (not Drake's
+        [angular; linear]), both expressed in W; v_WC is the velocity of C's
+        origin. The columns are for ``v = [u, ω, θ̇1, θ̇2, θ̇3]``: Drake's
+        Jacobian with respect to the plant's velocities, composed with the
+        nonholonomic map N(q).
+        """
+        self._set_q(q)
+        world = self._plant.world_frame()
+        J_drake = self._plant.CalcJacobianSpatialVelocity(
+            self._context, JacobianWrtVariable.kV, self._camera, [0, 0, 0], world, world
+        )
+        J_lin_ang = np.vstack([J_drake[3:], J_drake[:3]])
+        return J_lin_ang @ nonholonomic_map(q)
+
+    def arm_position_jacobian(self, theta: np.ndarray) -> np.ndarray:
+        """3×3 Jacobian of the camera origin's position in the platform frame w.r.t. θ̇."""
+        q = np.concatenate([[0.0, 0.0, 0.0], np.asarray(theta, dtype=float).reshape(3)])
+        return self.camera_jacobian(q)[:3, 2:]
+
+    def arm_manipulability(self, theta: np.ndarray) -> float:
+        """Yoshikawa's measure w = sqrt(det(J Jᵀ)) (eq. 10) of the arm.
+
+        J is the 3×3 Jacobian of the camera position with respect to the arm's
+        joint rates (the arm's translational manipulability); it does not
+        depend on θ1.
+        """
+        J = self.arm_position_jacobian(theta)
+        return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+
+    def optimal_arm_angles(self, theta1: float = 0.0) -> np.ndarray:
+        """θd = argmax w(θ) within the joint limits, found numerically.
+
+        w does not depend on θ1 (a rotation about the vertical axis), so θ1d is
+        the given ``theta1`` (0, as the paper's). Several starts guard against
+        the mirror branch (θ3 > 0, elbow down); the best maximum is returned.
+        For our arm (shoulder-elbow 0.20 m, elbow-camera 0.20 m, both pitch
+        angles elevations) this gives θd ≈ [0, 0.6155, −1.2310] rad, close to
+        the paper's [0, 0.6065, −1.2346] for the Cyton.
+        """
+        lower, upper = self.joint_lower_limits[1:], self.joint_upper_limits[1:]
+
+        def cost(x: np.ndarray) -> float:
+            return -self.arm_manipulability(np.array([theta1, x[0], x[1]]))
+
+        best = None
+        for start in ([0.5, -1.0], [1.0, -1.5], [0.2, -0.5], [-0.5, -1.2]):
+            res = minimize(
+                cost, start, method="L-BFGS-B", bounds=list(zip(lower, upper, strict=True))
+            )
+            if best is None or res.fun < best.fun:
+                best = res
+        return np.array([theta1, best.x[0], best.x[1]])

@@ -1,0 +1,126 @@
+"""Paths of the SDF models and functions that add them to a MultibodyPlant.
+
+The models live in the repository's top-level ``models/`` folder (see
+``docs/architecture.md`` for their frames). Every function raises
+``FileNotFoundError`` naming the file when a model is missing, before Drake's
+parser sees it.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex, PlanarJoint
+
+from mmvs_drake.checks import require_positive
+
+#: Folder of the SDF models; ``MMVS_MODELS_DIR`` overrides it.
+MODELS_DIR = Path(
+    os.environ.get("MMVS_MODELS_DIR", Path(__file__).resolve().parents[2] / "models")
+)
+
+ROBOT_MODEL = "mobile_manipulator.sdf"
+TARGET_MODEL = "target.sdf"
+OBSTACLE_MODEL = "obstacle.sdf"
+FLOOR_MODEL = "floor.sdf"
+
+#: Vertical distance (m) from the centre of marker_2 up to the centre of marker_1.
+MARKER_SEPARATION_M = 0.30
+#: Radius (m) of each spherical marker.
+MARKER_RADIUS_M = 0.03
+#: Diffuse RGB colours of the markers (marker_1 red, marker_2 blue), 0..1.
+MARKER_COLORS_RGB = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
+#: Names of the marker bodies in the target model, marker 1 first.
+MARKER_BODIES = ("marker_1", "marker_2")
+
+ROBOT_JOINTS = ("theta1", "theta2", "theta3")
+CAMERA_FRAME = "camera"
+
+
+def model_path(name: str) -> Path:
+    """Absolute path of the model file ``name`` in :data:`MODELS_DIR`.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist (the message names the full path).
+    """
+    path = Path(name) if Path(name).is_absolute() else MODELS_DIR / name
+    if not path.is_file():
+        raise FileNotFoundError(f"model file not found: {path}")
+    return path
+
+
+def _add_planar_base(plant: MultibodyPlant, instance: ModelInstanceIndex, body: str, name: str):
+    """Joins ``body`` of ``instance`` to the world with a planar joint (x, y, yaw) in W."""
+    joint = PlanarJoint(name, plant.world_frame(), plant.GetFrameByName(body, instance))
+    return plant.AddJoint(joint)
+
+
+def add_mobile_manipulator(plant: MultibodyPlant) -> ModelInstanceIndex:
+    """Adds the robot and the planar joint ``platform_planar`` world→``platform``.
+
+    The generalized positions of the returned instance are, in this order,
+    ``[x, y, ψ, θ1, θ2, θ3]`` (the planar joint first), and the generalized
+    velocities ``[ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]`` with ẋ, ẏ in W.
+    """
+    (instance,) = Parser(plant).AddModels(str(model_path(ROBOT_MODEL)))
+    _add_planar_base(plant, instance, "platform", "platform_planar")
+    return instance
+
+
+def add_target(plant: MultibodyPlant) -> ModelInstanceIndex:
+    """Adds the target and the planar joint ``target_planar`` world→``target_base``.
+
+    Positions of the instance: ``[x, y, ψ, mast_height]``; ``mast_height`` is
+    the height (m) of marker_2's centre above the floor.
+    """
+    (instance,) = Parser(plant).AddModels(str(model_path(TARGET_MODEL)))
+    _add_planar_base(plant, instance, "target_base", "target_planar")
+    return instance
+
+
+def add_obstacle(
+    plant: MultibodyPlant,
+    center_xy: tuple[float, float] | np.ndarray,
+    radius: float,
+    height: float,
+    name: str = "obstacle",
+) -> ModelInstanceIndex:
+    """Adds a vertical cylinder (``radius``, ``height`` in m) with its base at ``center_xy``.
+
+    The file ``models/obstacle.sdf`` gives the geometry; radius and length are
+    rewritten from the arguments.
+    """
+    require_positive("obstacle.radius", radius)
+    require_positive("obstacle.height", height)
+    tree = ET.parse(model_path(OBSTACLE_MODEL))
+    root = tree.getroot()
+    model = root.find("model")
+    model.set("name", name)
+    for cylinder in root.iter("cylinder"):
+        cylinder.find("radius").text = repr(float(radius))
+        cylinder.find("length").text = repr(float(height))
+    for pose in root.iter("pose"):
+        pose.text = f"0 0 {height / 2.0!r} 0 0 0"
+    (instance,) = Parser(plant).AddModelsFromString(ET.tostring(root, encoding="unicode"), "sdf")
+    x, y = np.asarray(center_xy, dtype=float).reshape(2)
+    plant.WeldFrames(
+        plant.world_frame(),
+        plant.GetFrameByName("obstacle", instance),
+        RigidTransform([x, y, 0.0]),
+    )
+    return instance
+
+
+def add_floor(plant: MultibodyPlant) -> ModelInstanceIndex:
+    """Adds the floor (visual only; its top face is z = 0) welded to the world."""
+    (instance,) = Parser(plant).AddModels(str(model_path(FLOOR_MODEL)))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("floor", instance))
+    return instance
