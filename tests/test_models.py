@@ -1,0 +1,103 @@
+"""The SDF models: frames, constants shared with the vision blocks, clear errors."""
+
+import numpy as np
+import pytest
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+
+from mmvs_drake.robot import models
+from mmvs_drake.robot.models import (
+    MARKER_RADIUS_M,
+    MARKER_SEPARATION_M,
+    add_floor,
+    add_mobile_manipulator,
+    add_obstacle,
+    add_target,
+    model_path,
+)
+
+
+def test_every_model_file_exists():
+    for name in (models.ROBOT_MODEL, models.TARGET_MODEL, models.OBSTACLE_MODEL):
+        assert model_path(name).is_file()
+
+
+def test_missing_model_file_is_named(tmp_path, monkeypatch):
+    with pytest.raises(FileNotFoundError, match="no_such_robot.sdf"):
+        model_path("no_such_robot.sdf")
+    monkeypatch.setattr(models, "MODELS_DIR", tmp_path)
+    plant = MultibodyPlant(0.0)
+    with pytest.raises(FileNotFoundError, match=str(tmp_path / models.ROBOT_MODEL)):
+        add_mobile_manipulator(plant)
+
+
+def test_target_markers_match_constants():
+    plant = MultibodyPlant(0.0)
+    target = add_target(plant)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, target, [1.0, 2.0, 0.4, 0.55])
+    p1 = plant.GetBodyByName("marker_1").EvalPoseInWorld(context).translation()
+    p2 = plant.GetBodyByName("marker_2").EvalPoseInWorld(context).translation()
+    # The mast is at the target's centre and vertical; mast_height is marker_2's height.
+    np.testing.assert_allclose(p2, [1.0, 2.0, 0.55], atol=1e-12)
+    np.testing.assert_allclose(p1 - p2, [0, 0, MARKER_SEPARATION_M], atol=1e-12)
+    assert plant.num_positions(target) == 4
+
+
+def test_marker_radius_matches_sdf():
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(MultibodyPlant(0.0))
+    scene_graph = builder.AddSystem(SceneGraph())
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    add_target(plant)
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    for name in models.MARKER_BODIES:
+        (geometry,) = plant.GetVisualGeometriesForBody(plant.GetBodyByName(name))
+        assert inspector.GetShape(geometry).radius() == pytest.approx(MARKER_RADIUS_M)
+
+
+def test_robot_positions_are_q():
+    plant = MultibodyPlant(0.0)
+    robot = add_mobile_manipulator(plant)
+    plant.Finalize()
+    assert plant.num_positions(robot) == 6
+    assert plant.num_velocities(robot) == 6
+    names = [plant.get_joint(j).name() for j in plant.GetJointIndices(robot)]
+    for name in ("platform_planar", "theta1", "theta2", "theta3"):
+        assert name in names
+    # The planar joint comes first, so plant positions are [x, y, ψ, θ1, θ2, θ3].
+    assert plant.GetJointByName("platform_planar").position_start() == 0
+    assert plant.GetJointByName("theta3").position_start() == 5
+
+
+def test_obstacle_is_rewritten_and_welded():
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(MultibodyPlant(0.0))
+    scene_graph = builder.AddSystem(SceneGraph())
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    add_floor(plant)
+    instance = add_obstacle(plant, (2.0, -1.0), radius=0.25, height=0.4)
+    plant.Finalize()
+    inspector = scene_graph.model_inspector()
+    body = plant.GetBodyByName("obstacle", instance)
+    (geometry,) = plant.GetCollisionGeometriesForBody(body)
+    shape = inspector.GetShape(geometry)
+    assert shape.radius() == pytest.approx(0.25)
+    assert shape.length() == pytest.approx(0.4)
+    X_BG = inspector.GetPoseInFrame(geometry)
+    np.testing.assert_allclose(X_BG.translation(), [0, 0, 0.2], atol=1e-12)
+    context = plant.CreateDefaultContext()
+    np.testing.assert_allclose(
+        body.EvalPoseInWorld(context).translation(), [2.0, -1.0, 0.0], atol=1e-12
+    )
+
+
+@pytest.mark.parametrize("field,kwargs", [("radius", {"radius": 0.0}), ("height", {"height": -1})])
+def test_bad_obstacle_size_is_named(field, kwargs):
+    plant = MultibodyPlant(0.0)
+    args = {"radius": 0.2, "height": 0.3, **kwargs}
+    with pytest.raises(ValueError, match=f"obstacle.{field}"):
+        add_obstacle(plant, (0, 0), **args)
