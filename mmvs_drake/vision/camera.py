@@ -1,0 +1,199 @@
+"""A geometric camera: projected marker pixels with noise, frame rate and latency.
+
+The mathematics is :func:`geometric_camera_frame` (plain numpy);
+:class:`GeometricCamera` is the thin Drake adapter. The rendered camera plus
+marker detector (``rendered_camera.py``, ``detector.py``) has the same output
+ports, so the rest of the diagram does not know which one it got.
+
+Conventions: pixels from the principal point, u right, v down,
+``ξ_i = f·[ᶜx/ᶜz, ᶜy/ᶜz]`` (``projection.py``); markers are ordered marker 1
+(upper) first.
+"""
+
+# No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
+# reads the dataclass field types at run time and fails on string annotations.
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+from mmvs_drake.checks import require_nonnegative, require_positive
+from mmvs_drake.vision.projection import project, visible
+
+
+def _require_int(name: str, value: int, minimum: int) -> None:
+    """Raise ``ValueError`` unless ``value`` is an integer >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+
+
+@dataclass
+class CameraParams:
+    """Intrinsics and timing of the (geometric or rendered) camera.
+
+    Attributes
+    ----------
+    width_px, height_px : image size (px); the principal point is its centre.
+    focal_px : focal length f (px); PAPER_NOTES: 640×480, f ≈ 550 px.
+    rate_hz : frame rate (Hz); frames are taken at t = k / rate_hz.
+    noise_std_px : standard deviation of the Gaussian noise added to every
+        pixel coordinate (px), independent per coordinate and frame.
+    latency_frames : whole frames between taking an image and its features
+        appearing on the outputs (0: the output at frame k is image k).
+    seed : seed of the pixel noise; the noise of frame k is drawn from
+        ``np.random.default_rng([seed, k])``, so runs are reproducible.
+    min_depth_m : a marker with ᶜz <= min_depth_m is not seen (m).
+    num_markers : number r of markers (the paper uses 2).
+    """
+
+    width_px: int = 640
+    height_px: int = 480
+    focal_px: float = 550.0
+    rate_hz: float = 30.0
+    noise_std_px: float = 0.5
+    latency_frames: int = 0
+    seed: int = 0
+    min_depth_m: float = 0.05
+    num_markers: int = 2
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "camera") -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        require_positive(f"{prefix}.width_px", self.width_px)
+        require_positive(f"{prefix}.height_px", self.height_px)
+        require_positive(f"{prefix}.focal_px", self.focal_px)
+        require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        require_nonnegative(f"{prefix}.noise_std_px", self.noise_std_px)
+        _require_int(f"{prefix}.latency_frames", self.latency_frames, 0)
+        _require_int(f"{prefix}.seed", self.seed, 0)
+        require_nonnegative(f"{prefix}.min_depth_m", self.min_depth_m)
+        _require_int(f"{prefix}.num_markers", self.num_markers, 1)
+
+
+def geometric_camera_frame(
+    R_WC: np.ndarray,
+    p_WC: np.ndarray,
+    p_WM: np.ndarray,
+    params: CameraParams,
+    frame_index: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Features and validity of one frame.
+
+    Parameters
+    ----------
+    R_WC, p_WC : orientation (3×3) and position (3,, m) of the camera frame C in W.
+    p_WM : (r, 3) or (3r,) world positions of the markers (m), marker 1 first.
+    params : camera parameters.
+    frame_index : index k of the frame; with ``params.seed`` it fixes the noise.
+
+    Returns
+    -------
+    features_px : (2r,) ``[u1, v1, u2, v2, …]`` (px) with noise; NaN for an
+        invalid marker.
+    valid : (r,) 1.0 if the marker is seen, else 0.0. Validity is decided on the
+        noise-free geometry: behind the camera (ᶜz <= min_depth_m) or outside
+        the image (|u| > width/2 or |v| > height/2).
+    """
+    r = params.num_markers
+    p_WM = np.asarray(p_WM, dtype=float).reshape(r, 3)
+    R_WC = np.asarray(R_WC, dtype=float).reshape(3, 3)
+    p_CM = (p_WM - np.asarray(p_WC, dtype=float).reshape(1, 3)) @ R_WC  # rows R_CW (p_WM − p_WC)
+    seen = visible(p_CM, params.focal_px, params.width_px, params.height_px, params.min_depth_m)
+    xi = np.full((r, 2), np.nan)
+    xi[seen] = project(p_CM[seen], params.focal_px)
+    # The noise of frame k does not depend on which markers are seen.
+    rng = np.random.default_rng([int(params.seed), int(frame_index)])
+    noise = rng.normal(0.0, 1.0, (r, 2)) * params.noise_std_px
+    return (xi + noise).reshape(-1), seen.astype(float)
+
+
+class GeometricCamera(LeafSystem):
+    """Pinhole camera of the markers, discrete at ``params.rate_hz``.
+
+    Input ports
+    -----------
+    X_WC : abstract ``RigidTransform``, pose of the camera frame C in W.
+    p_WM : (3r) world positions of the markers (m), marker 1 first.
+
+    Output ports (functions of the discrete state only: no direct feedthrough)
+    ------------
+    features_px : (2r) ``[u1, v1, u2, v2, …]`` (px), NaN for invalid markers
+        and before the first frame reaches the output.
+    valid : (r) 1.0 / 0.0 per marker.
+    frame_index : (1) index k of the frame on the outputs (taken at k/rate_hz),
+        −1 before the first one.
+
+    State: discrete group ``frame_counter`` (frames taken so far) and a buffer
+    of ``latency_frames + 1`` frames ``[features (2r), valid (r)]``, newest
+    first. A periodic discrete update at ``k / rate_hz`` (offset 0) takes frame
+    k, pushes it into the buffer and drops the oldest; the outputs show the
+    oldest frame of the buffer, so a latency of L frames delays the features by
+    exactly L frames. As with every Drake discrete update, the new values are
+    seen just after the frame instant.
+    """
+
+    def __init__(self, params: CameraParams | None = None):
+        super().__init__()
+        self._params = params if params is not None else CameraParams()
+        self._params.validate()
+        r = self._params.num_markers
+        self._r = r
+        self._slot = 3 * r
+        self._slots = self._params.latency_frames + 1
+
+        self._X_WC_port = self.DeclareAbstractInputPort(
+            "X_WC", AbstractValue.Make(RigidTransform())
+        )
+        self._p_WM_port = self.DeclareVectorInputPort("p_WM", 3 * r)
+
+        self._counter = self.DeclareDiscreteState(1)
+        empty_slot = np.concatenate([np.full(2 * r, np.nan), np.zeros(r)])
+        self._buffer = self.DeclareDiscreteState(np.tile(empty_slot, self._slots))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._params.rate_hz, 0.0, self._update)
+
+        state_only = {self.xd_ticket()}
+        self.DeclareVectorOutputPort(
+            "features_px", 2 * r, self._calc_features, prerequisites_of_calc=state_only
+        )
+        self.DeclareVectorOutputPort(
+            "valid", r, self._calc_valid, prerequisites_of_calc=state_only
+        )
+        self.DeclareVectorOutputPort(
+            "frame_index", 1, self._calc_frame_index, prerequisites_of_calc=state_only
+        )
+
+    @property
+    def params(self) -> CameraParams:
+        return self._params
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        k = int(context.get_discrete_state(self._counter).GetAtIndex(0))
+        X_WC: RigidTransform = self._X_WC_port.Eval(context)
+        p_WM = self._p_WM_port.Eval(context)
+        features, valid = geometric_camera_frame(
+            X_WC.rotation().matrix(), X_WC.translation(), p_WM, self._params, k
+        )
+        old = context.get_discrete_state(self._buffer).get_value()
+        new = np.concatenate([features, valid, old[: -self._slot]])
+        discrete_state.get_mutable_vector(self._buffer).SetFromVector(new)
+        discrete_state.get_mutable_vector(self._counter).SetAtIndex(0, k + 1)
+
+    def _oldest(self, context: Context) -> np.ndarray:
+        return context.get_discrete_state(self._buffer).get_value()[-self._slot :]
+
+    def _calc_features(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._oldest(context)[: 2 * self._r])
+
+    def _calc_valid(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._oldest(context)[2 * self._r :])
+
+    def _calc_frame_index(self, context: Context, output: BasicVector) -> None:
+        k = context.get_discrete_state(self._counter).GetAtIndex(0)
+        shown = k - self._slots
+        output.SetAtIndex(0, shown if shown >= 0 else -1.0)
