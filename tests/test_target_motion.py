@@ -1,0 +1,77 @@
+"""Target motion: paths, speed ramp, velocities against finite differences."""
+
+import numpy as np
+import pytest
+
+from mmvs_drake.experiments.target_motion import (
+    TargetMotion,
+    TargetParams,
+    marker_positions,
+    target_state,
+)
+from mmvs_drake.robot.models import MARKER_SEPARATION_M
+
+
+@pytest.mark.parametrize("path,turn", [("line", 0.0), ("arc", 0.2), ("arc", -0.3), ("static", 0)])
+def test_velocity_is_the_derivative_of_the_pose(path, turn):
+    params = TargetParams(
+        initial_pose=[1.0, -0.5, 0.3],
+        path=path,
+        speed_mps=0.2,
+        turn_rate_radps=turn,
+        start_time_s=1.0,
+        accel_mps2=0.1,
+    )
+    h = 1e-6
+    for t in (0.5, 1.5, 2.9, 3.1, 10.0):
+        _, vel = target_state(t, params)
+        plus, _ = target_state(t + h, params)
+        minus, _ = target_state(t - h, params)
+        np.testing.assert_allclose((plus - minus) / (2 * h), vel, atol=1e-7)
+
+
+def test_speed_profile_ramps_then_cruises():
+    params = TargetParams(initial_pose=[0, 0, 0], speed_mps=0.2, accel_mps2=0.1, start_time_s=2)
+    assert np.linalg.norm(target_state(1.9, params)[1]) == 0.0
+    assert np.linalg.norm(target_state(3.0, params)[1][:2]) == pytest.approx(0.1)
+    assert np.linalg.norm(target_state(10.0, params)[1][:2]) == pytest.approx(0.2)
+    # Distance after 10 s: the ramp (2 s, 0.2 m) plus 6 s at 0.2 m/s.
+    assert target_state(10.0, params)[0][0] == pytest.approx(0.2 + 1.2)
+
+
+def test_arc_has_constant_curvature():
+    params = TargetParams(initial_pose=[0, 0, 0], path="arc", speed_mps=0.2, turn_rate_radps=0.1)
+    radius = 0.2 / 0.1
+    for t in (5.0, 20.0, 40.0):
+        pose, _ = target_state(t, params)
+        # Circle of radius 2 m centred at (0, 2).
+        assert np.hypot(pose[0], pose[1] - radius) == pytest.approx(radius, rel=1e-12)
+
+
+def test_system_outputs_match_functions():
+    params = TargetParams(initial_pose=[2.0, 1.0, 0.5], mast_height_m=0.4, speed_mps=0.1)
+    system = TargetMotion(params)
+    context = system.CreateDefaultContext()
+    context.SetTime(7.0)
+    pose, vel = target_state(7.0, params)
+    np.testing.assert_allclose(
+        system.GetOutputPort("target_positions").Eval(context), [*pose, 0.4]
+    )
+    p_WM = system.GetOutputPort("p_WM").Eval(context).reshape(2, 3)
+    np.testing.assert_allclose(p_WM, marker_positions(pose, 0.4))
+    np.testing.assert_allclose(p_WM[0] - p_WM[1], [0, 0, MARKER_SEPARATION_M])
+    np.testing.assert_allclose(system.GetOutputPort("v_W").Eval(context), [vel[0], vel[1], 0])
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        ({"path": "zigzag"}, "target.path"),
+        ({"speed_mps": -0.1}, "target.speed_mps"),
+        ({"initial_pose": [0, 0]}, "target.initial_pose"),
+        ({"mast_height_m": 0.0}, "target.mast_height_m"),
+    ],
+)
+def test_bad_target_parameters_are_named(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        TargetParams(**kwargs)
