@@ -1,0 +1,198 @@
+"""Marker positions and depths from the image of a vertical mast of known length.
+
+The target carries two markers on a vertical mast at the centre of its
+platform: marker 1 is exactly ``Δh = marker_separation_m`` above marker 2
+along W's +z. One image of both markers and the camera pose then give their
+depths ᶜz_i (needed by the image Jacobian) and their world positions (whose
+velocity the α-β estimator tracks), with no ground truth.
+
+With pixels ``(u_i, v_i)`` (from the principal point, u right, v down) and the
+pinhole ``ξ_i = f·[ᶜx/ᶜz, ᶜy/ᶜz]``, the point of marker i is
+``p_Ci = ᶜz_i·[u_i/f, v_i/f, 1]``, so with the ray ``r_i = R_WC·[u_i/f, v_i/f, 1]``::
+
+    p_Wi = p_WC + ᶜz_i r_i,     p_W1 − p_W2 = Δh·e_z
+    ⇒  ᶜz_1 r_1 − ᶜz_2 r_2 = [0, 0, Δh]
+
+three equations in the two depths, solved by least squares (exact for
+noise-free features). The geometry degenerates when the two rays are
+(nearly) parallel — the mast seen end-on, or both features at the same
+pixel — or when the solution puts a marker behind the camera;
+:class:`DegenerateReconstructionError` is raised then.
+
+Plain numpy in :func:`reconstruct_markers`; :class:`TargetReconstructor` is
+the thin Drake adapter.
+"""
+
+# No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
+# reads the dataclass field types at run time and fails on string annotations.
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from mmvs_drake.checks import require_positive
+from mmvs_drake.robot.models import MARKER_SEPARATION_M
+
+#: Smallest ratio of the singular values of [r̂1, −r̂2] (unit rays) accepted: it
+#: equals tan(angle between the rays / 2), so 1e-6 rejects rays closer than
+#: 2e-6 rad (0.001 px at f = 550 px) — the rays of coincident features.
+MIN_RAY_SINGULAR_RATIO = 1e-6
+
+
+class DegenerateReconstructionError(ValueError):
+    """The features do not determine the markers' depths."""
+
+
+@dataclass
+class ReconstructionParams:
+    """Parameters of the marker reconstruction.
+
+    Attributes
+    ----------
+    marker_separation_m : Δh, height of marker 1 above marker 2 (m), > 0;
+        defaults to ``mmvs_drake.robot.models.MARKER_SEPARATION_M``, the
+        separation in ``models/target.sdf``.
+    """
+
+    marker_separation_m: float = MARKER_SEPARATION_M
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "reconstruction") -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        require_positive(f"{prefix}.marker_separation_m", self.marker_separation_m)
+
+
+def _pose(X_WC) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(X_WC, RigidTransform):
+        return X_WC.rotation().matrix(), X_WC.translation()
+    X = np.asarray(X_WC, dtype=float)
+    if X.shape != (4, 4):
+        raise ValueError(f"X_WC must be a RigidTransform or a 4×4 matrix, got shape {X.shape}")
+    return X[:3, :3], X[:3, 3]
+
+
+def reconstruct_markers(
+    features_px: np.ndarray, f_px: float, X_WC, separation_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """World positions and depths of the two markers of a vertical mast.
+
+    Parameters
+    ----------
+    features_px : (4,) ``[u1, v1, u2, v2]`` (px), marker 1 (upper) first.
+    f_px : focal length (px).
+    X_WC : pose of the camera frame C in W (``RigidTransform`` or 4×4 matrix).
+    separation_m : Δh, height of marker 1 above marker 2 (m), > 0.
+
+    Returns
+    -------
+    p_WM : (2, 3) world positions of marker 1 and marker 2 (m).
+    depths_m : (2,) depths ``[ᶜz_1, ᶜz_2]`` (m), both > 0.
+
+    Raises
+    ------
+    DegenerateReconstructionError
+        Non-finite features, (nearly) parallel rays, or a solution with a
+        marker at or behind the camera plane.
+    """
+    require_positive("f_px", f_px)
+    require_positive("separation_m", separation_m)
+    xi = np.asarray(features_px, dtype=float).reshape(-1)
+    if xi.size != 4:
+        raise ValueError(f"features_px must have 4 entries [u1, v1, u2, v2], got {xi.size}")
+    if not np.all(np.isfinite(xi)):
+        raise DegenerateReconstructionError(f"features_px are not finite: {list(xi)}")
+    R_WC, p_WC = _pose(X_WC)
+    rays_C = np.column_stack([xi.reshape(2, 2) / f_px, np.ones(2)])  # rows [u/f, v/f, 1]
+    r1, r2 = rays_C @ R_WC.T  # rows R_WC [u/f, v/f, 1]
+    A = np.column_stack([r1, -r2])
+    unit = A / np.linalg.norm(A, axis=0)
+    s = np.linalg.svd(unit, compute_uv=False)
+    if s[1] < MIN_RAY_SINGULAR_RATIO * s[0]:
+        raise DegenerateReconstructionError(
+            "the rays of the two markers are parallel (mast seen end-on or coincident features)"
+        )
+    b = np.array([0.0, 0.0, separation_m])
+    depths, *_ = np.linalg.lstsq(A, b, rcond=None)
+    if not np.all(depths > 0):
+        raise DegenerateReconstructionError(
+            f"reconstructed depths {list(depths)} put a marker behind the camera"
+        )
+    p_WM = p_WC + depths[:, None] * np.vstack([r1, r2])
+    return p_WM, depths
+
+
+def target_point(p_WM: np.ndarray) -> np.ndarray:
+    """The point of the target that the estimator tracks: the midpoint of the markers.
+
+    Both markers sit on the axis of a vertical mast at the centre of the target
+    platform, so every point of that axis moves with the target's (horizontal)
+    velocity; the midpoint averages the two markers' reconstruction noise.
+    """
+    return np.asarray(p_WM, dtype=float).reshape(2, 3).mean(axis=0)
+
+
+class TargetReconstructor(LeafSystem):
+    """Stateless adapter of :func:`reconstruct_markers` (direct feedthrough).
+
+    Input ports
+    -----------
+    features_px : (4) ``[u1, v1, u2, v2]`` (px), from a camera.
+    valid : (2) 1.0 / 0.0 per marker, from the same camera.
+    X_WC : abstract ``RigidTransform``, pose of the camera frame C in W *at the
+        time the features were taken*.
+
+    Output ports
+    ------------
+    p_WM : (6) world positions of marker 1 then marker 2 (m).
+    depths_m : (2) ``[ᶜz_1, ᶜz_2]`` (m).
+    target_p_W : (3) midpoint of the two markers in W (m), see :func:`target_point`.
+    valid : (1) 1.0 if both markers were valid and the geometry is not
+        degenerate, else 0.0 — and then every other output is NaN.
+    """
+
+    def __init__(self, params: ReconstructionParams | None = None, focal_px: float = 550.0):
+        super().__init__()
+        self._params = params if params is not None else ReconstructionParams()
+        self._params.validate()
+        require_positive("camera.focal_px", focal_px)
+        self._f = float(focal_px)
+        self._features_port = self.DeclareVectorInputPort("features_px", 4)
+        self._valid_port = self.DeclareVectorInputPort("valid", 2)
+        self._X_WC_port = self.DeclareAbstractInputPort(
+            "X_WC", AbstractValue.Make(RigidTransform())
+        )
+        self.DeclareVectorOutputPort("p_WM", 6, self._calc_p_WM)
+        self.DeclareVectorOutputPort("depths_m", 2, self._calc_depths)
+        self.DeclareVectorOutputPort("target_p_W", 3, self._calc_target)
+        self.DeclareVectorOutputPort("valid", 1, self._calc_valid)
+
+    def _solve(self, context: Context) -> tuple[np.ndarray, np.ndarray, bool]:
+        nan = (np.full((2, 3), np.nan), np.full(2, np.nan), False)
+        if not np.all(self._valid_port.Eval(context) > 0.5):
+            return nan
+        try:
+            p_WM, depths = reconstruct_markers(
+                self._features_port.Eval(context),
+                self._f,
+                self._X_WC_port.Eval(context),
+                self._params.marker_separation_m,
+            )
+        except DegenerateReconstructionError:
+            return nan
+        return p_WM, depths, True
+
+    def _calc_p_WM(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._solve(context)[0].reshape(-1))
+
+    def _calc_depths(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._solve(context)[1])
+
+    def _calc_target(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(target_point(self._solve(context)[0]))
+
+    def _calc_valid(self, context: Context, output: BasicVector) -> None:
+        output.SetAtIndex(0, 1.0 if self._solve(context)[2] else 0.0)
