@@ -1,0 +1,569 @@
+"""Minimum-norm visual kinematic controller, eq. (9), with its null-space objectives.
+
+The control law of the paper (§3.1) is::
+
+    v_c = J# (J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃)) + (I − J# J) L_D tanh(L_D⁻¹ D v0)       (9)
+    J#  = W⁻¹ Jᵀ (J W⁻¹ Jᵀ)⁻¹
+    v0  = [−u_obs, ω_obs, k_v1 (θ1d − θ1), k_v2 (θ2d − θ2), k_v3 (θ3d − θ3)]
+
+with ``J = J_I · blkdiag(ᶜR_w, ᶜR_w) · J_g`` (3×5, the rows of u1, v1, v2) and
+the image-motion model of eq. (7), ``ξ̇ = J v − J_o ʷṗ``. With perfect velocity
+tracking (v = v_c) it gives the closed loop (13)::
+
+    ξ̃̇ = −L_K tanh(L_K⁻¹ K ξ̃)
+
+Normalized image coordinates
+----------------------------
+PAPER_NOTES ("Gains are on normalized image coordinates"): K and L_K act on
+ξ/f, not on pixels. This module therefore writes the whole law in normalized
+coordinates: the image Jacobians are divided by the focal length,
+``J_n = J/f``, ``J_o,n = J_o/f``, and the error is ``ξ̃_n = ξ̃/f``. Eq. (7)
+divided by f reads ``ξ̇_n = J_n v − J_o,n ʷṗ``, so the closed loop is exactly
+(13) in normalized coordinates, ``ξ̃̇_n = −L_K tanh(L_K⁻¹ K ξ̃_n)``, i.e. in
+pixels ``ξ̃̇ = −f L_K tanh(L_K⁻¹ K ξ̃ / f)``. (Equivalently: the pixel law with
+``L_K`` replaced by ``f L_K``; ``J_n# = f J#`` and the null-space projector
+``I − J_n# J_n = I − J# J`` is the same.) The damping threshold of the
+pseudo-inverse below is therefore a threshold on the singular values of the
+*normalized* Jacobian. Ports, logs and plots stay in pixels.
+
+Damped pseudo-inverse
+---------------------
+:func:`weighted_pseudoinverse` computes J# through the SVD of
+``J_w = J W^{-1/2}`` (σ_1 ≥ … ≥ σ_m). When the smallest singular value σ_m
+drops below ``damping_threshold`` ε it switches to damped least squares
+``W⁻¹Jᵀ(JW⁻¹Jᵀ + λ²I)⁻¹`` with the variable damping of Maciejewski & Klein /
+Nakamura::
+
+    λ² = λ_max² (1 − (σ_m/ε)²)   if σ_m < ε,   else 0
+
+so J# is continuous in J and stays bounded as σ_m → 0: the gain along the
+weakest direction is ``σ_m/(σ_m² + λ²)``, which for λ_max = ε equals σ_m/ε²,
+never more than its value 1/ε at the threshold.
+Above the threshold it is the exact weighted right inverse (J J# = I). Under
+damping the primary task is tracked only approximately and ``I − J# J`` leaks
+a little of v0 into the image (the usual DLS trade-off).
+
+Frames and orders: ``J_g`` is [linear; angular] in W (columns for
+``v = [u, ω, θ̇1, θ̇2, θ̇3]``), the image Jacobian acts on the camera's
+[v_C; w_C] expressed in C, and ᶜR_w = R_CW.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem
+
+from mmvs_drake.checks import (
+    require_nonnegative,
+    require_positive,
+    require_positive_diagonal,
+    require_size,
+)
+from mmvs_drake.vision.projection import (
+    select_features,
+    stack_image_jacobians,
+    stack_target_jacobians,
+    visual_jacobian,
+)
+
+NUM_VELOCITIES = 5
+NUM_FEATURES = 3
+NUM_MARKERS = 2
+NUM_ARM_JOINTS = 3
+
+#: θd of the paper (rad): the joint angles maximizing the paper's arm manipulability.
+PAPER_THETA_D = (0.0, 0.6065, -1.2346)
+
+
+# --------------------------------------------------------------------------------------------
+# Functional core (plain numpy)
+# --------------------------------------------------------------------------------------------
+
+
+def _as_weight_matrix(W: np.ndarray, n: int) -> np.ndarray:
+    """W as an n×n matrix; a 1-D W is the diagonal."""
+    W = np.asarray(W, dtype=float)
+    if W.ndim == 1:
+        if W.size != n:
+            raise ValueError(f"W must have {n} entries, got {W.size}")
+        return np.diag(W)
+    if W.shape != (n, n):
+        raise ValueError(f"W must be {n}×{n}, got shape {W.shape}")
+    return W
+
+
+def _inverse_sqrt_spd(W: np.ndarray) -> np.ndarray:
+    """W^{-1/2} of a symmetric positive definite matrix."""
+    eigenvalues, vectors = np.linalg.eigh(0.5 * (W + W.T))
+    if np.min(eigenvalues) <= 0:
+        raise ValueError("W must be positive definite")
+    return (vectors / np.sqrt(eigenvalues)) @ vectors.T
+
+
+def dls_damping_squared(sigma_min: float, damping_threshold: float, damping: float) -> float:
+    """λ² of the variable damping: ``λ_max² (1 − (σ_min/ε)²)`` below ε, else 0.
+
+    Parameters
+    ----------
+    sigma_min : smallest singular value of ``J W^{-1/2}``.
+    damping_threshold : ε (same units as σ_min); ε = 0 disables damping.
+    damping : λ_max, the damping factor reached at σ_min = 0.
+    """
+    if damping_threshold <= 0 or sigma_min >= damping_threshold:
+        return 0.0
+    return float(damping**2 * (1.0 - (sigma_min / damping_threshold) ** 2))
+
+
+def weighted_pseudoinverse(
+    J: np.ndarray,
+    W: np.ndarray,
+    damping_threshold: float = 0.0,
+    damping: float = 0.0,
+) -> np.ndarray:
+    """Weighted right pseudo-inverse J# = W⁻¹Jᵀ(JW⁻¹Jᵀ)⁻¹, damped near singularities.
+
+    Parameters
+    ----------
+    J : (m, n) Jacobian, m ≤ n.
+    W : (n,) diagonal or (n, n) symmetric positive definite weight.
+    damping_threshold : ε; below it on σ_min(J W^{-1/2}) the damped least
+        squares ``W⁻¹Jᵀ(JW⁻¹Jᵀ + λ²I)⁻¹`` with
+        λ² = damping² (1 − (σ_min/ε)²) is used (see the module docstring).
+    damping : λ_max (> 0 to keep J# finite at an exactly singular J).
+
+    Returns
+    -------
+    (n, m) J#. Exactly singular directions with no damping get a zero gain
+    (Moore–Penrose truncation) rather than an infinite one.
+    """
+    J = np.asarray(J, dtype=float)
+    m, n = J.shape
+    W_inv_sqrt = _inverse_sqrt_spd(_as_weight_matrix(W, n))
+    J_w = J @ W_inv_sqrt
+    U, s, Vt = np.linalg.svd(J_w, full_matrices=False)
+    sigma_min = float(s[-1]) if m <= n else 0.0
+    lam_sq = dls_damping_squared(sigma_min, damping_threshold, damping)
+    denom = s**2 + lam_sq
+    gains = np.divide(s, denom, out=np.zeros_like(s), where=denom > 0)
+    J_w_pinv = (Vt.T * gains) @ U.T
+    return W_inv_sqrt @ J_w_pinv
+
+
+def kinematic_control_law(
+    J: np.ndarray,
+    J_o: np.ndarray,
+    p_dot_hat_W: np.ndarray,
+    xi_tilde_n: np.ndarray,
+    v0: np.ndarray,
+    W: np.ndarray,
+    K: np.ndarray,
+    L_K: np.ndarray,
+    D: np.ndarray,
+    L_D: np.ndarray,
+    damping_threshold: float = 0.0,
+    damping: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. (9): ``v_c = J#(J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃)) + (I − J#J) L_D tanh(L_D⁻¹ D v0)``.
+
+    All image quantities must be in the same units; this project passes the
+    **normalized** ones (see the module docstring): ``J = J_pixel/f``,
+    ``J_o = J_o_pixel/f``, ``xi_tilde_n = ξ̃_px/f``. Then the closed loop with
+    v = v_c is ``ξ̃̇_n = −L_K tanh(L_K⁻¹ K ξ̃_n)`` (eq. 13).
+
+    Parameters
+    ----------
+    J : (m, 5) visual Jacobian (ξ̇_n per v = [u, ω, θ̇1, θ̇2, θ̇3]).
+    J_o : (m, 3k) target Jacobian with the sign of eq. (7): ξ̇_n = J v − J_o ʷṗ.
+    p_dot_hat_W : (3k,) estimated velocities of the k markers in W (m/s).
+    xi_tilde_n : (m,) normalized feature error ξ̃/f = (ξd − ξ)/f.
+    v0 : (5,) secondary velocity (see :func:`secondary_velocity`).
+    W : (5,) diagonal or (5, 5) weight of the minimum-norm solution.
+    K, L_K : (m,) diagonals of the feature gain and its saturation (1/s, 1/s).
+    D, L_D : (5,) diagonals of the secondary gain and its saturation.
+    damping_threshold, damping : see :func:`weighted_pseudoinverse`.
+
+    Returns
+    -------
+    (v_c, primary, secondary), each (5,): v_c = primary + secondary, with
+    ``primary = J#(J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃))`` and
+    ``secondary = (I − J#J) L_D tanh(L_D⁻¹ D v0)``.
+    """
+    J = np.asarray(J, dtype=float)
+    n = J.shape[1]
+    K = np.asarray(K, dtype=float).reshape(-1)
+    L_K = np.asarray(L_K, dtype=float).reshape(-1)
+    D = np.asarray(D, dtype=float).reshape(-1)
+    L_D = np.asarray(L_D, dtype=float).reshape(-1)
+    J_pinv = weighted_pseudoinverse(J, W, damping_threshold, damping)
+    feature_rate = np.asarray(J_o, dtype=float) @ np.asarray(p_dot_hat_W, dtype=float).reshape(
+        -1
+    ) + L_K * np.tanh(K * np.asarray(xi_tilde_n, dtype=float).reshape(-1) / L_K)
+    primary = J_pinv @ feature_rate
+    null_projector = np.eye(n) - J_pinv @ J
+    secondary = null_projector @ (L_D * np.tanh(D * np.asarray(v0, dtype=float).reshape(-1) / L_D))
+    return primary + secondary, primary, secondary
+
+
+def secondary_velocity(
+    u_obs: float,
+    w_obs: float,
+    theta: np.ndarray,
+    theta_d: np.ndarray,
+    k_v: np.ndarray,
+) -> np.ndarray:
+    """v0 of §3.1.2: ``[−u_obs, ω_obs, k_v (θd − θ)]`` (m/s, rad/s, rad/s…).
+
+    ``u_obs`` (m/s) slows the platform down (it is subtracted), ``ω_obs``
+    (rad/s) turns it away from the obstacle, and the arm joints are pulled
+    towards the angles θd of maximum manipulability with gains k_v (1/s).
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    theta_d = np.asarray(theta_d, dtype=float).reshape(-1)
+    k_v = np.asarray(k_v, dtype=float).reshape(-1)
+    return np.concatenate([[-float(u_obs), float(w_obs)], k_v * (theta_d - theta)])
+
+
+def manipulability(J: np.ndarray) -> float:
+    """Yoshikawa's measure w = sqrt(det(J Jᵀ)) (eq. 10); 0 at a singular J."""
+    J = np.asarray(J, dtype=float)
+    return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+
+
+def condition_number(J: np.ndarray) -> float:
+    """σ_max/σ_min of J (inf when J is rank deficient)."""
+    s = np.linalg.svd(np.asarray(J, dtype=float), compute_uv=False)
+    return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+
+
+def marker_points_in_camera(features_px: np.ndarray, depths_m: np.ndarray, f_px: float):
+    """ᶜp_i = ᶜz_i [u_i/f, v_i/f, 1] (r×3, m) from stacked pixels and depths."""
+    xi = np.asarray(features_px, dtype=float).reshape(-1, 2)
+    z = np.asarray(depths_m, dtype=float).reshape(-1, 1)
+    return z * np.hstack([xi / float(f_px), np.ones((xi.shape[0], 1))])
+
+
+def normalized_visual_jacobians(
+    features_px: np.ndarray,
+    depths_m: np.ndarray,
+    R_CW: np.ndarray,
+    J_g: np.ndarray,
+    f_px: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The normalized ``J_n = J/f`` (3×5) and ``J_o,n = J_o/f`` (3×3) of eq. (7).
+
+    ``J = select(J_I · blkdiag(R_CW, R_CW) · J_g)`` and
+    ``J_o = select(stacked J_o(ᶜp_i, R_CW))`` with the rows of ξ = [u1, v1, v2]
+    and ᶜp_i from :func:`marker_points_in_camera`, all from
+    :mod:`mmvs_drake.vision.projection`. Then
+    ``ξ̇/f = J_n v − J_o,n ʷṗ`` with ʷṗ the common velocity of the markers (m/s, W).
+
+    Parameters
+    ----------
+    features_px : (4,) ``[u1, v1, u2, v2]`` (px).
+    depths_m : (2,) ᶜz of the markers (m), > 0.
+    R_CW : (3, 3) rotation from W to the camera frame C.
+    J_g : (6, 5) camera Jacobian, [linear; angular], expressed in W.
+    f_px : focal length (px).
+    """
+    J_I = stack_image_jacobians(features_px, depths_m, f_px)
+    J = visual_jacobian(J_I, R_CW, J_g, select=True)
+    p_CP = marker_points_in_camera(features_px, depths_m, f_px)
+    J_o = select_features(stack_target_jacobians(p_CP, R_CW, f_px))
+    return J / f_px, J_o / f_px
+
+
+# --------------------------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class KinematicControllerParams:
+    """Gains and settings of the kinematic controller, eq. (9).
+
+    Attributes
+    ----------
+    W : diagonal (5) of the weight of the minimum-norm solution, for
+        ``[u, ω, θ̇1, θ̇2, θ̇3]``. Default identity: the plain minimal-norm
+        solution that §3.1 describes. A heavier platform weight would make
+        the primary task lean on the arm, but the arm must also stay near θd
+        (the manipulability objective) and has limited reach, while tracking
+        a target that drives away can only be done by the platform; so no
+        channel is preferred by default.
+    K : diagonal (3) of the feature gain (1/s), on normalized coordinates ξ/f.
+    L_K : diagonal (3) of its saturation (1/s on ξ/f, i.e. f·L_K px/s).
+    D, L_D : diagonals (5) of the secondary-objective gain and saturation
+        (the paper's values).
+    theta_d : (3) arm angles of maximum manipulability (rad); default the
+        paper's; scenarios set the ones of our arm
+        (``RobotKinematics().optimal_arm_angles()``).
+    k_v : (3) gains (1/s) pulling the joints towards θd in v0. Not given by
+        the paper; with D = L_D/5 = 0.02 the effective gain is
+        0.02·k_v = 0.1 /s for k_v = 5 (a 10 s time constant, saturating at
+        L_D = 0.1 rad/s), slow against the primary task as intended.
+    xi_d : (3) desired features ``[u1, v1, v2]`` (px); default Experiment I.
+    focal_px : focal length (px) of the camera giving the features.
+    rate_hz : rate of the discrete update (Hz).
+    damping_threshold : ε on σ_min of ``(J/f) W^{-1/2}`` below which damped
+        least squares engages (see the module docstring). σ_min of our robot's
+        J/f is small by nature: the third feature direction (the separation
+        v2 − v1, i.e. depth) only responds to motion along the optical axis,
+        with a sensitivity of about Δh/ᶜz² (0.3 m / (2 m)² ≈ 0.075). Over 300
+        random configurations with the markers in view at 0.8–4 m (θ1 ∈
+        [−0.5, 0.5], θ2 ∈ [−0.3, 1], θ3 ∈ [−1.5, 0], W = I) its percentiles
+        were 1 %: 0.0026, 5 %: 0.0034, 50 %: 0.021, 95 %: 0.16. ε = 0.01 leaves
+        the typical case exact and damps the near-singular tail, where the
+        exact J# would ask for more than 100 (m/s)/(1/s).
+    damping : λ_max of the damped least squares, reached at σ_min = 0; with
+        λ_max = ε the weakest-direction gain σ/(σ² + λ²) = σ/ε² never exceeds
+        1/ε = 100 (on the W^{1/2} scale).
+    use_obstacle_avoidance : use ``[−u_obs, ω_obs]`` from the ``obstacle_v``
+        port in v0 (else 0).
+    use_manipulability : use ``k_v(θd − θ)`` in v0 (else 0).
+    """
+
+    W: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0])
+    K: list[float] = field(default_factory=lambda: [0.12, 0.12, 0.12])
+    L_K: list[float] = field(default_factory=lambda: [0.15, 0.15, 0.15])
+    D: list[float] = field(default_factory=lambda: [0.14, 0.2, 0.02, 0.02, 0.02])
+    L_D: list[float] = field(default_factory=lambda: [0.7, 1.0, 0.1, 0.1, 0.1])
+    theta_d: list[float] = field(default_factory=lambda: list(PAPER_THETA_D))
+    k_v: list[float] = field(default_factory=lambda: [5.0, 5.0, 5.0])
+    xi_d: list[float] = field(default_factory=lambda: [0.0, -60.0, 65.0])
+    focal_px: float = 550.0
+    rate_hz: float = 30.0
+    damping_threshold: float = 0.01
+    damping: float = 0.01
+    use_obstacle_avoidance: bool = True
+    use_manipulability: bool = True
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "kinematic") -> None:
+        """Raise ``ValueError`` naming the field (``"<prefix>.W …"``) on bad values."""
+        require_positive_diagonal(f"{prefix}.W", self.W, NUM_VELOCITIES)
+        require_positive_diagonal(f"{prefix}.K", self.K, NUM_FEATURES)
+        require_positive_diagonal(f"{prefix}.L_K", self.L_K, NUM_FEATURES)
+        require_positive_diagonal(f"{prefix}.D", self.D, NUM_VELOCITIES)
+        require_positive_diagonal(f"{prefix}.L_D", self.L_D, NUM_VELOCITIES)
+        require_size(f"{prefix}.theta_d", self.theta_d, NUM_ARM_JOINTS)
+        require_positive_diagonal(f"{prefix}.k_v", self.k_v, NUM_ARM_JOINTS)
+        require_size(f"{prefix}.xi_d", self.xi_d, NUM_FEATURES)
+        require_positive(f"{prefix}.focal_px", self.focal_px)
+        require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        require_nonnegative(f"{prefix}.damping_threshold", self.damping_threshold)
+        require_nonnegative(f"{prefix}.damping", self.damping)
+        if self.damping_threshold > 0 and self.damping <= 0:
+            raise ValueError(
+                f"{prefix}.damping must be > 0 when {prefix}.damping_threshold > 0, "
+                f"got {self.damping!r}"
+            )
+
+
+# --------------------------------------------------------------------------------------------
+# Drake shell
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class KinematicCommand:
+    """Everything one update of the controller computes (held in the discrete state)."""
+
+    v_c: np.ndarray
+    primary: np.ndarray
+    secondary: np.ndarray
+    manipulability: float
+    arm_manipulability: float
+    condition_number: float
+    damping_squared: float
+    xi_px: np.ndarray
+    xi_tilde_px: np.ndarray
+    stopped: bool
+
+
+def compute_kinematic_command(
+    params: KinematicControllerParams,
+    kinematics,
+    q: np.ndarray,
+    features_px: np.ndarray,
+    valid: np.ndarray,
+    depths_m: np.ndarray,
+    p_dot_hat_W: np.ndarray,
+    obstacle_v: np.ndarray,
+) -> KinematicCommand:
+    """One evaluation of eq. (9) from the controller's inputs (see :class:`KinematicController`).
+
+    Safe stop: if any marker is invalid (``valid < 0.5``), or q, the
+    features, the depths, ʷṗ̂ (or ``obstacle_v`` when used) are not finite, or a
+    depth is ≤ 0, the command is ``v_c = 0`` and the image diagnostics
+    (ξ, ξ̃, w, condition number) are NaN (no measurement). The arm's
+    manipulability only needs q.
+    """
+    q = np.asarray(q, dtype=float).reshape(-1)
+    features_px = np.asarray(features_px, dtype=float).reshape(-1)
+    depths_m = np.asarray(depths_m, dtype=float).reshape(-1)
+    p_dot_hat_W = np.asarray(p_dot_hat_W, dtype=float).reshape(-1)
+    obstacle_v = np.asarray(obstacle_v, dtype=float).reshape(-1)
+    theta = q[3:6]
+    arm_w = kinematics.arm_manipulability(theta) if np.all(np.isfinite(q)) else float("nan")
+
+    needed = [q, features_px, depths_m, p_dot_hat_W]
+    if params.use_obstacle_avoidance:
+        needed.append(obstacle_v)
+    ok = (
+        bool(np.all(np.asarray(valid) > 0.5))
+        and all(np.all(np.isfinite(x)) for x in needed)
+        and bool(np.all(depths_m > 0))
+    )
+    nan3 = np.full(NUM_FEATURES, np.nan)
+    zero5 = np.zeros(NUM_VELOCITIES)
+    if not ok:
+        return KinematicCommand(
+            zero5, zero5, zero5, np.nan, arm_w, np.nan, 0.0, nan3, nan3, stopped=True
+        )
+
+    f = float(params.focal_px)
+    R_CW = kinematics.X_WC(q).rotation().inverse().matrix()
+    J_g = kinematics.camera_jacobian(q)
+    J_n, J_o_n = normalized_visual_jacobians(features_px, depths_m, R_CW, J_g, f)
+    xi = select_features(features_px)
+    xi_tilde = np.asarray(params.xi_d, dtype=float) - xi
+    u_obs, w_obs = obstacle_v if params.use_obstacle_avoidance else (0.0, 0.0)
+    theta_d = np.asarray(params.theta_d, dtype=float)
+    k_v = np.asarray(params.k_v, dtype=float)
+    if not params.use_manipulability:
+        k_v = np.zeros(NUM_ARM_JOINTS)
+    v0 = secondary_velocity(u_obs, w_obs, theta, theta_d, k_v)
+    v_c, primary, secondary = kinematic_control_law(
+        J_n,
+        J_o_n,
+        p_dot_hat_W,
+        xi_tilde / f,
+        v0,
+        np.asarray(params.W, dtype=float),
+        params.K,
+        params.L_K,
+        params.D,
+        params.L_D,
+        params.damping_threshold,
+        params.damping,
+    )
+    W_inv_sqrt = 1.0 / np.sqrt(np.asarray(params.W, dtype=float))
+    sigma_min = float(np.linalg.svd(J_n * W_inv_sqrt, compute_uv=False)[-1])
+    return KinematicCommand(
+        v_c,
+        primary,
+        secondary,
+        manipulability(J_n),
+        arm_w,
+        condition_number(J_n),
+        dls_damping_squared(sigma_min, params.damping_threshold, params.damping),
+        xi,
+        xi_tilde,
+        stopped=False,
+    )
+
+
+class KinematicController(LeafSystem):
+    """Eq. (9) as a discrete Drake system at ``params.rate_hz``.
+
+    Input ports
+    -----------
+    q : (6) ``[x, y, ψ, θ1, θ2, θ3]`` (m, m, rad, rad…).
+    features_px : (4) ``[u1, v1, u2, v2]`` (px from the principal point).
+    valid : (num_valid) 1.0/0.0 per marker (num_valid = 2), or one flag for
+        both (num_valid = 1).
+    depths_m : (2) ᶜz of the markers (m), from the vision reconstructor.
+    target_v_W_hat : (3) estimated velocity ʷṗ̂ of the target (m/s, in W),
+        shared by both markers.
+    obstacle_v : (2) ``[u_obs, ω_obs]`` (m/s, rad/s) of the obstacle avoidance;
+        may be left unconnected (read as zero).
+
+    Output ports (all held in the discrete state, updated at the same event)
+    ------------------------------------------------------------------------
+    v_c : (5) commanded ``[u, ω, θ̇1, θ̇2, θ̇3]``; 0 in a safe stop.
+    v_c_primary, v_c_secondary : (5) the two terms of eq. (9).
+    manipulability : (1) w = sqrt(det(J Jᵀ)) of the normalized visual
+        Jacobian J/f (3×5; multiply by f³ for the pixel J).
+    arm_manipulability : (1) the arm's w (``RobotKinematics.arm_manipulability``).
+    condition_number : (1) of J (scale invariant).
+    dls_damping_squared : (1) λ² of the damped pseudo-inverse (0 = undamped).
+    xi_px, xi_tilde_px : (3) ξ = [u1, v1, v2] and ξ̃ = ξd − ξ (px).
+    stopped : (1) 1.0 when the safe stop is active.
+
+    Parameters
+    ----------
+    params : KinematicControllerParams.
+    kinematics : object with ``X_WC(q)``, ``camera_jacobian(q)`` and
+        ``arm_manipulability(theta)`` (``mmvs_drake.robot.kinematics.RobotKinematics``).
+    num_valid : size of the ``valid`` port, 2 or 1.
+    """
+
+    def __init__(self, params: KinematicControllerParams, kinematics, num_valid: int = 2):
+        super().__init__()
+        params.validate()
+        if num_valid not in (1, 2):
+            raise ValueError(f"num_valid must be 1 or 2, got {num_valid!r}")
+        self._params = params
+        self._kinematics = kinematics
+        self._q = self.DeclareVectorInputPort("q", 6)
+        self._features = self.DeclareVectorInputPort("features_px", 2 * NUM_MARKERS)
+        self._valid = self.DeclareVectorInputPort("valid", num_valid)
+        self._depths = self.DeclareVectorInputPort("depths_m", NUM_MARKERS)
+        self._target_v = self.DeclareVectorInputPort("target_v_W_hat", 3)
+        self._obstacle_v = self.DeclareVectorInputPort("obstacle_v", 2)
+
+        nan3 = np.full(NUM_FEATURES, np.nan)
+        groups = [
+            ("v_c", np.zeros(NUM_VELOCITIES)),
+            ("v_c_primary", np.zeros(NUM_VELOCITIES)),
+            ("v_c_secondary", np.zeros(NUM_VELOCITIES)),
+            ("manipulability", np.array([np.nan])),
+            ("arm_manipulability", np.array([np.nan])),
+            ("condition_number", np.array([np.nan])),
+            ("dls_damping_squared", np.zeros(1)),
+            ("xi_px", nan3),
+            ("xi_tilde_px", nan3),
+            ("stopped", np.ones(1)),
+        ]
+        self._state = {}
+        for name, initial in groups:
+            index = self.DeclareDiscreteState(BasicVector(initial))
+            self._state[name] = index
+            self.DeclareStateOutputPort(name, index)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.rate_hz, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+
+    def _update(self, context: Context, discrete_state) -> EventStatus:
+        obstacle_port = self._obstacle_v
+        obstacle_v = (
+            obstacle_port.Eval(context) if obstacle_port.HasValue(context) else np.zeros(2)
+        )
+        command = compute_kinematic_command(
+            self._params,
+            self._kinematics,
+            self._q.Eval(context),
+            self._features.Eval(context),
+            self._valid.Eval(context),
+            self._depths.Eval(context),
+            self._target_v.Eval(context),
+            obstacle_v,
+        )
+        values = {
+            "v_c": command.v_c,
+            "v_c_primary": command.primary,
+            "v_c_secondary": command.secondary,
+            "manipulability": [command.manipulability],
+            "arm_manipulability": [command.arm_manipulability],
+            "condition_number": [command.condition_number],
+            "dls_damping_squared": [command.damping_squared],
+            "xi_px": command.xi_px,
+            "xi_tilde_px": command.xi_tilde_px,
+            "stopped": [1.0 if command.stopped else 0.0],
+        }
+        for name, value in values.items():
+            discrete_state.get_mutable_vector(self._state[name]).SetFromVector(value)
+        return EventStatus.Succeeded()
