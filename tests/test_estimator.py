@@ -304,3 +304,12 @@ def test_offset_places_the_estimator_after_the_camera(offset_s, frames_behind):
 def test_bad_params_name_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         AlphaBetaParams(**kwargs)
+
+
+def test_params_load_from_yaml():
+    from pydrake.common.yaml import yaml_load_typed
+
+    params = yaml_load_typed(
+        schema=AlphaBetaParams, data="{alpha: 0.3, beta: 0.05, growing_memory_start: false}"
+    )
+    assert (params.alpha, params.beta, params.growing_memory_start) == (0.3, 0.05, False)

@@ -139,3 +139,13 @@ def test_bad_focal_names_the_field():
         reconstruct_markers(np.zeros(4), 0.0, RigidTransform(), DH)
     with pytest.raises(ValueError, match="camera.focal_px"):
         TargetReconstructor(focal_px=-1.0)
+
+
+def test_params_load_from_yaml_and_revalidate():
+    from pydrake.common.yaml import yaml_load_typed
+
+    params = yaml_load_typed(schema=ReconstructionParams, data="{marker_separation_m: 0.25}")
+    assert params.marker_separation_m == 0.25
+    bad = yaml_load_typed(schema=ReconstructionParams, data="{marker_separation_m: 0.0}")
+    with pytest.raises(ValueError, match="reconstruction.marker_separation_m"):
+        bad.validate()
