@@ -330,3 +330,76 @@ def test_bad_parameters_name_the_field(field, value, message):
         params.validate()
     with pytest.raises(ValueError, match=message):
         ObstacleAvoidance(params)
+
+
+# --------------------------------------------------------------------------------------------
+# With the kinematic controller: the platform goes round, the image stays put
+# --------------------------------------------------------------------------------------------
+
+
+def _footprint_clearance(q, center, radius):
+    """Distance (m) from the platform's 0.508 × 0.497 m footprint to a cylinder."""
+    c, s = np.cos(q[2]), np.sin(q[2])
+    r = np.asarray(center) - q[:2]
+    x_P, y_P = c * r[0] + s * r[1], -s * r[0] + c * r[1]
+    return np.hypot(max(abs(x_P) - 0.254, 0.0), max(abs(y_P) - 0.2485, 0.0)) - radius
+
+
+def _kinematic_run(kin, use_obstacle_avoidance, center, radius, T=30.0):
+    """Eq. (9) with v = v_c at 30 Hz; target 2 m ahead driving along +x at 0.3 m/s.
+
+    The target is only its two marker points here (it drives through the cylinder).
+    """
+    from mmvs_drake.control.kinematic_controller import (
+        KinematicControllerParams,
+        compute_kinematic_command,
+    )
+    from mmvs_drake.robot.kinematics import q_dot
+    from mmvs_drake.vision.projection import project
+
+    f, dt = 550.0, 1.0 / 30.0
+    params = ObstacleAvoidanceParams(rate_hz=1 / dt)
+    A_d, b_d = impedance_zoh(params.I, params.B, params.K, dt)
+    q = np.array([0.0, 0.0, 0.0, 0.0, 0.62, -1.23])
+    p_T, v_T = np.array([2.0, 0.0]), np.array([0.3, 0.0, 0.0])
+
+    def features(q, p_T):
+        X_CW = kin.X_WC(q).inverse()
+        p_C = np.vstack([X_CW @ [p_T[0], p_T[1], z] for z in (0.95, 0.65)])
+        return project(p_C, f).reshape(-1), p_C[:, 2]
+
+    xi0, _ = features(q, p_T)
+    kc = KinematicControllerParams(
+        theta_d=list(kin.optimal_arm_angles()),
+        xi_d=list(xi0[[0, 1, 3]]),
+        rate_hz=1 / dt,
+        use_obstacle_avoidance=use_obstacle_avoidance,
+    )
+    x = np.zeros(4)
+    clearance, error_px = np.inf, 0.0
+    for _ in range(round(T / dt)):
+        xi, depths = features(q, p_T)
+        d, alpha = cylinder_range_reading(q, params, [(center, radius, 0.35)])
+        F_u, F_w = repulsion_forces(d, alpha, params.d_o_m, params.k_u_obs, params.k_w_obs)
+        x = np.concatenate([A_d @ x[:2] + b_d * F_u, A_d @ x[2:] + b_d * F_w])
+        cmd = compute_kinematic_command(
+            kc, kin, q, xi, np.ones(2), depths, v_T, np.array([x[0], x[2]])
+        )
+        q = q + dt * q_dot(q, cmd.v_c)
+        p_T = p_T + dt * v_T[:2]
+        clearance = min(clearance, _footprint_clearance(q, center, radius))
+        error_px = max(error_px, float(np.max(np.abs(cmd.xi_tilde_px))))
+    return clearance, error_px, q
+
+
+def test_default_gains_take_the_platform_round_an_obstacle_on_its_path():
+    from mmvs_drake.robot.kinematics import RobotKinematics
+
+    kin = RobotKinematics()
+    center, radius = np.array([2.25, 0.2]), 0.3  # on the path, a little to the left
+    clearance_off, _, _ = _kinematic_run(kin, False, center, radius)
+    assert clearance_off < 0  # without avoidance the platform drives into it
+    clearance, error_px, q_end = _kinematic_run(kin, True, center, radius)
+    assert clearance > 0.1
+    assert error_px < 1.0  # the avoidance lives in the null space: the image barely moves
+    assert q_end[1] < 0  # went round on the right, away from the obstacle's side

@@ -192,22 +192,28 @@ def nearest_point_on_cylinder(
 class ObstacleAvoidanceParams:
     """Gains of eqs. (11)–(12), the impedance Z and the laser's geometry.
 
-    Defaults are for a Pioneer 3AT (0.5 m wide) passing a cylinder of
+    Defaults are for a Pioneer 3AT (0.508 × 0.497 m) passing a cylinder of
     0.15–0.3 m radius at up to 0.3 m/s:
 
-    - ``d_o_m = 1.0``: avoidance starts 1 m from the laser to the obstacle's
-      surface, 3.3 s of warning at 0.3 m/s, ten times the impedance's
-      dominant time constant, and enough for a clearance of the platform's
-      half-width (0.25 m) plus a margin.
-    - ``I, B, K = 0.05, 0.5, 1.0``: unit static gain (so u_obs, ω_obs in the
-      steady state equal F_u, F_ω), poles at −2.76 and −7.24 rad/s (ζ = 1.12,
-      no overshoot, dominant time constant 0.36 s): smooth, yet settled
-      within about 1.5 s, well inside the warning time.
-    - ``k_u_obs = 1.0``, ``k_w_obs = 2.0``: an obstacle dead ahead at 0.5 m
-      gives u_obs ≈ 0.79 m/s and ω_obs ≈ 1.57 rad/s, which the paper's
-      D, L_D (0.14, 0.7 and 0.2, 1 for the platform) turn into about 0.11 m/s
-      of slowing and 0.31 rad/s of turning in v0 (before the null-space
-      projection); at contact (d = 0) 0.21 m/s and 0.56 rad/s.
+    - ``I, B, K = 0.05, 0.5, 1.0``: unit static gain (in the steady state
+      u_obs, ω_obs equal F_u, F_ω), poles at −2.76 and −7.24 rad/s (ζ = 1.12,
+      no overshoot, dominant time constant 0.36 s): smooth, yet settled within
+      about 1.5 s.
+    - ``d_o_m = 1.5``: avoidance starts 1.5 m from the laser to the obstacle's
+      surface, 5 s of warning at 0.3 m/s, many impedance time constants.
+    - ``k_u_obs = 1.0``, ``k_w_obs = 4.0``: an obstacle dead ahead at 0.5 m
+      gives u_obs ≈ 1.57 m/s and ω_obs ≈ 6.3 rad/s, which the paper's D, L_D
+      (0.14, 0.7 and 0.2, 1 for the platform) turn into 0.21 m/s of slowing
+      and 0.85 rad/s of turning in v0, before the null-space projection.
+
+    These were chosen in a kinematic closed loop (eq. 9 with v = v_c and the
+    real RobotKinematics, 30 Hz, a target 2 m ahead driving straight at
+    0.15 or 0.3 m/s, a cylinder of radius 0.15 or 0.3 m on the platform's
+    path, centred or 0.2–0.3 m to one side; 12 cases): the clearance between
+    the platform's footprint and the cylinder was ≥ 0.109 m in every case
+    (≥ 0.32 m at 0.15 m/s), with |ξ̃| < 0.5 px throughout, whereas
+    d_o = 1 m, k_ω = 2 collided in 9 of the 12. ``tests/test_obstacle_avoidance.py``
+    repeats the 0.3 m/s, 0.3 m case.
 
     Attributes
     ----------
@@ -224,9 +230,9 @@ class ObstacleAvoidanceParams:
         with it are obstacles.
     """
 
-    d_o_m: float = 1.0
+    d_o_m: float = 1.5
     k_u_obs: float = 1.0
-    k_w_obs: float = 2.0
+    k_w_obs: float = 4.0
     I: float = 0.05
     B: float = 0.5
     K: float = 1.0
