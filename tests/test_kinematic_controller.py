@@ -512,3 +512,18 @@ def test_controller_rejects_invalid_params(kinematics):
         KinematicController(params, kinematics)
     with pytest.raises(ValueError, match="num_valid"):
         KinematicController(KinematicControllerParams(), kinematics, num_valid=3)
+
+
+def test_params_load_with_yaml_load_typed():
+    from pydrake.common.yaml import yaml_load_typed
+
+    params = yaml_load_typed(
+        schema=KinematicControllerParams,
+        data="W: [2.0, 2.0, 1.0, 1.0, 1.0]\nK: [0.1, 0.1, 0.1]\nuse_manipulability: false\n",
+    )
+    params.validate()
+    assert params.W == [2.0, 2.0, 1.0, 1.0, 1.0] and params.K == [0.1, 0.1, 0.1]
+    assert params.use_manipulability is False and params.L_K == [0.15, 0.15, 0.15]
+    bad = yaml_load_typed(schema=KinematicControllerParams, data="L_D: [0.7, 1.0, 0.1]\n")
+    with pytest.raises(ValueError, match=r"kinematic\.L_D must have 5 entries"):
+        bad.validate()

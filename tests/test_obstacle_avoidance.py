@@ -403,3 +403,14 @@ def test_default_gains_take_the_platform_round_an_obstacle_on_its_path():
     assert clearance > 0.1
     assert error_px < 1.0  # the avoidance lives in the null space: the image barely moves
     assert q_end[1] < 0  # went round on the right, away from the obstacle's side
+
+
+def test_params_load_with_yaml_load_typed():
+    from pydrake.common.yaml import yaml_load_typed
+
+    params = yaml_load_typed(schema=ObstacleAvoidanceParams, data="d_o_m: 1.2\nI: 0.1\n")
+    params.validate()
+    assert params.d_o_m == 1.2 and params.I == 0.1 and params.k_w_obs == 4.0
+    bad = yaml_load_typed(schema=ObstacleAvoidanceParams, data="B: -1.0\n")
+    with pytest.raises(ValueError, match=r"obstacle\.B must be > 0"):
+        bad.validate()

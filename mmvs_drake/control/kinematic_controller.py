@@ -48,7 +48,8 @@ Frames and orders: ``J_g`` is [linear; angular] in W (columns for
 [v_C; w_C] expressed in C, and ᶜR_w = R_CW.
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
+# reads the dataclass field types at run time and fails on string annotations.
 
 from dataclasses import dataclass, field
 

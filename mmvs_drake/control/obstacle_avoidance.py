@@ -53,7 +53,8 @@ rate (it is a matrix exponential), and keeps the block discrete and
 deterministic, independent of the integrator.
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
+# reads the dataclass field types at run time and fails on string annotations.
 
 from collections.abc import Sequence
 from dataclasses import dataclass
