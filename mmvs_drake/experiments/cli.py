@@ -1,0 +1,162 @@
+"""The ``mmvs`` command: run scenarios, draw their diagrams, compare controllers.
+
+::
+
+    mmvs run SCENARIO [--out DIR] [--plant multibody|reduced]
+                      [--camera geometric|rendered] [--controller adaptive|fixed|none]
+                      [--duration S] [--seed N] [--set KEY=VALUE ...]
+    mmvs diagram SCENARIO --out FILE.svg
+    mmvs compare SCENARIO [--out DIR] [--set KEY=VALUE ...]
+    mmvs list
+
+SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path;
+``--set`` overrides any field by its dotted path (``--set target.speed_mps=0.3``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+CONTROLLERS = ("adaptive", "fixed", "none")
+
+
+def _scenario_overrides(args) -> list[str]:
+    overrides = list(args.set or [])
+    if getattr(args, "plant", None):
+        overrides.append(f"robot.plant={args.plant}")
+    if getattr(args, "camera", None):
+        overrides.append(f"camera_type={args.camera}")
+    if getattr(args, "controller", None):
+        overrides.append(f"adaptive.mode={args.controller}")
+    if getattr(args, "seed", None) is not None:
+        overrides.append(f"seed={args.seed}")
+        overrides.append(f"camera.seed={args.seed}")
+    if getattr(args, "duration", None) is not None:
+        overrides.append(f"duration_s={args.duration}")
+    return overrides
+
+
+def _load(args):
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    return load_scenario(args.scenario, _scenario_overrides(args))
+
+
+def _default_out(args, suffix: str = "") -> Path:
+    name = Path(args.scenario).stem
+    return Path(args.out) if args.out else Path("results") / f"{name}{suffix}"
+
+
+def _print_metrics(metrics: dict) -> None:
+    keys = (
+        "final_max_abs_feature_error_px",
+        "rms_feature_error_px",
+        "min_obstacle_clearance_m",
+        "max_abs_v_ref",
+        "within_velocity_limits",
+        "chi_hat_rel_change_last5s",
+        "rms_velocity_tracking_error",
+        "realtime_factor",
+    )
+    for key in keys:
+        value = metrics.get(key)
+        if isinstance(value, float):
+            value = f"{value:.4g}"
+        elif isinstance(value, list):
+            value = "[" + ", ".join(f"{v:.3g}" for v in value) + "]"
+        print(f"  {key:34s} {value}")
+
+
+def cmd_run(args) -> int:
+    from mmvs_drake.experiments.run import run_scenario
+
+    scenario = _load(args)
+    out = _default_out(args)
+    print(
+        f"mmvs run {scenario.name}: plant={scenario.robot.plant} camera={scenario.camera_type} "
+        f"controller={scenario.adaptive.mode} duration={scenario.duration_s} s "
+        f"seed={scenario.seed}"
+    )
+    result = run_scenario(scenario, out, progress=True)
+    _print_metrics(result.metrics)
+    print(f"  wrote {out}/ (signals.npz, metrics.json, fig*.png, replay.html)")
+    return 0
+
+
+def cmd_diagram(args) -> int:
+    from mmvs_drake.experiments.diagram_svg import write_diagram_svg
+
+    scenario = _load(args)
+    path = write_diagram_svg(scenario, Path(args.out))
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from mmvs_drake.experiments.compare import compare_controllers
+
+    scenario = _load(args)
+    out = _default_out(args, "_compare")
+    _, text = compare_controllers(scenario, out, progress=True)
+    print(text)
+    print(f"wrote {out}/comparison.json and {out}/comparison.md")
+    return 0
+
+
+def cmd_list(args) -> int:
+    from mmvs_drake.scenarios.scenario import available_scenarios
+
+    for name in available_scenarios():
+        print(name)
+    return 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mmvs", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def scenario_args(p, with_options: bool = True) -> None:
+        p.add_argument("scenario", help="scenario name (e.g. experiment1) or YAML path")
+        p.add_argument(
+            "--set", action="append", metavar="KEY=VALUE", help="override a scenario field"
+        )
+        if with_options:
+            p.add_argument("--plant", choices=("multibody", "reduced"))
+            p.add_argument("--camera", choices=("geometric", "rendered"))
+            p.add_argument("--duration", type=float, metavar="S")
+            p.add_argument("--seed", type=int, metavar="N")
+
+    run = sub.add_parser("run", help="simulate a scenario and write its results")
+    scenario_args(run)
+    run.add_argument("--controller", choices=CONTROLLERS)
+    run.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
+    run.set_defaults(func=cmd_run)
+
+    diagram = sub.add_parser("diagram", help="draw the scenario's diagram as SVG")
+    scenario_args(diagram, with_options=False)
+    diagram.add_argument("--out", required=True, metavar="FILE.svg")
+    diagram.set_defaults(func=cmd_diagram)
+
+    compare = sub.add_parser("compare", help="run the controller ablations, tabulate metrics")
+    scenario_args(compare)
+    compare.add_argument("--out", metavar="DIR")
+    compare.set_defaults(func=cmd_compare)
+
+    lst = sub.add_parser("list", help="list the shipped scenarios")
+    lst.set_defaults(func=cmd_list)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = make_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"mmvs: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

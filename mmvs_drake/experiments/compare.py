@@ -1,0 +1,67 @@
+"""Controller ablations of a scenario: adaptive, fixed (wrong) parameters, no compensation.
+
+The three runs share the scenario, the seed and the initial χ̂(0) (the
+scenario's ``initial_chi_error`` off the reference χ): ``adaptive`` updates
+χ̂ with eq. (24), ``fixed`` keeps the wrong χ̂(0), ``none`` sends v_c straight
+to the servos.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+from mmvs_drake.experiments.run import run_scenario
+from mmvs_drake.scenarios.scenario import Scenario
+
+MODES = ("adaptive", "fixed", "none")
+
+COLUMNS = (
+    ("rms_velocity_tracking_error", "RMS ‖ṽ‖ platform", "{:.4f}"),
+    ("final_max_abs_feature_error_px", "final max |ξ̃| (px)", "{:.2f}"),
+    ("rms_feature_error_px", "RMS ξ̃ (px)", "{:.2f}"),
+    ("min_obstacle_clearance_m", "min clearance (m)", "{:.3f}"),
+    ("chi_hat_rel_change_last5s", "χ̂ change last 5 s", "{:.2e}"),
+    ("realtime_factor", "realtime ×", "{:.1f}"),
+)
+
+
+def _cell(value, fmt: str) -> str:
+    return "—" if value is None else fmt.format(value)
+
+
+def comparison_table(rows: dict[str, dict]) -> str:
+    """A Markdown table of the metrics of each mode, with the change against ``none``."""
+    header = "| controller | " + " | ".join(title for _, title, _ in COLUMNS) + " | ṽ vs none |"
+    lines = [header, "|" + "---|" * (len(COLUMNS) + 2)]
+    base = rows.get("none", {}).get("rms_velocity_tracking_error")
+    for mode, metrics in rows.items():
+        cells = [_cell(metrics.get(key), fmt) for key, _, fmt in COLUMNS]
+        value = metrics.get("rms_velocity_tracking_error")
+        change = "—" if not base or value is None else f"{100.0 * (value - base) / base:+.1f} %"
+        lines.append(f"| {mode} | " + " | ".join(cells) + f" | {change} |")
+    return "\n".join(lines)
+
+
+def compare_controllers(
+    scenario: Scenario, out_dir: Path | None = None, progress: bool = False, modes=MODES
+) -> tuple[dict[str, dict], str]:
+    """Runs ``scenario`` once per controller mode; returns (metrics by mode, table)."""
+    rows: dict[str, dict] = {}
+    for mode in modes:
+        variant = dataclasses.replace(
+            scenario, adaptive=dataclasses.replace(scenario.adaptive, mode=mode)
+        )
+        sub = None if out_dir is None else Path(out_dir) / mode
+        if progress:
+            print(f"controller {mode}:")
+        result = run_scenario(variant, sub, progress=progress, figures=False, replay=False)
+        rows[mode] = result.metrics
+    text = comparison_table(rows)
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
+        (out / "comparison.md").write_text(f"# {scenario.name}: controller ablations\n\n{text}\n")
+    return rows, text

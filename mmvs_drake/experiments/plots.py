@@ -1,0 +1,209 @@
+"""The paper's figures, drawn from a run's logged signals (``signals.npz``).
+
+Each function takes the signals as a mapping of arrays (the names of
+:mod:`mmvs_drake.experiments.run`) and returns a matplotlib Figure;
+:func:`save_all_figures` writes them as PNG files named after the paper's
+figures. Nothing here simulates: plots can be redrawn from a saved run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+from mmvs_drake.robot.kinematics import RobotKinematics
+
+_FEATURE_LABELS = ("$u_1$", "$v_1$", "$v_2$")
+_PLATFORM_LABELS = ("u (m/s)", "ω (rad/s)")
+_JOINT_LABELS = ("$\\dot\\theta_1$", "$\\dot\\theta_2$", "$\\dot\\theta_3$")
+
+
+def image_plane_figure(s: Mapping[str, np.ndarray], width_px=640, height_px=480) -> Figure:
+    """Fig. 6: the markers' trajectories on the image plane with the desired features."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    f = s["features"]
+    ax.plot(f[:, 0], f[:, 1], color="tab:red", lw=1.2, label="marker 1")
+    ax.plot(f[:, 2], f[:, 3], color="tab:blue", lw=1.2, label="marker 2")
+    first = np.flatnonzero(np.all(np.isfinite(f), axis=1))
+    if first.size:
+        k = first[0]
+        ax.plot(f[k, [0, 2]], f[k, [1, 3]], "ko", mfc="none", label="initial")
+    xi_d = s["xi_d"]
+    ax.axhline(xi_d[1], color="tab:red", ls=":", lw=0.8)
+    ax.axhline(xi_d[2], color="tab:blue", ls=":", lw=0.8)
+    ax.axvline(xi_d[0], color="0.4", ls=":", lw=0.8)
+    ax.plot([xi_d[0]], [xi_d[1]], "r*", ms=12, label="desired $u_1, v_1$")
+    ax.plot([xi_d[0]], [xi_d[2]], "b*", ms=12, label="desired $v_2$")
+    ax.set_xlim(-width_px / 2, width_px / 2)
+    ax.set_ylim(height_px / 2, -height_px / 2)  # v down, as on the screen
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("v (px)")
+    ax.set_title("Image feature trajectories")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def feature_error_figure(s: Mapping[str, np.ndarray]) -> Figure:
+    """Figs. 7 and 11: the feature errors ξ̃ = ξd − ξ over time."""
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    err = s["xi_d"][None, :] - s["xi"]
+    for i in range(3):
+        ax.plot(s["t"], err[:, i], label=f"$\\tilde{{\\xi}}$ {_FEATURE_LABELS[i]}")
+    ax.axhline(0, color="k", lw=0.6)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("feature error (px)")
+    ax.set_title("Time evolution of $\\tilde{\\xi}$")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def platform_command_figure(s: Mapping[str, np.ndarray]) -> Figure:
+    """Figs. 8 and 12: velocity commands to the platform (v_c, v_ref) and its velocity."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(s["t"], s["v_c"][:, i], label="$v_c$ (kinematic)")
+        ax.plot(s["t"], s["v_ref"][:, i], label="$v_{ref}$ (to servos)", lw=0.9)
+        ax.plot(s["t"], s["v"][:, i], label="$v$ (measured)", lw=0.9, alpha=0.8)
+        ax.set_ylabel(_PLATFORM_LABELS[i])
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("Velocity commands to the mobile platform")
+    axes[-1].set_xlabel("t (s)")
+    return fig
+
+
+def joint_command_figure(s: Mapping[str, np.ndarray]) -> Figure:
+    """Figs. 9 and 13: joint velocity commands to the arm."""
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for i in range(3):
+        ax.plot(s["t"], s["v_ref"][:, 2 + i], label=f"{_JOINT_LABELS[i]} ref")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("rad/s")
+    ax.set_title("Joint velocity commands to the robotic arm")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _robot_points(kin: RobotKinematics, q: np.ndarray) -> dict[str, np.ndarray]:
+    """World points of a stick drawing of the robot: platform outline and arm chain."""
+    plant = kin.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, q)
+    chain = [
+        plant.GetBodyByName(name).EvalPoseInWorld(context).translation()
+        for name in ("arm_base", "link1", "link2", "link3", "camera_link")
+    ]
+    camera = kin.X_WC(q)
+    chain.append(camera.translation())
+    x, y, psi = q[:3]
+    c, sn = np.cos(psi), np.sin(psi)
+    half = np.array([[0.254, 0.2485], [-0.254, 0.2485], [-0.254, -0.2485], [0.254, -0.2485]])
+    outline = np.array([[x + c * a - sn * b, y + sn * a + c * b, 0.277] for a, b in half])
+    return {
+        "outline": np.vstack([outline, outline[:1]]),
+        "chain": np.array(chain),
+        "optical_axis": np.array(
+            [camera.translation(), camera.translation() + 0.25 * camera.rotation().col(2)]
+        ),
+    }
+
+
+def stroboscopic_figure(s: Mapping[str, np.ndarray], instants: int = 5) -> Figure:
+    """Fig. 10: robot and target at ``instants`` evenly spaced times, in 3-D."""
+    kin = RobotKinematics()
+    fig = plt.figure(figsize=(8, 6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(s["q"][:, 0], s["q"][:, 1], 0 * s["q"][:, 0], color="tab:gray", lw=0.8)
+    ax.plot(s["target_p"][:, 0], s["target_p"][:, 1], 0 * s["t"], color="tab:green", lw=0.8)
+    colors = plt.cm.viridis(np.linspace(0, 0.9, instants))
+    for color, k in zip(
+        colors, np.linspace(0, len(s["t"]) - 1, instants).astype(int), strict=True
+    ):
+        pts = _robot_points(kin, s["q"][k])
+        ax.plot(*pts["outline"].T, color=color)
+        ax.plot(*pts["chain"].T, color=color, marker="o", ms=2)
+        ax.plot(*pts["optical_axis"].T, color=color, ls="--", lw=0.8)
+        m = s["p_WM"][k].reshape(2, 3)
+        ax.plot([m[1, 0], m[1, 0]], [m[1, 1], m[1, 1]], [0, m[0, 2]], color=color, lw=1.5)
+        ax.scatter(m[:, 0], m[:, 1], m[:, 2], c=["red", "blue"], s=12)
+        ax.text(*pts["chain"][-1], f"{s['t'][k]:.0f} s", fontsize=7)
+    if "obstacle" in s and np.all(np.isfinite(s["obstacle"])):
+        cx, cy, r, h = s["obstacle"]
+        a = np.linspace(0, 2 * np.pi, 40)
+        for z in (0.0, h):
+            ax.plot(cx + r * np.cos(a), cy + r * np.sin(a), z + 0 * a, color="tab:orange")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title("Mobile manipulator and target (stroboscopic)")
+    _equal_aspect(ax, np.vstack([s["q"][:, :2], s["target_p"][:, :2]]))
+    return fig
+
+
+def _equal_aspect(ax, xy: np.ndarray) -> None:
+    lo, hi = np.nanmin(xy, axis=0), np.nanmax(xy, axis=0)
+    center, half = (lo + hi) / 2, max(np.max(hi - lo) / 2, 0.6)
+    ax.set_xlim(center[0] - half, center[0] + half)
+    ax.set_ylim(center[1] - half, center[1] + half)
+    ax.set_zlim(0, max(1.0, half))
+
+
+def target_velocity_figure(s: Mapping[str, np.ndarray]) -> Figure:
+    """Fig. 14: estimated versus true target velocity (W)."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for i, (ax, name) in enumerate(zip(axes, ("x", "y"), strict=True)):
+        ax.plot(s["t"], s["target_v"][:, i], label="true", color="k", lw=1.0)
+        ax.plot(s["t"], s["target_v_hat"][:, i], label="α-β estimate", lw=0.9)
+        ax.set_ylabel(f"$\\dot p_{name}$ (m/s)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title("Estimation of the object's velocity")
+    axes[-1].set_xlabel("t (s)")
+    return fig
+
+
+def chi_hat_figure(s: Mapping[str, np.ndarray]) -> Figure:
+    """Fig. 15: the parameter estimate χ̂ over time (and the true χ when known)."""
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    chi = s["chi_hat"]
+    for i in range(chi.shape[1]):
+        (line,) = ax.plot(s["t"], chi[:, i], label=f"$\\hat\\chi_{{{i + 1}}}$")
+        if "chi_true" in s and i < len(s["chi_true"]):
+            ax.axhline(s["chi_true"][i], color=line.get_color(), ls=":", lw=0.8)
+    ax.set_xlabel("t (s)")
+    ax.set_title("Evolution of the adaptive parameters $\\hat\\chi$")
+    ax.legend(fontsize=7, ncol=3)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+FIGURES = {
+    "fig06_image_plane.png": image_plane_figure,
+    "fig07_feature_errors.png": feature_error_figure,
+    "fig08_platform_commands.png": platform_command_figure,
+    "fig09_joint_commands.png": joint_command_figure,
+    "fig10_stroboscopic.png": stroboscopic_figure,
+    "fig14_target_velocity.png": target_velocity_figure,
+    "fig15_chi_hat.png": chi_hat_figure,
+}
+
+
+def save_all_figures(s: Mapping[str, np.ndarray], out_dir: Path) -> list[Path]:
+    """Draws every figure of :data:`FIGURES` into ``out_dir``; returns the paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, make in FIGURES.items():
+        fig = make(s)
+        path = out_dir / name
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths

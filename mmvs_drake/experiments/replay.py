@@ -1,0 +1,61 @@
+"""A self-contained Meshcat replay (``replay.html``) of a run, from its logged signals.
+
+The run itself is simulated without visualization (faster); afterwards a
+scene-only diagram — the robot, the target, the floor and the obstacle, all
+kinematic — is posed at the logged configurations and recorded into a
+Meshcat animation, which ``Meshcat.StaticHtml()`` writes as one HTML file
+that opens in a browser without a server.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+
+from mmvs_drake.robot.models import add_floor, add_mobile_manipulator, add_obstacle, add_target
+
+
+def write_replay_html(
+    signals: dict[str, np.ndarray], scenario, path: Path, fps: float = 15.0
+) -> Path:
+    """Writes the Meshcat replay of ``signals`` to ``path`` and returns it."""
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    plant = builder.AddSystem(MultibodyPlant(0.0))
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    builder.Connect(
+        plant.get_geometry_pose_output_port(),
+        scene_graph.get_source_pose_port(plant.get_source_id()),
+    )
+    robot = add_mobile_manipulator(plant)
+    target = add_target(plant)
+    add_floor(plant)
+    obstacle = scenario.obstacle_scene
+    if obstacle.enabled:
+        add_obstacle(plant, obstacle.center_xy, obstacle.radius_m, obstacle.height_m)
+    plant.Finalize()
+    meshcat = Meshcat()
+    visualizer = MeshcatVisualizer.AddToBuilder(
+        builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
+    )
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+
+    t = signals["t"]
+    visualizer.StartRecording(set_transforms_while_recording=False)
+    for time in np.arange(t[0], t[-1] + 1e-9, 1.0 / fps):
+        k = min(int(np.searchsorted(t, time)), len(t) - 1)
+        plant.SetPositions(plant_context, robot, signals["q"][k])
+        plant.SetPositions(plant_context, target, signals["target_positions"][k])
+        context.SetTime(float(time))
+        diagram.ForcedPublish(context)
+    visualizer.StopRecording()
+    visualizer.PublishRecording()
+    path = Path(path)
+    path.write_text(meshcat.StaticHtml())
+    return path
