@@ -1,0 +1,198 @@
+"""Reduced (velocity-input) model of the mobile manipulator as a Drake LeafSystem.
+
+The fast plant of the toolkit: the paper's model (1)-(2) with the platform's
+servo dynamics of Martins et al. (2008) and first-order velocity servos on the
+arm joints, no geometry, no contact. State and orders follow
+``docs/architecture.md``::
+
+    q = [x, y, ψ, θ1, θ2, θ3]      (m, m, rad, rad, rad, rad)
+    v = [u, ω, θ̇1, θ̇2, θ̇3]        (m/s, rad/s, rad/s, rad/s, rad/s)
+
+    ẋ = u cos ψ,  ẏ = u sin ψ,  ψ̇ = ω,  θ̇_i = v[2 + i]        (unicycle, P in W)
+    [u̇, ω̇] = martins_accel(χ, [u, ω], [u_ref, ω_ref])           (platform servos)
+    τ_i θ̈_i + θ̇_i = θ̇_ref,i                                       (joint servos)
+
+``(x, y, ψ)`` is the pose of the platform frame P in the world W (its origin on
+the floor, ψ the yaw about +z). Written as eq. (2), ``M̄ v̇ + C̄(v) v = v_ref``
+with ``M̄ = diag(θ1, θ2, τ1, τ2, τ3)`` and ``C̄(v) = blkdiag([[θ4, −θ3 ω],
+[θ5 ω, θ6]], I₃)``; Ḡ = 0 (planar platform, servoed joints).
+
+The geometry (camera pose, collision) is added around this system by
+``mmvs_drake.robot.plants``; this module stays self-contained.
+"""
+
+# No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
+# reads the dataclass field types at run time.
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydrake.systems.framework import BasicVector, Context, ContinuousStateIndex, LeafSystem
+
+from mmvs_drake.checks import require_size
+from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, martins_accel, validate_chi
+
+NUM_Q = 6
+NUM_V = 5
+NUM_JOINTS = 3
+NUM_STATES = NUM_Q + NUM_V
+
+
+@dataclass
+class ReducedPlantParams:
+    """Parameters of :class:`ReducedRobot`.
+
+    Attributes
+    ----------
+    chi : list[float]
+        Martins parameters θ1 … θ6 of the platform (see
+        ``mmvs_drake.robot.martins``). Default: the published Pioneer 3DX
+        without laser set, the heaviest published Pioneer (largest θ1), used as
+        a stand-in for the paper's Pioneer 3AT carrying the arm, for which no
+        set is published. Ignored when ``chi_file`` is set.
+    joint_time_constants_s : list[float]
+        Time constants τ_i (s) of the first-order joint velocity servos
+        ``τ_i θ̈_i + θ̇_i = θ̇_ref,i``, joints θ1, θ2, θ3. Default 0.1 s each
+        (chosen, not published: a servo several times faster than the
+        platform's θ1/θ4 ≈ 0.56 s and than the 30 Hz control period's effect).
+    chi_file : str
+        Optional path of a YAML file holding χ, e.g. the identification result
+        ``mmvs_drake/robot/data/chi_identified.yaml``. Format: a mapping with
+        key ``chi: [θ1, …, θ6]`` and any other (metadata) keys. A relative path
+        is taken relative to the current directory. Empty string: not set.
+    """
+
+    chi: list[float] = field(default_factory=lambda: [float(c) for c in CHI_P3DX_WITHOUT_LASER])
+    joint_time_constants_s: list[float] = field(default_factory=lambda: [0.1, 0.1, 0.1])
+    chi_file: str = ""
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "reduced_plant") -> None:
+        """Raise ``ValueError`` (or ``FileNotFoundError`` for ``chi_file``) naming the field."""
+        tau = require_size(f"{prefix}.joint_time_constants_s", self.joint_time_constants_s, 3)
+        if np.any(tau <= 0):
+            raise ValueError(
+                f"{prefix}.joint_time_constants_s must all be > 0 (s), got {list(tau)}"
+            )
+        if self.chi_file:
+            self.chi_vector(prefix)
+        else:
+            validate_chi(f"{prefix}.chi", self.chi)
+
+    def chi_vector(self, prefix: str = "reduced_plant") -> np.ndarray:
+        """The effective χ (6,): read from ``chi_file`` when set, else ``chi``."""
+        if not self.chi_file:
+            return validate_chi(f"{prefix}.chi", self.chi)
+        return load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
+
+
+def load_chi_file(path: str | Path, name: str = "chi_file") -> np.ndarray:
+    """Read χ (6,) from a YAML file holding a mapping with key ``chi``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist (the message names the path).
+    ValueError
+        If the file is not a mapping with a valid ``chi`` entry.
+    """
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise FileNotFoundError(f"{name}: no such file {str(path)!r} (resolved to {p.resolve()})")
+    with p.open(encoding="utf-8") as stream:
+        data = yaml.safe_load(stream)
+    if not isinstance(data, dict) or "chi" not in data:
+        raise ValueError(f"{name}: {str(path)!r} must be a YAML mapping with a key 'chi'")
+    return validate_chi(f"{name} {str(path)!r}: chi", data["chi"])
+
+
+def reduced_plant_derivatives(
+    chi: np.ndarray, tau_s: np.ndarray, x: np.ndarray, v_ref: np.ndarray
+) -> np.ndarray:
+    """Time derivative of the state ``x = [q (6), v (5)]`` of the reduced model.
+
+    Parameters
+    ----------
+    chi : (6,) Martins parameters θ1 … θ6.
+    tau_s : (3,) joint servo time constants (s).
+    x : (11,) state ``[x, y, ψ, θ1, θ2, θ3, u, ω, θ̇1, θ̇2, θ̇3]``.
+    v_ref : (5,) servo references ``[u_ref, ω_ref, θ̇1_ref, θ̇2_ref, θ̇3_ref]``.
+
+    Returns
+    -------
+    (11,) ``[q̇ (6), v̇ (5)]``.
+    """
+    psi = x[2]
+    u = x[6]
+    xdot = np.empty(NUM_STATES)
+    xdot[0] = u * np.cos(psi)
+    xdot[1] = u * np.sin(psi)
+    xdot[2:6] = x[7:11]
+    xdot[6:8] = martins_accel(chi, x[6:8], v_ref[0:2])
+    xdot[8:11] = (v_ref[2:5] - x[8:11]) / tau_s
+    return xdot
+
+
+class ReducedRobot(LeafSystem):
+    """The reduced mobile-manipulator plant (continuous, 11 states).
+
+    Ports
+    -----
+    input ``v_ref`` (5): servo references ``[u_ref, ω_ref, θ̇1_ref, θ̇2_ref,
+    θ̇3_ref]`` (m/s, rad/s).
+    output ``q`` (6): ``[x, y, ψ, θ1, θ2, θ3]`` (pose of P in W; joint angles).
+    output ``v`` (5): ``[u, ω, θ̇1, θ̇2, θ̇3]``.
+    output ``state`` (11): ``[q, v]``.
+
+    No output depends on the input (no direct feedthrough).
+    """
+
+    def __init__(self, params: ReducedPlantParams | None = None):
+        super().__init__()
+        self._params = params if params is not None else ReducedPlantParams()
+        self._params.validate()
+        self._chi = self._params.chi_vector()
+        self._tau_s = np.asarray(self._params.joint_time_constants_s, dtype=float)
+
+        self._v_ref_port = self.DeclareVectorInputPort("v_ref", NUM_V)
+        self.DeclareContinuousState(NUM_STATES)
+        xc = {self.xc_ticket()}
+        self.DeclareVectorOutputPort("q", NUM_Q, self._calc_q, prerequisites_of_calc=xc)
+        self.DeclareVectorOutputPort("v", NUM_V, self._calc_v, prerequisites_of_calc=xc)
+        self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
+
+    @property
+    def chi(self) -> np.ndarray:
+        """The plant's true Martins parameters χ (6,) (a copy)."""
+        return self._chi.copy()
+
+    @property
+    def joint_time_constants_s(self) -> np.ndarray:
+        """The joint servo time constants τ (3,), s (a copy)."""
+        return self._tau_s.copy()
+
+    def set_state(self, context: Context, q: np.ndarray, v: np.ndarray) -> None:
+        """Set ``q`` (6) and ``v`` (5) in this system's context or in a root (diagram) context."""
+        q = require_size("ReducedRobot.set_state q", q, NUM_Q)
+        v = require_size("ReducedRobot.set_state v", v, NUM_V)
+        my_context = self.GetMyMutableContextFromRoot(context)
+        my_context.SetContinuousState(np.concatenate([q, v]))
+
+    def DoCalcTimeDerivatives(self, context: Context, derivatives) -> None:
+        v_ref = self._v_ref_port.Eval(context)
+        if not np.all(np.isfinite(v_ref)):
+            raise ValueError(f"ReducedRobot: input v_ref must be finite, got {list(v_ref)}")
+        x = context.get_continuous_state_vector().CopyToVector()
+        derivatives.get_mutable_vector().SetFromVector(
+            reduced_plant_derivatives(self._chi, self._tau_s, x, v_ref)
+        )
+
+    def _calc_q(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:NUM_Q])
+
+    def _calc_v(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[NUM_Q:])

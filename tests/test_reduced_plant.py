@@ -1,0 +1,232 @@
+"""Tests of the reduced (velocity-input) robot plant, mmvs_drake.robot.reduced_plant."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from mmvs_drake.robot.martins import CHI_P3DX_WITH_LASER, CHI_P3DX_WITHOUT_LASER
+from mmvs_drake.robot.reduced_plant import (
+    ReducedPlantParams,
+    ReducedRobot,
+    load_chi_file,
+)
+
+
+def _expected_xdot(chi, tau, x, v_ref):
+    """The model written out term by term (independent of martins_accel)."""
+    t1, t2, t3, t4, t5, t6 = chi
+    _, _, psi, _, _, _, u, w, d1, d2, d3 = x
+    return np.array(
+        [
+            u * np.cos(psi),
+            u * np.sin(psi),
+            w,
+            d1,
+            d2,
+            d3,
+            t3 / t1 * w * w - t4 / t1 * u + v_ref[0] / t1,
+            -t5 / t2 * u * w - t6 / t2 * w + v_ref[1] / t2,
+            (v_ref[2] - d1) / tau[0],
+            (v_ref[3] - d2) / tau[1],
+            (v_ref[4] - d3) / tau[2],
+        ]
+    )
+
+
+@pytest.mark.parametrize("chi", [CHI_P3DX_WITH_LASER, CHI_P3DX_WITHOUT_LASER, None])
+def test_derivatives_match_martins_and_servo_equations(chi):
+    rng = np.random.default_rng(20240611)
+    if chi is None:  # a random valid χ
+        chi = np.concatenate([rng.uniform(0.1, 2.0, 2), rng.uniform(-0.5, 1.5, 4)])
+    tau = np.array([0.05, 0.1, 0.3])
+    robot = ReducedRobot(ReducedPlantParams(chi=list(chi), joint_time_constants_s=list(tau)))
+    context = robot.CreateDefaultContext()
+    for _ in range(20):
+        x = np.concatenate(
+            [rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi, 4), rng.uniform(-1.5, 1.5, 5)]
+        )
+        v_ref = rng.uniform(-1.0, 1.0, 5)
+        context.SetContinuousState(x)
+        robot.get_input_port().FixValue(context, v_ref)
+        xdot = robot.EvalTimeDerivatives(context).CopyToVector()
+        np.testing.assert_allclose(
+            xdot, _expected_xdot(chi, tau, x, v_ref), rtol=1e-12, atol=1e-15
+        )
+
+
+def test_ports_state_and_no_direct_feedthrough():
+    robot = ReducedRobot()
+    assert robot.GetInputPort("v_ref").size() == 5
+    assert robot.GetOutputPort("q").size() == 6
+    assert robot.GetOutputPort("v").size() == 5
+    assert robot.GetOutputPort("state").size() == 11
+    assert not robot.HasAnyDirectFeedthrough()
+    context = robot.CreateDefaultContext()
+    q = np.array([1.0, -2.0, 0.3, 0.1, 0.6, -1.2])
+    v = np.array([0.2, -0.1, 0.05, 0.0, -0.3])
+    robot.set_state(context, q, v)
+    # Outputs need no input: the port is left unconnected on purpose.
+    np.testing.assert_array_equal(robot.GetOutputPort("q").Eval(context), q)
+    np.testing.assert_array_equal(robot.GetOutputPort("v").Eval(context), v)
+    np.testing.assert_array_equal(
+        robot.GetOutputPort("state").Eval(context), np.concatenate([q, v])
+    )
+
+
+def _constant_input_diagram(params: ReducedPlantParams, v_ref):
+    builder = DiagramBuilder()
+    robot = builder.AddSystem(ReducedRobot(params))
+    source = builder.AddSystem(ConstantVectorSource(np.asarray(v_ref, dtype=float)))
+    builder.Connect(source.get_output_port(), robot.GetInputPort("v_ref"))
+    return builder.Build(), robot
+
+
+def test_joint_first_order_step_response():
+    tau = np.array([0.05, 0.1, 0.2])
+    step = np.array([0.4, -0.3, 0.8])
+    diagram, robot = _constant_input_diagram(
+        ReducedPlantParams(joint_time_constants_s=list(tau)), [0.0, 0.0, *step]
+    )
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-10)
+    robot.set_state(simulator.get_mutable_context(), np.zeros(6), np.zeros(5))
+    robot_context = robot.GetMyContextFromRoot(simulator.get_context())
+    for t in (0.02, 0.1, 0.25, 0.6):
+        simulator.AdvanceTo(t)
+        q = robot.GetOutputPort("q").Eval(robot_context)
+        v = robot.GetOutputPort("v").Eval(robot_context)
+        decay = np.exp(-t / tau)
+        np.testing.assert_allclose(v[2:], step * (1 - decay), rtol=1e-7)
+        np.testing.assert_allclose(q[3:], step * (t - tau * (1 - decay)), rtol=1e-7)
+        # At rest with zero platform reference, the platform stays put.
+        np.testing.assert_allclose(q[:3], 0.0, atol=1e-14)
+    # The time constant itself: after t = τ_i the joint rate reached 1 − e⁻¹ of the step.
+    for i, tau_i in enumerate(tau):
+        diagram_i, robot_i = _constant_input_diagram(
+            ReducedPlantParams(joint_time_constants_s=list(tau)), [0.0, 0.0, *step]
+        )
+        sim_i = Simulator(diagram_i)
+        sim_i.get_mutable_integrator().set_target_accuracy(1e-10)
+        sim_i.AdvanceTo(tau_i)
+        v_i = robot_i.GetOutputPort("v").Eval(robot_i.GetMyContextFromRoot(sim_i.get_context()))
+        assert v_i[2 + i] / step[i] == pytest.approx(1 - np.exp(-1.0), rel=1e-7)
+
+
+def test_platform_steady_circle_matches_unicycle():
+    """At the Martins steady state for (u, ω) the platform drives a circle of radius u/ω."""
+    chi = CHI_P3DX_WITHOUT_LASER
+    _, _, t3, t4, t5, t6 = chi
+    u, w = 0.4, 0.5
+    v_ref = [t4 * u - t3 * w * w, t5 * u * w + t6 * w, 0.0, 0.0, 0.0]
+    diagram, robot = _constant_input_diagram(ReducedPlantParams(chi=list(chi)), v_ref)
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-10)
+    psi0 = 0.3
+    robot.set_state(simulator.get_mutable_context(), [1.0, 2.0, psi0, 0, 0, 0], [u, w, 0, 0, 0])
+    t = 7.0
+    simulator.AdvanceTo(t)
+    q = robot.GetOutputPort("q").Eval(robot.GetMyContextFromRoot(simulator.get_context()))
+    r = u / w
+    expected = [
+        1.0 + r * (np.sin(psi0 + w * t) - np.sin(psi0)),
+        2.0 - r * (np.cos(psi0 + w * t) - np.cos(psi0)),
+        psi0 + w * t,
+    ]
+    np.testing.assert_allclose(q[:3], expected, rtol=1e-7, atol=1e-8)
+
+
+def test_set_state_from_root_context_and_sizes():
+    diagram, robot = _constant_input_diagram(ReducedPlantParams(), np.zeros(5))
+    root = diagram.CreateDefaultContext()
+    robot.set_state(root, np.arange(6.0), np.arange(5.0))
+    np.testing.assert_array_equal(
+        robot.GetOutputPort("state").Eval(robot.GetMyContextFromRoot(root)),
+        np.concatenate([np.arange(6.0), np.arange(5.0)]),
+    )
+    with pytest.raises(ValueError, match="set_state q must have 6 entries"):
+        robot.set_state(root, np.zeros(5), np.zeros(5))
+    with pytest.raises(ValueError, match="set_state v must have 5 entries"):
+        robot.set_state(root, np.zeros(6), np.zeros(6))
+
+
+def test_non_finite_input_is_an_error():
+    robot = ReducedRobot()
+    context = robot.CreateDefaultContext()
+    robot.get_input_port().FixValue(context, [0.0, np.nan, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="v_ref must be finite"):
+        robot.EvalTimeDerivatives(context)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"joint_time_constants_s": [0.1, 0.0, 0.1]}, r"reduced_plant\.joint_time_constants_s"),
+        ({"joint_time_constants_s": [0.1, -0.2, 0.1]}, r"reduced_plant\.joint_time_constants_s"),
+        ({"joint_time_constants_s": [0.1, 0.1]}, r"joint_time_constants_s must have 3 entries"),
+        ({"chi": [0.3, 0.3, 0.0, 1.0, 0.0]}, r"reduced_plant\.chi must have 6 entries"),
+        ({"chi": [0.0, 0.3, 0.0, 1.0, 0.0, 1.0]}, r"reduced_plant\.chi: θ1 and θ2 must be > 0"),
+        ({"chi": [0.3, 0.3, np.inf, 1.0, 0.0, 1.0]}, r"reduced_plant\.chi must be finite"),
+    ],
+)
+def test_bad_params_name_the_field(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ReducedPlantParams(**kwargs)
+
+
+def test_chi_file(tmp_path):
+    good = tmp_path / "chi.yaml"
+    chi = [0.61, 0.27, -0.01, 1.02, 0.03, 1.1]
+    good.write_text(f"chi: {chi}\nsource: test run\nresidual_rms: 0.001\n", encoding="utf-8")
+    params = ReducedPlantParams(chi_file=str(good))
+    np.testing.assert_array_equal(params.chi_vector(), chi)
+    np.testing.assert_array_equal(ReducedRobot(params).chi, chi)  # the file wins over `chi`
+    np.testing.assert_array_equal(load_chi_file(good), chi)
+
+    missing = tmp_path / "nope.yaml"
+    with pytest.raises(FileNotFoundError, match=r"reduced_plant\.chi_file: .*nope\.yaml"):
+        ReducedPlantParams(chi_file=str(missing))
+
+    no_key = tmp_path / "no_key.yaml"
+    no_key.write_text("theta: [1, 2]\n", encoding="utf-8")
+    with pytest.raises(ValueError, match="must be a YAML mapping with a key 'chi'"):
+        ReducedPlantParams(chi_file=str(no_key))
+
+    bad_chi = tmp_path / "bad_chi.yaml"
+    bad_chi.write_text("chi: [-0.5, 0.2, 0, 1, 0, 1]\n", encoding="utf-8")
+    with pytest.raises(ValueError, match="θ1 and θ2 must be > 0"):
+        ReducedPlantParams(chi_file=str(bad_chi))
+
+
+def test_params_load_from_yaml():
+    text = "chi: [0.5, 0.25, -0.01, 0.95, 0.0, 1.05]\njoint_time_constants_s: [0.2, 0.1, 0.05]\n"
+    params = yaml_load_typed(schema=ReducedPlantParams, data=text)
+    params.validate()
+    assert params.chi == [0.5, 0.25, -0.01, 0.95, 0.0, 1.05]
+    assert params.joint_time_constants_s == [0.2, 0.1, 0.05]
+    assert params.chi_file == ""
+    bad = yaml_load_typed(schema=ReducedPlantParams, data="joint_time_constants_s: [0.2, 0, 1]")
+    with pytest.raises(ValueError, match=r"robot\.reduced\.joint_time_constants_s"):
+        bad.validate(prefix="robot.reduced")
+
+
+def test_fast_enough_for_the_benchmark():
+    """The plant alone must leave room for ≥ 50× real time in whole diagrams.
+
+    Measured on the 2-core CI machine: ~2000× real time with a constant input;
+    we require 200×, a wide margin for a loaded machine.
+    """
+    diagram, robot = _constant_input_diagram(ReducedPlantParams(), [0.3, 0.2, 0.1, -0.1, 0.05])
+    simulator = Simulator(diagram)
+    robot.set_state(simulator.get_mutable_context(), np.zeros(6), np.zeros(5))
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(40.0)
+    wall = time.perf_counter() - start
+    assert 40.0 / wall > 200.0
