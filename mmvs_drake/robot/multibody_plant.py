@@ -1,0 +1,728 @@
+"""The robot as the commercial one behaves: a discrete MultibodyPlant driven by its own servos.
+
+The input is the velocity reference ``v_ref = [u, ω, θ̇1, θ̇2, θ̇3]`` (m/s,
+rad/s) that a commercial mobile manipulator accepts. As on the Pioneer's and
+the Cyton's on-board loops, one PI velocity servo per channel turns it into
+efforts: a forward force ``F_u`` (N, along +x of the platform frame P) and a
+yaw torque ``τ_ω`` (N·m, about +z) on the platform, and the joint torques
+``τ1..3`` (N·m). The efforts are saturated (traction / servo stall limits) and
+the integrators stop integrating while their channel is saturated in the
+direction of the error (conditional-integration anti-windup).
+
+The rigid-body dynamics (platform and arm, gravity, the arm's reaction to the
+platform's motion, joint limits, contact with scene obstacles) are those of one
+discrete MultibodyPlant (default step 1 ms). Its generalized coordinates are
+those of ``mmvs_drake.robot.models.add_mobile_manipulator``: positions
+``[x, y, ψ, θ1, θ2, θ3]``, velocities ``v_plant = [ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]``
+with ẋ, ẏ of P's origin in W, expressed in W.
+
+Wheels and floor (the choice)
+-----------------------------
+Rolling without slipping is not simulated with wheel contact (four wheel
+bodies in stiff frictional contact would need a much smaller step and would be
+an order of magnitude slower). The planar joint keeps the platform on the
+floor and a *tire model* gives the forces the wheels exert, applied at P's
+origin as generalized forces of the planar joint:
+
+* lateral force ``F_lat = −c_lat·v_lat`` along +y of P, with
+  ``v_lat = −ẋ sin ψ + ẏ cos ψ`` the lateral (side-slip) velocity of P's
+  origin: the low-speed (viscous) form of a tire's cornering force. It makes
+  the unicycle constraint ``v_lat = 0`` hold up to a slip
+  ``v_lat ≈ m·u·ω / c_lat`` in a steady turn (1.3 mm/s at u = 0.5 m/s,
+  ω = 1 rad/s with the default c_lat = 5000 N·s/m and m = 13 kg);
+* rolling resistance ``−(b_u u + F_c tanh(u/ε_u))`` along +x of P and
+  skid-steer scrub resistance ``−(b_ω ω + τ_c tanh(ω/ε_ω))`` about +z.
+
+These forces are computed from the state at the start of each step and are
+therefore explicit in the plant's step; the lateral one is stable while
+``c_lat·h/m < 2`` (h the step, m the robot's mass) and
+:class:`MultibodyRobotDrive` refuses ``c_lat·h/m > 1``.
+
+Arm servos and gears
+--------------------
+Each arm joint gets a :class:`~pydrake.multibody.tree.JointActuator` whose
+rotor inertia is the servo's gear-reflected inertia ``ρ²·I_rotor``
+(Dynamixel-like, 200² × 8.7e-8 kg·m² ≈ 3.5e-3 kg·m², comparable to the
+links'). It is part of the mass matrix, as on the real servo, and bounds the
+joint's effective inertia from below, which keeps the explicit velocity loops
+well inside their stability limit in every configuration. The torques
+themselves are applied through the plant's applied-generalized-force input
+(the actuation input is fed zeros).
+
+Outputs are what odometry and encoders measure (ideal sensors): ``q`` (6) and
+``v = [u, ω, θ̇1, θ̇2, θ̇3]`` (5) with ``u = ẋ cos ψ + ẏ sin ψ``, ``ω = ψ̇``.
+
+The mathematics is in plain numpy functions (:func:`unicycle_velocity`,
+:func:`lateral_velocity`, :func:`pi_efforts`, :func:`anti_windup_step`,
+:func:`resistance_efforts`, :func:`drive_generalized_force`);
+:class:`MultibodyRobotDrive` is the one LeafSystem that calls them once per
+plant step (one output callback, one discrete update).
+"""
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    DiagramBuilder,
+    DiscreteValues,
+    LeafSystem,
+)
+from pydrake.systems.primitives import ConstantVectorSource
+
+from mmvs_drake.checks import (
+    require_in,
+    require_nonnegative,
+    require_nonnegative_diagonal,
+    require_positive,
+    require_positive_diagonal,
+    require_size,
+)
+from mmvs_drake.robot.models import ROBOT_JOINTS, add_mobile_manipulator
+
+NUM_Q = 6
+NUM_V = 5
+NUM_PLANT_V = 6
+NUM_JOINTS = 3
+
+#: Names accepted by ``MultibodyRobotParams.discrete_contact_approximation``.
+CONTACT_APPROXIMATIONS = {
+    "tamsi": DiscreteContactApproximation.kTamsi,
+    "sap": DiscreteContactApproximation.kSap,
+    "similar": DiscreteContactApproximation.kSimilar,
+    "lagged": DiscreteContactApproximation.kLagged,
+}
+
+
+# --------------------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class ServoParams:
+    """Gains and limits of the robot's own PI velocity servos.
+
+    Per channel, with ``e = v_ref − v``::
+
+        effort = sat(kp·(β·v_ref − v) + ki·∫e dt)
+
+    a PI with set-point weight β (the ISA form found in commercial drives):
+    the integral acts on the error, the proportional term on ``β·v_ref − v``.
+
+    Design (defaults). For a channel of inertia m and viscous friction b the
+    loop is ``m s² + (kp + b) s + ki`` with the zero of ``β kp s + ki``. The
+    gains put a double pole at ``s = −a`` (``kp = 2 a m − b``,
+    ``ki = a² m``) and β = 0.5 puts the zero on it, so the step response is
+    first order, ``1 − e^{−a t}``: no overshoot, 2 % settling ≈ 4/a.
+
+    * u: m = 13.05 kg (the whole robot), b = 2 N·s/m, a = 6 rad/s →
+      kp = 155 N·s/m, ki = 470 N/m; settling ≈ 0.65 s, like a Pioneer.
+    * ω: yaw inertia ≈ 0.56 kg·m² (0.52–0.57 with the arm's posture),
+      b = 0.5 N·m·s/rad, a = 10 rad/s → kp = 10.7, ki = 56; ≈ 0.4 s.
+    * joints: inertias at the arm's optimal posture θd, reflected rotor
+      inertia included (0.0223, 0.0243, 0.0073 kg·m²), joint damping
+      0.01 N·m·s/rad, a = 40 rad/s → kp = [1.77, 1.93, 0.57] N·m·s/rad,
+      ki = [35.6, 38.8, 11.7] N·m/rad; ≈ 0.1 s (faster than the platform).
+      In other postures the inertia, hence the speed, changes, as on the
+      real arm; while a joint moves against a changing gravity torque the
+      PI lags by ``(dτ_g/dt)/ki`` (about 1 % of 0.5 rad/s for θ2).
+
+    Limits: forward force 60 N (≈ 0.47 g on 13 kg, within the tires'
+    traction), yaw torque 15 N·m, joint torques [6, 6, 3] N·m
+    (Dynamixel RX-64 / RX-28 stall torques of a Cyton-class arm).
+
+    Attributes
+    ----------
+    kp_u : float  Proportional gain of the forward-speed loop, N/(m/s).
+    ki_u : float  Integral gain of the forward-speed loop, N/m.
+    force_limit_u_N : float  Saturation of the forward force, N.
+    kp_w : float  Proportional gain of the yaw-rate loop, N·m/(rad/s).
+    ki_w : float  Integral gain of the yaw-rate loop, N·m/rad.
+    torque_limit_w_Nm : float  Saturation of the yaw torque, N·m.
+    kp_joints : list[float]  Proportional gains of the joint-rate loops, N·m/(rad/s).
+    ki_joints : list[float]  Integral gains of the joint-rate loops, N·m/rad.
+    torque_limits_joints_Nm : list[float]  Saturation of the joint torques, N·m.
+    setpoint_weight : float  β in [0, 1] (1: a plain PI). Default 0.5.
+    """
+
+    kp_u: float = 155.0
+    ki_u: float = 470.0
+    force_limit_u_N: float = 60.0
+    kp_w: float = 10.7
+    ki_w: float = 56.0
+    torque_limit_w_Nm: float = 15.0
+    kp_joints: list[float] = field(default_factory=lambda: [1.77, 1.93, 0.57])
+    ki_joints: list[float] = field(default_factory=lambda: [35.6, 38.8, 11.7])
+    torque_limits_joints_Nm: list[float] = field(default_factory=lambda: [6.0, 6.0, 3.0])
+    setpoint_weight: float = 0.5
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "servo") -> None:
+        """Raise ``ValueError`` naming the field (e.g. ``servo.kp_u must be > 0``)."""
+        require_positive(f"{prefix}.kp_u", self.kp_u)
+        require_nonnegative(f"{prefix}.ki_u", self.ki_u)
+        require_positive(f"{prefix}.force_limit_u_N", self.force_limit_u_N)
+        require_positive(f"{prefix}.kp_w", self.kp_w)
+        require_nonnegative(f"{prefix}.ki_w", self.ki_w)
+        require_positive(f"{prefix}.torque_limit_w_Nm", self.torque_limit_w_Nm)
+        require_positive_diagonal(f"{prefix}.kp_joints", self.kp_joints, NUM_JOINTS)
+        require_nonnegative_diagonal(f"{prefix}.ki_joints", self.ki_joints, NUM_JOINTS)
+        require_positive_diagonal(
+            f"{prefix}.torque_limits_joints_Nm", self.torque_limits_joints_Nm, NUM_JOINTS
+        )
+        require_nonnegative(f"{prefix}.setpoint_weight", self.setpoint_weight)
+        if self.setpoint_weight > 1.0:
+            raise ValueError(
+                f"{prefix}.setpoint_weight must be <= 1, got {self.setpoint_weight!r}"
+            )
+
+    def kp(self) -> np.ndarray:
+        """Proportional gains (5,) in the order of v."""
+        return np.array([self.kp_u, self.kp_w, *self.kp_joints], dtype=float)
+
+    def ki(self) -> np.ndarray:
+        """Integral gains (5,) in the order of v."""
+        return np.array([self.ki_u, self.ki_w, *self.ki_joints], dtype=float)
+
+    def limits(self) -> np.ndarray:
+        """Effort limits (5,): [N, N·m, N·m, N·m, N·m]."""
+        return np.array(
+            [self.force_limit_u_N, self.torque_limit_w_Nm, *self.torque_limits_joints_Nm],
+            dtype=float,
+        )
+
+
+@dataclass
+class TireParams:
+    """The tire / floor model of the platform (see the module docstring).
+
+    Attributes
+    ----------
+    c_lat : float
+        Lateral viscous coefficient, N/(m/s): ``F_lat = −c_lat·v_lat``.
+        Default 5000: slip ≈ 1.3 mm/s at u = 0.5 m/s, ω = 1 rad/s, and
+        ``c_lat·h/m ≈ 0.38`` at h = 1 ms (explicit stability needs < 2).
+    rolling_viscous_u : float
+        Viscous rolling resistance b_u, N/(m/s). Default 2.
+    rolling_coulomb_u_N : float
+        Coulomb rolling resistance F_c, N. Default 2 (≈ 0.016·m·g).
+    scrub_viscous_w : float
+        Viscous yaw (skid-steer scrub) resistance b_ω, N·m/(rad/s). Default 0.5.
+    scrub_coulomb_w_Nm : float
+        Coulomb yaw scrub resistance τ_c, N·m. Default 1.
+    coulomb_speed_u : float
+        Smoothing speed ε_u of ``tanh(u/ε_u)``, m/s. Default 0.01.
+    coulomb_speed_w : float
+        Smoothing rate ε_ω of ``tanh(ω/ε_ω)``, rad/s. Default 0.02.
+    """
+
+    c_lat: float = 5000.0
+    rolling_viscous_u: float = 2.0
+    rolling_coulomb_u_N: float = 2.0
+    scrub_viscous_w: float = 0.5
+    scrub_coulomb_w_Nm: float = 1.0
+    coulomb_speed_u: float = 0.01
+    coulomb_speed_w: float = 0.02
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "tires") -> None:
+        """Raise ``ValueError`` naming the field."""
+        require_positive(f"{prefix}.c_lat", self.c_lat)
+        require_nonnegative(f"{prefix}.rolling_viscous_u", self.rolling_viscous_u)
+        require_nonnegative(f"{prefix}.rolling_coulomb_u_N", self.rolling_coulomb_u_N)
+        require_nonnegative(f"{prefix}.scrub_viscous_w", self.scrub_viscous_w)
+        require_nonnegative(f"{prefix}.scrub_coulomb_w_Nm", self.scrub_coulomb_w_Nm)
+        require_positive(f"{prefix}.coulomb_speed_u", self.coulomb_speed_u)
+        require_positive(f"{prefix}.coulomb_speed_w", self.coulomb_speed_w)
+
+
+@dataclass
+class MultibodyRobotParams:
+    """Parameters of the multibody robot (plant step, servos, tires, gears).
+
+    Attributes
+    ----------
+    time_step_s : float
+        Step of the discrete MultibodyPlant and rate of the servos, s. Default 1e-3.
+    servo : ServoParams
+        The PI velocity servos.
+    tires : TireParams
+        The tire / floor model.
+    joint_reflected_inertia_kgm2 : list[float]
+        Gear-reflected rotor inertia ρ²·I_rotor of each arm joint, kg·m²
+        (Drake JointActuator rotor inertia with gear ratio 1). Default
+        3.5e-3 each (200² × 8.7e-8 kg·m², a Dynamixel-class servo).
+    discrete_contact_approximation : str
+        Drake's discrete solver: "tamsi" (default, the fastest here: the
+        only contact is a platform–obstacle collision), "sap", "similar",
+        "lagged".
+    """
+
+    time_step_s: float = 1e-3
+    servo: ServoParams = field(default_factory=ServoParams)
+    tires: TireParams = field(default_factory=TireParams)
+    joint_reflected_inertia_kgm2: list[float] = field(default_factory=lambda: [3.5e-3] * 3)
+    discrete_contact_approximation: str = "tamsi"
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "multibody") -> None:
+        """Raise ``ValueError`` naming the field (e.g. ``multibody.servo.kp_u``)."""
+        require_positive(f"{prefix}.time_step_s", self.time_step_s)
+        self.servo.validate(f"{prefix}.servo")
+        self.tires.validate(f"{prefix}.tires")
+        require_nonnegative_diagonal(
+            f"{prefix}.joint_reflected_inertia_kgm2", self.joint_reflected_inertia_kgm2, 3
+        )
+        require_in(
+            f"{prefix}.discrete_contact_approximation",
+            self.discrete_contact_approximation,
+            tuple(CONTACT_APPROXIMATIONS),
+        )
+
+
+# --------------------------------------------------------------------------------------
+# Functional core (plain numpy)
+# --------------------------------------------------------------------------------------
+
+
+def unicycle_velocity(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
+    """What odometry and encoders measure: ``v = [u, ω, θ̇1, θ̇2, θ̇3]`` (5).
+
+    ``u = ẋ cos ψ + ẏ sin ψ`` (forward speed of P's origin along P's +x, m/s),
+    ``ω = ψ̇`` (rad/s); ``q`` (6) and ``v_plant = [ẋ, ẏ, ψ̇, θ̇1..3]`` (6, ẋ, ẏ in W).
+    """
+    c, s = math.cos(q[2]), math.sin(q[2])
+    return np.array(
+        [
+            v_plant[0] * c + v_plant[1] * s,
+            v_plant[2],
+            v_plant[3],
+            v_plant[4],
+            v_plant[5],
+        ]
+    )
+
+
+def lateral_velocity(q: np.ndarray, v_plant: np.ndarray) -> float:
+    """Side-slip velocity of P's origin along P's +y (left), m/s: ``−ẋ sin ψ + ẏ cos ψ``."""
+    return -v_plant[0] * math.sin(q[2]) + v_plant[1] * math.cos(q[2])
+
+
+def lateral_velocities(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
+    """:func:`lateral_velocity` for sample arrays ``q`` (N×6) and ``v_plant`` (N×6)."""
+    q = np.atleast_2d(q)
+    v_plant = np.atleast_2d(v_plant)
+    return -v_plant[:, 0] * np.sin(q[:, 2]) + v_plant[:, 1] * np.cos(q[:, 2])
+
+
+def pi_efforts(
+    v_ref: np.ndarray,
+    v: np.ndarray,
+    integral: np.ndarray,
+    kp: np.ndarray,
+    ki: np.ndarray,
+    beta: float,
+    limits: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """PI efforts with set-point weighting, per channel: ``(saturated, unsaturated)`` (5,).
+
+    ``unsaturated = kp·(β·v_ref − v) + ki·∫(v_ref − v) dt`` (the ISA form of a PI
+    with set-point weight β), ``saturated = clip(unsaturated, −limit, limit)``
+    (N for u, N·m for the others).
+    """
+    raw = kp * (beta * v_ref - v) + ki * integral
+    return np.clip(raw, -limits, limits), raw
+
+
+def anti_windup_step(
+    integral: np.ndarray,
+    error: np.ndarray,
+    unsaturated: np.ndarray,
+    limits: np.ndarray,
+    dt: float,
+) -> np.ndarray:
+    """Next value of the servo integrators ``∫e`` by conditional integration.
+
+    A channel integrates ``e·dt`` unless its unsaturated effort exceeds the
+    limit and the error would push it further out (same sign).
+    """
+    frozen = ((unsaturated > limits) & (error > 0)) | ((unsaturated < -limits) & (error < 0))
+    return np.where(frozen, integral, integral + dt * error)
+
+
+def resistance_efforts(u: float, w: float, tires: TireParams) -> tuple[float, float]:
+    """Rolling resistance force (N, along P's +x) and scrub torque (N·m, about +z).
+
+    ``F = −(b_u u + F_c tanh(u/ε_u))``, ``τ = −(b_ω ω + τ_c tanh(ω/ε_ω))``.
+    """
+    f = -(
+        tires.rolling_viscous_u * u
+        + tires.rolling_coulomb_u_N * math.tanh(u / tires.coulomb_speed_u)
+    )
+    t = -(
+        tires.scrub_viscous_w * w + tires.scrub_coulomb_w_Nm * math.tanh(w / tires.coulomb_speed_w)
+    )
+    return f, t
+
+
+def platform_generalized_force(psi: float, f_x_P: float, f_y_P: float, tau_z: float) -> np.ndarray:
+    """Generalized force (3,) of the planar joint for a force [f_x, f_y] in P at P's origin.
+
+    Returns ``[F_x, F_y, τ_z]`` in W: the force rotated by ψ and the torque about +z.
+    """
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([c * f_x_P - s * f_y_P, s * f_x_P + c * f_y_P, tau_z])
+
+
+def drive_generalized_force(
+    q: np.ndarray,
+    v_plant: np.ndarray,
+    servo_effort: np.ndarray,
+    tires: TireParams,
+) -> np.ndarray:
+    """Generalized force (6,) of the robot: servo efforts plus tire forces.
+
+    Parameters
+    ----------
+    q : (6,) ``[x, y, ψ, θ1, θ2, θ3]``.
+    v_plant : (6,) ``[ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]`` (ẋ, ẏ in W).
+    servo_effort : (5,) saturated ``[F_u (N), τ_ω (N·m), τ1, τ2, τ3 (N·m)]``.
+    tires : the tire model.
+
+    Returns
+    -------
+    (6,) conjugate to v_plant: ``[F_x, F_y (N, in W), τ_z (N·m), τ1, τ2, τ3]``.
+    """
+    u = unicycle_velocity(q, v_plant)[0]
+    f_res, t_res = resistance_efforts(u, v_plant[2], tires)
+    f_lat = -tires.c_lat * lateral_velocity(q, v_plant)
+    out = np.empty(NUM_PLANT_V)
+    out[:3] = platform_generalized_force(
+        q[2], servo_effort[0] + f_res, f_lat, servo_effort[1] + t_res
+    )
+    out[3:] = servo_effort[2:]
+    return out
+
+
+class DriveLaw:
+    """The servo and tire laws evaluated together, fast (Python floats, no numpy).
+
+    The same mathematics as :func:`unicycle_velocity`, :func:`pi_efforts`,
+    :func:`anti_windup_step` and :func:`drive_generalized_force` (the tests
+    check that they agree), fused into one pass because it runs twice per
+    plant step (1 kHz) inside the simulation, where numpy's per-call overhead
+    on 5-vectors would dominate.
+    """
+
+    def __init__(self, servo: ServoParams, tires: TireParams, dt: float):
+        self._kp = [float(k) for k in servo.kp()]
+        self._ki = [float(k) for k in servo.ki()]
+        self._lim = [float(k) for k in servo.limits()]
+        self._beta = float(servo.setpoint_weight)
+        self._dt = float(dt)
+        self._c_lat = float(tires.c_lat)
+        self._b_u = float(tires.rolling_viscous_u)
+        self._f_c = float(tires.rolling_coulomb_u_N)
+        self._eps_u = float(tires.coulomb_speed_u)
+        self._b_w = float(tires.scrub_viscous_w)
+        self._t_c = float(tires.scrub_coulomb_w_Nm)
+        self._eps_w = float(tires.coulomb_speed_w)
+
+    def evaluate(
+        self, v_ref: np.ndarray, x: np.ndarray, integral: np.ndarray
+    ) -> tuple[list[float], list[float]]:
+        """Generalized force (6) and next integrators (5) for one plant step.
+
+        Parameters
+        ----------
+        v_ref : (5,) servo references.
+        x : (12,) robot state ``[q (6), v_plant (6)]``.
+        integral : (5,) servo integrators ``∫(v_ref − v) dt``.
+
+        Returns
+        -------
+        ``(force, integral_next)``: ``force`` as :func:`drive_generalized_force`
+        of the saturated efforts; ``integral_next`` as :func:`anti_windup_step`.
+        """
+        r = v_ref.tolist()
+        xs = x.tolist()
+        z = integral.tolist()
+        c = math.cos(xs[2])
+        s = math.sin(xs[2])
+        u = xs[6] * c + xs[7] * s
+        v_lat = -xs[6] * s + xs[7] * c
+        v = (u, xs[8], xs[9], xs[10], xs[11])
+        kp, ki, lim, beta, dt = self._kp, self._ki, self._lim, self._beta, self._dt
+        effort = [0.0] * 5
+        z_next = [0.0] * 5
+        for i in range(5):
+            e = r[i] - v[i]
+            raw = kp[i] * (beta * r[i] - v[i]) + ki[i] * z[i]
+            if raw > lim[i]:
+                effort[i] = lim[i]
+                z_next[i] = z[i] if e > 0 else z[i] + dt * e
+            elif raw < -lim[i]:
+                effort[i] = -lim[i]
+                z_next[i] = z[i] if e < 0 else z[i] + dt * e
+            else:
+                effort[i] = raw
+                z_next[i] = z[i] + dt * e
+        f_x = effort[0] - self._b_u * u - self._f_c * math.tanh(u / self._eps_u)
+        f_y = -self._c_lat * v_lat
+        w = xs[8]
+        t_z = effort[1] - self._b_w * w - self._t_c * math.tanh(w / self._eps_w)
+        force = [c * f_x - s * f_y, s * f_x + c * f_y, t_z, effort[2], effort[3], effort[4]]
+        return force, z_next
+
+
+# --------------------------------------------------------------------------------------
+# The Drake block
+# --------------------------------------------------------------------------------------
+
+
+def robot_velocity_rows(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
+    """Indices (6,) of the robot's ``[ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]`` in the plant's velocities."""
+    joints = [plant.GetJointByName("platform_planar", instance)]
+    joints += [plant.GetJointByName(name, instance) for name in ROBOT_JOINTS]
+    rows = [j.velocity_start() + k for j in joints for k in range(j.num_velocities())]
+    return np.asarray(rows, dtype=int)
+
+
+class MultibodyRobotDrive(LeafSystem):
+    """The robot's servos and tires: v_ref and the plant's state in, generalized force out.
+
+    Ports
+    -----
+    input ``v_ref`` (5): ``[u_ref, ω_ref, θ̇1_ref, θ̇2_ref, θ̇3_ref]`` (m/s, rad/s).
+    input ``robot_state`` (12): the robot instance's plant state ``[q (6), v_plant (6)]``.
+    output ``generalized_force`` (plant.num_velocities()): the applied
+    generalized force of the plant (servo efforts mapped through the heading,
+    tire forces; zero for other instances' velocities).
+    output ``q`` (6): odometry and encoders ``[x, y, ψ, θ1, θ2, θ3]``.
+    output ``v`` (5): ``[u, ω, θ̇1, θ̇2, θ̇3]`` (:func:`unicycle_velocity`).
+    output ``servo_effort`` (5): saturated ``[F_u, τ_ω, τ1, τ2, τ3]`` (N, N·m).
+
+    State: the servo integrators ``∫(v_ref − v) dt`` (5, m and rad), discrete,
+    updated every ``time_step_s`` with conditional-integration anti-windup.
+    """
+
+    def __init__(
+        self, plant: MultibodyPlant, instance: ModelInstanceIndex, params: MultibodyRobotParams
+    ):
+        super().__init__()
+        self._params = params
+        self._dt = float(params.time_step_s)
+        self._tires = params.tires
+        self._kp = params.servo.kp()
+        self._ki = params.servo.ki()
+        self._limits = params.servo.limits()
+        self._beta = float(params.servo.setpoint_weight)
+        mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(instance))
+        ratio = params.tires.c_lat * self._dt / mass
+        if ratio > 1.0:
+            raise ValueError(
+                f"multibody.tires.c_lat = {params.tires.c_lat!r} is too stiff for "
+                f"time_step_s = {self._dt!r}: c_lat·h/m = {ratio:.3g} must be <= 1 "
+                f"(m = {mass:.3g} kg)"
+            )
+        self._mass_kg = mass
+        n_v = plant.num_velocities()
+        # Where the instance's velocities [ẋ, ẏ, ψ̇, θ̇1..3] sit in the plant's.
+        self._rows = robot_velocity_rows(plant, instance)
+        self._n_v = n_v
+        self._identity_rows = n_v == NUM_PLANT_V and bool(np.all(self._rows == np.arange(n_v)))
+        self._law = DriveLaw(params.servo, params.tires, self._dt)
+
+        self._v_ref_port = self.DeclareVectorInputPort("v_ref", NUM_V)
+        self._state_port = self.DeclareVectorInputPort("robot_state", 2 * NUM_PLANT_V)
+        self._z = self.DeclareDiscreteState(NUM_V)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update_integrators)
+        self.DeclareVectorOutputPort(
+            "generalized_force",
+            n_v,
+            self._calc_generalized_force,
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()},
+        )
+        state_only = {self._state_port.ticket()}
+        self.DeclareVectorOutputPort("q", NUM_Q, self._calc_q, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("v", NUM_V, self._calc_v, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort(
+            "servo_effort",
+            NUM_V,
+            self._calc_servo_effort,
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()},
+        )
+
+    @property
+    def mass_kg(self) -> float:
+        """Total mass of the robot instance, kg."""
+        return self._mass_kg
+
+    def steady_integrators(self, v: np.ndarray, holding_torques: np.ndarray) -> np.ndarray:
+        """Integrator values (5,) whose efforts hold the robot at ``v`` (5) with v_ref = v.
+
+        ``holding_torques`` (3) are the joint torques that balance gravity (N·m);
+        the platform channels balance the rolling and scrub resistance. At
+        ``v_ref = v`` the proportional term is ``kp (β − 1) v``, which the
+        integral term makes up. A channel with ki = 0 gets 0.
+        """
+        v = np.asarray(v, dtype=float)
+        f_res, t_res = resistance_efforts(float(v[0]), float(v[1]), self._tires)
+        effort = np.array([-f_res, -t_res, *np.asarray(holding_torques, dtype=float)])
+        effort = np.clip(effort, -self._limits, self._limits)
+        needed = effort - self._kp * (self._beta - 1.0) * v
+        safe_ki = np.where(self._ki > 0, self._ki, 1.0)
+        return np.where(self._ki > 0, needed / safe_ki, 0.0)
+
+    def set_integrators(self, context: Context, integrals: np.ndarray) -> None:
+        """Set the servo integrators (5) in this system's or a root context."""
+        z = require_size("MultibodyRobotDrive integrators", integrals, NUM_V)
+        self.GetMyMutableContextFromRoot(context).SetDiscreteState(0, z)
+
+    def _calc_servo_effort(self, context: Context, output: BasicVector) -> None:
+        x = self._state_port.Eval(context)
+        v = unicycle_velocity(x[:NUM_Q], x[NUM_Q:])
+        z = context.get_discrete_state(0).get_value()
+        v_ref = self._v_ref_port.Eval(context)
+        effort, _ = pi_efforts(v_ref, v, z, self._kp, self._ki, self._beta, self._limits)
+        output.SetFromVector(effort)
+
+    def _calc_generalized_force(self, context: Context, output: BasicVector) -> None:
+        v_ref = self._v_ref_port.Eval(context)
+        if not np.isfinite(v_ref).all():
+            raise ValueError(f"MultibodyRobotDrive: input v_ref must be finite, got {list(v_ref)}")
+        force, _ = self._law.evaluate(
+            v_ref, self._state_port.Eval(context), context.get_discrete_state(0).get_value()
+        )
+        if self._identity_rows:
+            output.SetFromVector(force)
+        else:
+            full = np.zeros(self._n_v)
+            full[self._rows] = force
+            output.SetFromVector(full)
+
+    def _update_integrators(self, context: Context, discrete_state: DiscreteValues) -> None:
+        _, z_next = self._law.evaluate(
+            self._v_ref_port.Eval(context),
+            self._state_port.Eval(context),
+            context.get_discrete_state(0).get_value(),
+        )
+        discrete_state.set_value(0, z_next)
+
+    def _calc_q(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._state_port.Eval(context)[:NUM_Q])
+
+    def _calc_v(self, context: Context, output: BasicVector) -> None:
+        x = self._state_port.Eval(context)
+        output.SetFromVector(unicycle_velocity(x[:NUM_Q], x[NUM_Q:]))
+
+
+@dataclass
+class MultibodyRobot:
+    """The systems of the multibody robot inside a builder (see :func:`add_multibody_robot`)."""
+
+    plant: MultibodyPlant
+    instance: ModelInstanceIndex
+    drive: MultibodyRobotDrive
+    params: MultibodyRobotParams
+
+    def set_state(
+        self, context: Context, q: np.ndarray, v: np.ndarray, preload_servos: bool = True
+    ) -> None:
+        """Set the robot's state from ``q`` (6) and ``v = [u, ω, θ̇…]`` (5).
+
+        ``context`` is the plant's own or any root context containing it. The
+        plant velocities are ``N(q) v`` (no lateral slip). With
+        ``preload_servos`` the servo integrators are set to the values that hold
+        the robot at (q, v) (gravity on the joints, rolling/scrub resistance on
+        the platform), as on a real robot that is already standing and holding
+        its arm when the experiment starts; otherwise they are zeroed.
+        """
+        q = require_size("multibody robot q0", q, NUM_Q)
+        v = require_size("multibody robot v0", v, NUM_V)
+        plant_context = self.plant.GetMyMutableContextFromRoot(context)
+        self.plant.SetPositions(plant_context, self.instance, q)
+        c, s = math.cos(q[2]), math.sin(q[2])
+        v_plant = np.array([v[0] * c, v[0] * s, v[1], v[2], v[3], v[4]])
+        self.plant.SetVelocities(plant_context, self.instance, v_plant)
+        if preload_servos:
+            gravity = self.plant.CalcGravityGeneralizedForces(plant_context)
+            rows = robot_velocity_rows(self.plant, self.instance)
+            holding = -gravity[rows[3:]]
+            z = self.drive.steady_integrators(v, holding)
+        else:
+            z = np.zeros(NUM_V)
+        self.drive.set_integrators(context, z)
+
+
+def add_multibody_robot(
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    params: MultibodyRobotParams | None = None,
+    add_scene: Callable[[MultibodyPlant], object] | None = None,
+) -> MultibodyRobot:
+    """Adds the discrete robot plant and its drive to ``builder``; geometry to ``scene_graph``.
+
+    ``scene_graph`` must already be in ``builder``. ``add_scene(plant)``, if
+    given, adds static scene models (floor, obstacles: welded, no degrees of
+    freedom) before ``Finalize``, so that they collide with the platform.
+    The drive's ports ``v_ref``, ``q``, ``v`` are the robot's ports.
+
+    Raises
+    ------
+    ValueError
+        If ``add_scene`` added degrees of freedom, or the tire model is too
+        stiff for the step.
+    """
+    params = params if params is not None else MultibodyRobotParams()
+    params.validate()
+    plant = builder.AddSystem(MultibodyPlant(params.time_step_s))
+    plant.set_name("robot_plant")
+    plant.set_discrete_contact_approximation(
+        CONTACT_APPROXIMATIONS[params.discrete_contact_approximation]
+    )
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    instance = add_mobile_manipulator(plant)
+    for name, inertia in zip(ROBOT_JOINTS, params.joint_reflected_inertia_kgm2, strict=True):
+        joint = plant.GetJointByName(name, instance)
+        limit = params.servo.torque_limits_joints_Nm[ROBOT_JOINTS.index(name)]
+        actuator = plant.AddJointActuator(f"{name}_servo", joint, limit)
+        actuator.set_default_rotor_inertia(float(inertia))
+        actuator.set_default_gear_ratio(1.0)
+    if add_scene is not None:
+        add_scene(plant)
+    plant.Finalize()
+    if plant.num_positions() != NUM_Q or plant.num_velocities() != NUM_PLANT_V:
+        raise ValueError(
+            "add_scene must add only welded (static) models to the robot's plant; "
+            f"the plant has {plant.num_positions()} positions, expected {NUM_Q}"
+        )
+    builder.Connect(
+        plant.get_geometry_pose_output_port(),
+        scene_graph.get_source_pose_port(plant.get_source_id()),
+    )
+    builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
+
+    drive = builder.AddSystem(MultibodyRobotDrive(plant, instance, params))
+    drive.set_name("robot_drive")
+    builder.Connect(plant.get_state_output_port(instance), drive.GetInputPort("robot_state"))
+    builder.Connect(
+        drive.GetOutputPort("generalized_force"), plant.get_applied_generalized_force_input_port()
+    )
+    zeros = builder.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuated_dofs())))
+    zeros.set_name("robot_actuation_zero")
+    builder.Connect(zeros.get_output_port(), plant.get_actuation_input_port())
+    return MultibodyRobot(plant=plant, instance=instance, drive=drive, params=params)
