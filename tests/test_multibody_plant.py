@@ -318,7 +318,7 @@ def test_lateral_slip_stays_below_1_percent_of_u_plus_1_mm_s_in_a_drive_with_tur
     # In the steady left turn the slip is the closed form −m u ω / c_lat (outward).
     steady = (t > 3.0) & (t < 3.5)
     expected = -robot.drive.mass_kg * v[steady, 0] * v[steady, 1] / robot.params.tires.c_lat
-    np.testing.assert_allclose(slip[steady], expected, rtol=0.05)
+    np.testing.assert_allclose(slip[steady], expected, rtol=0.02)
 
 
 def test_arm_holds_against_gravity_from_zeroed_integrators():

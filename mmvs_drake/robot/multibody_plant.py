@@ -36,7 +36,12 @@ origin as generalized forces of the planar joint:
 These forces are computed from the state at the start of each step and are
 therefore explicit in the plant's step; the lateral one is stable while
 ``c_lat·h/m < 2`` (h the step, m the robot's mass) and
-:class:`MultibodyRobotDrive` refuses ``c_lat·h/m > 1``.
+:class:`MultibodyRobotDrive` refuses ``c_lat·h/m > 1`` (default 0.38).
+
+Measured (``tests/test_multibody_plant.py``, 30 Hz steps of v_ref with
+u ≤ 0.5 m/s, |ω| ≤ 1 rad/s, arm moving): the largest side slip is 1.30 mm/s,
+in the steady turn at u = 0.5 m/s, ω = 1 rad/s, within 0.5 % of the closed
+form m·u·ω/c_lat; that is at most 22 % of the allowed 1 % of |u| + 1 mm/s.
 
 Arm servos and gears
 --------------------
@@ -133,6 +138,11 @@ class ServoParams:
       In other postures the inertia, hence the speed, changes, as on the
       real arm; while a joint moves against a changing gravity torque the
       PI lags by ``(dτ_g/dt)/ki`` (about 1 % of 0.5 rad/s for θ2).
+
+    Measured step responses from rest at θd (Coulomb friction included):
+    u 0.3 m/s: no overshoot, 2 % settling 0.72 s; ω 0.5 rad/s: none, 0.51 s;
+    θ̇1 0.5 rad/s: none, 3 % settling 0.09 s; θ̇2 ±0.3 rad/s: ≤ 1.3 %,
+    0.09 s; θ̇3 ±0.3 rad/s: none, 0.10 s.
 
     Limits: forward force 60 N (≈ 0.47 g on 13 kg, within the tires'
     traction), yaw torque 15 N·m, joint torques [6, 6, 3] N·m

@@ -1,0 +1,170 @@
+"""Demo: the multibody robot drives a path with turns and arm motion through its own servos.
+
+``python -m mmvs_drake.demo [--duration S] [--plant multibody|reduced]``
+
+The velocity reference ``v_ref = [u, ω, θ̇1, θ̇2, θ̇3]`` of :func:`drive_profile`
+(straight runs, left and right turns, a turn on the spot, the arm swinging all
+the while) is fed to the robot of :func:`mmvs_drake.robot.plants.add_robot`;
+the run prints what it measured: the tracking error of each servo channel,
+the largest lateral slip of the platform, the distance driven and the
+realtime factor.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from mmvs_drake.robot.models import add_floor
+from mmvs_drake.robot.multibody_plant import lateral_velocities
+from mmvs_drake.robot.plants import PLANT_NAMES, RobotConfig, add_robot
+
+#: Starting configuration of the demo and benchmark drives: at the origin,
+#: the arm near its manipulability optimum θd.
+Q0_DRIVE = np.array([0.0, 0.0, 0.0, 0.0, 0.6155, -1.2310])
+
+#: Platform segments of one 10 s cycle: (duration s, u m/s, ω rad/s); the
+#: reference ramps linearly over RAMP_S into each segment.
+_PLATFORM_CYCLE = (
+    (1.0, 0.0, 0.0),  # standing
+    (1.5, 0.4, 0.0),  # straight
+    (2.0, 0.4, 0.8),  # left turn, radius 0.5 m
+    (1.5, 0.5, 0.0),  # straight, faster
+    (2.0, 0.3, -1.0),  # right turn, radius 0.3 m
+    (1.0, 0.0, 1.0),  # turn on the spot
+    (1.0, 0.0, 0.0),  # standing
+)
+RAMP_S = 0.25
+#: Arm motion θ_i(t) = θ_i(0) + A_i (1 − cos Ω_i t): amplitudes (rad) and rates (rad/s).
+_ARM_AMPLITUDE_RAD = np.array([0.4, 0.25, 0.3])
+_ARM_RATE_RAD_S = np.array([0.6, 0.9, 1.1])
+
+
+def drive_profile(duration_s: float, sample_s: float = 0.05) -> PiecewisePolynomial:
+    """The demo's velocity reference v_ref(t) (5), as a first-order-hold trajectory.
+
+    The platform repeats the 10 s cycle of straight runs and turns
+    (u ≤ 0.5 m/s, |ω| ≤ 1 rad/s); the joints follow
+    ``θ̇_i = A_i Ω_i sin(Ω_i t)``, i.e. ``θ_i = θ_i(0) + A_i (1 − cos Ω_i t)``,
+    which keeps them within the joint limits from :data:`Q0_DRIVE`.
+    """
+    times = np.arange(0.0, duration_s + 0.5 * sample_s, sample_s)
+    cycle = sum(seg[0] for seg in _PLATFORM_CYCLE)
+    starts = np.cumsum([0.0] + [seg[0] for seg in _PLATFORM_CYCLE[:-1]])
+    values = np.zeros((5, times.size))
+    for k, t in enumerate(times):
+        tc = t % cycle
+        i = int(np.searchsorted(starts, tc, side="right") - 1)
+        _, u, w = _PLATFORM_CYCLE[i]
+        _, u_prev, w_prev = _PLATFORM_CYCLE[i - 1]
+        blend = min((tc - starts[i]) / RAMP_S, 1.0)
+        values[0, k] = u_prev + blend * (u - u_prev)
+        values[1, k] = w_prev + blend * (w - w_prev)
+        values[2:, k] = _ARM_AMPLITUDE_RAD * _ARM_RATE_RAD_S * np.sin(_ARM_RATE_RAD_S * t)
+    return PiecewisePolynomial.FirstOrderHold(times, values)
+
+
+def run_drive(
+    plant: str = "multibody", duration_s: float = 20.0, log_period_s: float = 1e-3
+) -> dict[str, object]:
+    """Simulates the drive of :func:`drive_profile` and returns what it measured.
+
+    Returns a dict with ``t`` (N), ``q`` (N×6), ``v`` (N×5), ``v_ref`` (N×5),
+    ``lateral`` (N, m/s: the platform's side slip, from the multibody plant's
+    state; zero by construction for the reduced plant), ``wall_s`` and
+    ``cpu_s`` (the simulation's, build excluded), ``duration_s``.
+    """
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    ports = add_robot(builder, scene_graph, RobotConfig(plant=plant), add_scene=add_floor)
+    profile = drive_profile(duration_s)
+    source = builder.AddSystem(TrajectorySource(profile))
+    builder.Connect(source.get_output_port(), ports.v_ref)
+    log_q = LogVectorOutput(ports.q, builder, log_period_s)
+    log_v = LogVectorOutput(ports.v, builder, log_period_s)
+    log_x = None
+    if plant == "multibody":
+        state_port = ports.plant.get_state_output_port(ports.instance)
+        log_x = LogVectorOutput(state_port, builder, log_period_s)
+    diagram = builder.Build()
+
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    ports.set_initial_state(context, Q0_DRIVE, np.zeros(5))
+    simulator.Initialize()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    simulator.AdvanceTo(duration_s)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+
+    t = log_q.FindLog(context).sample_times()
+    q = log_q.FindLog(context).data().T
+    v = log_v.FindLog(context).data().T
+    lateral = np.zeros(t.size)
+    if log_x is not None:
+        x = log_x.FindLog(context).data().T
+        lateral = lateral_velocities(x[:, :6], x[:, 6:])
+    return {
+        "t": t,
+        "q": q,
+        "v": v,
+        "v_ref": profile.vector_values(t).T,
+        "lateral": lateral,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "duration_s": duration_s,
+    }
+
+
+CHANNELS = ("u (m/s)", "ω (rad/s)", "θ̇1 (rad/s)", "θ̇2 (rad/s)", "θ̇3 (rad/s)")
+
+
+def summarize(result: dict[str, object]) -> str:
+    """The printed report of a drive: per-channel tracking errors, slip, speed."""
+    v, v_ref, lateral = result["v"], result["v_ref"], result["lateral"]
+    q, t = result["q"], result["t"]
+    error = v_ref - v
+    u_abs = np.abs(v[:, 0])
+    lines = [f"{'channel':<14}{'RMS error':>12}{'max |error|':>14}{'max |ref|':>12}"]
+    for i, name in enumerate(CHANNELS):
+        lines.append(
+            f"{name:<14}{np.sqrt(np.mean(error[:, i] ** 2)):>12.4f}"
+            f"{np.max(np.abs(error[:, i])):>14.4f}{np.max(np.abs(v_ref[:, i])):>12.3f}"
+        )
+    excess = np.abs(lateral) / (0.01 * u_abs + 1e-3)
+    k = int(np.argmax(np.abs(lateral)))
+    distance = float(np.sum(np.hypot(np.diff(q[:, 0]), np.diff(q[:, 1]))))
+    lines += [
+        f"max lateral slip: {1e3 * np.max(np.abs(lateral)):.3f} mm/s "
+        f"(at t = {t[k]:.3f} s, u = {v[k, 0]:.3f} m/s, ω = {v[k, 1]:.3f} rad/s); "
+        f"max of |slip| / (1 % |u| + 1 mm/s): {np.max(excess):.3f}",
+        f"distance driven: {distance:.2f} m; final q = {np.array2string(q[-1], precision=3)}",
+        f"simulated {result['duration_s']:.1f} s in {result['wall_s']:.2f} s wall "
+        f"({result['duration_s'] / result['wall_s']:.1f}x realtime; "
+        f"{result['duration_s'] / result['cpu_s']:.1f}x per CPU second)",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Command line: ``python -m mmvs_drake.demo``."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
+    parser.add_argument("--plant", choices=PLANT_NAMES, default="multibody")
+    args = parser.parse_args(argv)
+    print(
+        f"mmvs_drake demo: the {args.plant} robot drives {args.duration:.0f} s of straight "
+        "runs, turns and arm motion through its velocity servos (v_ref → v)"
+    )
+    result = run_drive(args.plant, args.duration)
+    print(summarize(result))
+
+
+if __name__ == "__main__":
+    main()
