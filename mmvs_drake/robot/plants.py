@@ -219,6 +219,9 @@ def add_robot(
         :func:`~mmvs_drake.robot.models.add_floor`, ``add_obstacle``) to the
         robot's plant before ``Finalize``, so that in the multibody plant
         obstacles collide with the robot. It must add welded models only.
+        Other plants sharing ``scene_graph`` must not have collision geometry
+        that can touch the robot's: Drake's MultibodyPlant refuses contact
+        results with geometry it does not own (visual geometry is fine).
 
     Raises
     ------
