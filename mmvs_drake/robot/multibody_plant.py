@@ -18,9 +18,11 @@ with ẋ, ẏ of P's origin in W, expressed in W.
 
 Wheels and floor (the choice)
 -----------------------------
-Rolling without slipping is not simulated with wheel contact (four wheel
-bodies in stiff frictional contact would need a much smaller step and would be
-an order of magnitude slower). The planar joint keeps the platform on the
+Rolling without slipping is not simulated with wheel contact: four wheel
+bodies in stiff frictional contact with the floor would need contact queries
+and a stiff frictional solve at every step, and a smaller step to keep the
+wheels from slipping, far slower than the 10× realtime this plant must reach
+(not measured here). The planar joint keeps the platform on the
 floor and a *tire model* gives the forces the wheels exert, applied at P's
 origin as generalized forces of the planar joint:
 
@@ -274,9 +276,10 @@ class MultibodyRobotParams:
         (Drake JointActuator rotor inertia with gear ratio 1). Default
         3.5e-3 each (200² × 8.7e-8 kg·m², a Dynamixel-class servo).
     discrete_contact_approximation : str
-        Drake's discrete solver: "tamsi" (default, the fastest here: the
-        only contact is a platform–obstacle collision), "sap", "similar",
-        "lagged".
+        Drake's discrete solver: "tamsi" (default), "sap", "similar",
+        "lagged". The only contact is a platform–obstacle collision; on the
+        2-core reference machine the robot's plant alone took about 20 µs
+        per step with "tamsi" against 67–75 µs with "sap" / "lagged".
     """
 
     time_step_s: float = 1e-3
