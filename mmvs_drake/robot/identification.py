@@ -35,8 +35,8 @@ The two rows share no parameter: (θ1, θ3, θ4) come from the ``u`` row and
 standard errors are heteroscedasticity- and autocorrelation-consistent
 (Newey–West, Bartlett kernel, ``⌈6/(λ dt)⌉`` lags, about the filter's memory):
 filtering colours the residuals, so the plain OLS formula σ² (ΦᵀΦ)⁻¹ would
-understate them (by 2–3 times with the defaults). Measurement noise on ``u, ω`` also enters the
-regressors, which biases least squares towards zero by about
+understate them (by 2–3 times with the defaults). Measurement noise on
+``u, ω`` also enters the regressors, which biases least squares towards zero by about
 var(filtered noise) / var(filtered signal) (errors in variables); with the
 default λ = 10 rad/s, σ_u = 5 mm/s and σ_ω = 0.01 rad/s on the default
 excitation this is of order 0.1 %, below the standard errors of a 60 s run,
