@@ -24,6 +24,14 @@ def require_nonnegative(name: str, value: float) -> None:
         raise ValueError(f"{name} must be >= 0, got {value!r}")
 
 
+def require_offset(name: str, offset_s: float, rate_hz: float) -> None:
+    """Raise ``ValueError`` unless 0 <= ``offset_s`` < 1/``rate_hz`` (a periodic offset)."""
+    if not np.isfinite(offset_s) or offset_s < 0 or offset_s >= 1.0 / rate_hz:
+        raise ValueError(
+            f"{name} must be in [0, 1/rate_hz = {1.0 / rate_hz:.6g}), got {offset_s!r}"
+        )
+
+
 def require_in(name: str, value: str, allowed: Sequence[str]) -> None:
     """Raise ``ValueError`` unless ``value`` is one of ``allowed``."""
     if value not in allowed:

@@ -58,6 +58,7 @@ from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSys
 
 from mmvs_drake.checks import (
     require_nonnegative,
+    require_offset,
     require_positive,
     require_positive_diagonal,
     require_size,
@@ -307,6 +308,9 @@ class KinematicControllerParams:
     xi_d : (3) desired features ``[u1, v1, v2]`` (px); default Experiment I.
     focal_px : focal length (px) of the camera giving the features.
     rate_hz : rate of the discrete update (Hz).
+    offset_s : time of the first periodic update (s), 0 <= offset_s < 1/rate_hz;
+        the full diagram places the controller a few ms after each camera frame
+        so that it sees that frame's features and estimate.
     damping_threshold : ε on σ_min of ``(J/f) W^{-1/2}`` below which damped
         least squares engages (see the module docstring). σ_min of our robot's
         J/f is small by nature: the third feature direction (the separation
@@ -335,6 +339,7 @@ class KinematicControllerParams:
     xi_d: list[float] = field(default_factory=lambda: [0.0, -60.0, 65.0])
     focal_px: float = 550.0
     rate_hz: float = 30.0
+    offset_s: float = 0.0
     damping_threshold: float = 0.01
     damping: float = 0.01
     use_obstacle_avoidance: bool = True
@@ -355,6 +360,7 @@ class KinematicControllerParams:
         require_size(f"{prefix}.xi_d", self.xi_d, NUM_FEATURES)
         require_positive(f"{prefix}.focal_px", self.focal_px)
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
         require_nonnegative(f"{prefix}.damping_threshold", self.damping_threshold)
         require_nonnegative(f"{prefix}.damping", self.damping)
         if self.damping_threshold > 0 and self.damping <= 0:
@@ -535,7 +541,9 @@ class KinematicController(LeafSystem):
             index = self.DeclareDiscreteState(BasicVector(initial))
             self._state[name] = index
             self.DeclareStateOutputPort(name, index)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.rate_hz, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            1.0 / params.rate_hz, params.offset_s, self._update
+        )
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
 
     def _update(self, context: Context, discrete_state) -> EventStatus:

@@ -65,7 +65,7 @@ from pydrake.common.value import Value
 from pydrake.geometry import GeometryId, QueryObject
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem
 
-from mmvs_drake.checks import require_nonnegative, require_positive
+from mmvs_drake.checks import require_nonnegative, require_offset, require_positive
 
 # --------------------------------------------------------------------------------------------
 # Functional core (plain numpy)
@@ -222,6 +222,7 @@ class ObstacleAvoidanceParams:
     k_u_obs, k_w_obs : gains of eqs. (11) and (12).
     I, B, K : virtual inertia, damping and stiffness of Z = I s² + B s + K.
     rate_hz : sample rate of the laser and of the discrete filter (Hz).
+    offset_s : time of their first periodic update (s), 0 <= offset_s < 1/rate_hz.
     laser_offset_x_m, laser_height_m : laser origin in the platform frame
         P, forward of the reference point and above the floor (m); default the
         laser of models/mobile_manipulator.sdf.
@@ -238,6 +239,7 @@ class ObstacleAvoidanceParams:
     B: float = 0.5
     K: float = 1.0
     rate_hz: float = 30.0
+    offset_s: float = 0.0
     laser_offset_x_m: float = 0.20
     laser_height_m: float = 0.30
     fov_rad: float = float(np.pi)
@@ -256,6 +258,7 @@ class ObstacleAvoidanceParams:
         require_positive(f"{prefix}.B", self.B)
         require_positive(f"{prefix}.K", self.K)
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
         if not np.isfinite(self.laser_offset_x_m):
             raise ValueError(
                 f"{prefix}.laser_offset_x_m must be finite, got {self.laser_offset_x_m!r}"
@@ -340,7 +343,9 @@ class RangeSensor(LeafSystem):
         self._alpha = self.DeclareDiscreteState(BasicVector([0.0]))
         self.DeclareStateOutputPort("distance_m", self._d)
         self.DeclareStateOutputPort("incidence_rad", self._alpha)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.rate_hz, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            1.0 / params.rate_hz, params.offset_s, self._update
+        )
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
 
     def _obstacle_points(self, query: QueryObject, p_WL: np.ndarray) -> list[np.ndarray]:
@@ -405,7 +410,9 @@ class ObstacleAvoidance(LeafSystem):
         self._forces = self.DeclareDiscreteState(2)
         self.DeclareVectorOutputPort("obstacle_v", 2, self._calc_obstacle_v, {self.xd_ticket()})
         self.DeclareStateOutputPort("repulsion", self._forces)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.rate_hz, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            1.0 / params.rate_hz, params.offset_s, self._update
+        )
 
     def _calc_obstacle_v(self, context: Context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._x).get_value()
