@@ -812,6 +812,7 @@ def diagram_to_svg(diagram: Diagram, title: str | None = None, hide_loggers: boo
             out.extend(_draw_system(node, ident))
         elif node.kind in ("input", "output"):
             out.extend(_draw_terminal(node, ident))
+    colour_of: dict[tuple[int, int], int] = {}  # one colour per output port, in turn
     for e in graph.edges:
         src, dst = graph.nodes[e.src], graph.nodes[e.dst]
         frm = f"{src.name}.{_label(src, e.src_port, True)}"
@@ -822,7 +823,7 @@ def diagram_to_svg(diagram: Diagram, title: str | None = None, hide_loggers: boo
             cls, colour, marker = "edge feedback", FEEDBACK_COLOUR, "arrow-feedback"
             dash = ' stroke-dasharray="6,4"'
         else:
-            k = e.src % len(EDGE_COLOURS)
+            k = colour_of.setdefault((e.src, e.src_port), len(colour_of) % len(EDGE_COLOURS))
             cls, colour, marker, dash = "edge", EDGE_COLOURS[k], f"arrow{k}", ""
         out.append(
             f'<path class="{cls}" d="{_edge_path(graph, e, columns_x, lanes_y)}" fill="none" '
