@@ -14,6 +14,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
+    Demultiplexer,
     Gain,
     Integrator,
     LogVectorOutput,
@@ -213,25 +214,29 @@ def test_feedback_edge_is_the_gain_into_the_adder_and_looks_different():
     assert feedback[0].get("stroke") not in {p.get("stroke") for p in forward}
 
 
-def test_wires_start_and_end_at_their_port_stubs():
-    diagram = loop_diagram()
-    _, root = render(diagram)
+@pytest.mark.parametrize(
+    ("make", "hide_unconnected"),
+    [(loop_diagram, False), (lambda: random_diagram(4), False), (lambda: random_diagram(4), True)],
+)
+def test_wires_start_and_end_at_their_port_stubs(make, hide_unconnected):
+    diagram = make()
+    _, root = render(diagram, hide_unconnected_ports=hide_unconnected)
     rects = boxes(root, kinds=("node",))
-    stubs = {}  # ("system.port", "in"/"out") → (x tip, y)
+    stubs = {}  # ("system.port", "in"/"out") → (x left, x right, y)
     for group in root.iter(f"{NS}g"):
         if "node" not in classes(group):
             continue
         for port in group.iter(f"{NS}g"):
-            side = "in" if "input-port" in classes(port) else "out"
             if not classes(port) & {"input-port", "output-port"}:
                 continue
+            side = "in" if "input-port" in classes(port) else "out"
             line = port.find(f"{NS}line")
             label = "".join(port.find(f"{NS}text").itertext())
             x1, x2, y = float(line.get("x1")), float(line.get("x2")), float(line.get("y1"))
             stubs[(f"{group.get('data-name')}.{label}", side)] = (min(x1, x2), max(x1, x2), y)
-    assert len(stubs) == sum(
-        s.num_input_ports() + s.num_output_ports() for s in diagram.GetSystems()
-    )
+    if not hide_unconnected:
+        ports = sum(s.num_input_ports() + s.num_output_ports() for s in diagram.GetSystems())
+        assert len(stubs) == ports
     for p in paths(root):
         pts = path_points(p.get("d"), samples=2)
         (xs, ys), (xe, ye) = pts[0], pts[-1]
@@ -243,6 +248,32 @@ def test_wires_start_and_end_at_their_port_stubs():
         dst = p.get("data-to").rsplit(".", 1)[0]
         x, top, _, height = rects[dst]
         assert lo == pytest.approx(x - STUB, abs=0.06) and top < y < top + height
+
+
+def test_a_loop_with_chords_is_cut_once():
+    # S → L3 and the ring L1 → L2 → L3 → L4 → L1 with chords L1 → L3, L2 → L4. A DFS
+    # from S cuts three edges (L1→L3, L2→L3, L2→L4); one cut (L4 → L1) is enough.
+    builder = DiagramBuilder()
+    ports = {"S": (0, 1), "L1": (1, 2), "L2": (1, 2), "L3": (3, 1), "L4": (2, 1)}
+    blocks = {}
+    for name, (n_in, n_out) in ports.items():
+        blocks[name] = builder.AddSystem(Block(n_in, n_out))
+        blocks[name].set_name(name)
+    for src, j, dst, i in [
+        ("S", 0, "L3", 0),
+        ("L1", 0, "L2", 0),
+        ("L1", 1, "L3", 1),
+        ("L2", 0, "L3", 2),
+        ("L2", 1, "L4", 0),
+        ("L3", 0, "L4", 1),
+        ("L4", 0, "L1", 0),
+    ]:
+        builder.Connect(blocks[src].get_output_port(j), blocks[dst].get_input_port(i))
+    _, root = render(builder.Build())
+    feedback = [(p.get("data-from"), p.get("data-to")) for p in paths(root, "feedback")]
+    assert feedback == [("L4.out_0", "L1.in_0")]
+    x = {name: rect[0] for name, rect in boxes(root).items()}
+    assert x["L1"] < x["L2"] < x["L3"] < x["L4"]
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -370,6 +401,55 @@ def test_exported_ports_are_terminals_wired_to_their_systems():
     right = max(x + w for x, _, w, _ in systems)
     assert terminals["terminal:u"][0] + terminals["terminal:u"][2] < left
     assert terminals["terminal:x"][0] > right and terminals["terminal:y"][0] > right
+
+
+def port_labels(root, system: str) -> tuple[list[str], list[str]]:
+    """Input and output port labels drawn in a system's box, top to bottom."""
+    group = next(
+        g for g in root.iter(f"{NS}g") if "node" in classes(g) and g.get("data-name") == system
+    )
+    rows = {"input-port": [], "output-port": []}
+    for port in group.iter(f"{NS}g"):
+        for kind, labels in rows.items():
+            if kind in classes(port):
+                labels.append("".join(port.find(f"{NS}text").itertext()))
+    return rows["input-port"], rows["output-port"]
+
+
+def test_hide_unconnected_ports_draws_only_wired_ports_and_counts_the_rest():
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource(np.arange(5.0)))
+    source.set_name("source")
+    demux = builder.AddSystem(Demultiplexer(5, 1))
+    demux.set_name("demux")
+    adder = builder.AddSystem(Adder(3, 1))
+    adder.set_name("adder")
+    builder.Connect(source.get_output_port(), demux.get_input_port())
+    builder.Connect(demux.get_output_port(3), adder.get_input_port(0))
+    builder.Connect(demux.get_output_port(1), adder.get_input_port(2))
+    logger = LogVectorOutput(adder.get_output_port(), builder)
+    logger.set_name("log_sum")
+    diagram = builder.Build()
+
+    _, full = render(diagram, hide_loggers=True)
+    assert port_labels(full, "demux") == (["u0"], ["y0", "y1", "y2", "y3", "y4"])
+    assert port_labels(full, "adder") == (["u0", "u1", "u2"], ["sum"])
+    _, compact = render(diagram, hide_loggers=True, hide_unconnected_ports=True)
+    # The adder's output feeds only the hidden logger: still a used port.
+    assert port_labels(compact, "demux") == (["u0"], ["y1", "y3"])
+    assert port_labels(compact, "adder") == (["u0", "u2"], ["sum"])
+    notes = sorted(
+        "".join(t.itertext()) for t in compact.iter(f"{NS}text") if "node-note" in classes(t)
+    )
+    assert notes == ["+1 unconnected port", "+3 unconnected ports"]
+    rects = boxes(compact, kinds=("node",))
+    assert rects["demux"][3] < boxes(full, kinds=("node",))["demux"][3]
+    # Wires still end on the right rows: demux.y3 → adder.u0 enters at the top row.
+    wires = {(p.get("data-from"), p.get("data-to")): p for p in paths(compact)}
+    assert set(wires) == connections(diagram, skip={"log_sum"})
+    y_u0 = path_points(wires[("demux.y3", "adder.u0")].get("d"), samples=2)[-1][1]
+    y_u2 = path_points(wires[("demux.y1", "adder.u2")].get("d"), samples=2)[-1][1]
+    assert y_u0 < y_u2
 
 
 def test_fonts_are_legible_and_boxes_fit_their_labels():

@@ -9,7 +9,10 @@ Layout (a small Sugiyama scheme):
 
 1. the graph of the top-level diagram's subsystems (plus a terminal for each
    exported input and output port) is searched depth-first from its sources;
-   the edges that close a cycle (DFS back edges) are the *feedback* edges;
+   the edges that close a cycle (DFS back edges) are the *feedback* edges,
+   unless the Eades–Lin–Smyth greedy order breaks every cycle with fewer
+   edges (on the experiment's diagram: 3 feedback wires instead of the
+   DFS's 9, which cut the camera → controller chain);
 2. without them the graph is acyclic and each node gets a layer (a column)
    by the longest path from the sources; sources are then pulled right, next
    to their first consumer;
@@ -43,7 +46,7 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pydrake.systems.framework import Diagram, PortDataType
+from pydrake.systems.framework import Diagram, InputPortIndex, OutputPortIndex, PortDataType
 
 #: Renderers of :func:`write_diagram_svg`.
 METHODS = ("python", "graphviz")
@@ -135,6 +138,7 @@ class _Node:
     kind: str  # "system" | "input" | "output" | "dummy"
     name: str = ""
     type_name: str = ""
+    note: str = ""  # e.g. how many unconnected ports are not drawn
     inputs: list[str] = field(default_factory=list)
     outputs: list[str] = field(default_factory=list)
     input_tips: list[str] = field(default_factory=list)
@@ -168,9 +172,10 @@ def _port_offsets(count: int, body_ports: int) -> list[float]:
     return [start + PORT_PITCH * (i + 0.5) for i in range(count)]
 
 
-def _system_node(system) -> _Node:
-    inputs = [system.get_input_port(i) for i in range(system.num_input_ports())]
-    outputs = [system.get_output_port(i) for i in range(system.num_output_ports())]
+def _system_node(system, shown_inputs: list[int], shown_outputs: list[int]) -> _Node:
+    """A box for ``system`` with the given input and output ports (by index) as rows."""
+    inputs = [system.get_input_port(i) for i in shown_inputs]
+    outputs = [system.get_output_port(i) for i in shown_outputs]
     node = _Node(
         kind="system",
         name=system.get_name(),
@@ -180,16 +185,22 @@ def _system_node(system) -> _Node:
         input_tips=[_port_tip(p) for p in inputs],
         output_tips=[_port_tip(p) for p in outputs],
     )
+    omitted = system.num_input_ports() + system.num_output_ports() - len(inputs) - len(outputs)
+    if omitted:
+        node.note = f"+{omitted} unconnected port{'s' if omitted > 1 else ''}"
     in_w = max((_text_width(n, PORT_FS) for n in node.inputs), default=0.0)
     out_w = max((_text_width(n, PORT_FS) for n in node.outputs), default=0.0)
     node.width = 2 * PAD + max(
         _text_width(node.name, NAME_FS, bold=True),
         _text_width(node.type_name, TYPE_FS),
+        _text_width(node.note, PORT_FS),
         in_w + out_w + 20.0,
         60.0,
     )
     body = max(len(node.inputs), len(node.outputs))
     node.height = HEADER + body * PORT_PITCH + (4.0 if body else 0.0)
+    if node.note:
+        node.height += PORT_PITCH
     node.in_offsets = _port_offsets(len(node.inputs), body)
     node.out_offsets = _port_offsets(len(node.outputs), body)
     return node
@@ -218,60 +229,92 @@ class _Graph:
     hidden_loggers: list[tuple[str, str]]  # (logger name, source "system.port")
 
 
-def _build_graph(diagram: Diagram, hide_loggers: bool) -> _Graph:
+def _build_graph(diagram: Diagram, hide_loggers: bool, hide_unconnected: bool) -> _Graph:
+    systems = list(diagram.GetSystems())
+    hidden = {s.get_name() for s in systems if hide_loggers and _is_logger(s)}
+    connection_map = diagram.connection_map()
+    input_locators = [
+        (diagram.get_input_port(i), list(diagram.GetInputPortLocators(InputPortIndex(i))))
+        for i in range(diagram.num_input_ports())
+    ]
+    output_locators = [
+        (diagram.get_output_port(i), diagram.get_output_port_locator(OutputPortIndex(i)))
+        for i in range(diagram.num_output_ports())
+    ]
+    # Ports in use (wired to anything, hidden loggers included, or exported).
+    used_in: set[tuple[str, int]] = set()
+    used_out: set[tuple[str, int]] = set()
+    for (dst, i), (src, j) in connection_map.items():
+        used_in.add((dst.get_name(), int(i)))
+        used_out.add((src.get_name(), int(j)))
+    for _, locators in input_locators:
+        used_in.update((s.get_name(), int(i)) for s, i in locators)
+    for _, (s, j) in output_locators:
+        used_out.add((s.get_name(), int(j)))
+
     nodes: list[_Node] = []
     index: dict[str, int] = {}
-    hidden: set[str] = set()
-    for system in diagram.GetSystems():
-        if hide_loggers and _is_logger(system):
-            hidden.add(system.get_name())
+    in_row: dict[tuple[str, int], int] = {}  # (system, port index) → row in its box
+    out_row: dict[tuple[str, int], int] = {}
+    for system in systems:
+        name = system.get_name()
+        if name in hidden:
             continue
-        index[system.get_name()] = len(nodes)
-        nodes.append(_system_node(system))
+        shown_in = [
+            i
+            for i in range(system.num_input_ports())
+            if not hide_unconnected or (name, i) in used_in
+        ]
+        shown_out = [
+            j
+            for j in range(system.num_output_ports())
+            if not hide_unconnected or (name, j) in used_out
+        ]
+        in_row.update({(name, i): r for r, i in enumerate(shown_in)})
+        out_row.update({(name, j): r for r, j in enumerate(shown_out)})
+        index[name] = len(nodes)
+        nodes.append(_system_node(system, shown_in, shown_out))
 
     edges: list[_Edge] = []
     sources: dict[str, str] = {}
-    for (dst_sys, dst_port), (src_sys, src_port) in diagram.connection_map().items():
+    for (dst_sys, dst_port), (src_sys, src_port) in connection_map.items():
         src_name, dst_name = src_sys.get_name(), dst_sys.get_name()
         if dst_name in hidden:
             sources[dst_name] = f"{src_name}.{src_sys.get_output_port(int(src_port)).get_name()}"
             continue
-        edges.append(_Edge(index[src_name], int(src_port), index[dst_name], int(dst_port), "edge"))
-
-    for i in range(diagram.num_input_ports()):
-        port = diagram.get_input_port(i)
-        locators = [(s, int(p)) for s, p in diagram.GetInputPortLocators(port.get_index())]
+        src_key, dst_key = (src_name, int(src_port)), (dst_name, int(dst_port))
+        edges.append(
+            _Edge(index[src_name], out_row[src_key], index[dst_name], in_row[dst_key], "edge")
+        )
+    for port, locators in input_locators:
         for system, _ in locators:
             if system.get_name() in hidden:
                 sources[system.get_name()] = f"diagram input {port.get_name()}"
-        locators = [(s, p) for s, p in locators if s.get_name() not in hidden]
+        locators = [(s, int(i)) for s, i in locators if s.get_name() not in hidden]
         if not locators:
             continue
         terminal = len(nodes)
         nodes.append(_terminal_node("input", port))
-        for system, p in locators:
-            edges.append(_Edge(terminal, 0, index[system.get_name()], p, "export"))
-    for i in range(diagram.num_output_ports()):
-        port = diagram.get_output_port(i)
-        system, p = diagram.get_output_port_locator(port.get_index())
+        for system, i in locators:
+            row = in_row[(system.get_name(), i)]
+            edges.append(_Edge(terminal, 0, index[system.get_name()], row, "export"))
+    for port, (system, j) in output_locators:
         terminal = len(nodes)
         nodes.append(_terminal_node("output", port))
-        edges.append(_Edge(index[system.get_name()], int(p), terminal, 0, "export"))
+        row = out_row[(system.get_name(), int(j))]
+        edges.append(_Edge(index[system.get_name()], row, terminal, 0, "export"))
 
     edges.sort(key=lambda e: (e.src, e.src_port, e.dst, e.dst_port))
-    loggers = [
-        (s.get_name(), sources.get(s.get_name(), "(unconnected)"))
-        for s in diagram.GetSystems()
-        if s.get_name() in hidden
-    ]
+    loggers = [(s.get_name(), sources.get(s.get_name(), "(unconnected)")) for s in systems]
+    loggers = [(name, source) for name, source in loggers if name in hidden]
     return _Graph(nodes, edges, loggers)
 
 
 # --------------------------------------------------------------------------- layout
 
 
-def _mark_feedback(graph: _Graph) -> list[int]:
-    """Mark the DFS back edges as feedback; return the DFS preorder of the nodes."""
+def _dfs_feedback(graph: _Graph) -> tuple[set[int], list[int]]:
+    """Back edges of a depth-first search from the sources, and the DFS preorder."""
     n = len(graph.nodes)
     adjacency: list[list[tuple[int, int]]] = [[] for _ in range(n)]
     has_input = [False] * n
@@ -283,6 +326,7 @@ def _mark_feedback(graph: _Graph) -> list[int]:
     roots = terminals + [i for i in range(n) if not has_input[i]] + list(range(n))
     state = [0] * n  # 0 unvisited, 1 on the stack, 2 done
     preorder: list[int] = []
+    back: set[int] = set()
     for root in roots:
         if state[root]:
             continue
@@ -298,10 +342,73 @@ def _mark_feedback(graph: _Graph) -> list[int]:
                     stack.append((v, iter(adjacency[v])))
                     break
                 if state[v] == 1:
-                    graph.edges[k].feedback = True
+                    back.add(k)
             else:
                 state[u] = 2
                 stack.pop()
+    return back, preorder
+
+
+def _greedy_feedback(graph: _Graph) -> set[int]:
+    """Edges against the Eades–Lin–Smyth order (a greedy small feedback arc set).
+
+    Sinks are peeled off to the end and sources to the front; when neither is
+    left, the node with the largest out-degree − in-degree goes to the front.
+    """
+    n = len(graph.nodes)
+    outdeg, indeg = [0] * n, [0] * n
+    succ: list[list[int]] = [[] for _ in range(n)]
+    pred: list[list[int]] = [[] for _ in range(n)]
+    for e in graph.edges:
+        if e.src != e.dst:
+            outdeg[e.src] += 1
+            indeg[e.dst] += 1
+            succ[e.src].append(e.dst)
+            pred[e.dst].append(e.src)
+    remaining = set(range(n))
+    front: list[int] = []
+    back: list[int] = []
+
+    def remove(v: int) -> None:
+        remaining.discard(v)
+        for w in succ[v]:
+            indeg[w] -= 1
+        for u in pred[v]:
+            outdeg[u] -= 1
+
+    while remaining:
+        peeled = True
+        while peeled:
+            peeled = False
+            for v in sorted(remaining):
+                if v in remaining and outdeg[v] == 0:
+                    back.append(v)
+                    remove(v)
+                    peeled = True
+            for v in sorted(remaining):
+                if v in remaining and indeg[v] == 0:
+                    front.append(v)
+                    remove(v)
+                    peeled = True
+        if remaining:
+            v = max(sorted(remaining), key=lambda u: outdeg[u] - indeg[u])
+            front.append(v)
+            remove(v)
+    position = {v: k for k, v in enumerate(front + back[::-1])}
+    return {k for k, e in enumerate(graph.edges) if position[e.src] >= position[e.dst]}
+
+
+def _mark_feedback(graph: _Graph) -> list[int]:
+    """Mark feedback edges so that the rest is acyclic; return the DFS preorder.
+
+    The DFS back edges are used unless the greedy order breaks every cycle
+    with fewer edges (a DFS can cut a long loop at an awkward place).
+    """
+    back, preorder = _dfs_feedback(graph)
+    greedy = _greedy_feedback(graph)
+    chosen = greedy if len(greedy) < len(back) else back
+    for k in chosen:
+        graph.edges[k].feedback = True
     return preorder
 
 
@@ -689,6 +796,12 @@ def _draw_system(node: _Node, ident: int) -> list[str]:
             f'<text x="{_fmt(x + w - 5)}" y="{_fmt(py + 4)}" font-size="{PORT_FS}" '
             f'text-anchor="end" fill="#26303f">{_esc(name)}</text></g>'
         )
+    if node.note:
+        out.append(
+            f'<text class="node-note" x="{_fmt(x + w / 2)}" y="{_fmt(y + h - 7)}" '
+            f'font-size="{PORT_FS}" font-style="italic" text-anchor="middle" '
+            f'fill="#5a6577">{_esc(node.note)}</text>'
+        )
     out.append("</g>")
     return out
 
@@ -733,7 +846,12 @@ def _caption_lines(graph: _Graph, width: float) -> tuple[list[str], list[list[st
     return heading, columns
 
 
-def diagram_to_svg(diagram: Diagram, title: str | None = None, hide_loggers: bool = False) -> str:
+def diagram_to_svg(
+    diagram: Diagram,
+    title: str | None = None,
+    hide_loggers: bool = False,
+    hide_unconnected_ports: bool = False,
+) -> str:
     """An SVG drawing of a Diagram's top-level subsystems and their connections.
 
     Parameters
@@ -742,13 +860,16 @@ def diagram_to_svg(diagram: Diagram, title: str | None = None, hide_loggers: boo
     title : heading of the drawing; default the diagram's name.
     hide_loggers : leave out the VectorLogSink blocks and their wires; a caption
         then lists each logger with the output it records.
+    hide_unconnected_ports : draw only the ports that are wired (to anything,
+        hidden loggers included) or exported; a box notes how many it leaves
+        out (a MultibodyPlant has dozens of ports, most of them unused).
 
     Returns
     -------
     The SVG document as a string (UTF-8, standalone). Sizes are in px: boxes
     are sized to their labels, all fonts are ≥ 11 px.
     """
-    graph = _build_graph(diagram, hide_loggers)
+    graph = _build_graph(diagram, hide_loggers, hide_unconnected_ports)
     title = diagram.get_name() if title is None else title
     if graph.nodes:
         preorder = _mark_feedback(graph)
@@ -897,8 +1018,9 @@ def write_diagram_svg(scenario, path: str | Path, method: str = "python") -> Pat
     scenario : a ``mmvs_drake.scenarios.scenario.Scenario``; the diagram comes
         from ``mmvs_drake.experiments.diagram.build_diagram(scenario)``.
     path : the SVG file to write (parent folders are created).
-    method : "python" (default, this module's renderer, loggers listed in a
-        caption instead of drawn) or "graphviz" (``dot -Tsvg`` of Drake's
+    method : "python" (default, this module's renderer; loggers are listed in
+        a caption instead of drawn, unconnected ports are counted, not drawn)
+        or "graphviz" (``dot -Tsvg`` of Drake's
         Graphviz string; needs the ``dot`` binary).
 
     Returns
@@ -913,7 +1035,12 @@ def write_diagram_svg(scenario, path: str | Path, method: str = "python") -> Pat
     if method == "graphviz":
         svg = _graphviz_svg(diagram)
     else:
-        svg = diagram_to_svg(diagram, title=_scenario_title(scenario, diagram), hide_loggers=True)
+        svg = diagram_to_svg(
+            diagram,
+            title=_scenario_title(scenario, diagram),
+            hide_loggers=True,
+            hide_unconnected_ports=True,
+        )
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(svg, encoding="utf-8")
