@@ -1,0 +1,619 @@
+"""Colour-marker detector: features of the target's markers from a colour image.
+
+The mathematics is :func:`detect_markers` (plain numpy + ``scipy.ndimage``);
+:class:`MarkerDetector` is the thin Drake adapter with the same output ports
+and timing as :class:`mmvs_drake.vision.camera.GeometricCamera`, so that the
+rest of the diagram does not know whether its features come from geometry or
+from rendered images.
+
+Pixel convention
+----------------
+An image is an array ``(H, W, 4)`` (RGBA, uint8), row 0 at the top; the
+centre of the pixel in row ``i`` and column ``j`` is the point ``(j, i)``.
+Features are pixels from the principal point at the image centre, u right,
+v down::
+
+    u = j − (W − 1)/2,   v = i − (H − 1)/2
+
+(e.g. the centre of a 640×480 image is between the columns 319 and 320).
+``rendered_camera.camera_info`` sets Drake's intrinsics so that this is the
+convention of ``projection.project``; ``tests/test_rendered_camera.py``
+checks it on rendered images.
+
+Detection of one marker
+-----------------------
+1. Colour: a pixel belongs to marker k when the angle between its RGB vector
+   and the marker's colour is at most ``max_color_angle_deg`` and its
+   brightest channel is at least ``min_value`` (a chromaticity test, so that
+   shading, which scales the RGB vector, does not matter; the brightness floor
+   keeps dark, badly quantized pixels out).
+2. Blob: the largest 8-connected component of those pixels, filled to its
+   convex hull (the image of a sphere is convex; the mast that runs into a
+   marker bites a notch out of its rim when seen from above or below, which
+   would bias the centroid by up to ≈ 1 px at 0.9 m).
+3. Centroid: the area-weighted mean of the pixel centres. Pixels inside the
+   blob weigh 1; pixels at its edge weigh their fractional coverage by the
+   marker, found by unmixing their colour between the marker's colour and the
+   local background (:func:`edge_weights`), so the centroid of an
+   anti-aliased image is sub-pixel accurate (≈ 0.01 px on synthetic discs).
+   In an image without anti-aliasing the weights are 0 or 1 and the centroid
+   is that of the binary blob (errors up to ≈ 0.2 px for a radius of 5 px).
+
+Validity (a marker that is not valid has NaN features)
+------------------------------------------------------
+- *absent*: the blob's area is below ``min_area_px``;
+- *leaving the image*: the blob touches the image border (a marker partly
+  outside the image has a biased centroid);
+- *partly occluded* (markers 1 and 2, when both passed the two rules above):
+  its area is below ``min_area_fraction`` of the area expected from the
+  distance between the two blobs. The markers are spheres of radius R a
+  separation Δh apart on a vertical mast, so a marker's image radius is about
+  ``(R/Δh)·d12`` where ``d12`` is the pixel distance between the two
+  centroids. Foreshortening of the mast (a camera well above or below the
+  markers) makes ``d12`` shorter and the rule more lenient, never stricter.
+  A marker that lost less than about a fifth of its area is not flagged (its
+  centroid is then off by up to ≈ 0.2 of its image radius, ≈ 1.5 px at 2 m
+  for a straight cut), and neither is a partly occluded marker whose partner
+  is not seen.
+
+Perspective: the image of a sphere is an ellipse whose centre lies slightly
+farther from the principal point than the projection of the sphere's centre
+(:func:`sphere_image_ellipse`; below 1 px for the markers at 0.8 m or more).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.sensors import ImageRgba8U
+from scipy import ndimage
+from scipy.spatial import ConvexHull, QhullError
+
+from mmvs_drake.checks import require_nonnegative, require_positive
+from mmvs_drake.robot.models import MARKER_COLORS_RGB, MARKER_RADIUS_M, MARKER_SEPARATION_M
+from mmvs_drake.vision.camera import CameraParams
+
+_EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
+#: Margin (px) of the window around a blob used by :func:`edge_weights`.
+EDGE_MARGIN_PX = 3
+
+
+@dataclass
+class DetectorParams:
+    """Thresholds of the colour-marker detector (see the module docstring).
+
+    Attributes
+    ----------
+    max_color_angle_deg : largest angle (deg) in RGB space between a pixel and
+        the marker's colour. The red bodies of the robot and the target
+        (diffuse (0.70, 0.10, 0.10) and (0.75, 0.12, 0.10)) are at about 11°
+        from the red marker's pure red, so the default 8° separates them.
+    min_value : smallest brightest channel of a marker pixel, as a fraction of
+        255 (pixels darker than this are too quantized to judge their colour).
+    min_area_px : smallest blob area (px) of a valid marker.
+    min_area_fraction : smallest ratio of a marker's blob area to the area
+        ``π·(radius_to_separation·d12)²`` expected from the distance d12 (px)
+        between the blobs of markers 1 and 2; 0 disables the rule. Whole
+        markers at 0.8–2.5 m gave ratios of 0.88–2.1 in 150 random rendered
+        views (the two markers' depths differ, the mast is foreshortened), so
+        0.8 flags a marker that has lost about a fifth of its area or more.
+    radius_to_separation : marker radius over the distance between the
+        markers' centres (``MARKER_RADIUS_M / MARKER_SEPARATION_M`` = 0.1).
+    reject_border : whether a blob touching the image border is invalid.
+    subpixel_edges : whether the pixels at a blob's edge weigh their
+        fractional coverage (:func:`edge_weights`) instead of 0 or 1.
+    fill_convex : whether a blob is filled to its convex hull before its
+        centroid is taken (:func:`convex_fill`: notches bitten by the mast).
+    unmix_tolerance : largest residual of the edge unmixing, as a fraction
+        of 255, for its coverage to be trusted.
+    """
+
+    max_color_angle_deg: float = 8.0
+    min_value: float = 0.08
+    min_area_px: int = 12
+    min_area_fraction: float = 0.8
+    radius_to_separation: float = MARKER_RADIUS_M / MARKER_SEPARATION_M
+    reject_border: bool = True
+    subpixel_edges: bool = True
+    fill_convex: bool = True
+    unmix_tolerance: float = 0.05
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "detector") -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        require_positive(f"{prefix}.max_color_angle_deg", self.max_color_angle_deg)
+        if self.max_color_angle_deg >= 90.0:
+            raise ValueError(
+                f"{prefix}.max_color_angle_deg must be < 90, got {self.max_color_angle_deg!r}"
+            )
+        require_nonnegative(f"{prefix}.min_value", self.min_value)
+        if self.min_value > 1.0:
+            raise ValueError(f"{prefix}.min_value must be <= 1, got {self.min_value!r}")
+        if isinstance(self.min_area_px, bool) or not isinstance(
+            self.min_area_px, int | np.integer
+        ):
+            raise ValueError(f"{prefix}.min_area_px must be an integer, got {self.min_area_px!r}")
+        if self.min_area_px < 1:
+            raise ValueError(f"{prefix}.min_area_px must be >= 1, got {self.min_area_px!r}")
+        require_nonnegative(f"{prefix}.min_area_fraction", self.min_area_fraction)
+        if self.min_area_fraction > 1.0:
+            raise ValueError(
+                f"{prefix}.min_area_fraction must be <= 1, got {self.min_area_fraction!r}"
+            )
+        require_positive(f"{prefix}.radius_to_separation", self.radius_to_separation)
+        for name in ("reject_border", "subpixel_edges", "fill_convex"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{prefix}.{name} must be a bool, got {getattr(self, name)!r}")
+        require_positive(f"{prefix}.unmix_tolerance", self.unmix_tolerance)
+
+
+@dataclass
+class Blob:
+    """The largest connected component of one marker's colour mask.
+
+    Attributes
+    ----------
+    area_px : area (px): the number of its pixels, edge pixels counted by
+        their coverage when sub-pixel edges are on (0 when no pixel has the
+        colour).
+    centroid_px : ``[u, v]`` (px) from the principal point (NaN if empty).
+    touches_border : whether a pixel of the blob is on the image border.
+    """
+
+    area_px: float
+    centroid_px: np.ndarray
+    touches_border: bool
+
+
+def _as_colors(colors_rgb: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
+    colors = np.asarray(colors_rgb, dtype=float)
+    if colors.ndim != 2 or colors.shape[1] != 3:
+        raise ValueError(f"colors_rgb must have shape (r, 3), got {colors.shape}")
+    norms = np.linalg.norm(colors, axis=1)
+    if np.any(~np.isfinite(norms)) or np.any(norms <= 0):
+        raise ValueError("colors_rgb must be finite and non-zero")
+    return colors / norms[:, None]
+
+
+def _check_image(rgba: np.ndarray) -> np.ndarray:
+    image = np.asarray(rgba)
+    if image.ndim != 3 or image.shape[2] not in (3, 4):
+        raise ValueError(f"rgba must have shape (H, W, 4) or (H, W, 3), got {image.shape}")
+    return image
+
+
+def sphere_image_ellipse(
+    p_CS: np.ndarray, radius_m: float, f_px: float
+) -> tuple[np.ndarray, float, float]:
+    """The image of a sphere under the pinhole ``ξ = f·[x/z, y/z]``: an ellipse.
+
+    The sphere (centre S, radius R) is seen inside the cone of half-angle
+    ``ρ = asin(R/|p_CS|)`` around the line of sight ŝ = p_CS/|p_CS|, which makes
+    the angle α with the optical axis. The ellipse's major axis is radial
+    (along the image direction of ŝ), its edges there at ``f·tan(α ± ρ)``, so
+
+        centre = f·(tan(α + ρ) + tan(α − ρ))/2 = f·sin 2α / (cos 2α + cos 2ρ)
+        a = f·sin ρ cos ρ / (cos²α − sin²ρ)   (radial semi-axis)
+        b = f·sin ρ / sqrt(cos²α − sin²ρ)    (tangential semi-axis)
+
+    The filled ellipse's area centroid is its centre, which lies farther from
+    the principal point than the projection ``f·tan α`` of S by about
+    ``f·tan α·sec²α·ρ²`` (0.4 px for R = 0.03 m at 0.8 m and u = 250 px):
+    the perspective bias of a centroid detector.
+
+    Parameters
+    ----------
+    p_CS : (3,) position of the sphere's centre in the camera frame C (m).
+    radius_m : sphere radius R (m), smaller than |p_CS|.
+    f_px : focal length (px).
+
+    Returns
+    -------
+    centre_px : (2,) ``[u, v]`` of the ellipse centre (px from the principal point).
+    a_px, b_px : radial and tangential semi-axes (px).
+
+    Raises
+    ------
+    ValueError
+        If the sphere is not entirely in front of the camera (α + ρ ≥ 90°).
+    """
+    p = np.asarray(p_CS, dtype=float).reshape(3)
+    require_positive("radius_m", radius_m)
+    require_positive("f_px", f_px)
+    d = float(np.linalg.norm(p))
+    if d <= radius_m:
+        raise ValueError(f"the camera is inside the sphere (|p_CS| = {d} <= {radius_m})")
+    rho = np.arcsin(radius_m / d)
+    lateral = float(np.hypot(p[0], p[1]))
+    alpha = np.arctan2(lateral, p[2])
+    if alpha + rho >= 0.5 * np.pi:
+        raise ValueError("the sphere must lie entirely in front of the camera (α + ρ < 90°)")
+    radial = 0.5 * (np.tan(alpha + rho) + np.tan(alpha - rho))
+    direction = p[:2] / lateral if lateral > 0 else np.zeros(2)
+    k = np.cos(alpha) ** 2 - np.sin(rho) ** 2
+    a = f_px * np.sin(rho) * np.cos(rho) / k
+    b = f_px * np.sin(rho) / np.sqrt(k)
+    return f_px * radial * direction, float(a), float(b)
+
+
+def color_masks(
+    rgba: np.ndarray,
+    colors_rgb: Sequence[Sequence[float]] | np.ndarray,
+    params: DetectorParams | None = None,
+) -> np.ndarray:
+    """Colour masks (r, H, W) of the markers (step 1 of the module docstring).
+
+    Parameters
+    ----------
+    rgba : (H, W, 4) or (H, W, 3) uint8 image.
+    colors_rgb : (r, 3) marker colours (any positive scale).
+    params : thresholds (defaults if None).
+    """
+    params = params if params is not None else DetectorParams()
+    image = _check_image(rgba)
+    colors = _as_colors(colors_rgb).astype(np.float32)
+    # Per-channel float32 arithmetic (no (H·W, 3) temporaries): the angle test
+    # p·ĉ >= cos(θmax)·|p| is squared, with p·ĉ > 0.
+    r, g, b = (image[:, :, k].astype(np.float32) for k in range(3))
+    norm2_cos2 = r * r
+    norm2_cos2 += g * g
+    norm2_cos2 += b * b
+    norm2_cos2 *= np.float32(np.cos(np.radians(params.max_color_angle_deg)) ** 2)
+    brightest = np.maximum(np.maximum(image[:, :, 0], image[:, :, 1]), image[:, :, 2])
+    bright = brightest >= np.float32(255.0 * params.min_value)
+    masks = np.empty((colors.shape[0], *image.shape[:2]), dtype=bool)
+    for k, c in enumerate(colors):
+        dot = c[0] * r + c[1] * g + c[2] * b
+        masks[k] = (dot > 0) & (dot * dot >= norm2_cos2) & bright
+    return masks
+
+
+def largest_component(mask: np.ndarray) -> np.ndarray:
+    """Boolean mask (H, W) of the largest 8-connected component of ``mask``.
+
+    Only the bounding box of the mask's pixels is labelled (exact: every
+    component lies inside it). An empty mask gives an empty mask.
+    """
+    out = np.zeros_like(mask, dtype=bool)
+    rows_any = np.flatnonzero(mask.any(axis=1))
+    if rows_any.size == 0:
+        return out
+    cols_any = np.flatnonzero(mask.any(axis=0))
+    r0, r1 = rows_any[0], rows_any[-1] + 1
+    c0, c1 = cols_any[0], cols_any[-1] + 1
+    crop = mask[r0:r1, c0:c1]
+    labels, count = ndimage.label(crop, structure=_EIGHT_CONNECTED)
+    if count > 1:
+        sizes = np.bincount(labels.ravel())
+        sizes[0] = 0
+        crop = labels == int(np.argmax(sizes))
+    out[r0:r1, c0:c1] = crop
+    return out
+
+
+def edge_weights(
+    window: np.ndarray, blob: np.ndarray, color: np.ndarray, params: DetectorParams
+) -> np.ndarray:
+    """Fractional coverage (0..1) of the pixels of a window around one blob.
+
+    ``window`` (h, w, 3 or 4, uint8; the first three channels are used) and
+    ``blob`` (h, w) bool are a window of the image around the blob with a
+    margin of ``EDGE_MARGIN_PX`` px where the image allows. Pixels of the
+    blob's interior (all 8 neighbours in the blob) weigh 1 and pixels farther
+    than one pixel from the blob weigh 0. A pixel of the edge band in between
+    (the blob's boundary pixels and the ring of pixels around it) is unmixed
+    as ``p = α·ĉ + β·b``, ĉ the unit marker colour and b its *local*
+    background: the first pixel beyond the ring on the way out from the
+    blob's centroid (8-neighbour steps, at most ``EDGE_MARGIN_PX``). Least
+    squares in (α, β) give the coverage ``a = 1 − β`` clipped to [0, 1].
+
+    Shading of the marker only scales α, so it does not change a. A pixel of
+    another object next to the marker (the mast, a red body) has the colour of
+    its own outer neighbour, so it gets β ≈ 1, a ≈ 0. The unmixing is trusted
+    only when it explains the pixel (residual at most ``unmix_tolerance`` of
+    255), the marker brightness it implies, ``α/a``, is at least
+    ``min_value``, and the local background lies beyond the ring; otherwise
+    the pixel keeps its binary weight (1 in the blob, 0 outside).
+    """
+    blob = np.asarray(blob, dtype=bool)
+    weights = blob.astype(np.float64)
+    h, w = blob.shape
+    dilated = ndimage.binary_dilation(blob, structure=_EIGHT_CONNECTED)
+    interior = ndimage.binary_erosion(blob, structure=_EIGHT_CONNECTED, border_value=1)
+    ii, jj = np.nonzero(dilated & ~interior)
+    if ii.size == 0:
+        return weights
+    ci, cj = np.nonzero(blob)
+    di, dj = ii - ci.mean(), jj - cj.mean()
+    norm = np.hypot(di, dj)
+    norm[norm == 0] = 1.0
+    si, sj = np.rint(di / norm).astype(int), np.rint(dj / norm).astype(int)
+    # The local background: the first pixel outward that is beyond the ring.
+    bi, bj = ii.copy(), jj.copy()
+    usable = np.zeros(ii.size, dtype=bool)
+    for k in range(1, EDGE_MARGIN_PX + 1):
+        ki, kj = ii + k * si, jj + k * sj
+        inside = (ki >= 0) & (ki < h) & (kj >= 0) & (kj < w)
+        ki, kj = np.clip(ki, 0, h - 1), np.clip(kj, 0, w - 1)
+        found = ~usable & inside & ~dilated[ki, kj]
+        bi[found], bj[found] = ki[found], kj[found]
+        usable |= found
+    rgb = np.asarray(window)[:, :, :3].astype(np.float64)
+    p = rgb[ii, jj]  # (n, 3)
+    b = rgb[bi, bj]  # (n, 3) local backgrounds
+    c = np.asarray(color, dtype=np.float64).reshape(3)
+    # Per-pixel 2×2 normal equations of p ≈ α c + β b (|c| = 1).
+    cb = b @ c
+    bb = np.einsum("ij,ij->i", b, b)
+    pc = p @ c
+    pb = np.einsum("ij,ij->i", p, b)
+    det = bb - cb * cb
+    ok = usable & (det > 1e-6 * np.maximum(bb, 1.0))
+    det = np.where(ok, det, 1.0)
+    alpha = (bb * pc - cb * pb) / det
+    beta = (pb - cb * pc) / det
+    residual = np.linalg.norm(p - alpha[:, None] * c - beta[:, None] * b, axis=1)
+    a = np.clip(1.0 - beta, 0.0, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        brightness = np.where(a > 0, alpha / a, 0.0)
+    trusted = (
+        ok
+        & (residual <= 255.0 * params.unmix_tolerance)
+        & ((a == 0.0) | (brightness >= 255.0 * params.min_value))
+    )
+    weights[ii[trusted], jj[trusted]] = a[trusted]
+    return weights
+
+
+def convex_fill(blob: np.ndarray) -> np.ndarray:
+    """``blob`` (h, w) bool plus the pixels whose centres lie in the convex hull of its pixels.
+
+    The image of a sphere is convex; a thin object in front of its rim (the
+    target's mast, which runs into the markers) bites a notch out of the
+    colour blob and would pull the centroid away from it. Filling the blob's
+    convex hull restores the notch (up to the tiny circular segment under the
+    hull's chord across it). A straight cut (the edge of an obstacle) leaves a
+    convex shape, which is not changed, so the area rule still sees it. A
+    digitized disc is digitally convex, so filling does not change it.
+    """
+    blob = np.asarray(blob, dtype=bool)
+    boundary = blob & ~ndimage.binary_erosion(blob, structure=_EIGHT_CONNECTED)
+    ii, jj = np.nonzero(boundary)
+    if ii.size < 3 or np.ptp(ii) == 0 or np.ptp(jj) == 0:
+        return blob
+    points = np.column_stack([jj, ii]).astype(float)
+    try:
+        hull = ConvexHull(points)
+    except QhullError:
+        return blob
+    r0, r1, c0, c1 = ii.min(), ii.max() + 1, jj.min(), jj.max() + 1
+    gi, gj = np.mgrid[r0:r1, c0:c1]
+    grid = np.column_stack([gj.ravel(), gi.ravel()]).astype(float)
+    # Facets n·x + d <= 0 inside; a small tolerance keeps pixels on the hull.
+    inside = np.all(grid @ hull.equations[:, :2].T + hull.equations[:, 2] <= 1e-9, axis=1)
+    out = blob.copy()
+    out[r0:r1, c0:c1] |= inside.reshape(gi.shape)
+    return out
+
+
+def largest_blob(
+    mask: np.ndarray,
+    rgba: np.ndarray | None = None,
+    color: np.ndarray | None = None,
+    params: DetectorParams | None = None,
+) -> Blob:
+    """Largest 8-connected component of ``mask`` (H, W): its area and area centroid.
+
+    The component is first filled to its convex hull (:func:`convex_fill`,
+    if ``params.fill_convex``). Without ``rgba`` (or with
+    ``params.subpixel_edges`` false) every pixel then weighs 1; with the image
+    ``rgba`` (H, W, 4) and the unit marker ``color`` the pixels at its edge
+    weigh their fractional coverage (:func:`edge_weights`; the filled-in
+    pixels keep weight 1), which makes the centroid of an anti-aliased image
+    sub-pixel accurate. ``area_px`` is the sum of the weights and the centroid
+    is the weighted mean of the pixel centres, ``[u, v]`` from the image centre
+    ``((W − 1)/2, (H − 1)/2)``.
+    """
+    params = params if params is not None else DetectorParams()
+    h, w = mask.shape
+    blob = largest_component(mask)
+    rows, cols = np.nonzero(blob)
+    if rows.size == 0:
+        return Blob(0.0, np.full(2, np.nan), False)
+    touches = bool(
+        rows.min() == 0 or cols.min() == 0 or rows.max() == h - 1 or cols.max() == w - 1
+    )
+    margin = EDGE_MARGIN_PX
+    r0, r1 = max(rows.min() - margin, 0), min(rows.max() + margin + 1, h)
+    c0, c1 = max(cols.min() - margin, 0), min(cols.max() + margin + 1, w)
+    window = blob[r0:r1, c0:c1]
+    if params.fill_convex:
+        filled = convex_fill(window)
+        added = filled & ~window
+        window = filled
+    if rgba is not None and params.subpixel_edges:
+        weights = edge_weights(rgba[r0:r1, c0:c1], window, color, params)
+        if params.fill_convex:
+            weights[added] = 1.0
+    else:
+        weights = window.astype(np.float64)
+    total = float(weights.sum())
+    ii, jj = np.nonzero(weights)
+    ww = weights[ii, jj]
+    centroid = np.array(
+        [
+            (ww @ (jj + c0)) / total - 0.5 * (w - 1),
+            (ww @ (ii + r0)) / total - 0.5 * (h - 1),
+        ]
+    )
+    return Blob(total, centroid, touches)
+
+
+def detect_blobs(
+    rgba: np.ndarray,
+    colors_rgb: Sequence[Sequence[float]] | np.ndarray = MARKER_COLORS_RGB,
+    params: DetectorParams | None = None,
+) -> list[Blob]:
+    """The largest blob of each marker colour (marker 1 first), before validity rules."""
+    params = params if params is not None else DetectorParams()
+    colors = _as_colors(colors_rgb)
+    masks = color_masks(rgba, colors, params)
+    return [
+        largest_blob(mask, rgba, color, params) for mask, color in zip(masks, colors, strict=True)
+    ]
+
+
+def marker_validity(blobs: Sequence[Blob], params: DetectorParams | None = None) -> np.ndarray:
+    """Validity (r,) bool of the blobs by the rules of the module docstring."""
+    params = params if params is not None else DetectorParams()
+    valid = np.array(
+        [
+            b.area_px >= params.min_area_px and not (params.reject_border and b.touches_border)
+            for b in blobs
+        ],
+        dtype=bool,
+    )
+    if len(blobs) >= 2 and valid[0] and valid[1] and params.min_area_fraction > 0:
+        d12 = float(np.linalg.norm(blobs[0].centroid_px - blobs[1].centroid_px))
+        expected = np.pi * (params.radius_to_separation * d12) ** 2
+        for k in (0, 1):
+            if blobs[k].area_px < params.min_area_fraction * expected:
+                valid[k] = False
+    return valid
+
+
+def detect_markers(
+    rgba: np.ndarray,
+    colors_rgb: Sequence[Sequence[float]] | np.ndarray = MARKER_COLORS_RGB,
+    params: DetectorParams | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Features and validity of the markers in one colour image.
+
+    Parameters
+    ----------
+    rgba : (H, W, 4) uint8 image (row 0 at the top), e.g. ``ImageRgba8U.data``.
+    colors_rgb : (r, 3) colours of the markers, marker 1 first (default: the
+        model's red and blue, ``MARKER_COLORS_RGB``).
+    params : thresholds (defaults if None).
+
+    Returns
+    -------
+    features_px : (2r,) ``[u1, v1, u2, v2, …]`` (px from the principal point
+        at the image centre, u right, v down); NaN for an invalid marker.
+    valid : (r,) 1.0 if the marker is seen whole, else 0.0.
+    """
+    params = params if params is not None else DetectorParams()
+    blobs = detect_blobs(rgba, colors_rgb, params)
+    valid = marker_validity(blobs, params)
+    features = np.full((len(blobs), 2), np.nan)
+    for k, blob in enumerate(blobs):
+        if valid[k]:
+            features[k] = blob.centroid_px
+    return features.reshape(-1), valid.astype(float)
+
+
+class MarkerDetector(LeafSystem):
+    """Detects the markers in the camera's colour image, discrete at ``camera.rate_hz``.
+
+    The timing is that of ``GeometricCamera``: a periodic discrete update at
+    ``k / rate_hz`` (offset 0) evaluates the input image (an ``RgbdSensor``
+    renders it then), runs :func:`detect_markers` and pushes the result into a
+    buffer of ``latency_frames + 1`` frames; the outputs show the oldest one.
+
+    Input ports
+    -----------
+    color_image : abstract ``ImageRgba8U`` of ``camera.width_px × camera.height_px``.
+
+    Output ports (functions of the discrete state only: no direct feedthrough)
+    ------------
+    features_px : (2r) ``[u1, v1, u2, v2, …]`` (px), NaN for invalid markers and
+        before the first frame reaches the output.
+    valid : (r) 1.0 / 0.0 per marker.
+    frame_index : (1) index k of the frame on the outputs, −1 before the first.
+
+    ``camera.noise_std_px`` is not used: the rendered image is the measurement
+    and the detector is deterministic.
+    """
+
+    def __init__(
+        self,
+        camera: CameraParams | None = None,
+        detector: DetectorParams | None = None,
+        colors_rgb: Sequence[Sequence[float]] | np.ndarray = MARKER_COLORS_RGB,
+    ):
+        super().__init__()
+        self._camera = camera if camera is not None else CameraParams()
+        self._camera.validate()
+        self._detector = detector if detector is not None else DetectorParams()
+        self._detector.validate()
+        self._colors = _as_colors(colors_rgb)
+        r = self._camera.num_markers
+        if self._colors.shape[0] != r:
+            raise ValueError(
+                f"colors_rgb must have camera.num_markers = {r} rows, got {self._colors.shape[0]}"
+            )
+        self._r = r
+        self._slot = 3 * r
+        self._slots = self._camera.latency_frames + 1
+
+        self._image_port = self.DeclareAbstractInputPort(
+            "color_image",
+            AbstractValue.Make(ImageRgba8U(self._camera.width_px, self._camera.height_px)),
+        )
+        self._counter = self.DeclareDiscreteState(1)
+        empty_slot = np.concatenate([np.full(2 * r, np.nan), np.zeros(r)])
+        self._buffer = self.DeclareDiscreteState(np.tile(empty_slot, self._slots))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._camera.rate_hz, 0.0, self._update)
+
+        state_only = {self.xd_ticket()}
+        self.DeclareVectorOutputPort(
+            "features_px", 2 * r, self._calc_features, prerequisites_of_calc=state_only
+        )
+        self.DeclareVectorOutputPort(
+            "valid", r, self._calc_valid, prerequisites_of_calc=state_only
+        )
+        self.DeclareVectorOutputPort(
+            "frame_index", 1, self._calc_frame_index, prerequisites_of_calc=state_only
+        )
+
+    @property
+    def camera_params(self) -> CameraParams:
+        return self._camera
+
+    @property
+    def detector_params(self) -> DetectorParams:
+        return self._detector
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        image: ImageRgba8U = self._image_port.Eval(context)
+        if image.width() != self._camera.width_px or image.height() != self._camera.height_px:
+            raise ValueError(
+                f"color_image must be {self._camera.width_px}×{self._camera.height_px} px, "
+                f"got {image.width()}×{image.height()}"
+            )
+        features, valid = detect_markers(image.data, self._colors, self._detector)
+        k = int(context.get_discrete_state(self._counter).GetAtIndex(0))
+        old = context.get_discrete_state(self._buffer).get_value()
+        new = np.concatenate([features, valid, old[: -self._slot]])
+        discrete_state.get_mutable_vector(self._buffer).SetFromVector(new)
+        discrete_state.get_mutable_vector(self._counter).SetAtIndex(0, k + 1)
+
+    def _oldest(self, context: Context) -> np.ndarray:
+        return context.get_discrete_state(self._buffer).get_value()[-self._slot :]
+
+    def _calc_features(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._oldest(context)[: 2 * self._r])
+
+    def _calc_valid(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._oldest(context)[2 * self._r :])
+
+    def _calc_frame_index(self, context: Context, output: BasicVector) -> None:
+        k = context.get_discrete_state(self._counter).GetAtIndex(0)
+        shown = k - self._slots
+        output.SetAtIndex(0, shown if shown >= 0 else -1.0)
