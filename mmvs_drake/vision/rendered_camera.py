@@ -1,0 +1,241 @@
+"""Rendered camera: Drake's ``RgbdSensor`` (RenderEngineVtk) + the marker detector.
+
+:func:`add_rendered_camera` adds to a diagram a colour camera rigidly attached
+to the robot's ``camera`` frame C and a :class:`MarkerDetector` fed by its
+images; the result has the output ports of ``GeometricCamera``
+(``features_px``, ``valid``, ``frame_index``) plus the colour image.
+:func:`add_kinematic_target` registers the target in its own
+MultibodyPlant whose poses come from an input port, the way the full diagram
+moves the target.
+
+Frames and pixels
+-----------------
+- The sensor's body frame B is C: the sensor is attached to the body frame of
+  ``camera_link`` with ``X_PB`` = the fixed pose of the ``camera`` frame in
+  that body, and the render camera's ``X_BS`` is the identity. Drake's render
+  cameras and the frame C share the convention +z optical axis, +x right,
+  +y down (``CameraInfo``), so no rotation is needed.
+- Intrinsics: ``f = camera.focal_px`` for both axes and the principal point at
+  the centre of the image. RenderEngineVtk measures ``CameraInfo``'s principal
+  point from the corner of the image: pixel ``(i, j)`` (row, column) covers
+  ``[j, j + 1] × [i, i + 1]``, its centre is at ``(j + ½, i + ½)``, and the
+  image centre is ``(W/2, H/2)``, which is what :func:`camera_info` sets. In
+  the detector's pixel-index coordinates (pixel centres at integers) that is
+  ``((W − 1)/2, (H − 1)/2)``, so ``u = j − (W − 1)/2``, ``v = i − (H − 1)/2``.
+  ``tests/test_rendered_camera.py`` checks that a marker on the optical axis
+  is detected at u = v = 0 within 0.05 px. (Measured while writing this
+  module: with ``CameraInfo(W, H, fov_y)``, whose principal point is
+  ``(W/2 − ½, H/2 − ½)``, every feature comes out 0.5 px up and left.)
+- Lighting (:func:`render_engine_params`): a white point light at the
+  camera's origin, so that a sphere is lit symmetrically about the line of
+  sight through its centre and every pixel of its image is lit, plus a weaker
+  directional light from above so that the floor is visible. Drake's default
+  light, a directional headlight along +z of the camera, leaves a dark
+  crescent on the outer side of an off-axis marker, which pulls its centroid
+  towards the image centre (up to ≈ 0.9 px at 0.8–2.5 m, measured).
+
+Timing: the ``RgbdSensor`` renders on demand; the ``MarkerDetector`` samples
+its image with a periodic discrete update at ``k / rate_hz``, so one image is
+rendered per frame (a ``FrameRecorder`` on ``color_image`` with the same
+period reuses the cached image).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    LightParameter,
+    MakeRenderEngineVtk,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from mmvs_drake.robot.models import MARKER_BODIES, add_target
+from mmvs_drake.vision.camera import CameraParams
+from mmvs_drake.vision.detector import DetectorParams, MarkerDetector
+
+#: Near and far clipping planes of the render camera (m).
+CLIPPING_NEAR_M = 0.01
+CLIPPING_FAR_M = 50.0
+
+
+def camera_info(params: CameraParams) -> CameraInfo:
+    """Pinhole intrinsics of ``params``: focal ``focal_px``, principal point at the image centre.
+
+    The centre is ``(W/2, H/2)`` in Drake's ``CameraInfo`` coordinates (from
+    the image corner), i.e. ``((W − 1)/2, (H − 1)/2)`` in pixel indices; see
+    the module docstring.
+    """
+    params.validate()
+    w, h, f = int(params.width_px), int(params.height_px), float(params.focal_px)
+    return CameraInfo(w, h, f, f, 0.5 * w, 0.5 * h)
+
+
+def render_engine_params() -> RenderEngineVtkParams:
+    """RenderEngineVtk parameters: one white point light at the camera's origin."""
+    light = LightParameter(
+        type="point",
+        frame="camera",
+        position=[0.0, 0.0, 0.0],
+        intensity=1.0,
+        attenuation_values=[1.0, 0.0, 0.0],
+    )
+    sky = LightParameter(
+        type="directional",
+        frame="world",
+        direction=[0.3, 0.2, -1.0],
+        intensity=0.5,
+    )
+    return RenderEngineVtkParams(lights=[light, sky])
+
+
+@dataclass
+class RenderedCameraPorts:
+    """Ports and systems of a rendered camera added by :func:`add_rendered_camera`.
+
+    Attributes
+    ----------
+    features_px : output port (2r) ``[u1, v1, u2, v2, …]`` (px), NaN when invalid.
+    valid : output port (r), 1.0 / 0.0 per marker.
+    frame_index : output port (1), index of the frame on the outputs (−1 before the first).
+    color_image : output port (abstract ``ImageRgba8U``) of the sensor, rendered
+        on demand (the detector samples it at ``k / rate_hz``).
+    sensor : the ``RgbdSensor``.
+    detector : the ``MarkerDetector``.
+    """
+
+    features_px: OutputPort
+    valid: OutputPort
+    frame_index: OutputPort
+    color_image: OutputPort
+    sensor: RgbdSensor
+    detector: MarkerDetector
+
+
+def add_rendered_camera(
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    plant: MultibodyPlant,
+    camera_frame: Frame | str,
+    params: CameraParams,
+    renderer_name: str = "mmvs_vtk",
+    *,
+    detector_params: DetectorParams | None = None,
+    name: str = "rendered_camera",
+) -> RenderedCameraPorts:
+    """Adds an ``RgbdSensor`` on ``camera_frame`` and a ``MarkerDetector`` on its colour image.
+
+    Parameters
+    ----------
+    builder, scene_graph : the diagram under construction and its SceneGraph;
+        ``plant`` must be registered with ``scene_graph`` and finalized.
+    plant : the plant that holds ``camera_frame`` (the robot's).
+    camera_frame : the frame C of the camera (Drake's camera convention), or
+        its name in ``plant`` (e.g. ``"camera"``).
+    params : intrinsics and timing; the detector runs at ``params.rate_hz``
+        with ``params.latency_frames`` of latency (``noise_std_px`` is unused:
+        the image is the measurement).
+    renderer_name : name of the RenderEngineVtk in ``scene_graph``; it is
+        added (with :func:`render_engine_params`) if the SceneGraph does not
+        have it yet.
+    detector_params : detector thresholds (defaults if None).
+    name : prefix of the names of the added systems.
+
+    Returns
+    -------
+    RenderedCameraPorts
+    """
+    params.validate()
+    if isinstance(camera_frame, str):
+        camera_frame = plant.GetFrameByName(camera_frame)
+    if not scene_graph.HasRenderer(renderer_name):
+        scene_graph.AddRenderer(renderer_name, MakeRenderEngineVtk(render_engine_params()))
+    body = camera_frame.body()
+    parent_id = plant.GetBodyFrameIdOrThrow(body.index())
+    X_PB = camera_frame.GetFixedPoseInBodyFrame()
+    core = RenderCameraCore(
+        renderer_name,
+        camera_info(params),
+        ClippingRange(CLIPPING_NEAR_M, CLIPPING_FAR_M),
+        RigidTransform(),
+    )
+    color = ColorRenderCamera(core, False)
+    depth = DepthRenderCamera(core, DepthRange(CLIPPING_NEAR_M * 2.0, CLIPPING_FAR_M * 0.9))
+    sensor = builder.AddSystem(RgbdSensor(parent_id, X_PB, color, depth))
+    sensor.set_name(f"{name}_sensor")
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    detector = builder.AddSystem(MarkerDetector(params, detector_params))
+    detector.set_name(f"{name}_detector")
+    builder.Connect(sensor.color_image_output_port(), detector.GetInputPort("color_image"))
+    return RenderedCameraPorts(
+        features_px=detector.GetOutputPort("features_px"),
+        valid=detector.GetOutputPort("valid"),
+        frame_index=detector.GetOutputPort("frame_index"),
+        color_image=sensor.color_image_output_port(),
+        sensor=sensor,
+        detector=detector,
+    )
+
+
+def add_kinematic_target(
+    builder: DiagramBuilder, scene_graph: SceneGraph, name: str = "target_plant"
+) -> tuple[MultibodyPlant, InputPort]:
+    """Registers the target in its own (kinematic) MultibodyPlant with ``scene_graph``.
+
+    The plant is not added to the diagram: a
+    ``MultibodyPositionToGeometryPose`` turns the target's positions into the
+    poses of its geometry and feeds them to the SceneGraph.
+
+    Parameters
+    ----------
+    builder, scene_graph : the diagram under construction and its SceneGraph.
+    name : name of the plant (also its SceneGraph source name: must be unique).
+
+    Returns
+    -------
+    target_plant : the finalized plant of the target (use it, with its own
+        context, to compute marker positions).
+    positions : the input port (4) taking the target's positions
+        ``[x, y, ψ, mast_height]`` (m, m, rad, m; see ``add_target``).
+    """
+    target_plant = MultibodyPlant(0.0)
+    target_plant.set_name(name)
+    target_plant.RegisterAsSourceForSceneGraph(scene_graph)
+    add_target(target_plant)
+    target_plant.Finalize()
+    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(target_plant))
+    to_pose.set_name(f"{name}_to_pose")
+    builder.Connect(
+        to_pose.get_output_port(), scene_graph.get_source_pose_port(target_plant.get_source_id())
+    )
+    return target_plant, to_pose.get_input_port()
+
+
+def marker_positions_W(target_plant: MultibodyPlant, positions: np.ndarray) -> np.ndarray:
+    """World positions p_WM (r, 3, m) of the marker centres, marker 1 first.
+
+    ``positions`` are the target's ``[x, y, ψ, mast_height]``; ``target_plant``
+    is the plant returned by :func:`add_kinematic_target` (a fresh context of
+    it is used).
+    """
+    context = target_plant.CreateDefaultContext()
+    target_plant.SetPositions(context, np.asarray(positions, dtype=float))
+    return np.array(
+        [
+            target_plant.EvalBodyPoseInWorld(context, target_plant.GetBodyByName(b)).translation()
+            for b in MARKER_BODIES
+        ]
+    )

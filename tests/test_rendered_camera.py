@@ -1,0 +1,329 @@
+"""Rendered camera (RgbdSensor + RenderEngineVtk + MarkerDetector) against geometry.
+
+One diagram is built for the module: a SceneGraph with the robot (kinematic
+MultibodyPlant: positions from a ConstantVectorSource through
+MultibodyPositionToGeometryPose), the floor and a tall cylinder obstacle in the
+robot's plant, the target in a second kinematic plant (add_kinematic_target),
+the rendered camera on the robot's ``camera`` frame and a FrameRecorder. Each
+observation sets the poses and advances the Simulator over one frame instant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from PIL import Image
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+from mmvs_drake.robot.kinematics import RobotKinematics
+from mmvs_drake.robot.models import (
+    MARKER_RADIUS_M,
+    MARKER_SEPARATION_M,
+    add_floor,
+    add_mobile_manipulator,
+    add_obstacle,
+)
+from mmvs_drake.vision.camera import CameraParams, geometric_camera_frame
+from mmvs_drake.vision.detector import detect_markers, sphere_image_ellipse
+from mmvs_drake.vision.frame_recorder import FrameRecorder, save_gif, save_video
+from mmvs_drake.vision.projection import project
+from mmvs_drake.vision.rendered_camera import (
+    add_kinematic_target,
+    add_rendered_camera,
+    camera_info,
+    marker_positions_W,
+)
+
+pytestmark = pytest.mark.render
+
+PARAMS = CameraParams(noise_std_px=0.0)
+F = PARAMS.focal_px
+PERIOD = 1.0 / PARAMS.rate_hz
+#: Arm angles that make the forearm, hence the optical axis, horizontal (pitch 0).
+LEVEL_ARM = np.array([0.0, 0.3, -0.3])
+OBSTACLE_XY = (-6.0, 0.0)
+OBSTACLE_RADIUS = 0.15
+
+
+def _marker_positions(target: np.ndarray) -> np.ndarray:
+    """Closed form: the mast is at the target's centre, marker 2 at mast_height."""
+    x, y, _, h = target
+    return np.array([[x, y, h + MARKER_SEPARATION_M], [x, y, h]])
+
+
+@dataclass
+class Rig:
+    simulator: Simulator
+    robot_q: ConstantVectorSource
+    target_positions: ConstantVectorSource
+    target_plant: MultibodyPlant
+    ports: object
+    recorder: FrameRecorder
+    kinematics: RobotKinematics
+    camera_height: float
+    frame: int = 0
+
+    def observe(self, q: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Features and validity of the frame taken with the robot at q and the target."""
+        context = self.simulator.get_mutable_context()
+        for source, value in ((self.robot_q, q), (self.target_positions, target)):
+            source.get_mutable_source_value(source.GetMyContextFromRoot(context)).SetFromVector(
+                np.asarray(value, dtype=float)
+            )
+        # Exactly one frame instant, k·T, lies in ((k − ½)T, (k + ½)T].
+        self.simulator.AdvanceTo((self.frame + 0.5) * PERIOD)
+        self.frame += 1
+        det_context = self.ports.detector.GetMyContextFromRoot(context)
+        index = self.ports.frame_index.Eval(det_context)[0]
+        assert index == self.frame - 1
+        return (
+            self.ports.features_px.Eval(det_context).copy(),
+            self.ports.valid.Eval(det_context).copy(),
+        )
+
+    def geometric(self, q: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, ...]:
+        """GeometricCamera's frame (noise-free) for the same poses, and p_CM (2, 3)."""
+        X_WC = self.kinematics.X_WC(q)
+        p_WM = _marker_positions(target)
+        features, valid = geometric_camera_frame(
+            X_WC.rotation().matrix(), X_WC.translation(), p_WM, PARAMS, 0
+        )
+        p_CM = np.array([X_WC.inverse() @ p for p in p_WM])
+        return features, valid, p_CM
+
+
+@pytest.fixture(scope="module")
+def rig() -> Rig:
+    kinematics = RobotKinematics()
+    q_level = np.concatenate([[0.0, 0.0, 0.0], LEVEL_ARM])
+    camera_height = float(kinematics.X_WC(q_level).translation()[2])
+
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    robot = MultibodyPlant(0.0)
+    robot.set_name("robot_plant")
+    robot.RegisterAsSourceForSceneGraph(scene_graph)
+    add_mobile_manipulator(robot)
+    add_floor(robot)
+    # Tall enough to hide marker 2 (at camera height) but not marker 1 from 1 m in front.
+    add_obstacle(robot, OBSTACLE_XY, OBSTACLE_RADIUS, camera_height + 0.07)
+    robot.Finalize()
+    robot_q = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
+    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(robot))
+    builder.Connect(robot_q.get_output_port(), to_pose.get_input_port())
+    builder.Connect(
+        to_pose.get_output_port(), scene_graph.get_source_pose_port(robot.get_source_id())
+    )
+    target_plant, target_input = add_kinematic_target(builder, scene_graph)
+    target_positions = builder.AddSystem(ConstantVectorSource(np.array([2.0, 0.0, 0.0, 0.5])))
+    builder.Connect(target_positions.get_output_port(), target_input)
+    ports = add_rendered_camera(builder, scene_graph, robot, "camera", PARAMS)
+    recorder = builder.AddSystem(FrameRecorder(PERIOD, PARAMS.width_px, PARAMS.height_px))
+    builder.Connect(ports.color_image, recorder.get_input_port())
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    return Rig(
+        simulator,
+        robot_q,
+        target_positions,
+        target_plant,
+        ports,
+        recorder,
+        kinematics,
+        camera_height,
+    )
+
+
+def _level_robot(camera_xy: tuple[float, float], kinematics: RobotKinematics) -> np.ndarray:
+    """q of the robot facing +x with a level arm and its camera at ``camera_xy``."""
+    q = np.concatenate([[0.0, 0.0, 0.0], LEVEL_ARM])
+    p_WC = kinematics.X_WC(q).translation()
+    q[:2] = np.asarray(camera_xy) - p_WC[:2]
+    return q
+
+
+def _target_at(q: np.ndarray, kinematics: RobotKinematics, u: float, v: float, z: float):
+    """Target positions putting marker 2 at pixels (u, v) and depth z (m)."""
+    X_WC = kinematics.X_WC(q)
+    p_W2 = X_WC @ (z * np.array([u / F, v / F, 1.0]))
+    return np.array([p_W2[0], p_W2[1], 0.3, p_W2[2]])
+
+
+def test_target_positions_order_and_marker_positions(rig):
+    target = np.array([1.2, -0.7, 0.9, 0.55])
+    np.testing.assert_allclose(
+        marker_positions_W(rig.target_plant, target), _marker_positions(target), atol=1e-12
+    )
+    assert rig.target_plant.num_positions() == 4
+
+
+def test_principal_point_is_the_image_centre(rig):
+    """Marker 2 on the optical axis of a level camera is at u = v = 0 (no half-pixel shift)."""
+    info = camera_info(PARAMS)
+    assert (info.center_x(), info.center_y()) == (320.0, 240.0)
+    for depth in (0.9, 1.7):
+        q = _level_robot((0.0, 0.0), rig.kinematics)
+        features, valid = rig.observe(q, _target_at(q, rig.kinematics, 0.0, 0.0, depth))
+        np.testing.assert_array_equal(valid, [1.0, 1.0])
+        np.testing.assert_allclose(features[2:], [0.0, 0.0], atol=0.05)
+        assert abs(features[0]) < 0.05  # marker 1 is straight above, u1 = 0 too
+        assert features[1] < features[3]  # marker 1 above marker 2: v1 < v2
+
+
+def test_perspective_bias_of_an_off_axis_marker_is_the_sphere_image_centre(rig):
+    """At 0.8 m and u = ±250 px the centroid is 0.4 px outside the projection of the centre."""
+    q = _level_robot((0.0, 0.0), rig.kinematics)
+    for u in (-250.0, 250.0):
+        target = _target_at(q, rig.kinematics, u, 0.0, 0.8)
+        features, valid = rig.observe(q, target)
+        _, _, p_CM = rig.geometric(q, target)
+        centre, _, _ = sphere_image_ellipse(p_CM[1], MARKER_RADIUS_M, F)
+        projection = project(p_CM[1], F)[0]
+        np.testing.assert_array_equal(valid, [1.0, 1.0])
+        assert abs(centre[0] - projection[0]) > 0.35  # the bias is real …
+        np.testing.assert_allclose(features[2:], centre, atol=0.12)  # … and quantified
+        assert np.all(np.abs(features[2:] - projection) < 1.0)
+
+
+def test_rendered_features_match_geometric_camera_within_1px_at_20_poses(rig):
+    rng = np.random.default_rng(20240611)
+    raw, corrected = [], []
+    count = 0
+    while count < 20:
+        q = np.array(
+            [
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-np.pi, np.pi),
+                rng.uniform(-0.6, 0.6),
+                rng.uniform(0.0, 0.9),
+                rng.uniform(-1.3, -0.2),
+            ]
+        )
+        target = _target_at(
+            q,
+            rig.kinematics,
+            rng.uniform(-280.0, 280.0),
+            rng.uniform(-200.0, 200.0),
+            rng.uniform(0.8, 2.5),
+        )
+        target[2] = rng.uniform(-np.pi, np.pi)
+        if not 0.35 <= target[3] <= 1.5:  # mast_height within its range, markers above the body
+            continue
+        if np.hypot(*(target[:2] - q[:2])) < 0.8:  # no target inside the robot
+            continue
+        geometric, geometric_valid, p_CM = rig.geometric(q, target)
+        margin_ok = np.all(np.abs(geometric.reshape(2, 2)) < [290.0, 210.0])
+        if not (
+            geometric_valid.all() and margin_ok and np.all((p_CM[:, 2] > 0.8) & (p_CM[:, 2] < 2.5))
+        ):
+            continue
+        features, valid = rig.observe(q, target)
+        np.testing.assert_array_equal(valid, [1.0, 1.0])
+        raw.append(features - geometric)
+        centres = [sphere_image_ellipse(p, MARKER_RADIUS_M, F)[0] for p in p_CM]
+        corrected.append(features - np.concatenate(centres))
+        count += 1
+    raw, corrected = np.array(raw), np.array(corrected)
+    print(
+        f"rendered − geometric: max {np.abs(raw).max():.3f} px; "
+        f"rendered − sphere-image centre: max {np.abs(corrected).max():.3f} px, "
+        f"mean {np.round(corrected.mean(axis=0), 3)} px"
+    )
+    assert np.abs(raw).max() < 1.0
+    # What is left after the perspective correction is pixel sampling (≈ 0.1 px) and
+    # the mast, which hides a sliver of a marker's rim seen from below or above and
+    # moves v by up to ≈ 0.4 px (≈ 0.1 px on average here, always away from the mast).
+    assert np.abs(corrected).max() < 0.6
+    # No systematic offset in u (the mast is vertical: it does not bias u), none of
+    # half a pixel in v: a wrong pixel convention would show here.
+    mean = corrected.mean(axis=0)
+    assert abs(mean[0]) < 0.1 and abs(mean[2]) < 0.1
+    assert abs(mean[1]) < 0.25 and abs(mean[3]) < 0.25
+
+
+def test_marker_hidden_by_the_obstacle_is_flagged_not_guessed(rig):
+    x_o, y_o = OBSTACLE_XY
+    depth = 2.0
+    cases = {
+        "full": (y_o, [1.0, 0.0]),  # the line of sight to marker 2 crosses the cylinder's axis
+        "half": (y_o + OBSTACLE_RADIUS, [1.0, 0.0]),  # … is tangent to the cylinder
+        "clear": (y_o + 0.6, [1.0, 1.0]),  # … passes beside it
+    }
+    for name, (camera_y, expected_valid) in cases.items():
+        q = _level_robot((x_o - 1.0, camera_y), rig.kinematics)
+        target = _target_at(q, rig.kinematics, 0.0, 0.0, depth)
+        features, valid = rig.observe(q, target)
+        geometric, geometric_valid, _ = rig.geometric(q, target)
+        np.testing.assert_array_equal(geometric_valid, [1.0, 1.0])  # geometry does not know
+        np.testing.assert_array_equal(valid, expected_valid, err_msg=name)
+        assert np.all(np.isnan(features[2:])) == (expected_valid[1] == 0.0)
+        np.testing.assert_allclose(features[:2], geometric[:2], atol=1.0, err_msg=name)
+
+
+def test_marker_leaving_the_image_is_flagged(rig):
+    q = _level_robot((0.0, 0.0), rig.kinematics)
+    depth = 1.5
+    radius_px = F * MARKER_RADIUS_M / depth
+    half_width = 0.5 * PARAMS.width_px
+    for u, expected in (
+        (half_width - radius_px - 4.0, [1.0, 1.0]),  # whole, just inside
+        (half_width, [0.0, 0.0]),  # cut in half by the border
+        (half_width + 3.0 * radius_px, [0.0, 0.0]),  # entirely outside
+        (-half_width, [0.0, 0.0]),
+    ):
+        target = _target_at(q, rig.kinematics, u, 0.0, depth)
+        features, valid = rig.observe(q, target)
+        np.testing.assert_array_equal(valid, expected, err_msg=f"u = {u}")
+        if expected[0]:
+            geometric, _, _ = rig.geometric(q, target)
+            np.testing.assert_allclose(features, geometric, atol=1.0)
+        else:
+            assert np.all(np.isnan(features))
+
+
+def test_recorder_frames_are_what_the_detector_saw_and_make_a_gif(rig, tmp_path):
+    context = rig.simulator.get_mutable_context()
+    recorder_context = rig.recorder.GetMyContextFromRoot(context)
+    rig.recorder.clear(recorder_context)
+    first = rig.frame
+    count = 8
+    q = _level_robot((0.0, 0.0), rig.kinematics)
+    target = _target_at(q, rig.kinematics, -150.0, 40.0, 1.4)
+    features = []
+    for k in range(count):
+        q_k = q.copy()
+        q_k[2] = 0.02 * k  # the robot turns: every frame differs
+        features.append(rig.observe(q_k, target)[0])
+    frames = rig.recorder.frames(recorder_context)
+    times = rig.recorder.times(recorder_context)
+    assert len(frames) == count
+    np.testing.assert_allclose(times, (first + np.arange(count)) * PERIOD, atol=1e-9)
+    assert frames[0].shape == (PARAMS.height_px, PARAMS.width_px, 3)
+    for frame, seen in zip(frames, features, strict=True):
+        np.testing.assert_array_equal(detect_markers(frame)[0], seen)
+    path = save_gif(frames, tmp_path / "robot_view.gif", fps=PARAMS.rate_hz)
+    with Image.open(path) as gif:
+        assert gif.n_frames == count
+        assert gif.size == (PARAMS.width_px, PARAMS.height_px)
+    # Without imageio, an .mp4 request falls back to a GIF.
+    written = save_video(frames[:2], tmp_path / "robot_view.mp4", fps=PARAMS.rate_hz)
+    assert written.exists() and written.suffix in (".mp4", ".gif")
+
+
+def test_save_gif_rejects_bad_frames(tmp_path):
+    with pytest.raises(ValueError, match="frames"):
+        save_gif([], tmp_path / "x.gif", 30.0)
+    with pytest.raises(ValueError, match="fps"):
+        save_gif([np.zeros((4, 4, 3), np.uint8)], tmp_path / "x.gif", 0.0)
+    with pytest.raises(ValueError, match=r"frames\[1\]"):
+        save_gif(
+            [np.zeros((4, 4, 3), np.uint8), np.zeros((4, 4), np.uint8)], tmp_path / "x.gif", 5
+        )
