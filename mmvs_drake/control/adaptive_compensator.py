@@ -1,0 +1,479 @@
+"""Adaptive dynamic compensation, eqs. (16)-(18) and (24) of the paper.
+
+The compensator receives the velocity ``v_c`` asked for by the kinematic
+controller and the measured velocity ``v`` and sends the servo references::
+
+    ṽ     = v_c − v                                             (velocity error)
+    σ     = v̇_c + L_v tanh(L_v⁻¹ K_v ṽ)                         (17)
+    v_ref = M̂ σ + Ĉ(v) v_c = Φ(v, σ, v_c) χ̂                     (16), (18)
+    dχ̂/dt = γ⁻¹ Φᵀ H ṽ − γ⁻¹ Γ χ̂                              (24)
+
+Channels and parameters (``adaptation``)
+----------------------------------------
+``"platform"`` (the paper's experiments): only ``[u, ω]`` are compensated,
+with the Martins regressor (``mmvs_drake.robot.martins``), χ = [θ1 … θ6],
+l = 6; the arm channels get ``v_ref = v_c`` unchanged. All gains (H, K_v,
+L_v) then have 2 entries, γ⁻¹, Γ and χ̂(0) have 6.
+
+``"full"``: the arm joints are compensated as well. Each joint i has the
+servo model ``a_i θ̈_i + b_i θ̇_i = θ̇_ref,i`` (for a first-order servo with
+time constant τ_i: a_i = τ_i, b_i = 1), so its row of (16) is
+``θ̇_ref,i = a_i σ_{2+i} + b_i θ̇_c,i``. The parameter vector is
+``χ = [θ1 … θ6, a_1, b_1, a_2, b_2, a_3, b_3]``, l = 12, and H, K_v, L_v have
+5 entries.
+
+Every gain is thus sized by the compensated channels (2 or 5): a gain of an
+uncompensated channel would have no effect, and is not asked for.
+
+Modes
+-----
+``"adaptive"``: the full law above. ``"fixed"``: ``v_ref = Φ χ̂(0)``, no
+update (a fixed-parameter inverse-dynamics compensator). ``"none"``:
+``v_ref = v_c`` (no compensation; the robot's own servos only).
+
+The paper's model (2) does not depend on q for this robot (planar platform,
+servoed joints): Φ depends on v, σ and v_c only, so the block has no ``q``
+input.
+
+Lyapunov function
+-----------------
+For this model M̄ = diag(θ1, θ2[, a_i]) and H are diagonal, so H M̄ is
+symmetric positive definite, and along (2) with (16)-(17) and (24)::
+
+    M̄ dṽ/dt = −M̄ L_v tanh(L_v⁻¹ K_v ṽ) − C̄(v) ṽ − Φ χ̃                  (21)
+    V̇ = −ṽᵀ H M̄ L_v tanh(L_v⁻¹ K_v ṽ) − ṽᵀ H C̄(v) ṽ − χ̃ᵀ Γ χ̃ − χ̃ᵀ Γ χ  (26)
+
+with V of eq. (22) (:func:`lyapunov`). The cross terms ±ṽᵀHΦχ̃ cancel
+exactly; the paper's skew-symmetry step is not needed, ṽᵀHC̄ṽ ≥ 0 holds as
+long as the symmetric part of H C̄(v) is positive definite (for the published
+χ sets and the paper's H, for |ω| up to hundreds of rad/s). So Γ = 0 gives
+V̇ ≤ 0 in continuous time, and Γ > 0 gives V̇ ≤ −λ V + ρ (33) with
+ρ = ½ χᵀ Γ χ and λ = min(2 α₁ / λ_max(H M̄), minᵢ Γᵢ γᵢ⁻¹),
+α₁ = λ_min(sym(H C̄)) (Young's inequality on χ̃ᵀΓχ), hence
+V(t) ≤ max(V(0), ρ/λ).
+
+Discrete time
+-------------
+The block runs at ``rate_hz`` (default 30 Hz, the rate of the camera and of the
+kinematic controller that produces ``v_c``, so that the backward difference
+``D_k = (v_c,k − v_c,k−1) / T`` sees one step of the kinematic controller's
+staircase per sample; first sample ``D_0 = 0``). At each sample t_k, with
+T = 1/rate_hz:
+
+1. the law's signals: ``discretization="zoh"`` (default) takes them at t_k,
+   ``v̇_c ≈ D_k``, ``v_c,k``, ``v_k``; ``"midpoint"`` takes them at the middle
+   t_k + T/2 of the hold interval, ``v̇_c ≈ 2 D_k − D_{k−1}``,
+   ``v_c ≈ v_c,k + ½ T D_k`` and ``v ≈ v_k + ½ T σ_k`` (σ_k: eq. (17) at t_k;
+   under compensation v̇ ≈ σ);
+2. ``ṽ``, ``σ`` (17) and ``Φ`` (18) from those signals;
+3. explicit Euler step of (24): ``χ̂_{k+1} = χ̂_k + T (γ⁻¹ Φᵀ H ṽ − γ⁻¹ Γ χ̂_k)``;
+4. ``v_ref,k = Φ χ̂_{k+1}``, held until t_{k+1} (arm channels: ``v_c,k`` in
+   ``platform`` adaptation).
+
+Using the updated estimate in step 4 (a semi-implicit, "symplectic" Euler)
+makes the discrete update itself dissipative: with Γ = 0 the χ̃-part of V
+grows per step by ``T gᵀ χ̃_k + ½ T² gᵀ γ⁻¹ g`` (``g = Φᵀ H ṽ``) while the
+plant's cross term, driven by ``Φ χ̃_{k+1}``, removes ``T gᵀ χ̃_k + T² gᵀ γ⁻¹ g``
+to first order; with ``v_ref,k = Φ χ̂_k`` the net ``−½ T² gᵀ γ⁻¹ g`` would be
+``+½ T² gᵀ γ⁻¹ g``.
+
+What remains of the discretization in V:
+
+- the one-sample lag of the exchange between ṽ and χ̃: during the interval
+  the plant integrates ``M̄⁻¹ Φ χ̃`` into ṽ, the update sees it only at the
+  next sample. This can raise V at one sample by about
+  ``T² (Φχ̃)ᵀ H M̄⁻¹ (Φχ̃) ≤ (T ωₙ)² V``, with
+  ``ωₙ² = λ_max(γ^{-1/2} Φᵀ H M̄⁻¹ Φ γ^{-1/2})`` the natural frequency of that
+  exchange. ``T ωₙ`` must stay well below 1, or the discrete loop loses
+  stability: with the paper's H, M̄ ≈ diag(0.5, 0.2) and γ⁻¹ = 1, ωₙ ≈ 9 |Φ|
+  rad/s, about 30 rad/s for |ω| up to 2 rad/s: marginal at 30 Hz.
+  Lower γ⁻¹ or raise ``rate_hz`` for strong excitation.
+- the hold of the law over T while v, v_c and C(v) change, and the error of
+  the difference quotient: a disturbance of (21) of order
+  ``T (‖v̈_c‖ + ‖M̄⁻¹C̄‖ ‖v̇_c‖)`` with ``zoh``, O(T²) with ``midpoint``. It
+  leaves a floor of ṽ and a bias of χ̂ of the same order (χ̂ converges to the
+  parameters of the sampled loop, not exactly to χ), and V fluctuates at that
+  floor. With smooth, exciting v_c at 30 Hz the ``zoh`` bias is a few % on
+  θ1, θ2, θ4, θ6 and tens of % on the small θ3, θ5; ``midpoint`` brings all
+  of them below 1 %. ``midpoint`` extrapolates v_c, so it amplifies noise and
+  steps of v_c (a step gives a one-sample overshoot); ``zoh`` is the default.
+
+In continuous time (T → 0) both vanish and Γ = 0 gives V̇ ≤ 0 exactly. v_ref,
+χ̂ and the diagnostics are held discrete state, so runs are deterministic and
+no output depends on an input directly (no algebraic loop with the plant).
+"""
+
+# No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
+# reads the dataclass field types at run time.
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from mmvs_drake.checks import (
+    require_in,
+    require_nonnegative_diagonal,
+    require_positive,
+    require_positive_diagonal,
+)
+from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, martins_control_regressor
+
+NUM_V = 5
+NUM_JOINTS = 3
+MODES = ("adaptive", "fixed", "none")
+ADAPTATIONS = ("platform", "full")
+DISCRETIZATIONS = ("zoh", "midpoint")
+
+
+def num_channels(adaptation: str) -> int:
+    """Number of compensated velocity channels: 2 (``platform``) or 5 (``full``)."""
+    require_in("adaptation", adaptation, ADAPTATIONS)
+    return 2 if adaptation == "platform" else NUM_V
+
+
+def num_parameters(adaptation: str) -> int:
+    """Number l of adapted parameters: 6 (``platform``) or 12 (``full``)."""
+    require_in("adaptation", adaptation, ADAPTATIONS)
+    return 6 if adaptation == "platform" else 6 + 2 * NUM_JOINTS
+
+
+def full_chi(chi_platform, joint_time_constants_s) -> np.ndarray:
+    """χ (12,) of the ``full`` adaptation for first-order joint servos.
+
+    ``[θ1 … θ6, a_1, b_1, a_2, b_2, a_3, b_3]`` with ``a_i = τ_i`` (s) and
+    ``b_i = 1``.
+    """
+    chi_platform = np.asarray(chi_platform, dtype=float).reshape(6)
+    tau = np.asarray(joint_time_constants_s, dtype=float).reshape(NUM_JOINTS)
+    joints = np.column_stack([tau, np.ones(NUM_JOINTS)]).reshape(-1)
+    return np.concatenate([chi_platform, joints])
+
+
+def inertia_matrix(chi: np.ndarray, adaptation: str) -> np.ndarray:
+    """M̄ of eq. (2) for the compensated channels, from a parameter vector χ.
+
+    ``platform``: diag(θ1, θ2); ``full``: diag(θ1, θ2, a_1, a_2, a_3).
+    """
+    chi = np.asarray(chi, dtype=float).reshape(num_parameters(adaptation))
+    if adaptation == "platform":
+        return np.diag(chi[:2])
+    return np.diag(np.concatenate([chi[:2], chi[6::2]]))
+
+
+def control_regressor(
+    sigma: np.ndarray, v: np.ndarray, v_c: np.ndarray, adaptation: str
+) -> np.ndarray:
+    """Regressor Φ of the control law (16)/(18): ``v_ref = Φ χ̂`` on the compensated channels.
+
+    Parameters
+    ----------
+    sigma : σ of eq. (17) for the compensated channels (2 or 5), or all 5
+        channels (only the first 2 are used for ``platform``).
+    v : measured velocity ``[u, ω, …]`` (≥ 2 entries; only u, ω are used).
+    v_c : commanded velocity, same size as ``sigma``.
+    adaptation : ``"platform"`` (Φ is 2×6, Martins rows) or ``"full"``
+        (Φ is 5×12; row 2+i has ``σ_{2+i}`` in column 6+2i and ``θ̇_c,i`` in
+        column 7+2i).
+    """
+    n = num_channels(adaptation)
+    sigma = np.asarray(sigma, dtype=float).reshape(-1)
+    v = np.asarray(v, dtype=float).reshape(-1)
+    v_c = np.asarray(v_c, dtype=float).reshape(-1)
+    if sigma.size < n or v_c.size < n or v.size < 2:
+        raise ValueError(
+            f"control_regressor({adaptation!r}) needs sigma and v_c with ≥ {n} entries and v "
+            f"with ≥ 2, got {sigma.size}, {v_c.size}, {v.size}"
+        )
+    platform = martins_control_regressor(sigma[:2], v[:2], v_c[:2])
+    if adaptation == "platform":
+        return platform
+    phi = np.zeros((NUM_V, num_parameters("full")))
+    phi[:2, :6] = platform
+    for i in range(NUM_JOINTS):
+        phi[2 + i, 6 + 2 * i] = sigma[2 + i]
+        phi[2 + i, 7 + 2 * i] = v_c[2 + i]
+    return phi
+
+
+def sigma_term(
+    v_c_dot: np.ndarray, v_tilde: np.ndarray, K_v: np.ndarray, L_v: np.ndarray
+) -> np.ndarray:
+    """σ = v̇_c + L_v tanh(L_v⁻¹ K_v ṽ), eq. (17), with K_v, L_v diagonal (given as diagonals).
+
+    Units: ``v̇_c`` in m/s², rad/s²; ``K_v`` in 1/s; ``L_v`` in the units of
+    σ (the saturation of the feedback acceleration).
+    """
+    K_v = np.asarray(K_v, dtype=float)
+    L_v = np.asarray(L_v, dtype=float)
+    return np.asarray(v_c_dot, dtype=float) + L_v * np.tanh(
+        K_v * np.asarray(v_tilde, dtype=float) / L_v
+    )
+
+
+def update_rate(
+    Phi: np.ndarray,
+    H: np.ndarray,
+    v_tilde: np.ndarray,
+    gamma_inv: np.ndarray,
+    Gamma: np.ndarray,
+    chi_hat: np.ndarray,
+) -> np.ndarray:
+    """dχ̂/dt = γ⁻¹ Φᵀ H ṽ − γ⁻¹ Γ χ̂, eq. (24); H, γ⁻¹, Γ given as diagonals."""
+    gamma_inv = np.asarray(gamma_inv, dtype=float)
+    return gamma_inv * (
+        np.asarray(Phi, dtype=float).T @ (np.asarray(H, dtype=float) * v_tilde)
+        - np.asarray(Gamma, dtype=float) * np.asarray(chi_hat, dtype=float)
+    )
+
+
+def lyapunov(
+    v_tilde: np.ndarray,
+    chi_tilde: np.ndarray,
+    H: np.ndarray,
+    M_bar: np.ndarray,
+    gamma: np.ndarray,
+) -> float:
+    """V = ½ ṽᵀ H M̄ ṽ + ½ χ̃ᵀ γ χ̃, eq. (22) (the OCR's "H M~" is H M̄).
+
+    Parameters
+    ----------
+    v_tilde : velocity error of the compensated channels (2 or 5).
+    chi_tilde : χ̂ − χ (l).
+    H : diagonal of H (2 or 5).
+    M_bar : M̄ (n×n matrix) or its diagonal (n), e.g. :func:`inertia_matrix`.
+    gamma : diagonal of γ (l), i.e. ``1 / gamma_inv``.
+    """
+    v_tilde = np.asarray(v_tilde, dtype=float)
+    chi_tilde = np.asarray(chi_tilde, dtype=float)
+    M_bar = np.asarray(M_bar, dtype=float)
+    if M_bar.ndim == 1:
+        M_bar = np.diag(M_bar)
+    HM = np.asarray(H, dtype=float)[:, None] * M_bar
+    return float(0.5 * v_tilde @ HM @ v_tilde + 0.5 * chi_tilde @ (np.asarray(gamma) * chi_tilde))
+
+
+def _default_list(values) -> list[float]:
+    return [float(x) for x in values]
+
+
+@dataclass
+class AdaptiveParams:
+    """Parameters of :class:`AdaptiveCompensator` (defaults: ``platform`` adaptation).
+
+    Attributes
+    ----------
+    mode : ``"adaptive"``, ``"fixed"`` or ``"none"`` (see the module docstring).
+    adaptation : ``"platform"`` (l = 6, 2 channels) or ``"full"`` (l = 12, 5 channels).
+    chi_hat0 : χ̂(0), l entries. Default: the Pioneer 3DX-without-laser set, the
+        default χ of ``ReducedPlantParams`` (a scenario sets its own, e.g. 25 % off).
+    gamma_inv : diagonal of γ⁻¹ (l entries, > 0). Default 1 (the literature
+        uses 0.5 to 2).
+    Gamma : diagonal of the σ-modification Γ (l entries, ≥ 0; 0 disables the
+        leakage). Default 1e-3 (the literature uses 1e-4 to 1e-3).
+    H : diagonal of H in (24) (2 or 5 entries, > 0). Default the paper's
+        diag(33.4, 16.7).
+    K_v : diagonal of K_v in (17) (1/s; 2 or 5 entries, > 0). Default 4 1/s:
+        with the 30 Hz hold the sampled error loop of a platform channel
+        (plant pole θ4/θ1 ≈ 1.8–3.8 1/s) stays far below its deadbeat gain
+        (≈ 30 1/s at 30 Hz).
+    L_v : diagonal of L_v in (17) (the saturation of the feedback
+        acceleration, m/s² and rad/s²; 2 or 5 entries, > 0). Default
+        [1.0 m/s², 2.0 rad/s²].
+    rate_hz : control rate (Hz, > 0). Default 30 Hz, the camera's and the
+        kinematic controller's rate (see the module docstring).
+    """
+
+    mode: str = "adaptive"
+    adaptation: str = "platform"
+    chi_hat0: list[float] = field(default_factory=lambda: _default_list(CHI_P3DX_WITHOUT_LASER))
+    gamma_inv: list[float] = field(default_factory=lambda: [1.0] * 6)
+    Gamma: list[float] = field(default_factory=lambda: [1e-3] * 6)
+    H: list[float] = field(default_factory=lambda: [33.4, 16.7])
+    K_v: list[float] = field(default_factory=lambda: [4.0, 4.0])
+    L_v: list[float] = field(default_factory=lambda: [1.0, 2.0])
+    rate_hz: float = 30.0
+    discretization: str = "zoh"
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "adaptive") -> None:
+        """Raise ``ValueError`` naming the field of a wrong mode, size or gain."""
+        require_in(f"{prefix}.mode", self.mode, MODES)
+        require_in(f"{prefix}.adaptation", self.adaptation, ADAPTATIONS)
+        require_in(f"{prefix}.discretization", self.discretization, DISCRETIZATIONS)
+        n = num_channels(self.adaptation)
+        l = num_parameters(self.adaptation)
+        sizes = f" for adaptation {self.adaptation!r}"
+        for name, values, size, check in (
+            ("H", self.H, n, require_positive_diagonal),
+            ("K_v", self.K_v, n, require_positive_diagonal),
+            ("L_v", self.L_v, n, require_positive_diagonal),
+            ("gamma_inv", self.gamma_inv, l, require_positive_diagonal),
+            ("Gamma", self.Gamma, l, require_nonnegative_diagonal),
+        ):
+            if np.asarray(values).reshape(-1).size != size:
+                raise ValueError(
+                    f"{prefix}.{name} must have {size} entries{sizes}, "
+                    f"got {np.asarray(values).reshape(-1).size}"
+                )
+            check(f"{prefix}.{name}", values, size)
+        chi0 = np.asarray(self.chi_hat0, dtype=float).reshape(-1)
+        if chi0.size != l:
+            raise ValueError(f"{prefix}.chi_hat0 must have {l} entries{sizes}, got {chi0.size}")
+        if not np.all(np.isfinite(chi0)):
+            raise ValueError(f"{prefix}.chi_hat0 must be finite, got {list(chi0)}")
+        require_positive(f"{prefix}.rate_hz", self.rate_hz)
+
+
+@dataclass(frozen=True)
+class CompensatorStep:
+    """Result of one sample of the compensator (numpy arrays)."""
+
+    chi_hat: np.ndarray  # χ̂_{k+1} (l)
+    v_ref: np.ndarray  # (5), held until the next sample
+    v_tilde: np.ndarray  # ṽ_k = v_c,k − v_k at the sample (5)
+    sigma: np.ndarray  # σ used in Φ (5); 0 on uncompensated channels and in mode "none"
+    v_c_dot: np.ndarray  # backward difference D_k = (v_c,k − v_c,k−1)/T (5)
+
+
+def compensator_step(
+    params: AdaptiveParams,
+    chi_hat: np.ndarray,
+    v_c: np.ndarray,
+    v: np.ndarray,
+    v_c_prev: np.ndarray | None = None,
+    v_c_dot_prev: np.ndarray | None = None,
+) -> CompensatorStep:
+    """One sample t_k of the discrete compensator (see the module docstring).
+
+    Parameters
+    ----------
+    params : validated parameters (``rate_hz`` gives T = 1/rate_hz).
+    chi_hat : χ̂_k (l).
+    v_c, v : commanded and measured velocity (5) at t_k (m/s, rad/s).
+    v_c_prev : v_c,k−1, or None at the first sample (then D_k = 0).
+    v_c_dot_prev : D_k−1, or None when not available (first two samples);
+        used by ``discretization="midpoint"`` only.
+    """
+    v_c = np.asarray(v_c, dtype=float).reshape(NUM_V)
+    v = np.asarray(v, dtype=float).reshape(NUM_V)
+    chi_hat = np.asarray(chi_hat, dtype=float)
+    T = 1.0 / params.rate_hz
+    D = np.zeros(NUM_V) if v_c_prev is None else (v_c - np.asarray(v_c_prev, dtype=float)) / T
+    v_tilde = v_c - v
+    if params.mode == "none":
+        return CompensatorStep(chi_hat.copy(), v_c.copy(), v_tilde, np.zeros(NUM_V), D)
+    n = num_channels(params.adaptation)
+    if params.discretization == "zoh":
+        v_c_s, v_s, a_c = v_c, v, D
+    else:  # "midpoint": the law at t_k + T/2, the middle of the hold interval
+        a_c = D if v_c_dot_prev is None else 2.0 * D - np.asarray(v_c_dot_prev, dtype=float)
+        v_c_s = v_c + 0.5 * T * D
+        sigma_k = np.zeros(NUM_V)
+        sigma_k[:n] = sigma_term(a_c[:n], v_tilde[:n], params.K_v, params.L_v)
+        v_s = v + 0.5 * T * sigma_k
+    v_tilde_s = v_c_s - v_s
+    sigma = np.zeros(NUM_V)
+    sigma[:n] = sigma_term(a_c[:n], v_tilde_s[:n], params.K_v, params.L_v)
+    phi = control_regressor(sigma, v_s, v_c_s, params.adaptation)
+    if params.mode == "adaptive":
+        chi_next = chi_hat + T * update_rate(
+            phi, params.H, v_tilde_s[:n], params.gamma_inv, params.Gamma, chi_hat
+        )
+    else:
+        chi_next = chi_hat.copy()
+    v_ref = v_c.copy()
+    v_ref[:n] = phi @ chi_next
+    return CompensatorStep(chi_next, v_ref, v_tilde, sigma, D)
+
+
+class AdaptiveCompensator(LeafSystem):
+    """Discrete adaptive dynamic compensator (eqs. 16-18, 24) at ``params.rate_hz``.
+
+    Ports
+    -----
+    input ``v_c`` (5): commanded velocity from the kinematic controller
+    ``[u, ω, θ̇1, θ̇2, θ̇3]`` (m/s, rad/s).
+    input ``v`` (5): measured robot velocity, same order.
+    output ``v_ref`` (5): servo references, held between samples.
+    output ``chi_hat`` (l): current estimate χ̂.
+    output ``v_tilde`` (5): ṽ = v_c − v at the last sample.
+    output ``sigma`` (5): σ of eq. (17) at the last sample (0 on uncompensated
+    channels and in mode ``none``).
+
+    All outputs are discrete state (no direct feedthrough). Before the first
+    sample (t = 0 in a Simulator) ``v_ref`` is 0 and ``chi_hat`` is χ̂(0).
+    """
+
+    def __init__(self, params: AdaptiveParams | None = None):
+        super().__init__()
+        self._params = params if params is not None else AdaptiveParams()
+        self._params.validate()
+        l = num_parameters(self._params.adaptation)
+        self._v_c_port = self.DeclareVectorInputPort("v_c", NUM_V)
+        self._v_port = self.DeclareVectorInputPort("v", NUM_V)
+        self._chi_hat = self.DeclareDiscreteState(np.asarray(self._params.chi_hat0, dtype=float))
+        self._v_ref = self.DeclareDiscreteState(NUM_V)
+        self._v_tilde = self.DeclareDiscreteState(NUM_V)
+        self._sigma = self.DeclareDiscreteState(NUM_V)
+        self._v_c_prev = self.DeclareDiscreteState(NUM_V)
+        self._v_c_dot_prev = self.DeclareDiscreteState(NUM_V)
+        self._num_samples = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._params.rate_hz, 0.0, self._update)
+        self.DeclareStateOutputPort("v_ref", self._v_ref)
+        self.DeclareStateOutputPort("chi_hat", self._chi_hat)
+        self.DeclareStateOutputPort("v_tilde", self._v_tilde)
+        self.DeclareStateOutputPort("sigma", self._sigma)
+        self._num_parameters = l
+
+    @property
+    def params(self) -> AdaptiveParams:
+        """The parameters of this block."""
+        return self._params
+
+    @property
+    def num_parameters(self) -> int:
+        """l, the size of χ̂."""
+        return self._num_parameters
+
+    def set_chi_hat(self, context: Context, chi_hat: np.ndarray) -> None:
+        """Overwrite χ̂ in this block's context or in a root (diagram) context."""
+        chi_hat = np.asarray(chi_hat, dtype=float).reshape(-1)
+        if chi_hat.size != self._num_parameters:
+            raise ValueError(
+                f"AdaptiveCompensator.set_chi_hat: chi_hat must have {self._num_parameters} "
+                f"entries, got {chi_hat.size}"
+            )
+        self.GetMyMutableContextFromRoot(context).SetDiscreteState(self._chi_hat, chi_hat)
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        v_c = self._v_c_port.Eval(context)
+        v = self._v_port.Eval(context)
+        if not (np.all(np.isfinite(v_c)) and np.all(np.isfinite(v))):
+            raise ValueError(
+                f"AdaptiveCompensator: inputs must be finite, got v_c={list(v_c)}, v={list(v)}"
+            )
+        count = context.get_discrete_state(self._num_samples).GetAtIndex(0)
+        v_c_prev = (
+            context.get_discrete_state(self._v_c_prev).CopyToVector() if count >= 1 else None
+        )
+        v_c_dot_prev = (
+            context.get_discrete_state(self._v_c_dot_prev).CopyToVector() if count >= 2 else None
+        )
+        step = compensator_step(
+            self._params,
+            context.get_discrete_state(self._chi_hat).CopyToVector(),
+            v_c,
+            v,
+            v_c_prev,
+            v_c_dot_prev,
+        )
+        discrete_state.set_value(self._chi_hat, step.chi_hat)
+        discrete_state.set_value(self._v_ref, step.v_ref)
+        discrete_state.set_value(self._v_tilde, step.v_tilde)
+        discrete_state.set_value(self._sigma, step.sigma)
+        discrete_state.set_value(self._v_c_prev, v_c)
+        discrete_state.set_value(self._v_c_dot_prev, step.v_c_dot)
+        discrete_state.set_value(self._num_samples, [count + 1.0])
