@@ -402,7 +402,7 @@ def test_adaptation_converges_and_lyapunov_never_increases():
     tolerance on V: per sample, V may rise by at most (T ω̄ₙ)² V_k, the
     one-sample lag of the ṽ/χ̃ exchange, ω̄ₙ² = max_k λ_max(γ^{-1/2} Φ_kᵀ H
     M̄⁻¹ Φ_k γ^{-1/2}); it vanishes as T². Measured: the largest rise is
-    ≈ 0.15 of that bound.
+    ≈ 0.18 of that bound.
     """
     gamma_inv = np.array([1.0, 1.0, 1.0, 1.0, 3.0, 1.0])
     params = _params(

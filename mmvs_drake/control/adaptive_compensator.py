@@ -45,8 +45,8 @@ symmetric positive definite, and along (2) with (16)-(17) and (24)::
 
 with V of eq. (22) (:func:`lyapunov`). The cross terms ±ṽᵀHΦχ̃ cancel
 exactly; the paper's skew-symmetry step is not needed, ṽᵀHC̄ṽ ≥ 0 holds as
-long as the symmetric part of H C̄(v) is positive definite (for the published
-χ sets and the paper's H, for |ω| up to hundreds of rad/s). So Γ = 0 gives
+long as the symmetric part of H C̄(v) is positive definite (with the paper's
+H and the published χ sets: for |ω| below about 50 rad/s). So Γ = 0 gives
 V̇ ≤ 0 in continuous time, and Γ > 0 gives V̇ ≤ −λ V + ρ (33) with
 ρ = ½ χᵀ Γ χ and λ = min(2 α₁ / λ_max(H M̄), minᵢ Γᵢ γᵢ⁻¹),
 α₁ = λ_min(sym(H C̄)) (Young's inequality on χ̃ᵀΓχ), hence
@@ -275,13 +275,17 @@ class AdaptiveParams:
         diag(33.4, 16.7).
     K_v : diagonal of K_v in (17) (1/s; 2 or 5 entries, > 0). Default 4 1/s:
         with the 30 Hz hold the sampled error loop of a platform channel
-        (plant pole θ4/θ1 ≈ 1.8–3.8 1/s) stays far below its deadbeat gain
-        (≈ 30 1/s at 30 Hz).
+        (plant poles θ4/θ1, θ6/θ2 ≈ 1.8–4.9 1/s for the published sets) stays
+        far below its deadbeat gain (≈ 28–29 1/s at 30 Hz).
     L_v : diagonal of L_v in (17) (the saturation of the feedback
         acceleration, m/s² and rad/s²; 2 or 5 entries, > 0). Default
         [1.0 m/s², 2.0 rad/s²].
     rate_hz : control rate (Hz, > 0). Default 30 Hz, the camera's and the
         kinematic controller's rate (see the module docstring).
+    discretization : ``"zoh"`` (default: the law evaluated at the sample) or
+        ``"midpoint"`` (the law at the middle of the hold interval; O(T²)
+        instead of O(T) sampling error, for smooth, low-noise v_c). See the
+        module docstring.
     """
 
     mode: str = "adaptive"
