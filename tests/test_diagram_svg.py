@@ -530,3 +530,38 @@ def test_graphviz_method_needs_dot(monkeypatch):
     monkeypatch.setattr(diagram_svg.shutil, "which", lambda name: None)
     with pytest.raises(FileNotFoundError, match="dot"):
         diagram_svg._graphviz_svg(loop_diagram())
+
+
+def test_write_diagram_svg_of_the_experiment_diagram(tmp_path, monkeypatch):
+    import mmvs_drake.experiments.diagram as experiment_diagram
+    from mmvs_drake.scenarios.scenario import Scenario
+
+    built = []
+    real_build = experiment_diagram.build_diagram
+
+    def recording_build(scenario):
+        built.append(real_build(scenario))
+        return built[-1]
+
+    monkeypatch.setattr(experiment_diagram, "build_diagram", recording_build)
+    out = write_diagram_svg(Scenario(name="svg_check"), tmp_path / "fig3.svg")
+    root = ET.parse(out).getroot()
+    diagram = built[0].diagram
+    names = {s.get_name() for s in diagram.GetSystems()}
+    loggers = {
+        s.get_name()
+        for s in diagram.GetSystems()
+        if short_type_name(s.GetSystemType()) == "VectorLogSink"
+    }
+    assert len(loggers) == len(built[0].loggers) > 0
+    rects = boxes(root, kinds=("node",))
+    assert set(rects) == names - loggers
+    assert {(p.get("data-from"), p.get("data-to")) for p in paths(root)} == connections(
+        diagram, skip=loggers
+    )
+    assert len([t for t in texts(root) if "\u2190" in t]) == len(loggers)
+    for (na, a), (nb, b) in itertools.combinations(rects.items(), 2):
+        assert not overlap(a, b), (na, nb)
+    feedback = [p.get("data-from") for p in paths(root, "feedback")]
+    assert "adaptive_compensator.v_ref" in feedback
+    assert len(feedback) <= 4
