@@ -81,8 +81,8 @@ def test_camera_frame_follows_drake_convention_at_home(kin):
     np.testing.assert_allclose(R[:, 2], [1, 0, 0], atol=1e-12)  # optical axis forward
     np.testing.assert_allclose(R[:, 0], [0, -1, 0], atol=1e-12)  # +x right
     np.testing.assert_allclose(R[:, 1], [0, 0, -1], atol=1e-12)  # +y down
-    # Arm base 0.12 m ahead of P, shoulder at 0.407 m, 0.20 + 0.18 + 0.02 m of links.
-    np.testing.assert_allclose(X_WC.translation(), [0.52, 0.0, 0.407], atol=1e-12)
+    # Arm base 0.12 m ahead of P, shoulder at 0.557 m (riser), 0.20 + 0.18 + 0.02 m of links.
+    np.testing.assert_allclose(X_WC.translation(), [0.52, 0.0, 0.557], atol=1e-12)
 
 
 def test_arm_manipulability_closed_form(kin):

@@ -114,6 +114,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 from mmvs_drake.checks import (
     require_in,
     require_nonnegative_diagonal,
+    require_offset,
     require_positive,
     require_positive_diagonal,
 )
@@ -282,6 +283,8 @@ class AdaptiveParams:
         [1.0 m/s², 2.0 rad/s²].
     rate_hz : control rate (Hz, > 0). Default 30 Hz, the camera's and the
         kinematic controller's rate (see the module docstring).
+    offset_s : time of the first periodic update (s), 0 <= offset_s < 1/rate_hz
+        (the full diagram runs the compensator just after the controller).
     discretization : ``"zoh"`` (default: the law evaluated at the sample) or
         ``"midpoint"`` (the law at the middle of the hold interval; O(T²)
         instead of O(T) sampling error, for smooth, low-noise v_c). See the
@@ -297,6 +300,7 @@ class AdaptiveParams:
     K_v: list[float] = field(default_factory=lambda: [4.0, 4.0])
     L_v: list[float] = field(default_factory=lambda: [1.0, 2.0])
     rate_hz: float = 30.0
+    offset_s: float = 0.0
     discretization: str = "zoh"
 
     def __post_init__(self) -> None:
@@ -329,6 +333,7 @@ class AdaptiveParams:
         if not np.all(np.isfinite(chi0)):
             raise ValueError(f"{prefix}.chi_hat0 must be finite, got {list(chi0)}")
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
 
 
 @dataclass(frozen=True)
@@ -425,7 +430,9 @@ class AdaptiveCompensator(LeafSystem):
         self._v_c_prev = self.DeclareDiscreteState(NUM_V)
         self._v_c_dot_prev = self.DeclareDiscreteState(NUM_V)
         self._num_samples = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._params.rate_hz, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            1.0 / self._params.rate_hz, self._params.offset_s, self._update
+        )
         self.DeclareStateOutputPort("v_ref", self._v_ref)
         self.DeclareStateOutputPort("chi_hat", self._chi_hat)
         self.DeclareStateOutputPort("v_tilde", self._v_tilde)

@@ -61,7 +61,9 @@ class ReducedPlantParams:
         Optional path of a YAML file holding χ, e.g. the identification result
         ``mmvs_drake/robot/data/chi_identified.yaml``. Format: a mapping with
         key ``chi: [θ1, …, θ6]`` and any other (metadata) keys. A relative path
-        is taken relative to the current directory. Empty string: not set.
+        is taken relative to the current directory, or else to the repository
+        root (so ``mmvs_drake/robot/data/chi_identified.yaml`` works from
+        anywhere). Empty string: not set.
     """
 
     chi: list[float] = field(default_factory=lambda: [float(c) for c in CHI_P3DX_WITHOUT_LASER])
@@ -101,6 +103,9 @@ def load_chi_file(path: str | Path, name: str = "chi_file") -> np.ndarray:
         If the file is not a mapping with a valid ``chi`` entry.
     """
     p = Path(path).expanduser()
+    if not p.is_absolute() and not p.is_file():
+        in_repo = Path(__file__).resolve().parents[2] / p
+        p = in_repo if in_repo.is_file() else p
     if not p.is_file():
         raise FileNotFoundError(f"{name}: no such file {str(path)!r} (resolved to {p.resolve()})")
     with p.open(encoding="utf-8") as stream:
