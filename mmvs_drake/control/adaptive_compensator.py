@@ -98,6 +98,21 @@ What remains of the discretization in V:
   of them below 1 %. ``midpoint`` extrapolates v_c, so it amplifies noise and
   steps of v_c (a step gives a one-sample overshoot); ``zoh`` is the default.
 
+Reference filter
+----------------
+v_c is a staircase: the kinematic controller updates it at the camera rate.
+Its backward difference is a train of spikes, and at each sample the error
+``ṽ = v_c − v`` is largest exactly when σ is (the plant has not yet
+responded to the new step), so ``Φᵀ H ṽ`` has a positive mean in the θ1, θ2
+entries and the estimate of the inertia drifts up, however small γ⁻¹ (it
+drifts more slowly). ``reference_filter_s = τ_f > 0`` removes the cause: the
+compensator tracks the filtered command ``v_f = v_c/(τ_f s + 1)``, computed
+exactly at every sample (the staircase is piecewise constant), whose
+derivative ``(v_c − v_f)/τ_f`` is bounded and known without differencing.
+With τ_f of a few samples the filter's lag is small against the kinematic
+loop (time constant 1/K ≈ 8 s) and the block can run faster than the camera
+(e.g. 100 Hz), giving the servos a smooth reference.
+
 In continuous time (T → 0) both vanish and Γ = 0 gives V̇ ≤ 0 exactly. v_ref,
 χ̂ and the diagnostics are held discrete state, so runs are deterministic and
 no output depends on an input directly (no algebraic loop with the plant).
@@ -113,6 +128,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from mmvs_drake.checks import (
     require_in,
+    require_nonnegative,
     require_nonnegative_diagonal,
     require_offset,
     require_positive,
@@ -285,6 +301,12 @@ class AdaptiveParams:
         kinematic controller's rate (see the module docstring).
     offset_s : time of the first periodic update (s), 0 <= offset_s < 1/rate_hz
         (the full diagram runs the compensator just after the controller).
+    reference_filter_s : time constant τ_f (s, ≥ 0) of a first-order filter of
+        the kinematic command, ``v_f = v_c / (τ_f s + 1)``; the compensator then
+        tracks v_f and takes v̇_c from the filter exactly, ``(v_c − v_f)/τ_f``,
+        instead of differencing the staircase v_c. 0 (default): no filter, the
+        paper's law with the backward difference. See "Reference filter" in the
+        module docstring.
     discretization : ``"zoh"`` (default: the law evaluated at the sample) or
         ``"midpoint"`` (the law at the middle of the hold interval; O(T²)
         instead of O(T) sampling error, for smooth, low-noise v_c). See the
@@ -301,6 +323,7 @@ class AdaptiveParams:
     L_v: list[float] = field(default_factory=lambda: [1.0, 2.0])
     rate_hz: float = 30.0
     offset_s: float = 0.0
+    reference_filter_s: float = 0.0
     discretization: str = "zoh"
 
     def __post_init__(self) -> None:
@@ -334,6 +357,7 @@ class AdaptiveParams:
             raise ValueError(f"{prefix}.chi_hat0 must be finite, got {list(chi0)}")
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
         require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
+        require_nonnegative(f"{prefix}.reference_filter_s", self.reference_filter_s)
 
 
 @dataclass(frozen=True)
@@ -354,6 +378,7 @@ def compensator_step(
     v: np.ndarray,
     v_c_prev: np.ndarray | None = None,
     v_c_dot_prev: np.ndarray | None = None,
+    v_c_dot: np.ndarray | None = None,
 ) -> CompensatorStep:
     """One sample t_k of the discrete compensator (see the module docstring).
 
@@ -365,12 +390,19 @@ def compensator_step(
     v_c_prev : v_c,k−1, or None at the first sample (then D_k = 0).
     v_c_dot_prev : D_k−1, or None when not available (first two samples);
         used by ``discretization="midpoint"`` only.
+    v_c_dot : when given, the known derivative of v_c (5) used instead of the
+        backward difference (the reference filter's).
     """
     v_c = np.asarray(v_c, dtype=float).reshape(NUM_V)
     v = np.asarray(v, dtype=float).reshape(NUM_V)
     chi_hat = np.asarray(chi_hat, dtype=float)
     T = 1.0 / params.rate_hz
-    D = np.zeros(NUM_V) if v_c_prev is None else (v_c - np.asarray(v_c_prev, dtype=float)) / T
+    if v_c_dot is not None:
+        D = np.asarray(v_c_dot, dtype=float).reshape(NUM_V)
+    elif v_c_prev is None:
+        D = np.zeros(NUM_V)
+    else:
+        D = (v_c - np.asarray(v_c_prev, dtype=float)) / T
     v_tilde = v_c - v
     if params.mode == "none":
         return CompensatorStep(chi_hat.copy(), v_c.copy(), v_tilde, np.zeros(NUM_V), D)
@@ -430,6 +462,7 @@ class AdaptiveCompensator(LeafSystem):
         self._v_c_prev = self.DeclareDiscreteState(NUM_V)
         self._v_c_dot_prev = self.DeclareDiscreteState(NUM_V)
         self._num_samples = self.DeclareDiscreteState(1)
+        self._v_f = self.DeclareDiscreteState(NUM_V)
         self.DeclarePeriodicDiscreteUpdateEvent(
             1.0 / self._params.rate_hz, self._params.offset_s, self._update
         )
@@ -473,16 +506,33 @@ class AdaptiveCompensator(LeafSystem):
         v_c_dot_prev = (
             context.get_discrete_state(self._v_c_dot_prev).CopyToVector() if count >= 2 else None
         )
+        tau = self._params.reference_filter_s
+        v_c_dot = None
+        v_track = v_c
+        if tau > 0:
+            # Exact response of v_f over the last interval, with v_c,k−1 held.
+            v_f = context.get_discrete_state(self._v_f).CopyToVector()
+            if v_c_prev is not None:
+                a = np.exp(-1.0 / (self._params.rate_hz * tau))
+                v_f = v_c_prev + (v_f - v_c_prev) * a
+            v_track, v_c_dot = v_f, (v_c - v_f) / tau
+            discrete_state.set_value(self._v_f, v_f)
         step = compensator_step(
             self._params,
             context.get_discrete_state(self._chi_hat).CopyToVector(),
-            v_c,
+            v_track,
             v,
-            v_c_prev,
+            None if tau > 0 else v_c_prev,
             v_c_dot_prev,
+            v_c_dot,
         )
+        v_ref = step.v_ref
+        if tau > 0:
+            # Uncompensated channels get the kinematic command itself, unfiltered.
+            n = num_channels(self._params.adaptation)
+            v_ref = np.concatenate([v_ref[:n], v_c[n:]])
         discrete_state.set_value(self._chi_hat, step.chi_hat)
-        discrete_state.set_value(self._v_ref, step.v_ref)
+        discrete_state.set_value(self._v_ref, v_ref)
         discrete_state.set_value(self._v_tilde, step.v_tilde)
         discrete_state.set_value(self._sigma, step.sigma)
         discrete_state.set_value(self._v_c_prev, v_c)

@@ -14,11 +14,15 @@
                                 │ v_c                                               │
                                 └──────────────► AdaptiveCompensator (eq. 16–24) ───┘
 
-All controller-side blocks are discrete. Their updates are staggered by a
-millisecond after each camera frame (camera at k·T, estimator at k·T + 1 ms,
-range sensor/avoidance/controller at k·T + 2 ms, compensator at k·T + 3 ms),
-so each block reads the output its upstream block produced for the same
-frame: Drake's discrete updates at one instant all read the pre-update state.
+All controller-side blocks are discrete. Their updates are staggered by
+``STAGE_DELAY_S`` = 2 ms (one step of the scenarios' multibody plant) after
+each camera frame: camera at k·T, estimator at k·T + 2 ms, range sensor
++ 4 ms, obstacle avoidance + 6 ms, kinematic controller + 8 ms, compensator
+at its own rate with offset 10 ms. So each block reads the output its upstream block produced
+for the same frame (Drake's discrete updates at one instant all read the
+pre-update state), and with a camera period that is a whole number of
+plant steps (the scenarios use 25 Hz, a PAL camera's rate, and 2 ms) every
+event falls on a plant step, which keeps the simulation fast.
 """
 
 from __future__ import annotations
@@ -27,9 +31,11 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink, ZeroOrderHold
 
 from mmvs_drake.control.adaptive_compensator import AdaptiveCompensator
 from mmvs_drake.control.kinematic_controller import KinematicController
@@ -47,7 +53,7 @@ from mmvs_drake.vision.reconstruction import TargetReconstructor
 from mmvs_drake.vision.rendered_camera import add_kinematic_target, add_rendered_camera
 
 #: Stagger of the controller-side discrete updates after each camera frame (s).
-STAGE_DELAY_S = 1e-3
+STAGE_DELAY_S = 2e-3
 
 
 def reference_chi(scenario: Scenario) -> np.ndarray:
@@ -91,8 +97,14 @@ class ExperimentDiagram:
     meshcat_visualizer: MeshcatVisualizer | None = None
 
     def set_initial_conditions(self, root_context) -> None:
-        """q(0) = scenario.q0, v(0) = 0."""
+        """q(0) = scenario.q0, v(0) = 0, the target's geometry at its t = 0 pose."""
         self.robot.set_initial_state(root_context, np.asarray(self.scenario.q0), np.zeros(5))
+        hold = self.systems["target_pose_hold"]
+        motion = self.systems["target_motion"]
+        positions = motion.GetOutputPort("target_positions").Eval(
+            motion.GetMyContextFromRoot(root_context)
+        )
+        hold.GetMyMutableContextFromRoot(root_context).SetDiscreteState(positions)
 
 
 def _log(builder, loggers, name: str, port: OutputPort, period: float) -> None:
@@ -126,8 +138,17 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> Experim
 
     target_motion = builder.AddSystem(TargetMotion(s.target))
     target_motion.set_name("target_motion")
+    # The target's geometry is posed through a zero-order hold sampled just before each
+    # frame: SceneGraph pulls poses at every plant step, the rendered camera needs them
+    # only at frame times.
     _, target_positions = add_kinematic_target(builder, scene_graph)
-    builder.Connect(target_motion.GetOutputPort("target_positions"), target_positions)
+    frame_period = 1.0 / s.camera.rate_hz
+    target_hold = builder.AddSystem(
+        ZeroOrderHold(frame_period, 4, offset_sec=frame_period - STAGE_DELAY_S)
+    )
+    target_hold.set_name("target_pose_hold")
+    builder.Connect(target_motion.GetOutputPort("target_positions"), target_hold.get_input_port())
+    builder.Connect(target_hold.get_output_port(), target_positions)
 
     # Camera.
     if s.camera_type == "geometric":
@@ -143,11 +164,19 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> Experim
         camera = rendered
 
     # Vision: reconstruction and the α-β estimator (just after each frame).
+    # The reconstruction uses the camera pose at the frame's exposure, held by a
+    # zero-order hold updated with the camera (this also makes its outputs constant,
+    # hence cached, between frames).
+    frame_pose = builder.AddSystem(
+        ZeroOrderHold(frame_period, AbstractValue.Make(RigidTransform()))
+    )
+    frame_pose.set_name("frame_pose_hold")
+    builder.Connect(robot.X_WC, frame_pose.get_input_port())
     reconstructor = builder.AddSystem(TargetReconstructor(s.reconstruction, s.camera.focal_px))
     reconstructor.set_name("target_reconstructor")
     builder.Connect(features, reconstructor.GetInputPort("features_px"))
     builder.Connect(valid, reconstructor.GetInputPort("valid"))
-    builder.Connect(robot.X_WC, reconstructor.GetInputPort("X_WC"))
+    builder.Connect(frame_pose.get_output_port(), reconstructor.GetInputPort("X_WC"))
     estimator_params = dataclasses.replace(
         s.estimator, rate_hz=s.camera.rate_hz, offset_s=STAGE_DELAY_S
     )
@@ -168,7 +197,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> Experim
     )
     builder.Connect(robot.q, range_sensor.GetInputPort("q"))
     avoidance = builder.AddSystem(
-        ObstacleAvoidance(dataclasses.replace(s.avoidance, offset_s=2 * STAGE_DELAY_S + 1e-4))
+        ObstacleAvoidance(dataclasses.replace(s.avoidance, offset_s=3 * STAGE_DELAY_S))
     )
     avoidance.set_name("obstacle_avoidance")
     builder.Connect(range_sensor.GetOutputPort("distance_m"), avoidance.GetInputPort("distance_m"))
@@ -177,7 +206,7 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> Experim
     )
 
     # The kinematic controller (eq. 9).
-    kinematic_params = dataclasses.replace(s.kinematic, offset_s=2 * STAGE_DELAY_S + 2e-4)
+    kinematic_params = dataclasses.replace(s.kinematic, offset_s=4 * STAGE_DELAY_S)
     controller = builder.AddSystem(KinematicController(kinematic_params, kin))
     controller.set_name("kinematic_controller")
     builder.Connect(robot.q, controller.GetInputPort("q"))
@@ -188,9 +217,10 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> Experim
     builder.Connect(avoidance.GetOutputPort("obstacle_v"), controller.GetInputPort("obstacle_v"))
 
     # The adaptive dynamic compensator (eqs. 16-18, 24) closes the loop.
-    adaptive_params = dataclasses.replace(
-        s.adaptive, rate_hz=s.kinematic.rate_hz, offset_s=3 * STAGE_DELAY_S
-    )
+    # At its own rate, on the grid of the stages: its first sample after each new v_c
+    # is at k·T + 5·STAGE_DELAY_S.
+    offset = float(np.round(np.fmod(5 * STAGE_DELAY_S, 1.0 / s.adaptive.rate_hz), 9))
+    adaptive_params = dataclasses.replace(s.adaptive, offset_s=offset)
     compensator = builder.AddSystem(AdaptiveCompensator(adaptive_params))
     compensator.set_name("adaptive_compensator")
     builder.Connect(controller.GetOutputPort("v_c"), compensator.GetInputPort("v_c"))
@@ -242,5 +272,6 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> Experim
         "obstacle_avoidance": avoidance,
         "kinematic_controller": controller,
         "adaptive_compensator": compensator,
+        "target_pose_hold": target_hold,
     }
     return ExperimentDiagram(diagram, s, robot, loggers, systems, visualizer)

@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from mmvs_drake.checks import require_in, require_nonnegative, require_positive, require_size
+from mmvs_drake.checks import require_in, require_positive, require_size
 from mmvs_drake.control.adaptive_compensator import AdaptiveParams
 from mmvs_drake.control.kinematic_controller import KinematicControllerParams
 from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidanceParams
@@ -111,10 +111,10 @@ class Scenario:
         if len(self.xi0_px) not in (0, 3):
             raise ValueError(f"xi0_px must be empty or have 3 entries, got {len(self.xi0_px)}")
         require_size("xi0_px", self.xi0_px, len(self.xi0_px))
-        if self.initial_chi_error is not None:
-            require_nonnegative("initial_chi_error", abs(self.initial_chi_error))
-            if self.initial_chi_error <= -1:
-                raise ValueError(f"initial_chi_error must be > -1, got {self.initial_chi_error}")
+        if self.initial_chi_error is not None and not (
+            np.isfinite(self.initial_chi_error) and self.initial_chi_error > -1
+        ):
+            raise ValueError(f"initial_chi_error must be > -1, got {self.initial_chi_error!r}")
         require_in("camera_type", self.camera_type, CAMERA_TYPES)
         for name in (
             "robot",
@@ -128,6 +128,16 @@ class Scenario:
             "obstacle_scene",
         ):
             getattr(self, name).validate(prefix=name)
+        for name, rate in (
+            ("estimator.rate_hz", self.estimator.rate_hz),
+            ("kinematic.rate_hz", self.kinematic.rate_hz),
+            ("avoidance.rate_hz", self.avoidance.rate_hz),
+        ):
+            if abs(rate - self.camera.rate_hz) > 1e-9:
+                raise ValueError(
+                    f"{name} ({rate}) must equal camera.rate_hz ({self.camera.rate_hz}): the "
+                    "vision and kinematic blocks run once per frame"
+                )
         if abs(self.kinematic.focal_px - self.camera.focal_px) > 1e-9:
             raise ValueError(
                 f"kinematic.focal_px ({self.kinematic.focal_px}) must equal camera.focal_px "

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from mmvs_drake.checks import require_positive
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
@@ -165,12 +165,29 @@ class TargetReconstructor(LeafSystem):
         self._X_WC_port = self.DeclareAbstractInputPort(
             "X_WC", AbstractValue.Make(RigidTransform())
         )
-        self.DeclareVectorOutputPort("p_WM", 6, self._calc_p_WM)
-        self.DeclareVectorOutputPort("depths_m", 2, self._calc_depths)
-        self.DeclareVectorOutputPort("target_p_W", 3, self._calc_target)
-        self.DeclareVectorOutputPort("valid", 1, self._calc_valid)
+        # One solve per change of the inputs, shared by the four outputs.
+        self._solution = self.DeclareCacheEntry(
+            "solution",
+            ValueProducer(
+                allocate=AbstractValue.Make(np.zeros(9)).Clone, calc=self._calc_solution
+            ),
+            {self.all_input_ports_ticket()},
+        )
+        ticket = {self._solution.ticket()}
+        self.DeclareVectorOutputPort("p_WM", 6, self._calc_p_WM, ticket)
+        self.DeclareVectorOutputPort("depths_m", 2, self._calc_depths, ticket)
+        self.DeclareVectorOutputPort("target_p_W", 3, self._calc_target, ticket)
+        self.DeclareVectorOutputPort("valid", 1, self._calc_valid, ticket)
+
+    def _calc_solution(self, context: Context, value: AbstractValue) -> None:
+        p_WM, depths, ok = self._solve_now(context)
+        value.set_value(np.concatenate([p_WM.reshape(-1), depths, [1.0 if ok else 0.0]]))
 
     def _solve(self, context: Context) -> tuple[np.ndarray, np.ndarray, bool]:
+        x = self._solution.Eval(context)
+        return x[:6].reshape(2, 3), x[6:8], bool(x[8] > 0.5)
+
+    def _solve_now(self, context: Context) -> tuple[np.ndarray, np.ndarray, bool]:
         nan = (np.full((2, 3), np.nan), np.full(2, np.nan), False)
         if not np.all(self._valid_port.Eval(context) > 0.5):
             return nan

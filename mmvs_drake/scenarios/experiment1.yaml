@@ -1,0 +1,67 @@
+# Experiment I of the paper (§5): visual tracking of a moving target, no
+# secondary objectives. Every value of PAPER_NOTES.md is here; the values the
+# paper does not give are our choices, documented next to them.
+name: experiment1
+description: >-
+  Experiment I: q_p = [0, 0, 0], q_a = [-0.18, 0, 0], xi(0) = [-162, -70, 68] px,
+  xi_d = [0, -60, 65] px, 25 % error in the platform's dynamic parameters.
+duration_s: 50.0
+seed: 1
+q0: [0.0, 0.0, 0.0, -0.18, 0.0, 0.0]          # paper: q_p = [0 m, 0 m, 0 rad], q_a = [-0.18, 0, 0] rad
+xi0_px: [-162.0, -70.0, 68.0]                 # paper: initial features; the target is placed to match
+initial_chi_error: 0.25                       # paper: "an error of 25 % in model parameters"
+camera_type: geometric
+robot:
+  plant: multibody
+  multibody:
+    time_step_s: 0.002                        # our choice: 500 Hz servos and plant step
+  reduced:
+    # The reduced plant uses the chi identified on the multibody plant.
+    chi_file: mmvs_drake/robot/data/chi_identified.yaml
+    joint_time_constants_s: [0.05, 0.05, 0.05]
+camera:
+  width_px: 640                               # PAPER_NOTES: 640x480, f = 550 px (JK-805 not specified)
+  height_px: 480
+  focal_px: 550.0
+  rate_hz: 25.0                               # our choice: the JK-805 is a PAL (25 fps) camera
+  noise_std_px: 0.5                           # our choice: sub-pixel centroid noise
+  latency_frames: 0
+  seed: 1
+estimator:
+  alpha: 0.2653                               # our choice (paper: not given): Kalata design,
+  beta: 0.0408                                #   see mmvs_drake/vision/estimator.py
+  rate_hz: 25.0                               # once per frame
+kinematic:
+  W: [1.0, 1.0, 1.0, 1.0, 1.0]                # our choice: plain minimum norm
+  K: [0.12, 0.12, 0.12]                       # paper (on normalized image coordinates, PAPER_NOTES)
+  L_K: [0.15, 0.15, 0.15]                     # paper
+  D: [0.14, 0.2, 0.02, 0.02, 0.02]            # paper
+  L_D: [0.7, 1.0, 0.1, 0.1, 0.1]              # paper
+  theta_d: [0.0, 0.6155, -1.2310]             # ours (RobotKinematics.optimal_arm_angles); paper's Cyton: [0, 0.6065, -1.2346]
+  k_v: [5.0, 5.0, 5.0]                        # our choice
+  xi_d: [0.0, -60.0, 65.0]                    # paper
+  focal_px: 550.0
+  rate_hz: 25.0                               # once per frame
+  use_obstacle_avoidance: false               # Experiment I: primary task only
+  use_manipulability: false
+adaptive:
+  mode: adaptive
+  adaptation: platform                        # paper: adaptation for the platform alone
+  H: [33.4, 16.7]                             # paper
+  gamma_inv: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]   # our choice (literature: 0.5 to 2)
+  Gamma: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]  # our choice (literature: 1e-4 to 1e-3)
+  K_v: [4.0, 4.0]                             # our choice
+  L_v: [1.0, 2.0]                             # our choice
+  rate_hz: 100.0                              # our choice: faster than the camera, on a smooth
+  reference_filter_s: 0.1                     #   filtered v_c (see adaptive_compensator.py)
+target:
+  initial_pose: [1.3, -0.3, 0.0]              # x, y: initial guess, solved from xi0_px; heading kept
+  mast_height_m: 0.45                         # initial guess, solved from xi0_px
+  path: line                                  # our choice (paper: not given): a Pioneer 3DX driving
+  speed_mps: 0.1                              #   straight at 0.1 m/s after 2 s
+  accel_mps2: 0.1
+  start_time_s: 2.0
+avoidance:
+  rate_hz: 25.0
+obstacle_scene:
+  enabled: false
