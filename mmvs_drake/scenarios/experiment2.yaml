@@ -1,0 +1,80 @@
+# Experiment II of the paper (§5): visual tracking of a moving target with
+# obstacle avoidance and manipulability control in the null space. Every value of PAPER_NOTES.md is here; the values the
+# paper does not give are our choices, documented next to them.
+name: experiment2
+description: >-
+  Experiment II: xi(0) = [156, 22, 134] px, xi_d = [0, -50, 50] px, an obstacle on
+  the platform's path, manipulability control, 25 % error in the platform's
+  dynamic parameters.
+duration_s: 50.0
+seed: 1
+q0: [0.0, 0.0, 0.0, 0.0, 0.35, -0.15]         # our choice (paper: not given): camera pitched up 0.2 rad
+xi0_px: [156.0, 22.0, 134.0]                  # paper: initial features; the target is placed to match
+initial_chi_error: 0.25                       # paper: "an error of 25 % in model parameters"
+camera_type: geometric
+robot:
+  plant: multibody
+  multibody:
+    time_step_s: 0.002                        # our choice: 500 Hz servos and plant step
+  reduced:
+    # The reduced plant uses the chi identified on the multibody plant.
+    chi_file: mmvs_drake/robot/data/chi_identified.yaml
+    joint_time_constants_s: [0.05, 0.05, 0.05]
+camera:
+  width_px: 640                               # PAPER_NOTES: 640x480, f = 550 px (JK-805 not specified)
+  height_px: 480
+  focal_px: 550.0
+  rate_hz: 25.0                               # our choice: the JK-805 is a PAL (25 fps) camera
+  noise_std_px: 0.5                           # our choice: sub-pixel centroid noise
+  latency_frames: 0
+  seed: 1
+estimator:
+  alpha: 0.2653                               # our choice (paper: not given): Kalata design,
+  beta: 0.0408                                #   see mmvs_drake/vision/estimator.py
+  rate_hz: 25.0                               # once per frame
+kinematic:
+  W: [1.0, 1.0, 1.0, 1.0, 1.0]                # our choice: plain minimum norm
+  K: [0.12, 0.12, 0.12]                       # paper (on normalized image coordinates, PAPER_NOTES)
+  L_K: [0.15, 0.15, 0.15]                     # paper
+  D: [0.14, 0.2, 0.02, 0.02, 0.02]            # paper
+  L_D: [0.7, 1.0, 0.1, 0.1, 0.1]              # paper
+  theta_d: [0.0, 0.6155, -1.2310]             # ours (RobotKinematics.optimal_arm_angles); paper's Cyton: [0, 0.6065, -1.2346]
+  k_v: [5.0, 5.0, 5.0]                        # our choice
+  xi_d: [0.0, -50.0, 50.0]                    # paper
+  focal_px: 550.0
+  rate_hz: 25.0                               # once per frame
+  use_obstacle_avoidance: true                # Experiment II: both secondary objectives
+  use_manipulability: true
+adaptive:
+  mode: adaptive
+  adaptation: platform                        # paper: adaptation for the platform alone
+  H: [33.4, 16.7]                             # paper
+  # Our choice: the velocity terms θ3..θ6 are excited only by small ω, so they get a
+  # larger gain; the σ-modification stays small against the adaptation (γ⁻¹Γ ≤ 2e-4 /s).
+  gamma_inv: [2.0, 2.0, 20.0, 20.0, 20.0, 20.0]
+  Gamma: [0.0001, 0.0001, 0.00001, 0.00001, 0.00001, 0.00001]
+  K_v: [4.0, 4.0]                             # our choice
+  L_v: [1.0, 2.0]                             # our choice
+  rate_hz: 100.0                              # our choice: faster than the camera, on a smooth
+  reference_filter_s: 0.1                     #   filtered v_c (see adaptive_compensator.py)
+target:
+  initial_pose: [1.5, -0.4, 0.0]              # x, y: initial guess, solved from xi0_px; heading kept
+  mast_height_m: 0.6                          # initial guess, solved from xi0_px
+  path: arc                                   # our choice (paper: not given): a Pioneer 3DX on a
+  speed_mps: 0.15                             #   left-hand arc at 0.15 m/s after 2 s; the follower
+  accel_mps2: 0.1                             #   cuts the corner, where the obstacle stands
+  start_time_s: 2.0
+  turn_rate_radps: 0.03
+avoidance:
+  rate_hz: 25.0
+  d_o_m: 1.5                                  # see mmvs_drake/control/obstacle_avoidance.py
+  k_u_obs: 1.0
+  k_w_obs: 4.0
+  I: 0.05                                     # impedance Z = I s^2 + B s + K (our choice)
+  B: 0.5
+  K: 1.0
+obstacle_scene:
+  enabled: true                               # on the platform's path (it cuts the target's
+  center_xy: [2.4, -0.04]                     #   corner), clear of the target's own path
+  radius_m: 0.15
+  height_m: 0.35                              # below the camera's line of sight
