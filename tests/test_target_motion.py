@@ -48,6 +48,28 @@ def test_arc_has_constant_curvature():
         assert np.hypot(pose[0], pose[1] - radius) == pytest.approx(radius, rel=1e-12)
 
 
+def test_arc_with_a_turn_angle_is_a_corner():
+    params = TargetParams(
+        initial_pose=[0, 0, 0],
+        path="arc",
+        speed_mps=0.2,
+        turn_rate_radps=0.1,
+        accel_mps2=10.0,
+        turn_angle_rad=np.pi / 2,
+    )
+    radius = 2.0
+    t_turn = (np.pi / 2) * radius / 0.2  # arc length of a quarter circle at 0.2 m/s
+    pose, vel = target_state(t_turn + 10.0, params)
+    # After the quarter circle ending at (2, 2) it drives straight along +y for 10 s.
+    np.testing.assert_allclose(pose, [radius, radius + 2.0, np.pi / 2], atol=2e-3)
+    np.testing.assert_allclose(vel, [0.0, 0.2, 0.0], atol=1e-12)
+    h = 1e-6
+    for t in (t_turn - 1.0, t_turn + 1.0):
+        plus, _ = target_state(t + h, params)
+        minus, _ = target_state(t - h, params)
+        np.testing.assert_allclose((plus - minus) / (2 * h), target_state(t, params)[1], atol=1e-7)
+
+
 def test_system_outputs_match_functions():
     params = TargetParams(initial_pose=[2.0, 1.0, 0.5], mast_height_m=0.4, speed_mps=0.1)
     system = TargetMotion(params)
@@ -70,6 +92,7 @@ def test_system_outputs_match_functions():
         ({"speed_mps": -0.1}, "target.speed_mps"),
         ({"initial_pose": [0, 0]}, "target.initial_pose"),
         ({"mast_height_m": 0.0}, "target.mast_height_m"),
+        ({"turn_angle_rad": -1.0}, "target.turn_angle_rad"),
     ],
 )
 def test_bad_target_parameters_are_named(kwargs, field):

@@ -4,8 +4,10 @@ The paper gives neither the target's path nor its speed ("a few tenths of
 m/s at most", PAPER_NOTES). A path is data of the scenario: a start pose, a
 speed profile that ramps up with constant acceleration from rest at
 ``start_time_s`` to ``speed_mps``, and a shape, ``static``, ``line`` or
-``arc`` (constant curvature ``turn_rate_radps / speed_mps``). The target's
-heading follows its velocity, as a nonholonomic platform's does.
+``arc`` (constant curvature ``turn_rate_radps / speed_mps``, optionally only
+until the heading has turned by ``turn_angle_rad``, then straight on: a
+corner). The target's heading follows its velocity, as a nonholonomic
+platform's does.
 
 The mathematics is :func:`target_state`; :class:`TargetMotion` is its Drake
 adapter, which also feeds the target's kinematic MultibodyPlant (positions
@@ -15,6 +17,7 @@ camera see it.
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
@@ -39,6 +42,8 @@ class TargetParams:
     accel_mps2 : acceleration of the ramp from rest to the cruise speed (m/s²).
     start_time_s : time at which the target starts moving (s).
     turn_rate_radps : yaw rate at cruise speed on an "arc" (rad/s, + = left).
+    turn_angle_rad : on an "arc", the heading change (rad, > 0) after which the
+        target drives straight on; ``null`` (None): it keeps turning.
     """
 
     initial_pose: list[float] = field(default_factory=lambda: [1.5, 0.0, 0.0])
@@ -48,6 +53,7 @@ class TargetParams:
     accel_mps2: float = 0.1
     start_time_s: float = 0.0
     turn_rate_radps: float = 0.0
+    turn_angle_rad: Optional[float] = None
 
     def __post_init__(self) -> None:
         self.validate()
@@ -66,6 +72,8 @@ class TargetParams:
         require_nonnegative(f"{prefix}.start_time_s", self.start_time_s)
         if not np.isfinite(self.turn_rate_radps):
             raise ValueError(f"{prefix}.turn_rate_radps must be finite")
+        if self.turn_angle_rad is not None:
+            require_positive(f"{prefix}.turn_angle_rad", self.turn_angle_rad)
 
 
 def path_distance(t: float, params: TargetParams) -> tuple[float, float]:
@@ -89,17 +97,21 @@ def target_state(t: float, params: TargetParams) -> tuple[np.ndarray, np.ndarray
         kappa = params.turn_rate_radps / params.speed_mps
     if abs(kappa) < 1e-12:
         pose = np.array([x0 + s * np.cos(psi0), y0 + s * np.sin(psi0), psi0])
-    else:
-        psi = psi0 + kappa * s
-        pose = np.array(
-            [
-                x0 + (np.sin(psi) - np.sin(psi0)) / kappa,
-                y0 - (np.cos(psi) - np.cos(psi0)) / kappa,
-                psi,
-            ]
-        )
-    psi = pose[2]
-    velocity = np.array([s_dot * np.cos(psi), s_dot * np.sin(psi), kappa * s_dot])
+        return pose, np.array([s_dot * np.cos(psi0), s_dot * np.sin(psi0), 0.0])
+    s_arc = s
+    if params.turn_angle_rad is not None:
+        s_arc = min(s, params.turn_angle_rad / abs(kappa))
+    psi = psi0 + kappa * s_arc
+    straight = s - s_arc
+    pose = np.array(
+        [
+            x0 + (np.sin(psi) - np.sin(psi0)) / kappa + straight * np.cos(psi),
+            y0 - (np.cos(psi) - np.cos(psi0)) / kappa + straight * np.sin(psi),
+            psi,
+        ]
+    )
+    yaw_rate = kappa * s_dot if straight == 0.0 else 0.0
+    velocity = np.array([s_dot * np.cos(psi), s_dot * np.sin(psi), yaw_rate])
     return pose, velocity
 
 

@@ -31,6 +31,8 @@ estimator:
   alpha: 0.2653                               # our choice (paper: not given): Kalata design,
   beta: 0.0408                                #   see mmvs_drake/vision/estimator.py
   rate_hz: 25.0                               # once per frame
+  growing_memory_start: false                 # start from v = 0: the least-squares start
+                                              #   differences two noisy frames (a spike in v_c)
 kinematic:
   W: [1.0, 1.0, 1.0, 1.0, 1.0]                # our choice: plain minimum norm
   K: [0.12, 0.12, 0.12]                       # paper (on normalized image coordinates, PAPER_NOTES)
@@ -48,9 +50,12 @@ adaptive:
   mode: adaptive
   adaptation: platform                        # paper: adaptation for the platform alone
   H: [33.4, 16.7]                             # paper
-  gamma_inv: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]   # our choice (literature: 0.5 to 2)
-  Gamma: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]  # our choice (literature: 1e-4 to 1e-3)
-  K_v: [4.0, 4.0]                             # our choice
+  # Our choice: the velocity terms θ3..θ6 are excited only by small ω, so they get a
+  # larger gain; the σ-modification stays small against the adaptation (γ⁻¹Γ ≤ 2e-4 /s).
+  gamma_inv: [2.0, 2.0, 20.0, 20.0, 20.0, 20.0]
+  Gamma: [0.0001, 0.0001, 0.00001, 0.00001, 0.00001, 0.00001]
+  K_v: [10.0, 10.0]                           # our choice: a stiff velocity loop; a yaw-rate
+                                              #   error of 1 mrad/s costs f/K ≈ 4.6 px of u1
   L_v: [1.0, 2.0]                             # our choice
   rate_hz: 100.0                              # our choice: faster than the camera, on a smooth
   reference_filter_s: 0.1                     #   filtered v_c (see adaptive_compensator.py)

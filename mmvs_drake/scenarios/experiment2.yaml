@@ -6,7 +6,7 @@ description: >-
   Experiment II: xi(0) = [156, 22, 134] px, xi_d = [0, -50, 50] px, an obstacle on
   the platform's path, manipulability control, 25 % error in the platform's
   dynamic parameters.
-duration_s: 50.0
+duration_s: 60.0
 seed: 1
 q0: [0.0, 0.0, 0.0, 0.0, 0.35, -0.15]         # our choice (paper: not given): camera pitched up 0.2 rad
 xi0_px: [156.0, 22.0, 134.0]                  # paper: initial features; the target is placed to match
@@ -32,6 +32,8 @@ estimator:
   alpha: 0.2653                               # our choice (paper: not given): Kalata design,
   beta: 0.0408                                #   see mmvs_drake/vision/estimator.py
   rate_hz: 25.0                               # once per frame
+  growing_memory_start: false                 # start from v = 0: the least-squares start
+                                              #   differences two noisy frames (a spike in v_c)
 kinematic:
   W: [1.0, 1.0, 1.0, 1.0, 1.0]                # our choice: plain minimum norm
   K: [0.12, 0.12, 0.12]                       # paper (on normalized image coordinates, PAPER_NOTES)
@@ -53,18 +55,20 @@ adaptive:
   # larger gain; the σ-modification stays small against the adaptation (γ⁻¹Γ ≤ 2e-4 /s).
   gamma_inv: [2.0, 2.0, 20.0, 20.0, 20.0, 20.0]
   Gamma: [0.0001, 0.0001, 0.00001, 0.00001, 0.00001, 0.00001]
-  K_v: [4.0, 4.0]                             # our choice
+  K_v: [10.0, 10.0]                           # our choice: a stiff velocity loop; a yaw-rate
+                                              #   error of 1 mrad/s costs f/K ≈ 4.6 px of u1
   L_v: [1.0, 2.0]                             # our choice
   rate_hz: 100.0                              # our choice: faster than the camera, on a smooth
   reference_filter_s: 0.1                     #   filtered v_c (see adaptive_compensator.py)
 target:
   initial_pose: [1.5, -0.4, 0.0]              # x, y: initial guess, solved from xi0_px; heading kept
   mast_height_m: 0.6                          # initial guess, solved from xi0_px
-  path: arc                                   # our choice (paper: not given): a Pioneer 3DX on a
-  speed_mps: 0.15                             #   left-hand arc at 0.15 m/s after 2 s; the follower
-  accel_mps2: 0.1                             #   cuts the corner, where the obstacle stands
-  start_time_s: 2.0
-  turn_rate_radps: 0.03
+  path: arc                                   # our choice (paper: not given): a Pioneer 3DX
+  speed_mps: 0.15                             #   turning a left-hand corner (0.9 rad at 0.03
+  accel_mps2: 0.1                             #   rad/s) at 0.15 m/s from t = 2 s, then straight
+  start_time_s: 2.0                           #   on; the follower cuts the corner, where the
+  turn_rate_radps: 0.03                       #   obstacle stands
+  turn_angle_rad: 0.9
 avoidance:
   rate_hz: 25.0
   d_o_m: 1.5                                  # see mmvs_drake/control/obstacle_avoidance.py

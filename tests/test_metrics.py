@@ -1,0 +1,86 @@
+"""Metrics of a run against closed forms on synthetic signals."""
+
+import numpy as np
+import pytest
+
+from mmvs_drake.experiments.metrics import (
+    PLATFORM_HALF_EXTENTS_M,
+    chi_hat_relative_change,
+    compute_metrics,
+    final_max_abs_feature_error,
+    footprint_clearance,
+    rms_velocity_tracking_error,
+)
+
+
+def test_footprint_clearance_closed_form():
+    a, b = PLATFORM_HALF_EXTENTS_M
+    q = np.zeros((4, 6))
+    q[1, 2] = np.pi / 2  # rotated: the long side now faces +y
+    q[2, :2] = [1.0, 1.0]
+    centers = [(1.0, 0.0), (0.0, 1.0), (1.0 + a + 0.3, 1.0 + b + 0.4), (0.1, 0.0)]
+    expected = [1.0 - a - 0.2, 1.0 - a - 0.2, 0.5 - 0.2, None]
+    for k in range(3):
+        got = footprint_clearance(q[k : k + 1], centers[k], 0.2)[0]
+        assert got == pytest.approx(expected[k], abs=1e-12)
+    # A centre inside the footprint is a collision (negative clearance).
+    assert footprint_clearance(q[3:4], centers[3], 0.2)[0] < -0.2
+
+
+def _signals(n=301, T=30.0):
+    t = np.linspace(0, T, n)
+    xi_d = np.array([0.0, -60.0, 65.0])
+    err = np.outer(np.exp(-0.2 * t), [100.0, -20.0, 5.0])
+    chi = np.outer(1 + np.exp(-t), np.ones(6))
+    v_c = np.zeros((n, 5))
+    v = np.zeros((n, 5))
+    v_c[:, 0] = 0.3
+    v[:, 0] = 0.3 - 0.01
+    v_c[:, 1] = 0.1
+    v[:, 1] = 0.1 + 0.02
+    return {
+        "t": t,
+        "xi_d": xi_d,
+        "xi": xi_d[None, :] - err,
+        "xi_valid": np.ones(n),
+        "v_c": v_c,
+        "v": v,
+        "v_ref": v_c * 1.1,
+        "chi_hat": chi,
+        "obstacle_clearance": np.linspace(2.0, 0.5, n),
+        "target_v": np.zeros((n, 3)),
+        "target_v_hat": np.full((n, 3), 0.01),
+        "manipulability": np.full(n, 0.01),
+    }
+
+
+def test_metrics_match_their_definitions():
+    s = _signals()
+    t = s["t"]
+    # max over the last 2 s of max_i |ξ̃_i| is the first feature at t = 28 s.
+    assert final_max_abs_feature_error(s) == pytest.approx(100 * np.exp(-0.2 * 28.0))
+    platform, per_channel = rms_velocity_tracking_error(s)
+    assert platform == pytest.approx(np.hypot(0.01, 0.02))
+    np.testing.assert_allclose(per_channel[:2], [0.01, 0.02])
+    k = np.searchsorted(t, 25.0)
+    expected_change = np.linalg.norm(s["chi_hat"][-1] - s["chi_hat"][k]) / np.linalg.norm(
+        s["chi_hat"][-1]
+    )
+    assert chi_hat_relative_change(s) == pytest.approx(expected_change)
+    m = compute_metrics(s)
+    assert m["min_obstacle_clearance_m"] == pytest.approx(0.5)
+    np.testing.assert_allclose(m["max_abs_v_ref"], [0.33, 0.11, 0, 0, 0])
+    assert m["within_velocity_limits"] is True
+    assert m["rms_target_velocity_error_mps"] == pytest.approx(np.sqrt(2) * 0.01)
+
+
+def test_unseen_features_at_the_end_make_the_final_error_nan():
+    s = _signals()
+    s["xi"][-3:] = np.nan
+    assert np.isnan(final_max_abs_feature_error(s))
+
+
+def test_commands_beyond_the_limits_are_flagged():
+    s = _signals()
+    s["v_ref"][10, 1] = 2.5  # |ω| > 2.4 rad/s
+    assert compute_metrics(s)["within_velocity_limits"] is False

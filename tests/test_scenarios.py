@@ -1,0 +1,115 @@
+"""Scenarios: loading, overrides, errors that name the key, the solved target placement."""
+
+import numpy as np
+import pytest
+
+from mmvs_drake.experiments.diagram import reference_chi, resolve_scenario
+from mmvs_drake.robot.kinematics import RobotKinematics
+from mmvs_drake.scenarios.placement import features_of_target
+from mmvs_drake.scenarios.scenario import available_scenarios, load_scenario
+
+PAPER = {
+    "experiment1": {"xi0": [-162, -70, 68], "xi_d": [0, -60, 65]},
+    "experiment2": {"xi0": [156, 22, 134], "xi_d": [0, -50, 50]},
+}
+
+
+def test_the_experiments_ship():
+    assert {"experiment1", "experiment2"} <= set(available_scenarios())
+
+
+@pytest.mark.parametrize("name", ["experiment1", "experiment2"])
+def test_experiments_hold_the_papers_values(name):
+    s = load_scenario(name)
+    np.testing.assert_array_equal(s.xi0_px, PAPER[name]["xi0"])
+    np.testing.assert_array_equal(s.kinematic.xi_d, PAPER[name]["xi_d"])
+    np.testing.assert_allclose(s.kinematic.K, [0.12] * 3)
+    np.testing.assert_allclose(s.kinematic.L_K, [0.15] * 3)
+    np.testing.assert_allclose(s.kinematic.D, [0.14, 0.2, 0.02, 0.02, 0.02])
+    np.testing.assert_allclose(s.kinematic.L_D, [0.7, 1, 0.1, 0.1, 0.1])
+    np.testing.assert_allclose(s.adaptive.H, [33.4, 16.7])
+    assert s.adaptive.adaptation == "platform"
+    assert s.initial_chi_error == pytest.approx(0.25)
+    # θd is our arm's maximizer of the manipulability (the paper's is for the Cyton).
+    np.testing.assert_allclose(
+        s.kinematic.theta_d, RobotKinematics().optimal_arm_angles(), atol=1e-3
+    )
+    if name == "experiment1":
+        np.testing.assert_allclose(s.q0, [0, 0, 0, -0.18, 0, 0])
+        assert not s.kinematic.use_obstacle_avoidance and not s.obstacle_scene.enabled
+    else:
+        assert s.kinematic.use_obstacle_avoidance and s.kinematic.use_manipulability
+        assert s.obstacle_scene.enabled
+
+
+@pytest.mark.parametrize("name", ["experiment1", "experiment2"])
+def test_target_placement_reproduces_the_papers_initial_features(name):
+    s = load_scenario(name)
+    kin = RobotKinematics()
+    r = resolve_scenario(s, kinematics=kin)
+    xi = features_of_target(
+        kin, np.array(r.q0), np.array(r.target.initial_pose[:2]), r.target.mast_height_m, 550.0
+    )
+    np.testing.assert_allclose(xi, s.xi0_px, atol=1.0)
+    # The markers clear the target's deck (0.237 m) and the mast stays within its joint range.
+    assert 0.3 < r.target.mast_height_m < 1.5
+
+
+def test_initial_parameter_error_is_25_percent_of_the_reference():
+    s = resolve_scenario(load_scenario("experiment1"))
+    np.testing.assert_allclose(s.adaptive.chi_hat0, 1.25 * reference_chi(s), rtol=1e-12)
+
+
+def test_set_overrides_a_field_by_its_dotted_path():
+    s = load_scenario("experiment2", ["kinematic.use_obstacle_avoidance=false", "seed=5"])
+    assert s.kinematic.use_obstacle_avoidance is False
+    assert s.seed == 5
+    s = load_scenario("experiment1", ["target.speed_mps=0.2", "robot.plant=reduced"])
+    assert s.target.speed_mps == pytest.approx(0.2)
+    assert s.robot.plant == "reduced"
+
+
+def test_unknown_key_is_named():
+    with pytest.raises(ValueError, match="no_such_gain"):
+        load_scenario("experiment1", ["kinematic.no_such_gain=1.0"])
+
+
+@pytest.mark.parametrize(
+    "override,field",
+    [
+        ("kinematic.K=[0.1, -0.1, 0.1]", "kinematic.K"),
+        ("kinematic.W=[1, 1, 1]", "kinematic.W"),
+        ("adaptive.H=[0, 1]", "adaptive.H"),
+        ("robot.plant=hovercraft", "robot.plant"),
+        ("camera.focal_px=-5", "camera.focal_px"),
+        ("camera.rate_hz=0", "camera.rate_hz"),
+        ("reconstruction.marker_separation_m=0", "marker_separation_m"),
+        ("kinematic.rate_hz=10", "kinematic.rate_hz"),
+        ("camera_type=stereo", "camera_type"),
+        ("duration_s=0", "duration_s"),
+        ("robot.multibody.servo.kp_u=-1", "kp_u"),
+    ],
+)
+def test_bad_values_are_named(override, field):
+    with pytest.raises(ValueError, match=field):
+        load_scenario("experiment1", [override])
+
+
+def test_unknown_scenario_and_missing_file_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no_such_experiment"):
+        load_scenario("no_such_experiment")
+    with pytest.raises(FileNotFoundError, match="missing.yaml"):
+        load_scenario(str(tmp_path / "missing.yaml"))
+
+
+def test_scenario_from_a_user_file(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text("name: mine\nduration_s: 3.0\ntarget:\n  speed_mps: 0.05\n")
+    s = load_scenario(str(path))
+    assert s.name == "mine" and s.duration_s == 3.0 and s.target.speed_mps == 0.05
+
+
+def test_impossible_initial_features_are_reported():
+    # Marker 1 is above marker 2 on the mast, so it cannot appear below it (v1 > v2).
+    with pytest.raises(ValueError, match="xi0_px"):
+        resolve_scenario(load_scenario("experiment1", ["xi0_px=[0, 50, -50]"]))
