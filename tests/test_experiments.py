@@ -1,0 +1,93 @@
+"""Experiments I and II end to end: the paper's bounds on the whole diagram of Fig. 3.
+
+Default multibody plant, geometric camera with its default noise, α-β
+estimates (no ground truth in the loop); then the same bounds with the
+reduced plant and with the rendered camera, the obstacle-avoidance ablation,
+and the benefit of adaptive compensation on a faster target.
+"""
+
+import functools
+
+import numpy as np
+import pytest
+
+from mmvs_drake.experiments.compare import compare_controllers
+from mmvs_drake.experiments.metrics import VELOCITY_LIMITS
+from mmvs_drake.experiments.run import run_scenario
+from mmvs_drake.scenarios.scenario import load_scenario
+
+FINAL_ERROR_BOUND_PX = {"experiment1": 5.0, "experiment2": 4.0}
+
+
+@functools.cache
+def _run(name: str, *overrides: str):
+    return run_scenario(load_scenario(name, list(overrides)), None, figures=False, replay=False)
+
+
+def _check_paper_bounds(name: str, result) -> None:
+    m, s = result.metrics, result.signals
+    assert m["final_max_abs_feature_error_px"] < FINAL_ERROR_BOUND_PX[name], m
+    # Every command within the robot's limits, v_c and v_ref alike.
+    assert np.all(np.max(np.abs(s["v_ref"]), axis=0) <= VELOCITY_LIMITS), m["max_abs_v_ref"]
+    assert np.all(np.max(np.abs(s["v_c"]), axis=0) <= VELOCITY_LIMITS), m["max_abs_v_c"]
+    # The markers stay in view (the controller never had to stop).
+    assert np.mean(s["xi_valid"][s["t"] > 0.05]) == 1.0
+    # The feature error does decrease: the first second's error is far larger.
+    first = np.nanmax(np.abs(s["xi_d"] - s["xi"])[(s["t"] > 0.05) & (s["t"] < 1.0)])
+    assert first > 5 * m["final_max_abs_feature_error_px"]
+    if name == "experiment2":
+        assert m["min_obstacle_clearance_m"] > 0.1, m["min_obstacle_clearance_m"]
+        assert m["chi_hat_rel_change_last5s"] < 0.01, m["chi_hat_rel_change_last5s"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["experiment1", "experiment2"])
+@pytest.mark.parametrize("plant", ["multibody", "reduced"])
+def test_paper_bounds_hold(name, plant):
+    _check_paper_bounds(name, _run(name, f"robot.plant={plant}"))
+
+
+@pytest.mark.slow
+@pytest.mark.render
+@pytest.mark.parametrize("name", ["experiment1", "experiment2"])
+def test_paper_bounds_hold_with_rendered_images(name):
+    result = _run(name, "camera_type=rendered")
+    _check_paper_bounds(name, result)
+    # The detector saw what the geometry says: compare with the geometric run's features.
+    geometric = _run(name, "robot.plant=multibody")
+    assert (
+        abs(
+            result.metrics["final_max_abs_feature_error_px"]
+            - geometric.metrics["final_max_abs_feature_error_px"]
+        )
+        < 3.0
+    )
+
+
+@pytest.mark.slow
+def test_experiment2_velocity_estimate_follows_the_target():
+    s = _run("experiment2", "robot.plant=multibody").signals
+    late = s["t"] > 5.0
+    err = np.linalg.norm(s["target_v_hat"][late, :2] - s["target_v"][late, :2], axis=1)
+    assert np.sqrt(np.mean(err**2)) < 0.03  # m/s, for a 0.15 m/s target seen through noise
+
+
+@pytest.mark.slow
+def test_without_obstacle_avoidance_the_platform_hits_the_obstacle():
+    result = _run("experiment2", "kinematic.use_obstacle_avoidance=false")
+    assert result.metrics["min_obstacle_clearance_m"] < 0.05
+    with_avoidance = _run("experiment2", "robot.plant=multibody")
+    # The laser saw the obstacle, and avoidance happened in the middle of the run.
+    s = with_avoidance.signals
+    active = s["t"][np.abs(s["obstacle_v"][:, 1]) > 0.05]
+    assert active.size and 5.0 < active[0] < 20.0 and active[-1] < 35.0
+
+
+@pytest.mark.slow
+def test_adaptive_compensation_beats_no_compensation_on_a_faster_target():
+    scenario = load_scenario("experiment2", ["target.speed_mps=0.3"])
+    rows, table = compare_controllers(scenario, None, modes=("adaptive", "none"))
+    adaptive = rows["adaptive"]["rms_velocity_tracking_error"]
+    none = rows["none"]["rms_velocity_tracking_error"]
+    assert adaptive <= 0.7 * none, table
+    assert "adaptive" in table and "none" in table
