@@ -12,8 +12,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# The main job: the paper's two experiments end to end (results in results/).
 demo: $(STAMP)
-	$(BIN)/python -m mmvs_drake.demo
+	$(BIN)/mmvs run experiment1
+	$(BIN)/mmvs run experiment2
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -19,6 +19,7 @@ from mmvs_drake.robot.kinematics import RobotKinematics
 
 _FEATURE_LABELS = ("$u_1$", "$v_1$", "$v_2$")
 _PLATFORM_LABELS = ("u (m/s)", "ω (rad/s)")
+Z_EXAGGERATION = 2.5
 _JOINT_LABELS = ("$\\dot\\theta_1$", "$\\dot\\theta_2$", "$\\dot\\theta_3$")
 
 
@@ -139,10 +140,14 @@ def stroboscopic_figure(s: Mapping[str, np.ndarray], instants: int = 5) -> Figur
         a = np.linspace(0, 2 * np.pi, 40)
         for z in (0.0, h):
             ax.plot(cx + r * np.cos(a), cy + r * np.sin(a), z + 0 * a, color="tab:orange")
+        for b in np.linspace(0, 2 * np.pi, 8, endpoint=False):
+            x, y = cx + r * np.cos(b), cy + r * np.sin(b)
+            ax.plot([x, x], [y, y], [0.0, h], color="tab:orange", lw=0.8)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_title("Mobile manipulator and target (stroboscopic)")
+    ax.set_title(f"Mobile manipulator and target (stroboscopic; z ×{Z_EXAGGERATION:g})")
+    ax.view_init(elev=28, azim=-75)
     _equal_aspect(ax, np.vstack([s["q"][:, :2], s["target_p"][:, :2]]))
     return fig
 
@@ -152,7 +157,11 @@ def _equal_aspect(ax, xy: np.ndarray) -> None:
     center, half = (lo + hi) / 2, max(np.max(hi - lo) / 2, 0.6)
     ax.set_xlim(center[0] - half, center[0] + half)
     ax.set_ylim(center[1] - half, center[1] + half)
-    ax.set_zlim(0, max(1.0, half))
+    z_top = 1.2
+    ax.set_zlim(0, z_top)
+    ax.set_zticks([0.0, 0.5, 1.0])
+    # Equal scales on x and y; z exaggerated Z_EXAGGERATION times so the arm is readable.
+    ax.set_box_aspect((1.0, 1.0, max(Z_EXAGGERATION * z_top / (2 * half), 0.2)))
 
 
 def target_velocity_figure(s: Mapping[str, np.ndarray]) -> Figure:

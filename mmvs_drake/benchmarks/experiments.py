@@ -1,0 +1,97 @@
+"""Speed and memory of Experiment II for each plant and camera.
+
+``python -m mmvs_drake.benchmarks.experiments [--scenario NAME] [--duration S]
+[--plants ...] [--cameras ...]``
+
+Each combination runs in its own process (so that its peak memory is its
+own): the diagram of Fig. 3 is built, then simulated for ``--duration``
+seconds (default: the scenario's); the figure is simulated seconds per wall
+second of the simulation alone (building, plotting and the replay are not
+timed), plus the peak resident memory of the process.
+
+Targets on the 2-core reference machine: multibody + geometric ≥ 10×,
+reduced ≥ 50×, rendered ≥ 1× (real time).
+"""
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+
+from mmvs_drake.benchmarks.plants import machine_info
+
+TARGETS = {("multibody", "geometric"): 10.0, ("reduced", "geometric"): 50.0}
+RENDERED_TARGET = 1.0
+
+
+def measure_one(scenario: str, plant: str, camera: str, duration: float | None) -> dict:
+    """Runs one combination in this process; returns its figures."""
+    from mmvs_drake.experiments.diagram import build_diagram
+    from mmvs_drake.experiments.metrics import compute_metrics
+    from mmvs_drake.experiments.run import simulate
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    s = load_scenario(scenario, [f"robot.plant={plant}", f"camera_type={camera}"])
+    experiment = build_diagram(s)
+    sim_time = s.duration_s if duration is None else duration
+    signals, wall = simulate(experiment, sim_time)
+    metrics = compute_metrics(signals)
+    return {
+        "plant": plant,
+        "camera": camera,
+        "sim_s": sim_time,
+        "wall_s": wall,
+        "realtime_factor": sim_time / wall,
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "final_max_abs_feature_error_px": metrics["final_max_abs_feature_error_px"],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default="experiment2")
+    parser.add_argument("--duration", type=float, default=None, metavar="S")
+    parser.add_argument("--plants", nargs="+", default=["multibody", "reduced"])
+    parser.add_argument("--cameras", nargs="+", default=["geometric", "rendered"])
+    parser.add_argument("--one", nargs=2, metavar=("PLANT", "CAMERA"), help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.one:
+        print(json.dumps(measure_one(args.scenario, *args.one, args.duration)))
+        return 0
+
+    info = machine_info()
+    print(f"{args.scenario}: simulated seconds per wall second, one process per row")
+    for key, value in info.items():
+        print(f"  {key}: {value}")
+    header = f"{'plant':10s} {'camera':10s} {'sim s':>6s} {'wall s':>7s} {'sim/wall':>9s}"
+    print(f"{header} {'peak MiB':>9s} {'target':>7s} {'met':>4s} {'final err px':>13s}")
+    for camera in args.cameras:
+        for plant in args.plants:
+            cmd = [
+                sys.executable,
+                "-m",
+                "mmvs_drake.benchmarks.experiments",
+                "--scenario",
+                args.scenario,
+                "--one",
+                plant,
+                camera,
+            ]
+            if args.duration is not None:
+                cmd += ["--duration", str(args.duration)]
+            out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+            row = json.loads(out.strip().splitlines()[-1])
+            target = RENDERED_TARGET if camera == "rendered" else TARGETS[(plant, camera)]
+            met = "yes" if row["realtime_factor"] >= target else "no"
+            print(
+                f"{plant:10s} {camera:10s} {row['sim_s']:6.1f} {row['wall_s']:7.2f} "
+                f"{row['realtime_factor']:8.1f}x {row['peak_rss_mib']:9.0f} {target:6.0f}x "
+                f"{met:>4s} {row['final_max_abs_feature_error_px']:13.2f}"
+            )
+            sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
