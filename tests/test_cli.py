@@ -120,6 +120,34 @@ def test_diagram_svg(tmp_path):
         assert block in text, block
 
 
+@pytest.mark.render
+def test_run_saves_what_the_robot_saw(tmp_path):
+    out = tmp_path / "video"
+    argv = [
+        "run",
+        "experiment1",
+        "--camera",
+        "rendered",
+        "--plant",
+        "reduced",
+        "--duration",
+        "1",
+        "--video-fps",
+        "5",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    videos = list(out.glob("camera.*"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 10_000
+    if videos[0].suffix == ".gif":
+        from PIL import Image
+
+        with Image.open(videos[0]) as gif:
+            assert gif.size == (640, 480)
+            assert gif.n_frames >= 2  # Pillow merges identical frames; the robot moves
+
+
 @pytest.mark.parametrize(
     "argv,message",
     [
@@ -128,6 +156,7 @@ def test_diagram_svg(tmp_path):
         (["run", "experiment1", "--set", "robot.plant=tank"], "robot.plant"),
         (["run", "experiment1", "--set", "noequals"], "KEY=VALUE"),
         (["run", "no_such_scenario"], "no_such_scenario"),
+        (["run", "experiment1", "--video-fps", "5"], "--camera rendered"),
     ],
 )
 def test_bad_input_is_a_clear_error(argv, message, capsys):

@@ -79,7 +79,7 @@ def cmd_run(args) -> int:
         f"controller={scenario.adaptive.mode} duration={scenario.duration_s} s "
         f"seed={scenario.seed}"
     )
-    result = run_scenario(scenario, out, progress=True)
+    result = run_scenario(scenario, out, progress=True, video_fps=args.video_fps)
     _print_metrics(result.metrics)
     print(f"  wrote {out}/ (signals.npz, metrics.json, fig*.png, replay.html)")
     return 0
@@ -132,6 +132,12 @@ def make_parser() -> argparse.ArgumentParser:
     scenario_args(run)
     run.add_argument("--controller", choices=CONTROLLERS)
     run.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
+    run.add_argument(
+        "--video-fps",
+        type=float,
+        metavar="FPS",
+        help="with --camera rendered: save what the robot saw (camera.mp4 or camera.gif)",
+    )
     run.set_defaults(func=cmd_run)
 
     diagram = sub.add_parser("diagram", help="draw the scenario's diagram as SVG")

@@ -37,6 +37,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink, ZeroOrderHold
 
+from mmvs_drake.checks import require_positive
 from mmvs_drake.control.adaptive_compensator import AdaptiveCompensator
 from mmvs_drake.control.kinematic_controller import KinematicController
 from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidance, RangeSensor
@@ -49,6 +50,7 @@ from mmvs_drake.scenarios.placement import solve_target_placement
 from mmvs_drake.scenarios.scenario import Scenario
 from mmvs_drake.vision.camera import GeometricCamera
 from mmvs_drake.vision.estimator import AlphaBetaEstimator
+from mmvs_drake.vision.frame_recorder import FrameRecorder
 from mmvs_drake.vision.reconstruction import TargetReconstructor
 from mmvs_drake.vision.rendered_camera import add_kinematic_target, add_rendered_camera
 
@@ -95,6 +97,9 @@ class ExperimentDiagram:
     loggers: dict[str, VectorLogSink]
     systems: dict[str, object] = field(default_factory=dict)
     meshcat_visualizer: MeshcatVisualizer | None = None
+    #: The simulator and root context of the last :func:`~mmvs_drake.experiments.run.simulate`.
+    last_simulator: object | None = None
+    last_context: object | None = None
 
     def set_initial_conditions(self, root_context) -> None:
         """q(0) = scenario.q0, v(0) = 0, the target's geometry at its t = 0 pose."""
@@ -113,13 +118,18 @@ def _log(builder, loggers, name: str, port: OutputPort, period: float) -> None:
     loggers[name] = logger
 
 
-def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> ExperimentDiagram:
+def build_diagram(
+    scenario: Scenario, meshcat: Meshcat | None = None, video_fps: float | None = None
+) -> ExperimentDiagram:
     """Builds the diagram of Fig. 3 for a (validated) scenario.
 
     Parameters
     ----------
     scenario : the run's scenario; it is resolved here (:func:`resolve_scenario`).
     meshcat : when given, a MeshcatVisualizer draws the scene.
+    video_fps : with the rendered camera, record what the robot saw at this rate
+        (a :class:`~mmvs_drake.vision.frame_recorder.FrameRecorder`, in
+        ``systems["frame_recorder"]``).
     """
     kin = RobotKinematics()
     s = resolve_scenario(scenario, kinematics=kin)
@@ -162,6 +172,17 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> Experim
         rendered = add_rendered_camera(builder, scene_graph, robot.plant, camera_frame, s.camera)
         features, valid = rendered.features_px, rendered.valid
         camera = rendered
+    if video_fps is not None:
+        if s.camera_type != "rendered":
+            raise ValueError(
+                "--video-fps: recording needs the rendered camera (--camera rendered)"
+            )
+        require_positive("--video-fps", video_fps)
+        recorder = builder.AddSystem(
+            FrameRecorder(1.0 / video_fps, s.camera.width_px, s.camera.height_px)
+        )
+        recorder.set_name("frame_recorder")
+        builder.Connect(rendered.color_image, recorder.get_input_port())
 
     # Vision: reconstruction and the α-β estimator (just after each frame).
     # The reconstruction uses the camera pose at the frame's exposure, held by a
@@ -274,4 +295,6 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> Experim
         "adaptive_compensator": compensator,
         "target_pose_hold": target_hold,
     }
+    if video_fps is not None:
+        systems["frame_recorder"] = recorder
     return ExperimentDiagram(diagram, s, robot, loggers, systems, visualizer)

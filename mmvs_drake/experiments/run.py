@@ -74,6 +74,8 @@ def simulate(
     wall = time.perf_counter() - start
     if progress:
         sys.stderr.write("\n")
+    experiment.last_context = context
+    experiment.last_simulator = simulator
     return collect_signals(experiment, context), wall
 
 
@@ -165,9 +167,14 @@ def run_scenario(
     figures: bool = True,
     replay: bool = True,
     duration_s: float | None = None,
+    video_fps: float | None = None,
 ) -> RunResult:
-    """Builds, simulates and scores a scenario; writes its files to ``out_dir`` if given."""
-    experiment = build_diagram(scenario)
+    """Builds, simulates and scores a scenario; writes its files to ``out_dir`` if given.
+
+    With ``video_fps`` (rendered camera only) what the robot saw is also saved,
+    as ``camera.mp4`` when imageio-ffmpeg is installed, else ``camera.gif``.
+    """
+    experiment = build_diagram(scenario, video_fps=video_fps)
     s = experiment.scenario
     duration = s.duration_s if duration_s is None else duration_s
     signals, wall = simulate(experiment, duration, progress=progress)
@@ -205,4 +212,10 @@ def run_scenario(
             from mmvs_drake.experiments.replay import write_replay_html
 
             write_replay_html(signals, s, out_dir / "replay.html")
+        if video_fps is not None:
+            from mmvs_drake.vision.frame_recorder import save_video
+
+            recorder = experiment.systems["frame_recorder"]
+            frames = recorder.frames(recorder.GetMyContextFromRoot(experiment.last_context))
+            save_video(frames, out_dir / "camera.mp4", video_fps)
     return RunResult(signals, metrics, out_dir, experiment)
