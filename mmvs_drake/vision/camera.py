@@ -113,7 +113,77 @@ def geometric_camera_frame(
     return (xi + noise).reshape(-1), seen.astype(float)
 
 
-class GeometricCamera(LeafSystem):
+class FeatureCamera(LeafSystem):
+    """Base of the cameras: a latency buffer of frames and the feature output ports.
+
+    Subclasses declare their input ports, then call :meth:`_declare_frames`,
+    which schedules their ``_update(context, discrete_state)`` at
+    ``k / rate_hz`` (offset 0); there they compute one frame and
+    :meth:`_push_frame` it. State: discrete group ``frame_counter``
+    (frames taken so far) and a buffer of ``latency_frames + 1`` frames
+    ``[features (2r), valid (r)]``, newest first; the outputs show the oldest
+    frame of the buffer, so a latency of L frames delays the features by
+    exactly L frames. As with every Drake discrete update, the new values are
+    seen just after the frame instant.
+
+    Output ports (functions of the discrete state only: no direct feedthrough)
+    ------------
+    features_px : (2r) ``[u1, v1, u2, v2, …]`` (px), NaN for invalid markers
+        and before the first frame reaches the output.
+    valid : (r) 1.0 / 0.0 per marker.
+    frame_index : (1) index k of the frame on the outputs (taken at k/rate_hz),
+        −1 before the first one.
+    """
+
+    def _declare_frames(self, camera: CameraParams) -> None:
+        r = camera.num_markers
+        self._r = r
+        self._slot = 3 * r
+        self._slots = camera.latency_frames + 1
+        self._counter = self.DeclareDiscreteState(1)
+        empty_slot = np.concatenate([np.full(2 * r, np.nan), np.zeros(r)])
+        self._buffer = self.DeclareDiscreteState(np.tile(empty_slot, self._slots))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / camera.rate_hz, 0.0, self._update)
+        state_only = {self.xd_ticket()}
+        self.DeclareVectorOutputPort(
+            "features_px", 2 * r, self._calc_features, prerequisites_of_calc=state_only
+        )
+        self.DeclareVectorOutputPort(
+            "valid", r, self._calc_valid, prerequisites_of_calc=state_only
+        )
+        self.DeclareVectorOutputPort(
+            "frame_index", 1, self._calc_frame_index, prerequisites_of_calc=state_only
+        )
+
+    def _frame_count(self, context: Context) -> int:
+        """Index k of the frame being taken now (frames taken so far)."""
+        return int(context.get_discrete_state(self._counter).GetAtIndex(0))
+
+    def _push_frame(
+        self, context: Context, discrete_state: DiscreteValues, features, valid
+    ) -> None:
+        old = context.get_discrete_state(self._buffer).get_value()
+        new = np.concatenate([features, valid, old[: -self._slot]])
+        discrete_state.get_mutable_vector(self._buffer).SetFromVector(new)
+        discrete_state.get_mutable_vector(self._counter).SetAtIndex(
+            0, self._frame_count(context) + 1
+        )
+
+    def _oldest(self, context: Context) -> np.ndarray:
+        return context.get_discrete_state(self._buffer).get_value()[-self._slot :]
+
+    def _calc_features(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._oldest(context)[: 2 * self._r])
+
+    def _calc_valid(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._oldest(context)[2 * self._r :])
+
+    def _calc_frame_index(self, context: Context, output: BasicVector) -> None:
+        shown = self._frame_count(context) - self._slots
+        output.SetAtIndex(0, shown if shown >= 0 else -1.0)
+
+
+class GeometricCamera(FeatureCamera):
     """Pinhole camera of the markers, discrete at ``params.rate_hz``.
 
     Input ports
@@ -143,57 +213,23 @@ class GeometricCamera(LeafSystem):
         self._params = params if params is not None else CameraParams()
         self._params.validate()
         r = self._params.num_markers
-        self._r = r
-        self._slot = 3 * r
-        self._slots = self._params.latency_frames + 1
-
         self._X_WC_port = self.DeclareAbstractInputPort(
             "X_WC", AbstractValue.Make(RigidTransform())
         )
         self._p_WM_port = self.DeclareVectorInputPort("p_WM", 3 * r)
-
-        self._counter = self.DeclareDiscreteState(1)
-        empty_slot = np.concatenate([np.full(2 * r, np.nan), np.zeros(r)])
-        self._buffer = self.DeclareDiscreteState(np.tile(empty_slot, self._slots))
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._params.rate_hz, 0.0, self._update)
-
-        state_only = {self.xd_ticket()}
-        self.DeclareVectorOutputPort(
-            "features_px", 2 * r, self._calc_features, prerequisites_of_calc=state_only
-        )
-        self.DeclareVectorOutputPort(
-            "valid", r, self._calc_valid, prerequisites_of_calc=state_only
-        )
-        self.DeclareVectorOutputPort(
-            "frame_index", 1, self._calc_frame_index, prerequisites_of_calc=state_only
-        )
+        self._declare_frames(self._params)
 
     @property
     def params(self) -> CameraParams:
         return self._params
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        k = int(context.get_discrete_state(self._counter).GetAtIndex(0))
         X_WC: RigidTransform = self._X_WC_port.Eval(context)
-        p_WM = self._p_WM_port.Eval(context)
         features, valid = geometric_camera_frame(
-            X_WC.rotation().matrix(), X_WC.translation(), p_WM, self._params, k
+            X_WC.rotation().matrix(),
+            X_WC.translation(),
+            self._p_WM_port.Eval(context),
+            self._params,
+            self._frame_count(context),
         )
-        old = context.get_discrete_state(self._buffer).get_value()
-        new = np.concatenate([features, valid, old[: -self._slot]])
-        discrete_state.get_mutable_vector(self._buffer).SetFromVector(new)
-        discrete_state.get_mutable_vector(self._counter).SetAtIndex(0, k + 1)
-
-    def _oldest(self, context: Context) -> np.ndarray:
-        return context.get_discrete_state(self._buffer).get_value()[-self._slot :]
-
-    def _calc_features(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._oldest(context)[: 2 * self._r])
-
-    def _calc_valid(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._oldest(context)[2 * self._r :])
-
-    def _calc_frame_index(self, context: Context, output: BasicVector) -> None:
-        k = context.get_discrete_state(self._counter).GetAtIndex(0)
-        shown = k - self._slots
-        output.SetAtIndex(0, shown if shown >= 0 else -1.0)
+        self._push_frame(context, discrete_state, features, valid)

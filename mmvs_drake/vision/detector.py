@@ -68,14 +68,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues
 from pydrake.systems.sensors import ImageRgba8U
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
 
 from mmvs_drake.checks import require_nonnegative, require_positive
 from mmvs_drake.robot.models import MARKER_COLORS_RGB, MARKER_RADIUS_M, MARKER_SEPARATION_M
-from mmvs_drake.vision.camera import CameraParams
+from mmvs_drake.vision.camera import CameraParams, FeatureCamera
 
 _EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
 #: Margin (px) of the window around a blob used by :func:`edge_weights`.
@@ -518,7 +518,7 @@ def detect_markers(
     return features.reshape(-1), valid.astype(float)
 
 
-class MarkerDetector(LeafSystem):
+class MarkerDetector(FeatureCamera):
     """Detects the markers in the camera's colour image, discrete at ``camera.rate_hz``.
 
     The timing is that of ``GeometricCamera``: a periodic discrete update at
@@ -558,29 +558,11 @@ class MarkerDetector(LeafSystem):
             raise ValueError(
                 f"colors_rgb must have camera.num_markers = {r} rows, got {self._colors.shape[0]}"
             )
-        self._r = r
-        self._slot = 3 * r
-        self._slots = self._camera.latency_frames + 1
-
         self._image_port = self.DeclareAbstractInputPort(
             "color_image",
             AbstractValue.Make(ImageRgba8U(self._camera.width_px, self._camera.height_px)),
         )
-        self._counter = self.DeclareDiscreteState(1)
-        empty_slot = np.concatenate([np.full(2 * r, np.nan), np.zeros(r)])
-        self._buffer = self.DeclareDiscreteState(np.tile(empty_slot, self._slots))
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self._camera.rate_hz, 0.0, self._update)
-
-        state_only = {self.xd_ticket()}
-        self.DeclareVectorOutputPort(
-            "features_px", 2 * r, self._calc_features, prerequisites_of_calc=state_only
-        )
-        self.DeclareVectorOutputPort(
-            "valid", r, self._calc_valid, prerequisites_of_calc=state_only
-        )
-        self.DeclareVectorOutputPort(
-            "frame_index", 1, self._calc_frame_index, prerequisites_of_calc=state_only
-        )
+        self._declare_frames(self._camera)
 
     @property
     def camera_params(self) -> CameraParams:
@@ -598,22 +580,4 @@ class MarkerDetector(LeafSystem):
                 f"got {image.width()}×{image.height()}"
             )
         features, valid = detect_markers(image.data, self._colors, self._detector)
-        k = int(context.get_discrete_state(self._counter).GetAtIndex(0))
-        old = context.get_discrete_state(self._buffer).get_value()
-        new = np.concatenate([features, valid, old[: -self._slot]])
-        discrete_state.get_mutable_vector(self._buffer).SetFromVector(new)
-        discrete_state.get_mutable_vector(self._counter).SetAtIndex(0, k + 1)
-
-    def _oldest(self, context: Context) -> np.ndarray:
-        return context.get_discrete_state(self._buffer).get_value()[-self._slot :]
-
-    def _calc_features(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._oldest(context)[: 2 * self._r])
-
-    def _calc_valid(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._oldest(context)[2 * self._r :])
-
-    def _calc_frame_index(self, context: Context, output: BasicVector) -> None:
-        k = context.get_discrete_state(self._counter).GetAtIndex(0)
-        shown = k - self._slots
-        output.SetAtIndex(0, shown if shown >= 0 else -1.0)
+        self._push_frame(context, discrete_state, features, valid)
