@@ -25,6 +25,22 @@ TARGETS = {("multibody", "geometric"): 10.0, ("reduced", "geometric"): 50.0}
 RENDERED_TARGET = 1.0
 
 
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process (MiB).
+
+    ``VmHWM`` of /proc/self/status, which starts afresh at exec; ``ru_maxrss``
+    (the fallback off Linux) keeps the parent's peak at fork time.
+    """
+    try:
+        with open("/proc/self/status", encoding="utf-8") as stream:
+            for line in stream:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def measure_one(scenario: str, plant: str, camera: str, duration: float | None) -> dict:
     """Runs one combination in this process; returns its figures."""
     from mmvs_drake.experiments.diagram import build_diagram
@@ -43,7 +59,7 @@ def measure_one(scenario: str, plant: str, camera: str, duration: float | None) 
         "sim_s": sim_time,
         "wall_s": wall,
         "realtime_factor": sim_time / wall,
-        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_rss_mib": peak_rss_mib(),
         "final_max_abs_feature_error_px": metrics["final_max_abs_feature_error_px"],
     }
 
