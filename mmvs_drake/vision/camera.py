@@ -191,21 +191,9 @@ class GeometricCamera(FeatureCamera):
     X_WC : abstract ``RigidTransform``, pose of the camera frame C in W.
     p_WM : (3r) world positions of the markers (m), marker 1 first.
 
-    Output ports (functions of the discrete state only: no direct feedthrough)
-    ------------
-    features_px : (2r) ``[u1, v1, u2, v2, …]`` (px), NaN for invalid markers
-        and before the first frame reaches the output.
-    valid : (r) 1.0 / 0.0 per marker.
-    frame_index : (1) index k of the frame on the outputs (taken at k/rate_hz),
-        −1 before the first one.
-
-    State: discrete group ``frame_counter`` (frames taken so far) and a buffer
-    of ``latency_frames + 1`` frames ``[features (2r), valid (r)]``, newest
-    first. A periodic discrete update at ``k / rate_hz`` (offset 0) takes frame
-    k, pushes it into the buffer and drops the oldest; the outputs show the
-    oldest frame of the buffer, so a latency of L frames delays the features by
-    exactly L frames. As with every Drake discrete update, the new values are
-    seen just after the frame instant.
+    Output ports ``features_px``, ``valid``, ``frame_index`` and the frame
+    buffer (latency) are those of :class:`FeatureCamera`; frame k is
+    :func:`geometric_camera_frame` at ``k / rate_hz``.
     """
 
     def __init__(self, params: CameraParams | None = None):
