@@ -75,6 +75,10 @@ def test_run_writes_signals_with_the_documented_shapes(short_run):
     np.testing.assert_array_equal(s["xi_d"], [0, -50, 50])
     # The robot starts where the scenario says, and q follows the logged velocities.
     np.testing.assert_allclose(s["q"][0], [0, 0, 0, 0, 0.35, -0.15], atol=1e-9)
+    # The target's logged pose is the one that moved its geometry (marker 2 on the mast).
+    assert s["target_positions"].shape == (n, 4)
+    np.testing.assert_allclose(s["target_positions"][:, [0, 1, 3]], s["p_WM"][:, 3:], atol=1e-12)
+    assert s["target_positions"][0, 2] == 0.0  # experiment2's initial heading
 
 
 def test_run_writes_metrics_figures_and_replay(short_run):

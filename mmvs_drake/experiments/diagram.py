@@ -265,6 +265,7 @@ def build_diagram(
         "v": robot.v,
         "q": robot.q,
         "p_WM": target_motion.GetOutputPort("p_WM"),
+        "target_positions": target_motion.GetOutputPort("target_positions"),
         "target_v": target_motion.GetOutputPort("v_W"),
         "target_p_hat": estimator.GetOutputPort("p_W_hat"),
         "target_v_hat": estimator.GetOutputPort("v_W_hat"),

@@ -24,6 +24,7 @@ target_p_hat       N×3     its α-β estimate (m)
 target_v           N×3     true target velocity in W (m/s)
 target_v_hat       N×3     its α-β estimate (m/s)
 p_WM               N×6     true marker positions in W (m)
+target_positions   N×4     the target's [x, y, ψ, mast_height] (for the replay)
 obstacle_clearance N       platform footprint to obstacle surface (m); NaN without
 obstacle           4       [x, y, radius, height] of the obstacle (NaN without)
 manipulability     N       the arm's w (eq. 10)
@@ -127,14 +128,7 @@ def collect_signals(experiment: ExperimentDiagram, root_context) -> dict[str, np
         "depths": logs["depths"],
         "laser_distance": logs["laser_distance"][:, 0],
         "obstacle_v": logs["obstacle_v"],
-        "target_positions": np.column_stack(
-            [
-                p_WM[:, 3],
-                p_WM[:, 4],
-                np.arctan2(logs["target_v"][:, 1], logs["target_v"][:, 0]),
-                p_WM[:, 5],
-            ]
-        ),
+        "target_positions": logs["target_positions"],
     }
 
 
