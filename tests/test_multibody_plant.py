@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import SceneGraph
+from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
@@ -155,14 +156,18 @@ def test_non_positive_servo_gain_is_refused_naming_the_gain():
     params.servo.kp_w = 0.0  # as yaml_load_typed would set it, after construction
     with pytest.raises(ValueError, match=r"multibody\.servo\.kp_w must be > 0, got 0"):
         params.validate()
-    with pytest.raises(ValueError, match=r"multibody\.time_step_s must be > 0"):
-        MultibodyRobotParams(time_step_s=0.0)
+    with pytest.raises(ValueError, match=r"multibody\.plant_config\.time_step must be > 0"):
+        MultibodyRobotParams(plant_config=MultibodyPlantConfig(time_step=0.0))
     with pytest.raises(ValueError, match=r"tires\.c_lat must be > 0"):
         TireParams(c_lat=-5.0)
     with pytest.raises(ValueError, match=r"servo\.setpoint_weight must be <= 1"):
         ServoParams(setpoint_weight=1.5)
-    with pytest.raises(ValueError, match=r"discrete_contact_approximation must be one of"):
-        MultibodyRobotParams(discrete_contact_approximation="euler")
+    with pytest.raises(
+        ValueError, match=r"plant_config\.discrete_contact_approximation must be one of"
+    ):
+        MultibodyRobotParams(
+            plant_config=MultibodyPlantConfig(discrete_contact_approximation="euler")
+        )
 
 
 def test_lateral_stiffness_too_high_for_the_step_is_refused():
@@ -375,7 +380,8 @@ def test_non_finite_v_ref_is_refused():
 
 def test_params_load_from_yaml_and_are_validated_with_their_names():
     text = """
-time_step_s: 0.002
+plant_config:
+  time_step: 0.002
 servo:
   kp_u: 120.0
   kp_joints: [1.0, 1.5, 0.5]

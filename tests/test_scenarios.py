@@ -3,10 +3,14 @@
 import numpy as np
 import pytest
 
-from mmvs_drake.experiments.diagram import reference_chi, resolve_scenario
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.scenarios.placement import features_of_target
-from mmvs_drake.scenarios.scenario import available_scenarios, load_scenario
+from mmvs_drake.scenarios.scenario import (
+    available_scenarios,
+    load_scenario,
+    reference_chi,
+    resolve_scenario,
+)
 
 PAPER = {
     "experiment1": {"xi0": [-162, -70, 68], "xi_d": [0, -60, 65]},
@@ -81,10 +85,16 @@ def test_unknown_key_is_named():
         ("kinematic.W=[1, 1, 1]", "kinematic.W"),
         ("adaptive.H=[0, 1]", "adaptive.H"),
         ("robot.plant=hovercraft", "robot.plant"),
-        ("camera.focal_px=-5", "camera.focal_px"),
-        ("camera.rate_hz=0", "camera.rate_hz"),
+        ("camera.config.focal=!FocalLength {x: 550, y: 500}", "camera.config.focal"),
+        ("camera.config.fps=0", "camera.config.fps"),
+        ("camera.config.center_x=319.5", "camera.config.center_x"),
+        ("camera.config.output_delay=0.01", "camera.config.output_delay"),
+        ("camera.latency_frames=-1", "camera.latency_frames"),
         ("reconstruction.marker_separation_m=0", "marker_separation_m"),
-        ("kinematic.rate_hz=10", "kinematic.rate_hz"),
+        ("kinematic.rate_hz=10", "kinematic.rate_hz cannot be set"),
+        ("kinematic.offset_s=0.02", "kinematic.offset_s cannot be set"),
+        ("kinematic.focal_px=500", "kinematic.focal_px cannot be set"),
+        ("camera.config.fps=24", "whole number of plant steps"),
         ("camera_type=stereo", "camera_type"),
         ("duration_s=0", "duration_s"),
         ("robot.multibody.servo.kp_u=-1", "kp_u"),
@@ -113,3 +123,47 @@ def test_impossible_initial_features_are_reported():
     # Marker 1 is above marker 2 on the mast, so it cannot appear below it (v1 > v2).
     with pytest.raises(ValueError, match="xi0_px"):
         resolve_scenario(load_scenario("experiment1", ["xi0_px=[0, 50, -50]"]))
+
+
+def test_an_override_error_names_the_override_not_the_file():
+    with pytest.raises(ValueError) as err:
+        load_scenario("experiment2", ["kinematic.K=[0.1, -0.1, 0.1]"])
+    message = str(err.value)
+    assert message.startswith("--set kinematic.K=[0.1, -0.1, 0.1]: kinematic.K")
+    assert "experiment2.yaml" not in message
+
+
+def test_layers_change_only_what_they_name(tmp_path):
+    base = load_scenario("experiment2")
+    layered = load_scenario("experiment2", ["camera.config.fps=50", "robot.plant=reduced"])
+    assert layered.camera.config.fps == 50.0 and layered.robot.plant == "reduced"
+    # Everything else of the nested configs is the file's (and the code defaults').
+    assert layered.camera.config.width == base.camera.config.width
+    assert len(layered.camera.config.renderer_class.lights) == 2
+    assert layered.robot.multibody.plant_config.time_step == 0.002
+    # A second file is a layer too.
+    extra = tmp_path / "faster.yaml"
+    extra.write_text("target:\n  speed_mps: 0.3\n")
+    s = load_scenario(["experiment2", str(extra)])
+    assert s.target.speed_mps == 0.3 and s.target.path == base.target.path
+
+
+def test_derived_values_come_from_the_loop_timing():
+    s = resolve_scenario(load_scenario("experiment2", ["camera.config.fps=50"]))
+    assert s.kinematic.rate_hz == s.estimator.rate_hz == s.avoidance.rate_hz == 50.0
+    # Stages of 2 ms after each capture (LoopTiming): estimator, avoidance, controller.
+    assert s.estimator.offset_s == pytest.approx(0.002)
+    assert s.avoidance.offset_s == pytest.approx(0.006)
+    assert s.kinematic.offset_s == pytest.approx(0.008)
+    assert s.adaptive.offset_s == pytest.approx(0.0)  # 10 ms mod the 10 ms period
+    assert s.kinematic.focal_px == s.camera.config.focal_x() == 550.0
+
+
+def test_a_resolved_scenario_dumps_to_yaml_that_loads_back(tmp_path):
+    from mmvs_drake.scenarios.scenario import scenario_yaml
+
+    s = load_scenario("experiment1", ["camera.config.fps=50"])
+    path = tmp_path / "again.yaml"
+    path.write_text(scenario_yaml(s))
+    again = load_scenario(str(path))
+    assert scenario_yaml(again) == scenario_yaml(s)

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from mmvs_drake.experiments.target_motion import (
+from mmvs_drake.robot.models import MARKER_SEPARATION_M
+from mmvs_drake.scenarios.target_motion import (
     TargetMotion,
     TargetParams,
     marker_positions,
     target_state,
 )
-from mmvs_drake.robot.models import MARKER_SEPARATION_M
 
 
 @pytest.mark.parametrize("path,turn", [("line", 0.0), ("arc", 0.2), ("arc", -0.3), ("static", 0)])

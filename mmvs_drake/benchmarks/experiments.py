@@ -51,7 +51,8 @@ def measure_one(scenario: str, plant: str, camera: str, duration: float | None) 
     s = load_scenario(scenario, [f"robot.plant={plant}", f"camera_type={camera}"])
     experiment = build_diagram(s)
     sim_time = s.duration_s if duration is None else duration
-    signals, wall = simulate(experiment, sim_time)
+    sim = simulate(experiment, sim_time)
+    signals, wall = sim.signals, sim.wall_time_s
     metrics = compute_metrics(signals)
     return {
         "plant": plant,

@@ -41,95 +41,100 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import Context
+from tqdm import tqdm
 
-from mmvs_drake.experiments.diagram import ExperimentDiagram, build_diagram, reference_chi
+from mmvs_drake.experiments.diagram import ExperimentDiagram, build_diagram
 from mmvs_drake.experiments.metrics import compute_metrics, footprint_clearance
-from mmvs_drake.scenarios.scenario import Scenario, scenario_to_dict
+from mmvs_drake.scenarios.scenario import Scenario, reference_chi, scenario_yaml
+
+
+@dataclass
+class Simulation:
+    """A finished simulation of an experiment: its signals and what produced them."""
+
+    signals: dict[str, np.ndarray]
+    wall_time_s: float
+    simulator: Simulator
+    context: Context
 
 
 def simulate(
     experiment: ExperimentDiagram, duration_s: float | None = None, progress: bool = False
-) -> tuple[dict[str, np.ndarray], float]:
-    """Simulates ``experiment`` from its initial conditions; returns (signals, wall time s)."""
+) -> Simulation:
+    """Simulates ``experiment`` from its initial conditions with the scenario's
+    ``simulator_config`` (``ApplySimulatorConfig``)."""
     s = experiment.scenario
     duration = s.duration_s if duration_s is None else duration_s
     simulator = Simulator(experiment.diagram)
+    ApplySimulatorConfig(s.simulator_config, simulator)
     context = simulator.get_mutable_context()
     experiment.set_initial_conditions(context)
     simulator.Initialize()
     start = time.perf_counter()
     step = max(duration / 50.0, 0.5)
     t = 0.0
-    while t < duration - 1e-9:
-        t = min(t + step, duration)
-        simulator.AdvanceTo(t)
-        if progress:
-            wall = time.perf_counter() - start
-            bar = "#" * int(30 * t / duration)
-            sys.stderr.write(
-                f"\r  [{bar:<30}] {t:6.1f}/{duration:.1f} s sim  {wall:6.1f} s wall"
-                f"  ({t / max(wall, 1e-9):5.1f}x)"
-            )
-            sys.stderr.flush()
+    with tqdm(
+        total=duration, unit="sim s", disable=not progress, bar_format=_BAR, file=sys.stderr
+    ) as bar:
+        while t < duration - 1e-9:
+            t = min(t + step, duration)
+            simulator.AdvanceTo(t)
+            bar.update(t - bar.n)
     wall = time.perf_counter() - start
-    if progress:
-        sys.stderr.write("\n")
-    experiment.last_context = context
-    experiment.last_simulator = simulator
-    return collect_signals(experiment, context), wall
+    return Simulation(collect_signals(experiment, context), wall, simulator, context)
 
 
-def collect_signals(experiment: ExperimentDiagram, root_context) -> dict[str, np.ndarray]:
-    """The loggers' data as the arrays described in the module docstring."""
+#: Progress bar: simulated seconds, wall time and the realtime factor.
+_BAR = "  {l_bar}{bar:30}| {n:.1f}/{total:.1f} s sim  {elapsed} wall  ({rate_fmt})"
+
+
+def collect_signals(experiment: ExperimentDiagram, root_context: Context) -> dict[str, np.ndarray]:
+    """The loggers' data as the arrays described in the module docstring.
+
+    Signals the scenario does not log are left out, with those derived from them.
+    """
     s = experiment.scenario
-    logs = {}
-    t = None
-    for name, logger in experiment.loggers.items():
-        log = logger.FindLog(root_context)
+    logs, t = {}, None
+    for name in experiment.signal_names:
+        log = experiment.logger(name).FindLog(root_context)
         logs[name] = log.data().T.copy()
         t = log.sample_times().copy() if t is None else t
     n = min(len(v) for v in logs.values())
     logs = {k: v[:n] for k, v in logs.items()}
-    t = t[:n]
-    p_WM = logs["p_WM"]
-    target_p = 0.5 * (p_WM[:, :3] + p_WM[:, 3:])
+    signals = {"t": t[:n], "xi_d": np.asarray(s.kinematic.xi_d, dtype=float)}
+    signals["chi_true"] = reference_chi(s)
     obstacle = s.obstacle_scene
-    if obstacle.enabled:
-        clearance = footprint_clearance(logs["q"], np.array(obstacle.center_xy), obstacle.radius_m)
-        obstacle_row = np.array([*obstacle.center_xy, obstacle.radius_m, obstacle.height_m])
-    else:
-        clearance = np.full(n, np.nan)
-        obstacle_row = np.full(4, np.nan)
-    return {
-        "t": t,
-        "xi": logs["xi"],
-        "xi_d": np.asarray(s.kinematic.xi_d, dtype=float),
-        "xi_valid": np.all(logs["valid"] > 0.5, axis=1).astype(float),
-        "features": logs["features"],
-        "v_c": logs["v_c"],
-        "v_ref": logs["v_ref"],
-        "v": logs["v"],
-        "q": logs["q"],
-        "chi_hat": logs["chi_hat"],
-        "chi_true": reference_chi(s),
-        "target_p": target_p,
-        "target_p_hat": logs["target_p_hat"],
-        "target_v": logs["target_v"],
-        "target_v_hat": logs["target_v_hat"],
-        "p_WM": p_WM,
-        "obstacle_clearance": clearance,
-        "obstacle": obstacle_row,
-        "manipulability": logs["manipulability"][:, 0],
-        "visual_manipulability": logs["visual_manipulability"][:, 0],
-        "condition_number": logs["condition_number"][:, 0],
-        "stopped": logs["stopped"][:, 0],
-        "coasting": logs["coasting"][:, 0],
-        "depths": logs["depths"],
-        "laser_distance": logs["laser_distance"][:, 0],
-        "obstacle_v": logs["obstacle_v"],
-        "target_positions": logs["target_positions"],
-    }
+    signals["obstacle"] = (
+        np.array([*obstacle.center_xy, obstacle.radius_m, obstacle.height_m])
+        if obstacle.enabled
+        else np.full(4, np.nan)
+    )
+    if "valid" in logs:
+        signals["xi_valid"] = np.all(logs["valid"] > 0.5, axis=1).astype(float)
+    if "p_WM" in logs:
+        signals["target_p"] = 0.5 * (logs["p_WM"][:, :3] + logs["p_WM"][:, 3:])
+    if "q" in logs:
+        signals["obstacle_clearance"] = (
+            footprint_clearance(logs["q"], np.array(obstacle.center_xy), obstacle.radius_m)
+            if obstacle.enabled
+            else np.full(n, np.nan)
+        )
+    for name, values in logs.items():
+        signals[name] = values[:, 0] if name in _SCALAR_SIGNALS else values
+    return signals
+
+
+#: Logged signals of one entry, saved as 1-D arrays.
+_SCALAR_SIGNALS = (
+    "manipulability",
+    "visual_manipulability",
+    "condition_number",
+    "stopped",
+    "coasting",
+    "laser_distance",
+)
 
 
 @dataclass
@@ -171,7 +176,8 @@ def run_scenario(
     experiment = build_diagram(scenario, video_fps=video_fps)
     s = experiment.scenario
     duration = s.duration_s if duration_s is None else duration_s
-    signals, wall = simulate(experiment, duration, progress=progress)
+    sim = simulate(experiment, duration, progress=progress)
+    signals, wall = sim.signals, sim.wall_time_s
     metrics = compute_metrics(signals)
     metrics.update(
         {
@@ -195,9 +201,7 @@ def run_scenario(
         out_dir.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(out_dir / "signals.npz", **signals)
         (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        (out_dir / "scenario.json").write_text(
-            json.dumps(_json_safe(scenario_to_dict(s)), indent=2) + "\n"
-        )
+        (out_dir / "scenario.yaml").write_text(scenario_yaml(scenario))
         if figures:
             from mmvs_drake.experiments.plots import save_all_figures
 
@@ -209,7 +213,7 @@ def run_scenario(
         if video_fps is not None:
             from mmvs_drake.vision.frame_recorder import save_video
 
-            recorder = experiment.systems["frame_recorder"]
-            frames = recorder.frames(recorder.GetMyContextFromRoot(experiment.last_context))
+            recorder = experiment.diagram.GetSubsystemByName("frame_recorder")
+            frames = recorder.frames(recorder.GetMyContextFromRoot(sim.context))
             save_video(frames, out_dir / "camera.mp4", video_fps)
     return RunResult(signals, metrics, out_dir, experiment)

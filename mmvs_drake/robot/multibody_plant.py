@@ -66,13 +66,18 @@ The mathematics is in plain numpy functions (:func:`unicycle_velocity`,
 plant step (one output callback, one discrete update).
 """
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import SceneGraph
-from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
+from pydrake.multibody.plant import (
+    ApplyMultibodyPlantConfig,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import (
     BasicVector,
@@ -98,13 +103,13 @@ NUM_V = 5
 NUM_PLANT_V = 6
 NUM_JOINTS = 3
 
-#: Names accepted by ``MultibodyRobotParams.discrete_contact_approximation``.
-CONTACT_APPROXIMATIONS = {
-    "tamsi": DiscreteContactApproximation.kTamsi,
-    "sap": DiscreteContactApproximation.kSap,
-    "similar": DiscreteContactApproximation.kSimilar,
-    "lagged": DiscreteContactApproximation.kLagged,
-}
+#: Names accepted by ``MultibodyPlantConfig.discrete_contact_approximation``.
+CONTACT_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
+
+
+def default_plant_config() -> MultibodyPlantConfig:
+    """Drake's ``MultibodyPlantConfig`` for the robot: 1 ms steps, the TAMSI solver."""
+    return MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="tamsi")
 
 
 # --------------------------------------------------------------------------------------
@@ -265,8 +270,14 @@ class MultibodyRobotParams:
 
     Attributes
     ----------
-    time_step_s : float
-        Step of the discrete MultibodyPlant and rate of the servos, s. Default 1e-3.
+    plant_config : MultibodyPlantConfig
+        Drake's plant configuration, applied with ``ApplyMultibodyPlantConfig``.
+        ``time_step`` (s) is the step of the discrete plant and of the servos
+        (default 1e-3); ``discrete_contact_approximation`` is Drake's discrete
+        solver, "tamsi" (default), "sap", "similar" or "lagged": the only
+        contact is a platform–obstacle collision, and on the 2-core reference
+        machine the robot's plant alone took about 20 µs per step with "tamsi"
+        against 67–75 µs with "sap" / "lagged".
     servo : ServoParams
         The PI velocity servos.
     tires : TireParams
@@ -275,35 +286,34 @@ class MultibodyRobotParams:
         Gear-reflected rotor inertia ρ²·I_rotor of each arm joint, kg·m²
         (Drake JointActuator rotor inertia with gear ratio 1). Default
         3.5e-3 each (200² × 8.7e-8 kg·m², a Dynamixel-class servo).
-    discrete_contact_approximation : str
-        Drake's discrete solver: "tamsi" (default), "sap", "similar",
-        "lagged". The only contact is a platform–obstacle collision; on the
-        2-core reference machine the robot's plant alone took about 20 µs
-        per step with "tamsi" against 67–75 µs with "sap" / "lagged".
     """
 
-    time_step_s: float = 1e-3
+    plant_config: MultibodyPlantConfig = field(default_factory=default_plant_config)
     servo: ServoParams = field(default_factory=ServoParams)
     tires: TireParams = field(default_factory=TireParams)
     joint_reflected_inertia_kgm2: list[float] = field(default_factory=lambda: [3.5e-3] * 3)
-    discrete_contact_approximation: str = "tamsi"
 
     def __post_init__(self) -> None:
         self.validate()
 
     def validate(self, prefix: str = "multibody") -> None:
         """Raise ``ValueError`` naming the field (e.g. ``multibody.servo.kp_u``)."""
-        require_positive(f"{prefix}.time_step_s", self.time_step_s)
+        require_positive(f"{prefix}.plant_config.time_step", self.plant_config.time_step)
         self.servo.validate(f"{prefix}.servo")
         self.tires.validate(f"{prefix}.tires")
         require_nonnegative_diagonal(
             f"{prefix}.joint_reflected_inertia_kgm2", self.joint_reflected_inertia_kgm2, 3
         )
         require_in(
-            f"{prefix}.discrete_contact_approximation",
-            self.discrete_contact_approximation,
-            tuple(CONTACT_APPROXIMATIONS),
+            f"{prefix}.plant_config.discrete_contact_approximation",
+            self.plant_config.discrete_contact_approximation,
+            CONTACT_APPROXIMATIONS,
         )
+
+    @property
+    def time_step_s(self) -> float:
+        """The plant's (and servos') step, s: ``plant_config.time_step``."""
+        return float(self.plant_config.time_step)
 
 
 # --------------------------------------------------------------------------------------
@@ -681,6 +691,24 @@ class MultibodyRobot:
         self.drive.set_integrators(context, z)
 
 
+def _apply_plant_config(config: MultibodyPlantConfig, plant: MultibodyPlant) -> None:
+    """``ApplyMultibodyPlantConfig``, without Drake's deprecation notice for "tamsi".
+
+    Drake 1.51 deprecates TAMSI (removal announced for a later release); it is
+    still our default because it is 3–4× faster than SAP or "lagged" on this
+    robot (see :class:`MultibodyRobotParams`), so its notice is not printed
+    on every run.
+    """
+    drake_logger = logging.getLogger("drake")
+    level = drake_logger.level
+    if config.discrete_contact_approximation == "tamsi":
+        drake_logger.setLevel(logging.ERROR)
+    try:
+        ApplyMultibodyPlantConfig(config, plant)
+    finally:
+        drake_logger.setLevel(level)
+
+
 def add_multibody_robot(
     builder: DiagramBuilder,
     scene_graph: SceneGraph,
@@ -704,9 +732,7 @@ def add_multibody_robot(
     params.validate()
     plant = builder.AddSystem(MultibodyPlant(params.time_step_s))
     plant.set_name("robot_plant")
-    plant.set_discrete_contact_approximation(
-        CONTACT_APPROXIMATIONS[params.discrete_contact_approximation]
-    )
+    _apply_plant_config(params.plant_config, plant)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
     instance = add_mobile_manipulator(plant)
     for name, inertia in zip(ROBOT_JOINTS, params.joint_reflected_inertia_kgm2, strict=True):

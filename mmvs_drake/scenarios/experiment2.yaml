@@ -1,5 +1,5 @@
 # Experiment II of the paper (§5): visual tracking of a moving target with
-# obstacle avoidance and manipulability control in the null space. Every value of PAPER_NOTES.md is here; the values the
+# obstacle avoidance and manipulability control in the null space. Every published value (docs/paper.md) is here; the values the
 # paper does not give are our choices, documented next to them.
 name: experiment2
 description: >-
@@ -12,39 +12,48 @@ q0: [0.0, 0.0, 0.0, 0.0, 0.35, -0.15]         # our choice (paper: not given): c
 xi0_px: [156.0, 22.0, 134.0]                  # paper: initial features; the target is placed to match
 initial_chi_error: 0.25                       # paper: "an error of 25 % in model parameters"
 camera_type: geometric
+simulator_config:                             # Drake's SimulatorConfig. Only the reduced plant
+  integration_scheme: runge_kutta3            #   is continuous: error-controlled RK3, whose steps
+  accuracy: 0.0001                            #   the loop's 2 ms events bound anyway (Drake's
+  use_error_control: true                     #   defaults; docs/architecture.md)
+  max_step_size: 0.1
 robot:
   plant: multibody
   multibody:
-    time_step_s: 0.002                        # our choice: 500 Hz servos and plant step
+    plant_config:                             # Drake's MultibodyPlantConfig
+      time_step: 0.002                        # our choice: 500 Hz servos and plant step; also
+                                              #   the stage of the loop's timing (LoopTiming)
+      discrete_contact_approximation: tamsi   # the only contact is platform-obstacle
   reduced:
     # The reduced plant uses the chi identified on the multibody plant.
     chi_file: mmvs_drake/robot/data/chi_identified.yaml
     joint_time_constants_s: [0.05, 0.05, 0.05]
 camera:
-  width_px: 640                               # PAPER_NOTES: 640x480, f = 550 px (JK-805 not specified)
-  height_px: 480
-  focal_px: 550.0
-  rate_hz: 25.0                               # our choice: the JK-805 is a PAL (25 fps) camera
+  config:                                     # Drake's CameraConfig (intrinsics, rate, renderer)
+    width: 640                                # docs/paper.md: 640x480, f = 550 px (JK-805)
+    height: 480
+    focal: !FocalLength {x: 550.0, y: 550.0}
+    center_x: 320.0                           # the principal point is the image centre
+    center_y: 240.0
+    fps: 25.0                                 # our choice: the JK-805 is a PAL (25 fps) camera;
+                                              #   every once-per-frame block runs at this rate
   noise_std_px: 0.5                           # our choice: sub-pixel centroid noise
   latency_frames: 0
   seed: 1
 estimator:
   alpha: 0.2653                               # our choice (paper: not given): Kalata design,
   beta: 0.0408                                #   see mmvs_drake/vision/estimator.py
-  rate_hz: 25.0                               # once per frame
   growing_memory_start: false                 # start from v = 0: the least-squares start
                                               #   differences two noisy frames (a spike in v_c)
 kinematic:
   W: [1.0, 1.0, 1.0, 1.0, 1.0]                # our choice: plain minimum norm
-  K: [0.12, 0.12, 0.12]                       # paper (on normalized image coordinates, PAPER_NOTES)
+  K: [0.12, 0.12, 0.12]                       # paper (on normalized image coordinates, docs/paper.md)
   L_K: [0.15, 0.15, 0.15]                     # paper
   D: [0.14, 0.2, 0.02, 0.02, 0.02]            # paper
   L_D: [0.7, 1.0, 0.1, 0.1, 0.1]              # paper
   theta_d: [0.0, 0.6155, -1.2310]             # ours (RobotKinematics.optimal_arm_angles); paper's Cyton: [0, 0.6065, -1.2346]
   k_v: [5.0, 5.0, 5.0]                        # our choice
   xi_d: [0.0, -50.0, 50.0]                    # paper
-  focal_px: 550.0
-  rate_hz: 25.0                               # once per frame
   use_obstacle_avoidance: true                # Experiment II: both secondary objectives
   use_manipulability: true
 adaptive:
@@ -70,7 +79,6 @@ target:
   turn_rate_radps: 0.03                       #   obstacle stands
   turn_angle_rad: 0.9
 avoidance:
-  rate_hz: 25.0
   d_o_m: 1.5                                  # see mmvs_drake/control/obstacle_avoidance.py
   k_u_obs: 1.0
   k_w_obs: 4.0

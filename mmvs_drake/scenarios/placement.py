@@ -14,8 +14,8 @@ import dataclasses
 import numpy as np
 from scipy.optimize import least_squares
 
-from mmvs_drake.experiments.target_motion import TargetParams, marker_positions
 from mmvs_drake.robot.kinematics import RobotKinematics
+from mmvs_drake.scenarios.target_motion import TargetParams, marker_positions
 from mmvs_drake.vision.projection import project, select_features
 
 

@@ -2,37 +2,67 @@
 
 A :class:`Scenario` holds every value a run needs: the initial
 configuration, the desired and initial features, every block's parameters,
-the target's path and the obstacle. The experiments of the paper are the
-files ``experiment1.yaml`` and ``experiment2.yaml`` next to this module;
-:func:`load_scenario` takes such a name or a path, applies ``--set``-style
-overrides by dotted path, loads the result with
-``pydrake.common.yaml.yaml_load_typed`` (unknown keys fail there, naming the
-key) and validates every field (bad values fail naming the field).
+the target's path, the obstacle, and Drake's own config types where Drake
+has one (``SimulatorConfig``, ``MultibodyPlantConfig`` in
+``robot.multibody.plant_config``, ``CameraConfig`` in ``camera.config``).
+The experiments of the paper are the files ``experiment1.yaml`` and
+``experiment2.yaml`` next to this module.
+
+:func:`load_scenario` layers typed YAML as manipulation's ``LoadScenario``
+does: each file, then each ``--set KEY=VALUE`` override, is loaded with
+``pydrake.common.yaml.yaml_load_typed`` over the result of the previous
+layer, so a layer changes only what it names (unknown keys fail there,
+naming the key; an override's error names the override). Values that the
+loop derives (the once-per-frame rates, the offsets of the staged blocks,
+the controller's focal length: :data:`DERIVED_FIELDS`) are refused in any
+layer. :func:`resolve_scenario` fills them in from the camera and the
+:class:`~mmvs_drake.control.timing.LoopTiming`, places the target and sets
+χ̂(0).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
-import copy
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 import yaml
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.systems.analysis import SimulatorConfig
 
 from mmvs_drake.checks import require_in, require_positive, require_size
 from mmvs_drake.control.adaptive_compensator import AdaptiveParams
 from mmvs_drake.control.kinematic_controller import KinematicControllerParams
 from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidanceParams
-from mmvs_drake.experiments.target_motion import TargetParams
+from mmvs_drake.control.timing import LoopTiming
+from mmvs_drake.control.visual_servo import VisualServoParams
+from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.plants import RobotConfig
+from mmvs_drake.robot.reduced_plant import load_chi_file
+from mmvs_drake.scenarios.placement import solve_target_placement
+from mmvs_drake.scenarios.target_motion import TargetParams
 from mmvs_drake.vision.camera import CameraParams
+from mmvs_drake.vision.camera_config import CameraSetup, camera_params
 from mmvs_drake.vision.estimator import AlphaBetaParams
 from mmvs_drake.vision.reconstruction import ReconstructionParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent
 CAMERA_TYPES = ("geometric", "rendered")
+
+#: Fields the loop derives; a scenario layer that sets one is refused, naming where
+#: the value comes from.
+DERIVED_FIELDS = {
+    "estimator.rate_hz": "camera.config.fps (the estimator runs once per frame)",
+    "estimator.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
+    "kinematic.rate_hz": "camera.config.fps (the controller runs once per frame)",
+    "kinematic.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
+    "kinematic.focal_px": "camera.config.focal",
+    "avoidance.rate_hz": "camera.config.fps (the range sensor runs once per frame)",
+    "avoidance.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
+    "adaptive.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
+}
 
 
 @dataclass
@@ -80,8 +110,13 @@ class Scenario:
         ``adaptive.chi_hat0`` as given.
     camera_type : "geometric" (projection of the markers' centres) or
         "rendered" (RgbdSensor + marker detector).
+    simulator_config : Drake's ``SimulatorConfig``, applied with
+        ``ApplySimulatorConfig``. Its integrator only matters for the reduced
+        plant, the one continuous system (see ``docs/architecture.md``).
     robot, camera, reconstruction, estimator, kinematic, avoidance, adaptive,
     target, obstacle_scene : the blocks' parameters (see each class).
+    loggers : the signals to log (names of :data:`mmvs_drake.experiments.diagram.SIGNALS`);
+        ``null``: all of them.
     """
 
     name: str = "custom"
@@ -92,8 +127,9 @@ class Scenario:
     xi0_px: list[float] = field(default_factory=list)
     initial_chi_error: Optional[float] = 0.25
     camera_type: str = "geometric"
+    simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
-    camera: CameraParams = field(default_factory=CameraParams)
+    camera: CameraSetup = field(default_factory=CameraSetup)
     reconstruction: ReconstructionParams = field(default_factory=ReconstructionParams)
     estimator: AlphaBetaParams = field(default_factory=AlphaBetaParams)
     kinematic: KinematicControllerParams = field(default_factory=KinematicControllerParams)
@@ -101,6 +137,7 @@ class Scenario:
     adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
     target: TargetParams = field(default_factory=TargetParams)
     obstacle_scene: ObstacleScene = field(default_factory=ObstacleScene)
+    loggers: Optional[list[str]] = None
 
     def validate(self) -> None:
         """Validate every field, naming the first bad one by its dotted path."""
@@ -116,6 +153,7 @@ class Scenario:
         ):
             raise ValueError(f"initial_chi_error must be > -1, got {self.initial_chi_error!r}")
         require_in("camera_type", self.camera_type, CAMERA_TYPES)
+        require_positive("simulator_config.max_step_size", self.simulator_config.max_step_size)
         for name in (
             "robot",
             "camera",
@@ -128,21 +166,27 @@ class Scenario:
             "obstacle_scene",
         ):
             getattr(self, name).validate(prefix=name)
-        for name, rate in (
-            ("estimator.rate_hz", self.estimator.rate_hz),
-            ("kinematic.rate_hz", self.kinematic.rate_hz),
-            ("avoidance.rate_hz", self.avoidance.rate_hz),
-        ):
-            if abs(rate - self.camera.rate_hz) > 1e-9:
-                raise ValueError(
-                    f"{name} ({rate}) must equal camera.rate_hz ({self.camera.rate_hz}): the "
-                    "vision and kinematic blocks run once per frame"
-                )
-        if abs(self.kinematic.focal_px - self.camera.focal_px) > 1e-9:
-            raise ValueError(
-                f"kinematic.focal_px ({self.kinematic.focal_px}) must equal camera.focal_px "
-                f"({self.camera.focal_px})"
-            )
+        loop_timing(self)
+
+    @property
+    def camera_params(self) -> CameraParams:
+        """The camera blocks' parameters (intrinsics and rate from ``camera.config``)."""
+        return camera_params(self.camera)
+
+
+def loop_timing(scenario: Scenario) -> LoopTiming:
+    """The loop's :class:`~mmvs_drake.control.timing.LoopTiming`: the camera's period and
+    capture offset (``camera.config``), staged by the multibody plant's step
+    (``robot.multibody.plant_config.time_step``), whichever plant runs."""
+    config = scenario.camera.config
+    step = scenario.robot.multibody.plant_config.time_step
+    try:
+        return LoopTiming.from_rates(config.fps, step, config.capture_offset)
+    except ValueError as err:
+        raise ValueError(
+            f"camera.config.fps ({config.fps:g}) and robot.multibody.plant_config.time_step "
+            f"({step:g}): {err}"
+        ) from None
 
 
 def scenario_path(name_or_path: str) -> Path:
@@ -164,38 +208,85 @@ def available_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
 
-def _set_dotted(data: dict, dotted: str, value) -> None:
-    keys = dotted.split(".")
-    node = data
-    for i, key in enumerate(keys[:-1]):
-        child = node.get(key)
-        if child is None:
-            child = {}
-            node[key] = child
-        if not isinstance(child, dict):
-            raise ValueError(f"--set {dotted}: {'.'.join(keys[: i + 1])} is not a mapping")
-        node = child
-    node[keys[-1]] = value
-
-
-def parse_override(text: str) -> tuple[str, object]:
-    """Parses ``KEY=VALUE`` (VALUE in YAML syntax: 0.3, true, [1, 2]) into (key, value)."""
-    if "=" not in text:
-        raise ValueError(f"--set expects KEY=VALUE, got {text!r}")
-    key, raw = text.split("=", 1)
+def parse_override(text: str) -> tuple[str, str]:
+    """Splits ``KEY=VALUE`` (VALUE in YAML syntax: 0.3, true, [1, 2]) into (key, raw value)."""
+    key, sep, raw = text.partition("=")
     key = key.strip()
-    if not key:
-        raise ValueError(f"--set expects KEY=VALUE, got {text!r}")
-    return key, yaml.safe_load(raw)
+    if not sep or not key or any(not part for part in key.split(".")):
+        raise ValueError(f"--set expects KEY=VALUE with a dotted KEY, got {text!r}")
+    return key, raw.strip()
 
 
-def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """Loads, overrides and validates a scenario.
+def override_yaml(text: str) -> str:
+    """The YAML document of one ``--set KEY=VALUE``: the value nested under the key's path."""
+    key, raw = parse_override(text)
+    lines = [f"{'  ' * depth}{part}:" for depth, part in enumerate(key.split("."))]
+    lines[-1] += f" {raw}" if raw else " null"
+    return "\n".join(lines) + "\n"
+
+
+def _dotted_keys(node, prefix: str = "") -> list[str]:
+    """Every dotted key path of a parsed YAML mapping (``camera.config.fps``, …)."""
+    if not isinstance(node, dict):
+        return []
+    keys = []
+    for key, value in node.items():
+        path = f"{prefix}{key}"
+        keys += [path, *_dotted_keys(value, f"{path}.")]
+    return keys
+
+
+def _check_layer(source: str, text: str) -> None:
+    """Refuse a layer that is not a mapping or sets a derived field; ``source`` names it."""
+    try:
+        data = yaml.load(text, Loader=_TaggedLoader)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{source}: {' '.join(str(err).split())}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: a scenario must be a mapping of fields, got {data!r}")
+    for key in _dotted_keys(data):
+        if key in DERIVED_FIELDS:
+            raise ValueError(
+                f"{source}: {key} cannot be set: it is derived from {DERIVED_FIELDS[key]}"
+            )
+
+
+class _TaggedLoader(yaml.SafeLoader):
+    """A YAML loader that accepts Drake's type tags (``!FocalLength``) as plain nodes."""
+
+
+def _construct_tagged(loader: yaml.SafeLoader, _suffix: str, node: yaml.Node):
+    if isinstance(node, yaml.MappingNode):
+        return loader.construct_mapping(node, deep=True)
+    if isinstance(node, yaml.SequenceNode):
+        return loader.construct_sequence(node, deep=True)
+    return loader.construct_scalar(node)
+
+
+_TaggedLoader.add_multi_constructor("!", _construct_tagged)
+
+
+def _load_layer(source: str, text: str, defaults: Scenario) -> Scenario:
+    """``defaults`` with the layer ``text`` loaded over it, validated; errors name ``source``."""
+    _check_layer(source, text)
+    try:
+        scenario = yaml_load_typed(
+            schema=Scenario, data=text, defaults=defaults, retain_map_defaults=True
+        )
+        scenario.validate()
+    except (RuntimeError, ValueError) as err:
+        raise ValueError(f"{source}: {err}") from None
+    return scenario
+
+
+def load_scenario(name_or_path: str | Sequence[str], overrides: Sequence[str] = ()) -> Scenario:
+    """Loads, layers and validates a scenario.
 
     Parameters
     ----------
-    name_or_path : a shipped scenario's name or the path of a YAML file.
-    overrides : ``"dotted.key=value"`` strings applied before typed loading,
+    name_or_path : a shipped scenario's name or the path of a YAML file, or a
+        list of them: each is loaded over the previous one.
+    overrides : ``"dotted.key=value"`` strings, each loaded as one more layer,
         e.g. ``"kinematic.use_obstacle_avoidance=false"``.
 
     Raises
@@ -203,35 +294,79 @@ def load_scenario(name_or_path: str, overrides: list[str] | tuple[str, ...] = ()
     FileNotFoundError
         Unknown scenario name or missing file.
     ValueError
-        Unknown key (named), wrong type or bad value (named by its dotted path).
+        Unknown key, wrong type or bad value, named by its dotted path and by
+        the file or ``--set`` text that gave it.
     """
-    path = scenario_path(name_or_path)
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: a scenario must be a mapping of fields")
-    data = copy.deepcopy(data)
+    names = [name_or_path] if isinstance(name_or_path, str) else list(name_or_path)
+    scenario = Scenario()
+    for name in names:
+        path = scenario_path(name)
+        scenario = _load_layer(str(path), path.read_text(), scenario)
     for text in overrides:
-        key, value = parse_override(text)
-        _set_dotted(data, key, value)
-    try:
-        scenario = yaml_load_typed(
-            schema=Scenario,
-            data=yaml.safe_dump(data),
-            defaults=Scenario(),
-            retain_map_defaults=True,
-        )
-    except RuntimeError as err:
-        raise ValueError(f"{path}: {err}") from None
-    scenario.validate()
+        scenario = _load_layer(f"--set {text}", override_yaml(text), scenario)
     return scenario
 
 
-def scenario_to_dict(scenario: Scenario) -> dict:
-    """A plain dict of the scenario (for metrics.json and reproducibility)."""
+def scenario_yaml(scenario: Scenario) -> str:
+    """A loaded (not resolved) scenario as YAML: what differs from the defaults, so
+    that ``load_scenario`` of it gives it back (``yaml_dump_typed``)."""
+    return yaml_dump_typed(scenario, defaults=Scenario())
 
-    def convert(value):
-        if isinstance(value, np.ndarray):
-            return value.tolist()
-        return value
 
-    return {k: convert(v) for k, v in dataclasses.asdict(scenario).items()}
+def reference_chi(scenario: Scenario) -> np.ndarray:
+    """The platform's χ the scenario treats as true: the reduced plant's own, or the
+    one identified for the multibody plant (``robot.reduced.chi_file``/``chi``)."""
+    reduced = scenario.robot.reduced
+    if reduced.chi_file:
+        return load_chi_file(reduced.chi_file, "robot.reduced.chi_file")
+    return np.asarray(reduced.chi, dtype=float)
+
+
+def _with_loop_timing(s: Scenario) -> Scenario:
+    """The derived rates, offsets and focal length of the blocks (:data:`DERIVED_FIELDS`)."""
+    timing, camera = loop_timing(s), s.camera_params
+    rate = timing.rate_hz
+    replace = dataclasses.replace
+    return replace(
+        s,
+        estimator=replace(
+            s.estimator, rate_hz=rate, offset_s=timing.offset_s("alpha_beta_estimator")
+        ),
+        avoidance=replace(
+            s.avoidance, rate_hz=rate, offset_s=timing.offset_s("obstacle_avoidance")
+        ),
+        kinematic=replace(
+            s.kinematic,
+            rate_hz=rate,
+            offset_s=timing.offset_s("kinematic_controller"),
+            focal_px=camera.focal_px,
+        ),
+        adaptive=replace(s.adaptive, offset_s=timing.compensator_offset_s(s.adaptive.rate_hz)),
+    )
+
+
+def resolve_scenario(scenario: Scenario, kinematics: RobotKinematics | None = None) -> Scenario:
+    """The scenario with its derived values filled in.
+
+    - the blocks' rates, offsets and focal length from the camera and the
+      :class:`~mmvs_drake.control.timing.LoopTiming` (:data:`DERIVED_FIELDS`);
+    - the target placed so that ξ(0) = ``xi0_px`` (when given);
+    - χ̂(0) = (1 + ``initial_chi_error``)·χ for the platform parameters.
+    """
+    s = _with_loop_timing(scenario)
+    if len(s.xi0_px) == 3:
+        target = solve_target_placement(
+            s.q0, s.xi0_px, s.target, s.camera_params.focal_px, kinematics=kinematics
+        )
+        s = dataclasses.replace(s, target=target)
+    if s.initial_chi_error is not None:
+        chi0 = np.array(s.adaptive.chi_hat0, dtype=float)
+        chi0[:6] = (1.0 + s.initial_chi_error) * reference_chi(s)
+        s = dataclasses.replace(s, adaptive=dataclasses.replace(s.adaptive, chi_hat0=list(chi0)))
+    return s
+
+
+def visual_servo_params(resolved: Scenario) -> VisualServoParams:
+    """The controller's parameters of a resolved scenario (:func:`resolve_scenario`)."""
+    s = resolved
+    return VisualServoParams(s.reconstruction, s.estimator, s.kinematic, s.avoidance, s.adaptive)

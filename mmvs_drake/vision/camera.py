@@ -19,7 +19,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from mmvs_drake.checks import require_nonnegative, require_positive
+from mmvs_drake.checks import require_nonnegative, require_offset, require_positive
 from mmvs_drake.vision.projection import project, visible
 
 
@@ -39,7 +39,8 @@ class CameraParams:
     ----------
     width_px, height_px : image size (px); the principal point is its centre.
     focal_px : focal length f (px); PAPER_NOTES: 640×480, f ≈ 550 px.
-    rate_hz : frame rate (Hz); frames are taken at t = k / rate_hz.
+    rate_hz : frame rate (Hz); frames are taken at t = capture_offset_s + k / rate_hz.
+    capture_offset_s : time of the first frame (s), 0 <= capture_offset_s < 1/rate_hz.
     noise_std_px : standard deviation of the Gaussian noise added to every
         pixel coordinate (px), independent per coordinate and frame.
     latency_frames : whole frames between taking an image and its features
@@ -54,6 +55,7 @@ class CameraParams:
     height_px: int = 480
     focal_px: float = 550.0
     rate_hz: float = 30.0
+    capture_offset_s: float = 0.0
     noise_std_px: float = 0.5
     latency_frames: int = 0
     seed: int = 0
@@ -69,6 +71,7 @@ class CameraParams:
         require_positive(f"{prefix}.height_px", self.height_px)
         require_positive(f"{prefix}.focal_px", self.focal_px)
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
+        require_offset(f"{prefix}.capture_offset_s", self.capture_offset_s, self.rate_hz)
         require_nonnegative(f"{prefix}.noise_std_px", self.noise_std_px)
         _require_int(f"{prefix}.latency_frames", self.latency_frames, 0)
         _require_int(f"{prefix}.seed", self.seed, 0)
@@ -118,7 +121,7 @@ class FeatureCamera(LeafSystem):
 
     Subclasses declare their input ports, then call :meth:`_declare_frames`,
     which schedules their ``_update(context, discrete_state)`` at
-    ``k / rate_hz`` (offset 0); there they compute one frame and
+    ``capture_offset_s + k / rate_hz``; there they compute one frame and
     :meth:`_push_frame` it. State: discrete group ``frame_counter``
     (frames taken so far) and a buffer of ``latency_frames + 1`` frames
     ``[features (2r), valid (r)]``, newest first; the outputs show the oldest
@@ -143,7 +146,9 @@ class FeatureCamera(LeafSystem):
         self._counter = self.DeclareDiscreteState(1)
         empty_slot = np.concatenate([np.full(2 * r, np.nan), np.zeros(r)])
         self._buffer = self.DeclareDiscreteState(np.tile(empty_slot, self._slots))
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / camera.rate_hz, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            1.0 / camera.rate_hz, camera.capture_offset_s, self._update
+        )
         state_only = {self.xd_ticket()}
         self.DeclareVectorOutputPort(
             "features_px", 2 * r, self._calc_features, prerequisites_of_calc=state_only

@@ -10,9 +10,9 @@ moves the target.
 
 Frames and pixels
 -----------------
-- The sensor's body frame B is C: the sensor is attached to the body frame of
-  ``camera_link`` with ``X_PB`` = the fixed pose of the ``camera`` frame in
-  that body, and the render camera's ``X_BS`` is the identity. Drake's render
+- The sensor is Drake's own, built by ``ApplyCameraConfig`` from a
+  ``CameraConfig`` (LCM opted out) whose ``X_PB`` is the ``camera`` frame
+  itself, so the sensor's body frame B is C and ``X_BC`` is the identity. Drake's render
   cameras and the frame C share the convention +z optical axis, +x right,
   +y down (``CameraInfo``), so no rotation is needed.
 - Intrinsics: ``f = camera.focal_px`` for both axes and the principal point at
@@ -26,8 +26,8 @@ Frames and pixels
   is detected at u = v = 0 within 0.05 px. (Measured while writing this
   module: with ``CameraInfo(W, H, fov_y)``, whose principal point is
   ``(W/2 − ½, H/2 − ½)``, every feature comes out 0.5 px up and left.)
-- Lighting (:func:`render_engine_params`): a white point light at the
-  camera's origin, so that a sphere is lit symmetrically about the line of
+- Lighting (``camera_config.default_render_engine``): a white point light at
+  the camera's origin, so that a sphere is lit symmetrically about the line of
   sight through its centre and every pixel of its image is lit, plus a weaker
   directional light from above so that the floor is visible. Drake's default
   light, a directional headlight along +z of the camera, leaves a dark
@@ -35,41 +35,30 @@ Frames and pixels
   towards the image centre (up to ≈ 0.9 px at 0.8–2.5 m, measured).
 
 Timing: the ``RgbdSensor`` renders on demand; the ``MarkerDetector`` samples
-its image with a periodic discrete update at ``k / rate_hz``, so one image is
+its image with a periodic discrete update at ``capture_offset + k / fps``, so one image is
 rendered per frame (a ``FrameRecorder`` on ``color_image`` with the same
 period reuses the cached image).
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import (
-    ClippingRange,
-    ColorRenderCamera,
-    DepthRange,
-    DepthRenderCamera,
-    LightParameter,
-    MakeRenderEngineVtk,
-    RenderCameraCore,
-    RenderEngineVtkParams,
-    SceneGraph,
-)
-from pydrake.math import RigidTransform
+from pydrake.common.schema import Transform
+from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.lcm import ApplyLcmBusConfig
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
-from pydrake.systems.sensors import CameraInfo, RgbdSensor
+from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, CameraInfo, RgbdSensor
 
 from mmvs_drake.robot.models import MARKER_BODIES, add_target
 from mmvs_drake.vision.camera import CameraParams
+from mmvs_drake.vision.camera_config import default_camera_config
 from mmvs_drake.vision.detector import DetectorParams, MarkerDetector
-
-#: Near and far clipping planes of the render camera (m).
-CLIPPING_NEAR_M = 0.01
-CLIPPING_FAR_M = 50.0
 
 
 def camera_info(params: CameraParams) -> CameraInfo:
@@ -77,29 +66,32 @@ def camera_info(params: CameraParams) -> CameraInfo:
 
     The centre is ``(W/2, H/2)`` in Drake's ``CameraInfo`` coordinates (from
     the image corner), i.e. ``((W − 1)/2, (H − 1)/2)`` in pixel indices; see
-    the module docstring.
+    the module docstring. It is the ``CameraInfo`` that :func:`camera_config`
+    gives Drake.
     """
     params.validate()
     w, h, f = int(params.width_px), int(params.height_px), float(params.focal_px)
     return CameraInfo(w, h, f, f, 0.5 * w, 0.5 * h)
 
 
-def render_engine_params() -> RenderEngineVtkParams:
-    """RenderEngineVtk parameters: one white point light at the camera's origin."""
-    light = LightParameter(
-        type="point",
-        frame="camera",
-        position=[0.0, 0.0, 0.0],
-        intensity=1.0,
-        attenuation_values=[1.0, 0.0, 0.0],
-    )
-    sky = LightParameter(
-        type="directional",
-        frame="world",
-        direction=[0.3, 0.2, -1.0],
-        intensity=0.5,
-    )
-    return RenderEngineVtkParams(lights=[light, sky])
+def camera_config(params: CameraParams, base: CameraConfig | None = None) -> CameraConfig:
+    """A ``CameraConfig`` with the intrinsics and timing of ``params``.
+
+    ``base`` (default :func:`~mmvs_drake.vision.camera_config.default_camera_config`)
+    gives the rest: renderer, lights, clipping, name.
+    """
+    config = copy.deepcopy(base if base is not None else default_camera_config())
+    info = camera_info(params)
+    config.width, config.height = info.width(), info.height()
+    config.focal = CameraConfig.FocalLength(x=info.focal_x(), y=info.focal_y())
+    config.center_x, config.center_y = info.center_x(), info.center_y()
+    config.fps = params.rate_hz
+    config.capture_offset = params.capture_offset_s
+    return config
+
+
+def _scoped_name(plant: MultibodyPlant, frame: Frame) -> str:
+    return f"{plant.GetModelInstanceName(frame.model_instance())}::{frame.name()}"
 
 
 @dataclass
@@ -131,52 +123,42 @@ def add_rendered_camera(
     plant: MultibodyPlant,
     camera_frame: Frame | str,
     params: CameraParams,
-    renderer_name: str = "mmvs_vtk",
     *,
+    config: CameraConfig | None = None,
     detector_params: DetectorParams | None = None,
     name: str = "rendered_camera",
 ) -> RenderedCameraPorts:
-    """Adds an ``RgbdSensor`` on ``camera_frame`` and a ``MarkerDetector`` on its colour image.
+    """Adds an ``RgbdSensor`` on ``camera_frame`` (``ApplyCameraConfig``) and a ``MarkerDetector``.
 
     Parameters
     ----------
     builder, scene_graph : the diagram under construction and its SceneGraph;
-        ``plant`` must be registered with ``scene_graph`` and finalized.
+        ``plant`` must be registered with ``scene_graph`` and finalized (it
+        need not be a system of the diagram: it is only used to find the frame).
     plant : the plant that holds ``camera_frame`` (the robot's).
     camera_frame : the frame C of the camera (Drake's camera convention), or
         its name in ``plant`` (e.g. ``"camera"``).
-    params : intrinsics and timing; the detector runs at ``params.rate_hz``
-        with ``params.latency_frames`` of latency (``noise_std_px`` is unused:
-        the image is the measurement).
-    renderer_name : name of the RenderEngineVtk in ``scene_graph``; it is
-        added (with :func:`render_engine_params`) if the SceneGraph does not
-        have it yet.
+    params : intrinsics and timing of the detector: it runs at ``params.rate_hz``
+        from ``params.capture_offset_s`` with ``params.latency_frames`` of latency
+        (``noise_std_px`` is unused: the image is the measurement).
+    config : Drake's camera config for the renderer, lights, clipping and
+        name (default :func:`~mmvs_drake.vision.camera_config.default_camera_config`);
+        its intrinsics and timing are set from ``params`` (:func:`camera_config`),
+        its ``X_PB`` to ``camera_frame``, and LCM publishing is opted out.
     detector_params : detector thresholds (defaults if None).
-    name : prefix of the names of the added systems.
-
-    Returns
-    -------
-    RenderedCameraPorts
+    name : name of the detector system (``<name>_detector``).
     """
     params.validate()
     if isinstance(camera_frame, str):
         camera_frame = plant.GetFrameByName(camera_frame)
-    if not scene_graph.HasRenderer(renderer_name):
-        scene_graph.AddRenderer(renderer_name, MakeRenderEngineVtk(render_engine_params()))
-    body = camera_frame.body()
-    parent_id = plant.GetBodyFrameIdOrThrow(body.index())
-    X_PB = camera_frame.GetFixedPoseInBodyFrame()
-    core = RenderCameraCore(
-        renderer_name,
-        camera_info(params),
-        ClippingRange(CLIPPING_NEAR_M, CLIPPING_FAR_M),
-        RigidTransform(),
+    config = camera_config(params, base=config)
+    config.X_PB = Transform(base_frame=_scoped_name(plant, camera_frame))
+    config.lcm_bus = "opt_out"
+    buses = ApplyLcmBusConfig({"opt_out": None}, builder)
+    ApplyCameraConfig(
+        config=config, builder=builder, lcm_buses=buses, plant=plant, scene_graph=scene_graph
     )
-    color = ColorRenderCamera(core, False)
-    depth = DepthRenderCamera(core, DepthRange(CLIPPING_NEAR_M * 2.0, CLIPPING_FAR_M * 0.9))
-    sensor = builder.AddSystem(RgbdSensor(parent_id, X_PB, color, depth))
-    sensor.set_name(f"{name}_sensor")
-    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    sensor = builder.GetMutableSubsystemByName(f"rgbd_sensor_{config.name}")
     detector = builder.AddSystem(MarkerDetector(params, detector_params))
     detector.set_name(f"{name}_detector")
     builder.Connect(sensor.color_image_output_port(), detector.GetInputPort("color_image"))

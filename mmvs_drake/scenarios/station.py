@@ -1,0 +1,210 @@
+"""The station: the world of a scenario as one Diagram with named ports.
+
+``make_station(scenario)`` builds, after manipulation's ``MakeHardwareStation``,
+everything that is not the controller: the robot plant (multibody or reduced),
+the scene and its obstacle, the moving target, the eye-in-hand camera
+(geometric, or rendered by ``RgbdSensor`` with the marker detector) and the
+laser range sensor. A controller drives it through its ports alone, so a user
+can replace ours (:func:`mmvs_drake.control.visual_servo.add_visual_servo_controller`)
+by their own::
+
+                    ┌──────────────────────── station ───────────────────────────┐
+    v_ref ─────────►│ robot plant ─► camera (geometric | rendered) ─► features_px │─► …
+                    │ TargetMotion ─► target geometry    RangeSensor ─► range_*   │
+                    └─────────────────────────────────────────────────────────────┘
+
+==========================  ====  =====================================================
+port                        size  meaning
+==========================  ====  =====================================================
+``v_ref`` (input)           5     ``[u, ω, θ̇1, θ̇2, θ̇3]`` references (m/s, rad/s)
+``q``                       6     ``[x, y, ψ, θ1, θ2, θ3]`` (m, rad)
+``v``                       5     ``[u, ω, θ̇1, θ̇2, θ̇3]`` measured (m/s, rad/s)
+``X_WC``                    abs.  pose of the camera frame C in W (``RigidTransform``)
+``X_WC_frame``              abs.  ``X_WC`` held at the last capture (the frame's pose)
+``features_px``             4     ``[u1, v1, u2, v2]`` (px from the principal point), NaN
+                                  where invalid
+``valid``                   2     1.0 / 0.0 per marker
+``frame_index``             1     index of the frame on ``features_px`` (−1 before it)
+``range_distance_m``        1     the laser's nearest distance d (m; ``inf``: none)
+``range_incidence_rad``     1     its incidence angle α (rad)
+``target_p_WM``             6     true marker positions in W (m), for logging
+``target_v_W``              3     true velocity of the target point in W (m/s)
+``target_positions``        4     the target's ``[x, y, ψ, mast height]``
+``query_object``            abs.  the SceneGraph's query object
+``color_image``             abs.  the rendered camera's ``ImageRgba8U`` (rendered only)
+==========================  ====  =====================================================
+
+Every discrete block of the station reads its rate and offset from the
+scenario's :class:`~mmvs_drake.control.timing.LoopTiming`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.primitives import ZeroOrderHold
+
+from mmvs_drake.control.obstacle_avoidance import RangeSensor
+from mmvs_drake.control.timing import LoopTiming
+from mmvs_drake.robot.kinematics import RobotKinematics
+from mmvs_drake.robot.models import CAMERA_FRAME, add_floor, add_obstacle
+from mmvs_drake.robot.plants import NUM_V, RobotPorts, add_robot
+from mmvs_drake.scenarios.scenario import Scenario, loop_timing, resolve_scenario
+from mmvs_drake.scenarios.target_motion import TargetMotion
+from mmvs_drake.vision.camera import GeometricCamera
+from mmvs_drake.vision.rendered_camera import add_kinematic_target, add_rendered_camera
+
+
+class Station(Diagram):
+    """The world of a scenario (see the module docstring for its ports).
+
+    Build it with :func:`make_station`. Its subsystems are found by name
+    (``station.GetSubsystemByName("target_motion")``); :meth:`set_initial_state`
+    puts it at the scenario's initial conditions.
+
+    Attributes
+    ----------
+    scenario : the resolved scenario it was built from.
+    timing : its loop timing.
+    kinematics : the robot's kinematics (``X_WC(q)``, ``J_g(q)``).
+    robot : the robot's ports and plant handles.
+    """
+
+    def __init__(self, scenario: Scenario, meshcat: Meshcat | None = None):
+        super().__init__()
+        self.kinematics = RobotKinematics()
+        self.scenario = resolve_scenario(scenario, kinematics=self.kinematics)
+        self.timing = loop_timing(self.scenario)
+        builder = DiagramBuilder()
+        scene_graph = builder.AddSystem(SceneGraph())
+        scene_graph.set_name("scene_graph")
+        self.robot = _add_robot_and_scene(builder, scene_graph, self.scenario)
+        _add_target(builder, scene_graph, self.scenario, self.timing)
+        _add_camera(builder, scene_graph, self.scenario, self.robot)
+        _add_range_sensor(builder, scene_graph, self.scenario, self.timing, self.robot)
+        hold = builder.AddSystem(
+            ZeroOrderHold(
+                self.timing.frame_period_s,
+                AbstractValue.Make(RigidTransform()),
+                offset_sec=self.timing.capture_offset_s,
+            )
+        )
+        hold.set_name("camera_pose_at_frame")
+        builder.Connect(self.robot.X_WC, hold.get_input_port())
+        builder.ExportOutput(hold.get_output_port(), "X_WC_frame")
+        _export_robot(builder, scene_graph, self.robot)
+        if meshcat is not None:
+            MeshcatVisualizer.AddToBuilder(
+                builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
+            )
+        builder.BuildInto(self)
+        self.set_name("station")
+
+    def set_initial_state(self, root_context: Context) -> None:
+        """q(0) = scenario.q0, v(0) = 0, the target's geometry at its t = 0 pose.
+
+        ``root_context`` is the context of any diagram that contains the station.
+        """
+        self.robot.set_initial_state(root_context, np.asarray(self.scenario.q0), np.zeros(NUM_V))
+        motion = self.GetSubsystemByName("target_motion")
+        positions = motion.GetOutputPort("target_positions").Eval(
+            motion.GetMyContextFromRoot(root_context)
+        )
+        hold = self.GetSubsystemByName("target_pose_hold")
+        hold.GetMyMutableContextFromRoot(root_context).SetDiscreteState(positions)
+
+
+def make_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station:
+    """The :class:`Station` of ``scenario`` (resolved here); Meshcat draws it if given."""
+    return Station(scenario, meshcat)
+
+
+def _add_robot_and_scene(
+    builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario
+) -> RobotPorts:
+    obstacle = s.obstacle_scene
+
+    def add_scene(plant) -> None:
+        add_floor(plant)
+        if obstacle.enabled:
+            add_obstacle(plant, obstacle.center_xy, obstacle.radius_m, obstacle.height_m)
+
+    return add_robot(builder, scene_graph, s.robot, add_scene=add_scene)
+
+
+def _add_target(
+    builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario, timing: LoopTiming
+) -> None:
+    """The target's motion and its geometry, posed through a hold sampled one stage
+    before each capture: SceneGraph pulls poses at every plant step, the rendered
+    camera needs them only at frame times."""
+    motion = builder.AddSystem(TargetMotion(s.target))
+    motion.set_name("target_motion")
+    _, positions = add_kinematic_target(builder, scene_graph)
+    hold = builder.AddSystem(
+        ZeroOrderHold(timing.frame_period_s, 4, offset_sec=timing.target_hold_offset_s)
+    )
+    hold.set_name("target_pose_hold")
+    builder.Connect(motion.GetOutputPort("target_positions"), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), positions)
+    builder.ExportOutput(motion.GetOutputPort("p_WM"), "target_p_WM")
+    builder.ExportOutput(motion.GetOutputPort("v_W"), "target_v_W")
+    builder.ExportOutput(motion.GetOutputPort("target_positions"), "target_positions")
+
+
+def _add_camera(
+    builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario, robot: RobotPorts
+) -> None:
+    params = s.camera_params
+    if s.camera_type == "geometric":
+        camera = builder.AddSystem(GeometricCamera(params))
+        camera.set_name("geometric_camera")
+        builder.Connect(robot.X_WC, camera.GetInputPort("X_WC"))
+        motion = builder.GetSubsystemByName("target_motion")
+        builder.Connect(motion.GetOutputPort("p_WM"), camera.GetInputPort("p_WM"))
+        ports = {name: camera.GetOutputPort(name) for name in ("features_px", "valid")}
+        ports["frame_index"] = camera.GetOutputPort("frame_index")
+    else:
+        frame = robot.plant.GetFrameByName(CAMERA_FRAME, robot.instance)
+        rendered = add_rendered_camera(
+            builder, scene_graph, robot.plant, frame, params, config=s.camera.config
+        )
+        ports = {
+            "features_px": rendered.features_px,
+            "valid": rendered.valid,
+            "frame_index": rendered.frame_index,
+            "color_image": rendered.color_image,
+        }
+    for name, port in ports.items():
+        builder.ExportOutput(port, name)
+
+
+def _add_range_sensor(
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    s: Scenario,
+    timing: LoopTiming,
+    robot: RobotPorts,
+) -> None:
+    params = dataclasses.replace(
+        s.avoidance, rate_hz=timing.rate_hz, offset_s=timing.offset_s("range_sensor")
+    )
+    sensor = builder.AddSystem(RangeSensor(params))
+    sensor.set_name("range_sensor")
+    builder.Connect(scene_graph.get_query_output_port(), sensor.GetInputPort("geometry_query"))
+    builder.Connect(robot.q, sensor.GetInputPort("q"))
+    builder.ExportOutput(sensor.GetOutputPort("distance_m"), "range_distance_m")
+    builder.ExportOutput(sensor.GetOutputPort("incidence_rad"), "range_incidence_rad")
+
+
+def _export_robot(builder: DiagramBuilder, scene_graph: SceneGraph, robot: RobotPorts) -> None:
+    builder.ExportInput(robot.v_ref, "v_ref")
+    builder.ExportOutput(robot.q, "q")
+    builder.ExportOutput(robot.v, "v")
+    builder.ExportOutput(robot.X_WC, "X_WC")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")

@@ -1,0 +1,164 @@
+"""The scenario's camera: Drake's ``CameraConfig`` plus what a real camera adds.
+
+A scenario describes its eye-in-hand camera once, as a :class:`CameraSetup`:
+
+- ``config``: a ``pydrake.systems.sensors.CameraConfig``, Drake's own type,
+  which holds the intrinsics (``width``, ``height``, ``focal``, ``center_x``,
+  ``center_y``), the frame rate ``fps``, the ``capture_offset`` and the
+  renderer (``renderer_name``, ``renderer_class``). The rendered camera is
+  built from it by ``ApplyCameraConfig``; the geometric camera reads the same
+  intrinsics and rate, so both see the same image.
+- the measurement model that ``CameraConfig`` has no field for: pixel noise,
+  latency in whole frames, the seed of the noise, the nearest visible depth.
+
+:func:`camera_params` turns a setup into the :class:`CameraParams` of the
+camera blocks. Conventions (``docs/architecture.md``): the camera frame C is
+the robot model's ``camera`` frame (+z optical axis, +x right, +y down), the
+principal point is the image centre ``(W/2, H/2)`` in ``CameraInfo``
+coordinates, and features are pixels from it.
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
+from dataclasses import dataclass, field
+
+from pydrake.geometry import LightParameter, RenderEngineVtkParams
+from pydrake.systems.sensors import CameraConfig
+
+from mmvs_drake.checks import require_nonnegative
+from mmvs_drake.vision.camera import CameraParams
+
+#: Name of the camera (Drake's RgbdSensor is ``rgbd_sensor_<name>``).
+CAMERA_NAME = "eye_in_hand"
+
+
+def default_render_engine() -> RenderEngineVtkParams:
+    """RenderEngineVtk with a white point light at the camera and a weak sky light.
+
+    A point light at the camera's origin lights a sphere symmetrically about
+    the line of sight through its centre, so every pixel of a marker's image
+    is lit; Drake's default headlight leaves a dark crescent on an off-axis
+    marker that pulls its centroid towards the image centre (up to ≈ 0.9 px
+    at 0.8–2.5 m, measured). The directional light makes the floor visible.
+    """
+    light = LightParameter(
+        type="point",
+        frame="camera",
+        position=[0.0, 0.0, 0.0],
+        intensity=1.0,
+        attenuation_values=[1.0, 0.0, 0.0],
+    )
+    sky = LightParameter(
+        type="directional", frame="world", direction=[0.3, 0.2, -1.0], intensity=0.5
+    )
+    return RenderEngineVtkParams(lights=[light, sky])
+
+
+def default_camera_config() -> CameraConfig:
+    """640×480, f = 550 px, 25 fps, principal point at the centre, VTK with our lights."""
+    return CameraConfig(
+        width=640,
+        height=480,
+        focal=CameraConfig.FocalLength(x=550.0, y=550.0),
+        center_x=320.0,
+        center_y=240.0,
+        clipping_near=0.01,
+        clipping_far=50.0,
+        fps=25.0,
+        name=CAMERA_NAME,
+        renderer_name="mmvs_vtk",
+        renderer_class=default_render_engine(),
+        rgb=True,
+        depth=False,
+    )
+
+
+@dataclass
+class CameraSetup:
+    """The eye-in-hand camera of a scenario.
+
+    Attributes
+    ----------
+    config : Drake's ``CameraConfig``: intrinsics, ``fps``, ``capture_offset``
+        and renderer. The station places it on the robot's camera frame, so
+        ``X_PB`` and ``X_BC`` must stay identity; ``output_delay`` must be 0
+        (use ``latency_frames``); fx = fy and the principal point must be the
+        image centre.
+    noise_std_px : standard deviation (px) of the Gaussian noise of the
+        geometric camera's pixel coordinates.
+    latency_frames : whole frames between an image and its features.
+    seed : seed of the pixel noise.
+    min_depth_m : a marker nearer than this along the optical axis is not seen (m).
+    """
+
+    config: CameraConfig = field(default_factory=default_camera_config)
+    noise_std_px: float = 0.5
+    latency_frames: int = 0
+    seed: int = 0
+    min_depth_m: float = 0.05
+
+    def validate(self, prefix: str = "camera") -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        camera_params(self, prefix)
+
+
+def _check_config(config: CameraConfig, prefix: str) -> None:
+    p = f"{prefix}.config"
+    if config.width <= 0 or config.height <= 0:
+        raise ValueError(f"{p}.width and .height must be > 0, got {config.width}×{config.height}")
+    if abs(config.focal_x() - config.focal_y()) > 1e-9:
+        raise ValueError(
+            f"{p}.focal: fx ({config.focal_x():g}) and fy ({config.focal_y():g}) must be equal"
+        )
+    cx, cy = config.principal_point()
+    if abs(cx - config.width / 2) > 1e-9 or abs(cy - config.height / 2) > 1e-9:
+        raise ValueError(
+            f"{p}.center_x, .center_y must be the image centre ({config.width / 2:g}, "
+            f"{config.height / 2:g}): features are pixels from it; got ({cx:g}, {cy:g})"
+        )
+    if config.output_delay != 0:
+        raise ValueError(
+            f"{p}.output_delay is not supported (got {config.output_delay:g} s); "
+            f"use {prefix}.latency_frames for a latency in whole frames"
+        )
+    for name in ("X_PB", "X_BC"):
+        transform = getattr(config, name)
+        if (
+            transform.base_frame
+            or not transform.IsDeterministic()
+            or not (transform.GetDeterministicValue().IsExactlyIdentity())
+        ):
+            raise ValueError(
+                f"{p}.{name} must be left unset: the camera sits on the robot model's camera "
+                "frame (move that frame in the model instead)"
+            )
+
+
+def camera_params(setup: CameraSetup, prefix: str = "camera") -> CameraParams:
+    """The :class:`CameraParams` of the camera blocks for ``setup`` (validated).
+
+    Raises
+    ------
+    ValueError
+        Naming the field (``camera.config.fps``, ``camera.noise_std_px``, …).
+    """
+    _check_config(setup.config, prefix)
+    fps, offset = float(setup.config.fps), float(setup.config.capture_offset)
+    if not fps > 0:
+        raise ValueError(f"{prefix}.config.fps must be > 0, got {fps:g}")
+    if not 0 <= offset < 1.0 / fps:
+        raise ValueError(
+            f"{prefix}.config.capture_offset must be in [0, 1/fps = {1.0 / fps:g}), got {offset:g}"
+        )
+    require_nonnegative(f"{prefix}.noise_std_px", setup.noise_std_px)
+    # CameraParams validates the remaining fields under the same names (camera.seed, …).
+    return CameraParams(
+        width_px=int(setup.config.width),
+        height_px=int(setup.config.height),
+        focal_px=float(setup.config.focal_x()),
+        rate_hz=fps,
+        capture_offset_s=offset,
+        noise_std_px=setup.noise_std_px,
+        latency_frames=setup.latency_frames,
+        seed=setup.seed,
+        min_depth_m=setup.min_depth_m,
+    )
