@@ -14,7 +14,7 @@ tracking (v = v_c) it gives the closed loop (13)::
 
 Normalized image coordinates
 ----------------------------
-PAPER_NOTES ("Gains are on normalized image coordinates"): K and L_K act on
+As docs/paper.md#normalized-gains explains, K and L_K act on
 ξ/f, not on pixels. This module therefore writes the whole law in normalized
 coordinates: the image Jacobians are divided by the focal length,
 ``J_n = J/f``, ``J_o,n = J_o/f``, and the error is ``ξ̃_n = ξ̃/f``. Eq. (7)

@@ -10,7 +10,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-#: The robot's limits (PAPER_NOTES: Pioneer 3AT, Cyton): |u|, |ω|, |θ̇_i|.
+#: The robot's limits (Pioneer 3AT, Cyton; docs/paper.md#robot-data): |u|, |ω|, |θ̇_i|.
 VELOCITY_LIMITS = np.array([0.7, 2.4, 1.0, 1.0, 1.0])
 
 #: Half-length and half-width (m) of the platform's footprint (Pioneer 3AT: 0.508 × 0.497 m).

@@ -1,8 +1,8 @@
 """The target's motion on the floor: a Pioneer 3DX-like platform following a path.
 
-The paper gives neither the target's path nor its speed ("a few tenths of
-m/s at most", PAPER_NOTES). A path is data of the scenario: a start pose, a
-speed profile that ramps up with constant acceleration from rest at
+The paper gives neither the target's path nor its speed; we keep it to a few
+tenths of m/s at most (docs/paper.md#our-choices). A path is data of the
+scenario: a start pose, a speed profile that ramps up with constant acceleration from rest at
 ``start_time_s`` to ``speed_mps``, and a shape, ``static``, ``line`` or
 ``arc`` (constant curvature ``turn_rate_radps / speed_mps``, optionally only
 until the heading has turned by ``turn_angle_rad``, then straight on: a

@@ -17,7 +17,7 @@ import numpy as np
 
 NUM_PARAMETERS = 6
 
-#: Published identified parameters (PAPER_NOTES), θ1 … θ6.
+#: Published identified parameters, θ1 … θ6 (docs/paper.md#platform-model).
 CHI_P3DX_WITH_LASER = np.array([0.2604, 0.2509, -0.000499, 0.9965, 0.00263, 1.0768])
 CHI_P3DX_WITHOUT_LASER = np.array([0.5338, 0.2168, -0.0134, 0.9560, -0.0843, 1.0590])
 CHI_P2_ONBOARD_PC = np.array([0.3037, 0.2768, -0.0004018, 0.9835, 0.003818, 1.0725])

@@ -38,7 +38,8 @@ class CameraParams:
     Attributes
     ----------
     width_px, height_px : image size (px); the principal point is its centre.
-    focal_px : focal length f (px); PAPER_NOTES: 640×480, f ≈ 550 px.
+    focal_px : focal length f (px); not given by the paper, 640×480 and f = 550 px
+        are our choice (docs/paper.md#our-choices).
     rate_hz : frame rate (Hz); frames are taken at t = k / rate_hz.
     noise_std_px : standard deviation of the Gaussian noise added to every
         pixel coordinate (px), independent per coordinate and frame.

@@ -1,6 +1,6 @@
 """Pinhole projection of the target's markers and its Jacobians (paper §2.3).
 
-Plain numpy, no Drake. Conventions (docs/architecture.md, PAPER_NOTES):
+Plain numpy, no Drake. Conventions (docs/architecture.md, docs/paper.md#conventions):
 
 - Camera frame C follows Drake: +z along the optical axis, +x right, +y down.
 - Pixels are measured from the principal point, u right, v down, with the
@@ -20,8 +20,8 @@ gives, for pixels ``(u, v) = f·(x, y)`` and depth ``z = ᶜz``::
 
 (Corke's interaction matrix scaled to pixels). Compared with the paper's J_i
 the signs of the translational diagonal ``f/z`` and of the whole ``w_y``
-column (``(f²+u²)/f`` and ``u·v/f``) are flipped, as PAPER_NOTES predicts for
-the non-inverting convention; the other entries agree.
+column (``(f²+u²)/f`` and ``u·v/f``) are flipped by the non-inverting
+convention (docs/paper.md#image-jacobian); the other entries agree.
 
 A point moving in W with velocity ``ʷṗ`` and a still camera give
 ``ṗ_CP = R_CW ʷṗ`` and ``ξ̇ = (f/z)[[1, 0, −x], [0, 1, −y]] R_CW ʷṗ``. We define
