@@ -54,10 +54,13 @@ V(t) ≤ max(V(0), ρ/λ).
 
 Discrete time
 -------------
-The block runs at ``rate_hz`` (default 30 Hz, the rate of the camera and of the
-kinematic controller that produces ``v_c``, so that the backward difference
-``D_k = (v_c,k − v_c,k−1) / T`` sees one step of the kinematic controller's
-staircase per sample; first sample ``D_0 = 0``). At each sample t_k, with
+The block runs at ``rate_hz``. The default, 30 Hz, is the default rate of the
+camera and of the kinematic controller that produces ``v_c``, so that the
+backward difference ``D_k = (v_c,k − v_c,k−1) / T`` sees one step of the
+kinematic controller's staircase per sample (first sample ``D_0 = 0``). The
+scenarios run the camera and the kinematic controller at 25 Hz and this block
+at 100 Hz on a filtered command, whose derivative is known without
+differencing (see "Reference filter"). At each sample t_k, with
 T = 1/rate_hz:
 
 1. the law's signals: ``discretization="zoh"`` (default) takes them at t_k,
@@ -85,18 +88,28 @@ What remains of the discretization in V:
   ``T² (Φχ̃)ᵀ H M̄⁻¹ (Φχ̃) ≤ (T ωₙ)² V``, with
   ``ωₙ² = λ_max(γ^{-1/2} Φᵀ H M̄⁻¹ Φ γ^{-1/2})`` the natural frequency of that
   exchange. ``T ωₙ`` must stay well below 1, or the discrete loop loses
-  stability: with the paper's H, M̄ ≈ diag(0.5, 0.2) and γ⁻¹ = 1, ωₙ ≈ 9 |Φ|
-  rad/s, about 30 rad/s for |ω| up to 2 rad/s: marginal at 30 Hz.
+  stability. For ``platform`` the two rows of Φ use disjoint columns, so
+  ``ωₙ² = maxᵢ (Hᵢ/M̄ᵢ) Σⱼ γ⁻¹ⱼ Φᵢⱼ²``. With the paper's H,
+  M̄ ≈ diag(0.5, 0.2) (the Pioneer 3DX-without-laser set) and the default
+  γ⁻¹ = 1, ωₙ ≈ 9 |Φ| rad/s: about 33 rad/s at |ω| = 2 rad/s, u = 0.5 m/s,
+  so T ωₙ ≈ 1.1 at the default 30 Hz (1.3 at 25 Hz): marginal. The scenarios
+  (100 Hz, γ⁻¹ = [2, 2, 20, 20, 20, 20], the multibody robot's identified
+  M̄ ≈ diag(0.18, 0.13)) have ωₙ ≈ 12 rad/s at u = 0.2 m/s, |ω| = 0.1 rad/s
+  and ≈ 19 rad/s at 0.3 m/s, 0.3 rad/s (σ ≈ 0), i.e. T ωₙ ≈ 0.12–0.19; at
+  the robot's limits (0.7 m/s, 2.4 rad/s) it would be ≈ 350 rad/s,
+  T ωₙ ≈ 3.5, so their large γ⁻¹ on θ3 … θ6 relies on their gentle motion.
   Lower γ⁻¹ or raise ``rate_hz`` for strong excitation.
 - the hold of the law over T while v, v_c and C(v) change, and the error of
   the difference quotient: a disturbance of (21) of order
   ``T (‖v̈_c‖ + ‖M̄⁻¹C̄‖ ‖v̇_c‖)`` with ``zoh``, O(T²) with ``midpoint``. It
   leaves a floor of ṽ and a bias of χ̂ of the same order (χ̂ converges to the
   parameters of the sampled loop, not exactly to χ), and V fluctuates at that
-  floor. With smooth, exciting v_c at 30 Hz the ``zoh`` bias is a few % on
+  floor. With smooth, exciting v_c at 30 Hz (the rate of
+  tests/test_adaptive_compensator.py) the ``zoh`` bias is a few % on
   θ1, θ2, θ4, θ6 and tens of % on the small θ3, θ5; ``midpoint`` brings all
-  of them below 1 %. ``midpoint`` extrapolates v_c, so it amplifies noise and
-  steps of v_c (a step gives a one-sample overshoot); ``zoh`` is the default.
+  of them below 1 %. The bias scales with T. ``midpoint`` extrapolates v_c,
+  so it amplifies noise and steps of v_c (a step gives a one-sample
+  overshoot); ``zoh`` is the default.
 
 Reference filter
 ----------------
@@ -109,9 +122,11 @@ drifts more slowly). ``reference_filter_s = τ_f > 0`` removes the cause: the
 compensator tracks the filtered command ``v_f = v_c/(τ_f s + 1)``, computed
 exactly at every sample (the staircase is piecewise constant), whose
 derivative ``(v_c − v_f)/τ_f`` is bounded and known without differencing.
-With τ_f of a few samples the filter's lag is small against the kinematic
-loop (time constant 1/K ≈ 8 s) and the block can run faster than the camera
-(e.g. 100 Hz), giving the servos a smooth reference.
+With τ_f of a few camera frames (the scenarios: τ_f = 0.1 s, 2.5 frames at
+25 Hz and 10 samples of the 100 Hz compensator) the filter's lag is small
+against the kinematic loop (time constant 1/K ≈ 8.3 s) and the block can run
+faster than the camera (the scenarios: 100 Hz), giving the servos a smooth
+reference.
 
 In continuous time (T → 0) both vanish and Γ = 0 gives V̇ ≤ 0 exactly. v_ref,
 χ̂ and the diagnostics are held discrete state, so runs are deterministic and
@@ -291,14 +306,18 @@ class AdaptiveParams:
     H : diagonal of H in (24) (2 or 5 entries, > 0). Default the paper's
         diag(33.4, 16.7).
     K_v : diagonal of K_v in (17) (1/s; 2 or 5 entries, > 0). Default 4 1/s:
-        with the 30 Hz hold the sampled error loop of a platform channel
-        (plant poles θ4/θ1, θ6/θ2 ≈ 1.8–4.9 1/s for the published sets) stays
-        far below its deadbeat gain (≈ 28–29 1/s at 30 Hz).
+        with the default 30 Hz hold the sampled error loop of a platform
+        channel (plant pole a = θ4/θ1 or θ6/θ2, 1.8–4.9 1/s for the published
+        sets) stays far below its deadbeat gain ``a/(exp(a T) − 1)``
+        (≈ 28–29 1/s at 30 Hz, ≈ 23–24 1/s at 25 Hz). The scenarios' K_v = 10
+        1/s at 100 Hz is as far below it (≈ 96–97 1/s for the multibody
+        robot's identified χ, a ≈ 5.6 and 8.1 1/s).
     L_v : diagonal of L_v in (17) (the saturation of the feedback
         acceleration, m/s² and rad/s²; 2 or 5 entries, > 0). Default
         [1.0 m/s², 2.0 rad/s²].
-    rate_hz : control rate (Hz, > 0). Default 30 Hz, the camera's and the
-        kinematic controller's rate (see the module docstring).
+    rate_hz : control rate (Hz, > 0). Default 30 Hz, the default rate of the
+        camera and of the kinematic controller; the scenarios use 100 Hz with
+        a reference filter, the camera 25 Hz (see the module docstring).
     offset_s : time of the first periodic update (s), 0 <= offset_s < 1/rate_hz
         (the full diagram runs the compensator just after the controller).
     reference_filter_s : time constant τ_f (s, ≥ 0) of a first-order filter of

@@ -20,18 +20,37 @@ Properties used by the tests (x: true position, e = x − x̂ after the update):
   has ``2σ²/T²``, so the filter divides the velocity variance by
   ``α (4 − 2α − β)/β²``.
 
-Choice of the default gains (the paper gives none): the steady-state Kalman
-filter of a target with piecewise-constant white acceleration of standard
-deviation σ_a, measured with noise σ_n, is the α-β filter of Kalata's
-tracking index ``Λ = σ_a T² / σ_n`` (:func:`kalata_gains`). We take
-σ_a = 0.3 m/s² (the Pioneer 3DX target's default acceleration limit,
-300 mm/s²), σ_n = 7 mm (the depth noise of the mast reconstruction with
-0.5 px of pixel noise at 1.3 m, the distance of Experiment I:
-``z²·√2·σ_px/(f·Δh)`` ≈ 7.2 mm, checked in tests/test_reconstruction.py) and
-T = 1/30 s, so Λ = 1/21 and α = 13/49 ≈ 0.2653, β = 2/49 ≈ 0.0408 (poles of
-modulus 6/7 per frame, velocity lag 0.2 s under constant acceleration,
-velocity noise 1.82 σ_n per frame, i.e. ≈ 13 mm/s along the line of sight
-and ≈ 2 mm/s across it).
+Choice of the gains (the paper gives none): the steady-state Kalman filter of
+a target with piecewise-constant white acceleration of standard deviation σ_a,
+measured with noise σ_n, is the α-β filter of Kalata's tracking index
+``Λ = σ_a T² / σ_n`` (:func:`kalata_gains`); the gains depend on Λ alone. The
+default gains, which the scenarios also use, are those of Λ = 1/21:
+α = 13/49 ≈ 0.2653, β = 2/49 ≈ 0.0408. They were designed for T = 1/30 s
+(the default ``rate_hz``) with σ_a = 0.3 m/s² (the Pioneer 3DX target's
+default acceleration limit, 300 mm/s²) and σ_n = 7 mm (the depth noise of the
+mast reconstruction with 0.5 px of pixel noise at 1.3 m, the distance of
+Experiment I: ``z²·√2·σ_px/(f·Δh)`` ≈ 7.2 mm, checked in
+tests/test_reconstruction.py): 0.3 · (1/30)² / 0.007 = 1/21.
+
+The scenarios run at 25 Hz. At T = 0.04 s the same σ_a and σ_n give
+Λ = 0.0686, whose Kalata gains are α ≈ 0.309, β ≈ 0.057; the scenarios keep
+0.2653 and 0.0408, which at T = 0.04 s are the Kalata design for
+σ_a/σ_n = 1/(21 T²) ≈ 29.8 s⁻²: σ_a ≈ 0.21 m/s² with σ_n = 7 mm, or
+σ_n ≈ 10 mm (the depth noise at about 1.5 m) with σ_a = 0.3 m/s². That is a
+somewhat smoother and slower filter than the 25 Hz design for the original
+σ_a, σ_n.
+
+Per frame, the gains fix the poles (modulus 6/7), the position noise
+(σ_x = 0.457 σ_n) and the velocity noise (σ_v = 0.0605 σ_n / T); with the
+velocity lag ``a T (α/β − 1/2) = 6 a T`` under a constant acceleration a, in
+time this gives:
+
+- at 30 Hz: pole time constant 0.22 s, velocity lag 0.20 s × a, velocity
+  noise 1.82 σ_n per second, i.e. ≈ 13 mm/s along the line of sight and
+  ≈ 2 mm/s across it (lateral noise ``z·σ_px/f`` ≈ 1.2 mm at 1.3 m);
+- at 25 Hz (the scenarios): 0.26 s, 0.24 s × a, 1.51 σ_n per second, i.e.
+  ≈ 11 mm/s along the line of sight and ≈ 1.8 mm/s across it. (The 25 Hz
+  Kalata gains 0.309, 0.057 would give 0.20 s × a and 1.99 σ_n per second.)
 
 Track start: the first valid measurement sets p̂ = z, v̂ = 0. Until the fixed
 gains are reached, the gains of the growing-memory least-squares line fit are
@@ -39,9 +58,10 @@ used, ``α_n = 2(2n+1)/((n+1)(n+2))``, ``β_n = 6/((n+1)(n+2))`` for the
 (n+1)-th measurement — the estimate is then exactly the least-squares line
 through all measurements so far — taken as ``max(α, α_n)``, ``max(β, β_n)``
 (Brookner, *Tracking and Kalman Filtering Made Easy*, §1.2.10 track
-initiation). Without it (``growing_memory_start = False``) the zero initial
-velocity decays only with the filter's poles (modulus 6/7 per frame: after
-1 s of frames about 1 % of the initial velocity error is left).
+initiation). Without it (``growing_memory_start = False``, as in the
+scenarios) the zero initial velocity decays only with the filter's poles
+(modulus 6/7 per frame: after 1 s, (6/7)^30 ≈ 1 % of the initial velocity
+error is left at 30 Hz, (6/7)^25 ≈ 2 % at 25 Hz).
 
 Invalid measurements (``valid`` = 0 or non-finite): the estimate coasts on its
 prediction, ``p̂ += T v̂``, v̂ unchanged, and the ``coasting`` output is 1.
