@@ -4,11 +4,13 @@ import numpy as np
 import pytest
 from pydrake.math import RotationMatrix
 
+from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_Q, NUM_V
 from mmvs_drake.robot.kinematics import (
     RobotKinematics,
     nonholonomic_map,
     q_dot,
 )
+from mmvs_drake.robot.models import ROBOT_JOINTS
 
 
 @pytest.fixture(scope="module")
@@ -110,6 +112,15 @@ def test_optimal_arm_angles_maximize_manipulability(kin):
         assert kin.arm_manipulability(theta) <= w_d + 1e-12
     # The paper's θd is near-optimal for our arm too.
     assert kin.arm_manipulability([0, 0.6065, -1.2346]) == pytest.approx(w_d, rel=1e-3)
+
+
+def test_dimensions_match_the_robot_model(kin):
+    """The sizes of mmvs_drake.robot.dimensions are those of the model and of J_g."""
+    assert len(ROBOT_JOINTS) == NUM_ARM_JOINTS
+    assert NUM_Q == 3 + NUM_ARM_JOINTS and NUM_V == 2 + NUM_ARM_JOINTS
+    q = np.zeros(NUM_Q)
+    assert nonholonomic_map(q).shape == (NUM_Q, NUM_V)
+    assert kin.camera_jacobian(q).shape == (6, NUM_V)
 
 
 def test_wrong_q_size_is_named(kin):

@@ -8,6 +8,8 @@ from scipy.spatial.transform import Rotation
 
 from mmvs_drake.vision.projection import (
     FEATURE_INDICES,
+    NUM_FEATURES,
+    NUM_MARKERS,
     image_jacobian,
     project,
     select_features,
@@ -172,7 +174,11 @@ def test_visual_jacobian_matches_finite_differences_of_composed_motion(seed):
 
 
 def test_select_features_picks_u1_v1_v2():
-    np.testing.assert_array_equal(select_features(np.array([1.0, 2.0, 3.0, 4.0])), [1, 2, 4])
+    stacked = np.array([1.0, 2.0, 3.0, 4.0])  # [u1, v1, u2, v2]
+    assert stacked.size == 2 * NUM_MARKERS
+    selected = select_features(stacked)
+    assert selected.size == NUM_FEATURES
+    np.testing.assert_array_equal(selected, [1, 2, 4])
     with pytest.raises(ValueError, match="at least 4 rows"):
         select_features(np.zeros(3))
 

@@ -149,10 +149,10 @@ from mmvs_drake.checks import (
     require_positive,
     require_positive_diagonal,
 )
+from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_V
 from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, martins_control_regressor
 
-NUM_V = 5
-NUM_JOINTS = 3
+#: The compensator's modes (see the module docstring), listed once for the CLI and ablations.
 MODES = ("adaptive", "fixed", "none")
 ADAPTATIONS = ("platform", "full")
 DISCRETIZATIONS = ("zoh", "midpoint")
@@ -167,7 +167,7 @@ def num_channels(adaptation: str) -> int:
 def num_parameters(adaptation: str) -> int:
     """Number l of adapted parameters: 6 (``platform``) or 12 (``full``)."""
     require_in("adaptation", adaptation, ADAPTATIONS)
-    return 6 if adaptation == "platform" else 6 + 2 * NUM_JOINTS
+    return 6 if adaptation == "platform" else 6 + 2 * NUM_ARM_JOINTS
 
 
 def full_chi(chi_platform, joint_time_constants_s) -> np.ndarray:
@@ -177,8 +177,8 @@ def full_chi(chi_platform, joint_time_constants_s) -> np.ndarray:
     ``b_i = 1``.
     """
     chi_platform = np.asarray(chi_platform, dtype=float).reshape(6)
-    tau = np.asarray(joint_time_constants_s, dtype=float).reshape(NUM_JOINTS)
-    joints = np.column_stack([tau, np.ones(NUM_JOINTS)]).reshape(-1)
+    tau = np.asarray(joint_time_constants_s, dtype=float).reshape(NUM_ARM_JOINTS)
+    joints = np.column_stack([tau, np.ones(NUM_ARM_JOINTS)]).reshape(-1)
     return np.concatenate([chi_platform, joints])
 
 
@@ -222,7 +222,7 @@ def control_regressor(
         return platform
     phi = np.zeros((NUM_V, num_parameters("full")))
     phi[:2, :6] = platform
-    for i in range(NUM_JOINTS):
+    for i in range(NUM_ARM_JOINTS):
         phi[2 + i, 6 + 2 * i] = sigma[2 + i]
         phi[2 + i, 7 + 2 * i] = v_c[2 + i]
     return phi

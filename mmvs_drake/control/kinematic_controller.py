@@ -63,17 +63,15 @@ from mmvs_drake.checks import (
     require_positive_diagonal,
     require_size,
 )
+from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_V
 from mmvs_drake.vision.projection import (
+    NUM_FEATURES,
+    NUM_MARKERS,
     select_features,
     stack_image_jacobians,
     stack_target_jacobians,
     visual_jacobian,
 )
-
-NUM_VELOCITIES = 5
-NUM_FEATURES = 3
-NUM_MARKERS = 2
-NUM_ARM_JOINTS = 3
 
 #: θd of the paper (rad): the joint angles maximizing the paper's arm manipulability.
 PAPER_THETA_D = (0.0, 0.6065, -1.2346)
@@ -350,11 +348,11 @@ class KinematicControllerParams:
 
     def validate(self, prefix: str = "kinematic") -> None:
         """Raise ``ValueError`` naming the field (``"<prefix>.W …"``) on bad values."""
-        require_positive_diagonal(f"{prefix}.W", self.W, NUM_VELOCITIES)
+        require_positive_diagonal(f"{prefix}.W", self.W, NUM_V)
         require_positive_diagonal(f"{prefix}.K", self.K, NUM_FEATURES)
         require_positive_diagonal(f"{prefix}.L_K", self.L_K, NUM_FEATURES)
-        require_positive_diagonal(f"{prefix}.D", self.D, NUM_VELOCITIES)
-        require_positive_diagonal(f"{prefix}.L_D", self.L_D, NUM_VELOCITIES)
+        require_positive_diagonal(f"{prefix}.D", self.D, NUM_V)
+        require_positive_diagonal(f"{prefix}.L_D", self.L_D, NUM_V)
         require_size(f"{prefix}.theta_d", self.theta_d, NUM_ARM_JOINTS)
         require_positive_diagonal(f"{prefix}.k_v", self.k_v, NUM_ARM_JOINTS)
         require_size(f"{prefix}.xi_d", self.xi_d, NUM_FEATURES)
@@ -426,7 +424,7 @@ def compute_kinematic_command(
         and bool(np.all(depths_m > 0))
     )
     nan3 = np.full(NUM_FEATURES, np.nan)
-    zero5 = np.zeros(NUM_VELOCITIES)
+    zero5 = np.zeros(NUM_V)
     if not ok:
         return KinematicCommand(
             zero5, zero5, zero5, np.nan, arm_w, np.nan, 0.0, nan3, nan3, stopped=True
@@ -525,9 +523,9 @@ class KinematicController(LeafSystem):
 
         nan3 = np.full(NUM_FEATURES, np.nan)
         groups = [
-            ("v_c", np.zeros(NUM_VELOCITIES)),
-            ("v_c_primary", np.zeros(NUM_VELOCITIES)),
-            ("v_c_secondary", np.zeros(NUM_VELOCITIES)),
+            ("v_c", np.zeros(NUM_V)),
+            ("v_c_primary", np.zeros(NUM_V)),
+            ("v_c_secondary", np.zeros(NUM_V)),
             ("manipulability", np.array([np.nan])),
             ("arm_manipulability", np.array([np.nan])),
             ("condition_number", np.array([np.nan])),

@@ -74,6 +74,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from mmvs_drake.checks import require_nonnegative, require_positive, require_size
+from mmvs_drake.robot.dimensions import NUM_Q, NUM_V
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.martins import NUM_PARAMETERS, martins_accel, validate_chi
 from mmvs_drake.robot.plants import RobotConfig, add_robot
@@ -89,9 +90,6 @@ PARAMETER_NAMES = ("theta1", "theta2", "theta3", "theta4", "theta5", "theta6")
 #: Indices of the parameters identified from the u row and from the ω row.
 U_ROW_PARAMETERS = (0, 2, 3)
 W_ROW_PARAMETERS = (1, 4, 5)
-
-NUM_Q = 6
-NUM_V = 5
 
 METHOD = "state-variable-filter least squares"
 

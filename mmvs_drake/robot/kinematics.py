@@ -18,10 +18,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from scipy.optimize import minimize
 
+from mmvs_drake.robot.dimensions import NUM_Q
 from mmvs_drake.robot.models import CAMERA_FRAME, add_mobile_manipulator
-
-NUM_POSITIONS = 6
-NUM_VELOCITIES = 5
 
 
 def nonholonomic_map(q: np.ndarray) -> np.ndarray:
@@ -69,8 +67,8 @@ class RobotKinematics:
 
     def _set_q(self, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float).reshape(-1)
-        if q.size != NUM_POSITIONS:
-            raise ValueError(f"q must have {NUM_POSITIONS} entries, got {q.size}")
+        if q.size != NUM_Q:
+            raise ValueError(f"q must have {NUM_Q} entries, got {q.size}")
         self._plant.SetPositions(self._context, q)
 
     def X_WC(self, q: np.ndarray) -> RigidTransform:

@@ -91,12 +91,11 @@ from mmvs_drake.checks import (
     require_positive_diagonal,
     require_size,
 )
+from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_Q, NUM_V
 from mmvs_drake.robot.models import ROBOT_JOINTS, add_mobile_manipulator
 
-NUM_Q = 6
-NUM_V = 5
+#: Generalized velocities of the robot's MultibodyPlant, [ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3].
 NUM_PLANT_V = 6
-NUM_JOINTS = 3
 
 #: Names accepted by ``MultibodyRobotParams.discrete_contact_approximation``.
 CONTACT_APPROXIMATIONS = {
@@ -186,10 +185,10 @@ class ServoParams:
         require_positive(f"{prefix}.kp_w", self.kp_w)
         require_nonnegative(f"{prefix}.ki_w", self.ki_w)
         require_positive(f"{prefix}.torque_limit_w_Nm", self.torque_limit_w_Nm)
-        require_positive_diagonal(f"{prefix}.kp_joints", self.kp_joints, NUM_JOINTS)
-        require_nonnegative_diagonal(f"{prefix}.ki_joints", self.ki_joints, NUM_JOINTS)
+        require_positive_diagonal(f"{prefix}.kp_joints", self.kp_joints, NUM_ARM_JOINTS)
+        require_nonnegative_diagonal(f"{prefix}.ki_joints", self.ki_joints, NUM_ARM_JOINTS)
         require_positive_diagonal(
-            f"{prefix}.torque_limits_joints_Nm", self.torque_limits_joints_Nm, NUM_JOINTS
+            f"{prefix}.torque_limits_joints_Nm", self.torque_limits_joints_Nm, NUM_ARM_JOINTS
         )
         require_nonnegative(f"{prefix}.setpoint_weight", self.setpoint_weight)
         if self.setpoint_weight > 1.0:

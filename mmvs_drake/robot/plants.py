@@ -48,6 +48,7 @@ from pydrake.systems.framework import (
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from mmvs_drake.checks import require_in
+from mmvs_drake.robot.dimensions import NUM_Q
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.models import ROBOT_JOINTS, add_mobile_manipulator
 from mmvs_drake.robot.multibody_plant import MultibodyRobotParams, add_multibody_robot
@@ -55,9 +56,6 @@ from mmvs_drake.robot.reduced_plant import ReducedPlantParams, ReducedRobot
 
 #: The plant names ``RobotConfig.plant`` accepts.
 PLANT_NAMES = ("multibody", "reduced")
-
-NUM_Q = 6
-NUM_V = 5
 
 SceneCallback = Callable[[MultibodyPlant], object]
 

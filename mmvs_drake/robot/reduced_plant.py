@@ -32,11 +32,9 @@ import yaml
 from pydrake.systems.framework import BasicVector, Context, ContinuousStateIndex, LeafSystem
 
 from mmvs_drake.checks import require_size
+from mmvs_drake.robot.dimensions import NUM_Q, NUM_V
 from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, martins_accel, validate_chi
 
-NUM_Q = 6
-NUM_V = 5
-NUM_JOINTS = 3
 NUM_STATES = NUM_Q + NUM_V
 
 

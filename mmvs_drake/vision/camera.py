@@ -20,7 +20,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from mmvs_drake.checks import require_nonnegative, require_positive
-from mmvs_drake.vision.projection import project, visible
+from mmvs_drake.vision.projection import NUM_MARKERS, project, visible
 
 
 def _require_int(name: str, value: int, minimum: int) -> None:
@@ -59,7 +59,7 @@ class CameraParams:
     latency_frames: int = 0
     seed: int = 0
     min_depth_m: float = 0.05
-    num_markers: int = 2
+    num_markers: int = NUM_MARKERS
 
     def __post_init__(self) -> None:
         self.validate()

@@ -41,8 +41,14 @@ import numpy as np
 
 from mmvs_drake.checks import require_positive
 
+#: Markers r on the target (marker 1 above marker 2 on its mast, docs/paper.md#features).
+NUM_MARKERS = 2
+
 #: Rows of the stacked features ``[u1, v1, u2, v2]`` that form ξ = [u1, v1, v2].
 FEATURE_INDICES: tuple[int, ...] = (0, 1, 3)
+
+#: Entries of the controlled feature vector ξ.
+NUM_FEATURES = len(FEATURE_INDICES)
 
 
 def _as_points(p_CP: np.ndarray) -> np.ndarray:
