@@ -19,7 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
-CONTROLLERS = ("adaptive", "fixed", "none")
+from mmvs_drake.control.adaptive_compensator import MODES as CONTROLLERS
 
 
 def _scenario_overrides(args) -> list[str]:

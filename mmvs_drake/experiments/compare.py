@@ -12,10 +12,9 @@ import dataclasses
 import json
 from pathlib import Path
 
+from mmvs_drake.control.adaptive_compensator import MODES
 from mmvs_drake.experiments.run import run_scenario
 from mmvs_drake.scenarios.scenario import Scenario
-
-MODES = ("adaptive", "fixed", "none")
 
 COLUMNS = (
     ("rms_velocity_tracking_error", "RMS ‖ṽ‖ platform", "{:.4f}"),
