@@ -20,7 +20,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from mmvs_drake.checks import require_nonnegative, require_offset, require_positive
-from mmvs_drake.vision.projection import project, visible
+from mmvs_drake.vision.projection import NUM_MARKERS, project, visible
 
 
 def _require_int(name: str, value: int, minimum: int) -> None:
@@ -38,7 +38,8 @@ class CameraParams:
     Attributes
     ----------
     width_px, height_px : image size (px); the principal point is its centre.
-    focal_px : focal length f (px); PAPER_NOTES: 640×480, f ≈ 550 px.
+    focal_px : focal length f (px); not given by the paper, 640×480 and f = 550 px
+        are our choice (docs/paper.md#our-choices).
     rate_hz : frame rate (Hz); frames are taken at t = capture_offset_s + k / rate_hz.
     capture_offset_s : time of the first frame (s), 0 <= capture_offset_s < 1/rate_hz.
     noise_std_px : standard deviation of the Gaussian noise added to every
@@ -60,7 +61,7 @@ class CameraParams:
     latency_frames: int = 0
     seed: int = 0
     min_depth_m: float = 0.05
-    num_markers: int = 2
+    num_markers: int = NUM_MARKERS
 
     def __post_init__(self) -> None:
         self.validate()
