@@ -1,0 +1,90 @@
+"""Identification of the Martins parameters χ of the platform from an excitation run.
+
+The platform's velocity-input model (``mmvs_drake.robot.martins``) is linear
+in χ = [θ1 … θ6], so χ follows from a record of ``v_ref`` and ``v = [u, ω]``
+by linear least squares, as Martins et al. (2008) identified their Pioneers.
+One module per concern:
+
+- :mod:`~mmvs_drake.robot.identification.excitation`: the multisine
+  excitation signals (numpy);
+- :mod:`~mmvs_drake.robot.identification.least_squares`: the state-variable
+  filter, the least squares and their Newey–West standard errors (numpy; the
+  method is described there);
+- :mod:`~mmvs_drake.robot.identification.runs`: excitation runs on either
+  robot plant (Drake);
+- :mod:`~mmvs_drake.robot.identification.validation`: open-loop simulation of
+  the identified model and its validation fit (scipy);
+- :mod:`~mmvs_drake.robot.identification.command`: ``mmvs identify``, which
+  identifies χ of the multibody plant and writes
+  ``mmvs_drake/robot/data/chi_identified.yaml``.
+
+The public names of these modules are re-exported here.
+"""
+
+from mmvs_drake.robot.identification.command import (
+    CHI_IDENTIFIED_PATH,
+    add_arguments,
+    chi_yaml_text,
+    identify,
+    identify_from_args,
+)
+from mmvs_drake.robot.identification.excitation import (
+    NUM_V,
+    Excitation,
+    ExcitationParams,
+    excitation_signal,
+)
+from mmvs_drake.robot.identification.least_squares import (
+    METHOD,
+    PARAMETER_NAMES,
+    U_ROW_PARAMETERS,
+    W_ROW_PARAMETERS,
+    IdentificationResult,
+    identify_chi,
+    regressor_from_signals,
+    state_variable_filter,
+)
+from mmvs_drake.robot.identification.runs import (
+    NOISE_SEED_OFFSET,
+    NUM_Q,
+    ExcitationData,
+    ExcitationSource,
+    add_measurement_noise,
+    run_excitation,
+)
+from mmvs_drake.robot.identification.validation import (
+    ValidationMetrics,
+    fit_percent,
+    simulate_martins,
+    validate_fit,
+)
+
+__all__ = [
+    "CHI_IDENTIFIED_PATH",
+    "METHOD",
+    "NOISE_SEED_OFFSET",
+    "NUM_Q",
+    "NUM_V",
+    "PARAMETER_NAMES",
+    "U_ROW_PARAMETERS",
+    "W_ROW_PARAMETERS",
+    "Excitation",
+    "ExcitationData",
+    "ExcitationParams",
+    "ExcitationSource",
+    "IdentificationResult",
+    "ValidationMetrics",
+    "add_arguments",
+    "add_measurement_noise",
+    "chi_yaml_text",
+    "excitation_signal",
+    "fit_percent",
+    "identify",
+    "identify_chi",
+    "identify_from_args",
+    "regressor_from_signals",
+    "run_excitation",
+    "simulate_martins",
+    "state_variable_filter",
+    "validate_fit",
+]
