@@ -2,8 +2,8 @@
 
 ``python -m mmvs_drake.benchmarks.plants [--duration S] [--repeats R] [--plants NAME ...]``
 
-Each plant ("multibody", "reduced") drives the demo's path
-(:func:`mmvs_drake.demo.drive_profile`: straight runs, turns, arm motion) for
+Each plant ("multibody", "reduced") drives the path
+of :func:`mmvs_drake.robot.drive.drive_profile` (straight runs, turns, arm motion) for
 ``--duration`` simulated seconds from a v_ref trajectory source, with q and v
 logged at 30 Hz as in the experiments. The figure is the best of R repeats
 (the machine is shared), as simulated seconds per wall second (the realtime
@@ -19,7 +19,7 @@ import os
 import platform
 from importlib.metadata import PackageNotFoundError, version
 
-from mmvs_drake.demo import run_drive
+from mmvs_drake.robot.drive import run_drive
 from mmvs_drake.robot.plants import PLANT_NAMES
 
 #: Realtime factors the plants must reach on the reference machine.

@@ -1,18 +1,16 @@
-"""Demo: the multibody robot drives a path with turns and arm motion through its own servos.
-
-``python -m mmvs_drake.demo [--duration S] [--plant multibody|reduced]``
+"""A test drive: the robot follows a path with turns and arm motion through its own servos.
 
 The velocity reference ``v_ref = [u, ω, θ̇1, θ̇2, θ̇3]`` of :func:`drive_profile`
 (straight runs, left and right turns, a turn on the spot, the arm swinging all
-the while) is fed to the robot of :func:`mmvs_drake.robot.plants.add_robot`;
-the run prints what it measured: the tracking error of each servo channel,
-the largest lateral slip of the platform, the distance driven and the
-realtime factor.
+the while) is fed to the robot of :func:`mmvs_drake.robot.plants.add_robot` by
+:func:`run_drive`; :func:`summarize` reports what it measured: the tracking
+error of each servo channel, the largest lateral slip of the platform, the
+distance driven and the realtime factor. ``mmvs bench plants`` times it and
+prints the report.
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
@@ -24,9 +22,9 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from mmvs_drake.robot.models import add_floor
 from mmvs_drake.robot.multibody_plant import lateral_velocities
-from mmvs_drake.robot.plants import PLANT_NAMES, RobotConfig, add_robot
+from mmvs_drake.robot.plants import RobotConfig, add_robot
 
-#: Starting configuration of the demo and benchmark drives: at the origin,
+#: Starting configuration of the drive: at the origin,
 #: the arm near its manipulability optimum θd.
 Q0_DRIVE = np.array([0.0, 0.0, 0.0, 0.0, 0.6155, -1.2310])
 
@@ -48,7 +46,7 @@ _ARM_RATE_RAD_S = np.array([0.6, 0.9, 1.1])
 
 
 def drive_profile(duration_s: float, sample_s: float = 0.05) -> PiecewisePolynomial:
-    """The demo's velocity reference v_ref(t) (5), as a first-order-hold trajectory.
+    """The drive's velocity reference v_ref(t) (5), as a first-order-hold trajectory.
 
     The platform repeats the 10 s cycle of straight runs and turns
     (u ≤ 0.5 m/s, |ω| ≤ 1 rad/s); the joints follow
@@ -150,21 +148,3 @@ def summarize(result: dict[str, object]) -> str:
         f"{result['duration_s'] / result['cpu_s']:.1f}x per CPU second)",
     ]
     return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> None:
-    """Command line: ``python -m mmvs_drake.demo``."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
-    parser.add_argument("--plant", choices=PLANT_NAMES, default="multibody")
-    args = parser.parse_args(argv)
-    print(
-        f"mmvs_drake demo: the {args.plant} robot drives {args.duration:.0f} s of straight "
-        "runs, turns and arm motion through its velocity servos (v_ref → v)"
-    )
-    result = run_drive(args.plant, args.duration)
-    print(summarize(result))
-
-
-if __name__ == "__main__":
-    main()
