@@ -123,14 +123,20 @@ def make_parser() -> argparse.ArgumentParser:
             "--set", action="append", metavar="KEY=VALUE", help="override a scenario field"
         )
         if with_options:
-            p.add_argument("--plant", choices=("multibody", "reduced"))
-            p.add_argument("--camera", choices=("geometric", "rendered"))
-            p.add_argument("--duration", type=float, metavar="S")
-            p.add_argument("--seed", type=int, metavar="N")
+            p.add_argument(
+                "--plant", choices=("multibody", "reduced"), help="robot plant (robot.plant)"
+            )
+            p.add_argument(
+                "--camera", choices=("geometric", "rendered"), help="camera model (camera_type)"
+            )
+            p.add_argument("--duration", type=float, metavar="S", help="simulated time (s)")
+            p.add_argument("--seed", type=int, metavar="N", help="seed of the run and the camera")
 
     run = sub.add_parser("run", help="simulate a scenario and write its results")
     scenario_args(run)
-    run.add_argument("--controller", choices=CONTROLLERS)
+    run.add_argument(
+        "--controller", choices=CONTROLLERS, help="dynamic compensation (adaptive.mode)"
+    )
     run.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
     run.add_argument(
         "--video-fps",
@@ -142,12 +148,14 @@ def make_parser() -> argparse.ArgumentParser:
 
     diagram = sub.add_parser("diagram", help="draw the scenario's diagram as SVG")
     scenario_args(diagram, with_options=False)
-    diagram.add_argument("--out", required=True, metavar="FILE.svg")
+    diagram.add_argument("--out", required=True, metavar="FILE.svg", help="SVG file to write")
     diagram.set_defaults(func=cmd_diagram)
 
     compare = sub.add_parser("compare", help="run the controller ablations, tabulate metrics")
     scenario_args(compare)
-    compare.add_argument("--out", metavar="DIR")
+    compare.add_argument(
+        "--out", metavar="DIR", help="output folder (default results/SCENARIO_compare)"
+    )
     compare.set_defaults(func=cmd_compare)
 
     lst = sub.add_parser("list", help="list the shipped scenarios")
