@@ -29,7 +29,7 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix .
 
 bench: $(STAMP)
-	$(BIN)/python -m mmvs_drake.benchmarks
+	$(BIN)/mmvs bench
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .ruff_cache

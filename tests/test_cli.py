@@ -1,10 +1,12 @@
 """The `mmvs` command: files of a run, the diagram, errors that name what is wrong."""
 
 import json
+import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+import yaml
 
 from mmvs_drake.experiments.cli import main
 
@@ -167,3 +169,109 @@ def test_bad_input_is_a_clear_error(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+# --- help text, list, identify, bench -----------------------------------------------------------
+
+
+def _options_without_help(help_text: str) -> list[str]:
+    """The argument lines of an argparse ``--help`` that have no help text after them.
+
+    An argument line is indented by two spaces; its help follows on the same
+    line (after two or more spaces) or on the next, more indented, line.
+    """
+    lines = help_text.splitlines()
+    missing = []
+    in_arguments = False
+    for k, line in enumerate(lines):
+        if line.endswith(":") and not line.startswith(" "):
+            in_arguments = line in ("options:", "optional arguments:", "positional arguments:")
+            continue
+        if not in_arguments or not line.startswith("  ") or line.startswith("   "):
+            continue
+        if len(re.split(r"\s{2,}", line.strip())) >= 2:
+            continue  # the help is on the same line
+        following = lines[k + 1] if k + 1 < len(lines) else ""
+        if not following.startswith("   ") or not following.strip():
+            missing.append(line.strip())
+    return missing
+
+
+def _help_of(argv, capsys) -> str:
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "--help"])
+    assert exit_info.value.code == 0
+    return capsys.readouterr().out
+
+
+def test_options_without_help_finds_a_missing_help():
+    text = "options:\n  -h, --help  show this\n  --bare N\n  --long-one X\n      its help\n"
+    assert _options_without_help(text) == ["--bare N"]
+
+
+@pytest.mark.parametrize("command", ["run", "compare", "diagram", "list", "identify", "bench"])
+def test_every_option_has_help_text(command, capsys):
+    text = _help_of([command], capsys)
+    assert text.startswith(f"usage: mmvs {command}")
+    assert _options_without_help(text) == []
+
+
+def test_identify_help_lists_its_options(capsys):
+    text = _help_of(["identify"], capsys)
+    for option in (
+        "--duration",
+        "--seed",
+        "--validation-duration",
+        "--validation-seed",
+        "--noise-std-u",
+        "--noise-std-w",
+        "--filter-bandwidth",
+        "--out",
+    ):
+        assert option in text, option
+    assert "chi_identified.yaml" in text  # the default χ file
+
+
+def test_bench_help_names_the_benchmarks(capsys):
+    from mmvs_drake.benchmarks.suite import BENCHMARKS
+    from mmvs_drake.experiments.cli import BENCHMARK_NAMES
+
+    assert tuple(BENCHMARKS) == BENCHMARK_NAMES
+    text = _help_of(["bench"], capsys)
+    for name in BENCHMARK_NAMES:
+        assert name in text, name
+
+
+def test_list_prints_the_shipped_scenarios(capsys):
+    assert main(["list"]) == 0
+    names = capsys.readouterr().out.split()
+    assert "experiment1" in names and "experiment2" in names
+
+
+def test_identify_writes_the_chi_file(tmp_path, capsys):
+    out = tmp_path / "chi.yaml"
+    argv = ["identify", "--duration", "8", "--validation-duration", "4", "--out", str(out)]
+    assert main(argv) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    text = out.read_text(encoding="utf-8")
+    meta = yaml.safe_load(text)
+    assert len(meta["chi"]) == 6 and meta["duration"] == 8.0 and meta["seed"] == 1
+    assert meta["fit_u_percent"] > 50 and meta["fit_w_percent"] > 50
+    # The header records the command that regenerates the file.
+    assert "# command: mmvs identify --duration 8 --seed 1 --validation-duration 4" in text
+    assert f"--out {out}" in text
+
+
+def test_identify_refuses_to_validate_on_its_own_seed(capsys):
+    assert main(["identify", "--seed", "3", "--validation-seed", "3"]) == 2
+    assert "--validation-seed" in capsys.readouterr().err
+
+
+def test_bench_plants_passes_its_options_and_reports_tracking(capsys):
+    argv = ["bench", "plants", "--duration", "2", "--repeats", "1", "--plants", "reduced"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    rows = [line.split()[0] for line in out.splitlines() if line.strip()]
+    assert "drive: 2 s simulated" in out and "reduced" in rows and "multibody" not in rows
+    assert "tracking of the reduced robot on the 2 s drive" in out
+    assert "distance driven" in out

@@ -8,6 +8,8 @@
     mmvs diagram SCENARIO --out FILE.svg
     mmvs compare SCENARIO [--out DIR] [--set KEY=VALUE ...]
     mmvs list
+    mmvs identify [--duration S] [--seed N] [--out FILE.yaml] ...
+    mmvs bench [plants|vision_geometric|vision_rendered|experiments [OPTIONS ...]]
 
 SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path;
 ``--set`` overrides any field by its dotted path (``--set target.speed_mps=0.3``).
@@ -113,6 +115,53 @@ def cmd_list(args) -> int:
     return 0
 
 
+def cmd_identify(args) -> int:
+    from mmvs_drake.robot.identification import identify_from_args
+
+    return identify_from_args(args)
+
+
+def cmd_bench(args) -> int:
+    from mmvs_drake.benchmarks.suite import run_benchmarks
+
+    return run_benchmarks(args.benchmark, args.options)
+
+
+def _add_identify_parser(sub) -> None:
+    from mmvs_drake.robot.identification.command import DESCRIPTION, add_arguments
+
+    identify = sub.add_parser(
+        "identify",
+        help="identify χ of the multibody robot and write the χ file",
+        description=DESCRIPTION,
+    )
+    add_arguments(identify)
+    identify.set_defaults(func=cmd_identify)
+
+
+BENCHMARK_NAMES = ("plants", "vision_geometric", "vision_rendered", "experiments")
+
+
+def _add_bench_parser(sub) -> None:
+    bench = sub.add_parser(
+        "bench",
+        help="run the benchmarks (all, or one by name)",
+        description="Run every benchmark with its defaults, or one by name with its options.",
+    )
+    bench.add_argument(
+        "benchmark",
+        nargs="?",
+        choices=BENCHMARK_NAMES,
+        help="the benchmark to run alone (default: all of them, in this order)",
+    )
+    bench.add_argument(
+        "options",
+        nargs=argparse.REMAINDER,
+        help="options passed to the benchmark (see: mmvs bench NAME --help)",
+    )
+    bench.set_defaults(func=cmd_bench)
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mmvs", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -160,6 +209,9 @@ def make_parser() -> argparse.ArgumentParser:
 
     lst = sub.add_parser("list", help="list the shipped scenarios")
     lst.set_defaults(func=cmd_list)
+
+    _add_identify_parser(sub)
+    _add_bench_parser(sub)
     return parser
 
 
