@@ -4,11 +4,15 @@ The run itself is simulated without visualization (faster); afterwards a
 scene-only diagram — the robot, the target, the floor and the obstacle, all
 kinematic — is posed at the logged configurations and recorded into a
 Meshcat animation, which ``Meshcat.StaticHtml()`` writes as one HTML file
-that opens in a browser without a server.
+that opens in a browser without a server. The Meshcat server that records
+it lives only while the file is written, so its "Meshcat listening at
+http://localhost:…" notice is silenced (:func:`_quiet_drake_log`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +21,23 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
 from mmvs_drake.robot.models import add_floor, add_mobile_manipulator, add_obstacle, add_target
+
+
+@contextlib.contextmanager
+def _quiet_drake_log(level: int = logging.WARNING):
+    """Raise the level of Drake's logger (``logging.getLogger("drake")``) to ``level``.
+
+    pydrake routes Drake's C++ log to that Python logger and syncs its level
+    back to C++, so INFO messages such as Meshcat's URL are not emitted at all.
+    The previous level is restored on exit.
+    """
+    logger = logging.getLogger("drake")
+    saved = logger.level
+    logger.setLevel(max(level, logger.getEffectiveLevel()))
+    try:
+        yield
+    finally:
+        logger.setLevel(saved)
 
 
 def write_replay_html(
@@ -38,7 +59,8 @@ def write_replay_html(
     if obstacle.enabled:
         add_obstacle(plant, obstacle.center_xy, obstacle.radius_m, obstacle.height_m)
     plant.Finalize()
-    meshcat = Meshcat()
+    with _quiet_drake_log():
+        meshcat = Meshcat()  # a recorder for StaticHtml, not a viewer: no URL to announce
     visualizer = MeshcatVisualizer.AddToBuilder(
         builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
     )
