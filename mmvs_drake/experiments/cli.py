@@ -8,6 +8,8 @@
     mmvs diagram SCENARIO --out FILE.svg
     mmvs compare SCENARIO [--out DIR] [--set KEY=VALUE ...]
     mmvs list
+    mmvs identify [--duration S] [--seed N] [--out FILE.yaml] ...
+    mmvs bench [plants|vision_geometric|vision_rendered|experiments [OPTIONS ...]]
 
 SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path;
 ``--set`` overrides any field by its dotted path (``--set target.speed_mps=0.3``).
@@ -113,6 +115,53 @@ def cmd_list(args) -> int:
     return 0
 
 
+def cmd_identify(args) -> int:
+    from mmvs_drake.robot.identification import identify_from_args
+
+    return identify_from_args(args)
+
+
+def cmd_bench(args) -> int:
+    from mmvs_drake.benchmarks.suite import run_benchmarks
+
+    return run_benchmarks(args.benchmark, args.options)
+
+
+def _add_identify_parser(sub) -> None:
+    from mmvs_drake.robot.identification.command import DESCRIPTION, add_arguments
+
+    identify = sub.add_parser(
+        "identify",
+        help="identify χ of the multibody robot and write the χ file",
+        description=DESCRIPTION,
+    )
+    add_arguments(identify)
+    identify.set_defaults(func=cmd_identify)
+
+
+BENCHMARK_NAMES = ("plants", "vision_geometric", "vision_rendered", "experiments")
+
+
+def _add_bench_parser(sub) -> None:
+    bench = sub.add_parser(
+        "bench",
+        help="run the benchmarks (all, or one by name)",
+        description="Run every benchmark with its defaults, or one by name with its options.",
+    )
+    bench.add_argument(
+        "benchmark",
+        nargs="?",
+        choices=BENCHMARK_NAMES,
+        help="the benchmark to run alone (default: all of them, in this order)",
+    )
+    bench.add_argument(
+        "options",
+        nargs=argparse.REMAINDER,
+        help="options passed to the benchmark (see: mmvs bench NAME --help)",
+    )
+    bench.set_defaults(func=cmd_bench)
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mmvs", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -123,14 +172,20 @@ def make_parser() -> argparse.ArgumentParser:
             "--set", action="append", metavar="KEY=VALUE", help="override a scenario field"
         )
         if with_options:
-            p.add_argument("--plant", choices=("multibody", "reduced"))
-            p.add_argument("--camera", choices=("geometric", "rendered"))
-            p.add_argument("--duration", type=float, metavar="S")
-            p.add_argument("--seed", type=int, metavar="N")
+            p.add_argument(
+                "--plant", choices=("multibody", "reduced"), help="robot plant (robot.plant)"
+            )
+            p.add_argument(
+                "--camera", choices=("geometric", "rendered"), help="camera model (camera_type)"
+            )
+            p.add_argument("--duration", type=float, metavar="S", help="simulated time (s)")
+            p.add_argument("--seed", type=int, metavar="N", help="seed of the run and the camera")
 
     run = sub.add_parser("run", help="simulate a scenario and write its results")
     scenario_args(run)
-    run.add_argument("--controller", choices=CONTROLLERS)
+    run.add_argument(
+        "--controller", choices=CONTROLLERS, help="dynamic compensation (adaptive.mode)"
+    )
     run.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
     run.add_argument(
         "--video-fps",
@@ -142,16 +197,21 @@ def make_parser() -> argparse.ArgumentParser:
 
     diagram = sub.add_parser("diagram", help="draw the scenario's diagram as SVG")
     scenario_args(diagram, with_options=False)
-    diagram.add_argument("--out", required=True, metavar="FILE.svg")
+    diagram.add_argument("--out", required=True, metavar="FILE.svg", help="SVG file to write")
     diagram.set_defaults(func=cmd_diagram)
 
     compare = sub.add_parser("compare", help="run the controller ablations, tabulate metrics")
     scenario_args(compare)
-    compare.add_argument("--out", metavar="DIR")
+    compare.add_argument(
+        "--out", metavar="DIR", help="output folder (default results/SCENARIO_compare)"
+    )
     compare.set_defaults(func=cmd_compare)
 
     lst = sub.add_parser("list", help="list the shipped scenarios")
     lst.set_defaults(func=cmd_list)
+
+    _add_identify_parser(sub)
+    _add_bench_parser(sub)
     return parser
 
 

@@ -51,9 +51,10 @@ from pydrake.systems.primitives import ZeroOrderHold
 
 from mmvs_drake.control.obstacle_avoidance import RangeSensor
 from mmvs_drake.control.timing import LoopTiming
+from mmvs_drake.robot.dimensions import NUM_V
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.models import CAMERA_FRAME, add_floor, add_obstacle
-from mmvs_drake.robot.plants import NUM_V, RobotPorts, add_robot
+from mmvs_drake.robot.plants import RobotPorts, add_robot
 from mmvs_drake.scenarios.scenario import Scenario, loop_timing, resolve_scenario
 from mmvs_drake.scenarios.target_motion import TargetMotion
 from mmvs_drake.vision.camera import GeometricCamera
