@@ -1,0 +1,220 @@
+"""Tests of the Graphviz drawings of Drake diagrams (mmvs_drake.experiments.graphviz)."""
+
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+
+import pytest
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    Gain,
+    Integrator,
+    LogVectorOutput,
+    Multiplexer,
+    PassThrough,
+)
+
+from mmvs_drake.experiments import graphviz
+from mmvs_drake.experiments.graphviz import (
+    DotNotFoundError,
+    diagram_dot,
+    effective_font_px,
+    find_dot,
+    svg_size_pt,
+    write_subsystem_svgs,
+    write_svg,
+)
+
+# ----------------------------------------------------------------------------- diagrams
+
+
+def _station() -> Diagram:
+    """plant → scene_graph → camera_pose (and a logger inside); exports v_ref, q, camera_pose."""
+    b = DiagramBuilder()
+    plant = b.AddNamedSystem("plant", Integrator(2))
+    scene_graph = b.AddNamedSystem("scene_graph", PassThrough(2))
+    camera_pose = b.AddNamedSystem("camera_pose", Gain(1.0, 2))
+    b.Connect(plant.get_output_port(), scene_graph.get_input_port())
+    b.Connect(scene_graph.get_output_port(), camera_pose.get_input_port())
+    LogVectorOutput(plant.get_output_port(), b).set_name("log_plant_state")
+    b.ExportInput(plant.get_input_port(), "v_ref")
+    b.ExportOutput(plant.get_output_port(), "q")
+    b.ExportOutput(camera_pose.get_output_port(), "camera_pose")
+    station = b.Build()
+    station.set_name("station")
+    return station
+
+
+def _controller() -> Diagram:
+    """estimator → pose_hold → kinematic_controller → split (one output unused) → compensator."""
+    b = DiagramBuilder()
+    estimator = b.AddNamedSystem("estimator", PassThrough(2))
+    hold = b.AddNamedSystem("pose_hold", PassThrough(2))
+    kinematic = b.AddNamedSystem("kinematic_controller", Gain(-1.0, 2))
+    split = b.AddNamedSystem("split", Demultiplexer(2))
+    compensator = b.AddNamedSystem("adaptive_compensator", Gain(2.0, 1))
+    b.Connect(estimator.get_output_port(), hold.get_input_port())
+    b.Connect(hold.get_output_port(), kinematic.get_input_port())
+    b.Connect(kinematic.get_output_port(), split.get_input_port())
+    b.Connect(split.get_output_port(0), compensator.get_input_port())
+    b.ExportInput(estimator.get_input_port(), "features")
+    b.ExportOutput(compensator.get_output_port(), "v_ref")
+    controller = b.Build()
+    controller.set_name("visual_servo_controller")
+    return controller
+
+
+def nested_diagram() -> Diagram:
+    """The lead's layout: a station, a visual-servo controller, and loggers at the root."""
+    b = DiagramBuilder()
+    station = b.AddSystem(_station())
+    controller = b.AddSystem(_controller())
+    mux = b.AddNamedSystem("mux", Multiplexer([1, 1]))  # its second input stays open
+    b.Connect(station.GetOutputPort("q"), controller.GetInputPort("features"))
+    b.Connect(controller.GetOutputPort("v_ref"), mux.get_input_port(0))
+    b.Connect(mux.get_output_port(), station.GetInputPort("v_ref"))
+    for name in ("q", "camera_pose"):
+        LogVectorOutput(station.GetOutputPort(name), b).set_name(f"log_{name}")
+    LogVectorOutput(controller.GetOutputPort("v_ref"), b).set_name("log_v_ref")
+    root = b.Build()
+    root.set_name("mmvs_nested")
+    return root
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _drawn(dot_text: str) -> tuple[dict[str, str], set[tuple[str, str, str, str]], list[str]]:
+    """Names of the drawn systems by node id, wires as (from, port, to, port), and edge styles."""
+    graph = graphviz._parse(dot_text)  # pydot, memoized (nested clusters are slow without)
+    stack, names, wires, styles = [graph], {}, set(), []
+    while stack:
+        g = stack.pop()
+        stack.extend(g.get_subgraphs())
+        for node in g.get_nodes():
+            bold = re.search(r"<B>(.*?)</B>", node.get("label") or "")
+            if bold:
+                names[node.get_name()] = bold.group(1)
+        for edge in g.get_edges():
+            src, sp = edge.get_source().split(":")[:2]
+            dst, dp = edge.get_destination().split(":")[:2]
+            wires.add((src, sp, dst, dp))
+            styles.append(edge.get("style") or "")
+    named = {(names.get(s, s), sp, names.get(d, d), dp) for s, sp, d, dp in wires}
+    return names, named, styles
+
+
+def _svg_texts(svg: str) -> list[str]:
+    return [t.text or "" for t in ET.fromstring(svg).iter() if t.tag.endswith("text")]
+
+
+# ----------------------------------------------------------------------------- DOT
+
+
+def test_top_level_draws_the_children_and_their_wires_but_no_logger():
+    root = nested_diagram()
+    dot = diagram_dot(root)
+    names, wires, _ = _drawn(dot)
+    assert sorted(names.values()) == ["mux", "station", "visual_servo_controller"]
+    assert "log_" not in dot.replace("(log_*)", "")
+    assert "3 loggers not drawn (log_*)" in dot
+    expected = set()
+    for (dst, u), (src, y) in root.connection_map().items():
+        if not dst.get_name().startswith("log_"):
+            expected.add((src.get_name(), f"y{int(y)}", dst.get_name(), f"u{int(u)}"))
+    assert len(expected) == 3
+    assert wires == expected
+    # mux's second input is open, the station's camera_pose feeds only a logger.
+    assert "2 unconnected ports not drawn" in dot
+    assert ">camera_pose<" not in dot and ">q<" in dot
+
+
+def test_deeper_drawing_opens_the_children_and_hides_by_name_and_pattern():
+    dot = diagram_dot(
+        nested_diagram(), max_depth=2, hide=["scene_graph", "mu*"], title="Fig. 3 check"
+    )
+    names, wires, _ = _drawn(dot)
+    leaves = {"plant", "camera_pose", "estimator", "pose_hold", "kinematic_controller", "split"}
+    assert leaves | {"adaptive_compensator"} <= set(names.values())
+    assert not {"scene_graph", "mux", "log_plant_state"} & set(names.values())
+    assert "4 loggers not drawn" in dot  # three at the root, one inside the station
+    assert "not drawn: mux, scene_graph" in dot
+    assert "<B>Fig. 3 check</B>" in dot
+    # Wires inside each child diagram between drawn systems.
+    checked = 0
+    for child in nested_diagram().GetSystems():
+        if not isinstance(child, Diagram):
+            continue
+        for (dst, u), (src, y) in child.connection_map().items():
+            if {src.get_name(), dst.get_name()} <= set(names.values()):
+                assert (src.get_name(), f"y{int(y)}", dst.get_name(), f"u{int(u)}") in wires
+                checked += 1
+    # The controller's chain; each of the station's wires touches scene_graph or a logger.
+    assert checked == 4
+    assert not any("scene_graph" in w for wire in wires for w in wire)
+    # Clusters carry the child diagrams' names.
+    assert "<B>station</B>" in dot and "<B>visual_servo_controller</B>" in dot
+
+
+def test_bypassed_system_becomes_a_dashed_wire():
+    dot = diagram_dot(nested_diagram(), max_depth=2, bypass=["*_hold"])
+    names, wires, styles = _drawn(dot)
+    assert "pose_hold" not in names.values()
+    assert ("estimator", "y0", "kinematic_controller", "u0") in wires
+    assert styles.count("dashed") == 1
+    assert "drawn as dashed wires: pose_hold" in dot
+
+
+def test_unconnected_ports_can_be_kept():
+    dot = diagram_dot(nested_diagram(), max_depth=2, hide_unconnected_ports=False)
+    assert "unconnected port" not in dot
+    split_label = re.search(r"<B>split</B>.*?</TABLE>", dot, re.S).group(0)
+    assert split_label.count('PORT="y') == 2
+
+
+# ----------------------------------------------------------------------------- SVG
+
+
+def test_svg_is_valid_xml_with_a_width_and_legible_at_readme_width(tmp_path):
+    path = write_svg(nested_diagram(), tmp_path / "sub" / "top.svg")
+    svg = path.read_text()
+    width, height = svg_size_pt(svg)
+    assert width > 100 and height > 50
+    assert effective_font_px(svg, width_px=900) >= 10
+    texts = _svg_texts(svg)
+    assert {"station", "visual_servo_controller", "v_ref", "features"} <= set(texts)
+    assert not any(t.startswith("log_") for t in texts)
+    assert "3 loggers not drawn (log_*)" in texts
+
+
+def test_dot_text_can_be_written_as_is(tmp_path):
+    path = write_svg("digraph g { a -> b }", tmp_path / "ab.svg")
+    assert {"a", "b"} <= set(_svg_texts(path.read_text()))
+    with pytest.raises(TypeError, match="max_depth"):
+        write_svg("digraph g { a -> b }", tmp_path / "x.svg", max_depth=2)
+
+
+def test_one_svg_per_child_diagram(tmp_path):
+    paths = write_subsystem_svgs(nested_diagram(), tmp_path, stem="fig3", hide=["scene_graph"])
+    assert [p.name for p in paths] == ["fig3_station.svg", "fig3_visual_servo_controller.svg"]
+    station = _svg_texts(paths[0].read_text())
+    assert {"plant", "camera_pose", "v_ref", "q", "mmvs_nested / station"} <= set(station)
+    assert "scene_graph" not in station and "log_plant_state" not in station
+    assert "1 logger not drawn (log_*)" in station
+    controller = _svg_texts(paths[1].read_text())
+    assert {"estimator", "kinematic_controller", "adaptive_compensator"} <= set(controller)
+
+
+def test_missing_dot_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(graphviz, "_search_dirs", lambda: [tmp_path])
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(DotNotFoundError, match="pip install graphviz-pure"):
+        find_dot()
+    with pytest.raises(DotNotFoundError):
+        write_svg(nested_diagram(), tmp_path / "none.svg")
+    fake = tmp_path / "dot"
+    fake.write_text("#!/bin/sh\nexit 0\n")
+    fake.chmod(0o755)
+    assert find_dot() == fake
