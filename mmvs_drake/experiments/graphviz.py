@@ -49,7 +49,7 @@ LOGGER_PREFIX = "log_"
 DOT_NAMES = ("graphviz-pure", "dot")
 
 #: Systems of the mmvs diagrams that a figure of the paper's Fig. 3 leaves out.
-FIG3_HIDE = ("scene_graph", "DrakeLcm*", "*_actuation_zero")
+FIG3_HIDE = ("scene_graph", "DrakeLcm*", "*_actuation_zero", "meshcat_visualizer*")
 #: Pass-through systems of the mmvs diagrams drawn as dashed wires instead.
 FIG3_BYPASS = ("*_pose_hold", "*_to_pose")
 
