@@ -86,11 +86,16 @@ def cmd_run(args) -> int:
 
 
 def cmd_diagram(args) -> int:
-    from mmvs_drake.experiments.diagram_svg import write_diagram_svg
+    from mmvs_drake.experiments import graphviz
+    from mmvs_drake.experiments.diagram import build_diagram
 
-    scenario = _load(args)
-    path = write_diagram_svg(scenario, Path(args.out))
-    print(f"wrote {path}")
+    diagram = build_diagram(_load(args)).diagram
+    out = Path(args.out)
+    style = dict(hide=graphviz.FIG3_HIDE, bypass=graphviz.FIG3_BYPASS)
+    paths = [graphviz.write_svg(diagram, out, **style)]
+    paths += graphviz.write_subsystem_svgs(diagram, out.parent, stem=out.stem, **style)
+    for path in paths:
+        print(f"wrote {path}")
     return 0
 
 
