@@ -218,3 +218,8 @@ def test_missing_dot_is_a_clear_error(tmp_path, monkeypatch):
     fake.write_text("#!/bin/sh\nexit 0\n")
     fake.chmod(0o755)
     assert find_dot() == fake
+
+
+def test_an_unnamed_leaf_system_is_drawn_under_its_class_name():
+    svg = graphviz.dot_to_svg(diagram_dot(Integrator(2), hide_unconnected_ports=False))
+    assert {"Integrator", "u0", "y0"} <= set(_svg_texts(svg))

@@ -232,7 +232,8 @@ def _system_table(header: str, inputs: list[tuple[str, str]], outputs: list[tupl
     lines = [line.strip() for line in header.split("<BR/>")]
     name = next((ln[len("name=") :] for ln in lines if ln.startswith("name=")), "")
     extra = [ln for ln in lines[1:] if ln and not ln.startswith("name=")]
-    head = f'<B>{name}</B><BR/><FONT POINT-SIZE="{CLASS_FONT_PT}">{_short_class(header)}</FONT>'
+    kind = _short_class(header)
+    head = f'<B>{name}</B><BR/><FONT POINT-SIZE="{CLASS_FONT_PT}">{kind}</FONT>' if name else kind
     head += "".join(f"<BR/>{ln}" for ln in extra)
     rows = [f'<TR><TD BORDER="1" COLSPAN="2">{head}</TD></TR>']
     n = max(len(inputs), len(outputs))
@@ -298,9 +299,10 @@ def _style(graph: pydot.Dot, title: str, caption: list[str]) -> None:
     graph.set("ranksep", str(RANK_SEP_IN))
     graph.set("labelloc", "t")
     graph.set("labeljust", "l")
-    lines = [f"<B>{html.escape(title)}</B>"]
+    lines = [f"<B>{html.escape(title)}</B>"] if title else []
     lines += [f'<FONT POINT-SIZE="{CLASS_FONT_PT + 1}">{html.escape(c)}</FONT>' for c in caption]
-    graph.set("label", "<" + '<BR ALIGN="LEFT"/>'.join(lines) + '<BR ALIGN="LEFT"/>>')
+    if lines:
+        graph.set("label", "<" + '<BR ALIGN="LEFT"/>'.join(lines) + '<BR ALIGN="LEFT"/>>')
 
 
 def diagram_dot(
@@ -349,7 +351,8 @@ def diagram_dot(
     omitted = _omit_systems(graph, tuple(hide), tuple(bypass), hide_loggers)
     omitted.ports = _relabel_systems(graph, hide_unconnected_ports)
     _relabel_clusters(graph)
-    _style(graph, title if title is not None else diagram.get_name(), omitted.caption_lines())
+    title = title if title is not None else diagram.get_name() or type(diagram).__name__
+    _style(graph, title, omitted.caption_lines())
     # Defaults must come before the subgraphs; pydot would write them after.
     defaults = f'node [fontname="{FONT_NAME}", fontsize={PORT_FONT_PT}];\nedge [arrowsize=0.6];'
     return graph.to_string().replace("{", "{\n" + defaults, 1)
