@@ -167,6 +167,22 @@ def test_bypassed_system_becomes_a_dashed_wire():
     assert "drawn as dashed wires: pose_hold" in dot
 
 
+def test_a_chain_of_bypassed_systems_becomes_one_wire_and_loops_vanish():
+    _, wires, styles = _drawn(
+        diagram_dot(nested_diagram(), max_depth=2, bypass=["est*", "*_hold"])
+    )
+    into_kinematic = [w for w in wires if w[2:] == ("kinematic_controller", "u0")]
+    assert len(into_kinematic) == 1
+    assert re.fullmatch(r"s\d+in", into_kinematic[0][0])  # from the controller's input ports
+    assert styles.count("dashed") == 1
+    # station → controller → mux → station would be a wire from the station to itself.
+    names, wires, styles = _drawn(
+        diagram_dot(nested_diagram(), bypass=["visual_servo_controller", "mux"])
+    )
+    assert list(names.values()) == ["station"]
+    assert wires == set() and styles == []
+
+
 def test_unconnected_ports_can_be_kept():
     dot = diagram_dot(nested_diagram(), max_depth=2, hide_unconnected_ports=False)
     assert "unconnected port" not in dot

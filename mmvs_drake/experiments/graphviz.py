@@ -183,16 +183,20 @@ def _remove(graph: pydot.Dot, ids: set[str]) -> None:
 
 
 def _bypass(graph: pydot.Dot, ids: set[str]) -> None:
-    """Replace each wire into and out of a node in ``ids`` by a dashed wire around it."""
-    for g in list(_graphs(graph)):
-        ends = [(e.get_source(), e.get_destination()) for e in g.get_edges()]
-        for node_id in ids:
+    """Replace the wires into and out of each node in ``ids`` by dashed wires around it.
+
+    One node at a time, so that a chain of bypassed nodes becomes one wire;
+    a wire that would return to its own node is dropped.
+    """
+    for node_id in sorted(ids):
+        for g in list(_graphs(graph)):
+            ends = [(e.get_source(), e.get_destination()) for e in g.get_edges()]
             sources = [src for src, dst in ends if _endpoint(dst)[0] == node_id]
             targets = [dst for src, dst in ends if _endpoint(src)[0] == node_id]
-            for src in sources:
-                for dst in targets:
+            for src, dst in dict.fromkeys((s, d) for s in sources for d in targets):
+                if _endpoint(src)[0] != _endpoint(dst)[0]:
                     g.add_edge(pydot.Edge(src, dst, style="dashed"))
-    _remove(graph, ids)
+        _remove(graph, {node_id})
 
 
 def _omit_systems(
