@@ -6,7 +6,7 @@ import re
 import xml.etree.ElementTree as ET
 
 import pytest
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     Demultiplexer,
     Gain,
@@ -181,6 +181,35 @@ def test_a_chain_of_bypassed_systems_becomes_one_wire_and_loops_vanish():
     )
     assert list(names.values()) == ["station"]
     assert wires == set() and styles == []
+
+
+class _LongPortNames(LeafSystem):
+    """One input and one output with MultibodyPlant-like long names."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("applied_generalized_force", 1)
+        self.DeclareVectorOutputPort("mobile_manipulator_state", 1, self._calc_state)
+
+    def _calc_state(self, context, output):
+        output.SetFromVector(self.get_input_port().Eval(context))
+
+
+def test_stacked_ports_make_narrower_blocks_than_drakes_two_columns():
+    b = DiagramBuilder()
+    plant = b.AddNamedSystem("plant", _LongPortNames())
+    integrator = b.AddNamedSystem("integrator", Integrator(1))
+    b.Connect(plant.get_output_port(), integrator.get_input_port())
+    b.Connect(integrator.get_output_port(), plant.get_input_port())
+    diagram = b.Build()
+    widths = {}
+    for stacked in (True, False):
+        dot = diagram_dot(diagram, stack_ports=stacked)
+        label = re.search(r"<B>plant</B>.*?</TABLE>", dot, re.S).group(0)
+        rows = re.findall(r"<TR>(.*?)</TR>", label, re.S)
+        assert any('PORT="u0"' in r and 'PORT="y0"' in r for r in rows) is not stacked
+        widths[stacked] = svg_size_pt(graphviz.dot_to_svg(dot))[0]
+    assert widths[True] < widths[False] - 100
 
 
 def test_unconnected_ports_can_be_kept():

@@ -231,29 +231,49 @@ def _short_class(header: str) -> str:
     return match.group(1).strip().rsplit(".", 1)[-1] if match else ""
 
 
-def _system_table(header: str, inputs: list[tuple[str, str]], outputs: list[tuple[str, str]]):
-    """HTML-like label: name and class on top, inputs on the left, outputs on the right."""
+def _header(header: str) -> str:
+    """Drake's header cell (bold class, ``name=...``, more lines): bold name over short class."""
     lines = [line.strip() for line in header.split("<BR/>")]
     name = next((ln[len("name=") :] for ln in lines if ln.startswith("name=")), "")
     extra = [ln for ln in lines[1:] if ln and not ln.startswith("name=")]
     kind = _short_class(header)
     head = f'<B>{name}</B><BR/><FONT POINT-SIZE="{CLASS_FONT_PT}">{kind}</FONT>' if name else kind
-    head += "".join(f"<BR/>{ln}" for ln in extra)
-    rows = [f'<TR><TD BORDER="1" COLSPAN="2">{head}</TD></TR>']
-    n = max(len(inputs), len(outputs))
+    return head + "".join(f"<BR/>{ln}" for ln in extra)
+
+
+def _port_cell(side: str, index: str, text: str, colspan: int = 1) -> str:
+    align = "LEFT" if side == "u" else "RIGHT"
+    span = f' COLSPAN="{colspan}"' if colspan > 1 else ""
+    return f'<TD PORT="{side}{index}" BORDER="1" ALIGN="{align}"{span}>{text}</TD>'
+
+
+def _system_table(
+    header: str, inputs: list[tuple[str, str]], outputs: list[tuple[str, str]], stacked: bool
+) -> str:
+    """HTML-like label: name and class on top, then the ports.
+
+    Side by side (Drake's layout) puts inputs in a left column and outputs in
+    a right one; stacked lists the inputs (left-aligned) above the outputs
+    (right-aligned) in one column, so a block is only as wide as its longest
+    name, not its longest input plus its longest output.
+    """
+    rows = [f'<TR><TD BORDER="1" COLSPAN="2">{_header(header)}</TD></TR>']
+    if stacked:
+        rows += [f"<TR>{_port_cell('u', i, t, 2)}</TR>" for i, t in inputs]
+        rows += [f"<TR>{_port_cell('y', i, t, 2)}</TR>" for i, t in outputs]
+    n = 0 if stacked else max(len(inputs), len(outputs))
     for k in range(n):
         cells = []
-        for ports, side, align in ((inputs, "u", "LEFT"), (outputs, "y", "RIGHT")):
+        for ports, side in ((inputs, "u"), (outputs, "y")):
             if k < len(ports):
-                index, text = ports[k]
-                cells.append(f'<TD PORT="{side}{index}" BORDER="1" ALIGN="{align}">{text}</TD>')
+                cells.append(_port_cell(side, *ports[k]))
             elif k == len(ports):
                 cells.append(f'<TD BORDER="1" COLOR="grey" ROWSPAN="{n - k}"></TD>')
         rows.append("<TR>" + "".join(cells) + "</TR>")
     return '<<TABLE BORDER="0" CELLSPACING="0" CELLPADDING="2">' + "".join(rows) + "</TABLE>>"
 
 
-def _relabel_systems(graph: pydot.Dot, hide_unconnected_ports: bool) -> int:
+def _relabel_systems(graph: pydot.Dot, hide_unconnected_ports: bool, stacked: bool) -> int:
     """Rewrite each system's label; return how many unconnected ports were left out."""
     connected = _connected_ports(graph)
     dropped = 0
@@ -271,7 +291,7 @@ def _relabel_systems(graph: pydot.Dot, hide_unconnected_ports: bool) -> int:
                     dropped += 1
                     continue
                 ports[side].append((index, text.strip()))
-            node.set("label", _system_table(header.group(1), ports["u"], ports["y"]))
+            node.set("label", _system_table(header.group(1), ports["u"], ports["y"], stacked))
     return dropped
 
 
@@ -317,6 +337,7 @@ def diagram_dot(
     bypass: Iterable[str] = (),
     hide_loggers: bool = True,
     hide_unconnected_ports: bool = True,
+    stack_ports: bool = True,
     title: str | None = None,
     options: dict[str, str] | None = None,
 ) -> str:
@@ -341,6 +362,9 @@ def diagram_dot(
         Leave out systems named ``log_*`` (:data:`LOGGER_PREFIX`) and their wires.
     hide_unconnected_ports : bool
         Leave out the ports of drawn systems that no drawn wire uses.
+    stack_ports : bool
+        List each block's inputs above its outputs in one column (narrower
+        drawings) instead of Drake's two columns side by side.
     title : str, optional
         First line above the drawing; default the diagram's name.
     options : dict, optional
@@ -353,7 +377,7 @@ def diagram_dot(
     """
     graph = _parse(diagram.GetGraphvizString(max_depth=max_depth, options=options or {}))
     omitted = _omit_systems(graph, tuple(hide), tuple(bypass), hide_loggers)
-    omitted.ports = _relabel_systems(graph, hide_unconnected_ports)
+    omitted.ports = _relabel_systems(graph, hide_unconnected_ports, stack_ports)
     _relabel_clusters(graph)
     title = title if title is not None else diagram.get_name() or type(diagram).__name__
     _style(graph, title, omitted.caption_lines())
