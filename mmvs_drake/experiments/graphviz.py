@@ -34,6 +34,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -114,7 +115,9 @@ def _packrat() -> Iterator[None]:
 
 
 def _parse(dot_text: str) -> pydot.Dot:
-    with _packrat():
+    with _packrat(), warnings.catch_warnings():
+        # pydot 4.0 builds its grammar with pyparsing names that pyparsing 3.3 deprecates.
+        warnings.simplefilter("ignore", DeprecationWarning)
         graphs = pydot.graph_from_dot_data(dot_text)
     if not graphs:
         raise ValueError("could not parse the Graphviz text")
