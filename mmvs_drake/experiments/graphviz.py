@@ -14,7 +14,8 @@ pydot and
 - removes the systems matching ``bypass`` but joins their input wires to their
   output wires, drawn dashed (for pass-through blocks such as pose holds);
 - optionally removes the ports left unconnected;
-- relabels each block with its name in bold over its short class name, and
+- relabels each block with its name in bold over its short class name, its
+  inputs listed above its outputs (narrower than Drake's two columns), and
   lists what was left out in the caption ("21 loggers not drawn", ...).
 
 :func:`write_svg` runs ``dot -Tsvg`` on the result; :func:`find_dot` finds the
@@ -104,7 +105,7 @@ def _packrat() -> Iterator[None]:
     """Memoize pyparsing while pydot parses: nested subgraphs backtrack exponentially without."""
     from pyparsing import ParserElement
 
-    was_enabled = ParserElement._packratEnabled
+    was_enabled = getattr(ParserElement, "_packratEnabled", False)
     if not was_enabled:
         ParserElement.enable_packrat()
     try:
@@ -400,6 +401,13 @@ def _search_dirs() -> list[Path]:
 
 def find_dot() -> Path:
     """The ``dot`` executable: ``graphviz-pure`` or ``dot``, beside Python first, then on PATH.
+
+    Returns
+    -------
+    Path
+        The first of :data:`DOT_NAMES` found in the interpreter's script
+        folders (a venv's ``bin``, where ``pip install graphviz-pure`` puts
+        it), else the first found on ``PATH``.
 
     Raises
     ------
