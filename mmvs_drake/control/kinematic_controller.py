@@ -412,9 +412,7 @@ def compute_kinematic_command(
     depths_m = np.asarray(depths_m, dtype=float).reshape(-1)
     p_dot_hat_W = np.asarray(p_dot_hat_W, dtype=float).reshape(-1)
     obstacle_v = np.asarray(obstacle_v, dtype=float).reshape(-1)
-    theta = q[3:6]
-    arm_w = kinematics.arm_manipulability(theta) if np.all(np.isfinite(q)) else float("nan")
-
+    arm_w = kinematics.arm_manipulability(q[3:6]) if np.all(np.isfinite(q)) else float("nan")
     needed = [q, features_px, depths_m, p_dot_hat_W]
     if params.use_obstacle_avoidance:
         needed.append(obstacle_v)
@@ -423,41 +421,45 @@ def compute_kinematic_command(
         and all(np.all(np.isfinite(x)) for x in needed)
         and bool(np.all(depths_m > 0))
     )
-    nan3 = np.full(NUM_FEATURES, np.nan)
-    zero5 = np.zeros(NUM_V)
     if not ok:
+        nan3, zero5 = np.full(NUM_FEATURES, np.nan), np.zeros(NUM_V)
         return KinematicCommand(
             zero5, zero5, zero5, np.nan, arm_w, np.nan, 0.0, nan3, nan3, stopped=True
         )
+    return _command_from_valid_inputs(
+        params, kinematics, q, features_px, depths_m, p_dot_hat_W, obstacle_v, arm_w
+    )
 
+
+def _command_from_valid_inputs(
+    params: KinematicControllerParams,
+    kinematics,
+    q: np.ndarray,
+    features_px: np.ndarray,
+    depths_m: np.ndarray,
+    p_dot_hat_W: np.ndarray,
+    obstacle_v: np.ndarray,
+    arm_w: float,
+) -> KinematicCommand:
+    """Eq. (9) and its diagnostics for inputs :func:`compute_kinematic_command` accepted."""
     f = float(params.focal_px)
     R_CW = kinematics.X_WC(q).rotation().inverse().matrix()
-    J_g = kinematics.camera_jacobian(q)
-    J_n, J_o_n = normalized_visual_jacobians(features_px, depths_m, R_CW, J_g, f)
+    J_n, J_o_n = normalized_visual_jacobians(
+        features_px, depths_m, R_CW, kinematics.camera_jacobian(q), f
+    )
     xi = select_features(features_px)
     xi_tilde = np.asarray(params.xi_d, dtype=float) - xi
     u_obs, w_obs = obstacle_v if params.use_obstacle_avoidance else (0.0, 0.0)
-    theta_d = np.asarray(params.theta_d, dtype=float)
     k_v = np.asarray(params.k_v, dtype=float)
     if not params.use_manipulability:
         k_v = np.zeros(NUM_ARM_JOINTS)
-    v0 = secondary_velocity(u_obs, w_obs, theta, theta_d, k_v)
+    v0 = secondary_velocity(u_obs, w_obs, q[3:6], np.asarray(params.theta_d, dtype=float), k_v)
+    W = np.asarray(params.W, dtype=float)
     v_c, primary, secondary = kinematic_control_law(
-        J_n,
-        J_o_n,
-        p_dot_hat_W,
-        xi_tilde / f,
-        v0,
-        np.asarray(params.W, dtype=float),
-        params.K,
-        params.L_K,
-        params.D,
-        params.L_D,
-        params.damping_threshold,
-        params.damping,
-    )
-    W_inv_sqrt = 1.0 / np.sqrt(np.asarray(params.W, dtype=float))
-    sigma_min = float(np.linalg.svd(J_n * W_inv_sqrt, compute_uv=False)[-1])
+        J_n, J_o_n, p_dot_hat_W, xi_tilde / f, v0, W, params.K, params.L_K, params.D,
+        params.L_D, params.damping_threshold, params.damping,
+    )  # fmt: skip
+    sigma_min = float(np.linalg.svd(J_n / np.sqrt(W), compute_uv=False)[-1])
     return KinematicCommand(
         v_c,
         primary,

@@ -297,6 +297,57 @@ def largest_component(mask: np.ndarray) -> np.ndarray:
     return out
 
 
+def _local_background(
+    blob: np.ndarray, dilated: np.ndarray, ii: np.ndarray, jj: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each edge pixel (ii, jj), the first pixel outward from the blob's centroid that
+    is beyond the ring (``dilated``), and whether one was found within the margin."""
+    h, w = blob.shape
+    ci, cj = np.nonzero(blob)
+    di, dj = ii - ci.mean(), jj - cj.mean()
+    norm = np.hypot(di, dj)
+    norm[norm == 0] = 1.0
+    si, sj = np.rint(di / norm).astype(int), np.rint(dj / norm).astype(int)
+    bi, bj = ii.copy(), jj.copy()
+    usable = np.zeros(ii.size, dtype=bool)
+    for k in range(1, EDGE_MARGIN_PX + 1):
+        ki, kj = ii + k * si, jj + k * sj
+        inside = (ki >= 0) & (ki < h) & (kj >= 0) & (kj < w)
+        ki, kj = np.clip(ki, 0, h - 1), np.clip(kj, 0, w - 1)
+        found = ~usable & inside & ~dilated[ki, kj]
+        bi[found], bj[found] = ki[found], kj[found]
+        usable |= found
+    return bi, bj, usable
+
+
+def _unmix(
+    p: np.ndarray, b: np.ndarray, color: np.ndarray, usable: np.ndarray, params: DetectorParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Coverage a = 1 − β of ``p ≈ α c + β b`` per pixel (rows of p, b: RGB), and whether
+    the unmixing is trusted (see :func:`edge_weights`)."""
+    c = np.asarray(color, dtype=np.float64).reshape(3)
+    # Per-pixel 2×2 normal equations of p ≈ α c + β b (|c| = 1).
+    cb = b @ c
+    bb = np.einsum("ij,ij->i", b, b)
+    pc = p @ c
+    pb = np.einsum("ij,ij->i", p, b)
+    det = bb - cb * cb
+    ok = usable & (det > 1e-6 * np.maximum(bb, 1.0))
+    det = np.where(ok, det, 1.0)
+    alpha = (bb * pc - cb * pb) / det
+    beta = (pb - cb * pc) / det
+    residual = np.linalg.norm(p - alpha[:, None] * c - beta[:, None] * b, axis=1)
+    a = np.clip(1.0 - beta, 0.0, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        brightness = np.where(a > 0, alpha / a, 0.0)
+    trusted = (
+        ok
+        & (residual <= 255.0 * params.unmix_tolerance)
+        & ((a == 0.0) | (brightness >= 255.0 * params.min_value))
+    )
+    return a, trusted
+
+
 def edge_weights(
     window: np.ndarray, blob: np.ndarray, color: np.ndarray, params: DetectorParams
 ) -> np.ndarray:
@@ -323,50 +374,14 @@ def edge_weights(
     """
     blob = np.asarray(blob, dtype=bool)
     weights = blob.astype(np.float64)
-    h, w = blob.shape
     dilated = ndimage.binary_dilation(blob, structure=_EIGHT_CONNECTED)
     interior = ndimage.binary_erosion(blob, structure=_EIGHT_CONNECTED, border_value=1)
     ii, jj = np.nonzero(dilated & ~interior)
     if ii.size == 0:
         return weights
-    ci, cj = np.nonzero(blob)
-    di, dj = ii - ci.mean(), jj - cj.mean()
-    norm = np.hypot(di, dj)
-    norm[norm == 0] = 1.0
-    si, sj = np.rint(di / norm).astype(int), np.rint(dj / norm).astype(int)
-    # The local background: the first pixel outward that is beyond the ring.
-    bi, bj = ii.copy(), jj.copy()
-    usable = np.zeros(ii.size, dtype=bool)
-    for k in range(1, EDGE_MARGIN_PX + 1):
-        ki, kj = ii + k * si, jj + k * sj
-        inside = (ki >= 0) & (ki < h) & (kj >= 0) & (kj < w)
-        ki, kj = np.clip(ki, 0, h - 1), np.clip(kj, 0, w - 1)
-        found = ~usable & inside & ~dilated[ki, kj]
-        bi[found], bj[found] = ki[found], kj[found]
-        usable |= found
+    bi, bj, usable = _local_background(blob, dilated, ii, jj)
     rgb = np.asarray(window)[:, :, :3].astype(np.float64)
-    p = rgb[ii, jj]  # (n, 3)
-    b = rgb[bi, bj]  # (n, 3) local backgrounds
-    c = np.asarray(color, dtype=np.float64).reshape(3)
-    # Per-pixel 2×2 normal equations of p ≈ α c + β b (|c| = 1).
-    cb = b @ c
-    bb = np.einsum("ij,ij->i", b, b)
-    pc = p @ c
-    pb = np.einsum("ij,ij->i", p, b)
-    det = bb - cb * cb
-    ok = usable & (det > 1e-6 * np.maximum(bb, 1.0))
-    det = np.where(ok, det, 1.0)
-    alpha = (bb * pc - cb * pb) / det
-    beta = (pb - cb * pc) / det
-    residual = np.linalg.norm(p - alpha[:, None] * c - beta[:, None] * b, axis=1)
-    a = np.clip(1.0 - beta, 0.0, 1.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        brightness = np.where(a > 0, alpha / a, 0.0)
-    trusted = (
-        ok
-        & (residual <= 255.0 * params.unmix_tolerance)
-        & ((a == 0.0) | (brightness >= 255.0 * params.min_value))
-    )
+    a, trusted = _unmix(rgb[ii, jj], rgb[bi, bj], color, usable, params)
     weights[ii[trusted], jj[trusted]] = a[trusted]
     return weights
 
