@@ -242,10 +242,18 @@ def test_bench_help_names_the_benchmarks(capsys):
         assert name in text, name
 
 
-def test_list_prints_the_shipped_scenarios(capsys):
+def test_list_prints_scenarios_robots_controllers_and_cameras(capsys):
     assert main(["list"]) == 0
-    names = capsys.readouterr().out.split()
+    text = capsys.readouterr().out
+    names = text.split()
     assert "experiment1" in names and "experiment2" in names
+    for title in ("scenarios:", "robots:", "controllers:", "cameras:"):
+        assert title in names
+    assert "mobile_manipulator" in names
+    for mode in ("adaptive", "fixed", "none", "geometric", "rendered"):
+        assert (
+            f"--{'camera' if mode in ('geometric', 'rendered') else 'controller'} {mode})" in text
+        )
 
 
 def test_identify_writes_the_chi_file(tmp_path, capsys):

@@ -113,10 +113,20 @@ def cmd_compare(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from mmvs_drake.scenarios.scenario import available_scenarios
+    from mmvs_drake.robot.models import ROBOT_MODEL
+    from mmvs_drake.robot.plants import PLANT_NAMES
+    from mmvs_drake.scenarios.scenario import CAMERA_TYPES, available_scenarios
 
-    for name in available_scenarios():
-        print(name)
+    rows = {
+        "scenarios": available_scenarios(),
+        "robots": [f"{Path(ROBOT_MODEL).stem} (plants: {', '.join(PLANT_NAMES)})"],
+        "controllers": [f"{mode} (--controller {mode})" for mode in CONTROLLERS],
+        "cameras": [f"{kind} (--camera {kind})" for kind in CAMERA_TYPES],
+    }
+    for title, names in rows.items():
+        print(f"{title}:")
+        for name in names:
+            print(f"  {name}")
     return 0
 
 
