@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint format bench clean
+.PHONY: demo test test-all lint format bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -21,7 +21,12 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# Everything but the full-length rendered runs (about 3 min on 2 cores).
 test: lint
+	$(BIN)/python -m pytest -q -m "not long"
+
+# Every test, the full-length rendered experiments too (what CI runs).
+test-all: lint
 	$(BIN)/python -m pytest -q
 
 format: $(STAMP)

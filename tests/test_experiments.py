@@ -50,6 +50,27 @@ def test_paper_bounds_hold(name, plant):
 @pytest.mark.slow
 @pytest.mark.render
 @pytest.mark.parametrize("name", ["experiment1", "experiment2"])
+def test_rendered_images_drive_the_loop_as_the_geometric_camera_does(name):
+    """The first 8 s with rendered images: the loop converges as with the geometric camera."""
+    rendered = _run(name, "camera_type=rendered", "duration_s=8")
+    geometric = _run(name, "duration_s=8")
+    r, g = rendered.signals, geometric.signals
+    assert np.mean(r["xi_valid"][r["t"] > 0.05]) == 1.0
+    error_r = np.abs(r["xi_d"] - r["xi"])
+    error_g = np.abs(g["xi_d"] - g["xi"])
+    late = r["t"] > 7.5
+    # The same closed loop: the error trajectories stay within a few pixels of each other,
+    assert np.nanmax(np.abs(error_r - error_g)[r["t"] > 0.05]) < 6.0
+    # and the error falls as eq. (13) says: with K = 0.12 /s on ξ/f its time constant is
+    # about 8 s (docs/paper.md#normalized-gains), so after 8 s it is well under half.
+    first = np.nanmax(error_r[(r["t"] > 0.05) & (r["t"] < 1.0)])
+    assert np.nanmax(error_r[late]) < 0.5 * first
+
+
+@pytest.mark.slow
+@pytest.mark.long
+@pytest.mark.render
+@pytest.mark.parametrize("name", ["experiment1", "experiment2"])
 def test_paper_bounds_hold_with_rendered_images(name):
     result = _run(name, "camera_type=rendered")
     _check_paper_bounds(name, result)
