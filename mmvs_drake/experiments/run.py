@@ -87,7 +87,7 @@ def simulate(
 
 
 #: Progress bar: simulated seconds, wall time and the realtime factor.
-_BAR = "  {l_bar}{bar:30}| {n:.1f}/{total:.1f} s sim  {elapsed} wall  ({rate_fmt})"
+_BAR = "  {l_bar}{bar:30}| {n:.1f}/{total:.1f} s sim  {elapsed} wall  ({rate_noinv_fmt})"
 
 
 def collect_signals(experiment: ExperimentDiagram, root_context: Context) -> dict[str, np.ndarray]:
