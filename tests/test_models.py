@@ -1,5 +1,9 @@
 """The SDF models: frames, constants shared with the vision blocks, clear errors."""
 
+import re
+from pathlib import Path
+from xml.etree import ElementTree
+
 import numpy as np
 import pytest
 from pydrake.geometry import SceneGraph
@@ -15,12 +19,56 @@ from mmvs_drake.robot.models import (
     add_obstacle,
     add_target,
     model_path,
+    model_url,
+    package_map,
+    resolve_url,
 )
+
+REPO = Path(__file__).resolve().parents[1]
+MODEL_FILES = (models.ROBOT_MODEL, models.TARGET_MODEL, models.OBSTACLE_MODEL, models.FLOOR_MODEL)
 
 
 def test_every_model_file_exists():
-    for name in (models.ROBOT_MODEL, models.TARGET_MODEL, models.OBSTACLE_MODEL):
+    for name in MODEL_FILES:
         assert model_path(name).is_file()
+
+
+def test_package_xml_names_the_package():
+    root = ElementTree.parse(models.MODELS_DIR / "package.xml").getroot()
+    assert root.get("format") == "2"
+    assert root.findtext("name") == models.PACKAGE_NAME == "mmvs_drake_models"
+    assert package_map().GetPackageNames() == [models.PACKAGE_NAME]
+
+
+def test_every_package_url_of_the_code_resolves_to_a_file():
+    """The URLs built from the model names, and those written in code, scenarios and models."""
+    urls = {model_url(name) for name in MODEL_FILES}
+    pattern = re.compile(r"package://[\w.-]+/[\w./-]*[\w]")
+    for path in [*REPO.glob("mmvs_drake/**/*.py"), *REPO.glob("mmvs_drake/**/*.yaml")]:
+        urls.update(pattern.findall(path.read_text(encoding="utf-8")))
+    for path in [*models.MODELS_DIR.glob("*.sdf"), *models.MODELS_DIR.glob("*.yaml")]:
+        urls.update(pattern.findall(path.read_text(encoding="utf-8")))
+    resolver = package_map()
+    for url in sorted(urls):
+        assert url.startswith(models.PACKAGE_URL_PREFIX), url
+        path = Path(resolver.ResolveUrl(url))  # Drake's resolution, as the parser does it
+        assert path.is_file(), url
+        expected = models.MODELS_DIR / url.removeprefix(models.PACKAGE_URL_PREFIX)
+        assert path == resolve_url(url) == expected
+
+
+def test_unresolvable_urls_are_named():
+    with pytest.raises(FileNotFoundError, match=r"package://mmvs_drake_models/nope\.sdf"):
+        resolve_url("package://mmvs_drake_models/nope.sdf")
+    with pytest.raises(ValueError, match=r"package://other/robot\.sdf"):
+        resolve_url("package://other/robot.sdf")
+
+
+def test_models_dir_without_package_xml_is_named(tmp_path, monkeypatch):
+    (tmp_path / models.ROBOT_MODEL).write_text(model_path(models.ROBOT_MODEL).read_text())
+    monkeypatch.setattr(models, "MODELS_DIR", tmp_path)
+    with pytest.raises(FileNotFoundError, match=str(tmp_path / "package.xml")):
+        add_mobile_manipulator(MultibodyPlant(0.0))
 
 
 def test_missing_model_file_is_named(tmp_path, monkeypatch):

@@ -1,29 +1,51 @@
-"""Paths of the SDF models and functions that add them to a MultibodyPlant.
+"""The models and the functions that add them to a MultibodyPlant.
 
 The models live in the repository's top-level ``models/`` folder (see
-``docs/architecture.md`` for their frames). Every function raises
-``FileNotFoundError`` naming the file when a model is missing, before Drake's
-parser sees it.
+``docs/architecture.md`` for their frames), the ROS package
+``mmvs_drake_models`` of ``models/package.xml``, installed with the Python
+package as ``mmvs_drake.models``. Drake's parser loads them by
+``package://mmvs_drake_models/<file>`` URLs through :func:`make_parser`. Every
+function raises ``FileNotFoundError`` naming the file when a model is missing,
+before Drake's parser sees it. The obstacle's SDF is rewritten from the
+scenario's sizes.
 """
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
+from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, PlanarJoint
 
 from mmvs_drake.checks import require_positive
 
-#: Folder of the SDF models; ``MMVS_MODELS_DIR`` overrides it.
-MODELS_DIR = Path(
-    os.environ.get("MMVS_MODELS_DIR", Path(__file__).resolve().parents[2] / "models")
-)
+#: Name of the package of the models (``models/package.xml``).
+PACKAGE_NAME = "mmvs_drake_models"
+#: Prefix of the URLs of the model files: ``package://mmvs_drake_models/``.
+PACKAGE_URL_PREFIX = f"package://{PACKAGE_NAME}/"
+
+
+def _default_models_dir() -> Path:
+    """The installed ``mmvs_drake.models`` folder, or ``models/`` of a source tree.
+
+    The source tree is the fallback for a checkout put on ``sys.path`` without
+    an install (or an editable install made before ``models/`` was mapped).
+    """
+    try:
+        return Path(str(importlib.resources.files("mmvs_drake.models")))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parents[2] / "models"
+
+
+#: Folder of the package ``mmvs_drake_models`` (its ``package.xml`` and the model
+#: files); ``MMVS_MODELS_DIR`` overrides it with another such folder.
+MODELS_DIR = Path(os.environ.get("MMVS_MODELS_DIR") or _default_models_dir())
 
 ROBOT_MODEL = "mobile_manipulator.sdf"
 TARGET_MODEL = "target.sdf"
@@ -43,6 +65,11 @@ ROBOT_JOINTS = ("theta1", "theta2", "theta3")
 CAMERA_FRAME = "camera"
 
 
+def model_url(name: str) -> str:
+    """The ``package://mmvs_drake_models/<name>`` URL of the model file ``name``."""
+    return PACKAGE_URL_PREFIX + name
+
+
 def model_path(name: str) -> Path:
     """Absolute path of the model file ``name`` in :data:`MODELS_DIR`.
 
@@ -55,6 +82,61 @@ def model_path(name: str) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"model file not found: {path}")
     return path
+
+
+def package_map() -> PackageMap:
+    """A PackageMap holding only the package ``mmvs_drake_models`` at :data:`MODELS_DIR`.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``MODELS_DIR/package.xml`` does not exist.
+    ValueError
+        If that ``package.xml`` names another package.
+    """
+    package_xml = MODELS_DIR / "package.xml"
+    if not package_xml.is_file():
+        raise FileNotFoundError(f"package file not found: {package_xml}")
+    packages = PackageMap.MakeEmpty()
+    packages.AddPackageXml(package_xml)
+    if not packages.Contains(PACKAGE_NAME):
+        raise ValueError(
+            f"{package_xml} must name the package {PACKAGE_NAME!r}, "
+            f"got {packages.GetPackageNames()}"
+        )
+    return packages
+
+
+def make_parser(plant: MultibodyPlant) -> Parser:
+    """A Parser of ``plant`` that resolves ``package://mmvs_drake_models/`` URLs."""
+    parser = Parser(plant)
+    parser.package_map().AddMap(package_map())
+    return parser
+
+
+def resolve_url(url: str) -> Path:
+    """The file of a ``package://mmvs_drake_models/...`` URL (as Drake's parser resolves it).
+
+    Raises
+    ------
+    ValueError
+        If ``url`` is not a URL of the package ``mmvs_drake_models``.
+    FileNotFoundError
+        If the file does not exist (the message names the URL and the path).
+    """
+    if not url.startswith(PACKAGE_URL_PREFIX):
+        raise ValueError(f"{url!r} is not a URL of the form {PACKAGE_URL_PREFIX}<file>")
+    path = MODELS_DIR / url[len(PACKAGE_URL_PREFIX) :]
+    if not path.is_file():
+        raise FileNotFoundError(f"{url}: no such file {path}")
+    return Path(package_map().ResolveUrl(url))
+
+
+def _add_model_file(plant: MultibodyPlant, name: str) -> ModelInstanceIndex:
+    """Parses the model file ``name`` of the package into ``plant``; its one instance."""
+    model_path(name)  # FileNotFoundError naming the path, before the parser.
+    (instance,) = make_parser(plant).AddModels(url=model_url(name))
+    return instance
 
 
 def _add_planar_base(plant: MultibodyPlant, instance: ModelInstanceIndex, body: str, name: str):
@@ -70,7 +152,7 @@ def add_mobile_manipulator(plant: MultibodyPlant) -> ModelInstanceIndex:
     ``[x, y, ψ, θ1, θ2, θ3]`` (the planar joint first), and the generalized
     velocities ``[ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]`` with ẋ, ẏ in W.
     """
-    (instance,) = Parser(plant).AddModels(str(model_path(ROBOT_MODEL)))
+    instance = _add_model_file(plant, ROBOT_MODEL)
     _add_planar_base(plant, instance, "platform", "platform_planar")
     return instance
 
@@ -81,7 +163,7 @@ def add_target(plant: MultibodyPlant) -> ModelInstanceIndex:
     Positions of the instance: ``[x, y, ψ, mast_height]``; ``mast_height`` is
     the height (m) of marker_2's centre above the floor.
     """
-    (instance,) = Parser(plant).AddModels(str(model_path(TARGET_MODEL)))
+    instance = _add_model_file(plant, TARGET_MODEL)
     _add_planar_base(plant, instance, "target_base", "target_planar")
     return instance
 
@@ -109,7 +191,9 @@ def add_obstacle(
         cylinder.find("length").text = repr(float(height))
     for pose in root.iter("pose"):
         pose.text = f"0 0 {height / 2.0!r} 0 0 0"
-    (instance,) = Parser(plant).AddModelsFromString(ET.tostring(root, encoding="unicode"), "sdf")
+    (instance,) = make_parser(plant).AddModels(
+        file_contents=ET.tostring(root, encoding="unicode"), file_type="sdf"
+    )
     x, y = np.asarray(center_xy, dtype=float).reshape(2)
     plant.WeldFrames(
         plant.world_frame(),
@@ -121,6 +205,6 @@ def add_obstacle(
 
 def add_floor(plant: MultibodyPlant) -> ModelInstanceIndex:
     """Adds the floor (visual only; its top face is z = 0) welded to the world."""
-    (instance,) = Parser(plant).AddModels(str(model_path(FLOOR_MODEL)))
+    instance = _add_model_file(plant, FLOOR_MODEL)
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("floor", instance))
     return instance
