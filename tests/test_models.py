@@ -14,6 +14,8 @@ from mmvs_drake.robot import models
 from mmvs_drake.robot.models import (
     MARKER_RADIUS_M,
     MARKER_SEPARATION_M,
+    OBSTACLE_COLOR_RGBA,
+    OBSTACLE_FRICTION,
     add_floor,
     add_mobile_manipulator,
     add_obstacle,
@@ -25,7 +27,7 @@ from mmvs_drake.robot.models import (
 )
 
 REPO = Path(__file__).resolve().parents[1]
-MODEL_FILES = (models.ROBOT_MODEL, models.TARGET_MODEL, models.OBSTACLE_MODEL, models.FLOOR_MODEL)
+MODEL_FILES = (models.ROBOT_MODEL, models.TARGET_MODEL, models.FLOOR_MODEL)
 
 
 def test_every_model_file_exists():
@@ -121,7 +123,7 @@ def test_robot_positions_are_q():
     assert plant.GetJointByName("theta3").position_start() == 5
 
 
-def test_obstacle_is_rewritten_and_welded():
+def test_obstacle_is_a_welded_cylinder_of_the_given_size():
     builder = DiagramBuilder()
     plant = builder.AddSystem(MultibodyPlant(0.0))
     scene_graph = builder.AddSystem(SceneGraph())
@@ -129,18 +131,29 @@ def test_obstacle_is_rewritten_and_welded():
     add_floor(plant)
     instance = add_obstacle(plant, (2.0, -1.0), radius=0.25, height=0.4)
     plant.Finalize()
+    assert plant.GetModelInstanceName(instance) == "obstacle"
     inspector = scene_graph.model_inspector()
     body = plant.GetBodyByName("obstacle", instance)
     (geometry,) = plant.GetCollisionGeometriesForBody(body)
-    shape = inspector.GetShape(geometry)
-    assert shape.radius() == pytest.approx(0.25)
-    assert shape.length() == pytest.approx(0.4)
-    X_BG = inspector.GetPoseInFrame(geometry)
-    np.testing.assert_allclose(X_BG.translation(), [0, 0, 0.2], atol=1e-12)
+    (visual,) = plant.GetVisualGeometriesForBody(body)
+    for g in (geometry, visual):
+        shape = inspector.GetShape(g)
+        assert shape.radius() == pytest.approx(0.25)
+        assert shape.length() == pytest.approx(0.4)
+        X_BG = inspector.GetPoseInFrame(g)
+        np.testing.assert_allclose(X_BG.translation(), [0, 0, 0.2], atol=1e-12)
+    assert inspector.GetName(geometry) == "obstacle::obstacle_collision"
+    friction = inspector.GetProximityProperties(geometry).GetProperty(
+        "material", "coulomb_friction"
+    )
+    assert (friction.static_friction(), friction.dynamic_friction()) == OBSTACLE_FRICTION
+    diffuse = inspector.GetPerceptionProperties(visual).GetProperty("phong", "diffuse")
+    np.testing.assert_allclose(diffuse.rgba, OBSTACLE_COLOR_RGBA)
     context = plant.CreateDefaultContext()
     np.testing.assert_allclose(
         body.EvalPoseInWorld(context).translation(), [2.0, -1.0, 0.0], atol=1e-12
     )
+    assert plant.num_positions(instance) == 0
 
 
 @pytest.mark.parametrize("field,kwargs", [("radius", {"radius": 0.0}), ("height", {"height": -1})])

@@ -33,7 +33,7 @@ closed-form for cylinders, boxes, spheres, capsules, half-spaces), keeps only
 the obstacle geometries, and reports the nearest of their witness points
 that lies in the field of view. d is the Euclidean distance |p_LN| (clipped
 at 0 when L is inside an obstacle); α comes from the horizontal projection of
-p_LN. For the vertical cylinders of ``models/obstacle.sdf`` taller than the
+p_LN. For the vertical cylinders of ``models.add_obstacle`` taller than the
 laser height this equals the reading of a planar scanning laser. An obstacle
 whose nearest point is outside the field of view (behind the laser) is not
 seen; with the 180° field of view the reading it would give at the edge has

@@ -6,22 +6,22 @@ The models live in the repository's top-level ``models/`` folder (see
 package as ``mmvs_drake.models``. Drake's parser loads them by
 ``package://mmvs_drake_models/<file>`` URLs through :func:`make_parser`. Every
 function raises ``FileNotFoundError`` naming the file when a model is missing,
-before Drake's parser sees it. The obstacle's SDF is rewritten from the
-scenario's sizes.
+before Drake's parser sees it. The obstacle is built with Drake's API, not
+from a file.
 """
 
 from __future__ import annotations
 
 import importlib.resources
 import os
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
+from pydrake.geometry import Cylinder, ProximityProperties
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import PackageMap, Parser
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex, PlanarJoint
+from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex, PlanarJoint, SpatialInertia
 
 from mmvs_drake.checks import require_positive
 
@@ -49,8 +49,14 @@ MODELS_DIR = Path(os.environ.get("MMVS_MODELS_DIR") or _default_models_dir())
 
 ROBOT_MODEL = "mobile_manipulator.sdf"
 TARGET_MODEL = "target.sdf"
-OBSTACLE_MODEL = "obstacle.sdf"
 FLOOR_MODEL = "floor.sdf"
+
+#: Diffuse colour (RGBA, 0..1) of the obstacles.
+OBSTACLE_COLOR_RGBA = (0.95, 0.6, 0.1, 1.0)
+#: Coulomb friction (static, dynamic) of the obstacles: the SDF parser's default.
+OBSTACLE_FRICTION = (1.0, 1.0)
+#: Mass (kg) of an obstacle's body (welded, so it only enters total masses).
+OBSTACLE_MASS_KG = 1.0
 
 #: Vertical distance (m) from the centre of marker_2 up to the centre of marker_1.
 MARKER_SEPARATION_M = 0.30
@@ -177,29 +183,33 @@ def add_obstacle(
 ) -> ModelInstanceIndex:
     """Adds a vertical cylinder (``radius``, ``height`` in m) with its base at ``center_xy``.
 
-    The file ``models/obstacle.sdf`` gives the geometry; radius and length are
-    rewritten from the arguments.
+    The model instance ``name`` holds one body ``obstacle`` whose frame is at the
+    centre of the cylinder's base, welded to the world at ``(x, y, 0)``; its
+    geometries ``obstacle_visual`` (:data:`OBSTACLE_COLOR_RGBA`, illustration and
+    perception) and ``obstacle_collision`` (Coulomb friction
+    :data:`OBSTACLE_FRICTION`) are the cylinder.
     """
     require_positive("obstacle.radius", radius)
     require_positive("obstacle.height", height)
-    tree = ET.parse(model_path(OBSTACLE_MODEL))
-    root = tree.getroot()
-    model = root.find("model")
-    model.set("name", name)
-    for cylinder in root.iter("cylinder"):
-        cylinder.find("radius").text = repr(float(radius))
-        cylinder.find("length").text = repr(float(height))
-    for pose in root.iter("pose"):
-        pose.text = f"0 0 {height / 2.0!r} 0 0 0"
-    (instance,) = make_parser(plant).AddModels(
-        file_contents=ET.tostring(root, encoding="unicode"), file_type="sdf"
-    )
     x, y = np.asarray(center_xy, dtype=float).reshape(2)
-    plant.WeldFrames(
-        plant.world_frame(),
-        plant.GetFrameByName("obstacle", instance),
-        RigidTransform([x, y, 0.0]),
+    instance = plant.AddModelInstance(name)
+    body = plant.AddRigidBody(
+        "obstacle",
+        instance,
+        SpatialInertia.SolidCylinderWithMassAboutEnd(
+            OBSTACLE_MASS_KG, radius, height, np.array([0.0, 0.0, 1.0])
+        ),
     )
+    shape = Cylinder(radius, height)
+    X_BG = RigidTransform([0.0, 0.0, height / 2.0])
+    if plant.geometry_source_is_registered():
+        plant.RegisterVisualGeometry(
+            body, X_BG, shape, "obstacle_visual", np.array(OBSTACLE_COLOR_RGBA)
+        )
+        proximity = ProximityProperties()
+        proximity.AddProperty("material", "coulomb_friction", CoulombFriction(*OBSTACLE_FRICTION))
+        plant.RegisterCollisionGeometry(body, X_BG, shape, "obstacle_collision", proximity)
+    plant.WeldFrames(plant.world_frame(), body.body_frame(), RigidTransform([x, y, 0.0]))
     return instance
 
 

@@ -37,7 +37,7 @@ CAMERA_TYPES = ("geometric", "rendered")
 
 @dataclass
 class ObstacleScene:
-    """A vertical cylindrical obstacle on the floor (``models/obstacle.sdf``).
+    """A vertical cylindrical obstacle on the floor (``mmvs_drake.robot.models.add_obstacle``).
 
     Attributes
     ----------
