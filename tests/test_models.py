@@ -27,7 +27,7 @@ from mmvs_drake.robot.models import (
 )
 
 REPO = Path(__file__).resolve().parents[1]
-MODEL_FILES = (models.ROBOT_MODEL, models.TARGET_MODEL, models.FLOOR_MODEL)
+MODEL_FILES = (models.ROBOT_MODEL, models.TARGET_MODEL, models.FLOOR_MODEL, models.ROBOT_CHI_FILE)
 
 
 def test_every_model_file_exists():
@@ -50,6 +50,7 @@ def test_every_package_url_of_the_code_resolves_to_a_file():
         urls.update(pattern.findall(path.read_text(encoding="utf-8")))
     for path in [*models.MODELS_DIR.glob("*.sdf"), *models.MODELS_DIR.glob("*.yaml")]:
         urls.update(pattern.findall(path.read_text(encoding="utf-8")))
+    assert "package://mmvs_drake_models/mobile_manipulator_chi.yaml" in urls  # the scenarios'
     resolver = package_map()
     for url in sorted(urls):
         assert url.startswith(models.PACKAGE_URL_PREFIX), url

@@ -204,6 +204,29 @@ def test_chi_file(tmp_path):
         ReducedPlantParams(chi_file=str(bad_chi))
 
 
+def test_chi_file_relative_to_the_current_directory(tmp_path, monkeypatch):
+    chi = [0.61, 0.27, -0.01, 1.02, 0.03, 1.1]
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "chi.yaml").write_text(f"chi: {chi}\n", encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    np.testing.assert_array_equal(load_chi_file("sub/chi.yaml"), chi)
+    monkeypatch.chdir(tmp_path / "sub")
+    with pytest.raises(FileNotFoundError, match=r"robot\.reduced\.chi_file: .*'sub/chi\.yaml'"):
+        load_chi_file("sub/chi.yaml", name="robot.reduced.chi_file")
+
+
+def test_chi_file_as_a_package_url(tmp_path, monkeypatch):
+    url = "package://mmvs_drake_models/mobile_manipulator_chi.yaml"
+    monkeypatch.chdir(tmp_path)  # a URL does not depend on the current directory
+    chi = load_chi_file(url)
+    assert chi.shape == (6,) and chi[0] > 0 and chi[1] > 0
+    np.testing.assert_array_equal(ReducedPlantParams(chi_file=url).chi_vector(), chi)
+    with pytest.raises(FileNotFoundError, match=r"reduced_plant\.chi_file: .*nope\.yaml"):
+        ReducedPlantParams(chi_file="package://mmvs_drake_models/nope.yaml")
+    with pytest.raises(ValueError, match=r"reduced_plant\.chi_file: .*package://other/chi\.yaml"):
+        ReducedPlantParams(chi_file="package://other/chi.yaml")
+
+
 def test_params_load_from_yaml():
     text = "chi: [0.5, 0.25, -0.01, 0.95, 0.0, 1.05]\njoint_time_constants_s: [0.2, 0.1, 0.05]\n"
     params = yaml_load_typed(schema=ReducedPlantParams, data=text)

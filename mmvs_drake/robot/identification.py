@@ -81,7 +81,7 @@ from mmvs_drake.robot.reduced_plant import ReducedPlantParams
 
 #: Where ``main`` writes the identified χ (read by scenarios and
 #: ``ReducedPlantParams.chi_file``).
-CHI_IDENTIFIED_PATH = Path(__file__).resolve().parent / "data" / "chi_identified.yaml"
+CHI_IDENTIFIED_PATH = Path(__file__).resolve().parents[2] / "models/mobile_manipulator_chi.yaml"
 
 #: Names of θ1 … θ6 in reports.
 PARAMETER_NAMES = ("theta1", "theta2", "theta3", "theta4", "theta5", "theta6")

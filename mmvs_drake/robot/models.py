@@ -50,6 +50,9 @@ MODELS_DIR = Path(os.environ.get("MMVS_MODELS_DIR") or _default_models_dir())
 ROBOT_MODEL = "mobile_manipulator.sdf"
 TARGET_MODEL = "target.sdf"
 FLOOR_MODEL = "floor.sdf"
+#: Platform parameters χ identified on the multibody robot (written by
+#: ``python -m mmvs_drake.robot.identification``).
+ROBOT_CHI_FILE = "mobile_manipulator_chi.yaml"
 
 #: Diffuse colour (RGBA, 0..1) of the obstacles.
 OBSTACLE_COLOR_RGBA = (0.95, 0.6, 0.1, 1.0)

@@ -33,6 +33,7 @@ from pydrake.systems.framework import BasicVector, Context, ContinuousStateIndex
 
 from mmvs_drake.checks import require_size
 from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, martins_accel, validate_chi
+from mmvs_drake.robot.models import resolve_url
 
 NUM_Q = 6
 NUM_V = 5
@@ -58,12 +59,12 @@ class ReducedPlantParams:
         (chosen, not published: a servo several times faster than the
         platform's θ1/θ4 ≈ 0.56 s and than the 30 Hz control period's effect).
     chi_file : str
-        Optional path of a YAML file holding χ, e.g. the identification result
-        ``mmvs_drake/robot/data/chi_identified.yaml``. Format: a mapping with
-        key ``chi: [θ1, …, θ6]`` and any other (metadata) keys. A relative path
-        is taken relative to the current directory, or else to the repository
-        root (so ``mmvs_drake/robot/data/chi_identified.yaml`` works from
-        anywhere). Empty string: not set.
+        Optional YAML file holding χ: a ``package://mmvs_drake_models/<file>``
+        URL, e.g. the identification result
+        ``package://mmvs_drake_models/mobile_manipulator_chi.yaml`` (found
+        wherever the package is installed), or a path, absolute or relative to
+        the current directory. Format: a mapping with key ``chi: [θ1, …, θ6]``
+        and any other (metadata) keys. Empty string: not set.
     """
 
     chi: list[float] = field(default_factory=lambda: [float(c) for c in CHI_P3DX_WITHOUT_LASER])
@@ -95,19 +96,29 @@ class ReducedPlantParams:
 def load_chi_file(path: str | Path, name: str = "chi_file") -> np.ndarray:
     """Read χ (6,) from a YAML file holding a mapping with key ``chi``.
 
+    ``path`` is a ``package://mmvs_drake_models/<file>`` URL (resolved with
+    :func:`mmvs_drake.robot.models.package_map`, as Drake's parser resolves the
+    models) or a path, absolute or relative to the current directory.
+
     Raises
     ------
     FileNotFoundError
-        If the file does not exist (the message names the path).
+        If the file does not exist (the message names ``name`` and the path).
     ValueError
-        If the file is not a mapping with a valid ``chi`` entry.
+        If the file is not a mapping with a valid ``chi`` entry, or a
+        ``package://`` URL names another package.
     """
-    p = Path(path).expanduser()
-    if not p.is_absolute() and not p.is_file():
-        in_repo = Path(__file__).resolve().parents[2] / p
-        p = in_repo if in_repo.is_file() else p
-    if not p.is_file():
-        raise FileNotFoundError(f"{name}: no such file {str(path)!r} (resolved to {p.resolve()})")
+    if str(path).startswith("package://"):
+        try:
+            p = resolve_url(str(path))
+        except (FileNotFoundError, ValueError) as error:
+            raise type(error)(f"{name}: {error}") from None
+    else:
+        p = Path(path).expanduser()
+        if not p.is_file():
+            raise FileNotFoundError(
+                f"{name}: no such file {str(path)!r} (resolved to {p.resolve()})"
+            )
     with p.open(encoding="utf-8") as stream:
         data = yaml.safe_load(stream)
     if not isinstance(data, dict) or "chi" not in data:

@@ -18,7 +18,7 @@ robot:
     time_step_s: 0.002                        # our choice: 500 Hz servos and plant step
   reduced:
     # The reduced plant uses the chi identified on the multibody plant.
-    chi_file: mmvs_drake/robot/data/chi_identified.yaml
+    chi_file: package://mmvs_drake_models/mobile_manipulator_chi.yaml
     joint_time_constants_s: [0.05, 0.05, 0.05]
 camera:
   width_px: 640                               # PAPER_NOTES: 640x480, f = 550 px (JK-805 not specified)
