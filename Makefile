@@ -3,8 +3,9 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+NOTEBOOK_STAMP := $(VENV)/.installed-notebook
 
-.PHONY: demo test lint format bench clean
+.PHONY: demo test lint format bench notebook clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -30,6 +31,16 @@ format: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m mmvs_drake.benchmarks
+
+# JupyterLab on notebooks/ (installs the `notebook` extra into .venv once). Jupyter
+# refuses to start as root unless told to: JUPYTER_ARGS adds --allow-root for root.
+JUPYTER_ARGS ?= $(if $(filter 0,$(shell id -u)),--allow-root)
+$(NOTEBOOK_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,notebook]'
+	touch $(NOTEBOOK_STAMP)
+
+notebook: $(NOTEBOOK_STAMP)
+	cd notebooks && $(abspath $(BIN))/python -m jupyterlab $(JUPYTER_ARGS)
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .ruff_cache
