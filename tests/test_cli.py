@@ -229,7 +229,7 @@ def test_identify_help_lists_its_options(capsys):
         "--out",
     ):
         assert option in text, option
-    assert "chi_identified.yaml" in text  # the default χ file
+    assert "mobile_manipulator_chi.yaml" in text  # the default χ file
 
 
 def test_bench_help_names_the_benchmarks(capsys):

@@ -2,7 +2,7 @@
 
 The reduced plant (``ReducedRobot``, whose platform obeys the Martins model
 exactly) with a known χ is the ground truth of the estimator; the committed
-``chi_identified.yaml`` is checked against a fresh multibody run.
+``models/mobile_manipulator_chi.yaml`` is checked against a fresh multibody run.
 """
 
 from __future__ import annotations

@@ -1,5 +1,9 @@
 """The SDF models: frames, constants shared with the vision blocks, clear errors."""
 
+import re
+from pathlib import Path
+from xml.etree import ElementTree
+
 import numpy as np
 import pytest
 from pydrake.geometry import SceneGraph
@@ -10,17 +14,64 @@ from mmvs_drake.robot import models
 from mmvs_drake.robot.models import (
     MARKER_RADIUS_M,
     MARKER_SEPARATION_M,
+    OBSTACLE_COLOR_RGBA,
+    OBSTACLE_FRICTION,
     add_floor,
     add_mobile_manipulator,
     add_obstacle,
     add_target,
     model_path,
+    model_url,
+    package_map,
+    resolve_url,
 )
+
+REPO = Path(__file__).resolve().parents[1]
+MODEL_FILES = (models.ROBOT_MODEL, models.TARGET_MODEL, models.FLOOR_MODEL, models.ROBOT_CHI_FILE)
 
 
 def test_every_model_file_exists():
-    for name in (models.ROBOT_MODEL, models.TARGET_MODEL, models.OBSTACLE_MODEL):
+    for name in MODEL_FILES:
         assert model_path(name).is_file()
+
+
+def test_package_xml_names_the_package():
+    root = ElementTree.parse(models.MODELS_DIR / "package.xml").getroot()
+    assert root.get("format") == "2"
+    assert root.findtext("name") == models.PACKAGE_NAME == "mmvs_drake_models"
+    assert package_map().GetPackageNames() == [models.PACKAGE_NAME]
+
+
+def test_every_package_url_of_the_code_resolves_to_a_file():
+    """The URLs built from the model names, and those written in code, scenarios and models."""
+    urls = {model_url(name) for name in MODEL_FILES}
+    pattern = re.compile(r"package://[\w.-]+/[\w./-]*[\w]")
+    for path in [*REPO.glob("mmvs_drake/**/*.py"), *REPO.glob("mmvs_drake/**/*.yaml")]:
+        urls.update(pattern.findall(path.read_text(encoding="utf-8")))
+    for path in [*models.MODELS_DIR.glob("*.sdf"), *models.MODELS_DIR.glob("*.yaml")]:
+        urls.update(pattern.findall(path.read_text(encoding="utf-8")))
+    assert "package://mmvs_drake_models/mobile_manipulator_chi.yaml" in urls  # the scenarios'
+    resolver = package_map()
+    for url in sorted(urls):
+        assert url.startswith(models.PACKAGE_URL_PREFIX), url
+        path = Path(resolver.ResolveUrl(url))  # Drake's resolution, as the parser does it
+        assert path.is_file(), url
+        expected = models.MODELS_DIR / url.removeprefix(models.PACKAGE_URL_PREFIX)
+        assert path == resolve_url(url) == expected
+
+
+def test_unresolvable_urls_are_named():
+    with pytest.raises(FileNotFoundError, match=r"package://mmvs_drake_models/nope\.sdf"):
+        resolve_url("package://mmvs_drake_models/nope.sdf")
+    with pytest.raises(ValueError, match=r"package://other/robot\.sdf"):
+        resolve_url("package://other/robot.sdf")
+
+
+def test_models_dir_without_package_xml_is_named(tmp_path, monkeypatch):
+    (tmp_path / models.ROBOT_MODEL).write_text(model_path(models.ROBOT_MODEL).read_text())
+    monkeypatch.setattr(models, "MODELS_DIR", tmp_path)
+    with pytest.raises(FileNotFoundError, match=str(tmp_path / "package.xml")):
+        add_mobile_manipulator(MultibodyPlant(0.0))
 
 
 def test_missing_model_file_is_named(tmp_path, monkeypatch):
@@ -73,7 +124,7 @@ def test_robot_positions_are_q():
     assert plant.GetJointByName("theta3").position_start() == 5
 
 
-def test_obstacle_is_rewritten_and_welded():
+def test_obstacle_is_a_welded_cylinder_of_the_given_size():
     builder = DiagramBuilder()
     plant = builder.AddSystem(MultibodyPlant(0.0))
     scene_graph = builder.AddSystem(SceneGraph())
@@ -81,18 +132,29 @@ def test_obstacle_is_rewritten_and_welded():
     add_floor(plant)
     instance = add_obstacle(plant, (2.0, -1.0), radius=0.25, height=0.4)
     plant.Finalize()
+    assert plant.GetModelInstanceName(instance) == "obstacle"
     inspector = scene_graph.model_inspector()
     body = plant.GetBodyByName("obstacle", instance)
     (geometry,) = plant.GetCollisionGeometriesForBody(body)
-    shape = inspector.GetShape(geometry)
-    assert shape.radius() == pytest.approx(0.25)
-    assert shape.length() == pytest.approx(0.4)
-    X_BG = inspector.GetPoseInFrame(geometry)
-    np.testing.assert_allclose(X_BG.translation(), [0, 0, 0.2], atol=1e-12)
+    (visual,) = plant.GetVisualGeometriesForBody(body)
+    for g in (geometry, visual):
+        shape = inspector.GetShape(g)
+        assert shape.radius() == pytest.approx(0.25)
+        assert shape.length() == pytest.approx(0.4)
+        X_BG = inspector.GetPoseInFrame(g)
+        np.testing.assert_allclose(X_BG.translation(), [0, 0, 0.2], atol=1e-12)
+    assert inspector.GetName(geometry) == "obstacle::obstacle_collision"
+    friction = inspector.GetProximityProperties(geometry).GetProperty(
+        "material", "coulomb_friction"
+    )
+    assert (friction.static_friction(), friction.dynamic_friction()) == OBSTACLE_FRICTION
+    diffuse = inspector.GetPerceptionProperties(visual).GetProperty("phong", "diffuse")
+    np.testing.assert_allclose(diffuse.rgba, OBSTACLE_COLOR_RGBA)
     context = plant.CreateDefaultContext()
     np.testing.assert_allclose(
         body.EvalPoseInWorld(context).translation(), [2.0, -1.0, 0.0], atol=1e-12
     )
+    assert plant.num_positions(instance) == 0
 
 
 @pytest.mark.parametrize("field,kwargs", [("radius", {"radius": 0.0}), ("height", {"height": -1})])

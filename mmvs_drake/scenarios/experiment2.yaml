@@ -26,7 +26,7 @@ robot:
       discrete_contact_approximation: tamsi   # the only contact is platform-obstacle
   reduced:
     # The reduced plant uses the chi identified on the multibody plant.
-    chi_file: mmvs_drake/robot/data/chi_identified.yaml
+    chi_file: package://mmvs_drake_models/mobile_manipulator_chi.yaml
     joint_time_constants_s: [0.05, 0.05, 0.05]
 camera:
   config:                                     # Drake's CameraConfig (intrinsics, rate, renderer)

@@ -67,7 +67,7 @@ DERIVED_FIELDS = {
 
 @dataclass
 class ObstacleScene:
-    """A vertical cylindrical obstacle on the floor (``models/obstacle.sdf``).
+    """A vertical cylindrical obstacle on the floor (``mmvs_drake.robot.models.add_obstacle``).
 
     Attributes
     ----------

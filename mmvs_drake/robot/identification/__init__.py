@@ -16,7 +16,7 @@ One module per concern:
   the identified model and its validation fit (scipy);
 - :mod:`~mmvs_drake.robot.identification.command`: ``mmvs identify``, which
   identifies χ of the multibody plant and writes
-  ``mmvs_drake/robot/data/chi_identified.yaml``.
+  ``models/mobile_manipulator_chi.yaml``.
 
 The public names of these modules are re-exported here.
 """

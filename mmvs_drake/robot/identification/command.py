@@ -27,11 +27,12 @@ from mmvs_drake.robot.identification.least_squares import (
 from mmvs_drake.robot.identification.runs import run_excitation
 from mmvs_drake.robot.identification.validation import ValidationMetrics, validate_fit
 from mmvs_drake.robot.martins import validate_chi
+from mmvs_drake.robot.models import MODELS_DIR, ROBOT_CHI_FILE
 from mmvs_drake.robot.reduced_plant import ReducedPlantParams
 
 #: Where :func:`identify` writes the identified χ by default (read by scenarios
 #: and ``ReducedPlantParams.chi_file``).
-CHI_IDENTIFIED_PATH = Path(__file__).resolve().parent.parent / "data" / "chi_identified.yaml"
+CHI_IDENTIFIED_PATH = Path(MODELS_DIR) / ROBOT_CHI_FILE
 
 DESCRIPTION = (
     "Identify the Martins parameters χ of the MULTIBODY robot from an excitation run "
@@ -49,7 +50,7 @@ def chi_yaml_text(
     date: str,
     comment_lines: Sequence[str] = (),
 ) -> str:
-    """The text of ``chi_identified.yaml``: ``chi`` and the metadata keys, comments first."""
+    """The text of the χ file (``models/mobile_manipulator_chi.yaml``): ``chi`` and the metadata keys, comments first."""
     chi = validate_chi("chi", chi)
     mapping = {
         "chi": [float(f"{c:.6g}") for c in chi],
@@ -119,7 +120,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         default=CHI_IDENTIFIED_PATH,
         metavar="FILE.yaml",
-        help="χ file to write (default mmvs_drake/robot/data/chi_identified.yaml)",
+        help="χ file to write (default models/mobile_manipulator_chi.yaml, the robot model's)",
     )
 
 
@@ -232,7 +233,7 @@ def _command_line(args: argparse.Namespace) -> str:
         f"--noise-std-w {args.noise_std_w:g}",
         f"--filter-bandwidth {args.filter_bandwidth:g}",
     ]
-    if Path(args.out).resolve() != CHI_IDENTIFIED_PATH:
+    if Path(args.out).resolve() != CHI_IDENTIFIED_PATH.resolve():
         words.append(f"--out {args.out}")
     return " ".join(words)
 
