@@ -50,7 +50,8 @@ def chi_yaml_text(
     date: str,
     comment_lines: Sequence[str] = (),
 ) -> str:
-    """The text of the χ file (``models/mobile_manipulator_chi.yaml``): ``chi`` and the metadata keys, comments first."""
+    """The text of the χ file (``models/mobile_manipulator_chi.yaml``): ``chi`` and the
+    metadata keys, comments first."""
     chi = validate_chi("chi", chi)
     mapping = {
         "chi": [float(f"{c:.6g}") for c in chi],
