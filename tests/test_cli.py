@@ -145,13 +145,17 @@ def test_run_saves_what_the_robot_saw(tmp_path):
     ]
     assert main(argv) == 0
     videos = list(out.glob("camera.*"))
-    assert len(videos) == 1 and videos[0].stat().st_size > 10_000
-    if videos[0].suffix == ".gif":
-        from PIL import Image
+    assert [v.name for v in videos] == ["camera.mp4"]  # imageio-ffmpeg is a dependency
+    import imageio.v2 as imageio
 
-        with Image.open(videos[0]) as gif:
-            assert gif.size == (640, 480)
-            assert gif.n_frames >= 2  # Pillow merges identical frames; the robot moves
+    with imageio.get_reader(videos[0]) as reader:
+        frames = [frame for frame in reader]
+        fps = reader.get_meta_data()["fps"]
+    assert fps == pytest.approx(5.0)
+    assert len(frames) >= 5 and frames[0].shape == (480, 640, 3)  # 1 s at 5 fps
+    # What the camera saw: the blue sky and floor, not a blank frame; and the robot moves.
+    assert frames[0].std() > 5.0
+    assert np.abs(frames[-1].astype(float) - frames[0].astype(float)).mean() > 0.01
 
 
 @pytest.mark.parametrize(
