@@ -219,6 +219,142 @@ def test_unconnected_ports_can_be_kept():
     assert split_label.count('PORT="y') == 2
 
 
+# ----------------------------------------------------------------------------- flattened
+
+
+def _port_node_ids(dot_text: str) -> set[str]:
+    """Node ids of exported-port nodes (``s{N}in``, ``s{N}out``) anywhere in the DOT text."""
+    return set(re.findall(r"\bs\d+(?:in|out)\b", dot_text))
+
+
+def test_flattened_view_wires_block_to_block_through_the_export_boundaries():
+    dot = diagram_dot(nested_diagram(), max_depth=2, flatten=True)
+    names, wires, styles = _drawn(dot)
+    leaves = {"plant", "camera_pose", "estimator", "pose_hold", "kinematic_controller", "split"}
+    assert set(names.values()) == leaves | {"scene_graph", "adaptive_compensator", "mux"}
+    assert _port_node_ids(dot) == set()
+    assert "input ports" not in dot and "output ports" not in dot
+    # station.q (the plant's output) feeds the controller's exported input "features".
+    assert ("plant", "y0", "estimator", "u0") in wires
+    assert ("adaptive_compensator", "y0", "mux", "u0") in wires
+    assert ("mux", "y0", "plant", "u0") in wires
+    # Inside the child diagrams nothing changes; camera_pose's output, exported
+    # only to a logger, is not drawn, nor is any wire to an exported port.
+    assert ("estimator", "y0", "pose_hold", "u0") in wires
+    assert not any(w[0] == "camera_pose" for w in wires)
+    assert len(wires) == 9 and "dashed" not in styles
+    # The child diagrams are kept as frames with their names, or not.
+    assert "<B>station</B>" in dot and "<B>visual_servo_controller</B>" in dot
+    unframed = diagram_dot(nested_diagram(), max_depth=2, flatten=True, clusters=False)
+    assert "<B>station</B>" not in unframed and _drawn(unframed)[1] == wires
+
+
+def test_flattened_view_bypasses_across_boundaries_and_drops_isolated_blocks():
+    dot = diagram_dot(
+        nested_diagram(),
+        max_depth=2,
+        flatten=True,
+        hide=["scene_graph"],
+        bypass=["mux", "*_hold"],
+        hide_isolated=True,
+    )
+    names, wires, styles = _drawn(dot)
+    # compensator → mux (root) → plant (station) becomes one dashed wire.
+    assert ("adaptive_compensator", "y0", "plant", "u0") in wires
+    assert ("estimator", "y0", "kinematic_controller", "u0") in wires
+    assert styles.count("dashed") == 2
+    # camera_pose read only scene_graph and fed only a logger: no wire left.
+    assert "camera_pose" not in names.values()
+    assert "not drawn, no wires left: camera_pose" in dot
+
+
+def test_flattening_follows_wires_through_several_levels():
+    b = DiagramBuilder()
+    inner = b.AddSystem(_station())  # station inside "cell", both opened
+    b.ExportInput(inner.GetInputPort("v_ref"), "v_ref")
+    b.ExportOutput(inner.GetOutputPort("q"), "q")
+    cell = b.Build()
+    cell.set_name("cell")
+    b = DiagramBuilder()
+    cell = b.AddSystem(cell)
+    controller = b.AddSystem(_controller())
+    b.Connect(cell.GetOutputPort("q"), controller.GetInputPort("features"))
+    mux = b.AddNamedSystem("mux", Multiplexer([1, 1]))
+    b.Connect(controller.GetOutputPort("v_ref"), mux.get_input_port(0))
+    b.Connect(controller.GetOutputPort("v_ref"), mux.get_input_port(1))
+    b.Connect(mux.get_output_port(), cell.GetInputPort("v_ref"))
+    dot = diagram_dot(b.Build(), max_depth=3, flatten=True)
+    _, wires, _ = _drawn(dot)
+    assert ("plant", "y0", "estimator", "u0") in wires
+    assert ("mux", "y0", "plant", "u0") in wires
+    assert ("adaptive_compensator", "y0", "mux", "u1") in wires
+    assert _port_node_ids(dot) == set()
+
+
+@pytest.fixture(scope="module")
+def experiment2():
+    from mmvs_drake.experiments.diagram import build_diagram
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    return build_diagram(load_scenario("experiment2")).diagram
+
+
+def _port_id(diagram: Diagram, system: str, port: str, output: bool) -> str:
+    for child in diagram.GetSystems():
+        for sub in child.GetSystems() if isinstance(child, Diagram) else [child]:
+            if sub.get_name() == system:
+                found = sub.GetOutputPort(port) if output else sub.GetInputPort(port)
+                return f"{'y' if output else 'u'}{int(found.get_index())}"
+    raise KeyError(system)
+
+
+def test_fig3_view_of_experiment2_is_the_papers_loop_legible_at_readme_width(experiment2):
+    dot = diagram_dot(experiment2, **graphviz.FIG3_FLAT)
+    names, wires, _ = _drawn(dot)
+    fig3 = {
+        "robot_drive",
+        "target_motion",
+        "geometric_camera",
+        "range_sensor",
+        "target_reconstructor",
+        "alpha_beta_estimator",
+        "obstacle_avoidance",
+        "kinematic_controller",
+        "adaptive_compensator",
+    }
+    assert set(names.values()) == fig3
+    assert _port_node_ids(dot) == set()
+
+    def wire(src, y, dst, u):
+        return (
+            src,
+            _port_id(experiment2, src, y, output=True),
+            dst,
+            _port_id(experiment2, dst, u, output=False),
+        )
+
+    for w in [
+        ("geometric_camera", "features_px", "kinematic_controller", "features_px"),
+        ("geometric_camera", "features_px", "target_reconstructor", "features_px"),
+        ("target_reconstructor", "target_p_W", "alpha_beta_estimator", "p_W_measured"),
+        ("alpha_beta_estimator", "v_W_hat", "kinematic_controller", "target_v_W_hat"),
+        ("range_sensor", "distance_m", "obstacle_avoidance", "distance_m"),
+        ("obstacle_avoidance", "obstacle_v", "kinematic_controller", "obstacle_v"),
+        ("kinematic_controller", "v_c", "adaptive_compensator", "v_c"),
+        ("adaptive_compensator", "v_ref", "robot_drive", "v_ref"),
+        ("robot_drive", "q", "kinematic_controller", "q"),
+        ("robot_drive", "v", "adaptive_compensator", "v"),
+        ("robot_drive", "q", "geometric_camera", "X_WC"),  # through robot_camera_pose
+    ]:
+        assert wire(*w) in wires, w
+    svg = graphviz.dot_to_svg(dot)
+    texts = set(_svg_texts(svg))
+    for hidden in ("scene_graph", "robot_plant", "robot_camera_pose", "camera_pose_at_frame"):
+        assert hidden not in texts
+    assert not any(t.startswith(("log_", "DrakeLcm", "meshcat")) for t in texts)
+    assert effective_font_px(svg, width_px=900) >= 10
+
+
 # ----------------------------------------------------------------------------- SVG
 
 

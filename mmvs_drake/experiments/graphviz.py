@@ -13,6 +13,10 @@ pydot and
   and every wire that touches them;
 - removes the systems matching ``bypass`` but joins their input wires to their
   output wires, drawn dashed (for pass-through blocks such as pose holds);
+- optionally flattens the child diagrams (``flatten=True``): their blocks are
+  wired to each other directly through the export boundaries, without the
+  exported-port nodes, so that a two-level diagram reads like one block
+  diagram (:data:`FIG3_FLAT` draws the paper's Fig. 3 this way);
 - optionally removes the ports left unconnected;
 - relabels each block with its name in bold over its short class name, its
   inputs listed above its outputs (narrower than Drake's two columns), and
@@ -54,14 +58,35 @@ DOT_NAMES = ("graphviz-pure", "dot")
 FIG3_HIDE = ("scene_graph", "DrakeLcm*", "*_actuation_zero", "meshcat_visualizer*")
 #: Pass-through systems of the mmvs diagrams drawn as dashed wires instead.
 FIG3_BYPASS = ("*_pose_hold", "*_to_pose")
+#: The flattened view also leaves out the plant and the target's geometry plumbing
+#: (the robot is drawn as its drive, which reads the plant's state) ...
+FIG3_FLAT_HIDE = (*FIG3_HIDE, "robot_plant", "target_plant_to_pose", "target_pose_hold")
+#: ... and draws the camera-pose blocks as dashed wires from the robot's q.
+FIG3_FLAT_BYPASS = (*FIG3_BYPASS, "robot_camera_pose", "camera_pose_at_frame")
+#: Keyword arguments of :func:`diagram_dot` for the loop of the paper's Fig. 3:
+#: the blocks of the station and the controller, wired block to block, no frames
+#: (the frames would make it too wide for ≥ 10 px text at 900 px).
+FIG3_FLAT = dict(
+    max_depth=2,
+    flatten=True,
+    clusters=False,
+    hide_isolated=True,
+    hide=FIG3_FLAT_HIDE,
+    bypass=FIG3_FLAT_BYPASS,
+)
 
-# Fonts (pt in the DOT, which is px in the SVG's user units) and spacing (in).
+# Fonts (pt in the DOT, which is px in the SVG's user units) and spacing (in). No
+# text is smaller than the ports' (the smallest text sets the legibility when a
+# drawing is scaled down to README width); the class names are grey instead.
 FONT_NAME = "Arial"
 PORT_FONT_PT = 14
-CLASS_FONT_PT = 12
+CLASS_FONT_PT = 14
+CAPTION_FONT_PT = 14
 TITLE_FONT_PT = 16
 NODE_SEP_IN = 0.12
 RANK_SEP_IN = 0.25
+LIGHT_GREY = "#b0b0b0"
+MID_GREY = "#707070"
 
 _HEADER_CELL = re.compile(r'<TD BORDER="1" COLSPAN="2">(.*?)</TD>', re.S)
 _PORT_CELL = re.compile(r'<TD PORT="([uy])(\d+)"[^>]*>(.*?)</TD>', re.S)
@@ -80,6 +105,7 @@ class _Omitted:
     loggers: list[str] = field(default_factory=list)
     hidden: list[str] = field(default_factory=list)
     bypassed: list[str] = field(default_factory=list)
+    isolated: list[str] = field(default_factory=list)
     ports: int = 0
 
     def caption_lines(self) -> list[str]:
@@ -91,6 +117,8 @@ class _Omitted:
             lines.append("not drawn: " + ", ".join(sorted(self.hidden)))
         if self.bypassed:
             lines.append("drawn as dashed wires: " + ", ".join(sorted(self.bypassed)))
+        if self.isolated:
+            lines.append("not drawn, no wires left: " + ", ".join(sorted(self.isolated)))
         if self.ports:
             plural = "s" if self.ports != 1 else ""
             lines.append(f"{self.ports} unconnected port{plural} not drawn")
@@ -204,20 +232,88 @@ def _bypass(graph: pydot.Dot, ids: set[str]) -> None:
 
 
 def _omit_systems(
-    graph: pydot.Dot, hide: tuple[str, ...], bypass: tuple[str, ...], hide_loggers: bool
+    graph: pydot.Dot,
+    hide: tuple[str, ...],
+    bypass: tuple[str, ...],
+    hide_loggers: bool,
+    flatten: bool = False,
 ) -> _Omitted:
-    """Remove loggers and hidden systems, bypass the ``bypass`` ones; say which."""
+    """Remove loggers and hidden systems, [flatten,] bypass the ``bypass`` ones; say which."""
     names = _system_names(graph)
     logged = {i for i, n in names.items() if hide_loggers and n.startswith(LOGGER_PREFIX)}
     hidden = {i for i, n in names.items() if i not in logged and _matches(n, hide)}
     bypassed = {i for i, n in names.items() if _matches(n, bypass)} - hidden - logged
     _remove(graph, logged | hidden)
+    if flatten:
+        _flatten(graph)
     _bypass(graph, bypassed)
     return _Omitted(
         loggers=sorted({names[i] for i in logged}),
         hidden=sorted({names[i] for i in hidden}),
         bypassed=sorted({names[i] for i in bypassed}),
     )
+
+
+# ----------------------------------------------------------------------------- flattening
+
+
+def _child_port_nodes(graph: pydot.Dot) -> tuple[set[str], list[pydot.Graph]]:
+    """Exported-port node ids of the child diagrams drawn as clusters, and those clusters.
+
+    Drake draws diagram ``N`` as ``cluster{N}diagram`` holding the clusters
+    ``clusters{N}in`` / ``clusters{N}out`` of its port nodes ``s{N}in`` /
+    ``s{N}out`` (one ``PORT="k"`` cell per exported port). The root's own port
+    nodes, if it has exported ports, are the drawing's boundary and not listed.
+    """
+    root = _root_cluster(graph)
+    clusters = [
+        g
+        for g in _graphs(graph)
+        if re.fullmatch(r"cluster\d+diagram", g.get_name()) and g is not root
+    ]
+    ids = {re.fullmatch(r"cluster(\d+)diagram", g.get_name()).group(1) for g in clusters}
+    return {f"s{n}{side}" for n in ids for side in ("in", "out")}, clusters
+
+
+def _flatten(graph: pydot.Dot) -> None:
+    """Wire block to block through the child diagrams' exported ports, and drop the port nodes.
+
+    Each wire into a block whose source is an exported port (``s{N}in:k`` or
+    ``s{N}out:k``) is replaced by wires from the block port(s) that finally
+    feed it, followed back through any number of export boundaries; wires
+    into exported ports are dropped (what they carry reaches its readers
+    directly), so an export that only fed loggers or nothing disappears. All
+    wires are moved to the top graph so that :func:`_bypass` sees a
+    pass-through block's input and output wires together.
+    """
+    ports, clusters = _child_port_nodes(graph)
+    edges = [
+        (g, e.get_source(), e.get_destination()) for g in _graphs(graph) for e in g.get_edges()
+    ]
+    feeds: dict[tuple[str, str], list[str]] = {}
+    for _, src, dst in edges:
+        if _endpoint(dst)[0] in ports:
+            feeds.setdefault(_endpoint(dst), []).append(src)
+
+    def sources(src: str, seen: frozenset = frozenset()) -> list[str]:
+        pin = _endpoint(src)
+        if pin[0] not in ports:
+            return [src]
+        if pin in seen:
+            return []
+        return [s for f in feeds.get(pin, []) for s in sources(f, seen | {pin})]
+
+    wires: dict[tuple[str, str], None] = {}
+    for g, src, dst in edges:
+        g.del_edge(src, dst)
+        if _endpoint(dst)[0] not in ports:
+            wires.update(dict.fromkeys((s, dst) for s in sources(src)))
+    for src, dst in wires:
+        graph.add_edge(pydot.Edge(src, dst))
+    for cluster in clusters:
+        for name in list(cluster.obj_dict["subgraphs"]):
+            if re.fullmatch(r"clusters\d+(in|out)", name):
+                del cluster.obj_dict["subgraphs"][name]
 
 
 def _connected_ports(graph: pydot.Dot) -> set[tuple[str, str]]:
@@ -241,7 +337,8 @@ def _header(header: str) -> str:
     name = next((ln[len("name=") :] for ln in lines if ln.startswith("name=")), "")
     extra = [ln for ln in lines[1:] if ln and not ln.startswith("name=")]
     kind = _short_class(header)
-    head = f'<B>{name}</B><BR/><FONT POINT-SIZE="{CLASS_FONT_PT}">{kind}</FONT>' if name else kind
+    kind_text = f'<FONT POINT-SIZE="{CLASS_FONT_PT}" COLOR="{MID_GREY}">{kind}</FONT>'
+    head = f"<B>{name}</B><BR/>{kind_text}" if name else kind
     return head + "".join(f"<BR/>{ln}" for ln in extra)
 
 
@@ -277,15 +374,26 @@ def _system_table(
     return '<<TABLE BORDER="0" CELLSPACING="0" CELLPADDING="2">' + "".join(rows) + "</TABLE>>"
 
 
-def _relabel_systems(graph: pydot.Dot, hide_unconnected_ports: bool, stacked: bool) -> int:
-    """Rewrite each system's label; return how many unconnected ports were left out."""
+def _relabel_systems(
+    graph: pydot.Dot, hide_unconnected_ports: bool, stacked: bool, hide_isolated: bool = False
+) -> tuple[int, list[str]]:
+    """Rewrite each system's label; return how many unconnected ports were left out.
+
+    With ``hide_isolated``, a system that no drawn wire touches is removed;
+    its name is returned too.
+    """
     connected = _connected_ports(graph)
-    dropped = 0
+    wired = {node for node, _ in connected}
+    dropped, isolated = 0, []
     for g in _graphs(graph):
         for node in g.get_nodes():
             label = node.get("label") or ""
             header = _HEADER_CELL.search(label)
             if header is None:
+                continue
+            if hide_isolated and node.get_name() not in wired:
+                isolated.append(_label_name(label) or node.get_name())
+                g.del_node(node.get_name())
                 continue
             ports = {"u": [], "y": []}
             for side, index, text in _PORT_CELL.findall(label):
@@ -296,14 +404,34 @@ def _relabel_systems(graph: pydot.Dot, hide_unconnected_ports: bool, stacked: bo
                     continue
                 ports[side].append((index, text.strip()))
             node.set("label", _system_table(header.group(1), ports["u"], ports["y"], stacked))
-    return dropped
+    return dropped, isolated
 
 
-def _relabel_clusters(graph: pydot.Dot) -> None:
-    """Child diagrams drawn as clusters: their name in bold."""
+def _relabel_clusters(graph: pydot.Dot, light: bool = False) -> None:
+    """Child diagrams as clusters: their name in bold (grey, in a light frame if ``light``)."""
     for g in _graphs(graph):
         if re.fullmatch(r"cluster\d+diagram", g.get_name()) and g is not _root_cluster(graph):
-            g.set("label", f"<<B>{html.escape(_label_name(g.get('label')) or '')}</B>>")
+            name = html.escape(_label_name(g.get("label")) or "")
+            if light:
+                g.set("color", f'"{LIGHT_GREY}"')
+                g.set("fontcolor", f'"{MID_GREY}"')
+                g.set("style", "rounded")
+            g.set("label", f"<<B>{name}</B>>")
+
+
+def _unframe_clusters(graph: pydot.Dot) -> None:
+    """Child diagrams' clusters become plain subgraphs: their blocks are laid out freely."""
+    root = _root_cluster(graph)
+    for parent in list(_graphs(graph)):
+        subgraphs = parent.obj_dict["subgraphs"]
+        for name in [n for n in subgraphs if re.fullmatch(r"cluster\d+\w+", n)]:
+            if root is not None and name == root.get_name():
+                continue
+            entry = subgraphs.pop(name)
+            for obj in entry:
+                obj["name"] = "group" + name[len("cluster") :]
+                obj["attributes"] = {}  # no frame, label or colours
+            subgraphs["group" + name[len("cluster") :]] = entry
 
 
 def _root_cluster(graph: pydot.Dot) -> pydot.Subgraph | None:
@@ -314,13 +442,13 @@ def _root_cluster(graph: pydot.Dot) -> pydot.Subgraph | None:
 # ----------------------------------------------------------------------------- DOT text
 
 
-def _style(graph: pydot.Dot, title: str, caption: list[str]) -> None:
-    """Left-to-right layout, fonts, and the title with the caption above the drawing."""
+def _style(graph: pydot.Dot, title: str, caption: list[str], rankdir: str = "LR") -> None:
+    """Layout direction (left to right by default), fonts, and the title and caption on top."""
     root = _root_cluster(graph)
     if root is not None:  # the root diagram's frame only repeats the title
         root.set("label", '""')
         root.set("color", "white")
-    graph.set("rankdir", "LR")
+    graph.set("rankdir", rankdir)
     graph.set("fontname", f'"{FONT_NAME}"')
     graph.set("fontsize", str(TITLE_FONT_PT))
     graph.set("nodesep", str(NODE_SEP_IN))
@@ -328,7 +456,7 @@ def _style(graph: pydot.Dot, title: str, caption: list[str]) -> None:
     graph.set("labelloc", "t")
     graph.set("labeljust", "l")
     lines = [f"<B>{html.escape(title)}</B>"] if title else []
-    lines += [f'<FONT POINT-SIZE="{CLASS_FONT_PT + 1}">{html.escape(c)}</FONT>' for c in caption]
+    lines += [f'<FONT POINT-SIZE="{CAPTION_FONT_PT}">{html.escape(c)}</FONT>' for c in caption]
     if lines:
         graph.set("label", "<" + '<BR ALIGN="LEFT"/>'.join(lines) + '<BR ALIGN="LEFT"/>>')
 
@@ -341,7 +469,11 @@ def diagram_dot(
     bypass: Iterable[str] = (),
     hide_loggers: bool = True,
     hide_unconnected_ports: bool = True,
+    hide_isolated: bool = False,
     stack_ports: bool = True,
+    flatten: bool = False,
+    clusters: bool = True,
+    rankdir: str = "LR",
     title: str | None = None,
     options: dict[str, str] | None = None,
 ) -> str:
@@ -366,9 +498,27 @@ def diagram_dot(
         Leave out systems named ``log_*`` (:data:`LOGGER_PREFIX`) and their wires.
     hide_unconnected_ports : bool
         Leave out the ports of drawn systems that no drawn wire uses.
+    hide_isolated : bool
+        Leave out the systems that no drawn wire touches (e.g. a source
+        whose only reader is hidden); the caption names them.
     stack_ports : bool
         List each block's inputs above its outputs in one column (narrower
         drawings) instead of Drake's two columns side by side.
+    flatten : bool
+        Draw the blocks inside the child diagrams without the child diagrams'
+        exported-port nodes: a wire through export boundaries (an output
+        exported by one child diagram and fed to another's exported input)
+        becomes one wire from the source block's port to each reading
+        block's port; exports read by nothing drawn disappear. Use with
+        ``max_depth >= 2``; ``bypass`` then also joins wires across the
+        boundaries.
+    clusters : bool
+        Frame the blocks of each child diagram opened by ``max_depth`` (with
+        its name); with ``flatten`` the frames are light grey. ``False``
+        lays the blocks out as if the diagram were one flat diagram.
+    rankdir : str
+        Graphviz layout direction: ``"LR"`` (signals flow left to right) or
+        ``"TB"``.
     title : str, optional
         First line above the drawing; default the diagram's name.
     options : dict, optional
@@ -380,11 +530,15 @@ def diagram_dot(
         DOT text whose caption lists what was left out.
     """
     graph = _parse(diagram.GetGraphvizString(max_depth=max_depth, options=options or {}))
-    omitted = _omit_systems(graph, tuple(hide), tuple(bypass), hide_loggers)
-    omitted.ports = _relabel_systems(graph, hide_unconnected_ports, stack_ports)
-    _relabel_clusters(graph)
+    omitted = _omit_systems(graph, tuple(hide), tuple(bypass), hide_loggers, flatten)
+    omitted.ports, omitted.isolated = _relabel_systems(
+        graph, hide_unconnected_ports, stack_ports, hide_isolated
+    )
+    _relabel_clusters(graph, light=flatten)
+    if not clusters:
+        _unframe_clusters(graph)
     title = title if title is not None else diagram.get_name() or type(diagram).__name__
-    _style(graph, title, omitted.caption_lines())
+    _style(graph, title, omitted.caption_lines(), rankdir)
     # Defaults must come before the subgraphs; pydot would write them after.
     defaults = f'node [fontname="{FONT_NAME}", fontsize={PORT_FONT_PT}];\nedge [arrowsize=0.6];'
     return graph.to_string().replace("{", "{\n" + defaults, 1)
