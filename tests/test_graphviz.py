@@ -406,7 +406,7 @@ def test_an_unnamed_leaf_system_is_drawn_under_its_class_name():
     assert {"Integrator", "u0", "y0"} <= set(_svg_texts(svg))
 
 
-def test_mmvs_diagram_writes_the_top_level_and_one_file_per_child_diagram(tmp_path, monkeypatch):
+def test_mmvs_diagram_writes_the_flat_loop_the_top_level_and_each_child(tmp_path, monkeypatch):
     from mmvs_drake.experiments import diagram as diagram_module
     from mmvs_drake.experiments.cli import main
 
@@ -414,8 +414,13 @@ def test_mmvs_diagram_writes_the_top_level_and_one_file_per_child_diagram(tmp_pa
     monkeypatch.setattr(diagram_module, "build_diagram", lambda scenario: built)
     assert main(["diagram", "experiment1", "--out", str(tmp_path / "fig3.svg")]) == 0
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["fig3.svg", "fig3_station.svg", "fig3_visual_servo_controller.svg"]
-    top = _svg_texts((tmp_path / "fig3.svg").read_text())
+    children = ["fig3_station.svg", "fig3_visual_servo_controller.svg"]
+    assert names == ["fig3.svg", "fig3_root.svg", *children]
+    flat = _svg_texts((tmp_path / "fig3.svg").read_text())
+    assert {"plant", "estimator", "kinematic_controller", "adaptive_compensator"} <= set(flat)
+    assert "station" not in flat and "input ports" not in flat  # no frames, no port nodes
+    top = _svg_texts((tmp_path / "fig3_root.svg").read_text())
+    assert {"station", "visual_servo_controller"} <= set(top)
     assert "3 loggers not drawn (log_*)" in top
     station = _svg_texts((tmp_path / "fig3_station.svg").read_text())
     assert "scene_graph" not in station  # hidden by FIG3_HIDE

@@ -94,7 +94,9 @@ def cmd_diagram(args) -> int:
     diagram = build_diagram(_load(args)).diagram
     out = Path(args.out)
     style = dict(hide=graphviz.FIG3_HIDE, bypass=graphviz.FIG3_BYPASS)
-    paths = [graphviz.write_svg(diagram, out, **style)]
+    # The loop of Fig. 3 (the README's picture), the two subsystems' interface, their insides.
+    paths = [graphviz.write_svg(diagram, out, **graphviz.FIG3_FLAT)]
+    paths.append(graphviz.write_svg(diagram, out.with_name(f"{out.stem}_root.svg"), **style))
     paths += graphviz.write_subsystem_svgs(diagram, out.parent, stem=out.stem, **style)
     for path in paths:
         print(f"wrote {path}")
@@ -202,7 +204,13 @@ def make_parser() -> argparse.ArgumentParser:
 
     diagram = sub.add_parser("diagram", help="draw the scenario's diagram as SVG")
     scenario_args(diagram, with_options=False)
-    diagram.add_argument("--out", required=True, metavar="FILE.svg", help="SVG file to write")
+    diagram.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.svg",
+        help="the loop of the paper's Fig. 3; also writes FILE_root.svg (the subsystems and "
+        "their exported ports) and FILE_<subsystem>.svg (each one's blocks)",
+    )
     diagram.set_defaults(func=cmd_diagram)
 
     compare = sub.add_parser("compare", help="run the controller ablations, tabulate metrics")
