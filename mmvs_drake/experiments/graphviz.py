@@ -461,37 +461,20 @@ def _style(graph: pydot.Dot, title: str, caption: list[str], rankdir: str = "LR"
         graph.set("label", "<" + '<BR ALIGN="LEFT"/>'.join(lines) + '<BR ALIGN="LEFT"/>>')
 
 
-def diagram_dot(
-    diagram: System,
-    *,
-    max_depth: int = 1,
-    hide: Iterable[str] = (),
-    bypass: Iterable[str] = (),
-    hide_loggers: bool = True,
-    hide_unconnected_ports: bool = True,
-    hide_isolated: bool = False,
-    stack_ports: bool = True,
-    flatten: bool = False,
-    clusters: bool = True,
-    rankdir: str = "LR",
-    title: str | None = None,
-    options: dict[str, str] | None = None,
-) -> str:
-    """DOT text of ``diagram``, filtered to read like a block diagram.
+@dataclass(frozen=True)
+class DrawOptions:
+    """How :func:`diagram_dot` draws a diagram.
 
-    Parameters
+    Attributes
     ----------
-    diagram : System
-        Usually a ``Diagram``; its ``GetGraphvizString(max_depth, options)``
-        is the starting point.
     max_depth : int
         Nesting drawn: 1 draws each child of the root as one block, 2 opens
         the child diagrams as clusters, and so on.
-    hide : iterable of str
+    hide : tuple of str
         Names or ``fnmatch`` patterns (``"DrakeLcm*"``) of systems not drawn,
         at any drawn depth, with their wires. A matching child diagram drawn
         as a cluster is removed whole.
-    bypass : iterable of str
+    bypass : tuple of str
         Names or patterns of systems not drawn whose input wires are joined
         to their output wires (dashed), e.g. zero-order holds.
     hide_loggers : bool
@@ -517,28 +500,54 @@ def diagram_dot(
         its name); with ``flatten`` the frames are light grey. ``False``
         lays the blocks out as if the diagram were one flat diagram.
     rankdir : str
-        Graphviz layout direction: ``"LR"`` (signals flow left to right) or
-        ``"TB"``.
+        Graphviz layout direction: ``"LR"`` (signals flow left to right) or ``"TB"``.
     title : str, optional
         First line above the drawing; default the diagram's name.
     options : dict, optional
         Passed to ``GetGraphvizString`` (e.g. ``{"plant/split": "I/O"}``).
+    """
+
+    max_depth: int = 1
+    hide: Iterable[str] = ()
+    bypass: Iterable[str] = ()
+    hide_loggers: bool = True
+    hide_unconnected_ports: bool = True
+    hide_isolated: bool = False
+    stack_ports: bool = True
+    flatten: bool = False
+    clusters: bool = True
+    rankdir: str = "LR"
+    title: str | None = None
+    options: dict[str, str] | None = None
+
+
+def diagram_dot(diagram: System, **fields) -> str:
+    """DOT text of ``diagram``, filtered to read like a block diagram.
+
+    Parameters
+    ----------
+    diagram : System
+        Usually a ``Diagram``; its ``GetGraphvizString(max_depth, options)``
+        is the starting point.
+    **fields
+        The fields of :class:`DrawOptions` (e.g. ``max_depth=2, flatten=True``).
 
     Returns
     -------
     str
         DOT text whose caption lists what was left out.
     """
-    graph = _parse(diagram.GetGraphvizString(max_depth=max_depth, options=options or {}))
-    omitted = _omit_systems(graph, tuple(hide), tuple(bypass), hide_loggers, flatten)
+    o = DrawOptions(**fields)
+    graph = _parse(diagram.GetGraphvizString(max_depth=o.max_depth, options=o.options or {}))
+    omitted = _omit_systems(graph, tuple(o.hide), tuple(o.bypass), o.hide_loggers, o.flatten)
     omitted.ports, omitted.isolated = _relabel_systems(
-        graph, hide_unconnected_ports, stack_ports, hide_isolated
+        graph, o.hide_unconnected_ports, o.stack_ports, o.hide_isolated
     )
-    _relabel_clusters(graph, light=flatten)
-    if not clusters:
+    _relabel_clusters(graph, light=o.flatten)
+    if not o.clusters:
         _unframe_clusters(graph)
-    title = title if title is not None else diagram.get_name() or type(diagram).__name__
-    _style(graph, title, omitted.caption_lines(), rankdir)
+    title = o.title if o.title is not None else diagram.get_name() or type(diagram).__name__
+    _style(graph, title, omitted.caption_lines(), o.rankdir)
     # Defaults must come before the subgraphs; pydot would write them after.
     defaults = f'node [fontname="{FONT_NAME}", fontsize={PORT_FONT_PT}];\nedge [arrowsize=0.6];'
     return graph.to_string().replace("{", "{\n" + defaults, 1)
