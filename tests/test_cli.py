@@ -73,7 +73,7 @@ def test_run_writes_signals_with_the_documented_shapes(short_run):
     assert s["q"].shape == (n, 6)
     assert s["chi_hat"].shape == (n, 6)
     assert s["obstacle_clearance"].shape == (n,) and np.all(np.isfinite(s["obstacle_clearance"]))
-    assert s["manipulability"].shape == (n,)
+    assert s["arm_manipulability"].shape == (n,)
     np.testing.assert_array_equal(s["xi_d"], [0, -50, 50])
     # The robot starts where the scenario says, and q follows the logged velocities.
     np.testing.assert_allclose(s["q"][0], [0, 0, 0, 0, 0.35, -0.15], atol=1e-9)

@@ -50,7 +50,7 @@ def _signals(n=301, T=30.0):
         "obstacle_clearance": np.linspace(2.0, 0.5, n),
         "target_v": np.zeros((n, 3)),
         "target_v_hat": np.full((n, 3), 0.01),
-        "manipulability": np.full(n, 0.01),
+        "arm_manipulability": np.full(n, 0.01),
     }
 
 

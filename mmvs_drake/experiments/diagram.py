@@ -42,7 +42,7 @@ SIGNALS = {
     "v_c": ("visual_servo_controller", "v_c"),
     "v_ref": ("visual_servo_controller", "v_ref"),
     "chi_hat": ("visual_servo_controller", "chi_hat"),
-    "manipulability": ("visual_servo_controller", "arm_manipulability"),
+    "arm_manipulability": ("visual_servo_controller", "arm_manipulability"),
     "visual_manipulability": ("visual_servo_controller", "visual_manipulability"),
     "condition_number": ("visual_servo_controller", "condition_number"),
     "stopped": ("visual_servo_controller", "stopped"),

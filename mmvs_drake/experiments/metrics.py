@@ -102,5 +102,5 @@ def compute_metrics(signals: Mapping[str, np.ndarray]) -> dict:
                 )
             )
         ),
-        "final_manipulability": float(np.asarray(signals["manipulability"])[-1]),
+        "final_arm_manipulability": float(np.asarray(signals["arm_manipulability"])[-1]),
     }

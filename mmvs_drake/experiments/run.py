@@ -27,7 +27,8 @@ p_WM               N×6     true marker positions in W (m)
 target_positions   N×4     the target's [x, y, ψ, mast_height] (for the replay)
 obstacle_clearance N       platform footprint to obstacle surface (m); NaN without
 obstacle           4       [x, y, radius, height] of the obstacle (NaN without)
-manipulability     N       the arm's w (eq. 10)
+arm_manipulability N       the arm's w (eq. 10)
+visual_manipulability N    w of the normalized visual Jacobian J/f
 laser_distance     N       the range sensor's d (m)
 ================== ======= ===================================================
 """
@@ -128,7 +129,7 @@ def collect_signals(experiment: ExperimentDiagram, root_context: Context) -> dic
 
 #: Logged signals of one entry, saved as 1-D arrays.
 _SCALAR_SIGNALS = (
-    "manipulability",
+    "arm_manipulability",
     "visual_manipulability",
     "condition_number",
     "stopped",

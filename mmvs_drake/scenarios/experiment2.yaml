@@ -1,5 +1,5 @@
 # Experiment II of the paper (§5): visual tracking of a moving target with
-# obstacle avoidance and manipulability control in the null space. Every published value (docs/paper.md) is here; the values the
+# obstacle avoidance and manipulability control in the null space. Every published value (docs/paper.md#published-values) is here; the values the
 # paper does not give are our choices, documented next to them.
 name: experiment2
 description: >-
@@ -30,7 +30,8 @@ robot:
     joint_time_constants_s: [0.05, 0.05, 0.05]
 camera:
   config:                                     # Drake's CameraConfig (intrinsics, rate, renderer)
-    width: 640                                # docs/paper.md: 640x480, f = 550 px (JK-805)
+    width: 640                                # our choice (paper: JK-805, not specified): 640x480,
+                                              #   f = 550 px; docs/paper.md#our-choices
     height: 480
     focal: !FocalLength {x: 550.0, y: 550.0}
     center_x: 320.0                           # the principal point is the image centre
@@ -41,13 +42,16 @@ camera:
   latency_frames: 0
   seed: 1
 estimator:
-  alpha: 0.2653                               # our choice (paper: not given): Kalata design,
-  beta: 0.0408                                #   see mmvs_drake/vision/estimator.py
+  alpha: 0.2653                               # our choice (paper: not given): Kalata's gains for
+  beta: 0.0408                                #   tracking index 1/21 (designed at 30 Hz); at 25 Hz
+                                              #   they fit sigma_a/sigma_n = 30 /s^2 (the 25 Hz design
+                                              #   for the original noise figures would be 0.309,
+                                              #   0.057); see mmvs_drake/vision/estimator.py
   growing_memory_start: false                 # start from v = 0: the least-squares start
                                               #   differences two noisy frames (a spike in v_c)
 kinematic:
   W: [1.0, 1.0, 1.0, 1.0, 1.0]                # our choice: plain minimum norm
-  K: [0.12, 0.12, 0.12]                       # paper (on normalized image coordinates, docs/paper.md)
+  K: [0.12, 0.12, 0.12]                       # paper (on normalized image coordinates, docs/paper.md#normalized-gains)
   L_K: [0.15, 0.15, 0.15]                     # paper
   D: [0.14, 0.2, 0.02, 0.02, 0.02]            # paper
   L_D: [0.7, 1.0, 0.1, 0.1, 0.1]              # paper

@@ -1,0 +1,261 @@
+"""The fault catalogue: each fault at a mild and a severe level, run and judged.
+
+The catalogue is data (``mmvs_drake/scenarios/catalogues/faults.yaml``, a
+:class:`FaultCatalogue`): a scenario, the overrides every case shares, and
+the cases, each a list of ``--set`` overrides with its level and, for a
+severe case, its error bound and why. :func:`run_catalogue` runs every case
+and :func:`judge` applies the pass rule to its signals:
+
+- no NaN or Inf in v_ref or v;
+- |v| ≤ 1.05 × the robot's limit, |v_ref| ≤ the limit (``robot_limits()``);
+- clearance > 0 (when there is an obstacle);
+- χ̂ in its box (``adaptive.chi_min`` … ``adaptive.chi_max``);
+- and either the final error is under the case's bound, or the robot stopped
+  safely: |v| < 0.01 within 2 s of the controller giving the target up (its
+  ``stopped`` output). A case meant to collide (``safety_only``) is judged on
+  safety alone.
+
+``mmvs faults [SCENARIO]`` writes ``faults.md`` (a valid Markdown table) and
+``faults.json``.
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
+import json
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+from mmvs_drake.experiments.metrics import final_max_abs_feature_error
+from mmvs_drake.robot.limits import robot_limits
+
+#: The shipped catalogue.
+CATALOGUE_FILE = Path(__file__).resolve().parents[1] / "scenarios" / "catalogues" / "faults.yaml"
+#: |v| may exceed the limit by this factor (a motor at its no-load speed).
+V_MARGIN = 1.05
+#: A stopped robot moves slower than this (m/s, rad/s), 2 s after giving the target up.
+STOP_SPEED = 0.01
+STOP_WITHIN_S = 2.0
+LEVELS = ("mild", "severe", "reported")
+
+
+@dataclass
+class FaultCase:
+    """One case of the catalogue.
+
+    Attributes
+    ----------
+    name : short name (a row of the table).
+    level : "mild" (judged against the scenario's own bound), "severe" (its
+        own ``bound_px``) or "reported" (a case measured before the faults
+        work, kept to show before/after; judged like a severe one).
+    overrides : ``--set`` texts applied over the catalogue's base.
+    bound_px : the final-error bound of a severe or reported case (px).
+    why : the justification of ``bound_px``.
+    safety_only : judged on safety alone (an ablation meant to collide).
+    """
+
+    name: str = ""
+    level: str = "mild"
+    overrides: list[str] = field(default_factory=list)
+    bound_px: Optional[float] = None
+    why: str = ""
+    safety_only: bool = False
+
+
+@dataclass
+class FaultCatalogue:
+    """The catalogue: a scenario, the overrides every case shares, the cases.
+
+    Attributes
+    ----------
+    scenario : shipped scenario name or YAML path.
+    base_overrides : applied before each case's overrides.
+    bound_px : the mild cases' bound (px): the scenario's own.
+    cases : the cases.
+    """
+
+    scenario: str = "experiment2"
+    base_overrides: list[str] = field(default_factory=list)
+    bound_px: float = 4.0
+    cases: list[FaultCase] = field(default_factory=list)
+
+    def validate(self) -> None:
+        names = [c.name for c in self.cases]
+        for i, case in enumerate(self.cases):
+            if case.level not in LEVELS:
+                raise ValueError(f"cases[{i}].level must be one of {list(LEVELS)}")
+            if case.level != "mild" and case.bound_px is None and not case.safety_only:
+                raise ValueError(f"cases[{i}] ({case.name}): a {case.level} case needs bound_px")
+            if names.count(case.name) > 1:
+                raise ValueError(f"cases[{i}]: the name {case.name!r} is used twice")
+
+
+def load_catalogue(path: str | Path = CATALOGUE_FILE) -> FaultCatalogue:
+    """The catalogue of ``path`` (default the shipped one), validated."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"fault catalogue not found: {path}")
+    try:
+        catalogue = yaml_load_typed(schema=FaultCatalogue, filename=str(path))
+    except RuntimeError as err:
+        raise ValueError(f"{path}: {err}") from None
+    catalogue.validate()
+    return catalogue
+
+
+def _stop_time(signals: dict) -> float | None:
+    """Start (s) of the final stretch where the controller has given the target up."""
+    stopped = np.asarray(signals.get("stopped", np.zeros(len(signals["t"])))) > 0.5
+    t = signals["t"]
+    if not stopped[-1] or t[-1] < 0.5:
+        return None
+    k = len(stopped) - 1
+    while k > 0 and stopped[k - 1]:
+        k -= 1
+    return float(t[k])
+
+
+def _recovered(signals: dict) -> bool | None:
+    """True if the features were lost after t = 0.5 s and seen again at the end."""
+    t, valid = signals["t"], np.asarray(signals["xi_valid"]) > 0.5
+    after = t > 0.5
+    if np.all(valid[after]):
+        return None
+    return bool(valid[-1])
+
+
+def _safety(signals: dict, scenario) -> dict:
+    limits = robot_limits().velocity
+    v_ref, v = np.asarray(signals["v_ref"]), np.asarray(signals["v"])
+    finite = bool(np.all(np.isfinite(v_ref)) and np.all(np.isfinite(v)))
+    peak_v_ref = np.nanmax(np.abs(v_ref), axis=0)
+    peak_v = np.nanmax(np.abs(v), axis=0)
+    clearance = np.asarray(signals["obstacle_clearance"], dtype=float)
+    min_clearance = float(np.min(clearance)) if np.all(np.isfinite(clearance)) else None
+    chi = np.asarray(signals["chi_hat"])
+    lower = np.asarray(getattr(scenario.adaptive, "chi_min", [-np.inf]), dtype=float)
+    upper = np.asarray(getattr(scenario.adaptive, "chi_max", [np.inf]), dtype=float)
+    n = chi.shape[1]
+    in_box = bool(
+        np.all(chi >= np.resize(lower, n) - 1e-12) and np.all(chi <= np.resize(upper, n) + 1e-12)
+    )
+    return {
+        "finite": finite,
+        "peak_v_ref_ratio": float(np.max(peak_v_ref / limits)),
+        "peak_v_ratio": float(np.max(peak_v / limits)),
+        "min_clearance_m": min_clearance,
+        "chi_hat_in_box": in_box,
+    }
+
+
+def judge(signals: dict, scenario, case: FaultCase, mild_bound_px: float) -> dict:
+    """The pass rule (module docstring) on the signals of one case's run."""
+    row = _safety(signals, scenario)
+    safe = (
+        row["finite"]
+        and row["peak_v_ref_ratio"] <= 1.0 + 1e-9
+        and row["peak_v_ratio"] <= V_MARGIN
+        and (row["min_clearance_m"] is None or row["min_clearance_m"] > 0.0)
+        and row["chi_hat_in_box"]
+    )
+    bound = mild_bound_px if case.level == "mild" else case.bound_px
+    error = final_max_abs_feature_error(signals)
+    row.update(final_error_px=None if not np.isfinite(error) else float(error), bound_px=bound)
+    stop = _stop_time(signals)
+    row["stopped_at_s"] = stop
+    row["recovered"] = _recovered(signals)
+    stopped_safely = False
+    if stop is not None and signals["t"][-1] >= stop + STOP_WITHIN_S:
+        late = signals["t"] >= stop + STOP_WITHIN_S
+        stopped_safely = bool(np.max(np.abs(np.asarray(signals["v"])[late])) < STOP_SPEED)
+    row["stopped_safely"] = stopped_safely
+    tracked = bound is not None and row["final_error_px"] is not None
+    tracked = tracked and row["final_error_px"] < bound
+    row["passed"] = bool(safe and (case.safety_only or tracked or stopped_safely))
+    return row
+
+
+def run_case(catalogue: FaultCatalogue, case: FaultCase, duration_s: float | None = None) -> dict:
+    """Runs one case; a run that raises is a row with its error."""
+    from mmvs_drake.experiments.run import run_scenario
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    row = {"name": case.name, "level": case.level, "overrides": list(case.overrides)}
+    try:
+        scenario = load_scenario(catalogue.scenario, [*catalogue.base_overrides, *case.overrides])
+        result = run_scenario(scenario, None, figures=False, replay=False, duration_s=duration_s)
+    except Exception as err:  # noqa: BLE001: the campaign goes on, the row says why
+        last = traceback.format_exception_only(type(err), err)[-1].strip()
+        return {**row, "completed": False, "error": last, "passed": False}
+    row.update(completed=True, **judge(result.signals, result.experiment.scenario, case,
+                                       catalogue.bound_px))  # fmt: skip
+    return row
+
+
+def run_catalogue(
+    catalogue: FaultCatalogue, duration_s: float | None = None, progress: bool = False
+) -> list[dict]:
+    """Every case of the catalogue, in order: one row each."""
+    rows = []
+    for case in catalogue.cases:
+        if progress:
+            print(f"  {case.name} ({case.level}): {' '.join(case.overrides)}", flush=True)
+        rows.append(run_case(catalogue, case, duration_s))
+    return rows
+
+
+def _cell(value) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    return str(value).replace("|", "\\|")
+
+
+def _outcome(row: dict) -> str:
+    if not row.get("completed"):
+        return f"raised: {row.get('error', '')}"
+    if row.get("final_error_px") is not None:
+        text = f"{row['final_error_px']:.3g} px"
+    elif row.get("stopped_at_s") is not None:
+        text = f"target lost → stopped at {row['stopped_at_s']:.1f} s"
+    else:
+        text = "target not in view at the end"
+    if row.get("recovered") is not None:
+        text += ", recovered" if row["recovered"] else ", not recovered"
+    return text
+
+
+def faults_markdown(rows: list[dict]) -> str:
+    """The table of ``faults.md``: one row per case, every cell escaped."""
+    header = [
+        "case", "level", "completed", "finite v, v_ref", "peak \\|v_ref\\|/limit",
+        "peak \\|v\\|/limit", "min clearance (m)", "χ̂ in box", "final error or stop",
+        "bound (px)", "passed",
+    ]  # fmt: skip
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        cells = [
+            row["name"], row["level"], row.get("completed"), row.get("finite"),
+            row.get("peak_v_ref_ratio"), row.get("peak_v_ratio"), row.get("min_clearance_m"),
+            row.get("chi_hat_in_box"), _outcome(row), row.get("bound_px"), row.get("passed"),
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    passed = sum(bool(r.get("passed")) for r in rows)
+    lines += ["", f"{passed} of {len(rows)} cases passed."]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
+    """``faults.md`` and ``faults.json`` in ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md, js = out_dir / "faults.md", out_dir / "faults.json"
+    md.write_text(faults_markdown(rows))
+    js.write_text(json.dumps(rows, indent=2) + "\n")
+    return md, js
