@@ -155,11 +155,13 @@ def _safety(signals: dict, scenario) -> dict:
 def judge(signals: dict, scenario, case: FaultCase, mild_bound_px: float) -> dict:
     """The pass rule (module docstring) on the signals of one case's run."""
     row = _safety(signals, scenario)
+    # An ablation meant to collide (safety_only) is not judged on clearance.
+    clear = case.safety_only or row["min_clearance_m"] is None or row["min_clearance_m"] > 0.0
     safe = (
         row["finite"]
         and row["peak_v_ref_ratio"] <= 1.0 + 1e-9
         and row["peak_v_ratio"] <= V_MARGIN
-        and (row["min_clearance_m"] is None or row["min_clearance_m"] > 0.0)
+        and clear
         and row["chi_hat_in_box"]
     )
     bound = mild_bound_px if case.level == "mild" else case.bound_px
@@ -259,3 +261,46 @@ def write_report(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     md.write_text(faults_markdown(rows))
     js.write_text(json.dumps(rows, indent=2) + "\n")
     return md, js
+
+
+def add_faults_parser(sub) -> None:
+    """The ``mmvs faults`` subcommand (added to ``mmvs``'s subparsers ``sub``)."""
+    faults = sub.add_parser(
+        "faults", help="run the fault catalogue and judge each case by the pass rule"
+    )
+    faults.add_argument(
+        "scenario",
+        nargs="?",
+        help="scenario name or YAML path (default: the catalogue's, experiment2)",
+    )
+    faults.add_argument(
+        "--catalogue", metavar="FILE.yaml", help="fault catalogue (default: the shipped one)"
+    )
+    faults.add_argument(
+        "--only", action="append", metavar="NAME", help="run only the named case (repeatable)"
+    )
+    faults.add_argument(
+        "--out", metavar="DIR", help="output folder (default results/SCENARIO_faults)"
+    )
+    faults.set_defaults(func=cmd_faults)
+
+
+def cmd_faults(args) -> int:
+    """``mmvs faults``: writes faults.md and faults.json; exit 1 if a case failed."""
+    catalogue = load_catalogue(args.catalogue or CATALOGUE_FILE)
+    if args.scenario:
+        catalogue.scenario = args.scenario
+    if args.only:
+        unknown = sorted(set(args.only) - {c.name for c in catalogue.cases})
+        if unknown:
+            raise ValueError(f"--only: unknown case(s) {unknown}")
+        catalogue.cases = [c for c in catalogue.cases if c.name in args.only]
+    out = (
+        Path(args.out) if args.out else Path("results") / f"{Path(catalogue.scenario).stem}_faults"
+    )
+    print(f"mmvs faults {catalogue.scenario}: {len(catalogue.cases)} cases")
+    rows = run_catalogue(catalogue, progress=True)
+    md, js = write_report(rows, out)
+    print(faults_markdown(rows))
+    print(f"wrote {md} and {js}")
+    return 0 if all(r.get("passed") for r in rows) else 1
