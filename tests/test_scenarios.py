@@ -94,7 +94,7 @@ def test_unknown_key_is_named():
         ("kinematic.rate_hz=10", "kinematic.rate_hz cannot be set"),
         ("kinematic.offset_s=0.02", "kinematic.offset_s cannot be set"),
         ("kinematic.focal_px=500", "kinematic.focal_px cannot be set"),
-        ("camera.config.fps=24", "whole number of plant steps"),
+        ("camera.config.fps=100", "must hold more than 6 plant steps"),
         ("camera_type=stereo", "camera_type"),
         ("duration_s=0", "duration_s"),
         ("robot.multibody.servo.kp_u=-1", "kp_u"),

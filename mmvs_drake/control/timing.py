@@ -16,10 +16,11 @@ one step of the plant (the multibody plant's ``time_step``)::
     −1     target pose hold (rendering)  one stage before each capture
 
 So each block reads what its upstream block produced for the same frame, and
-the controller's v_c of frame k is out 4·h after the capture. With a frame
-period that is a whole number of plant steps (25 Hz and 2 ms in the shipped
-scenarios) every event falls on a plant step, which keeps the simulation
-fast. :class:`LoopTiming` is the single source of these times: the station
+the controller's v_c of frame k is out 4·h after the capture. The frame
+period must hold more than six stages. When it is a whole number of plant
+steps (25 Hz and 2 ms in the shipped scenarios) every event falls on a plant
+step, which keeps the simulation fast; any other rate (30 fps) works too, with
+more events per second. :class:`LoopTiming` is the single source of these times: the station
 and the controller read every rate and offset from it, and
 ``docs/architecture.md`` describes the same table.
 """
@@ -74,12 +75,7 @@ class LoopTiming:
                 f"its frame period ({self.frame_period_s:g} s)"
             )
         steps = self.frame_period_s / self.stage_s
-        if abs(steps - round(steps)) > 1e-6:
-            raise ValueError(
-                f"the camera's frame period ({self.frame_period_s:g} s) must be a whole number "
-                f"of plant steps ({self.stage_s:g} s): got {steps:.6g} steps"
-            )
-        if round(steps) <= len(STAGES):
+        if steps <= len(STAGES):
             raise ValueError(
                 f"the camera's frame period ({self.frame_period_s:g} s) must hold more than "
                 f"{len(STAGES)} plant steps ({self.stage_s:g} s) for the staged blocks"
