@@ -12,30 +12,40 @@ from collections.abc import Sequence
 import numpy as np
 
 
+def shown(value) -> str:
+    """``value`` as a message prints it: plain numbers and lists (``[0.1, -0.1]``), never
+    ``np.float64(0.1)``; strings quoted (``'fast'``)."""
+    if isinstance(value, (np.ndarray, np.generic)):
+        value = value.tolist()
+    elif isinstance(value, (list, tuple)):
+        value = [v.tolist() if isinstance(v, (np.ndarray, np.generic)) else v for v in value]
+    return repr(value)
+
+
 def require_positive(name: str, value: float) -> None:
     """Raise ``ValueError`` unless ``value`` is a finite number > 0."""
     if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
+        raise ValueError(f"{name} must be > 0, got {shown(value)}")
 
 
 def require_nonnegative(name: str, value: float) -> None:
     """Raise ``ValueError`` unless ``value`` is a finite number >= 0."""
     if not np.isfinite(value) or value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
+        raise ValueError(f"{name} must be >= 0, got {shown(value)}")
 
 
 def require_offset(name: str, offset_s: float, rate_hz: float) -> None:
     """Raise ``ValueError`` unless 0 <= ``offset_s`` < 1/``rate_hz`` (a periodic offset)."""
     if not np.isfinite(offset_s) or offset_s < 0 or offset_s >= 1.0 / rate_hz:
         raise ValueError(
-            f"{name} must be in [0, 1/rate_hz = {1.0 / rate_hz:.6g}), got {offset_s!r}"
+            f"{name} must be in [0, 1/rate_hz = {1.0 / rate_hz:.6g}), got {shown(offset_s)}"
         )
 
 
 def require_in(name: str, value: str, allowed: Sequence[str]) -> None:
     """Raise ``ValueError`` unless ``value`` is one of ``allowed``."""
     if value not in allowed:
-        raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+        raise ValueError(f"{name} must be one of {list(allowed)}, got {shown(value)}")
 
 
 def require_size(name: str, values: Sequence[float], size: int) -> np.ndarray:
@@ -44,7 +54,7 @@ def require_size(name: str, values: Sequence[float], size: int) -> np.ndarray:
     if array.size != size:
         raise ValueError(f"{name} must have {size} entries, got {array.size}")
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} must be finite, got {list(array)}")
+        raise ValueError(f"{name} must be finite, got {shown(array)}")
     return array
 
 
@@ -58,7 +68,7 @@ def require_positive_diagonal(name: str, diagonal: Sequence[float], size: int) -
     array = require_size(name, diagonal, size)
     if np.any(array <= 0):
         raise ValueError(
-            f"{name} must be positive definite (all diagonal entries > 0), got {list(array)}"
+            f"{name} must be positive definite (all diagonal entries > 0), got {shown(array)}"
         )
     return array
 
@@ -67,7 +77,7 @@ def require_nonnegative_diagonal(name: str, diagonal: Sequence[float], size: int
     """Like :func:`require_positive_diagonal` but allows zeros (e.g. σ-modification Γ = 0)."""
     array = require_size(name, diagonal, size)
     if np.any(array < 0):
-        raise ValueError(f"{name} must have all diagonal entries >= 0, got {list(array)}")
+        raise ValueError(f"{name} must have all diagonal entries >= 0, got {shown(array)}")
     return array
 
 
