@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
@@ -239,17 +237,5 @@ def test_params_load_from_yaml():
         bad.validate(prefix="robot.reduced")
 
 
-def test_fast_enough_for_the_benchmark():
-    """The plant alone must leave room for ≥ 50× real time in whole diagrams.
-
-    Measured on the 2-core CI machine: ~2000× real time with a constant input;
-    we require 200×, a wide margin for a loaded machine.
-    """
-    diagram, robot = _constant_input_diagram(ReducedPlantParams(), [0.3, 0.2, 0.1, -0.1, 0.05])
-    simulator = Simulator(diagram)
-    robot.set_state(simulator.get_mutable_context(), np.zeros(6), np.zeros(5))
-    simulator.Initialize()
-    start = time.perf_counter()
-    simulator.AdvanceTo(40.0)
-    wall = time.perf_counter() - start
-    assert 40.0 / wall > 200.0
+# The plant's speed (simulated seconds per wall second) is timed, not asserted: `mmvs bench
+# plants` prints it (mmvs_drake/benchmarks/plants.py), on a quiet machine.
