@@ -1,5 +1,7 @@
 """Scenarios: loading, overrides, errors that name the key, the solved target placement."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -167,3 +169,99 @@ def test_a_resolved_scenario_dumps_to_yaml_that_loads_back(tmp_path):
     path.write_text(scenario_yaml(s))
     again = load_scenario(str(path))
     assert scenario_yaml(again) == scenario_yaml(s)
+
+
+# --- bad input: one line that names the file or --set, the field and the value ------------------
+
+
+@pytest.mark.parametrize(
+    "override,message",
+    [
+        ("camera.config.fps=fast", "camera.config.fps: expected a float, got 'fast'"),
+        ("duration_s=abc", "duration_s: expected a float, got 'abc'"),
+        ("seed=1.5", "seed: expected an integer, got 1.5"),
+        ("q0=abc", "q0: expected a list of floats, got 'abc'"),
+        ("q0=[0, 0, 0, 0, x, 0]", "q0[4]: expected a float, got 'x'"),
+        ("kinematic.use_manipulability=maybe", "expected true or false, got 'maybe'"),
+        ("initial_chi_error=x", "initial_chi_error: expected a float or null, got 'x'"),
+        ("name=3", "name: expected a string, got 3"),
+        ("camera=3", "camera: expected a mapping of CameraSetup fields, got 3"),
+        ("camera.config.focal=!FocalLength {x: a}", "camera.config.focal.x: expected a float"),
+        ("camera.config.focal=!Focal {x: 1}", "unknown type tag !Focal; expected one of"),
+        ("kinematic.k=1", "kinematic.k: unknown field (did you mean kinematic.K?)"),
+        ("q0=[1, 2", "the value is not valid YAML at column 6: expected ',' or ']'"),
+    ],
+)
+def test_a_wrong_value_names_its_field_and_value(override, message):
+    with pytest.raises(ValueError) as err:
+        load_scenario("experiment1", [override])
+    text = str(err.value)
+    assert text.startswith(f"--set {override}: ") and message in text
+    assert "\n" not in text
+
+
+def test_a_yaml_syntax_error_names_file_line_and_column(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("name: broken\nkinematic:\n  K: [0.1, 0.1\n  L_K: [1, 1, 1]\n")
+    with pytest.raises(ValueError) as err:
+        load_scenario(str(path))
+    # PyYAML reports the flow sequence's problem where it found it: line 4, column 6.
+    assert str(err.value) == (f"{path}:4:6: YAML syntax error: expected ',' or ']', but got ':'")
+
+
+@pytest.mark.parametrize("text", ["", "# only a comment\n"])
+def test_an_empty_scenario_file_is_an_error(tmp_path, text):
+    path = tmp_path / "empty.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=rf"^{re.escape(str(path))}: the scenario is empty"):
+        load_scenario(str(path))
+
+
+def test_values_print_as_plain_numbers():
+    with pytest.raises(ValueError) as err:
+        load_scenario("experiment1", ["kinematic.K=[0.1, -0.1, 0.1]"])
+    assert str(err.value).endswith("got [0.1, -0.1, 0.1]")
+    assert "np.float64" not in str(err.value)
+
+
+def test_an_unknown_field_lists_the_known_ones_of_its_owner(tmp_path):
+    path = tmp_path / "typo.yaml"
+    path.write_text("target:\n  speed: 0.3\n")
+    with pytest.raises(ValueError) as err:
+        load_scenario(str(path))
+    text = str(err.value)
+    assert text.startswith(f"{path}: target.speed: unknown field (did you mean target.")
+    assert "the fields of target are initial_pose, mast_height_m, path, speed_mps" in text
+
+
+def test_initial_view_problems_name_the_markers_out_of_view():
+    from mmvs_drake.scenarios.scenario import initial_view_problems
+
+    kin = RobotKinematics()
+    assert initial_view_problems(resolve_scenario(load_scenario("experiment1"), kin), kin) == []
+    # ξ(0) with u1 = 400 px: the placement puts both markers at u ≈ 400 px, beyond 640/2.
+    s = resolve_scenario(load_scenario("experiment1", ["xi0_px=[400, -70, 68]"]), kin)
+    problems = initial_view_problems(s, kin)
+    assert [p.split(" of ")[0] for p in problems] == ["marker 1", "marker 2"]
+    assert re.search(
+        r"not in view at t = 0 \(at u = (399|400|401) px, v = -(69|70|71) px", problems[0]
+    )
+    assert problems[0].endswith("the image spans ±320 × ±240 px)")
+    # Behind the camera: the target 1 m behind the robot.
+    s = resolve_scenario(
+        load_scenario("experiment1", ["xi0_px=[]", "target.initial_pose=[-1, 0, 0]"]), kin
+    )
+    problems = initial_view_problems(s, kin)
+    assert len(problems) == 2 and "it is behind the camera, at depth -" in problems[0]
+
+
+@pytest.mark.parametrize("name", ["experiment1", "experiment2"])
+def test_the_schema_walk_accepts_what_drake_loads(name):
+    from mmvs_drake.scenarios.scenario import Scenario, scenario_path, scenario_yaml
+    from mmvs_drake.scenarios.yaml_check import parse_layer, schema_problem
+
+    assert schema_problem(Scenario, parse_layer(scenario_path(name).read_text())) is None
+    # Also a dump of every field that differs from the defaults (Drake's tags included).
+    dumped = scenario_yaml(load_scenario(name, ["camera.config.focal=!FovDegrees {x: 60}"]))
+    assert "!FovDegrees" in dumped
+    assert schema_problem(Scenario, parse_layer(dumped)) is None

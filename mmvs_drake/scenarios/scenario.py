@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -42,10 +41,12 @@ from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.plants import RobotConfig
 from mmvs_drake.robot.reduced_plant import load_chi_file
 from mmvs_drake.scenarios.placement import solve_target_placement
-from mmvs_drake.scenarios.target_motion import TargetParams
+from mmvs_drake.scenarios.target_motion import TargetParams, marker_positions, target_state
+from mmvs_drake.scenarios.yaml_check import YamlSyntaxError, parse_layer, schema_problem
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.camera_config import CameraSetup, camera_params
 from mmvs_drake.vision.estimator import AlphaBetaParams
+from mmvs_drake.vision.projection import project, visible
 from mmvs_drake.vision.reconstruction import ReconstructionParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent
@@ -218,8 +219,19 @@ def parse_override(text: str) -> tuple[str, str]:
 
 
 def override_yaml(text: str) -> str:
-    """The YAML document of one ``--set KEY=VALUE``: the value nested under the key's path."""
+    """The YAML document of one ``--set KEY=VALUE``: the value nested under the key's path.
+
+    Raises
+    ------
+    ValueError
+        A VALUE that is not YAML, named with the column of its problem.
+    """
     key, raw = parse_override(text)
+    try:
+        parse_layer(raw)
+    except YamlSyntaxError as err:
+        at = f" at column {err.column}" if err.column is not None else ""
+        raise ValueError(f"--set {text}: the value is not valid YAML{at}: {err.problem}") from None
     lines = [f"{'  ' * depth}{part}:" for depth, part in enumerate(key.split("."))]
     lines[-1] += f" {raw}" if raw else " null"
     return "\n".join(lines) + "\n"
@@ -231,17 +243,25 @@ def _dotted_keys(node, prefix: str = "") -> list[str]:
         return []
     keys = []
     for key, value in node.items():
+        if key == "_tag":
+            continue
         path = f"{prefix}{key}"
         keys += [path, *_dotted_keys(value, f"{path}.")]
     return keys
 
 
-def _check_layer(source: str, text: str) -> None:
-    """Refuse a layer that is not a mapping or sets a derived field; ``source`` names it."""
+def _check_layer(source: str, text: str) -> dict:
+    """The parsed layer ``text``; refuses text that is not YAML (``source:LINE:COLUMN: …``),
+    an empty file, a layer that is not a mapping or sets a derived field."""
     try:
-        data = yaml.load(text, Loader=_TaggedLoader)
-    except yaml.YAMLError as err:
-        raise ValueError(f"{source}: {' '.join(str(err).split())}") from None
+        data = parse_layer(text)
+    except YamlSyntaxError as err:
+        raise ValueError(f"{source}:{err}") from None
+    if data is None:
+        raise ValueError(
+            f"{source}: the scenario is empty; a scenario is a mapping of fields "
+            "(e.g. duration_s: 10.0)"
+        )
     if not isinstance(data, dict):
         raise ValueError(f"{source}: a scenario must be a mapping of fields, got {data!r}")
     for key in _dotted_keys(data):
@@ -249,32 +269,27 @@ def _check_layer(source: str, text: str) -> None:
             raise ValueError(
                 f"{source}: {key} cannot be set: it is derived from {DERIVED_FIELDS[key]}"
             )
+    return data
 
 
-class _TaggedLoader(yaml.SafeLoader):
-    """A YAML loader that accepts Drake's type tags (``!FocalLength``) as plain nodes."""
-
-
-def _construct_tagged(loader: yaml.SafeLoader, _suffix: str, node: yaml.Node):
-    if isinstance(node, yaml.MappingNode):
-        return loader.construct_mapping(node, deep=True)
-    if isinstance(node, yaml.SequenceNode):
-        return loader.construct_sequence(node, deep=True)
-    return loader.construct_scalar(node)
-
-
-_TaggedLoader.add_multi_constructor("!", _construct_tagged)
+#: What Drake's yaml_load_typed raises for data that does not fit the schema.
+_LOAD_ERRORS = (RuntimeError, ValueError, TypeError, AttributeError, AssertionError, KeyError)
 
 
 def _load_layer(source: str, text: str, defaults: Scenario) -> Scenario:
-    """``defaults`` with the layer ``text`` loaded over it, validated; errors name ``source``."""
-    _check_layer(source, text)
+    """``defaults`` with the layer ``text`` loaded over it, validated; errors name ``source``
+    and the dotted field (:func:`~mmvs_drake.scenarios.yaml_check.schema_problem`)."""
+    data = _check_layer(source, text)
     try:
         scenario = yaml_load_typed(
             schema=Scenario, data=text, defaults=defaults, retain_map_defaults=True
         )
+    except _LOAD_ERRORS as err:
+        problem = schema_problem(Scenario, data) or " ".join(str(err).split())
+        raise ValueError(f"{source}: {problem}") from None
+    try:
         scenario.validate()
-    except (RuntimeError, ValueError) as err:
+    except ValueError as err:
         raise ValueError(f"{source}: {err}") from None
     return scenario
 
@@ -370,3 +385,43 @@ def visual_servo_params(resolved: Scenario) -> VisualServoParams:
     """The controller's parameters of a resolved scenario (:func:`resolve_scenario`)."""
     s = resolved
     return VisualServoParams(s.reconstruction, s.estimator, s.kinematic, s.avoidance, s.adaptive)
+
+
+def initial_view_problems(
+    resolved: Scenario, kinematics: RobotKinematics | None = None
+) -> list[str]:
+    """Which markers of the target the camera does not see at t = 0, and why.
+
+    Computed without noise from the initial configuration ``q0`` and the
+    target's pose at t = 0 (of a resolved scenario, :func:`resolve_scenario`),
+    as the camera decides it (:func:`mmvs_drake.vision.projection.visible`).
+
+    Returns
+    -------
+    One sentence per marker out of view, e.g. ``"marker 1 of the target is not
+    in view at t = 0 (at u = 412 px, v = -80 px; the image spans ±320 × ±240 px)"``.
+    """
+    kin = kinematics or RobotKinematics()
+    camera = resolved.camera_params
+    pose, _ = target_state(0.0, resolved.target)
+    p_WM = marker_positions(pose, resolved.target.mast_height_m)
+    X_CW = kin.X_WC(np.asarray(resolved.q0, dtype=float)).inverse()
+    p_CM = np.array([X_CW.multiply(p) for p in p_WM])
+    seen = visible(p_CM, camera.focal_px, camera.width_px, camera.height_px, camera.min_depth_m)
+    problems = []
+    for k in np.flatnonzero(~seen):
+        depth = float(p_CM[k, 2])
+        if not depth > 0:
+            why = f"it is behind the camera, at depth {depth:.2f} m"
+        elif not depth > camera.min_depth_m:
+            why = (
+                f"at depth {depth:.3f} m, nearer than camera.min_depth_m = {camera.min_depth_m:g}"
+            )
+        else:
+            u, v = project(p_CM[k : k + 1], camera.focal_px)[0]
+            why = (
+                f"at u = {u:.0f} px, v = {v:.0f} px; the image spans "
+                f"±{camera.width_px / 2:g} × ±{camera.height_px / 2:g} px"
+            )
+        problems.append(f"marker {k + 1} of the target is not in view at t = 0 ({why})")
+    return problems
