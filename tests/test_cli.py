@@ -287,3 +287,58 @@ def test_bench_plants_passes_its_options_and_reports_tracking(capsys):
     assert "drive: 2 s simulated" in out and "reduced" in rows and "multibody" not in rows
     assert "tracking of the reduced robot on the 2 s drive" in out
     assert "distance driven" in out
+
+
+# --- the output folder: checked first, written whole ---------------------------------------------
+
+
+def test_a_staged_folder_replaces_the_old_one_only_when_complete(tmp_path):
+    from mmvs_drake.experiments.run import staged_out_dir
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "metrics.json").write_text("old\n")
+    (out / "fig99_old.png").write_bytes(b"old")
+    with pytest.raises(KeyboardInterrupt), staged_out_dir(out) as staging:
+        assert staging.parent == tmp_path and staging.name.startswith(".out.partial-")
+        (staging / "signals.npz").write_bytes(b"new")
+        raise KeyboardInterrupt
+    # Interrupted: the old run is untouched and the staging folder is gone.
+    assert sorted(p.name for p in out.iterdir()) == ["fig99_old.png", "metrics.json"]
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+    with staged_out_dir(out) as staging:
+        (staging / "metrics.json").write_text("new\n")
+    assert [p.name for p in out.iterdir()] == ["metrics.json"]
+    assert (out / "metrics.json").read_text() == "new\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_check_out_dir_creates_a_missing_folder_and_refuses_others(tmp_path):
+    from mmvs_drake.experiments.run import check_out_dir
+
+    assert check_out_dir(tmp_path / "a" / "b").is_dir()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ValueError, match="is a file, not a folder"):
+        check_out_dir(tmp_path / "file")
+    with pytest.raises(ValueError, match=r"not a run's \(a, file\)"):
+        check_out_dir(tmp_path)
+
+
+def test_a_run_writes_metrics_last(tmp_path, monkeypatch):
+    from mmvs_drake.experiments import run
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    seen = []
+    original = run._write_run_files
+
+    def spy(out, *args):
+        original(out, *args)
+        seen.append((out, sorted(p.name for p in out.iterdir())))
+
+    monkeypatch.setattr(run, "_write_run_files", spy)
+    scenario = load_scenario("experiment1", ["robot.plant=reduced", "duration_s=0.2"])
+    out = tmp_path / "run"
+    run.run_scenario(scenario, out, figures=False, replay=False)
+    ((staging, names),) = seen
+    assert staging != out and "metrics.json" not in names  # the rest first, in the staging folder
+    assert sorted(p.name for p in out.iterdir()) == sorted([*names, "metrics.json"])

@@ -18,6 +18,7 @@ SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path;
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -71,11 +72,20 @@ def _print_metrics(metrics: dict) -> None:
         print(f"  {key:34s} {value}")
 
 
+def _warn_if_target_out_of_view(scenario) -> None:
+    """``mmvs: warning: marker k of the target is not in view at t = 0 (…)`` on stderr."""
+    from mmvs_drake.scenarios.scenario import initial_view_problems, resolve_scenario
+
+    for problem in initial_view_problems(resolve_scenario(scenario)):
+        print(f"mmvs: warning: {problem}", file=sys.stderr)
+
+
 def cmd_run(args) -> int:
-    from mmvs_drake.experiments.run import run_scenario
+    from mmvs_drake.experiments.run import check_out_dir, run_scenario
 
     scenario = _load(args)
-    out = _default_out(args)
+    out = check_out_dir(_default_out(args))
+    _warn_if_target_out_of_view(scenario)
     print(
         f"mmvs run {scenario.name}: plant={scenario.robot.plant} camera={scenario.camera_type} "
         f"controller={scenario.adaptive.mode} duration={scenario.duration_s} s "
@@ -108,6 +118,9 @@ def cmd_compare(args) -> int:
 
     scenario = _load(args)
     out = _default_out(args, "_compare")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: is a file, not a folder")
+    _warn_if_target_out_of_view(scenario)
     _, text = compare_controllers(scenario, out, progress=True)
     print(text)
     print(f"wrote {out}/comparison.json and {out}/comparison.md")
@@ -238,13 +251,34 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Exit status of a run stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
+EXIT_INTERRUPTED = 130
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Runs the command of ``argv``; bad input is one line on stderr, ``mmvs: error: …``
+    (exit status 2; a Drake ``RuntimeError`` 1), Ctrl-C one line (130). The environment
+    variable ``MMVS_TRACEBACK=1`` shows the traceback instead."""
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
     except (ValueError, FileNotFoundError) as err:
-        print(f"mmvs: error: {err}", file=sys.stderr)
+        if os.environ.get("MMVS_TRACEBACK"):
+            raise
+        print(f"mmvs: error: {_one_line(err)}", file=sys.stderr)
         return 2
+    except RuntimeError as err:
+        if os.environ.get("MMVS_TRACEBACK"):
+            raise
+        print(f"mmvs: error: {_one_line(err)} (MMVS_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("mmvs: interrupted (Ctrl-C)", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -34,9 +34,14 @@ laser_distance     N       the range sensor's d (m)
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import shutil
 import sys
+import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,7 +81,11 @@ def simulate(
     step = max(duration / 50.0, 0.5)
     t = 0.0
     with tqdm(
-        total=duration, unit="sim s", disable=not progress, bar_format=_BAR, file=sys.stderr
+        total=duration,
+        unit="sim s",
+        disable=None if progress else True,
+        bar_format=_BAR,
+        file=sys.stderr,
     ) as bar:
         while t < duration - 1e-9:
             t = min(t + step, duration)
@@ -170,9 +179,16 @@ def run_scenario(
 ) -> RunResult:
     """Builds, simulates and scores a scenario; writes its files to ``out_dir`` if given.
 
+    ``out_dir`` is checked before simulating (:func:`check_out_dir`); the files
+    are written into a staging folder next to it, ``metrics.json`` last, that
+    replaces ``out_dir`` once complete (:func:`staged_out_dir`): an interrupted
+    run leaves no folder that looks complete, a rerun never mixes old and new files.
+
     With ``video_fps`` (rendered camera only) what the robot saw is also saved,
     as ``camera.mp4`` when imageio-ffmpeg is installed, else ``camera.gif``.
     """
+    if out_dir is not None:
+        check_out_dir(out_dir)
     experiment = build_diagram(scenario, video_fps=video_fps)
     s = experiment.scenario
     duration = s.duration_s if duration_s is None else duration_s
@@ -197,23 +213,99 @@ def run_scenario(
     )
     metrics = _json_safe(metrics)
     if out_dir is not None:
+        with staged_out_dir(out_dir) as staging:
+            _write_run_files(staging, scenario, experiment, sim, figures, replay, video_fps)
+            # Written last: a folder with metrics.json is a complete run.
+            (staging / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out_dir / "signals.npz", **signals)
-        (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        (out_dir / "scenario.yaml").write_text(scenario_yaml(scenario))
-        if figures:
-            from mmvs_drake.experiments.plots import save_all_figures
-
-            save_all_figures(signals, out_dir)
-        if replay:
-            from mmvs_drake.experiments.replay import write_replay_html
-
-            write_replay_html(signals, s, out_dir / "replay.html")
-        if video_fps is not None:
-            from mmvs_drake.vision.frame_recorder import save_video
-
-            recorder = experiment.diagram.GetSubsystemByName("frame_recorder")
-            frames = recorder.frames(recorder.GetMyContextFromRoot(sim.context))
-            save_video(frames, out_dir / "camera.mp4", video_fps)
     return RunResult(signals, metrics, out_dir, experiment)
+
+
+def _write_run_files(
+    out: Path,
+    scenario: Scenario,
+    experiment: ExperimentDiagram,
+    sim: Simulation,
+    figures: bool,
+    replay: bool,
+    video_fps: float | None,
+) -> None:
+    """The files of a run but ``metrics.json``, into the folder ``out``."""
+    np.savez_compressed(out / "signals.npz", **sim.signals)
+    (out / "scenario.yaml").write_text(scenario_yaml(scenario))
+    if figures:
+        from mmvs_drake.experiments.plots import save_all_figures
+
+        save_all_figures(sim.signals, out)
+    if replay:
+        from mmvs_drake.experiments.replay import write_replay_html
+
+        write_replay_html(sim.signals, experiment.scenario, out / "replay.html")
+    if video_fps is not None:
+        from mmvs_drake.vision.frame_recorder import save_video
+
+        recorder = experiment.diagram.GetSubsystemByName("frame_recorder")
+        frames = recorder.frames(recorder.GetMyContextFromRoot(sim.context))
+        save_video(frames, out / "camera.mp4", video_fps)
+
+
+#: What a run writes; a folder holding only these (or nothing) may be replaced by a new run.
+RUN_FILES = ("signals.npz", "metrics.json", "scenario.yaml", "replay.html", "camera.*", "fig*.png")
+
+
+def _is_run_file(path: Path) -> bool:
+    return path.is_file() and any(path.match(pattern) for pattern in RUN_FILES)
+
+
+def check_out_dir(out_dir: str | Path) -> Path:
+    """Makes sure a run can write ``out_dir``: a folder (created if missing) that is
+    empty or holds a previous run's files only, in a writable parent folder.
+
+    Raises
+    ------
+    ValueError
+        Naming ``out_dir`` and what is wrong with it (a file, not writable,
+        a folder with other files).
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"--out {out}: cannot create the folder ({err.strerror})") from None
+    parent = out.resolve().parent
+    if not (os.access(out, os.W_OK | os.X_OK) and os.access(parent, os.W_OK | os.X_OK)):
+        raise ValueError(f"--out {out}: the folder or its parent {parent} is not writable")
+    others = sorted(p.name for p in out.iterdir() if not _is_run_file(p))
+    if others:
+        shown = ", ".join(others[:3]) + (", …" if len(others) > 3 else "")
+        raise ValueError(
+            f"--out {out}: the folder holds files that are not a run's ({shown}); "
+            "a run replaces its folder, so choose an empty or new one"
+        )
+    return out
+
+
+@contextlib.contextmanager
+def staged_out_dir(out_dir: str | Path) -> Iterator[Path]:
+    """A staging folder next to ``out_dir`` (``.NAME.partial-…``) that replaces
+    ``out_dir`` when the ``with`` block ends normally, and is removed if it raises."""
+    out = check_out_dir(out_dir)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.resolve().parent))
+    try:
+        yield staging
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    os.chmod(staging, 0o777 & ~_umask())
+    old = staging.with_name(staging.name.replace(".partial-", ".old-"))
+    os.replace(out, old)
+    os.replace(staging, out)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
