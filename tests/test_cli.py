@@ -313,7 +313,7 @@ def test_a_staged_folder_replaces_the_old_one_only_when_complete(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
-def test_check_out_dir_creates_a_missing_folder_and_refuses_others(tmp_path):
+def test_check_out_dir_creates_a_missing_folder_and_refuses_others(tmp_path, monkeypatch):
     from mmvs_drake.experiments.run import check_out_dir
 
     assert check_out_dir(tmp_path / "a" / "b").is_dir()
@@ -322,6 +322,11 @@ def test_check_out_dir_creates_a_missing_folder_and_refuses_others(tmp_path):
         check_out_dir(tmp_path / "file")
     with pytest.raises(ValueError, match=r"not a run's \(a, file\)"):
         check_out_dir(tmp_path)
+    # A run replaces its folder: never the one we stand in, nor one that holds it.
+    monkeypatch.chdir(tmp_path / "a" / "b")
+    for out in (".", ".."):
+        with pytest.raises(ValueError, match="is the current folder or holds it"):
+            check_out_dir(out)
 
 
 def test_a_run_writes_metrics_last(tmp_path, monkeypatch):

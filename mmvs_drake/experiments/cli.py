@@ -266,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError) as err:
+    except (ValueError, OSError) as err:
         if os.environ.get("MMVS_TRACEBACK"):
             raise
         print(f"mmvs: error: {_one_line(err)}", file=sys.stderr)

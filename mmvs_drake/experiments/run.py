@@ -270,6 +270,11 @@ def check_out_dir(out_dir: str | Path) -> Path:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: is a file, not a folder")
+    cwd, target = Path.cwd().resolve(), out.resolve()
+    if cwd == target or target in cwd.parents:
+        raise ValueError(
+            f"--out {out}: is the current folder or holds it; a run needs a folder of its own"
+        )
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -291,8 +296,8 @@ def check_out_dir(out_dir: str | Path) -> Path:
 def staged_out_dir(out_dir: str | Path) -> Iterator[Path]:
     """A staging folder next to ``out_dir`` (``.NAME.partial-…``) that replaces
     ``out_dir`` when the ``with`` block ends normally, and is removed if it raises."""
-    out = check_out_dir(out_dir)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.resolve().parent))
+    out = check_out_dir(out_dir).resolve()
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     try:
         yield staging
     except BaseException:
@@ -300,7 +305,8 @@ def staged_out_dir(out_dir: str | Path) -> Iterator[Path]:
         raise
     os.chmod(staging, 0o777 & ~_umask())
     old = staging.with_name(staging.name.replace(".partial-", ".old-"))
-    os.replace(out, old)
+    if out.exists():
+        os.replace(out, old)
     os.replace(staging, out)
     shutil.rmtree(old, ignore_errors=True)
 
