@@ -1,5 +1,15 @@
 """A geometric camera: projected marker pixels with noise, frame rate and latency.
 
+Faults of a camera are data of its :class:`CameraParams`, all off by default:
+pixel noise (``noise_std_px``, also applied to the rendered camera's
+detections), latency (``latency_frames``), dropped frames in bursts
+(``drop_probability``, ``drop_burst_frames``: :func:`frame_dropped`), markers
+lost in time windows (``marker_loss``, :class:`MarkerLoss`) and, for the
+geometric camera, occlusion of the line of sight by the scene's obstacle and
+by the other markers (``occlusion``, ``occlusion.py``). A dropped frame or a
+lost marker is invalid (``valid`` = 0) with NaN features, like a marker out of
+view. Every random draw is seeded by ``seed`` and the frame index.
+
 The mathematics is :func:`geometric_camera_frame` (plain numpy);
 :class:`GeometricCamera` is the thin Drake adapter. The rendered camera plus
 marker detector (``rendered_camera.py``, ``detector.py``) has the same output
@@ -12,7 +22,8 @@ Conventions: pixels from the principal point, u right, v down,
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time and fails on string annotations.
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -20,7 +31,12 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from mmvs_drake.checks import require_nonnegative, require_offset, require_positive
+from mmvs_drake.robot.models import MARKER_RADIUS_M
+from mmvs_drake.vision.occlusion import Cylinder, occluded_markers
 from mmvs_drake.vision.projection import NUM_MARKERS, project, visible
+
+#: Third entry of the seed of the drop draws (the pixel noise of frame k uses ``[seed, k]``).
+DROP_STREAM = 1
 
 
 def _require_int(name: str, value: int, minimum: int) -> None:
@@ -29,6 +45,32 @@ def _require_int(name: str, value: int, minimum: int) -> None:
         raise ValueError(f"{name} must be an integer, got {value!r}")
     if value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+
+
+@dataclass
+class MarkerLoss:
+    """A marker that the camera does not see during a time window (a fault).
+
+    Attributes
+    ----------
+    marker : the marker's number, 1 (upper) … r.
+    start_s, end_s : frames taken at start_s <= t < end_s (s) lose it.
+    """
+
+    marker: int = 1
+    start_s: float = 0.0
+    end_s: float = 0.0
+
+    def validate(self, prefix: str = "camera.marker_loss[0]", num_markers: int = NUM_MARKERS):
+        """Raise ``ValueError`` naming the first invalid field."""
+        _require_int(f"{prefix}.marker", self.marker, 1)
+        if self.marker > num_markers:
+            raise ValueError(f"{prefix}.marker must be <= {num_markers}, got {self.marker}")
+        require_nonnegative(f"{prefix}.start_s", self.start_s)
+        if not np.isfinite(self.end_s) or self.end_s <= self.start_s:
+            raise ValueError(
+                f"{prefix}.end_s must be > {prefix}.start_s ({self.start_s!r}), got {self.end_s!r}"
+            )
 
 
 @dataclass
@@ -50,6 +92,14 @@ class CameraParams:
         ``np.random.default_rng([seed, k])``, so runs are reproducible.
     min_depth_m : a marker with ᶜz <= min_depth_m is not seen (m).
     num_markers : number r of markers (the paper uses 2).
+    drop_probability : probability (0…1) that a drop of frames starts at a frame;
+        0: no drops. Frame k is dropped when a drop started at one of the frames
+        k − drop_burst_frames + 1 … k (draws ``default_rng([seed, j, 1])``), so
+        a fraction 1 − (1 − p)^B of the frames is dropped.
+    drop_burst_frames : length B (frames, >= 1) of a drop.
+    marker_loss : time windows in which a marker is not seen (:class:`MarkerLoss`).
+    occlusion : whether the geometric camera tests the line of sight to each
+        marker against the occluders it is given and the other markers.
     """
 
     width_px: int = 640
@@ -62,6 +112,10 @@ class CameraParams:
     seed: int = 0
     min_depth_m: float = 0.05
     num_markers: int = NUM_MARKERS
+    drop_probability: float = 0.0
+    drop_burst_frames: int = 1
+    marker_loss: list[MarkerLoss] = field(default_factory=list)
+    occlusion: bool = False
 
     def __post_init__(self) -> None:
         self.validate()
@@ -78,6 +132,67 @@ class CameraParams:
         _require_int(f"{prefix}.seed", self.seed, 0)
         require_nonnegative(f"{prefix}.min_depth_m", self.min_depth_m)
         _require_int(f"{prefix}.num_markers", self.num_markers, 1)
+        p = self.drop_probability
+        if not (np.isfinite(p) and 0.0 <= p <= 1.0):
+            raise ValueError(f"{prefix}.drop_probability must be in [0, 1], got {p!r}")
+        _require_int(f"{prefix}.drop_burst_frames", self.drop_burst_frames, 1)
+        for i, loss in enumerate(self.marker_loss):
+            loss.validate(f"{prefix}.marker_loss[{i}]", self.num_markers)
+        if not isinstance(self.occlusion, bool):
+            raise ValueError(f"{prefix}.occlusion must be true or false, got {self.occlusion!r}")
+
+    def frame_time_s(self, frame_index: int) -> float:
+        """Time (s) at which frame ``frame_index`` is taken."""
+        return self.capture_offset_s + frame_index / self.rate_hz
+
+
+def pixel_noise(params: CameraParams, frame_index: int) -> np.ndarray:
+    """The pixel noise (2r, px) of frame k: ``default_rng([seed, k])``, std ``noise_std_px``."""
+    rng = np.random.default_rng([int(params.seed), int(frame_index)])
+    return (rng.normal(0.0, 1.0, (params.num_markers, 2)) * params.noise_std_px).reshape(-1)
+
+
+def frame_dropped(params: CameraParams, frame_index: int) -> bool:
+    """Whether frame k is dropped: a drop started at one of the last ``drop_burst_frames`` frames.
+
+    A drop starts at frame j with probability ``drop_probability``, drawn from
+    ``default_rng([seed, j, DROP_STREAM])``: a pure function of the seed and
+    the frame index (no state), so runs are reproducible.
+    """
+    if params.drop_probability <= 0.0:
+        return False
+    first = max(0, int(frame_index) - params.drop_burst_frames + 1)
+    return any(
+        np.random.default_rng([int(params.seed), j, DROP_STREAM]).random()
+        < params.drop_probability
+        for j in range(first, int(frame_index) + 1)
+    )
+
+
+def frame_faults(
+    features_px: np.ndarray, valid: np.ndarray, params: CameraParams, frame_index: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frame k after its drop and marker-loss faults: lost markers invalid with NaN features.
+
+    Parameters
+    ----------
+    features_px : (2r,) ``[u1, v1, u2, v2, …]`` (px) of the frame.
+    valid : (r,) 1.0 / 0.0 per marker.
+    params : the camera's parameters (``drop_*``, ``marker_loss``, ``seed``).
+    frame_index : index k of the frame, taken at :meth:`CameraParams.frame_time_s`.
+    """
+    features = np.array(features_px, dtype=float).reshape(-1, 2)
+    valid = np.array(valid, dtype=float)
+    lost = np.zeros(params.num_markers, dtype=bool)
+    if frame_dropped(params, frame_index):
+        lost[:] = True
+    t = params.frame_time_s(frame_index)
+    for loss in params.marker_loss:
+        if loss.start_s <= t < loss.end_s:
+            lost[loss.marker - 1] = True
+    features[lost] = np.nan
+    valid[lost] = 0.0
+    return features.reshape(-1), valid
 
 
 def geometric_camera_frame(
@@ -86,8 +201,9 @@ def geometric_camera_frame(
     p_WM: np.ndarray,
     params: CameraParams,
     frame_index: int,
+    occluders: Sequence[Cylinder] = (),
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Features and validity of one frame.
+    """Features and validity of one frame (before the faults of :func:`frame_faults`).
 
     Parameters
     ----------
@@ -95,6 +211,9 @@ def geometric_camera_frame(
     p_WM : (r, 3) or (3r,) world positions of the markers (m), marker 1 first.
     params : camera parameters.
     frame_index : index k of the frame; with ``params.seed`` it fixes the noise.
+    occluders : vertical cylinders on the floor (``occlusion.Cylinder``) that hide
+        a marker when ``params.occlusion`` is true; the other markers (radius
+        ``MARKER_RADIUS_M``) hide it too.
 
     Returns
     -------
@@ -102,19 +221,20 @@ def geometric_camera_frame(
         invalid marker.
     valid : (r,) 1.0 if the marker is seen, else 0.0. Validity is decided on the
         noise-free geometry: behind the camera (ᶜz <= min_depth_m) or outside
-        the image (|u| > width/2 or |v| > height/2).
+        the image (|u| > width/2 or |v| > height/2), or, with ``params.occlusion``,
+        hidden behind an occluder or another marker.
     """
     r = params.num_markers
     p_WM = np.asarray(p_WM, dtype=float).reshape(r, 3)
     R_WC = np.asarray(R_WC, dtype=float).reshape(3, 3)
     p_CM = (p_WM - np.asarray(p_WC, dtype=float).reshape(1, 3)) @ R_WC  # rows R_CW (p_WM − p_WC)
     seen = visible(p_CM, params.focal_px, params.width_px, params.height_px, params.min_depth_m)
+    if params.occlusion:
+        seen &= ~occluded_markers(p_WC, p_WM, occluders, MARKER_RADIUS_M)
     xi = np.full((r, 2), np.nan)
     xi[seen] = project(p_CM[seen], params.focal_px)
     # The noise of frame k does not depend on which markers are seen.
-    rng = np.random.default_rng([int(params.seed), int(frame_index)])
-    noise = rng.normal(0.0, 1.0, (r, 2)) * params.noise_std_px
-    return (xi + noise).reshape(-1), seen.astype(float)
+    return xi.reshape(-1) + pixel_noise(params, frame_index), seen.astype(float)
 
 
 class FeatureCamera(LeafSystem):
@@ -142,6 +262,7 @@ class FeatureCamera(LeafSystem):
     def _declare_frames(self, camera: CameraParams) -> None:
         r = camera.num_markers
         self._r = r
+        self._fault_params = camera
         self._slot = 3 * r
         self._slots = camera.latency_frames + 1
         self._counter = self.DeclareDiscreteState(1)
@@ -169,6 +290,9 @@ class FeatureCamera(LeafSystem):
         self, context: Context, discrete_state: DiscreteValues, features, valid
     ) -> None:
         old = context.get_discrete_state(self._buffer).get_value()
+        features, valid = frame_faults(
+            features, valid, self._fault_params, self._frame_count(context)
+        )
         new = np.concatenate([features, valid, old[: -self._slot]])
         discrete_state.get_mutable_vector(self._buffer).SetFromVector(new)
         discrete_state.get_mutable_vector(self._counter).SetAtIndex(
@@ -200,12 +324,19 @@ class GeometricCamera(FeatureCamera):
     Output ports ``features_px``, ``valid``, ``frame_index`` and the frame
     buffer (latency) are those of :class:`FeatureCamera`; frame k is
     :func:`geometric_camera_frame` at ``k / rate_hz``.
+
+    Parameters
+    ----------
+    params : the camera's parameters (defaults if None).
+    occluders : vertical cylinders on the floor (``occlusion.Cylinder``: centre
+        (x, y) in W, radius, height, m) that hide markers when ``params.occlusion``.
     """
 
-    def __init__(self, params: CameraParams | None = None):
+    def __init__(self, params: CameraParams | None = None, occluders: Sequence[Cylinder] = ()):
         super().__init__()
         self._params = params if params is not None else CameraParams()
         self._params.validate()
+        self._occluders = tuple((tuple(c), float(r), float(h)) for c, r, h in occluders)
         r = self._params.num_markers
         self._X_WC_port = self.DeclareAbstractInputPort(
             "X_WC", AbstractValue.Make(RigidTransform())
@@ -225,5 +356,6 @@ class GeometricCamera(FeatureCamera):
             self._p_WM_port.Eval(context),
             self._params,
             self._frame_count(context),
+            self._occluders,
         )
         self._push_frame(context, discrete_state, features, valid)

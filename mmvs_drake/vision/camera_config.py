@@ -9,7 +9,9 @@ A scenario describes its eye-in-hand camera once, as a :class:`CameraSetup`:
   built from it by ``ApplyCameraConfig``; the geometric camera reads the same
   intrinsics and rate, so both see the same image.
 - the measurement model that ``CameraConfig`` has no field for: pixel noise,
-  latency in whole frames, the seed of the noise, the nearest visible depth.
+  latency in whole frames, the seed of the noise, the nearest visible depth,
+  and the camera's faults (all off by default): dropped frames in bursts,
+  markers lost in time windows, occlusion by the obstacle (geometric camera).
 
 :func:`camera_params` turns a setup into the :class:`CameraParams` of the
 camera blocks. Conventions (``docs/architecture.md``): the camera frame C is
@@ -25,7 +27,7 @@ from pydrake.geometry import LightParameter, RenderEngineVtkParams
 from pydrake.systems.sensors import CameraConfig
 
 from mmvs_drake.checks import require_nonnegative
-from mmvs_drake.vision.camera import CameraParams
+from mmvs_drake.vision.camera import CameraParams, MarkerLoss
 
 #: Name of the camera (Drake's RgbdSensor is ``rgbd_sensor_<name>``).
 CAMERA_NAME = "eye_in_hand"
@@ -84,10 +86,19 @@ class CameraSetup:
         (use ``latency_frames``); fx = fy and the principal point must be the
         image centre.
     noise_std_px : standard deviation (px) of the Gaussian noise of the
-        geometric camera's pixel coordinates.
+        pixel coordinates, of the geometric camera and of the rendered camera's
+        detections.
     latency_frames : whole frames between an image and its features.
-    seed : seed of the pixel noise.
+    seed : seed of the pixel noise and of the frame drops.
     min_depth_m : a marker nearer than this along the optical axis is not seen (m).
+    drop_probability : probability that a drop of frames starts at a frame (0: off).
+    drop_burst_frames : frames (>= 1) that each drop lasts; a dropped frame is
+        invalid for every marker, with NaN features.
+    marker_loss : time windows ``{marker, start_s, end_s}`` in which a marker
+        (1 = upper) is not seen (:class:`~mmvs_drake.vision.camera.MarkerLoss`).
+    occlusion : the geometric camera tests the line of sight to each marker
+        against the scenario's obstacle (``obstacle_scene``) and the other
+        markers; the rendered camera always sees occlusions.
     """
 
     config: CameraConfig = field(default_factory=default_camera_config)
@@ -95,6 +106,10 @@ class CameraSetup:
     latency_frames: int = 0
     seed: int = 0
     min_depth_m: float = 0.05
+    drop_probability: float = 0.0
+    drop_burst_frames: int = 1
+    marker_loss: list[MarkerLoss] = field(default_factory=list)
+    occlusion: bool = False
 
     def validate(self, prefix: str = "camera") -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -161,4 +176,8 @@ def camera_params(setup: CameraSetup, prefix: str = "camera") -> CameraParams:
         latency_frames=setup.latency_frames,
         seed=setup.seed,
         min_depth_m=setup.min_depth_m,
+        drop_probability=setup.drop_probability,
+        drop_burst_frames=setup.drop_burst_frames,
+        marker_loss=list(setup.marker_loss),
+        occlusion=setup.occlusion,
     )

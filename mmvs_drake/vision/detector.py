@@ -75,7 +75,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from mmvs_drake.checks import require_nonnegative, require_positive
 from mmvs_drake.robot.models import MARKER_COLORS_RGB, MARKER_RADIUS_M, MARKER_SEPARATION_M
-from mmvs_drake.vision.camera import CameraParams, FeatureCamera
+from mmvs_drake.vision.camera import CameraParams, FeatureCamera, pixel_noise
 
 _EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
 #: Margin (px) of the window around a blob used by :func:`edge_weights`.
@@ -552,8 +552,10 @@ class MarkerDetector(FeatureCamera):
     valid : (r) 1.0 / 0.0 per marker.
     frame_index : (1) index k of the frame on the outputs, −1 before the first.
 
-    ``camera.noise_std_px`` is not used: the rendered image is the measurement
-    and the detector is deterministic.
+    The detections get the pixel noise of the geometric camera
+    (``camera.noise_std_px``, seeded by ``camera.seed`` and the frame index:
+    ``camera.pixel_noise``); set it to 0 for the detector's own accuracy.
+    The faults of ``FeatureCamera`` (drops, lost markers) apply as well.
     """
 
     def __init__(
@@ -595,4 +597,5 @@ class MarkerDetector(FeatureCamera):
                 f"got {image.width()}×{image.height()}"
             )
         features, valid = detect_markers(image.data, self._colors, self._detector)
+        features = features + pixel_noise(self._camera, self._frame_count(context))
         self._push_frame(context, discrete_state, features, valid)

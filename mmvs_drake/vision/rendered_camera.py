@@ -140,7 +140,7 @@ def add_rendered_camera(
         its name in ``plant`` (e.g. ``"camera"``).
     params : intrinsics and timing of the detector: it runs at ``params.rate_hz``
         from ``params.capture_offset_s`` with ``params.latency_frames`` of latency
-        (``noise_std_px`` is unused: the image is the measurement).
+        (``noise_std_px`` is added to the detections, see ``MarkerDetector``).
     config : Drake's camera config for the renderer, lights, clipping and
         name (default :func:`~mmvs_drake.vision.camera_config.default_camera_config`);
         its intrinsics and timing are set from ``params`` (:func:`camera_config`),
