@@ -230,6 +230,8 @@ class ObstacleAvoidanceParams:
     max_range_m : maximum range (m); the reading when nothing is seen.
     obstacle_prefix : geometries whose model instance (scoped name) starts
         with it are obstacles.
+    range_noise_std_m : standard deviation (m) of the Gaussian noise of the
+        laser's distance d (a fault; 0: off), seeded by the scenario's seed.
     """
 
     d_o_m: float = 1.5
@@ -245,6 +247,7 @@ class ObstacleAvoidanceParams:
     fov_rad: float = float(np.pi)
     max_range_m: float = 8.0
     obstacle_prefix: str = "obstacle"
+    range_noise_std_m: float = 0.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -278,6 +281,21 @@ class ObstacleAvoidanceParams:
                 f"{prefix}.obstacle_prefix must be a non-empty string, "
                 f"got {self.obstacle_prefix!r}"
             )
+        require_nonnegative(f"{prefix}.range_noise_std_m", self.range_noise_std_m)
+
+
+#: Third entry of the seed of the range noise.
+RANGE_STREAM = 2
+
+
+def noisy_range_m(d: float, params: ObstacleAvoidanceParams, seed: int, sample: int) -> float:
+    """The distance d (m) plus the laser's noise of reading ``sample`` (>= 0), in [0, max range].
+
+    The noise is ``range_noise_std_m · N(0, 1)`` from
+    ``np.random.default_rng([seed, sample, RANGE_STREAM])``.
+    """
+    noise = np.random.default_rng([int(seed), int(sample), RANGE_STREAM]).normal()
+    return float(np.clip(d + params.range_noise_std_m * noise, 0.0, params.max_range_m))
 
 
 def cylinder_range_reading(
@@ -326,16 +344,20 @@ class RangeSensor(LeafSystem):
         every proximity geometry whose scoped name (or frame name) begins with
         ``params.obstacle_prefix`` (e.g. ``obstacle::obstacle_collision``). The
         robot's own geometry, the floor and the target are thereby ignored.
+    seed : seed of the range noise (``params.range_noise_std_m``):
+        :func:`range_noise_m`.
     """
 
     def __init__(
         self,
         params: ObstacleAvoidanceParams,
         obstacle_geometry_ids: Sequence[GeometryId] | None = None,
+        seed: int = 0,
     ):
         super().__init__()
         params.validate()
         self._params = params
+        self._seed = int(seed)
         self._ids = None if obstacle_geometry_ids is None else set(obstacle_geometry_ids)
         self._query = self.DeclareAbstractInputPort("geometry_query", Value(QueryObject()))
         self._q = self.DeclareVectorInputPort("q", 6)
@@ -372,6 +394,9 @@ class RangeSensor(LeafSystem):
         d, alpha = nearest_reading(
             p_WL, psi, self._obstacle_points(query, p_WL), p.fov_rad, p.max_range_m
         )
+        if p.range_noise_std_m > 0 and d < p.max_range_m:
+            sample = round((context.get_time() - p.offset_s) * p.rate_hz) + 1
+            d = noisy_range_m(d, p, self._seed, max(sample, 0))
         discrete_state.get_mutable_vector(self._d).SetFromVector([d])
         discrete_state.get_mutable_vector(self._alpha).SetFromVector([alpha])
         return EventStatus.Succeeded()
