@@ -41,6 +41,7 @@ from mmvs_drake.control.visual_servo import VisualServoParams
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.plants import RobotConfig
 from mmvs_drake.robot.reduced_plant import load_chi_file
+from mmvs_drake.scenarios.faults import RobotFaults, check_plant
 from mmvs_drake.scenarios.placement import solve_target_placement
 from mmvs_drake.scenarios.target_motion import TargetParams
 from mmvs_drake.vision.camera import CameraParams
@@ -115,6 +116,7 @@ class Scenario:
         plant, the one continuous system (see ``docs/architecture.md``).
     robot, camera, reconstruction, estimator, kinematic, avoidance, adaptive,
     target, obstacle_scene : the blocks' parameters (see each class).
+    robot_faults : a payload and odometry faults (``faults.py``; none by default).
     loggers : the signals to log (names of :data:`mmvs_drake.experiments.diagram.SIGNALS`);
         ``null``: all of them.
     """
@@ -137,6 +139,7 @@ class Scenario:
     adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
     target: TargetParams = field(default_factory=TargetParams)
     obstacle_scene: ObstacleScene = field(default_factory=ObstacleScene)
+    robot_faults: RobotFaults = field(default_factory=RobotFaults)
     loggers: Optional[list[str]] = None
 
     def validate(self) -> None:
@@ -164,8 +167,10 @@ class Scenario:
             "adaptive",
             "target",
             "obstacle_scene",
+            "robot_faults",
         ):
             getattr(self, name).validate(prefix=name)
+        check_plant(self.robot_faults, self.robot.plant)
         loop_timing(self)
 
     @property

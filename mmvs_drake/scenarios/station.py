@@ -17,8 +17,10 @@ by their own::
 port                        size  meaning
 ==========================  ====  =====================================================
 ``v_ref`` (input)           5     ``[u, ω, θ̇1, θ̇2, θ̇3]`` references (m/s, rad/s)
-``q``                       6     ``[x, y, ψ, θ1, θ2, θ3]`` (m, rad)
-``v``                       5     ``[u, ω, θ̇1, θ̇2, θ̇3]`` measured (m/s, rad/s)
+``q``                       6     ``[x, y, ψ, θ1, θ2, θ3]`` (m, rad) from the odometry
+                                  (``robot_faults.odometry``: the truth by default)
+``v``                       5     ``[u, ω, θ̇1, θ̇2, θ̇3]`` measured (m/s, rad/s), idem
+``q_true``, ``v_true``      6, 5  the plant's own q and v (for metrics and logs)
 ``X_WC``                    abs.  pose of the camera frame C in W (``RigidTransform``)
 ``X_WC_frame``              abs.  ``X_WC`` held at the last capture (the frame's pose)
 ``features_px``             4     ``[u1, v1, u2, v2]`` (px from the principal point), NaN
@@ -36,6 +38,16 @@ port                        size  meaning
 
 Every discrete block of the station reads its rate and offset from the
 scenario's :class:`~mmvs_drake.control.timing.LoopTiming`.
+
+Faults (all off by default) are the scenario's data: the camera's
+(``camera.drop_probability``, ``camera.marker_loss``, ``camera.occlusion``, …)
+act in the camera blocks, the laser's noise in the ``RangeSensor``
+(``avoidance.range_noise_std_m``), the odometry's in an ``Odometry`` block
+before ``q`` and ``v``. A payload (``robot_faults.payload``) changes a body's
+mass parameter in the plant's context, which no system of the diagram can do
+from its own event: :meth:`Station.apply_faults` does it on a root context,
+and :meth:`Station.fault_monitor` is the simulator monitor that calls it after
+every step (``simulator.set_monitor(station.fault_monitor)``).
 """
 
 from __future__ import annotations
@@ -46,7 +58,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ZeroOrderHold
 
 from mmvs_drake.control.obstacle_avoidance import RangeSensor
@@ -54,7 +66,9 @@ from mmvs_drake.control.timing import LoopTiming
 from mmvs_drake.robot.dimensions import NUM_V
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.models import CAMERA_FRAME, add_floor, add_obstacle
+from mmvs_drake.robot.odometry import Odometry
 from mmvs_drake.robot.plants import RobotPorts, add_robot
+from mmvs_drake.scenarios.faults import apply_payload, check_plant
 from mmvs_drake.scenarios.scenario import Scenario, loop_timing, resolve_scenario
 from mmvs_drake.scenarios.target_motion import TargetMotion
 from mmvs_drake.vision.camera import GeometricCamera
@@ -81,6 +95,7 @@ class Station(Diagram):
         self.kinematics = RobotKinematics()
         self.scenario = resolve_scenario(scenario, kinematics=self.kinematics)
         self.timing = loop_timing(self.scenario)
+        check_plant(self.scenario.robot_faults, self.scenario.robot.plant)
         builder = DiagramBuilder()
         scene_graph = builder.AddSystem(SceneGraph())
         scene_graph.set_name("scene_graph")
@@ -98,7 +113,7 @@ class Station(Diagram):
         hold.set_name("camera_pose_at_frame")
         builder.Connect(self.robot.X_WC, hold.get_input_port())
         builder.ExportOutput(hold.get_output_port(), "X_WC_frame")
-        _export_robot(builder, scene_graph, self.robot)
+        _export_robot(builder, scene_graph, self.scenario, self.robot)
         if meshcat is not None:
             MeshcatVisualizer.AddToBuilder(
                 builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
@@ -118,6 +133,21 @@ class Station(Diagram):
         )
         hold = self.GetSubsystemByName("target_pose_hold")
         hold.GetMyMutableContextFromRoot(root_context).SetDiscreteState(positions)
+        self.apply_faults(root_context)
+
+    def apply_faults(self, root_context: Context) -> None:
+        """Put the faults due at the context's time into ``root_context``: the payload's
+        mass (``robot_faults.payload``) once t >= its ``time_s``. Idempotent."""
+        payload = self.scenario.robot_faults.payload
+        if payload is not None:
+            plant_context = self.robot.plant.GetMyMutableContextFromRoot(root_context)
+            apply_payload(self.robot.plant, self.robot.instance, plant_context, payload)
+
+    def fault_monitor(self, root_context: Context) -> EventStatus:
+        """A simulator monitor (``Simulator.set_monitor``) that applies the faults after each
+        step: a payload is on from the first step that ends at or after its ``time_s``."""
+        self.apply_faults(root_context)
+        return EventStatus.Succeeded()
 
 
 def make_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station:
@@ -163,7 +193,9 @@ def _add_camera(
 ) -> None:
     params = s.camera_params
     if s.camera_type == "geometric":
-        camera = builder.AddSystem(GeometricCamera(params))
+        obstacle = s.obstacle_scene
+        occluders = [(obstacle.center_xy, obstacle.radius_m, obstacle.height_m)]
+        camera = builder.AddSystem(GeometricCamera(params, occluders if obstacle.enabled else ()))
         camera.set_name("geometric_camera")
         builder.Connect(robot.X_WC, camera.GetInputPort("X_WC"))
         motion = builder.GetSubsystemByName("target_motion")
@@ -195,7 +227,7 @@ def _add_range_sensor(
     params = dataclasses.replace(
         s.avoidance, rate_hz=timing.rate_hz, offset_s=timing.offset_s("range_sensor")
     )
-    sensor = builder.AddSystem(RangeSensor(params))
+    sensor = builder.AddSystem(RangeSensor(params, seed=s.seed))
     sensor.set_name("range_sensor")
     builder.Connect(scene_graph.get_query_output_port(), sensor.GetInputPort("geometry_query"))
     builder.Connect(robot.q, sensor.GetInputPort("q"))
@@ -203,9 +235,22 @@ def _add_range_sensor(
     builder.ExportOutput(sensor.GetOutputPort("incidence_rad"), "range_incidence_rad")
 
 
-def _export_robot(builder: DiagramBuilder, scene_graph: SceneGraph, robot: RobotPorts) -> None:
+def _export_robot(
+    builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario, robot: RobotPorts
+) -> None:
     builder.ExportInput(robot.v_ref, "v_ref")
-    builder.ExportOutput(robot.q, "q")
-    builder.ExportOutput(robot.v, "v")
+    q, v = robot.q, robot.v
+    odometry_params = s.robot_faults.odometry
+    if odometry_params.active:
+        step = s.robot.multibody.plant_config.time_step
+        odometry = builder.AddSystem(Odometry(odometry_params, s.seed, step))
+        odometry.set_name("odometry")
+        builder.Connect(robot.q, odometry.GetInputPort("q_true"))
+        builder.Connect(robot.v, odometry.GetInputPort("v_true"))
+        q, v = odometry.GetOutputPort("q"), odometry.GetOutputPort("v")
+    builder.ExportOutput(q, "q")
+    builder.ExportOutput(v, "v")
+    builder.ExportOutput(robot.q, "q_true")
+    builder.ExportOutput(robot.v, "v_true")
     builder.ExportOutput(robot.X_WC, "X_WC")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")

@@ -1,0 +1,110 @@
+"""Faults of the robot as scenario data: a payload added in flight, odometry noise and bias.
+
+The faults of the camera live in ``camera`` (``CameraSetup``), those of the
+target's path in ``target`` (``path: waypoints``) and the laser's range noise
+in ``avoidance.range_noise_std_m``; this module holds the robot's, under the
+scenario's ``robot_faults``:
+
+- ``payload``: ``{body: camera_link | platform, mass_kg, time_s}``: from
+  ``time_s`` the body's mass parameter in the plant's context is its default
+  mass plus ``mass_kg`` (:func:`apply_payload`; its spatial inertia per unit
+  mass, hence its centre of mass, is unchanged). Multibody plant only.
+- ``odometry``: bias and seeded noise of the q and v the station exports to
+  the controller (``mmvs_drake.robot.odometry``).
+
+Everything is off by default.
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import Context
+
+from mmvs_drake.checks import require_in, require_nonnegative, require_positive
+from mmvs_drake.robot.odometry import OdometryParams
+
+#: Bodies of the robot that can take a payload.
+PAYLOAD_BODIES = ("camera_link", "platform")
+
+
+@dataclass
+class Payload:
+    """A mass added to a body of the robot at a given time.
+
+    Attributes
+    ----------
+    body : "camera_link" or "platform".
+    mass_kg : the added mass (kg, > 0).
+    time_s : when it is added (s, >= 0; at 0 the robot starts with it).
+    """
+
+    body: str = "camera_link"
+    mass_kg: float = 1.0
+    time_s: float = 0.0
+
+    def validate(self, prefix: str = "robot_faults.payload") -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        require_in(f"{prefix}.body", self.body, PAYLOAD_BODIES)
+        require_positive(f"{prefix}.mass_kg", self.mass_kg)
+        require_nonnegative(f"{prefix}.time_s", self.time_s)
+
+
+@dataclass
+class RobotFaults:
+    """The robot's faults (none by default).
+
+    Attributes
+    ----------
+    payload : a :class:`Payload`, or ``null`` (None): none.
+    odometry : bias and noise of the reported q and v (``OdometryParams``),
+        seeded by the scenario's ``seed``.
+    """
+
+    payload: Optional[Payload] = None
+    odometry: OdometryParams = field(default_factory=OdometryParams)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, prefix: str = "robot_faults") -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        if self.payload is not None:
+            self.payload.validate(f"{prefix}.payload")
+        self.odometry.validate(f"{prefix}.odometry")
+
+
+def check_plant(faults: RobotFaults, plant_kind: str, prefix: str = "robot_faults") -> None:
+    """Refuse a payload for any plant but the multibody one (the reduced plant has no masses)."""
+    if faults.payload is not None and plant_kind != "multibody":
+        raise ValueError(
+            f"{prefix}.payload needs robot.plant = multibody (the {plant_kind} plant has no "
+            "body masses to change), got robot.plant = " + repr(plant_kind)
+        )
+
+
+def payload_mass_kg(
+    plant: MultibodyPlant, instance: ModelInstanceIndex, payload: Payload
+) -> float:
+    """The body's mass (kg) with the payload: its default mass plus ``payload.mass_kg``."""
+    return plant.GetBodyByName(payload.body, instance).default_mass() + payload.mass_kg
+
+
+def apply_payload(
+    plant: MultibodyPlant, instance: ModelInstanceIndex, plant_context: Context, payload: Payload
+) -> bool:
+    """Set the body's mass in ``plant_context`` if the payload is due (t >= ``time_s``).
+
+    Returns whether the payload is on. Idempotent: the mass is set from the
+    body's default, never accumulated.
+    """
+    if plant_context.get_time() < payload.time_s - 1e-12:
+        return False
+    body = plant.GetBodyByName(payload.body, instance)
+    mass = payload_mass_kg(plant, instance, payload)
+    if not np.isclose(body.get_mass(plant_context), mass, rtol=0, atol=1e-12):
+        body.SetMass(plant_context, mass)
+    return True
