@@ -7,6 +7,7 @@ from mmvs_drake.robot.models import MARKER_SEPARATION_M
 from mmvs_drake.scenarios.target_motion import (
     TargetMotion,
     TargetParams,
+    Waypoint,
     marker_positions,
     target_state,
 )
@@ -98,3 +99,70 @@ def test_system_outputs_match_functions():
 def test_bad_target_parameters_are_named(kwargs, field):
     with pytest.raises(ValueError, match=field):
         TargetParams(**kwargs)
+
+
+def _square_with_stop_reversal_and_jump() -> TargetParams:
+    """From (1, 2) heading +y (ψ0 = π/2) at t0 = 1 s: 0.6 m ahead at 0.3 m/s (2 s), a 1.5 s
+    stop, back 0.3 m at 0.1 m/s (3 s: a reversal), a jump 1 m to the left, then 0.5 m
+    ahead at 0.25 m/s (2 s). Waypoints are in the initial frame (x ahead, y left)."""
+    return TargetParams(
+        initial_pose=[1.0, 2.0, np.pi / 2],
+        path="waypoints",
+        start_time_s=1.0,
+        waypoints=[
+            Waypoint(x=0.6, y=0.0, speed_mps=0.3, wait_s=1.5),
+            Waypoint(x=0.3, y=0.0, speed_mps=0.1),
+            Waypoint(x=0.3, y=1.0, jump=True),
+            Waypoint(x=0.8, y=1.0, speed_mps=0.25),
+        ],
+    )
+
+
+@pytest.mark.parametrize(
+    ("t", "xy", "velocity", "psi"),
+    [
+        (0.5, (1.0, 2.0), (0.0, 0.0), np.pi / 2),  # before the start
+        (2.0, (1.0, 2.3), (0.0, 0.3), np.pi / 2),  # 1 s at 0.3 m/s along +y of W
+        (3.5, (1.0, 2.6), (0.0, 0.0), np.pi / 2),  # at the first point, stopped
+        (5.5, (1.0, 2.5), (0.0, -0.1), -np.pi / 2),  # reversing: 1 s at 0.1 m/s
+        (7.6, (0.0, 2.325), (0.0, 0.25), np.pi / 2),  # jumped at 7.5 s, then 0.1 s on
+        (8.5, (0.0, 2.55), (0.0, 0.25), np.pi / 2),
+        (20.0, (0.0, 2.8), (0.0, 0.0), np.pi / 2),  # after the last point: stays
+    ],
+)
+def test_waypoint_path_positions_and_speeds(t, xy, velocity, psi):
+    pose, vel = target_state(t, _square_with_stop_reversal_and_jump())
+    np.testing.assert_allclose(pose[:2], xy, atol=1e-12)
+    np.testing.assert_allclose(vel[:2], velocity, atol=1e-12)
+    assert vel[2] == 0.0
+    assert np.cos(pose[2] - psi) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_waypoint_velocity_is_the_derivative_of_the_pose_between_events():
+    params = _square_with_stop_reversal_and_jump()
+    h = 1e-6
+    for t in (1.7, 3.4, 4.9, 6.0, 8.0, 12.0):
+        _, vel = target_state(t, params)
+        plus, _ = target_state(t + h, params)
+        minus, _ = target_state(t - h, params)
+        np.testing.assert_allclose((plus[:2] - minus[:2]) / (2 * h), vel[:2], atol=1e-7)
+
+
+def test_waypoints_load_from_an_override_and_are_validated_by_name():
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    s = load_scenario(
+        "experiment2",
+        [
+            "target.path=waypoints",
+            "target.waypoints=[{x: 1.0, y: 0.5, wait_s: 2.0}, {x: 0, y: 0, jump: true}]",
+        ],
+    )
+    assert s.target.waypoints == [
+        Waypoint(x=1.0, y=0.5, speed_mps=0.15, wait_s=2.0),
+        Waypoint(x=0.0, y=0.0, jump=True),
+    ]
+    with pytest.raises(ValueError, match=r"target.waypoints\[0\].speed_mps"):
+        TargetParams(path="waypoints", waypoints=[Waypoint(speed_mps=0.0)])
+    with pytest.raises(ValueError, match=r"target.waypoints\[1\].wait_s"):
+        TargetParams(waypoints=[Waypoint(), Waypoint(wait_s=-1.0)])

@@ -9,6 +9,13 @@ until the heading has turned by ``turn_angle_rad``, then straight on: a
 corner). The target's heading follows its velocity, as a nonholonomic
 platform's does.
 
+A fourth shape, ``waypoints``, writes the stops, reversals, figure-eights and
+jumps of a fault catalogue as data: from ``start_time_s`` the target visits
+``waypoints`` in turn (:class:`Waypoint`, coordinates in the frame of its
+initial pose), driving straight to each at that waypoint's constant speed or,
+with ``jump``, teleporting to it, then waiting there ``wait_s``; after the last
+one it stays put (:func:`waypoint_state`).
+
 The mathematics is :func:`target_state`; :class:`TargetMotion` is its Drake
 adapter, which also feeds the target's kinematic MultibodyPlant (positions
 ``[x, y, ψ, mast_height]``) so that SceneGraph, Meshcat and the rendered
@@ -25,7 +32,44 @@ from pydrake.systems.framework import BasicVector, Context, LeafSystem
 from mmvs_drake.checks import require_in, require_nonnegative, require_positive, require_size
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
 
-PATHS = ("static", "line", "arc")
+PATHS = ("static", "line", "arc", "waypoints")
+
+
+@dataclass
+class Waypoint:
+    """One point of a ``waypoints`` path.
+
+    Attributes
+    ----------
+    x, y : the point (m) in the frame of the target's initial pose T(0) (x
+        forward, y left of its initial heading; origin at its initial position,
+        so the path follows the target wherever ``xi0_px`` places it).
+    speed_mps : constant speed (m/s, > 0 unless ``jump``) of the straight drive
+        from the previous point (the initial position for the first one).
+    wait_s : time (s) the target stands at the point once there.
+    jump : teleport to the point at once (a fault: the target "jumps").
+    """
+
+    x: float = 0.0
+    y: float = 0.0
+    speed_mps: float = 0.15
+    wait_s: float = 0.0
+    jump: bool = False
+
+    def validate(self, prefix: str = "target.waypoints[0]") -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        require_size(f"{prefix}.x, y", [self.x, self.y], 2)
+        require_nonnegative(f"{prefix}.wait_s", self.wait_s)
+        if not isinstance(self.jump, bool):
+            raise ValueError(f"{prefix}.jump must be true or false, got {self.jump!r}")
+        if not self.jump:
+            require_positive(f"{prefix}.speed_mps", self.speed_mps)
+            _require_pioneer_speed(f"{prefix}.speed_mps", self.speed_mps)
+
+
+def _require_pioneer_speed(name: str, speed_mps: float) -> None:
+    if speed_mps > 1.2:
+        raise ValueError(f"{name} must be <= 1.2 (a Pioneer 3DX), got {speed_mps!r}")
 
 
 @dataclass
@@ -37,13 +81,16 @@ class TargetParams:
     initial_pose : [x (m), y (m), ψ (rad)] of the target frame T in W at t = 0.
     mast_height_m : height of marker_2's centre above the floor (m); marker_1
         is ``MARKER_SEPARATION_M`` above it.
-    path : "static", "line" or "arc".
+    path : "static", "line", "arc" or "waypoints".
     speed_mps : cruise speed along the path (m/s).
     accel_mps2 : acceleration of the ramp from rest to the cruise speed (m/s²).
     start_time_s : time at which the target starts moving (s).
     turn_rate_radps : yaw rate at cruise speed on an "arc" (rad/s, + = left).
     turn_angle_rad : on an "arc", the heading change (rad, > 0) after which the
         target drives straight on; ``null`` (None): it keeps turning.
+    waypoints : the points of a "waypoints" path (:class:`Waypoint`), visited
+        from ``start_time_s`` (none: the target stands); ``speed_mps``,
+        ``accel_mps2`` and the turn do not apply to it.
     """
 
     initial_pose: list[float] = field(default_factory=lambda: [1.5, 0.0, 0.0])
@@ -54,6 +101,7 @@ class TargetParams:
     start_time_s: float = 0.0
     turn_rate_radps: float = 0.0
     turn_angle_rad: Optional[float] = None
+    waypoints: list[Waypoint] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -64,16 +112,15 @@ class TargetParams:
         require_positive(f"{prefix}.mast_height_m", self.mast_height_m)
         require_in(f"{prefix}.path", self.path, PATHS)
         require_nonnegative(f"{prefix}.speed_mps", self.speed_mps)
-        if self.speed_mps > 1.2:
-            raise ValueError(
-                f"{prefix}.speed_mps must be <= 1.2 (a Pioneer 3DX), got {self.speed_mps!r}"
-            )
+        _require_pioneer_speed(f"{prefix}.speed_mps", self.speed_mps)
         require_positive(f"{prefix}.accel_mps2", self.accel_mps2)
         require_nonnegative(f"{prefix}.start_time_s", self.start_time_s)
         if not np.isfinite(self.turn_rate_radps):
             raise ValueError(f"{prefix}.turn_rate_radps must be finite")
         if self.turn_angle_rad is not None:
             require_positive(f"{prefix}.turn_angle_rad", self.turn_angle_rad)
+        for i, waypoint in enumerate(self.waypoints):
+            waypoint.validate(f"{prefix}.waypoints[{i}]")
 
 
 def path_distance(t: float, params: TargetParams) -> tuple[float, float]:
@@ -88,8 +135,56 @@ def path_distance(t: float, params: TargetParams) -> tuple[float, float]:
     return s_ramp + params.speed_mps * (tau - t_ramp), params.speed_mps
 
 
+def waypoint_legs(params: TargetParams) -> list[tuple[float, float, np.ndarray, np.ndarray]]:
+    """The legs ``(t_start, t_end, p_start, p_end)`` (s, s, W xy m, W xy m) of a waypoints path.
+
+    Each waypoint gives a drive (``t_end > t_start`` at its speed; a jump has
+    ``t_end = t_start``) followed, if ``wait_s`` > 0, by a stand (``p_start = p_end``).
+    """
+    x0, y0, psi0 = (float(c) for c in params.initial_pose)
+    c, s = np.cos(psi0), np.sin(psi0)
+    p, t = np.array([x0, y0]), float(params.start_time_s)
+    legs = []
+    for w in params.waypoints:
+        q = np.array([x0 + c * w.x - s * w.y, y0 + s * w.x + c * w.y])
+        duration = 0.0 if w.jump else float(np.linalg.norm(q - p)) / w.speed_mps
+        legs.append((t, t + duration, p, q))
+        t, p = t + duration, q
+        if w.wait_s > 0:
+            legs.append((t, t + w.wait_s, p, p))
+            t += w.wait_s
+    return legs
+
+
+def waypoint_state(t: float, params: TargetParams) -> tuple[np.ndarray, np.ndarray]:
+    """Pose [x, y, ψ] and velocity [ẋ, ẏ, ψ̇] at t (s) on a ``waypoints`` path.
+
+    Between waypoints the target drives straight at constant speed with its
+    heading along the leg; standing (before ``start_time_s``, at a wait, after
+    the last point) or after a jump it keeps the heading of its last drive
+    (initially ``initial_pose[2]``). A jump takes effect at its instant: at the
+    jump's time the target is already at the new point.
+    """
+    x0, y0, psi = (float(c) for c in params.initial_pose)
+    p = np.array([x0, y0])
+    for t0, t1, a, b in waypoint_legs(params):
+        if t < t0:
+            break
+        if t1 > t0 and not np.array_equal(a, b):
+            psi = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
+            if t < t1:
+                speed = float(np.linalg.norm(b - a)) / (t1 - t0)
+                direction = np.array([np.cos(psi), np.sin(psi)])
+                p = a + speed * (t - t0) * direction
+                return np.array([*p, psi]), np.array([*(speed * direction), 0.0])
+        p = b
+    return np.array([*p, psi]), np.zeros(3)
+
+
 def target_state(t: float, params: TargetParams) -> tuple[np.ndarray, np.ndarray]:
     """Pose [x, y, ψ] (m, m, rad) and velocity [ẋ, ẏ, ψ̇] of the target frame T at t (s)."""
+    if params.path == "waypoints":
+        return waypoint_state(t, params)
     x0, y0, psi0 = (float(c) for c in params.initial_pose)
     s, s_dot = path_distance(t, params)
     kappa = 0.0
