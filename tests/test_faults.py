@@ -306,3 +306,32 @@ def test_every_fault_is_off_by_default():
     station = make_station(load_scenario("experiment2"))
     names = [station.GetSystems()[i].get_name() for i in range(len(station.GetSystems()))]
     assert "odometry" not in names
+
+
+@pytest.mark.parametrize("occlusion", [False, True])
+def test_station_camera_is_occluded_by_the_scenario_obstacle(occlusion):
+    """A thin, tall obstacle halfway along the line of sight hides both markers."""
+    base = load_scenario("experiment2")
+    station = make_station(base)
+    context = station.CreateDefaultContext()
+    station.set_initial_state(context)
+    p_WC = station.GetOutputPort("X_WC").Eval(context).translation()
+    p_WM = station.GetOutputPort("target_p_WM").Eval(context).reshape(2, 3)
+    middle = 0.5 * (p_WC[:2] + p_WM[1, :2])
+    scenario = load_scenario(
+        "experiment2",
+        [
+            f"obstacle_scene.center_xy=[{middle[0]}, {middle[1]}]",
+            "obstacle_scene.radius_m=0.05",
+            "obstacle_scene.height_m=2.0",
+            f"camera.occlusion={str(occlusion).lower()}",
+        ],
+    )
+    station = make_station(scenario)
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    station.set_initial_state(context)
+    station.GetInputPort("v_ref").FixValue(context, np.zeros(5))
+    simulator.AdvanceTo(0.01)  # the frame at t = 0 is on the outputs
+    valid = station.GetOutputPort("valid").Eval(context)
+    np.testing.assert_array_equal(valid, [0.0, 0.0] if occlusion else [1.0, 1.0])
