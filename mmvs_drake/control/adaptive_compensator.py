@@ -111,6 +111,38 @@ What remains of the discretization in V:
   so it amplifies noise and steps of v_c (a step gives a one-sample
   overshoot); ``zoh`` is the default.
 
+Safety: limits, hold, bounded estimate
+--------------------------------------
+Whatever the input, the block keeps its command inside the robot's limits
+and its estimate from winding up:
+
+- **Saturation.** v_ref is clipped per channel to ``±velocity_limits``
+  (constructor argument; the wiring passes
+  ``mmvs_drake.robot.limits.robot_limits().velocity``, the one source of the
+  robot's limits).
+- **No adaptation while saturated.** If the unclipped ``Φ χ̂_{k+1}`` of a
+  compensated channel is beyond its limit, the parameters of that channel
+  keep their value χ̂_k (the plant then sees the clipped reference, so the
+  error ṽ of that channel no longer measures χ̃). The rows of Φ use
+  disjoint columns (u: θ1, θ3, θ4; ω: θ2, θ5, θ6; joint i: a_i, b_i;
+  :func:`parameter_channels`), so the other channels adapt on.
+- **Hold.** While the input ``hold`` is 1 (the kinematic controller's safe
+  stop: the features are invalid, v_c = 0 is no command to track), χ̂ and the
+  reference filter freeze and v_ref ramps to 0 with at most
+  ``hold_deceleration`` per channel (:func:`ramp_to_zero`). Without it a
+  stopped loop winds up: with v_c = 0 and any residual ṽ (a push, a bias,
+  noise on v) the θ1, θ2 entries of (24) grow as γ⁻¹ H σ ṽ ≥ 0 (σ and ṽ have
+  the same sign), which raises the velocity loop's gain θ̂ K_v / θ until the
+  sampled loop goes unstable. When ``hold`` returns to 0 the block restarts
+  bumplessly: the filter restarts from the measured v (v_f = v, so ṽ = 0 and
+  v_ref ≈ Φ(σ, v, v) χ̂ continues the robot's present motion) and the
+  backward difference from scratch (D = 0), as at the first sample.
+- **Projection.** After every update χ̂ is clipped to the box
+  ``[chi_min, chi_max]`` (:func:`project_chi`). For a box the projection is
+  the Euclidean one onto a convex set containing χ, so ‖χ̂ − χ‖ does not grow
+  by it and the Lyapunov argument above is kept (the standard projection
+  modification); θ1, θ2 (and a_i) stay > 0, so M̂ stays positive definite.
+
 Reference filter
 ----------------
 v_c is a staircase: the kinematic controller updates it at the camera rate.
@@ -150,6 +182,7 @@ from mmvs_drake.checks import (
     require_positive_diagonal,
 )
 from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_V
+from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, martins_control_regressor
 
 #: The compensator's modes (see the module docstring), listed once for the CLI and ablations.
@@ -259,6 +292,59 @@ def update_rate(
     )
 
 
+def parameter_channels(adaptation: str) -> np.ndarray:
+    """Channel (row of Φ) of each parameter of χ: the rows of Φ use disjoint columns.
+
+    ``platform``: ``[0, 1, 0, 0, 1, 1]`` (u: θ1, θ3, θ4; ω: θ2, θ5, θ6);
+    ``full``: the same followed by ``[2, 2, 3, 3, 4, 4]`` (joint i: a_i, b_i).
+    """
+    platform = np.array([0, 1, 0, 0, 1, 1])
+    if num_channels(adaptation) == 2:
+        return platform
+    return np.concatenate([platform, np.repeat(np.arange(2, NUM_V), 2)])
+
+
+def inertia_indices(adaptation: str) -> np.ndarray:
+    """Indices in χ of the diagonal of M̄ (θ1, θ2 [, a_1, a_2, a_3]), which must stay > 0."""
+    platform = np.array([0, 1])
+    if num_channels(adaptation) == 2:
+        return platform
+    return np.concatenate([platform, 6 + 2 * np.arange(NUM_ARM_JOINTS)])
+
+
+def project_chi(chi: np.ndarray, chi_min: np.ndarray, chi_max: np.ndarray) -> np.ndarray:
+    """Projection of χ onto the box ``[chi_min, chi_max]`` (elementwise clip).
+
+    For a box this is the Euclidean projection, and the γ-weighted one for a
+    diagonal γ: it never moves χ̂ away from a χ inside the box.
+    """
+    return np.clip(np.asarray(chi, dtype=float), chi_min, chi_max)
+
+
+def ramp_to_zero(v_ref: np.ndarray, deceleration: np.ndarray, T: float) -> np.ndarray:
+    """One sample of the ramp of v_ref to 0 while held: ``|Δv_ref| ≤ deceleration · T``.
+
+    Parameters
+    ----------
+    v_ref : (5) reference held over the last sample (m/s, rad/s).
+    deceleration : (5) the bound of the ramp's slope (m/s², rad/s²), > 0.
+    T : sample period (s).
+    """
+    step = np.asarray(deceleration, dtype=float) * T
+    v_ref = np.asarray(v_ref, dtype=float)
+    return v_ref - np.clip(v_ref, -step, step)
+
+
+def default_chi_box(adaptation: str) -> tuple[list[float], list[float]]:
+    """The default box ``(chi_min, chi_max)`` of χ̂ (see :class:`AdaptiveParams`)."""
+    chi_min = [0.05, 0.05, -0.2, 0.5, -0.2, 0.5]
+    chi_max = [1.0, 1.0, 0.2, 2.0, 0.2, 2.0]
+    if num_channels(adaptation) == NUM_V:
+        chi_min += [0.005, 0.5] * NUM_ARM_JOINTS
+        chi_max += [1.0, 2.0] * NUM_ARM_JOINTS
+    return chi_min, chi_max
+
+
 def lyapunov(
     v_tilde: np.ndarray,
     chi_tilde: np.ndarray,
@@ -330,6 +416,30 @@ class AdaptiveParams:
         ``"midpoint"`` (the law at the middle of the hold interval; O(T²)
         instead of O(T) sampling error, for smooth, low-noise v_c). See the
         module docstring.
+    chi_min, chi_max : the box of χ̂ (l entries each, chi_min < chi_max,
+        χ̂(0) inside; see "Safety" in the module docstring). Defaults for
+        ``platform`` (:func:`default_chi_box`), around the published Pioneer
+        sets (θ1 0.26–0.53 s, θ2 0.22–0.28 s, |θ3| ≤ 0.014, θ4 0.96–1.0,
+        |θ5| ≤ 0.085, θ6 1.06–1.08) and the multibody robot's identified χ
+        (θ1 0.18 s, θ2 0.13 s): θ1, θ2 (time constants of the velocity
+        servos, s) in [0.05, 1.0], the lower bound about a third of the
+        lightest identified value (M̂ stays positive definite), the upper one
+        about twice the heaviest published value, and low enough that the
+        sampled velocity loop's gain K_v θ̂/θ stays below its deadbeat gain
+        (≈ 1/T) for the lightest robot at the scenarios' K_v = 10 1/s, 100 Hz
+        (10 · 1.0/0.127 ≈ 79 1/s); θ4, θ6 (the servos' inverse static gains,
+        1 + friction and back-EMF terms in Martins' model) in [0.5, 2.0], a
+        factor 2 either way; θ3, θ5 (centripetal terms, proportional to the
+        offset of the centre of mass from the wheel axis) in [−0.2, 0.2],
+        about twice the largest published |θ5|. ``full`` must give 12
+        entries (:func:`default_chi_box`: a_i in [0.005, 1.0] s, b_i in
+        [0.5, 2.0]). θ1, θ2 (and a_i) must have chi_min > 0.
+    hold_deceleration : the slope bound of the ramp of v_ref to 0 while
+        ``hold`` is set (5 entries, > 0; m/s², rad/s², rad/s² ×3). Default
+        [0.5 m/s², 1.5 rad/s², 2, 2, 2 rad/s²]: from the platform's limits
+        (0.7 m/s, 2.44 rad/s) a stop in about 1.5 s, gentle against the
+        platform's tyre grip and below L_v, and an arm joint stops from its
+        1 rad/s in 0.5 s.
     """
 
     mode: str = "adaptive"
@@ -344,6 +454,9 @@ class AdaptiveParams:
     offset_s: float = 0.0
     reference_filter_s: float = 0.0
     discretization: str = "zoh"
+    chi_min: list[float] = field(default_factory=lambda: default_chi_box("platform")[0])
+    chi_max: list[float] = field(default_factory=lambda: default_chi_box("platform")[1])
+    hold_deceleration: list[float] = field(default_factory=lambda: [0.5, 1.5, 2.0, 2.0, 2.0])
 
     def __post_init__(self) -> None:
         self.validate()
@@ -377,6 +490,38 @@ class AdaptiveParams:
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
         require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
         require_nonnegative(f"{prefix}.reference_filter_s", self.reference_filter_s)
+        require_positive_diagonal(f"{prefix}.hold_deceleration", self.hold_deceleration, NUM_V)
+        self._validate_box(prefix, chi0)
+
+    def _validate_box(self, prefix: str, chi0: np.ndarray) -> None:
+        """chi_min, chi_max: l finite entries, chi_min < chi_max, inertias > 0, χ̂(0) inside."""
+        l = num_parameters(self.adaptation)
+        sizes = f" for adaptation {self.adaptation!r}"
+        box = {}
+        for name in ("chi_min", "chi_max"):
+            values = np.asarray(getattr(self, name), dtype=float).reshape(-1)
+            if values.size != l:
+                raise ValueError(
+                    f"{prefix}.{name} must have {l} entries{sizes}, got {values.size}"
+                )
+            if not np.all(np.isfinite(values)):
+                raise ValueError(f"{prefix}.{name} must be finite, got {list(values)}")
+            box[name] = values
+        lo, hi = box["chi_min"], box["chi_max"]
+        if np.any(lo >= hi):
+            raise ValueError(f"{prefix}.chi_min must be < chi_max, got {list(lo)}, {list(hi)}")
+        inertia = inertia_indices(self.adaptation)
+        if np.any(lo[inertia] <= 0):
+            raise ValueError(
+                f"{prefix}.chi_min must be > 0 for the inertias (entries {list(inertia)}), "
+                f"got {list(lo[inertia])}"
+            )
+        outside = (chi0 < lo) | (chi0 > hi)
+        if np.any(outside):
+            raise ValueError(
+                f"{prefix}.chi_hat0 must lie in [chi_min, chi_max]; entries "
+                f"{list(np.flatnonzero(outside))} are outside: {list(chi0)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -388,6 +533,7 @@ class CompensatorStep:
     v_tilde: np.ndarray  # ṽ_k = v_c,k − v_k at the sample (5)
     sigma: np.ndarray  # σ used in Φ (5); 0 on uncompensated channels and in mode "none"
     v_c_dot: np.ndarray  # backward difference D_k = (v_c,k − v_c,k−1)/T (5)
+    saturated: np.ndarray  # (5) 1.0 where v_ref was clipped to the velocity limits
 
 
 def compensator_step(
@@ -398,6 +544,7 @@ def compensator_step(
     v_c_prev: np.ndarray | None = None,
     v_c_dot_prev: np.ndarray | None = None,
     v_c_dot: np.ndarray | None = None,
+    velocity_limits: np.ndarray | None = None,
 ) -> CompensatorStep:
     """One sample t_k of the discrete compensator (see the module docstring).
 
@@ -411,6 +558,10 @@ def compensator_step(
         used by ``discretization="midpoint"`` only.
     v_c_dot : when given, the known derivative of v_c (5) used instead of the
         backward difference (the reference filter's).
+    velocity_limits : (5) bounds of |v_ref| (m/s, rad/s), e.g.
+        ``robot_limits().velocity``; None: no saturation (the bare law). A
+        compensated channel whose ``Φ χ̂_{k+1}`` exceeds its bound keeps its
+        parameters at χ̂_k (see "Safety" in the module docstring).
     """
     v_c = np.asarray(v_c, dtype=float).reshape(NUM_V)
     v = np.asarray(v, dtype=float).reshape(NUM_V)
@@ -424,7 +575,8 @@ def compensator_step(
         D = (v_c - np.asarray(v_c_prev, dtype=float)) / T
     v_tilde = v_c - v
     if params.mode == "none":
-        return CompensatorStep(chi_hat.copy(), v_c.copy(), v_tilde, np.zeros(NUM_V), D)
+        v_ref, saturated = _saturate(v_c, velocity_limits)
+        return CompensatorStep(chi_hat.copy(), v_ref, v_tilde, np.zeros(NUM_V), D, saturated)
     n = num_channels(params.adaptation)
     if params.discretization == "zoh":
         v_c_s, v_s, a_c = v_c, v, D
@@ -438,15 +590,28 @@ def compensator_step(
     sigma = np.zeros(NUM_V)
     sigma[:n] = sigma_term(a_c[:n], v_tilde_s[:n], params.K_v, params.L_v)
     phi = control_regressor(sigma, v_s, v_c_s, params.adaptation)
+    chi_next = chi_hat.copy()
     if params.mode == "adaptive":
-        chi_next = chi_hat + T * update_rate(
-            phi, params.H, v_tilde_s[:n], params.gamma_inv, params.Gamma, chi_hat
-        )
-    else:
-        chi_next = chi_hat.copy()
+        rate = update_rate(phi, params.H, v_tilde_s[:n], params.gamma_inv, params.Gamma, chi_hat)
+        chi_next = project_chi(chi_hat + T * rate, params.chi_min, params.chi_max)
     v_ref = v_c.copy()
     v_ref[:n] = phi @ chi_next
-    return CompensatorStep(chi_next, v_ref, v_tilde, sigma, D)
+    if velocity_limits is not None and params.mode == "adaptive":
+        beyond = np.abs(v_ref[:n]) > np.asarray(velocity_limits, dtype=float)[:n]
+        frozen = beyond[parameter_channels(params.adaptation)]
+        chi_next = np.where(frozen, chi_hat, chi_next)
+        v_ref[:n] = phi @ chi_next
+    v_ref, saturated = _saturate(v_ref, velocity_limits)
+    return CompensatorStep(chi_next, v_ref, v_tilde, sigma, D, saturated)
+
+
+def _saturate(v_ref: np.ndarray, limits: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """v_ref clipped to ±limits (a copy) and the flags (5) of the clipped channels."""
+    v_ref = np.array(v_ref, dtype=float)
+    if limits is None:
+        return v_ref, np.zeros(NUM_V)
+    limits = np.asarray(limits, dtype=float)
+    return np.clip(v_ref, -limits, limits), (np.abs(v_ref) > limits).astype(float)
 
 
 class AdaptiveCompensator(LeafSystem):
@@ -457,31 +622,51 @@ class AdaptiveCompensator(LeafSystem):
     input ``v_c`` (5): commanded velocity from the kinematic controller
     ``[u, ω, θ̇1, θ̇2, θ̇3]`` (m/s, rad/s).
     input ``v`` (5): measured robot velocity, same order.
-    output ``v_ref`` (5): servo references, held between samples.
+    input ``hold`` (1): 1.0 while the command is no command (the kinematic
+    controller's safe stop, its ``stopped`` output): χ̂ and the reference
+    filter freeze and v_ref ramps to 0 (see "Safety" in the module
+    docstring). May be left unconnected (read as 0).
+    output ``v_ref`` (5): servo references, held between samples, within
+    ``±velocity_limits``.
     output ``chi_hat`` (l): current estimate χ̂.
     output ``v_tilde`` (5): ṽ = v_c − v at the last sample.
     output ``sigma`` (5): σ of eq. (17) at the last sample (0 on uncompensated
-    channels and in mode ``none``).
+    channels, in mode ``none`` and while held).
+    output ``saturated`` (5): 1.0 on the channels clipped at the last sample.
 
     All outputs are discrete state (no direct feedthrough). Before the first
     sample (t = 0 in a Simulator) ``v_ref`` is 0 and ``chi_hat`` is χ̂(0).
+
+    Parameters
+    ----------
+    params : the parameters (default :class:`AdaptiveParams`).
+    velocity_limits : (5) bounds of |v_ref| (m/s, rad/s); default
+        ``mmvs_drake.robot.limits.robot_limits().velocity``.
     """
 
-    def __init__(self, params: AdaptiveParams | None = None):
+    def __init__(
+        self, params: AdaptiveParams | None = None, velocity_limits: np.ndarray | None = None
+    ):
         super().__init__()
         self._params = params if params is not None else AdaptiveParams()
         self._params.validate()
+        if velocity_limits is None:
+            velocity_limits = robot_limits().velocity
+        self._limits = require_positive_diagonal("velocity_limits", velocity_limits, NUM_V)
         l = num_parameters(self._params.adaptation)
         self._v_c_port = self.DeclareVectorInputPort("v_c", NUM_V)
         self._v_port = self.DeclareVectorInputPort("v", NUM_V)
+        self._hold_port = self.DeclareVectorInputPort("hold", 1)
         self._chi_hat = self.DeclareDiscreteState(np.asarray(self._params.chi_hat0, dtype=float))
         self._v_ref = self.DeclareDiscreteState(NUM_V)
         self._v_tilde = self.DeclareDiscreteState(NUM_V)
         self._sigma = self.DeclareDiscreteState(NUM_V)
+        self._saturated = self.DeclareDiscreteState(NUM_V)
         self._v_c_prev = self.DeclareDiscreteState(NUM_V)
         self._v_c_dot_prev = self.DeclareDiscreteState(NUM_V)
         self._num_samples = self.DeclareDiscreteState(1)
         self._v_f = self.DeclareDiscreteState(NUM_V)
+        self._held = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(
             1.0 / self._params.rate_hz, self._params.offset_s, self._update
         )
@@ -489,6 +674,7 @@ class AdaptiveCompensator(LeafSystem):
         self.DeclareStateOutputPort("chi_hat", self._chi_hat)
         self.DeclareStateOutputPort("v_tilde", self._v_tilde)
         self.DeclareStateOutputPort("sigma", self._sigma)
+        self.DeclareStateOutputPort("saturated", self._saturated)
         self._num_parameters = l
 
     @property
@@ -497,17 +683,30 @@ class AdaptiveCompensator(LeafSystem):
         return self._params
 
     @property
+    def velocity_limits(self) -> np.ndarray:
+        """(5) bounds of |v_ref| (m/s, rad/s)."""
+        return self._limits.copy()
+
+    @property
     def num_parameters(self) -> int:
         """l, the size of χ̂."""
         return self._num_parameters
 
     def set_chi_hat(self, context: Context, chi_hat: np.ndarray) -> None:
-        """Overwrite χ̂ in this block's context or in a root (diagram) context."""
+        """Overwrite χ̂ in this block's context or in a root (diagram) context.
+
+        χ̂ must lie in the box ``[chi_min, chi_max]`` of the parameters.
+        """
         chi_hat = np.asarray(chi_hat, dtype=float).reshape(-1)
         if chi_hat.size != self._num_parameters:
             raise ValueError(
                 f"AdaptiveCompensator.set_chi_hat: chi_hat must have {self._num_parameters} "
                 f"entries, got {chi_hat.size}"
+            )
+        if np.any(project_chi(chi_hat, self._params.chi_min, self._params.chi_max) != chi_hat):
+            raise ValueError(
+                f"AdaptiveCompensator.set_chi_hat: chi_hat must lie in [chi_min, chi_max], "
+                f"got {list(chi_hat)}"
             )
         self.GetMyMutableContextFromRoot(context).SetDiscreteState(self._chi_hat, chi_hat)
 
@@ -518,42 +717,68 @@ class AdaptiveCompensator(LeafSystem):
             raise ValueError(
                 f"AdaptiveCompensator: inputs must be finite, got v_c={list(v_c)}, v={list(v)}"
             )
-        count = context.get_discrete_state(self._num_samples).GetAtIndex(0)
-        v_c_prev = (
-            context.get_discrete_state(self._v_c_prev).CopyToVector() if count >= 1 else None
+        held = context.get_discrete_state(self._held).GetAtIndex(0) > 0.5
+        hold = self._hold_port.HasValue(context) and self._hold_port.Eval(context)[0] > 0.5
+        discrete_state.set_value(self._held, [1.0 if hold else 0.0])
+        if hold:
+            self._hold(context, discrete_state, v_c, v)
+        else:
+            self._track(context, discrete_state, v_c, v, restart=held)
+
+    def _hold(self, context: Context, discrete_state: DiscreteValues, v_c, v) -> None:
+        """A held sample: v_ref ramps to 0; χ̂, the filter and the difference freeze."""
+        v_ref = context.get_discrete_state(self._v_ref).CopyToVector()
+        T = 1.0 / self._params.rate_hz
+        discrete_state.set_value(
+            self._v_ref, ramp_to_zero(v_ref, self._params.hold_deceleration, T)
         )
+        discrete_state.set_value(self._v_tilde, np.asarray(v_c) - np.asarray(v))
+        discrete_state.set_value(self._sigma, np.zeros(NUM_V))
+        discrete_state.set_value(self._saturated, np.zeros(NUM_V))
+
+    def _track(
+        self, context: Context, discrete_state: DiscreteValues, v_c, v, restart: bool
+    ) -> None:
+        """A sample of the law; ``restart`` (the first after a hold) starts it afresh from v."""
+        count = context.get_discrete_state(self._num_samples).GetAtIndex(0)
+        fresh = restart or count < 1
+        v_c_prev = None if fresh else context.get_discrete_state(self._v_c_prev).CopyToVector()
         v_c_dot_prev = (
-            context.get_discrete_state(self._v_c_dot_prev).CopyToVector() if count >= 2 else None
+            None
+            if restart or count < 2
+            else context.get_discrete_state(self._v_c_dot_prev).CopyToVector()
         )
         tau = self._params.reference_filter_s
         v_c_dot = None
         v_track = v_c
         if tau > 0:
-            # Exact response of v_f over the last interval, with v_c,k−1 held.
+            # Exact response of v_f over the last interval, with v_c,k−1 held;
+            # after a hold, v_f restarts from the measured velocity.
             v_f = context.get_discrete_state(self._v_f).CopyToVector()
-            if v_c_prev is not None:
+            if restart:
+                v_f = np.array(v, dtype=float)
+            elif v_c_prev is not None:
                 a = np.exp(-1.0 / (self._params.rate_hz * tau))
                 v_f = v_c_prev + (v_f - v_c_prev) * a
             v_track, v_c_dot = v_f, (v_c - v_f) / tau
             discrete_state.set_value(self._v_f, v_f)
+        chi_hat = context.get_discrete_state(self._chi_hat).CopyToVector()
         step = compensator_step(
-            self._params,
-            context.get_discrete_state(self._chi_hat).CopyToVector(),
-            v_track,
-            v,
-            None if tau > 0 else v_c_prev,
-            v_c_dot_prev,
-            v_c_dot,
-        )
-        v_ref = step.v_ref
+            self._params, chi_hat, v_track, v, None if tau > 0 else v_c_prev, v_c_dot_prev,
+            v_c_dot, self._limits,
+        )  # fmt: skip
+        v_ref, saturated = step.v_ref, step.saturated
         if tau > 0:
             # Uncompensated channels get the kinematic command itself, unfiltered.
             n = num_channels(self._params.adaptation)
-            v_ref = np.concatenate([v_ref[:n], v_c[n:]])
+            arm, arm_saturated = _saturate(v_c, self._limits)
+            v_ref = np.concatenate([v_ref[:n], arm[n:]])
+            saturated = np.concatenate([saturated[:n], arm_saturated[n:]])
         discrete_state.set_value(self._chi_hat, step.chi_hat)
         discrete_state.set_value(self._v_ref, v_ref)
         discrete_state.set_value(self._v_tilde, step.v_tilde)
         discrete_state.set_value(self._sigma, step.sigma)
+        discrete_state.set_value(self._saturated, saturated)
         discrete_state.set_value(self._v_c_prev, v_c)
         discrete_state.set_value(self._v_c_dot_prev, step.v_c_dot)
         discrete_state.set_value(self._num_samples, [count + 1.0])
