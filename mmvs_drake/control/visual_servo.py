@@ -7,6 +7,7 @@ holds a station and connects it by port name alone::
     station.range_distance_m, .range_incidence_rad ─► ObstacleAvoidance (eqs. 11–12)
     station.q, reconstruction, estimate, avoidance ─► KinematicController (eq. 9) ─► v_c
     v_c, station.v ─► AdaptiveCompensator (eqs. 16–18, 24) ─► v_ref ─► station.v_ref
+    KinematicController.stopped ─► AdaptiveCompensator.hold (freeze, ramp v_ref to 0)
 
 Any system with those ports can stand in for the station (another robot, a
 hardware interface). The controller Diagram (name ``visual_servo_controller``)
@@ -27,6 +28,7 @@ from mmvs_drake.control.adaptive_compensator import AdaptiveCompensator, Adaptiv
 from mmvs_drake.control.kinematic_controller import KinematicController, KinematicControllerParams
 from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidance, ObstacleAvoidanceParams
 from mmvs_drake.robot.kinematics import RobotKinematics
+from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.vision.estimator import AlphaBetaEstimator, AlphaBetaParams
 from mmvs_drake.vision.reconstruction import ReconstructionParams, TargetReconstructor
 
@@ -98,7 +100,8 @@ def make_visual_servo_controller(
         "kinematic_controller", KinematicController(params.kinematic, kinematics)
     )
     compensator = builder.AddNamedSystem(
-        "adaptive_compensator", AdaptiveCompensator(params.adaptive)
+        "adaptive_compensator",
+        AdaptiveCompensator(params.adaptive, velocity_limits=robot_limits().velocity),
     )
     inputs = {
         "q": [controller.GetInputPort("q")],
@@ -124,6 +127,8 @@ def make_visual_servo_controller(
     connect(estimator.GetOutputPort("v_W_hat"), controller.GetInputPort("target_v_W_hat"))
     connect(avoidance.GetOutputPort("obstacle_v"), controller.GetInputPort("obstacle_v"))
     connect(controller.GetOutputPort("v_c"), compensator.GetInputPort("v_c"))
+    # The safe stop (features invalid) holds the compensator: no wind-up on v_c = 0.
+    connect(controller.GetOutputPort("stopped"), compensator.GetInputPort("hold"))
     for name, (block, port) in CONTROLLER_OUTPUTS.items():
         builder.ExportOutput(builder.GetSubsystemByName(block).GetOutputPort(port), name)
     diagram = builder.Build()
