@@ -578,14 +578,7 @@ def compensator_step(
         v_ref, saturated = _saturate(v_c, velocity_limits)
         return CompensatorStep(chi_hat.copy(), v_ref, v_tilde, np.zeros(NUM_V), D, saturated)
     n = num_channels(params.adaptation)
-    if params.discretization == "zoh":
-        v_c_s, v_s, a_c = v_c, v, D
-    else:  # "midpoint": the law at t_k + T/2, the middle of the hold interval
-        a_c = D if v_c_dot_prev is None else 2.0 * D - np.asarray(v_c_dot_prev, dtype=float)
-        v_c_s = v_c + 0.5 * T * D
-        sigma_k = np.zeros(NUM_V)
-        sigma_k[:n] = sigma_term(a_c[:n], v_tilde[:n], params.K_v, params.L_v)
-        v_s = v + 0.5 * T * sigma_k
+    v_c_s, v_s, a_c = _law_signals(params, v_c, v, D, v_c_dot_prev)
     v_tilde_s = v_c_s - v_s
     sigma = np.zeros(NUM_V)
     sigma[:n] = sigma_term(a_c[:n], v_tilde_s[:n], params.K_v, params.L_v)
@@ -603,6 +596,21 @@ def compensator_step(
         v_ref[:n] = phi @ chi_next
     v_ref, saturated = _saturate(v_ref, velocity_limits)
     return CompensatorStep(chi_next, v_ref, v_tilde, sigma, D, saturated)
+
+
+def _law_signals(
+    params: AdaptiveParams, v_c: np.ndarray, v: np.ndarray, D: np.ndarray, v_c_dot_prev
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """v_c, v and v̇_c (5 each) at which the law is evaluated (``discretization``)."""
+    if params.discretization == "zoh":
+        return v_c, v, D
+    # "midpoint": the law at t_k + T/2, the middle of the hold interval.
+    T = 1.0 / params.rate_hz
+    n = num_channels(params.adaptation)
+    a_c = D if v_c_dot_prev is None else 2.0 * D - np.asarray(v_c_dot_prev, dtype=float)
+    sigma_k = np.zeros(NUM_V)
+    sigma_k[:n] = sigma_term(a_c[:n], (v_c - v)[:n], params.K_v, params.L_v)
+    return v_c + 0.5 * T * D, v + 0.5 * T * sigma_k, a_c
 
 
 def _saturate(v_ref: np.ndarray, limits: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
