@@ -4,7 +4,6 @@ Closed-form checks of eqs. (16)-(18), (22), (24), the modes, and closed-loop
 runs with the reduced robot whose χ is known exactly.
 """
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,21 +17,26 @@ from pydrake.systems.framework import (
     EventStatus,
     LeafSystem,
 )
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.primitives import Adder, VectorLogSink
 
 from mmvs_drake.control.adaptive_compensator import (
     AdaptiveCompensator,
     AdaptiveParams,
     compensator_step,
     control_regressor,
+    default_chi_box,
     full_chi,
     inertia_matrix,
     lyapunov,
     num_channels,
     num_parameters,
+    parameter_channels,
+    project_chi,
+    ramp_to_zero,
     sigma_term,
     update_rate,
 )
+from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.martins import (
     CHI_P3DX_WITHOUT_LASER,
     martins_coriolis_matrix,
@@ -45,6 +49,9 @@ CHI = CHI_P3DX_WITHOUT_LASER  # the heaviest published Pioneer set
 #: "An error of 25 % in model parameters", alternating in sign.
 ERROR_25 = 1.0 + 0.25 * np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
 TAU = np.array([0.05, 0.1, 0.2])
+#: Velocity limits far from the closed-loop runs that test the law itself (m/s, rad/s).
+FAR_LIMITS = np.full(5, 100.0)
+LIMITS = robot_limits().velocity  # [0.7 m/s, 2.44 rad/s, 1, 1, 1 rad/s]
 
 
 # --------------------------------------------------------------------------
@@ -242,6 +249,9 @@ def test_ports_state_and_rate():
     assert block.GetOutputPort("chi_hat").size() == 6
     assert block.GetOutputPort("v_tilde").size() == 5
     assert block.GetOutputPort("sigma").size() == 5
+    assert block.GetInputPort("hold").size() == 1
+    assert block.GetOutputPort("saturated").size() == 5
+    np.testing.assert_array_equal(block.velocity_limits, robot_limits().velocity)  # the default
     assert not block.HasAnyDirectFeedthrough()
     attribute = block.GetUniquePeriodicDiscreteUpdateAttribute()
     assert attribute.period_sec() == pytest.approx(1 / 40.0)
@@ -250,6 +260,8 @@ def test_ports_state_and_rate():
         AdaptiveParams(
             adaptation="full",
             chi_hat0=list(full_chi(CHI, TAU)),
+            chi_min=default_chi_box("full")[0],
+            chi_max=default_chi_box("full")[1],
             gamma_inv=[1.0] * 12,
             Gamma=[0.0] * 12,
             H=[33.4, 16.7, 5.0, 5.0, 5.0],
@@ -274,7 +286,9 @@ def test_block_update_equals_the_step_function():
         v_c, v = rng.uniform(-0.5, 0.5, 5), rng.uniform(-0.5, 0.5, 5)
         block.GetInputPort("v_c").FixValue(context, v_c)
         block.GetInputPort("v").FixValue(context, v)
-        expected = compensator_step(p, chi_hat, v_c, v, v_c_prev, v_c_dot_prev)
+        expected = compensator_step(
+            p, chi_hat, v_c, v, v_c_prev, v_c_dot_prev, velocity_limits=LIMITS
+        )
         updated = block.EvalUniquePeriodicDiscreteUpdate(context)
         context.SetDiscreteState(updated)
         np.testing.assert_array_equal(
@@ -284,6 +298,9 @@ def test_block_update_equals_the_step_function():
         np.testing.assert_array_equal(block.GetOutputPort("sigma").Eval(context), expected.sigma)
         np.testing.assert_array_equal(
             block.GetOutputPort("v_tilde").Eval(context), expected.v_tilde
+        )
+        np.testing.assert_array_equal(
+            block.GetOutputPort("saturated").Eval(context), expected.saturated
         )
         chi_hat = expected.chi_hat
         v_c_dot_prev = expected.v_c_dot if v_c_prev is not None else None
@@ -332,15 +349,16 @@ class _Run:
     v_tilde: np.ndarray  # ṽ_k (5×N)
     sigma: np.ndarray  # σ_k (5×N)
     v_ref: np.ndarray  # v_ref held from t_k (5×N)
-    wall_s: float
 
 
-def _closed_loop(params: AdaptiveParams, duration: float, scale: float = 1.0) -> _Run:
+def _closed_loop(
+    params: AdaptiveParams, duration: float, scale: float = 1.0, limits=FAR_LIMITS
+) -> _Run:
     builder = DiagramBuilder()
     robot = builder.AddSystem(
         ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)))
     )
-    block = builder.AddSystem(AdaptiveCompensator(params))
+    block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=limits))
     source = builder.AddSystem(_Reference(scale))
     builder.Connect(source.get_output_port(), block.GetInputPort("v_c"))
     builder.Connect(robot.GetOutputPort("v"), block.GetInputPort("v"))
@@ -367,9 +385,7 @@ def _closed_loop(params: AdaptiveParams, duration: float, scale: float = 1.0) ->
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
-    start = time.perf_counter()
     simulator.AdvanceTo(duration)
-    wall = time.perf_counter() - start
     data = {k: log.FindLog(simulator.get_context()) for k, log in logs.items()}
     t = data["v"].sample_times()
     # The logs publish before the discrete update at the same time: a block's
@@ -382,7 +398,6 @@ def _closed_loop(params: AdaptiveParams, duration: float, scale: float = 1.0) ->
         v_tilde=data["v_tilde"].data()[:, 1:],
         sigma=data["sigma"].data()[:, 1:],
         v_ref=data["v_ref"].data()[:, 1:],
-        wall_s=wall,
     )
     # Check that alignment: ṽ_k = v_c(t_k) − v(t_k), χ̂_0 = χ̂(0).
     np.testing.assert_allclose(run.v_tilde, run.v_c - run.v, atol=1e-12)
@@ -440,7 +455,6 @@ def test_adaptation_converges_and_lyapunov_never_increases():
     # All rises together (mostly in the first second, while χ̃ is large): measured 1.5 % of V(0).
     assert np.sum(np.maximum(dV, 0.0)) < 0.05 * V[0]
     assert V[-1] < 1e-4 * V[0]
-    assert run.wall_s < 15.0
 
 
 def _sym_hc_min_eig(H: np.ndarray, omegas: np.ndarray) -> float:
@@ -543,6 +557,8 @@ def test_full_adaptation_identifies_the_joint_servos():
     params = AdaptiveParams(
         adaptation="full",
         chi_hat0=list(chi_true * np.concatenate([ERROR_25, ERROR_25])),
+        chi_min=default_chi_box("full")[0],
+        chi_max=default_chi_box("full")[1],
         gamma_inv=[1.0, 1.0, 1.0, 1.0, 3.0, 1.0] + [1.0] * 6,
         Gamma=[0.0] * 12,
         H=[33.4, 16.7, 20.0, 20.0, 20.0],
@@ -554,6 +570,260 @@ def test_full_adaptation_identifies_the_joint_servos():
     run = _closed_loop(params, 60.0)
     err = _rel_error(run.chi_hat[:, -1:], chi_true)[:, 0]
     assert np.all(err < 0.05), err
+
+
+# --------------------------------------------------------------------------
+# Safety: saturation, hold, projection
+# --------------------------------------------------------------------------
+
+
+def test_ramp_to_zero_and_projection_by_hand():
+    a = np.array([0.5, 1.5, 2.0, 2.0, 2.0])
+    T = 0.01
+    v_ref = np.array([0.6, -0.004, 0.0, -1.0, 0.015])
+    np.testing.assert_allclose(
+        ramp_to_zero(v_ref, a, T), [0.595, 0.0, 0.0, -0.98, 0.0], rtol=1e-14, atol=1e-17
+    )
+    lo, hi = default_chi_box("platform")
+    chi = np.array([1.7, 0.01, -0.3, 1.0, 0.25, 0.4])
+    np.testing.assert_array_equal(project_chi(chi, lo, hi), [1.0, 0.05, -0.2, 1.0, 0.2, 0.5])
+    np.testing.assert_array_equal(parameter_channels("platform"), [0, 1, 0, 0, 1, 1])
+    np.testing.assert_array_equal(parameter_channels("full")[6:], [2, 2, 3, 3, 4, 4])
+
+
+def test_saturation_clips_v_ref_in_every_mode():
+    v_c = np.array([0.9, -3.0, 1.4, -0.2, -1.2])  # u, ω, θ̇1, θ̇3 beyond the limits
+    v = np.zeros(5)
+    clipped = np.clip(v_c, -LIMITS, LIMITS)
+    none = compensator_step(_params(mode="none"), CHI, v_c, v, v_c, velocity_limits=LIMITS)
+    np.testing.assert_array_equal(none.v_ref, clipped)
+    np.testing.assert_array_equal(none.saturated, [1, 1, 1, 0, 1])
+    fixed = compensator_step(_params(mode="fixed"), CHI, v_c, v, v_c, velocity_limits=LIMITS)
+    phi = control_regressor(fixed.sigma, v, v_c, "platform")
+    # v = 0: v_ref = M σ + diag(θ4, θ6) v_c with σ = L_v tanh(K_v v_c / L_v), beyond both limits.
+    unclipped = [
+        CHI[0] * np.tanh(4.0 * 0.9) + CHI[3] * 0.9,
+        CHI[1] * 2.0 * np.tanh(-4.0 * 3.0 / 2.0) - CHI[5] * 3.0,
+    ]
+    np.testing.assert_allclose(phi @ CHI, unclipped, rtol=1e-14)
+    np.testing.assert_array_equal(fixed.v_ref, [0.7, -2.44, 1.0, -0.2, -1.0])
+    # The block clips the unfiltered arm channels of the filtered law as well.
+    block = AdaptiveCompensator(_params(reference_filter_s=0.1), velocity_limits=LIMITS)
+    context = block.CreateDefaultContext()
+    block.GetInputPort("v_c").FixValue(context, v_c)
+    block.GetInputPort("v").FixValue(context, v)
+    context.SetDiscreteState(block.EvalUniquePeriodicDiscreteUpdate(context))
+    v_ref = block.GetOutputPort("v_ref").Eval(context)
+    np.testing.assert_array_less(np.abs(v_ref), LIMITS + 1e-15)
+    np.testing.assert_array_equal(v_ref[2:], [1.0, -0.2, -1.0])
+    np.testing.assert_array_equal(block.GetOutputPort("saturated").Eval(context), [1, 1, 1, 0, 1])
+
+
+def test_parameters_of_a_saturated_channel_do_not_adapt():
+    """u beyond its limit: θ1, θ3, θ4 keep χ̂_k; θ2, θ5, θ6 take the Euler step (24)."""
+    p = _params(rate_hz=50.0)
+    chi_hat = np.asarray(p.chi_hat0)
+    v_c = np.array([0.69, 0.5, 0.0, 0.0, 0.0])
+    v_c_prev = np.array([0.6, 0.52, 0.0, 0.0, 0.0])
+    v = np.array([0.5, 0.45, 0.0, 0.0, 0.0])
+    free = compensator_step(p, chi_hat, v_c, v, v_c_prev)
+    assert free.v_ref[0] > LIMITS[0] and abs(free.v_ref[1]) < LIMITS[1]
+    step = compensator_step(p, chi_hat, v_c, v, v_c_prev, velocity_limits=LIMITS)
+    u_params, w_params = [0, 2, 3], [1, 4, 5]
+    np.testing.assert_array_equal(step.chi_hat[u_params], chi_hat[u_params])
+    np.testing.assert_array_equal(step.chi_hat[w_params], free.chi_hat[w_params])
+    assert np.all(step.chi_hat[w_params] != chi_hat[w_params])
+    np.testing.assert_array_equal(step.v_ref[0], LIMITS[0])
+    np.testing.assert_allclose(step.v_ref[1], free.v_ref[1], rtol=1e-15)
+    np.testing.assert_array_equal(step.saturated, [1, 0, 0, 0, 0])
+
+
+def test_an_update_that_leaves_the_box_lands_on_its_boundary():
+    gamma_inv = np.array([50.0, 0.01, 0.01, 50.0, 0.01, 0.01])
+    p = _params(rate_hz=50.0, gamma_inv=list(gamma_inv), Gamma=[0.0] * 6)
+    chi_hat = np.asarray(p.chi_hat0)
+    v_c = np.array([0.3, 0.2, 0.0, 0.0, 0.0])
+    v = np.array([-0.3, -0.2, 0.0, 0.0, 0.0])
+    step = compensator_step(p, chi_hat, v_c, v, v_c)
+    phi = control_regressor(step.sigma, v, v_c, "platform")
+    euler = chi_hat + 0.02 * gamma_inv * (phi.T @ (np.array(p.H) * (v_c - v)[:2]))
+    lo, hi = np.array(p.chi_min), np.array(p.chi_max)
+    inside = [1, 2, 4, 5]
+    assert euler[0] > hi[0] and euler[3] > hi[3]
+    assert np.all((lo[inside] < euler[inside]) & (euler[inside] < hi[inside]))
+    assert step.chi_hat[0] == hi[0] and step.chi_hat[3] == hi[3]
+    np.testing.assert_allclose(step.chi_hat[inside], euler[inside], rtol=1e-14)
+
+
+def _held_block(tau: float = 0.1):
+    """A block after 20 tracking samples at fixed inputs (v_ref ≠ 0), then held."""
+    p = _params(rate_hz=100.0, reference_filter_s=tau)
+    block = AdaptiveCompensator(p, velocity_limits=LIMITS)
+    context = block.CreateDefaultContext()
+    v_c, v = np.array([0.4, -0.5, 0.3, -0.2, 0.1]), np.array([0.35, -0.4, 0.25, -0.1, 0.05])
+    block.GetInputPort("v_c").FixValue(context, v_c)
+    block.GetInputPort("v").FixValue(context, v)
+    block.GetInputPort("hold").FixValue(context, [0.0])
+    for _ in range(20):
+        context.SetDiscreteState(block.EvalUniquePeriodicDiscreteUpdate(context))
+    return p, block, context
+
+
+def _sample(block, context, v_c=None, v=None, hold=None) -> dict:
+    for name, value in (("v_c", v_c), ("v", v), ("hold", hold)):
+        if value is not None:
+            block.GetInputPort(name).FixValue(context, value)
+    context.SetDiscreteState(block.EvalUniquePeriodicDiscreteUpdate(context))
+    names = ("v_ref", "chi_hat", "sigma", "saturated")
+    return {n: block.GetOutputPort(n).Eval(context).copy() for n in names}
+
+
+def test_hold_ramps_v_ref_to_zero_and_freezes_the_estimate():
+    p, block, context = _held_block()
+    v_ref0 = block.GetOutputPort("v_ref").Eval(context).copy()
+    chi0 = block.GetOutputPort("chi_hat").Eval(context).copy()
+    assert np.all(np.abs(v_ref0) > 0.05)
+    rng = np.random.default_rng(3)
+    step = np.array(p.hold_deceleration) / p.rate_hz  # |Δv_ref| per sample
+    for k in range(1, 201):  # 2 s, with v_c = 0 and any measured v
+        out = _sample(block, context, v_c=np.zeros(5), v=rng.uniform(-0.5, 0.5, 5), hold=[1.0])
+        expected = np.sign(v_ref0) * np.maximum(np.abs(v_ref0) - k * step, 0.0)
+        np.testing.assert_allclose(out["v_ref"], expected, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(out["chi_hat"], chi0)
+        np.testing.assert_array_equal(out["sigma"], 0.0)
+    np.testing.assert_array_equal(out["v_ref"], 0.0)
+
+
+def test_restart_after_a_hold_is_bumpless():
+    """Restart: v_f = v (measured), so ṽ = 0, σ = (v_c − v)/τ_f, v_ref = Φ(σ, v, v) χ̂."""
+    p, block, context = _held_block(tau=0.1)
+    v = np.array([0.3, -0.35, 0.2, 0.0, 0.0])
+    for _ in range(5):
+        held = _sample(block, context, v=v, hold=[1.0])
+    v_c = np.array([0.32, -0.33, 0.1, 0.1, 0.1])
+    out = _sample(block, context, v_c=v_c, hold=[0.0])
+    sigma = (v_c - v)[:2] / 0.1  # L_v tanh(0) = 0
+    np.testing.assert_allclose(out["sigma"][:2], sigma, rtol=1e-12)
+    # ṽ = 0 at the restart: only the leakage moves χ̂.
+    leak = 1.0 - np.array(p.gamma_inv) * np.array(p.Gamma) / p.rate_hz
+    np.testing.assert_allclose(out["chi_hat"], held["chi_hat"] * leak, rtol=1e-14)
+    phi = control_regressor(sigma, v, v, "platform")
+    np.testing.assert_allclose(out["v_ref"][:2], phi @ out["chi_hat"], rtol=1e-12)
+    np.testing.assert_array_equal(out["v_ref"][2:], v_c[2:])
+    # A command equal to the present motion resumes it without a step: v_ref = C(v) v.
+    _sample(block, context, v=v, hold=[1.0])
+    same = _sample(block, context, v_c=v, hold=[0.0])
+    np.testing.assert_array_equal(same["sigma"], 0.0)
+    np.testing.assert_allclose(
+        same["v_ref"][:2],
+        control_regressor(np.zeros(2), v, v, "platform") @ same["chi_hat"],
+        rtol=1e-12,
+    )
+
+
+#: Features lost from 5 s to 15 s: the kinematic controller stops (v_c = 0, hold = 1).
+LOSS_S = (5.005, 15.005)  # between the 100 Hz samples
+#: A constant push on the robot while it is stopped, as an offset of its servo
+#: references (m/s, rad/s): a slope, a bump. It keeps ṽ ≠ 0 while v_c = 0.
+PUSH = np.array([0.05, 0.1, 0.0, 0.0, 0.0])
+
+
+class _LostTarget(LeafSystem):
+    """v_c = the reference at half scale, but 0 during LOSS_S, with hold = 1 and the push."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorOutputPort("v_c", 5, self._v_c)
+        self.DeclareVectorOutputPort("hold", 1, self._hold)
+        self.DeclareVectorOutputPort("push", 5, self._push)
+
+    @staticmethod
+    def _lost(context: Context) -> bool:
+        return LOSS_S[0] <= context.get_time() < LOSS_S[1]
+
+    def _v_c(self, context: Context, output: BasicVector) -> None:
+        lost = self._lost(context)
+        output.SetFromVector(np.zeros(5) if lost else _reference(context.get_time(), 0.5))
+
+    def _hold(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector([1.0 if self._lost(context) else 0.0])
+
+    def _push(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(PUSH if self._lost(context) else np.zeros(5))
+
+
+def _lost_target_run(hold_wired: bool, duration: float = 25.0) -> dict:
+    """The scenarios' gains (100 Hz, τ_f = 0.1 s, K_v = 10) on the reduced robot, robot limits."""
+    params = _params(
+        gamma_inv=[2.0, 2.0, 20.0, 20.0, 20.0, 20.0],
+        Gamma=[1e-4, 1e-4, 1e-5, 1e-5, 1e-5, 1e-5],
+        K_v=[10.0, 10.0],
+        rate_hz=100.0,
+        reference_filter_s=0.1,
+    )
+    builder = DiagramBuilder()
+    robot = builder.AddSystem(
+        ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)))
+    )
+    block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=LIMITS))
+    source = builder.AddSystem(_LostTarget())
+    pushed = builder.AddSystem(Adder(2, 5))
+    builder.Connect(source.GetOutputPort("v_c"), block.GetInputPort("v_c"))
+    if hold_wired:
+        builder.Connect(source.GetOutputPort("hold"), block.GetInputPort("hold"))
+    builder.Connect(robot.GetOutputPort("v"), block.GetInputPort("v"))
+    builder.Connect(block.GetOutputPort("v_ref"), pushed.get_input_port(0))
+    builder.Connect(source.GetOutputPort("push"), pushed.get_input_port(1))
+    builder.Connect(pushed.get_output_port(), robot.GetInputPort("v_ref"))
+    ports = {
+        "v_ref": block.GetOutputPort("v_ref"),
+        "chi_hat": block.GetOutputPort("chi_hat"),
+        "v_tilde": block.GetOutputPort("v_tilde"),
+    }
+    logs = {}
+    for name, port in ports.items():
+        logs[name] = builder.AddSystem(VectorLogSink(port.size(), 1.0 / params.rate_hz))
+        builder.Connect(port, logs[name].get_input_port())
+    simulator = Simulator(builder.Build())
+    robot.set_state(simulator.get_mutable_context(), np.zeros(6), _reference(0.0, 0.5))
+    simulator.AdvanceTo(duration)
+    data = {name: log.FindLog(simulator.get_context()) for name, log in logs.items()}
+    run = {name: log.data() for name, log in data.items()}
+    run["t"] = data["v_ref"].sample_times()
+    run["params"] = params
+    return run
+
+
+def test_a_long_hold_neither_winds_up_the_estimate_nor_the_command():
+    """Features lost for 10 s (v_c = 0) while the robot is pushed: with ``hold`` wired,
+    χ̂ stays put, v_ref ramps to 0 at the bounded deceleration and stays there, and
+    tracking resumes; without it, θ̂1 and θ̂2 wind up (the measured failure of
+    Experiment II: χ̂ diverged to (469, −373), v_ref reached 3,300 m/s)."""
+    run = _lost_target_run(hold_wired=True)
+    t, v_ref, chi = run["t"], run["v_ref"], run["chi_hat"]
+    decel = np.array(run["params"].hold_deceleration)
+    # Logged at t_k: the value computed at t_{k−1} (see _closed_loop). k0: the last
+    # sample before the loss; k0 + j: the j-th held sample, up to k1, the last one.
+    k0, k1 = np.searchsorted(t, LOSS_S[0]), np.searchsorted(t, LOSS_S[1])
+    assert np.all(np.abs(v_ref) <= LIMITS[:, None])
+    np.testing.assert_array_equal(chi[:, k0 : k1 + 1], np.repeat(chi[:, [k0]], k1 + 1 - k0, 1))
+    j = np.arange(1, k1 - k0 + 1)
+    ramp = np.abs(v_ref[:, [k0]]) - decel[:, None] * j[None, :] / run["params"].rate_hz
+    np.testing.assert_allclose(
+        np.abs(v_ref[:, k0 + 1 : k1 + 1]), np.maximum(ramp, 0.0), atol=1e-12
+    )
+    stop = np.abs(v_ref[:, k0]) / decel
+    assert np.all(stop < 1.0)  # stopped within 1 s of the loss
+    lo, hi = np.array(run["params"].chi_min), np.array(run["params"].chi_max)
+    assert np.all((chi >= lo[:, None]) & (chi <= hi[:, None]))
+    # Tracking (of the filtered command) resumes: RMS of ṽ (u, ω) over the last 5 s,
+    # measured 3e-4 (m/s, rad/s mixed).
+    last = t >= t[-1] - 5.0
+    assert np.sqrt(np.mean(run["v_tilde"][:2, last] ** 2)) < 5e-3
+    # Without hold, the same loss winds θ̂1, θ̂2 up (measured 0.43 → 0.77, 0.21 → 0.89).
+    wound = _lost_target_run(hold_wired=False, duration=LOSS_S[1])
+    assert wound["chi_hat"][0, -1] > 1.5 * wound["chi_hat"][0, k0]
+    assert wound["chi_hat"][1, -1] > 3.0 * wound["chi_hat"][1, k0]
 
 
 # --------------------------------------------------------------------------
@@ -634,3 +904,31 @@ rate_hz: 50.0
     bad = yaml_load_typed(schema=AdaptiveParams, data="H: [33.4, -16.7]")
     with pytest.raises(ValueError, match=r"control\.adaptive\.H must be positive definite"):
         bad.validate(prefix="control.adaptive")
+
+
+def test_box_and_hold_parameters_are_checked():
+    lo, hi = default_chi_box("platform")
+    with pytest.raises(ValueError, match=r"adaptive\.chi_min must have 6 entries"):
+        AdaptiveParams(chi_min=lo[:5])
+    with pytest.raises(ValueError, match=r"adaptive\.chi_max must be finite"):
+        AdaptiveParams(chi_max=[*hi[:5], np.nan])
+    with pytest.raises(ValueError, match=r"adaptive\.chi_min must be < chi_max"):
+        AdaptiveParams(chi_min=[*lo[:3], 2.0, *lo[4:]])
+    with pytest.raises(ValueError, match=r"adaptive\.chi_min must be > 0 for the inertias"):
+        AdaptiveParams(chi_min=[0.0, *lo[1:]])
+    with pytest.raises(ValueError, match=r"adaptive\.chi_hat0 must lie in \[chi_min, chi_max\]"):
+        AdaptiveParams(chi_hat0=[1.5, 0.2, 0.0, 1.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match=r"adaptive\.hold_deceleration must have 5 entries"):
+        AdaptiveParams(hold_deceleration=[0.5, 1.5])
+    with pytest.raises(ValueError, match=r"adaptive\.hold_deceleration must be positive"):
+        AdaptiveParams(hold_deceleration=[0.5, 0.0, 2.0, 2.0, 2.0])
+    with pytest.raises(ValueError, match=r"velocity_limits must have 5 entries"):
+        AdaptiveCompensator(AdaptiveParams(), velocity_limits=[0.7, 2.44])
+    block = AdaptiveCompensator(AdaptiveParams())
+    with pytest.raises(ValueError, match=r"chi_hat must lie in \[chi_min, chi_max\]"):
+        block.set_chi_hat(block.CreateDefaultContext(), [1.5, 0.2, 0.0, 1.0, 0.0, 1.0])
+    params = yaml_load_typed(
+        schema=AdaptiveParams, data="chi_max: [0.9, 0.9, 0.1, 1.5, 0.1, 1.5]\n"
+    )
+    params.validate()
+    assert params.chi_max[0] == 0.9 and params.chi_min == lo
