@@ -10,6 +10,7 @@
     mmvs list
     mmvs identify [--duration S] [--seed N] [--out FILE.yaml] ...
     mmvs bench [plants|vision_geometric|vision_rendered|experiments [OPTIONS ...]]
+    mmvs faults [SCENARIO] [--only NAME ...] [--out DIR]
 
 SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path;
 ``--set`` overrides any field by its dotted path (``--set target.speed_mps=0.3``).
@@ -23,6 +24,7 @@ import sys
 from pathlib import Path
 
 from mmvs_drake.control.adaptive_compensator import MODES as CONTROLLERS
+from mmvs_drake.experiments.faults import add_faults_parser
 
 
 def _scenario_overrides(args) -> list[str]:
@@ -248,6 +250,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     _add_identify_parser(sub)
     _add_bench_parser(sub)
+    add_faults_parser(sub)
     return parser
 
 

@@ -34,6 +34,8 @@ SIGNALS = {
     "valid": ("station", "valid"),
     "q": ("station", "q"),
     "v": ("station", "v"),
+    "q_true": ("station", "q_true"),
+    "v_true": ("station", "v_true"),
     "p_WM": ("station", "target_p_WM"),
     "target_positions": ("station", "target_positions"),
     "target_v": ("station", "target_v_W"),

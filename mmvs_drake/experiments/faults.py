@@ -130,7 +130,7 @@ def _recovered(signals: dict) -> bool | None:
 
 def _safety(signals: dict, scenario) -> dict:
     limits = robot_limits().velocity
-    v_ref, v = np.asarray(signals["v_ref"]), np.asarray(signals["v"])
+    v_ref, v = np.asarray(signals["v_ref"]), np.asarray(signals.get("v_true", signals["v"]))
     finite = bool(np.all(np.isfinite(v_ref)) and np.all(np.isfinite(v)))
     peak_v_ref = np.nanmax(np.abs(v_ref), axis=0)
     peak_v = np.nanmax(np.abs(v), axis=0)
@@ -173,7 +173,8 @@ def judge(signals: dict, scenario, case: FaultCase, mild_bound_px: float) -> dic
     stopped_safely = False
     if stop is not None and signals["t"][-1] >= stop + STOP_WITHIN_S:
         late = signals["t"] >= stop + STOP_WITHIN_S
-        stopped_safely = bool(np.max(np.abs(np.asarray(signals["v"])[late])) < STOP_SPEED)
+        v = np.asarray(signals.get("v_true", signals["v"]))
+        stopped_safely = bool(np.max(np.abs(v[late])) < STOP_SPEED)
     row["stopped_safely"] = stopped_safely
     tracked = bound is not None and row["final_error_px"] is not None
     tracked = tracked and row["final_error_px"] < bound

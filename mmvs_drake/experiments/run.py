@@ -16,7 +16,8 @@ xi_d               3       desired features (px)
 xi_valid           N       1 when both markers were seen
 features           N×4     [u1, v1, u2, v2] (px) from the camera
 v_c, v_ref, v      N×5     kinematic command, servo reference, measured velocity
-q                  N×6     [x, y, ψ, θ1, θ2, θ3]
+q                  N×6     [x, y, ψ, θ1, θ2, θ3] as the controller got them (odometry)
+q_true, v_true     N×6, N×5 the plant's own q and v (equal to q, v without odometry faults)
 chi_hat            N×l     parameter estimate χ̂
 chi_true           6       the plant's reference χ (identified or exact)
 target_p           N×3     true target point (midpoint of the markers) in W (m)
@@ -75,6 +76,10 @@ def simulate(
     duration = s.duration_s if duration_s is None else duration_s
     simulator = Simulator(experiment.diagram)
     ApplySimulatorConfig(s.simulator_config, simulator)
+    if s.robot_faults.payload is not None:
+        # A payload changes a mass parameter of the plant: the station applies it after
+        # each step from its time on (no system can change the plant's parameters).
+        simulator.set_monitor(experiment.station.fault_monitor)
     context = simulator.get_mutable_context()
     experiment.set_initial_conditions(context)
     simulator.Initialize()
@@ -125,9 +130,10 @@ def collect_signals(experiment: ExperimentDiagram, root_context: Context) -> dic
         signals["xi_valid"] = np.all(logs["valid"] > 0.5, axis=1).astype(float)
     if "p_WM" in logs:
         signals["target_p"] = 0.5 * (logs["p_WM"][:, :3] + logs["p_WM"][:, 3:])
-    if "q" in logs:
+    q_true = logs.get("q_true", logs.get("q"))  # the plant's own q, not the odometry's
+    if q_true is not None:
         signals["obstacle_clearance"] = (
-            footprint_clearance(logs["q"], np.array(obstacle.center_xy), obstacle.radius_m)
+            footprint_clearance(q_true, np.array(obstacle.center_xy), obstacle.radius_m)
             if obstacle.enabled
             else np.full(n, np.nan)
         )
