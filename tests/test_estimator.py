@@ -10,6 +10,7 @@ from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
 
 from mmvs_drake.vision.camera import CameraParams, GeometricCamera
 from mmvs_drake.vision.estimator import (
+    STATE_SIZE,
     AlphaBetaEstimator,
     AlphaBetaParams,
     acceleration_lag,
@@ -130,7 +131,7 @@ def test_measured_noise_reduction_matches_closed_form():
 def test_growing_memory_start_is_the_least_squares_line():
     rng = np.random.default_rng(3)
     z = rng.normal(0.0, 0.01, (20, 3)) + np.outer(np.arange(20) * T, V_TARGET)
-    s = estimator_update(np.zeros(9), z[0], True, AlphaBetaParams())
+    s = estimator_update(np.zeros(STATE_SIZE), z[0], True, AlphaBetaParams())
     np.testing.assert_array_equal(s[:6], [*z[0], 0, 0, 0])
     for k in range(1, 20):
         s = estimator_update(s, z[k], True, AlphaBetaParams())
@@ -156,7 +157,7 @@ def test_constant_velocity_target_through_the_camera_chain():
     # Noise-free: the velocity error after one second is below 2 % (exact with the
     # growing-memory start, ≈ 1 % with fixed gains from v̂ = 0).
     for params, bound in [(AlphaBetaParams(), 1e-9), (FIXED, 0.02)]:
-        s = np.zeros(9)
+        s = np.zeros(STATE_SIZE)
         for k in range(frames):
             s = estimator_update(s, _measured_target(k * T, None, 0.0), True, params)
         assert np.linalg.norm(s[3:6] - V_TARGET) / 0.3 < bound
@@ -169,7 +170,7 @@ def test_constant_velocity_target_through_the_camera_chain():
     z_noise = np.empty((runs, frames, 3))
     z_true = np.array([_measured_target(k * T, None, 0.0) for k in range(frames)])
     for i in range(runs):
-        s = np.zeros(9)
+        s = np.zeros(STATE_SIZE)
         for k in range(frames):
             z = _measured_target(k * T, rng, sigma_px)
             z_noise[i, k] = z - z_true[k]
@@ -184,7 +185,7 @@ def test_constant_velocity_target_through_the_camera_chain():
     params = AlphaBetaParams()
     c = np.empty(frames)
     for j in range(frames):
-        s = np.zeros(9)
+        s = np.zeros(STATE_SIZE)
         for k in range(frames):
             s = estimator_update(s, [float(k == j), 0, 0], True, params)
         c[j] = s[3]
@@ -244,6 +245,46 @@ def test_initialization_and_coasting_when_invalid():
     np.testing.assert_allclose(p, z0 + V_TARGET * 47 * T, atol=1e-9)
 
 
+def test_coasting_extrapolates_then_drops_the_track_after_max_coast_s():
+    """Lost target: p̂_k = p̂_0 + k T v̂ for k·T ≤ max_coast_s, then NaN, v̂ = 0, a fresh start."""
+    params = AlphaBetaParams(growing_memory_start=False, max_coast_s=0.5)
+    s = np.zeros(STATE_SIZE)
+    z0, v_true = np.array([1.0, -0.5, 0.45]), np.array([0.3, 0.2, 0.0])
+    for k in range(200):  # converge on a constant-velocity target
+        s = estimator_update(s, z0 + v_true * k * T, True, params)
+    p0, v0 = s[0:3].copy(), s[3:6].copy()
+    np.testing.assert_allclose(v0, v_true, atol=1e-9)
+    frames = round(params.max_coast_s / T)  # 15 frames at 30 Hz
+    for k in range(1, frames + 1):
+        s = estimator_update(s, [np.nan] * 3, False, params)
+        np.testing.assert_allclose(s[0:3], p0 + k * T * v0, rtol=1e-12)
+        np.testing.assert_array_equal(s[3:6], v0)
+    # One more frame: the coast is longer than max_coast_s, the track is dropped.
+    s = estimator_update(s, [np.nan] * 3, False, params)
+    est = AlphaBetaEstimator(params)
+    ctx = est.CreateDefaultContext()
+    ctx.SetDiscreteState(s)
+    assert np.all(np.isnan(est.GetOutputPort("p_W_hat").Eval(ctx)))
+    np.testing.assert_array_equal(est.GetOutputPort("v_W_hat").Eval(ctx), np.zeros(3))
+    assert est.GetOutputPort("coasting").Eval(ctx)[0] == 1.0
+    for _ in range(10):  # stays dropped, no drift
+        s = estimator_update(s, [np.nan] * 3, False, params)
+    np.testing.assert_array_equal(s[3:6], np.zeros(3))
+    # A valid measurement starts a new track: p̂ = z, v̂ = 0.
+    z1 = np.array([3.0, 1.0, 0.45])
+    s = estimator_update(s, z1, True, params)
+    np.testing.assert_array_equal(s[0:3], z1)
+    np.testing.assert_array_equal(s[3:6], np.zeros(3))
+    # A coast shorter than max_coast_s keeps the track (no restart on re-acquisition).
+    s2 = estimator_update(s, z1 + 0.01, True, params)
+    for _ in range(frames):
+        s2 = estimator_update(s2, [np.nan] * 3, False, params)
+    p_pred = s2[0:3] + T * s2[3:6]
+    z2 = z1 + 0.05
+    s2 = estimator_update(s2, z2, True, params)
+    np.testing.assert_allclose(s2[0:3], p_pred + params.alpha * (z2 - p_pred), rtol=1e-12)
+
+
 class _MovingTarget(LeafSystem):
     """Still camera X_WC and the markers of a target moving with V_TARGET."""
 
@@ -299,6 +340,7 @@ def test_offset_places_the_estimator_after_the_camera(offset_s, frames_behind):
         ({"rate_hz": 0.0}, "estimator.rate_hz"),
         ({"offset_s": -0.001}, "estimator.offset_s"),
         ({"offset_s": 0.04}, "estimator.offset_s"),
+        ({"max_coast_s": 0.0}, "estimator.max_coast_s"),
     ],
 )
 def test_bad_params_name_the_field(kwargs, field):

@@ -65,6 +65,14 @@ error is left at 30 Hz, (6/7)^25 ≈ 2 % at 25 Hz).
 
 Invalid measurements (``valid`` = 0 or non-finite): the estimate coasts on its
 prediction, ``p̂ += T v̂``, v̂ unchanged, and the ``coasting`` output is 1.
+Coasting is bounded: a straight-line prediction of a manoeuvring target is
+worth little after a few seconds (its error grows like a t²/2 under an
+acceleration a), so after ``max_coast_s`` of consecutive coasting the track is
+dropped: p̂ becomes NaN (the output, as before the first measurement), v̂ = 0,
+and the next valid measurement starts a new track (p̂ = z, v̂ = 0). The
+prediction therefore never drifts further than ``max_coast_s·|v̂|`` from the
+last estimate (the kinematic controller searches along it for at most its
+``search_time_s``).
 
 Timing: a Drake discrete update reads the values *before* the updates of the
 same instant. An estimator updating at the camera's instants k/rate_hz would
@@ -89,7 +97,8 @@ _V = slice(3, 6)
 _COASTING = 6
 _INITIALIZED = 7
 _COUNT = 8
-STATE_SIZE = 9
+_COASTED = 9
+STATE_SIZE = 10
 
 
 @dataclass
@@ -105,6 +114,10 @@ class AlphaBetaParams:
         positive offset puts each update just after the camera's frame.
     growing_memory_start : start the track with least-squares (growing-memory)
         gains until they fall to α, β.
+    max_coast_s : longest run of invalid measurements (s) the estimate coasts
+        through; after it the track is dropped (module docstring). Default 4 s:
+        longer than the controller's default search (3 s), and at the target
+        speeds of the scenarios (≤ 1 m/s) no more than 4 m of extrapolation.
     """
 
     alpha: float = 0.2653
@@ -112,6 +125,7 @@ class AlphaBetaParams:
     rate_hz: float = 30.0
     offset_s: float = 0.001
     growing_memory_start: bool = True
+    max_coast_s: float = 4.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -134,6 +148,7 @@ class AlphaBetaParams:
                 f"{prefix}.offset_s must be < 1/rate_hz = {1.0 / self.rate_hz}, "
                 f"got {self.offset_s!r}"
             )
+        require_positive(f"{prefix}.max_coast_s", self.max_coast_s)
         if not isinstance(self.growing_memory_start, bool):
             raise ValueError(
                 f"{prefix}.growing_memory_start must be a bool, got {self.growing_memory_start!r}"
@@ -208,7 +223,9 @@ def estimator_update(state: np.ndarray, z: np.ndarray, valid: bool, params: Alph
     """Next discrete state of :class:`AlphaBetaEstimator` (see the module docstring).
 
     ``state`` = [p̂ (3), v̂ (3), coasting, initialized, number of valid
-    measurements used]; returns a new array.
+    measurements used, number of consecutive coasted updates]; returns a new
+    array. A track coasted for more than ``max_coast_s`` is dropped
+    (initialized = 0, v̂ = 0).
     """
     s = np.array(state, dtype=float)
     z = np.asarray(z, dtype=float).reshape(3)
@@ -216,10 +233,14 @@ def estimator_update(state: np.ndarray, z: np.ndarray, valid: bool, params: Alph
     valid = bool(valid) and bool(np.all(np.isfinite(z)))
     initialized = s[_INITIALIZED] > 0.5
     if not valid:
-        if initialized:
-            s[_P], s[_V] = alpha_beta_predict(s[_P], s[_V], T)
         s[_COASTING] = 1.0
+        if initialized:
+            s[_COASTED] += 1.0
+            s[_P], s[_V] = alpha_beta_predict(s[_P], s[_V], T)
+            if s[_COASTED] * T > params.max_coast_s * (1.0 + 1e-9):
+                s[_V], s[_INITIALIZED], s[_COUNT] = 0.0, 0.0, 0.0
         return s
+    s[_COASTED] = 0.0
     if not initialized:
         s[_P], s[_V] = z, 0.0
         s[_INITIALIZED], s[_COUNT] = 1.0, 1.0
@@ -250,9 +271,12 @@ class AlphaBetaEstimator(LeafSystem):
     coasting : (1) 1.0 while the last update had no valid measurement (or none
         has come yet), else 0.0.
 
-    Discrete state (one group, size 9): [p̂ (3), v̂ (3), coasting, initialized,
-    number of valid measurements used], updated periodically at ``rate_hz``
-    with offset ``offset_s``.
+    p_W_hat is NaN again (and v_W_hat 0) once a coast has lasted more than
+    ``max_coast_s`` (the track is dropped).
+
+    Discrete state (one group, size 10): [p̂ (3), v̂ (3), coasting, initialized,
+    number of valid measurements used, consecutive coasted updates], updated
+    periodically at ``rate_hz`` with offset ``offset_s``.
     """
 
     def __init__(self, params: AlphaBetaParams | None = None):
