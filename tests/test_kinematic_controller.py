@@ -15,18 +15,24 @@ from pydrake.systems.analysis import Simulator
 from mmvs_drake.control.kinematic_controller import (
     KinematicController,
     KinematicControllerParams,
+    bound_velocity,
     compute_kinematic_command,
     dls_damping_squared,
     kinematic_control_law,
     normalized_visual_jacobians,
+    predicted_marker_points,
     secondary_velocity,
+    velocity_scale,
+    virtual_features,
     weighted_pseudoinverse,
 )
 from mmvs_drake.robot.kinematics import RobotKinematics, q_dot
+from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
 from mmvs_drake.vision.projection import project
 
 F_PX = 550.0
+LIMITS = robot_limits().velocity
 
 
 @pytest.fixture(scope="module")
@@ -355,11 +361,11 @@ def test_leaf_system_holds_the_command_of_the_core(kinematics):
     q, _, _, features, depths = _random_scene(kinematics, rng)
     p_dot, obstacle_v = np.array([0.1, -0.05, 0.0]), np.array([0.2, -0.3])
     _fix_inputs(system, context, q, features, np.ones(2), depths, p_dot, obstacle_v)
-    assert system.num_input_ports() == 6
+    assert system.num_input_ports() == 7
     sizes = {
-        "v_c": 5, "v_c_primary": 5, "v_c_secondary": 5, "manipulability": 1,
+        "v_c": 5, "v_c_primary": 5, "v_c_secondary": 5, "v_c_scale": 1, "manipulability": 1,
         "arm_manipulability": 1, "condition_number": 1, "dls_damping_squared": 1,
-        "xi_px": 3, "xi_tilde_px": 3, "stopped": 1,
+        "xi_px": 3, "xi_tilde_px": 3, "searching": 1, "stopped": 1, "lost_time_s": 1,
     }  # fmt: skip
     for name, size in sizes.items():
         assert system.GetOutputPort(name).size() == size
@@ -367,7 +373,7 @@ def test_leaf_system_holds_the_command_of_the_core(kinematics):
     simulator = Simulator(system, context)
     simulator.Initialize()  # the initialization event computes v_c at t = 0
     expected = compute_kinematic_command(
-        params, kinematics, q, features, np.ones(2), depths, p_dot, obstacle_v
+        params, kinematics, q, features, np.ones(2), depths, p_dot, obstacle_v, LIMITS
     )
     np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=1e-12)
     np.testing.assert_allclose(_output(system, context, "v_c_primary"), expected.primary)
@@ -396,7 +402,7 @@ def test_leaf_system_holds_the_command_of_the_core(kinematics):
     np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=1e-12)
     simulator.AdvanceTo(1.25 / params.rate_hz)  # past the update at t = 1/rate
     expected2 = compute_kinematic_command(
-        params, kinematics, q, features2, np.ones(2), depths, p_dot, obstacle_v
+        params, kinematics, q, features2, np.ones(2), depths, p_dot, obstacle_v, LIMITS
     )
     np.testing.assert_allclose(_output(system, context, "v_c"), expected2.v_c, rtol=1e-12)
 
@@ -410,7 +416,7 @@ def test_unconnected_obstacle_port_reads_zero_and_switches_work(kinematics):
     _fix_inputs(system, context, q, features, np.ones(2), depths, p_dot)  # no obstacle_v
     _update(system, context)
     expected = compute_kinematic_command(
-        params, kinematics, q, features, np.ones(2), depths, p_dot, np.zeros(2)
+        params, kinematics, q, features, np.ones(2), depths, p_dot, np.zeros(2), LIMITS
     )
     np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=1e-12)
     # Both secondary objectives off: no null-space term at all.
@@ -470,6 +476,120 @@ def test_single_valid_flag(kinematics):
 
 
 # --------------------------------------------------------------------------------------------
+# The bound on v_c
+# --------------------------------------------------------------------------------------------
+
+
+def test_bound_velocity_scales_the_whole_vector_by_one_factor():
+    """s = min(1, min_i l_i/|v_i|): the binding component lands on its limit, the rest ∥ v."""
+    limits = np.array([0.7, 2.44, 1.0, 1.0, 1.0])
+    v = np.array([-9.76, 0.5, 0.2, -3.0, 0.1])
+    bounded, s = bound_velocity(v, limits)
+    assert s == pytest.approx(min(0.7 / 9.76, 1.0 / 3.0))
+    np.testing.assert_allclose(bounded, s * v, rtol=1e-15)
+    assert np.all(np.abs(bounded) <= limits * (1 + 1e-12))
+    assert abs(bounded[0]) == pytest.approx(0.7)  # u binds: 0.7/9.76 < 1/3
+    assert np.linalg.norm(np.cross(bounded[:3], v[:3])) < 1e-12  # parallel
+    inside = np.array([0.5, -2.0, 0.9, -0.9, 0.0])
+    np.testing.assert_array_equal(bound_velocity(inside, limits)[0], inside)
+    assert velocity_scale(inside, limits) == 1.0
+    assert velocity_scale(np.array([0.0, 10.0]), np.array([np.inf, 2.0])) == pytest.approx(0.2)
+
+
+def test_command_over_the_limits_is_the_unbounded_one_scaled(kinematics):
+    """The law's command, including J_o ʷṗ, comes out s·v_c (same image-space direction)."""
+    rng = np.random.default_rng(21)
+    params = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
+    checked = 0
+    while checked < 5:
+        q, _, _, features, depths = _random_scene(kinematics, rng)
+        p_dot = rng.uniform(-1.5, 1.5, 3) * np.array([1, 1, 0])  # a fast target
+        args = (params, kinematics, q, features, np.ones(2), depths, p_dot, np.zeros(2))
+        free, bounded = compute_kinematic_command(*args), compute_kinematic_command(*args, LIMITS)
+        s = min(1.0, float(np.min(LIMITS / np.abs(free.v_c))))
+        if s > 0.99:
+            continue
+        checked += 1
+        assert bounded.scale == pytest.approx(s, rel=1e-12)
+        np.testing.assert_allclose(bounded.v_c, s * free.v_c, rtol=1e-12)
+        np.testing.assert_allclose(bounded.primary, s * free.primary, rtol=1e-12)
+        np.testing.assert_allclose(bounded.primary + bounded.secondary, bounded.v_c, atol=1e-12)
+        assert np.max(np.abs(bounded.v_c) / LIMITS) == pytest.approx(1.0)
+        np.testing.assert_allclose(bounded.xi_tilde_px, free.xi_tilde_px)
+
+
+# --------------------------------------------------------------------------------------------
+# Target search
+# --------------------------------------------------------------------------------------------
+
+
+def test_virtual_features_of_the_true_midpoint_are_the_true_features(kinematics):
+    rng = np.random.default_rng(22)
+    for _ in range(5):
+        q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
+        p_WM = predicted_marker_points(0.5 * (p_W1 + p_W2), MARKER_SEPARATION_M)
+        np.testing.assert_allclose(p_WM, np.vstack([p_W1, p_W2]), atol=1e-12)
+        px, z = virtual_features(kinematics.X_WC(q), p_WM, F_PX)
+        np.testing.assert_allclose(px, features, atol=1e-9)
+        np.testing.assert_allclose(z, depths, atol=1e-12)
+
+
+def test_search_runs_the_law_on_the_predicted_features_then_stops(kinematics):
+    """Invalid features, p̂ = the markers' midpoint: the tracking command, bounded, searching."""
+    rng = np.random.default_rng(23)
+    params = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
+    q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
+    p_dot, p_hat = np.array([0.3, -0.2, 0.0]), 0.5 * (p_W1 + p_W2)
+    common = (params, kinematics, q)
+    tracked = compute_kinematic_command(
+        *common, features, np.ones(2), depths, p_dot, np.zeros(2), LIMITS
+    )
+    lost = (np.full(4, np.nan), np.zeros(2), np.full(2, np.nan), p_dot, np.zeros(2), LIMITS)
+    search = compute_kinematic_command(*common, *lost, p_hat, lost_time_s=1.0)
+    assert search.searching and not search.stopped
+    np.testing.assert_allclose(search.v_c, tracked.v_c, rtol=1e-9, atol=1e-12)
+    assert np.all(np.abs(search.v_c) <= LIMITS * (1 + 1e-12))
+    assert np.all(np.isnan(search.xi_px))  # no measurement
+    # Timed out, no estimate, or the prediction behind the camera: a safe stop.
+    X_WC = kinematics.X_WC(q)
+    behind = X_WC.multiply(np.array([0.0, 0.0, -1.0]))
+    for p, t in ((p_hat, params.search_time_s + 0.04), (np.full(3, np.nan), 0.0), (behind, 0.0)):
+        cmd = compute_kinematic_command(*common, *lost, p, lost_time_s=t)
+        assert cmd.stopped and not cmd.searching
+        np.testing.assert_array_equal(cmd.v_c, np.zeros(5))
+
+
+def test_leaf_system_searches_for_search_time_s_then_stops_and_resumes(kinematics):
+    rng = np.random.default_rng(24)
+    params = KinematicControllerParams(
+        theta_d=list(kinematics.optimal_arm_angles()), rate_hz=25.0, search_time_s=0.2
+    )
+    system, context, _ = _make_controller(kinematics, params)
+    q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
+    p_hat = 0.5 * (p_W1 + p_W2)
+    system.GetInputPort("target_p_W_hat").FixValue(context, p_hat)
+    _fix_inputs(system, context, q, features, [1.0, 0.0], depths, np.zeros(3), np.zeros(2))
+    flags = []
+    for _ in range(8):
+        _update(system, context)
+        flags.append(
+            [_output(system, context, n)[0] for n in ("searching", "stopped", "lost_time_s")]
+        )
+    flags = np.array(flags)
+    # 0.2 s at 25 Hz: the updates at lost times 0.04 … 0.20 s search, the later ones stop.
+    np.testing.assert_allclose(flags[:, 2], 0.04 * np.arange(1, 9), rtol=1e-12)
+    np.testing.assert_array_equal(flags[:, 0], [1, 1, 1, 1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(flags[:, 1], 1 - flags[:, 0])
+    np.testing.assert_array_equal(_output(system, context, "v_c"), np.zeros(5))
+    system.GetInputPort("valid").FixValue(context, np.ones(2))  # back in view
+    _update(system, context)
+    assert _output(system, context, "searching")[0] == 0.0
+    assert _output(system, context, "stopped")[0] == 0.0
+    assert _output(system, context, "lost_time_s")[0] == 0.0
+    assert np.linalg.norm(_output(system, context, "v_c")) > 0
+
+
+# --------------------------------------------------------------------------------------------
 # Parameters
 # --------------------------------------------------------------------------------------------
 
@@ -493,6 +613,8 @@ def test_single_valid_flag(kinematics):
         ("focal_px", -1.0, r"kinematic\.focal_px must be > 0"),
         ("rate_hz", 0.0, r"kinematic\.rate_hz must be > 0"),
         ("damping", 0.0, r"kinematic\.damping must be > 0"),
+        ("search_time_s", -1.0, r"kinematic\.search_time_s must be >= 0"),
+        ("search_min_depth_m", 0.0, r"kinematic\.search_min_depth_m must be > 0"),
     ],
 )
 def test_bad_parameters_name_the_field(field, value, message):

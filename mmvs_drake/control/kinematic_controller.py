@@ -43,6 +43,33 @@ Above the threshold it is the exact weighted right inverse (J J# = I). Under
 damping the primary task is tracked only approximately and ``I − J# J`` leaks
 a little of v0 into the image (the usual DLS trade-off).
 
+Bounded command
+---------------
+The command is bounded by the robot's velocity limits (``robot_limits().velocity``,
+passed in) with ONE factor for the whole vector (:func:`bound_velocity`)::
+
+    v_c ← s v_c,   s = min(1, min_i limit_i / |v_c,i|)
+
+so every component is within its limit and the direction of v_c (hence the
+commanded image motion J v_c, including the target-velocity term J_o ʷṗ̂) is
+kept; only the speed along it drops. ``primary`` and ``secondary`` are scaled
+by the same s, so v_c = primary + secondary still holds.
+
+Target loss and search
+----------------------
+When the features are invalid (the target left the view), the controller
+searches for ``search_time_s``: it predicts the markers from the α-β
+estimator's coasting estimate ʷp̂ of the target (the markers' midpoint,
+marker 1 at +h/2 and marker 2 at −h/2 on the vertical mast,
+:func:`predicted_marker_points`), projects them into the camera with the
+current ``X_WC(q)`` (:func:`virtual_features`) and runs the same bounded law (9)
+on these virtual features and depths, with ʷṗ̂ as the target velocity. The
+camera thus turns (and the platform drives) towards where the target should
+be. The search ends in a safe stop (v_c = 0) after ``search_time_s``, or at
+once if there is no estimate (ʷp̂ not finite) or a predicted marker is not at
+least ``search_min_depth_m`` in front of the camera. Valid features resume
+normal tracking at the next update.
+
 Frames and orders: ``J_g`` is [linear; angular] in W (columns for
 ``v = [u, ω, θ̇1, θ̇2, θ̇3]``), the image Jacobian acts on the camera's
 [v_C; w_C] expressed in C, and ᶜR_w = R_CW.
@@ -64,9 +91,12 @@ from mmvs_drake.checks import (
     require_size,
 )
 from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_V
+from mmvs_drake.robot.limits import robot_limits
+from mmvs_drake.robot.models import MARKER_SEPARATION_M
 from mmvs_drake.vision.projection import (
     NUM_FEATURES,
     NUM_MARKERS,
+    project,
     select_features,
     stack_image_jacobians,
     stack_target_jacobians,
@@ -274,6 +304,58 @@ def normalized_visual_jacobians(
     return J / f_px, J_o / f_px
 
 
+def velocity_scale(v: np.ndarray, limits: np.ndarray) -> float:
+    """The one factor ``s = min(1, min_i limit_i / |v_i|)`` that brings v within its limits.
+
+    Parameters
+    ----------
+    v : (n,) velocity (units of the limits, e.g. m/s, rad/s).
+    limits : (n,) bounds of |v_i|, > 0 (``np.inf`` for an unbounded component).
+    """
+    v = np.abs(np.asarray(v, dtype=float).reshape(-1))
+    limits = np.asarray(limits, dtype=float).reshape(-1)
+    if v.shape != limits.shape:
+        raise ValueError(f"v and limits must have the same size, got {v.size} and {limits.size}")
+    over = v > limits
+    if not np.any(over):
+        return 1.0
+    return float(np.min(limits[over] / v[over]))
+
+
+def bound_velocity(v: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(s v, s)`` with s of :func:`velocity_scale`: within the limits, parallel to v."""
+    s = velocity_scale(v, limits)
+    return s * np.asarray(v, dtype=float).reshape(-1), s
+
+
+def predicted_marker_points(p_W_hat: np.ndarray, separation_m: float) -> np.ndarray:
+    """(2, 3) predicted marker positions in W (m): ʷp̂ ± [0, 0, h/2], marker 1 (upper) first.
+
+    ʷp̂ is the markers' midpoint (``mmvs_drake.vision.reconstruction.target_point``)
+    and the markers sit on a vertical mast, h = ``separation_m`` apart.
+    """
+    p = np.asarray(p_W_hat, dtype=float).reshape(3)
+    half = np.array([0.0, 0.0, 0.5 * float(separation_m)])
+    return np.vstack([p + half, p - half])
+
+
+def virtual_features(X_WC, p_WM: np.ndarray, f_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where points of W would appear in the camera: ``([u1, v1, u2, v2] (px), ᶜz (m))``.
+
+    Parameters
+    ----------
+    X_WC : RigidTransform, pose of the camera frame C in W.
+    p_WM : (r, 3) points in W (m).
+    f_px : focal length (px).
+
+    The pixels are :func:`mmvs_drake.vision.projection.project` of ᶜp = X_CW ʷp,
+    with no image-size check (they may lie outside the image); a point with
+    ᶜz ≤ 0 gives a meaningless pixel, which the caller must refuse by its depth.
+    """
+    p_CM = (X_WC.inverse().multiply(np.asarray(p_WM, dtype=float).reshape(-1, 3).T)).T
+    return project(p_CM, f_px).reshape(-1), p_CM[:, 2].copy()
+
+
 # --------------------------------------------------------------------------------------------
 # Parameters
 # --------------------------------------------------------------------------------------------
@@ -325,6 +407,17 @@ class KinematicControllerParams:
     use_obstacle_avoidance : use ``[−u_obs, ω_obs]`` from the ``obstacle_v``
         port in v0 (else 0).
     use_manipulability : use ``k_v(θd − θ)`` in v0 (else 0).
+    search_time_s : how long (s) after the features become invalid the
+        controller searches for the target with the virtual features of the
+        estimator's prediction before it stops (0: stop at once, the old
+        behaviour). Default 3 s: at the default L_K the saturated law turns the
+        camera by at most about f·L_K = 82 px/s ≈ 0.15 rad/s of image motion
+        per feature on its own, plus the feed-forward of ʷṗ̂, so a target that
+        just left a 640 px image is back in view well within 3 s if the
+        prediction holds; longer, and the α-β straight-line prediction of a
+        manoeuvring target is no longer worth following.
+    search_min_depth_m : a predicted marker closer than this in front of the
+        camera (or behind it) ends the search in a stop (m).
     """
 
     W: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0])
@@ -342,6 +435,8 @@ class KinematicControllerParams:
     damping: float = 0.01
     use_obstacle_avoidance: bool = True
     use_manipulability: bool = True
+    search_time_s: float = 3.0
+    search_min_depth_m: float = 0.2
 
     def __post_init__(self) -> None:
         self.validate()
@@ -361,6 +456,8 @@ class KinematicControllerParams:
         require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
         require_nonnegative(f"{prefix}.damping_threshold", self.damping_threshold)
         require_nonnegative(f"{prefix}.damping", self.damping)
+        require_nonnegative(f"{prefix}.search_time_s", self.search_time_s)
+        require_positive(f"{prefix}.search_min_depth_m", self.search_min_depth_m)
         if self.damping_threshold > 0 and self.damping <= 0:
             raise ValueError(
                 f"{prefix}.damping must be > 0 when {prefix}.damping_threshold > 0, "
@@ -375,7 +472,13 @@ class KinematicControllerParams:
 
 @dataclass
 class KinematicCommand:
-    """Everything one update of the controller computes (held in the discrete state)."""
+    """Everything one update of the controller computes (held in the discrete state).
+
+    ``v_c``, ``primary``, ``secondary`` are after the bound (``scale`` = s of
+    :func:`velocity_scale`, 1 when nothing was limited). ``searching``: v_c
+    comes from the virtual features of the predicted target; ``stopped``: the
+    safe stop (v_c = 0), never both.
+    """
 
     v_c: np.ndarray
     primary: np.ndarray
@@ -387,6 +490,29 @@ class KinematicCommand:
     xi_px: np.ndarray
     xi_tilde_px: np.ndarray
     stopped: bool
+    searching: bool = False
+    scale: float = 1.0
+
+
+def _all_finite(*arrays) -> bool:
+    return all(bool(np.all(np.isfinite(x))) for x in arrays)
+
+
+def features_usable(valid: np.ndarray, features_px: np.ndarray, depths_m: np.ndarray) -> bool:
+    """The features can be tracked: every marker valid, finite pixels, finite depths > 0."""
+    depths_m = np.asarray(depths_m, dtype=float)
+    return (
+        bool(np.all(np.asarray(valid) > 0.5))
+        and _all_finite(features_px, depths_m)
+        and bool(np.all(depths_m > 0))
+    )
+
+
+def _stop(arm_w: float) -> KinematicCommand:
+    nan3, zero5 = np.full(NUM_FEATURES, np.nan), np.zeros(NUM_V)
+    return KinematicCommand(
+        zero5, zero5, zero5, np.nan, arm_w, np.nan, 0.0, nan3, nan3, stopped=True
+    )
 
 
 def compute_kinematic_command(
@@ -398,37 +524,54 @@ def compute_kinematic_command(
     depths_m: np.ndarray,
     p_dot_hat_W: np.ndarray,
     obstacle_v: np.ndarray,
+    velocity_limits: np.ndarray | None = None,
+    target_p_W_hat: np.ndarray | None = None,
+    lost_time_s: float = np.inf,
+    marker_separation_m: float = MARKER_SEPARATION_M,
 ) -> KinematicCommand:
     """One evaluation of eq. (9) from the controller's inputs (see :class:`KinematicController`).
 
-    Safe stop: if any marker is invalid (``valid < 0.5``), or q, the
-    features, the depths, ʷṗ̂ (or ``obstacle_v`` when used) are not finite, or a
-    depth is ≤ 0, the command is ``v_c = 0`` and the image diagnostics
-    (ξ, ξ̃, w, condition number) are NaN (no measurement). The arm's
-    manipulability only needs q.
+    Tracking: all markers valid (``valid >= 0.5``), finite features, depths > 0.
+    Search (module docstring): the features are not usable, ``lost_time_s``
+    (s since they were last usable, counting this update) is at most
+    ``params.search_time_s`` and ʷp̂ = ``target_p_W_hat`` (m, W) is finite:
+    eq. (9) on :func:`virtual_features` of :func:`predicted_marker_points`;
+    the image diagnostics (ξ, ξ̃, w, condition number) are then NaN (no
+    measurement). Safe stop otherwise, or if q, ʷṗ̂ (or ``obstacle_v`` when
+    used) are not finite: ``v_c = 0`` and NaN diagnostics. The arm's
+    manipulability only needs q. ``velocity_limits`` (5): the bound of
+    :func:`bound_velocity` (None: unbounded).
     """
     q = np.asarray(q, dtype=float).reshape(-1)
     features_px = np.asarray(features_px, dtype=float).reshape(-1)
     depths_m = np.asarray(depths_m, dtype=float).reshape(-1)
     p_dot_hat_W = np.asarray(p_dot_hat_W, dtype=float).reshape(-1)
     obstacle_v = np.asarray(obstacle_v, dtype=float).reshape(-1)
-    arm_w = kinematics.arm_manipulability(q[3:6]) if np.all(np.isfinite(q)) else float("nan")
-    needed = [q, features_px, depths_m, p_dot_hat_W]
-    if params.use_obstacle_avoidance:
-        needed.append(obstacle_v)
-    ok = (
-        bool(np.all(np.asarray(valid) > 0.5))
-        and all(np.all(np.isfinite(x)) for x in needed)
-        and bool(np.all(depths_m > 0))
-    )
-    if not ok:
-        nan3, zero5 = np.full(NUM_FEATURES, np.nan), np.zeros(NUM_V)
-        return KinematicCommand(
-            zero5, zero5, zero5, np.nan, arm_w, np.nan, 0.0, nan3, nan3, stopped=True
+    arm_w = kinematics.arm_manipulability(q[3:6]) if _all_finite(q) else float("nan")
+    needed = [q, p_dot_hat_W] + ([obstacle_v] if params.use_obstacle_avoidance else [])
+    if not _all_finite(*needed):
+        return _stop(arm_w)
+    limits = np.full(NUM_V, np.inf) if velocity_limits is None else velocity_limits
+    if features_usable(valid, features_px, depths_m):
+        return _command_from_valid_inputs(
+            params, kinematics, q, features_px, depths_m, p_dot_hat_W, obstacle_v, arm_w, limits
         )
-    return _command_from_valid_inputs(
-        params, kinematics, q, features_px, depths_m, p_dot_hat_W, obstacle_v, arm_w
+    if lost_time_s > params.search_time_s or target_p_W_hat is None:
+        return _stop(arm_w)
+    if not _all_finite(target_p_W_hat):
+        return _stop(arm_w)
+    p_WM = predicted_marker_points(target_p_W_hat, marker_separation_m)
+    virtual_px, virtual_z = virtual_features(kinematics.X_WC(q), p_WM, params.focal_px)
+    if not np.all(virtual_z >= params.search_min_depth_m):
+        return _stop(arm_w)
+    command = _command_from_valid_inputs(
+        params, kinematics, q, virtual_px, virtual_z, p_dot_hat_W, obstacle_v, arm_w, limits
     )
+    nan3 = np.full(NUM_FEATURES, np.nan)
+    command.xi_px, command.xi_tilde_px = nan3, nan3.copy()
+    command.manipulability, command.condition_number = np.nan, np.nan
+    command.searching = True
+    return command
 
 
 def _command_from_valid_inputs(
@@ -440,8 +583,9 @@ def _command_from_valid_inputs(
     p_dot_hat_W: np.ndarray,
     obstacle_v: np.ndarray,
     arm_w: float,
+    limits: np.ndarray,
 ) -> KinematicCommand:
-    """Eq. (9) and its diagnostics for inputs :func:`compute_kinematic_command` accepted."""
+    """Eq. (9), bounded, and its diagnostics for accepted inputs (features real or virtual)."""
     f = float(params.focal_px)
     R_CW = kinematics.X_WC(q).rotation().inverse().matrix()
     J_n, J_o_n = normalized_visual_jacobians(
@@ -459,11 +603,12 @@ def _command_from_valid_inputs(
         J_n, J_o_n, p_dot_hat_W, xi_tilde / f, v0, W, params.K, params.L_K, params.D,
         params.L_D, params.damping_threshold, params.damping,
     )  # fmt: skip
+    v_c, scale = bound_velocity(v_c, limits)
     sigma_min = float(np.linalg.svd(J_n / np.sqrt(W), compute_uv=False)[-1])
     return KinematicCommand(
         v_c,
-        primary,
-        secondary,
+        scale * primary,
+        scale * secondary,
         manipulability(J_n),
         arm_w,
         condition_number(J_n),
@@ -471,11 +616,12 @@ def _command_from_valid_inputs(
         xi,
         xi_tilde,
         stopped=False,
+        scale=scale,
     )
 
 
 class KinematicController(LeafSystem):
-    """Eq. (9) as a discrete Drake system at ``params.rate_hz``.
+    """Eq. (9), bounded, with the target search, as a discrete Drake system at ``params.rate_hz``.
 
     Input ports
     -----------
@@ -486,20 +632,27 @@ class KinematicController(LeafSystem):
     depths_m : (2) ᶜz of the markers (m), from the vision reconstructor.
     target_v_W_hat : (3) estimated velocity ʷṗ̂ of the target (m/s, in W),
         shared by both markers.
+    target_p_W_hat : (3) estimated position ʷp̂ of the markers' midpoint (m, in
+        W), the estimator's prediction while it coasts; used only to search
+        (may be left unconnected: no search, a stop at once).
     obstacle_v : (2) ``[u_obs, ω_obs]`` (m/s, rad/s) of the obstacle avoidance;
         may be left unconnected (read as zero).
 
     Output ports (all held in the discrete state, updated at the same event)
     ------------------------------------------------------------------------
-    v_c : (5) commanded ``[u, ω, θ̇1, θ̇2, θ̇3]``; 0 in a safe stop.
-    v_c_primary, v_c_secondary : (5) the two terms of eq. (9).
+    v_c : (5) commanded ``[u, ω, θ̇1, θ̇2, θ̇3]``, within ``velocity_limits``;
+        0 in a safe stop.
+    v_c_primary, v_c_secondary : (5) the two terms of eq. (9) (bounded with v_c).
+    v_c_scale : (1) the factor s of the bound (1: not limited).
     manipulability : (1) w = sqrt(det(J Jᵀ)) of the normalized visual
         Jacobian J/f (3×5; multiply by f³ for the pixel J).
     arm_manipulability : (1) the arm's w (``RobotKinematics.arm_manipulability``).
     condition_number : (1) of J (scale invariant).
     dls_damping_squared : (1) λ² of the damped pseudo-inverse (0 = undamped).
     xi_px, xi_tilde_px : (3) ξ = [u1, v1, v2] and ξ̃ = ξd − ξ (px).
-    stopped : (1) 1.0 when the safe stop is active.
+    searching : (1) 1.0 while the target is searched for (features invalid).
+    stopped : (1) 1.0 when the safe stop is active (not searching).
+    lost_time_s : (1) time since the features were last valid (s; 0 while tracking).
 
     Parameters
     ----------
@@ -507,71 +660,98 @@ class KinematicController(LeafSystem):
     kinematics : object with ``X_WC(q)``, ``camera_jacobian(q)`` and
         ``arm_manipulability(theta)`` (``mmvs_drake.robot.kinematics.RobotKinematics``).
     num_valid : size of the ``valid`` port, 2 or 1.
+    velocity_limits : (5) bounds of |v_c| (m/s, rad/s…); default
+        ``robot_limits().velocity``.
+    marker_separation_m : distance of the markers on the mast (m), to predict them.
     """
 
-    def __init__(self, params: KinematicControllerParams, kinematics, num_valid: int = 2):
+    def __init__(
+        self,
+        params: KinematicControllerParams,
+        kinematics,
+        num_valid: int = 2,
+        velocity_limits: np.ndarray | None = None,
+        marker_separation_m: float = MARKER_SEPARATION_M,
+    ):
         super().__init__()
         params.validate()
         if num_valid not in (1, 2):
             raise ValueError(f"num_valid must be 1 or 2, got {num_valid!r}")
+        if velocity_limits is None:
+            velocity_limits = robot_limits().velocity
+        self._limits = np.asarray(velocity_limits, dtype=float).reshape(-1)
+        if self._limits.shape != (NUM_V,) or not np.all(self._limits > 0):
+            raise ValueError(f"velocity_limits must be {NUM_V} values > 0, got {velocity_limits}")
         self._params = params
         self._kinematics = kinematics
+        self._separation = float(marker_separation_m)
         self._q = self.DeclareVectorInputPort("q", 6)
         self._features = self.DeclareVectorInputPort("features_px", 2 * NUM_MARKERS)
         self._valid = self.DeclareVectorInputPort("valid", num_valid)
         self._depths = self.DeclareVectorInputPort("depths_m", NUM_MARKERS)
         self._target_v = self.DeclareVectorInputPort("target_v_W_hat", 3)
+        self._target_p = self.DeclareVectorInputPort("target_p_W_hat", 3)
         self._obstacle_v = self.DeclareVectorInputPort("obstacle_v", 2)
+        self._declare_state()
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            1.0 / params.rate_hz, params.offset_s, self._update
+        )
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
 
+    def _declare_state(self) -> None:
         nan3 = np.full(NUM_FEATURES, np.nan)
         groups = [
             ("v_c", np.zeros(NUM_V)),
             ("v_c_primary", np.zeros(NUM_V)),
             ("v_c_secondary", np.zeros(NUM_V)),
+            ("v_c_scale", np.ones(1)),
             ("manipulability", np.array([np.nan])),
             ("arm_manipulability", np.array([np.nan])),
             ("condition_number", np.array([np.nan])),
             ("dls_damping_squared", np.zeros(1)),
             ("xi_px", nan3),
             ("xi_tilde_px", nan3),
+            ("searching", np.zeros(1)),
             ("stopped", np.ones(1)),
+            ("lost_time_s", np.zeros(1)),
         ]
         self._state = {}
         for name, initial in groups:
             index = self.DeclareDiscreteState(BasicVector(initial))
             self._state[name] = index
             self.DeclareStateOutputPort(name, index)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            1.0 / params.rate_hz, params.offset_s, self._update
-        )
-        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+
+    def _optional(self, port, context: Context, size: int, default: float) -> np.ndarray:
+        return port.Eval(context) if port.HasValue(context) else np.full(size, default)
 
     def _update(self, context: Context, discrete_state) -> EventStatus:
-        obstacle_port = self._obstacle_v
-        obstacle_v = (
-            obstacle_port.Eval(context) if obstacle_port.HasValue(context) else np.zeros(2)
-        )
+        features = self._features.Eval(context)
+        valid = self._valid.Eval(context)
+        depths = self._depths.Eval(context)
+        usable = features_usable(valid, features, depths)
+        previous = context.get_discrete_state(self._state["lost_time_s"]).GetAtIndex(0)
+        lost_time = 0.0 if usable else previous + 1.0 / self._params.rate_hz
         command = compute_kinematic_command(
-            self._params,
-            self._kinematics,
-            self._q.Eval(context),
-            self._features.Eval(context),
-            self._valid.Eval(context),
-            self._depths.Eval(context),
-            self._target_v.Eval(context),
-            obstacle_v,
-        )
+            self._params, self._kinematics, self._q.Eval(context), features, valid, depths,
+            self._target_v.Eval(context), self._optional(self._obstacle_v, context, 2, 0.0),
+            velocity_limits=self._limits,
+            target_p_W_hat=self._optional(self._target_p, context, 3, np.nan),
+            lost_time_s=lost_time, marker_separation_m=self._separation,
+        )  # fmt: skip
         values = {
             "v_c": command.v_c,
             "v_c_primary": command.primary,
             "v_c_secondary": command.secondary,
+            "v_c_scale": [command.scale],
             "manipulability": [command.manipulability],
             "arm_manipulability": [command.arm_manipulability],
             "condition_number": [command.condition_number],
             "dls_damping_squared": [command.damping_squared],
             "xi_px": command.xi_px,
             "xi_tilde_px": command.xi_tilde_px,
+            "searching": [1.0 if command.searching else 0.0],
             "stopped": [1.0 if command.stopped else 0.0],
+            "lost_time_s": [lost_time],
         }
         for name, value in values.items():
             discrete_state.get_mutable_vector(self._state[name]).SetFromVector(value)
