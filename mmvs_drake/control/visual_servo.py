@@ -27,6 +27,7 @@ from mmvs_drake.control.adaptive_compensator import AdaptiveCompensator, Adaptiv
 from mmvs_drake.control.kinematic_controller import KinematicController, KinematicControllerParams
 from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidance, ObstacleAvoidanceParams
 from mmvs_drake.robot.kinematics import RobotKinematics
+from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.vision.estimator import AlphaBetaEstimator, AlphaBetaParams
 from mmvs_drake.vision.reconstruction import ReconstructionParams, TargetReconstructor
 
@@ -51,6 +52,8 @@ CONTROLLER_OUTPUTS = {
     "visual_manipulability": ("kinematic_controller", "manipulability"),
     "condition_number": ("kinematic_controller", "condition_number"),
     "stopped": ("kinematic_controller", "stopped"),
+    "searching": ("kinematic_controller", "searching"),
+    "v_c_scale": ("kinematic_controller", "v_c_scale"),
     "target_p_W_hat": ("alpha_beta_estimator", "p_W_hat"),
     "target_v_W_hat": ("alpha_beta_estimator", "v_W_hat"),
     "coasting": ("alpha_beta_estimator", "coasting"),
@@ -95,7 +98,13 @@ def make_visual_servo_controller(
     )
     avoidance = builder.AddNamedSystem("obstacle_avoidance", ObstacleAvoidance(params.avoidance))
     controller = builder.AddNamedSystem(
-        "kinematic_controller", KinematicController(params.kinematic, kinematics)
+        "kinematic_controller",
+        KinematicController(
+            params.kinematic,
+            kinematics,
+            velocity_limits=robot_limits().velocity,
+            marker_separation_m=params.reconstruction.marker_separation_m,
+        ),
     )
     compensator = builder.AddNamedSystem(
         "adaptive_compensator", AdaptiveCompensator(params.adaptive)
@@ -122,6 +131,7 @@ def make_visual_servo_controller(
     connect(reconstructor.GetOutputPort("valid"), estimator.GetInputPort("valid"))
     connect(reconstructor.GetOutputPort("depths_m"), controller.GetInputPort("depths_m"))
     connect(estimator.GetOutputPort("v_W_hat"), controller.GetInputPort("target_v_W_hat"))
+    connect(estimator.GetOutputPort("p_W_hat"), controller.GetInputPort("target_p_W_hat"))
     connect(avoidance.GetOutputPort("obstacle_v"), controller.GetInputPort("obstacle_v"))
     connect(controller.GetOutputPort("v_c"), compensator.GetInputPort("v_c"))
     for name, (block, port) in CONTROLLER_OUTPUTS.items():
