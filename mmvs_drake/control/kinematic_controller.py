@@ -556,7 +556,7 @@ def compute_kinematic_command(
         return _command_from_valid_inputs(
             params, kinematics, q, features_px, depths_m, p_dot_hat_W, obstacle_v, arm_w, limits
         )
-    if lost_time_s > params.search_time_s or target_p_W_hat is None:
+    if lost_time_s > params.search_time_s + 1e-9 or target_p_W_hat is None:
         return _stop(arm_w)
     if not _all_finite(target_p_W_hat):
         return _stop(arm_w)
@@ -729,8 +729,9 @@ class KinematicController(LeafSystem):
         valid = self._valid.Eval(context)
         depths = self._depths.Eval(context)
         usable = features_usable(valid, features, depths)
+        rate = self._params.rate_hz
         previous = context.get_discrete_state(self._state["lost_time_s"]).GetAtIndex(0)
-        lost_time = 0.0 if usable else previous + 1.0 / self._params.rate_hz
+        lost_time = 0.0 if usable else (round(previous * rate) + 1) / rate  # whole frames
         command = compute_kinematic_command(
             self._params, self._kinematics, self._q.Eval(context), features, valid, depths,
             self._target_v.Eval(context), self._optional(self._obstacle_v, context, 2, 0.0),
