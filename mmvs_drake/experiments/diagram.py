@@ -48,6 +48,8 @@ SIGNALS = {
     "visual_manipulability": ("visual_servo_controller", "visual_manipulability"),
     "condition_number": ("visual_servo_controller", "condition_number"),
     "stopped": ("visual_servo_controller", "stopped"),
+    "searching": ("visual_servo_controller", "searching"),
+    "v_c_scale": ("visual_servo_controller", "v_c_scale"),
     "target_p_hat": ("visual_servo_controller", "target_p_W_hat"),
     "target_v_hat": ("visual_servo_controller", "target_v_W_hat"),
     "coasting": ("visual_servo_controller", "coasting"),

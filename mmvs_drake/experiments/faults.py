@@ -29,7 +29,6 @@ from typing import Optional
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
-from mmvs_drake.experiments.metrics import final_max_abs_feature_error
 from mmvs_drake.robot.limits import robot_limits
 
 #: The shipped catalogue.
@@ -107,6 +106,18 @@ def load_catalogue(path: str | Path = CATALOGUE_FILE) -> FaultCatalogue:
     return catalogue
 
 
+def final_error_over_valid_frames(signals: dict, window_s: float = 2.0) -> float | None:
+    """max |ξ̃| (px) over the frames seen in the last ``window_s``; None when fewer than half
+    of them were seen (a camera that drops frames is judged on the frames it delivers)."""
+    t = signals["t"]
+    last = t >= t[-1] - window_s
+    error = np.abs(np.asarray(signals["xi_d"])[None, :] - np.asarray(signals["xi"])[last])
+    seen = np.all(np.isfinite(error), axis=1) & (np.asarray(signals["xi_valid"])[last] > 0.5)
+    if np.count_nonzero(seen) < 0.5 * np.count_nonzero(last):
+        return None
+    return float(np.max(error[seen]))
+
+
 def _stop_time(signals: dict) -> float | None:
     """Start (s) of the final stretch where the controller has given the target up."""
     stopped = np.asarray(signals.get("stopped", np.zeros(len(signals["t"])))) > 0.5
@@ -165,8 +176,8 @@ def judge(signals: dict, scenario, case: FaultCase, mild_bound_px: float) -> dic
         and row["chi_hat_in_box"]
     )
     bound = mild_bound_px if case.level == "mild" else case.bound_px
-    error = final_max_abs_feature_error(signals)
-    row.update(final_error_px=None if not np.isfinite(error) else float(error), bound_px=bound)
+    error = final_error_over_valid_frames(signals)
+    row.update(final_error_px=error, bound_px=bound)
     stop = _stop_time(signals)
     row["stopped_at_s"] = stop
     row["recovered"] = _recovered(signals)

@@ -148,6 +148,8 @@ _SCALAR_SIGNALS = (
     "visual_manipulability",
     "condition_number",
     "stopped",
+    "searching",
+    "v_c_scale",
     "coasting",
     "laser_distance",
 )

@@ -195,6 +195,21 @@ def frame_faults(
     return features.reshape(-1), valid
 
 
+#: Smallest image area (px) of a detectable marker: the default of the rendered
+#: camera's ``DetectorParams.min_area_px``, and the geometric camera does not see a
+#: marker it could not detect (beyond about 8.5 m at f = 550 px).
+DETECTOR_MIN_AREA_PX = 12
+
+
+def marker_image_area_px(z_m: np.ndarray, f_px: float) -> np.ndarray:
+    """Image area (px) of a marker of radius ``MARKER_RADIUS_M`` at depths ᶜz (m), π(f R/ᶜz)²;
+    0 behind the camera."""
+    z = np.asarray(z_m, dtype=float)
+    with np.errstate(divide="ignore"):
+        radius = np.where(z > 0, f_px * MARKER_RADIUS_M / np.where(z > 0, z, 1.0), 0.0)
+    return np.pi * radius**2
+
+
 def geometric_camera_frame(
     R_WC: np.ndarray,
     p_WC: np.ndarray,
@@ -220,8 +235,9 @@ def geometric_camera_frame(
     features_px : (2r,) ``[u1, v1, u2, v2, …]`` (px) with noise; NaN for an
         invalid marker.
     valid : (r,) 1.0 if the marker is seen, else 0.0. Validity is decided on the
-        noise-free geometry: behind the camera (ᶜz <= min_depth_m) or outside
-        the image (|u| > width/2 or |v| > height/2), or, with ``params.occlusion``,
+        noise-free geometry: behind the camera (ᶜz <= min_depth_m), outside
+        the image (|u| > width/2 or |v| > height/2), too far to be detected (its
+        image smaller than the detector's ``min_area_px``), or, with ``params.occlusion``,
         hidden behind an occluder or another marker.
     """
     r = params.num_markers
@@ -229,6 +245,7 @@ def geometric_camera_frame(
     R_WC = np.asarray(R_WC, dtype=float).reshape(3, 3)
     p_CM = (p_WM - np.asarray(p_WC, dtype=float).reshape(1, 3)) @ R_WC  # rows R_CW (p_WM − p_WC)
     seen = visible(p_CM, params.focal_px, params.width_px, params.height_px, params.min_depth_m)
+    seen &= marker_image_area_px(p_CM[:, 2], params.focal_px) >= DETECTOR_MIN_AREA_PX
     if params.occlusion:
         seen &= ~occluded_markers(p_WC, p_WM, occluders, MARKER_RADIUS_M)
     xi = np.full((r, 2), np.nan)

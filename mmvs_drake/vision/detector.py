@@ -75,7 +75,12 @@ from scipy.spatial import ConvexHull, QhullError
 
 from mmvs_drake.checks import require_nonnegative, require_positive
 from mmvs_drake.robot.models import MARKER_COLORS_RGB, MARKER_RADIUS_M, MARKER_SEPARATION_M
-from mmvs_drake.vision.camera import CameraParams, FeatureCamera, pixel_noise
+from mmvs_drake.vision.camera import (
+    DETECTOR_MIN_AREA_PX,
+    CameraParams,
+    FeatureCamera,
+    pixel_noise,
+)
 
 _EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
 #: Margin (px) of the window around a blob used by :func:`edge_weights`.
@@ -114,7 +119,7 @@ class DetectorParams:
 
     max_color_angle_deg: float = 8.0
     min_value: float = 0.08
-    min_area_px: int = 12
+    min_area_px: int = DETECTOR_MIN_AREA_PX
     min_area_fraction: float = 0.8
     radius_to_separation: float = MARKER_RADIUS_M / MARKER_SEPARATION_M
     reject_border: bool = True

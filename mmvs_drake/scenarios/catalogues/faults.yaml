@@ -1,8 +1,10 @@
 # The fault catalogue of `mmvs faults` (mmvs_drake.experiments.faults): every fault
 # of the scenario data (docs/faults.md) at a mild and a severe level, and the five
 # cases measured before the loop was made safe (level "reported"). Each case is
-# 20 s of Experiment II started on target (xi(0) = xi_d), so that the error bound
-# is about the fault, not about the 60 s convergence from the paper's xi(0).
+# 20 s of Experiment II started on target (xi(0) = xi_d) with the obstacle moved
+# 0.9 m nearer (the platform passes it from 0 to 8 s instead of 8 to 20 s), so that
+# the error bound is about the fault, not about the 60 s convergence from the
+# paper's xi(0) and the slow recovery (time constant 8 s) after the avoidance.
 #
 # Bounds of severe cases (final error = max |xi~| over the last 2 s, 50 frames x 3
 # features): a fault that adds pixel noise of std s adds about 3.5 s to that
@@ -12,6 +14,7 @@ scenario: experiment2
 base_overrides:
   - duration_s=20.0
   - "xi0_px=[0.0, -50.0, 50.0]"
+  - "obstacle_scene.center_xy=[1.5, -0.04]"
 bound_px: 4.0                   # Experiment II's own bound (the paper's)
 cases:
   - name: nominal
