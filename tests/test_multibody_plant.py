@@ -15,6 +15,7 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from mmvs_drake.robot.kinematics import nonholonomic_map
+from mmvs_drake.robot.limits import joint_rate_clamp, robot_limits
 from mmvs_drake.robot.models import add_floor
 from mmvs_drake.robot.multibody_plant import (
     DriveLaw,
@@ -24,15 +25,19 @@ from mmvs_drake.robot.multibody_plant import (
     add_multibody_robot,
     anti_windup_step,
     drive_generalized_force,
+    effort_envelope,
     lateral_velocities,
     lateral_velocity,
     pi_efforts,
     resistance_efforts,
+    stalled_joints,
     unicycle_velocity,
 )
 
 #: The arm near its manipulability optimum, where the servo gains were designed.
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.6155, -1.2310])
+
+LIMITS = robot_limits()
 
 
 # ----------------------------------------------------------------------------------
@@ -111,26 +116,41 @@ def test_drive_law_fast_path_equals_the_reference_functions():
     servo, tires = ServoParams(), TireParams()
     dt = 1e-3
     law = DriveLaw(servo, tires, dt)
-    n_saturated = 0
+    n_saturated = n_clamped = n_stalled = 0
     for _ in range(200):
         x = np.concatenate(
             [rng.normal(size=2), [rng.uniform(-4, 4)], rng.normal(size=3), rng.normal(size=6)]
         )
+        x[3:6] = rng.uniform(-2.7, 2.7, size=3)  # some past their position limits
         v_ref = rng.normal(size=5)
         z = rng.normal(size=5) * 0.2
-        force, z_next = law.evaluate(v_ref, x, z)
+        force, z_next, law_effort, stalled = law.evaluate(v_ref, x, z)
         v = unicycle_velocity(x[:6], x[6:])
-        effort, raw = pi_efforts(
-            v_ref, v, z, servo.kp(), servo.ki(), servo.setpoint_weight, servo.limits()
+        r = v_ref.copy()
+        r[2:] = joint_rate_clamp(
+            x[3:6],
+            v_ref[2:],
+            LIMITS.joint_lower_rad,
+            LIMITS.joint_upper_rad,
+            servo.joint_limit_gain,
         )
-        n_saturated += int(np.sum(np.abs(raw) > servo.limits()))
+        n_clamped += int(np.sum(r != v_ref))
+        lower, upper = effort_envelope(v, LIMITS.effort, LIMITS.no_load_speed)
+        effort, raw = pi_efforts(
+            r, v, z, servo.kp(), servo.ki(), servo.setpoint_weight, upper, lower
+        )
+        n_saturated += int(np.sum((raw > upper) | (raw < lower)))
+        np.testing.assert_allclose(law_effort, effort, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(
             force, drive_generalized_force(x[:6], x[6:], effort, tires), rtol=1e-12, atol=1e-9
         )
         np.testing.assert_allclose(
-            z_next, anti_windup_step(z, v_ref - v, raw, servo.limits(), dt), rtol=1e-12, atol=1e-15
+            z_next, anti_windup_step(z, r - v, raw, upper, dt, lower), rtol=1e-12, atol=1e-15
         )
-    assert n_saturated > 20  # the saturated branches were exercised
+        expected = stalled_joints(effort[2:], raw[2:], v[2:], LIMITS.no_load_speed[2:])
+        np.testing.assert_array_equal(stalled, expected)
+        n_stalled += int(np.sum(expected))
+    assert n_saturated > 20 and n_clamped > 5 and n_stalled > 5  # every branch exercised
 
 
 def test_pi_with_setpoint_weight():
@@ -295,14 +315,24 @@ def test_linear_servo_loop_follows_the_designed_first_order_response(channel, st
     assert np.max(np.abs(v[:, channel] - expected)) < 0.03 * step
 
 
-def test_anti_windup_keeps_a_saturated_step_from_overshooting():
-    params = MultibodyRobotParams(servo=ServoParams(force_limit_u_N=10.0))
-    t, _, v, effort, _, _ = _simulate([0.5, 0, 0, 0, 0], 3.0, params)
-    saturated_s = np.sum(np.abs(effort[:, 0]) >= 10.0 - 1e-9) * params.time_step_s
-    assert saturated_s > 0.3
-    overshoot, settling = _step_metrics(t, v[:, 0], 0.5, 0.02)
-    assert overshoot < 0.01
-    assert settling < 2.0
+def test_anti_windup_keeps_a_saturated_reference_from_winding_up():
+    # 2 s of a reference far beyond the limit (the envelope saturates the effort),
+    # then 0.3 m/s: without anti-windup the integrator would hold u up for seconds.
+    profile = PiecewisePolynomial.ZeroOrderHold([0.0, 2.0, 4.0], np.array([[50.0, 0.3, 0.3]]))
+    five = PiecewisePolynomial.ZeroOrderHold(
+        [0.0, 2.0, 4.0], np.vstack([profile.vector_values([0.0, 2.0, 4.0]), np.zeros((4, 3))])
+    )
+    t, _, v, effort, _, _ = _simulate(five, 4.0)
+    _, upper = effort_envelope(v[:, 0], LIMITS.effort[0], LIMITS.no_load_speed[0])
+    saturated = np.abs(effort[:, 0] - upper) < 1e-9
+    assert np.sum(saturated[t < 2.0]) * 1e-3 > 1.5
+    after = t >= 2.0
+    # The integrator was frozen near 0 (not wound up to ≈ 2 s × 50 m/s): u comes down
+    # at once and settles within 2 % in about a second (it undershoots while the
+    # integrator builds up the 0.055 m that holds 0.3 m/s against the resistance).
+    assert not np.any(saturated[(t > 2.05) & (t < 2.5)] & (effort[(t > 2.05) & (t < 2.5), 0] > 0))
+    _, settling = _step_metrics(t[after] - 2.0, v[after, 0], 0.3, 0.02)
+    assert settling < 1.5, settling
 
 
 def test_lateral_slip_stays_below_1_percent_of_u_plus_1_mm_s_in_a_drive_with_turns():

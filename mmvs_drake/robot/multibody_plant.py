@@ -5,9 +5,22 @@ rad/s) that a commercial mobile manipulator accepts. As on the Pioneer's and
 the Cyton's on-board loops, one PI velocity servo per channel turns it into
 efforts: a forward force ``F_u`` (N, along +x of the platform frame P) and a
 yaw torque ``τ_ω`` (N·m, about +z) on the platform, and the joint torques
-``τ1..3`` (N·m). The efforts are saturated (traction / servo stall limits) and
-the integrators stop integrating while their channel is saturated in the
-direction of the error (conditional-integration anti-windup).
+``τ1..3`` (N·m). The efforts are saturated by the motors' torque–speed
+envelope (:func:`effort_envelope`: the stall effort at rest, falling linearly
+to 0 at the no-load speed, 1.05 × the channel's velocity limit, so that no
+reference drives a channel faster than that) and the integrators stop
+integrating while their channel is saturated in the direction of the error
+(conditional-integration anti-windup). Every limit is the robot's
+(:func:`~mmvs_drake.robot.limits.robot_limits`). The joint rate references are
+clamped towards the joints' position limits
+(:func:`~mmvs_drake.robot.limits.joint_rate_clamp`), and a
+joint servo stalled against a load it cannot carry raises the ``overloaded``
+output (and one warning).
+
+Steady speeds under a reference far above the limit (closed form, the
+envelope against the resistance): u = (F_s − F_c)/(F_s/u_nl + b_u) =
+58/(60/0.735 + 2) = 0.6935 m/s; θ̇1 = τ_s/(τ_s/θ̇_nl + d) = 1.048 rad/s (d the
+joint damping); all ≤ 1.05 × the limits.
 
 The rigid-body dynamics (platform and arm, gravity, the arm's reaction to the
 platform's motion, joint limits, contact with scene obstacles) are those of one
@@ -47,12 +60,14 @@ form m·u·ω/c_lat; that is at most 22 % of the allowed 1 % of |u| + 1 mm/s.
 
 Arm servos and gears
 --------------------
-Each arm joint gets a :class:`~pydrake.multibody.tree.JointActuator` whose
-rotor inertia is the servo's gear-reflected inertia ``ρ²·I_rotor``
-(Dynamixel-like, 200² × 8.7e-8 kg·m² ≈ 3.5e-3 kg·m², comparable to the
-links'). It is part of the mass matrix, as on the real servo, and bounds the
-joint's effective inertia from below, which keeps the explicit velocity loops
-well inside their stability limit in every configuration. The torques
+Each arm joint has the :class:`~pydrake.multibody.tree.JointActuator` that
+Drake's parser makes from the SDF's ``<effort>`` (the joint's stall torque);
+:func:`add_multibody_robot` sets its rotor inertia to the servo's
+gear-reflected inertia ``ρ²·I_rotor`` (Dynamixel-like, 200² × 8.7e-8 kg·m²
+≈ 3.5e-3 kg·m², comparable to the links'). It is part of the mass matrix,
+as on the real servo, and bounds the joint's effective inertia from below,
+which keeps the explicit velocity loops well inside their stability limit in
+every configuration. The torques
 themselves are applied through the plant's applied-generalized-force input
 (the actuation input is fed zeros).
 
@@ -60,7 +75,8 @@ Outputs are what odometry and encoders measure (ideal sensors): ``q`` (6) and
 ``v = [u, ω, θ̇1, θ̇2, θ̇3]`` (5) with ``u = ẋ cos ψ + ẏ sin ψ``, ``ω = ψ̇``.
 
 The mathematics is in plain numpy functions (:func:`unicycle_velocity`,
-:func:`lateral_velocity`, :func:`pi_efforts`, :func:`anti_windup_step`,
+:func:`lateral_velocity`, :func:`effort_envelope`, :func:`pi_efforts`,
+:func:`anti_windup_step`, :func:`stalled_joints`, :func:`overload_timers_step`,
 :func:`resistance_efforts`, :func:`drive_generalized_force`);
 :class:`MultibodyRobotDrive` is the one LeafSystem that calls them once per
 plant step (one output callback, one discrete update).
@@ -68,6 +84,7 @@ plant step (one output callback, one discrete update).
 
 import logging
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -97,6 +114,7 @@ from mmvs_drake.checks import (
     require_size,
 )
 from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_Q, NUM_V
+from mmvs_drake.robot.limits import RobotLimits, robot_limits
 from mmvs_drake.robot.models import ROBOT_JOINTS, add_mobile_manipulator
 
 #: Generalized velocities of the robot's MultibodyPlant, [ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3].
@@ -150,34 +168,42 @@ class ServoParams:
     θ̇1 0.5 rad/s: none, 3 % settling 0.09 s; θ̇2 ±0.3 rad/s: ≤ 1.3 %,
     0.09 s; θ̇3 ±0.3 rad/s: none, 0.10 s.
 
-    Limits: forward force 60 N (≈ 0.47 g on 13 kg, within the tires'
-    traction), yaw torque 15 N·m, joint torques [6, 6, 3] N·m
-    (Dynamixel RX-64 / RX-28 stall torques of a Cyton-class arm).
+    Limits are the robot's, from :func:`~mmvs_drake.robot.limits.robot_limits`
+    (not parameters): stall efforts ``[60 N, 15 N·m, 6, 6, 3 N·m]`` and the
+    motors' torque–speed envelope (:func:`effort_envelope`), and the joints'
+    position limits, towards which
+    :func:`~mmvs_drake.robot.limits.joint_rate_clamp` brings each joint rate
+    reference to 0 with ``joint_limit_gain``.
 
     Attributes
     ----------
     kp_u : float  Proportional gain of the forward-speed loop, N/(m/s).
     ki_u : float  Integral gain of the forward-speed loop, N/m.
-    force_limit_u_N : float  Saturation of the forward force, N.
     kp_w : float  Proportional gain of the yaw-rate loop, N·m/(rad/s).
     ki_w : float  Integral gain of the yaw-rate loop, N·m/rad.
-    torque_limit_w_Nm : float  Saturation of the yaw torque, N·m.
     kp_joints : list[float]  Proportional gains of the joint-rate loops, N·m/(rad/s).
     ki_joints : list[float]  Integral gains of the joint-rate loops, N·m/rad.
-    torque_limits_joints_Nm : list[float]  Saturation of the joint torques, N·m.
     setpoint_weight : float  β in [0, 1] (1: a plain PI). Default 0.5.
+    joint_limit_gain : float
+        k (1/s) of :func:`~mmvs_drake.robot.limits.joint_rate_clamp`: a joint at
+        distance d (rad) from a position limit moves towards it at most k·d. Default 10/s: with the
+        joint loops' 1/a = 25 ms lag the approach is critically damped
+        (k ≤ a/4), and at |θ̇_ref| ≤ 1 rad/s the clamp acts only within 0.1 rad.
+    overload_hold_s : float
+        A joint servo saturated without making way (:func:`stalled_joints`)
+        for longer than this (s) is overloaded.
+        Default 0.5.
     """
 
     kp_u: float = 155.0
     ki_u: float = 470.0
-    force_limit_u_N: float = 60.0
     kp_w: float = 10.7
     ki_w: float = 56.0
-    torque_limit_w_Nm: float = 15.0
     kp_joints: list[float] = field(default_factory=lambda: [1.77, 1.93, 0.57])
     ki_joints: list[float] = field(default_factory=lambda: [35.6, 38.8, 11.7])
-    torque_limits_joints_Nm: list[float] = field(default_factory=lambda: [6.0, 6.0, 3.0])
     setpoint_weight: float = 0.5
+    joint_limit_gain: float = 10.0
+    overload_hold_s: float = 0.5
 
     def __post_init__(self) -> None:
         self.validate()
@@ -186,15 +212,12 @@ class ServoParams:
         """Raise ``ValueError`` naming the field (e.g. ``servo.kp_u must be > 0``)."""
         require_positive(f"{prefix}.kp_u", self.kp_u)
         require_nonnegative(f"{prefix}.ki_u", self.ki_u)
-        require_positive(f"{prefix}.force_limit_u_N", self.force_limit_u_N)
         require_positive(f"{prefix}.kp_w", self.kp_w)
         require_nonnegative(f"{prefix}.ki_w", self.ki_w)
-        require_positive(f"{prefix}.torque_limit_w_Nm", self.torque_limit_w_Nm)
         require_positive_diagonal(f"{prefix}.kp_joints", self.kp_joints, NUM_ARM_JOINTS)
         require_nonnegative_diagonal(f"{prefix}.ki_joints", self.ki_joints, NUM_ARM_JOINTS)
-        require_positive_diagonal(
-            f"{prefix}.torque_limits_joints_Nm", self.torque_limits_joints_Nm, NUM_ARM_JOINTS
-        )
+        require_positive(f"{prefix}.joint_limit_gain", self.joint_limit_gain)
+        require_positive(f"{prefix}.overload_hold_s", self.overload_hold_s)
         require_nonnegative(f"{prefix}.setpoint_weight", self.setpoint_weight)
         if self.setpoint_weight > 1.0:
             raise ValueError(
@@ -208,13 +231,6 @@ class ServoParams:
     def ki(self) -> np.ndarray:
         """Integral gains (5,) in the order of v."""
         return np.array([self.ki_u, self.ki_w, *self.ki_joints], dtype=float)
-
-    def limits(self) -> np.ndarray:
-        """Effort limits (5,): [N, N·m, N·m, N·m, N·m]."""
-        return np.array(
-            [self.force_limit_u_N, self.torque_limit_w_Nm, *self.torque_limits_joints_Nm],
-            dtype=float,
-        )
 
 
 @dataclass
@@ -350,6 +366,28 @@ def lateral_velocities(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
     return -v_plant[:, 0] * np.sin(q[:, 2]) + v_plant[:, 1] * np.cos(q[:, 2])
 
 
+def effort_envelope(
+    v: np.ndarray, stall: np.ndarray, no_load: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The motors' torque–speed envelope: ``(lower, upper)`` effort bounds (5,) at speed v.
+
+    A voltage-limited DC drive with a current (stall) limit, per channel::
+
+        upper = τ_s·clip(1 − v/v_nl, −1, 1),   lower = −τ_s·clip(1 + v/v_nl, −1, 1)
+
+    with τ_s the stall effort and v_nl the no-load speed (units of the channel:
+    N and m/s for u, N·m and rad/s for the others). The effort available in
+    the direction of motion falls linearly from τ_s at rest to 0 at v_nl
+    (back-EMF); against the motion the full τ_s brakes. Beyond v_nl the
+    upper bound is negative: the drive can only brake, so no steady speed
+    exceeds v_nl.
+    """
+    ratio = np.asarray(v, dtype=float) / no_load
+    upper = stall * np.clip(1.0 - ratio, -1.0, 1.0)
+    lower = -stall * np.clip(1.0 + ratio, -1.0, 1.0)
+    return lower, upper
+
+
 def pi_efforts(
     v_ref: np.ndarray,
     v: np.ndarray,
@@ -357,32 +395,58 @@ def pi_efforts(
     kp: np.ndarray,
     ki: np.ndarray,
     beta: float,
-    limits: np.ndarray,
+    upper: np.ndarray,
+    lower: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """PI efforts with set-point weighting, per channel: ``(saturated, unsaturated)`` (5,).
 
     ``unsaturated = kp·(β·v_ref − v) + ki·∫(v_ref − v) dt`` (the ISA form of a PI
-    with set-point weight β), ``saturated = clip(unsaturated, −limit, limit)``
-    (N for u, N·m for the others).
+    with set-point weight β), ``saturated = clip(unsaturated, lower, upper)``
+    (N for u, N·m for the others; ``lower`` defaults to ``−upper``).
     """
+    lower = -np.asarray(upper) if lower is None else lower
     raw = kp * (beta * v_ref - v) + ki * integral
-    return np.clip(raw, -limits, limits), raw
+    return np.clip(raw, lower, upper), raw
 
 
 def anti_windup_step(
     integral: np.ndarray,
     error: np.ndarray,
     unsaturated: np.ndarray,
-    limits: np.ndarray,
+    upper: np.ndarray,
     dt: float,
+    lower: np.ndarray | None = None,
 ) -> np.ndarray:
     """Next value of the servo integrators ``∫e`` by conditional integration.
 
-    A channel integrates ``e·dt`` unless its unsaturated effort exceeds the
-    limit and the error would push it further out (same sign).
+    A channel integrates ``e·dt`` unless its unsaturated effort is outside
+    ``[lower, upper]`` (``lower`` defaults to ``−upper``) and the error would
+    push it further out (same sign).
     """
-    frozen = ((unsaturated > limits) & (error > 0)) | ((unsaturated < -limits) & (error < 0))
+    lower = -np.asarray(upper) if lower is None else lower
+    frozen = ((unsaturated > upper) & (error > 0)) | ((unsaturated < lower) & (error < 0))
     return np.where(frozen, integral, integral + dt * error)
+
+
+def stalled_joints(
+    effort: np.ndarray, unsaturated: np.ndarray, rate: np.ndarray, no_load: np.ndarray
+) -> np.ndarray:
+    """Which joint servos (3, bool) are saturated without making way.
+
+    A servo stalls while its PI asks for more than the envelope gives
+    (``unsaturated ≠ effort``) and the joint does not move in the direction of
+    its effort faster than a tenth of its no-load speed
+    (``sign(τ)·θ̇ < 0.1·θ̇_nl``): holding, or being back-driven, against a load
+    it cannot carry. A joint driven at full speed (the envelope's back-EMF
+    limit) moves with its effort and is not stalled.
+    """
+    saturated = np.abs(unsaturated - effort) > 1e-12
+    return saturated & (np.sign(effort) * rate < 0.1 * no_load)
+
+
+def overload_timers_step(timers: np.ndarray, stalled: np.ndarray, dt: float) -> np.ndarray:
+    """Next stall timers (3, s): each grows by ``dt`` while its joint is stalled, else 0."""
+    return np.where(stalled, np.asarray(timers, dtype=float) + dt, 0.0)
 
 
 def resistance_efforts(u: float, w: float, tires: TireParams) -> tuple[float, float]:
@@ -442,17 +506,25 @@ def drive_generalized_force(
 class DriveLaw:
     """The servo and tire laws evaluated together, fast (Python floats, no numpy).
 
-    The same mathematics as :func:`unicycle_velocity`, :func:`pi_efforts`,
-    :func:`anti_windup_step` and :func:`drive_generalized_force` (the tests
-    check that they agree), fused into one pass because it runs twice per
-    plant step (1 kHz) inside the simulation, where numpy's per-call overhead
-    on 5-vectors would dominate.
+    The same mathematics as ``joint_rate_clamp``, :func:`unicycle_velocity`,
+    :func:`effort_envelope`, :func:`pi_efforts`, :func:`anti_windup_step`,
+    :func:`stalled_joints` and :func:`drive_generalized_force` (the tests check
+    that they agree), fused into one pass because it runs twice per plant step
+    (1 kHz) inside the simulation, where numpy's per-call overhead on 5-vectors
+    would dominate. The limits are ``limits`` (default: :func:`robot_limits`).
     """
 
-    def __init__(self, servo: ServoParams, tires: TireParams, dt: float):
+    def __init__(
+        self, servo: ServoParams, tires: TireParams, dt: float, limits: RobotLimits | None = None
+    ):
+        limits = limits if limits is not None else robot_limits()
         self._kp = [float(k) for k in servo.kp()]
         self._ki = [float(k) for k in servo.ki()]
-        self._lim = [float(k) for k in servo.limits()]
+        self._stall = [float(k) for k in limits.effort]
+        self._no_load = [float(k) for k in limits.no_load_speed]
+        self._lower = [float(k) for k in limits.joint_lower_rad]
+        self._upper = [float(k) for k in limits.joint_upper_rad]
+        self._gain = float(servo.joint_limit_gain)
         self._beta = float(servo.setpoint_weight)
         self._dt = float(dt)
         self._c_lat = float(tires.c_lat)
@@ -465,8 +537,8 @@ class DriveLaw:
 
     def evaluate(
         self, v_ref: np.ndarray, x: np.ndarray, integral: np.ndarray
-    ) -> tuple[list[float], list[float]]:
-        """Generalized force (6) and next integrators (5) for one plant step.
+    ) -> tuple[list[float], list[float], list[float], list[bool]]:
+        """Generalized force (6), next integrators (5), efforts (5), stalls (3) for one step.
 
         Parameters
         ----------
@@ -476,29 +548,37 @@ class DriveLaw:
 
         Returns
         -------
-        ``(force, integral_next)``: ``force`` as :func:`drive_generalized_force`
-        of the saturated efforts; ``integral_next`` as :func:`anti_windup_step`.
+        ``(force, integral_next, effort, stalled)``: ``force`` as
+        :func:`drive_generalized_force` of the efforts ``effort`` (saturated by
+        the envelope at the current speed), the references' joint rates clamped
+        by ``joint_rate_clamp``; ``integral_next`` as
+        :func:`anti_windup_step`; ``stalled`` as :func:`stalled_joints`.
         """
-        r = v_ref.tolist()
         xs = x.tolist()
+        r = self._clamped_references(v_ref.tolist(), xs)
         z = integral.tolist()
         c = math.cos(xs[2])
         s = math.sin(xs[2])
         u = xs[6] * c + xs[7] * s
         v_lat = -xs[6] * s + xs[7] * c
         v = (u, xs[8], xs[9], xs[10], xs[11])
-        kp, ki, lim, beta, dt = self._kp, self._ki, self._lim, self._beta, self._dt
+        kp, ki, beta, dt = self._kp, self._ki, self._beta, self._dt
         effort = [0.0] * 5
         z_next = [0.0] * 5
+        stalled = [False] * 3
         for i in range(5):
             e = r[i] - v[i]
             raw = kp[i] * (beta * r[i] - v[i]) + ki[i] * z[i]
-            if raw > lim[i]:
-                effort[i] = lim[i]
-                z_next[i] = z[i] if e > 0 else z[i] + dt * e
-            elif raw < -lim[i]:
-                effort[i] = -lim[i]
-                z_next[i] = z[i] if e < 0 else z[i] + dt * e
+            ratio = v[i] / self._no_load[i]
+            hi = self._stall[i] * min(max(1.0 - ratio, -1.0), 1.0)
+            lo = -self._stall[i] * min(max(1.0 + ratio, -1.0), 1.0)
+            if raw > hi or raw < lo:
+                effort[i] = hi if raw > hi else lo
+                frozen = (e > 0) if raw > hi else (e < 0)
+                z_next[i] = z[i] if frozen else z[i] + dt * e
+                if i >= 2:
+                    sign = 1.0 if effort[i] > 0 else (-1.0 if effort[i] < 0 else 0.0)
+                    stalled[i - 2] = sign * v[i] < 0.1 * self._no_load[i]
             else:
                 effort[i] = raw
                 z_next[i] = z[i] + dt * e
@@ -507,7 +587,16 @@ class DriveLaw:
         w = xs[8]
         t_z = effort[1] - self._b_w * w - self._t_c * math.tanh(w / self._eps_w)
         force = [c * f_x - s * f_y, s * f_x + c * f_y, t_z, effort[2], effort[3], effort[4]]
-        return force, z_next
+        return force, z_next, effort, stalled
+
+    def _clamped_references(self, r: list[float], xs: list[float]) -> list[float]:
+        """``r`` (5) with the joint rates clamped towards the position limits."""
+        out = list(r)
+        for j in range(3):
+            lo = self._gain * (self._lower[j] - xs[3 + j])
+            hi = self._gain * (self._upper[j] - xs[3 + j])
+            out[2 + j] = min(max(r[2 + j], lo), hi)
+        return out
 
 
 # --------------------------------------------------------------------------------------
@@ -536,9 +625,15 @@ class MultibodyRobotDrive(LeafSystem):
     output ``q`` (6): odometry and encoders ``[x, y, ψ, θ1, θ2, θ3]``.
     output ``v`` (5): ``[u, ω, θ̇1, θ̇2, θ̇3]`` (:func:`unicycle_velocity`).
     output ``servo_effort`` (5): saturated ``[F_u, τ_ω, τ1, τ2, τ3]`` (N, N·m).
+    output ``overloaded`` (1): 1.0 while a joint servo has been stalled
+    (:func:`stalled_joints`: saturated, holding against a load it cannot
+    carry) for more than ``servo.overload_hold_s``, else 0.0. The first time,
+    a Python warning names the joint and the camera link's payload rating.
 
     State: the servo integrators ``∫(v_ref − v) dt`` (5, m and rad), discrete,
-    updated every ``time_step_s`` with conditional-integration anti-windup.
+    updated every ``time_step_s`` with conditional-integration anti-windup;
+    and the overload monitor (4): how long each joint servo has been stalled
+    (3, s) and whether the warning was given (1, 0 or 1).
     """
 
     def __init__(
@@ -550,8 +645,9 @@ class MultibodyRobotDrive(LeafSystem):
         self._tires = params.tires
         self._kp = params.servo.kp()
         self._ki = params.servo.ki()
-        self._limits = params.servo.limits()
+        self._robot_limits = robot_limits()
         self._beta = float(params.servo.setpoint_weight)
+        self._hold_s = float(params.servo.overload_hold_s)
         mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(instance))
         ratio = params.tires.c_lat * self._dt / mass
         if ratio > 1.0:
@@ -571,6 +667,7 @@ class MultibodyRobotDrive(LeafSystem):
         self._v_ref_port = self.DeclareVectorInputPort("v_ref", NUM_V)
         self._state_port = self.DeclareVectorInputPort("robot_state", 2 * NUM_PLANT_V)
         self._z = self.DeclareDiscreteState(NUM_V)
+        self._monitor = self.DeclareDiscreteState(NUM_ARM_JOINTS + 1)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update_integrators)
         self.DeclareVectorOutputPort(
             "generalized_force",
@@ -586,6 +683,9 @@ class MultibodyRobotDrive(LeafSystem):
             NUM_V,
             self._calc_servo_effort,
             prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "overloaded", 1, self._calc_overloaded, prerequisites_of_calc={self.xd_ticket()}
         )
 
     @property
@@ -604,7 +704,10 @@ class MultibodyRobotDrive(LeafSystem):
         v = np.asarray(v, dtype=float)
         f_res, t_res = resistance_efforts(float(v[0]), float(v[1]), self._tires)
         effort = np.array([-f_res, -t_res, *np.asarray(holding_torques, dtype=float)])
-        effort = np.clip(effort, -self._limits, self._limits)
+        lower, upper = effort_envelope(
+            v, self._robot_limits.effort, self._robot_limits.no_load_speed
+        )
+        effort = np.clip(effort, lower, upper)
         needed = effort - self._kp * (self._beta - 1.0) * v
         safe_ki = np.where(self._ki > 0, self._ki, 1.0)
         return np.where(self._ki > 0, needed / safe_ki, 0.0)
@@ -615,18 +718,22 @@ class MultibodyRobotDrive(LeafSystem):
         self.GetMyMutableContextFromRoot(context).SetDiscreteState(0, z)
 
     def _calc_servo_effort(self, context: Context, output: BasicVector) -> None:
-        x = self._state_port.Eval(context)
-        v = unicycle_velocity(x[:NUM_Q], x[NUM_Q:])
-        z = context.get_discrete_state(0).get_value()
-        v_ref = self._v_ref_port.Eval(context)
-        effort, _ = pi_efforts(v_ref, v, z, self._kp, self._ki, self._beta, self._limits)
+        _, _, effort, _ = self._law.evaluate(
+            self._v_ref_port.Eval(context),
+            self._state_port.Eval(context),
+            context.get_discrete_state(0).get_value(),
+        )
         output.SetFromVector(effort)
+
+    def _calc_overloaded(self, context: Context, output: BasicVector) -> None:
+        timers = context.get_discrete_state(1).get_value()[:NUM_ARM_JOINTS]
+        output.SetAtIndex(0, 1.0 if np.any(timers > self._hold_s) else 0.0)
 
     def _calc_generalized_force(self, context: Context, output: BasicVector) -> None:
         v_ref = self._v_ref_port.Eval(context)
         if not np.isfinite(v_ref).all():
             raise ValueError(f"MultibodyRobotDrive: input v_ref must be finite, got {list(v_ref)}")
-        force, _ = self._law.evaluate(
+        force, _, _, _ = self._law.evaluate(
             v_ref, self._state_port.Eval(context), context.get_discrete_state(0).get_value()
         )
         if self._identity_rows:
@@ -637,12 +744,31 @@ class MultibodyRobotDrive(LeafSystem):
             output.SetFromVector(full)
 
     def _update_integrators(self, context: Context, discrete_state: DiscreteValues) -> None:
-        _, z_next = self._law.evaluate(
+        _, z_next, _, stalled = self._law.evaluate(
             self._v_ref_port.Eval(context),
             self._state_port.Eval(context),
             context.get_discrete_state(0).get_value(),
         )
         discrete_state.set_value(0, z_next)
+        monitor = context.get_discrete_state(1).get_value()
+        timers = overload_timers_step(monitor[:NUM_ARM_JOINTS], np.array(stalled), self._dt)
+        warned = monitor[NUM_ARM_JOINTS]
+        over = timers > self._hold_s
+        if warned == 0.0 and np.any(over):
+            warned = 1.0
+            self._warn_overloaded(int(np.argmax(over)))
+        discrete_state.set_value(1, np.append(timers, warned))
+
+    def _warn_overloaded(self, joint: int) -> None:
+        rating = self._robot_limits.payload_rating_kg["camera_link"]
+        warnings.warn(
+            f"robot overloaded: the servo of joint {ROBOT_JOINTS[joint]} has been saturated "
+            f"holding against its load for more than {self._hold_s:g} s "
+            f"(stall torque {self._robot_limits.joint_effort_Nm[joint]:g} N·m); "
+            f"the camera link's payload rating is {rating:g} kg",
+            RuntimeWarning,
+            stacklevel=2,
+        )
 
     def _calc_q(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._state_port.Eval(context)[:NUM_Q])
@@ -735,9 +861,8 @@ def add_multibody_robot(
     plant.RegisterAsSourceForSceneGraph(scene_graph)
     instance = add_mobile_manipulator(plant)
     for name, inertia in zip(ROBOT_JOINTS, params.joint_reflected_inertia_kgm2, strict=True):
-        joint = plant.GetJointByName(name, instance)
-        limit = params.servo.torque_limits_joints_Nm[ROBOT_JOINTS.index(name)]
-        actuator = plant.AddJointActuator(f"{name}_servo", joint, limit)
+        # The SDF's <effort> made this actuator (its effort limit is robot_limits()'s).
+        actuator = plant.GetJointActuatorByName(name, instance)
         actuator.set_default_rotor_inertia(float(inertia))
         actuator.set_default_gear_ratio(1.0)
     if add_scene is not None:
