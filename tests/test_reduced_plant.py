@@ -11,6 +11,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.martins import CHI_P3DX_WITH_LASER, CHI_P3DX_WITHOUT_LASER
 from mmvs_drake.robot.reduced_plant import (
     ReducedPlantParams,
@@ -48,11 +49,16 @@ def test_derivatives_match_martins_and_servo_equations(chi):
     tau = np.array([0.05, 0.1, 0.3])
     robot = ReducedRobot(ReducedPlantParams(chi=list(chi), joint_time_constants_s=list(tau)))
     context = robot.CreateDefaultContext()
+    # Inside the robot's limits, where they do not act (tests/test_limits.py tests them):
+    # joints farther than |θ̇_ref|/k = 0.4 rad from their limits, speeds below the limits.
+    lim = robot_limits()
     for _ in range(20):
+        theta = rng.uniform(lim.joint_lower_rad + 0.45, lim.joint_upper_rad - 0.45)
         x = np.concatenate(
-            [rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi, 4), rng.uniform(-1.5, 1.5, 5)]
+            [rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi, 1), theta]
+            + [rng.uniform(-1.0, 1.0, 5) * lim.velocity]
         )
-        v_ref = rng.uniform(-1.0, 1.0, 5)
+        v_ref = rng.uniform(-1.0, 1.0, 5) * lim.velocity
         context.SetContinuousState(x)
         robot.get_input_port().FixValue(context, v_ref)
         xdot = robot.EvalTimeDerivatives(context).CopyToVector()

@@ -17,8 +17,17 @@ the floor, ψ the yaw about +z). Written as eq. (2), ``M̄ v̇ + C̄(v) v = v_re
 with ``M̄ = diag(θ1, θ2, τ1, τ2, τ3)`` and ``C̄(v) = blkdiag([[θ4, −θ3 ω],
 [θ5 ω, θ6]], I₃)``; Ḡ = 0 (planar platform, servoed joints).
 
+The robot's limits (:func:`~mmvs_drake.robot.limits.robot_limits`) hold as on
+the multibody robot (:func:`bounded_references`, :func:`bounded_derivatives`):
+the references are saturated at the channels' no-load speeds (1.05 × the
+velocity limits) and the joint rates clamped towards the position limits
+(:func:`~mmvs_drake.robot.limits.joint_rate_clamp`); a velocity state at its
+no-load speed does not grow further (the Martins platform's steady speed is
+``u_ref/θ4``, above u_ref when θ4 < 1), and a joint at a position limit does not
+move past it.
+
 The geometry (camera pose, collision) is added around this system by
-``mmvs_drake.robot.plants``; this module stays self-contained.
+``mmvs_drake.robot.plants``.
 """
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
@@ -31,8 +40,9 @@ import numpy as np
 import yaml
 from pydrake.systems.framework import BasicVector, Context, ContinuousStateIndex, LeafSystem
 
-from mmvs_drake.checks import require_size
+from mmvs_drake.checks import require_positive, require_size
 from mmvs_drake.robot.dimensions import NUM_Q, NUM_V
+from mmvs_drake.robot.limits import RobotLimits, joint_rate_clamp, robot_limits
 from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, martins_accel, validate_chi
 from mmvs_drake.robot.models import resolve_url
 
@@ -63,11 +73,16 @@ class ReducedPlantParams:
         wherever the package is installed), or a path, absolute or relative to
         the current directory. Format: a mapping with key ``chi: [θ1, …, θ6]``
         and any other (metadata) keys. Empty string: not set.
+    joint_limit_gain : float
+        k (1/s) of :func:`~mmvs_drake.robot.limits.joint_rate_clamp`. Default
+        2.5 = 1/(4τ) at τ = 0.1 s: the approach to a position limit is
+        critically damped, and at |θ̇_ref| ≤ 1 rad/s the clamp acts within 0.4 rad.
     """
 
     chi: list[float] = field(default_factory=lambda: [float(c) for c in CHI_P3DX_WITHOUT_LASER])
     joint_time_constants_s: list[float] = field(default_factory=lambda: [0.1, 0.1, 0.1])
     chi_file: str = ""
+    joint_limit_gain: float = 2.5
 
     def __post_init__(self) -> None:
         self.validate()
@@ -79,6 +94,7 @@ class ReducedPlantParams:
             raise ValueError(
                 f"{prefix}.joint_time_constants_s must all be > 0 (s), got {list(tau)}"
             )
+        require_positive(f"{prefix}.joint_limit_gain", self.joint_limit_gain)
         if self.chi_file:
             self.chi_vector(prefix)
         else:
@@ -151,6 +167,41 @@ def reduced_plant_derivatives(
     return xdot
 
 
+def bounded_references(
+    x: np.ndarray, v_ref: np.ndarray, limits: RobotLimits, gain: float
+) -> np.ndarray:
+    """The references (5) the reduced robot's servos follow.
+
+    ``v_ref`` saturated at ``±limits.no_load_speed`` (m/s, rad/s), then the
+    joint rates clamped towards the position limits by
+    :func:`~mmvs_drake.robot.limits.joint_rate_clamp` with ``gain`` (1/s), at
+    the joint angles ``x[3:6]`` (rad) of the state ``x`` (11).
+    """
+    r = np.clip(v_ref, -limits.no_load_speed, limits.no_load_speed)
+    r[2:] = joint_rate_clamp(x[3:6], r[2:], limits.joint_lower_rad, limits.joint_upper_rad, gain)
+    return r
+
+
+def bounded_derivatives(x: np.ndarray, xdot: np.ndarray, limits: RobotLimits) -> np.ndarray:
+    """``xdot`` (11) with the robot's state limits held.
+
+    A velocity at or beyond its no-load speed (``|v_i| ≥ limits.no_load_speed``)
+    does not grow further (``v̇_i = 0`` if ``v̇_i v_i > 0``), and a joint at or
+    past a position limit does not move further out (``θ̇_i`` of ``q̇`` set to 0
+    if it points out).
+    """
+    out = np.array(xdot, dtype=float)
+    v = x[NUM_Q:]
+    outward = (np.abs(v) >= limits.no_load_speed) & (out[NUM_Q:] * v > 0)
+    out[NUM_Q:][outward] = 0.0
+    theta = x[3:6]
+    past = ((theta >= limits.joint_upper_rad) & (out[3:6] > 0)) | (
+        (theta <= limits.joint_lower_rad) & (out[3:6] < 0)
+    )
+    out[3:6][past] = 0.0
+    return out
+
+
 class ReducedRobot(LeafSystem):
     """The reduced mobile-manipulator plant (continuous, 11 states).
 
@@ -162,7 +213,9 @@ class ReducedRobot(LeafSystem):
     output ``v`` (5): ``[u, ω, θ̇1, θ̇2, θ̇3]``.
     output ``state`` (11): ``[q, v]``.
 
-    No output depends on the input (no direct feedthrough).
+    The robot's limits hold (:func:`bounded_references`,
+    :func:`bounded_derivatives`). No output depends on the input (no direct
+    feedthrough).
     """
 
     def __init__(self, params: ReducedPlantParams | None = None):
@@ -171,6 +224,8 @@ class ReducedRobot(LeafSystem):
         self._params.validate()
         self._chi = self._params.chi_vector()
         self._tau_s = np.asarray(self._params.joint_time_constants_s, dtype=float)
+        self._limits = robot_limits()
+        self._gain = float(self._params.joint_limit_gain)
 
         self._v_ref_port = self.DeclareVectorInputPort("v_ref", NUM_V)
         self.DeclareContinuousState(NUM_STATES)
@@ -201,9 +256,9 @@ class ReducedRobot(LeafSystem):
         if not np.all(np.isfinite(v_ref)):
             raise ValueError(f"ReducedRobot: input v_ref must be finite, got {list(v_ref)}")
         x = context.get_continuous_state_vector().CopyToVector()
-        derivatives.get_mutable_vector().SetFromVector(
-            reduced_plant_derivatives(self._chi, self._tau_s, x, v_ref)
-        )
+        r = bounded_references(x, v_ref, self._limits, self._gain)
+        xdot = reduced_plant_derivatives(self._chi, self._tau_s, x, r)
+        derivatives.get_mutable_vector().SetFromVector(bounded_derivatives(x, xdot, self._limits))
 
     def _calc_q(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:NUM_Q])
