@@ -26,6 +26,7 @@ from mmvs_drake.robot.multibody_plant import (
     anti_windup_step,
     drive_generalized_force,
     effort_envelope,
+    joint_stop_torques,
     lateral_velocities,
     lateral_velocity,
     pi_efforts,
@@ -115,8 +116,8 @@ def test_drive_law_fast_path_equals_the_reference_functions():
     rng = np.random.default_rng(3)
     servo, tires = ServoParams(), TireParams()
     dt = 1e-3
-    law = DriveLaw(servo, tires, dt)
-    n_saturated = n_clamped = n_stalled = 0
+    law = DriveLaw(servo, tires, dt, joint_stop=(4000.0, 2.0))
+    n_saturated = n_clamped = n_stalled = n_stopped = 0
     for _ in range(200):
         x = np.concatenate(
             [rng.normal(size=2), [rng.uniform(-4, 4)], rng.normal(size=3), rng.normal(size=6)]
@@ -141,16 +142,20 @@ def test_drive_law_fast_path_equals_the_reference_functions():
         )
         n_saturated += int(np.sum((raw > upper) | (raw < lower)))
         np.testing.assert_allclose(law_effort, effort, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(
-            force, drive_generalized_force(x[:6], x[6:], effort, tires), rtol=1e-12, atol=1e-9
+        expected_force = drive_generalized_force(x[:6], x[6:], effort, tires)
+        stops = joint_stop_torques(
+            x[3:6], x[9:12], LIMITS.joint_lower_rad, LIMITS.joint_upper_rad, 4000.0, 2.0
         )
+        n_stopped += int(np.sum(stops != 0))
+        expected_force[3:] += stops
+        np.testing.assert_allclose(force, expected_force, rtol=1e-12, atol=1e-9)
         np.testing.assert_allclose(
             z_next, anti_windup_step(z, r - v, raw, upper, dt, lower), rtol=1e-12, atol=1e-15
         )
         expected = stalled_joints(effort[2:], raw[2:], v[2:], LIMITS.no_load_speed[2:])
         np.testing.assert_array_equal(stalled, expected)
         n_stalled += int(np.sum(expected))
-    assert n_saturated > 20 and n_clamped > 5 and n_stalled > 5  # every branch exercised
+    assert min(n_clamped, n_stalled, n_stopped) > 5 and n_saturated > 20  # every branch
 
 
 def test_pi_with_setpoint_weight():

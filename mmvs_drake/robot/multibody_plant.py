@@ -13,9 +13,10 @@ integrating while their channel is saturated in the direction of the error
 (conditional-integration anti-windup). Every limit is the robot's
 (:func:`~mmvs_drake.robot.limits.robot_limits`). The joint rate references are
 clamped towards the joints' position limits
-(:func:`~mmvs_drake.robot.limits.joint_rate_clamp`), and a
-joint servo stalled against a load it cannot carry raises the ``overloaded``
-output (and one warning).
+(:func:`~mmvs_drake.robot.limits.joint_rate_clamp`), and a joint servo
+stalled against a load it cannot carry raises the ``overloaded`` output (and
+one warning). Mechanical end stops (:func:`joint_stop_torques`) hold the SDF's
+joint position limits, which Drake's TAMSI solver does not enforce.
 
 Steady speeds under a reference far above the limit (closed form, the
 envelope against the resistance): u = (F_s − F_c)/(F_s/u_nl + b_u) =
@@ -77,7 +78,8 @@ Outputs are what odometry and encoders measure (ideal sensors): ``q`` (6) and
 The mathematics is in plain numpy functions (:func:`unicycle_velocity`,
 :func:`lateral_velocity`, :func:`effort_envelope`, :func:`pi_efforts`,
 :func:`anti_windup_step`, :func:`stalled_joints`, :func:`overload_timers_step`,
-:func:`resistance_efforts`, :func:`drive_generalized_force`);
+:func:`joint_stop_torques`, :func:`resistance_efforts`,
+:func:`drive_generalized_force`);
 :class:`MultibodyRobotDrive` is the one LeafSystem that calls them once per
 plant step (one output callback, one discrete update).
 """
@@ -301,12 +303,22 @@ class MultibodyRobotParams:
         Gear-reflected rotor inertia ρ²·I_rotor of each arm joint, kg·m²
         (Drake JointActuator rotor inertia with gear ratio 1). Default
         3.5e-3 each (200² × 8.7e-8 kg·m², a Dynamixel-class servo).
+    joint_stop_stiffness_Nm_per_rad, joint_stop_damping_Nms_per_rad : float
+        The arm's mechanical end stops at the SDF's position limits
+        (:func:`joint_stop_torques`; Drake's TAMSI solver does not hold joint
+        limits). Applied explicitly, they need ``(k h² + 2 c h)/I < 4`` for the
+        joint's inertia I, of which the reflected rotor inertia is a lower
+        bound: :class:`MultibodyRobotDrive` refuses more. Defaults 4000 N·m/rad
+        and 2 N·m·s/rad: (4e-3 + 4e-3)/3.5e-3 = 2.3 at h = 1 ms; 5 mm of
+        penetration per 20 N·m held.
     """
 
     plant_config: MultibodyPlantConfig = field(default_factory=default_plant_config)
     servo: ServoParams = field(default_factory=ServoParams)
     tires: TireParams = field(default_factory=TireParams)
     joint_reflected_inertia_kgm2: list[float] = field(default_factory=lambda: [3.5e-3] * 3)
+    joint_stop_stiffness_Nm_per_rad: float = 4000.0
+    joint_stop_damping_Nms_per_rad: float = 2.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -318,6 +330,12 @@ class MultibodyRobotParams:
         self.tires.validate(f"{prefix}.tires")
         require_nonnegative_diagonal(
             f"{prefix}.joint_reflected_inertia_kgm2", self.joint_reflected_inertia_kgm2, 3
+        )
+        require_positive(
+            f"{prefix}.joint_stop_stiffness_Nm_per_rad", self.joint_stop_stiffness_Nm_per_rad
+        )
+        require_nonnegative(
+            f"{prefix}.joint_stop_damping_Nms_per_rad", self.joint_stop_damping_Nms_per_rad
         )
         require_in(
             f"{prefix}.plant_config.discrete_contact_approximation",
@@ -444,6 +462,33 @@ def stalled_joints(
     return saturated & (np.sign(effort) * rate < 0.1 * no_load)
 
 
+def joint_stop_torques(
+    theta: np.ndarray,
+    rate: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    stiffness: float,
+    damping: float,
+) -> np.ndarray:
+    """Torques (3, N·m) of the arm's end stops: a spring–damper past each position limit.
+
+    Past the upper limit ``τ = −k (θ − θ_upper) − c·max(θ̇, 0)``, past the
+    lower ``τ = k (θ_lower − θ) − c·min(θ̇, 0)``, else 0 (k = ``stiffness``
+    N·m/rad, c = ``damping`` N·m·s/rad; the damper resists only outward motion,
+    so the stop does not hold a joint that leaves it).
+    """
+    theta = np.asarray(theta, dtype=float)
+    rate = np.asarray(rate, dtype=float)
+    over = theta - upper
+    under = theta - lower
+    tau = np.zeros_like(theta)
+    up = over > 0
+    down = under < 0
+    tau[up] = -stiffness * over[up] - damping * np.maximum(rate[up], 0.0)
+    tau[down] = -stiffness * under[down] - damping * np.minimum(rate[down], 0.0)
+    return tau
+
+
 def overload_timers_step(timers: np.ndarray, stalled: np.ndarray, dt: float) -> np.ndarray:
     """Next stall timers (3, s): each grows by ``dt`` while its joint is stalled, else 0."""
     return np.where(stalled, np.asarray(timers, dtype=float) + dt, 0.0)
@@ -515,9 +560,15 @@ class DriveLaw:
     """
 
     def __init__(
-        self, servo: ServoParams, tires: TireParams, dt: float, limits: RobotLimits | None = None
+        self,
+        servo: ServoParams,
+        tires: TireParams,
+        dt: float,
+        limits: RobotLimits | None = None,
+        joint_stop: tuple[float, float] = (0.0, 0.0),
     ):
         limits = limits if limits is not None else robot_limits()
+        self._k_stop, self._c_stop = (float(a) for a in joint_stop)
         self._kp = [float(k) for k in servo.kp()]
         self._ki = [float(k) for k in servo.ki()]
         self._stall = [float(k) for k in limits.effort]
@@ -550,7 +601,8 @@ class DriveLaw:
         -------
         ``(force, integral_next, effort, stalled)``: ``force`` as
         :func:`drive_generalized_force` of the efforts ``effort`` (saturated by
-        the envelope at the current speed), the references' joint rates clamped
+        the envelope at the current speed) plus the end stops'
+        :func:`joint_stop_torques` (``joint_stop = (k, c)``), the references' joint rates clamped
         by ``joint_rate_clamp``; ``integral_next`` as
         :func:`anti_windup_step`; ``stalled`` as :func:`stalled_joints`.
         """
@@ -586,8 +638,21 @@ class DriveLaw:
         f_y = -self._c_lat * v_lat
         w = xs[8]
         t_z = effort[1] - self._b_w * w - self._t_c * math.tanh(w / self._eps_w)
-        force = [c * f_x - s * f_y, s * f_x + c * f_y, t_z, effort[2], effort[3], effort[4]]
+        stop = self._stop_torques(xs)
+        force = [c * f_x - s * f_y, s * f_x + c * f_y, t_z]
+        force += [effort[2] + stop[0], effort[3] + stop[1], effort[4] + stop[2]]
         return force, z_next, effort, stalled
+
+    def _stop_torques(self, xs: list[float]) -> list[float]:
+        """The end stops' torques (3), as :func:`joint_stop_torques`."""
+        out = [0.0, 0.0, 0.0]
+        for j in range(3):
+            theta, rate = xs[3 + j], xs[9 + j]
+            if theta > self._upper[j]:
+                out[j] = -self._k_stop * (theta - self._upper[j]) - self._c_stop * max(rate, 0.0)
+            elif theta < self._lower[j]:
+                out[j] = -self._k_stop * (theta - self._lower[j]) - self._c_stop * min(rate, 0.0)
+        return out
 
     def _clamped_references(self, r: list[float], xs: list[float]) -> list[float]:
         """``r`` (5) with the joint rates clamped towards the position limits."""
@@ -662,7 +727,16 @@ class MultibodyRobotDrive(LeafSystem):
         self._rows = robot_velocity_rows(plant, instance)
         self._n_v = n_v
         self._identity_rows = n_v == NUM_PLANT_V and bool(np.all(self._rows == np.arange(n_v)))
-        self._law = DriveLaw(params.servo, params.tires, self._dt)
+        self._check_joint_stops(params)
+        self._law = DriveLaw(
+            params.servo,
+            params.tires,
+            self._dt,
+            joint_stop=(
+                params.joint_stop_stiffness_Nm_per_rad,
+                params.joint_stop_damping_Nms_per_rad,
+            ),
+        )
 
         self._v_ref_port = self.DeclareVectorInputPort("v_ref", NUM_V)
         self._state_port = self.DeclareVectorInputPort("robot_state", 2 * NUM_PLANT_V)
@@ -687,6 +761,18 @@ class MultibodyRobotDrive(LeafSystem):
         self.DeclareVectorOutputPort(
             "overloaded", 1, self._calc_overloaded, prerequisites_of_calc={self.xd_ticket()}
         )
+
+    def _check_joint_stops(self, params: MultibodyRobotParams) -> None:
+        k, c = params.joint_stop_stiffness_Nm_per_rad, params.joint_stop_damping_Nms_per_rad
+        inertia = min(params.joint_reflected_inertia_kgm2)
+        ratio = (k * self._dt**2 + 2.0 * c * self._dt) / inertia if inertia > 0 else math.inf
+        if ratio >= 4.0:
+            raise ValueError(
+                f"multibody.joint_stop_stiffness_Nm_per_rad = {k!r} and "
+                f"joint_stop_damping_Nms_per_rad = {c!r} are too stiff for time_step_s = "
+                f"{self._dt!r}: (k h² + 2 c h)/I = {ratio:.3g} must be < 4 "
+                f"(I = {inertia:.3g} kg·m², the smallest reflected rotor inertia)"
+            )
 
     @property
     def mass_kg(self) -> float:
