@@ -10,8 +10,11 @@ from collections.abc import Mapping
 
 import numpy as np
 
-#: The robot's limits (Pioneer 3AT, Cyton; docs/paper.md#robot-data): |u|, |ω|, |θ̇_i|.
-VELOCITY_LIMITS = np.array([0.7, 2.4, 1.0, 1.0, 1.0])
+from mmvs_drake.robot.limits import robot_limits
+
+#: The robot's velocity limits |u|, |ω|, |θ̇_i| (m/s, rad/s): ``robot_limits().velocity``
+#: (Pioneer 3AT, Cyton; docs/paper.md#robot-data).
+VELOCITY_LIMITS = robot_limits().velocity
 
 #: Half-length and half-width (m) of the platform's footprint (Pioneer 3AT: 0.508 × 0.497 m).
 PLATFORM_HALF_EXTENTS_M = np.array([0.254, 0.2485])

@@ -136,15 +136,23 @@ def robot_limits() -> RobotLimits:
         raise ValueError(f"the robot model must have {NUM_ARM_JOINTS} arm joints")
     if not np.all(np.isfinite(effort) & (effort > 0)):
         raise ValueError(f"the robot model's joint efforts must be finite and > 0, got {effort}")
+    for array in (velocity, lower, upper, effort):
+        array.setflags(write=False)  # shared by every block: read-only
     return RobotLimits(
         velocity=velocity,
         joint_lower_rad=lower,
         joint_upper_rad=upper,
         joint_effort_Nm=effort,
-        platform_effort=np.asarray(description.platform_effort_limits, dtype=float),
-        no_load_speed=description.no_load_speed_ratio * velocity,
+        platform_effort=_read_only(description.platform_effort_limits),
+        no_load_speed=_read_only(description.no_load_speed_ratio * velocity),
         payload_rating_kg=dict(description.payload_rating_kg),
     )
+
+
+def _read_only(values) -> np.ndarray:
+    array = np.array(values, dtype=float)
+    array.setflags(write=False)
+    return array
 
 
 def joint_rate_clamp(
