@@ -55,8 +55,12 @@ def test_derivatives_match_martins_and_servo_equations(chi):
     for _ in range(20):
         theta = rng.uniform(lim.joint_lower_rad + 0.45, lim.joint_upper_rad - 0.45)
         x = np.concatenate(
-            [rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi, 1), theta]
-            + [rng.uniform(-1.0, 1.0, 5) * lim.velocity]
+            [
+                rng.uniform(-3, 3, 2),
+                rng.uniform(-np.pi, np.pi, 1),
+                theta,
+                rng.uniform(-1.0, 1.0, 5) * lim.velocity,
+            ]
         )
         v_ref = rng.uniform(-1.0, 1.0, 5) * lim.velocity
         context.SetContinuousState(x)
