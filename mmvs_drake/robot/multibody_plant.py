@@ -303,22 +303,22 @@ class MultibodyRobotParams:
         Gear-reflected rotor inertia ρ²·I_rotor of each arm joint, kg·m²
         (Drake JointActuator rotor inertia with gear ratio 1). Default
         3.5e-3 each (200² × 8.7e-8 kg·m², a Dynamixel-class servo).
-    joint_stop_stiffness_Nm_per_rad, joint_stop_damping_Nms_per_rad : float
+    joint_stop_stiffness_ratio, joint_stop_damping_ratio : float
         The arm's mechanical end stops at the SDF's position limits
         (:func:`joint_stop_torques`; Drake's TAMSI solver does not hold joint
-        limits). Applied explicitly, they need ``(k h² + 2 c h)/I < 4`` for the
-        joint's inertia I, of which the reflected rotor inertia is a lower
-        bound: :class:`MultibodyRobotDrive` refuses more. Defaults 4000 N·m/rad
-        and 2 N·m·s/rad: (4e-3 + 4e-3)/3.5e-3 = 2.3 at h = 1 ms; 5 mm of
-        penetration per 20 N·m held.
+        limits), given relative to the step h and the smallest reflected rotor
+        inertia I (a lower bound of each joint's inertia): stiffness
+        ``k = ratio_k·I/h²``, damping ``c = ratio_c·I/h``. Applied explicitly
+        they need ``ratio_k + 2 ratio_c < 4``. Defaults 2 and 0.5 (sum 3):
+        k = 7000 N·m/rad, c = 1.75 N·m·s/rad at h = 1 ms; 1750 and 0.875 at 2 ms.
     """
 
     plant_config: MultibodyPlantConfig = field(default_factory=default_plant_config)
     servo: ServoParams = field(default_factory=ServoParams)
     tires: TireParams = field(default_factory=TireParams)
     joint_reflected_inertia_kgm2: list[float] = field(default_factory=lambda: [3.5e-3] * 3)
-    joint_stop_stiffness_Nm_per_rad: float = 4000.0
-    joint_stop_damping_Nms_per_rad: float = 2.0
+    joint_stop_stiffness_ratio: float = 2.0
+    joint_stop_damping_ratio: float = 0.5
 
     def __post_init__(self) -> None:
         self.validate()
@@ -331,12 +331,19 @@ class MultibodyRobotParams:
         require_nonnegative_diagonal(
             f"{prefix}.joint_reflected_inertia_kgm2", self.joint_reflected_inertia_kgm2, 3
         )
-        require_positive(
-            f"{prefix}.joint_stop_stiffness_Nm_per_rad", self.joint_stop_stiffness_Nm_per_rad
-        )
-        require_nonnegative(
-            f"{prefix}.joint_stop_damping_Nms_per_rad", self.joint_stop_damping_Nms_per_rad
-        )
+        require_positive(f"{prefix}.joint_stop_stiffness_ratio", self.joint_stop_stiffness_ratio)
+        require_nonnegative(f"{prefix}.joint_stop_damping_ratio", self.joint_stop_damping_ratio)
+        total = self.joint_stop_stiffness_ratio + 2.0 * self.joint_stop_damping_ratio
+        if total >= 4.0:
+            raise ValueError(
+                f"{prefix}.joint_stop_stiffness_ratio + 2·joint_stop_damping_ratio must be < 4 "
+                f"(explicit stability), got {total!r}"
+            )
+        if min(self.joint_reflected_inertia_kgm2) <= 0:
+            raise ValueError(
+                f"{prefix}.joint_reflected_inertia_kgm2 must be > 0 (the end stops scale "
+                f"with it), got {self.joint_reflected_inertia_kgm2!r}"
+            )
         require_in(
             f"{prefix}.plant_config.discrete_contact_approximation",
             self.plant_config.discrete_contact_approximation,
@@ -347,6 +354,15 @@ class MultibodyRobotParams:
     def time_step_s(self) -> float:
         """The plant's (and servos') step, s: ``plant_config.time_step``."""
         return float(self.plant_config.time_step)
+
+    def joint_stop_gains(self) -> tuple[float, float]:
+        """End-stop stiffness (N·m/rad) and damping (N·m·s/rad) at this step."""
+        inertia = min(self.joint_reflected_inertia_kgm2)
+        h = self.time_step_s
+        return (
+            self.joint_stop_stiffness_ratio * inertia / h**2,
+            self.joint_stop_damping_ratio * inertia / h,
+        )
 
 
 # --------------------------------------------------------------------------------------
@@ -727,15 +743,8 @@ class MultibodyRobotDrive(LeafSystem):
         self._rows = robot_velocity_rows(plant, instance)
         self._n_v = n_v
         self._identity_rows = n_v == NUM_PLANT_V and bool(np.all(self._rows == np.arange(n_v)))
-        self._check_joint_stops(params)
         self._law = DriveLaw(
-            params.servo,
-            params.tires,
-            self._dt,
-            joint_stop=(
-                params.joint_stop_stiffness_Nm_per_rad,
-                params.joint_stop_damping_Nms_per_rad,
-            ),
+            params.servo, params.tires, self._dt, joint_stop=params.joint_stop_gains()
         )
 
         self._v_ref_port = self.DeclareVectorInputPort("v_ref", NUM_V)
@@ -761,18 +770,6 @@ class MultibodyRobotDrive(LeafSystem):
         self.DeclareVectorOutputPort(
             "overloaded", 1, self._calc_overloaded, prerequisites_of_calc={self.xd_ticket()}
         )
-
-    def _check_joint_stops(self, params: MultibodyRobotParams) -> None:
-        k, c = params.joint_stop_stiffness_Nm_per_rad, params.joint_stop_damping_Nms_per_rad
-        inertia = min(params.joint_reflected_inertia_kgm2)
-        ratio = (k * self._dt**2 + 2.0 * c * self._dt) / inertia if inertia > 0 else math.inf
-        if ratio >= 4.0:
-            raise ValueError(
-                f"multibody.joint_stop_stiffness_Nm_per_rad = {k!r} and "
-                f"joint_stop_damping_Nms_per_rad = {c!r} are too stiff for time_step_s = "
-                f"{self._dt!r}: (k h² + 2 c h)/I = {ratio:.3g} must be < 4 "
-                f"(I = {inertia:.3g} kg·m², the smallest reflected rotor inertia)"
-            )
 
     @property
     def mass_kg(self) -> float:
