@@ -300,9 +300,11 @@ def test_five_kg_at_the_camera_link_overloads_the_arm_but_not_past_its_limits():
     assert np.max(overloaded) == 1.0
     first = t[np.argmax(overloaded[:, 0] > 0)]
     assert 0.5 <= first < 1.5
+    # The arm collapses onto θ2's end stop (measured 7.4 mrad past it at the impact,
+    # 1 ms step; 15 mrad at the experiments' 2 ms) and is held there.
     theta = q[:, 3:]
-    assert np.all(theta >= LIMITS.joint_lower_rad - 0.02)
-    assert np.all(theta <= LIMITS.joint_upper_rad + 0.02)
+    assert np.all(theta >= LIMITS.joint_lower_rad - 0.01)
+    assert np.all(theta <= LIMITS.joint_upper_rad + 0.01)
 
 
 def test_the_sdf_holds_efforts_drake_reads():
@@ -311,3 +313,10 @@ def test_the_sdf_holds_efforts_drake_reads():
     plant.Finalize()
     efforts = [plant.GetJointActuatorByName(n, instance).effort_limit() for n in ROBOT_JOINTS]
     np.testing.assert_array_equal(efforts, LIMITS.joint_effort_Nm)
+
+
+def test_end_stops_too_stiff_for_explicit_steps_are_refused_naming_the_fields():
+    with pytest.raises(ValueError, match="multibody.joint_stop_stiffness_ratio"):
+        MultibodyRobotParams(joint_stop_stiffness_ratio=3.0, joint_stop_damping_ratio=0.6)
+    k, c = MultibodyRobotParams().joint_stop_gains()
+    assert (k, c) == pytest.approx((2.0 * 3.5e-3 / 1e-6, 0.5 * 3.5e-3 / 1e-3))
