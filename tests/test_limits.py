@@ -32,6 +32,7 @@ from mmvs_drake.robot.multibody_plant import (
     overload_timers_step,
     stalled_joints,
 )
+from mmvs_drake.robot.plants import RobotConfig, make_robot_diagram
 from mmvs_drake.robot.reduced_plant import (
     ReducedRobot,
     bounded_derivatives,
@@ -320,3 +321,13 @@ def test_end_stops_too_stiff_for_explicit_steps_are_refused_naming_the_fields():
         MultibodyRobotParams(joint_stop_stiffness_ratio=3.0, joint_stop_damping_ratio=0.6)
     k, c = MultibodyRobotParams().joint_stop_gains()
     assert (k, c) == pytest.approx((2.0 * 3.5e-3 / 1e-6, 0.5 * 3.5e-3 / 1e-3))
+
+
+@pytest.mark.parametrize("plant", ["multibody", "reduced"])
+def test_both_plants_have_the_overloaded_port(plant):
+    diagram, ports = make_robot_diagram(RobotConfig(plant=plant), add_floor)
+    context = diagram.CreateDefaultContext()
+    ports.set_initial_state(context, Q0, np.zeros(5))
+    ports.v_ref.FixValue(context, np.zeros(5))
+    assert ports.overloaded.size() == 1
+    assert ports.overloaded.Eval(context)[0] == 0.0

@@ -12,6 +12,7 @@ port        direction  size  meaning
 ``q``       output     6     ``[x, y, ψ, θ1, θ2, θ3]`` (P in W; joint angles)
 ``v``       output     5     ``[u, ω, θ̇1, θ̇2, θ̇3]``
 ``X_WC``    output     abs.  camera pose :class:`~pydrake.math.RigidTransform`
+overloaded  output     1     1.0 while an arm servo is stalled (reduced: 0.0)
 ==========  =========  ====  ==================================================
 
 * ``"multibody"`` (:mod:`mmvs_drake.robot.multibody_plant`): the robot as the
@@ -99,6 +100,8 @@ class RobotPorts:
     q : OutputPort (6)  ``[x, y, ψ, θ1, θ2, θ3]``, m and rad.
     v : OutputPort (5)  ``[u, ω, θ̇1, θ̇2, θ̇3]``, m/s and rad/s.
     X_WC : OutputPort (abstract RigidTransform)  pose of the camera frame C in W.
+    overloaded : OutputPort (1)  1.0 while an arm servo is stalled against a load
+        it cannot carry (multibody: ``MultibodyRobotDrive``; reduced: always 0.0).
     plant : MultibodyPlant  the plant that holds the robot's geometry (the
         dynamic plant for "multibody", the kinematic-only one for "reduced").
     instance : ModelInstanceIndex  the robot's model instance in ``plant``.
@@ -109,6 +112,7 @@ class RobotPorts:
     q: OutputPort
     v: OutputPort
     X_WC: OutputPort
+    overloaded: OutputPort
     plant: MultibodyPlant
     instance: ModelInstanceIndex
     kind: str
@@ -248,6 +252,7 @@ def add_robot(
         q=source.GetOutputPort("q"),
         v=source.GetOutputPort("v"),
         X_WC=camera_pose.GetOutputPort("X_WC"),
+        overloaded=source.GetOutputPort("overloaded"),
         plant=plant,
         instance=instance,
         kind=config.plant,
@@ -261,7 +266,7 @@ def make_robot_diagram(
     """A diagram of the robot alone (and a SceneGraph), for tests and users.
 
     The diagram exports the input ``v_ref`` and the outputs ``q``, ``v``,
-    ``X_WC`` and ``query_object`` (the SceneGraph's). The returned
+    ``X_WC``, ``overloaded`` and ``query_object`` (the SceneGraph's). The returned
     :class:`RobotPorts` holds the *diagram's* exported ports, and its
     ``set_initial_state`` takes the diagram's (or an enclosing) root context.
     """
@@ -273,6 +278,7 @@ def make_robot_diagram(
     builder.ExportOutput(ports.q, "q")
     builder.ExportOutput(ports.v, "v")
     builder.ExportOutput(ports.X_WC, "X_WC")
+    builder.ExportOutput(ports.overloaded, "overloaded")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     diagram = builder.Build()
     diagram.set_name(f"robot_{ports.kind}")
@@ -281,6 +287,7 @@ def make_robot_diagram(
         q=diagram.GetOutputPort("q"),
         v=diagram.GetOutputPort("v"),
         X_WC=diagram.GetOutputPort("X_WC"),
+        overloaded=diagram.GetOutputPort("overloaded"),
         plant=ports.plant,
         instance=ports.instance,
         kind=ports.kind,

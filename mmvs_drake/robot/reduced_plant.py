@@ -212,6 +212,8 @@ class ReducedRobot(LeafSystem):
     output ``q`` (6): ``[x, y, ψ, θ1, θ2, θ3]`` (pose of P in W; joint angles).
     output ``v`` (5): ``[u, ω, θ̇1, θ̇2, θ̇3]``.
     output ``state`` (11): ``[q, v]``.
+    output ``overloaded`` (1): always 0.0 (a velocity-input model has no efforts
+    to saturate; the multibody drive's port of the same name is the real one).
 
     The robot's limits hold (:func:`bounded_references`,
     :func:`bounded_derivatives`). No output depends on the input (no direct
@@ -233,6 +235,9 @@ class ReducedRobot(LeafSystem):
         self.DeclareVectorOutputPort("q", NUM_Q, self._calc_q, prerequisites_of_calc=xc)
         self.DeclareVectorOutputPort("v", NUM_V, self._calc_v, prerequisites_of_calc=xc)
         self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
+        self.DeclareVectorOutputPort(
+            "overloaded", 1, self._calc_overloaded, prerequisites_of_calc={self.nothing_ticket()}
+        )
 
     @property
     def chi(self) -> np.ndarray:
@@ -259,6 +264,9 @@ class ReducedRobot(LeafSystem):
         r = bounded_references(x, v_ref, self._limits, self._gain)
         xdot = reduced_plant_derivatives(self._chi, self._tau_s, x, r)
         derivatives.get_mutable_vector().SetFromVector(bounded_derivatives(x, xdot, self._limits))
+
+    def _calc_overloaded(self, context: Context, output: BasicVector) -> None:
+        output.SetAtIndex(0, 0.0)
 
     def _calc_q(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:NUM_Q])
