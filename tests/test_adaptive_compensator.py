@@ -423,7 +423,10 @@ def test_adaptation_converges_and_lyapunov_never_increases():
     params = _params(
         gamma_inv=list(gamma_inv), Gamma=[0.0] * 6, rate_hz=200.0, discretization="midpoint"
     )
-    run = _closed_loop(params, duration=90.0)
+    # At 65 % of the full-scale reference the compensated v_ref (up to 0.48 m/s, 1.34 rad/s)
+    # stays inside the robot's servo envelope, so the plant is the Martins model the law
+    # assumes (at full scale v_ref reaches 1.06 m/s, beyond the 0.735 m/s no-load speed).
+    run = _closed_loop(params, duration=90.0, scale=0.65)
     err = _rel_error(run.chi_hat, CHI)
     last_10_s = run.t >= run.t[-1] - 10.0
     assert np.all(err[:, last_10_s] < 0.05), err[:, -1]
