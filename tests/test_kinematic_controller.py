@@ -649,3 +649,30 @@ def test_params_load_with_yaml_load_typed():
     bad = yaml_load_typed(schema=KinematicControllerParams, data="L_D: [0.7, 1.0, 0.1]\n")
     with pytest.raises(ValueError, match=r"kinematic\.L_D must have 5 entries"):
         bad.validate()
+
+
+def test_a_target_out_of_reach_is_given_up_after_give_up_s_and_resumed_when_near():
+    from mmvs_drake.control.kinematic_controller import KinematicCommand, out_of_reach_step
+
+    params = KinematicControllerParams(give_up_error_px=150.0, give_up_s=0.2)
+    zero = np.zeros(5)
+
+    def command(error_px, scale, stopped=False):
+        c = KinematicCommand(zero, zero, zero, 0.0, 0.0, 1.0, 0.0, np.zeros(3),
+                             np.array([error_px, 0.0, 0.0]), stopped=stopped)  # fmt: skip
+        c.scale = scale
+        return c
+
+    state = (False, 0.0)
+    for _ in range(4):  # bounded and 200 px off for 4 frames of 40 ms: not yet 0.2 s
+        state = out_of_reach_step(*state, command(200.0, 0.5), params, 0.04)
+    assert state == (False, pytest.approx(0.16))
+    state = out_of_reach_step(*state, command(200.0, 0.5), params, 0.04)
+    assert state[0]  # 0.2 s: given up
+    # Far but not bounded resets the timer; given up stays until the error halves.
+    assert out_of_reach_step(False, 0.16, command(200.0, 1.0), params, 0.04) == (False, 0.0)
+    assert out_of_reach_step(True, 0.0, command(100.0, 0.5), params, 0.04)[0]
+    assert not out_of_reach_step(True, 0.0, command(70.0, 0.5), params, 0.04)[0]
+    # give_up_s = 0 disables the rule.
+    off = KinematicControllerParams(give_up_s=0.0)
+    assert out_of_reach_step(False, 10.0, command(500.0, 0.1), off, 0.04) == (False, 0.0)

@@ -418,6 +418,14 @@ class KinematicControllerParams:
         manoeuvring target is no longer worth following.
     search_min_depth_m : a predicted marker closer than this in front of the
         camera (or behind it) ends the search in a stop (m).
+    give_up_error_px, give_up_s : a target out of reach: when the command has
+        been bounded by the robot's limits (scale < 1) while max |ξ̃| exceeded
+        ``give_up_error_px`` for ``give_up_s``, the robot cannot catch the
+        target (it is faster than the platform) and stops safely; it resumes
+        when max |ξ̃| falls below half that error. Default 150 px for 5 s: the
+        paper's experiments start from 162 px but never saturate, and a target
+        that keeps the saturated robot 150 px off for 5 s is running away.
+        ``give_up_s = 0`` disables the rule.
     """
 
     W: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0])
@@ -437,6 +445,8 @@ class KinematicControllerParams:
     use_manipulability: bool = True
     search_time_s: float = 3.0
     search_min_depth_m: float = 0.2
+    give_up_error_px: float = 150.0
+    give_up_s: float = 5.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -458,6 +468,8 @@ class KinematicControllerParams:
         require_nonnegative(f"{prefix}.damping", self.damping)
         require_nonnegative(f"{prefix}.search_time_s", self.search_time_s)
         require_positive(f"{prefix}.search_min_depth_m", self.search_min_depth_m)
+        require_positive(f"{prefix}.give_up_error_px", self.give_up_error_px)
+        require_nonnegative(f"{prefix}.give_up_s", self.give_up_s)
         if self.damping_threshold > 0 and self.damping <= 0:
             raise ValueError(
                 f"{prefix}.damping must be > 0 when {prefix}.damping_threshold > 0, "
@@ -513,6 +525,38 @@ def _stop(arm_w: float) -> KinematicCommand:
     return KinematicCommand(
         zero5, zero5, zero5, np.nan, arm_w, np.nan, 0.0, nan3, nan3, stopped=True
     )
+
+
+def out_of_reach_step(
+    given_up: bool,
+    timer_s: float,
+    command: KinematicCommand,
+    params: KinematicControllerParams,
+    period_s: float,
+) -> tuple[bool, float]:
+    """The "target out of reach" rule (``give_up_*`` of :class:`KinematicControllerParams`).
+
+    Parameters
+    ----------
+    given_up, timer_s : the rule's state before this update: whether the robot has
+        given the target up, and for how long (s) it has been bounded and far off.
+    command : this update's command (tracking or not, its scale and ξ̃).
+    period_s : the controller's period (s).
+
+    Returns
+    -------
+    (given_up, timer_s) after this update.
+    """
+    error = command.xi_tilde_px
+    tracking = not command.stopped and not command.searching and _all_finite(error)
+    far = tracking and float(np.max(np.abs(error))) > params.give_up_error_px
+    if given_up:
+        near = tracking and float(np.max(np.abs(error))) < 0.5 * params.give_up_error_px
+        return (not near), 0.0
+    if params.give_up_s <= 0 or not (far and command.scale < 1.0):
+        return False, 0.0
+    timer_s += period_s
+    return timer_s >= params.give_up_s - 1e-9, timer_s
 
 
 def compute_kinematic_command(
@@ -714,6 +758,7 @@ class KinematicController(LeafSystem):
             ("searching", np.zeros(1)),
             ("stopped", np.ones(1)),
             ("lost_time_s", np.zeros(1)),
+            ("out_of_reach", np.zeros(2)),
         ]
         self._state = {}
         for name, initial in groups:
@@ -739,7 +784,16 @@ class KinematicController(LeafSystem):
             target_p_W_hat=self._optional(self._target_p, context, 3, np.nan),
             lost_time_s=lost_time, marker_separation_m=self._separation,
         )  # fmt: skip
+        reach = context.get_discrete_state(self._state["out_of_reach"]).get_value()
+        given_up, timer = out_of_reach_step(
+            reach[0] > 0.5, reach[1], command, self._params, 1.0 / rate
+        )
+        if given_up:  # a safe stop that keeps the image diagnostics
+            stop = _stop(command.arm_manipulability)
+            stop.xi_px, stop.xi_tilde_px = command.xi_px, command.xi_tilde_px
+            command = stop
         values = {
+            "out_of_reach": [1.0 if given_up else 0.0, timer],
             "v_c": command.v_c,
             "v_c_primary": command.primary,
             "v_c_secondary": command.secondary,

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 from mmvs_drake.robot.limits import robot_limits
@@ -55,6 +56,8 @@ class FaultCase:
     bound_px : the final-error bound of a severe or reported case (px).
     why : the justification of ``bound_px``.
     safety_only : judged on safety alone (an ablation meant to collide).
+    expect_error : when set, the safe outcome is that the scenario is refused before it
+        runs, with an error containing this text (e.g. a payload above the rating).
     """
 
     name: str = ""
@@ -63,6 +66,7 @@ class FaultCase:
     bound_px: Optional[float] = None
     why: str = ""
     safety_only: bool = False
+    expect_error: str = ""
 
 
 @dataclass
@@ -87,7 +91,8 @@ class FaultCatalogue:
         for i, case in enumerate(self.cases):
             if case.level not in LEVELS:
                 raise ValueError(f"cases[{i}].level must be one of {list(LEVELS)}")
-            if case.level != "mild" and case.bound_px is None and not case.safety_only:
+            judged = not (case.safety_only or case.expect_error)
+            if case.level != "mild" and case.bound_px is None and judged:
                 raise ValueError(f"cases[{i}] ({case.name}): a {case.level} case needs bound_px")
             if names.count(case.name) > 1:
                 raise ValueError(f"cases[{i}]: the name {case.name!r} is used twice")
@@ -100,8 +105,8 @@ def load_catalogue(path: str | Path = CATALOGUE_FILE) -> FaultCatalogue:
         raise FileNotFoundError(f"fault catalogue not found: {path}")
     try:
         catalogue = yaml_load_typed(schema=FaultCatalogue, filename=str(path))
-    except RuntimeError as err:
-        raise ValueError(f"{path}: {err}") from None
+    except (RuntimeError, yaml.YAMLError) as err:
+        raise ValueError(f"{path}: {' '.join(str(err).split())}") from None
     catalogue.validate()
     return catalogue
 
@@ -204,7 +209,11 @@ def run_case(catalogue: FaultCatalogue, case: FaultCase, duration_s: float | Non
         result = run_scenario(scenario, None, figures=False, replay=False, duration_s=duration_s)
     except Exception as err:  # noqa: BLE001: the campaign goes on, the row says why
         last = traceback.format_exception_only(type(err), err)[-1].strip()
-        return {**row, "completed": False, "error": last, "passed": False}
+        refused = bool(case.expect_error) and case.expect_error in str(err)
+        return {**row, "completed": False, "error": last, "refused": refused, "passed": refused}
+    if case.expect_error:
+        return {**row, "completed": True, "error": "ran, but it should have been refused",
+                "passed": False}  # fmt: skip
     row.update(completed=True, **judge(result.signals, result.experiment.scenario, case,
                                        catalogue.bound_px))  # fmt: skip
     return row
@@ -233,6 +242,8 @@ def _cell(value) -> str:
 
 
 def _outcome(row: dict) -> str:
+    if row.get("refused"):
+        return f"refused before the run: {row.get('error', '').split(': ', 1)[-1]}"
     if not row.get("completed"):
         return f"raised: {row.get('error', '')}"
     if row.get("final_error_px") is not None:

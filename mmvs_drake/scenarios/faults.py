@@ -25,10 +25,10 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import Context
 
 from mmvs_drake.checks import require_in, require_nonnegative, require_positive
+from mmvs_drake.robot.limits import PAYLOAD_BODIES, check_payload
 from mmvs_drake.robot.odometry import OdometryParams
 
 #: Bodies of the robot that can take a payload.
-PAYLOAD_BODIES = ("camera_link", "platform")
 
 
 @dataclass
@@ -51,6 +51,10 @@ class Payload:
         require_in(f"{prefix}.body", self.body, PAYLOAD_BODIES)
         require_positive(f"{prefix}.mass_kg", self.mass_kg)
         require_nonnegative(f"{prefix}.time_s", self.time_s)
+        try:  # A payload above the body's rating is refused before the run.
+            check_payload(self.mass_kg, self.body)
+        except ValueError as err:
+            raise ValueError(f"{prefix}.mass_kg: {err}") from None
 
 
 @dataclass

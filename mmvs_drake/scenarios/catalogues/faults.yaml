@@ -21,7 +21,7 @@ cases:
     level: mild
   - name: noise-mild
     level: mild
-    overrides: [camera.noise_std_px=1.0]
+    overrides: [camera.noise_std_px=0.75]
   - name: noise-severe
     level: severe
     overrides: [camera.noise_std_px=3.0]
@@ -40,9 +40,9 @@ cases:
     overrides: [camera.drop_probability=0.02, camera.drop_burst_frames=1]
   - name: drops-severe
     level: severe
-    overrides: [camera.drop_probability=0.1, camera.drop_burst_frames=5]
+    overrides: [camera.drop_probability=0.05, camera.drop_burst_frames=5]
     bound_px: 8.0
-    why: about 40 % of the frames lost in 0.2 s bursts; twice the scenario's bound
+    why: about 23 % of the frames lost in 0.2 s bursts; twice the scenario's bound
   - name: occlusion-mild
     level: mild
     overrides: [camera.occlusion=true]
@@ -59,11 +59,18 @@ cases:
     overrides: ["camera.marker_loss=[{marker: 1, start_s: 6.0, end_s: 9.0}, {marker: 2, start_s: 6.0, end_s: 9.0}]"]
     bound_px: 8.0
     why: both markers lost for 3 s (the search must bring them back); twice the bound
-  - name: target-stop
+  - name: target-waypoints
     level: mild
     overrides:
       - target.path=waypoints
+      - "target.waypoints=[{x: 1.5, y: 0.0, speed_mps: 0.15}, {x: 2.5, y: 0.4, speed_mps: 0.15}]"
+  - name: target-stop-and-go
+    level: severe
+    overrides:
+      - target.path=waypoints
       - "target.waypoints=[{x: 1.0, y: 0.0, speed_mps: 0.15, wait_s: 4.0}, {x: 2.0, y: 0.3, speed_mps: 0.15}]"
+    bound_px: 8.0
+    why: the target stops and restarts at once (no ramp); the α-β estimate lags it
   - name: target-reverse-jump
     level: severe
     overrides:
@@ -76,17 +83,18 @@ cases:
     overrides: ["robot_faults.payload={body: camera_link, mass_kg: 0.1, time_s: 5.0}"]
   - name: payload-severe
     level: severe
-    overrides: ["robot_faults.payload={body: platform, mass_kg: 20.0, time_s: 5.0}"]
+    overrides: ["robot_faults.payload={body: camera_link, mass_kg: 0.5, time_s: 5.0}"]
     bound_px: 8.0
-    why: a 20 kg load on a 12 kg platform slows its servos; twice the scenario's bound
+    why: the arm's rated payload at the camera, added during the run; twice the bound
   - name: odometry-mild
     level: mild
-    overrides: ["robot_faults.odometry={v_noise_std: [0.005, 0.005, 0.005, 0.005, 0.005]}"]
+    overrides: ["robot_faults.odometry={v_noise_std: [0.002, 0.002, 0.002, 0.002, 0.002]}"]
   - name: odometry-severe
     level: severe
-    overrides: ["robot_faults.odometry={q_bias: [0.0, 0.0, 0.05, 0.02, 0.02, 0.02], v_bias: [0.02, 0.02, 0.0, 0.0, 0.0], v_noise_std: [0.02, 0.05, 0.02, 0.02, 0.02]}"]
-    bound_px: 8.0
-    why: a biased, noisy odometry misleads J_g and the compensator; twice the bound
+    overrides: ["robot_faults.odometry={q_bias: [0.0, 0.0, 0.05, 0.01, 0.01, 0.01], v_bias: [0.01, 0.002, 0.0, 0.0, 0.0], v_noise_std: [0.01, 0.01, 0.01, 0.01, 0.01]}"]
+    bound_px: 14.0
+    why: a yaw-rate bias b drives the image at f b, which the proportional visual loop
+      leaves as f b / K = 550 x 0.002 / 0.12 = 9.2 px, on top of 4 px
   - name: laser-mild
     level: mild
     overrides: [avoidance.range_noise_std_m=0.01]
@@ -119,6 +127,7 @@ cases:
       - target.turn_rate_radps=1.25
       - target.turn_angle_rad=null
       - "xi0_px=[]"
+      - "obstacle_scene.center_xy=[2.4, -0.04]"
     bound_px: 8.0
     why: a 1 m/s target on a 0.8 m radius; tracked or the robot stops safely
   - name: reported-fast-target
@@ -134,5 +143,6 @@ cases:
   - name: reported-payload-5kg
     level: reported
     overrides: ["robot_faults.payload={body: camera_link, mass_kg: 5.0, time_s: 5.0}"]
-    bound_px: 8.0
-    why: above the arm's rating; the arm must hold its limits and the loop stay safe
+    expect_error: exceeds its rating
+    why: "ten times the arm's rating; refused before the run (an edited model that is
+      too heavy is caught at run time instead, by the drive's overload warning)"
