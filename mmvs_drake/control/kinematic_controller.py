@@ -418,6 +418,10 @@ class KinematicControllerParams:
         manoeuvring target is no longer worth following.
     search_min_depth_m : a predicted marker closer than this in front of the
         camera (or behind it) ends the search in a stop (m).
+    search_speed_fraction : the search moves at most this fraction of the
+        robot's limits (default 0.5): the target's place is only predicted, and a
+        robot rushing at its limits while its arm swings makes the platform's
+        accelerations drive the arm's joints past their servos' no-load speed.
     give_up_error_px, give_up_s : a target out of reach: when the command has
         been bounded by the robot's limits (scale < 1) while max |ξ̃| exceeded
         ``give_up_error_px`` for ``give_up_s``, the robot cannot catch the
@@ -445,6 +449,7 @@ class KinematicControllerParams:
     use_manipulability: bool = True
     search_time_s: float = 3.0
     search_min_depth_m: float = 0.2
+    search_speed_fraction: float = 0.5
     give_up_error_px: float = 150.0
     give_up_s: float = 5.0
 
@@ -469,6 +474,11 @@ class KinematicControllerParams:
         require_nonnegative(f"{prefix}.search_time_s", self.search_time_s)
         require_positive(f"{prefix}.search_min_depth_m", self.search_min_depth_m)
         require_positive(f"{prefix}.give_up_error_px", self.give_up_error_px)
+        require_positive(f"{prefix}.search_speed_fraction", self.search_speed_fraction)
+        if self.search_speed_fraction > 1:
+            raise ValueError(
+                f"{prefix}.search_speed_fraction must be <= 1, got {self.search_speed_fraction}"
+            )
         require_nonnegative(f"{prefix}.give_up_s", self.give_up_s)
         if self.damping_threshold > 0 and self.damping <= 0:
             raise ValueError(
@@ -609,8 +619,9 @@ def compute_kinematic_command(
     if not np.all(virtual_z >= params.search_min_depth_m):
         return _stop(arm_w)
     command = _command_from_valid_inputs(
-        params, kinematics, q, virtual_px, virtual_z, p_dot_hat_W, obstacle_v, arm_w, limits
-    )
+        params, kinematics, q, virtual_px, virtual_z, p_dot_hat_W, obstacle_v, arm_w,
+        params.search_speed_fraction * limits,
+    )  # fmt: skip
     nan3 = np.full(NUM_FEATURES, np.nan)
     command.xi_px, command.xi_tilde_px = nan3, nan3.copy()
     command.manipulability, command.condition_number = np.nan, np.nan
