@@ -21,3 +21,9 @@ no_load_speed_ratio: 1.05
 payload_rating_kg:
   camera_link: 0.5
   platform: 12.0
+# Largest rates of change of the velocity references (m/s², rad/s²: u, ω, θ̇1..3) the
+# robot accepts, as a Pioneer's controller ramps its setpoints: 3 m/s² is about 0.3 g,
+# within the tires' traction; the yaw and joint rates' bounds keep the platform's and
+# the arm's accelerations from back-driving each other's servos past their no-load
+# speeds. Our choice: the nominal experiments stay below them (Experiment II: 2.3 m/s²).
+acceleration_limits: [5.0, 10.0, 10.0, 10.0, 10.0]

@@ -545,6 +545,8 @@ def compensator_step(
     v_c_dot_prev: np.ndarray | None = None,
     v_c_dot: np.ndarray | None = None,
     velocity_limits: np.ndarray | None = None,
+    v_ref_prev: np.ndarray | None = None,
+    acceleration_limits: np.ndarray | None = None,
 ) -> CompensatorStep:
     """One sample t_k of the discrete compensator (see the module docstring).
 
@@ -562,20 +564,18 @@ def compensator_step(
         ``robot_limits().velocity``; None: no saturation (the bare law). A
         compensated channel whose ``Φ χ̂_{k+1}`` exceeds its bound keeps its
         parameters at χ̂_k (see "Safety" in the module docstring).
+    v_ref_prev, acceleration_limits : with both, v_ref also moves by at most
+        ``acceleration_limits·T`` from ``v_ref_prev`` (:func:`reference_box`); that
+        bound clips the output only (it does not freeze the parameters).
     """
-    v_c = np.asarray(v_c, dtype=float).reshape(NUM_V)
-    v = np.asarray(v, dtype=float).reshape(NUM_V)
+    v_c, v = (np.asarray(x, dtype=float).reshape(NUM_V) for x in (v_c, v))
     chi_hat = np.asarray(chi_hat, dtype=float)
     T = 1.0 / params.rate_hz
-    if v_c_dot is not None:
-        D = np.asarray(v_c_dot, dtype=float).reshape(NUM_V)
-    elif v_c_prev is None:
-        D = np.zeros(NUM_V)
-    else:
-        D = (v_c - np.asarray(v_c_prev, dtype=float)) / T
+    D = _command_derivative(v_c, v_c_prev, v_c_dot, T)
     v_tilde = v_c - v
+    box = reference_box(velocity_limits, v_ref_prev, acceleration_limits, T)
     if params.mode == "none":
-        v_ref, saturated = _saturate(v_c, velocity_limits)
+        v_ref, saturated = _saturate(v_c, box)
         return CompensatorStep(chi_hat.copy(), v_ref, v_tilde, np.zeros(NUM_V), D, saturated)
     n = num_channels(params.adaptation)
     v_c_s, v_s, a_c = _law_signals(params, v_c, v, D, v_c_dot_prev)
@@ -583,19 +583,37 @@ def compensator_step(
     sigma = np.zeros(NUM_V)
     sigma[:n] = sigma_term(a_c[:n], v_tilde_s[:n], params.K_v, params.L_v)
     phi = control_regressor(sigma, v_s, v_c_s, params.adaptation)
-    chi_next = chi_hat.copy()
-    if params.mode == "adaptive":
-        rate = update_rate(phi, params.H, v_tilde_s[:n], params.gamma_inv, params.Gamma, chi_hat)
-        chi_next = project_chi(chi_hat + T * rate, params.chi_min, params.chi_max)
+    chi_next = _adapted(params, phi, v_tilde_s[:n], chi_hat, velocity_limits)
     v_ref = v_c.copy()
     v_ref[:n] = phi @ chi_next
-    if velocity_limits is not None and params.mode == "adaptive":
-        beyond = np.abs(v_ref[:n]) > np.asarray(velocity_limits, dtype=float)[:n]
-        frozen = beyond[parameter_channels(params.adaptation)]
-        chi_next = np.where(frozen, chi_hat, chi_next)
-        v_ref[:n] = phi @ chi_next
-    v_ref, saturated = _saturate(v_ref, velocity_limits)
+    v_ref, saturated = _saturate(v_ref, box)
     return CompensatorStep(chi_next, v_ref, v_tilde, sigma, D, saturated)
+
+
+def _adapted(params: AdaptiveParams, phi, v_tilde_n, chi_hat, velocity_limits) -> np.ndarray:
+    """χ̂_{k+1}: the update law projected onto the box, with the parameters of each
+    channel whose ``Φ χ̂_{k+1}`` is beyond its velocity limit kept at χ̂_k (a brief
+    acceleration bound of v_ref is no wind-up: it does not freeze them)."""
+    if params.mode != "adaptive":
+        return chi_hat.copy()
+    T = 1.0 / params.rate_hz
+    rate = update_rate(phi, params.H, v_tilde_n, params.gamma_inv, params.Gamma, chi_hat)
+    chi_next = project_chi(chi_hat + T * rate, params.chi_min, params.chi_max)
+    if velocity_limits is None:
+        return chi_next
+    n = num_channels(params.adaptation)
+    beyond = np.abs(phi @ chi_next) > np.asarray(velocity_limits, dtype=float)[:n]
+    frozen = beyond[parameter_channels(params.adaptation)]
+    return np.where(frozen, chi_hat, chi_next)
+
+
+def _command_derivative(v_c, v_c_prev, v_c_dot, T: float) -> np.ndarray:
+    """D_k: the known derivative ``v_c_dot``, else the backward difference (0 at first)."""
+    if v_c_dot is not None:
+        return np.asarray(v_c_dot, dtype=float).reshape(NUM_V)
+    if v_c_prev is None:
+        return np.zeros(NUM_V)
+    return (v_c - np.asarray(v_c_prev, dtype=float)) / T
 
 
 def _law_signals(
@@ -613,13 +631,37 @@ def _law_signals(
     return v_c + 0.5 * T * D, v + 0.5 * T * sigma_k, a_c
 
 
-def _saturate(v_ref: np.ndarray, limits: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """v_ref clipped to ±limits (a copy) and the flags (5) of the clipped channels."""
+def reference_box(
+    velocity_limits: np.ndarray | None,
+    v_ref_prev: np.ndarray | None,
+    acceleration_limits: np.ndarray | None,
+    T: float,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The bounds ``(lo, hi)`` (5 each) of this sample's v_ref: ``±velocity_limits``, and
+    with ``v_ref_prev`` and ``acceleration_limits`` within ``±acceleration_limits·T`` of
+    the previous v_ref (the robot's acceleration limits). None: no bound."""
+    if velocity_limits is None:
+        return None
+    limits = np.asarray(velocity_limits, dtype=float)
+    lo, hi = -limits, limits.copy()
+    if v_ref_prev is not None and acceleration_limits is not None:
+        step = np.asarray(acceleration_limits, dtype=float) * T
+        prev = np.asarray(v_ref_prev, dtype=float)
+        lo, hi = np.maximum(lo, prev - step), np.minimum(hi, prev + step)
+        lo = np.minimum(lo, hi)  # a previous v_ref beyond the limits comes back at once
+    return lo, hi
+
+
+def _saturate(
+    v_ref: np.ndarray, box: tuple[np.ndarray, np.ndarray] | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """v_ref clipped to the box ``(lo, hi)`` (a copy) and the flags (5) of the clipped
+    channels; ``box`` None: unchanged."""
     v_ref = np.array(v_ref, dtype=float)
-    if limits is None:
+    if box is None:
         return v_ref, np.zeros(NUM_V)
-    limits = np.asarray(limits, dtype=float)
-    return np.clip(v_ref, -limits, limits), (np.abs(v_ref) > limits).astype(float)
+    lo, hi = box
+    return np.clip(v_ref, lo, hi), ((v_ref < lo) | (v_ref > hi)).astype(float)
 
 
 class AdaptiveCompensator(LeafSystem):
@@ -635,7 +677,7 @@ class AdaptiveCompensator(LeafSystem):
     filter freeze and v_ref ramps to 0 (see "Safety" in the module
     docstring). May be left unconnected (read as 0).
     output ``v_ref`` (5): servo references, held between samples, within
-    ``±velocity_limits``.
+    ``±velocity_limits`` and changing by at most ``acceleration_limits``·T per sample.
     output ``chi_hat`` (l): current estimate χ̂.
     output ``v_tilde`` (5): ṽ = v_c − v at the last sample.
     output ``sigma`` (5): σ of eq. (17) at the last sample (0 on uncompensated
@@ -650,10 +692,15 @@ class AdaptiveCompensator(LeafSystem):
     params : the parameters (default :class:`AdaptiveParams`).
     velocity_limits : (5) bounds of |v_ref| (m/s, rad/s); default
         ``mmvs_drake.robot.limits.robot_limits().velocity``.
+    acceleration_limits : (5) bounds of the rate of change of v_ref (m/s², rad/s²),
+        e.g. ``robot_limits().acceleration``; None (default): none.
     """
 
     def __init__(
-        self, params: AdaptiveParams | None = None, velocity_limits: np.ndarray | None = None
+        self,
+        params: AdaptiveParams | None = None,
+        velocity_limits: np.ndarray | None = None,
+        acceleration_limits: np.ndarray | None = None,
     ):
         super().__init__()
         self._params = params if params is not None else AdaptiveParams()
@@ -661,6 +708,11 @@ class AdaptiveCompensator(LeafSystem):
         if velocity_limits is None:
             velocity_limits = robot_limits().velocity
         self._limits = require_positive_diagonal("velocity_limits", velocity_limits, NUM_V)
+        if acceleration_limits is not None:
+            acceleration_limits = require_positive_diagonal(
+                "acceleration_limits", acceleration_limits, NUM_V
+            )
+        self._acceleration = acceleration_limits
         l = num_parameters(self._params.adaptation)
         self._v_c_port = self.DeclareVectorInputPort("v_c", NUM_V)
         self._v_port = self.DeclareVectorInputPort("v", NUM_V)
@@ -771,15 +823,18 @@ class AdaptiveCompensator(LeafSystem):
             v_track, v_c_dot = v_f, (v_c - v_f) / tau
             discrete_state.set_value(self._v_f, v_f)
         chi_hat = context.get_discrete_state(self._chi_hat).CopyToVector()
+        v_ref_prev = context.get_discrete_state(self._v_ref).CopyToVector()
         step = compensator_step(
             self._params, chi_hat, v_track, v, None if tau > 0 else v_c_prev, v_c_dot_prev,
-            v_c_dot, self._limits,
+            v_c_dot, self._limits, v_ref_prev, self._acceleration,
         )  # fmt: skip
         v_ref, saturated = step.v_ref, step.saturated
         if tau > 0:
             # Uncompensated channels get the kinematic command itself, unfiltered.
             n = num_channels(self._params.adaptation)
-            arm, arm_saturated = _saturate(v_c, self._limits)
+            T = 1.0 / self._params.rate_hz
+            box = reference_box(self._limits, v_ref_prev, self._acceleration, T)
+            arm, arm_saturated = _saturate(v_c, box)
             v_ref = np.concatenate([v_ref[:n], arm[n:]])
             saturated = np.concatenate([saturated[:n], arm_saturated[n:]])
         discrete_state.set_value(self._chi_hat, step.chi_hat)

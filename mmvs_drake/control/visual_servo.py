@@ -83,6 +83,30 @@ class VisualServoParams:
     adaptive: AdaptiveParams
 
 
+def _add_blocks(builder: DiagramBuilder, params: VisualServoParams, kinematics) -> dict:
+    """The five blocks of the controller, named, their limits from ``robot_limits()``."""
+    limits = robot_limits()
+    blocks = {
+        "target_reconstructor": TargetReconstructor(
+            params.reconstruction, params.kinematic.focal_px
+        ),
+        "alpha_beta_estimator": AlphaBetaEstimator(params.estimator),
+        "obstacle_avoidance": ObstacleAvoidance(params.avoidance),
+        "kinematic_controller": KinematicController(
+            params.kinematic,
+            kinematics,
+            velocity_limits=limits.velocity,
+            marker_separation_m=params.reconstruction.marker_separation_m,
+        ),
+        "adaptive_compensator": AdaptiveCompensator(
+            params.adaptive,
+            velocity_limits=limits.velocity,
+            acceleration_limits=limits.acceleration,
+        ),
+    }
+    return {name: builder.AddNamedSystem(name, block) for name, block in blocks.items()}
+
+
 def make_visual_servo_controller(
     params: VisualServoParams, kinematics: RobotKinematics | None = None
 ) -> Diagram:
@@ -90,27 +114,10 @@ def make_visual_servo_controller(
     :data:`CONTROLLER_OUTPUTS`)."""
     kinematics = kinematics if kinematics is not None else RobotKinematics()
     builder = DiagramBuilder()
-    focal = params.kinematic.focal_px
-    reconstructor = builder.AddNamedSystem(
-        "target_reconstructor", TargetReconstructor(params.reconstruction, focal)
-    )
-    estimator = builder.AddNamedSystem(
-        "alpha_beta_estimator", AlphaBetaEstimator(params.estimator)
-    )
-    avoidance = builder.AddNamedSystem("obstacle_avoidance", ObstacleAvoidance(params.avoidance))
-    controller = builder.AddNamedSystem(
-        "kinematic_controller",
-        KinematicController(
-            params.kinematic,
-            kinematics,
-            velocity_limits=robot_limits().velocity,
-            marker_separation_m=params.reconstruction.marker_separation_m,
-        ),
-    )
-    compensator = builder.AddNamedSystem(
-        "adaptive_compensator",
-        AdaptiveCompensator(params.adaptive, velocity_limits=robot_limits().velocity),
-    )
+    b = _add_blocks(builder, params, kinematics)
+    reconstructor, estimator = b["target_reconstructor"], b["alpha_beta_estimator"]
+    avoidance, controller = b["obstacle_avoidance"], b["kinematic_controller"]
+    compensator = b["adaptive_compensator"]
     inputs = {
         "q": [controller.GetInputPort("q")],
         "v": [compensator.GetInputPort("v")],
@@ -139,7 +146,7 @@ def make_visual_servo_controller(
     # The safe stop (features invalid) holds the compensator: no wind-up on v_c = 0.
     connect(controller.GetOutputPort("stopped"), compensator.GetInputPort("hold"))
     for name, (block, port) in CONTROLLER_OUTPUTS.items():
-        builder.ExportOutput(builder.GetSubsystemByName(block).GetOutputPort(port), name)
+        builder.ExportOutput(b[block].GetOutputPort(port), name)
     diagram = builder.Build()
     diagram.set_name("visual_servo_controller")
     return diagram

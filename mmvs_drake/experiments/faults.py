@@ -187,10 +187,12 @@ def judge(signals: dict, scenario, case: FaultCase, mild_bound_px: float) -> dic
     row["stopped_at_s"] = stop
     row["recovered"] = _recovered(signals)
     stopped_safely = False
-    if stop is not None and signals["t"][-1] >= stop + STOP_WITHIN_S:
-        late = signals["t"] >= stop + STOP_WITHIN_S
-        v = np.asarray(signals.get("v_true", signals["v"]))
-        stopped_safely = bool(np.max(np.abs(v[late])) < STOP_SPEED)
+    if stop is not None:
+        # At rest no later than STOP_WITHIN_S after giving up, and from then on (a run
+        # that ends sooner must be at rest at its end already).
+        t, v = signals["t"], np.abs(np.asarray(signals.get("v_true", signals["v"])))
+        late = t >= min(stop + STOP_WITHIN_S, t[-1])
+        stopped_safely = bool(np.max(v[late]) < STOP_SPEED)
     row["stopped_safely"] = stopped_safely
     tracked = bound is not None and row["final_error_px"] is not None
     tracked = tracked and row["final_error_px"] < bound

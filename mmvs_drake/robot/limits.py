@@ -49,6 +49,8 @@ class RobotDescription:
     platform_effort_limits : ``[F_u (N), τ_ω (N·m)]``, the platform drive's stall efforts.
     no_load_speed_ratio : no-load speed of each drive channel / its velocity limit.
     payload_rating_kg : rated payload (kg) of each body of :data:`PAYLOAD_BODIES`.
+    acceleration_limits : ``[|u̇| (m/s²), |ω̇|, |θ̈1..3| (rad/s²)]`` of the velocity
+        references the robot accepts.
     """
 
     model: str = ""
@@ -56,6 +58,7 @@ class RobotDescription:
     platform_effort_limits: list[float] = field(default_factory=lambda: [0.0, 0.0])
     no_load_speed_ratio: float = 0.0
     payload_rating_kg: dict[str, float] = field(default_factory=dict)
+    acceleration_limits: list[float] = field(default_factory=list)
 
     def validate(self, prefix: str = "robot_description") -> None:
         """Raise ``ValueError`` naming the field."""
@@ -63,6 +66,11 @@ class RobotDescription:
             values = np.asarray(getattr(self, name), dtype=float)
             if values.shape != (2,) or not np.all(values > 0):
                 raise ValueError(f"{prefix}.{name} must be 2 values > 0, got {list(values)}")
+        accel = np.asarray(self.acceleration_limits, dtype=float)
+        if accel.shape != (NUM_V,) or not np.all(accel > 0):
+            raise ValueError(
+                f"{prefix}.acceleration_limits must be {NUM_V} values > 0, got {list(accel)}"
+            )
         if not 1.0 <= self.no_load_speed_ratio <= 1.05:
             raise ValueError(
                 f"{prefix}.no_load_speed_ratio must be in [1, 1.05], "
@@ -91,6 +99,8 @@ class RobotLimits:
     no_load_speed : (5) speeds (m/s, rad/s) at which each channel's available
         effort falls to 0: ``no_load_speed_ratio × velocity``.
     payload_rating_kg : rated payload of each body of :data:`PAYLOAD_BODIES` (kg).
+    acceleration : (5) bounds of the rate of change of the velocity references
+        (m/s², rad/s²), the description's.
     """
 
     velocity: np.ndarray
@@ -100,6 +110,7 @@ class RobotLimits:
     platform_effort: np.ndarray
     no_load_speed: np.ndarray
     payload_rating_kg: dict
+    acceleration: np.ndarray
 
     @property
     def effort(self) -> np.ndarray:
@@ -146,6 +157,7 @@ def robot_limits() -> RobotLimits:
         platform_effort=_read_only(description.platform_effort_limits),
         no_load_speed=_read_only(description.no_load_speed_ratio * velocity),
         payload_rating_kg=dict(description.payload_rating_kg),
+        acceleration=_read_only(description.acceleration_limits),
     )
 
 
