@@ -248,14 +248,16 @@ def _outcome(row: dict) -> str:
         return f"refused before the run: {row.get('error', '').split(': ', 1)[-1]}"
     if not row.get("completed"):
         return f"raised: {row.get('error', '')}"
-    if row.get("final_error_px") is not None:
-        text = f"{row['final_error_px']:.3g} px"
-    elif row.get("stopped_at_s") is not None:
-        text = f"target lost → stopped at {row['stopped_at_s']:.1f} s"
+    error = row.get("final_error_px")
+    if row.get("stopped_at_s") is not None:
+        text = f"target given up → stopped at {row['stopped_at_s']:.1f} s"
+        text += ", at rest" if row.get("stopped_safely") else ", still moving"
+    elif error is not None:
+        text = f"{error:.3g} px"
     else:
         text = "target not in view at the end"
     if row.get("recovered") is not None:
-        text += ", recovered" if row["recovered"] else ", not recovered"
+        text += ", lost and re-acquired" if row["recovered"] else ", lost"
     return text
 
 
