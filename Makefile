@@ -22,11 +22,13 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-# Everything but the full-length rendered runs (about 3 min on 2 cores).
+# Everything but the full-length rendered runs and the fault catalogue (about 3 min on
+# 2 cores).
 test: lint
 	$(BIN)/python -m pytest -q -m "not long"
 
-# Every test, the full-length rendered experiments too (what CI runs).
+# Every test, the full-length rendered experiments and the 27 fault cases too (what CI
+# runs).
 test-all: lint
 	$(BIN)/python -m pytest -q
 

@@ -80,8 +80,13 @@ def test_the_table_is_valid_markdown():
 
 
 @pytest.mark.slow
+@pytest.mark.long
 @pytest.mark.parametrize("case", CATALOGUE.cases, ids=lambda c: c.name)
 def test_catalogue_case_passes(case):
+    """Each case (20 s simulated) passes the pass rule; `make test-all` (CI) runs them."""
     row = run_case(CATALOGUE, case)
-    assert row["completed"], row.get("error")
+    if case.expect_error:
+        assert row["refused"], row
+    else:
+        assert row["completed"], row.get("error")
     assert row["passed"], row

@@ -240,7 +240,7 @@ def test_station_exports_biased_q_to_the_controller_and_the_truth_as_q_true():
 def test_payload_sets_the_body_mass_in_the_context_from_its_time():
     scenario = load_scenario(
         "experiment2",
-        ["robot_faults.payload={body: camera_link, mass_kg: 5.0, time_s: 0.02}"],
+        ["robot_faults.payload={body: camera_link, mass_kg: 0.4, time_s: 0.02}"],
     )
     station = make_station(scenario)
     plant, instance = station.robot.plant, station.robot.instance
@@ -254,7 +254,7 @@ def test_payload_sets_the_body_mass_in_the_context_from_its_time():
     simulator.AdvanceTo(0.01)
     assert body.get_mass(plant_context) == body.default_mass()
     simulator.AdvanceTo(0.03)
-    expected = body.default_mass() + 5.0
+    expected = body.default_mass() + 0.4
     assert payload_mass_kg(plant, instance, scenario.robot_faults.payload) == expected
     assert body.get_mass(plant_context) == pytest.approx(expected, abs=1e-12)
     station.apply_faults(context)  # idempotent: never accumulates
@@ -335,3 +335,10 @@ def test_station_camera_is_occluded_by_the_scenario_obstacle(occlusion):
     simulator.AdvanceTo(0.01)  # the frame at t = 0 is on the outputs
     valid = station.GetOutputPort("valid").Eval(context)
     np.testing.assert_array_equal(valid, [0.0, 0.0] if occlusion else [1.0, 1.0])
+
+
+def test_a_payload_above_the_bodys_rating_is_refused_at_load_naming_the_field():
+    with pytest.raises(ValueError, match=r"robot_faults\.payload\.mass_kg: payload of 5 kg"):
+        load_scenario(
+            "experiment2", ["robot_faults.payload={body: camera_link, mass_kg: 5.0, time_s: 1}"]
+        )
