@@ -209,7 +209,7 @@ def run_case(catalogue: FaultCatalogue, case: FaultCase, duration_s: float | Non
     try:
         scenario = load_scenario(catalogue.scenario, [*catalogue.base_overrides, *case.overrides])
         result = run_scenario(scenario, None, figures=False, replay=False, duration_s=duration_s)
-    except Exception as err:  # noqa: BLE001: the campaign goes on, the row says why
+    except Exception as err:  # any error: the campaign goes on, the row says why
         last = traceback.format_exception_only(type(err), err)[-1].strip()
         refused = bool(case.expect_error) and case.expect_error in str(err)
         return {**row, "completed": False, "error": last, "refused": refused, "passed": refused}
