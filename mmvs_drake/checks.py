@@ -34,6 +34,12 @@ def require_nonnegative(name: str, value: float) -> None:
         raise ValueError(f"{name} must be >= 0, got {shown(value)}")
 
 
+def require_at_most(name: str, value: float, upper: float) -> None:
+    """Raise ``ValueError`` unless ``value`` <= ``upper`` (with the other checks for a range)."""
+    if not value <= upper:
+        raise ValueError(f"{name} must be <= {shown(upper)}, got {shown(value)}")
+
+
 def require_offset(name: str, offset_s: float, rate_hz: float) -> None:
     """Raise ``ValueError`` unless 0 <= ``offset_s`` < 1/``rate_hz`` (a periodic offset)."""
     if not np.isfinite(offset_s) or offset_s < 0 or offset_s >= 1.0 / rate_hz:

@@ -84,6 +84,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem
 
 from mmvs_drake.checks import (
+    require_at_most,
     require_nonnegative,
     require_offset,
     require_positive,
@@ -475,10 +476,7 @@ class KinematicControllerParams:
         require_positive(f"{prefix}.search_min_depth_m", self.search_min_depth_m)
         require_positive(f"{prefix}.give_up_error_px", self.give_up_error_px)
         require_positive(f"{prefix}.search_speed_fraction", self.search_speed_fraction)
-        if self.search_speed_fraction > 1:
-            raise ValueError(
-                f"{prefix}.search_speed_fraction must be <= 1, got {self.search_speed_fraction}"
-            )
+        require_at_most(f"{prefix}.search_speed_fraction", self.search_speed_fraction, 1.0)
         require_nonnegative(f"{prefix}.give_up_s", self.give_up_s)
         if self.damping_threshold > 0 and self.damping <= 0:
             raise ValueError(

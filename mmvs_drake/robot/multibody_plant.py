@@ -108,6 +108,7 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import ConstantVectorSource
 
 from mmvs_drake.checks import (
+    require_at_most,
     require_in,
     require_nonnegative,
     require_nonnegative_diagonal,
@@ -221,10 +222,7 @@ class ServoParams:
         require_positive(f"{prefix}.joint_limit_gain", self.joint_limit_gain)
         require_positive(f"{prefix}.overload_hold_s", self.overload_hold_s)
         require_nonnegative(f"{prefix}.setpoint_weight", self.setpoint_weight)
-        if self.setpoint_weight > 1.0:
-            raise ValueError(
-                f"{prefix}.setpoint_weight must be <= 1, got {self.setpoint_weight!r}"
-            )
+        require_at_most(f"{prefix}.setpoint_weight", self.setpoint_weight, 1.0)
 
     def kp(self) -> np.ndarray:
         """Proportional gains (5,) in the order of v."""
