@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
+from mmvs_drake.experiments.metrics import feature_error
 from mmvs_drake.robot.limits import robot_limits
 
 #: The shipped catalogue.
@@ -116,7 +117,7 @@ def final_error_over_valid_frames(signals: dict, window_s: float = 2.0) -> float
     of them were seen (a camera that drops frames is judged on the frames it delivers)."""
     t = signals["t"]
     last = t >= t[-1] - window_s
-    error = np.abs(np.asarray(signals["xi_d"])[None, :] - np.asarray(signals["xi"])[last])
+    error = np.abs(feature_error(signals)[last])
     seen = np.all(np.isfinite(error), axis=1) & (np.asarray(signals["xi_valid"])[last] > 0.5)
     if np.count_nonzero(seen) < 0.5 * np.count_nonzero(last):
         return None
@@ -153,12 +154,9 @@ def _safety(signals: dict, scenario) -> dict:
     clearance = np.asarray(signals["obstacle_clearance"], dtype=float)
     min_clearance = float(np.min(clearance)) if np.all(np.isfinite(clearance)) else None
     chi = np.asarray(signals["chi_hat"])
-    lower = np.asarray(getattr(scenario.adaptive, "chi_min", [-np.inf]), dtype=float)
-    upper = np.asarray(getattr(scenario.adaptive, "chi_max", [np.inf]), dtype=float)
-    n = chi.shape[1]
-    in_box = bool(
-        np.all(chi >= np.resize(lower, n) - 1e-12) and np.all(chi <= np.resize(upper, n) + 1e-12)
-    )
+    lower, upper = (np.asarray(b, dtype=float) for b in (scenario.adaptive.chi_min,
+                                                          scenario.adaptive.chi_max))  # fmt: skip
+    in_box = bool(np.all(chi >= lower - 1e-12) and np.all(chi <= upper + 1e-12))
     return {
         "finite": finite,
         "peak_v_ref_ratio": float(np.max(peak_v_ref / limits)),

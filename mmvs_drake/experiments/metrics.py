@@ -12,9 +12,15 @@ import numpy as np
 
 from mmvs_drake.robot.limits import robot_limits
 
-#: The robot's velocity limits |u|, |ω|, |θ̇_i| (m/s, rad/s): ``robot_limits().velocity``
-#: (Pioneer 3AT, Cyton; docs/paper.md#robot-data).
-VELOCITY_LIMITS = robot_limits().velocity
+
+def __getattr__(name: str):
+    """``VELOCITY_LIMITS``: the robot's |u|, |ω|, |θ̇_i| limits (m/s, rad/s),
+    ``robot_limits().velocity`` (Pioneer 3AT, Cyton; docs/paper.md#robot-data), read
+    when first asked for, so that importing the metrics parses no model."""
+    if name == "VELOCITY_LIMITS":
+        return robot_limits().velocity
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 #: Half-length and half-width (m) of the platform's footprint (Pioneer 3AT: 0.508 × 0.497 m).
 PLATFORM_HALF_EXTENTS_M = np.array([0.254, 0.2485])
@@ -90,8 +96,8 @@ def compute_metrics(signals: Mapping[str, np.ndarray]) -> dict:
         "max_abs_v_ref": max_v_ref.tolist(),
         "max_abs_v_c": max_v_c.tolist(),
         "within_velocity_limits": bool(
-            np.all(max_v_ref <= VELOCITY_LIMITS + 1e-9)
-            and np.all(max_v_c <= VELOCITY_LIMITS + 1e-9)
+            np.all(max_v_ref <= robot_limits().velocity + 1e-9)
+            and np.all(max_v_c <= robot_limits().velocity + 1e-9)
         ),
         "chi_hat_final": np.asarray(signals["chi_hat"])[-1].tolist(),
         "chi_hat_rel_change_last5s": chi_hat_relative_change(signals),

@@ -137,22 +137,9 @@ def collect_signals(experiment: ExperimentDiagram, root_context: Context) -> dic
             if obstacle.enabled
             else np.full(n, np.nan)
         )
-    for name, values in logs.items():
-        signals[name] = values[:, 0] if name in _SCALAR_SIGNALS else values
+    for name, values in logs.items():  # a signal of one entry is saved as a 1-D array
+        signals[name] = values[:, 0] if values.shape[1] == 1 else values
     return signals
-
-
-#: Logged signals of one entry, saved as 1-D arrays.
-_SCALAR_SIGNALS = (
-    "arm_manipulability",
-    "visual_manipulability",
-    "condition_number",
-    "stopped",
-    "searching",
-    "v_c_scale",
-    "coasting",
-    "laser_distance",
-)
 
 
 @dataclass

@@ -200,8 +200,8 @@ def _add_camera(
         builder.Connect(robot.X_WC, camera.GetInputPort("X_WC"))
         motion = builder.GetSubsystemByName("target_motion")
         builder.Connect(motion.GetOutputPort("p_WM"), camera.GetInputPort("p_WM"))
-        ports = {name: camera.GetOutputPort(name) for name in ("features_px", "valid")}
-        ports["frame_index"] = camera.GetOutputPort("frame_index")
+        names = ("features_px", "valid", "frame_index")
+        ports = {name: camera.GetOutputPort(name) for name in names}
     else:
         frame = robot.plant.GetFrameByName(CAMERA_FRAME, robot.instance)
         rendered = add_rendered_camera(
