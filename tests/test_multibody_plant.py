@@ -112,19 +112,14 @@ def test_anti_windup_freezes_only_channels_saturated_in_the_direction_of_the_err
     np.testing.assert_allclose(z_next, [0.1, 0.2, 0.31, 0.39, 0.51])
 
 
-def test_drive_law_fast_path_equals_the_reference_functions():
+def test_drive_law_equals_the_reference_functions():
     rng = np.random.default_rng(3)
     servo, tires = ServoParams(), TireParams()
     dt = 1e-3
     law = DriveLaw(servo, tires, dt, joint_stop=(4000.0, 2.0))
     n_saturated = n_clamped = n_stalled = n_stopped = 0
     for _ in range(200):
-        x = np.concatenate(
-            [rng.normal(size=2), [rng.uniform(-4, 4)], rng.normal(size=3), rng.normal(size=6)]
-        )
-        x[3:6] = rng.uniform(-2.7, 2.7, size=3)  # some past their position limits
-        v_ref = rng.normal(size=5)
-        z = rng.normal(size=5) * 0.2
+        x, v_ref, z = _random_drive_point(rng)
         force, z_next, law_effort, stalled = law.evaluate(v_ref, x, z)
         v = unicycle_velocity(x[:6], x[6:])
         r = v_ref.copy()
@@ -156,6 +151,55 @@ def test_drive_law_fast_path_equals_the_reference_functions():
         np.testing.assert_array_equal(stalled, expected)
         n_stalled += int(np.sum(expected))
     assert min(n_clamped, n_stalled, n_stopped) > 5 and n_saturated > 20  # every branch
+
+
+def _random_drive_point(rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A robot state (12), references (5) and integrators (5) that reach every branch."""
+    x = np.concatenate(
+        [rng.normal(size=2), [rng.uniform(-4, 4)], rng.normal(size=3), rng.normal(size=6)]
+    )
+    x[3:6] = rng.uniform(-2.7, 2.7, size=3)  # some past their position limits
+    return x, rng.normal(size=5), rng.normal(size=5) * 0.2
+
+
+def test_the_drive_block_evaluates_the_drive_law_in_cpp():
+    """The drive's SymbolicVectorSystems agree with DriveLaw's numpy reference everywhere."""
+    params = MultibodyRobotParams()
+    builder = DiagramBuilder()
+    robot = add_multibody_robot(builder, builder.AddSystem(SceneGraph()))
+    drive = robot.drive
+    law = DriveLaw(params.servo, params.tires, params.time_step_s, None, params.joint_stop_gains())
+    servos = drive.GetSubsystemByName("servos")
+    context = drive.CreateDefaultContext()
+    rng = np.random.default_rng(5)
+    hold = params.servo.overload_hold_s
+    n_stalled = n_overloaded = 0
+    for _ in range(200):
+        x, v_ref, z = _random_drive_point(rng)
+        timers = rng.uniform(0.0, 2.0 * hold, size=3)
+        drive.GetInputPort("v_ref").FixValue(context, v_ref)
+        drive.GetInputPort("robot_state").FixValue(context, x)
+        servo_context = servos.GetMyMutableContextFromRoot(context)
+        servo_context.SetDiscreteState(np.concatenate([z, timers]))
+        force, z_next, effort, stalled = law.evaluate(v_ref, x, z)
+        np.testing.assert_allclose(
+            drive.GetOutputPort("generalized_force").Eval(context), force, rtol=1e-12, atol=1e-9
+        )
+        np.testing.assert_allclose(
+            drive.GetOutputPort("servo_effort").Eval(context), effort, rtol=1e-12, atol=1e-12
+        )
+        np.testing.assert_allclose(drive.GetOutputPort("q").Eval(context), x[:6])
+        np.testing.assert_allclose(
+            drive.GetOutputPort("v").Eval(context), unicycle_velocity(x[:6], x[6:]), rtol=1e-14
+        )
+        over = float(np.max(timers) > hold)
+        assert drive.GetOutputPort("overloaded").Eval(context)[0] == over
+        next_state = servos.EvalUniquePeriodicDiscreteUpdate(servo_context).value()
+        np.testing.assert_allclose(next_state[:5], z_next, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(next_state[5:], np.where(stalled, timers + law.dt, 0.0))
+        n_stalled += int(np.sum(stalled))
+        n_overloaded += int(over)
+    assert n_stalled > 5 and 20 < n_overloaded < 180
 
 
 def test_pi_with_setpoint_weight():

@@ -91,6 +91,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import pydrake.symbolic as sym
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import (
     ApplyMultibodyPlantConfig,
@@ -99,13 +100,18 @@ from pydrake.multibody.plant import (
 )
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import (
-    BasicVector,
     Context,
+    Diagram,
     DiagramBuilder,
     DiscreteValues,
     LeafSystem,
 )
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    Multiplexer,
+    SymbolicVectorSystem,
+)
 
 from mmvs_drake.checks import (
     require_at_most,
@@ -117,8 +123,15 @@ from mmvs_drake.checks import (
     require_size,
 )
 from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_Q, NUM_V
-from mmvs_drake.robot.limits import RobotLimits, robot_limits
+from mmvs_drake.robot.limits import RobotLimits, joint_rate_clamp, robot_limits
 from mmvs_drake.robot.models import ROBOT_JOINTS, add_mobile_manipulator
+from mmvs_drake.robot.servo_law import (
+    NUM_ODOMETRY,
+    NUM_PLANT_STATE,
+    ServoLawConstants,
+    odometry_expressions,
+    servo_expressions,
+)
 
 #: Generalized velocities of the robot's MultibodyPlant, [ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3].
 NUM_PLANT_V = 6
@@ -563,14 +576,14 @@ def drive_generalized_force(
 
 
 class DriveLaw:
-    """The servo and tire laws evaluated together, fast (Python floats, no numpy).
+    """The servo and tire laws of one step, composed from the numpy functions above.
 
-    The same mathematics as ``joint_rate_clamp``, :func:`unicycle_velocity`,
-    :func:`effort_envelope`, :func:`pi_efforts`, :func:`anti_windup_step`,
-    :func:`stalled_joints` and :func:`drive_generalized_force` (the tests check
-    that they agree), fused into one pass because it runs twice per plant step
-    (1 kHz) inside the simulation, where numpy's per-call overhead on 5-vectors
-    would dominate. The limits are ``limits`` (default: :func:`robot_limits`).
+    The reference for :mod:`mmvs_drake.robot.servo_law` (the same laws as
+    symbolic expressions, which :class:`MultibodyRobotDrive` evaluates in C++):
+    ``joint_rate_clamp``, :func:`unicycle_velocity`, :func:`effort_envelope`,
+    :func:`pi_efforts`, :func:`anti_windup_step`, :func:`stalled_joints`,
+    :func:`joint_stop_torques` and :func:`drive_generalized_force`. The limits
+    are ``limits`` (default: :func:`robot_limits`).
     """
 
     def __init__(
@@ -581,28 +594,40 @@ class DriveLaw:
         limits: RobotLimits | None = None,
         joint_stop: tuple[float, float] = (0.0, 0.0),
     ):
-        limits = limits if limits is not None else robot_limits()
-        self._k_stop, self._c_stop = (float(a) for a in joint_stop)
-        self._kp = [float(k) for k in servo.kp()]
-        self._ki = [float(k) for k in servo.ki()]
-        self._stall = [float(k) for k in limits.effort]
-        self._no_load = [float(k) for k in limits.no_load_speed]
-        self._lower = [float(k) for k in limits.joint_lower_rad]
-        self._upper = [float(k) for k in limits.joint_upper_rad]
-        self._gain = float(servo.joint_limit_gain)
-        self._beta = float(servo.setpoint_weight)
-        self._dt = float(dt)
-        self._c_lat = float(tires.c_lat)
-        self._b_u = float(tires.rolling_viscous_u)
-        self._f_c = float(tires.rolling_coulomb_u_N)
-        self._eps_u = float(tires.coulomb_speed_u)
-        self._b_w = float(tires.scrub_viscous_w)
-        self._t_c = float(tires.scrub_coulomb_w_Nm)
-        self._eps_w = float(tires.coulomb_speed_w)
+        self.servo = servo
+        self.tires = tires
+        self.dt = float(dt)
+        self.limits = limits if limits is not None else robot_limits()
+        self.joint_stop = (float(joint_stop[0]), float(joint_stop[1]))
+
+    def constants(self) -> ServoLawConstants:
+        """The numbers of the law, for :func:`~mmvs_drake.robot.servo_law.servo_expressions`."""
+        lim, tires = self.limits, self.tires
+        return ServoLawConstants(
+            kp=tuple(float(k) for k in self.servo.kp()),
+            ki=tuple(float(k) for k in self.servo.ki()),
+            beta=float(self.servo.setpoint_weight),
+            stall=tuple(float(k) for k in lim.effort),
+            no_load=tuple(float(k) for k in lim.no_load_speed),
+            joint_lower=tuple(float(k) for k in lim.joint_lower_rad),
+            joint_upper=tuple(float(k) for k in lim.joint_upper_rad),
+            clamp_gain=float(self.servo.joint_limit_gain),
+            stop_stiffness=self.joint_stop[0],
+            stop_damping=self.joint_stop[1],
+            dt=self.dt,
+            c_lat=float(tires.c_lat),
+            b_u=float(tires.rolling_viscous_u),
+            f_c=float(tires.rolling_coulomb_u_N),
+            eps_u=float(tires.coulomb_speed_u),
+            b_w=float(tires.scrub_viscous_w),
+            t_c=float(tires.scrub_coulomb_w_Nm),
+            eps_w=float(tires.coulomb_speed_w),
+            overload_hold_s=float(self.servo.overload_hold_s),
+        )
 
     def evaluate(
         self, v_ref: np.ndarray, x: np.ndarray, integral: np.ndarray
-    ) -> tuple[list[float], list[float], list[float], list[bool]]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Generalized force (6), next integrators (5), efforts (5), stalls (3) for one step.
 
         Parameters
@@ -616,66 +641,28 @@ class DriveLaw:
         ``(force, integral_next, effort, stalled)``: ``force`` as
         :func:`drive_generalized_force` of the efforts ``effort`` (saturated by
         the envelope at the current speed) plus the end stops'
-        :func:`joint_stop_torques` (``joint_stop = (k, c)``), the references' joint rates clamped
-        by ``joint_rate_clamp``; ``integral_next`` as
-        :func:`anti_windup_step`; ``stalled`` as :func:`stalled_joints`.
+        :func:`joint_stop_torques`, the references' joint rates clamped by
+        ``joint_rate_clamp``; ``integral_next`` as :func:`anti_windup_step`;
+        ``stalled`` as :func:`stalled_joints`.
         """
-        xs = x.tolist()
-        r = self._clamped_references(v_ref.tolist(), xs)
-        z = integral.tolist()
-        c = math.cos(xs[2])
-        s = math.sin(xs[2])
-        u = xs[6] * c + xs[7] * s
-        v_lat = -xs[6] * s + xs[7] * c
-        v = (u, xs[8], xs[9], xs[10], xs[11])
-        kp, ki, beta, dt = self._kp, self._ki, self._beta, self._dt
-        effort = [0.0] * 5
-        z_next = [0.0] * 5
-        stalled = [False] * 3
-        for i in range(5):
-            e = r[i] - v[i]
-            raw = kp[i] * (beta * r[i] - v[i]) + ki[i] * z[i]
-            ratio = v[i] / self._no_load[i]
-            hi = self._stall[i] * min(max(1.0 - ratio, -1.0), 1.0)
-            lo = -self._stall[i] * min(max(1.0 + ratio, -1.0), 1.0)
-            if raw > hi or raw < lo:
-                effort[i] = hi if raw > hi else lo
-                frozen = (e > 0) if raw > hi else (e < 0)
-                z_next[i] = z[i] if frozen else z[i] + dt * e
-                if i >= 2:
-                    sign = 1.0 if effort[i] > 0 else (-1.0 if effort[i] < 0 else 0.0)
-                    stalled[i - 2] = sign * v[i] < 0.1 * self._no_load[i]
-            else:
-                effort[i] = raw
-                z_next[i] = z[i] + dt * e
-        f_x = effort[0] - self._b_u * u - self._f_c * math.tanh(u / self._eps_u)
-        f_y = -self._c_lat * v_lat
-        w = xs[8]
-        t_z = effort[1] - self._b_w * w - self._t_c * math.tanh(w / self._eps_w)
-        stop = self._stop_torques(xs)
-        force = [c * f_x - s * f_y, s * f_x + c * f_y, t_z]
-        force += [effort[2] + stop[0], effort[3] + stop[1], effort[4] + stop[2]]
+        lim = self.limits
+        x = np.asarray(x, dtype=float)
+        integral = np.asarray(integral, dtype=float)
+        v = unicycle_velocity(x[:NUM_Q], x[NUM_Q:])
+        r = np.array(v_ref, dtype=float)
+        r[2:] = joint_rate_clamp(
+            x[3:6], r[2:], lim.joint_lower_rad, lim.joint_upper_rad, self.servo.joint_limit_gain
+        )
+        lower, upper = effort_envelope(v, lim.effort, lim.no_load_speed)
+        kp, ki, beta = self.servo.kp(), self.servo.ki(), self.servo.setpoint_weight
+        effort, raw = pi_efforts(r, v, integral, kp, ki, beta, upper, lower)
+        force = drive_generalized_force(x[:NUM_Q], x[NUM_Q:], effort, self.tires)
+        force[3:] += joint_stop_torques(
+            x[3:6], x[9:12], lim.joint_lower_rad, lim.joint_upper_rad, *self.joint_stop
+        )
+        z_next = anti_windup_step(integral, r - v, raw, upper, self.dt, lower)
+        stalled = stalled_joints(effort[2:], raw[2:], v[2:], lim.no_load_speed[2:])
         return force, z_next, effort, stalled
-
-    def _stop_torques(self, xs: list[float]) -> list[float]:
-        """The end stops' torques (3), as :func:`joint_stop_torques`."""
-        out = [0.0, 0.0, 0.0]
-        for j in range(3):
-            theta, rate = xs[3 + j], xs[9 + j]
-            if theta > self._upper[j]:
-                out[j] = -self._k_stop * (theta - self._upper[j]) - self._c_stop * max(rate, 0.0)
-            elif theta < self._lower[j]:
-                out[j] = -self._k_stop * (theta - self._lower[j]) - self._c_stop * min(rate, 0.0)
-        return out
-
-    def _clamped_references(self, r: list[float], xs: list[float]) -> list[float]:
-        """``r`` (5) with the joint rates clamped towards the position limits."""
-        out = list(r)
-        for j in range(3):
-            lo = self._gain * (self._lower[j] - xs[3 + j])
-            hi = self._gain * (self._upper[j] - xs[3 + j])
-            out[2 + j] = min(max(r[2 + j], lo), hi)
-        return out
 
 
 # --------------------------------------------------------------------------------------
@@ -691,83 +678,108 @@ def robot_velocity_rows(plant: MultibodyPlant, instance: ModelInstanceIndex) -> 
     return np.asarray(rows, dtype=int)
 
 
-class MultibodyRobotDrive(LeafSystem):
+#: Period (s) of the drive's Python monitor: the overload warning and the check
+#: that v_ref is finite. The servos themselves run at the plant's step, in C++.
+MONITOR_PERIOD_S = 0.01
+
+
+class DriveMonitor(LeafSystem):
+    """Watches the drive at ``MONITOR_PERIOD_S``: refuses a non-finite v_ref, warns of overload.
+
+    Ports
+    -----
+    input ``v_ref`` (5): the drive's references.
+    input ``overloaded`` (1): the servo block's overload flag.
+    input ``stall_timers`` (3): how long each joint servo has been stalled (s).
+
+    State: whether the overload warning was given (1, 0 or 1), so that it is
+    given once per run.
+    """
+
+    def __init__(self, limits: RobotLimits, hold_s: float):
+        super().__init__()
+        self._limits = limits
+        self._hold_s = float(hold_s)
+        self._v_ref = self.DeclareVectorInputPort("v_ref", NUM_V)
+        self._overloaded = self.DeclareVectorInputPort("overloaded", 1)
+        self._timers = self.DeclareVectorInputPort("stall_timers", NUM_ARM_JOINTS)
+        self._warned = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(MONITOR_PERIOD_S, 0.0, self._check)
+        self.DeclareInitializationDiscreteUpdateEvent(self._check)
+
+    def _check(self, context: Context, discrete_state: DiscreteValues) -> None:
+        v_ref = self._v_ref.Eval(context)
+        if not np.isfinite(v_ref).all():
+            raise ValueError(f"MultibodyRobotDrive: input v_ref must be finite, got {list(v_ref)}")
+        if (
+            context.get_discrete_state(0).GetAtIndex(0) == 0.0
+            and self._overloaded.Eval(context)[0]
+        ):
+            discrete_state.set_value(0, [1.0])
+            self._warn(context)
+
+    def _warn(self, context: Context) -> None:
+        rating = self._limits.payload_rating_kg["camera_link"]
+        joint = int(np.argmax(self._timers.Eval(context)))
+        warnings.warn(
+            f"robot overloaded: the servo of joint {ROBOT_JOINTS[joint]} has been saturated "
+            f"holding against its load for more than {self._hold_s:g} s "
+            f"(stall torque {self._limits.joint_effort_Nm[joint]:g} N·m); "
+            f"the camera link's payload rating is {rating:g} kg",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+
+
+class MultibodyRobotDrive(Diagram):
     """The robot's servos and tires: v_ref and the plant's state in, generalized force out.
+
+    A Diagram of three blocks: ``odometry`` and ``servos``, two
+    :class:`~pydrake.systems.primitives.SymbolicVectorSystem` evaluated in
+    C++ (the expressions of :mod:`mmvs_drake.robot.servo_law`, checked against
+    :class:`DriveLaw`'s numpy reference), and a Python :class:`DriveMonitor`.
 
     Ports
     -----
     input ``v_ref`` (5): ``[u_ref, ω_ref, θ̇1_ref, θ̇2_ref, θ̇3_ref]`` (m/s, rad/s).
     input ``robot_state`` (12): the robot instance's plant state ``[q (6), v_plant (6)]``.
-    output ``generalized_force`` (plant.num_velocities()): the applied
-    generalized force of the plant (servo efforts mapped through the heading,
-    tire forces; zero for other instances' velocities).
+    output ``generalized_force`` (6): the applied generalized force of the
+    plant (servo efforts mapped through the heading, tire forces, end stops).
     output ``q`` (6): odometry and encoders ``[x, y, ψ, θ1, θ2, θ3]``.
     output ``v`` (5): ``[u, ω, θ̇1, θ̇2, θ̇3]`` (:func:`unicycle_velocity`).
     output ``servo_effort`` (5): saturated ``[F_u, τ_ω, τ1, τ2, τ3]`` (N, N·m).
     output ``overloaded`` (1): 1.0 while a joint servo has been stalled
     (:func:`stalled_joints`: saturated, holding against a load it cannot
     carry) for more than ``servo.overload_hold_s``, else 0.0. The first time,
-    a Python warning names the joint and the camera link's payload rating.
+    a Python warning names the joint and the camera link's payload rating
+    (checked every ``MONITOR_PERIOD_S``).
 
-    State: the servo integrators ``∫(v_ref − v) dt`` (5, m and rad), discrete,
-    updated every ``time_step_s`` with conditional-integration anti-windup;
-    and the overload monitor (4): how long each joint servo has been stalled
-    (3, s) and whether the warning was given (1, 0 or 1).
+    State (of ``servos``, discrete, updated every ``time_step_s``): the servo
+    integrators ``∫(v_ref − v) dt`` (5, m and rad) with conditional-integration
+    anti-windup, then how long each joint servo has been stalled (3, s).
     """
 
     def __init__(
         self, plant: MultibodyPlant, instance: ModelInstanceIndex, params: MultibodyRobotParams
     ):
         super().__init__()
-        self._params = params
         self._dt = float(params.time_step_s)
         self._tires = params.tires
         self._kp = params.servo.kp()
         self._ki = params.servo.ki()
         self._robot_limits = robot_limits()
         self._beta = float(params.servo.setpoint_weight)
-        self._hold_s = float(params.servo.overload_hold_s)
-        mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(instance))
-        ratio = params.tires.c_lat * self._dt / mass
-        if ratio > 1.0:
-            raise ValueError(
-                f"multibody.tires.c_lat = {params.tires.c_lat!r} is too stiff for "
-                f"time_step_s = {self._dt!r}: c_lat·h/m = {ratio:.3g} must be <= 1 "
-                f"(m = {mass:.3g} kg)"
-            )
-        self._mass_kg = mass
-        n_v = plant.num_velocities()
-        # Where the instance's velocities [ẋ, ẏ, ψ̇, θ̇1..3] sit in the plant's.
-        self._rows = robot_velocity_rows(plant, instance)
-        self._n_v = n_v
-        self._identity_rows = n_v == NUM_PLANT_V and bool(np.all(self._rows == np.arange(n_v)))
-        self._law = DriveLaw(
-            params.servo, params.tires, self._dt, joint_stop=params.joint_stop_gains()
+        self._mass_kg = sum(
+            plant.get_body(b).default_mass() for b in plant.GetBodyIndices(instance)
         )
-
-        self._v_ref_port = self.DeclareVectorInputPort("v_ref", NUM_V)
-        self._state_port = self.DeclareVectorInputPort("robot_state", 2 * NUM_PLANT_V)
-        self._z = self.DeclareDiscreteState(NUM_V)
-        self._monitor = self.DeclareDiscreteState(NUM_ARM_JOINTS + 1)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update_integrators)
-        self.DeclareVectorOutputPort(
-            "generalized_force",
-            n_v,
-            self._calc_generalized_force,
-            prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()},
-        )
-        state_only = {self._state_port.ticket()}
-        self.DeclareVectorOutputPort("q", NUM_Q, self._calc_q, prerequisites_of_calc=state_only)
-        self.DeclareVectorOutputPort("v", NUM_V, self._calc_v, prerequisites_of_calc=state_only)
-        self.DeclareVectorOutputPort(
-            "servo_effort",
-            NUM_V,
-            self._calc_servo_effort,
-            prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()},
-        )
-        self.DeclareVectorOutputPort(
-            "overloaded", 1, self._calc_overloaded, prerequisites_of_calc={self.xd_ticket()}
-        )
+        _check_lateral_stiffness(params, self._mass_kg)
+        rows = robot_velocity_rows(plant, instance)
+        if plant.num_velocities() != NUM_PLANT_V or not np.all(rows == np.arange(NUM_PLANT_V)):
+            raise ValueError("the robot's plant must hold the robot's velocities alone, in order")
+        law = DriveLaw(params.servo, params.tires, self._dt, joint_stop=params.joint_stop_gains())
+        builder = DiagramBuilder()
+        self._servos = _add_drive_blocks(builder, law, params.servo.overload_hold_s)
+        builder.BuildInto(self)
 
     @property
     def mass_kg(self) -> float:
@@ -794,69 +806,67 @@ class MultibodyRobotDrive(LeafSystem):
         return np.where(self._ki > 0, needed / safe_ki, 0.0)
 
     def set_integrators(self, context: Context, integrals: np.ndarray) -> None:
-        """Set the servo integrators (5) in this system's or a root context."""
+        """Set the servo integrators (5) in this system's or a root context (stall timers: 0)."""
         z = require_size("MultibodyRobotDrive integrators", integrals, NUM_V)
-        self.GetMyMutableContextFromRoot(context).SetDiscreteState(0, z)
+        servo_context = self._servos.GetMyMutableContextFromRoot(context)
+        servo_context.SetDiscreteState(np.concatenate([z, np.zeros(NUM_ARM_JOINTS)]))
 
-    def _calc_servo_effort(self, context: Context, output: BasicVector) -> None:
-        _, _, effort, _ = self._law.evaluate(
-            self._v_ref_port.Eval(context),
-            self._state_port.Eval(context),
-            context.get_discrete_state(0).get_value(),
-        )
-        output.SetFromVector(effort)
 
-    def _calc_overloaded(self, context: Context, output: BasicVector) -> None:
-        timers = context.get_discrete_state(1).get_value()[:NUM_ARM_JOINTS]
-        output.SetAtIndex(0, 1.0 if np.any(timers > self._hold_s) else 0.0)
-
-    def _calc_generalized_force(self, context: Context, output: BasicVector) -> None:
-        v_ref = self._v_ref_port.Eval(context)
-        if not np.isfinite(v_ref).all():
-            raise ValueError(f"MultibodyRobotDrive: input v_ref must be finite, got {list(v_ref)}")
-        force, _, _, _ = self._law.evaluate(
-            v_ref, self._state_port.Eval(context), context.get_discrete_state(0).get_value()
-        )
-        if self._identity_rows:
-            output.SetFromVector(force)
-        else:
-            full = np.zeros(self._n_v)
-            full[self._rows] = force
-            output.SetFromVector(full)
-
-    def _update_integrators(self, context: Context, discrete_state: DiscreteValues) -> None:
-        _, z_next, _, stalled = self._law.evaluate(
-            self._v_ref_port.Eval(context),
-            self._state_port.Eval(context),
-            context.get_discrete_state(0).get_value(),
-        )
-        discrete_state.set_value(0, z_next)
-        monitor = context.get_discrete_state(1).get_value()
-        timers = overload_timers_step(monitor[:NUM_ARM_JOINTS], np.array(stalled), self._dt)
-        warned = monitor[NUM_ARM_JOINTS]
-        over = timers > self._hold_s
-        if warned == 0.0 and np.any(over):
-            warned = 1.0
-            self._warn_overloaded(int(np.argmax(over)))
-        discrete_state.set_value(1, np.append(timers, warned))
-
-    def _warn_overloaded(self, joint: int) -> None:
-        rating = self._robot_limits.payload_rating_kg["camera_link"]
-        warnings.warn(
-            f"robot overloaded: the servo of joint {ROBOT_JOINTS[joint]} has been saturated "
-            f"holding against its load for more than {self._hold_s:g} s "
-            f"(stall torque {self._robot_limits.joint_effort_Nm[joint]:g} N·m); "
-            f"the camera link's payload rating is {rating:g} kg",
-            RuntimeWarning,
-            stacklevel=2,
+def _check_lateral_stiffness(params: MultibodyRobotParams, mass_kg: float) -> None:
+    """Refuse a tire model too stiff for the explicit step (``c_lat·h/m > 1``)."""
+    ratio = params.tires.c_lat * params.time_step_s / mass_kg
+    if ratio > 1.0:
+        raise ValueError(
+            f"multibody.tires.c_lat = {params.tires.c_lat!r} is too stiff for "
+            f"time_step_s = {params.time_step_s!r}: c_lat·h/m = {ratio:.3g} must be <= 1 "
+            f"(m = {mass_kg:.3g} kg)"
         )
 
-    def _calc_q(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._state_port.Eval(context)[:NUM_Q])
 
-    def _calc_v(self, context: Context, output: BasicVector) -> None:
-        x = self._state_port.Eval(context)
-        output.SetFromVector(unicycle_velocity(x[:NUM_Q], x[NUM_Q:]))
+def _add_drive_blocks(
+    builder: DiagramBuilder, law: DriveLaw, hold_s: float
+) -> SymbolicVectorSystem:
+    """Add the drive's blocks and ports (:class:`MultibodyRobotDrive`); return ``servos``."""
+    x = sym.MakeVectorVariable(NUM_PLANT_STATE, "x")
+    odometry = builder.AddNamedSystem(
+        "odometry", SymbolicVectorSystem(input=x, output=odometry_expressions(x))
+    )
+    v_ref = sym.MakeVectorVariable(NUM_V, "v_ref")
+    odo = sym.MakeVectorVariable(NUM_ODOMETRY, "odometry")
+    state = sym.MakeVectorVariable(NUM_V + NUM_ARM_JOINTS, "z")
+    force, next_state, effort, overloaded = servo_expressions(
+        law.constants(), v_ref, odo, state[:NUM_V], state[NUM_V:]
+    )
+    servos = builder.AddNamedSystem(
+        "servos",
+        SymbolicVectorSystem(
+            input=np.concatenate([v_ref, odo]),
+            state=state,
+            dynamics=next_state,
+            output=np.concatenate([force, effort, [overloaded], state[NUM_V:]]),
+            time_period=law.dt,
+        ),
+    )
+    inputs = builder.AddNamedSystem("servo_inputs", Multiplexer([NUM_V, NUM_ODOMETRY]))
+    outputs = builder.AddNamedSystem(
+        "servo_outputs", Demultiplexer([NUM_PLANT_V, NUM_V, 1, NUM_ARM_JOINTS])
+    )
+    split = builder.AddNamedSystem("odometry_outputs", Demultiplexer([NUM_Q, NUM_V, 3]))
+    monitor = builder.AddNamedSystem("monitor", DriveMonitor(law.limits, hold_s))
+    builder.Connect(odometry.get_output_port(), inputs.get_input_port(1))
+    builder.Connect(odometry.get_output_port(), split.get_input_port())
+    builder.Connect(inputs.get_output_port(), servos.get_input_port())
+    builder.Connect(servos.get_output_port(), outputs.get_input_port())
+    builder.Connect(outputs.get_output_port(2), monitor.GetInputPort("overloaded"))
+    builder.Connect(outputs.get_output_port(3), monitor.GetInputPort("stall_timers"))
+    builder.ExportInput(inputs.get_input_port(0), "v_ref")
+    builder.ConnectInput("v_ref", monitor.GetInputPort("v_ref"))
+    builder.ExportInput(odometry.get_input_port(), "robot_state")
+    for port, name in enumerate(("generalized_force", "servo_effort", "overloaded")):
+        builder.ExportOutput(outputs.get_output_port(port), name)
+    builder.ExportOutput(split.get_output_port(0), "q")
+    builder.ExportOutput(split.get_output_port(1), "v")
+    return servos
 
 
 @dataclass
