@@ -827,15 +827,16 @@ def _add_drive_blocks(
     builder: DiagramBuilder, law: DriveLaw, hold_s: float
 ) -> SymbolicVectorSystem:
     """Add the drive's blocks and ports (:class:`MultibodyRobotDrive`); return ``servos``."""
+    k = law.constants()
     x = sym.MakeVectorVariable(NUM_PLANT_STATE, "x")
     odometry = builder.AddNamedSystem(
-        "odometry", SymbolicVectorSystem(input=x, output=odometry_expressions(x))
+        "odometry", SymbolicVectorSystem(input=x, output=odometry_expressions(k, x))
     )
     v_ref = sym.MakeVectorVariable(NUM_V, "v_ref")
     odo = sym.MakeVectorVariable(NUM_ODOMETRY, "odometry")
     state = sym.MakeVectorVariable(NUM_V + NUM_ARM_JOINTS, "z")
     force, next_state, effort, overloaded = servo_expressions(
-        law.constants(), v_ref, odo, state[:NUM_V], state[NUM_V:]
+        k, v_ref, odo, state[:NUM_V], state[NUM_V:]
     )
     servos = builder.AddNamedSystem(
         "servos",
@@ -851,7 +852,9 @@ def _add_drive_blocks(
     outputs = builder.AddNamedSystem(
         "servo_outputs", Demultiplexer([NUM_PLANT_V, NUM_V, 1, NUM_ARM_JOINTS])
     )
-    split = builder.AddNamedSystem("odometry_outputs", Demultiplexer([NUM_Q, NUM_V, 3]))
+    split = builder.AddNamedSystem(
+        "odometry_outputs", Demultiplexer([NUM_Q, NUM_V, NUM_ODOMETRY - NUM_Q - NUM_V])
+    )
     monitor = builder.AddNamedSystem("monitor", DriveMonitor(law.limits, hold_s))
     builder.Connect(odometry.get_output_port(), inputs.get_input_port(1))
     builder.Connect(odometry.get_output_port(), split.get_input_port())

@@ -32,8 +32,9 @@ import pydrake.symbolic as sym
 
 #: Positions and velocities of the robot's plant state ``[q (6), v_plant (6)]``.
 NUM_PLANT_STATE = 12
-#: Outputs of :func:`odometry_expressions`: ``q`` (6), ``v`` (5), ``v_lat``, ``cos ψ``, ``sin ψ``.
-NUM_ODOMETRY = 14
+#: Outputs of :func:`odometry_expressions`: ``q`` (6), ``v`` (5), ``v_lat``, ``cos ψ``,
+#: ``sin ψ``, the envelope's lower and upper efforts (5 + 5).
+NUM_ODOMETRY = 24
 
 
 @dataclass(frozen=True)
@@ -79,31 +80,44 @@ def _clip(x: sym.Expression, lo, hi) -> sym.Expression:
     return sym.min(sym.max(x, lo), hi)
 
 
-def odometry_expressions(x: np.ndarray) -> np.ndarray:
-    """``[q (6), v (5), v_lat, cos ψ, sin ψ]`` (14) of the plant state ``x`` (12 Variables).
+def odometry_expressions(k: ServoLawConstants, x: np.ndarray) -> np.ndarray:
+    """``[q (6), v (5), v_lat, cos ψ, sin ψ, lower (5), upper (5)]`` (24) of the plant state.
 
-    ``v = [u, ω, θ̇1..3]`` with ``u = ẋ cos ψ + ẏ sin ψ``; ``v_lat = −ẋ sin ψ + ẏ cos ψ``
-    (m/s, along P's +y).
+    ``x`` (12 Variables) is ``[q, v_plant]``. ``v = [u, ω, θ̇1..3]`` with
+    ``u = ẋ cos ψ + ẏ sin ψ``; ``v_lat = −ẋ sin ψ + ẏ cos ψ`` (m/s, along P's
+    +y); ``lower``, ``upper`` the torque–speed envelope at v
+    (:func:`~mmvs_drake.robot.multibody_plant.effort_envelope`). The servos
+    read these as variables, so that their expressions stay small.
     """
     c, s = sym.cos(x[2]), sym.sin(x[2])
-    u = x[6] * c + x[7] * s
+    v = [x[6] * c + x[7] * s, x[8], x[9], x[10], x[11]]
     v_lat = -x[6] * s + x[7] * c
-    return np.array([*x[:6], u, x[8], x[9], x[10], x[11], v_lat, c, s], dtype=object)
+    ratio = [v[i] / k.no_load[i] for i in range(5)]
+    lower = [-k.stall[i] * _clip(1.0 + ratio[i], -1.0, 1.0) for i in range(5)]
+    upper = [k.stall[i] * _clip(1.0 - ratio[i], -1.0, 1.0) for i in range(5)]
+    return np.array([*x[:6], *v, v_lat, c, s, *lower, *upper], dtype=object)
 
 
-def _channel(k: ServoLawConstants, i: int, r, v, z) -> tuple:
-    """Effort, next integrator and "saturated in the direction of the effort" of channel i."""
+def _sign_times(x, v) -> sym.Expression:
+    """``sign(x)·v``."""
+    return sym.if_then_else(x > 0, v, sym.if_then_else(x < 0, -v, 0.0))
+
+
+def _channel(k: ServoLawConstants, i: int, r, v, z, lo, hi) -> tuple:
+    """Effort, next integrator and stall of channel i (effort bounds ``lo``, ``hi``)."""
     e = r - v
     raw = k.kp[i] * (k.beta * r - v) + k.ki[i] * z
-    hi = k.stall[i] * _clip(1.0 - v / k.no_load[i], -1.0, 1.0)
-    lo = -k.stall[i] * _clip(1.0 + v / k.no_load[i], -1.0, 1.0)
     above, below = raw > hi, raw < lo
     effort = sym.if_then_else(above, hi, sym.if_then_else(below, lo, raw))
     frozen = sym.logical_or(sym.logical_and(above, e > 0), sym.logical_and(below, e < 0))
     z_next = sym.if_then_else(frozen, z, z + k.dt * e)
-    # Stalled: saturated, and not moving along the effort (sign(τ)·v) faster than 0.1 v_nl.
-    along = sym.if_then_else(effort > 0, v, sym.if_then_else(effort < 0, -v, 0.0))
-    stalled = sym.logical_and(sym.logical_or(above, below), along < 0.1 * k.no_load[i])
+    # Stalled: saturated (at hi or lo), and not moving along the effort (sign(τ)·v)
+    # faster than 0.1 v_nl.
+    slow = 0.1 * k.no_load[i]
+    stalled = sym.logical_or(
+        sym.logical_and(above, _sign_times(hi, v) < slow),
+        sym.logical_and(below, _sign_times(lo, v) < slow),
+    )
     return effort, z_next, stalled
 
 
@@ -141,12 +155,13 @@ def servo_expressions(
     """
     q, v = odometry[:6], odometry[6:11]
     v_lat, c, s = odometry[11], odometry[12], odometry[13]
+    lower, upper = odometry[14:19], odometry[19:24]
     r = list(v_ref)
     for j in range(3):
         lo = k.clamp_gain * (k.joint_lower[j] - q[3 + j])
         hi = k.clamp_gain * (k.joint_upper[j] - q[3 + j])
         r[2 + j] = _clip(v_ref[2 + j], lo, hi)
-    channels = [_channel(k, i, r[i], v[i], z[i]) for i in range(5)]
+    channels = [_channel(k, i, r[i], v[i], z[i], lower[i], upper[i]) for i in range(5)]
     effort = [ch[0] for ch in channels]
     u, w = v[0], v[1]
     f_x = effort[0] - k.b_u * u - k.f_c * sym.tanh(u / k.eps_u)
