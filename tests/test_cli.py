@@ -240,7 +240,7 @@ def test_bench_help_names_the_benchmarks(capsys):
     from mmvs_drake.benchmarks.suite import BENCHMARKS
     from mmvs_drake.experiments.cli import BENCHMARK_NAMES
 
-    assert tuple(BENCHMARKS) == BENCHMARK_NAMES
+    assert (*BENCHMARKS, "all") == BENCHMARK_NAMES
     text = _help_of(["bench"], capsys)
     for name in BENCHMARK_NAMES:
         assert name in text, name

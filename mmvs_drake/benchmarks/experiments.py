@@ -7,10 +7,13 @@ Each combination runs in its own process (so that its peak memory is its
 own): the diagram of Fig. 3 is built, then simulated for ``--duration``
 seconds (default: the scenario's); the figure is simulated seconds per wall
 second of the simulation alone (building, plotting and the replay are not
-timed), plus the peak resident memory of the process.
+timed), plus the peak resident memory of the process and the wall time of one
+whole run (building, simulating and the metrics: what a campaign's worker
+spends per run).
 
-Targets on the 2-core reference machine: multibody + geometric ≥ 10×,
-reduced ≥ 50×, rendered ≥ 1× (real time).
+Targets on the 2-core reference machine (issue 10, "Fast enough for
+campaigns"): reduced + geometric ≥ 100×, multibody + geometric ≥ 30×,
+rendered ≥ 3× real time.
 """
 
 import argparse
@@ -18,11 +21,12 @@ import json
 import resource
 import subprocess
 import sys
+import time
 
 from mmvs_drake.benchmarks.plants import machine_info
 
-TARGETS = {("multibody", "geometric"): 10.0, ("reduced", "geometric"): 50.0}
-RENDERED_TARGET = 1.0
+TARGETS = {("multibody", "geometric"): 30.0, ("reduced", "geometric"): 100.0}
+RENDERED_TARGET = 3.0
 
 
 def peak_rss_mib() -> float:
@@ -48,21 +52,36 @@ def measure_one(scenario: str, plant: str, camera: str, duration: float | None) 
     from mmvs_drake.experiments.run import simulate
     from mmvs_drake.scenarios.scenario import load_scenario
 
+    start = time.perf_counter()
     s = load_scenario(scenario, [f"robot.plant={plant}", f"camera_type={camera}"])
     experiment = build_diagram(s)
     sim_time = s.duration_s if duration is None else duration
     sim = simulate(experiment, sim_time)
     signals, wall = sim.signals, sim.wall_time_s
     metrics = compute_metrics(signals)
+    run_wall = time.perf_counter() - start
     return {
         "plant": plant,
         "camera": camera,
         "sim_s": sim_time,
         "wall_s": wall,
         "realtime_factor": sim_time / wall,
+        "run_wall_s": run_wall,
         "peak_rss_mib": peak_rss_mib(),
         "final_max_abs_feature_error_px": metrics["final_max_abs_feature_error_px"],
     }
+
+
+def measure_in_process(scenario: str, plant: str, camera: str, duration: float | None) -> dict:
+    """:func:`measure_one` in a fresh Python process, so that its peak memory is its own."""
+    cmd = [sys.executable, "-m", "mmvs_drake.benchmarks.experiments", "--scenario", scenario]
+    cmd += ["--one", plant, camera]
+    if duration is not None:
+        cmd += ["--duration", str(duration)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"benchmark run {plant}/{camera} failed:\n{done.stderr[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,20 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{header} {'peak MiB':>9s} {'target':>7s} {'met':>4s} {'final err px':>13s}")
     for camera in args.cameras:
         for plant in args.plants:
-            cmd = [
-                sys.executable,
-                "-m",
-                "mmvs_drake.benchmarks.experiments",
-                "--scenario",
-                args.scenario,
-                "--one",
-                plant,
-                camera,
-            ]
-            if args.duration is not None:
-                cmd += ["--duration", str(args.duration)]
-            out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
-            row = json.loads(out.strip().splitlines()[-1])
+            row = measure_in_process(args.scenario, plant, camera, args.duration)
             target = RENDERED_TARGET if camera == "rendered" else TARGETS[(plant, camera)]
             met = "yes" if row["realtime_factor"] >= target else "no"
             print(

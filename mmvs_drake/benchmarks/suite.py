@@ -1,11 +1,10 @@
 """``mmvs bench [NAME [OPTIONS ...]]`` (``make bench``): the benchmarks of the toolkit.
 
-Without a name it prints, in turn, the speed of the robot plants and their
-tracking on the test drive, the time per geometric and per rendered camera
-frame, and Experiment II's speed and peak memory for each plant and camera.
+Without a name it runs ``targets``: every speed and memory figure that has a
+target, printed as a table beside it (:mod:`mmvs_drake.benchmarks.targets`).
 With a name it runs that benchmark alone, passing it the options after the
 name (``mmvs bench plants --duration 20``; ``mmvs bench plants --help`` lists
-them).
+them); ``mmvs bench all`` runs every benchmark in turn with its defaults.
 """
 
 from __future__ import annotations
@@ -15,7 +14,14 @@ import contextlib
 import sys
 from collections.abc import Callable, Sequence
 
-from mmvs_drake.benchmarks import experiments, plants, vision_geometric, vision_rendered
+from mmvs_drake.benchmarks import (
+    experiments,
+    loop_python,
+    plants,
+    targets,
+    vision_geometric,
+    vision_rendered,
+)
 from mmvs_drake.robot.drive import run_drive, summarize
 from mmvs_drake.robot.plants import PLANT_NAMES
 
@@ -48,19 +54,26 @@ def _program_name(name: str):
 
 #: The benchmarks by name: (title, function of the options after the name).
 BENCHMARKS: dict[str, tuple[str, Callable[[Sequence[str]], object]]] = {
+    "targets": ("the figures and their targets", lambda argv: targets.main(list(argv))),
     "plants": ("robot plants: speed and tracking on the drive", _plants_and_tracking),
     "vision_geometric": ("geometric camera", lambda argv: vision_geometric.main(list(argv))),
     "vision_rendered": ("rendered camera", lambda argv: vision_rendered.main(list(argv))),
     "experiments": ("Experiment II", lambda argv: experiments.main(list(argv))),
+    "loop_python": ("the loop's Python per frame", lambda argv: loop_python.main(list(argv))),
 }
 
 
 def run_benchmarks(name: str | None = None, argv: Sequence[str] = ()) -> int:
-    """Run the benchmark ``name`` with the options ``argv``, or all of them with defaults."""
-    if name is None:
+    """Run the benchmark ``name`` (default ``targets``) with the options ``argv``.
+
+    ``name = "all"`` runs every benchmark in turn with its defaults.
+    """
+    if name == "all":
         if argv:
             raise ValueError(f"options {list(argv)} need a benchmark name before them")
         names = list(BENCHMARKS)
+    elif name is None:
+        names = ["targets"]
     elif name in BENCHMARKS:
         names = [name]
     else:

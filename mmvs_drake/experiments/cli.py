@@ -9,7 +9,8 @@
     mmvs compare SCENARIO [--out DIR] [--set KEY=VALUE ...]
     mmvs list
     mmvs identify [--duration S] [--seed N] [--out FILE.yaml] ...
-    mmvs bench [plants|vision_geometric|vision_rendered|experiments [OPTIONS ...]]
+    mmvs bench [targets|plants|vision_geometric|vision_rendered|experiments|loop_python|all
+                [OPTIONS ...]]
     mmvs faults [SCENARIO] [--only NAME ...] [--out DIR]
 
 SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path;
@@ -171,20 +172,31 @@ def _add_identify_parser(sub) -> None:
     identify.set_defaults(func=cmd_identify)
 
 
-BENCHMARK_NAMES = ("plants", "vision_geometric", "vision_rendered", "experiments")
+BENCHMARK_NAMES = (
+    "targets",
+    "plants",
+    "vision_geometric",
+    "vision_rendered",
+    "experiments",
+    "loop_python",
+    "all",
+)
 
 
 def _add_bench_parser(sub) -> None:
     bench = sub.add_parser(
         "bench",
-        help="run the benchmarks (all, or one by name)",
-        description="Run every benchmark with its defaults, or one by name with its options.",
+        help="print the speed and memory figures beside their targets (or one benchmark)",
+        description=(
+            "Print every figure that has a target beside it (the default, 'targets'), "
+            "or run one benchmark by name with its options ('all': each in turn)."
+        ),
     )
     bench.add_argument(
         "benchmark",
         nargs="?",
         choices=BENCHMARK_NAMES,
-        help="the benchmark to run alone (default: all of them, in this order)",
+        help="the benchmark to run (default: targets)",
     )
     bench.add_argument(
         "options",

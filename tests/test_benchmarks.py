@@ -1,0 +1,53 @@
+"""The benchmark table of ``mmvs bench``: each figure judged against its target.
+
+Times are printed, never asserted (a shared machine makes wall-clock asserts flaky):
+these tests check the judgement and that a short run reports every figure.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from mmvs_drake.benchmarks.targets import Figure
+from mmvs_drake.experiments.cli import main
+
+
+def test_a_figure_is_met_on_the_side_of_its_target():
+    assert Figure("speed", 120.0, "×", 100).met == "yes"
+    assert Figure("speed", 99.9, "×", 100).met == "no"
+    assert Figure("memory", 180.0, "MiB", 200, at_least=False).met == "yes"
+    assert Figure("memory", 201.0, "MiB", 200, at_least=False).met == "no"
+    assert Figure("throughput", 3000.0, "runs/h/core").met == "—"
+    assert Figure("memory", 180.0, "MiB", 200, at_least=False).row() == (
+        "| memory | 180 MiB | ≤ 200 MiB | yes |"
+    )
+
+
+def test_bench_prints_every_geometric_figure_beside_its_target(capsys):
+    assert main(["bench", "targets", "--duration", "1", "--skip-rendered"]) == 0
+    out = capsys.readouterr().out
+    rows = {
+        m.group(1): m.groups()[1:]
+        for m in re.finditer(r"^\| ([^|]+) \| ([^|]+) \| ([^|]*) \| (\S+) \|$", out, re.M)
+    }
+    expected = {
+        "Experiment II, reduced + geometric": "≥ 100 ×",
+        "Experiment II, multibody + geometric": "≥ 30 ×",
+        "peak memory, geometric runs": "≤ 200 MiB",
+        "the loop's Python per camera frame": "≤ 0.3 ms",
+        "campaign throughput, reduced (60 s runs)": "",
+        "campaign throughput, multibody (60 s runs)": "",
+    }
+    for name, target in expected.items():
+        value, printed_target, met = rows[name]
+        assert printed_target.strip() == target, name
+        assert float(value.split()[0]) > 0, name
+        assert met in ({"yes", "no"} if target else {"—"}), name
+
+
+@pytest.mark.parametrize("argv", [["bench", "all", "--duration", "1"]])
+def test_bench_all_takes_no_options(argv, capsys):
+    assert main(argv) == 2
+    assert "need a benchmark name" in capsys.readouterr().err
