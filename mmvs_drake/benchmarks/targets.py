@@ -33,6 +33,8 @@ from mmvs_drake.benchmarks.plants import machine_info
 
 #: Experiment II's length (s): the throughput is for 60 s runs whatever ``--duration`` is.
 CAMPAIGN_RUN_S = 60.0
+#: Simulated seconds of the run whose callbacks are timed for the loop's Python per frame.
+LOOP_PYTHON_RUN_S = 20.0
 
 
 @dataclass(frozen=True)
@@ -102,8 +104,11 @@ def loop_python_figure(duration: float | None) -> Figure:
     """The loop's Python per camera frame, Experiment II on the reduced plant (ms)."""
     from mmvs_drake.benchmarks.loop_python import loop_python_per_frame_ms
 
-    result = loop_python_per_frame_ms("experiment2", "reduced", duration_s=duration)
-    return Figure("the loop's Python per camera frame", result["total_ms"], "ms", 0.3, False)
+    seconds = LOOP_PYTHON_RUN_S if duration is None else duration
+    result = loop_python_per_frame_ms("experiment2", "reduced", duration_s=seconds)
+    return Figure(
+        "the loop's Python per camera frame", result["loop_ms_per_frame"], "ms", 0.3, False
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
