@@ -14,8 +14,13 @@ from mmvs_drake.robot.martins import CHI_P3DX_WITH_LASER, CHI_P3DX_WITHOUT_LASER
 from mmvs_drake.robot.reduced_plant import (
     ReducedPlantParams,
     ReducedRobot,
+    SymbolicReducedRobot,
     load_chi_file,
+    reduced_plant_derivatives,
 )
+
+#: Both implementations of the reduced model: the Python reference and the C++-evaluated one.
+ROBOT_CLASSES = [ReducedRobot, SymbolicReducedRobot]
 
 
 def _expected_xdot(chi, tau, x, v_ref):
@@ -39,13 +44,14 @@ def _expected_xdot(chi, tau, x, v_ref):
     )
 
 
+@pytest.mark.parametrize("robot_class", ROBOT_CLASSES)
 @pytest.mark.parametrize("chi", [CHI_P3DX_WITH_LASER, CHI_P3DX_WITHOUT_LASER, None])
-def test_derivatives_match_martins_and_servo_equations(chi):
+def test_derivatives_match_martins_and_servo_equations(chi, robot_class):
     rng = np.random.default_rng(20240611)
     if chi is None:  # a random valid χ
         chi = np.concatenate([rng.uniform(0.1, 2.0, 2), rng.uniform(-0.5, 1.5, 4)])
     tau = np.array([0.05, 0.1, 0.3])
-    robot = ReducedRobot(ReducedPlantParams(chi=list(chi), joint_time_constants_s=list(tau)))
+    robot = robot_class(ReducedPlantParams(chi=list(chi), joint_time_constants_s=list(tau)))
     context = robot.CreateDefaultContext()
     # Inside the robot's limits, where they do not act (tests/test_limits.py tests them):
     # joints farther than |θ̇_ref|/k = 0.4 rad from their limits, speeds below the limits.
@@ -69,12 +75,14 @@ def test_derivatives_match_martins_and_servo_equations(chi):
         )
 
 
-def test_ports_state_and_no_direct_feedthrough():
-    robot = ReducedRobot()
+@pytest.mark.parametrize("robot_class", ROBOT_CLASSES)
+def test_ports_state_and_no_direct_feedthrough(robot_class):
+    robot = robot_class()
     assert robot.GetInputPort("v_ref").size() == 5
     assert robot.GetOutputPort("q").size() == 6
     assert robot.GetOutputPort("v").size() == 5
     assert robot.GetOutputPort("state").size() == 11
+    assert robot.GetOutputPort("overloaded").size() == 1
     assert not robot.HasAnyDirectFeedthrough()
     context = robot.CreateDefaultContext()
     q = np.array([1.0, -2.0, 0.3, 0.1, 0.6, -1.2])
@@ -88,9 +96,9 @@ def test_ports_state_and_no_direct_feedthrough():
     )
 
 
-def _constant_input_diagram(params: ReducedPlantParams, v_ref):
+def _constant_input_diagram(params: ReducedPlantParams, v_ref, robot_class=ReducedRobot):
     builder = DiagramBuilder()
-    robot = builder.AddSystem(ReducedRobot(params))
+    robot = builder.AddSystem(robot_class(params))
     source = builder.AddSystem(ConstantVectorSource(np.asarray(v_ref, dtype=float)))
     builder.Connect(source.get_output_port(), robot.GetInputPort("v_ref"))
     return builder.Build(), robot
@@ -150,8 +158,9 @@ def test_platform_steady_circle_matches_unicycle():
     np.testing.assert_allclose(q[:3], expected, rtol=1e-7, atol=1e-8)
 
 
-def test_set_state_from_root_context_and_sizes():
-    diagram, robot = _constant_input_diagram(ReducedPlantParams(), np.zeros(5))
+@pytest.mark.parametrize("robot_class", ROBOT_CLASSES)
+def test_set_state_from_root_context_and_sizes(robot_class):
+    diagram, robot = _constant_input_diagram(ReducedPlantParams(), np.zeros(5), robot_class)
     root = diagram.CreateDefaultContext()
     robot.set_state(root, np.arange(6.0), np.arange(5.0))
     np.testing.assert_array_equal(
@@ -162,6 +171,41 @@ def test_set_state_from_root_context_and_sizes():
         robot.set_state(root, np.zeros(5), np.zeros(5))
     with pytest.raises(ValueError, match="set_state v must have 5 entries"):
         robot.set_state(root, np.zeros(6), np.zeros(6))
+
+
+def test_symbolic_derivatives_equal_the_reference_also_at_the_limits():
+    """The C++-evaluated dynamics equal the numpy reference's, with the bounds acting.
+
+    States and references drawn inside and beyond the robot's limits (speeds up to
+    3× the no-load speed, joints up to 0.3 rad past their position limits), so that
+    the reference saturation, the joint-limit clamp and both "no further" rules act.
+    """
+    rng = np.random.default_rng(7)
+    params = ReducedPlantParams(chi=list(CHI_P3DX_WITH_LASER), joint_limit_gain=3.0)
+    reference, symbolic = ReducedRobot(params), SymbolicReducedRobot(params)
+    c_ref, c_sym = reference.CreateDefaultContext(), symbolic.CreateDefaultContext()
+    lim = robot_limits()
+    bounded = 0
+    for _ in range(400):
+        theta = rng.uniform(lim.joint_lower_rad - 0.3, lim.joint_upper_rad + 0.3)
+        at_limit = rng.random(3) < 0.2  # exactly at a limit, at times
+        theta[at_limit] = lim.joint_upper_rad[at_limit]
+        v = rng.uniform(-3.0, 3.0, 5) * lim.no_load_speed
+        at_speed = rng.random(5) < 0.2  # exactly at the no-load speed, at times
+        v[at_speed] = lim.no_load_speed[at_speed]
+        x = np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi, 1), theta, v])
+        v_ref = rng.uniform(-3.0, 3.0, 5) * lim.no_load_speed
+        for robot, context in ((reference, c_ref), (symbolic, c_sym)):
+            context.SetContinuousState(x)
+            robot.GetInputPort("v_ref").FixValue(context, v_ref)
+        expected = reference.EvalTimeDerivatives(c_ref).CopyToVector()
+        got = symbolic.EvalTimeDerivatives(c_sym).CopyToVector()
+        np.testing.assert_allclose(got, expected, rtol=1e-13, atol=1e-13)
+        unbounded = reduced_plant_derivatives(
+            reference.chi, reference.joint_time_constants_s, x, v_ref
+        )
+        bounded += not np.allclose(expected, unbounded)
+    assert bounded > 300  # the bounds acted in most draws
 
 
 def test_non_finite_input_is_an_error():

@@ -53,7 +53,7 @@ from mmvs_drake.robot.dimensions import NUM_Q
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.models import ROBOT_JOINTS, add_mobile_manipulator
 from mmvs_drake.robot.multibody_plant import MultibodyRobotParams, add_multibody_robot
-from mmvs_drake.robot.reduced_plant import ReducedPlantParams, ReducedRobot
+from mmvs_drake.robot.reduced_plant import ReducedPlantParams, SymbolicReducedRobot
 
 #: The plant names ``RobotConfig.plant`` accepts.
 PLANT_NAMES = ("multibody", "reduced")
@@ -177,7 +177,7 @@ def _add_reduced_robot(
     scene_graph: SceneGraph,
     params: ReducedPlantParams,
     add_scene: SceneCallback | None,
-) -> tuple[ReducedRobot, MultibodyPlant, ModelInstanceIndex]:
+) -> tuple[SymbolicReducedRobot, MultibodyPlant, ModelInstanceIndex]:
     """The reduced model and a kinematic-only plant that shows its geometry."""
     geometry_plant = MultibodyPlant(0.0)
     geometry_plant.RegisterAsSourceForSceneGraph(scene_graph)
@@ -187,7 +187,7 @@ def _add_reduced_robot(
     geometry_plant.Finalize()
     _check_static_scene(geometry_plant)
 
-    robot = builder.AddSystem(ReducedRobot(params))
+    robot = builder.AddSystem(SymbolicReducedRobot(params))
     robot.set_name("robot_reduced")
     to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(geometry_plant))
     to_pose.set_name("robot_geometry_pose")

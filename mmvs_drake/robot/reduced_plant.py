@@ -26,6 +26,14 @@ no-load speed does not grow further (the Martins platform's steady speed is
 ``u_ref/θ4``, above u_ref when θ4 < 1), and a joint at a position limit does not
 move past it.
 
+Two implementations of the same equations: :class:`ReducedRobot`, a Python
+``LeafSystem`` over the numpy functions (the reference, which also refuses a
+non-finite ``v_ref``), and :class:`SymbolicReducedRobot`, the Diagram the
+experiments use, whose derivatives are the same equations as symbolic
+expressions (:func:`symbolic_reduced_dynamics`) evaluated in C++ by
+``SymbolicVectorSystem``: the error-controlled integrator calls them ~40,000
+times per minute of simulation, about 4 µs each instead of 29 µs.
+
 The geometry (camera pose, collision) is added around this system by
 ``mmvs_drake.robot.plants``.
 """
@@ -38,7 +46,27 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from pydrake.systems.framework import BasicVector, Context, ContinuousStateIndex, LeafSystem
+from pydrake.symbolic import (
+    Expression,
+    MakeVectorVariable,
+    cos,
+    if_then_else,
+    logical_and,
+    logical_or,
+    sin,
+)
+from pydrake.symbolic import abs as sym_abs
+from pydrake.symbolic import max as sym_max
+from pydrake.symbolic import min as sym_min
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    ContinuousStateIndex,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem,
+)
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, SymbolicVectorSystem
 
 from mmvs_drake.checks import require_positive, require_size
 from mmvs_drake.robot.dimensions import NUM_Q, NUM_V
@@ -273,3 +301,111 @@ class ReducedRobot(LeafSystem):
 
     def _calc_v(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[NUM_Q:])
+
+
+# --------------------------------------------------------------------------------------------
+# The same equations, evaluated in C++
+# --------------------------------------------------------------------------------------------
+
+
+def _clip(value, lower, upper):
+    """``np.clip`` of a symbolic value: ``min(max(value, lower), upper)``."""
+    return sym_min(sym_max(value, lower), upper)
+
+
+def symbolic_reduced_dynamics(
+    chi: np.ndarray, tau_s: np.ndarray, limits: RobotLimits, gain: float
+) -> tuple[np.ndarray, np.ndarray, list[Expression]]:
+    """The bounded dynamics of :class:`ReducedRobot` as symbolic expressions.
+
+    The same equations as :func:`bounded_references`,
+    :func:`reduced_plant_derivatives` and :func:`bounded_derivatives`
+    (``np.clip(a, lo, hi)`` is ``min(max(a, lo), hi)``, the "does not grow
+    further" rules are ``if_then_else``).
+
+    Parameters
+    ----------
+    chi : (6,) Martins parameters θ1 … θ6; tau_s : (3,) joint time constants (s).
+    limits : the robot's limits; gain : k (1/s) of the joint-limit clamp.
+
+    Returns
+    -------
+    (x, v_ref, xdot): the state variables (11), the input variables (5) and
+    the 11 expressions of ẋ (units of the state per second).
+    """
+    x = MakeVectorVariable(NUM_STATES, "x")
+    v_ref = MakeVectorVariable(NUM_V, "v_ref")
+    speed, lower, upper = limits.no_load_speed, limits.joint_lower_rad, limits.joint_upper_rad
+    r = [_clip(v_ref[i], -speed[i], speed[i]) for i in range(NUM_V)]
+    theta, rates = x[3:6], x[8:11]
+    for j in range(3):
+        r[2 + j] = _clip(r[2 + j], gain * (lower[j] - theta[j]), gain * (upper[j] - theta[j]))
+    t1, t2, t3, t4, t5, t6 = (float(c) for c in chi)
+    u, w = x[6], x[7]
+    xdot = [u * cos(x[2]), u * sin(x[2]), Expression(w), *(Expression(d) for d in rates)]
+    xdot += [
+        (t3 / t1) * w**2 - (t4 / t1) * u + r[0] / t1,
+        -(t5 / t2) * u * w - (t6 / t2) * w + r[1] / t2,
+    ]
+    xdot += [(r[2 + j] - rates[j]) / float(tau_s[j]) for j in range(3)]
+    for i in range(NUM_V):
+        v = x[NUM_Q + i]
+        outward = logical_and(sym_abs(v) >= speed[i], xdot[NUM_Q + i] * v > 0)
+        xdot[NUM_Q + i] = if_then_else(outward, 0.0, xdot[NUM_Q + i])
+    for j in range(3):
+        past = logical_or(
+            logical_and(theta[j] >= upper[j], xdot[3 + j] > 0),
+            logical_and(theta[j] <= lower[j], xdot[3 + j] < 0),
+        )
+        xdot[3 + j] = if_then_else(past, 0.0, xdot[3 + j])
+    return x, v_ref, xdot
+
+
+class SymbolicReducedRobot(Diagram):
+    """:class:`ReducedRobot` with its derivatives evaluated in C++ (same ports and methods).
+
+    A ``SymbolicVectorSystem`` of :func:`symbolic_reduced_dynamics` (output:
+    the state), a ``Demultiplexer`` into ``q`` and ``v`` and a constant
+    ``overloaded`` = 0.0. A non-finite ``v_ref`` is not refused here (the
+    compensator that drives it refuses non-finite inputs and clips its output).
+    """
+
+    def __init__(self, params: ReducedPlantParams | None = None):
+        super().__init__()
+        self._params = params if params is not None else ReducedPlantParams()
+        self._params.validate()
+        self._chi = self._params.chi_vector()
+        self._tau_s = np.asarray(self._params.joint_time_constants_s, dtype=float)
+        x, v_ref, xdot = symbolic_reduced_dynamics(
+            self._chi, self._tau_s, robot_limits(), float(self._params.joint_limit_gain)
+        )
+        builder = DiagramBuilder()
+        self._dynamics = builder.AddNamedSystem(
+            "dynamics", SymbolicVectorSystem(state=x, input=v_ref, dynamics=xdot, output=x)
+        )
+        split = builder.AddNamedSystem("split", Demultiplexer([NUM_Q, NUM_V]))
+        builder.Connect(self._dynamics.get_output_port(), split.get_input_port())
+        overloaded = builder.AddNamedSystem("overloaded", ConstantVectorSource([0.0]))
+        builder.ExportInput(self._dynamics.get_input_port(), "v_ref")
+        builder.ExportOutput(split.get_output_port(0), "q")
+        builder.ExportOutput(split.get_output_port(1), "v")
+        builder.ExportOutput(self._dynamics.get_output_port(), "state")
+        builder.ExportOutput(overloaded.get_output_port(), "overloaded")
+        builder.BuildInto(self)
+
+    @property
+    def chi(self) -> np.ndarray:
+        """The plant's true Martins parameters χ (6,) (a copy)."""
+        return self._chi.copy()
+
+    @property
+    def joint_time_constants_s(self) -> np.ndarray:
+        """The joint servo time constants τ (3,), s (a copy)."""
+        return self._tau_s.copy()
+
+    def set_state(self, context: Context, q: np.ndarray, v: np.ndarray) -> None:
+        """Set ``q`` (6) and ``v`` (5) in this system's context or in a root (diagram) context."""
+        q = require_size("SymbolicReducedRobot.set_state q", q, NUM_Q)
+        v = require_size("SymbolicReducedRobot.set_state v", v, NUM_V)
+        my_context = self._dynamics.GetMyMutableContextFromRoot(context)
+        my_context.SetContinuousState(np.concatenate([q, v]))
