@@ -15,9 +15,11 @@ from pydrake.systems.analysis import Simulator
 from mmvs_drake.control.kinematic_controller import (
     KinematicController,
     KinematicControllerParams,
+    LawArrays,
     bound_velocity,
     compute_kinematic_command,
     dls_damping_squared,
+    fast_command_from_valid_inputs,
     kinematic_control_law,
     normalized_visual_jacobians,
     predicted_marker_points,
@@ -33,6 +35,9 @@ from mmvs_drake.vision.projection import project
 
 F_PX = 550.0
 LIMITS = robot_limits().velocity
+#: The block takes the fast path; it equals the reference core to rounding
+#: (test_fast_path_equals_the_reference), not bit for bit.
+FAST_RTOL = 1e-9
 
 
 @pytest.fixture(scope="module")
@@ -325,6 +330,73 @@ def test_lyapunov_function_decreases_along_a_trajectory(kinematics):
 
 
 # --------------------------------------------------------------------------------------------
+# The fast path against the reference
+# --------------------------------------------------------------------------------------------
+
+
+def _assert_same_command(fast, reference):
+    for name in ("v_c", "primary", "secondary", "xi_px", "xi_tilde_px"):
+        np.testing.assert_allclose(
+            getattr(fast, name), getattr(reference, name), rtol=FAST_RTOL, atol=1e-13
+        )
+    for name in ("manipulability", "arm_manipulability", "condition_number", "scale"):
+        assert getattr(fast, name) == pytest.approx(
+            getattr(reference, name), rel=FAST_RTOL, abs=1e-15, nan_ok=True
+        ), name
+    assert fast.damping_squared == pytest.approx(reference.damping_squared, rel=1e-7, abs=1e-15)
+    assert (fast.stopped, fast.searching) == (reference.stopped, reference.searching)
+
+
+def test_fast_path_equals_the_reference(kinematics):
+    """The block's fast path (closed-form rows, one 3×3 solve, eigenvalues of J W⁻¹ Jᵀ) gives
+    the reference's command: tracking with W = I and random weights and gains, damped
+    and undamped, bounded and not, and the search on virtual features."""
+    rng = np.random.default_rng(21)
+    theta_d = list(kinematics.optimal_arm_angles())
+    damped = bounded = 0
+    for trial in range(120):
+        gains = {} if trial % 2 else {k: list(v) for k, v in _random_gains(rng).items()}
+        params = KinematicControllerParams(theta_d=theta_d, **gains)
+        arrays = LawArrays.from_params(params)
+        q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
+        p_dot, obstacle_v = rng.normal(0, 0.3, 3), rng.normal(0, 0.3, 2)
+        limits = LIMITS * (0.05 if trial % 3 == 0 else 1.0)
+        valid = np.ones(2) if trial % 5 else np.zeros(2)  # every fifth: the search
+        target = 0.5 * (p_W1 + p_W2) + rng.normal(0, 0.05, 3)
+        args = (params, kinematics, q, features, valid, depths, p_dot, obstacle_v, limits)
+        extra = dict(target_p_W_hat=target, lost_time_s=0.04)
+        reference = compute_kinematic_command(*args, **extra)
+        fast = compute_kinematic_command(*args, **extra, fast=arrays)
+        _assert_same_command(fast, reference)
+        damped += reference.damping_squared > 0
+        bounded += reference.scale < 1.0
+    assert damped >= 5 and bounded >= 20
+
+
+def test_fast_path_hands_a_singular_undamped_jacobian_to_the_reference(kinematics):
+    """Both markers at one pixel and depth, no damping: J W⁻¹ Jᵀ is singular, and the
+    reference's Moore–Penrose truncation decides (the fast path returns None)."""
+    params = KinematicControllerParams(
+        theta_d=list(kinematics.optimal_arm_angles()), damping_threshold=0.0, damping=0.0
+    )
+    q = np.array([0.0, 0.0, 0.2, 0.1, 0.6, -1.2])
+    features, depths = np.array([10.0, -20.0, 10.0, -20.0]), np.array([1.5, 1.5])
+    args = (params, kinematics, q, features, np.ones(2), depths, np.zeros(3), np.zeros(2))
+    camera = kinematics.camera_kinematics(q)
+    arrays = LawArrays.from_params(params)
+    assert (
+        fast_command_from_valid_inputs(
+            params, arrays, camera, q, features, depths, np.zeros(3), np.zeros(2),
+            camera.arm_manipulability, LIMITS,
+        )
+        is None
+    )  # fmt: skip
+    reference = compute_kinematic_command(*args, LIMITS)
+    _assert_same_command(compute_kinematic_command(*args, LIMITS, fast=arrays), reference)
+    assert np.all(np.isfinite(reference.v_c))
+
+
+# --------------------------------------------------------------------------------------------
 # The LeafSystem
 # --------------------------------------------------------------------------------------------
 
@@ -375,9 +447,13 @@ def test_leaf_system_holds_the_command_of_the_core(kinematics):
     expected = compute_kinematic_command(
         params, kinematics, q, features, np.ones(2), depths, p_dot, obstacle_v, LIMITS
     )
-    np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=1e-12)
-    np.testing.assert_allclose(_output(system, context, "v_c_primary"), expected.primary)
-    np.testing.assert_allclose(_output(system, context, "v_c_secondary"), expected.secondary)
+    np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=FAST_RTOL)
+    np.testing.assert_allclose(
+        _output(system, context, "v_c_primary"), expected.primary, rtol=FAST_RTOL
+    )
+    np.testing.assert_allclose(
+        _output(system, context, "v_c_secondary"), expected.secondary, rtol=FAST_RTOL
+    )
     assert np.linalg.norm(expected.v_c) > 1e-3
     J_n, _ = normalized_visual_jacobians(
         features, depths, kinematics.X_WC(q).rotation().inverse().matrix(),
@@ -395,16 +471,16 @@ def test_leaf_system_holds_the_command_of_the_core(kinematics):
 
     # Held between samples: new inputs only show after the next update at 1/rate.
     simulator.AdvanceTo(0.25 / params.rate_hz)  # runs the periodic update of t = 0
-    np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=1e-12)
+    np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=FAST_RTOL)
     features2 = features + 5.0
     system.GetInputPort("features_px").FixValue(context, features2)
     simulator.AdvanceTo(0.75 / params.rate_hz)
-    np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=1e-12)
+    np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=FAST_RTOL)
     simulator.AdvanceTo(1.25 / params.rate_hz)  # past the update at t = 1/rate
     expected2 = compute_kinematic_command(
         params, kinematics, q, features2, np.ones(2), depths, p_dot, obstacle_v, LIMITS
     )
-    np.testing.assert_allclose(_output(system, context, "v_c"), expected2.v_c, rtol=1e-12)
+    np.testing.assert_allclose(_output(system, context, "v_c"), expected2.v_c, rtol=FAST_RTOL)
 
 
 def test_unconnected_obstacle_port_reads_zero_and_switches_work(kinematics):
@@ -418,7 +494,7 @@ def test_unconnected_obstacle_port_reads_zero_and_switches_work(kinematics):
     expected = compute_kinematic_command(
         params, kinematics, q, features, np.ones(2), depths, p_dot, np.zeros(2), LIMITS
     )
-    np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=1e-12)
+    np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=FAST_RTOL)
     # Both secondary objectives off: no null-space term at all.
     off = KinematicControllerParams(
         theta_d=theta_d, use_obstacle_avoidance=False, use_manipulability=False

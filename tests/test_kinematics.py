@@ -67,6 +67,21 @@ def test_camera_jacobian_matches_finite_differences(kin):
             assert err <= 1e-5 * max(np.linalg.norm(column_fd), 1e-3), (k, err)
 
 
+def test_camera_kinematics_equals_the_separate_methods(kin):
+    """The fast path's pose, J_g and arm manipulability equal X_WC, camera_jacobian and
+    arm_manipulability (sqrt(det(J Jᵀ)) of the arm at ψ = 0) at random configurations."""
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q = _random_q(rng)
+        fast = kin.camera_kinematics(q)
+        X_WC = kin.X_WC(q)
+        np.testing.assert_allclose(fast.R_WC, X_WC.rotation().matrix(), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(fast.p_WC, X_WC.translation(), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(fast.J_g, kin.camera_jacobian(q), rtol=0, atol=1e-14)
+        w = kin.arm_manipulability(q[3:])
+        assert fast.arm_manipulability == pytest.approx(w, rel=1e-12, abs=1e-15)
+
+
 def test_nonholonomic_map_is_the_unicycle():
     q = np.array([0.3, -0.2, 0.7, 0.1, 0.2, 0.3])
     v = np.array([0.4, -0.5, 0.1, 0.2, 0.3])

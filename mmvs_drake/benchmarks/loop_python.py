@@ -14,8 +14,11 @@ compensator with its updates), divided by the number of camera frames; the
 plant, the camera, the range sensor and the target are reported apart
 (``other_python_ms_per_frame``), Drake's C++ not at all.
 
-The timer's own cost (two ``perf_counter`` calls and a closure per callback,
-well under a microsecond) falls partly inside the figure. Overrides of
+The clock is the thread's CPU time (``time.thread_time``) by default, so that
+on a shared machine the time the process waits for a core is not counted;
+``--clock wall`` uses ``time.perf_counter``. The timer's own cost (two clock
+readings and a closure per callback, under a microsecond) falls partly inside
+the figure. Overrides of
 ``LeafSystem`` virtuals (``DoCalcTimeDerivatives`` of the reduced plant) are
 not declared callbacks and are not timed: no loop block has one.
 
@@ -45,6 +48,9 @@ LOOP_BLOCKS = (
 #: The target of issue 10 (ms of the loop's Python per camera frame).
 TARGET_MS_PER_FRAME = 0.3
 
+#: The clocks the timer can read: the thread's CPU time, or wall time.
+CLOCKS = {"cpu": time.thread_time, "wall": time.perf_counter}
+
 #: The ``LeafSystem`` methods whose callable arguments are the system's callbacks.
 _DECLARERS = (
     "DeclareVectorOutputPort",
@@ -63,7 +69,8 @@ _DECLARERS = (
 class CallbackTimer:
     """Exclusive wall time (s) and call counts of wrapped callbacks, per system."""
 
-    def __init__(self) -> None:
+    def __init__(self, clock: Callable[[], float] = time.thread_time) -> None:
+        self._clock = clock
         self.seconds: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
         self._nested: list[float] = []  # time of the wrapped callbacks inside each open one
@@ -75,7 +82,7 @@ class CallbackTimer:
         self._systems.append(system)
         key = id(system)
         clock, nested, seconds, calls, names = (
-            time.perf_counter, self._nested, self.seconds, self.calls, self._names
+            self._clock, self._nested, self.seconds, self.calls, self._names
         )  # fmt: skip
 
         def timed(*args):
@@ -131,6 +138,7 @@ def loop_python_per_frame_ms(
     plant: str = "reduced",
     duration_s: float = 20.0,
     camera: str = "geometric",
+    clock: str = "cpu",
 ) -> dict:
     """The loop's Python per camera frame (ms) of a run of ``scenario``, and its parts.
 
@@ -139,6 +147,7 @@ def loop_python_per_frame_ms(
     scenario : a scenario name or YAML path.
     plant, camera : the robot plant and the camera (``robot.plant``, ``camera_type``).
     duration_s : simulated time (s).
+    clock : ``"cpu"`` (the thread's CPU time) or ``"wall"``.
 
     Returns
     -------
@@ -154,7 +163,9 @@ def loop_python_per_frame_ms(
     from mmvs_drake.scenarios.scenario import load_scenario, loop_timing
 
     s = load_scenario(scenario, [f"robot.plant={plant}", f"camera_type={camera}"])
-    timer = CallbackTimer()
+    if clock not in CLOCKS:
+        raise ValueError(f"clock must be one of {list(CLOCKS)}, got {clock!r}")
+    timer = CallbackTimer(CLOCKS[clock])
     with timed_callbacks(timer):
         experiment = build_diagram(s)
     timer.reset()
@@ -167,6 +178,7 @@ def loop_python_per_frame_ms(
         "plant": plant,
         "camera": camera,
         "duration_s": duration_s,
+        "clock": clock,
         "frames": frames,
         "loop_ms_per_frame": sum(blocks.values()),
         "blocks": blocks,
@@ -184,7 +196,7 @@ def format_report(result: dict) -> str:
     met = "yes" if result["loop_ms_per_frame"] <= TARGET_MS_PER_FRAME else "no"
     lines = [
         f"{result['scenario']}, {result['plant']} plant, {result['camera']} camera, "
-        f"{result['duration_s']:g} s ({result['frames']} frames), "
+        f"{result['duration_s']:g} s ({result['frames']} frames, {result['clock']} time), "
         f"{result['realtime_factor']:.1f}x real time",
         f"{'block':26s} {'ms/frame':>9s} {'calls/frame':>12s}",
     ]
@@ -206,12 +218,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plant", default="reduced")
     parser.add_argument("--camera", default="geometric")
     parser.add_argument("--duration", type=float, default=20.0, metavar="S")
+    parser.add_argument("--clock", choices=list(CLOCKS), default="cpu")
     args = parser.parse_args(argv)
-    print(
-        format_report(
-            loop_python_per_frame_ms(args.scenario, args.plant, args.duration, args.camera)
-        )
+    result = loop_python_per_frame_ms(
+        args.scenario, args.plant, args.duration, args.camera, args.clock
     )
+    print(format_report(result))
     return 0
 
 

@@ -70,6 +70,19 @@ once if there is no estimate (ʷp̂ not finite) or a predicted marker is not at
 least ``search_min_depth_m`` in front of the camera. Valid features resume
 normal tracking at the next update.
 
+Fast path
+---------
+The block evaluates the same command through :func:`fast_command_from_valid_inputs`:
+the pose and J_g from one ``RobotKinematics.camera_kinematics`` call, the
+normalized image rows of ξ written out (``J_o,n`` is their translational
+block times R_CW), and J# never formed: with ``A = J W⁻¹ Jᵀ`` (3×3) one solve
+``(A + λ² I) Y = [J_o ʷṗ + L_K tanh(·), J s0]`` gives ``primary = W⁻¹ Jᵀ Y₁``
+and ``secondary = s0 − W⁻¹ Jᵀ Y₂``, the SVD identity
+``W^{-1/2} V S (S² + λ²)⁻¹ Uᵀ = W⁻¹ Jᵀ (A + λ² I)⁻¹``; σ_min, w and the condition
+number come from the eigenvalues of A (of J Jᵀ when W ≠ I). It is tested
+against the reference (:func:`compute_kinematic_command` without ``fast``) to
+1e-9, and hands an (almost) exactly singular, undamped J back to it.
+
 Frames and orders: ``J_g`` is [linear; angular] in W (columns for
 ``v = [u, ω, θ̇1, θ̇2, θ̇3]``), the image Jacobian acts on the camera's
 [v_C; w_C] expressed in C, and ᶜR_w = R_CW.
@@ -78,6 +91,7 @@ Frames and orders: ``J_g`` is [linear; angular] in W (columns for
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time and fails on string annotations.
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,6 +106,7 @@ from mmvs_drake.checks import (
     require_size,
 )
 from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_V
+from mmvs_drake.robot.kinematics import CameraKinematics
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
 from mmvs_drake.vision.projection import (
@@ -515,16 +530,16 @@ class KinematicCommand:
 
 
 def _all_finite(*arrays) -> bool:
-    return all(bool(np.all(np.isfinite(x))) for x in arrays)
+    return all(bool(np.isfinite(x).all()) for x in arrays)
 
 
 def features_usable(valid: np.ndarray, features_px: np.ndarray, depths_m: np.ndarray) -> bool:
     """The features can be tracked: every marker valid, finite pixels, finite depths > 0."""
     depths_m = np.asarray(depths_m, dtype=float)
     return (
-        bool(np.all(np.asarray(valid) > 0.5))
+        bool((np.asarray(valid) > 0.5).all())
         and _all_finite(features_px, depths_m)
-        and bool(np.all(depths_m > 0))
+        and bool((depths_m > 0).all())
     )
 
 
@@ -580,6 +595,7 @@ def compute_kinematic_command(
     target_p_W_hat: np.ndarray | None = None,
     lost_time_s: float = np.inf,
     marker_separation_m: float = MARKER_SEPARATION_M,
+    fast: "LawArrays | None" = None,
 ) -> KinematicCommand:
     """One evaluation of eq. (9) from the controller's inputs (see :class:`KinematicController`).
 
@@ -592,22 +608,40 @@ def compute_kinematic_command(
     measurement). Safe stop otherwise, or if q, ʷṗ̂ (or ``obstacle_v`` when
     used) are not finite: ``v_c = 0`` and NaN diagnostics. The arm's
     manipulability only needs q. ``velocity_limits`` (5): the bound of
-    :func:`bound_velocity` (None: unbounded).
+    :func:`bound_velocity` (None: unbounded). ``fast``: the gains of ``params``
+    as arrays (:class:`LawArrays`) to take the fast path (module docstring), which
+    ``kinematics`` then serves through ``camera_kinematics(q)``.
     """
     q = np.asarray(q, dtype=float).reshape(-1)
     features_px = np.asarray(features_px, dtype=float).reshape(-1)
     depths_m = np.asarray(depths_m, dtype=float).reshape(-1)
     p_dot_hat_W = np.asarray(p_dot_hat_W, dtype=float).reshape(-1)
     obstacle_v = np.asarray(obstacle_v, dtype=float).reshape(-1)
-    arm_w = kinematics.arm_manipulability(q[3:6]) if _all_finite(q) else float("nan")
+    q_finite = _all_finite(q)
+    camera = kinematics.camera_kinematics(q) if fast is not None and q_finite else None
+    if camera is not None:
+        arm_w = camera.arm_manipulability
+    else:
+        arm_w = kinematics.arm_manipulability(q[3:6]) if q_finite else float("nan")
     needed = [q, p_dot_hat_W] + ([obstacle_v] if params.use_obstacle_avoidance else [])
     if not _all_finite(*needed):
         return _stop(arm_w)
     limits = np.full(NUM_V, np.inf) if velocity_limits is None else velocity_limits
+
+    def command(px: np.ndarray, z: np.ndarray, bound: np.ndarray) -> KinematicCommand:
+        result = None
+        if camera is not None:
+            result = fast_command_from_valid_inputs(
+                params, fast, camera, q, px, z, p_dot_hat_W, obstacle_v, arm_w, bound
+            )
+        if result is None:
+            result = _command_from_valid_inputs(
+                params, kinematics, q, px, z, p_dot_hat_W, obstacle_v, arm_w, bound
+            )
+        return result
+
     if features_usable(valid, features_px, depths_m):
-        return _command_from_valid_inputs(
-            params, kinematics, q, features_px, depths_m, p_dot_hat_W, obstacle_v, arm_w, limits
-        )
+        return command(features_px, depths_m, limits)
     if lost_time_s > params.search_time_s + 1e-9 or target_p_W_hat is None:
         return _stop(arm_w)
     if not _all_finite(target_p_W_hat):
@@ -616,10 +650,11 @@ def compute_kinematic_command(
     virtual_px, virtual_z = virtual_features(kinematics.X_WC(q), p_WM, params.focal_px)
     if not np.all(virtual_z >= params.search_min_depth_m):
         return _stop(arm_w)
-    command = _command_from_valid_inputs(
-        params, kinematics, q, virtual_px, virtual_z, p_dot_hat_W, obstacle_v, arm_w,
-        params.search_speed_fraction * limits,
-    )  # fmt: skip
+    return _searching(command(virtual_px, virtual_z, params.search_speed_fraction * limits))
+
+
+def _searching(command: KinematicCommand) -> KinematicCommand:
+    """A command from virtual features: no image diagnostics (no measurement)."""
     nan3 = np.full(NUM_FEATURES, np.nan)
     command.xi_px, command.xi_tilde_px = nan3, nan3.copy()
     command.manipulability, command.condition_number = np.nan, np.nan
@@ -673,6 +708,113 @@ def _command_from_valid_inputs(
     )
 
 
+@dataclass(frozen=True)
+class LawArrays:
+    """The gains of :class:`KinematicControllerParams` as arrays, made once for the fast path."""
+
+    W_inv: np.ndarray  # (5) diagonal of W⁻¹
+    unit_weight: bool  # W = I: J W⁻¹ Jᵀ is J Jᵀ
+    K: np.ndarray
+    L_K: np.ndarray
+    D: np.ndarray
+    L_D: np.ndarray
+    xi_d: np.ndarray  # (3) px
+    theta_d: np.ndarray
+    k_v: np.ndarray  # zero when the manipulability objective is off
+
+    @classmethod
+    def from_params(cls, params: KinematicControllerParams) -> "LawArrays":
+        """The arrays of ``params`` (validated)."""
+        W = np.asarray(params.W, dtype=float)
+        k_v = np.asarray(params.k_v, dtype=float)
+        return cls(
+            1.0 / W, bool(np.all(W == 1.0)),
+            *(np.asarray(g, dtype=float) for g in (params.K, params.L_K, params.D, params.L_D)),
+            np.asarray(params.xi_d, dtype=float), np.asarray(params.theta_d, dtype=float),
+            k_v if params.use_manipulability else np.zeros(NUM_ARM_JOINTS),
+        )  # fmt: skip
+
+
+def normalized_feature_rows(
+    features_px: np.ndarray, depths_m: np.ndarray, f_px: float
+) -> np.ndarray:
+    """The rows of ξ = [u1, v1, v2] of the stacked image Jacobian divided by f (3×6).
+
+    :func:`~mmvs_drake.vision.projection.image_jacobian` written in normalized
+    coordinates x = u/f, y = v/f (1/m on the linear, 1/rad on the angular
+    velocity of C, expressed in C). Its first three columns times R_CW are
+    ``J_o,n`` of the same rows (:func:`normalized_visual_jacobians`).
+    """
+    u1, v1, u2, v2 = (float(a) / f_px for a in features_px)
+    z1, z2 = float(depths_m[0]), float(depths_m[1])
+    return np.array(
+        [
+            [-1.0 / z1, 0.0, u1 / z1, u1 * v1, -(1.0 + u1 * u1), v1],
+            [0.0, -1.0 / z1, v1 / z1, 1.0 + v1 * v1, -u1 * v1, -u1],
+            [0.0, -1.0 / z2, v2 / z2, 1.0 + v2 * v2, -u2 * v2, -u2],
+        ]
+    )
+
+
+def fast_command_from_valid_inputs(
+    params: KinematicControllerParams,
+    arrays: LawArrays,
+    camera: CameraKinematics,
+    q: np.ndarray,
+    features_px: np.ndarray,
+    depths_m: np.ndarray,
+    p_dot_hat_W: np.ndarray,
+    obstacle_v: np.ndarray,
+    arm_w: float,
+    limits: np.ndarray,
+) -> KinematicCommand | None:
+    """:func:`_command_from_valid_inputs` by the fast path (module docstring).
+
+    Returns None when ``J W⁻¹ Jᵀ + λ² I`` is singular to 1e-12 of its largest
+    eigenvalue (undamped and rank deficient): the reference decides then.
+    """
+    f, a = float(params.focal_px), arrays
+    rows = normalized_feature_rows(features_px, depths_m, f)
+    R_CW = camera.R_WC.T
+    J_o = rows[:, :3] @ R_CW
+    J = np.hstack([J_o, rows[:, 3:] @ R_CW]) @ camera.J_g
+    xi = features_px[[0, 1, 3]]
+    xi_tilde = a.xi_d - xi
+    u_obs, w_obs = obstacle_v if params.use_obstacle_avoidance else (0.0, 0.0)
+    v0 = np.concatenate([[-float(u_obs), float(w_obs)], a.k_v * (a.theta_d - q[3:6])])
+    s0 = a.L_D * np.tanh(a.D * v0 / a.L_D)
+    JW = J * a.W_inv
+    A = JW @ J.T
+    eig = np.linalg.eigvalsh(A)
+    lam_sq = dls_damping_squared(
+        math.sqrt(max(eig[0], 0.0)), params.damping_threshold, params.damping
+    )
+    if eig[0] + lam_sq <= 1e-12 * eig[2]:
+        return None
+    rates = J_o @ p_dot_hat_W + a.L_K * np.tanh(a.K * (xi_tilde / f) / a.L_K)
+    Y = np.linalg.solve(A + lam_sq * np.eye(NUM_FEATURES), np.column_stack([rates, J @ s0]))
+    primary = JW.T @ Y[:, 0]
+    secondary = s0 - JW.T @ Y[:, 1]
+    v_c = primary + secondary
+    speed = np.abs(v_c)
+    over = speed > limits
+    scale = float(np.min(limits[over] / speed[over])) if over.any() else 1.0
+    eig_J = eig if a.unit_weight else np.linalg.eigvalsh(J @ J.T)
+    return KinematicCommand(
+        scale * v_c,
+        scale * primary,
+        scale * secondary,
+        math.sqrt(max(float(eig_J[0] * eig_J[1] * eig_J[2]), 0.0)),
+        arm_w,
+        math.sqrt(eig_J[2] / eig_J[0]) if eig_J[0] > 0 else float("inf"),
+        lam_sq,
+        xi,
+        xi_tilde,
+        stopped=False,
+        scale=scale,
+    )
+
+
 class KinematicController(LeafSystem):
     """Eq. (9), bounded, with the target search, as a discrete Drake system at ``params.rate_hz``.
 
@@ -716,6 +858,8 @@ class KinematicController(LeafSystem):
     velocity_limits : (5) bounds of |v_c| (m/s, rad/s…); default
         ``robot_limits().velocity``.
     marker_separation_m : distance of the markers on the mast (m), to predict them.
+    fast : evaluate eq. (9) by the fast path (module docstring; default), when
+        ``kinematics`` has ``camera_kinematics(q)``; False: the reference.
     """
 
     def __init__(
@@ -725,6 +869,7 @@ class KinematicController(LeafSystem):
         num_valid: int = 2,
         velocity_limits: np.ndarray | None = None,
         marker_separation_m: float = MARKER_SEPARATION_M,
+        fast: bool = True,
     ):
         super().__init__()
         params.validate()
@@ -738,6 +883,8 @@ class KinematicController(LeafSystem):
         self._params = params
         self._kinematics = kinematics
         self._separation = float(marker_separation_m)
+        use_fast = fast and hasattr(kinematics, "camera_kinematics")
+        self._fast = LawArrays.from_params(params) if use_fast else None
         self._q = self.DeclareVectorInputPort("q", 6)
         self._features = self.DeclareVectorInputPort("features_px", 2 * NUM_MARKERS)
         self._valid = self.DeclareVectorInputPort("valid", num_valid)
@@ -791,7 +938,7 @@ class KinematicController(LeafSystem):
             self._target_v.Eval(context), self._optional(self._obstacle_v, context, 2, 0.0),
             velocity_limits=self._limits,
             target_p_W_hat=self._optional(self._target_p, context, 3, np.nan),
-            lost_time_s=lost_time, marker_separation_m=self._separation,
+            lost_time_s=lost_time, marker_separation_m=self._separation, fast=self._fast,
         )  # fmt: skip
         reach = context.get_discrete_state(self._state["out_of_reach"]).get_value()
         given_up, timer = out_of_reach_step(

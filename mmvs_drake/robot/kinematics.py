@@ -8,9 +8,17 @@ Jacobian ``J_g(q)`` of eq. (1) and the arm's manipulability (eq. 10).
 generalized velocities are ``v_plant = [ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]``; the
 nonholonomic (unicycle) constraint of the platform gives
 ``v_plant = N(q) v`` with ``ẋ = u cos ψ``, ``ẏ = u sin ψ``, ``ψ̇ = ω``.
+
+:meth:`RobotKinematics.camera_kinematics` is the loop's fast path: the pose,
+``J_g`` and the arm's manipulability from one setting of the plant's
+positions, N(q) applied by its two non-trivial columns, and w as ``|det|`` of
+the 3×3 arm block (tested equal to the three separate methods).
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -38,6 +46,32 @@ def q_dot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return nonholonomic_map(q) @ np.asarray(v, dtype=float)
 
 
+@dataclass(frozen=True)
+class CameraKinematics:
+    """The camera's pose and Jacobian at one configuration q.
+
+    Attributes
+    ----------
+    R_WC : (3, 3) rotation of the camera frame C in W.
+    p_WC : (3,) position of C's origin in W (m).
+    J_g : (6, 5) ``[v_WC; w_WC]`` (W) per ``v = [u, ω, θ̇1, θ̇2, θ̇3]``, as
+        :meth:`RobotKinematics.camera_jacobian`.
+    """
+
+    R_WC: np.ndarray
+    p_WC: np.ndarray
+    J_g: np.ndarray
+
+    @property
+    def arm_manipulability(self) -> float:
+        """The arm's w (eq. 10), as :meth:`RobotKinematics.arm_manipulability`.
+
+        ``J_g[:3, 2:]`` is the arm's position Jacobian rotated by the platform's
+        yaw, and for a square J, sqrt(det(J Jᵀ)) = |det J|, which no rotation changes.
+        """
+        return abs(float(np.linalg.det(self.J_g[:3, 2:])))
+
+
 class RobotKinematics:
     """Camera pose, camera Jacobian and manipulability of the mobile manipulator.
 
@@ -55,6 +89,7 @@ class RobotKinematics:
         self._context = plant.CreateDefaultContext()
         self._camera = plant.GetFrameByName(CAMERA_FRAME, self._instance)
         self._camera_link = plant.GetBodyByName("camera_link", self._instance)
+        self._origin = np.zeros(3)  # the point of C whose velocity J_g gives
         joints = [plant.GetJointByName(n, self._instance) for n in ("theta1", "theta2", "theta3")]
         self.joint_lower_limits = np.array([j.position_lower_limits()[0] for j in joints])
         self.joint_upper_limits = np.array([j.position_upper_limits()[0] for j in joints])
@@ -92,6 +127,25 @@ class RobotKinematics:
         )
         J_lin_ang = np.vstack([J_drake[3:], J_drake[:3]])
         return J_lin_ang @ nonholonomic_map(q)
+
+    def camera_kinematics(self, q: np.ndarray) -> CameraKinematics:
+        """Pose, ``J_g`` and (through it) the arm's manipulability at q, computed once.
+
+        The same values as :meth:`X_WC`, :meth:`camera_jacobian` and
+        :meth:`arm_manipulability`, from one ``SetPositions``: the first column of
+        ``J_g`` is the plant's ``ẋ`` and ``ẏ`` columns weighted by cos ψ and sin ψ
+        (N(q)), the others are the plant's own.
+        """
+        self._set_q(q)
+        world = self._plant.world_frame()
+        X_WC = self._camera.CalcPoseInWorld(self._context)
+        J_drake = self._plant.CalcJacobianSpatialVelocity(
+            self._context, JacobianWrtVariable.kV, self._camera, self._origin, world, world
+        )
+        J = np.vstack([J_drake[3:], J_drake[:3]])  # [linear; angular], plant velocities
+        psi = float(q[2])
+        J[:, 1] = J[:, 0] * math.cos(psi) + J[:, 1] * math.sin(psi)  # u drives ẋ and ẏ
+        return CameraKinematics(X_WC.rotation().matrix(), X_WC.translation(), J[:, 1:])
 
     def arm_position_jacobian(self, theta: np.ndarray) -> np.ndarray:
         """3×3 Jacobian of the camera origin's position in the platform frame w.r.t. θ̇."""
