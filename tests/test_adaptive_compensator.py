@@ -314,6 +314,55 @@ def test_block_update_equals_the_step_function():
         block.EvalUniquePeriodicDiscreteUpdate(context)
 
 
+@pytest.mark.parametrize("mode", ["adaptive", "fixed"])
+@pytest.mark.parametrize("acceleration", [None, robot_limits().acceleration])
+def test_fast_path_equals_the_general_path(mode, acceleration):
+    """The block's fast path (filtered_platform_step) and its general path (fast=False)
+    hold the same state after every sample of a random run: steps and ramps of v_c up
+    to beyond the limits (saturation, frozen channels), a narrow χ̂ box that the update
+    leaves, holds and restarts."""
+    rng = np.random.default_rng(31 if acceleration is None else 32)
+    p = _params(
+        mode=mode, rate_hz=100.0, reference_filter_s=0.1, K_v=[10.0, 8.0],
+        gamma_inv=[2.0, 2.0, 20.0, 20.0, 20.0, 20.0],
+        chi_min=list(CHI * ERROR_25 - 0.02), chi_max=list(CHI * ERROR_25 + 0.02),
+    )  # fmt: skip
+    blocks = [AdaptiveCompensator(p, LIMITS, acceleration, fast=f) for f in (True, False)]
+    assert blocks[0]._fast is not None and blocks[1]._fast is None
+    contexts = [b.CreateDefaultContext() for b in blocks]
+    saturated = held = 0
+    v_c = np.zeros(5)
+    for k in range(600):
+        if k % 40 == 0:  # a new command level, at times beyond the limits
+            v_c = rng.uniform(-1.0, 1.0, 5) * LIMITS * rng.choice([0.5, 1.5])
+        v = v_c * rng.uniform(0.5, 1.1, 5) + rng.normal(0.0, 0.02, 5)
+        hold = [1.0] if 300 <= k % 400 < 330 else [0.0]
+        for block, context in zip(blocks, contexts, strict=True):
+            for name, value in (("v_c", v_c), ("v", v), ("hold", hold)):
+                block.GetInputPort(name).FixValue(context, value)
+            context.SetDiscreteState(block.EvalUniquePeriodicDiscreteUpdate(context))
+        fast, general = (c.get_discrete_state() for c in contexts)
+        for i in range(general.num_groups()):
+            np.testing.assert_allclose(
+                fast.get_vector(i).get_value(), general.get_vector(i).get_value(),
+                rtol=1e-12, atol=1e-15, err_msg=f"group {i} at sample {k}",
+            )  # fmt: skip
+        saturated += bool(blocks[1].GetOutputPort("saturated").Eval(contexts[1]).any())
+        held += hold[0] > 0.5
+    assert saturated > 50 and held == 30
+
+
+def test_fast_path_covers_the_filtered_platform_law_only():
+    covered = AdaptiveCompensator(_params(reference_filter_s=0.1), LIMITS)
+    assert covered._fast is not None
+    for kwargs in (
+        dict(reference_filter_s=0.0),
+        dict(reference_filter_s=0.1, discretization="midpoint"),
+        dict(reference_filter_s=0.1, mode="none"),
+    ):
+        assert AdaptiveCompensator(_params(**kwargs), LIMITS)._fast is None, kwargs
+
+
 # --------------------------------------------------------------------------
 # Closed loop with the reduced robot (χ known exactly)
 # --------------------------------------------------------------------------

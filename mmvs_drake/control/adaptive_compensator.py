@@ -160,6 +160,18 @@ against the kinematic loop (time constant 1/K ≈ 8.3 s) and the block can run
 faster than the camera (the scenarios: 100 Hz), giving the servos a smooth
 reference.
 
+Fast path
+---------
+The scenarios' configuration (``platform`` adaptation, ``zoh``, a reference
+filter, mode ``adaptive`` or ``fixed``) runs a sample in plain floats,
+:func:`filtered_platform_step`: the filter, eq. (17), the two rows of Φ
+(disjoint columns), the Euler step of (24) with its box and per-channel
+freeze, and the saturation, with the gains turned into arrays once
+(:class:`FilteredPlatformLaw`). It is tested equal to the general path
+(``compensator_step`` as the block composes it, ``fast=False``) to 1e-12 over
+random runs with holds, saturation and the box; any other configuration
+takes the general path.
+
 In continuous time (T → 0) both vanish and Γ = 0 gives V̇ ≤ 0 exactly. v_ref,
 χ̂ and the diagnostics are held discrete state, so runs are deterministic and
 no output depends on an input directly (no algebraic loop with the plant).
@@ -168,6 +180,7 @@ no output depends on an input directly (no algebraic loop with the plant).
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time.
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -664,6 +677,138 @@ def _saturate(
     return np.clip(v_ref, lo, hi), ((v_ref < lo) | (v_ref > hi)).astype(float)
 
 
+@dataclass(frozen=True)
+class FilteredPlatformLaw:
+    """The fast path's constants (module docstring), made once from validated parameters.
+
+    Attributes
+    ----------
+    T, tau_s, decay : sample period, filter time constant (s) and ``exp(−T/τ_f)``.
+    adaptive : χ̂ is updated (mode ``adaptive``), else held (``fixed``).
+    H, K_v, L_v : (2) gains of the platform channels; gamma_inv, Gamma, chi_min,
+        chi_max : (6) of θ1 … θ6.
+    limits : (5) velocity limits; step : (5) acceleration limits × T, or None.
+    """
+
+    T: float
+    tau_s: float
+    decay: float
+    adaptive: bool
+    H: tuple[float, ...]
+    K_v: tuple[float, ...]
+    L_v: tuple[float, ...]
+    gamma_inv: tuple[float, ...]
+    Gamma: tuple[float, ...]
+    chi_min: tuple[float, ...]
+    chi_max: tuple[float, ...]
+    limits: tuple[float, ...]
+    step: tuple[float, ...] | None
+
+    @classmethod
+    def of(cls, params: AdaptiveParams, limits, acceleration) -> "FilteredPlatformLaw | None":
+        """The constants for ``params``, or None when the fast path does not cover them."""
+        covered = (
+            params.mode in ("adaptive", "fixed")
+            and params.adaptation == "platform"
+            and params.discretization == "zoh"
+            and params.reference_filter_s > 0
+        )
+        if not covered:
+            return None
+        T, tau = 1.0 / params.rate_hz, float(params.reference_filter_s)
+        floats = [
+            tuple(float(x) for x in np.asarray(g, dtype=float).reshape(-1))
+            for g in (params.H, params.K_v, params.L_v, params.gamma_inv, params.Gamma,
+                      params.chi_min, params.chi_max)
+        ]  # fmt: skip
+        limits = tuple(float(x) for x in limits)
+        step = None if acceleration is None else tuple(float(a) * T for a in acceleration)
+        return cls(
+            T, tau, math.exp(-1.0 / (params.rate_hz * tau)), params.mode == "adaptive",
+            *floats, limits, step,
+        )  # fmt: skip
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float (``hi`` wins when lo > hi, as in numpy)."""
+    return min(max(x, lo), hi)
+
+
+def _box_floats(law: "FilteredPlatformLaw", v_ref_prev: list[float]) -> tuple[list, list]:
+    """:func:`reference_box` in floats: ``(lo, hi)``, 5 each."""
+    limits = law.limits
+    if law.step is None:
+        return [-x for x in limits], list(limits)
+    lo = [max(-x, p - d) for x, p, d in zip(limits, v_ref_prev, law.step, strict=True)]
+    hi = [min(x, p + d) for x, p, d in zip(limits, v_ref_prev, law.step, strict=True)]
+    return [min(a, b) for a, b in zip(lo, hi, strict=True)], hi
+
+
+def _adapted_floats(law, old: list[float], g: tuple, row_u: tuple, row_w: tuple) -> list:
+    """:func:`_adapted` in floats: the Euler step of (24) (``g`` = Φᵀ H ṽ), the box, and
+    the parameters of a channel whose ``Φ χ̂_{k+1}`` is beyond its limit kept."""
+    new = [
+        _clip(c + law.T * (gi * (gj - Gi * c)), a, b)
+        for c, gi, gj, Gi, a, b in zip(
+            old, law.gamma_inv, g, law.Gamma, law.chi_min, law.chi_max, strict=True
+        )
+    ]
+    if abs(row_u[0] * new[0] + row_u[1] * new[2] + row_u[2] * new[3]) > law.limits[0]:
+        new[0], new[2], new[3] = old[0], old[2], old[3]  # u saturated: θ1, θ3, θ4 kept
+    if abs(row_w[0] * new[1] + row_w[1] * new[4] + row_w[2] * new[5]) > law.limits[1]:
+        new[1], new[4], new[5] = old[1], old[4], old[5]  # ω saturated: θ2, θ5, θ6 kept
+    return new
+
+
+def filtered_platform_step(
+    law: "FilteredPlatformLaw",
+    chi_hat: np.ndarray,
+    v_c: np.ndarray,
+    v: np.ndarray,
+    v_f: np.ndarray,
+    v_c_prev: np.ndarray | None,
+    v_ref_prev: np.ndarray,
+) -> tuple[list[float], ...]:
+    """One tracking sample of the block on the fast path (module docstring), in floats.
+
+    Parameters
+    ----------
+    chi_hat : χ̂_k (6). v_c, v : command and measured velocity (5) at t_k.
+    v_f : the filter's state after the last sample (5), or v after a hold.
+    v_c_prev : v_c,k−1 (5), or None when the filter does not move (first sample,
+        restart after a hold). v_ref_prev : the last v_ref (5).
+
+    Returns
+    -------
+    (χ̂_{k+1}, v_ref, ṽ = v_f − v, σ, saturated, v_f, v̇_f) as lists (6 or 5),
+    as the block's general path.
+    """
+    vc, vv, vf = list(map(float, v_c)), list(map(float, v)), list(map(float, v_f))
+    if v_c_prev is not None:
+        vf = [p + (f - p) * law.decay for p, f in zip(map(float, v_c_prev), vf, strict=True)]
+    vf_dot = [(c - f) / law.tau_s for c, f in zip(vc, vf, strict=True)]
+    v_tilde = [f - x for f, x in zip(vf, vv, strict=True)]
+    lo, hi = _box_floats(law, list(map(float, v_ref_prev)))
+    (uc, wc), w, (eu, ew) = vf[:2], vv[1], v_tilde[:2]
+    (Hu, Hw), (Ku, Kw), (Lu, Lw) = law.H, law.K_v, law.L_v
+    su = vf_dot[0] + Lu * math.tanh(Ku * eu / Lu)  # eq. (17)
+    sw = vf_dot[1] + Lw * math.tanh(Kw * ew / Lw)
+    row_u, row_w = (su, -w * wc, uc), (sw, w * uc, wc)  # Φ's rows on θ1, θ3, θ4 | θ2, θ5, θ6
+    new = list(map(float, chi_hat))
+    if law.adaptive:
+        hu, hw = Hu * eu, Hw * ew  # H ṽ, then Φᵀ H ṽ column by column
+        g = (su * hu, sw * hw, -w * wc * hu, uc * hu, w * uc * hw, wc * hw)
+        new = _adapted_floats(law, new, g, row_u, row_w)
+    ref = [
+        row_u[0] * new[0] + row_u[1] * new[2] + row_u[2] * new[3],  # eq. (16)
+        row_w[0] * new[1] + row_w[1] * new[4] + row_w[2] * new[5],
+        *vc[2:],  # the arm channels: the command itself
+    ]
+    saturated = [float(r < a or r > b) for r, a, b in zip(ref, lo, hi, strict=True)]
+    v_ref = [_clip(r, a, b) for r, a, b in zip(ref, lo, hi, strict=True)]
+    return new, v_ref, v_tilde, [su, sw, 0.0, 0.0, 0.0], saturated, vf, vf_dot
+
+
 class AdaptiveCompensator(LeafSystem):
     """Discrete adaptive dynamic compensator (eqs. 16-18, 24) at ``params.rate_hz``.
 
@@ -694,6 +839,8 @@ class AdaptiveCompensator(LeafSystem):
         ``mmvs_drake.robot.limits.robot_limits().velocity``.
     acceleration_limits : (5) bounds of the rate of change of v_ref (m/s², rad/s²),
         e.g. ``robot_limits().acceleration``; None (default): none.
+    fast : take the fast path where it covers ``params`` (default; module
+        docstring); False: always the general path.
     """
 
     def __init__(
@@ -701,6 +848,7 @@ class AdaptiveCompensator(LeafSystem):
         params: AdaptiveParams | None = None,
         velocity_limits: np.ndarray | None = None,
         acceleration_limits: np.ndarray | None = None,
+        fast: bool = True,
     ):
         super().__init__()
         self._params = params if params is not None else AdaptiveParams()
@@ -713,6 +861,11 @@ class AdaptiveCompensator(LeafSystem):
                 "acceleration_limits", acceleration_limits, NUM_V
             )
         self._acceleration = acceleration_limits
+        self._fast = (
+            FilteredPlatformLaw.of(self._params, self._limits, acceleration_limits)
+            if fast
+            else None
+        )
         l = num_parameters(self._params.adaptation)
         self._v_c_port = self.DeclareVectorInputPort("v_c", NUM_V)
         self._v_port = self.DeclareVectorInputPort("v", NUM_V)
@@ -773,7 +926,7 @@ class AdaptiveCompensator(LeafSystem):
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         v_c = self._v_c_port.Eval(context)
         v = self._v_port.Eval(context)
-        if not (np.all(np.isfinite(v_c)) and np.all(np.isfinite(v))):
+        if not (np.isfinite(v_c).all() and np.isfinite(v).all()):
             raise ValueError(
                 f"AdaptiveCompensator: inputs must be finite, got v_c={list(v_c)}, v={list(v)}"
             )
@@ -796,10 +949,34 @@ class AdaptiveCompensator(LeafSystem):
         discrete_state.set_value(self._sigma, np.zeros(NUM_V))
         discrete_state.set_value(self._saturated, np.zeros(NUM_V))
 
+    def _track_fast(
+        self, context: Context, discrete_state: DiscreteValues, v_c, v, restart: bool
+    ) -> None:
+        """:meth:`_track` by :func:`filtered_platform_step`."""
+        state = context.get_discrete_state
+        count = state(self._num_samples).GetAtIndex(0)
+        v_f = np.array(v, dtype=float) if restart else state(self._v_f).CopyToVector()
+        moving = not restart and count >= 1
+        step = filtered_platform_step(
+            self._fast, state(self._chi_hat).get_value(), v_c, v, v_f,
+            state(self._v_c_prev).get_value() if moving else None, state(self._v_ref).get_value(),
+        )  # fmt: skip
+        groups = (
+            self._chi_hat, self._v_ref, self._v_tilde, self._sigma, self._saturated, self._v_f,
+            self._v_c_dot_prev,
+        )  # fmt: skip
+        for group, value in zip(groups, step, strict=True):
+            discrete_state.set_value(group, value)
+        discrete_state.set_value(self._v_c_prev, v_c)
+        discrete_state.set_value(self._num_samples, [count + 1.0])
+
     def _track(
         self, context: Context, discrete_state: DiscreteValues, v_c, v, restart: bool
     ) -> None:
         """A sample of the law; ``restart`` (the first after a hold) starts it afresh from v."""
+        if self._fast is not None:
+            self._track_fast(context, discrete_state, v_c, v, restart)
+            return
         count = context.get_discrete_state(self._num_samples).GetAtIndex(0)
         fresh = restart or count < 1
         v_c_prev = None if fresh else context.get_discrete_state(self._v_c_prev).CopyToVector()
