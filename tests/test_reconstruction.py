@@ -11,6 +11,7 @@ from mmvs_drake.vision.reconstruction import (
     ReconstructionParams,
     TargetReconstructor,
     reconstruct_markers,
+    reconstruct_markers_closed_form,
     target_point,
 )
 
@@ -92,6 +93,39 @@ def test_degenerate_geometry_raises():
     X = RigidTransform(RotationMatrix(R_WC), [0.0, 0.0, 0.5])
     with pytest.raises(DegenerateReconstructionError, match="behind"):
         reconstruct_markers(np.array([0.0, 60.0, 0.0, -60.0]), F, X, DH)
+
+
+def test_closed_form_equals_the_reference():
+    """The closed form (normal equations, cross-product degeneracy test) gives the SVD and
+    lstsq reference's positions and depths, with and without pixel noise, and refuses
+    the same degenerate inputs with the same errors."""
+    rng = np.random.default_rng(5)
+    for k in range(300):
+        X_WC, _, _, xi = _random_view(rng)
+        xi = xi + (rng.normal(0.0, 2.0, 4) if k % 2 else 0.0)
+        args = (F, X_WC.rotation().matrix(), X_WC.translation(), DH)
+        p_ref, z_ref = reconstruct_markers(xi, F, X_WC, DH)
+        p_fast, z_fast = reconstruct_markers_closed_form(xi, *args)
+        np.testing.assert_allclose(p_fast, p_ref, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(z_fast, z_ref, rtol=1e-10)
+    R_WC = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # looks along +x
+    cases = [
+        (np.eye(3), [10.0, 20.0, 10.0, 20.0], "parallel"),  # along the mast
+        (np.eye(3), [10.0, 20.0, 10.0 + 1e-3, 20.0], "parallel"),  # 1.8e-6 rad apart
+        (np.eye(3), [np.nan, 0.0, 1.0, 2.0], "not finite"),
+        (R_WC, [0.0, 60.0, 0.0, -60.0], "behind"),
+    ]
+    for R, xi, match in cases:
+        X = RigidTransform(RotationMatrix(R), [0.0, 0.0, 0.5])
+        with pytest.raises(DegenerateReconstructionError, match=match):
+            reconstruct_markers(np.array(xi), F, X, DH)
+        with pytest.raises(DegenerateReconstructionError, match=match):
+            reconstruct_markers_closed_form(np.array(xi), F, R, X.translation(), DH)
+    # 2.4e-6 rad apart, just above the threshold: both solve (a mast 2.3 km away).
+    xi = np.array([10.0, 20.0, 10.0 + 1.3e-3, 20.0])
+    _, z_ref = reconstruct_markers(xi, F, RigidTransform([0.0, 0.0, 0.5]), DH)
+    _, z_fast = reconstruct_markers_closed_form(xi, F, np.eye(3), np.array([0.0, 0.0, 0.5]), DH)
+    np.testing.assert_allclose(z_fast, z_ref, rtol=1e-3)  # cond(A) ≈ 1e6 here
 
 
 def test_target_point_is_the_midpoint():

@@ -19,12 +19,19 @@ noise-free features). The geometry degenerates when the two rays are
 pixel — or when the solution puts a marker behind the camera;
 :class:`DegenerateReconstructionError` is raised then.
 
-Plain numpy in :func:`reconstruct_markers`; :class:`TargetReconstructor` is
-the thin Drake adapter.
+Plain numpy in :func:`reconstruct_markers` (SVD and ``lstsq``, the reference);
+:func:`reconstruct_markers_closed_form` solves the same 3×2 least squares by
+its 2×2 normal equations in floats, with the same degeneracy test written as
+``|r̂1 × r̂2| / (1 + |r̂1 · r̂2|)`` (the ratio of the singular values of two unit
+columns, tan of half their angle), and is what :class:`TargetReconstructor`,
+the thin Drake adapter, uses (tested equal to the reference to 1e-10 at
+random views; the normal equations' relative error is about cond(A)² ε, ~1e-14
+for a mast 0.3 m long 1–3 m away, 1e-4 only when the rays are 3e-6 rad apart).
 """
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time and fails on string annotations.
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,6 +132,46 @@ def reconstruct_markers(
     return p_WM, depths
 
 
+def reconstruct_markers_closed_form(
+    features_px: np.ndarray, f_px: float, R_WC: np.ndarray, p_WC: np.ndarray, separation_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`reconstruct_markers` in closed form (module docstring); same results and errors.
+
+    Parameters
+    ----------
+    features_px : (4,) ``[u1, v1, u2, v2]`` (px). f_px : focal length (px), > 0.
+    R_WC : (3, 3) rotation of C in W; p_WC : (3,) position of C in W (m).
+    separation_m : Δh (m), > 0.
+    """
+    u1, v1, u2, v2 = (float(x) for x in features_px)
+    if not all(map(math.isfinite, (u1, v1, u2, v2))):
+        raise DegenerateReconstructionError(f"features_px are not finite: {[u1, v1, u2, v2]}")
+    r1 = R_WC @ np.array([u1 / f_px, v1 / f_px, 1.0])  # the rays R_WC [u/f, v/f, 1]
+    r2 = R_WC @ np.array([u2 / f_px, v2 / f_px, 1.0])
+    (x1, y1, z1), (x2, y2, z2) = r1.tolist(), r2.tolist()
+    a11, a22, a12 = (
+        x1 * x1 + y1 * y1 + z1 * z1,
+        x2 * x2 + y2 * y2 + z2 * z2,
+        x1 * x2 + y1 * y2 + z1 * z2,
+    )
+    cross_sq = (y1 * z2 - z1 * y2) ** 2 + (z1 * x2 - x1 * z2) ** 2 + (x1 * y2 - y1 * x2) ** 2
+    norms = math.sqrt(a11 * a22)
+    if math.sqrt(cross_sq) / (norms + abs(a12)) < MIN_RAY_SINGULAR_RATIO:  # |r̂1×r̂2|/(1+|r̂1·r̂2|)
+        raise DegenerateReconstructionError(
+            "the rays of the two markers are parallel (mast seen end-on or coincident features)"
+        )
+    # Normal equations of [r1, −r2] [ᶜz_1, ᶜz_2]ᵀ = [0, 0, Δh] (z1, z2 here: the rays' z).
+    b1, b2 = separation_m * z1, -separation_m * z2
+    det = a11 * a22 - a12 * a12
+    depth1, depth2 = (a22 * b1 + a12 * b2) / det, (a12 * b1 + a11 * b2) / det
+    if not (depth1 > 0 and depth2 > 0):
+        raise DegenerateReconstructionError(
+            f"reconstructed depths {[depth1, depth2]} put a marker behind the camera"
+        )
+    p_WM = np.array([p_WC + depth1 * r1, p_WC + depth2 * r2])
+    return p_WM, np.array([depth1, depth2])
+
+
 def target_point(p_WM: np.ndarray) -> np.ndarray:
     """The point of the target that the estimator tracks: the midpoint of the markers.
 
@@ -189,13 +236,15 @@ class TargetReconstructor(LeafSystem):
 
     def _solve_now(self, context: Context) -> tuple[np.ndarray, np.ndarray, bool]:
         nan = (np.full((2, 3), np.nan), np.full(2, np.nan), False)
-        if not np.all(self._valid_port.Eval(context) > 0.5):
+        if not (self._valid_port.Eval(context) > 0.5).all():
             return nan
+        X_WC = self._X_WC_port.Eval(context)
         try:
-            p_WM, depths = reconstruct_markers(
+            p_WM, depths = reconstruct_markers_closed_form(
                 self._features_port.Eval(context),
                 self._f,
-                self._X_WC_port.Eval(context),
+                X_WC.rotation().matrix(),
+                X_WC.translation(),
                 self._params.marker_separation_m,
             )
         except DegenerateReconstructionError:
@@ -209,7 +258,8 @@ class TargetReconstructor(LeafSystem):
         output.SetFromVector(self._solve(context)[1])
 
     def _calc_target(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(target_point(self._solve(context)[0]))
+        x = self._solution.Eval(context)  # target_point of p_WM, the mean of its two rows
+        output.SetFromVector((x[:3] + x[3:6]) / 2.0)
 
     def _calc_valid(self, context: Context, output: BasicVector) -> None:
         output.SetAtIndex(0, 1.0 if self._solve(context)[2] else 0.0)
