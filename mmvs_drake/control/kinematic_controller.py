@@ -792,18 +792,22 @@ def fast_command_from_valid_inputs(
     if eig[0] + lam_sq <= 1e-12 * eig[2]:
         return None
     rates = J_o @ p_dot_hat_W + a.L_K * np.tanh(a.K * (xi_tilde / f) / a.L_K)
-    Y = np.linalg.solve(A + lam_sq * np.eye(NUM_FEATURES), np.column_stack([rates, J @ s0]))
-    primary = JW.T @ Y[:, 0]
-    secondary = s0 - JW.T @ Y[:, 1]
+    if lam_sq > 0.0:
+        A = A + lam_sq * np.eye(NUM_FEATURES)
+    Y = np.linalg.solve(A, np.array([rates, J @ s0]).T)
+    primary, null_part = JW.T @ Y[:, 0], JW.T @ Y[:, 1]
+    secondary = s0 - null_part
     v_c = primary + secondary
     speed = np.abs(v_c)
     over = speed > limits
     scale = float(np.min(limits[over] / speed[over])) if over.any() else 1.0
+    if scale != 1.0:  # (a product by 1.0 is exact: the unbounded command as it is)
+        v_c, primary, secondary = scale * v_c, scale * primary, scale * secondary
     eig_J = eig if a.unit_weight else np.linalg.eigvalsh(J @ J.T)
     return KinematicCommand(
-        scale * v_c,
-        scale * primary,
-        scale * secondary,
+        v_c,
+        primary,
+        secondary,
         math.sqrt(max(float(eig_J[0] * eig_J[1] * eig_J[2]), 0.0)),
         arm_w,
         math.sqrt(eig_J[2] / eig_J[0]) if eig_J[0] > 0 else float("inf"),
@@ -965,5 +969,5 @@ class KinematicController(LeafSystem):
             "lost_time_s": [lost_time],
         }
         for name, value in values.items():
-            discrete_state.get_mutable_vector(self._state[name]).SetFromVector(value)
+            discrete_state.set_value(self._state[name], value)
         return EventStatus.Succeeded()
