@@ -359,6 +359,9 @@ class RangeSensor(LeafSystem):
         self._params = params
         self._seed = int(seed)
         self._ids = None if obstacle_geometry_ids is None else set(obstacle_geometry_ids)
+        # Whether a geometry is an obstacle, by id: a memo of is_obstacle_geometry (the
+        # names of the scene's geometries do not change), not state.
+        self._is_obstacle: dict[GeometryId, bool] = {}
         self._query = self.DeclareAbstractInputPort("geometry_query", Value(QueryObject()))
         self._q = self.DeclareVectorInputPort("q", 6)
         self._d = self.DeclareDiscreteState(BasicVector([params.max_range_m]))
@@ -379,13 +382,20 @@ class RangeSensor(LeafSystem):
             if self._ids is not None:
                 if gid not in self._ids:
                     continue
-            elif not is_obstacle_geometry(inspector, gid, self._params.obstacle_prefix):
+            elif not self._obstacle(inspector, gid):
                 continue
             if result.distance <= 0:
                 points.append(p_WL.copy())  # laser inside the obstacle: d = 0
             else:
                 points.append(query.GetPoseInWorld(gid) @ result.p_GN)
         return points
+
+    def _obstacle(self, inspector, gid: GeometryId) -> bool:
+        known = self._is_obstacle.get(gid)
+        if known is None:
+            known = is_obstacle_geometry(inspector, gid, self._params.obstacle_prefix)
+            self._is_obstacle[gid] = known
+        return known
 
     def _update(self, context: Context, discrete_state) -> EventStatus:
         p = self._params
