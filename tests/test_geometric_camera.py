@@ -9,7 +9,13 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from mmvs_drake.vision.camera import CameraParams, GeometricCamera, geometric_camera_frame
+from mmvs_drake.vision.camera import (
+    CameraParams,
+    GeometricCamera,
+    geometric_camera_frame,
+    geometric_camera_frame_by_marker,
+)
+from mmvs_drake.vision.occlusion import Cylinder
 from mmvs_drake.vision.projection import project
 
 T = 1.0 / 30.0
@@ -186,6 +192,30 @@ def test_markers_behind_camera_or_outside_image_are_invalid_and_nan():
     features, valid, _ = _outputs(camera, diagram, simulator)
     np.testing.assert_array_equal(valid, [0.0, 1.0])
     assert np.all(np.isnan(features[:2])) and np.all(np.isfinite(features[2:]))
+
+
+def test_frame_by_marker_equals_the_reference():
+    """The block's per-marker frame gives the reference's features (bit for bit, NaN where
+    invalid) and validity: markers in view, behind, too close, outside the image, too far
+    to be detected, not finite, and hidden by an occluder."""
+    rng = np.random.default_rng(4)
+    occluders: tuple[Cylinder, ...] = (((2.0, 0.0), 0.3, 1.0),)
+    seen_counts = np.zeros(3)
+    for k in range(400):
+        params = CameraParams(noise_std_px=0.5, seed=k, occlusion=k % 2 == 0)
+        R_WC = RollPitchYaw(*rng.uniform(-0.3, 0.3, 3)).ToRotationMatrix().matrix()
+        R_WC = R_WC @ _X_WC(0.0).rotation().matrix()
+        p_WC = np.array([0.0, 0.0, 0.5])
+        p_WM = rng.uniform([-1.0, -3.0, 0.0], [12.0, 3.0, 1.0], (2, 3))
+        if k % 50 == 0:
+            p_WM[k % 2, rng.integers(3)] = np.nan
+        args = (R_WC, p_WC, p_WM, params, k, occluders)
+        expected, expected_valid = geometric_camera_frame(*args)
+        features, valid = geometric_camera_frame_by_marker(*args)
+        np.testing.assert_array_equal(features, expected)
+        np.testing.assert_array_equal(valid, expected_valid)
+        seen_counts[int(valid.sum())] += 1
+    assert np.all(seen_counts > 20)  # none, one and both markers seen, many times each
 
 
 def test_no_direct_feedthrough():

@@ -67,9 +67,11 @@ class CameraKinematics:
         """The arm's w (eq. 10), as :meth:`RobotKinematics.arm_manipulability`.
 
         ``J_g[:3, 2:]`` is the arm's position Jacobian rotated by the platform's
-        yaw, and for a square J, sqrt(det(J Jᵀ)) = |det J|, which no rotation changes.
+        yaw, and for a square J, sqrt(det(J Jᵀ)) = |det J|, which no rotation changes
+        (expanded along its first row).
         """
-        return abs(float(np.linalg.det(self.J_g[:3, 2:])))
+        (a, b, c), (d, e, f), (g, h, i) = self.J_g[:3, 2:].tolist()
+        return abs(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g))
 
 
 class RobotKinematics:

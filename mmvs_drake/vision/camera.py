@@ -22,6 +22,7 @@ Conventions: pixels from the principal point, u right, v down,
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time and fails on string annotations.
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -254,6 +255,43 @@ def geometric_camera_frame(
     return xi.reshape(-1) + pixel_noise(params, frame_index), seen.astype(float)
 
 
+def geometric_camera_frame_by_marker(
+    R_WC: np.ndarray,
+    p_WC: np.ndarray,
+    p_WM: np.ndarray,
+    params: CameraParams,
+    frame_index: int,
+    occluders: Sequence[Cylinder] = (),
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`geometric_camera_frame`, one marker at a time in floats (what the block runs).
+
+    The same arithmetic as :func:`~mmvs_drake.vision.projection.visible`,
+    :func:`marker_image_area_px` and :func:`~mmvs_drake.vision.projection.project`
+    (``f·x/z``; ``π (f R/z)²``), so the same features, validity and noise; the
+    occlusion test is the same function.
+    """
+    r = params.num_markers
+    p_WM = np.asarray(p_WM, dtype=float).reshape(r, 3)
+    p_CM = (p_WM - np.asarray(p_WC, dtype=float).reshape(1, 3)) @ R_WC  # rows R_CW (p_WM − p_WC)
+    f, half_w, half_h = float(params.focal_px), 0.5 * params.width_px, 0.5 * params.height_px
+    xi, seen = [], []
+    for x, y, z in p_CM.tolist():
+        u = v = math.nan
+        ok = math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and z > params.min_depth_m
+        if ok:
+            u, v = f * x / z, f * y / z
+            area = math.pi * (f * MARKER_RADIUS_M / z) ** 2
+            ok = abs(u) <= half_w and abs(v) <= half_h and area >= DETECTOR_MIN_AREA_PX
+        xi += [u, v] if ok else [math.nan, math.nan]
+        seen.append(ok)
+    seen = np.array(seen)
+    if params.occlusion:
+        seen &= ~occluded_markers(p_WC, p_WM, occluders, MARKER_RADIUS_M)
+    features = np.array(xi)
+    features[np.repeat(~seen, 2)] = np.nan
+    return features + pixel_noise(params, frame_index), seen.astype(float)
+
+
 class FeatureCamera(LeafSystem):
     """Base of the cameras: a latency buffer of frames and the feature output ports.
 
@@ -367,7 +405,7 @@ class GeometricCamera(FeatureCamera):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         X_WC: RigidTransform = self._X_WC_port.Eval(context)
-        features, valid = geometric_camera_frame(
+        features, valid = geometric_camera_frame_by_marker(
             X_WC.rotation().matrix(),
             X_WC.translation(),
             self._p_WM_port.Eval(context),
