@@ -783,18 +783,19 @@ def filtered_platform_step(
     (χ̂_{k+1}, v_ref, ṽ = v_f − v, σ, saturated, v_f, v̇_f) as lists (6 or 5),
     as the block's general path.
     """
-    vc, vv, vf = list(map(float, v_c)), list(map(float, v)), list(map(float, v_f))
+    vc, vv, vf = (np.asarray(x, dtype=float).tolist() for x in (v_c, v, v_f))
     if v_c_prev is not None:
-        vf = [p + (f - p) * law.decay for p, f in zip(map(float, v_c_prev), vf, strict=True)]
+        previous = np.asarray(v_c_prev, dtype=float).tolist()
+        vf = [p + (f - p) * law.decay for p, f in zip(previous, vf, strict=True)]
     vf_dot = [(c - f) / law.tau_s for c, f in zip(vc, vf, strict=True)]
     v_tilde = [f - x for f, x in zip(vf, vv, strict=True)]
-    lo, hi = _box_floats(law, list(map(float, v_ref_prev)))
+    lo, hi = _box_floats(law, np.asarray(v_ref_prev, dtype=float).tolist())
     (uc, wc), w, (eu, ew) = vf[:2], vv[1], v_tilde[:2]
     (Hu, Hw), (Ku, Kw), (Lu, Lw) = law.H, law.K_v, law.L_v
     su = vf_dot[0] + Lu * math.tanh(Ku * eu / Lu)  # eq. (17)
     sw = vf_dot[1] + Lw * math.tanh(Kw * ew / Lw)
     row_u, row_w = (su, -w * wc, uc), (sw, w * uc, wc)  # Φ's rows on θ1, θ3, θ4 | θ2, θ5, θ6
-    new = list(map(float, chi_hat))
+    new = np.asarray(chi_hat, dtype=float).tolist()
     if law.adaptive:
         hu, hw = Hu * eu, Hw * ew  # H ṽ, then Φᵀ H ṽ column by column
         g = (su * hu, sw * hw, -w * wc * hu, uc * hu, w * uc * hw, wc * hw)
@@ -807,6 +808,12 @@ def filtered_platform_step(
     saturated = [float(r < a or r > b) for r, a, b in zip(ref, lo, hi, strict=True)]
     v_ref = [_clip(r, a, b) for r, a, b in zip(ref, lo, hi, strict=True)]
     return new, v_ref, v_tilde, [su, sw, 0.0, 0.0, 0.0], saturated, vf, vf_dot
+
+
+#: The compensator's memory (one discrete-state group): v_c,k−1 (5), v̇_c,k−1 (5), the
+#: number of tracking samples (1), the reference filter's v_f (5), held (1).
+_PREV, _DOT, _COUNT, _FILTER, _HELD = slice(0, 5), slice(5, 10), 10, slice(11, 16), 16
+_MEMORY_SIZE = 17
 
 
 class AdaptiveCompensator(LeafSystem):
@@ -875,11 +882,8 @@ class AdaptiveCompensator(LeafSystem):
         self._v_tilde = self.DeclareDiscreteState(NUM_V)
         self._sigma = self.DeclareDiscreteState(NUM_V)
         self._saturated = self.DeclareDiscreteState(NUM_V)
-        self._v_c_prev = self.DeclareDiscreteState(NUM_V)
-        self._v_c_dot_prev = self.DeclareDiscreteState(NUM_V)
-        self._num_samples = self.DeclareDiscreteState(1)
-        self._v_f = self.DeclareDiscreteState(NUM_V)
-        self._held = self.DeclareDiscreteState(1)
+        # The block's own memory, one group (read and written once per sample): _MEMORY.
+        self._memory = self.DeclareDiscreteState(_MEMORY_SIZE)
         self.DeclarePeriodicDiscreteUpdateEvent(
             1.0 / self._params.rate_hz, self._params.offset_s, self._update
         )
@@ -930,13 +934,17 @@ class AdaptiveCompensator(LeafSystem):
             raise ValueError(
                 f"AdaptiveCompensator: inputs must be finite, got v_c={list(v_c)}, v={list(v)}"
             )
-        held = context.get_discrete_state(self._held).GetAtIndex(0) > 0.5
+        memory = context.get_discrete_state(self._memory).CopyToVector()
+        held = memory[_HELD] > 0.5
         hold = self._hold_port.HasValue(context) and self._hold_port.Eval(context)[0] > 0.5
-        discrete_state.set_value(self._held, [1.0 if hold else 0.0])
+        memory[_HELD] = 1.0 if hold else 0.0
         if hold:
             self._hold(context, discrete_state, v_c, v)
+        elif self._fast is not None:
+            self._track_fast(context, discrete_state, v_c, v, memory, restart=held)
         else:
-            self._track(context, discrete_state, v_c, v, restart=held)
+            self._track(context, discrete_state, v_c, v, memory, restart=held)
+        discrete_state.set_value(self._memory, memory)
 
     def _hold(self, context: Context, discrete_state: DiscreteValues, v_c, v) -> None:
         """A held sample: v_ref ramps to 0; χ̂, the filter and the difference freeze."""
@@ -950,55 +958,46 @@ class AdaptiveCompensator(LeafSystem):
         discrete_state.set_value(self._saturated, np.zeros(NUM_V))
 
     def _track_fast(
-        self, context: Context, discrete_state: DiscreteValues, v_c, v, restart: bool
+        self, context: Context, discrete_state: DiscreteValues, v_c, v, memory, restart: bool
     ) -> None:
-        """:meth:`_track` by :func:`filtered_platform_step`."""
+        """:meth:`_track` by :func:`filtered_platform_step` (``memory`` updated in place)."""
         state = context.get_discrete_state
-        count = state(self._num_samples).GetAtIndex(0)
-        v_f = np.array(v, dtype=float) if restart else state(self._v_f).CopyToVector()
+        count = memory[_COUNT]
+        v_f = np.array(v, dtype=float) if restart else memory[_FILTER]
         moving = not restart and count >= 1
         step = filtered_platform_step(
             self._fast, state(self._chi_hat).get_value(), v_c, v, v_f,
-            state(self._v_c_prev).get_value() if moving else None, state(self._v_ref).get_value(),
+            memory[_PREV] if moving else None, state(self._v_ref).get_value(),
         )  # fmt: skip
-        groups = (
-            self._chi_hat, self._v_ref, self._v_tilde, self._sigma, self._saturated, self._v_f,
-            self._v_c_dot_prev,
-        )  # fmt: skip
-        for group, value in zip(groups, step, strict=True):
-            discrete_state.set_value(group, value)
-        discrete_state.set_value(self._v_c_prev, v_c)
-        discrete_state.set_value(self._num_samples, [count + 1.0])
+        groups = (self._chi_hat, self._v_ref, self._v_tilde, self._sigma, self._saturated)
+        for group, value in zip(groups, step[:5], strict=True):
+            discrete_state.set_value(group, np.array(value))  # (from a list: slower)
+        memory[_FILTER], memory[_DOT] = step[5], step[6]
+        memory[_PREV], memory[_COUNT] = v_c, count + 1.0
 
     def _track(
-        self, context: Context, discrete_state: DiscreteValues, v_c, v, restart: bool
+        self, context: Context, discrete_state: DiscreteValues, v_c, v, memory, restart: bool
     ) -> None:
-        """A sample of the law; ``restart`` (the first after a hold) starts it afresh from v."""
-        if self._fast is not None:
-            self._track_fast(context, discrete_state, v_c, v, restart)
-            return
-        count = context.get_discrete_state(self._num_samples).GetAtIndex(0)
+        """A sample of the law; ``restart`` (the first after a hold) starts it afresh from v.
+        ``memory`` (:data:`_MEMORY_SIZE` entries) is updated in place."""
+        count = memory[_COUNT]
         fresh = restart or count < 1
-        v_c_prev = None if fresh else context.get_discrete_state(self._v_c_prev).CopyToVector()
-        v_c_dot_prev = (
-            None
-            if restart or count < 2
-            else context.get_discrete_state(self._v_c_dot_prev).CopyToVector()
-        )
+        v_c_prev = None if fresh else memory[_PREV].copy()
+        v_c_dot_prev = None if restart or count < 2 else memory[_DOT].copy()
         tau = self._params.reference_filter_s
         v_c_dot = None
         v_track = v_c
         if tau > 0:
             # Exact response of v_f over the last interval, with v_c,k−1 held;
             # after a hold, v_f restarts from the measured velocity.
-            v_f = context.get_discrete_state(self._v_f).CopyToVector()
+            v_f = memory[_FILTER].copy()
             if restart:
                 v_f = np.array(v, dtype=float)
             elif v_c_prev is not None:
                 a = np.exp(-1.0 / (self._params.rate_hz * tau))
                 v_f = v_c_prev + (v_f - v_c_prev) * a
             v_track, v_c_dot = v_f, (v_c - v_f) / tau
-            discrete_state.set_value(self._v_f, v_f)
+            memory[_FILTER] = v_f
         chi_hat = context.get_discrete_state(self._chi_hat).CopyToVector()
         v_ref_prev = context.get_discrete_state(self._v_ref).CopyToVector()
         step = compensator_step(
@@ -1019,6 +1018,4 @@ class AdaptiveCompensator(LeafSystem):
         discrete_state.set_value(self._v_tilde, step.v_tilde)
         discrete_state.set_value(self._sigma, step.sigma)
         discrete_state.set_value(self._saturated, saturated)
-        discrete_state.set_value(self._v_c_prev, v_c)
-        discrete_state.set_value(self._v_c_dot_prev, step.v_c_dot)
-        discrete_state.set_value(self._num_samples, [count + 1.0])
+        memory[_PREV], memory[_DOT], memory[_COUNT] = v_c, step.v_c_dot, count + 1.0
