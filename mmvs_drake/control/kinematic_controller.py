@@ -941,7 +941,7 @@ class KinematicController(LeafSystem):
             self._params, self._kinematics, self._q.Eval(context), features, valid, depths,
             self._target_v.Eval(context), self._optional(self._obstacle_v, context, 2, 0.0),
             velocity_limits=self._limits,
-            target_p_W_hat=self._optional(self._target_p, context, 3, np.nan),
+            target_p_W_hat=None if usable else self._optional(self._target_p, context, 3, np.nan),
             lost_time_s=lost_time, marker_separation_m=self._separation, fast=self._fast,
         )  # fmt: skip
         reach = context.get_discrete_state(self._state["out_of_reach"]).get_value()
