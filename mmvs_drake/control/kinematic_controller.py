@@ -91,6 +91,7 @@ Frames and orders: ``J_g`` is [linear; angular] in W (columns for
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time and fails on string annotations.
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -627,30 +628,36 @@ def compute_kinematic_command(
     if not _all_finite(*needed):
         return _stop(arm_w)
     limits = np.full(NUM_V, np.inf) if velocity_limits is None else velocity_limits
-
-    def command(px: np.ndarray, z: np.ndarray, bound: np.ndarray) -> KinematicCommand:
-        result = None
-        if camera is not None:
-            result = fast_command_from_valid_inputs(
-                params, fast, camera, q, px, z, p_dot_hat_W, obstacle_v, arm_w, bound
-            )
-        if result is None:
-            result = _command_from_valid_inputs(
-                params, kinematics, q, px, z, p_dot_hat_W, obstacle_v, arm_w, bound
-            )
-        return result
-
+    command = functools.partial(
+        _accepted_command, params, kinematics, fast, camera, q, p_dot_hat_W, obstacle_v, arm_w
+    )
     if features_usable(valid, features_px, depths_m):
         return command(features_px, depths_m, limits)
-    if lost_time_s > params.search_time_s + 1e-9 or target_p_W_hat is None:
-        return _stop(arm_w)
-    if not _all_finite(target_p_W_hat):
+    searchable = target_p_W_hat is not None and not lost_time_s > params.search_time_s + 1e-9
+    if not (searchable and _all_finite(target_p_W_hat)):
         return _stop(arm_w)
     p_WM = predicted_marker_points(target_p_W_hat, marker_separation_m)
     virtual_px, virtual_z = virtual_features(kinematics.X_WC(q), p_WM, params.focal_px)
     if not np.all(virtual_z >= params.search_min_depth_m):
         return _stop(arm_w)
     return _searching(command(virtual_px, virtual_z, params.search_speed_fraction * limits))
+
+
+def _accepted_command(
+    params, kinematics, fast, camera, q, p_dot_hat_W, obstacle_v, arm_w, features_px, depths_m,
+    limits,
+) -> KinematicCommand:  # fmt: skip
+    """Eq. (9) for accepted features: the fast path where it applies, else the reference."""
+    result = None
+    if camera is not None:
+        result = fast_command_from_valid_inputs(
+            params, fast, camera, q, features_px, depths_m, p_dot_hat_W, obstacle_v, arm_w, limits
+        )
+    if result is None:
+        result = _command_from_valid_inputs(
+            params, kinematics, q, features_px, depths_m, p_dot_hat_W, obstacle_v, arm_w, limits
+        )
+    return result
 
 
 def _searching(command: KinematicCommand) -> KinematicCommand:
@@ -804,19 +811,12 @@ def fast_command_from_valid_inputs(
     if scale != 1.0:  # (a product by 1.0 is exact: the unbounded command as it is)
         v_c, primary, secondary = scale * v_c, scale * primary, scale * secondary
     eig_J = eig if a.unit_weight else np.linalg.eigvalsh(J @ J.T)
+    w = math.sqrt(max(float(eig_J[0] * eig_J[1] * eig_J[2]), 0.0))  # sqrt(det(J Jᵀ))
+    condition = math.sqrt(eig_J[2] / eig_J[0]) if eig_J[0] > 0 else float("inf")
     return KinematicCommand(
-        v_c,
-        primary,
-        secondary,
-        math.sqrt(max(float(eig_J[0] * eig_J[1] * eig_J[2]), 0.0)),
-        arm_w,
-        math.sqrt(eig_J[2] / eig_J[0]) if eig_J[0] > 0 else float("inf"),
-        lam_sq,
-        xi,
-        xi_tilde,
-        stopped=False,
+        v_c, primary, secondary, w, arm_w, condition, lam_sq, xi, xi_tilde, stopped=False,
         scale=scale,
-    )
+    )  # fmt: skip
 
 
 class KinematicController(LeafSystem):
