@@ -160,6 +160,18 @@ against the kinematic loop (time constant 1/K ≈ 8.3 s) and the block can run
 faster than the camera (the scenarios: 100 Hz), giving the servos a smooth
 reference.
 
+Fast path
+---------
+The scenarios' configuration (``platform`` adaptation, ``zoh``, a reference
+filter, mode ``adaptive`` or ``fixed``) runs a sample in plain floats,
+:func:`filtered_platform_step`: the filter, eq. (17), the two rows of Φ
+(disjoint columns), the Euler step of (24) with its box and per-channel
+freeze, and the saturation, with the gains turned into arrays once
+(:class:`FilteredPlatformLaw`). It is tested equal to the general path
+(``compensator_step`` as the block composes it, ``fast=False``) to 1e-12 over
+random runs with holds, saturation and the box; any other configuration
+takes the general path.
+
 In continuous time (T → 0) both vanish and Γ = 0 gives V̇ ≤ 0 exactly. v_ref,
 χ̂ and the diagnostics are held discrete state, so runs are deterministic and
 no output depends on an input directly (no algebraic loop with the plant).
@@ -168,6 +180,7 @@ no output depends on an input directly (no algebraic loop with the plant).
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time.
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -664,6 +677,145 @@ def _saturate(
     return np.clip(v_ref, lo, hi), ((v_ref < lo) | (v_ref > hi)).astype(float)
 
 
+@dataclass(frozen=True)
+class FilteredPlatformLaw:
+    """The fast path's constants (module docstring), made once from validated parameters.
+
+    Attributes
+    ----------
+    T, tau_s, decay : sample period, filter time constant (s) and ``exp(−T/τ_f)``.
+    adaptive : χ̂ is updated (mode ``adaptive``), else held (``fixed``).
+    H, K_v, L_v : (2) gains of the platform channels; gamma_inv, Gamma, chi_min,
+        chi_max : (6) of θ1 … θ6.
+    limits : (5) velocity limits; step : (5) acceleration limits × T, or None.
+    """
+
+    T: float
+    tau_s: float
+    decay: float
+    adaptive: bool
+    H: tuple[float, ...]
+    K_v: tuple[float, ...]
+    L_v: tuple[float, ...]
+    gamma_inv: tuple[float, ...]
+    Gamma: tuple[float, ...]
+    chi_min: tuple[float, ...]
+    chi_max: tuple[float, ...]
+    limits: tuple[float, ...]
+    step: tuple[float, ...] | None
+
+    @classmethod
+    def of(cls, params: AdaptiveParams, limits, acceleration) -> "FilteredPlatformLaw | None":
+        """The constants for ``params``, or None when the fast path does not cover them."""
+        covered = (
+            params.mode in ("adaptive", "fixed")
+            and params.adaptation == "platform"
+            and params.discretization == "zoh"
+            and params.reference_filter_s > 0
+        )
+        if not covered:
+            return None
+        T, tau = 1.0 / params.rate_hz, float(params.reference_filter_s)
+        floats = [
+            tuple(float(x) for x in np.asarray(g, dtype=float).reshape(-1))
+            for g in (params.H, params.K_v, params.L_v, params.gamma_inv, params.Gamma,
+                      params.chi_min, params.chi_max)
+        ]  # fmt: skip
+        limits = tuple(float(x) for x in limits)
+        step = None if acceleration is None else tuple(float(a) * T for a in acceleration)
+        return cls(
+            T, tau, math.exp(-1.0 / (params.rate_hz * tau)), params.mode == "adaptive",
+            *floats, limits, step,
+        )  # fmt: skip
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float (``hi`` wins when lo > hi, as in numpy)."""
+    return min(max(x, lo), hi)
+
+
+def _box_floats(law: "FilteredPlatformLaw", v_ref_prev: list[float]) -> tuple[list, list]:
+    """:func:`reference_box` in floats: ``(lo, hi)``, 5 each."""
+    limits = law.limits
+    if law.step is None:
+        return [-x for x in limits], list(limits)
+    lo = [max(-x, p - d) for x, p, d in zip(limits, v_ref_prev, law.step, strict=True)]
+    hi = [min(x, p + d) for x, p, d in zip(limits, v_ref_prev, law.step, strict=True)]
+    return [min(a, b) for a, b in zip(lo, hi, strict=True)], hi
+
+
+def _adapted_floats(law, old: list[float], g: tuple, row_u: tuple, row_w: tuple) -> list:
+    """:func:`_adapted` in floats: the Euler step of (24) (``g`` = Φᵀ H ṽ), the box, and
+    the parameters of a channel whose ``Φ χ̂_{k+1}`` is beyond its limit kept."""
+    new = [
+        _clip(c + law.T * (gi * (gj - Gi * c)), a, b)
+        for c, gi, gj, Gi, a, b in zip(
+            old, law.gamma_inv, g, law.Gamma, law.chi_min, law.chi_max, strict=True
+        )
+    ]
+    if abs(row_u[0] * new[0] + row_u[1] * new[2] + row_u[2] * new[3]) > law.limits[0]:
+        new[0], new[2], new[3] = old[0], old[2], old[3]  # u saturated: θ1, θ3, θ4 kept
+    if abs(row_w[0] * new[1] + row_w[1] * new[4] + row_w[2] * new[5]) > law.limits[1]:
+        new[1], new[4], new[5] = old[1], old[4], old[5]  # ω saturated: θ2, θ5, θ6 kept
+    return new
+
+
+def filtered_platform_step(
+    law: "FilteredPlatformLaw",
+    chi_hat: np.ndarray,
+    v_c: np.ndarray,
+    v: np.ndarray,
+    v_f: np.ndarray,
+    v_c_prev: np.ndarray | None,
+    v_ref_prev: np.ndarray,
+) -> tuple[list[float], ...]:
+    """One tracking sample of the block on the fast path (module docstring), in floats.
+
+    Parameters
+    ----------
+    chi_hat : χ̂_k (6). v_c, v : command and measured velocity (5) at t_k.
+    v_f : the filter's state after the last sample (5), or v after a hold.
+    v_c_prev : v_c,k−1 (5), or None when the filter does not move (first sample,
+        restart after a hold). v_ref_prev : the last v_ref (5).
+
+    Returns
+    -------
+    (χ̂_{k+1}, v_ref, ṽ = v_f − v, σ, saturated, v_f, v̇_f) as lists (6 or 5),
+    as the block's general path.
+    """
+    vc, vv, vf = (np.asarray(x, dtype=float).tolist() for x in (v_c, v, v_f))
+    if v_c_prev is not None:
+        previous = np.asarray(v_c_prev, dtype=float).tolist()
+        vf = [p + (f - p) * law.decay for p, f in zip(previous, vf, strict=True)]
+    vf_dot = [(c - f) / law.tau_s for c, f in zip(vc, vf, strict=True)]
+    v_tilde = [f - x for f, x in zip(vf, vv, strict=True)]
+    lo, hi = _box_floats(law, np.asarray(v_ref_prev, dtype=float).tolist())
+    (uc, wc), w, (eu, ew) = vf[:2], vv[1], v_tilde[:2]
+    (Hu, Hw), (Ku, Kw), (Lu, Lw) = law.H, law.K_v, law.L_v
+    su = vf_dot[0] + Lu * math.tanh(Ku * eu / Lu)  # eq. (17)
+    sw = vf_dot[1] + Lw * math.tanh(Kw * ew / Lw)
+    row_u, row_w = (su, -w * wc, uc), (sw, w * uc, wc)  # Φ's rows on θ1, θ3, θ4 | θ2, θ5, θ6
+    new = np.asarray(chi_hat, dtype=float).tolist()
+    if law.adaptive:
+        hu, hw = Hu * eu, Hw * ew  # H ṽ, then Φᵀ H ṽ column by column
+        g = (su * hu, sw * hw, -w * wc * hu, uc * hu, w * uc * hw, wc * hw)
+        new = _adapted_floats(law, new, g, row_u, row_w)
+    ref = [
+        row_u[0] * new[0] + row_u[1] * new[2] + row_u[2] * new[3],  # eq. (16)
+        row_w[0] * new[1] + row_w[1] * new[4] + row_w[2] * new[5],
+        *vc[2:],  # the arm channels: the command itself
+    ]
+    saturated = [float(r < a or r > b) for r, a, b in zip(ref, lo, hi, strict=True)]
+    v_ref = [_clip(r, a, b) for r, a, b in zip(ref, lo, hi, strict=True)]
+    return new, v_ref, v_tilde, [su, sw, 0.0, 0.0, 0.0], saturated, vf, vf_dot
+
+
+#: The compensator's memory (one discrete-state group): v_c,k−1 (5), v̇_c,k−1 (5), the
+#: number of tracking samples (1), the reference filter's v_f (5), held (1).
+_PREV, _DOT, _COUNT, _FILTER, _HELD = slice(0, 5), slice(5, 10), 10, slice(11, 16), 16
+_MEMORY_SIZE = 17
+
+
 class AdaptiveCompensator(LeafSystem):
     """Discrete adaptive dynamic compensator (eqs. 16-18, 24) at ``params.rate_hz``.
 
@@ -694,6 +846,8 @@ class AdaptiveCompensator(LeafSystem):
         ``mmvs_drake.robot.limits.robot_limits().velocity``.
     acceleration_limits : (5) bounds of the rate of change of v_ref (m/s², rad/s²),
         e.g. ``robot_limits().acceleration``; None (default): none.
+    fast : take the fast path where it covers ``params`` (default; module
+        docstring); False: always the general path.
     """
 
     def __init__(
@@ -701,6 +855,7 @@ class AdaptiveCompensator(LeafSystem):
         params: AdaptiveParams | None = None,
         velocity_limits: np.ndarray | None = None,
         acceleration_limits: np.ndarray | None = None,
+        fast: bool = True,
     ):
         super().__init__()
         self._params = params if params is not None else AdaptiveParams()
@@ -713,6 +868,11 @@ class AdaptiveCompensator(LeafSystem):
                 "acceleration_limits", acceleration_limits, NUM_V
             )
         self._acceleration = acceleration_limits
+        self._fast = (
+            FilteredPlatformLaw.of(self._params, self._limits, acceleration_limits)
+            if fast
+            else None
+        )
         l = num_parameters(self._params.adaptation)
         self._v_c_port = self.DeclareVectorInputPort("v_c", NUM_V)
         self._v_port = self.DeclareVectorInputPort("v", NUM_V)
@@ -722,11 +882,8 @@ class AdaptiveCompensator(LeafSystem):
         self._v_tilde = self.DeclareDiscreteState(NUM_V)
         self._sigma = self.DeclareDiscreteState(NUM_V)
         self._saturated = self.DeclareDiscreteState(NUM_V)
-        self._v_c_prev = self.DeclareDiscreteState(NUM_V)
-        self._v_c_dot_prev = self.DeclareDiscreteState(NUM_V)
-        self._num_samples = self.DeclareDiscreteState(1)
-        self._v_f = self.DeclareDiscreteState(NUM_V)
-        self._held = self.DeclareDiscreteState(1)
+        # The block's own memory, one group (read and written once per sample): _MEMORY.
+        self._memory = self.DeclareDiscreteState(_MEMORY_SIZE)
         self.DeclarePeriodicDiscreteUpdateEvent(
             1.0 / self._params.rate_hz, self._params.offset_s, self._update
         )
@@ -773,17 +930,21 @@ class AdaptiveCompensator(LeafSystem):
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         v_c = self._v_c_port.Eval(context)
         v = self._v_port.Eval(context)
-        if not (np.all(np.isfinite(v_c)) and np.all(np.isfinite(v))):
+        if not (np.isfinite(v_c).all() and np.isfinite(v).all()):
             raise ValueError(
                 f"AdaptiveCompensator: inputs must be finite, got v_c={list(v_c)}, v={list(v)}"
             )
-        held = context.get_discrete_state(self._held).GetAtIndex(0) > 0.5
+        memory = context.get_discrete_state(self._memory).CopyToVector()
+        held = memory[_HELD] > 0.5
         hold = self._hold_port.HasValue(context) and self._hold_port.Eval(context)[0] > 0.5
-        discrete_state.set_value(self._held, [1.0 if hold else 0.0])
+        memory[_HELD] = 1.0 if hold else 0.0
         if hold:
             self._hold(context, discrete_state, v_c, v)
+        elif self._fast is not None:
+            self._track_fast(context, discrete_state, v_c, v, memory, restart=held)
         else:
-            self._track(context, discrete_state, v_c, v, restart=held)
+            self._track(context, discrete_state, v_c, v, memory, restart=held)
+        discrete_state.set_value(self._memory, memory)
 
     def _hold(self, context: Context, discrete_state: DiscreteValues, v_c, v) -> None:
         """A held sample: v_ref ramps to 0; χ̂, the filter and the difference freeze."""
@@ -796,32 +957,47 @@ class AdaptiveCompensator(LeafSystem):
         discrete_state.set_value(self._sigma, np.zeros(NUM_V))
         discrete_state.set_value(self._saturated, np.zeros(NUM_V))
 
-    def _track(
-        self, context: Context, discrete_state: DiscreteValues, v_c, v, restart: bool
+    def _track_fast(
+        self, context: Context, discrete_state: DiscreteValues, v_c, v, memory, restart: bool
     ) -> None:
-        """A sample of the law; ``restart`` (the first after a hold) starts it afresh from v."""
-        count = context.get_discrete_state(self._num_samples).GetAtIndex(0)
+        """:meth:`_track` by :func:`filtered_platform_step` (``memory`` updated in place)."""
+        state = context.get_discrete_state
+        count = memory[_COUNT]
+        v_f = np.array(v, dtype=float) if restart else memory[_FILTER]
+        moving = not restart and count >= 1
+        step = filtered_platform_step(
+            self._fast, state(self._chi_hat).get_value(), v_c, v, v_f,
+            memory[_PREV] if moving else None, state(self._v_ref).get_value(),
+        )  # fmt: skip
+        groups = (self._chi_hat, self._v_ref, self._v_tilde, self._sigma, self._saturated)
+        for group, value in zip(groups, step[:5], strict=True):
+            discrete_state.set_value(group, np.array(value))  # (from a list: slower)
+        memory[_FILTER], memory[_DOT] = step[5], step[6]
+        memory[_PREV], memory[_COUNT] = v_c, count + 1.0
+
+    def _track(
+        self, context: Context, discrete_state: DiscreteValues, v_c, v, memory, restart: bool
+    ) -> None:
+        """A sample of the law; ``restart`` (the first after a hold) starts it afresh from v.
+        ``memory`` (:data:`_MEMORY_SIZE` entries) is updated in place."""
+        count = memory[_COUNT]
         fresh = restart or count < 1
-        v_c_prev = None if fresh else context.get_discrete_state(self._v_c_prev).CopyToVector()
-        v_c_dot_prev = (
-            None
-            if restart or count < 2
-            else context.get_discrete_state(self._v_c_dot_prev).CopyToVector()
-        )
+        v_c_prev = None if fresh else memory[_PREV].copy()
+        v_c_dot_prev = None if restart or count < 2 else memory[_DOT].copy()
         tau = self._params.reference_filter_s
         v_c_dot = None
         v_track = v_c
         if tau > 0:
             # Exact response of v_f over the last interval, with v_c,k−1 held;
             # after a hold, v_f restarts from the measured velocity.
-            v_f = context.get_discrete_state(self._v_f).CopyToVector()
+            v_f = memory[_FILTER].copy()
             if restart:
                 v_f = np.array(v, dtype=float)
             elif v_c_prev is not None:
                 a = np.exp(-1.0 / (self._params.rate_hz * tau))
                 v_f = v_c_prev + (v_f - v_c_prev) * a
             v_track, v_c_dot = v_f, (v_c - v_f) / tau
-            discrete_state.set_value(self._v_f, v_f)
+            memory[_FILTER] = v_f
         chi_hat = context.get_discrete_state(self._chi_hat).CopyToVector()
         v_ref_prev = context.get_discrete_state(self._v_ref).CopyToVector()
         step = compensator_step(
@@ -842,6 +1018,4 @@ class AdaptiveCompensator(LeafSystem):
         discrete_state.set_value(self._v_tilde, step.v_tilde)
         discrete_state.set_value(self._sigma, step.sigma)
         discrete_state.set_value(self._saturated, saturated)
-        discrete_state.set_value(self._v_c_prev, v_c)
-        discrete_state.set_value(self._v_c_dot_prev, step.v_c_dot)
-        discrete_state.set_value(self._num_samples, [count + 1.0])
+        memory[_PREV], memory[_DOT], memory[_COUNT] = v_c, step.v_c_dot, count + 1.0
