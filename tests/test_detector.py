@@ -14,7 +14,9 @@ from mmvs_drake.vision.detector import (
     MarkerDetector,
     detect_blobs,
     detect_markers,
+    marker_regions,
     sphere_image_ellipse,
+    track_markers,
 )
 
 H, W = 480, 640
@@ -222,6 +224,109 @@ def test_sphere_image_ellipse_matches_a_rasterized_cone():
         sphere_image_ellipse([1.0, 0.0, 0.01], 0.03, f)
 
 
+NO_REGIONS = np.full((2, 4), -1)
+
+
+def _track(images: list[np.ndarray], params: DetectorParams | None = None):
+    """track_markers over the frames in order, from no regions: the list of its results."""
+    regions, out = NO_REGIONS, []
+    for img in images:
+        out.append(track_markers(img, regions, params=params))
+        regions = out[-1].regions
+    return out
+
+
+def test_region_search_gives_the_full_frame_detections_number_for_number():
+    """Markers moving 0.5–40 px per frame: found in their regions, features bit-identical."""
+    rng = np.random.default_rng(5)
+    steps = np.concatenate([[0.0], rng.uniform(0.5, 40.0, 9)])
+    x = 150.0 + np.cumsum(steps)
+    images = [
+        make_image([(cx, 150.3 + 0.2 * k, 8.0, RED), (cx + 0.6, 230.7, 8.0, BLUE)])
+        for k, cx in enumerate(x)
+    ]
+    tracked = _track(images)
+    for img, t in zip(images, tracked, strict=True):
+        features, valid = detect_markers(img)
+        np.testing.assert_array_equal(t.features_px, features)
+        np.testing.assert_array_equal(t.valid, valid)
+    assert tracked[0].full_frame.all()  # no region before the first frame
+    assert not any(t.full_frame.any() for t in tracked[1:])
+    # The region of a marker is its blob's box grown by the margin, in image indices.
+    margin = DetectorParams().region_margin_px
+    r0, r1, c0, c1 = detect_blobs(images[-1])[0].box_px
+    np.testing.assert_array_equal(
+        tracked[-1].regions[0], [r0 - margin, r1 + margin, c0 - margin, c1 + margin]
+    )
+    assert r0 < 150.3 + 0.2 * 9 < r1 and c0 < x[-1] < c1
+
+
+def test_a_marker_outside_its_region_is_found_by_the_full_frame_search():
+    margin = DetectorParams().region_margin_px
+    first = make_image([(200.5, 150.5, 8.0, RED), (200.5, 230.5, 8.0, BLUE)])
+    # The target jumps by more than the margin (the regions hold none of the markers), or
+    # by just less than the margin plus a radius (the regions cut them: not clear of a side).
+    for jump in (margin + 30.0, margin + 4.0):
+        second = make_image([(200.5 + jump, 150.5, 8.0, RED), (200.5 + jump, 230.5, 8.0, BLUE)])
+        tracked = _track([first, second])
+        np.testing.assert_array_equal(tracked[1].full_frame, [True, True])
+        np.testing.assert_array_equal(tracked[1].features_px, detect_markers(second)[0])
+        np.testing.assert_array_equal(tracked[1].valid, [1.0, 1.0])
+
+
+def test_lost_and_partly_hidden_markers_are_searched_in_the_full_frame():
+    radius = 8.0
+    whole = make_image([(320.5, 150.5, radius, RED), (320.5, 230.5, radius, BLUE)])
+    lost = make_image([(320.5, 150.5, radius, RED)])
+    half = whole.copy()
+    half[210:251, 321:, :3] = 128  # a grey occluder over the right half of marker 2
+    back = make_image([(322.5, 151.5, radius, RED), (322.5, 231.5, radius, BLUE)])
+    images = [whole, lost, lost, half, back]
+    tracked = _track(images)
+    expected_full = [[True, True], [False, True], [False, True], [False, True], [False, True]]
+    for img, t, full in zip(images, tracked, expected_full, strict=True):
+        features, valid = detect_markers(img)
+        np.testing.assert_array_equal(t.features_px, features)
+        np.testing.assert_array_equal(t.valid, valid)
+        np.testing.assert_array_equal(t.full_frame, full)
+    # Marker 2 lost or partly hidden: it has no region, so it is looked for everywhere.
+    np.testing.assert_array_equal(tracked[1].valid, [1.0, 0.0])
+    np.testing.assert_array_equal(tracked[3].valid, [1.0, 0.0])
+    np.testing.assert_array_equal(tracked[3].regions[1], [-1, -1, -1, -1])
+    assert np.all(tracked[4].regions >= 0)
+
+
+def test_region_search_keeps_the_marker_when_a_larger_blob_of_its_colour_appears_elsewhere():
+    """The one case where the two differ (documented in track_markers)."""
+    first = make_image([(200.5, 150.5, 6.0, RED), (200.5, 210.5, 6.0, BLUE)])
+    second = make_image([(200.5, 150.5, 6.0, RED), (200.5, 210.5, 6.0, BLUE), (500, 300, 9, RED)])
+    tracked = _track([first, second])
+    np.testing.assert_allclose(tracked[1].features_px[:2], _features_of(200.5, 150.5), atol=0.1)
+    np.testing.assert_array_equal(tracked[1].valid, [1.0, 1.0])
+    # The full-frame search takes the larger blob; the area rule then rejects both markers.
+    np.testing.assert_allclose(
+        detect_blobs(second)[0].centroid_px, _features_of(500, 300), atol=0.1
+    )
+    np.testing.assert_array_equal(detect_markers(second)[1], [0.0, 0.0])
+
+
+def test_marker_regions_are_clipped_to_the_image_and_off_with_a_zero_margin():
+    img = make_image([(5.5, 150.5, 4.0, RED), (300.5, 440.5, 8.0, BLUE)])
+    blobs = detect_blobs(img)
+    regions = marker_regions(blobs, np.array([True, True]), (H, W), 48)
+    r0, r1, _, c1 = blobs[0].box_px
+    np.testing.assert_array_equal(regions[0], [r0 - 48, r1 + 48, 0, c1 + 48])
+    np.testing.assert_array_equal(regions[1][:2], [blobs[1].box_px[0] - 48, H])
+    none = marker_regions(blobs, np.array([True, False]), (H, W), 48)
+    np.testing.assert_array_equal(none[1], [-1, -1, -1, -1])
+    off = DetectorParams(region_margin_px=0)
+    assert np.all(marker_regions(blobs, np.array([True, True]), (H, W), 0) == -1)
+    tracked = _track([img, img], off)
+    assert tracked[1].full_frame.all()
+    with pytest.raises(ValueError, match="regions"):
+        track_markers(img, np.zeros((3, 4)))
+
+
 @pytest.mark.parametrize(
     ("field", "value"),
     [
@@ -234,6 +339,9 @@ def test_sphere_image_ellipse_matches_a_rasterized_cone():
         ("radius_to_separation", -0.1),
         ("reject_border", "yes"),
         ("unmix_tolerance", 0.0),
+        ("region_margin_px", 3),
+        ("region_margin_px", 20.5),
+        ("region_margin_px", True),
     ],
 )
 def test_bad_detector_params_name_the_field(field, value):
@@ -283,6 +391,27 @@ def test_marker_detector_system_timing_and_latency(latency):
             np.testing.assert_array_equal(detector.GetOutputPort("valid").Eval(context), [1, 1])
         else:
             assert np.all(np.isnan(features.Eval(context)))
+
+
+def test_marker_detector_keeps_the_regions_in_its_context():
+    images = [
+        make_image([(300.5 + 9 * k, 150.5, 7.0, RED), (301.0 + 9 * k, 220.5, 7.0, BLUE)])
+        for k in range(3)
+    ]
+    expected = _track(images)
+    for margin in (DetectorParams().region_margin_px, 0):
+        params = CameraParams(noise_std_px=0.0, rate_hz=10.0)
+        detector = MarkerDetector(params, DetectorParams(region_margin_px=margin))
+        simulator = Simulator(detector)
+        context = simulator.get_mutable_context()
+        np.testing.assert_array_equal(detector.regions(context), NO_REGIONS)
+        for k, img in enumerate(images):
+            detector.GetInputPort("color_image").FixValue(context, _image(img))
+            simulator.AdvanceTo((k + 0.5) / params.rate_hz)
+            features = detector.GetOutputPort("features_px").Eval(context)
+            np.testing.assert_array_equal(features, expected[k].features_px)
+            regions = expected[k].regions if margin else NO_REGIONS
+            np.testing.assert_array_equal(detector.regions(context), regions)
 
 
 def test_marker_detector_rejects_a_wrong_image_size():

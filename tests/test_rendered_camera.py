@@ -31,7 +31,7 @@ from mmvs_drake.robot.models import (
     add_obstacle,
 )
 from mmvs_drake.vision.camera import CameraParams, geometric_camera_frame
-from mmvs_drake.vision.detector import detect_markers, sphere_image_ellipse
+from mmvs_drake.vision.detector import detect_markers, sphere_image_ellipse, track_markers
 from mmvs_drake.vision.frame_recorder import FrameRecorder, save_gif, save_video
 from mmvs_drake.vision.projection import project
 from mmvs_drake.vision.rendered_camera import (
@@ -129,6 +129,10 @@ def rig() -> Rig:
     builder.Connect(ports.color_image, recorder.get_input_port())
     simulator = Simulator(builder.Build())
     simulator.Initialize()
+    # Frame 0 is recorded by Initialize, before a test sets any pose: take it and forget it,
+    # so that the recorder holds exactly the frames the tests observe.
+    simulator.AdvanceTo(0.5 * PERIOD)
+    recorder.clear(recorder.GetMyContextFromRoot(simulator.get_mutable_context()))
     return Rig(
         simulator,
         robot_q,
@@ -138,6 +142,7 @@ def rig() -> Rig:
         recorder,
         kinematics,
         camera_height,
+        frame=1,
     )
 
 
@@ -316,6 +321,42 @@ def test_recorder_frames_are_what_the_detector_saw_and_make_a_gif(rig, tmp_path)
     # Without imageio, an .mp4 request falls back to a GIF.
     written = save_video(frames[:2], tmp_path / "robot_view.mp4", fps=PARAMS.rate_hz)
     assert written.exists() and written.suffix in (".mp4", ".gif")
+
+
+def test_region_search_and_full_frame_search_give_the_same_detections(rig):
+    """On rendered frames the detector's regions change no number, and are used.
+
+    The target crosses the image at 1.5 m (up to 25 px per frame), the robot
+    then jumps (the markers leave their regions), marker 2 goes behind the
+    obstacle and comes back, and the target leaves the image: the detector's
+    features equal ``detect_markers`` on the same frames, bit for bit.
+    """
+    context = rig.simulator.get_mutable_context()
+    recorder_context = rig.recorder.GetMyContextFromRoot(context)
+    rig.recorder.clear(recorder_context)
+    q = _level_robot((0.0, 0.0), rig.kinematics)
+    poses = [(q, _target_at(q, rig.kinematics, u, 30.0, 1.5)) for u in np.linspace(-250, 250, 21)]
+    x_o, y_o = OBSTACLE_XY
+    for dy in (0.6, 0.3, y_o, y_o, 0.3, 0.6):  # beside, behind and beside the obstacle
+        q_o = _level_robot((x_o - 1.0, y_o + dy), rig.kinematics)
+        poses.append((q_o, _target_at(q_o, rig.kinematics, 0.0, 0.0, 2.0)))
+    poses += [(q, _target_at(q, rig.kinematics, u, 0.0, 1.5)) for u in (200.0, 315.0, 330.0)]
+    seen = [rig.observe(q_k, target) for q_k, target in poses]
+    frames = rig.recorder.frames(recorder_context)
+    regions = np.full((2, 4), -1)
+    in_region = 0
+    for frame, (features, valid) in zip(frames, seen, strict=True):
+        expected_features, expected_valid = detect_markers(frame)
+        np.testing.assert_array_equal(features, expected_features)
+        np.testing.assert_array_equal(valid, expected_valid)
+        tracked = track_markers(frame, regions)
+        np.testing.assert_array_equal(tracked.features_px, expected_features)
+        regions = tracked.regions
+        in_region += int(not tracked.full_frame.any())
+    valid = np.array([v for _, v in seen])
+    assert in_region >= 20  # the crossing, after its first frame, and beside the obstacle
+    assert valid[23:25, 1].tolist() == [0.0, 0.0] and valid[25:27].all()  # hidden, then back
+    assert not valid[-2:].any()  # the target leaves the image
 
 
 def test_save_gif_rejects_bad_frames(tmp_path):

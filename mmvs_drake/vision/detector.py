@@ -115,6 +115,12 @@ class DetectorParams:
         centroid is taken (:func:`convex_fill`: notches bitten by the mast).
     unmix_tolerance : largest residual of the edge unmixing, as a fraction
         of 255, for its coverage to be trusted.
+    region_margin_px : margin (px) of the region around a marker's last blob
+        in which :func:`track_markers` looks for it in the next frame (0: always
+        search the whole image). It must exceed ``EDGE_MARGIN_PX``; the markers
+        of Experiments I and II move at most 4 px per frame, so 16 px leaves
+        room for fast motion, and a marker that leaves its region is found by
+        the full-frame search anyway.
     """
 
     max_color_angle_deg: float = 8.0
@@ -126,6 +132,7 @@ class DetectorParams:
     subpixel_edges: bool = True
     fill_convex: bool = True
     unmix_tolerance: float = 0.05
+    region_margin_px: int = 48
 
     def __post_init__(self) -> None:
         self.validate()
@@ -156,6 +163,14 @@ class DetectorParams:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{prefix}.{name} must be a bool, got {getattr(self, name)!r}")
         require_positive(f"{prefix}.unmix_tolerance", self.unmix_tolerance)
+        margin = self.region_margin_px
+        if isinstance(margin, bool) or not isinstance(margin, int | np.integer):
+            raise ValueError(f"{prefix}.region_margin_px must be an integer, got {margin!r}")
+        if margin != 0 and margin <= EDGE_MARGIN_PX:
+            raise ValueError(
+                f"{prefix}.region_margin_px must be 0 (off) or > EDGE_MARGIN_PX = "
+                f"{EDGE_MARGIN_PX}, got {margin!r}"
+            )
 
 
 @dataclass
@@ -169,11 +184,15 @@ class Blob:
         colour).
     centroid_px : ``[u, v]`` (px) from the principal point (NaN if empty).
     touches_border : whether a pixel of the blob is on the image border.
+    box_px : ``(row0, row1, col0, col1)``, the rows ``row0 <= i < row1`` and
+        columns ``col0 <= j < col1`` (pixel indices of the image) that hold the
+        blob's pixels; ``(0, 0, 0, 0)`` if empty.
     """
 
     area_px: float
     centroid_px: np.ndarray
     touches_border: bool
+    box_px: tuple[int, int, int, int] = (0, 0, 0, 0)
 
 
 def _as_colors(colors_rgb: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
@@ -440,25 +459,60 @@ def largest_blob(
     is the weighted mean of the pixel centres, ``[u, v]`` from the image centre
     ``((W − 1)/2, (H − 1)/2)``.
     """
-    params = params if params is not None else DetectorParams()
-    h, w = mask.shape
-    blob = largest_component(mask)
-    rows, cols = np.nonzero(blob)
-    if rows.size == 0:
-        return Blob(0.0, np.full(2, np.nan), False)
-    touches = bool(
-        rows.min() == 0 or cols.min() == 0 or rows.max() == h - 1 or cols.max() == w - 1
+    return component_blob(largest_component(mask), rgba, color, params)
+
+
+def _box(component: np.ndarray, origin: tuple[int, int]) -> tuple[int, int, int, int] | None:
+    """``(row0, row1, col0, col1)`` of the pixels of ``component`` in image indices, or None."""
+    rows_any = np.flatnonzero(component.any(axis=1))
+    if rows_any.size == 0:
+        return None
+    cols_any = np.flatnonzero(component.any(axis=0))
+    oi, oj = origin
+    return (
+        int(rows_any[0] + oi),
+        int(rows_any[-1] + 1 + oi),
+        int(cols_any[0] + oj),
+        int(cols_any[-1] + 1 + oj),
     )
+
+
+def component_blob(
+    component: np.ndarray,
+    rgba: np.ndarray | None = None,
+    color: np.ndarray | None = None,
+    params: DetectorParams | None = None,
+    *,
+    origin: tuple[int, int] = (0, 0),
+    image_shape: tuple[int, int] | None = None,
+) -> Blob:
+    """Area and area centroid of one connected ``component`` (bool), as :func:`largest_blob`.
+
+    ``component`` and ``rgba`` may be a region of a larger image: ``origin`` is
+    the (row, column) of the region's top-left pixel in the image and
+    ``image_shape`` the image's (H, W) (default: the region is the image). The
+    centroid, the box and the border test are then those of the image, and the
+    numbers are exactly those of the whole image, provided that the region
+    holds the window of the component (its box grown by ``EDGE_MARGIN_PX``,
+    clipped to the image): :func:`track_markers` checks that.
+    """
+    params = params if params is not None else DetectorParams()
+    h, w = component.shape if image_shape is None else image_shape
+    box = _box(component, origin)
+    if box is None:
+        return Blob(0.0, np.full(2, np.nan), False)
+    touches = bool(box[0] == 0 or box[2] == 0 or box[1] == h or box[3] == w)
     margin = EDGE_MARGIN_PX
-    r0, r1 = max(rows.min() - margin, 0), min(rows.max() + margin + 1, h)
-    c0, c1 = max(cols.min() - margin, 0), min(cols.max() + margin + 1, w)
-    window = blob[r0:r1, c0:c1]
+    r0, r1 = max(box[0] - margin, 0), min(box[1] + margin, h)
+    c0, c1 = max(box[2] - margin, 0), min(box[3] + margin, w)
+    oi, oj = origin
+    window = component[r0 - oi : r1 - oi, c0 - oj : c1 - oj]
     if params.fill_convex:
         filled = convex_fill(window)
         added = filled & ~window
         window = filled
     if rgba is not None and params.subpixel_edges:
-        weights = edge_weights(rgba[r0:r1, c0:c1], window, color, params)
+        weights = edge_weights(rgba[r0 - oi : r1 - oi, c0 - oj : c1 - oj], window, color, params)
         if params.fill_convex:
             weights[added] = 1.0
     else:
@@ -472,7 +526,7 @@ def largest_blob(
             (ww @ (ii + r0)) / total - 0.5 * (h - 1),
         ]
     )
-    return Blob(total, centroid, touches)
+    return Blob(total, centroid, touches, box)
 
 
 def detect_blobs(
@@ -538,6 +592,149 @@ def detect_markers(
     return features.reshape(-1), valid.astype(float)
 
 
+def marker_regions(
+    blobs: Sequence[Blob], valid: np.ndarray, image_shape: tuple[int, int], margin_px: int
+) -> np.ndarray:
+    """Regions (r, 4) int ``[row0, row1, col0, col1)`` in which to look for the markers next.
+
+    The region of a valid marker is the box of its blob grown by ``margin_px``
+    on each side and clipped to the image (``image_shape`` = (H, W)); a marker
+    that is not valid, or a ``margin_px`` of 0, gets ``[-1, -1, -1, -1]`` (no
+    region: :func:`track_markers` searches the whole image for it).
+    """
+    h, w = image_shape
+    regions = np.full((len(blobs), 4), -1, dtype=int)
+    if margin_px <= 0:
+        return regions
+    for k, blob in enumerate(blobs):
+        if valid[k]:
+            r0, r1, c0, c1 = blob.box_px
+            regions[k] = (
+                max(r0 - margin_px, 0),
+                min(r1 + margin_px, h),
+                max(c0 - margin_px, 0),
+                min(c1 + margin_px, w),
+            )
+    return regions
+
+
+def _clear_of_sides(
+    box: tuple[int, int, int, int], region: np.ndarray, image_shape: tuple[int, int]
+) -> bool:
+    """Whether the window of a blob (its box grown by ``EDGE_MARGIN_PX``) lies in ``region``.
+
+    A side of the region on the image border always counts as clear. Then the
+    blob is a whole connected component of the image's mask (none of its
+    pixels is next to a side), and its window is that of the full image.
+    """
+    h, w = image_shape
+    r0, r1, c0, c1 = (int(x) for x in region)
+    m = EDGE_MARGIN_PX
+    return (
+        (r0 == 0 or box[0] - m >= r0)
+        and (r1 == h or box[1] + m <= r1)
+        and (c0 == 0 or box[2] - m >= c0)
+        and (c1 == w or box[3] + m <= c1)
+    )
+
+
+def _region_blob(
+    image: np.ndarray, region: np.ndarray, color: np.ndarray, params: DetectorParams
+) -> Blob | None:
+    """The largest blob of ``color`` in ``region`` of the image, or None if it is not clear
+    of the region's sides (or there is none)."""
+    r0, r1, c0, c1 = (int(x) for x in region)
+    crop = image[r0:r1, c0:c1]
+    component = largest_component(color_masks(crop, color[None, :], params)[0])
+    box = _box(component, (r0, c0))
+    if box is None or not _clear_of_sides(box, region, image.shape[:2]):
+        return None
+    return component_blob(
+        component, crop, color, params, origin=(r0, c0), image_shape=image.shape[:2]
+    )
+
+
+def _search_full_frame(
+    blobs: list[Blob | None],
+    image: np.ndarray,
+    colors: np.ndarray,
+    markers: np.ndarray,
+    params: DetectorParams,
+) -> None:
+    """Sets ``blobs[k]`` for each k in ``markers`` to the largest blob of its colour in
+    the whole image (as :func:`detect_blobs`)."""
+    if markers.size == 0:
+        return
+    masks = color_masks(image, colors[markers], params)
+    for mask, k in zip(masks, markers, strict=True):
+        blobs[k] = largest_blob(mask, image, colors[k], params)
+
+
+@dataclass
+class Tracking:
+    """One frame of :func:`track_markers`.
+
+    Attributes
+    ----------
+    features_px : (2r,) as :func:`detect_markers` (px; NaN for an invalid marker).
+    valid : (r,) 1.0 / 0.0 per marker.
+    regions : (r, 4) int, the regions for the next frame (:func:`marker_regions`).
+    full_frame : (r,) bool, the markers that were searched for in the whole image.
+    """
+
+    features_px: np.ndarray
+    valid: np.ndarray
+    regions: np.ndarray
+    full_frame: np.ndarray
+
+
+def track_markers(
+    rgba: np.ndarray,
+    regions: np.ndarray,
+    colors_rgb: Sequence[Sequence[float]] | np.ndarray = MARKER_COLORS_RGB,
+    params: DetectorParams | None = None,
+) -> Tracking:
+    """:func:`detect_markers`, looking for each marker first in a region around its last blob.
+
+    A marker k with a region (``regions[k]``, from the previous frame's
+    :attr:`Tracking.regions`; a row of −1 for none) is looked for in it: the
+    largest blob of its colour there is kept if it is clear of the region's
+    sides (it is then a whole blob of the image, measured exactly as in the
+    full image). A marker without a region, whose blob is not clear of the
+    sides or not found, or that is not valid by :func:`marker_validity`, is
+    searched for in the whole image, so the region never loses a marker that
+    the full-frame search finds. The result is :func:`detect_markers`'s,
+    number for number, unless a blob of a marker's colour larger than the
+    marker's lies outside its region (the full-frame search would take that
+    one instead; our scenes have no other object of the markers' colours).
+    """
+    params = params if params is not None else DetectorParams()
+    image = _check_image(rgba)
+    colors = _as_colors(colors_rgb)
+    r = colors.shape[0]
+    regions = np.asarray(regions, dtype=int)
+    if regions.shape != (r, 4):
+        raise ValueError(f"regions must have shape ({r}, 4), got {regions.shape}")
+    blobs: list[Blob | None] = [
+        None if region[0] < 0 else _region_blob(image, region, colors[k], params)
+        for k, region in enumerate(regions)
+    ]
+    full = np.array([blob is None for blob in blobs])
+    _search_full_frame(blobs, image, colors, np.flatnonzero(full), params)
+    valid = marker_validity(blobs, params)
+    again = np.flatnonzero(~full & ~valid)
+    if again.size:
+        _search_full_frame(blobs, image, colors, again, params)
+        valid = marker_validity(blobs, params)
+        full[again] = True
+    features = np.full((r, 2), np.nan)
+    for k, blob in enumerate(blobs):
+        if valid[k]:
+            features[k] = blob.centroid_px
+    next_regions = marker_regions(blobs, valid, image.shape[:2], params.region_margin_px)
+    return Tracking(features.reshape(-1), valid.astype(float), next_regions, full)
+
+
 class MarkerDetector(FeatureCamera):
     """Detects the markers in the camera's colour image, discrete at ``camera.rate_hz``.
 
@@ -556,6 +753,11 @@ class MarkerDetector(FeatureCamera):
         before the first frame reaches the output.
     valid : (r) 1.0 / 0.0 per marker.
     frame_index : (1) index k of the frame on the outputs, −1 before the first.
+
+    Detection is :func:`track_markers`: each marker is looked for first in a
+    region around its blob of the previous frame (kept in a discrete state
+    group, :meth:`regions`; ``detector.region_margin_px`` = 0 turns this off
+    and every frame is :func:`detect_markers` on the whole image).
 
     The detections get the pixel noise of the geometric camera
     (``camera.noise_std_px``, seeded by ``camera.seed`` and the frame index:
@@ -585,6 +787,7 @@ class MarkerDetector(FeatureCamera):
             AbstractValue.Make(ImageRgba8U(self._camera.width_px, self._camera.height_px)),
         )
         self._declare_frames(self._camera)
+        self._regions = self.DeclareDiscreteState(np.full(4 * r, -1.0))
 
     @property
     def camera_params(self) -> CameraParams:
@@ -594,6 +797,11 @@ class MarkerDetector(FeatureCamera):
     def detector_params(self) -> DetectorParams:
         return self._detector
 
+    def regions(self, context: Context) -> np.ndarray:
+        """The regions (r, 4) int in which the next frame looks for the markers (−1: none)."""
+        regions = context.get_discrete_state(self._regions).get_value()
+        return regions.reshape(-1, 4).astype(int)
+
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         image: ImageRgba8U = self._image_port.Eval(context)
         if image.width() != self._camera.width_px or image.height() != self._camera.height_px:
@@ -601,6 +809,16 @@ class MarkerDetector(FeatureCamera):
                 f"color_image must be {self._camera.width_px}×{self._camera.height_px} px, "
                 f"got {image.width()}×{image.height()}"
             )
-        features, valid = detect_markers(image.data, self._colors, self._detector)
+        if self._detector.region_margin_px > 0:
+            regions = context.get_discrete_state(self._regions).get_value()
+            tracking = track_markers(
+                image.data, regions.reshape(-1, 4), self._colors, self._detector
+            )
+            features, valid = tracking.features_px, tracking.valid
+            discrete_state.get_mutable_vector(self._regions).SetFromVector(
+                tracking.regions.reshape(-1).astype(float)
+            )
+        else:
+            features, valid = detect_markers(image.data, self._colors, self._detector)
         features = features + pixel_noise(self._camera, self._frame_count(context))
         self._push_frame(context, discrete_state, features, valid)
