@@ -1,20 +1,34 @@
 """Time per frame of the rendered camera (RgbdSensor + RenderEngineVtk + MarkerDetector).
 
-``python -m mmvs_drake.benchmarks.vision_rendered [--frames N]``
+``python -m mmvs_drake.benchmarks.vision_rendered [--frames N] [--renderer ENGINE]``
 
 The scene is the robot (kinematic), the floor, the target and its markers in
-view, at the camera's size (640×480 by default). The robot turns a little
-between frames so that every frame is rendered anew. Figures, each averaged
+view, at the camera's size (640×480 by default). The robot turns between
+frames (yaw 0.15·sin(0.3 k) rad at frame k: up to 0.045 rad, about 25 px,
+per frame, far more than in the experiments, where the markers move at most
+3 px per frame) so that every frame is rendered anew. Figures, each averaged
 over N frames (N >= 50):
 
-- *render*: evaluating the sensor's colour image (RenderEngineVtk, headless);
-- *detect*: :func:`mmvs_drake.vision.detector.detect_markers` on those images;
+- *render*: evaluating the sensor's colour image (RenderEngineVtk, headless,
+  or ``--renderer RenderEngineGl``, which needs an X display: ``DISPLAY``);
+- *detect*: on those images, in order, :func:`~mmvs_drake.vision.detector.track_markers`
+  (what the ``MarkerDetector`` runs: each marker looked for in a region around
+  its last blob, the whole image when that fails; the frames that needed the
+  whole image are counted) and, for comparison, the full-frame search
+  :func:`~mmvs_drake.vision.detector.detect_markers` alone (the cost of a frame
+  in which the markers are lost);
 - *simulated*: a Simulator advancing the diagram over one frame instant
   (render + detection in the detector's discrete update), without and with a
-  ``FrameRecorder`` on the colour image (the recorder reuses the cached image,
-  so the two should be close).
+  ``FrameRecorder`` on the colour image (the recorder reuses the cached image
+  and copies it). Beside the wall time, the process's CPU time over all its
+  threads (the renderer's included) per frame, which depends less on what
+  else the machine runs.
 
-Machine information is printed with the figures.
+Target (issue 10, the 2-core reference machine): Experiment II with the
+rendered camera at 640×480 at 3× real time or more, i.e. at most
+``TARGET_MS_PER_FRAME`` = 13 ms per frame for render + detection in a
+Simulator (the camera runs at 25 fps). Machine information is printed with
+the figures; on a shared machine the times are noisy.
 """
 
 from __future__ import annotations
@@ -22,6 +36,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import resource
 import time
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
@@ -36,7 +51,13 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from mmvs_drake.robot.models import add_floor, add_mobile_manipulator
 from mmvs_drake.vision.camera import CameraParams
-from mmvs_drake.vision.detector import detect_markers
+from mmvs_drake.vision.camera_config import (
+    RENDER_ENGINES,
+    CameraSetup,
+    camera_params,
+    default_camera_config,
+)
+from mmvs_drake.vision.detector import detect_markers, track_markers
 from mmvs_drake.vision.frame_recorder import FrameRecorder
 from mmvs_drake.vision.rendered_camera import (
     RenderedCameraPorts,
@@ -44,6 +65,8 @@ from mmvs_drake.vision.rendered_camera import (
     add_rendered_camera,
 )
 
+#: Target of render + detection per frame in a Simulator (ms): 3× real time at 25 fps.
+TARGET_MS_PER_FRAME = 13.0
 #: Robot configuration: level arm, camera at about 0.47 m looking along W's +x.
 _Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.3, -0.3])
 #: Target 1.6 m ahead, marker 2 at about the camera's height.
@@ -57,7 +80,7 @@ class _Scene:
     ports: RenderedCameraPorts
 
 
-def _build_scene(params: CameraParams, record: bool) -> _Scene:
+def _build_scene(params: CameraParams, record: bool, renderer: str = "RenderEngineVtk") -> _Scene:
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
     robot = MultibodyPlant(0.0)
@@ -75,7 +98,9 @@ def _build_scene(params: CameraParams, record: bool) -> _Scene:
     _, target_input = add_kinematic_target(builder, scene_graph)
     target = builder.AddSystem(ConstantVectorSource(_TARGET))
     builder.Connect(target.get_output_port(), target_input)
-    ports = add_rendered_camera(builder, scene_graph, robot, "camera", params)
+    config = default_camera_config()
+    config.renderer_class = renderer  # our lights for it (camera_config.resolve_renderer)
+    ports = add_rendered_camera(builder, scene_graph, robot, "camera", params, config=config)
     if record:
         recorder = builder.AddSystem(
             FrameRecorder(1.0 / params.rate_hz, params.width_px, params.height_px)
@@ -91,9 +116,36 @@ def _set_yaw(scene: _Scene, context, k: int) -> None:
     scene.robot_q.get_mutable_source_value(source_context).SetFromVector(q)
 
 
-def time_render_and_detect(frames: int, params: CameraParams) -> tuple[float, float]:
-    """Seconds per frame of rendering the colour image, and of detecting the markers in it."""
-    scene = _build_scene(params, record=False)
+@dataclass
+class FrameTimes:
+    """Seconds per frame of one benchmark run (see the module docstring).
+
+    Attributes
+    ----------
+    render : evaluating the colour image.
+    track : ``track_markers`` on the frames in order (the detector's own path).
+    full_frame : ``detect_markers`` on each frame (the full-frame search alone).
+    full_frame_searches : frames in which ``track_markers`` searched the whole
+        image for a marker (the first one always does).
+    """
+
+    render: float
+    track: float
+    full_frame: float
+    full_frame_searches: int
+
+
+def _cpu_s() -> float:
+    """CPU time (s) of this process so far, over all its threads."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def _rendered_frames(
+    frames: int, params: CameraParams, renderer: str
+) -> tuple[list[np.ndarray], float]:
+    """``frames`` colour images of the turning robot's view, and seconds per render."""
+    scene = _build_scene(params, record=False, renderer=renderer)
     context = scene.diagram.CreateDefaultContext()
     sensor_context = scene.ports.sensor.GetMyContextFromRoot(context)
     port = scene.ports.color_image
@@ -106,33 +158,51 @@ def time_render_and_detect(frames: int, params: CameraParams) -> tuple[float, fl
         image = port.Eval(sensor_context)
         render += time.perf_counter() - start
         images.append(np.array(image.data, copy=True))
-    detect = 0.0
+    return images, render / frames
+
+
+def time_render_and_detect(
+    frames: int, params: CameraParams, renderer: str = "RenderEngineVtk"
+) -> FrameTimes:
+    """Seconds per frame of rendering the colour image and of detecting the markers in it."""
+    images, render = _rendered_frames(frames, params, renderer)
+    regions = np.full((params.num_markers, 4), -1)
+    track, searches = 0.0, 0
     for rgba in images:
         start = time.perf_counter()
-        _, valid = detect_markers(rgba)
-        detect += time.perf_counter() - start
-        if not np.all(valid == 1.0):
+        tracking = track_markers(rgba, regions)
+        track += time.perf_counter() - start
+        regions = tracking.regions
+        searches += int(tracking.full_frame.any())
+        if not np.all(tracking.valid == 1.0):
             raise RuntimeError("benchmark scene: a marker left the camera's view")
-    return render / frames, detect / frames
+    full = 0.0
+    for rgba in images:
+        start = time.perf_counter()
+        detect_markers(rgba)
+        full += time.perf_counter() - start
+    return FrameTimes(render, track / frames, full / frames, searches)
 
 
-def time_simulated(frames: int, params: CameraParams, record: bool) -> float:
-    """Seconds per frame of a Simulator run (render + detection [+ recording])."""
-    scene = _build_scene(params, record=record)
+def time_simulated(
+    frames: int, params: CameraParams, record: bool, renderer: str = "RenderEngineVtk"
+) -> tuple[float, float]:
+    """Wall and CPU seconds per frame of a Simulator run (render + detection [+ recording])."""
+    scene = _build_scene(params, record=record, renderer=renderer)
     simulator = Simulator(scene.diagram)
     context = simulator.get_mutable_context()
     simulator.Initialize()
     period = 1.0 / params.rate_hz
     simulator.AdvanceTo(0.5 * period)  # frame 0 initializes the renderer
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), _cpu_s()
     for k in range(1, frames + 1):
         _set_yaw(scene, context, k)
         simulator.AdvanceTo((k + 0.5) * period)
-    elapsed = time.perf_counter() - start
+    elapsed, cpu = time.perf_counter() - start, _cpu_s() - cpu_start
     valid = scene.ports.valid.Eval(scene.ports.detector.GetMyContextFromRoot(context))
     if not np.all(valid == 1.0):
         raise RuntimeError("benchmark scene: a marker left the camera's view")
-    return elapsed / frames
+    return elapsed / frames, cpu / frames
 
 
 def _package_version(name: str) -> str:
@@ -167,27 +237,57 @@ def machine_info() -> dict[str, str]:
     }
 
 
+def _verdict(ms: float) -> str:
+    met = "met" if ms <= TARGET_MS_PER_FRAME else "not met"
+    return f"target <= {TARGET_MS_PER_FRAME:g} ms: {met}"
+
+
+def _rows(
+    times: FrameTimes, simulated: tuple[float, float], recorded: tuple[float, float], frames: int
+) -> list[tuple[str, float, str]]:
+    """(figure, ms per frame, remark) of the printed table."""
+    render, track = times.render * 1e3, times.track * 1e3
+    searched = f"{times.full_frame_searches} of {frames} frames searched whole"
+    wall, cpu = simulated[0] * 1e3, simulated[1] * 1e3
+    return [
+        ("render", render, ""),
+        ("detect (track_markers: regions)", track, searched),
+        ("detect (detect_markers: full frame)", times.full_frame * 1e3, "markers lost"),
+        ("render + detect (regions)", render + track, _verdict(render + track)),
+        ("Simulator, render + detect", wall, f"{_verdict(wall)}; CPU {cpu:.1f} ms"),
+        ("Simulator, + FrameRecorder", recorded[0] * 1e3, f"CPU {recorded[1] * 1e3:.1f} ms"),
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60, help="frames to average (>= 50)")
+    parser.add_argument(
+        "--renderer",
+        choices=list(RENDER_ENGINES),
+        default="RenderEngineVtk",
+        help="render engine (RenderEngineGl needs an X display)",
+    )
     args = parser.parse_args(argv)
     if args.frames < 50:
         parser.error("--frames must be >= 50")
-    params = CameraParams(noise_std_px=0.0)
-    render, detect = time_render_and_detect(args.frames, params)
-    simulated = time_simulated(args.frames, params, record=False)
-    recorded = time_simulated(args.frames, params, record=True)
+    # The scenarios' camera (640×480, f = 550 px, 25 fps), noise-free.
+    params = camera_params(CameraSetup(noise_std_px=0.0))
+    times = time_render_and_detect(args.frames, params, args.renderer)
+    simulated = time_simulated(args.frames, params, False, args.renderer)
+    recorded = time_simulated(args.frames, params, True, args.renderer)
     for key, value in machine_info().items():
         print(f"{key:>10}: {value}")
     print(
         f"rendered camera {params.width_px}×{params.height_px}, f = {params.focal_px:g} px, "
-        f"mean over {args.frames} frames:"
+        f"{args.renderer}, mean over {args.frames} frames:"
     )
-    print(f"  render (RenderEngineVtk)        : {render * 1e3:7.2f} ms/frame")
-    print(f"  detect (detect_markers)         : {detect * 1e3:7.2f} ms/frame")
-    print(f"  Simulator, render + detect      : {simulated * 1e3:7.2f} ms/frame")
-    print(f"  Simulator, + FrameRecorder      : {recorded * 1e3:7.2f} ms/frame")
-    print(f"  → at most {1.0 / simulated:.0f} rendered frames per second of wall time")
+    for label, ms, remark in _rows(times, simulated, recorded, args.frames):
+        print(f"  {label:<36}: {ms:7.2f} ms/frame" + (f"   ({remark})" if remark else ""))
+    print(
+        f"  → at most {1.0 / simulated[0]:.0f} rendered frames per second of wall time, "
+        f"{1.0 / (simulated[0] * params.rate_hz):.2f}× real time at {params.rate_hz:g} fps"
+    )
     return 0
 
 

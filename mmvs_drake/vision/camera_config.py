@@ -23,7 +23,7 @@ coordinates, and features are pixels from it.
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
 from dataclasses import dataclass, field
 
-from pydrake.geometry import LightParameter, RenderEngineVtkParams
+from pydrake.geometry import LightParameter, RenderEngineGlParams, RenderEngineVtkParams
 from pydrake.systems.sensors import CameraConfig
 
 from mmvs_drake.checks import require_nonnegative
@@ -33,15 +33,8 @@ from mmvs_drake.vision.camera import CameraParams, MarkerLoss
 CAMERA_NAME = "eye_in_hand"
 
 
-def default_render_engine() -> RenderEngineVtkParams:
-    """RenderEngineVtk with a white point light at the camera and a weak sky light.
-
-    A point light at the camera's origin lights a sphere symmetrically about
-    the line of sight through its centre, so every pixel of a marker's image
-    is lit; Drake's default headlight leaves a dark crescent on an off-axis
-    marker that pulls its centroid towards the image centre (up to ≈ 0.9 px
-    at 0.8–2.5 m, measured). The directional light makes the floor visible.
-    """
+def _lights() -> list[LightParameter]:
+    """A white point light at the camera and a weak directional light from above."""
     light = LightParameter(
         type="point",
         frame="camera",
@@ -52,7 +45,66 @@ def default_render_engine() -> RenderEngineVtkParams:
     sky = LightParameter(
         type="directional", frame="world", direction=[0.3, 0.2, -1.0], intensity=0.5
     )
-    return RenderEngineVtkParams(lights=[light, sky])
+    return [light, sky]
+
+
+def default_render_engine() -> RenderEngineVtkParams:
+    """RenderEngineVtk with a white point light at the camera and a weak sky light.
+
+    A point light at the camera's origin lights a sphere symmetrically about
+    the line of sight through its centre, so every pixel of a marker's image
+    is lit; Drake's default headlight leaves a dark crescent on an off-axis
+    marker that pulls its centroid towards the image centre (up to ≈ 0.9 px
+    at 0.8–2.5 m, measured). The directional light makes the floor visible.
+
+    Nothing else of ``RenderEngineVtkParams`` costs time here: shadows, SSAO,
+    tone mapping (exposure) and environment maps are off by default. The
+    engine always runs an FXAA pass (the anti-aliasing that the detector's
+    sub-pixel edges use), which no parameter turns off. With llvmpipe (Mesa's
+    software OpenGL, as on the reference machine) a 640×480 image takes about
+    15–18 ms of wall time and 30 ms of CPU time over its threads, of which
+    about 10 ms of wall time also for an image of the empty sky (the fixed
+    cost and the FXAA pass); the two lights cost about 15 % of the CPU time
+    over Drake's single default headlight (measured).
+    """
+    return RenderEngineVtkParams(lights=_lights())
+
+
+def gl_render_engine() -> RenderEngineGlParams:
+    """RenderEngineGl with the lights of :func:`default_render_engine`.
+
+    It needs an X display (``DISPLAY``; on a headless machine e.g. Xvfb,
+    ``Xvfb :99 &`` then ``DISPLAY=:99``). It has no anti-aliasing, so a
+    marker's edge pixels are all or nothing and the detector's centroid is
+    that of the binary blob (features within about 0.1 px of VTK's, measured
+    on the benchmark's frames); it takes about half of VTK's CPU time.
+    """
+    return RenderEngineGlParams(lights=_lights())
+
+
+#: Render engines a scenario may name in ``camera.config.renderer_class`` (a bare
+#: name, e.g. ``--set camera.config.renderer_class=RenderEngineGl``): our
+#: parameters for each and the name of the renderer in SceneGraph.
+RENDER_ENGINES = {
+    "RenderEngineVtk": (default_render_engine, "mmvs_vtk"),
+    "RenderEngineGl": (gl_render_engine, "mmvs_gl"),
+}
+
+
+def resolve_renderer(config: CameraConfig) -> CameraConfig:
+    """``config`` with an engine named by its bare name given our parameters (lights).
+
+    A ``renderer_class`` that is one of :data:`RENDER_ENGINES`' names becomes
+    that engine's parameters, and the default ``renderer_name`` (``mmvs_vtk``)
+    that engine's renderer name; any other value is left to Drake. ``config``
+    is changed in place and returned.
+    """
+    if isinstance(config.renderer_class, str) and config.renderer_class in RENDER_ENGINES:
+        make, renderer_name = RENDER_ENGINES[config.renderer_class]
+        config.renderer_class = make()
+        if config.renderer_name == RENDER_ENGINES["RenderEngineVtk"][1]:
+            config.renderer_name = renderer_name
+    return config
 
 
 def default_camera_config() -> CameraConfig:

@@ -57,7 +57,7 @@ from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, CameraInfo,
 
 from mmvs_drake.robot.models import MARKER_BODIES, add_target
 from mmvs_drake.vision.camera import CameraParams
-from mmvs_drake.vision.camera_config import default_camera_config
+from mmvs_drake.vision.camera_config import default_camera_config, resolve_renderer
 from mmvs_drake.vision.detector import DetectorParams, MarkerDetector
 
 
@@ -78,9 +78,11 @@ def camera_config(params: CameraParams, base: CameraConfig | None = None) -> Cam
     """A ``CameraConfig`` with the intrinsics and timing of ``params``.
 
     ``base`` (default :func:`~mmvs_drake.vision.camera_config.default_camera_config`)
-    gives the rest: renderer, lights, clipping, name.
+    gives the rest: renderer, lights, clipping, name. A renderer named by its
+    engine alone (``renderer_class: RenderEngineGl``) gets our lights
+    (:func:`~mmvs_drake.vision.camera_config.resolve_renderer`).
     """
-    config = copy.deepcopy(base if base is not None else default_camera_config())
+    config = resolve_renderer(copy.deepcopy(base if base is not None else default_camera_config()))
     info = camera_info(params)
     config.width, config.height = info.width(), info.height()
     config.focal = CameraConfig.FocalLength(x=info.focal_x(), y=info.focal_y())
