@@ -10,6 +10,11 @@ observation sets the poses and advances the Simulator over one frame instant.
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+import textwrap
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +36,12 @@ from mmvs_drake.robot.models import (
     add_obstacle,
 )
 from mmvs_drake.vision.camera import CameraParams, geometric_camera_frame
+from mmvs_drake.vision.camera_config import (
+    RENDER_ENGINES,
+    default_camera_config,
+    default_render_engine,
+    resolve_renderer,
+)
 from mmvs_drake.vision.detector import detect_markers, sphere_image_ellipse, track_markers
 from mmvs_drake.vision.frame_recorder import FrameRecorder, save_gif, save_video
 from mmvs_drake.vision.projection import project
@@ -357,6 +368,91 @@ def test_region_search_and_full_frame_search_give_the_same_detections(rig):
     assert in_region >= 20  # the crossing, after its first frame, and beside the obstacle
     assert valid[23:25, 1].tolist() == [0.0, 0.0] and valid[25:27].all()  # hidden, then back
     assert not valid[-2:].any()  # the target leaves the image
+
+
+def test_a_renderer_named_by_its_engine_gets_our_lights():
+    lights = default_render_engine().lights
+    for name, (_, renderer_name) in RENDER_ENGINES.items():
+        config = default_camera_config()
+        config.renderer_class = name
+        resolved = resolve_renderer(config)
+        assert type(resolved.renderer_class).__name__ == f"{name}Params"
+        assert resolved.renderer_name == renderer_name
+        assert [light.type for light in resolved.renderer_class.lights] == ["point", "directional"]
+        assert resolved.renderer_class.lights[1].intensity == lights[1].intensity
+    config = default_camera_config()
+    config.renderer_class, config.renderer_name = "RenderEngineGl", "mine"
+    assert resolve_renderer(config).renderer_name == "mine"
+    config = default_camera_config()
+    config.renderer_class = ""  # Drake's default engine: left to Drake
+    assert resolve_renderer(config).renderer_class == ""
+
+
+#: Renders one frame with RenderEngineGl in its own process (an X display is needed, and
+#: GLX contexts of two engines in one process can clash) and prints the features.
+_GL_FRAME = textwrap.dedent(
+    """
+    import json, sys
+    import numpy as np
+    from pydrake.geometry import SceneGraph
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+    from mmvs_drake.robot.models import add_floor, add_mobile_manipulator
+    from mmvs_drake.vision.camera import CameraParams
+    from mmvs_drake.vision.camera_config import default_camera_config
+    from mmvs_drake.vision.detector import detect_markers
+    from mmvs_drake.vision.rendered_camera import add_kinematic_target, add_rendered_camera
+
+    q, target = (np.array(x) for x in json.loads(sys.argv[1]))
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    robot = MultibodyPlant(0.0)
+    robot.RegisterAsSourceForSceneGraph(scene_graph)
+    add_mobile_manipulator(robot)
+    add_floor(robot)
+    robot.Finalize()
+    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(robot))
+    builder.Connect(builder.AddSystem(ConstantVectorSource(q)).get_output_port(),
+                    to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(),
+                    scene_graph.get_source_pose_port(robot.get_source_id()))
+    _, target_input = add_kinematic_target(builder, scene_graph)
+    builder.Connect(builder.AddSystem(ConstantVectorSource(target)).get_output_port(),
+                    target_input)
+    config = default_camera_config()
+    config.renderer_class = "RenderEngineGl"
+    ports = add_rendered_camera(builder, scene_graph, robot, "camera",
+                                CameraParams(noise_std_px=0.0), config=config)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    image = ports.color_image.Eval(ports.sensor.GetMyContextFromRoot(context))
+    features, valid = detect_markers(image.data)
+    print(json.dumps([np.nan_to_num(features, nan=1e9).tolist(), valid.tolist()]))
+    """
+)
+
+
+@pytest.mark.skipif(not os.environ.get("DISPLAY"), reason="RenderEngineGl needs an X display")
+def test_render_engine_gl_sees_what_vtk_sees(rig):
+    """With ``renderer_class: RenderEngineGl`` the markers are where VTK puts them (±0.2 px)."""
+    q = _level_robot((0.0, 0.0), rig.kinematics)
+    for u, v, depth in ((0.0, 0.0, 1.2), (-180.0, 60.0, 2.0)):
+        target = _target_at(q, rig.kinematics, u, v, depth)
+        vtk_features, vtk_valid = rig.observe(q, target)
+        done = subprocess.run(
+            [sys.executable, "-c", _GL_FRAME, json.dumps([q.tolist(), target.tolist()])],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        if "could not open the X display" in done.stderr:
+            pytest.skip(f"DISPLAY={os.environ['DISPLAY']} cannot be opened")
+        assert done.returncode == 0, done.stderr[-2000:]
+        gl_features, gl_valid = json.loads(done.stdout.strip().splitlines()[-1])
+        np.testing.assert_array_equal(gl_valid, vtk_valid)
+        np.testing.assert_allclose(gl_features, vtk_features, atol=0.2)
 
 
 def test_save_gif_rejects_bad_frames(tmp_path):
