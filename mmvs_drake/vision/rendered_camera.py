@@ -1,4 +1,4 @@
-"""Rendered camera: Drake's ``RgbdSensor`` (RenderEngineVtk) + the marker detector.
+"""Rendered camera: Drake's ``RgbdSensor`` (RenderEngineVtk or Gl) + the marker detector.
 
 :func:`add_rendered_camera` adds to a diagram a colour camera rigidly attached
 to the robot's ``camera`` frame C and a :class:`MarkerDetector` fed by its
@@ -37,7 +37,13 @@ Frames and pixels
 Timing: the ``RgbdSensor`` renders on demand; the ``MarkerDetector`` samples
 its image with a periodic discrete update at ``capture_offset + k / fps``, so one image is
 rendered per frame (a ``FrameRecorder`` on ``color_image`` with the same
-period reuses the cached image).
+period reuses the cached image). Only the colour image is rendered: the
+config asks for no depth or label image and nothing evaluates those ports.
+
+Renderer: RenderEngineVtk by default (headless, EGL); a config whose
+``renderer_class`` is the bare name ``RenderEngineGl`` gets RenderEngineGl
+with the same lights (it needs an X display), see
+:func:`~mmvs_drake.vision.camera_config.resolve_renderer`.
 """
 
 from __future__ import annotations
