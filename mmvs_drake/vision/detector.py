@@ -56,6 +56,16 @@ Validity (a marker that is not valid has NaN features)
   for a straight cut), and neither is a partly occluded marker whose partner
   is not seen.
 
+Regions (:func:`track_markers`, what :class:`MarkerDetector` runs)
+-----------------------------------------------------------------
+Each marker is first looked for in a region around its blob of the previous
+frame (``region_margin_px``); the blob found there is used if it is clear of
+the region's sides, so that it is a whole blob of the image and its edge
+window lies in the region: it is then measured on the same pixels, with the
+same arithmetic, as by :func:`detect_markers`. A marker without a region (not
+valid in the previous frame), not found whole in it, or not valid, is
+searched for in the whole image. :func:`detect_markers` stays the reference.
+
 Perspective: the image of a sphere is an ellipse whose centre lies slightly
 farther from the principal point than the projection of the sphere's centre
 (:func:`sphere_image_ellipse`; below 1 px for the markers at 0.8 m or more).
@@ -117,10 +127,12 @@ class DetectorParams:
         of 255, for its coverage to be trusted.
     region_margin_px : margin (px) of the region around a marker's last blob
         in which :func:`track_markers` looks for it in the next frame (0: always
-        search the whole image). It must exceed ``EDGE_MARGIN_PX``; the markers
-        of Experiments I and II move at most 4 px per frame, so 16 px leaves
-        room for fast motion, and a marker that leaves its region is found by
-        the full-frame search anyway.
+        search the whole image); it must exceed ``EDGE_MARGIN_PX``. The markers
+        of Experiments I and II move at most 3 px per frame; 48 px is the image
+        motion of a camera turning at 2.2 rad/s (the platform's limit is
+        2.44 rad/s) at f = 550 px and 25 fps. A marker that leaves its region
+        is found by the full-frame search anyway: the margin sets the speed,
+        not the result.
     """
 
     max_color_angle_deg: float = 8.0
