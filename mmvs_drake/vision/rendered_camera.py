@@ -1,4 +1,4 @@
-"""Rendered camera: Drake's ``RgbdSensor`` (RenderEngineVtk) + the marker detector.
+"""Rendered camera: Drake's ``RgbdSensor`` (RenderEngineVtk or Gl) + the marker detector.
 
 :func:`add_rendered_camera` adds to a diagram a colour camera rigidly attached
 to the robot's ``camera`` frame C and a :class:`MarkerDetector` fed by its
@@ -37,7 +37,13 @@ Frames and pixels
 Timing: the ``RgbdSensor`` renders on demand; the ``MarkerDetector`` samples
 its image with a periodic discrete update at ``capture_offset + k / fps``, so one image is
 rendered per frame (a ``FrameRecorder`` on ``color_image`` with the same
-period reuses the cached image).
+period reuses the cached image). Only the colour image is rendered: the
+config asks for no depth or label image and nothing evaluates those ports.
+
+Renderer: RenderEngineVtk by default (headless, EGL); a config whose
+``renderer_class`` is the bare name ``RenderEngineGl`` gets RenderEngineGl
+with the same lights (it needs an X display), see
+:func:`~mmvs_drake.vision.camera_config.resolve_renderer`.
 """
 
 from __future__ import annotations
@@ -57,7 +63,7 @@ from pydrake.systems.sensors import ApplyCameraConfig, CameraConfig, CameraInfo,
 
 from mmvs_drake.robot.models import MARKER_BODIES, add_target
 from mmvs_drake.vision.camera import CameraParams
-from mmvs_drake.vision.camera_config import default_camera_config
+from mmvs_drake.vision.camera_config import default_camera_config, resolve_renderer
 from mmvs_drake.vision.detector import DetectorParams, MarkerDetector
 
 
@@ -78,9 +84,11 @@ def camera_config(params: CameraParams, base: CameraConfig | None = None) -> Cam
     """A ``CameraConfig`` with the intrinsics and timing of ``params``.
 
     ``base`` (default :func:`~mmvs_drake.vision.camera_config.default_camera_config`)
-    gives the rest: renderer, lights, clipping, name.
+    gives the rest: renderer, lights, clipping, name. A renderer named by its
+    engine alone (``renderer_class: RenderEngineGl``) gets our lights
+    (:func:`~mmvs_drake.vision.camera_config.resolve_renderer`).
     """
-    config = copy.deepcopy(base if base is not None else default_camera_config())
+    config = resolve_renderer(copy.deepcopy(base if base is not None else default_camera_config()))
     info = camera_info(params)
     config.width, config.height = info.width(), info.height()
     config.focal = CameraConfig.FocalLength(x=info.focal_x(), y=info.focal_y())
