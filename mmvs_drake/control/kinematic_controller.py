@@ -85,6 +85,7 @@ from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSys
 
 from mmvs_drake.checks import (
     require_at_most,
+    require_in,
     require_nonnegative,
     require_offset,
     require_positive,
@@ -106,6 +107,10 @@ from mmvs_drake.vision.projection import (
 
 #: θd of the paper (rad): the joint angles maximizing the paper's arm manipulability.
 PAPER_THETA_D = (0.0, 0.6065, -1.2346)
+
+#: The primary laws (``KinematicControllerParams.law``): eq. (9); eq. (9) without the
+#: target-velocity feed-forward J_o ʷṗ̂; classic IBVS, J# K ξ̃ (no tanh, no feed-forward).
+LAWS = ("paper", "no_feedforward", "ibvs")
 
 
 # --------------------------------------------------------------------------------------------
@@ -195,6 +200,7 @@ def kinematic_control_law(
     L_D: np.ndarray,
     damping_threshold: float = 0.0,
     damping: float = 0.0,
+    saturate: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eq. (9): ``v_c = J#(J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃)) + (I − J#J) L_D tanh(L_D⁻¹ D v0)``.
 
@@ -214,6 +220,7 @@ def kinematic_control_law(
     K, L_K : (m,) diagonals of the feature gain and its saturation (1/s, 1/s).
     D, L_D : (5,) diagonals of the secondary gain and its saturation.
     damping_threshold, damping : see :func:`weighted_pseudoinverse`.
+    saturate : False replaces ``L_K tanh(L_K⁻¹ K ξ̃)`` by ``K ξ̃`` (classic IBVS).
 
     Returns
     -------
@@ -228,9 +235,10 @@ def kinematic_control_law(
     D = np.asarray(D, dtype=float).reshape(-1)
     L_D = np.asarray(L_D, dtype=float).reshape(-1)
     J_pinv = weighted_pseudoinverse(J, W, damping_threshold, damping)
+    K_xi = K * np.asarray(xi_tilde_n, dtype=float).reshape(-1)
     feature_rate = np.asarray(J_o, dtype=float) @ np.asarray(p_dot_hat_W, dtype=float).reshape(
         -1
-    ) + L_K * np.tanh(K * np.asarray(xi_tilde_n, dtype=float).reshape(-1) / L_K)
+    ) + (L_K * np.tanh(K_xi / L_K) if saturate else K_xi)
     primary = J_pinv @ feature_rate
     null_projector = np.eye(n) - J_pinv @ J
     secondary = null_projector @ (L_D * np.tanh(D * np.asarray(v0, dtype=float).reshape(-1) / L_D))
@@ -431,6 +439,11 @@ class KinematicControllerParams:
         paper's experiments start from 162 px but never saturate, and a target
         that keeps the saturated robot 150 px off for 5 s is running away.
         ``give_up_s = 0`` disables the rule.
+    law : the primary law (:data:`LAWS`): ``"paper"``, eq. (9); ``"no_feedforward"``,
+        eq. (9) without J_o ʷṗ̂ (a baseline: the target's motion is left to the
+        feedback); ``"ibvs"``, classic IBVS ``J# K ξ̃`` on the whole body (the gain K
+        unsaturated, no feed-forward). Every law keeps the null-space objectives, the
+        bound on v_c, the search and the stops.
     """
 
     W: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0])
@@ -453,6 +466,7 @@ class KinematicControllerParams:
     search_speed_fraction: float = 0.5
     give_up_error_px: float = 150.0
     give_up_s: float = 5.0
+    law: str = "paper"
 
     def __post_init__(self) -> None:
         self.validate()
@@ -478,6 +492,7 @@ class KinematicControllerParams:
         require_positive(f"{prefix}.search_speed_fraction", self.search_speed_fraction)
         require_at_most(f"{prefix}.search_speed_fraction", self.search_speed_fraction, 1.0)
         require_nonnegative(f"{prefix}.give_up_s", self.give_up_s)
+        require_in(f"{prefix}.law", self.law, LAWS)
         if self.damping_threshold > 0 and self.damping <= 0:
             raise ValueError(
                 f"{prefix}.damping must be > 0 when {prefix}.damping_threshold > 0, "
@@ -652,9 +667,10 @@ def _command_from_valid_inputs(
         k_v = np.zeros(NUM_ARM_JOINTS)
     v0 = secondary_velocity(u_obs, w_obs, q[3:6], np.asarray(params.theta_d, dtype=float), k_v)
     W = np.asarray(params.W, dtype=float)
+    feedforward = p_dot_hat_W if params.law == "paper" else np.zeros_like(p_dot_hat_W)
     v_c, primary, secondary = kinematic_control_law(
-        J_n, J_o_n, p_dot_hat_W, xi_tilde / f, v0, W, params.K, params.L_K, params.D,
-        params.L_D, params.damping_threshold, params.damping,
+        J_n, J_o_n, feedforward, xi_tilde / f, v0, W, params.K, params.L_K, params.D,
+        params.L_D, params.damping_threshold, params.damping, saturate=params.law != "ibvs",
     )  # fmt: skip
     v_c, scale = bound_velocity(v_c, limits)
     sigma_min = float(np.linalg.svd(J_n / np.sqrt(W), compute_uv=False)[-1])

@@ -23,7 +23,12 @@ import os
 import sys
 from pathlib import Path
 
-from mmvs_drake.control.adaptive_compensator import MODES as CONTROLLERS
+from mmvs_drake.control.registry import (
+    ALIASES,
+    CONTROLLERS,
+    controller_names,
+    get_controller,
+)
 from mmvs_drake.experiments.faults import add_faults_parser
 
 
@@ -34,7 +39,7 @@ def _scenario_overrides(args) -> list[str]:
     if getattr(args, "camera", None):
         overrides.append(f"camera_type={args.camera}")
     if getattr(args, "controller", None):
-        overrides.append(f"adaptive.mode={args.controller}")
+        overrides += get_controller(args.controller).overrides()
     if getattr(args, "seed", None) is not None:
         overrides.append(f"seed={args.seed}")
         overrides.append(f"camera.seed={args.seed}")
@@ -90,7 +95,8 @@ def cmd_run(args) -> int:
     _warn_if_target_out_of_view(scenario)
     print(
         f"mmvs run {scenario.name}: plant={scenario.robot.plant} camera={scenario.camera_type} "
-        f"controller={scenario.adaptive.mode} duration={scenario.duration_s} s "
+        f"controller={scenario.kinematic.law}+{scenario.adaptive.mode} "
+        f"duration={scenario.duration_s} s "
         f"seed={scenario.seed}"
     )
     result = run_scenario(scenario, out, progress=True, video_fps=args.video_fps)
@@ -137,7 +143,10 @@ def cmd_list(args) -> int:
     rows = {
         "scenarios": available_scenarios(),
         "robots": [f"{Path(ROBOT_MODEL).stem} (plants: {', '.join(PLANT_NAMES)})"],
-        "controllers": [f"{mode} (--controller {mode})" for mode in CONTROLLERS],
+        "controllers": [
+            *(f"{n} (--controller {n}): {c.description}" for n, c in CONTROLLERS.items()),
+            *(f"{a} (--controller {a}): {name}" for a, name in ALIASES.items()),
+        ],
         "cameras": [f"{kind} (--camera {kind})" for kind in CAMERA_TYPES],
     }
     for title, names in rows.items():
@@ -216,7 +225,10 @@ def make_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="simulate a scenario and write its results")
     scenario_args(run)
     run.add_argument(
-        "--controller", choices=CONTROLLERS, help="dynamic compensation (adaptive.mode)"
+        "--controller",
+        choices=controller_names(),
+        metavar="NAME",
+        help="kinematic law + compensator (kinematic.law, adaptive.mode; see mmvs list)",
     )
     run.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
     run.add_argument(

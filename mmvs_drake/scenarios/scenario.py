@@ -22,12 +22,14 @@ layer. :func:`resolve_scenario` fills them in from the camera and the
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
 import dataclasses
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
@@ -214,22 +216,74 @@ def available_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
 
+#: One part of a dotted key: a field name, the last one optionally with a list index ``[i]``.
+_KEY_PART = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_INDEXED_PART = re.compile(r"^(?P<name>[A-Za-z_][A-Za-z0-9_]*)\[(?P<index>[0-9]+)\]$")
+
+
 def parse_override(text: str) -> tuple[str, str]:
-    """Splits ``KEY=VALUE`` (VALUE in YAML syntax: 0.3, true, [1, 2]) into (key, raw value)."""
+    """Splits ``KEY=VALUE`` (VALUE in YAML syntax: 0.3, true, [1, 2]) into (key, raw value).
+
+    KEY is a dotted field path (``target.speed_mps``) whose last part may carry a list
+    index (``q0[2]``: entry 2, from 0, of the list ``q0``).
+    """
     key, sep, raw = text.partition("=")
     key = key.strip()
-    if not sep or not key or any(not part for part in key.split(".")):
-        raise ValueError(f"--set expects KEY=VALUE with a dotted KEY, got {text!r}")
+    parts = key.split(".")
+    good = all(_KEY_PART.match(part) for part in parts[:-1]) and bool(
+        _KEY_PART.match(parts[-1]) or _INDEXED_PART.match(parts[-1])
+    )
+    if not sep or not key or not good:
+        raise ValueError(
+            f"--set expects KEY=VALUE with a dotted KEY (its last part may be indexed, "
+            f"q0[2]), got {text!r}"
+        )
     return key, raw.strip()
 
 
-def override_yaml(text: str) -> str:
+def split_index(key: str) -> tuple[str, int | None]:
+    """``("q0", 2)`` of ``"q0[2]"``, ``("target.speed_mps", None)`` of an unindexed key."""
+    head, _, last = key.rpartition(".")
+    match = _INDEXED_PART.match(last)
+    if match is None:
+        return key, None
+    name = f"{head}.{match['name']}" if head else match["name"]
+    return name, int(match["index"])
+
+
+def _indexed_list_yaml(text: str, key: str, index: int, raw: str, current: Scenario) -> str:
+    """The list at ``key`` of ``current`` with entry ``index`` replaced by the YAML ``raw``,
+    as YAML flow text (``--set q0[2]=0.1`` sets all of ``q0``, changed in one entry)."""
+    node = current
+    for part in key.split("."):
+        if not hasattr(node, part):
+            raise ValueError(f"--set {text}: {key} is not a field of the scenario")
+        node = getattr(node, part)
+    if not isinstance(node, list):
+        raise ValueError(
+            f"--set {text}: {key} is not a list (it is {type(node).__name__}); "
+            "only a list takes an index"
+        )
+    if index >= len(node):
+        raise ValueError(
+            f"--set {text}: index {index} is out of range: {key} has {len(node)} entries"
+        )
+    values = list(node)
+    values[index] = yaml.safe_load(raw) if raw else None
+    return yaml.safe_dump(values, default_flow_style=True, width=10**6).strip()
+
+
+def override_yaml(text: str, current: Scenario | None = None) -> str:
     """The YAML document of one ``--set KEY=VALUE``: the value nested under the key's path.
+
+    An indexed key (``q0[2]=0.1``) needs ``current``, the scenario the layer goes over:
+    the layer holds its whole list with that entry replaced.
 
     Raises
     ------
     ValueError
-        A VALUE that is not YAML, named with the column of its problem.
+        A VALUE that is not YAML, named with the column of its problem; an index on a
+        field that is not a list, or out of its range.
     """
     key, raw = parse_override(text)
     try:
@@ -237,6 +291,11 @@ def override_yaml(text: str) -> str:
     except YamlSyntaxError as err:
         at = f" at column {err.column}" if err.column is not None else ""
         raise ValueError(f"--set {text}: the value is not valid YAML{at}: {err.problem}") from None
+    key, index = split_index(key)
+    if index is not None:
+        if current is None:
+            raise ValueError(f"--set {text}: an indexed key needs the scenario it changes")
+        raw = _indexed_list_yaml(text, key, index, raw, current)
     lines = [f"{'  ' * depth}{part}:" for depth, part in enumerate(key.split("."))]
     lines[-1] += f" {raw}" if raw else " null"
     return "\n".join(lines) + "\n"
@@ -307,7 +366,8 @@ def load_scenario(name_or_path: str | Sequence[str], overrides: Sequence[str] = 
     name_or_path : a shipped scenario's name or the path of a YAML file, or a
         list of them: each is loaded over the previous one.
     overrides : ``"dotted.key=value"`` strings, each loaded as one more layer,
-        e.g. ``"kinematic.use_obstacle_avoidance=false"``.
+        e.g. ``"kinematic.use_obstacle_avoidance=false"``; a list's entry by its index,
+        ``"q0[2]=0.1"`` (the other entries as the previous layers left them).
 
     Raises
     ------
@@ -323,7 +383,7 @@ def load_scenario(name_or_path: str | Sequence[str], overrides: Sequence[str] = 
         path = scenario_path(name)
         scenario = _load_layer(str(path), path.read_text(), scenario)
     for text in overrides:
-        scenario = _load_layer(f"--set {text}", override_yaml(text), scenario)
+        scenario = _load_layer(f"--set {text}", override_yaml(text, scenario), scenario)
     return scenario
 
 
