@@ -46,6 +46,7 @@ NOISE_PEAK_FACTOR = 3.5
 #: Column prefix of the sampled values (``vary:q0[2]``).
 VARY_PREFIX = "vary:"
 SPEC_FILE = "campaign.json"
+HISTORY_FILE = "history.jsonl"
 #: Arguments a rerun may change and still resume the campaign.
 _RESUMABLE = ("runs", "controllers", "save_signals")
 #: Rows gathered on the client before they are written as one part file.
@@ -396,11 +397,27 @@ def run_campaign(
     tasks = campaign_tasks(spec, out)
     done = table.done_run_ids(out)
     todo = [t for t in tasks if (t.controller, t.index) not in done]
+    threads = 0
     if todo:
-        if client is not None:
+        with contextlib.ExitStack() as stack:
+            if client is None:
+                client = stack.enter_context(campaign_client(scheduler, workers))
+            threads = sum(client.nthreads().values())
             _send(client, todo, out, progress)
-        else:
-            with campaign_client(scheduler, workers) as own:
-                _send(own, todo, out, progress)
     table.consolidate(out)
-    return CampaignResult(out, len(todo), len(tasks) - len(todo), time.perf_counter() - start)
+    result = CampaignResult(out, len(todo), len(tasks) - len(todo), time.perf_counter() - start)
+    _log_call(out, result, threads)
+    return result
+
+
+def _log_call(out: Path, result: CampaignResult, threads: int) -> None:
+    """One line of ``history.jsonl``: when, how long, how many runs, on how many threads."""
+    entry = {
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "wall_time_s": result.wall_time_s,
+        "ran": result.ran,
+        "skipped": result.skipped,
+        "threads": threads,
+    }
+    with open(out / HISTORY_FILE, "a") as f:
+        f.write(json.dumps(entry) + "\n")

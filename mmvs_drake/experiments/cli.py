@@ -11,6 +11,9 @@
     mmvs identify [--duration S] [--seed N] [--out FILE.yaml] ...
     mmvs bench [plants|vision_geometric|vision_rendered|experiments [OPTIONS ...]]
     mmvs faults [SCENARIO] [--only NAME ...] [--out DIR]
+    mmvs sweep SCENARIO --runs N --vary KEY=DIST ... --out DIR [--controllers A,B,...]
+               [--scheduler ADDRESS] [--seed S] [--save-signals]
+    mmvs report DIR
 
 SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path;
 ``--set`` overrides any field by its dotted path (``--set target.speed_mps=0.3``).
@@ -23,6 +26,7 @@ import os
 import sys
 from pathlib import Path
 
+from mmvs_drake.campaigns.command import add_campaign_parsers
 from mmvs_drake.control.registry import (
     ALIASES,
     CONTROLLERS,
@@ -263,6 +267,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_identify_parser(sub)
     _add_bench_parser(sub)
     add_faults_parser(sub)
+    add_campaign_parsers(sub)
     return parser
 
 

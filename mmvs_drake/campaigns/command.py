@@ -1,0 +1,143 @@
+"""``mmvs sweep`` and ``mmvs report``: the campaign subcommands of the ``mmvs`` command.
+
+::
+
+    mmvs sweep SCENARIO --runs N --vary KEY=DIST [--vary ...] --out DIR
+               [--controllers A,B,...] [--scheduler ADDRESS | --workers N] [--seed S]
+               [--save-signals] [--plant P] [--camera C] [--duration S] [--set KEY=VALUE ...]
+               [--bound-px B]
+    mmvs report DIR [--replay-check K]
+
+This module imports nothing heavy: Dask, pandas and pyarrow load when a command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from mmvs_drake.control.registry import controller_names
+
+
+def _controllers(text: str) -> list[str]:
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in names if name not in controller_names()]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown controller(s) {unknown or [text]}; known: {', '.join(controller_names())}"
+        )
+    return names
+
+
+def _add_sweep_arguments(sweep: argparse.ArgumentParser) -> None:
+    sweep.add_argument("scenario", help="scenario name (e.g. experiment2) or YAML path")
+    sweep.add_argument("--runs", type=int, required=True, metavar="N", help="sampled cases")
+    sweep.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=DIST",
+        help="a scenario field (as --set takes it, q0[2] for a list's entry) and its "
+        "distribution: uniform(a,b), normal(m,s), choice(a,b,...) or a list [a,b,...]",
+    )
+    sweep.add_argument("--out", required=True, metavar="DIR", help="the campaign's folder")
+    sweep.add_argument(
+        "--controllers",
+        type=_controllers,
+        default=["paper+adaptive"],
+        metavar="A,B,...",
+        help="controllers run on the same cases (mmvs list; default paper+adaptive)",
+    )
+    cluster = sweep.add_mutually_exclusive_group()
+    cluster.add_argument(
+        "--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786)"
+    )
+    cluster.add_argument(
+        "--workers", type=int, metavar="N", help="worker processes of the local cluster (cores)"
+    )
+    sweep.add_argument("--seed", type=int, default=0, metavar="S", help="the campaign seed")
+    sweep.add_argument(
+        "--save-signals", action="store_true", help="save each run's signals (DIR/signals/)"
+    )
+    sweep.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario field in every run",
+    )
+    sweep.add_argument("--plant", choices=("multibody", "reduced"), help="robot plant")
+    sweep.add_argument("--camera", choices=("geometric", "rendered"), help="camera model")
+    sweep.add_argument("--duration", type=float, metavar="S", help="simulated time (s)")
+    sweep.add_argument(
+        "--bound-px",
+        type=float,
+        metavar="B",
+        help="the pass rule's final-error bound before the noise allowance (default: the "
+        "fault catalogue's)",
+    )
+
+
+def cmd_sweep(args) -> int:
+    """``mmvs sweep``: runs (or resumes) the campaign, prints each controller's pass count."""
+    from mmvs_drake.campaigns.report import summary_rows
+    from mmvs_drake.campaigns.runner import CampaignSpec, run_campaign
+    from mmvs_drake.campaigns.table import read_table
+
+    spec = CampaignSpec(
+        scenario=args.scenario,
+        runs=args.runs,
+        vary=list(args.vary),
+        controllers=list(args.controllers),
+        seed=args.seed,
+        sets=list(args.set),
+        plant=args.plant,
+        camera=args.camera,
+        duration_s=args.duration,
+        bound_px=args.bound_px,
+        save_signals=args.save_signals,
+    )
+    print(
+        f"mmvs sweep {spec.scenario}: {spec.runs} cases x {len(spec.controllers)} "
+        f"controller(s) -> {args.out}"
+    )
+    result = run_campaign(
+        spec, args.out, scheduler=args.scheduler, workers=args.workers, progress=True
+    )
+    print(
+        f"  ran {result.ran} run(s), {result.skipped} already done, in {result.wall_time_s:.1f} s"
+    )
+    for row in summary_rows(read_table(result.out_dir)):
+        print(f"  {row['controller']:24s} passed {row['passed']}/{row['runs']}")
+    print(f"  wrote {result.out_dir}/runs.parquet; next: mmvs report {result.out_dir}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    """``mmvs report``: report.md and the figures of a campaign's folder."""
+    from mmvs_drake.campaigns.report import write_report
+
+    path = write_report(args.dir, replay_check=args.replay_check)
+    print(f"wrote {path} and its figures (fig_*.png)")
+    return 0
+
+
+def add_campaign_parsers(sub) -> None:
+    """The ``sweep`` and ``report`` subcommands (added to ``mmvs``'s subparsers ``sub``)."""
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a Monte-Carlo campaign on Dask (resumable), one Parquet row per run",
+        description="Sample --runs cases of --vary keys from --seed and run each with each of "
+        "--controllers on a Dask cluster; a rerun skips the runs DIR/runs.parquet has.",
+    )
+    _add_sweep_arguments(sweep)
+    sweep.set_defaults(func=cmd_sweep)
+    report = sub.add_parser("report", help="report.md and figures of a campaign's table")
+    report.add_argument("dir", metavar="DIR", help="the campaign's folder (mmvs sweep --out)")
+    report.add_argument(
+        "--replay-check",
+        type=int,
+        default=0,
+        metavar="K",
+        help="replay the K worst runs of each controller and show their metric beside the row's",
+    )
+    report.set_defaults(func=cmd_report)
