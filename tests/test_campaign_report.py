@@ -1,0 +1,130 @@
+"""The campaign report: the Wilson interval, the summary and the report of a made-up table."""
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.stats import norm
+
+from mmvs_drake.campaigns import table
+from mmvs_drake.campaigns.report import (
+    Z_95,
+    summary_rows,
+    wilson_interval,
+    worst_runs,
+    write_report,
+)
+
+
+@pytest.mark.parametrize(
+    "k, n, low, high",
+    [
+        # Newcombe (1998), Statistics in Medicine 17:857, Table I, method 3 (Wilson score).
+        (81, 263, 0.2553, 0.3662),
+        (15, 148, 0.0624, 0.1605),
+        (0, 20, 0.0, 0.1611),
+        (1, 29, 0.0061, 0.1718),
+    ],
+)
+def test_wilson_interval_matches_the_published_values(k, n, low, high):
+    lo, hi = wilson_interval(k, n)
+    assert lo == pytest.approx(low, abs=5e-5)
+    assert hi == pytest.approx(high, abs=5e-5)
+
+
+def test_wilson_interval_closed_forms_at_the_ends():
+    # k = n: [n/(n + z²), 1]; k = 0: [0, z²/(n + z²)]; z = Φ⁻¹(0.975).
+    assert Z_95 == pytest.approx(norm.ppf(0.975), rel=1e-14)
+    for n in (1, 10, 200):
+        lo, hi = wilson_interval(n, n)
+        assert lo == pytest.approx(n / (n + Z_95**2), rel=1e-12)
+        assert hi == pytest.approx(1.0, rel=1e-12)
+        lo, hi = wilson_interval(0, n)
+        assert lo == pytest.approx(0.0, abs=1e-15) and hi == pytest.approx(
+            Z_95**2 / (n + Z_95**2), rel=1e-12
+        )
+    # 198 of 200: the interval of the must-show figure.
+    lo, hi = wilson_interval(198, 200)
+    p, z, n = 0.99, Z_95, 200
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    assert lo == pytest.approx((p + z * z / (2 * n) - half) / (1 + z * z / n), rel=1e-12)
+    assert math.isnan(wilson_interval(0, 0)[0])
+    with pytest.raises(ValueError, match="0 <= successes <= n"):
+        wilson_interval(3, 2)
+
+
+def _made_up_rows(rng, controller, n, failures):
+    rows = []
+    for i in range(n):
+        failed = i in failures
+        rows.append(
+            {
+                "controller": controller,
+                "index": i,
+                "seed": 100 + i,
+                "vary:target.speed_mps": float(rng.uniform(0.05, 0.4)),
+                "completed": i != 3,
+                "passed": not failed and i != 3,
+                "error": "ValueError: boom" if i == 3 else None,
+                "judged_final_error_px": None if i == 3 else float(10.0 if failed else i / n),
+                "final_max_abs_feature_error_px": None if i == 3 else float(i / n),
+                "min_obstacle_clearance_m": float(0.3 + 0.01 * i),
+                "rms_velocity_tracking_error": float(0.01 * (i + 1)),
+                "bound_px": 4.0,
+                "wall_time_s": 2.0,
+                "replay_command": f"mmvs run experiment2 --seed {100 + i}",
+            }
+        )
+    return rows
+
+
+def test_report_of_a_made_up_table(tmp_path):
+    rng = np.random.default_rng(3)
+    rows = _made_up_rows(rng, "paper+adaptive", 20, {7}) + _made_up_rows(
+        rng, "ibvs+none", 20, {1, 2}
+    )
+    table.write_part(rows[:13], tmp_path)
+    table.write_part(rows[13:], tmp_path)
+    (tmp_path / "campaign.json").write_text(json.dumps({"scenario": "experiment2", "runs": 20}))
+    frame = table.read_table(tmp_path)
+    assert len(frame) == 40 and list(frame["controller"][:2]) == ["ibvs+none"] * 2
+    summary = {r["controller"]: r for r in summary_rows(frame)}
+    # Run 3 raised (not passed), run 7 failed: 18 of 20; IBVS: 17 of 20.
+    assert summary["paper+adaptive"]["passed"] == 18 and summary["ibvs+none"]["passed"] == 17
+    assert summary["paper+adaptive"]["completed"] == 19
+    lo, hi = wilson_interval(18, 20)
+    assert summary["paper+adaptive"]["wilson_low"] == lo
+    errors = [i / 20 for i in range(20) if i not in (3, 7)] + [10.0]
+    assert summary["paper+adaptive"]["median judged_final_error_px"] == np.median(errors)
+    worst = worst_runs(frame, 2)
+    assert list(worst[worst["controller"] == "paper+adaptive"]["index"]) == [3, 7]
+    path = write_report(tmp_path)
+    text = path.read_text()
+    assert "| paper+adaptive | 20 | 19 | 18 | 90.0 % | " in text
+    assert f"[{100 * lo:.1f} %, {100 * hi:.1f} %]" in text
+    assert "`mmvs run experiment2 --seed 103 --out results/replay_paper_adaptive_3`" in text
+    assert "1 run(s) raised." not in text and "2 run(s) raised." in text
+    for name in ("fig_success", "fig_histograms", "fig_cdfs", "fig_scatter"):
+        assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+        assert f"![{name}]({name}.png)" in text
+
+
+def test_table_keeps_the_latest_row_of_a_run_and_consolidates(tmp_path):
+    table.write_part([{"controller": "a", "index": 0, "x": 1.0}], tmp_path)
+    table.write_part(
+        [{"controller": "a", "index": 0, "x": 2.0}, {"controller": "a", "index": 1, "x": None}],
+        tmp_path,
+    )
+    assert table.done_run_ids(tmp_path) == {("a", 0), ("a", 1)}
+    assert list(table.read_table(tmp_path)["x"].fillna(-1)) == [2.0, -1]
+    table.consolidate(tmp_path)
+    assert not list((tmp_path / "parts").glob("*.parquet"))
+    frame = pd.read_parquet(tmp_path / "runs.parquet")
+    assert list(frame["index"]) == [0, 1] and frame["x"][0] == 2.0
+
+
+def test_report_of_an_empty_folder_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="no campaign table"):
+        write_report(tmp_path)
