@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import shlex
@@ -140,7 +141,9 @@ def replay_metrics(command: str) -> dict:
     from mmvs_drake.experiments.run import run_scenario
 
     args = shlex.split(command)[1:]
-    return run_scenario(scenario_of_args(args), None, figures=False, replay=False).metrics
+    metrics = run_scenario(scenario_of_args(args), None, figures=False, replay=False).metrics
+    gc.collect()  # free the run's Drake objects in this thread (see runner.execute_run)
+    return metrics
 
 
 def _colors(controllers: list[str]) -> dict:

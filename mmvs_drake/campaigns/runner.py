@@ -24,6 +24,7 @@ severe noise case the same way (4 + 3.5 × 3 px, from σ = 0, so looser than thi
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import os
 import shlex
@@ -227,11 +228,15 @@ def execute_run(task: RunTask) -> dict:
         if task.signals_path is not None:
             Path(task.signals_path).parent.mkdir(parents=True, exist_ok=True)
             np.savez_compressed(task.signals_path, **result.signals)
+        del result
     except Exception as err:  # any error: the campaign goes on, the row says why
         row["error"] = traceback.format_exception_only(type(err), err)[-1].strip()
         row["passed"] = False
     except SystemExit as err:  # argparse's exit on bad run arguments
         row["error"] = f"bad run arguments (exit {err.code}): {shlex.join(task.args)}"
+    # The run's Drake objects are freed here, in this thread: a collection in another
+    # thread (the worker's event loop) may abort the process.
+    gc.collect()
     row["wall_time_s"] = time.perf_counter() - start
     row["worker"] = socket.gethostname() + f":{os.getpid()}"
     row["replay_command"] = task.replay_command()

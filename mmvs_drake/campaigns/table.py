@@ -10,6 +10,7 @@ the runs it has (:func:`done_run_ids`) whether or not the last campaign ended.
 
 from __future__ import annotations
 
+import math
 import os
 import uuid
 from pathlib import Path
@@ -45,8 +46,13 @@ def _to_arrow(rows: list[dict]) -> pa.Table:
                 pa.array([r[key] for r in fixed])
             except (pa.ArrowInvalid, pa.ArrowTypeError, TypeError):
                 for r in fixed:
-                    r[key] = None if r[key] is None else str(r[key])
+                    r[key] = None if _missing(r[key]) else str(r[key])
         return pa.Table.from_pylist(fixed)
+
+
+def _missing(value) -> bool:
+    """None, pandas' NA or a float NaN (what a frame's row holds for a missing value)."""
+    return value is None or value is pd.NA or (isinstance(value, float) and math.isnan(value))
 
 
 def write_part(rows: list[dict], out_dir: Path) -> Path | None:
@@ -78,7 +84,17 @@ def read_table(out_dir: str | Path) -> pd.DataFrame:
     table = pa.concat_tables(tables, promote_options="permissive")
     frame = table.to_pandas()
     frame = frame.drop_duplicates(subset=list(KEY_COLUMNS), keep="last")
-    return frame.sort_values(list(KEY_COLUMNS), kind="stable").reset_index(drop=True)
+    frame = frame.sort_values(list(KEY_COLUMNS), kind="stable").reset_index(drop=True)
+    return frame[_column_order(list(frame.columns))]
+
+
+def _column_order(columns: list[str]) -> list[str]:
+    """The table's columns in one order, whichever row came first: the run's identity, the
+    sampled values, the outcome, then the metrics by name."""
+    first = [c for c in (*KEY_COLUMNS, "seed") if c in columns]
+    first += sorted(c for c in columns if c.startswith("vary:"))
+    first += [c for c in ("completed", "passed", "error") if c in columns]
+    return first + sorted(c for c in columns if c not in first)
 
 
 def done_run_ids(out_dir: str | Path) -> set[tuple[str, int]]:
