@@ -102,10 +102,17 @@ def test_report_of_a_made_up_table(tmp_path):
     assert list(worst[worst["controller"] == "paper+adaptive"]["index"]) == [3, 7]
     path = write_report(tmp_path)
     text = path.read_text()
+    assert "cases that every controller ran" not in text  # both ran all 20
     assert "| paper+adaptive | 20 | 19 | 18 | 90.0 % | " in text
     assert f"[{100 * lo:.1f} %, {100 * hi:.1f} %]" in text
     assert "`mmvs run experiment2 --seed 103 --out results/replay_paper_adaptive_3`" in text
     assert "1 run(s) raised." not in text and "2 run(s) raised." in text
+    # One controller with fewer cases: the side-by-side summary on the shared ones.
+    table.write_part(_made_up_rows(rng, "no_feedforward+none", 10, set()), tmp_path)
+    text = write_report(tmp_path).read_text()
+    assert "On the 10 cases that every controller ran:" in text
+    k = sum(1 for i in range(10) if i not in (3, 7))
+    assert f"| paper+adaptive | 10 | 9 | {k} | {10 * k:.1f} % |" in text
     for name in ("fig_success", "fig_histograms", "fig_cdfs", "fig_scatter"):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
         assert f"![{name}]({name}.png)" in text

@@ -81,6 +81,13 @@ def summary_rows(frame: pd.DataFrame) -> list[dict]:
     return rows
 
 
+def common_cases(frame: pd.DataFrame) -> pd.DataFrame:
+    """The rows of the cases (indices) that every controller of the table ran."""
+    indices = [set(group["index"]) for _, group in frame.groupby("controller", sort=False)]
+    shared = set.intersection(*indices) if indices else set()
+    return frame[frame["index"].isin(shared)]
+
+
 def _fmt(value, digits: int = 3) -> str:
     if value is None or (isinstance(value, float) and not np.isfinite(value)):
         return "—"
@@ -345,7 +352,12 @@ def write_report(out_dir: str | Path, replay_check: int = 0) -> Path:
     scatter = save_scatter_figure(frame, out / "fig_scatter.png")
     figures += [scatter] if scatter else []
     lines = [*_spec_md(out, frame), "", "## Success under the pass rule", ""]
-    lines += [*_summary_md(frame), "", "## Percentiles", "", *_percentiles_md(frame), ""]
+    lines += [*_summary_md(frame), ""]
+    common = common_cases(frame)
+    if len(common) < len(frame):
+        n = common["index"].nunique()
+        lines += [f"On the {n} cases that every controller ran:", "", *_summary_md(common), ""]
+    lines += ["## Percentiles", "", *_percentiles_md(frame), ""]
     lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
     lines += _worst_md(frame, replay_check)
     errors = frame[frame["error"].notna()] if "error" in frame.columns else frame.iloc[:0]

@@ -228,12 +228,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="simulate a scenario and write its results")
     scenario_args(run)
-    run.add_argument(
-        "--controller",
-        choices=controller_names(),
-        metavar="NAME",
-        help="kinematic law + compensator (kinematic.law, adaptive.mode; see mmvs list)",
-    )
+    run.add_argument("--controller", choices=controller_names(), help="law+compensator")
     run.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
     run.add_argument(
         "--video-fps",

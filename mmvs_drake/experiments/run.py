@@ -200,6 +200,7 @@ def run_scenario(
             "plant": s.robot.plant,
             "camera": s.camera_type,
             "controller": s.adaptive.mode,
+            "kinematic_law": s.kinematic.law,
             "seed": s.seed,
             "chi_hat_initial": list(map(float, s.adaptive.chi_hat0)),
             "chi_reference": reference_chi(s).tolist(),
