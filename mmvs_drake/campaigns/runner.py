@@ -167,7 +167,7 @@ def default_bound_px() -> float:
 
 
 def campaign_tasks(spec: CampaignSpec, out_dir: Path | None = None) -> list[RunTask]:
-    """Every run of the campaign, controller by controller, case by case.
+    """Every run of the campaign, case by case, each with every controller.
 
     Raises
     ------
@@ -179,8 +179,8 @@ def campaign_tasks(spec: CampaignSpec, out_dir: Path | None = None) -> list[RunT
     bound = default_bound_px() if spec.bound_px is None else float(spec.bound_px)
     varies = dict(parse_vary(text) for text in spec.vary)
     tasks = []
-    for controller in spec.controllers:
-        for case in sample_cases(varies, spec.runs, spec.seed):
+    for case in sample_cases(varies, spec.runs, spec.seed):  # case by case: a campaign
+        for controller in spec.controllers:  # stopped early has each controller's first cases
             signals = None
             if spec.save_signals and out_dir is not None:
                 signals = str(Path(out_dir) / "signals" / controller / f"{case.index:05d}.npz")
