@@ -1,5 +1,7 @@
 """The campaign's sampler: distributions, their errors, and reproducible cases."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -98,3 +100,33 @@ def test_sampled_values_load_as_overrides_exactly():
 def test_bad_runs_or_seed_are_refused(runs, seed):
     with pytest.raises(ValueError, match="--runs|--seed"):
         sample_cases(VARY, runs, seed)
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--vary", "q0[2]=gamma(1,2)"], "'gamma\\(1,2\\)' is not a distribution"),
+        (
+            ["--vary", "target.speed_mps=uniform(0,1)", "--vary", "target.speed_mps=[1]"],
+            "a key is given twice",
+        ),
+        (["--set", "camera.noise_std_px=-1"], "camera.noise_std_px must be >= 0"),
+        (["--vary", "q0[9]=uniform(0,1)"], "--vary q0\\[9\\]: index 9 is out of range: q0 has 6"),
+        (["--vary", "target.speeed=uniform(0,1)"], "target.speeed is not a field"),
+    ],
+)
+def test_sweep_refuses_bad_arguments_before_it_starts_a_cluster(tmp_path, capsys, extra, message):
+    from mmvs_drake.experiments.cli import main
+
+    out = tmp_path / "sweep"
+    assert main(["sweep", "experiment2", "--runs", "2", "--out", str(out), *extra]) == 2
+    assert re.search(message, capsys.readouterr().err)
+    assert not (out / "runs.parquet").exists()
+
+
+def test_sweep_refuses_an_unknown_controller(capsys):
+    from mmvs_drake.experiments.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["sweep", "experiment2", "--runs", "2", "--out", "x", "--controllers", "pid"])
+    assert "unknown controller(s) ['pid']" in capsys.readouterr().err

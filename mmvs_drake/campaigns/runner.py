@@ -159,6 +159,25 @@ def base_scenario(spec: CampaignSpec):
     return scenario_of_args(run_args(spec, spec.controllers[0], 0, {}))
 
 
+def check_vary_keys(scenario, keys: list[str]) -> None:
+    """Refuses a ``--vary`` key that is not a field of ``scenario`` or an index out of its
+    list, before any run (a sampled value is checked by its run)."""
+    from mmvs_drake.scenarios.scenario import override_yaml, split_index
+
+    for key in keys:
+        name, index = split_index(key)
+        node = scenario
+        for part in name.split("."):
+            if not hasattr(node, part):
+                raise ValueError(f"--vary {key}: {name} is not a field of the scenario")
+            node = getattr(node, part)
+        if index is not None:
+            try:
+                override_yaml(f"{key}=0", scenario)
+            except ValueError as err:
+                raise ValueError(f"--vary {key}: {str(err).split(': ', 1)[1]}") from None
+
+
 def default_bound_px() -> float:
     """The fault catalogue's final-error bound (px)."""
     from mmvs_drake.experiments.faults import load_catalogue
@@ -175,7 +194,9 @@ def campaign_tasks(spec: CampaignSpec, out_dir: Path | None = None) -> list[RunT
         A bad argument of the spec, or a base scenario that does not load.
     """
     spec.validate()
-    noise0 = float(base_scenario(spec).camera.noise_std_px)
+    base = base_scenario(spec)
+    check_vary_keys(base, [parse_vary(text)[0] for text in spec.vary])
+    noise0 = float(base.camera.noise_std_px)
     bound = default_bound_px() if spec.bound_px is None else float(spec.bound_px)
     varies = dict(parse_vary(text) for text in spec.vary)
     tasks = []
