@@ -168,8 +168,8 @@ def save_success_figure(frame: pd.DataFrame, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(rows), 3.6), layout="constrained")
     x = np.arange(len(rows))
     rate = np.array([100 * r["success"] for r in rows])
-    low = rate - np.array([100 * r["wilson_low"] for r in rows])
-    high = np.array([100 * r["wilson_high"] for r in rows]) - rate
+    low = np.maximum(0.0, rate - np.array([100 * r["wilson_low"] for r in rows]))
+    high = np.maximum(0.0, np.array([100 * r["wilson_high"] for r in rows]) - rate)
     ax.bar(
         x, rate, color=[_colors([r["controller"] for r in rows])[r["controller"]] for r in rows]
     )
@@ -275,7 +275,9 @@ def save_scatter_figure(frame: pd.DataFrame, path: Path) -> Path | None:
 
 def _spec_md(out: Path, frame: pd.DataFrame) -> list[str]:
     spec = json.loads((out / SPEC_FILE).read_text()) if (out / SPEC_FILE).is_file() else {}
-    lines = [f"# Campaign: {spec.get('scenario', '?')}, {spec.get('runs', '?')} cases", ""]
+    done = frame["index"].nunique()
+    lines = [f"# Campaign: {spec.get('scenario', '?')}, {done} of {spec.get('runs', '?')} cases"]
+    lines.append("")
     options = [
         f"--{k.replace('_s', '')} {spec[k]}"
         for k in ("plant", "camera", "duration_s")
