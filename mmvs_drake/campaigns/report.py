@@ -165,7 +165,7 @@ def save_success_figure(frame: pd.DataFrame, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     rows = summary_rows(frame)
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(rows), 3.6), layout="constrained")
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.6 + 1.3 * len(rows)), 3.6), layout="constrained")
     x = np.arange(len(rows))
     rate = np.array([100 * r["success"] for r in rows])
     low = np.maximum(0.0, rate - np.array([100 * r["wilson_low"] for r in rows]))
