@@ -198,6 +198,11 @@ def test_a_rerun_skips_the_runs_it_has_and_refuses_another_campaign(local_campai
     assert saved == ["00001.npz", "00004.npz", "00006.npz"]  # the new runs that completed
     again = run_campaign(spec, out, workers=1)
     assert (again.ran, again.skipped) == (0, 7)
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [(h["ran"], h["skipped"], h["interrupted"]) for h in history] == [
+        (3, 4, False),
+        (0, 7, False),
+    ]
     other = CampaignSpec(
         "experiment2", runs=7, vary=VARY[:2], seed=SEED, sets=SETS, plant="reduced", duration_s=3.0
     )

@@ -353,8 +353,9 @@ def _progress(total: int, enabled: bool):
     )
 
 
-def _send(client, tasks: list[RunTask], out: Path, progress: bool) -> None:
-    """Runs ``tasks`` on ``client``, a bounded number in flight, writing rows as they come."""
+def _send(client, tasks: list[RunTask], out: Path, progress: bool, written: list) -> None:
+    """Runs ``tasks`` on ``client``, a bounded number in flight, writing rows as they come
+    (``written`` gets each batch's number of rows, also when interrupted)."""
     from dask.distributed import as_completed
 
     threads = sum(client.nthreads().values()) or 1
@@ -390,10 +391,12 @@ def _send(client, tasks: list[RunTask], out: Path, progress: bool) -> None:
                 bar.update(1)
                 if len(rows) >= ROWS_PER_PART:
                     table.write_part(rows, out)
+                    written.append(len(rows))
                     rows = []
                 submit_next(queue)
     finally:
         table.write_part(rows, out)  # also when interrupted: keep what finished
+        written.append(len(rows))
 
 
 def run_campaign(
@@ -423,20 +426,23 @@ def run_campaign(
     tasks = campaign_tasks(spec, out)
     done = table.done_run_ids(out)
     todo = [t for t in tasks if (t.controller, t.index) not in done]
-    threads = 0
-    if todo:
-        with contextlib.ExitStack() as stack:
-            if client is None:
-                client = stack.enter_context(campaign_client(scheduler, workers))
-            threads = sum(client.nthreads().values())
-            _send(client, todo, out, progress)
+    threads, written = 0, []
+    try:
+        if todo:
+            with contextlib.ExitStack() as stack:
+                if client is None:
+                    client = stack.enter_context(campaign_client(scheduler, workers))
+                threads = sum(client.nthreads().values())
+                _send(client, todo, out, progress, written)
+    finally:  # an interrupted call is logged too, with the runs it wrote
+        wall = time.perf_counter() - start
+        result = CampaignResult(out, sum(written), len(tasks) - len(todo), wall)
+        _log_call(out, result, threads, interrupted=sum(written) < len(todo))
     table.consolidate(out)
-    result = CampaignResult(out, len(todo), len(tasks) - len(todo), time.perf_counter() - start)
-    _log_call(out, result, threads)
     return result
 
 
-def _log_call(out: Path, result: CampaignResult, threads: int) -> None:
+def _log_call(out: Path, result: CampaignResult, threads: int, interrupted: bool) -> None:
     """One line of ``history.jsonl``: when, how long, how many runs, on how many threads."""
     entry = {
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
@@ -444,6 +450,7 @@ def _log_call(out: Path, result: CampaignResult, threads: int) -> None:
         "ran": result.ran,
         "skipped": result.skipped,
         "threads": threads,
+        "interrupted": interrupted,
     }
     with open(out / HISTORY_FILE, "a") as f:
         f.write(json.dumps(entry) + "\n")
