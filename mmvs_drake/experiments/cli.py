@@ -12,6 +12,9 @@
     mmvs bench [targets|plants|vision_geometric|vision_rendered|experiments|loop_python|all
                 [OPTIONS ...]]
     mmvs faults [SCENARIO] [--only NAME ...] [--out DIR]
+    mmvs sweep SCENARIO --runs N --vary KEY=DIST ... --out DIR [--controllers A,B,...]
+               [--scheduler ADDRESS] [--seed S] [--save-signals]
+    mmvs report DIR
 
 SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path;
 ``--set`` overrides any field by its dotted path (``--set target.speed_mps=0.3``).
@@ -24,7 +27,13 @@ import os
 import sys
 from pathlib import Path
 
-from mmvs_drake.control.adaptive_compensator import MODES as CONTROLLERS
+from mmvs_drake.campaigns.command import add_campaign_parsers
+from mmvs_drake.control.registry import (
+    ALIASES,
+    CONTROLLERS,
+    controller_names,
+    get_controller,
+)
 from mmvs_drake.experiments.faults import add_faults_parser
 
 
@@ -35,7 +44,7 @@ def _scenario_overrides(args) -> list[str]:
     if getattr(args, "camera", None):
         overrides.append(f"camera_type={args.camera}")
     if getattr(args, "controller", None):
-        overrides.append(f"adaptive.mode={args.controller}")
+        overrides += get_controller(args.controller).overrides()
     if getattr(args, "seed", None) is not None:
         overrides.append(f"seed={args.seed}")
         overrides.append(f"camera.seed={args.seed}")
@@ -91,7 +100,8 @@ def cmd_run(args) -> int:
     _warn_if_target_out_of_view(scenario)
     print(
         f"mmvs run {scenario.name}: plant={scenario.robot.plant} camera={scenario.camera_type} "
-        f"controller={scenario.adaptive.mode} duration={scenario.duration_s} s "
+        f"controller={scenario.kinematic.law}+{scenario.adaptive.mode} "
+        f"duration={scenario.duration_s} s "
         f"seed={scenario.seed}"
     )
     result = run_scenario(scenario, out, progress=True, video_fps=args.video_fps)
@@ -138,7 +148,10 @@ def cmd_list(args) -> int:
     rows = {
         "scenarios": available_scenarios(),
         "robots": [f"{Path(ROBOT_MODEL).stem} (plants: {', '.join(PLANT_NAMES)})"],
-        "controllers": [f"{mode} (--controller {mode})" for mode in CONTROLLERS],
+        "controllers": [
+            *(f"{n} (--controller {n}): {c.description}" for n, c in CONTROLLERS.items()),
+            *(f"{a} (--controller {a}): {name}" for a, name in ALIASES.items()),
+        ],
         "cameras": [f"{kind} (--camera {kind})" for kind in CAMERA_TYPES],
     }
     for title, names in rows.items():
@@ -227,9 +240,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="simulate a scenario and write its results")
     scenario_args(run)
-    run.add_argument(
-        "--controller", choices=CONTROLLERS, help="dynamic compensation (adaptive.mode)"
-    )
+    run.add_argument("--controller", choices=controller_names(), help="law+compensator")
     run.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
     run.add_argument(
         "--video-fps",
@@ -263,6 +274,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_identify_parser(sub)
     _add_bench_parser(sub)
     add_faults_parser(sub)
+    add_campaign_parsers(sub)
     return parser
 
 
