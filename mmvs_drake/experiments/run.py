@@ -37,6 +37,7 @@ laser_distance     N       the range sensor's d (m)
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import os
 import shutil
@@ -83,6 +84,20 @@ def simulate(
     context = simulator.get_mutable_context()
     experiment.set_initial_conditions(context)
     simulator.Initialize()
+    # The diagram's objects live as long as the run: the garbage collector's
+    # generation-2 passes over them cost about 12 % of a geometric run's time
+    # (Experiment II, reduced plant), so they are frozen out of its view.
+    gc.collect()
+    gc.freeze()
+    try:
+        wall = _advance(simulator, duration, progress)
+    finally:
+        gc.unfreeze()
+    return Simulation(collect_signals(experiment, context), wall, simulator, context)
+
+
+def _advance(simulator: Simulator, duration: float, progress: bool) -> float:
+    """``simulator.AdvanceTo(duration)`` in 50 slices (a progress bar); returns the wall s."""
     start = time.perf_counter()
     step = max(duration / 50.0, 0.5)
     t = 0.0
@@ -97,8 +112,7 @@ def simulate(
             t = min(t + step, duration)
             simulator.AdvanceTo(t)
             bar.update(t - bar.n)
-    wall = time.perf_counter() - start
-    return Simulation(collect_signals(experiment, context), wall, simulator, context)
+    return time.perf_counter() - start
 
 
 #: Progress bar: simulated seconds, wall time and the realtime factor.
