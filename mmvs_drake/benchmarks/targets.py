@@ -10,7 +10,8 @@ wall-clock asserts flaky):
 - Experiment II, reduced + geometric: simulated s per wall s ≥ 100;
 - Experiment II, multibody + geometric: ≥ 30;
 - Experiment II, rendered camera (640×480), the scenario's plant: ≥ 3, and
-  the rendered camera's render + detection in a Simulator ≤ 13 ms per frame;
+  the rendered camera's render + detection in a Simulator ≤ 13 ms per frame
+  (with RenderEngineVtk, and with RenderEngineGl when an X display is set);
 - the loop's Python per camera frame (reconstruction, estimator, avoidance,
   kinematic controller, the compensator's updates) ≤ 0.3 ms;
 - the peak memory of a geometric run ≤ 200 MiB;
@@ -25,6 +26,7 @@ computes the metrics: that whole time sets the throughput.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from dataclasses import dataclass
 
@@ -91,13 +93,22 @@ def experiment_figures(duration: float | None, rendered: bool) -> list[Figure]:
     return figures
 
 
-def rendered_frame_figure(frames: int) -> Figure:
-    """The rendered camera's render + detection per frame, in a Simulator (ms)."""
+def rendered_frame_figures(frames: int) -> list[Figure]:
+    """The rendered camera's render + detection per frame, in a Simulator (ms).
+
+    With RenderEngineVtk (the default), and with RenderEngineGl too when an X
+    display is set (``DISPLAY``; e.g. under ``xvfb-run``).
+    """
     from mmvs_drake.benchmarks.vision_rendered import time_simulated
     from mmvs_drake.vision.camera import CameraParams
 
-    seconds = time_simulated(frames, CameraParams(noise_std_px=0.0), record=False)
-    return Figure("rendered camera, render + detection", 1e3 * seconds, "ms/frame", 13, False)
+    renderers = ["RenderEngineVtk"] + (["RenderEngineGl"] if os.environ.get("DISPLAY") else [])
+    figures = []
+    for renderer in renderers:
+        wall, _ = time_simulated(frames, CameraParams(noise_std_px=0.0), False, renderer)
+        name = f"rendered camera, render + detection ({renderer})"
+        figures.append(Figure(name, 1e3 * wall, "ms/frame", 13, at_least=False))
+    return figures
 
 
 def loop_python_figure(duration: float | None) -> Figure:
@@ -127,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     sys.stdout.flush()
     figures = experiment_figures(args.duration, rendered=not args.skip_rendered)
     if not args.skip_rendered:
-        figures.append(rendered_frame_figure(args.frames))
+        figures += rendered_frame_figures(args.frames)
     figures.append(loop_python_figure(args.duration))
     print("\n| figure | measured | target | met |\n|---|---|---|---|")
     for figure in figures:
