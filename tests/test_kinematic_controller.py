@@ -13,6 +13,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from mmvs_drake.control.kinematic_controller import (
+    LAWS,
     KinematicController,
     KinematicControllerParams,
     LawArrays,
@@ -350,13 +351,14 @@ def _assert_same_command(fast, reference):
 def test_fast_path_equals_the_reference(kinematics):
     """The block's fast path (closed-form rows, one 3×3 solve, eigenvalues of J W⁻¹ Jᵀ) gives
     the reference's command: tracking with W = I and random weights and gains, damped
-    and undamped, bounded and not, and the search on virtual features."""
+    and undamped, bounded and not, the search on virtual features, for each primary law."""
     rng = np.random.default_rng(21)
     theta_d = list(kinematics.optimal_arm_angles())
     damped = bounded = 0
     for trial in range(120):
         gains = {} if trial % 2 else {k: list(v) for k, v in _random_gains(rng).items()}
-        params = KinematicControllerParams(theta_d=theta_d, **gains)
+        law = LAWS[trial % len(LAWS)]  # every primary law (issue 12's baselines) too
+        params = KinematicControllerParams(theta_d=theta_d, law=law, **gains)
         arrays = LawArrays.from_params(params)
         q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
         p_dot, obstacle_v = rng.normal(0, 0.3, 3), rng.normal(0, 0.3, 2)

@@ -814,7 +814,12 @@ def fast_command_from_valid_inputs(
     )
     if eig[0] + lam_sq <= 1e-12 * eig[2]:
         return None
-    rates = J_o @ p_dot_hat_W + a.L_K * np.tanh(a.K * (xi_tilde / f) / a.L_K)
+    # The primary law (params.law): the feed-forward only in the paper's law, the tanh
+    # in all but classic IBVS (as the reference, compute_kinematic_command).
+    K_xi = a.K * (xi_tilde / f)
+    rates = a.L_K * np.tanh(K_xi / a.L_K) if params.law != "ibvs" else K_xi
+    if params.law == "paper":
+        rates = J_o @ p_dot_hat_W + rates
     if lam_sq > 0.0:
         A = A + lam_sq * np.eye(NUM_FEATURES)
     Y = np.linalg.solve(A, np.array([rates, J @ s0]).T)
