@@ -14,6 +14,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scenes import F_PX, random_scene
 
 from mmvs_drake.control.kinematic_controller import (
     LAWS,
@@ -25,39 +26,14 @@ from mmvs_drake.control.registry import ALIASES, CONTROLLERS, get_controller
 from mmvs_drake.experiments.cli import _scenario_overrides, make_parser
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.limits import robot_limits
-from mmvs_drake.robot.models import MARKER_SEPARATION_M
 from mmvs_drake.scenarios.scenario import load_scenario
-from mmvs_drake.vision.projection import project
 
-F_PX = 550.0
 LIMITS = robot_limits().velocity
 
 
 @pytest.fixture(scope="module")
 def kinematics() -> RobotKinematics:
     return RobotKinematics()
-
-
-def _scene(kin, rng):
-    """A random configuration with both markers in view 1–2.5 m ahead: q, features, depths."""
-    while True:
-        q = np.concatenate(
-            [
-                rng.uniform(-1, 1, 2),
-                rng.uniform(-np.pi, np.pi, 1),
-                rng.uniform(-0.4, 0.4, 1),
-                rng.uniform(0.0, 0.9, 1),
-                rng.uniform(-1.4, -0.3, 1),
-            ]
-        )
-        X_WC = kin.X_WC(q)
-        p_C1 = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.4, -0.1), rng.uniform(1.0, 2.5)])
-        p_W1 = X_WC @ p_C1
-        p_W2 = p_W1 - np.array([0.0, 0.0, MARKER_SEPARATION_M])
-        p_C = np.vstack([X_WC.inverse() @ p_W1, X_WC.inverse() @ p_W2])
-        features, depths = project(p_C, F_PX).reshape(-1), p_C[:, 2]
-        if np.all(depths > 0.5) and np.all(np.abs(features) < 250):
-            return q, features, depths
 
 
 def _expected_error_rate_n(law, params, xi_tilde_n, J_o_n, p_dot):
@@ -74,7 +50,7 @@ def test_each_law_gives_its_closed_loop(kinematics, law):
     base = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()), law=law)
     checked = 0
     while checked < 5:
-        q, features, depths = _scene(kinematics, rng)
+        q, _, _, features, depths = random_scene(kinematics, rng)
         p_dot = rng.uniform(-0.3, 0.3, 3) * np.array([1, 1, 0.2])
         obstacle_v = rng.uniform(-0.5, 0.5, 2)
         cmd = compute_kinematic_command(
@@ -102,7 +78,7 @@ def test_each_law_gives_its_closed_loop(kinematics, law):
 def test_ibvs_differs_from_the_paper_only_by_its_primary_term(kinematics):
     """Far off (tanh saturated), IBVS asks for more than the paper's law; same secondary."""
     rng = np.random.default_rng(32)
-    q, features, depths = _scene(kinematics, rng)
+    q, _, _, features, depths = random_scene(kinematics, rng)
     paper = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
     ibvs = dataclasses.replace(paper, law="ibvs")
     args = (kinematics, q, features, np.ones(2), depths, np.zeros(3), np.zeros(2))
@@ -127,7 +103,7 @@ def test_every_law_keeps_the_bound_and_the_search(kinematics, law):
     params = KinematicControllerParams(
         theta_d=list(kinematics.optimal_arm_angles()), law=law, K=[3.0] * 3, L_K=[3.0] * 3
     )
-    q, features, depths = _scene(kinematics, rng)
+    q, _, _, features, depths = random_scene(kinematics, rng)
     far = features.copy()
     far[[0, 2]] += 230.0  # the target far to the side: a large command
     still = np.zeros(3)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from scenes import F_PX, random_scene, true_features
 
 from mmvs_drake.control.kinematic_controller import (
     LAWS,
@@ -32,9 +33,7 @@ from mmvs_drake.control.kinematic_controller import (
 from mmvs_drake.robot.kinematics import RobotKinematics, q_dot
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
-from mmvs_drake.vision.projection import project
 
-F_PX = 550.0
 LIMITS = robot_limits().velocity
 #: The block takes the fast path; it equals the reference core to rounding
 #: (test_fast_path_equals_the_reference), not bit for bit.
@@ -54,34 +53,6 @@ def _random_gains(rng):
         D=rng.uniform(0.01, 0.3, 5),
         L_D=rng.uniform(0.1, 1.0, 5),
     )
-
-
-def _true_features(kin, q, p_W1, p_W2):
-    """Pixels [u1, v1, u2, v2] and depths of the two markers seen from q."""
-    X_CW = kin.X_WC(q).inverse()
-    p_C = np.vstack([X_CW @ p_W1, X_CW @ p_W2])
-    return project(p_C, F_PX).reshape(-1), p_C[:, 2]
-
-
-def _random_scene(kin, rng):
-    """A random robot configuration with both markers in view 1–2.5 m ahead."""
-    while True:
-        q = np.concatenate(
-            [
-                rng.uniform(-1, 1, 2),
-                rng.uniform(-np.pi, np.pi, 1),
-                rng.uniform(-0.4, 0.4, 1),
-                rng.uniform(0.0, 0.9, 1),
-                rng.uniform(-1.4, -0.3, 1),
-            ]
-        )
-        X_WC = kin.X_WC(q)
-        p_C1 = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.4, -0.1), rng.uniform(1.0, 2.5)])
-        p_W1 = X_WC @ p_C1
-        p_W2 = p_W1 - np.array([0.0, 0.0, MARKER_SEPARATION_M])
-        features, depths = _true_features(kin, q, p_W1, p_W2)
-        if np.all(depths > 0.5) and np.all(np.abs(features) < 250):
-            return q, p_W1, p_W2, features, depths
 
 
 def _closed_form_rate_px(params, xi_tilde_px):
@@ -235,7 +206,7 @@ def test_closed_loop_obeys_eq13_with_real_kinematics(kinematics):
     params = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
     checked = 0
     while checked < 6:
-        q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
+        q, p_W1, p_W2, features, depths = random_scene(kinematics, rng)
         p_dot_W = rng.uniform(-0.3, 0.3, 3) * np.array([1, 1, 0.2])
         obstacle_v = rng.uniform(-0.5, 0.5, 2)  # exercises the null-space term too
         cmd = compute_kinematic_command(
@@ -264,10 +235,10 @@ def test_closed_loop_obeys_eq13_with_real_kinematics(kinematics):
         # through the unicycle map, markers moved by ṗ.
         h = 1e-5
         q_rate = q_dot(q, cmd.v_c)
-        f_plus, _ = _true_features(
+        f_plus, _ = true_features(
             kinematics, q + h * q_rate, p_W1 + h * p_dot_W, p_W2 + h * p_dot_W
         )
-        f_minus, _ = _true_features(
+        f_minus, _ = true_features(
             kinematics, q - h * q_rate, p_W1 - h * p_dot_W, p_W2 - h * p_dot_W
         )
         xi_dot_fd = ((f_plus - f_minus) / (2 * h))[[0, 1, 3]]
@@ -301,14 +272,14 @@ def test_lyapunov_function_decreases_along_a_trajectory(kinematics):
     p_W1 = X_WC @ np.array([0.05, -0.15, 1.5])
     p_W2 = p_W1 - np.array([0.0, 0.0, MARKER_SEPARATION_M])
     p_dot_W = np.array([0.15, 0.05, 0.0])  # target driving on the floor
-    features, depths = _true_features(kinematics, q, p_W1, p_W2)
+    features, depths = true_features(kinematics, q, p_W1, p_W2)
     xi0 = features[[0, 1, 3]]
     params.xi_d = list(xi0 + rng.uniform(-40, 40, 3))
 
     dt, T = 0.002, 4.0
     V = []
     for _ in range(round(T / dt)):
-        features, depths = _true_features(kinematics, q, p_W1, p_W2)
+        features, depths = true_features(kinematics, q, p_W1, p_W2)
         cmd = compute_kinematic_command(
             params, kinematics, q, features, np.ones(2), depths, p_dot_W, np.zeros(2)
         )
@@ -318,7 +289,7 @@ def test_lyapunov_function_decreases_along_a_trajectory(kinematics):
         q_mid = q + dt * q_dot(q, cmd.v_c)
         q = q + 0.5 * dt * (q_dot(q, cmd.v_c) + q_dot(q_mid, cmd.v_c))
         p_W1, p_W2 = p_W1 + dt * p_dot_W, p_W2 + dt * p_dot_W
-    features, _ = _true_features(kinematics, q, p_W1, p_W2)
+    features, _ = true_features(kinematics, q, p_W1, p_W2)
     xi_tilde_T = np.asarray(params.xi_d) - features[[0, 1, 3]]
     V = np.array(V)
     assert np.all(np.diff(V) < 0), "V must decrease at every step (eq. 15)"
@@ -360,7 +331,7 @@ def test_fast_path_equals_the_reference(kinematics):
         law = LAWS[trial % len(LAWS)]  # every primary law (issue 12's baselines) too
         params = KinematicControllerParams(theta_d=theta_d, law=law, **gains)
         arrays = LawArrays.from_params(params)
-        q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
+        q, p_W1, p_W2, features, depths = random_scene(kinematics, rng)
         p_dot, obstacle_v = rng.normal(0, 0.3, 3), rng.normal(0, 0.3, 2)
         limits = LIMITS * (0.05 if trial % 3 == 0 else 1.0)
         valid = np.ones(2) if trial % 5 else np.zeros(2)  # every fifth: the search
@@ -432,7 +403,7 @@ def _output(system, context, name):
 def test_leaf_system_holds_the_command_of_the_core(kinematics):
     rng = np.random.default_rng(9)
     system, context, params = _make_controller(kinematics)
-    q, _, _, features, depths = _random_scene(kinematics, rng)
+    q, _, _, features, depths = random_scene(kinematics, rng)
     p_dot, obstacle_v = np.array([0.1, -0.05, 0.0]), np.array([0.2, -0.3])
     _fix_inputs(system, context, q, features, np.ones(2), depths, p_dot, obstacle_v)
     assert system.num_input_ports() == 7
@@ -487,7 +458,7 @@ def test_leaf_system_holds_the_command_of_the_core(kinematics):
 
 def test_unconnected_obstacle_port_reads_zero_and_switches_work(kinematics):
     rng = np.random.default_rng(10)
-    q, _, _, features, depths = _random_scene(kinematics, rng)
+    q, _, _, features, depths = random_scene(kinematics, rng)
     p_dot = np.zeros(3)
     theta_d = list(kinematics.optimal_arm_angles())
     system, context, params = _make_controller(kinematics)
@@ -518,7 +489,7 @@ def test_unconnected_obstacle_port_reads_zero_and_switches_work(kinematics):
 )
 def test_safe_stop_with_invalid_inputs(kinematics, case):
     rng = np.random.default_rng(11)
-    q, _, _, features, depths = _random_scene(kinematics, rng)
+    q, _, _, features, depths = random_scene(kinematics, rng)
     valid, p_dot = np.ones(2), np.array([0.2, 0.0, 0.0])
     if case == "marker_2_invalid":
         valid = np.array([1.0, 0.0])
@@ -544,7 +515,7 @@ def test_safe_stop_with_invalid_inputs(kinematics, case):
 
 def test_single_valid_flag(kinematics):
     rng = np.random.default_rng(12)
-    q, _, _, features, depths = _random_scene(kinematics, rng)
+    q, _, _, features, depths = random_scene(kinematics, rng)
     system, context, _ = _make_controller(kinematics, num_valid=1)
     for flag, stopped in ((1.0, 0.0), (0.0, 1.0)):
         _fix_inputs(system, context, q, features, [flag], depths, np.zeros(3), np.zeros(2))
@@ -580,7 +551,7 @@ def test_command_over_the_limits_is_the_unbounded_one_scaled(kinematics):
     params = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
     checked = 0
     while checked < 5:
-        q, _, _, features, depths = _random_scene(kinematics, rng)
+        q, _, _, features, depths = random_scene(kinematics, rng)
         p_dot = rng.uniform(-1.5, 1.5, 3) * np.array([1, 1, 0])  # a fast target
         args = (params, kinematics, q, features, np.ones(2), depths, p_dot, np.zeros(2))
         free, bounded = compute_kinematic_command(*args), compute_kinematic_command(*args, LIMITS)
@@ -601,10 +572,10 @@ def test_command_over_the_limits_is_the_unbounded_one_scaled(kinematics):
 # --------------------------------------------------------------------------------------------
 
 
-def test_virtual_features_of_the_true_midpoint_are_the_true_features(kinematics):
+def test_virtual_features_of_the_true_midpoint_are_thetrue_features(kinematics):
     rng = np.random.default_rng(22)
     for _ in range(5):
-        q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
+        q, p_W1, p_W2, features, depths = random_scene(kinematics, rng)
         p_WM = predicted_marker_points(0.5 * (p_W1 + p_W2), MARKER_SEPARATION_M)
         np.testing.assert_allclose(p_WM, np.vstack([p_W1, p_W2]), atol=1e-12)
         px, z = virtual_features(kinematics.X_WC(q), p_WM, F_PX)
@@ -616,7 +587,7 @@ def test_search_runs_the_law_on_the_predicted_features_then_stops(kinematics):
     """Invalid features, p̂ = the markers' midpoint: the tracking command, bounded, searching."""
     rng = np.random.default_rng(23)
     params = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
-    q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
+    q, p_W1, p_W2, features, depths = random_scene(kinematics, rng)
     p_dot, p_hat = np.array([0.3, -0.2, 0.0]), 0.5 * (p_W1 + p_W2)
     common = (params, kinematics, q)
     tracked = compute_kinematic_command(
@@ -643,7 +614,7 @@ def test_leaf_system_searches_for_search_time_s_then_stops_and_resumes(kinematic
         theta_d=list(kinematics.optimal_arm_angles()), rate_hz=25.0, search_time_s=0.2
     )
     system, context, _ = _make_controller(kinematics, params)
-    q, p_W1, p_W2, features, depths = _random_scene(kinematics, rng)
+    q, p_W1, p_W2, features, depths = random_scene(kinematics, rng)
     p_hat = 0.5 * (p_W1 + p_W2)
     system.GetInputPort("target_p_W_hat").FixValue(context, p_hat)
     _fix_inputs(system, context, q, features, [1.0, 0.0], depths, np.zeros(3), np.zeros(2))

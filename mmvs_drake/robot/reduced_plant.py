@@ -230,7 +230,31 @@ def bounded_derivatives(x: np.ndarray, xdot: np.ndarray, limits: RobotLimits) ->
     return out
 
 
-class ReducedRobot(LeafSystem):
+class _ReducedRobotParameters:
+    """The true parameters of a reduced robot (``self._chi``, ``self._tau_s``), as copies."""
+
+    _chi: np.ndarray
+    _tau_s: np.ndarray
+
+    @property
+    def chi(self) -> np.ndarray:
+        """The plant's true Martins parameters χ (6,) (a copy)."""
+        return self._chi.copy()
+
+    @property
+    def joint_time_constants_s(self) -> np.ndarray:
+        """The joint servo time constants τ (3,), s (a copy)."""
+        return self._tau_s.copy()
+
+
+def _set_reduced_state(system, name: str, context: Context, q: np.ndarray, v: np.ndarray) -> None:
+    """Set the continuous state ``[q (6), v (5)]`` of ``system`` in its own or a root context."""
+    q = require_size(f"{name}.set_state q", q, NUM_Q)
+    v = require_size(f"{name}.set_state v", v, NUM_V)
+    system.GetMyMutableContextFromRoot(context).SetContinuousState(np.concatenate([q, v]))
+
+
+class ReducedRobot(_ReducedRobotParameters, LeafSystem):
     """The reduced mobile-manipulator plant (continuous, 11 states).
 
     Ports
@@ -267,22 +291,9 @@ class ReducedRobot(LeafSystem):
             "overloaded", 1, self._calc_overloaded, prerequisites_of_calc={self.nothing_ticket()}
         )
 
-    @property
-    def chi(self) -> np.ndarray:
-        """The plant's true Martins parameters χ (6,) (a copy)."""
-        return self._chi.copy()
-
-    @property
-    def joint_time_constants_s(self) -> np.ndarray:
-        """The joint servo time constants τ (3,), s (a copy)."""
-        return self._tau_s.copy()
-
     def set_state(self, context: Context, q: np.ndarray, v: np.ndarray) -> None:
         """Set ``q`` (6) and ``v`` (5) in this system's context or in a root (diagram) context."""
-        q = require_size("ReducedRobot.set_state q", q, NUM_Q)
-        v = require_size("ReducedRobot.set_state v", v, NUM_V)
-        my_context = self.GetMyMutableContextFromRoot(context)
-        my_context.SetContinuousState(np.concatenate([q, v]))
+        _set_reduced_state(self, "ReducedRobot", context, q, v)
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives) -> None:
         v_ref = self._v_ref_port.Eval(context)
@@ -361,7 +372,7 @@ def symbolic_reduced_dynamics(
     return x, v_ref, xdot
 
 
-class SymbolicReducedRobot(Diagram):
+class SymbolicReducedRobot(_ReducedRobotParameters, Diagram):
     """:class:`ReducedRobot` with its derivatives evaluated in C++ (same ports and methods).
 
     A ``SymbolicVectorSystem`` of :func:`symbolic_reduced_dynamics` (output:
@@ -393,19 +404,6 @@ class SymbolicReducedRobot(Diagram):
         builder.ExportOutput(overloaded.get_output_port(), "overloaded")
         builder.BuildInto(self)
 
-    @property
-    def chi(self) -> np.ndarray:
-        """The plant's true Martins parameters χ (6,) (a copy)."""
-        return self._chi.copy()
-
-    @property
-    def joint_time_constants_s(self) -> np.ndarray:
-        """The joint servo time constants τ (3,), s (a copy)."""
-        return self._tau_s.copy()
-
     def set_state(self, context: Context, q: np.ndarray, v: np.ndarray) -> None:
         """Set ``q`` (6) and ``v`` (5) in this system's context or in a root (diagram) context."""
-        q = require_size("SymbolicReducedRobot.set_state q", q, NUM_Q)
-        v = require_size("SymbolicReducedRobot.set_state v", v, NUM_V)
-        my_context = self._dynamics.GetMyMutableContextFromRoot(context)
-        my_context.SetContinuousState(np.concatenate([q, v]))
+        _set_reduced_state(self._dynamics, "SymbolicReducedRobot", context, q, v)
