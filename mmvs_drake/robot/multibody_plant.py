@@ -141,25 +141,23 @@ CONTACT_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
 
 
 def default_plant_config() -> MultibodyPlantConfig:
-    """Drake's ``MultibodyPlantConfig`` for the robot: 1 ms, TAMSI, point contact, direct ports.
+    """Drake's ``MultibodyPlantConfig`` for the robot: 1 ms steps, TAMSI, point contact.
 
     - ``discrete_contact_approximation="tamsi"``: 3–4× faster than SAP here.
     - ``contact_model="point"``: no geometry has hydroelastic properties, so
       Drake's default ``hydroelastic_with_fallback`` falls back to point
       contact anyway, after a hydroelastic query that costs about 10 µs a step.
-    - ``use_sampled_output_ports=False``: the plant steps with a discrete
-      update, in the same phase as the servos' (so their integrators see the
-      sample the efforts were computed from), not with an unrestricted update,
-      after which Drake's Simulator asks every system of the diagram for its
-      witness functions at every step (about 1 µs per Python system per step).
-      Its output ports are then computed from the state, which is what they
-      report anyway: the robot has no contact results that the loop reads.
+    - ``use_sampled_output_ports`` stays Drake's default (True): the plant
+      steps with an unrestricted update, before the servos' discrete update,
+      whose integrators then see the new sample. False (a discrete step in the
+      servos' phase) is about 10 % faster on Experiment II, since Drake's
+      Simulator then no longer asks every system for its witness functions
+      after each step, but it moves two cases of the fault catalogue
+      (``reported-noise-5px``, ``reported-tight-fast-arc``) past their bounds;
+      it is not used until those are understood.
     """
     return MultibodyPlantConfig(
-        time_step=1e-3,
-        discrete_contact_approximation="tamsi",
-        contact_model="point",
-        use_sampled_output_ports=False,
+        time_step=1e-3, discrete_contact_approximation="tamsi", contact_model="point"
     )
 
 

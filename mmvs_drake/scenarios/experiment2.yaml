@@ -25,8 +25,6 @@ robot:
                                               #   the stage of the loop's timing (LoopTiming)
       discrete_contact_approximation: tamsi   # the only contact is platform-obstacle
       contact_model: point                    # no hydroelastic geometry: what Drake falls back to
-      use_sampled_output_ports: false         # a discrete step, in the servos' phase (faster:
-                                              #   see multibody_plant.default_plant_config)
   reduced:
     # The reduced plant uses the chi identified on the multibody plant.
     chi_file: package://mmvs_drake_models/mobile_manipulator_chi.yaml
