@@ -121,7 +121,7 @@ def test_sweep_refuses_bad_arguments_before_it_starts_a_cluster(tmp_path, capsys
     out = tmp_path / "sweep"
     assert main(["sweep", "experiment2", "--runs", "2", "--out", str(out), *extra]) == 2
     assert re.search(message, capsys.readouterr().err)
-    assert not (out / "runs.parquet").exists()
+    assert not out.exists()  # no folder left behind to refuse the corrected command
 
 
 def test_sweep_refuses_an_unknown_controller(capsys):

@@ -422,6 +422,7 @@ def run_campaign(
     progress : show a progress bar on stderr.
     """
     start = time.perf_counter()
+    campaign_tasks(spec)  # a bad argument is refused before the folder is made
     out = prepare_out_dir(spec, out_dir)
     tasks = campaign_tasks(spec, out)
     done = table.done_run_ids(out)
