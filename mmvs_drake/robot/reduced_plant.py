@@ -233,8 +233,16 @@ def bounded_derivatives(x: np.ndarray, xdot: np.ndarray, limits: RobotLimits) ->
 class _ReducedRobotParameters:
     """The true parameters of a reduced robot (``self._chi``, ``self._tau_s``), as copies."""
 
+    _params: ReducedPlantParams
     _chi: np.ndarray
     _tau_s: np.ndarray
+
+    def _take_params(self, params: ReducedPlantParams | None) -> None:
+        """Validate ``params`` (default: :class:`ReducedPlantParams`) and keep χ and τ."""
+        self._params = params if params is not None else ReducedPlantParams()
+        self._params.validate()
+        self._chi = self._params.chi_vector()
+        self._tau_s = np.asarray(self._params.joint_time_constants_s, dtype=float)
 
     @property
     def chi(self) -> np.ndarray:
@@ -274,10 +282,7 @@ class ReducedRobot(_ReducedRobotParameters, LeafSystem):
 
     def __init__(self, params: ReducedPlantParams | None = None):
         super().__init__()
-        self._params = params if params is not None else ReducedPlantParams()
-        self._params.validate()
-        self._chi = self._params.chi_vector()
-        self._tau_s = np.asarray(self._params.joint_time_constants_s, dtype=float)
+        self._take_params(params)
         self._limits = robot_limits()
         self._gain = float(self._params.joint_limit_gain)
 
@@ -383,10 +388,7 @@ class SymbolicReducedRobot(_ReducedRobotParameters, Diagram):
 
     def __init__(self, params: ReducedPlantParams | None = None):
         super().__init__()
-        self._params = params if params is not None else ReducedPlantParams()
-        self._params.validate()
-        self._chi = self._params.chi_vector()
-        self._tau_s = np.asarray(self._params.joint_time_constants_s, dtype=float)
+        self._take_params(params)
         x, v_ref, xdot = symbolic_reduced_dynamics(
             self._chi, self._tau_s, robot_limits(), float(self._params.joint_limit_gain)
         )
