@@ -1,6 +1,5 @@
 """benchmarks.loop_python: exclusive callback times, the wrapping of declared callbacks."""
 
-import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -97,6 +96,6 @@ def test_loop_python_per_frame_counts_the_loop_blocks():
     assert calls["adaptive_compensator"] == pytest.approx(4.0, abs=0.03)  # 100 Hz, 25 fps
     assert "geometric_camera" in result["other_python_ms_per_frame"]
     assert not set(LOOP_BLOCKS) & set(result["other_python_ms_per_frame"])
-    assert np.isfinite(result["realtime_factor"]) and result["realtime_factor"] > 0
+    assert result["realtime_factor"] == result["duration_s"] / result["wall_s"]  # no time bound
     with pytest.raises(ValueError, match="clock must be one of"):
         loop_python_per_frame_ms("experiment2", "reduced", duration_s=0.1, clock="sundial")
