@@ -1,0 +1,361 @@
+"""Robots are data: one YAML description per robot, ``models/robots/<name>.yaml``.
+
+A :class:`RobotDescription` holds everything of a mobile manipulator that its
+model file (URDF or SDF) does not: which body the planar joint carries and how
+the platform moves (``platform_kind``), the arm's joints, the camera frame, the
+platform's limits, the servo gains and tire model of the multibody plant, the
+reduced plant's joint servos, the identified Martins χ (differential drive),
+and the robot-sized defaults of the controller (``defaults``). The arm's joint
+limits (position, velocity, effort) are the model file's.
+
+:class:`Robot` is a loaded, validated description with the sizes every block
+is built from (``docs/robots.md``)::
+
+    q = [x, y, ψ, θ1 … θn]                         num_q = 3 + n
+    v = [u, ω, θ̇1 … θ̇n]         (differential)     num_v = 2 + n
+    v = [u, v_y, ω, θ̇1 … θ̇n]    (omnidirectional)  num_v = 3 + n
+
+with u, v_y the platform's forward and lateral speeds in its own frame P and ω
+its yaw rate. No module keeps a constant of a robot: each takes a
+:class:`Robot` (the default one, :data:`DEFAULT_ROBOT`, when none is given).
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
+import functools
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+from mmvs_drake.checks import require_in, require_positive_diagonal, require_size
+from mmvs_drake.robot.models import MODELS_DIR, PACKAGE_URL_PREFIX
+
+#: The robot a scenario runs when it names none: the paper's (Pioneer 3AT + Cyton).
+DEFAULT_ROBOT = "pioneer_cyton"
+#: Folder of the robot descriptions, in the models package.
+ROBOTS_DIR = MODELS_DIR / "robots"
+#: The platform kinds: a unicycle (differential or skid-steer drive) or a holonomic base.
+PLATFORM_KINDS = ("differential", "omnidirectional")
+#: Names of the platform's velocities, by kind.
+PLATFORM_VELOCITY_NAMES = {"differential": ("u", "ω"), "omnidirectional": ("u", "v_y", "ω")}
+
+
+@dataclass
+class KinematicDefaults:
+    """The kinematic controller's robot-sized gains (see ``KinematicControllerParams``).
+
+    ``W``, ``D``, ``L_D``: one per entry of v; ``k_v``: one per arm joint.
+    """
+
+    W: list[float] = field(default_factory=list)
+    D: list[float] = field(default_factory=list)
+    L_D: list[float] = field(default_factory=list)
+    k_v: list[float] = field(default_factory=list)
+
+
+@dataclass
+class AdaptiveDefaults:
+    """The compensator's robot-sized gains (see ``AdaptiveParams``), for the platform
+    adaptation: ``H``, ``K_v``, ``L_v`` one per platform velocity, ``gamma_inv`` and
+    ``Gamma`` one per platform parameter. ``hold_deceleration``: one per entry of v.
+    ``chi_min``, ``chi_max``: the box of the platform's χ̂ (one per parameter)."""
+
+    H: list[float] = field(default_factory=list)
+    K_v: list[float] = field(default_factory=list)
+    L_v: list[float] = field(default_factory=list)
+    gamma_inv: list[float] = field(default_factory=list)
+    Gamma: list[float] = field(default_factory=list)
+    hold_deceleration: list[float] = field(default_factory=list)
+    chi_min: list[float] = field(default_factory=list)
+    chi_max: list[float] = field(default_factory=list)
+
+
+@dataclass
+class RobotDefaults:
+    """Robot-sized values of a scenario that the scenario does not give."""
+
+    kinematic: KinematicDefaults = field(default_factory=KinematicDefaults)
+    adaptive: AdaptiveDefaults = field(default_factory=AdaptiveDefaults)
+
+
+@dataclass
+class ServoDescription:
+    """The multibody plant's PI velocity servos (``mmvs_drake.robot.multibody_plant``).
+
+    ``kp_platform``/``ki_platform``: one per platform velocity (N/(m/s), N·m/(rad/s));
+    ``kp_joints``/``ki_joints``: one per arm joint (N·m/(rad/s), N·m/rad).
+    """
+
+    kp_platform: list[float] = field(default_factory=list)
+    ki_platform: list[float] = field(default_factory=list)
+    kp_joints: list[float] = field(default_factory=list)
+    ki_joints: list[float] = field(default_factory=list)
+    setpoint_weight: float = 0.5
+    joint_limit_gain: float = 10.0
+    overload_hold_s: float = 0.5
+
+
+@dataclass
+class TireDescription:
+    """The tire / floor model of the multibody plant (``TireParams``)."""
+
+    c_lat: float = 0.0
+    rolling_viscous_u: float = 0.0
+    rolling_coulomb_u_N: float = 0.0
+    scrub_viscous_w: float = 0.0
+    scrub_coulomb_w_Nm: float = 0.0
+    coulomb_speed_u: float = 0.01
+    coulomb_speed_w: float = 0.02
+
+
+@dataclass
+class OmniResistance:
+    """Resistance of an omnidirectional base per channel [u, v_y, ω]: viscous
+    (N·s/m, N·s/m, N·m·s/rad) and Coulomb (N, N, N·m)."""
+
+    viscous: list[float] = field(default_factory=list)
+    coulomb: list[float] = field(default_factory=list)
+
+
+@dataclass
+class RobotDescription:
+    """One robot, as ``models/robots/<name>.yaml`` gives it (``docs/robots.md``).
+
+    Attributes
+    ----------
+    name : the robot's name (``mmvs run --robot NAME``); the file's stem.
+    description : one line for ``mmvs list``.
+    model : ``package://mmvs_drake_models/...`` URL of the model file (URDF or SDF).
+    platform_body : the body the planar joint world → platform carries.
+    platform_kind : ``"differential"`` or ``"omnidirectional"``.
+    arm_joints : the arm's revolute joints, base to tip (n ≥ 1).
+    camera_frame : the camera's frame (Drake's camera convention: +z optical axis).
+    camera_body : the body that carries a payload at the camera.
+    platform_velocity_limits : ``|u|, (|v_y|,) |ω|`` (m/s, rad/s).
+    platform_effort_limits : stall efforts ``F_u, (F_y,) τ_ω`` (N, N·m).
+    no_load_speed_ratio : each drive channel's no-load speed / its velocity limit.
+    payload_rating_kg : rated payload (kg) of ``camera_body`` and ``platform_body``.
+    acceleration_limits : bounds of the velocity references' rates, one per entry of v.
+    home_arm_angles : the arm's angles (rad) of q0 when a scenario gives no q0 for it.
+    chi_file : ``package://`` URL of the identified Martins χ (differential drive).
+    chi_nominal : the omnidirectional base's parameters, in closed form (docs/robots.md).
+    servo, tires, omni_resistance : the multibody plant's servos and floor model.
+    joint_reflected_inertia_kgm2 : gear-reflected rotor inertia per arm joint (kg·m²).
+    joint_time_constants_s : the reduced plant's first-order joint servos (s).
+    defaults : robot-sized controller gains (:class:`RobotDefaults`).
+    """
+
+    name: str = ""
+    description: str = ""
+    model: str = ""
+    platform_body: str = "platform"
+    platform_kind: str = "differential"
+    arm_joints: list[str] = field(default_factory=list)
+    camera_frame: str = "camera"
+    camera_body: str = "camera_link"
+    platform_velocity_limits: list[float] = field(default_factory=list)
+    platform_effort_limits: list[float] = field(default_factory=list)
+    no_load_speed_ratio: float = 1.05
+    payload_rating_kg: dict[str, float] = field(default_factory=dict)
+    acceleration_limits: list[float] = field(default_factory=list)
+    home_arm_angles: list[float] = field(default_factory=list)
+    chi_file: str = ""
+    chi_nominal: list[float] = field(default_factory=list)
+    servo: ServoDescription = field(default_factory=ServoDescription)
+    tires: TireDescription = field(default_factory=TireDescription)
+    omni_resistance: OmniResistance = field(default_factory=OmniResistance)
+    joint_reflected_inertia_kgm2: list[float] = field(default_factory=list)
+    joint_time_constants_s: list[float] = field(default_factory=list)
+    defaults: RobotDefaults = field(default_factory=RobotDefaults)
+
+    @property
+    def num_arm_joints(self) -> int:
+        return len(self.arm_joints)
+
+    @property
+    def num_platform_v(self) -> int:
+        return len(PLATFORM_VELOCITY_NAMES.get(self.platform_kind, ()))
+
+    def validate(self, prefix: str) -> None:
+        """Raise ``ValueError`` naming the field (``<file>: arm_joints must …``)."""
+        require_in(f"{prefix}: platform_kind", self.platform_kind, PLATFORM_KINDS)
+        if not self.model.startswith(PACKAGE_URL_PREFIX):
+            raise ValueError(
+                f"{prefix}: model must be a URL {PACKAGE_URL_PREFIX}<file>, got {self.model!r}"
+            )
+        n, p = self.num_arm_joints, self.num_platform_v
+        if n < 1 or len(set(self.arm_joints)) != n:
+            raise ValueError(
+                f"{prefix}: arm_joints must name n >= 1 distinct joints, got {self.arm_joints}"
+            )
+        for name in ("platform_velocity_limits", "platform_effort_limits"):
+            require_positive_diagonal(f"{prefix}: {name}", getattr(self, name), p)
+        require_positive_diagonal(f"{prefix}: acceleration_limits", self.acceleration_limits, p + n)
+        if not 1.0 <= self.no_load_speed_ratio <= 1.05:
+            raise ValueError(
+                f"{prefix}: no_load_speed_ratio must be in [1, 1.05], "
+                f"got {self.no_load_speed_ratio!r}"
+            )
+        bodies = sorted({self.camera_body, self.platform_body})
+        if sorted(self.payload_rating_kg) != bodies or not all(
+            m >= 0 for m in self.payload_rating_kg.values()
+        ):
+            raise ValueError(
+                f"{prefix}: payload_rating_kg must give a mass >= 0 for each of {bodies}, "
+                f"got {self.payload_rating_kg!r}"
+            )
+        require_size(f"{prefix}: home_arm_angles", self.home_arm_angles, n)
+        servo = self.servo
+        require_positive_diagonal(f"{prefix}: servo.kp_platform", servo.kp_platform, p)
+        require_size(f"{prefix}: servo.ki_platform", servo.ki_platform, p)
+        require_positive_diagonal(f"{prefix}: servo.kp_joints", servo.kp_joints, n)
+        require_size(f"{prefix}: servo.ki_joints", servo.ki_joints, n)
+        require_positive_diagonal(
+            f"{prefix}: joint_reflected_inertia_kgm2", self.joint_reflected_inertia_kgm2, n
+        )
+        require_positive_diagonal(
+            f"{prefix}: joint_time_constants_s", self.joint_time_constants_s, n
+        )
+        if self.platform_kind == "differential":
+            if not self.chi_file:
+                raise ValueError(f"{prefix}: chi_file must name the robot's identified χ")
+        else:
+            require_positive_diagonal(
+                f"{prefix}: omni_resistance.viscous", self.omni_resistance.viscous, p
+            )
+            require_size(f"{prefix}: omni_resistance.coulomb", self.omni_resistance.coulomb, p)
+        k = self.defaults.kinematic
+        for name in ("W", "D", "L_D"):
+            require_positive_diagonal(f"{prefix}: defaults.kinematic.{name}", getattr(k, name), p + n)
+        require_positive_diagonal(f"{prefix}: defaults.kinematic.k_v", k.k_v, n)
+        a = self.defaults.adaptive
+        for name in ("H", "K_v", "L_v"):
+            require_positive_diagonal(f"{prefix}: defaults.adaptive.{name}", getattr(a, name), p)
+        for name in ("Gamma", "chi_min", "chi_max"):
+            require_size(f"{prefix}: defaults.adaptive.{name}", getattr(a, name), len(a.gamma_inv))
+        require_positive_diagonal(
+            f"{prefix}: defaults.adaptive.hold_deceleration", a.hold_deceleration, p + n
+        )
+
+
+class Robot:
+    """A loaded robot description and the sizes of its vectors.
+
+    Attributes
+    ----------
+    description : the validated :class:`RobotDescription`.
+    name, kind : the robot's name and ``platform_kind``.
+    num_arm_joints : n.
+    num_platform_v : 2 (differential) or 3 (omnidirectional).
+    num_q, num_v : sizes of q (3 + n) and of v, v_c, v_ref (num_platform_v + n).
+    """
+
+    def __init__(self, description: RobotDescription):
+        self.description = description
+        self.name = description.name
+        self.kind = description.platform_kind
+        self.num_arm_joints = description.num_arm_joints
+        self.num_platform_v = description.num_platform_v
+        self.num_q = 3 + self.num_arm_joints
+        self.num_v = self.num_platform_v + self.num_arm_joints
+
+    @property
+    def holonomic(self) -> bool:
+        """True for an omnidirectional platform."""
+        return self.kind == "omnidirectional"
+
+    @property
+    def arm_joints(self) -> tuple[str, ...]:
+        return tuple(self.description.arm_joints)
+
+    @property
+    def velocity_names(self) -> tuple[str, ...]:
+        """Names of the entries of v, e.g. ``("u", "ω", "θ̇1", "θ̇2", "θ̇3")``."""
+        joints = tuple(f"θ̇{i + 1}" for i in range(self.num_arm_joints))
+        return PLATFORM_VELOCITY_NAMES[self.kind] + joints
+
+    @property
+    def position_names(self) -> tuple[str, ...]:
+        """Names of the entries of q, ``("x", "y", "ψ", "θ1", …)``."""
+        return ("x", "y", "ψ") + tuple(f"θ{i + 1}" for i in range(self.num_arm_joints))
+
+    def home_q(self) -> np.ndarray:
+        """q at the origin of W with the arm at ``home_arm_angles``."""
+        return np.concatenate([np.zeros(3), self.description.home_arm_angles])
+
+    def platform_map(self, q: np.ndarray) -> np.ndarray:
+        """N(q) (num_q × num_v) with ``v_plant = N(q) v``: the planar joint's
+        ``[ẋ, ẏ, ψ̇]`` (W) and the joint rates from the robot's v.
+
+        Differential: ``ẋ = u cos ψ, ẏ = u sin ψ, ψ̇ = ω``. Omnidirectional:
+        ``ẋ = u cos ψ − v_y sin ψ, ẏ = u sin ψ + v_y cos ψ, ψ̇ = ω``.
+        """
+        c, s = np.cos(float(q[2])), np.sin(float(q[2]))
+        n = np.zeros((self.num_q, self.num_v))
+        n[0, 0], n[1, 0] = c, s
+        if self.holonomic:
+            n[0, 1], n[1, 1] = -s, c
+        n[2, self.num_platform_v - 1] = 1.0
+        n[3:, self.num_platform_v :] = np.eye(self.num_arm_joints)
+        return n
+
+    def platform_velocity(self, q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
+        """The robot's v from the plant's velocities ``[ẋ, ẏ, ψ̇, θ̇…]`` (what odometry
+        and encoders measure): the inverse of :meth:`platform_map` on its range."""
+        c, s = np.cos(float(q[2])), np.sin(float(q[2]))
+        xd, yd, wd = float(v_plant[0]), float(v_plant[1]), float(v_plant[2])
+        platform = [c * xd + s * yd, -s * xd + c * yd, wd] if self.holonomic else [c * xd + s * yd, wd]
+        return np.concatenate([platform, np.asarray(v_plant[3:], dtype=float)])
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, {self.kind}, n={self.num_arm_joints})"
+
+
+def robot_path(name: str) -> Path:
+    """The description file of the robot ``name`` (or a path to a ``.yaml``)."""
+    candidate = Path(name)
+    if candidate.suffix in (".yaml", ".yml"):
+        if not candidate.is_file():
+            raise FileNotFoundError(f"robot description not found: {candidate}")
+        return candidate
+    path = ROBOTS_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"unknown robot {name!r}; known robots: {available_robots()}")
+    return path
+
+
+def available_robots() -> list[str]:
+    """Names of the robots shipped with the toolkit."""
+    return sorted(p.stem for p in ROBOTS_DIR.glob("*.yaml"))
+
+
+@functools.cache
+def load_robot(name: str = DEFAULT_ROBOT) -> Robot:
+    """The robot ``name`` (cached: its file is read once).
+
+    Raises
+    ------
+    FileNotFoundError
+        Unknown robot (the message lists the known ones).
+    ValueError
+        A bad field, named with the file.
+    """
+    path = robot_path(name)
+    try:
+        description = yaml_load_typed(schema=RobotDescription, filename=str(path))
+    except (RuntimeError, ValueError, TypeError) as err:
+        raise ValueError(f"{path}: {' '.join(str(err).split())}") from None
+    if description.name != path.stem:
+        raise ValueError(f"{path}: name must be the file's stem {path.stem!r}, got {description.name!r}")
+    description.validate(str(path))
+    return Robot(description)
+
+
+def as_robot(robot: "Robot | str | None") -> Robot:
+    """``robot`` itself, the robot of that name, or the default robot for None."""
+    if robot is None:
+        return load_robot(DEFAULT_ROBOT)
+    if isinstance(robot, Robot):
+        return robot
+    return load_robot(robot)
