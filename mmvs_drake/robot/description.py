@@ -191,7 +191,9 @@ class RobotDescription:
             )
         for name in ("platform_velocity_limits", "platform_effort_limits"):
             require_positive_diagonal(f"{prefix}: {name}", getattr(self, name), p)
-        require_positive_diagonal(f"{prefix}: acceleration_limits", self.acceleration_limits, p + n)
+        require_positive_diagonal(
+            f"{prefix}: acceleration_limits", self.acceleration_limits, p + n
+        )
         if not 1.0 <= self.no_load_speed_ratio <= 1.05:
             raise ValueError(
                 f"{prefix}: no_load_speed_ratio must be in [1, 1.05], "
@@ -227,7 +229,9 @@ class RobotDescription:
             require_size(f"{prefix}: omni_resistance.coulomb", self.omni_resistance.coulomb, p)
         k = self.defaults.kinematic
         for name in ("W", "D", "L_D"):
-            require_positive_diagonal(f"{prefix}: defaults.kinematic.{name}", getattr(k, name), p + n)
+            require_positive_diagonal(
+                f"{prefix}: defaults.kinematic.{name}", getattr(k, name), p + n
+            )
         require_positive_diagonal(f"{prefix}: defaults.kinematic.k_v", k.k_v, n)
         a = self.defaults.adaptive
         for name in ("H", "K_v", "L_v"):
@@ -305,7 +309,9 @@ class Robot:
         and encoders measure): the inverse of :meth:`platform_map` on its range."""
         c, s = np.cos(float(q[2])), np.sin(float(q[2]))
         xd, yd, wd = float(v_plant[0]), float(v_plant[1]), float(v_plant[2])
-        platform = [c * xd + s * yd, -s * xd + c * yd, wd] if self.holonomic else [c * xd + s * yd, wd]
+        platform = (
+            [c * xd + s * yd, -s * xd + c * yd, wd] if self.holonomic else [c * xd + s * yd, wd]
+        )
         return np.concatenate([platform, np.asarray(v_plant[3:], dtype=float)])
 
     def __repr__(self) -> str:
@@ -347,7 +353,9 @@ def load_robot(name: str = DEFAULT_ROBOT) -> Robot:
     except (RuntimeError, ValueError, TypeError) as err:
         raise ValueError(f"{path}: {' '.join(str(err).split())}") from None
     if description.name != path.stem:
-        raise ValueError(f"{path}: name must be the file's stem {path.stem!r}, got {description.name!r}")
+        raise ValueError(
+            f"{path}: name must be the file's stem {path.stem!r}, got {description.name!r}"
+        )
     description.validate(str(path))
     return Robot(description)
 

@@ -1,7 +1,7 @@
-"""The robot's limits, given once: its description (``models/mobile_manipulator.yaml``)
-and its model file (the arm's joint limits in ``mobile_manipulator.sdf``).
+"""The robot's limits, given once: its description (``models/robots/<name>.yaml``)
+and its model file (the arm's joint limits, e.g. in ``mobile_manipulator.sdf``).
 
-Every block that bounds a command or a state reads :func:`robot_limits`; no other
+Every block that bounds a command or a state reads :func:`robot_limits` of its robot; no other
 module holds a limit of the robot. :func:`joint_rate_clamp` is the law both
 plants' joint servos use to stop at the position limits; :func:`check_payload`
 refuses a payload above a body's rating.
@@ -19,70 +19,16 @@ The description rates the camera link at 0.5 kg (θ2 limits).
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlant
 
-from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_V
-from mmvs_drake.robot.models import MODELS_DIR, ROBOT_JOINTS, add_mobile_manipulator
-
-#: The robot's description file, in the models package.
-ROBOT_DESCRIPTION = "mobile_manipulator.yaml"
-
-#: Bodies that may carry a payload, as keys of ``payload_rating_kg``.
-PAYLOAD_BODIES = ("camera_link", "platform")
+from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.models import add_mobile_manipulator
 
 #: Standard gravity, m/s² (Drake's default).
 GRAVITY_M_S2 = 9.81
-
-
-@dataclass
-class RobotDescription:
-    """What the model file does not hold (``models/mobile_manipulator.yaml``).
-
-    Attributes
-    ----------
-    model : ``package://`` URL of the model file.
-    platform_velocity_limits : ``[|u| (m/s), |ω| (rad/s)]`` of the platform.
-    platform_effort_limits : ``[F_u (N), τ_ω (N·m)]``, the platform drive's stall efforts.
-    no_load_speed_ratio : no-load speed of each drive channel / its velocity limit.
-    payload_rating_kg : rated payload (kg) of each body of :data:`PAYLOAD_BODIES`.
-    acceleration_limits : ``[|u̇| (m/s²), |ω̇|, |θ̈1..3| (rad/s²)]`` of the velocity
-        references the robot accepts.
-    """
-
-    model: str = ""
-    platform_velocity_limits: list[float] = field(default_factory=lambda: [0.0, 0.0])
-    platform_effort_limits: list[float] = field(default_factory=lambda: [0.0, 0.0])
-    no_load_speed_ratio: float = 0.0
-    payload_rating_kg: dict[str, float] = field(default_factory=dict)
-    acceleration_limits: list[float] = field(default_factory=list)
-
-    def validate(self, prefix: str = "robot_description") -> None:
-        """Raise ``ValueError`` naming the field."""
-        for name in ("platform_velocity_limits", "platform_effort_limits"):
-            values = np.asarray(getattr(self, name), dtype=float)
-            if values.shape != (2,) or not np.all(values > 0):
-                raise ValueError(f"{prefix}.{name} must be 2 values > 0, got {list(values)}")
-        accel = np.asarray(self.acceleration_limits, dtype=float)
-        if accel.shape != (NUM_V,) or not np.all(accel > 0):
-            raise ValueError(
-                f"{prefix}.acceleration_limits must be {NUM_V} values > 0, got {list(accel)}"
-            )
-        if not 1.0 <= self.no_load_speed_ratio <= 1.05:
-            raise ValueError(
-                f"{prefix}.no_load_speed_ratio must be in [1, 1.05], "
-                f"got {self.no_load_speed_ratio!r}"
-            )
-        if sorted(self.payload_rating_kg) != sorted(PAYLOAD_BODIES) or not all(
-            m >= 0 for m in self.payload_rating_kg.values()
-        ):
-            raise ValueError(
-                f"{prefix}.payload_rating_kg must give a mass >= 0 for each of "
-                f"{list(PAYLOAD_BODIES)}, got {self.payload_rating_kg!r}"
-            )
 
 
 @dataclass(frozen=True)
@@ -91,15 +37,15 @@ class RobotLimits:
 
     Attributes
     ----------
-    velocity : (5) bounds of ``|v| = |[u, ω, θ̇1, θ̇2, θ̇3]|`` (m/s, rad/s): the
-        platform's from the description, the joints' from the model file.
-    joint_lower_rad, joint_upper_rad : (3) position limits of θ1..θ3 (rad).
-    joint_effort_Nm : (3) effort limits of the arm's joints (N·m), the model file's.
-    platform_effort : (2) ``[F_u (N), τ_ω (N·m)]`` stall efforts, the description's.
-    no_load_speed : (5) speeds (m/s, rad/s) at which each channel's available
+    velocity : (num_v) bounds of ``|v|`` (m/s, rad/s): the platform's from the
+        description, the joints' from the model file.
+    joint_lower_rad, joint_upper_rad : (n) position limits of θ1..θn (rad).
+    joint_effort_Nm : (n) effort limits of the arm's joints (N·m), the model file's.
+    platform_effort : (2 or 3) stall efforts of the platform's drive, the description's.
+    no_load_speed : (num_v) speeds (m/s, rad/s) at which each channel's available
         effort falls to 0: ``no_load_speed_ratio × velocity``.
-    payload_rating_kg : rated payload of each body of :data:`PAYLOAD_BODIES` (kg).
-    acceleration : (5) bounds of the rate of change of the velocity references
+    payload_rating_kg : rated payload of the camera body and the platform body (kg).
+    acceleration : (num_v) bounds of the rate of change of the velocity references
         (m/s², rad/s²), the description's.
     """
 
@@ -114,39 +60,42 @@ class RobotLimits:
 
     @property
     def effort(self) -> np.ndarray:
-        """Stall efforts (5) in the order of v: ``[F_u (N), τ_ω, τ1, τ2, τ3 (N·m)]``."""
+        """Stall efforts (num_v) in the order of v: the platform's (N, N·m), then τ1..τn (N·m)."""
         return np.concatenate([self.platform_effort, self.joint_effort_Nm])
 
 
-def load_robot_description() -> RobotDescription:
-    """The robot's description, read with ``yaml_load_typed`` and validated."""
-    path = MODELS_DIR / ROBOT_DESCRIPTION
-    if not path.is_file():
-        raise FileNotFoundError(f"robot description not found: {path}")
-    description = yaml_load_typed(schema=RobotDescription, filename=str(path))
-    description.validate(str(path))
-    return description
+def _arm_joints(plant: MultibodyPlant, instance, robot: Robot) -> list:
+    return [plant.GetJointByName(name, instance) for name in robot.arm_joints]
+
+
+def robot_limits(robot: Robot | str | None = None) -> RobotLimits:
+    """The limits of ``robot`` (default: the default robot), read once per robot."""
+    return _robot_limits(as_robot(robot).name)
 
 
 @functools.cache
-def robot_limits() -> RobotLimits:
-    """The limits of the robot (cached: the files are read once)."""
-    description = load_robot_description()
+def _robot_limits(name: str) -> RobotLimits:
+    robot = as_robot(name)
+    description = robot.description
     plant = MultibodyPlant(0.0)
-    instance = add_mobile_manipulator(plant)
+    instance = add_mobile_manipulator(plant, robot)
     plant.Finalize()
-    joints = [plant.GetJointByName(name, instance) for name in ROBOT_JOINTS]
+    joints = _arm_joints(plant, instance, robot)
     lower = np.array([j.position_lower_limits()[0] for j in joints])
     upper = np.array([j.position_upper_limits()[0] for j in joints])
     rate = np.array([j.velocity_upper_limits()[0] for j in joints])
     effort = np.array(
-        [plant.GetJointActuatorByName(name, instance).effort_limit() for name in ROBOT_JOINTS]
+        [plant.GetJointActuatorByName(name, instance).effort_limit() for name in robot.arm_joints]
     )
+    where = f"{description.model} (robot {robot.name!r})"
+    for label, values in (("velocity", rate), ("effort", effort)):
+        if not np.all(np.isfinite(values) & (values > 0)):
+            raise ValueError(
+                f"{where}: the arm joints' {label} limits must be finite and > 0, got {values}"
+            )
+    if not np.all(np.isfinite(lower) & np.isfinite(upper) & (lower < upper)):
+        raise ValueError(f"{where}: the arm joints' position limits must be finite, lower < upper")
     velocity = np.concatenate([description.platform_velocity_limits, rate])
-    if velocity.shape != (NUM_V,) or lower.shape != (NUM_ARM_JOINTS,):
-        raise ValueError(f"the robot model must have {NUM_ARM_JOINTS} arm joints")
-    if not np.all(np.isfinite(effort) & (effort > 0)):
-        raise ValueError(f"the robot model's joint efforts must be finite and > 0, got {effort}")
     for array in (velocity, lower, upper, effort):
         array.setflags(write=False)  # shared by every block: read-only
     return RobotLimits(
@@ -174,7 +123,7 @@ def joint_rate_clamp(
     upper: np.ndarray,
     gain: float,
 ) -> np.ndarray:
-    """Joint rate references (3, rad/s) that stop each joint at its position limits.
+    """Joint rate references (n, rad/s) that stop each joint at its position limits.
 
     ``clip(θ̇_ref, k·(θ_lower − θ), k·(θ_upper − θ))``: a joint at distance d
     (rad) from a limit moves towards it at most at k·d (k = ``gain``, 1/s), so
@@ -186,53 +135,59 @@ def joint_rate_clamp(
     return np.clip(rate_ref, gain * (lower - theta), gain * (upper - theta))
 
 
-def check_payload(mass_kg: float, body: str) -> float:
+def check_payload(mass_kg: float, body: str, robot: Robot | str | None = None) -> float:
     """Return ``mass_kg`` if ``body`` may carry it; raise ``ValueError`` above its rating.
 
     Parameters
     ----------
     mass_kg : payload added to ``body`` (kg), ≥ 0.
-    body : one of :data:`PAYLOAD_BODIES` (``"camera_link"``, ``"platform"``).
+    body : a key of the robot's ``payload_rating_kg`` (its camera body or its platform body).
     """
-    if body not in PAYLOAD_BODIES:
-        raise ValueError(f"payload body must be one of {list(PAYLOAD_BODIES)}, got {body!r}")
+    robot = as_robot(robot)
+    ratings = robot_limits(robot).payload_rating_kg
+    if body not in ratings:
+        raise ValueError(f"payload body must be one of {sorted(ratings)}, got {body!r}")
     mass = float(mass_kg)
     if not np.isfinite(mass) or mass < 0:
         raise ValueError(f"payload on {body} must be a finite mass >= 0 (kg), got {mass_kg!r}")
-    rating = robot_limits().payload_rating_kg[body]
+    rating = ratings[body]
     if mass > rating:
         raise ValueError(
             f"payload of {mass:g} kg on {body} exceeds its rating of {rating:g} kg "
-            f"(models/{ROBOT_DESCRIPTION}: payload_rating_kg.{body})"
+            f"(models/robots/{robot.name}.yaml: payload_rating_kg.{body})"
         )
     return mass
 
 
-def static_joint_torques_Nm(theta: np.ndarray, payload_kg: float = 0.0) -> np.ndarray:
-    """Joint torques (3, N·m) that hold the arm still at ``theta`` (3, rad) against gravity.
+def static_joint_torques_Nm(
+    theta: np.ndarray, payload_kg: float = 0.0, robot: Robot | str | None = None
+) -> np.ndarray:
+    """Joint torques (n, N·m) that hold the arm still at ``theta`` (n, rad) against gravity.
 
-    ``payload_kg`` is a point mass at the camera link's origin. Computed with the
-    model's MultibodyPlant (its masses, gravity along −z of W).
+    ``payload_kg`` is a point mass at the origin of the robot's camera body. Computed
+    with the model's MultibodyPlant (its masses, gravity along −z of W).
     """
+    robot = as_robot(robot)
     plant = MultibodyPlant(0.0)
-    instance = add_mobile_manipulator(plant)
+    instance = add_mobile_manipulator(plant, robot)
     plant.Finalize()
     context = plant.CreateDefaultContext()
     q = np.zeros(plant.num_positions())
-    joints = [plant.GetJointByName(name, instance) for name in ROBOT_JOINTS]
+    joints = _arm_joints(plant, instance, robot)
     for joint, angle in zip(joints, theta, strict=True):
         q[joint.position_start()] = angle
     plant.SetPositions(context, q)
     gravity = plant.CalcGravityGeneralizedForces(context)
     holding = -np.array([gravity[j.velocity_start()] for j in joints])
     if payload_kg:
-        holding += payload_kg * _payload_lever(plant, context, joints)
+        body = plant.GetFrameByName(robot.description.camera_body, instance)
+        holding += payload_kg * _payload_lever(body, context, joints)
     return holding
 
 
-def _payload_lever(plant: MultibodyPlant, context, joints: list) -> np.ndarray:
-    """Holding torque per kg at the camera link's origin (3, N·m/kg): ``−a·(r × m g)``."""
-    p_payload = plant.GetFrameByName("camera_link").CalcPoseInWorld(context).translation()
+def _payload_lever(frame, context, joints: list) -> np.ndarray:
+    """Holding torque per kg at ``frame``'s origin (n, N·m/kg): ``−a·(r × m g)``."""
+    p_payload = frame.CalcPoseInWorld(context).translation()
     weight = np.array([0.0, 0.0, -GRAVITY_M_S2])
     out = np.empty(len(joints))
     for k, joint in enumerate(joints):
@@ -242,18 +197,22 @@ def _payload_lever(plant: MultibodyPlant, context, joints: list) -> np.ndarray:
     return out
 
 
-def arm_payload_capacity_kg(margin: float = 2.0) -> tuple[float, str]:
-    """Largest point mass (kg) at the camera link the arm holds at its worst pose, and the joint.
+def arm_payload_capacity_kg(
+    margin: float = 2.0, robot: Robot | str | None = None
+) -> tuple[float, str]:
+    """Largest point mass (kg) at the camera body the arm holds at its worst pose, and the joint.
 
-    Worst pose: stretched horizontally (θ = 0). Each joint's static torque must
-    stay within ``effort / margin``. Returns ``(capacity, limiting joint name)``.
+    Worst pose: stretched horizontally (θ = 0 for arms whose zero pose is stretched).
+    Each joint's static torque must stay within ``effort / margin``. Returns
+    ``(capacity, limiting joint name)``.
     """
-    effort = robot_limits().joint_effort_Nm
-    theta = np.zeros(NUM_ARM_JOINTS)
-    arm = static_joint_torques_Nm(theta)
-    per_kg = static_joint_torques_Nm(theta, 1.0) - arm
+    robot = as_robot(robot)
+    effort = robot_limits(robot).joint_effort_Nm
+    theta = np.zeros(robot.num_arm_joints)
+    arm = static_joint_torques_Nm(theta, robot=robot)
+    per_kg = static_joint_torques_Nm(theta, 1.0, robot=robot) - arm
     loaded = np.abs(per_kg) > 1e-9
-    capacity = np.full(NUM_ARM_JOINTS, np.inf)
+    capacity = np.full(robot.num_arm_joints, np.inf)
     capacity[loaded] = (effort[loaded] / margin - np.abs(arm[loaded])) / np.abs(per_kg[loaded])
     k = int(np.argmin(capacity))
-    return float(capacity[k]), ROBOT_JOINTS[k]
+    return float(capacity[k]), robot.arm_joints[k]

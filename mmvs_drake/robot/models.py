@@ -47,12 +47,8 @@ def _default_models_dir() -> Path:
 #: files); ``MMVS_MODELS_DIR`` overrides it with another such folder.
 MODELS_DIR = Path(os.environ.get("MMVS_MODELS_DIR") or _default_models_dir())
 
-ROBOT_MODEL = "mobile_manipulator.sdf"
 TARGET_MODEL = "target.sdf"
 FLOOR_MODEL = "floor.sdf"
-#: Platform parameters χ identified on the multibody robot (written by
-#: ``python -m mmvs_drake.robot.identification``).
-ROBOT_CHI_FILE = "mobile_manipulator_chi.yaml"
 
 #: Diffuse colour (RGBA, 0..1) of the obstacles.
 OBSTACLE_COLOR_RGBA = (0.95, 0.6, 0.1, 1.0)
@@ -69,9 +65,6 @@ MARKER_RADIUS_M = 0.03
 MARKER_COLORS_RGB = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
 #: Names of the marker bodies in the target model, marker 1 first.
 MARKER_BODIES = ("marker_1", "marker_2")
-
-ROBOT_JOINTS = ("theta1", "theta2", "theta3")
-CAMERA_FRAME = "camera"
 
 
 def model_url(name: str) -> str:
@@ -154,16 +147,60 @@ def _add_planar_base(plant: MultibodyPlant, instance: ModelInstanceIndex, body: 
     return plant.AddJoint(joint)
 
 
-def add_mobile_manipulator(plant: MultibodyPlant) -> ModelInstanceIndex:
-    """Adds the robot and the planar joint ``platform_planar`` world→``platform``.
+def add_mobile_manipulator(plant: MultibodyPlant, robot=None) -> ModelInstanceIndex:
+    """Adds the robot (a :class:`~mmvs_drake.robot.description.Robot` or its name; None:
+    the default robot) and the planar joint ``platform_planar`` world → its platform body.
 
     The generalized positions of the returned instance are, in this order,
-    ``[x, y, ψ, θ1, θ2, θ3]`` (the planar joint first), and the generalized
-    velocities ``[ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]`` with ẋ, ẏ in W.
+    ``[x, y, ψ, θ1 … θn]`` (the planar joint first, then the arm's joints as the
+    description lists them), and the generalized velocities ``[ẋ, ẏ, ψ̇, θ̇1 … θ̇n]``
+    with ẋ, ẏ in W.
+
+    Raises
+    ------
+    ValueError
+        If the model's joints are not, in order, the planar joint and the
+        description's arm joints (the message names the model and the joints).
     """
-    instance = _add_model_file(plant, ROBOT_MODEL)
-    _add_planar_base(plant, instance, "platform", "platform_planar")
+    from mmvs_drake.robot.description import as_robot  # the description imports this module
+
+    robot = as_robot(robot)
+    url = robot.description.model
+    resolve_url(url)  # FileNotFoundError naming the URL and path, before the parser.
+    (instance,) = make_parser(plant).AddModels(url=url)
+    _add_planar_base(plant, instance, robot.description.platform_body, "platform_planar")
+    _check_robot_coordinates(plant, instance, robot)
     return instance
+
+
+def _check_robot_coordinates(plant: MultibodyPlant, instance, robot) -> None:
+    """The robot must move by the planar joint and its arm joints only (the others welded);
+    the order of q (the arm's joints base to tip) is checked once the plant is finalized
+    (:func:`check_robot_positions`)."""
+    moving = {
+        plant.get_joint(i).name()
+        for i in plant.GetJointIndices(instance)
+        if plant.get_joint(i).type_name() != "weld"
+    }
+    expected = {"platform_planar", *robot.arm_joints}
+    if moving != expected:
+        raise ValueError(
+            f"{robot.description.model}: the robot {robot.name!r} must move by the planar "
+            f"joint and its arm_joints {list(robot.arm_joints)} only; the model's moving joints "
+            f"are {sorted(moving)} (make the others fixed, or list them in arm_joints)"
+        )
+
+
+def check_robot_positions(plant: MultibodyPlant, instance, robot) -> None:
+    """After ``Finalize``: q of ``instance`` is ``[x, y, ψ, θ1 … θn]`` in the description's order."""
+    starts = [plant.GetJointByName(name, instance).position_start() for name in robot.arm_joints]
+    planar = plant.GetJointByName("platform_planar", instance).position_start()
+    offsets = [s - planar for s in starts]
+    if offsets != list(range(3, 3 + robot.num_arm_joints)):
+        raise ValueError(
+            f"{robot.description.model}: arm_joints {list(robot.arm_joints)} must be listed base "
+            f"to tip (their positions are at offsets {offsets} after the planar joint)"
+        )
 
 
 def add_target(plant: MultibodyPlant) -> ModelInstanceIndex:
