@@ -180,6 +180,7 @@ no output depends on an input directly (no algebraic loop with the plant).
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time.
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -194,9 +195,9 @@ from mmvs_drake.checks import (
     require_positive,
     require_positive_diagonal,
 )
-from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_V
+from mmvs_drake.robot.description import Robot, as_robot
 from mmvs_drake.robot.limits import robot_limits
-from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, martins_control_regressor
+from mmvs_drake.robot.martins import martins_control_regressor
 
 #: The compensator's modes (see the module docstring), listed once for the CLI and ablations.
 MODES = ("adaptive", "fixed", "none")
@@ -204,43 +205,85 @@ ADAPTATIONS = ("platform", "full")
 DISCRETIZATIONS = ("zoh", "midpoint")
 
 
-def num_channels(adaptation: str) -> int:
-    """Number of compensated velocity channels: 2 (``platform``) or 5 (``full``)."""
+def num_channels(adaptation: str, robot: Robot | str | None = None) -> int:
+    """Number of compensated velocity channels: the platform's (2 for a differential
+    drive, 3 omnidirectional; ``platform``) or all of v (``full``)."""
     require_in("adaptation", adaptation, ADAPTATIONS)
-    return 2 if adaptation == "platform" else NUM_V
+    robot = as_robot(robot)
+    return robot.num_platform_v if adaptation == "platform" else robot.num_v
 
 
-def num_parameters(adaptation: str) -> int:
-    """Number l of adapted parameters: 6 (``platform``) or 12 (``full``)."""
+def num_platform_parameters(robot: Robot | str | None = None) -> int:
+    """Size of the platform's χ: 6 (Martins, differential) or the omnidirectional model's."""
+    robot = as_robot(robot)
+    if not robot.holonomic:
+        return 6
+    from mmvs_drake.robot.omni import NUM_OMNI_PARAMETERS
+
+    return NUM_OMNI_PARAMETERS
+
+
+def num_parameters(adaptation: str, robot: Robot | str | None = None) -> int:
+    """Number l of adapted parameters: the platform's (``platform``; 6 for Martins), and
+    2 per arm joint more (``full``; 12 for the paper's robot)."""
     require_in("adaptation", adaptation, ADAPTATIONS)
-    return 6 if adaptation == "platform" else 6 + 2 * NUM_ARM_JOINTS
+    robot = as_robot(robot)
+    p = num_platform_parameters(robot)
+    return p if adaptation == "platform" else p + 2 * robot.num_arm_joints
 
 
 def full_chi(chi_platform, joint_time_constants_s) -> np.ndarray:
-    """χ (12,) of the ``full`` adaptation for first-order joint servos.
+    """χ of the ``full`` adaptation for first-order joint servos.
 
-    ``[θ1 … θ6, a_1, b_1, a_2, b_2, a_3, b_3]`` with ``a_i = τ_i`` (s) and
-    ``b_i = 1``.
+    ``[χ_platform, a_1, b_1, …, a_n, b_n]`` with ``a_i = τ_i`` (s) and ``b_i = 1``
+    (12 entries for the paper's robot).
     """
-    chi_platform = np.asarray(chi_platform, dtype=float).reshape(6)
-    tau = np.asarray(joint_time_constants_s, dtype=float).reshape(NUM_ARM_JOINTS)
-    joints = np.column_stack([tau, np.ones(NUM_ARM_JOINTS)]).reshape(-1)
+    chi_platform = np.asarray(chi_platform, dtype=float).reshape(-1)
+    tau = np.asarray(joint_time_constants_s, dtype=float).reshape(-1)
+    joints = np.column_stack([tau, np.ones(tau.size)]).reshape(-1)
     return np.concatenate([chi_platform, joints])
 
 
-def inertia_matrix(chi: np.ndarray, adaptation: str) -> np.ndarray:
+def _platform_inertias(robot: Robot) -> np.ndarray:
+    """Indices in χ of the platform's inertia terms (the diagonal of its M̄)."""
+    if not robot.holonomic:
+        return np.array([0, 1])
+    from mmvs_drake.robot.omni import OMNI_INERTIA_INDICES
+
+    return np.asarray(OMNI_INERTIA_INDICES)
+
+
+def inertia_matrix(
+    chi: np.ndarray, adaptation: str, robot: Robot | str | None = None
+) -> np.ndarray:
     """M̄ of eq. (2) for the compensated channels, from a parameter vector χ.
 
-    ``platform``: diag(θ1, θ2); ``full``: diag(θ1, θ2, a_1, a_2, a_3).
+    ``platform``: diag(θ1, θ2) (Martins); ``full``: diag(θ1, θ2, a_1, …, a_n).
     """
-    chi = np.asarray(chi, dtype=float).reshape(num_parameters(adaptation))
+    robot = as_robot(robot)
+    chi = np.asarray(chi, dtype=float).reshape(num_parameters(adaptation, robot))
+    platform = chi[_platform_inertias(robot)]
     if adaptation == "platform":
-        return np.diag(chi[:2])
-    return np.diag(np.concatenate([chi[:2], chi[6::2]]))
+        return np.diag(platform)
+    return np.diag(np.concatenate([platform, chi[num_platform_parameters(robot) :: 2]]))
+
+
+def platform_control_regressor(robot: Robot, sigma, v, v_c) -> np.ndarray:
+    """Φ of the platform's channels: Martins' (differential) or the omnidirectional
+    model's (:mod:`mmvs_drake.robot.omni`)."""
+    if not robot.holonomic:
+        return martins_control_regressor(sigma[:2], v[:2], v_c[:2])
+    from mmvs_drake.robot.omni import omni_control_regressor
+
+    return omni_control_regressor(sigma[:3], v[:3], v_c[:3])
 
 
 def control_regressor(
-    sigma: np.ndarray, v: np.ndarray, v_c: np.ndarray, adaptation: str
+    sigma: np.ndarray,
+    v: np.ndarray,
+    v_c: np.ndarray,
+    adaptation: str,
+    robot: Robot | str | None = None,
 ) -> np.ndarray:
     """Regressor Φ of the control law (16)/(18): ``v_ref = Φ χ̂`` on the compensated channels.
 
@@ -254,23 +297,25 @@ def control_regressor(
         (Φ is 5×12; row 2+i has ``σ_{2+i}`` in column 6+2i and ``θ̇_c,i`` in
         column 7+2i).
     """
-    n = num_channels(adaptation)
+    robot = as_robot(robot)
+    n, p = num_channels(adaptation, robot), robot.num_platform_v
     sigma = np.asarray(sigma, dtype=float).reshape(-1)
     v = np.asarray(v, dtype=float).reshape(-1)
     v_c = np.asarray(v_c, dtype=float).reshape(-1)
-    if sigma.size < n or v_c.size < n or v.size < 2:
+    if sigma.size < n or v_c.size < n or v.size < p:
         raise ValueError(
             f"control_regressor({adaptation!r}) needs sigma and v_c with ≥ {n} entries and v "
-            f"with ≥ 2, got {sigma.size}, {v_c.size}, {v.size}"
+            f"with ≥ {p}, got {sigma.size}, {v_c.size}, {v.size}"
         )
-    platform = martins_control_regressor(sigma[:2], v[:2], v_c[:2])
+    platform = platform_control_regressor(robot, sigma, v, v_c)
     if adaptation == "platform":
         return platform
-    phi = np.zeros((NUM_V, num_parameters("full")))
-    phi[:2, :6] = platform
-    for i in range(NUM_ARM_JOINTS):
-        phi[2 + i, 6 + 2 * i] = sigma[2 + i]
-        phi[2 + i, 7 + 2 * i] = v_c[2 + i]
+    l_p = platform.shape[1]
+    phi = np.zeros((robot.num_v, num_parameters("full", robot)))
+    phi[:p, :l_p] = platform
+    for i in range(robot.num_arm_joints):
+        phi[p + i, l_p + 2 * i] = sigma[p + i]
+        phi[p + i, l_p + 1 + 2 * i] = v_c[p + i]
     return phi
 
 
@@ -305,24 +350,32 @@ def update_rate(
     )
 
 
-def parameter_channels(adaptation: str) -> np.ndarray:
+def parameter_channels(adaptation: str, robot: Robot | str | None = None) -> np.ndarray:
     """Channel (row of Φ) of each parameter of χ: the rows of Φ use disjoint columns.
 
     ``platform``: ``[0, 1, 0, 0, 1, 1]`` (u: θ1, θ3, θ4; ω: θ2, θ5, θ6);
     ``full``: the same followed by ``[2, 2, 3, 3, 4, 4]`` (joint i: a_i, b_i).
     """
-    platform = np.array([0, 1, 0, 0, 1, 1])
-    if num_channels(adaptation) == 2:
+    robot = as_robot(robot)
+    if robot.holonomic:
+        from mmvs_drake.robot.omni import OMNI_PARAMETER_CHANNELS
+
+        platform = np.asarray(OMNI_PARAMETER_CHANNELS)
+    else:
+        platform = np.array([0, 1, 0, 0, 1, 1])
+    if adaptation == "platform":
         return platform
-    return np.concatenate([platform, np.repeat(np.arange(2, NUM_V), 2)])
+    return np.concatenate([platform, np.repeat(np.arange(robot.num_platform_v, robot.num_v), 2)])
 
 
-def inertia_indices(adaptation: str) -> np.ndarray:
-    """Indices in χ of the diagonal of M̄ (θ1, θ2 [, a_1, a_2, a_3]), which must stay > 0."""
-    platform = np.array([0, 1])
-    if num_channels(adaptation) == 2:
+def inertia_indices(adaptation: str, robot: Robot | str | None = None) -> np.ndarray:
+    """Indices in χ of the diagonal of M̄ (θ1, θ2 [, a_1 … a_n]), which must stay > 0."""
+    robot = as_robot(robot)
+    platform = _platform_inertias(robot)
+    if adaptation == "platform":
         return platform
-    return np.concatenate([platform, 6 + 2 * np.arange(NUM_ARM_JOINTS)])
+    l_p = num_platform_parameters(robot)
+    return np.concatenate([platform, l_p + 2 * np.arange(robot.num_arm_joints)])
 
 
 def project_chi(chi: np.ndarray, chi_min: np.ndarray, chi_max: np.ndarray) -> np.ndarray:
@@ -348,13 +401,18 @@ def ramp_to_zero(v_ref: np.ndarray, deceleration: np.ndarray, T: float) -> np.nd
     return v_ref - np.clip(v_ref, -step, step)
 
 
-def default_chi_box(adaptation: str) -> tuple[list[float], list[float]]:
-    """The default box ``(chi_min, chi_max)`` of χ̂ (see :class:`AdaptiveParams`)."""
-    chi_min = [0.05, 0.05, -0.2, 0.5, -0.2, 0.5]
-    chi_max = [1.0, 1.0, 0.2, 2.0, 0.2, 2.0]
-    if num_channels(adaptation) == NUM_V:
-        chi_min += [0.005, 0.5] * NUM_ARM_JOINTS
-        chi_max += [1.0, 2.0] * NUM_ARM_JOINTS
+def default_chi_box(
+    adaptation: str, robot: Robot | str | None = None
+) -> tuple[list[float], list[float]]:
+    """The default box ``(chi_min, chi_max)`` of χ̂ (see :class:`AdaptiveParams`): the
+    platform's from the robot's description (``defaults.adaptive``), and for ``full``
+    a_i in [0.005, 1.0] s, b_i in [0.5, 2.0] per joint."""
+    robot = as_robot(robot)
+    defaults = robot.description.defaults.adaptive
+    chi_min, chi_max = list(defaults.chi_min), list(defaults.chi_max)
+    if adaptation == "full":
+        chi_min += [0.005, 0.5] * robot.num_arm_joints
+        chi_max += [1.0, 2.0] * robot.num_arm_joints
     return chi_min, chi_max
 
 
@@ -457,31 +515,70 @@ class AdaptiveParams:
 
     mode: str = "adaptive"
     adaptation: str = "platform"
-    chi_hat0: list[float] = field(default_factory=lambda: _default_list(CHI_P3DX_WITHOUT_LASER))
-    gamma_inv: list[float] = field(default_factory=lambda: [1.0] * 6)
-    Gamma: list[float] = field(default_factory=lambda: [1e-3] * 6)
-    H: list[float] = field(default_factory=lambda: [33.4, 16.7])
-    K_v: list[float] = field(default_factory=lambda: [4.0, 4.0])
-    L_v: list[float] = field(default_factory=lambda: [1.0, 2.0])
+    chi_hat0: list[float] = field(default_factory=list)
+    gamma_inv: list[float] = field(default_factory=list)
+    Gamma: list[float] = field(default_factory=list)
+    H: list[float] = field(default_factory=list)
+    K_v: list[float] = field(default_factory=list)
+    L_v: list[float] = field(default_factory=list)
     rate_hz: float = 30.0
     offset_s: float = 0.0
     reference_filter_s: float = 0.0
     discretization: str = "zoh"
-    chi_min: list[float] = field(default_factory=lambda: default_chi_box("platform")[0])
-    chi_max: list[float] = field(default_factory=lambda: default_chi_box("platform")[1])
-    hold_deceleration: list[float] = field(default_factory=lambda: [0.5, 1.5, 2.0, 2.0, 2.0])
+    chi_min: list[float] = field(default_factory=list)
+    chi_max: list[float] = field(default_factory=list)
+    hold_deceleration: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self, prefix: str = "adaptive") -> None:
-        """Raise ``ValueError`` naming the field of a wrong mode, size or gain."""
+    #: The fields sized by the robot; empty means "the robot's" (:meth:`for_robot`).
+    ROBOT_SIZED = ("chi_hat0", "gamma_inv", "Gamma", "H", "K_v", "L_v", "chi_min", "chi_max",
+                   "hold_deceleration")  # fmt: skip
+
+    def for_robot(self, robot: Robot | str | None = None) -> "AdaptiveParams":
+        """A copy with every empty robot-sized field taken from the robot: the gains
+        and χ̂'s box from its description's ``defaults.adaptive`` (for the
+        ``platform`` adaptation; ``full`` needs its gains given, except the box),
+        χ̂(0) = the robot's reference χ (:func:`robot_reference_chi`)."""
+        robot = as_robot(robot)
+        defaults = robot.description.defaults.adaptive
+        values = {}
+        for name in ("gamma_inv", "Gamma", "H", "K_v", "L_v"):
+            if not len(getattr(self, name)) and self.adaptation == "platform":
+                values[name] = list(getattr(defaults, name))
+        if not len(self.hold_deceleration):
+            values["hold_deceleration"] = list(defaults.hold_deceleration)
+        box = default_chi_box(self.adaptation, robot)
+        for name, default in zip(("chi_min", "chi_max"), box, strict=True):
+            if not len(getattr(self, name)):
+                values[name] = default
+        if not len(self.chi_hat0):
+            values["chi_hat0"] = list(robot_reference_chi(robot, self.adaptation))
+        return dataclasses.replace(self, **values) if values else self
+
+    def require_complete(self, prefix: str = "adaptive", robot: Robot | str | None = None):
+        """Raise ``ValueError`` naming the first robot-sized field still empty."""
+        for name in self.ROBOT_SIZED:
+            if not len(getattr(self, name)):
+                raise ValueError(
+                    f"{prefix}.{name} must be given for adaptation {self.adaptation!r} on the "
+                    f"robot {as_robot(robot).name!r} (its description gives only the platform's)"
+                )
+        self.validate(prefix, robot)
+
+    def validate(self, prefix: str = "adaptive", robot: Robot | str | None = None) -> None:
+        """Raise ``ValueError`` naming the field of a wrong mode, size or gain.
+
+        Robot-sized fields may be empty ("the robot's", :meth:`for_robot`); given, they
+        must fit ``robot`` (None: the default robot)."""
         require_in(f"{prefix}.mode", self.mode, MODES)
         require_in(f"{prefix}.adaptation", self.adaptation, ADAPTATIONS)
         require_in(f"{prefix}.discretization", self.discretization, DISCRETIZATIONS)
-        n = num_channels(self.adaptation)
-        l = num_parameters(self.adaptation)
-        sizes = f" for adaptation {self.adaptation!r}"
+        robot = as_robot(robot)
+        n = num_channels(self.adaptation, robot)
+        l = num_parameters(self.adaptation, robot)
+        sizes = f" for adaptation {self.adaptation!r} on the robot {robot.name!r}"
         for name, values, size, check in (
             ("H", self.H, n, require_positive_diagonal),
             ("K_v", self.K_v, n, require_positive_diagonal),
@@ -489,30 +586,33 @@ class AdaptiveParams:
             ("gamma_inv", self.gamma_inv, l, require_positive_diagonal),
             ("Gamma", self.Gamma, l, require_nonnegative_diagonal),
         ):
-            if np.asarray(values).reshape(-1).size != size:
-                raise ValueError(
-                    f"{prefix}.{name} must have {size} entries{sizes}, "
-                    f"got {np.asarray(values).reshape(-1).size}"
-                )
+            given = np.asarray(values).reshape(-1).size
+            if given == 0:
+                continue  # the robot's (for_robot)
+            if given != size:
+                raise ValueError(f"{prefix}.{name} must have {size} entries{sizes}, got {given}")
             check(f"{prefix}.{name}", values, size)
         chi0 = np.asarray(self.chi_hat0, dtype=float).reshape(-1)
-        if chi0.size != l:
+        if chi0.size not in (0, l):
             raise ValueError(f"{prefix}.chi_hat0 must have {l} entries{sizes}, got {chi0.size}")
         if not np.all(np.isfinite(chi0)):
             raise ValueError(f"{prefix}.chi_hat0 must be finite, got {list(chi0)}")
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
         require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
         require_nonnegative(f"{prefix}.reference_filter_s", self.reference_filter_s)
-        require_positive_diagonal(f"{prefix}.hold_deceleration", self.hold_deceleration, NUM_V)
-        self._validate_box(prefix, chi0)
+        if len(self.hold_deceleration):
+            require_positive_diagonal(
+                f"{prefix}.hold_deceleration", self.hold_deceleration, robot.num_v
+            )
+        self._validate_box(prefix, chi0, robot, l, sizes)
 
-    def _validate_box(self, prefix: str, chi0: np.ndarray) -> None:
+    def _validate_box(self, prefix: str, chi0: np.ndarray, robot, l: int, sizes: str) -> None:
         """chi_min, chi_max: l finite entries, chi_min < chi_max, inertias > 0, χ̂(0) inside."""
-        l = num_parameters(self.adaptation)
-        sizes = f" for adaptation {self.adaptation!r}"
         box = {}
         for name in ("chi_min", "chi_max"):
             values = np.asarray(getattr(self, name), dtype=float).reshape(-1)
+            if values.size == 0:
+                return  # the robot's (for_robot)
             if values.size != l:
                 raise ValueError(
                     f"{prefix}.{name} must have {l} entries{sizes}, got {values.size}"
@@ -523,18 +623,37 @@ class AdaptiveParams:
         lo, hi = box["chi_min"], box["chi_max"]
         if np.any(lo >= hi):
             raise ValueError(f"{prefix}.chi_min must be < chi_max, got {list(lo)}, {list(hi)}")
-        inertia = inertia_indices(self.adaptation)
+        inertia = inertia_indices(self.adaptation, robot)
         if np.any(lo[inertia] <= 0):
             raise ValueError(
                 f"{prefix}.chi_min must be > 0 for the inertias (entries {list(inertia)}), "
                 f"got {list(lo[inertia])}"
             )
+        if chi0.size == 0:
+            return
         outside = (chi0 < lo) | (chi0 > hi)
         if np.any(outside):
             raise ValueError(
                 f"{prefix}.chi_hat0 must lie in [chi_min, chi_max]; entries "
                 f"{list(np.flatnonzero(outside))} are outside: {list(chi0)}"
             )
+
+
+def robot_reference_chi(robot: Robot | str | None = None, adaptation: str = "platform"):
+    """The robot's reference χ: the identified Martins χ of its ``chi_file``
+    (differential) or its ``chi_nominal`` (omnidirectional); for ``full``, followed by
+    the reduced plant's joint servos (:func:`full_chi`)."""
+    robot = as_robot(robot)
+    description = robot.description
+    if robot.holonomic:
+        chi = np.asarray(description.chi_nominal, dtype=float)
+    else:
+        from mmvs_drake.robot.reduced_plant import load_chi_file
+
+        chi = load_chi_file(description.chi_file, f"models/robots/{robot.name}.yaml: chi_file")
+    if adaptation == "full":
+        chi = full_chi(chi, description.joint_time_constants_s)
+    return chi
 
 
 @dataclass(frozen=True)
@@ -560,6 +679,7 @@ def compensator_step(
     velocity_limits: np.ndarray | None = None,
     v_ref_prev: np.ndarray | None = None,
     acceleration_limits: np.ndarray | None = None,
+    robot: Robot | str | None = None,
 ) -> CompensatorStep:
     """One sample t_k of the discrete compensator (see the module docstring).
 
@@ -580,8 +700,10 @@ def compensator_step(
     v_ref_prev, acceleration_limits : with both, v_ref also moves by at most
         ``acceleration_limits·T`` from ``v_ref_prev`` (:func:`reference_box`); that
         bound clips the output only (it does not freeze the parameters).
+    robot : the robot (its platform's regressor and sizes); None: the default robot.
     """
-    v_c, v = (np.asarray(x, dtype=float).reshape(NUM_V) for x in (v_c, v))
+    robot = as_robot(robot)
+    v_c, v = (np.asarray(x, dtype=float).reshape(robot.num_v) for x in (v_c, v))
     chi_hat = np.asarray(chi_hat, dtype=float)
     T = 1.0 / params.rate_hz
     D = _command_derivative(v_c, v_c_prev, v_c_dot, T)
@@ -589,21 +711,23 @@ def compensator_step(
     box = reference_box(velocity_limits, v_ref_prev, acceleration_limits, T)
     if params.mode == "none":
         v_ref, saturated = _saturate(v_c, box)
-        return CompensatorStep(chi_hat.copy(), v_ref, v_tilde, np.zeros(NUM_V), D, saturated)
-    n = num_channels(params.adaptation)
-    v_c_s, v_s, a_c = _law_signals(params, v_c, v, D, v_c_dot_prev)
+        return CompensatorStep(chi_hat.copy(), v_ref, v_tilde, np.zeros(v_c.size), D, saturated)
+    n = num_channels(params.adaptation, robot)
+    v_c_s, v_s, a_c = _law_signals(params, v_c, v, D, v_c_dot_prev, n)
     v_tilde_s = v_c_s - v_s
-    sigma = np.zeros(NUM_V)
+    sigma = np.zeros(v_c.size)
     sigma[:n] = sigma_term(a_c[:n], v_tilde_s[:n], params.K_v, params.L_v)
-    phi = control_regressor(sigma, v_s, v_c_s, params.adaptation)
-    chi_next = _adapted(params, phi, v_tilde_s[:n], chi_hat, velocity_limits)
+    phi = control_regressor(sigma, v_s, v_c_s, params.adaptation, robot)
+    chi_next = _adapted(params, phi, v_tilde_s[:n], chi_hat, velocity_limits, robot)
     v_ref = v_c.copy()
     v_ref[:n] = phi @ chi_next
     v_ref, saturated = _saturate(v_ref, box)
     return CompensatorStep(chi_next, v_ref, v_tilde, sigma, D, saturated)
 
 
-def _adapted(params: AdaptiveParams, phi, v_tilde_n, chi_hat, velocity_limits) -> np.ndarray:
+def _adapted(
+    params: AdaptiveParams, phi, v_tilde_n, chi_hat, velocity_limits, robot: Robot
+) -> np.ndarray:
     """χ̂_{k+1}: the update law projected onto the box, with the parameters of each
     channel whose ``Φ χ̂_{k+1}`` is beyond its velocity limit kept at χ̂_k (a brief
     acceleration bound of v_ref is no wind-up: it does not freeze them)."""
@@ -614,32 +738,31 @@ def _adapted(params: AdaptiveParams, phi, v_tilde_n, chi_hat, velocity_limits) -
     chi_next = project_chi(chi_hat + T * rate, params.chi_min, params.chi_max)
     if velocity_limits is None:
         return chi_next
-    n = num_channels(params.adaptation)
+    n = num_channels(params.adaptation, robot)
     beyond = np.abs(phi @ chi_next) > np.asarray(velocity_limits, dtype=float)[:n]
-    frozen = beyond[parameter_channels(params.adaptation)]
+    frozen = beyond[parameter_channels(params.adaptation, robot)]
     return np.where(frozen, chi_hat, chi_next)
 
 
 def _command_derivative(v_c, v_c_prev, v_c_dot, T: float) -> np.ndarray:
     """D_k: the known derivative ``v_c_dot``, else the backward difference (0 at first)."""
     if v_c_dot is not None:
-        return np.asarray(v_c_dot, dtype=float).reshape(NUM_V)
+        return np.asarray(v_c_dot, dtype=float).reshape(v_c.size)
     if v_c_prev is None:
-        return np.zeros(NUM_V)
+        return np.zeros(v_c.size)
     return (v_c - np.asarray(v_c_prev, dtype=float)) / T
 
 
 def _law_signals(
-    params: AdaptiveParams, v_c: np.ndarray, v: np.ndarray, D: np.ndarray, v_c_dot_prev
+    params: AdaptiveParams, v_c: np.ndarray, v: np.ndarray, D: np.ndarray, v_c_dot_prev, n: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """v_c, v and v̇_c (5 each) at which the law is evaluated (``discretization``)."""
     if params.discretization == "zoh":
         return v_c, v, D
     # "midpoint": the law at t_k + T/2, the middle of the hold interval.
     T = 1.0 / params.rate_hz
-    n = num_channels(params.adaptation)
     a_c = D if v_c_dot_prev is None else 2.0 * D - np.asarray(v_c_dot_prev, dtype=float)
-    sigma_k = np.zeros(NUM_V)
+    sigma_k = np.zeros(v_c.size)
     sigma_k[:n] = sigma_term(a_c[:n], (v_c - v)[:n], params.K_v, params.L_v)
     return v_c + 0.5 * T * D, v + 0.5 * T * sigma_k, a_c
 
@@ -672,7 +795,7 @@ def _saturate(
     channels; ``box`` None: unchanged."""
     v_ref = np.array(v_ref, dtype=float)
     if box is None:
-        return v_ref, np.zeros(NUM_V)
+        return v_ref, np.zeros(v_ref.size)
     lo, hi = box
     return np.clip(v_ref, lo, hi), ((v_ref < lo) | (v_ref > hi)).astype(float)
 
@@ -807,13 +930,16 @@ def filtered_platform_step(
     ]
     saturated = [float(r < a or r > b) for r, a, b in zip(ref, lo, hi, strict=True)]
     v_ref = [_clip(r, a, b) for r, a, b in zip(ref, lo, hi, strict=True)]
-    return new, v_ref, v_tilde, [su, sw, 0.0, 0.0, 0.0], saturated, vf, vf_dot
+    sigma = [su, sw] + [0.0] * (len(vc) - 2)
+    return new, v_ref, v_tilde, sigma, saturated, vf, vf_dot
 
 
-#: The compensator's memory (one discrete-state group): v_c,k−1 (5), v̇_c,k−1 (5), the
-#: number of tracking samples (1), the reference filter's v_f (5), held (1).
-_PREV, _DOT, _COUNT, _FILTER, _HELD = slice(0, 5), slice(5, 10), 10, slice(11, 16), 16
-_MEMORY_SIZE = 17
+def _memory_layout(num_v: int) -> tuple:
+    """The compensator's memory (one discrete-state group): v_c,k−1 (num_v), v̇_c,k−1
+    (num_v), the number of tracking samples (1), the reference filter's v_f (num_v),
+    held (1): the slices and indices, and the size."""
+    m = num_v
+    return slice(0, m), slice(m, 2 * m), 2 * m, slice(2 * m + 1, 3 * m + 1), 3 * m + 1, 3 * m + 2
 
 
 class AdaptiveCompensator(LeafSystem):
@@ -856,34 +982,41 @@ class AdaptiveCompensator(LeafSystem):
         velocity_limits: np.ndarray | None = None,
         acceleration_limits: np.ndarray | None = None,
         fast: bool = True,
+        robot: Robot | str | None = None,
     ):
         super().__init__()
-        self._params = params if params is not None else AdaptiveParams()
-        self._params.validate()
+        self.robot = robot = as_robot(robot)
+        params = params if params is not None else AdaptiveParams()
+        self._params = params.for_robot(robot)
+        self._params.require_complete("adaptive", robot)
+        num_v = robot.num_v
         if velocity_limits is None:
-            velocity_limits = robot_limits().velocity
-        self._limits = require_positive_diagonal("velocity_limits", velocity_limits, NUM_V)
+            velocity_limits = robot_limits(robot).velocity
+        self._limits = require_positive_diagonal("velocity_limits", velocity_limits, num_v)
         if acceleration_limits is not None:
             acceleration_limits = require_positive_diagonal(
-                "acceleration_limits", acceleration_limits, NUM_V
+                "acceleration_limits", acceleration_limits, num_v
             )
         self._acceleration = acceleration_limits
         self._fast = (
             FilteredPlatformLaw.of(self._params, self._limits, acceleration_limits)
-            if fast
+            if fast and not robot.holonomic
             else None
         )
-        l = num_parameters(self._params.adaptation)
-        self._v_c_port = self.DeclareVectorInputPort("v_c", NUM_V)
-        self._v_port = self.DeclareVectorInputPort("v", NUM_V)
+        (self._PREV, self._DOT, self._COUNT, self._FILTER, self._HELD,
+         memory_size) = _memory_layout(num_v)  # fmt: skip
+        l = num_parameters(self._params.adaptation, robot)
+        self._v_c_port = self.DeclareVectorInputPort("v_c", num_v)
+        self._v_port = self.DeclareVectorInputPort("v", num_v)
         self._hold_port = self.DeclareVectorInputPort("hold", 1)
         self._chi_hat = self.DeclareDiscreteState(np.asarray(self._params.chi_hat0, dtype=float))
-        self._v_ref = self.DeclareDiscreteState(NUM_V)
-        self._v_tilde = self.DeclareDiscreteState(NUM_V)
-        self._sigma = self.DeclareDiscreteState(NUM_V)
-        self._saturated = self.DeclareDiscreteState(NUM_V)
-        # The block's own memory, one group (read and written once per sample): _MEMORY.
-        self._memory = self.DeclareDiscreteState(_MEMORY_SIZE)
+        self._v_ref = self.DeclareDiscreteState(num_v)
+        self._v_tilde = self.DeclareDiscreteState(num_v)
+        self._sigma = self.DeclareDiscreteState(num_v)
+        self._saturated = self.DeclareDiscreteState(num_v)
+        # The block's own memory, one group (read and written once per sample):
+        # _memory_layout.
+        self._memory = self.DeclareDiscreteState(memory_size)
         self.DeclarePeriodicDiscreteUpdateEvent(
             1.0 / self._params.rate_hz, self._params.offset_s, self._update
         )
@@ -935,9 +1068,9 @@ class AdaptiveCompensator(LeafSystem):
                 f"AdaptiveCompensator: inputs must be finite, got v_c={list(v_c)}, v={list(v)}"
             )
         memory = context.get_discrete_state(self._memory).CopyToVector()
-        held = memory[_HELD] > 0.5
+        held = memory[self._HELD] > 0.5
         hold = self._hold_port.HasValue(context) and self._hold_port.Eval(context)[0] > 0.5
-        memory[_HELD] = 1.0 if hold else 0.0
+        memory[self._HELD] = 1.0 if hold else 0.0
         if hold:
             self._hold(context, discrete_state, v_c, v)
         elif self._fast is not None:
@@ -954,60 +1087,60 @@ class AdaptiveCompensator(LeafSystem):
             self._v_ref, ramp_to_zero(v_ref, self._params.hold_deceleration, T)
         )
         discrete_state.set_value(self._v_tilde, np.asarray(v_c) - np.asarray(v))
-        discrete_state.set_value(self._sigma, np.zeros(NUM_V))
-        discrete_state.set_value(self._saturated, np.zeros(NUM_V))
+        discrete_state.set_value(self._sigma, np.zeros(self.robot.num_v))
+        discrete_state.set_value(self._saturated, np.zeros(self.robot.num_v))
 
     def _track_fast(
         self, context: Context, discrete_state: DiscreteValues, v_c, v, memory, restart: bool
     ) -> None:
         """:meth:`_track` by :func:`filtered_platform_step` (``memory`` updated in place)."""
         state = context.get_discrete_state
-        count = memory[_COUNT]
-        v_f = np.array(v, dtype=float) if restart else memory[_FILTER]
+        count = memory[self._COUNT]
+        v_f = np.array(v, dtype=float) if restart else memory[self._FILTER]
         moving = not restart and count >= 1
         step = filtered_platform_step(
             self._fast, state(self._chi_hat).get_value(), v_c, v, v_f,
-            memory[_PREV] if moving else None, state(self._v_ref).get_value(),
+            memory[self._PREV] if moving else None, state(self._v_ref).get_value(),
         )  # fmt: skip
         groups = (self._chi_hat, self._v_ref, self._v_tilde, self._sigma, self._saturated)
         for group, value in zip(groups, step[:5], strict=True):
             discrete_state.set_value(group, np.array(value))  # (from a list: slower)
-        memory[_FILTER], memory[_DOT] = step[5], step[6]
-        memory[_PREV], memory[_COUNT] = v_c, count + 1.0
+        memory[self._FILTER], memory[self._DOT] = step[5], step[6]
+        memory[self._PREV], memory[self._COUNT] = v_c, count + 1.0
 
     def _track(
         self, context: Context, discrete_state: DiscreteValues, v_c, v, memory, restart: bool
     ) -> None:
         """A sample of the law; ``restart`` (the first after a hold) starts it afresh from v.
         ``memory`` (:data:`_MEMORY_SIZE` entries) is updated in place."""
-        count = memory[_COUNT]
+        count = memory[self._COUNT]
         fresh = restart or count < 1
-        v_c_prev = None if fresh else memory[_PREV].copy()
-        v_c_dot_prev = None if restart or count < 2 else memory[_DOT].copy()
+        v_c_prev = None if fresh else memory[self._PREV].copy()
+        v_c_dot_prev = None if restart or count < 2 else memory[self._DOT].copy()
         tau = self._params.reference_filter_s
         v_c_dot = None
         v_track = v_c
         if tau > 0:
             # Exact response of v_f over the last interval, with v_c,k−1 held;
             # after a hold, v_f restarts from the measured velocity.
-            v_f = memory[_FILTER].copy()
+            v_f = memory[self._FILTER].copy()
             if restart:
                 v_f = np.array(v, dtype=float)
             elif v_c_prev is not None:
                 a = np.exp(-1.0 / (self._params.rate_hz * tau))
                 v_f = v_c_prev + (v_f - v_c_prev) * a
             v_track, v_c_dot = v_f, (v_c - v_f) / tau
-            memory[_FILTER] = v_f
+            memory[self._FILTER] = v_f
         chi_hat = context.get_discrete_state(self._chi_hat).CopyToVector()
         v_ref_prev = context.get_discrete_state(self._v_ref).CopyToVector()
         step = compensator_step(
             self._params, chi_hat, v_track, v, None if tau > 0 else v_c_prev, v_c_dot_prev,
-            v_c_dot, self._limits, v_ref_prev, self._acceleration,
+            v_c_dot, self._limits, v_ref_prev, self._acceleration, self.robot,
         )  # fmt: skip
         v_ref, saturated = step.v_ref, step.saturated
         if tau > 0:
             # Uncompensated channels get the kinematic command itself, unfiltered.
-            n = num_channels(self._params.adaptation)
+            n = num_channels(self._params.adaptation, self.robot)
             T = 1.0 / self._params.rate_hz
             box = reference_box(self._limits, v_ref_prev, self._acceleration, T)
             arm, arm_saturated = _saturate(v_c, box)
@@ -1018,4 +1151,4 @@ class AdaptiveCompensator(LeafSystem):
         discrete_state.set_value(self._v_tilde, step.v_tilde)
         discrete_state.set_value(self._sigma, step.sigma)
         discrete_state.set_value(self._saturated, saturated)
-        memory[_PREV], memory[_DOT], memory[_COUNT] = v_c, step.v_c_dot, count + 1.0
+        memory[self._PREV], memory[self._DOT], memory[self._COUNT] = v_c, step.v_c_dot, count + 1.0

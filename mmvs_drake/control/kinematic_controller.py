@@ -91,6 +91,7 @@ Frames and orders: ``J_g`` is [linear; angular] in W (columns for
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time and fails on string annotations.
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -107,7 +108,7 @@ from mmvs_drake.checks import (
     require_positive_diagonal,
     require_size,
 )
-from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_V
+from mmvs_drake.robot.description import Robot, as_robot
 from mmvs_drake.robot.kinematics import CameraKinematics
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
@@ -267,17 +268,28 @@ def secondary_velocity(
     theta: np.ndarray,
     theta_d: np.ndarray,
     k_v: np.ndarray,
+    num_platform_v: int = 2,
 ) -> np.ndarray:
     """v0 of §3.1.2: ``[−u_obs, ω_obs, k_v (θd − θ)]`` (m/s, rad/s, rad/s…).
 
     ``u_obs`` (m/s) slows the platform down (it is subtracted), ``ω_obs``
     (rad/s) turns it away from the obstacle, and the arm joints are pulled
     towards the angles θd of maximum manipulability with gains k_v (1/s).
+    For an omnidirectional platform (``num_platform_v = 3``, v = [u, v_y, ω, …])
+    the objective asks for no lateral speed: ``[−u_obs, 0, ω_obs, k_v (θd − θ)]``
+    (docs/robots.md#the-loop-on-an-omnidirectional-base).
     """
     theta = np.asarray(theta, dtype=float).reshape(-1)
     theta_d = np.asarray(theta_d, dtype=float).reshape(-1)
     k_v = np.asarray(k_v, dtype=float).reshape(-1)
-    return np.concatenate([[-float(u_obs), float(w_obs)], k_v * (theta_d - theta)])
+    return np.concatenate([platform_v0(u_obs, w_obs, num_platform_v), k_v * (theta_d - theta)])
+
+
+def platform_v0(u_obs: float, w_obs: float, num_platform_v: int) -> list[float]:
+    """The platform's part of v0: ``[−u_obs, ω_obs]`` or ``[−u_obs, 0, ω_obs]``."""
+    if num_platform_v == 2:
+        return [-float(u_obs), float(w_obs)]
+    return [-float(u_obs), 0.0, float(w_obs)]
 
 
 def manipulability(J: np.ndarray) -> float:
@@ -462,13 +474,13 @@ class KinematicControllerParams:
         bound on v_c, the search and the stops.
     """
 
-    W: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0, 1.0])
+    W: list[float] = field(default_factory=list)
     K: list[float] = field(default_factory=lambda: [0.12, 0.12, 0.12])
     L_K: list[float] = field(default_factory=lambda: [0.15, 0.15, 0.15])
-    D: list[float] = field(default_factory=lambda: [0.14, 0.2, 0.02, 0.02, 0.02])
-    L_D: list[float] = field(default_factory=lambda: [0.7, 1.0, 0.1, 0.1, 0.1])
-    theta_d: list[float] = field(default_factory=lambda: list(PAPER_THETA_D))
-    k_v: list[float] = field(default_factory=lambda: [5.0, 5.0, 5.0])
+    D: list[float] = field(default_factory=list)
+    L_D: list[float] = field(default_factory=list)
+    theta_d: list[float] = field(default_factory=list)
+    k_v: list[float] = field(default_factory=list)
     xi_d: list[float] = field(default_factory=lambda: [0.0, -60.0, 65.0])
     focal_px: float = 550.0
     rate_hz: float = 30.0
@@ -487,15 +499,40 @@ class KinematicControllerParams:
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self, prefix: str = "kinematic") -> None:
-        """Raise ``ValueError`` naming the field (``"<prefix>.W …"``) on bad values."""
-        require_positive_diagonal(f"{prefix}.W", self.W, NUM_V)
+    def for_robot(self, robot: Robot | str | None = None) -> "KinematicControllerParams":
+        """A copy with every robot-sized field left empty taken from the robot: W, D,
+        L_D, k_v from its description's ``defaults.kinematic``, θd by
+        ``RobotKinematics.optimal_arm_angles`` (docs/robots.md)."""
+        robot = as_robot(robot)
+        defaults = robot.description.defaults.kinematic
+        values = {
+            name: list(getattr(defaults, name))
+            for name in ("W", "D", "L_D", "k_v")
+            if not len(getattr(self, name))
+        }
+        if not len(self.theta_d):
+            from mmvs_drake.robot.kinematics import RobotKinematics
+
+            values["theta_d"] = [float(x) for x in RobotKinematics(robot).optimal_arm_angles()]
+        return dataclasses.replace(self, **values) if values else self
+
+    def validate(self, prefix: str = "kinematic", robot: Robot | str | None = None) -> None:
+        """Raise ``ValueError`` naming the field (``"<prefix>.W …"``) on bad values.
+
+        Robot-sized fields (W, D, L_D: one per entry of v; θd, k_v: one per arm
+        joint) may be empty, meaning "the robot's" (:meth:`for_robot`); given, they
+        must fit ``robot`` (None: the default robot)."""
+        robot = as_robot(robot)
+        where = f" (robot {robot.name!r})"
+        for name, size in (("W", robot.num_v), ("D", robot.num_v), ("L_D", robot.num_v)):
+            if len(getattr(self, name)):
+                require_positive_diagonal(f"{prefix}.{name}{where}", getattr(self, name), size)
+        if len(self.theta_d):
+            require_size(f"{prefix}.theta_d{where}", self.theta_d, robot.num_arm_joints)
+        if len(self.k_v):
+            require_positive_diagonal(f"{prefix}.k_v{where}", self.k_v, robot.num_arm_joints)
         require_positive_diagonal(f"{prefix}.K", self.K, NUM_FEATURES)
         require_positive_diagonal(f"{prefix}.L_K", self.L_K, NUM_FEATURES)
-        require_positive_diagonal(f"{prefix}.D", self.D, NUM_V)
-        require_positive_diagonal(f"{prefix}.L_D", self.L_D, NUM_V)
-        require_size(f"{prefix}.theta_d", self.theta_d, NUM_ARM_JOINTS)
-        require_positive_diagonal(f"{prefix}.k_v", self.k_v, NUM_ARM_JOINTS)
         require_size(f"{prefix}.xi_d", self.xi_d, NUM_FEATURES)
         require_positive(f"{prefix}.focal_px", self.focal_px)
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
@@ -559,8 +596,8 @@ def features_usable(valid: np.ndarray, features_px: np.ndarray, depths_m: np.nda
     )
 
 
-def _stop(arm_w: float) -> KinematicCommand:
-    nan3, zero5 = np.full(NUM_FEATURES, np.nan), np.zeros(NUM_V)
+def _stop(arm_w: float, num_v: int) -> KinematicCommand:
+    nan3, zero5 = np.full(NUM_FEATURES, np.nan), np.zeros(num_v)
     return KinematicCommand(
         zero5, zero5, zero5, np.nan, arm_w, np.nan, 0.0, nan3, nan3, stopped=True
     )
@@ -638,11 +675,12 @@ def compute_kinematic_command(
     if camera is not None:
         arm_w = camera.arm_manipulability
     else:
-        arm_w = kinematics.arm_manipulability(q[3:6]) if q_finite else float("nan")
+        arm_w = kinematics.arm_manipulability(q[3:]) if q_finite else float("nan")
     needed = [q, p_dot_hat_W] + ([obstacle_v] if params.use_obstacle_avoidance else [])
+    num_v = as_robot(getattr(kinematics, "robot", None)).num_v
     if not _all_finite(*needed):
-        return _stop(arm_w)
-    limits = np.full(NUM_V, np.inf) if velocity_limits is None else velocity_limits
+        return _stop(arm_w, num_v)
+    limits = np.full(num_v, np.inf) if velocity_limits is None else velocity_limits
     command = functools.partial(
         _accepted_command, params, kinematics, fast, camera, q, p_dot_hat_W, obstacle_v, arm_w
     )
@@ -650,11 +688,11 @@ def compute_kinematic_command(
         return command(features_px, depths_m, limits)
     searchable = target_p_W_hat is not None and not lost_time_s > params.search_time_s + 1e-9
     if not (searchable and _all_finite(target_p_W_hat)):
-        return _stop(arm_w)
+        return _stop(arm_w, num_v)
     p_WM = predicted_marker_points(target_p_W_hat, marker_separation_m)
     virtual_px, virtual_z = virtual_features(kinematics.X_WC(q), p_WM, params.focal_px)
     if not np.all(virtual_z >= params.search_min_depth_m):
-        return _stop(arm_w)
+        return _stop(arm_w, num_v)
     return _searching(command(virtual_px, virtual_z, params.search_speed_fraction * limits))
 
 
@@ -706,8 +744,10 @@ def _command_from_valid_inputs(
     u_obs, w_obs = obstacle_v if params.use_obstacle_avoidance else (0.0, 0.0)
     k_v = np.asarray(params.k_v, dtype=float)
     if not params.use_manipulability:
-        k_v = np.zeros(NUM_ARM_JOINTS)
-    v0 = secondary_velocity(u_obs, w_obs, q[3:6], np.asarray(params.theta_d, dtype=float), k_v)
+        k_v = np.zeros(k_v.size)
+    robot = as_robot(getattr(kinematics, "robot", None))
+    theta_d = np.asarray(params.theta_d, dtype=float)
+    v0 = secondary_velocity(u_obs, w_obs, q[3:], theta_d, k_v, robot.num_platform_v)
     W = np.asarray(params.W, dtype=float)
     feedforward = p_dot_hat_W if params.law == "paper" else np.zeros_like(p_dot_hat_W)
     v_c, primary, secondary = kinematic_control_law(
@@ -735,7 +775,7 @@ def _command_from_valid_inputs(
 class LawArrays:
     """The gains of :class:`KinematicControllerParams` as arrays, made once for the fast path."""
 
-    W_inv: np.ndarray  # (5) diagonal of W⁻¹
+    W_inv: np.ndarray  # (num_v) diagonal of W⁻¹
     unit_weight: bool  # W = I: J W⁻¹ Jᵀ is J Jᵀ
     K: np.ndarray
     L_K: np.ndarray
@@ -744,17 +784,20 @@ class LawArrays:
     xi_d: np.ndarray  # (3) px
     theta_d: np.ndarray
     k_v: np.ndarray  # zero when the manipulability objective is off
+    num_platform_v: int = 2
 
     @classmethod
-    def from_params(cls, params: KinematicControllerParams) -> "LawArrays":
-        """The arrays of ``params`` (validated)."""
+    def from_params(
+        cls, params: KinematicControllerParams, num_platform_v: int = 2
+    ) -> "LawArrays":
+        """The arrays of ``params`` (validated, robot-sized)."""
         W = np.asarray(params.W, dtype=float)
         k_v = np.asarray(params.k_v, dtype=float)
         return cls(
             1.0 / W, bool(np.all(W == 1.0)),
             *(np.asarray(g, dtype=float) for g in (params.K, params.L_K, params.D, params.L_D)),
             np.asarray(params.xi_d, dtype=float), np.asarray(params.theta_d, dtype=float),
-            k_v if params.use_manipulability else np.zeros(NUM_ARM_JOINTS),
+            k_v if params.use_manipulability else np.zeros(k_v.size), num_platform_v,
         )  # fmt: skip
 
 
@@ -804,7 +847,7 @@ def fast_command_from_valid_inputs(
     xi = features_px[[0, 1, 3]]
     xi_tilde = a.xi_d - xi
     u_obs, w_obs = obstacle_v if params.use_obstacle_avoidance else (0.0, 0.0)
-    v0 = np.concatenate([[-float(u_obs), float(w_obs)], a.k_v * (a.theta_d - q[3:6])])
+    v0 = np.concatenate([platform_v0(u_obs, w_obs, a.num_platform_v), a.k_v * (a.theta_d - q[3:])])
     s0 = a.L_D * np.tanh(a.D * v0 / a.L_D)
     JW = J * a.W_inv
     A = JW @ J.T
@@ -897,20 +940,26 @@ class KinematicController(LeafSystem):
         fast: bool = True,
     ):
         super().__init__()
-        params.validate()
+        robot = as_robot(getattr(kinematics, "robot", None))
+        params = params.for_robot(robot)
+        params.validate(robot=robot)
+        self.robot = robot
         if num_valid not in (1, 2):
             raise ValueError(f"num_valid must be 1 or 2, got {num_valid!r}")
         if velocity_limits is None:
-            velocity_limits = robot_limits().velocity
+            velocity_limits = robot_limits(robot).velocity
         self._limits = np.asarray(velocity_limits, dtype=float).reshape(-1)
-        if self._limits.shape != (NUM_V,) or not np.all(self._limits > 0):
-            raise ValueError(f"velocity_limits must be {NUM_V} values > 0, got {velocity_limits}")
+        if self._limits.shape != (robot.num_v,) or not np.all(self._limits > 0):
+            raise ValueError(
+                f"velocity_limits must be {robot.num_v} values > 0 for the robot "
+                f"{robot.name!r}, got {velocity_limits}"
+            )
         self._params = params
         self._kinematics = kinematics
         self._separation = float(marker_separation_m)
         use_fast = fast and hasattr(kinematics, "camera_kinematics")
-        self._fast = LawArrays.from_params(params) if use_fast else None
-        self._q = self.DeclareVectorInputPort("q", 6)
+        self._fast = LawArrays.from_params(params, robot.num_platform_v) if use_fast else None
+        self._q = self.DeclareVectorInputPort("q", robot.num_q)
         self._features = self.DeclareVectorInputPort("features_px", 2 * NUM_MARKERS)
         self._valid = self.DeclareVectorInputPort("valid", num_valid)
         self._depths = self.DeclareVectorInputPort("depths_m", NUM_MARKERS)
@@ -924,11 +973,11 @@ class KinematicController(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
 
     def _declare_state(self) -> None:
-        nan3 = np.full(NUM_FEATURES, np.nan)
+        nan3, num_v = np.full(NUM_FEATURES, np.nan), self.robot.num_v
         groups = [
-            ("v_c", np.zeros(NUM_V)),
-            ("v_c_primary", np.zeros(NUM_V)),
-            ("v_c_secondary", np.zeros(NUM_V)),
+            ("v_c", np.zeros(num_v)),
+            ("v_c_primary", np.zeros(num_v)),
+            ("v_c_secondary", np.zeros(num_v)),
             ("v_c_scale", np.ones(1)),
             ("manipulability", np.array([np.nan])),
             ("arm_manipulability", np.array([np.nan])),
@@ -970,7 +1019,7 @@ class KinematicController(LeafSystem):
             reach[0] > 0.5, reach[1], command, self._params, 1.0 / rate
         )
         if given_up:  # a safe stop that keeps the image diagnostics
-            stop = _stop(command.arm_manipulability)
+            stop = _stop(command.arm_manipulability, self.robot.num_v)
             stop.xi_px, stop.xi_tilde_px = command.xi_px, command.xi_tilde_px
             command = stop
         values = {

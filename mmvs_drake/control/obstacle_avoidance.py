@@ -66,6 +66,7 @@ from pydrake.geometry import GeometryId, QueryObject
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem
 
 from mmvs_drake.checks import require_nonnegative, require_offset, require_positive
+from mmvs_drake.robot.description import Robot, as_robot
 
 # --------------------------------------------------------------------------------------------
 # Functional core (plain numpy)
@@ -329,7 +330,7 @@ class RangeSensor(LeafSystem):
     Input ports
     -----------
     geometry_query : abstract ``QueryObject`` (SceneGraph's query output).
-    q : (6) ``[x, y, ψ, θ1, θ2, θ3]``; only the platform pose is used.
+    q : (num_q) ``[x, y, ψ, θ1 … θn]``; only the platform pose is used.
 
     Output ports (discrete state, sampled at ``params.rate_hz``)
     -----------------------------------------------------------
@@ -346,6 +347,7 @@ class RangeSensor(LeafSystem):
         robot's own geometry, the floor and the target are thereby ignored.
     seed : seed of the range noise (``params.range_noise_std_m``):
         :func:`range_noise_m`.
+    robot : the robot whose ``q`` the sensor reads (None: the default robot).
     """
 
     def __init__(
@@ -353,6 +355,7 @@ class RangeSensor(LeafSystem):
         params: ObstacleAvoidanceParams,
         obstacle_geometry_ids: Sequence[GeometryId] | None = None,
         seed: int = 0,
+        robot: Robot | str | None = None,
     ):
         super().__init__()
         params.validate()
@@ -363,7 +366,7 @@ class RangeSensor(LeafSystem):
         # names of the scene's geometries do not change), not state.
         self._is_obstacle: dict[GeometryId, bool] = {}
         self._query = self.DeclareAbstractInputPort("geometry_query", Value(QueryObject()))
-        self._q = self.DeclareVectorInputPort("q", 6)
+        self._q = self.DeclareVectorInputPort("q", as_robot(robot).num_q)
         self._d = self.DeclareDiscreteState(BasicVector([params.max_range_m]))
         self._alpha = self.DeclareDiscreteState(BasicVector([0.0]))
         self.DeclareStateOutputPort("distance_m", self._d)

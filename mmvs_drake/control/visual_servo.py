@@ -84,8 +84,10 @@ class VisualServoParams:
 
 
 def _add_blocks(builder: DiagramBuilder, params: VisualServoParams, kinematics) -> dict:
-    """The five blocks of the controller, named, their limits from ``robot_limits()``."""
-    limits = robot_limits()
+    """The five blocks of the controller, named, sized by the robot of ``kinematics`` and
+    bounded by its limits (``robot_limits(robot)``)."""
+    robot = kinematics.robot
+    limits = robot_limits(robot)
     blocks = {
         "target_reconstructor": TargetReconstructor(
             params.reconstruction, params.kinematic.focal_px
@@ -102,6 +104,7 @@ def _add_blocks(builder: DiagramBuilder, params: VisualServoParams, kinematics) 
             params.adaptive,
             velocity_limits=limits.velocity,
             acceleration_limits=limits.acceleration,
+            robot=robot,
         ),
     }
     return {name: builder.AddNamedSystem(name, block) for name, block in blocks.items()}

@@ -146,7 +146,7 @@ def _recovered(signals: dict) -> bool | None:
 
 
 def _safety(signals: dict, scenario) -> dict:
-    limits = robot_limits().velocity
+    limits = robot_limits(scenario.robot.name).velocity
     v_ref, v = np.asarray(signals["v_ref"]), np.asarray(signals.get("v_true", signals["v"]))
     finite = bool(np.all(np.isfinite(v_ref)) and np.all(np.isfinite(v)))
     peak_v_ref = np.nanmax(np.abs(v_ref), axis=0)

@@ -10,28 +10,33 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from mmvs_drake.robot.description import as_robot
 from mmvs_drake.robot.limits import robot_limits
 
 
 def __getattr__(name: str):
-    """``VELOCITY_LIMITS``: the robot's |u|, |ω|, |θ̇_i| limits (m/s, rad/s),
-    ``robot_limits().velocity`` (Pioneer 3AT, Cyton; docs/paper.md#robot-data), read
-    when first asked for, so that importing the metrics parses no model."""
+    """``VELOCITY_LIMITS``: the default robot's |u|, |ω|, |θ̇_i| limits (m/s, rad/s),
+    ``robot_limits().velocity``; ``PLATFORM_HALF_EXTENTS_M``: its footprint's half
+    extents (m). Read when first asked for, so that importing the metrics parses no model."""
     if name == "VELOCITY_LIMITS":
         return robot_limits().velocity
+    if name == "PLATFORM_HALF_EXTENTS_M":
+        return np.asarray(as_robot(None).description.footprint_half_extents_m, dtype=float)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-#: Half-length and half-width (m) of the platform's footprint (Pioneer 3AT: 0.508 × 0.497 m).
-PLATFORM_HALF_EXTENTS_M = np.array([0.254, 0.2485])
-
-
-def footprint_clearance(q: np.ndarray, center_xy: np.ndarray, radius_m: float) -> np.ndarray:
+def footprint_clearance(
+    q: np.ndarray, center_xy: np.ndarray, radius_m: float, robot=None
+) -> np.ndarray:
     """Distance (m) from the platform's footprint rectangle to a cylinder's surface.
 
-    ``q`` is N×6 (only x, y, ψ are used). Negative values mean overlap
-    (a collision in the plane).
+    ``q`` is N×num_q (only x, y, ψ are used); the footprint is ``robot``'s (a name or
+    a Robot; None: the default robot). Negative values mean overlap (a collision in
+    the plane).
     """
+    PLATFORM_HALF_EXTENTS_M = np.asarray(
+        as_robot(robot).description.footprint_half_extents_m, dtype=float
+    )
     q = np.atleast_2d(q)
     d = np.asarray(center_xy, dtype=float)[None, :] - q[:, :2]
     c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
@@ -65,11 +70,14 @@ def rms_feature_error(signals: Mapping[str, np.ndarray]) -> float:
     return float(np.sqrt(np.mean(err**2))) if err.size else float("nan")
 
 
-def rms_velocity_tracking_error(signals: Mapping[str, np.ndarray]) -> tuple[float, np.ndarray]:
-    """RMS of ṽ = v_c − v: for the platform, sqrt(mean(ũ² + ω̃²)), and per channel (5)."""
+def rms_velocity_tracking_error(
+    signals: Mapping[str, np.ndarray], num_platform_v: int = 2
+) -> tuple[float, np.ndarray]:
+    """RMS of ṽ = v_c − v: for the platform, sqrt(mean(ũ² (+ ṽ_y²) + ω̃²)) over its
+    ``num_platform_v`` channels, and per channel (num_v)."""
     v_tilde = np.asarray(signals["v_c"]) - np.asarray(signals["v"])
     per_channel = np.sqrt(np.mean(v_tilde**2, axis=0))
-    platform = float(np.sqrt(np.mean(np.sum(v_tilde[:, :2] ** 2, axis=1))))
+    platform = float(np.sqrt(np.mean(np.sum(v_tilde[:, :num_platform_v] ** 2, axis=1))))
     return platform, per_channel
 
 
@@ -81,9 +89,11 @@ def chi_hat_relative_change(signals: Mapping[str, np.ndarray], window_s: float =
     return float(np.linalg.norm(chi[-1] - chi[k]) / max(np.linalg.norm(chi[-1]), 1e-12))
 
 
-def compute_metrics(signals: Mapping[str, np.ndarray]) -> dict:
-    """The metrics of ``metrics.json`` (without the run's identity and timing)."""
-    platform_rms, per_channel = rms_velocity_tracking_error(signals)
+def compute_metrics(signals: Mapping[str, np.ndarray], robot=None) -> dict:
+    """The metrics of ``metrics.json`` (without the run's identity and timing) of a run of
+    ``robot`` (a name or a Robot; None: the default robot)."""
+    robot = as_robot(robot)
+    platform_rms, per_channel = rms_velocity_tracking_error(signals, robot.num_platform_v)
     clearance = np.asarray(signals["obstacle_clearance"])
     max_v_ref = np.max(np.abs(signals["v_ref"]), axis=0)
     max_v_c = np.max(np.abs(signals["v_c"]), axis=0)
@@ -96,8 +106,8 @@ def compute_metrics(signals: Mapping[str, np.ndarray]) -> dict:
         "max_abs_v_ref": max_v_ref.tolist(),
         "max_abs_v_c": max_v_c.tolist(),
         "within_velocity_limits": bool(
-            np.all(max_v_ref <= robot_limits().velocity + 1e-9)
-            and np.all(max_v_c <= robot_limits().velocity + 1e-9)
+            np.all(max_v_ref <= robot_limits(robot).velocity + 1e-9)
+            and np.all(max_v_c <= robot_limits(robot).velocity + 1e-9)
         ),
         "chi_hat_final": np.asarray(signals["chi_hat"])[-1].tolist(),
         "chi_hat_rel_change_last5s": chi_hat_relative_change(signals),

@@ -15,12 +15,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from mmvs_drake.robot.description import as_robot
 from mmvs_drake.robot.kinematics import RobotKinematics
 
 _FEATURE_LABELS = ("$u_1$", "$v_1$", "$v_2$")
-_PLATFORM_LABELS = ("u (m/s)", "ω (rad/s)")
+_PLATFORM_UNITS = {"u": "u (m/s)", "v_y": "$v_y$ (m/s)", "ω": "ω (rad/s)"}
 Z_EXAGGERATION = 2.5
-_JOINT_LABELS = ("$\\dot\\theta_1$", "$\\dot\\theta_2$", "$\\dot\\theta_3$")
 
 
 def image_plane_figure(s: Mapping[str, np.ndarray], width_px=640, height_px=480) -> Figure:
@@ -64,14 +64,16 @@ def feature_error_figure(s: Mapping[str, np.ndarray]) -> Figure:
     return fig
 
 
-def platform_command_figure(s: Mapping[str, np.ndarray]) -> Figure:
+def platform_command_figure(s: Mapping[str, np.ndarray], robot=None) -> Figure:
     """Figs. 8 and 12: velocity commands to the platform (v_c, v_ref) and its velocity."""
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    robot = as_robot(robot)
+    names = robot.velocity_names[: robot.num_platform_v]
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.5 * len(names)), sharex=True)
     for i, ax in enumerate(axes):
         ax.plot(s["t"], s["v_c"][:, i], label="$v_c$ (kinematic)")
         ax.plot(s["t"], s["v_ref"][:, i], label="$v_{ref}$ (to servos)", lw=0.9)
         ax.plot(s["t"], s["v"][:, i], label="$v$ (measured)", lw=0.9, alpha=0.8)
-        ax.set_ylabel(_PLATFORM_LABELS[i])
+        ax.set_ylabel(_PLATFORM_UNITS[names[i]])
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[0].set_title("Velocity commands to the mobile platform")
@@ -79,11 +81,13 @@ def platform_command_figure(s: Mapping[str, np.ndarray]) -> Figure:
     return fig
 
 
-def joint_command_figure(s: Mapping[str, np.ndarray]) -> Figure:
+def joint_command_figure(s: Mapping[str, np.ndarray], robot=None) -> Figure:
     """Figs. 9 and 13: joint velocity commands to the arm."""
+    robot = as_robot(robot)
+    p = robot.num_platform_v
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    for i in range(3):
-        ax.plot(s["t"], s["v_ref"][:, 2 + i], label=f"{_JOINT_LABELS[i]} ref")
+    for i in range(robot.num_arm_joints):
+        ax.plot(s["t"], s["v_ref"][:, p + i], label=f"$\\dot\\theta_{{{i + 1}}}$ ref")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("rad/s")
     ax.set_title("Joint velocity commands to the robotic arm")
@@ -94,19 +98,22 @@ def joint_command_figure(s: Mapping[str, np.ndarray]) -> Figure:
 
 def _robot_points(kin: RobotKinematics, q: np.ndarray) -> dict[str, np.ndarray]:
     """World points of a stick drawing of the robot: platform outline and arm chain."""
-    plant = kin.plant
+    plant, robot = kin.plant, kin.robot
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
-    chain = [
-        plant.GetBodyByName(name).EvalPoseInWorld(context).translation()
-        for name in ("arm_base", "link1", "link2", "link3", "camera_link")
-    ]
+    joints = [plant.GetJointByName(name) for name in robot.arm_joints]
+    chain = [j.frame_on_parent().CalcPoseInWorld(context).translation() for j in joints]
+    chain.append(
+        plant.GetBodyByName(robot.description.camera_body).EvalPoseInWorld(context).translation()
+    )
     camera = kin.X_WC(q)
     chain.append(camera.translation())
     x, y, psi = q[:3]
     c, sn = np.cos(psi), np.sin(psi)
-    half = np.array([[0.254, 0.2485], [-0.254, 0.2485], [-0.254, -0.2485], [0.254, -0.2485]])
-    outline = np.array([[x + c * a - sn * b, y + sn * a + c * b, 0.277] for a, b in half])
+    a0, b0 = robot.description.footprint_half_extents_m
+    half = np.array([[a0, b0], [-a0, b0], [-a0, -b0], [a0, -b0]])
+    z = float(chain[0][2])  # at the arm's base
+    outline = np.array([[x + c * a - sn * b, y + sn * a + c * b, z] for a, b in half])
     return {
         "outline": np.vstack([outline, outline[:1]]),
         "chain": np.array(chain),
@@ -116,9 +123,9 @@ def _robot_points(kin: RobotKinematics, q: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def stroboscopic_figure(s: Mapping[str, np.ndarray], instants: int = 5) -> Figure:
+def stroboscopic_figure(s: Mapping[str, np.ndarray], instants: int = 5, robot=None) -> Figure:
     """Fig. 10: robot and target at ``instants`` evenly spaced times, in 3-D."""
-    kin = RobotKinematics()
+    kin = RobotKinematics(robot)
     fig = plt.figure(figsize=(8, 6))
     ax = fig.add_subplot(projection="3d")
     ax.plot(s["q"][:, 0], s["q"][:, 1], 0 * s["q"][:, 0], color="tab:gray", lw=0.8)
@@ -204,12 +211,17 @@ FIGURES = {
 }
 
 
-def save_all_figures(s: Mapping[str, np.ndarray], out_dir: Path) -> list[Path]:
-    """Draws every figure of :data:`FIGURES` into ``out_dir``; returns the paths."""
+#: The figures drawn for a robot (sized by it): they take ``robot=``.
+_ROBOT_FIGURES = (platform_command_figure, joint_command_figure, stroboscopic_figure)
+
+
+def save_all_figures(s: Mapping[str, np.ndarray], out_dir: Path, robot=None) -> list[Path]:
+    """Draws every figure of :data:`FIGURES` into ``out_dir`` (for ``robot``: a name or a
+    Robot, None: the default); returns the paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, make in FIGURES.items():
-        fig = make(s)
+        fig = make(s, robot=robot) if make in _ROBOT_FIGURES else make(s)
         path = out_dir / name
         fig.tight_layout()
         fig.savefig(path, dpi=110)

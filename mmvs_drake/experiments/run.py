@@ -147,7 +147,9 @@ def collect_signals(experiment: ExperimentDiagram, root_context: Context) -> dic
     q_true = logs.get("q_true", logs.get("q"))  # the plant's own q, not the odometry's
     if q_true is not None:
         signals["obstacle_clearance"] = (
-            footprint_clearance(q_true, np.array(obstacle.center_xy), obstacle.radius_m)
+            footprint_clearance(
+                q_true, np.array(obstacle.center_xy), obstacle.radius_m, s.robot.name
+            )
             if obstacle.enabled
             else np.full(n, np.nan)
         )
@@ -204,7 +206,7 @@ def run_scenario(
     duration = s.duration_s if duration_s is None else duration_s
     sim = simulate(experiment, duration, progress=progress)
     signals, wall = sim.signals, sim.wall_time_s
-    metrics = compute_metrics(signals)
+    metrics = compute_metrics(signals, s.robot.name)
     metrics.update(
         {
             "sim_time_s": float(duration),
@@ -247,7 +249,7 @@ def _write_run_files(
     if figures:
         from mmvs_drake.experiments.plots import save_all_figures
 
-        save_all_figures(sim.signals, out)
+        save_all_figures(sim.signals, out, experiment.scenario.robot.name)
     if replay:
         from mmvs_drake.experiments.replay import write_replay_html
 

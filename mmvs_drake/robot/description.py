@@ -136,6 +136,8 @@ class RobotDescription:
     platform_effort_limits : stall efforts ``F_u, (F_y,) τ_ω`` (N, N·m).
     no_load_speed_ratio : each drive channel's no-load speed / its velocity limit.
     payload_rating_kg : rated payload (kg) of ``camera_body`` and ``platform_body``.
+    footprint_half_extents_m : half-length and half-width (m) of the platform's
+        footprint rectangle about P (the obstacle clearance metric, the plots).
     acceleration_limits : bounds of the velocity references' rates, one per entry of v.
     home_arm_angles : the arm's angles (rad) of q0 when a scenario gives no q0 for it.
     chi_file : ``package://`` URL of the identified Martins χ (differential drive).
@@ -158,6 +160,7 @@ class RobotDescription:
     platform_effort_limits: list[float] = field(default_factory=list)
     no_load_speed_ratio: float = 1.05
     payload_rating_kg: dict[str, float] = field(default_factory=dict)
+    footprint_half_extents_m: list[float] = field(default_factory=list)
     acceleration_limits: list[float] = field(default_factory=list)
     home_arm_angles: list[float] = field(default_factory=list)
     chi_file: str = ""
@@ -207,6 +210,9 @@ class RobotDescription:
                 f"{prefix}: payload_rating_kg must give a mass >= 0 for each of {bodies}, "
                 f"got {self.payload_rating_kg!r}"
             )
+        require_positive_diagonal(
+            f"{prefix}: footprint_half_extents_m", self.footprint_half_extents_m, 2
+        )
         require_size(f"{prefix}: home_arm_angles", self.home_arm_angles, n)
         servo = self.servo
         require_positive_diagonal(f"{prefix}: servo.kp_platform", servo.kp_platform, p)
@@ -282,7 +288,7 @@ class Robot:
     @property
     def position_names(self) -> tuple[str, ...]:
         """Names of the entries of q, ``("x", "y", "ψ", "θ1", …)``."""
-        return ("x", "y", "ψ") + tuple(f"θ{i + 1}" for i in range(self.num_arm_joints))
+        return ("x", "y", "ψ", *(f"θ{i + 1}" for i in range(self.num_arm_joints)))
 
     def home_q(self) -> np.ndarray:
         """q at the origin of W with the arm at ``home_arm_angles``."""

@@ -1,18 +1,21 @@
-"""Kinematics of the mobile manipulator from its MultibodyPlant.
+"""Kinematics of a mobile manipulator from its MultibodyPlant.
 
-``RobotKinematics`` keeps a private, continuous MultibodyPlant of the robot
-model (no SceneGraph) and evaluates the camera pose ``X_WC(q)``, the camera
-Jacobian ``J_g(q)`` of eq. (1) and the arm's manipulability (eq. 10).
+``RobotKinematics(robot)`` keeps a private, continuous MultibodyPlant of the
+robot's model (no SceneGraph) and evaluates the camera pose ``X_WC(q)``, the
+camera Jacobian ``J_g(q)`` of eq. (1) and the arm's manipulability (eq. 10).
 
-``q = [x, y, ψ, θ1, θ2, θ3]`` and ``v = [u, ω, θ̇1, θ̇2, θ̇3]``. The plant's own
-generalized velocities are ``v_plant = [ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]``; the
-nonholonomic (unicycle) constraint of the platform gives
-``v_plant = N(q) v`` with ``ẋ = u cos ψ``, ``ẏ = u sin ψ``, ``ψ̇ = ω``.
+``q = [x, y, ψ, θ1 … θn]`` and v is the robot's velocity: ``[u, ω, θ̇1 … θ̇n]``
+for a differential-drive platform, ``[u, v_y, ω, θ̇1 … θ̇n]`` for an
+omnidirectional one (u, v_y in the platform frame P). The plant's own
+generalized velocities are ``v_plant = [ẋ, ẏ, ψ̇, θ̇1 … θ̇n]``; the platform's
+kinematics give ``v_plant = N(q) v`` (:meth:`~mmvs_drake.robot.description.Robot.platform_map`:
+the unicycle ``ẋ = u cos ψ``, ``ẏ = u sin ψ``, ``ψ̇ = ω``, or the holonomic
+base's rotation of ``[u, v_y]`` by ψ).
 
 :meth:`RobotKinematics.camera_kinematics` is the loop's fast path: the pose,
 ``J_g`` and the arm's manipulability from one setting of the plant's
-positions, N(q) applied by its two non-trivial columns, and w as ``|det|`` of
-the 3×3 arm block (tested equal to the three separate methods).
+positions, N(q) applied by its platform columns (tested equal to the separate
+methods).
 """
 
 from __future__ import annotations
@@ -26,24 +29,26 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from scipy.optimize import minimize
 
-from mmvs_drake.robot.dimensions import NUM_Q
-from mmvs_drake.robot.models import CAMERA_FRAME, add_mobile_manipulator
+from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.models import add_mobile_manipulator, check_robot_positions
 
 
-def nonholonomic_map(q: np.ndarray) -> np.ndarray:
-    """N(q) (6×5) with ``v_plant = N(q) v`` for the unicycle platform and the arm."""
-    psi = float(q[2])
-    n = np.zeros((6, 5))
-    n[0, 0] = np.cos(psi)
-    n[1, 0] = np.sin(psi)
-    n[2, 1] = 1.0
-    n[3:, 2:] = np.eye(3)
-    return n
+def nonholonomic_map(q: np.ndarray, robot: Robot | str | None = None) -> np.ndarray:
+    """N(q) (num_q × num_v) with ``v_plant = N(q) v`` (default robot: the unicycle, 6×5)."""
+    return as_robot(robot).platform_map(q)
 
 
-def q_dot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Time derivative of q (6) for the velocity v (5): ``q̇ = N(q) v``."""
-    return nonholonomic_map(q) @ np.asarray(v, dtype=float)
+def q_dot(q: np.ndarray, v: np.ndarray, robot: Robot | str | None = None) -> np.ndarray:
+    """Time derivative of q (num_q) for the velocity v (num_v): ``q̇ = N(q) v``."""
+    return nonholonomic_map(q, robot) @ np.asarray(v, dtype=float)
+
+
+def manipulability_of(J: np.ndarray) -> float:
+    """Yoshikawa's w of a 3×n position Jacobian: sqrt(det(J Jᵀ)) for n ≥ 3, and
+    sqrt(det(Jᵀ J)) (the volume of the n columns) for an arm of fewer joints."""
+    J = np.asarray(J, dtype=float)
+    G = J @ J.T if J.shape[1] >= 3 else J.T @ J
+    return float(np.sqrt(max(np.linalg.det(G), 0.0)))
 
 
 @dataclass(frozen=True)
@@ -54,28 +59,38 @@ class CameraKinematics:
     ----------
     R_WC : (3, 3) rotation of the camera frame C in W.
     p_WC : (3,) position of C's origin in W (m).
-    J_g : (6, 5) ``[v_WC; w_WC]`` (W) per ``v = [u, ω, θ̇1, θ̇2, θ̇3]``, as
+    J_g : (6, num_v) ``[v_WC; w_WC]`` (W) per entry of the robot's v, as
         :meth:`RobotKinematics.camera_jacobian`.
+    num_platform_v : the platform's columns of J_g (2 or 3); the arm's follow.
     """
 
     R_WC: np.ndarray
     p_WC: np.ndarray
     J_g: np.ndarray
+    num_platform_v: int = 2
 
     @property
     def arm_manipulability(self) -> float:
         """The arm's w (eq. 10), as :meth:`RobotKinematics.arm_manipulability`.
 
-        ``J_g[:3, 2:]`` is the arm's position Jacobian rotated by the platform's
-        yaw, and for a square J, sqrt(det(J Jᵀ)) = |det J|, which no rotation changes
-        (expanded along its first row).
+        ``J_g[:3, p:]`` is the arm's position Jacobian rotated by the platform's
+        yaw, which changes neither det(J Jᵀ) nor det(Jᵀ J). For 3 joints
+        sqrt(det(J Jᵀ)) = |det J|, expanded along its first row.
         """
-        (a, b, c), (d, e, f), (g, h, i) = self.J_g[:3, 2:].tolist()
+        arm = self.J_g[:3, self.num_platform_v :]
+        if arm.shape[1] != 3:
+            return manipulability_of(arm)
+        (a, b, c), (d, e, f), (g, h, i) = arm.tolist()
         return abs(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g))
 
 
 class RobotKinematics:
-    """Camera pose, camera Jacobian and manipulability of the mobile manipulator.
+    """Camera pose, camera Jacobian and manipulability of a mobile manipulator.
+
+    Parameters
+    ----------
+    robot : the :class:`~mmvs_drake.robot.description.Robot` or its name (None: the
+        default robot).
 
     Examples
     --------
@@ -83,16 +98,19 @@ class RobotKinematics:
     >>> J_g = kin.camera_jacobian(np.zeros(6))   # 6×5, [linear; angular] in W
     """
 
-    def __init__(self) -> None:
+    def __init__(self, robot: Robot | str | None = None) -> None:
+        self.robot = robot = as_robot(robot)
         plant = MultibodyPlant(0.0)
-        self._instance = add_mobile_manipulator(plant)
+        self._instance = add_mobile_manipulator(plant, robot)
         plant.Finalize()
+        check_robot_positions(plant, self._instance, robot)
         self._plant = plant
         self._context = plant.CreateDefaultContext()
-        self._camera = plant.GetFrameByName(CAMERA_FRAME, self._instance)
-        self._camera_link = plant.GetBodyByName("camera_link", self._instance)
+        description = robot.description
+        self._camera = plant.GetFrameByName(description.camera_frame, self._instance)
         self._origin = np.zeros(3)  # the point of C whose velocity J_g gives
-        joints = [plant.GetJointByName(n, self._instance) for n in ("theta1", "theta2", "theta3")]
+        self._p = robot.num_platform_v
+        joints = [plant.GetJointByName(n, self._instance) for n in robot.arm_joints]
         self.joint_lower_limits = np.array([j.position_lower_limits()[0] for j in joints])
         self.joint_upper_limits = np.array([j.position_upper_limits()[0] for j in joints])
         self.joint_velocity_limits = np.array([j.velocity_upper_limits()[0] for j in joints])
@@ -104,8 +122,11 @@ class RobotKinematics:
 
     def _set_q(self, q: np.ndarray) -> None:
         q = np.asarray(q, dtype=float).reshape(-1)
-        if q.size != NUM_Q:
-            raise ValueError(f"q must have {NUM_Q} entries, got {q.size}")
+        if q.size != self.robot.num_q:
+            raise ValueError(
+                f"q must have {self.robot.num_q} entries for the robot {self.robot.name!r}, "
+                f"got {q.size}"
+            )
         self._plant.SetPositions(self._context, q)
 
     def X_WC(self, q: np.ndarray) -> RigidTransform:
@@ -114,13 +135,12 @@ class RobotKinematics:
         return self._camera.CalcPoseInWorld(self._context)
 
     def camera_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """J_g(q) (6×5): camera spatial velocity ``[v_WC; w_WC]`` = J_g v.
+        """J_g(q) (6×num_v): camera spatial velocity ``[v_WC; w_WC]`` = J_g v.
 
         The rows are in the paper's order **[linear; angular]** (not Drake's
         [angular; linear]), both expressed in W; v_WC is the velocity of C's
-        origin. The columns are for ``v = [u, ω, θ̇1, θ̇2, θ̇3]``: Drake's
-        Jacobian with respect to the plant's velocities, composed with the
-        nonholonomic map N(q).
+        origin. The columns are for the robot's v: Drake's Jacobian with respect
+        to the plant's velocities, composed with the platform map N(q).
         """
         self._set_q(q)
         world = self._plant.world_frame()
@@ -128,14 +148,14 @@ class RobotKinematics:
             self._context, JacobianWrtVariable.kV, self._camera, [0, 0, 0], world, world
         )
         J_lin_ang = np.vstack([J_drake[3:], J_drake[:3]])
-        return J_lin_ang @ nonholonomic_map(q)
+        return J_lin_ang @ self.robot.platform_map(q)
 
     def camera_kinematics(self, q: np.ndarray) -> CameraKinematics:
         """Pose, ``J_g`` and (through it) the arm's manipulability at q, computed once.
 
         The same values as :meth:`X_WC`, :meth:`camera_jacobian` and
-        :meth:`arm_manipulability`, from one ``SetPositions``: the first column of
-        ``J_g`` is the plant's ``ẋ`` and ``ẏ`` columns weighted by cos ψ and sin ψ
+        :meth:`arm_manipulability`, from one ``SetPositions``: the platform's columns
+        of ``J_g`` are the plant's ``ẋ`` and ``ẏ`` columns weighted by cos ψ and sin ψ
         (N(q)), the others are the plant's own.
         """
         self._set_q(q)
@@ -145,45 +165,77 @@ class RobotKinematics:
             self._context, JacobianWrtVariable.kV, self._camera, self._origin, world, world
         )
         J = np.vstack([J_drake[3:], J_drake[:3]])  # [linear; angular], plant velocities
-        psi = float(q[2])
-        J[:, 1] = J[:, 0] * math.cos(psi) + J[:, 1] * math.sin(psi)  # u drives ẋ and ẏ
-        return CameraKinematics(X_WC.rotation().matrix(), X_WC.translation(), J[:, 1:])
+        c, s = math.cos(float(q[2])), math.sin(float(q[2]))
+        if self._p == 2:  # unicycle: u drives ẋ and ẏ; ω is ψ̇
+            J[:, 1] = J[:, 0] * c + J[:, 1] * s
+            J_g = J[:, 1:]
+        else:  # holonomic: [u, v_y] rotated by ψ; ω is ψ̇
+            x, y = J[:, 0].copy(), J[:, 1].copy()
+            J[:, 0], J[:, 1] = x * c + y * s, -x * s + y * c
+            J_g = J
+        return CameraKinematics(X_WC.rotation().matrix(), X_WC.translation(), J_g, self._p)
 
     def arm_position_jacobian(self, theta: np.ndarray) -> np.ndarray:
-        """3×3 Jacobian of the camera origin's position in the platform frame w.r.t. θ̇."""
-        q = np.concatenate([[0.0, 0.0, 0.0], np.asarray(theta, dtype=float).reshape(3)])
-        return self.camera_jacobian(q)[:3, 2:]
+        """3×n Jacobian of the camera origin's position in the platform frame w.r.t. θ̇."""
+        theta = np.asarray(theta, dtype=float).reshape(self.robot.num_arm_joints)
+        q = np.concatenate([[0.0, 0.0, 0.0], theta])
+        return self.camera_jacobian(q)[:3, self._p :]
 
     def arm_manipulability(self, theta: np.ndarray) -> float:
-        """Yoshikawa's measure w = sqrt(det(J Jᵀ)) (eq. 10) of the arm.
+        """Yoshikawa's measure w (eq. 10) of the arm (:func:`manipulability_of`).
 
-        J is the 3×3 Jacobian of the camera position with respect to the arm's
-        joint rates (the arm's translational manipulability); it does not
-        depend on θ1.
+        J is the 3×n Jacobian of the camera position with respect to the arm's
+        joint rates (the arm's translational manipulability); with a first joint
+        about the vertical axis it does not depend on θ1.
         """
-        J = self.arm_position_jacobian(theta)
-        return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+        return manipulability_of(self.arm_position_jacobian(theta))
 
     def optimal_arm_angles(self, theta1: float = 0.0) -> np.ndarray:
         """θd = argmax w(θ) within the joint limits, found numerically.
 
-        w does not depend on θ1 (a rotation about the vertical axis), so θ1d is
-        the given ``theta1`` (0, as the paper's). Several starts guard against
-        the mirror branch (θ3 > 0, elbow down); the best maximum is returned.
-        For our arm (shoulder-elbow 0.20 m, elbow-camera 0.20 m, both pitch
-        angles elevations) this gives θd ≈ [0, 0.6155, −1.2310] rad, close to
-        the paper's [0, 0.6065, −1.2346] for the Cyton.
+        θ1 is held at ``theta1`` (0, as the paper's): for a first joint about the
+        vertical axis w does not depend on it. The other joints are searched by
+        L-BFGS-B from several starts (the home pose, and a seeded set spread over
+        the limits, which guards against mirror branches); the best maximum is
+        returned. For the paper's robot (shoulder-elbow 0.20 m, elbow-camera
+        0.20 m, both pitch angles elevations) this gives θd ≈ [0, 0.6155, −1.2310]
+        rad, close to the paper's [0, 0.6065, −1.2346] for the Cyton.
         """
+        return _optimal_arm_angles(self.robot.name, float(theta1), self)
+
+    def _search_arm_angles(self, theta1: float) -> np.ndarray:
         lower, upper = self.joint_lower_limits[1:], self.joint_upper_limits[1:]
+        n = self.robot.num_arm_joints
+        if n == 1:
+            return np.array([theta1])
 
         def cost(x: np.ndarray) -> float:
-            return -self.arm_manipulability(np.array([theta1, x[0], x[1]]))
+            return -self.arm_manipulability(np.concatenate([[theta1], x]))
 
+        home = np.clip(
+            np.asarray(self.robot.description.home_arm_angles[1:], dtype=float), lower, upper
+        )
+        rng = np.random.default_rng(0)
+        span_lo, span_hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
+        starts = [home] + [rng.uniform(span_lo, span_hi) for _ in range(4 + 2 * n)]
+        if n == 3:  # the paper's arm: the elbow-up starts of the original search
+            starts += [np.array(x) for x in ([0.5, -1.0], [1.0, -1.5], [0.2, -0.5], [-0.5, -1.2])]
         best = None
-        for start in ([0.5, -1.0], [1.0, -1.5], [0.2, -0.5], [-0.5, -1.2]):
+        for start in starts:
             res = minimize(
                 cost, start, method="L-BFGS-B", bounds=list(zip(lower, upper, strict=True))
             )
-            if best is None or res.fun < best.fun:
+            if best is None or res.fun < best.fun - 1e-12:
                 best = res
-        return np.array([theta1, best.x[0], best.x[1]])
+        return np.concatenate([[theta1], best.x])
+
+
+_THETA_D_CACHE: dict[tuple[str, float], np.ndarray] = {}
+
+
+def _optimal_arm_angles(name: str, theta1: float, kin: RobotKinematics) -> np.ndarray:
+    """θd of the robot ``name``, searched once per process (the search takes 0.1–1 s)."""
+    key = (name, theta1)
+    if key not in _THETA_D_CACHE:
+        _THETA_D_CACHE[key] = kin._search_arm_angles(theta1)
+    return _THETA_D_CACHE[key].copy()

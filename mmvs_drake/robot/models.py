@@ -192,7 +192,7 @@ def _check_robot_coordinates(plant: MultibodyPlant, instance, robot) -> None:
 
 
 def check_robot_positions(plant: MultibodyPlant, instance, robot) -> None:
-    """After ``Finalize``: q of ``instance`` is ``[x, y, ψ, θ1 … θn]`` in the description's order."""
+    """After ``Finalize``: q of ``instance`` is ``[x, y, ψ, θ1 … θn]``, in the given order."""
     starts = [plant.GetJointByName(name, instance).position_start() for name in robot.arm_joints]
     planar = plant.GetJointByName("platform_planar", instance).position_start()
     offsets = [s - planar for s in starts]

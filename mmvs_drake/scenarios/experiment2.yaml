@@ -18,6 +18,9 @@ simulator_config:                             # Drake's SimulatorConfig. Only th
   use_error_control: true                     #   defaults; docs/architecture.md)
   max_step_size: 0.1
 robot:
+  name: pioneer_cyton                         # the paper's robot (models/robots/pioneer_cyton.yaml:
+                                              #   its W, D, L_D, k_v, H, K_v, L_v, gamma_inv, Gamma,
+                                              #   the paper's among them, and its identified chi)
   plant: multibody
   multibody:
     plant_config:                             # Drake's MultibodyPlantConfig
@@ -25,10 +28,6 @@ robot:
                                               #   the stage of the loop's timing (LoopTiming)
       discrete_contact_approximation: tamsi   # the only contact is platform-obstacle
       contact_model: point                    # no hydroelastic geometry: what Drake falls back to
-  reduced:
-    # The reduced plant uses the chi identified on the multibody plant.
-    chi_file: package://mmvs_drake_models/mobile_manipulator_chi.yaml
-    joint_time_constants_s: [0.05, 0.05, 0.05]
 camera:
   config:                                     # Drake's CameraConfig (intrinsics, rate, renderer)
     width: 640                                # our choice (paper: JK-805, not specified): 640x480,
@@ -51,27 +50,15 @@ estimator:
   growing_memory_start: false                 # start from v = 0: the least-squares start
                                               #   differences two noisy frames (a spike in v_c)
 kinematic:
-  W: [1.0, 1.0, 1.0, 1.0, 1.0]                # our choice: plain minimum norm
   K: [0.12, 0.12, 0.12]                       # paper (on normalized image coordinates, docs/paper.md#normalized-gains)
   L_K: [0.15, 0.15, 0.15]                     # paper
-  D: [0.14, 0.2, 0.02, 0.02, 0.02]            # paper
-  L_D: [0.7, 1.0, 0.1, 0.1, 0.1]              # paper
   theta_d: [0.0, 0.6155, -1.2310]             # ours (RobotKinematics.optimal_arm_angles); paper's Cyton: [0, 0.6065, -1.2346]
-  k_v: [5.0, 5.0, 5.0]                        # our choice
   xi_d: [0.0, -50.0, 50.0]                    # paper
   use_obstacle_avoidance: true                # Experiment II: both secondary objectives
   use_manipulability: true
 adaptive:
   mode: adaptive
   adaptation: platform                        # paper: adaptation for the platform alone
-  H: [33.4, 16.7]                             # paper
-  # Our choice: the velocity terms θ3..θ6 are excited only by small ω, so they get a
-  # larger gain; the σ-modification stays small against the adaptation (γ⁻¹Γ ≤ 2e-4 /s).
-  gamma_inv: [2.0, 2.0, 20.0, 20.0, 20.0, 20.0]
-  Gamma: [0.0001, 0.0001, 0.00001, 0.00001, 0.00001, 0.00001]
-  K_v: [10.0, 10.0]                           # our choice: a stiff velocity loop; a yaw-rate
-                                              #   error of 1 mrad/s costs f/K ≈ 4.6 px of u1
-  L_v: [1.0, 2.0]                             # our choice
   rate_hz: 100.0                              # our choice: faster than the camera, on a smooth
   reference_filter_s: 0.1                     #   filtered v_c (see adaptive_compensator.py)
 target:

@@ -25,7 +25,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import Context
 
 from mmvs_drake.checks import require_in, require_nonnegative, require_positive
-from mmvs_drake.robot.limits import PAYLOAD_BODIES, check_payload
+from mmvs_drake.robot.limits import check_payload, robot_limits
 from mmvs_drake.robot.odometry import OdometryParams
 
 #: Bodies of the robot that can take a payload.
@@ -46,13 +46,13 @@ class Payload:
     mass_kg: float = 1.0
     time_s: float = 0.0
 
-    def validate(self, prefix: str = "robot_faults.payload") -> None:
+    def validate(self, prefix: str = "robot_faults.payload", robot=None) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
-        require_in(f"{prefix}.body", self.body, PAYLOAD_BODIES)
+        require_in(f"{prefix}.body", self.body, sorted(robot_limits(robot).payload_rating_kg))
         require_positive(f"{prefix}.mass_kg", self.mass_kg)
         require_nonnegative(f"{prefix}.time_s", self.time_s)
         try:  # A payload above the body's rating is refused before the run.
-            check_payload(self.mass_kg, self.body)
+            check_payload(self.mass_kg, self.body, robot)
         except ValueError as err:
             raise ValueError(f"{prefix}.mass_kg: {err}") from None
 
@@ -74,10 +74,10 @@ class RobotFaults:
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self, prefix: str = "robot_faults") -> None:
+    def validate(self, prefix: str = "robot_faults", robot=None) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
         if self.payload is not None:
-            self.payload.validate(f"{prefix}.payload")
+            self.payload.validate(f"{prefix}.payload", robot)
         self.odometry.validate(f"{prefix}.odometry")
 
 

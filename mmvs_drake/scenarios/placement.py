@@ -38,6 +38,7 @@ def solve_target_placement(
     f_px: float,
     tolerance_px: float = 1.0,
     kinematics: RobotKinematics | None = None,
+    robot=None,
 ) -> TargetParams:
     """A copy of ``target`` whose x, y and mast height give ξ(0) = ``xi0_px``.
 
@@ -49,7 +50,7 @@ def solve_target_placement(
         If no placement reproduces ξ(0) within ``tolerance_px`` (e.g. a ξ(0)
         that needs the target behind the camera or below the floor).
     """
-    kin = kinematics or RobotKinematics()
+    kin = kinematics or RobotKinematics(robot)
     q0 = np.asarray(q0, dtype=float)
     xi0 = np.asarray(xi0_px, dtype=float)
 

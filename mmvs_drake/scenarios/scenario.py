@@ -34,11 +34,12 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from mmvs_drake.checks import require_in, require_positive, require_size
-from mmvs_drake.control.adaptive_compensator import AdaptiveParams
+from mmvs_drake.control.adaptive_compensator import AdaptiveParams, robot_reference_chi
 from mmvs_drake.control.kinematic_controller import KinematicControllerParams
 from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidanceParams
 from mmvs_drake.control.timing import LoopTiming
 from mmvs_drake.control.visual_servo import VisualServoParams
+from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.plants import RobotConfig
 from mmvs_drake.robot.reduced_plant import load_chi_file
@@ -67,6 +68,23 @@ DERIVED_FIELDS = {
     "avoidance.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
     "adaptive.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
 }
+
+
+#: The fields sized by the robot (per entry of q or v, per arm joint, per platform
+#: parameter). A scenario file gives them for the robot it names; run on another robot
+#: (``load_scenario(..., robot=NAME)``, ``mmvs run --robot NAME``) they are dropped
+#: from the file and that robot's own are used (docs/robots.md#scenarios-and-robots).
+ROBOT_SIZED_KEYS = (
+    "q0",
+    *(f"kinematic.{k}" for k in ("W", "D", "L_D", "theta_d", "k_v")),
+    *(f"adaptive.{k}" for k in AdaptiveParams.ROBOT_SIZED),
+    "robot.multibody.servo",
+    "robot.multibody.tires",
+    "robot.multibody.joint_reflected_inertia_kgm2",
+    "robot.reduced.chi",
+    "robot.reduced.chi_file",
+    "robot.reduced.joint_time_constants_s",
+)
 
 
 @dataclass
@@ -103,7 +121,8 @@ class Scenario:
     name, description : for humans and file names.
     duration_s : simulated time (s).
     seed : seed of every random source of the run (camera noise).
-    q0 : initial configuration [x, y, ψ, θ1, θ2, θ3] (m, rad); v(0) = 0.
+    q0 : initial configuration [x, y, ψ, θ1 … θn] (m, rad); v(0) = 0. Empty: the
+        robot's home pose at the origin (``home_arm_angles`` of its description).
     xi0_px : the paper's initial features [u1, v1, v2] (px). When given (3
         entries) the target's initial x, y and mast height are solved so that
         the noise-free features at t = 0 equal them; empty: the target is
@@ -128,7 +147,7 @@ class Scenario:
     description: str = ""
     duration_s: float = 40.0
     seed: int = 0
-    q0: list[float] = field(default_factory=lambda: [0.0] * 6)
+    q0: list[float] = field(default_factory=list)
     xi0_px: list[float] = field(default_factory=list)
     initial_chi_error: Optional[float] = 0.25
     camera_type: str = "geometric"
@@ -150,7 +169,9 @@ class Scenario:
         require_positive("duration_s", self.duration_s)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        require_size("q0", self.q0, 6)
+        robot = load_robot(self.robot.name)
+        if len(self.q0):
+            require_size(f"q0 (robot {robot.name!r})", self.q0, robot.num_q)
         if len(self.xi0_px) not in (0, 3):
             raise ValueError(f"xi0_px must be empty or have 3 entries, got {len(self.xi0_px)}")
         require_size("xi0_px", self.xi0_px, len(self.xi0_px))
@@ -165,14 +186,14 @@ class Scenario:
             "camera",
             "reconstruction",
             "estimator",
-            "kinematic",
             "avoidance",
-            "adaptive",
             "target",
             "obstacle_scene",
-            "robot_faults",
         ):
             getattr(self, name).validate(prefix=name)
+        self.robot_faults.validate("robot_faults", robot)
+        self.kinematic.validate("kinematic", robot)
+        self.adaptive.validate("adaptive", robot)
         check_plant(self.robot_faults, self.robot.plant)
         loop_timing(self)
 
@@ -358,7 +379,36 @@ def _load_layer(source: str, text: str, defaults: Scenario) -> Scenario:
     return scenario
 
 
-def load_scenario(name_or_path: str | Sequence[str], overrides: Sequence[str] = ()) -> Scenario:
+def _file_robot(text: str) -> str | None:
+    """The robot a scenario layer names (``robot: {name: …}``), or None."""
+    data = parse_layer(text)
+    robot = data.get("robot") if isinstance(data, dict) else None
+    name = robot.get("name") if isinstance(robot, dict) else None
+    return name if isinstance(name, str) else None
+
+
+def _without_robot_sized(text: str) -> str:
+    """The layer ``text`` without the :data:`ROBOT_SIZED_KEYS` (as YAML)."""
+    data = parse_layer(text)
+    if not isinstance(data, dict):
+        return text
+    for key in ROBOT_SIZED_KEYS:
+        *parents, last = key.split(".")
+        node = data
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            node.pop(last, None)
+    if isinstance(data.get("robot"), dict):
+        data["robot"].pop("name", None)
+    return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+
+
+def load_scenario(
+    name_or_path: str | Sequence[str],
+    overrides: Sequence[str] = (),
+    robot: str | None = None,
+) -> Scenario:
     """Loads, layers and validates a scenario.
 
     Parameters
@@ -368,20 +418,36 @@ def load_scenario(name_or_path: str | Sequence[str], overrides: Sequence[str] = 
     overrides : ``"dotted.key=value"`` strings, each loaded as one more layer,
         e.g. ``"kinematic.use_obstacle_avoidance=false"``; a list's entry by its index,
         ``"q0[2]=0.1"`` (the other entries as the previous layers left them).
+    robot : run the scenario on this robot (``mmvs run --robot NAME``). A file that
+        names another robot (or none, meaning :data:`DEFAULT_ROBOT`) has its
+        :data:`ROBOT_SIZED_KEYS` dropped: they are for its robot, and this robot's
+        own values are used. Overrides are applied as given.
 
     Raises
     ------
     FileNotFoundError
-        Unknown scenario name or missing file.
+        Unknown scenario name or missing file, or unknown robot.
     ValueError
         Unknown key, wrong type or bad value, named by its dotted path and by
         the file or ``--set`` text that gave it.
     """
     names = [name_or_path] if isinstance(name_or_path, str) else list(name_or_path)
+    if robot is not None:
+        load_robot(robot)  # an unknown robot is named before any file is read
     scenario = Scenario()
     for name in names:
         path = scenario_path(name)
-        scenario = _load_layer(str(path), path.read_text(), scenario)
+        text = path.read_text()
+        source = str(path)
+        if robot is not None:
+            _check_layer(source, text)
+            if (_file_robot(text) or DEFAULT_ROBOT) != robot:
+                text = _without_robot_sized(text)
+            scenario = _load_layer(source, text + f"\nrobot:\n  name: {robot}\n", scenario)
+        else:
+            scenario = _load_layer(source, text, scenario)
+    if robot is not None and not names:
+        scenario = _load_layer("--robot", f"robot:\n  name: {robot}\n", scenario)
     for text in overrides:
         scenario = _load_layer(f"--set {text}", override_yaml(text, scenario), scenario)
     return scenario
@@ -394,12 +460,16 @@ def scenario_yaml(scenario: Scenario) -> str:
 
 
 def reference_chi(scenario: Scenario) -> np.ndarray:
-    """The platform's χ the scenario treats as true: the reduced plant's own, or the
-    one identified for the multibody plant (``robot.reduced.chi_file``/``chi``)."""
+    """The platform's χ the scenario treats as true: the reduced plant's own
+    (``robot.reduced.chi_file``/``chi``), or else the robot's (its identified
+    ``chi_file`` for a differential drive, its ``chi_nominal`` for an omnidirectional
+    base: :func:`~mmvs_drake.control.adaptive_compensator.robot_reference_chi`)."""
     reduced = scenario.robot.reduced
     if reduced.chi_file:
         return load_chi_file(reduced.chi_file, "robot.reduced.chi_file")
-    return np.asarray(reduced.chi, dtype=float)
+    if len(reduced.chi):
+        return np.asarray(reduced.chi, dtype=float)
+    return robot_reference_chi(scenario.robot.name)
 
 
 def _with_loop_timing(s: Scenario) -> Scenario:
@@ -431,9 +501,21 @@ def resolve_scenario(scenario: Scenario, kinematics: RobotKinematics | None = No
     - the blocks' rates, offsets and focal length from the camera and the
       :class:`~mmvs_drake.control.timing.LoopTiming` (:data:`DERIVED_FIELDS`);
     - the target placed so that ξ(0) = ``xi0_px`` (when given);
-    - χ̂(0) = (1 + ``initial_chi_error``)·χ for the platform parameters.
+    - χ̂(0) = (1 + ``initial_chi_error``)·χ for the platform parameters;
+    - every robot-sized value the scenario leaves empty from its robot: q0 (the home
+      pose), the kinematic controller's W, D, L_D, k_v, θd and the compensator's gains
+      (:meth:`KinematicControllerParams.for_robot`, :meth:`AdaptiveParams.for_robot`).
     """
+    robot = load_robot(scenario.robot.name)
+    if kinematics is None or kinematics.robot.name != robot.name:
+        kinematics = RobotKinematics(robot)
     s = _with_loop_timing(scenario)
+    s = dataclasses.replace(
+        s,
+        q0=list(s.q0) if len(s.q0) else [float(x) for x in robot.home_q()],
+        kinematic=s.kinematic.for_robot(robot),
+        adaptive=s.adaptive.for_robot(robot),
+    )
     if len(s.xi0_px) == 3:
         target = solve_target_placement(
             s.q0, s.xi0_px, s.target, s.camera_params.focal_px, kinematics=kinematics
@@ -441,7 +523,8 @@ def resolve_scenario(scenario: Scenario, kinematics: RobotKinematics | None = No
         s = dataclasses.replace(s, target=target)
     if s.initial_chi_error is not None:
         chi0 = np.array(s.adaptive.chi_hat0, dtype=float)
-        chi0[:6] = (1.0 + s.initial_chi_error) * reference_chi(s)
+        platform = reference_chi(s)
+        chi0[: platform.size] = (1.0 + s.initial_chi_error) * platform
         s = dataclasses.replace(s, adaptive=dataclasses.replace(s.adaptive, chi_hat0=list(chi0)))
     return s
 
@@ -466,7 +549,7 @@ def initial_view_problems(
     One sentence per marker out of view, e.g. ``"marker 1 of the target is not
     in view at t = 0 (at u = 412 px, v = -80 px; the image spans ±320 × ±240 px)"``.
     """
-    kin = kinematics or RobotKinematics()
+    kin = kinematics or RobotKinematics(resolved.robot.name)
     camera = resolved.camera_params
     pose, _ = target_state(0.0, resolved.target)
     p_WM = marker_positions(pose, resolved.target.mast_height_m)

@@ -63,9 +63,8 @@ from pydrake.systems.primitives import ZeroOrderHold
 
 from mmvs_drake.control.obstacle_avoidance import RangeSensor
 from mmvs_drake.control.timing import LoopTiming
-from mmvs_drake.robot.dimensions import NUM_V
 from mmvs_drake.robot.kinematics import RobotKinematics
-from mmvs_drake.robot.models import CAMERA_FRAME, add_floor, add_obstacle
+from mmvs_drake.robot.models import add_floor, add_obstacle
 from mmvs_drake.robot.odometry import Odometry
 from mmvs_drake.robot.plants import RobotPorts, add_robot
 from mmvs_drake.scenarios.faults import apply_payload, check_plant
@@ -86,13 +85,14 @@ class Station(Diagram):
     ----------
     scenario : the resolved scenario it was built from.
     timing : its loop timing.
-    kinematics : the robot's kinematics (``X_WC(q)``, ``J_g(q)``).
+    kinematics : the robot's kinematics (``X_WC(q)``, ``J_g(q)``); ``kinematics.robot``
+        is the robot (:class:`~mmvs_drake.robot.description.Robot`).
     robot : the robot's ports and plant handles.
     """
 
     def __init__(self, scenario: Scenario, meshcat: Meshcat | None = None):
         super().__init__()
-        self.kinematics = RobotKinematics()
+        self.kinematics = RobotKinematics(scenario.robot.name)
         self.scenario = resolve_scenario(scenario, kinematics=self.kinematics)
         self.timing = loop_timing(self.scenario)
         check_plant(self.scenario.robot_faults, self.scenario.robot.plant)
@@ -126,7 +126,8 @@ class Station(Diagram):
 
         ``root_context`` is the context of any diagram that contains the station.
         """
-        self.robot.set_initial_state(root_context, np.asarray(self.scenario.q0), np.zeros(NUM_V))
+        num_v = self.kinematics.robot.num_v
+        self.robot.set_initial_state(root_context, np.asarray(self.scenario.q0), np.zeros(num_v))
         motion = self.GetSubsystemByName("target_motion")
         positions = motion.GetOutputPort("target_positions").Eval(
             motion.GetMyContextFromRoot(root_context)
@@ -203,7 +204,7 @@ def _add_camera(
         names = ("features_px", "valid", "frame_index")
         ports = {name: camera.GetOutputPort(name) for name in names}
     else:
-        frame = robot.plant.GetFrameByName(CAMERA_FRAME, robot.instance)
+        frame = robot.plant.GetFrameByName(robot.robot.description.camera_frame, robot.instance)
         rendered = add_rendered_camera(
             builder, scene_graph, robot.plant, frame, params, config=s.camera.config
         )
@@ -227,7 +228,7 @@ def _add_range_sensor(
     params = dataclasses.replace(
         s.avoidance, rate_hz=timing.rate_hz, offset_s=timing.offset_s("range_sensor")
     )
-    sensor = builder.AddSystem(RangeSensor(params, seed=s.seed))
+    sensor = builder.AddSystem(RangeSensor(params, seed=s.seed, robot=robot.robot))
     sensor.set_name("range_sensor")
     builder.Connect(scene_graph.get_query_output_port(), sensor.GetInputPort("geometry_query"))
     builder.Connect(robot.q, sensor.GetInputPort("q"))
@@ -243,7 +244,7 @@ def _export_robot(
     odometry_params = s.robot_faults.odometry
     if odometry_params.active:
         step = s.robot.multibody.plant_config.time_step
-        odometry = builder.AddSystem(Odometry(odometry_params, s.seed, step))
+        odometry = builder.AddSystem(Odometry(odometry_params, s.seed, step, robot=robot.robot))
         odometry.set_name("odometry")
         builder.Connect(robot.q, odometry.GetInputPort("q_true"))
         builder.Connect(robot.v, odometry.GetInputPort("v_true"))

@@ -30,6 +30,8 @@ no_load_speed_ratio: 1.05
 payload_rating_kg:
   camera_link: 0.5
   platform: 12.0
+# Half-length and half-width (m) of the footprint: the Pioneer 3AT's 0.508 × 0.497 m.
+footprint_half_extents_m: [0.254, 0.2485]
 # Largest rates of change of the velocity references (m/s², rad/s²: u, ω, θ̇1..3) the
 # robot accepts, as a Pioneer's controller ramps its setpoints: 3 m/s² is about 0.3 g,
 # within the tires' traction; the yaw and joint rates' bounds keep the platform's and
