@@ -68,15 +68,16 @@ chi_file: package://mmvs_drake_models/husky_ur5e_chi.yaml
 # The platform's 1/a (0.25 s, 0.17 s) lie inside the adaptive law's default χ box
 # for θ1, θ2 ([0.05, 1] s). Explicit loops at h = 2 ms: kp·h/m = 0.016 (u),
 # 0.023 (ω), 0.08 (joints) at home; at most 0.028 (ω) and 0.22 (joints) and a
-# spectral radius of h·M_arm⁻¹·Kp ≤ 0.28 over 500 random postures, far below 2.
+# spectral radius of h·M_arm⁻¹·Kp ≤ 0.28 over random postures (the tests' 200), far below 2.
 servo:
   kp_platform: [554.8, 85.64]
   ki_platform: [1131.0, 265.0]
   kp_joints: [76.24, 109.1, 52.13, 5.072, 4.283, 3.993]
   ki_joints: [767.4, 1096.0, 526.3, 51.72, 43.83, 40.93]
   setpoint_weight: 0.5
-  joint_limit_gain: 10.0        # as the Pioneer's: k ≤ a/4 = 5 /s would be critically damped
-  overload_hold_s: 0.5          #   at a = 20; 10 /s acts only within 0.31 rad at π rad/s
+  joint_limit_gain: 5.0         # the Pioneer's rule k = a/4 (critically damped approach to a
+                                #   limit) at a = 20; at π rad/s it acts within 0.63 rad
+  overload_hold_s: 0.5          # as the Pioneer's
 # Tire model: the Pioneer's TireParams scaled by the mass ratio 70.7/13.05 = 5.42.
 # c_lat·h/m = 27100 × 0.002/70.7 = 0.77 at h = 2 ms (≤ 1; the Pioneer's 0.77);
 # rolling 10.8 N ≈ 0.016·m·g as the Pioneer's; the scrub terms scale by mass only
