@@ -4,13 +4,12 @@ import numpy as np
 import pytest
 from pydrake.math import RotationMatrix
 
-from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_Q, NUM_V
 from mmvs_drake.robot.kinematics import (
     RobotKinematics,
     nonholonomic_map,
     q_dot,
 )
-from mmvs_drake.robot.models import ROBOT_JOINTS
+from mmvs_drake.robot.description import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -129,15 +128,12 @@ def test_optimal_arm_angles_maximize_manipulability(kin):
     assert kin.arm_manipulability([0, 0.6065, -1.2346]) == pytest.approx(w_d, rel=1e-3)
 
 
-def test_dimensions_match_the_robot_model(kin):
-    """The sizes of mmvs_drake.robot.dimensions are those of the model and of J_g."""
-    assert len(ROBOT_JOINTS) == NUM_ARM_JOINTS
-    assert NUM_Q == 3 + NUM_ARM_JOINTS and NUM_V == 2 + NUM_ARM_JOINTS
-    q = np.zeros(NUM_Q)
-    assert nonholonomic_map(q).shape == (NUM_Q, NUM_V)
-    assert kin.camera_jacobian(q).shape == (6, NUM_V)
-
-
-def test_wrong_q_size_is_named(kin):
-    with pytest.raises(ValueError, match="q must have 6 entries"):
-        kin.X_WC(np.zeros(5))
+def test_sizes_match_the_robot_model(kin):
+    """The default robot's sizes are those of its model and of J_g: 6 positions, 5
+    velocities (a unicycle platform and 3 joints)."""
+    robot = load_robot()
+    assert robot.arm_joints == ("theta1", "theta2", "theta3")
+    assert (robot.num_q, robot.num_v, robot.num_arm_joints) == (6, 5, 3)
+    q = np.zeros(robot.num_q)
+    assert nonholonomic_map(q).shape == (6, 5)
+    assert kin.camera_jacobian(q).shape == (6, 5)

@@ -541,6 +541,8 @@ class AdaptiveParams:
         and χ̂'s box from its description's ``defaults.adaptive`` (for the
         ``platform`` adaptation; ``full`` needs its gains given, except the box),
         χ̂(0) = the robot's reference χ (:func:`robot_reference_chi`)."""
+        if all(len(getattr(self, name)) for name in self.ROBOT_SIZED):
+            return self  # complete
         robot = as_robot(robot)
         defaults = robot.description.defaults.adaptive
         values = {}
@@ -575,10 +577,15 @@ class AdaptiveParams:
         require_in(f"{prefix}.mode", self.mode, MODES)
         require_in(f"{prefix}.adaptation", self.adaptation, ADAPTATIONS)
         require_in(f"{prefix}.discretization", self.discretization, DISCRETIZATIONS)
-        robot = as_robot(robot)
-        n = num_channels(self.adaptation, robot)
-        l = num_parameters(self.adaptation, robot)
-        sizes = f" for adaptation {self.adaptation!r} on the robot {robot.name!r}"
+        if robot is None:  # sizes unknown (at construction): checked against the entries
+            n = l = None
+        else:
+            robot = as_robot(robot)
+            n = num_channels(self.adaptation, robot)
+            l = num_parameters(self.adaptation, robot)
+        sizes = f" for adaptation {self.adaptation!r}" + (
+            f" on the robot {robot.name!r}" if robot is not None else ""
+        )
         for name, values, size, check in (
             ("H", self.H, n, require_positive_diagonal),
             ("K_v", self.K_v, n, require_positive_diagonal),
@@ -589,10 +596,20 @@ class AdaptiveParams:
             given = np.asarray(values).reshape(-1).size
             if given == 0:
                 continue  # the robot's (for_robot)
+            size = given if size is None else size
             if given != size:
                 raise ValueError(f"{prefix}.{name} must have {size} entries{sizes}, got {given}")
             check(f"{prefix}.{name}", values, size)
         chi0 = np.asarray(self.chi_hat0, dtype=float).reshape(-1)
+        if l is None:  # the parameters' sizes must agree with each other
+            given = {
+                name: len(getattr(self, name))
+                for name in ("chi_hat0", "gamma_inv", "Gamma", "chi_min", "chi_max")
+                if len(getattr(self, name))
+            }
+            if len(set(given.values())) > 1:
+                raise ValueError(f"{prefix}: the parameter vectors' sizes differ: {given}")
+            l = next(iter(given.values()), 0)
         if chi0.size not in (0, l):
             raise ValueError(f"{prefix}.chi_hat0 must have {l} entries{sizes}, got {chi0.size}")
         if not np.all(np.isfinite(chi0)):
@@ -601,9 +618,8 @@ class AdaptiveParams:
         require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
         require_nonnegative(f"{prefix}.reference_filter_s", self.reference_filter_s)
         if len(self.hold_deceleration):
-            require_positive_diagonal(
-                f"{prefix}.hold_deceleration", self.hold_deceleration, robot.num_v
-            )
+            num_v = len(self.hold_deceleration) if robot is None else robot.num_v
+            require_positive_diagonal(f"{prefix}.hold_deceleration", self.hold_deceleration, num_v)
         self._validate_box(prefix, chi0, robot, l, sizes)
 
     def _validate_box(self, prefix: str, chi0: np.ndarray, robot, l: int, sizes: str) -> None:
@@ -623,7 +639,7 @@ class AdaptiveParams:
         lo, hi = box["chi_min"], box["chi_max"]
         if np.any(lo >= hi):
             raise ValueError(f"{prefix}.chi_min must be < chi_max, got {list(lo)}, {list(hi)}")
-        inertia = inertia_indices(self.adaptation, robot)
+        inertia = inertia_indices(self.adaptation, robot) if robot is not None else []
         if np.any(lo[inertia] <= 0):
             raise ValueError(
                 f"{prefix}.chi_min must be > 0 for the inertias (entries {list(inertia)}), "
@@ -703,6 +719,7 @@ def compensator_step(
     robot : the robot (its platform's regressor and sizes); None: the default robot.
     """
     robot = as_robot(robot)
+    params = params.for_robot(robot)  # itself when complete
     v_c, v = (np.asarray(x, dtype=float).reshape(robot.num_v) for x in (v_c, v))
     chi_hat = np.asarray(chi_hat, dtype=float)
     T = 1.0 / params.rate_hz

@@ -503,6 +503,8 @@ class KinematicControllerParams:
         """A copy with every robot-sized field left empty taken from the robot: W, D,
         L_D, k_v from its description's ``defaults.kinematic``, θd by
         ``RobotKinematics.optimal_arm_angles`` (docs/robots.md)."""
+        if len(self.W) and len(self.D) and len(self.L_D) and len(self.k_v) and len(self.theta_d):
+            return self  # complete (the loop's case: checked at every frame)
         robot = as_robot(robot)
         defaults = robot.description.defaults.kinematic
         values = {
@@ -521,16 +523,22 @@ class KinematicControllerParams:
 
         Robot-sized fields (W, D, L_D: one per entry of v; θd, k_v: one per arm
         joint) may be empty, meaning "the robot's" (:meth:`for_robot`); given, they
-        must fit ``robot`` (None: the default robot)."""
-        robot = as_robot(robot)
-        where = f" (robot {robot.name!r})"
-        for name, size in (("W", robot.num_v), ("D", robot.num_v), ("L_D", robot.num_v)):
+        must fit ``robot`` (None: only their entries are checked)."""
+        if robot is None:  # sizes unknown (e.g. at construction): entries only
+            sizes = {name: len(getattr(self, name)) for name in ("W", "D", "L_D", "k_v")}
+            sizes["theta_d"], where = len(self.theta_d), ""
+        else:
+            robot = as_robot(robot)
+            v, n = robot.num_v, robot.num_arm_joints
+            sizes = {"W": v, "D": v, "L_D": v, "k_v": n, "theta_d": n}
+            where = f" (robot {robot.name!r})"
+        for name in ("W", "D", "L_D", "k_v"):
             if len(getattr(self, name)):
-                require_positive_diagonal(f"{prefix}.{name}{where}", getattr(self, name), size)
+                require_positive_diagonal(
+                    f"{prefix}.{name}{where}", getattr(self, name), sizes[name]
+                )
         if len(self.theta_d):
-            require_size(f"{prefix}.theta_d{where}", self.theta_d, robot.num_arm_joints)
-        if len(self.k_v):
-            require_positive_diagonal(f"{prefix}.k_v{where}", self.k_v, robot.num_arm_joints)
+            require_size(f"{prefix}.theta_d{where}", self.theta_d, sizes["theta_d"])
         require_positive_diagonal(f"{prefix}.K", self.K, NUM_FEATURES)
         require_positive_diagonal(f"{prefix}.L_K", self.L_K, NUM_FEATURES)
         require_size(f"{prefix}.xi_d", self.xi_d, NUM_FEATURES)
@@ -665,6 +673,7 @@ def compute_kinematic_command(
     as arrays (:class:`LawArrays`) to take the fast path (module docstring), which
     ``kinematics`` then serves through ``camera_kinematics(q)``.
     """
+    params = params.for_robot(getattr(kinematics, "robot", None))  # itself when complete
     q = np.asarray(q, dtype=float).reshape(-1)
     features_px = np.asarray(features_px, dtype=float).reshape(-1)
     depths_m = np.asarray(depths_m, dtype=float).reshape(-1)

@@ -197,7 +197,8 @@ class RobotKinematics:
         vertical axis w does not depend on it. The other joints are searched by
         L-BFGS-B from several starts (the home pose, and a seeded set spread over
         the limits, which guards against mirror branches); the best maximum is
-        returned. For the paper's robot (shoulder-elbow 0.20 m, elbow-camera
+        returned. A small pull to the home pose (1e-4 per rad² against w relative
+        to the home pose's) selects, among equal maxima, the one nearest home. For the paper's robot (shoulder-elbow 0.20 m, elbow-camera
         0.20 m, both pitch angles elevations) this gives θd ≈ [0, 0.6155, −1.2310]
         rad, close to the paper's [0, 0.6065, −1.2346] for the Cyton.
         """
@@ -209,12 +210,17 @@ class RobotKinematics:
         if n == 1:
             return np.array([theta1])
 
-        def cost(x: np.ndarray) -> float:
-            return -self.arm_manipulability(np.concatenate([[theta1], x]))
-
         home = np.clip(
             np.asarray(self.robot.description.home_arm_angles[1:], dtype=float), lower, upper
         )
+        scale = max(self.arm_manipulability(np.concatenate([[theta1], home])), 1e-9)
+
+        def cost(x: np.ndarray) -> float:
+            # w relative to the home pose's, and a small pull to the home pose, which picks
+            # among equal maxima the nearest to home (a wrist's roll does not change w).
+            w = self.arm_manipulability(np.concatenate([[theta1], x])) / scale
+            return -w + 1e-4 * float(np.sum((x - home) ** 2))
+
         rng = np.random.default_rng(0)
         span_lo, span_hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
         starts = [home] + [rng.uniform(span_lo, span_hi) for _ in range(4 + 2 * n)]

@@ -42,6 +42,8 @@ payload_rating_kg:
 # (UR does not publish acceleration limits): 10 rad/s² as the Pioneer's arm; at the
 # worst pose (stretched) every joint's stall torque covers its gravity load plus
 # M_ii × 10 rad/s² unloaded (shoulder_lift: 61 + 45 = 107 of 150 N·m).
+# Half-length and half-width (m) of the footprint: the Husky's 990 × 670 mm.
+footprint_half_extents_m: [0.495, 0.335]
 acceleration_limits: [3.0, 6.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
 # Home pose (rad; [0, -75, 90, -15, 90, 0] deg, our choice): upper arm 75° above the
 # horizontal, elbow at 90° (the elbow's best-conditioned angle, sin = 1), wrist_1 =
@@ -115,3 +117,10 @@ defaults:
     L_v: [0.6, 1.2]
     gamma_inv: [2.0, 2.0, 20.0, 20.0, 20.0, 20.0]
     Gamma: [0.0001, 0.0001, 0.00001, 0.00001, 0.00001, 0.00001]
+    # From the platform's limits (1.0 m/s, 1.8 rad/s) a stop in about 1.5 s, as the
+    # Pioneer's; a joint stops from π rad/s in about 0.5 s (within its 10 rad/s²).
+    hold_deceleration: [0.67, 1.2, 6.0, 6.0, 6.0, 6.0, 6.0, 6.0]
+    # The Pioneer's box: the servo time constants (1/a = 0.25 s, 0.17 s) put θ1/θ4 and
+    # θ2/θ6 well inside [0.05, 1]; the centripetal terms θ3, θ5 in [−0.2, 0.2].
+    chi_min: [0.05, 0.05, -0.2, 0.5, -0.2, 0.5]
+    chi_max: [1.0, 1.0, 0.2, 2.0, 0.2, 2.0]
