@@ -14,7 +14,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from mmvs_drake.robot.kinematics import nonholonomic_map
+from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.limits import joint_rate_clamp, robot_limits
 from mmvs_drake.robot.models import add_floor
 from mmvs_drake.robot.multibody_plant import (
@@ -39,6 +39,15 @@ from mmvs_drake.robot.multibody_plant import (
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.6155, -1.2310])
 
 LIMITS = robot_limits()
+ROBOT = load_robot()
+#: The robot's servos and tires, every value its description's.
+SERVO = ServoParams().filled(ROBOT)
+TIRES = TireParams().filled(ROBOT)
+
+
+def nonholonomic_map(q):
+    """N(q) of the differential robot: ``v_plant = N(q) v``."""
+    return ROBOT.platform_map(q)
 
 
 # ----------------------------------------------------------------------------------
@@ -68,7 +77,7 @@ def test_unicycle_velocity_and_lateral_velocity_rotate_the_world_velocity_into_P
 def test_generalized_force_delivers_the_power_of_the_efforts_in_P():
     """F·v_plant = F_u·u + F_lat·v_lat + τ_z·ω + Σ τ_i θ̇_i (the map is the transpose of N)."""
     rng = np.random.default_rng(2)
-    tires = TireParams()
+    tires = TIRES
     for _ in range(20):
         q = np.concatenate([rng.normal(size=2), [rng.uniform(-4, 4)], rng.normal(size=3)])
         v_plant = rng.normal(size=6) * 0.3
@@ -96,7 +105,7 @@ def test_generalized_force_delivers_the_power_of_the_efforts_in_P():
 
 
 def test_resistance_is_viscous_plus_smoothed_coulomb():
-    tires = TireParams()
+    tires = TIRES
     f, t = resistance_efforts(0.5, -1.0, tires)
     assert f == pytest.approx(-(2.0 * 0.5 + 2.0 * math.tanh(0.5 / 0.01)), rel=1e-12)
     assert t == pytest.approx(-(0.5 * -1.0 + 1.0 * math.tanh(-1.0 / 0.02)), rel=1e-12)
@@ -114,7 +123,7 @@ def test_anti_windup_freezes_only_channels_saturated_in_the_direction_of_the_err
 
 def test_drive_law_equals_the_reference_functions():
     rng = np.random.default_rng(3)
-    servo, tires = ServoParams(), TireParams()
+    servo, tires = SERVO, TIRES
     dt = 1e-3
     law = DriveLaw(servo, tires, dt, joint_stop=(4000.0, 2.0))
     n_saturated = n_clamped = n_stalled = n_stopped = 0
@@ -164,7 +173,7 @@ def _random_drive_point(rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_the_drive_block_evaluates_the_drive_law_in_cpp():
     """The drive's SymbolicVectorSystems agree with DriveLaw's numpy reference everywhere."""
-    params = MultibodyRobotParams()
+    params = MultibodyRobotParams().resolved()
     builder = DiagramBuilder()
     robot = add_multibody_robot(builder, builder.AddSystem(SceneGraph()))
     drive = robot.drive
@@ -217,14 +226,19 @@ def test_pi_with_setpoint_weight():
 
 
 def test_non_positive_servo_gain_is_refused_naming_the_gain():
-    with pytest.raises(ValueError, match=r"servo\.kp_u must be > 0, got -1"):
-        ServoParams(kp_u=-1)
+    with pytest.raises(ValueError, match=r"servo\.kp_platform must be positive definite"):
+        ServoParams(kp_platform=[-1.0, 10.0])
     with pytest.raises(ValueError, match=r"servo\.kp_joints"):
         ServoParams(kp_joints=[1.0, 0.0, 1.0])
     params = MultibodyRobotParams()
-    params.servo.kp_w = 0.0  # as yaml_load_typed would set it, after construction
-    with pytest.raises(ValueError, match=r"multibody\.servo\.kp_w must be > 0, got 0"):
+    params.servo.kp_platform = [155.0, 0.0]  # as yaml_load_typed would set it, later
+    with pytest.raises(ValueError, match=r"multibody\.servo\.kp_platform must be positive"):
         params.validate()
+    # Sized by the robot: 2 platform channels, 3 joints for the paper's robot.
+    with pytest.raises(ValueError, match=r"multibody\.servo\.kp_joints must have 3 entries"):
+        MultibodyRobotParams(servo=ServoParams(kp_joints=[1.0, 1.0])).resolved(ROBOT)
+    with pytest.raises(ValueError, match=r"joint_reflected_inertia_kgm2 must have 3 entries"):
+        MultibodyRobotParams(joint_reflected_inertia_kgm2=[1e-3] * 4).resolved(ROBOT)
     with pytest.raises(ValueError, match=r"multibody\.plant_config\.time_step must be > 0"):
         MultibodyRobotParams(plant_config=MultibodyPlantConfig(time_step=0.0))
     with pytest.raises(ValueError, match=r"tires\.c_lat must be > 0"):
@@ -249,10 +263,10 @@ def test_lateral_stiffness_too_high_for_the_step_is_refused():
 
 def test_explicit_loops_are_well_inside_their_stability_limit_in_every_posture():
     """Servo and tire forces are explicit in the step: ρ(h M⁻¹ K) must stay < 1 (limit 2)."""
-    params = MultibodyRobotParams()
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    robot = add_multibody_robot(builder, scene_graph, params)
+    robot = add_multibody_robot(builder, scene_graph, MultibodyRobotParams())
+    params = robot.params
     plant = robot.plant
     context = plant.CreateDefaultContext()
     servo, tires, h = params.servo, params.tires, params.time_step_s
@@ -267,13 +281,15 @@ def test_explicit_loops_are_well_inside_their_stability_limit_in_every_posture()
         R = np.array([[c, -s], [s, c]])
         K = np.zeros((6, 6))  # −∂(generalized force)/∂v_plant, Coulomb at its steepest
         k_u = (
-            servo.kp_u
+            servo.kp_platform[0]
             + tires.rolling_viscous_u
             + tires.rolling_coulomb_u_N / tires.coulomb_speed_u
         )
         K[:2, :2] = R @ np.diag([k_u, tires.c_lat]) @ R.T
         K[2, 2] = (
-            servo.kp_w + tires.scrub_viscous_w + tires.scrub_coulomb_w_Nm / tires.coulomb_speed_w
+            servo.kp_platform[1]
+            + tires.scrub_viscous_w
+            + tires.scrub_coulomb_w_Nm / tires.coulomb_speed_w
         )
         K[3:, 3:] = np.diag(servo.kp_joints)
         M = plant.CalcMassMatrix(context)
@@ -356,7 +372,7 @@ def test_servo_step_response(channel, step, band, max_over, max_ts, min_ts):
 @pytest.mark.parametrize(("channel", "step", "a"), [(0, 0.4, 6.0), (1, 0.8, 10.0), (2, 0.5, 40.0)])
 def test_linear_servo_loop_follows_the_designed_first_order_response(channel, step, a):
     """Without Coulomb friction (and no gravity change on θ1) v(t) = r (1 − e^{−a t})."""
-    tires = TireParams(rolling_coulomb_u_N=0.0, scrub_coulomb_w_Nm=0.0)
+    tires = TireParams(rolling_coulomb_u_N=0.0, scrub_coulomb_w_Nm=0.0)  # the rest the robot's
     v_ref = np.zeros(5)
     v_ref[channel] = step
     t, _, v, _, _, _ = _simulate(v_ref, 1.0, MultibodyRobotParams(tires=tires))
@@ -462,7 +478,7 @@ def test_params_load_from_yaml_and_are_validated_with_their_names():
 plant_config:
   time_step: 0.002
 servo:
-  kp_u: 120.0
+  kp_platform: [120.0, 10.7]
   kp_joints: [1.0, 1.5, 0.5]
 tires:
   c_lat: 3000.0
@@ -470,9 +486,16 @@ tires:
     params = yaml_load_typed(schema=MultibodyRobotParams, data=text)
     params.validate()
     assert params.time_step_s == 0.002
-    assert params.servo.kp_u == 120.0 and params.servo.ki_u == ServoParams().ki_u
+    assert params.servo.kp_platform == [120.0, 10.7] and params.servo.ki_platform == []
     assert params.servo.kp_joints == [1.0, 1.5, 0.5]
-    assert params.tires.c_lat == 3000.0
-    bad = yaml_load_typed(schema=MultibodyRobotParams, data="servo:\n  ki_w: -2.0\n")
-    with pytest.raises(ValueError, match=r"multibody\.servo\.ki_w must be >= 0, got -2"):
+    assert params.tires.c_lat == 3000.0 and params.tires.rolling_viscous_u is None
+    # What the scenario leaves out is the robot's.
+    resolved = params.resolved(ROBOT)
+    assert resolved.servo.ki_platform == ROBOT.description.servo.ki_platform
+    assert resolved.servo.kp_platform == [120.0, 10.7]
+    assert resolved.tires.c_lat == 3000.0
+    assert resolved.tires.rolling_viscous_u == ROBOT.description.tires.rolling_viscous_u
+    assert resolved.joint_reflected_inertia_kgm2 == ROBOT.description.joint_reflected_inertia_kgm2
+    bad = yaml_load_typed(schema=MultibodyRobotParams, data="servo:\n  ki_platform: [-2, 1]\n")
+    with pytest.raises(ValueError, match=r"multibody\.servo\.ki_platform must have all"):
         bad.validate()

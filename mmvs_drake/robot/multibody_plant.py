@@ -1,13 +1,18 @@
 """The robot as the commercial one behaves: a discrete MultibodyPlant driven by its own servos.
 
-The input is the velocity reference ``v_ref = [u, ω, θ̇1, θ̇2, θ̇3]`` (m/s,
-rad/s) that a commercial mobile manipulator accepts. As on the Pioneer's and
-the Cyton's on-board loops, one PI velocity servo per channel turns it into
-efforts: a forward force ``F_u`` (N, along +x of the platform frame P) and a
-yaw torque ``τ_ω`` (N·m, about +z) on the platform, and the joint torques
-``τ1..3`` (N·m). The efforts are saturated by the motors' torque–speed
-envelope (:func:`effort_envelope`: the stall effort at rest, falling linearly
-to 0 at the no-load speed, 1.05 × the channel's velocity limit, so that no
+Every size, gain and limit is the robot's (``models/robots/<name>.yaml``,
+:class:`~mmvs_drake.robot.description.Robot`: n arm joints, a differential or
+an omnidirectional platform). The input is the velocity reference
+``v_ref = [u, ω, θ̇1 … θ̇n]`` (differential) or ``[u, v_y, ω, θ̇1 … θ̇n]``
+(omnidirectional, velocities in P) (m/s, rad/s) that a commercial mobile
+manipulator accepts. As on the Pioneer's and the Cyton's on-board loops, one
+PI velocity servo per channel turns it into efforts: a forward force ``F_u``
+(N, along +x of the platform frame P) — and on an omnidirectional platform a
+lateral force ``F_y`` (N, along +y of P) — and a yaw torque ``τ_ω`` (N·m,
+about +z) on the platform, and the joint torques ``τ1..n`` (N·m). The
+efforts are saturated by the motors' torque–speed envelope
+(:func:`effort_envelope`: the stall effort at rest, falling linearly to 0 at
+the no-load speed, 1.05 × the channel's velocity limit, so that no
 reference drives a channel faster than that) and the integrators stop
 integrating while their channel is saturated in the direction of the error
 (conditional-integration anti-windup). Every limit is the robot's
@@ -19,15 +24,15 @@ one warning). Mechanical end stops (:func:`joint_stop_torques`) hold the SDF's
 joint position limits, which Drake's TAMSI solver does not enforce.
 
 Steady speeds under a reference far above the limit (closed form, the
-envelope against the resistance): u = (F_s − F_c)/(F_s/u_nl + b_u) =
-58/(60/0.735 + 2) = 0.6935 m/s; θ̇1 = τ_s/(τ_s/θ̇_nl + d) = 1.048 rad/s (d the
-joint damping); all ≤ 1.05 × the limits.
+envelope against the resistance): u = (F_s − F_c)/(F_s/u_nl + b_u), on the
+paper's robot 58/(60/0.735 + 2) = 0.6935 m/s; θ̇1 = τ_s/(τ_s/θ̇_nl + d) =
+1.048 rad/s (d the joint damping); all ≤ 1.05 × the limits.
 
 The rigid-body dynamics (platform and arm, gravity, the arm's reaction to the
 platform's motion, joint limits, contact with scene obstacles) are those of one
 discrete MultibodyPlant (default step 1 ms). Its generalized coordinates are
 those of ``mmvs_drake.robot.models.add_mobile_manipulator``: positions
-``[x, y, ψ, θ1, θ2, θ3]``, velocities ``v_plant = [ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]``
+``[x, y, ψ, θ1 … θn]``, velocities ``v_plant = [ẋ, ẏ, ψ̇, θ̇1 … θ̇n]``
 with ẋ, ẏ of P's origin in W, expressed in W.
 
 Wheels and floor (the choice)
@@ -44,17 +49,23 @@ origin as generalized forces of the planar joint:
   ``v_lat = −ẋ sin ψ + ẏ cos ψ`` the lateral (side-slip) velocity of P's
   origin: the low-speed (viscous) form of a tire's cornering force. It makes
   the unicycle constraint ``v_lat = 0`` hold up to a slip
-  ``v_lat ≈ m·u·ω / c_lat`` in a steady turn (1.3 mm/s at u = 0.5 m/s,
-  ω = 1 rad/s with the default c_lat = 5000 N·s/m and m = 13 kg);
+  ``v_lat ≈ m·u·ω / c_lat`` in a steady turn (the paper's robot: 1.3 mm/s at
+  u = 0.5 m/s, ω = 1 rad/s with c_lat = 5000 N·s/m and m = 13 kg);
 * rolling resistance ``−(b_u u + F_c tanh(u/ε_u))`` along +x of P and
   skid-steer scrub resistance ``−(b_ω ω + τ_c tanh(ω/ε_ω))`` about +z.
+
+An omnidirectional platform (mecanum or omni wheels) has no lateral tire
+force: its servos drive ``[u, v_y, ω]`` through ``[F_x, F_y, τ_ω]`` in P,
+mapped to the planar joint's generalized forces like the differential
+platform's, against a resistance per channel ``−(b_i v_i + c_i tanh(v_i/ε_i))``
+(:class:`PlatformResistance`; the description's ``omni_resistance``).
 
 These forces are computed from the state at the start of each step and are
 therefore explicit in the plant's step; the lateral one is stable while
 ``c_lat·h/m < 2`` (h the step, m the robot's mass) and
-:class:`MultibodyRobotDrive` refuses ``c_lat·h/m > 1`` (default 0.38).
+:class:`MultibodyRobotDrive` refuses ``c_lat·h/m > 1`` (the paper's robot: 0.38).
 
-Measured (``tests/test_multibody_plant.py``, 30 Hz steps of v_ref with
+Measured on the paper's robot (``tests/test_multibody_plant.py``, 30 Hz steps of v_ref with
 u ≤ 0.5 m/s, |ω| ≤ 1 rad/s, arm moving): the largest side slip is 1.30 mm/s,
 in the steady turn at u = 0.5 m/s, ω = 1 rad/s, within 0.5 % of the closed
 form m·u·ω/c_lat; that is at most 22 % of the allowed 1 % of |u| + 1 mm/s.
@@ -64,16 +75,18 @@ Arm servos and gears
 Each arm joint has the :class:`~pydrake.multibody.tree.JointActuator` that
 Drake's parser makes from the SDF's ``<effort>`` (the joint's stall torque);
 :func:`add_multibody_robot` sets its rotor inertia to the servo's
-gear-reflected inertia ``ρ²·I_rotor`` (Dynamixel-like, 200² × 8.7e-8 kg·m²
-≈ 3.5e-3 kg·m², comparable to the links'). It is part of the mass matrix,
+gear-reflected inertia ``ρ²·I_rotor`` (the description's
+``joint_reflected_inertia_kgm2``; the paper's robot: Dynamixel-like,
+200² × 8.7e-8 kg·m² ≈ 3.5e-3 kg·m², comparable to the links'). It is part of the mass matrix,
 as on the real servo, and bounds the joint's effective inertia from below,
 which keeps the explicit velocity loops well inside their stability limit in
 every configuration. The torques
 themselves are applied through the plant's applied-generalized-force input
 (the actuation input is fed zeros).
 
-Outputs are what odometry and encoders measure (ideal sensors): ``q`` (6) and
-``v = [u, ω, θ̇1, θ̇2, θ̇3]`` (5) with ``u = ẋ cos ψ + ẏ sin ψ``, ``ω = ψ̇``.
+Outputs are what odometry and encoders measure (ideal sensors): ``q`` (num_q) and
+``v`` (num_v) = ``Robot.platform_velocity(q, v_plant)``, with
+``u = ẋ cos ψ + ẏ sin ψ``, ``v_y = −ẋ sin ψ + ẏ cos ψ`` (omnidirectional), ``ω = ψ̇``.
 
 The mathematics is in plain numpy functions (:func:`unicycle_velocity`,
 :func:`lateral_velocity`, :func:`effort_envelope`, :func:`pi_efforts`,
@@ -84,11 +97,12 @@ The mathematics is in plain numpy functions (:func:`unicycle_velocity`,
 plant step (one output callback, one discrete update).
 """
 
+import dataclasses
 import logging
 import math
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pydrake.symbolic as sym
@@ -122,19 +136,15 @@ from mmvs_drake.checks import (
     require_positive_diagonal,
     require_size,
 )
-from mmvs_drake.robot.dimensions import NUM_ARM_JOINTS, NUM_Q, NUM_V
+from mmvs_drake.robot.description import Robot, as_robot
 from mmvs_drake.robot.limits import RobotLimits, joint_rate_clamp, robot_limits
-from mmvs_drake.robot.models import ROBOT_JOINTS, add_mobile_manipulator
+from mmvs_drake.robot.models import add_mobile_manipulator, check_robot_positions
 from mmvs_drake.robot.servo_law import (
-    NUM_ODOMETRY,
-    NUM_PLANT_STATE,
     ServoLawConstants,
     odometry_expressions,
+    odometry_size,
     servo_expressions,
 )
-
-#: Generalized velocities of the robot's MultibodyPlant, [ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3].
-NUM_PLANT_V = 6
 
 #: Names accepted by ``MultibodyPlantConfig.discrete_contact_approximation``.
 CONTACT_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
@@ -166,6 +176,17 @@ def default_plant_config() -> MultibodyPlantConfig:
 # --------------------------------------------------------------------------------------
 
 
+def _positive_entries(name: str, values: list[float], size: int | None) -> None:
+    """Given (non-empty) gains: ``size`` entries (if known), all finite and > 0."""
+    if values:
+        require_positive_diagonal(name, values, size if size is not None else len(values))
+
+
+def _nonnegative_entries(name: str, values: list[float], size: int | None) -> None:
+    if values:
+        require_nonnegative_diagonal(name, values, size if size is not None else len(values))
+
+
 @dataclass
 class ServoParams:
     """Gains and limits of the robot's own PI velocity servos.
@@ -177,140 +198,184 @@ class ServoParams:
     a PI with set-point weight β (the ISA form found in commercial drives):
     the integral acts on the error, the proportional term on ``β·v_ref − v``.
 
-    Design (defaults). For a channel of inertia m and viscous friction b the
-    loop is ``m s² + (kp + b) s + ki`` with the zero of ``β kp s + ki``. The
-    gains put a double pole at ``s = −a`` (``kp = 2 a m − b``,
-    ``ki = a² m``) and β = 0.5 puts the zero on it, so the step response is
-    first order, ``1 − e^{−a t}``: no overshoot, 2 % settling ≈ 4/a.
+    Design rule (the values are the robot's, ``servo`` of its description
+    ``models/robots/<name>.yaml``, where each is derived). For a channel of
+    inertia m and viscous friction b the loop is ``m s² + (kp + b) s + ki``
+    with the zero of ``β kp s + ki``. The gains put a double pole at
+    ``s = −a`` (``kp = 2 a m − b``, ``ki = a² m``) and β = 0.5 puts the zero on
+    it, so the step response is first order, ``1 − e^{−a t}``: no overshoot,
+    2 % settling ≈ 4/a. The platform's channels use the whole robot's mass and
+    yaw inertia; the joints' use their inertias at the arm's optimal posture
+    θd, reflected rotor inertia included, and a faster a than the platform's.
+    In other postures the inertia, hence the speed, changes, as on the real
+    arm; while a joint moves against a changing gravity torque the PI lags by
+    ``(dτ_g/dt)/ki``.
 
-    * u: m = 13.05 kg (the whole robot), b = 2 N·s/m, a = 6 rad/s →
-      kp = 155 N·s/m, ki = 470 N/m; settling ≈ 0.65 s, like a Pioneer.
-    * ω: yaw inertia ≈ 0.56 kg·m² (0.52–0.57 with the arm's posture),
-      b = 0.5 N·m·s/rad, a = 10 rad/s → kp = 10.7, ki = 56; ≈ 0.4 s.
-    * joints: inertias at the arm's optimal posture θd, reflected rotor
-      inertia included (0.0223, 0.0243, 0.0073 kg·m²), joint damping
-      0.01 N·m·s/rad, a = 40 rad/s → kp = [1.77, 1.93, 0.57] N·m·s/rad,
-      ki = [35.6, 38.8, 11.7] N·m/rad; ≈ 0.1 s (faster than the platform).
-      In other postures the inertia, hence the speed, changes, as on the
-      real arm; while a joint moves against a changing gravity torque the
-      PI lags by ``(dτ_g/dt)/ki`` (about 1 % of 0.5 rad/s for θ2).
-
-    Measured step responses from rest at θd (Coulomb friction included):
-    u 0.3 m/s: no overshoot, 2 % settling 0.72 s; ω 0.5 rad/s: none, 0.51 s;
-    θ̇1 0.5 rad/s: none, 3 % settling 0.09 s; θ̇2 ±0.3 rad/s: ≤ 1.3 %,
-    0.09 s; θ̇3 ±0.3 rad/s: none, 0.10 s.
+    Measured step responses of the paper's robot (``pioneer_cyton``, from rest
+    at θd, Coulomb friction included): u 0.3 m/s: no overshoot, 2 % settling
+    0.72 s; ω 0.5 rad/s: none, 0.51 s; θ̇1 0.5 rad/s: none, 3 % settling
+    0.09 s; θ̇2 ±0.3 rad/s: ≤ 1.3 %, 0.09 s; θ̇3 ±0.3 rad/s: none, 0.10 s.
 
     Limits are the robot's, from :func:`~mmvs_drake.robot.limits.robot_limits`
-    (not parameters): stall efforts ``[60 N, 15 N·m, 6, 6, 3 N·m]`` and the
-    motors' torque–speed envelope (:func:`effort_envelope`), and the joints'
-    position limits, towards which
+    (not parameters): stall efforts and the motors' torque–speed envelope
+    (:func:`effort_envelope`), and the joints' position limits, towards which
     :func:`~mmvs_drake.robot.limits.joint_rate_clamp` brings each joint rate
     reference to 0 with ``joint_limit_gain``.
 
+    Every field left empty (``[]`` or None, the defaults) is the robot's
+    (:meth:`filled`); a scenario gives only what it changes.
+
     Attributes
     ----------
-    kp_u : float  Proportional gain of the forward-speed loop, N/(m/s).
-    ki_u : float  Integral gain of the forward-speed loop, N/m.
-    kp_w : float  Proportional gain of the yaw-rate loop, N·m/(rad/s).
-    ki_w : float  Integral gain of the yaw-rate loop, N·m/rad.
+    kp_platform : list[float]
+        Proportional gains of the platform's loops, one per platform velocity
+        ``[u, ω]`` or ``[u, v_y, ω]``: N/(m/s), N·m/(rad/s).
+    ki_platform : list[float]  Integral gains of the platform's loops, N/m, N·m/rad.
     kp_joints : list[float]  Proportional gains of the joint-rate loops, N·m/(rad/s).
     ki_joints : list[float]  Integral gains of the joint-rate loops, N·m/rad.
-    setpoint_weight : float  β in [0, 1] (1: a plain PI). Default 0.5.
+    setpoint_weight : float  β in [0, 1] (1: a plain PI); the robot's 0.5 puts
+        the PI's zero on the double pole.
     joint_limit_gain : float
         k (1/s) of :func:`~mmvs_drake.robot.limits.joint_rate_clamp`: a joint at
-        distance d (rad) from a position limit moves towards it at most k·d. Default 10/s: with the
-        joint loops' 1/a = 25 ms lag the approach is critically damped
-        (k ≤ a/4), and at |θ̇_ref| ≤ 1 rad/s the clamp acts only within 0.1 rad.
+        distance d (rad) from a position limit moves towards it at most k·d.
+        With the joint loops' 1/a lag the approach is critically damped when
+        k ≤ a/4 (the paper's robot: 10/s at a = 40 rad/s; at
+        |θ̇_ref| ≤ 1 rad/s the clamp acts only within 0.1 rad).
     overload_hold_s : float
         A joint servo saturated without making way (:func:`stalled_joints`)
         for longer than this (s) is overloaded.
-        Default 0.5.
     """
 
-    kp_u: float = 155.0
-    ki_u: float = 470.0
-    kp_w: float = 10.7
-    ki_w: float = 56.0
-    kp_joints: list[float] = field(default_factory=lambda: [1.77, 1.93, 0.57])
-    ki_joints: list[float] = field(default_factory=lambda: [35.6, 38.8, 11.7])
-    setpoint_weight: float = 0.5
-    joint_limit_gain: float = 10.0
-    overload_hold_s: float = 0.5
+    kp_platform: list[float] = field(default_factory=list)
+    ki_platform: list[float] = field(default_factory=list)
+    kp_joints: list[float] = field(default_factory=list)
+    ki_joints: list[float] = field(default_factory=list)
+    setpoint_weight: float | None = None
+    joint_limit_gain: float | None = None
+    overload_hold_s: float | None = None
 
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self, prefix: str = "servo") -> None:
-        """Raise ``ValueError`` naming the field (e.g. ``servo.kp_u must be > 0``)."""
-        require_positive(f"{prefix}.kp_u", self.kp_u)
-        require_nonnegative(f"{prefix}.ki_u", self.ki_u)
-        require_positive(f"{prefix}.kp_w", self.kp_w)
-        require_nonnegative(f"{prefix}.ki_w", self.ki_w)
-        require_positive_diagonal(f"{prefix}.kp_joints", self.kp_joints, NUM_ARM_JOINTS)
-        require_nonnegative_diagonal(f"{prefix}.ki_joints", self.ki_joints, NUM_ARM_JOINTS)
-        require_positive(f"{prefix}.joint_limit_gain", self.joint_limit_gain)
-        require_positive(f"{prefix}.overload_hold_s", self.overload_hold_s)
-        require_nonnegative(f"{prefix}.setpoint_weight", self.setpoint_weight)
-        require_at_most(f"{prefix}.setpoint_weight", self.setpoint_weight, 1.0)
+    def validate(self, prefix: str = "servo", robot: Robot | None = None) -> None:
+        """Raise ``ValueError`` naming the field (e.g. ``servo.kp_platform must be …``).
+
+        The sizes are checked against ``robot`` when it is given (platform
+        velocities, arm joints).
+        """
+        p = robot.num_platform_v if robot is not None else None
+        n = robot.num_arm_joints if robot is not None else None
+        _positive_entries(f"{prefix}.kp_platform", self.kp_platform, p)
+        _nonnegative_entries(f"{prefix}.ki_platform", self.ki_platform, p)
+        _positive_entries(f"{prefix}.kp_joints", self.kp_joints, n)
+        _nonnegative_entries(f"{prefix}.ki_joints", self.ki_joints, n)
+        if self.joint_limit_gain is not None:
+            require_positive(f"{prefix}.joint_limit_gain", self.joint_limit_gain)
+        if self.overload_hold_s is not None:
+            require_positive(f"{prefix}.overload_hold_s", self.overload_hold_s)
+        if self.setpoint_weight is not None:
+            require_nonnegative(f"{prefix}.setpoint_weight", self.setpoint_weight)
+            require_at_most(f"{prefix}.setpoint_weight", self.setpoint_weight, 1.0)
+
+    def filled(self, robot: Robot | str | None = None) -> "ServoParams":
+        """A copy with every empty field the robot's (``servo`` of its description)."""
+        servo = as_robot(robot).description.servo
+        return ServoParams(
+            **{
+                name: _given(getattr(self, name), getattr(servo, name))
+                for name in _field_names(ServoParams)
+            }
+        )
 
     def kp(self) -> np.ndarray:
-        """Proportional gains (5,) in the order of v."""
-        return np.array([self.kp_u, self.kp_w, *self.kp_joints], dtype=float)
+        """Proportional gains (num_v,) in the order of v (of a :meth:`filled` servo)."""
+        return np.array([*self.kp_platform, *self.kp_joints], dtype=float)
 
     def ki(self) -> np.ndarray:
-        """Integral gains (5,) in the order of v."""
-        return np.array([self.ki_u, self.ki_w, *self.ki_joints], dtype=float)
+        """Integral gains (num_v,) in the order of v (of a :meth:`filled` servo)."""
+        return np.array([*self.ki_platform, *self.ki_joints], dtype=float)
+
+
+def _field_names(cls) -> list[str]:
+    return [f.name for f in fields(cls)]
+
+
+def _given(value, robot_value):
+    """``value`` unless it is empty (``[]`` or None), else a copy of the robot's."""
+    if value is None or (isinstance(value, list) and not value):
+        return list(robot_value) if isinstance(robot_value, list) else robot_value
+    return list(value) if isinstance(value, list) else value
 
 
 @dataclass
 class TireParams:
     """The tire / floor model of the platform (see the module docstring).
 
+    Every field left None (the default) is the robot's (``tires`` of its
+    description, where each value is derived; :meth:`filled`). An
+    omnidirectional platform has no lateral tire force and its resistance is
+    the description's ``omni_resistance``; of this model it uses only the
+    smoothing speeds ``coulomb_speed_u`` (u and v_y) and ``coulomb_speed_w``.
+
     Attributes
     ----------
     c_lat : float
-        Lateral viscous coefficient, N/(m/s): ``F_lat = −c_lat·v_lat``.
-        Default 5000: slip ≈ 1.3 mm/s at u = 0.5 m/s, ω = 1 rad/s, and
-        ``c_lat·h/m ≈ 0.38`` at h = 1 ms (explicit stability needs < 2).
-    rolling_viscous_u : float
-        Viscous rolling resistance b_u, N/(m/s). Default 2.
-    rolling_coulomb_u_N : float
-        Coulomb rolling resistance F_c, N. Default 2 (≈ 0.016·m·g).
-    scrub_viscous_w : float
-        Viscous yaw (skid-steer scrub) resistance b_ω, N·m/(rad/s). Default 0.5.
-    scrub_coulomb_w_Nm : float
-        Coulomb yaw scrub resistance τ_c, N·m. Default 1.
-    coulomb_speed_u : float
-        Smoothing speed ε_u of ``tanh(u/ε_u)``, m/s. Default 0.01.
-    coulomb_speed_w : float
-        Smoothing rate ε_ω of ``tanh(ω/ε_ω)``, rad/s. Default 0.02.
+        Lateral viscous coefficient, N/(m/s): ``F_lat = −c_lat·v_lat``; the
+        explicit step needs ``c_lat·h/m < 2`` and :class:`MultibodyRobotDrive`
+        refuses more than 1 (the paper's robot: 5000, slip ≈ 1.3 mm/s at
+        u = 0.5 m/s, ω = 1 rad/s, ``c_lat·h/m ≈ 0.38`` at h = 1 ms).
+    rolling_viscous_u : float  Viscous rolling resistance b_u, N/(m/s).
+    rolling_coulomb_u_N : float  Coulomb rolling resistance F_c, N.
+    scrub_viscous_w : float  Viscous yaw (skid-steer scrub) resistance b_ω, N·m/(rad/s).
+    scrub_coulomb_w_Nm : float  Coulomb yaw scrub resistance τ_c, N·m.
+    coulomb_speed_u : float  Smoothing speed ε_u of ``tanh(u/ε_u)``, m/s.
+    coulomb_speed_w : float  Smoothing rate ε_ω of ``tanh(ω/ε_ω)``, rad/s.
     """
 
-    c_lat: float = 5000.0
-    rolling_viscous_u: float = 2.0
-    rolling_coulomb_u_N: float = 2.0
-    scrub_viscous_w: float = 0.5
-    scrub_coulomb_w_Nm: float = 1.0
-    coulomb_speed_u: float = 0.01
-    coulomb_speed_w: float = 0.02
+    c_lat: float | None = None
+    rolling_viscous_u: float | None = None
+    rolling_coulomb_u_N: float | None = None
+    scrub_viscous_w: float | None = None
+    scrub_coulomb_w_Nm: float | None = None
+    coulomb_speed_u: float | None = None
+    coulomb_speed_w: float | None = None
 
     def __post_init__(self) -> None:
         self.validate()
 
     def validate(self, prefix: str = "tires") -> None:
-        """Raise ``ValueError`` naming the field."""
-        require_positive(f"{prefix}.c_lat", self.c_lat)
-        require_nonnegative(f"{prefix}.rolling_viscous_u", self.rolling_viscous_u)
-        require_nonnegative(f"{prefix}.rolling_coulomb_u_N", self.rolling_coulomb_u_N)
-        require_nonnegative(f"{prefix}.scrub_viscous_w", self.scrub_viscous_w)
-        require_nonnegative(f"{prefix}.scrub_coulomb_w_Nm", self.scrub_coulomb_w_Nm)
-        require_positive(f"{prefix}.coulomb_speed_u", self.coulomb_speed_u)
-        require_positive(f"{prefix}.coulomb_speed_w", self.coulomb_speed_w)
+        """Raise ``ValueError`` naming the field (the given ones)."""
+        checks = {
+            "c_lat": require_positive,
+            "rolling_viscous_u": require_nonnegative,
+            "rolling_coulomb_u_N": require_nonnegative,
+            "scrub_viscous_w": require_nonnegative,
+            "scrub_coulomb_w_Nm": require_nonnegative,
+            "coulomb_speed_u": require_positive,
+            "coulomb_speed_w": require_positive,
+        }
+        for name, check in checks.items():
+            if getattr(self, name) is not None:
+                check(f"{prefix}.{name}", getattr(self, name))
+
+    def filled(self, robot: Robot | str | None = None) -> "TireParams":
+        """A copy with every None field the robot's (``tires`` of its description)."""
+        tires = as_robot(robot).description.tires
+        return TireParams(
+            **{
+                name: float(_given(getattr(self, name), getattr(tires, name)))
+                for name in _field_names(TireParams)
+            }
+        )
 
 
 @dataclass
 class MultibodyRobotParams:
     """Parameters of the multibody robot (plant step, servos, tires, gears).
+
+    ``servo``, ``tires`` and ``joint_reflected_inertia_kgm2`` left empty (the
+    defaults) are the robot's (its description); :meth:`resolved` fills them
+    and checks their sizes.
 
     Attributes
     ----------
@@ -328,36 +393,44 @@ class MultibodyRobotParams:
         The tire / floor model.
     joint_reflected_inertia_kgm2 : list[float]
         Gear-reflected rotor inertia ρ²·I_rotor of each arm joint, kg·m²
-        (Drake JointActuator rotor inertia with gear ratio 1). Default
-        3.5e-3 each (200² × 8.7e-8 kg·m², a Dynamixel-class servo).
+        (Drake JointActuator rotor inertia with gear ratio 1).
     joint_stop_stiffness_ratio, joint_stop_damping_ratio : float
         The arm's mechanical end stops at the SDF's position limits
         (:func:`joint_stop_torques`; Drake's TAMSI solver does not hold joint
         limits), given relative to the step h and the smallest reflected rotor
         inertia I (a lower bound of each joint's inertia): stiffness
         ``k = ratio_k·I/h²``, damping ``c = ratio_c·I/h``. Applied explicitly
-        they need ``ratio_k + 2 ratio_c < 4``. Defaults 2 and 0.5 (sum 3):
-        k = 7000 N·m/rad, c = 1.75 N·m·s/rad at h = 1 ms; 1750 and 0.875 at 2 ms.
+        they need ``ratio_k + 2 ratio_c < 4``. Defaults 2 and 0.5 (sum 3; our
+        choice, a margin of 1 to the limit): on the paper's robot
+        (I = 3.5e-3 kg·m²) k = 7000 N·m/rad, c = 1.75 N·m·s/rad at h = 1 ms;
+        1750 and 0.875 at 2 ms.
     """
 
     plant_config: MultibodyPlantConfig = field(default_factory=default_plant_config)
     servo: ServoParams = field(default_factory=ServoParams)
     tires: TireParams = field(default_factory=TireParams)
-    joint_reflected_inertia_kgm2: list[float] = field(default_factory=lambda: [3.5e-3] * 3)
+    joint_reflected_inertia_kgm2: list[float] = field(default_factory=list)
     joint_stop_stiffness_ratio: float = 2.0
     joint_stop_damping_ratio: float = 0.5
 
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self, prefix: str = "multibody") -> None:
-        """Raise ``ValueError`` naming the field (e.g. ``multibody.servo.kp_u``)."""
+    def validate(self, prefix: str = "multibody", robot: Robot | None = None) -> None:
+        """Raise ``ValueError`` naming the field (e.g. ``multibody.servo.kp_platform``).
+
+        With ``robot`` the sizes of the given lists are checked against it.
+        """
         require_positive(f"{prefix}.plant_config.time_step", self.plant_config.time_step)
-        self.servo.validate(f"{prefix}.servo")
+        self.servo.validate(f"{prefix}.servo", robot)
         self.tires.validate(f"{prefix}.tires")
-        require_nonnegative_diagonal(
-            f"{prefix}.joint_reflected_inertia_kgm2", self.joint_reflected_inertia_kgm2, 3
-        )
+        if self.joint_reflected_inertia_kgm2:
+            n = robot.num_arm_joints if robot is not None else None
+            _positive_entries(
+                f"{prefix}.joint_reflected_inertia_kgm2",
+                self.joint_reflected_inertia_kgm2,
+                n,
+            )
         require_positive(f"{prefix}.joint_stop_stiffness_ratio", self.joint_stop_stiffness_ratio)
         require_nonnegative(f"{prefix}.joint_stop_damping_ratio", self.joint_stop_damping_ratio)
         total = self.joint_stop_stiffness_ratio + 2.0 * self.joint_stop_damping_ratio
@@ -366,25 +439,44 @@ class MultibodyRobotParams:
                 f"{prefix}.joint_stop_stiffness_ratio + 2·joint_stop_damping_ratio must be < 4 "
                 f"(explicit stability), got {total!r}"
             )
-        if min(self.joint_reflected_inertia_kgm2) <= 0:
-            raise ValueError(
-                f"{prefix}.joint_reflected_inertia_kgm2 must be > 0 (the end stops scale "
-                f"with it), got {self.joint_reflected_inertia_kgm2!r}"
-            )
         require_in(
             f"{prefix}.plant_config.discrete_contact_approximation",
             self.plant_config.discrete_contact_approximation,
             CONTACT_APPROXIMATIONS,
         )
 
+    def resolved(
+        self, robot: Robot | str | None = None, prefix: str = "multibody"
+    ) -> "MultibodyRobotParams":
+        """A copy with the servos, tires and reflected inertias filled from ``robot``'s
+        description (default: the default robot), validated with its sizes."""
+        robot = as_robot(robot)
+        out = dataclasses.replace(
+            self,
+            servo=self.servo.filled(robot),
+            tires=self.tires.filled(robot),
+            joint_reflected_inertia_kgm2=_given(
+                self.joint_reflected_inertia_kgm2,
+                robot.description.joint_reflected_inertia_kgm2,
+            ),
+        )
+        out.validate(prefix, robot)
+        return out
+
     @property
     def time_step_s(self) -> float:
         """The plant's (and servos') step, s: ``plant_config.time_step``."""
         return float(self.plant_config.time_step)
 
-    def joint_stop_gains(self) -> tuple[float, float]:
-        """End-stop stiffness (N·m/rad) and damping (N·m·s/rad) at this step."""
-        inertia = min(self.joint_reflected_inertia_kgm2)
+    def joint_stop_gains(self, robot: Robot | str | None = None) -> tuple[float, float]:
+        """End-stop stiffness (N·m/rad) and damping (N·m·s/rad) at this step (the
+        reflected inertias the robot's when not given)."""
+        inertia = min(
+            _given(
+                self.joint_reflected_inertia_kgm2,
+                as_robot(robot).description.joint_reflected_inertia_kgm2,
+            )
+        )
         h = self.time_step_s
         return (
             self.joint_stop_stiffness_ratio * inertia / h**2,
@@ -398,21 +490,14 @@ class MultibodyRobotParams:
 
 
 def unicycle_velocity(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
-    """What odometry and encoders measure: ``v = [u, ω, θ̇1, θ̇2, θ̇3]`` (5).
+    """What odometry and encoders measure on a differential platform: ``v = [u, ω, θ̇…]``.
 
     ``u = ẋ cos ψ + ẏ sin ψ`` (forward speed of P's origin along P's +x, m/s),
-    ``ω = ψ̇`` (rad/s); ``q`` (6) and ``v_plant = [ẋ, ẏ, ψ̇, θ̇1..3]`` (6, ẋ, ẏ in W).
+    ``ω = ψ̇`` (rad/s); ``q`` (3 + n) and ``v_plant = [ẋ, ẏ, ψ̇, θ̇1..n]``
+    (3 + n, ẋ, ẏ in W). Returns 2 + n entries.
     """
     c, s = math.cos(q[2]), math.sin(q[2])
-    return np.array(
-        [
-            v_plant[0] * c + v_plant[1] * s,
-            v_plant[2],
-            v_plant[3],
-            v_plant[4],
-            v_plant[5],
-        ]
-    )
+    return np.array([v_plant[0] * c + v_plant[1] * s, v_plant[2], *v_plant[3:]], dtype=float)
 
 
 def lateral_velocity(q: np.ndarray, v_plant: np.ndarray) -> float:
@@ -421,7 +506,7 @@ def lateral_velocity(q: np.ndarray, v_plant: np.ndarray) -> float:
 
 
 def lateral_velocities(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
-    """:func:`lateral_velocity` for sample arrays ``q`` (N×6) and ``v_plant`` (N×6)."""
+    """:func:`lateral_velocity` for sample arrays ``q`` (N×num_q) and ``v_plant`` (N×num_q)."""
     q = np.atleast_2d(q)
     v_plant = np.atleast_2d(v_plant)
     return -v_plant[:, 0] * np.sin(q[:, 2]) + v_plant[:, 1] * np.cos(q[:, 2])
@@ -430,17 +515,17 @@ def lateral_velocities(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
 def effort_envelope(
     v: np.ndarray, stall: np.ndarray, no_load: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The motors' torque–speed envelope: ``(lower, upper)`` effort bounds (5,) at speed v.
+    """The motors' torque–speed envelope: ``(lower, upper)`` effort bounds (num_v,) at speed v.
 
     A voltage-limited DC drive with a current (stall) limit, per channel::
 
         upper = τ_s·clip(1 − v/v_nl, −1, 1),   lower = −τ_s·clip(1 + v/v_nl, −1, 1)
 
     with τ_s the stall effort and v_nl the no-load speed (units of the channel:
-    N and m/s for u, N·m and rad/s for the others). The effort available in
-    the direction of motion falls linearly from τ_s at rest to 0 at v_nl
-    (back-EMF); against the motion the full τ_s brakes. Beyond v_nl the
-    upper bound is negative: the drive can only brake, so no steady speed
+    N and m/s for u and v_y, N·m and rad/s for the others). The effort
+    available in the direction of motion falls linearly from τ_s at rest to 0
+    at v_nl (back-EMF); against the motion the full τ_s brakes. Beyond v_nl
+    the upper bound is negative: the drive can only brake, so no steady speed
     exceeds v_nl.
     """
     ratio = np.asarray(v, dtype=float) / no_load
@@ -459,11 +544,11 @@ def pi_efforts(
     upper: np.ndarray,
     lower: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """PI efforts with set-point weighting, per channel: ``(saturated, unsaturated)`` (5,).
+    """PI efforts with set-point weighting, per channel: ``(saturated, unsaturated)``.
 
     ``unsaturated = kp·(β·v_ref − v) + ki·∫(v_ref − v) dt`` (the ISA form of a PI
     with set-point weight β), ``saturated = clip(unsaturated, lower, upper)``
-    (N for u, N·m for the others; ``lower`` defaults to ``−upper``).
+    (N for u and v_y, N·m for the others; ``lower`` defaults to ``−upper``).
     """
     lower = -np.asarray(upper) if lower is None else lower
     raw = kp * (beta * v_ref - v) + ki * integral
@@ -492,7 +577,7 @@ def anti_windup_step(
 def stalled_joints(
     effort: np.ndarray, unsaturated: np.ndarray, rate: np.ndarray, no_load: np.ndarray
 ) -> np.ndarray:
-    """Which joint servos (3, bool) are saturated without making way.
+    """Which joint servos (n, bool) are saturated without making way.
 
     A servo stalls while its PI asks for more than the envelope gives
     (``unsaturated ≠ effort``) and the joint does not move in the direction of
@@ -513,7 +598,7 @@ def joint_stop_torques(
     stiffness: float,
     damping: float,
 ) -> np.ndarray:
-    """Torques (3, N·m) of the arm's end stops: a spring–damper past each position limit.
+    """Torques (n, N·m) of the arm's end stops: a spring–damper past each position limit.
 
     Past the upper limit ``τ = −k (θ − θ_upper) − c·max(θ̇, 0)``, past the
     lower ``τ = k (θ_lower − θ) − c·min(θ̇, 0)``, else 0 (k = ``stiffness``
@@ -533,12 +618,13 @@ def joint_stop_torques(
 
 
 def overload_timers_step(timers: np.ndarray, stalled: np.ndarray, dt: float) -> np.ndarray:
-    """Next stall timers (3, s): each grows by ``dt`` while its joint is stalled, else 0."""
+    """Next stall timers (n, s): each grows by ``dt`` while its joint is stalled, else 0."""
     return np.where(stalled, np.asarray(timers, dtype=float) + dt, 0.0)
 
 
 def resistance_efforts(u: float, w: float, tires: TireParams) -> tuple[float, float]:
-    """Rolling resistance force (N, along P's +x) and scrub torque (N·m, about +z).
+    """Rolling resistance force (N, along P's +x) and scrub torque (N·m, about +z) of a
+    differential platform (``tires`` filled).
 
     ``F = −(b_u u + F_c tanh(u/ε_u))``, ``τ = −(b_ω ω + τ_c tanh(ω/ε_ω))``.
     """
@@ -550,6 +636,45 @@ def resistance_efforts(u: float, w: float, tires: TireParams) -> tuple[float, fl
         tires.scrub_viscous_w * w + tires.scrub_coulomb_w_Nm * math.tanh(w / tires.coulomb_speed_w)
     )
     return f, t
+
+
+@dataclass(frozen=True)
+class PlatformResistance:
+    """Resistance of the platform per channel of its velocity ``v_p``:
+    ``−(viscous·v + coulomb·tanh(v/speed))`` (N or N·m).
+
+    Differential: ``[u, ω]`` from the tire model (rolling and scrub);
+    omnidirectional: ``[u, v_y, ω]`` from the description's ``omni_resistance``,
+    smoothed at the tire model's ``coulomb_speed_u`` (u, v_y) and ``coulomb_speed_w``.
+    """
+
+    viscous: tuple[float, ...]
+    coulomb: tuple[float, ...]
+    speed: tuple[float, ...]
+
+    @staticmethod
+    def of(robot: Robot, tires: TireParams) -> "PlatformResistance":
+        """The resistance of ``robot``'s platform with the (filled) tire model ``tires``."""
+        if robot.holonomic:
+            omni = robot.description.omni_resistance
+            return PlatformResistance(
+                viscous=tuple(float(b) for b in omni.viscous),
+                coulomb=tuple(float(c) for c in omni.coulomb),
+                speed=(tires.coulomb_speed_u, tires.coulomb_speed_u, tires.coulomb_speed_w),
+            )
+        return PlatformResistance(
+            viscous=(tires.rolling_viscous_u, tires.scrub_viscous_w),
+            coulomb=(tires.rolling_coulomb_u_N, tires.scrub_coulomb_w_Nm),
+            speed=(tires.coulomb_speed_u, tires.coulomb_speed_w),
+        )
+
+    def efforts(self, v_p: np.ndarray) -> np.ndarray:
+        """Resistance efforts (p,) at the platform velocity ``v_p`` (p,)."""
+        v_p = np.asarray(v_p, dtype=float)
+        return -(
+            np.asarray(self.viscous) * v_p
+            + np.asarray(self.coulomb) * np.tanh(v_p / np.asarray(self.speed))
+        )
 
 
 def platform_generalized_force(psi: float, f_x_P: float, f_y_P: float, tau_z: float) -> np.ndarray:
@@ -566,28 +691,39 @@ def drive_generalized_force(
     v_plant: np.ndarray,
     servo_effort: np.ndarray,
     tires: TireParams,
+    omni: PlatformResistance | None = None,
 ) -> np.ndarray:
-    """Generalized force (6,) of the robot: servo efforts plus tire forces.
+    """Generalized force (3 + n,) of the robot: servo efforts plus tire forces.
 
     Parameters
     ----------
-    q : (6,) ``[x, y, ψ, θ1, θ2, θ3]``.
-    v_plant : (6,) ``[ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]`` (ẋ, ẏ in W).
-    servo_effort : (5,) saturated ``[F_u (N), τ_ω (N·m), τ1, τ2, τ3 (N·m)]``.
-    tires : the tire model.
+    q : (3 + n,) ``[x, y, ψ, θ1 … θn]``.
+    v_plant : (3 + n,) ``[ẋ, ẏ, ψ̇, θ̇1 … θ̇n]`` (ẋ, ẏ in W).
+    servo_effort : saturated efforts: differential ``[F_u (N), τ_ω (N·m), τ1 … τn]``;
+        omnidirectional ``[F_x, F_y (N, along +x, +y of P), τ_ω, τ1 … τn]``.
+    tires : the (filled) tire model: rolling, scrub and lateral forces (differential).
+    omni : the resistance of an omnidirectional platform; None: differential
+        (tire model, lateral force ``−c_lat·v_lat``).
 
     Returns
     -------
-    (6,) conjugate to v_plant: ``[F_x, F_y (N, in W), τ_z (N·m), τ1, τ2, τ3]``.
+    (3 + n,) conjugate to v_plant: ``[F_x, F_y (N, in W), τ_z (N·m), τ1 … τn]``.
     """
-    u = unicycle_velocity(q, v_plant)[0]
-    f_res, t_res = resistance_efforts(u, v_plant[2], tires)
-    f_lat = -tires.c_lat * lateral_velocity(q, v_plant)
-    out = np.empty(NUM_PLANT_V)
-    out[:3] = platform_generalized_force(
-        q[2], servo_effort[0] + f_res, f_lat, servo_effort[1] + t_res
-    )
-    out[3:] = servo_effort[2:]
+    out = np.empty(len(v_plant))
+    if omni is None:
+        u = unicycle_velocity(q, v_plant)[0]
+        f_res, t_res = resistance_efforts(u, v_plant[2], tires)
+        f_lat = -tires.c_lat * lateral_velocity(q, v_plant)
+        out[:3] = platform_generalized_force(
+            q[2], servo_effort[0] + f_res, f_lat, servo_effort[1] + t_res
+        )
+        out[3:] = servo_effort[2:]
+    else:
+        c, s = math.cos(q[2]), math.sin(q[2])
+        v_p = [c * v_plant[0] + s * v_plant[1], -s * v_plant[0] + c * v_plant[1], v_plant[2]]
+        f = np.asarray(servo_effort[:3], dtype=float) + omni.efforts(v_p)
+        out[:3] = platform_generalized_force(q[2], f[0], f[1], f[2])
+        out[3:] = servo_effort[3:]
     return out
 
 
@@ -596,10 +732,11 @@ class DriveLaw:
 
     The reference for :mod:`mmvs_drake.robot.servo_law` (the same laws as
     symbolic expressions, which :class:`MultibodyRobotDrive` evaluates in C++):
-    ``joint_rate_clamp``, :func:`unicycle_velocity`, :func:`effort_envelope`,
-    :func:`pi_efforts`, :func:`anti_windup_step`, :func:`stalled_joints`,
-    :func:`joint_stop_torques` and :func:`drive_generalized_force`. The limits
-    are ``limits`` (default: :func:`robot_limits`).
+    ``joint_rate_clamp``, the robot's odometry (``Robot.platform_velocity``),
+    :func:`effort_envelope`, :func:`pi_efforts`, :func:`anti_windup_step`,
+    :func:`stalled_joints`, :func:`joint_stop_torques` and
+    :func:`drive_generalized_force`. The limits are ``limits`` (default:
+    :func:`robot_limits` of ``robot``); empty servo and tire fields are the robot's.
     """
 
     def __init__(
@@ -609,17 +746,24 @@ class DriveLaw:
         dt: float,
         limits: RobotLimits | None = None,
         joint_stop: tuple[float, float] = (0.0, 0.0),
+        robot: Robot | str | None = None,
     ):
-        self.servo = servo
-        self.tires = tires
+        self.robot = as_robot(robot)
+        self.servo = servo.filled(self.robot)
+        self.servo.validate("servo", self.robot)
+        self.tires = tires.filled(self.robot)
         self.dt = float(dt)
-        self.limits = limits if limits is not None else robot_limits()
+        self.limits = limits if limits is not None else robot_limits(self.robot)
         self.joint_stop = (float(joint_stop[0]), float(joint_stop[1]))
+        self.omni = PlatformResistance.of(self.robot, self.tires) if self.robot.holonomic else None
 
     def constants(self) -> ServoLawConstants:
         """The numbers of the law, for :func:`~mmvs_drake.robot.servo_law.servo_expressions`."""
-        lim, tires = self.limits, self.tires
+        lim, tires, robot = self.limits, self.tires, self.robot
+        resistance = PlatformResistance.of(robot, tires)
         return ServoLawConstants(
+            num_arm_joints=robot.num_arm_joints,
+            holonomic=robot.holonomic,
             kp=tuple(float(k) for k in self.servo.kp()),
             ki=tuple(float(k) for k in self.servo.ki()),
             beta=float(self.servo.setpoint_weight),
@@ -631,26 +775,23 @@ class DriveLaw:
             stop_stiffness=self.joint_stop[0],
             stop_damping=self.joint_stop[1],
             dt=self.dt,
-            c_lat=float(tires.c_lat),
-            b_u=float(tires.rolling_viscous_u),
-            f_c=float(tires.rolling_coulomb_u_N),
-            eps_u=float(tires.coulomb_speed_u),
-            b_w=float(tires.scrub_viscous_w),
-            t_c=float(tires.scrub_coulomb_w_Nm),
-            eps_w=float(tires.coulomb_speed_w),
+            c_lat=0.0 if robot.holonomic else float(tires.c_lat),
+            resist_viscous=resistance.viscous,
+            resist_coulomb=resistance.coulomb,
+            resist_speed=resistance.speed,
             overload_hold_s=float(self.servo.overload_hold_s),
         )
 
     def evaluate(
         self, v_ref: np.ndarray, x: np.ndarray, integral: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Generalized force (6), next integrators (5), efforts (5), stalls (3) for one step.
+        """Generalized force (num_q), next integrators (num_v), efforts (num_v), stalls (n).
 
         Parameters
         ----------
-        v_ref : (5,) servo references.
-        x : (12,) robot state ``[q (6), v_plant (6)]``.
-        integral : (5,) servo integrators ``∫(v_ref − v) dt``.
+        v_ref : (num_v,) servo references.
+        x : (2 num_q,) robot state ``[q, v_plant]``.
+        integral : (num_v,) servo integrators ``∫(v_ref − v) dt``.
 
         Returns
         -------
@@ -661,23 +802,25 @@ class DriveLaw:
         ``joint_rate_clamp``; ``integral_next`` as :func:`anti_windup_step`;
         ``stalled`` as :func:`stalled_joints`.
         """
-        lim = self.limits
+        lim, robot = self.limits, self.robot
+        nq, p = robot.num_q, robot.num_platform_v
         x = np.asarray(x, dtype=float)
         integral = np.asarray(integral, dtype=float)
-        v = unicycle_velocity(x[:NUM_Q], x[NUM_Q:])
+        q, v_plant = x[:nq], x[nq:]
+        v = robot.platform_velocity(q, v_plant)
         r = np.array(v_ref, dtype=float)
-        r[2:] = joint_rate_clamp(
-            x[3:6], r[2:], lim.joint_lower_rad, lim.joint_upper_rad, self.servo.joint_limit_gain
+        r[p:] = joint_rate_clamp(
+            q[3:], r[p:], lim.joint_lower_rad, lim.joint_upper_rad, self.servo.joint_limit_gain
         )
         lower, upper = effort_envelope(v, lim.effort, lim.no_load_speed)
         kp, ki, beta = self.servo.kp(), self.servo.ki(), self.servo.setpoint_weight
         effort, raw = pi_efforts(r, v, integral, kp, ki, beta, upper, lower)
-        force = drive_generalized_force(x[:NUM_Q], x[NUM_Q:], effort, self.tires)
+        force = drive_generalized_force(q, v_plant, effort, self.tires, self.omni)
         force[3:] += joint_stop_torques(
-            x[3:6], x[9:12], lim.joint_lower_rad, lim.joint_upper_rad, *self.joint_stop
+            q[3:], v_plant[3:], lim.joint_lower_rad, lim.joint_upper_rad, *self.joint_stop
         )
         z_next = anti_windup_step(integral, r - v, raw, upper, self.dt, lower)
-        stalled = stalled_joints(effort[2:], raw[2:], v[2:], lim.no_load_speed[2:])
+        stalled = stalled_joints(effort[p:], raw[p:], v[p:], lim.no_load_speed[p:])
         return force, z_next, effort, stalled
 
 
@@ -686,10 +829,12 @@ class DriveLaw:
 # --------------------------------------------------------------------------------------
 
 
-def robot_velocity_rows(plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
-    """Indices (6,) of the robot's ``[ẋ, ẏ, ψ̇, θ̇1, θ̇2, θ̇3]`` in the plant's velocities."""
+def robot_velocity_rows(
+    plant: MultibodyPlant, instance: ModelInstanceIndex, robot: Robot | str | None = None
+) -> np.ndarray:
+    """Indices (3 + n,) of the robot's ``[ẋ, ẏ, ψ̇, θ̇1 … θ̇n]`` in the plant's velocities."""
     joints = [plant.GetJointByName("platform_planar", instance)]
-    joints += [plant.GetJointByName(name, instance) for name in ROBOT_JOINTS]
+    joints += [plant.GetJointByName(name, instance) for name in as_robot(robot).arm_joints]
     rows = [j.velocity_start() + k for j in joints for k in range(j.num_velocities())]
     return np.asarray(rows, dtype=int)
 
@@ -704,21 +849,22 @@ class DriveMonitor(LeafSystem):
 
     Ports
     -----
-    input ``v_ref`` (5): the drive's references.
+    input ``v_ref`` (num_v): the drive's references.
     input ``overloaded`` (1): the servo block's overload flag.
-    input ``stall_timers`` (3): how long each joint servo has been stalled (s).
+    input ``stall_timers`` (n): how long each joint servo has been stalled (s).
 
     State: whether the overload warning was given (1, 0 or 1), so that it is
     given once per run.
     """
 
-    def __init__(self, limits: RobotLimits, hold_s: float):
+    def __init__(self, limits: RobotLimits, hold_s: float, robot: Robot | str | None = None):
         super().__init__()
+        self._robot = as_robot(robot)
         self._limits = limits
         self._hold_s = float(hold_s)
-        self._v_ref = self.DeclareVectorInputPort("v_ref", NUM_V)
+        self._v_ref = self.DeclareVectorInputPort("v_ref", self._robot.num_v)
         self._overloaded = self.DeclareVectorInputPort("overloaded", 1)
-        self._timers = self.DeclareVectorInputPort("stall_timers", NUM_ARM_JOINTS)
+        self._timers = self.DeclareVectorInputPort("stall_timers", self._robot.num_arm_joints)
         self._warned = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(MONITOR_PERIOD_S, 0.0, self._check)
         self.DeclareInitializationDiscreteUpdateEvent(self._check)
@@ -735,13 +881,14 @@ class DriveMonitor(LeafSystem):
             self._warn(context)
 
     def _warn(self, context: Context) -> None:
-        rating = self._limits.payload_rating_kg["camera_link"]
+        body = self._robot.description.camera_body
+        rating = self._limits.payload_rating_kg[body]
         joint = int(np.argmax(self._timers.Eval(context)))
         warnings.warn(
-            f"robot overloaded: the servo of joint {ROBOT_JOINTS[joint]} has been saturated "
-            f"holding against its load for more than {self._hold_s:g} s "
+            f"robot overloaded: the servo of joint {self._robot.arm_joints[joint]} has been "
+            f"saturated holding against its load for more than {self._hold_s:g} s "
             f"(stall torque {self._limits.joint_effort_Nm[joint]:g} N·m); "
-            f"the camera link's payload rating is {rating:g} kg",
+            f"the {body}'s payload rating is {rating:g} kg",
             RuntimeWarning,
             stacklevel=2,
         )
@@ -754,48 +901,70 @@ class MultibodyRobotDrive(Diagram):
     :class:`~pydrake.systems.primitives.SymbolicVectorSystem` evaluated in
     C++ (the expressions of :mod:`mmvs_drake.robot.servo_law`, checked against
     :class:`DriveLaw`'s numpy reference), and a Python :class:`DriveMonitor`.
+    Sizes are the robot's (n arm joints, p = 2 or 3 platform velocities).
 
     Ports
     -----
-    input ``v_ref`` (5): ``[u_ref, ω_ref, θ̇1_ref, θ̇2_ref, θ̇3_ref]`` (m/s, rad/s).
-    input ``robot_state`` (12): the robot instance's plant state ``[q (6), v_plant (6)]``.
-    output ``generalized_force`` (6): the applied generalized force of the
+    input ``v_ref`` (num_v): the robot's v references (m/s, rad/s), e.g.
+    ``[u_ref, ω_ref, θ̇1_ref … θ̇n_ref]``.
+    input ``robot_state`` (2 num_q): the robot instance's plant state ``[q, v_plant]``.
+    output ``generalized_force`` (num_q): the applied generalized force of the
     plant (servo efforts mapped through the heading, tire forces, end stops).
-    output ``q`` (6): odometry and encoders ``[x, y, ψ, θ1, θ2, θ3]``.
-    output ``v`` (5): ``[u, ω, θ̇1, θ̇2, θ̇3]`` (:func:`unicycle_velocity`).
-    output ``servo_effort`` (5): saturated ``[F_u, τ_ω, τ1, τ2, τ3]`` (N, N·m).
+    output ``q`` (num_q): odometry and encoders ``[x, y, ψ, θ1 … θn]``.
+    output ``v`` (num_v): ``Robot.platform_velocity`` of the plant's state.
+    output ``servo_effort`` (num_v): the saturated efforts (N, N·m).
     output ``overloaded`` (1): 1.0 while a joint servo has been stalled
     (:func:`stalled_joints`: saturated, holding against a load it cannot
     carry) for more than ``servo.overload_hold_s``, else 0.0. The first time,
-    a Python warning names the joint and the camera link's payload rating
+    a Python warning names the joint and the camera body's payload rating
     (checked every ``MONITOR_PERIOD_S``).
 
     State (of ``servos``, discrete, updated every ``time_step_s``): the servo
-    integrators ``∫(v_ref − v) dt`` (5, m and rad) with conditional-integration
-    anti-windup, then how long each joint servo has been stalled (3, s).
+    integrators ``∫(v_ref − v) dt`` (num_v, m and rad) with conditional-integration
+    anti-windup, then how long each joint servo has been stalled (n, s).
     """
 
     def __init__(
-        self, plant: MultibodyPlant, instance: ModelInstanceIndex, params: MultibodyRobotParams
+        self,
+        plant: MultibodyPlant,
+        instance: ModelInstanceIndex,
+        params: MultibodyRobotParams,
+        robot: Robot | str | None = None,
     ):
         super().__init__()
+        self._robot = as_robot(robot)
+        params = params.resolved(self._robot)
         self._dt = float(params.time_step_s)
         self._tires = params.tires
         self._kp = params.servo.kp()
         self._ki = params.servo.ki()
-        self._robot_limits = robot_limits()
+        self._robot_limits = robot_limits(self._robot)
         self._beta = float(params.servo.setpoint_weight)
         self._mass_kg = sum(
             plant.get_body(b).default_mass() for b in plant.GetBodyIndices(instance)
         )
-        _check_lateral_stiffness(params, self._mass_kg)
-        rows = robot_velocity_rows(plant, instance)
-        if plant.num_velocities() != NUM_PLANT_V or not np.all(rows == np.arange(NUM_PLANT_V)):
+        if not self._robot.holonomic:
+            _check_lateral_stiffness(params, self._mass_kg)
+        rows = robot_velocity_rows(plant, instance, self._robot)
+        num_plant_v = self._robot.num_q
+        if plant.num_velocities() != num_plant_v or not np.all(rows == np.arange(num_plant_v)):
             raise ValueError("the robot's plant must hold the robot's velocities alone, in order")
-        law = DriveLaw(params.servo, params.tires, self._dt, joint_stop=params.joint_stop_gains())
+        law = DriveLaw(
+            params.servo,
+            params.tires,
+            self._dt,
+            joint_stop=params.joint_stop_gains(self._robot),
+            robot=self._robot,
+        )
+        self._resistance = PlatformResistance.of(self._robot, self._tires)
         builder = DiagramBuilder()
         self._servos = _add_drive_blocks(builder, law, params.servo.overload_hold_s)
         builder.BuildInto(self)
+
+    @property
+    def robot(self) -> Robot:
+        """The robot this drive is sized for."""
+        return self._robot
 
     @property
     def mass_kg(self) -> float:
@@ -803,16 +972,17 @@ class MultibodyRobotDrive(Diagram):
         return self._mass_kg
 
     def steady_integrators(self, v: np.ndarray, holding_torques: np.ndarray) -> np.ndarray:
-        """Integrator values (5,) whose efforts hold the robot at ``v`` (5) with v_ref = v.
+        """Integrator values (num_v,) whose efforts hold the robot at ``v`` with v_ref = v.
 
-        ``holding_torques`` (3) are the joint torques that balance gravity (N·m);
-        the platform channels balance the rolling and scrub resistance. At
+        ``holding_torques`` (n) are the joint torques that balance gravity (N·m);
+        the platform channels balance the platform's resistance. At
         ``v_ref = v`` the proportional term is ``kp (β − 1) v``, which the
         integral term makes up. A channel with ki = 0 gets 0.
         """
         v = np.asarray(v, dtype=float)
-        f_res, t_res = resistance_efforts(float(v[0]), float(v[1]), self._tires)
-        effort = np.array([-f_res, -t_res, *np.asarray(holding_torques, dtype=float)])
+        p = self._robot.num_platform_v
+        resistance = self._resistance.efforts(v[:p])
+        effort = np.array([*(-resistance), *np.asarray(holding_torques, dtype=float)])
         lower, upper = effort_envelope(
             v, self._robot_limits.effort, self._robot_limits.no_load_speed
         )
@@ -822,10 +992,11 @@ class MultibodyRobotDrive(Diagram):
         return np.where(self._ki > 0, needed / safe_ki, 0.0)
 
     def set_integrators(self, context: Context, integrals: np.ndarray) -> None:
-        """Set the servo integrators (5) in this system's or a root context (stall timers: 0)."""
-        z = require_size("MultibodyRobotDrive integrators", integrals, NUM_V)
+        """Set the servo integrators (num_v) in this system's or a root context (stall
+        timers: 0)."""
+        z = require_size("MultibodyRobotDrive integrators", integrals, self._robot.num_v)
         servo_context = self._servos.GetMyMutableContextFromRoot(context)
-        servo_context.SetDiscreteState(np.concatenate([z, np.zeros(NUM_ARM_JOINTS)]))
+        servo_context.SetDiscreteState(np.concatenate([z, np.zeros(self._robot.num_arm_joints)]))
 
 
 def _check_lateral_stiffness(params: MultibodyRobotParams, mass_kg: float) -> None:
@@ -844,15 +1015,18 @@ def _add_drive_blocks(
 ) -> SymbolicVectorSystem:
     """Add the drive's blocks and ports (:class:`MultibodyRobotDrive`); return ``servos``."""
     k = law.constants()
-    x = sym.MakeVectorVariable(NUM_PLANT_STATE, "x")
+    robot = law.robot
+    nq, nv, n = robot.num_q, robot.num_v, robot.num_arm_joints
+    num_odometry = odometry_size(k)
+    x = sym.MakeVectorVariable(2 * nq, "x")
     odometry = builder.AddNamedSystem(
         "odometry", SymbolicVectorSystem(input=x, output=odometry_expressions(k, x))
     )
-    v_ref = sym.MakeVectorVariable(NUM_V, "v_ref")
-    odo = sym.MakeVectorVariable(NUM_ODOMETRY, "odometry")
-    state = sym.MakeVectorVariable(NUM_V + NUM_ARM_JOINTS, "z")
+    v_ref = sym.MakeVectorVariable(nv, "v_ref")
+    odo = sym.MakeVectorVariable(num_odometry, "odometry")
+    state = sym.MakeVectorVariable(nv + n, "z")
     force, next_state, effort, overloaded = servo_expressions(
-        k, v_ref, odo, state[:NUM_V], state[NUM_V:]
+        k, v_ref, odo, state[:nv], state[nv:]
     )
     servos = builder.AddNamedSystem(
         "servos",
@@ -860,18 +1034,16 @@ def _add_drive_blocks(
             input=np.concatenate([v_ref, odo]),
             state=state,
             dynamics=next_state,
-            output=np.concatenate([force, effort, [overloaded], state[NUM_V:]]),
+            output=np.concatenate([force, effort, [overloaded], state[nv:]]),
             time_period=law.dt,
         ),
     )
-    inputs = builder.AddNamedSystem("servo_inputs", Multiplexer([NUM_V, NUM_ODOMETRY]))
-    outputs = builder.AddNamedSystem(
-        "servo_outputs", Demultiplexer([NUM_PLANT_V, NUM_V, 1, NUM_ARM_JOINTS])
-    )
+    inputs = builder.AddNamedSystem("servo_inputs", Multiplexer([nv, num_odometry]))
+    outputs = builder.AddNamedSystem("servo_outputs", Demultiplexer([nq, nv, 1, n]))
     split = builder.AddNamedSystem(
-        "odometry_outputs", Demultiplexer([NUM_Q, NUM_V, NUM_ODOMETRY - NUM_Q - NUM_V])
+        "odometry_outputs", Demultiplexer([nq, nv, num_odometry - nq - nv])
     )
-    monitor = builder.AddNamedSystem("monitor", DriveMonitor(law.limits, hold_s))
+    monitor = builder.AddNamedSystem("monitor", DriveMonitor(law.limits, hold_s, robot))
     builder.Connect(odometry.get_output_port(), inputs.get_input_port(1))
     builder.Connect(odometry.get_output_port(), split.get_input_port())
     builder.Connect(inputs.get_output_port(), servos.get_input_port())
@@ -890,39 +1062,43 @@ def _add_drive_blocks(
 
 @dataclass
 class MultibodyRobot:
-    """The systems of the multibody robot inside a builder (see :func:`add_multibody_robot`)."""
+    """The systems of the multibody robot inside a builder (see :func:`add_multibody_robot`).
+
+    ``params`` are the resolved ones (every value the robot's where the given
+    parameters left it empty).
+    """
 
     plant: MultibodyPlant
     instance: ModelInstanceIndex
     drive: MultibodyRobotDrive
     params: MultibodyRobotParams
+    robot: Robot
 
     def set_state(
         self, context: Context, q: np.ndarray, v: np.ndarray, preload_servos: bool = True
     ) -> None:
-        """Set the robot's state from ``q`` (6) and ``v = [u, ω, θ̇…]`` (5).
+        """Set the robot's state from ``q`` (num_q) and the robot's ``v`` (num_v).
 
         ``context`` is the plant's own or any root context containing it. The
-        plant velocities are ``N(q) v`` (no lateral slip). With
-        ``preload_servos`` the servo integrators are set to the values that hold
-        the robot at (q, v) (gravity on the joints, rolling/scrub resistance on
-        the platform), as on a real robot that is already standing and holding
-        its arm when the experiment starts; otherwise they are zeroed.
+        plant velocities are ``N(q) v`` (``Robot.platform_map``: no lateral
+        slip for a differential platform). With ``preload_servos`` the servo
+        integrators are set to the values that hold the robot at (q, v)
+        (gravity on the joints, the platform's resistance), as on a real robot
+        that is already standing and holding its arm when the experiment
+        starts; otherwise they are zeroed.
         """
-        q = require_size("multibody robot q0", q, NUM_Q)
-        v = require_size("multibody robot v0", v, NUM_V)
+        q = require_size("multibody robot q0", q, self.robot.num_q)
+        v = require_size("multibody robot v0", v, self.robot.num_v)
         plant_context = self.plant.GetMyMutableContextFromRoot(context)
         self.plant.SetPositions(plant_context, self.instance, q)
-        c, s = math.cos(q[2]), math.sin(q[2])
-        v_plant = np.array([v[0] * c, v[0] * s, v[1], v[2], v[3], v[4]])
-        self.plant.SetVelocities(plant_context, self.instance, v_plant)
+        self.plant.SetVelocities(plant_context, self.instance, self.robot.platform_map(q) @ v)
         if preload_servos:
             gravity = self.plant.CalcGravityGeneralizedForces(plant_context)
-            rows = robot_velocity_rows(self.plant, self.instance)
+            rows = robot_velocity_rows(self.plant, self.instance, self.robot)
             holding = -gravity[rows[3:]]
             z = self.drive.steady_integrators(v, holding)
         else:
-            z = np.zeros(NUM_V)
+            z = np.zeros(self.robot.num_v)
         self.drive.set_integrators(context, z)
 
 
@@ -949,39 +1125,45 @@ def add_multibody_robot(
     scene_graph: SceneGraph,
     params: MultibodyRobotParams | None = None,
     add_scene: Callable[[MultibodyPlant], object] | None = None,
+    robot: Robot | str | None = None,
 ) -> MultibodyRobot:
-    """Adds the discrete robot plant and its drive to ``builder``; geometry to ``scene_graph``.
+    """Adds the discrete plant of ``robot`` (default: the default robot) and its drive to
+    ``builder``; geometry to ``scene_graph``.
 
-    ``scene_graph`` must already be in ``builder``. ``add_scene(plant)``, if
-    given, adds static scene models (floor, obstacles: welded, no degrees of
-    freedom) before ``Finalize``, so that they collide with the platform.
-    The drive's ports ``v_ref``, ``q``, ``v`` are the robot's ports.
+    ``scene_graph`` must already be in ``builder``. Every empty value of
+    ``params`` (servo gains, tires, reflected inertias) is the robot's
+    (:meth:`MultibodyRobotParams.resolved`). ``add_scene(plant)``, if given,
+    adds static scene models (floor, obstacles: welded, no degrees of freedom)
+    before ``Finalize``, so that they collide with the platform. The drive's
+    ports ``v_ref``, ``q``, ``v`` are the robot's ports.
 
     Raises
     ------
     ValueError
-        If ``add_scene`` added degrees of freedom, or the tire model is too
-        stiff for the step.
+        If a parameter has the wrong size for the robot, ``add_scene`` added
+        degrees of freedom, or the tire model is too stiff for the step.
     """
+    robot = as_robot(robot)
     params = params if params is not None else MultibodyRobotParams()
-    params.validate()
+    params = params.resolved(robot)
     plant = builder.AddSystem(MultibodyPlant(params.time_step_s))
     plant.set_name("robot_plant")
     _apply_plant_config(params.plant_config, plant)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    instance = add_mobile_manipulator(plant)
-    for name, inertia in zip(ROBOT_JOINTS, params.joint_reflected_inertia_kgm2, strict=True):
-        # The SDF's <effort> made this actuator (its effort limit is robot_limits()'s).
+    instance = add_mobile_manipulator(plant, robot)
+    for name, inertia in zip(robot.arm_joints, params.joint_reflected_inertia_kgm2, strict=True):
+        # The model's <effort> made this actuator (its effort limit is robot_limits()'s).
         actuator = plant.GetJointActuatorByName(name, instance)
         actuator.set_default_rotor_inertia(float(inertia))
         actuator.set_default_gear_ratio(1.0)
     if add_scene is not None:
         add_scene(plant)
     plant.Finalize()
-    if plant.num_positions() != NUM_Q or plant.num_velocities() != NUM_PLANT_V:
+    check_robot_positions(plant, instance, robot)
+    if plant.num_positions() != robot.num_q or plant.num_velocities() != robot.num_q:
         raise ValueError(
             "add_scene must add only welded (static) models to the robot's plant; "
-            f"the plant has {plant.num_positions()} positions, expected {NUM_Q}"
+            f"the plant has {plant.num_positions()} positions, expected {robot.num_q}"
         )
     builder.Connect(
         plant.get_geometry_pose_output_port(),
@@ -989,7 +1171,7 @@ def add_multibody_robot(
     )
     builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
 
-    drive = builder.AddSystem(MultibodyRobotDrive(plant, instance, params))
+    drive = builder.AddSystem(MultibodyRobotDrive(plant, instance, params, robot))
     drive.set_name("robot_drive")
     builder.Connect(plant.get_state_output_port(instance), drive.GetInputPort("robot_state"))
     builder.Connect(
@@ -998,4 +1180,4 @@ def add_multibody_robot(
     zeros = builder.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuated_dofs())))
     zeros.set_name("robot_actuation_zero")
     builder.Connect(zeros.get_output_port(), plant.get_actuation_input_port())
-    return MultibodyRobot(plant=plant, instance=instance, drive=drive, params=params)
+    return MultibodyRobot(plant=plant, instance=instance, drive=drive, params=params, robot=robot)

@@ -8,7 +8,7 @@ expressions, for two :class:`~pydrake.systems.primitives.SymbolicVectorSystem`
 blocks that Drake evaluates in C++:
 
 - :func:`odometry_expressions`: what odometry and encoders measure, from the
-  plant's state (:func:`~mmvs_drake.robot.multibody_plant.unicycle_velocity`,
+  plant's state (``Robot.platform_velocity``,
   :func:`~mmvs_drake.robot.multibody_plant.lateral_velocity`);
 - :func:`servo_expressions`: the PI servos with set-point weight, the
   torque–speed envelope, conditional-integration anti-windup, the joint-limit
@@ -19,8 +19,10 @@ blocks that Drake evaluates in C++:
   ``stalled_joints``, ``overload_timers_step``, and
   :func:`~mmvs_drake.robot.limits.joint_rate_clamp`).
 
-Those numpy functions stay the reference: ``tests/test_multibody_plant.py``
-checks the blocks against them at random states that reach every branch.
+The sizes are the robot's (n arm joints, a differential or omnidirectional
+platform: :class:`ServoLawConstants`). Those numpy functions stay the
+reference: ``tests/test_multibody_plant.py`` checks the blocks against them at
+random states that reach every branch.
 """
 
 from __future__ import annotations
@@ -30,31 +32,38 @@ from dataclasses import dataclass
 import numpy as np
 import pydrake.symbolic as sym
 
-#: Positions and velocities of the robot's plant state ``[q (6), v_plant (6)]``.
-NUM_PLANT_STATE = 12
-#: Outputs of :func:`odometry_expressions`: ``q`` (6), ``v`` (5), ``v_lat``, ``cos ψ``,
-#: ``sin ψ``, the envelope's lower and upper efforts (5 + 5).
-NUM_ODOMETRY = 24
+
+def odometry_size(k: ServoLawConstants) -> int:
+    """Entries of :func:`odometry_expressions`: ``q`` (num_q), ``v`` (num_v), ``v_lat``,
+    ``cos ψ``, ``sin ψ``, the envelope's lower and upper efforts (num_v + num_v)."""
+    num_q, num_v = 3 + k.num_arm_joints, len(k.kp)
+    return num_q + 3 * num_v + 3
 
 
 @dataclass(frozen=True)
 class ServoLawConstants:
-    """The numbers of the servo and tire laws, per channel ``[u, ω, θ1, θ2, θ3]``.
+    """The numbers of the servo and tire laws, per channel of v (``[u, ω, θ1 … θn]``
+    or ``[u, v_y, ω, θ1 … θn]``).
 
     Attributes
     ----------
+    num_arm_joints : n.
+    holonomic : an omnidirectional platform (3 platform channels, no lateral tire force).
     kp, ki : proportional (N·s/m, N·m·s/rad) and integral gains of the PI servos.
     beta : set-point weight of the proportional term.
     stall, no_load : stall efforts (N, N·m) and no-load speeds (m/s, rad/s).
-    joint_lower, joint_upper : the joints' position limits (3, rad).
+    joint_lower, joint_upper : the joints' position limits (n, rad).
     clamp_gain : gain (1/s) of the joint-rate clamp towards the position limits.
     stop_stiffness, stop_damping : end stops (N·m/rad, N·m·s/rad).
     dt : the servos' step (s).
-    c_lat, b_u, f_c, eps_u, b_w, t_c, eps_w : the tire model
-        (:class:`~mmvs_drake.robot.multibody_plant.TireParams`).
+    c_lat : lateral tire coefficient (N·s/m; 0 for an omnidirectional platform).
+    resist_viscous, resist_coulomb, resist_speed : the platform's resistance per
+        platform channel (:class:`~mmvs_drake.robot.multibody_plant.PlatformResistance`).
     overload_hold_s : how long a joint servo may stall before ``overloaded`` (s).
     """
 
+    num_arm_joints: int
+    holonomic: bool
     kp: tuple[float, ...]
     ki: tuple[float, ...]
     beta: float
@@ -67,13 +76,14 @@ class ServoLawConstants:
     stop_damping: float
     dt: float
     c_lat: float
-    b_u: float
-    f_c: float
-    eps_u: float
-    b_w: float
-    t_c: float
-    eps_w: float
+    resist_viscous: tuple[float, ...]
+    resist_coulomb: tuple[float, ...]
+    resist_speed: tuple[float, ...]
     overload_hold_s: float
+
+    @property
+    def num_platform_v(self) -> int:
+        return 3 if self.holonomic else 2
 
 
 def _clip(x: sym.Expression, lo, hi) -> sym.Expression:
@@ -81,21 +91,25 @@ def _clip(x: sym.Expression, lo, hi) -> sym.Expression:
 
 
 def odometry_expressions(k: ServoLawConstants, x: np.ndarray) -> np.ndarray:
-    """``[q (6), v (5), v_lat, cos ψ, sin ψ, lower (5), upper (5)]`` (24) of the plant state.
+    """``[q, v, v_lat, cos ψ, sin ψ, lower, upper]`` (:func:`odometry_size`) of the plant state.
 
-    ``x`` (12 Variables) is ``[q, v_plant]``. ``v = [u, ω, θ̇1..3]`` with
-    ``u = ẋ cos ψ + ẏ sin ψ``; ``v_lat = −ẋ sin ψ + ẏ cos ψ`` (m/s, along P's
-    +y); ``lower``, ``upper`` the torque–speed envelope at v
+    ``x`` (2 num_q Variables) is ``[q, v_plant]``. ``v`` is the robot's:
+    ``[u, ω, θ̇…]`` or ``[u, v_y, ω, θ̇…]`` with ``u = ẋ cos ψ + ẏ sin ψ``;
+    ``v_lat = −ẋ sin ψ + ẏ cos ψ`` (m/s, along P's +y); ``lower``, ``upper``
+    the torque–speed envelope at v
     (:func:`~mmvs_drake.robot.multibody_plant.effort_envelope`). The servos
     read these as variables, so that their expressions stay small.
     """
+    nq = 3 + k.num_arm_joints
     c, s = sym.cos(x[2]), sym.sin(x[2])
-    v = [x[6] * c + x[7] * s, x[8], x[9], x[10], x[11]]
-    v_lat = -x[6] * s + x[7] * c
-    ratio = [v[i] / k.no_load[i] for i in range(5)]
-    lower = [-k.stall[i] * _clip(1.0 + ratio[i], -1.0, 1.0) for i in range(5)]
-    upper = [k.stall[i] * _clip(1.0 - ratio[i], -1.0, 1.0) for i in range(5)]
-    return np.array([*x[:6], *v, v_lat, c, s, *lower, *upper], dtype=object)
+    u = x[nq] * c + x[nq + 1] * s
+    v_lat = -x[nq] * s + x[nq + 1] * c
+    platform = [u, v_lat, x[nq + 2]] if k.holonomic else [u, x[nq + 2]]
+    v = [*platform, *x[nq + 3 :]]
+    ratio = [v[i] / k.no_load[i] for i in range(len(v))]
+    lower = [-k.stall[i] * _clip(1.0 + ratio[i], -1.0, 1.0) for i in range(len(v))]
+    upper = [k.stall[i] * _clip(1.0 - ratio[i], -1.0, 1.0) for i in range(len(v))]
+    return np.array([*x[:nq], *v, v_lat, c, s, *lower, *upper], dtype=object)
 
 
 def _sign_times(x, v) -> sym.Expression:
@@ -129,6 +143,11 @@ def _stop_torque(k: ServoLawConstants, j: int, theta, rate) -> sym.Expression:
     return sym.if_then_else(theta > up, past_up, sym.if_then_else(theta < lo, past_lo, 0.0))
 
 
+def _resisted(k: ServoLawConstants, i: int, effort, v) -> sym.Expression:
+    """Platform channel i's effort less its resistance ``b v + c tanh(v/ε)``."""
+    return effort - k.resist_viscous[i] * v - k.resist_coulomb[i] * sym.tanh(v / k.resist_speed[i])
+
+
 def servo_expressions(
     k: ServoLawConstants,
     v_ref: np.ndarray,
@@ -141,37 +160,45 @@ def servo_expressions(
     Parameters
     ----------
     k : the constants.
-    v_ref : (5) Variables, the references ``[u_ref, ω_ref, θ̇1..3_ref]``.
-    odometry : (14) Variables, the outputs of :func:`odometry_expressions`.
-    z : (5) Variables, the servo integrators ``∫(v_ref − v) dt`` (m, rad).
-    timers : (3) Variables, how long each joint servo has been stalled (s).
+    v_ref : (num_v) Variables, the references of v.
+    odometry : (:func:`odometry_size`) Variables, the outputs of :func:`odometry_expressions`.
+    z : (num_v) Variables, the servo integrators ``∫(v_ref − v) dt`` (m, rad).
+    timers : (n) Variables, how long each joint servo has been stalled (s).
 
     Returns
     -------
-    ``(force, next_state, effort, overloaded)``: the generalized force (6) on
-    ``[x, y, ψ, θ1..3]`` (N in W, N·m), the next ``[z (5), timers (3)]``, the
-    saturated efforts (5) and the overload flag (1.0 once a timer exceeds
+    ``(force, next_state, effort, overloaded)``: the generalized force (num_q) on
+    ``[x, y, ψ, θ1..n]`` (N in W, N·m), the next ``[z (num_v), timers (n)]``, the
+    saturated efforts (num_v) and the overload flag (1.0 once a timer exceeds
     ``k.overload_hold_s``, else 0.0).
     """
-    q, v = odometry[:6], odometry[6:11]
-    v_lat, c, s = odometry[11], odometry[12], odometry[13]
-    lower, upper = odometry[14:19], odometry[19:24]
+    n, p = k.num_arm_joints, k.num_platform_v
+    nq, nv = 3 + n, p + n
+    q, v = odometry[:nq], odometry[nq : nq + nv]
+    v_lat, c, s = odometry[nq + nv], odometry[nq + nv + 1], odometry[nq + nv + 2]
+    lower = odometry[nq + nv + 3 : nq + 2 * nv + 3]
+    upper = odometry[nq + 2 * nv + 3 : nq + 3 * nv + 3]
     r = list(v_ref)
-    for j in range(3):
+    for j in range(n):
         lo = k.clamp_gain * (k.joint_lower[j] - q[3 + j])
         hi = k.clamp_gain * (k.joint_upper[j] - q[3 + j])
-        r[2 + j] = _clip(v_ref[2 + j], lo, hi)
-    channels = [_channel(k, i, r[i], v[i], z[i], lower[i], upper[i]) for i in range(5)]
+        r[p + j] = _clip(v_ref[p + j], lo, hi)
+    channels = [_channel(k, i, r[i], v[i], z[i], lower[i], upper[i]) for i in range(nv)]
     effort = [ch[0] for ch in channels]
-    u, w = v[0], v[1]
-    f_x = effort[0] - k.b_u * u - k.f_c * sym.tanh(u / k.eps_u)
-    f_y = -k.c_lat * v_lat
-    t_z = effort[1] - k.b_w * w - k.t_c * sym.tanh(w / k.eps_w)
-    stops = [_stop_torque(k, j, q[3 + j], v[2 + j]) for j in range(3)]
+    f_x = _resisted(k, 0, effort[0], v[0])
+    if k.holonomic:
+        f_y = _resisted(k, 1, effort[1], v[1])
+        t_z = _resisted(k, 2, effort[2], v[2])
+    else:
+        f_y = -k.c_lat * v_lat
+        t_z = _resisted(k, 1, effort[1], v[1])
+    stops = [_stop_torque(k, j, q[3 + j], v[p + j]) for j in range(n)]
     force = [c * f_x - s * f_y, s * f_x + c * f_y, t_z]
-    force += [effort[2 + j] + stops[j] for j in range(3)]
-    timers_next = [sym.if_then_else(channels[2 + j][2], timers[j] + k.dt, 0.0) for j in range(3)]
-    longest = sym.max(sym.max(timers[0], timers[1]), timers[2])
+    force += [effort[p + j] + stops[j] for j in range(n)]
+    timers_next = [sym.if_then_else(channels[p + j][2], timers[j] + k.dt, 0.0) for j in range(n)]
+    longest = timers[0]
+    for j in range(1, n):
+        longest = sym.max(longest, timers[j])
     overloaded = sym.if_then_else(longest > k.overload_hold_s, 1.0, 0.0)
     next_state = [ch[1] for ch in channels] + timers_next
     return (
