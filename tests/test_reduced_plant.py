@@ -9,6 +9,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.martins import CHI_P3DX_WITH_LASER, CHI_P3DX_WITHOUT_LASER
 from mmvs_drake.robot.reduced_plant import (
@@ -229,7 +230,7 @@ def test_non_finite_input_is_an_error():
 )
 def test_bad_params_name_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        ReducedPlantParams(**kwargs)
+        ReducedPlantParams(**kwargs).validate(robot=load_robot())  # sizes: the robot's
 
 
 def test_chi_file(tmp_path):
@@ -289,6 +290,20 @@ def test_params_load_from_yaml():
     bad = yaml_load_typed(schema=ReducedPlantParams, data="joint_time_constants_s: [0.2, 0, 1]")
     with pytest.raises(ValueError, match=r"robot\.reduced\.joint_time_constants_s"):
         bad.validate(prefix="robot.reduced")
+
+
+def test_empty_params_are_the_robots_chi_and_time_constants():
+    robot = load_robot()
+    for robot_class in ROBOT_CLASSES:
+        plant = robot_class()
+        np.testing.assert_array_equal(plant.chi, load_chi_file(robot.description.chi_file))
+        np.testing.assert_array_equal(
+            plant.joint_time_constants_s, robot.description.joint_time_constants_s
+        )
+    # Given values win over the robot's.
+    params = ReducedPlantParams(chi=list(CHI_P3DX_WITH_LASER), joint_time_constants_s=[0.2] * 3)
+    np.testing.assert_array_equal(ReducedRobot(params).chi, CHI_P3DX_WITH_LASER)
+    np.testing.assert_array_equal(ReducedRobot(params).joint_time_constants_s, [0.2] * 3)
 
 
 # The plant's speed (simulated seconds per wall second) is timed, not asserted: `mmvs bench

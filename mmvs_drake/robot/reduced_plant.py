@@ -3,10 +3,11 @@
 The fast plant of the toolkit: the paper's model (1)-(2) with the platform's
 servo dynamics of Martins et al. (2008) and first-order velocity servos on the
 arm joints, no geometry, no contact. State and orders follow
-``docs/architecture.md``::
+``docs/architecture.md``, sized by the robot (n arm joints; a differential
+platform)::
 
-    q = [x, y, ψ, θ1, θ2, θ3]      (m, m, rad, rad, rad, rad)
-    v = [u, ω, θ̇1, θ̇2, θ̇3]        (m/s, rad/s, rad/s, rad/s, rad/s)
+    q = [x, y, ψ, θ1 … θn]      (m, m, rad, rad …)
+    v = [u, ω, θ̇1 … θ̇n]        (m/s, rad/s, rad/s …)
 
     ẋ = u cos ψ,  ẏ = u sin ψ,  ψ̇ = ω,  θ̇_i = v[2 + i]        (unicycle, P in W)
     [u̇, ω̇] = martins_accel(χ, [u, ω], [u_ref, ω_ref])           (platform servos)
@@ -14,8 +15,8 @@ arm joints, no geometry, no contact. State and orders follow
 
 ``(x, y, ψ)`` is the pose of the platform frame P in the world W (its origin on
 the floor, ψ the yaw about +z). Written as eq. (2), ``M̄ v̇ + C̄(v) v = v_ref``
-with ``M̄ = diag(θ1, θ2, τ1, τ2, τ3)`` and ``C̄(v) = blkdiag([[θ4, −θ3 ω],
-[θ5 ω, θ6]], I₃)``; Ḡ = 0 (planar platform, servoed joints).
+with ``M̄ = diag(θ1, θ2, τ1 … τn)`` and ``C̄(v) = blkdiag([[θ4, −θ3 ω],
+[θ5 ω, θ6]], Iₙ)``; Ḡ = 0 (planar platform, servoed joints).
 
 The robot's limits (:func:`~mmvs_drake.robot.limits.robot_limits`) hold as on
 the multibody robot (:func:`bounded_references`, :func:`bounded_derivatives`):
@@ -69,31 +70,28 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, SymbolicVectorSystem
 
 from mmvs_drake.checks import require_positive, require_size
-from mmvs_drake.robot.dimensions import NUM_Q, NUM_V
+from mmvs_drake.robot.description import Robot, as_robot
 from mmvs_drake.robot.limits import RobotLimits, joint_rate_clamp, robot_limits
-from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, martins_accel, validate_chi
+from mmvs_drake.robot.martins import martins_accel, validate_chi
 from mmvs_drake.robot.models import resolve_url
-
-NUM_STATES = NUM_Q + NUM_V
 
 
 @dataclass
 class ReducedPlantParams:
-    """Parameters of :class:`ReducedRobot`.
+    """Parameters of :class:`ReducedRobot`; every empty field is the robot's.
 
     Attributes
     ----------
     chi : list[float]
         Martins parameters θ1 … θ6 of the platform (see
-        ``mmvs_drake.robot.martins``). Default: the published Pioneer 3DX
-        without laser set, the heaviest published Pioneer (largest θ1), used as
-        a stand-in for the paper's Pioneer 3AT carrying the arm, for which no
-        set is published. Ignored when ``chi_file`` is set.
+        ``mmvs_drake.robot.martins``). Empty (default) and no ``chi_file``:
+        the χ of the robot's description (its ``chi_file``, identified on its
+        multibody plant by ``mmvs identify --robot NAME``). Ignored when
+        ``chi_file`` is set.
     joint_time_constants_s : list[float]
         Time constants τ_i (s) of the first-order joint velocity servos
-        ``τ_i θ̈_i + θ̇_i = θ̇_ref,i``, joints θ1, θ2, θ3. Default 0.1 s each
-        (chosen, not published: a servo several times faster than the
-        platform's θ1/θ4 ≈ 0.56 s and than the 30 Hz control period's effect).
+        ``τ_i θ̈_i + θ̇_i = θ̇_ref,i``, one per arm joint. Empty (default): the
+        description's ``joint_time_constants_s``.
     chi_file : str
         Optional YAML file holding χ: a ``package://mmvs_drake_models/<file>``
         URL, e.g. the identification result
@@ -103,36 +101,72 @@ class ReducedPlantParams:
         and any other (metadata) keys. Empty string: not set.
     joint_limit_gain : float
         k (1/s) of :func:`~mmvs_drake.robot.limits.joint_rate_clamp`. Default
-        2.5 = 1/(4τ) at τ = 0.1 s: the approach to a position limit is
-        critically damped, and at |θ̇_ref| ≤ 1 rad/s the clamp acts within 0.4 rad.
+        2.5 (our choice) = 1/(4τ) at τ = 0.1 s: the approach to a position
+        limit is critically damped for τ up to 0.1 s, and at |θ̇_ref| ≤ 1 rad/s
+        the clamp acts within 0.4 rad.
+
+    The reduced model is the Martins model of a differential platform; an
+    omnidirectional robot is refused (:meth:`check_robot`).
     """
 
-    chi: list[float] = field(default_factory=lambda: [float(c) for c in CHI_P3DX_WITHOUT_LASER])
-    joint_time_constants_s: list[float] = field(default_factory=lambda: [0.1, 0.1, 0.1])
+    chi: list[float] = field(default_factory=list)
+    joint_time_constants_s: list[float] = field(default_factory=list)
     chi_file: str = ""
     joint_limit_gain: float = 2.5
 
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self, prefix: str = "reduced_plant") -> None:
-        """Raise ``ValueError`` (or ``FileNotFoundError`` for ``chi_file``) naming the field."""
-        tau = require_size(f"{prefix}.joint_time_constants_s", self.joint_time_constants_s, 3)
-        if np.any(tau <= 0):
-            raise ValueError(
-                f"{prefix}.joint_time_constants_s must all be > 0 (s), got {list(tau)}"
+    def validate(self, prefix: str = "reduced_plant", robot: Robot | None = None) -> None:
+        """Raise ``ValueError`` (or ``FileNotFoundError`` for ``chi_file``) naming the field.
+
+        With ``robot`` the size of ``joint_time_constants_s`` is checked against it.
+        """
+        if self.joint_time_constants_s:
+            size = robot.num_arm_joints if robot is not None else len(self.joint_time_constants_s)
+            tau = require_size(
+                f"{prefix}.joint_time_constants_s", self.joint_time_constants_s, size
             )
+            if np.any(tau <= 0):
+                raise ValueError(
+                    f"{prefix}.joint_time_constants_s must all be > 0 (s), got {list(tau)}"
+                )
         require_positive(f"{prefix}.joint_limit_gain", self.joint_limit_gain)
         if self.chi_file:
-            self.chi_vector(prefix)
-        else:
+            load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
+        elif self.chi:
             validate_chi(f"{prefix}.chi", self.chi)
 
-    def chi_vector(self, prefix: str = "reduced_plant") -> np.ndarray:
-        """The effective χ (6,): read from ``chi_file`` when set, else ``chi``."""
-        if not self.chi_file:
+    @staticmethod
+    def check_robot(robot: Robot, prefix: str = "reduced_plant") -> None:
+        """Raise ``ValueError`` unless the reduced model can be ``robot``'s (differential)."""
+        if robot.holonomic:
+            # The omnidirectional platform's reduced model (per-channel first-order
+            # servos on [u, v_y, ω], χ of the description's chi_nominal) is to come
+            # with mmvs_drake.robot.omni; until then only the multibody plant runs it.
+            raise ValueError(
+                f"{prefix}: the reduced plant models a differential platform (Martins); "
+                f"robot {robot.name!r} is {robot.kind}: use robot.plant = multibody"
+            )
+
+    def chi_vector(self, prefix: str = "reduced_plant", robot: Robot | str | None = None):
+        """The effective χ (6,): ``chi_file`` when set, else ``chi``, else the robot's."""
+        if self.chi_file:
+            return load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
+        if self.chi:
             return validate_chi(f"{prefix}.chi", self.chi)
-        return load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
+        robot = as_robot(robot)
+        self.check_robot(robot, prefix)
+        return load_chi_file(robot.description.chi_file, name=f"robot {robot.name!r}: chi_file")
+
+    def time_constants(
+        self, prefix: str = "reduced_plant", robot: Robot | str | None = None
+    ) -> np.ndarray:
+        """The joint servos' time constants (n,), s: the given ones, else the robot's."""
+        robot = as_robot(robot)
+        self.validate(prefix, robot)
+        tau = self.joint_time_constants_s or robot.description.joint_time_constants_s
+        return np.asarray(tau, dtype=float)
 
 
 def load_chi_file(path: str | Path, name: str = "chi_file") -> np.ndarray:
@@ -171,78 +205,93 @@ def load_chi_file(path: str | Path, name: str = "chi_file") -> np.ndarray:
 def reduced_plant_derivatives(
     chi: np.ndarray, tau_s: np.ndarray, x: np.ndarray, v_ref: np.ndarray
 ) -> np.ndarray:
-    """Time derivative of the state ``x = [q (6), v (5)]`` of the reduced model.
+    """Time derivative of the state ``x = [q (3 + n), v (2 + n)]`` of the reduced model.
 
     Parameters
     ----------
     chi : (6,) Martins parameters θ1 … θ6.
-    tau_s : (3,) joint servo time constants (s).
-    x : (11,) state ``[x, y, ψ, θ1, θ2, θ3, u, ω, θ̇1, θ̇2, θ̇3]``.
-    v_ref : (5,) servo references ``[u_ref, ω_ref, θ̇1_ref, θ̇2_ref, θ̇3_ref]``.
+    tau_s : (n,) joint servo time constants (s).
+    x : (5 + 2n,) state ``[x, y, ψ, θ1 … θn, u, ω, θ̇1 … θ̇n]``.
+    v_ref : (2 + n,) servo references ``[u_ref, ω_ref, θ̇1_ref … θ̇n_ref]``.
 
     Returns
     -------
-    (11,) ``[q̇ (6), v̇ (5)]``.
+    (5 + 2n,) ``[q̇, v̇]``.
     """
+    n = len(tau_s)
+    nq = 3 + n
     psi = x[2]
-    u = x[6]
-    xdot = np.empty(NUM_STATES)
+    u = x[nq]
+    xdot = np.empty(2 * n + 5)
     xdot[0] = u * np.cos(psi)
     xdot[1] = u * np.sin(psi)
-    xdot[2:6] = x[7:11]
-    xdot[6:8] = martins_accel(chi, x[6:8], v_ref[0:2])
-    xdot[8:11] = (v_ref[2:5] - x[8:11]) / tau_s
+    xdot[2:nq] = x[nq + 1 :]
+    xdot[nq : nq + 2] = martins_accel(chi, x[nq : nq + 2], v_ref[0:2])
+    xdot[nq + 2 :] = (v_ref[2:] - x[nq + 2 :]) / tau_s
     return xdot
 
 
 def bounded_references(
     x: np.ndarray, v_ref: np.ndarray, limits: RobotLimits, gain: float
 ) -> np.ndarray:
-    """The references (5) the reduced robot's servos follow.
+    """The references (2 + n) the reduced robot's servos follow.
 
     ``v_ref`` saturated at ``±limits.no_load_speed`` (m/s, rad/s), then the
     joint rates clamped towards the position limits by
     :func:`~mmvs_drake.robot.limits.joint_rate_clamp` with ``gain`` (1/s), at
-    the joint angles ``x[3:6]`` (rad) of the state ``x`` (11).
+    the joint angles ``θ`` (rad) of the state ``x`` (5 + 2n).
     """
+    n = len(limits.joint_lower_rad)
     r = np.clip(v_ref, -limits.no_load_speed, limits.no_load_speed)
-    r[2:] = joint_rate_clamp(x[3:6], r[2:], limits.joint_lower_rad, limits.joint_upper_rad, gain)
+    r[2:] = joint_rate_clamp(
+        x[3 : 3 + n], r[2:], limits.joint_lower_rad, limits.joint_upper_rad, gain
+    )
     return r
 
 
 def bounded_derivatives(x: np.ndarray, xdot: np.ndarray, limits: RobotLimits) -> np.ndarray:
-    """``xdot`` (11) with the robot's state limits held.
+    """``xdot`` (5 + 2n) with the robot's state limits held.
 
     A velocity at or beyond its no-load speed (``|v_i| ≥ limits.no_load_speed``)
     does not grow further (``v̇_i = 0`` if ``v̇_i v_i > 0``), and a joint at or
     past a position limit does not move further out (``θ̇_i`` of ``q̇`` set to 0
     if it points out).
     """
+    n = len(limits.joint_lower_rad)
+    nq = 3 + n
     out = np.array(xdot, dtype=float)
-    v = x[NUM_Q:]
-    outward = (np.abs(v) >= limits.no_load_speed) & (out[NUM_Q:] * v > 0)
-    out[NUM_Q:][outward] = 0.0
-    theta = x[3:6]
-    past = ((theta >= limits.joint_upper_rad) & (out[3:6] > 0)) | (
-        (theta <= limits.joint_lower_rad) & (out[3:6] < 0)
+    v = x[nq:]
+    outward = (np.abs(v) >= limits.no_load_speed) & (out[nq:] * v > 0)
+    out[nq:][outward] = 0.0
+    theta = x[3:nq]
+    past = ((theta >= limits.joint_upper_rad) & (out[3:nq] > 0)) | (
+        (theta <= limits.joint_lower_rad) & (out[3:nq] < 0)
     )
-    out[3:6][past] = 0.0
+    out[3:nq][past] = 0.0
     return out
 
 
 class _ReducedRobotParameters:
-    """The true parameters of a reduced robot (``self._chi``, ``self._tau_s``), as copies."""
+    """The robot and true parameters of a reduced robot (``self._chi``, ``self._tau_s``)."""
 
     _params: ReducedPlantParams
+    _robot: Robot
     _chi: np.ndarray
     _tau_s: np.ndarray
 
-    def _take_params(self, params: ReducedPlantParams | None) -> None:
-        """Validate ``params`` (default: :class:`ReducedPlantParams`) and keep χ and τ."""
+    def _take_params(self, params: ReducedPlantParams | None, robot: Robot | str | None) -> None:
+        """Validate ``params`` (default: :class:`ReducedPlantParams`) for ``robot``, keep χ, τ."""
+        self._robot = as_robot(robot)
+        ReducedPlantParams.check_robot(self._robot)
         self._params = params if params is not None else ReducedPlantParams()
-        self._params.validate()
-        self._chi = self._params.chi_vector()
-        self._tau_s = np.asarray(self._params.joint_time_constants_s, dtype=float)
+        self._params.validate(robot=self._robot)
+        self._chi = self._params.chi_vector(robot=self._robot)
+        self._tau_s = self._params.time_constants(robot=self._robot)
+
+    @property
+    def robot(self) -> Robot:
+        """The robot this plant is sized for."""
+        return self._robot
 
     @property
     def chi(self) -> np.ndarray:
@@ -251,27 +300,31 @@ class _ReducedRobotParameters:
 
     @property
     def joint_time_constants_s(self) -> np.ndarray:
-        """The joint servo time constants τ (3,), s (a copy)."""
+        """The joint servo time constants τ (n,), s (a copy)."""
         return self._tau_s.copy()
 
 
-def _set_reduced_state(system, name: str, context: Context, q: np.ndarray, v: np.ndarray) -> None:
-    """Set the continuous state ``[q (6), v (5)]`` of ``system`` in its own or a root context."""
-    q = require_size(f"{name}.set_state q", q, NUM_Q)
-    v = require_size(f"{name}.set_state v", v, NUM_V)
+def _set_reduced_state(
+    system, robot: Robot, name: str, context: Context, q: np.ndarray, v: np.ndarray
+) -> None:
+    """Set the continuous state ``[q, v]`` of ``system`` in its own or a root context."""
+    q = require_size(f"{name}.set_state q", q, robot.num_q)
+    v = require_size(f"{name}.set_state v", v, robot.num_v)
     system.GetMyMutableContextFromRoot(context).SetContinuousState(np.concatenate([q, v]))
 
 
 class ReducedRobot(_ReducedRobotParameters, LeafSystem):
-    """The reduced mobile-manipulator plant (continuous, 11 states).
+    """The reduced mobile-manipulator plant (continuous, num_q + num_v = 5 + 2n states).
+
+    Sized for ``robot`` (default: the default robot; a differential one).
 
     Ports
     -----
-    input ``v_ref`` (5): servo references ``[u_ref, ω_ref, θ̇1_ref, θ̇2_ref,
-    θ̇3_ref]`` (m/s, rad/s).
-    output ``q`` (6): ``[x, y, ψ, θ1, θ2, θ3]`` (pose of P in W; joint angles).
-    output ``v`` (5): ``[u, ω, θ̇1, θ̇2, θ̇3]``.
-    output ``state`` (11): ``[q, v]``.
+    input ``v_ref`` (2 + n): servo references ``[u_ref, ω_ref, θ̇1_ref … θ̇n_ref]``
+    (m/s, rad/s).
+    output ``q`` (3 + n): ``[x, y, ψ, θ1 … θn]`` (pose of P in W; joint angles).
+    output ``v`` (2 + n): ``[u, ω, θ̇1 … θ̇n]``.
+    output ``state`` (5 + 2n): ``[q, v]``.
     output ``overloaded`` (1): always 0.0 (a velocity-input model has no efforts
     to saturate; the multibody drive's port of the same name is the real one).
 
@@ -280,25 +333,27 @@ class ReducedRobot(_ReducedRobotParameters, LeafSystem):
     feedthrough).
     """
 
-    def __init__(self, params: ReducedPlantParams | None = None):
+    def __init__(self, params: ReducedPlantParams | None = None, robot: Robot | str | None = None):
         super().__init__()
-        self._take_params(params)
-        self._limits = robot_limits()
+        self._take_params(params, robot)
+        self._limits = robot_limits(self._robot)
         self._gain = float(self._params.joint_limit_gain)
+        nq, nv = self._robot.num_q, self._robot.num_v
+        self._nq = nq
 
-        self._v_ref_port = self.DeclareVectorInputPort("v_ref", NUM_V)
-        self.DeclareContinuousState(NUM_STATES)
+        self._v_ref_port = self.DeclareVectorInputPort("v_ref", nv)
+        self.DeclareContinuousState(nq + nv)
         xc = {self.xc_ticket()}
-        self.DeclareVectorOutputPort("q", NUM_Q, self._calc_q, prerequisites_of_calc=xc)
-        self.DeclareVectorOutputPort("v", NUM_V, self._calc_v, prerequisites_of_calc=xc)
+        self.DeclareVectorOutputPort("q", nq, self._calc_q, prerequisites_of_calc=xc)
+        self.DeclareVectorOutputPort("v", nv, self._calc_v, prerequisites_of_calc=xc)
         self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
         self.DeclareVectorOutputPort(
             "overloaded", 1, self._calc_overloaded, prerequisites_of_calc={self.nothing_ticket()}
         )
 
     def set_state(self, context: Context, q: np.ndarray, v: np.ndarray) -> None:
-        """Set ``q`` (6) and ``v`` (5) in this system's context or in a root (diagram) context."""
-        _set_reduced_state(self, "ReducedRobot", context, q, v)
+        """Set ``q`` (num_q) and ``v`` (num_v) in this system's context or a root context."""
+        _set_reduced_state(self, self._robot, "ReducedRobot", context, q, v)
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives) -> None:
         v_ref = self._v_ref_port.Eval(context)
@@ -313,10 +368,10 @@ class ReducedRobot(_ReducedRobotParameters, LeafSystem):
         output.SetAtIndex(0, 0.0)
 
     def _calc_q(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:NUM_Q])
+        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[: self._nq])
 
     def _calc_v(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[NUM_Q:])
+        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[self._nq :])
 
 
 # --------------------------------------------------------------------------------------------
@@ -341,34 +396,36 @@ def symbolic_reduced_dynamics(
 
     Parameters
     ----------
-    chi : (6,) Martins parameters θ1 … θ6; tau_s : (3,) joint time constants (s).
+    chi : (6,) Martins parameters θ1 … θ6; tau_s : (n,) joint time constants (s).
     limits : the robot's limits; gain : k (1/s) of the joint-limit clamp.
 
     Returns
     -------
-    (x, v_ref, xdot): the state variables (11), the input variables (5) and
-    the 11 expressions of ẋ (units of the state per second).
+    (x, v_ref, xdot): the state variables (5 + 2n), the input variables (2 + n)
+    and the 5 + 2n expressions of ẋ (units of the state per second).
     """
-    x = MakeVectorVariable(NUM_STATES, "x")
-    v_ref = MakeVectorVariable(NUM_V, "v_ref")
+    n = len(tau_s)
+    nq, nv = 3 + n, 2 + n
+    x = MakeVectorVariable(nq + nv, "x")
+    v_ref = MakeVectorVariable(nv, "v_ref")
     speed, lower, upper = limits.no_load_speed, limits.joint_lower_rad, limits.joint_upper_rad
-    r = [_clip(v_ref[i], -speed[i], speed[i]) for i in range(NUM_V)]
-    theta, rates = x[3:6], x[8:11]
-    for j in range(3):
+    r = [_clip(v_ref[i], -speed[i], speed[i]) for i in range(nv)]
+    theta, rates = x[3:nq], x[nq + 2 :]
+    for j in range(n):
         r[2 + j] = _clip(r[2 + j], gain * (lower[j] - theta[j]), gain * (upper[j] - theta[j]))
     t1, t2, t3, t4, t5, t6 = (float(c) for c in chi)
-    u, w = x[6], x[7]
+    u, w = x[nq], x[nq + 1]
     xdot = [u * cos(x[2]), u * sin(x[2]), Expression(w), *(Expression(d) for d in rates)]
     xdot += [
         (t3 / t1) * w**2 - (t4 / t1) * u + r[0] / t1,
         -(t5 / t2) * u * w - (t6 / t2) * w + r[1] / t2,
     ]
-    xdot += [(r[2 + j] - rates[j]) / float(tau_s[j]) for j in range(3)]
-    for i in range(NUM_V):
-        v = x[NUM_Q + i]
-        outward = logical_and(sym_abs(v) >= speed[i], xdot[NUM_Q + i] * v > 0)
-        xdot[NUM_Q + i] = if_then_else(outward, 0.0, xdot[NUM_Q + i])
-    for j in range(3):
+    xdot += [(r[2 + j] - rates[j]) / float(tau_s[j]) for j in range(n)]
+    for i in range(nv):
+        v = x[nq + i]
+        outward = logical_and(sym_abs(v) >= speed[i], xdot[nq + i] * v > 0)
+        xdot[nq + i] = if_then_else(outward, 0.0, xdot[nq + i])
+    for j in range(n):
         past = logical_or(
             logical_and(theta[j] >= upper[j], xdot[3 + j] > 0),
             logical_and(theta[j] <= lower[j], xdot[3 + j] < 0),
@@ -386,17 +443,22 @@ class SymbolicReducedRobot(_ReducedRobotParameters, Diagram):
     compensator that drives it refuses non-finite inputs and clips its output).
     """
 
-    def __init__(self, params: ReducedPlantParams | None = None):
+    def __init__(self, params: ReducedPlantParams | None = None, robot: Robot | str | None = None):
         super().__init__()
-        self._take_params(params)
+        self._take_params(params, robot)
         x, v_ref, xdot = symbolic_reduced_dynamics(
-            self._chi, self._tau_s, robot_limits(), float(self._params.joint_limit_gain)
+            self._chi,
+            self._tau_s,
+            robot_limits(self._robot),
+            float(self._params.joint_limit_gain),
         )
         builder = DiagramBuilder()
         self._dynamics = builder.AddNamedSystem(
             "dynamics", SymbolicVectorSystem(state=x, input=v_ref, dynamics=xdot, output=x)
         )
-        split = builder.AddNamedSystem("split", Demultiplexer([NUM_Q, NUM_V]))
+        split = builder.AddNamedSystem(
+            "split", Demultiplexer([self._robot.num_q, self._robot.num_v])
+        )
         builder.Connect(self._dynamics.get_output_port(), split.get_input_port())
         overloaded = builder.AddNamedSystem("overloaded", ConstantVectorSource([0.0]))
         builder.ExportInput(self._dynamics.get_input_port(), "v_ref")
@@ -407,5 +469,5 @@ class SymbolicReducedRobot(_ReducedRobotParameters, Diagram):
         builder.BuildInto(self)
 
     def set_state(self, context: Context, q: np.ndarray, v: np.ndarray) -> None:
-        """Set ``q`` (6) and ``v`` (5) in this system's context or in a root (diagram) context."""
-        _set_reduced_state(self._dynamics, "SymbolicReducedRobot", context, q, v)
+        """Set ``q`` (num_q) and ``v`` (num_v) in this system's context or a root context."""
+        _set_reduced_state(self._dynamics, self._robot, "SymbolicReducedRobot", context, q, v)
