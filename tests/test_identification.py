@@ -12,11 +12,11 @@ import pytest
 import yaml
 
 from mmvs_drake.robot.identification import (
-    CHI_IDENTIFIED_PATH,
     METHOD,
     Excitation,
     ExcitationData,
     ExcitationParams,
+    chi_identified_path,
     excitation_signal,
     fit_percent,
     identify_chi,
@@ -204,16 +204,16 @@ def test_validate_fit_scores_the_true_and_a_wrong_chi(reduced_run):
 
 
 def test_committed_chi_loads_and_predicts_a_fresh_multibody_run():
-    chi = load_chi_file(CHI_IDENTIFIED_PATH)
+    chi = load_chi_file(chi_identified_path())
     assert chi.shape == (6,)
     assert chi[0] > 0 and chi[1] > 0
-    meta = yaml.safe_load(CHI_IDENTIFIED_PATH.read_text(encoding="utf-8"))
+    meta = yaml.safe_load(chi_identified_path().read_text(encoding="utf-8"))
     assert meta["method"] == METHOD
     assert meta["duration"] > 0 and isinstance(meta["seed"], int)
     assert meta["fit_u_percent"] > MIN_FIT_U_PERCENT
     assert meta["fit_w_percent"] > MIN_FIT_W_PERCENT
     assert isinstance(meta["date"], str)
-    ReducedPlantParams(chi_file=str(CHI_IDENTIFIED_PATH))  # the plant accepts the file
+    ReducedPlantParams(chi_file=str(chi_identified_path()))  # the plant accepts the file
 
     validation = run_excitation("multibody", 20.0, seed=3)
     metrics = validate_fit(chi, validation)

@@ -1,6 +1,6 @@
 """A test drive: the robot follows a path with turns and arm motion through its own servos.
 
-The velocity reference ``v_ref = [u, ω, θ̇1, θ̇2, θ̇3]`` of :func:`drive_profile`
+The velocity reference ``v_ref = [u, ω, θ̇1 … θ̇n]`` of :func:`drive_profile`
 (straight runs, left and right turns, a turn on the spot, the arm swinging all
 the while) is fed to the robot of :func:`mmvs_drake.robot.plants.add_robot` by
 :func:`run_drive`; :func:`summarize` reports what it measured: the tracking
@@ -20,13 +20,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import add_floor
 from mmvs_drake.robot.multibody_plant import lateral_velocities
 from mmvs_drake.robot.plants import RobotConfig, add_robot
-
-#: Starting configuration of the drive: at the origin,
-#: the arm near its manipulability optimum θd.
-Q0_DRIVE = np.array([0.0, 0.0, 0.0, 0.0, 0.6155, -1.2310])
 
 #: Platform segments of one 10 s cycle: (duration s, u m/s, ω rad/s); the
 #: reference ramps linearly over RAMP_S into each segment.
@@ -40,23 +38,43 @@ _PLATFORM_CYCLE = (
     (1.0, 0.0, 0.0),  # standing
 )
 RAMP_S = 0.25
-#: Arm motion θ_i(t) = θ_i(0) + A_i (1 − cos Ω_i t): amplitudes (rad) and rates (rad/s).
+#: Arm motion θ_i(t) = θ_i(0) + A_i (1 − cos Ω_i t): amplitudes (rad) and rates (rad/s),
+#: our choice; joint i of an arm of n joints takes entry i mod 3, its amplitude bounded
+#: by :data:`ARM_RANGE_FRACTION` of its room from the home pose to its upper limit.
 _ARM_AMPLITUDE_RAD = np.array([0.4, 0.25, 0.3])
 _ARM_RATE_RAD_S = np.array([0.6, 0.9, 1.1])
+#: Our choice: the swing 2 A_i uses at most 90 % of the room to the upper limit.
+ARM_RANGE_FRACTION = 0.9
 
 
-def drive_profile(duration_s: float, sample_s: float = 0.05) -> PiecewisePolynomial:
-    """The drive's velocity reference v_ref(t) (5), as a first-order-hold trajectory.
+def arm_motion(robot: Robot | str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Amplitudes A (n, rad) and rates Ω (n, rad/s) of the arm's swing from the home pose."""
+    robot = as_robot(robot)
+    n = robot.num_arm_joints
+    amplitude = np.resize(_ARM_AMPLITUDE_RAD, n)
+    room = robot_limits(robot).joint_upper_rad - np.asarray(robot.description.home_arm_angles)
+    amplitude = np.minimum(amplitude, 0.5 * ARM_RANGE_FRACTION * room)
+    return amplitude, np.resize(_ARM_RATE_RAD_S, n)
+
+
+def drive_profile(
+    duration_s: float, sample_s: float = 0.05, robot: Robot | str | None = None
+) -> PiecewisePolynomial:
+    """The drive's velocity reference v_ref(t) (num_v), as a first-order-hold trajectory.
 
     The platform repeats the 10 s cycle of straight runs and turns
-    (u ≤ 0.5 m/s, |ω| ≤ 1 rad/s); the joints follow
-    ``θ̇_i = A_i Ω_i sin(Ω_i t)``, i.e. ``θ_i = θ_i(0) + A_i (1 − cos Ω_i t)``,
-    which keeps them within the joint limits from :data:`Q0_DRIVE`.
+    (u ≤ 0.5 m/s, |ω| ≤ 1 rad/s; an omnidirectional platform's v_y = 0); the
+    joints follow ``θ̇_i = A_i Ω_i sin(Ω_i t)``, i.e.
+    ``θ_i = θ_i(0) + A_i (1 − cos Ω_i t)`` (:func:`arm_motion`), which keeps
+    them within the joint limits from the robot's home pose.
     """
+    robot = as_robot(robot)
+    p = robot.num_platform_v
+    amplitude, rate = arm_motion(robot)
     times = np.arange(0.0, duration_s + 0.5 * sample_s, sample_s)
     cycle = sum(seg[0] for seg in _PLATFORM_CYCLE)
     starts = np.cumsum([0.0] + [seg[0] for seg in _PLATFORM_CYCLE[:-1]])
-    values = np.zeros((5, times.size))
+    values = np.zeros((robot.num_v, times.size))
     for k, t in enumerate(times):
         tc = t % cycle
         i = int(np.searchsorted(starts, tc, side="right") - 1)
@@ -64,38 +82,45 @@ def drive_profile(duration_s: float, sample_s: float = 0.05) -> PiecewisePolynom
         _, u_prev, w_prev = _PLATFORM_CYCLE[i - 1]
         blend = min((tc - starts[i]) / RAMP_S, 1.0)
         values[0, k] = u_prev + blend * (u - u_prev)
-        values[1, k] = w_prev + blend * (w - w_prev)
-        values[2:, k] = _ARM_AMPLITUDE_RAD * _ARM_RATE_RAD_S * np.sin(_ARM_RATE_RAD_S * t)
+        values[p - 1, k] = w_prev + blend * (w - w_prev)
+        values[p:, k] = amplitude * rate * np.sin(rate * t)
     return PiecewisePolynomial.FirstOrderHold(times, values)
 
 
 def run_drive(
-    plant: str = "multibody", duration_s: float = 20.0, log_period_s: float = 1e-3
+    plant: str = "multibody",
+    duration_s: float = 20.0,
+    log_period_s: float = 1e-3,
+    robot: str = "",
 ) -> dict[str, object]:
     """Simulates the drive of :func:`drive_profile` and returns what it measured.
 
-    Returns a dict with ``t`` (N), ``q`` (N×6), ``v`` (N×5), ``v_ref`` (N×5),
-    ``lateral`` (N, m/s: the platform's side slip, from the multibody plant's
-    state; zero by construction for the reduced plant), ``wall_s`` and
-    ``cpu_s`` (the simulation's, build excluded), ``duration_s``.
+    ``robot`` names the robot (empty: the default one). Returns a dict with
+    ``t`` (N), ``q`` (N×num_q), ``v`` (N×num_v), ``v_ref`` (N×num_v),
+    ``lateral`` (N, m/s: a differential platform's side slip, from the
+    multibody plant's state; zero by construction for the reduced plant and
+    for an omnidirectional platform), ``wall_s`` and ``cpu_s`` (the
+    simulation's, build excluded), ``duration_s``, ``channels`` (the names of v).
     """
+    config = RobotConfig(name=robot, plant=plant) if robot else RobotConfig(plant=plant)
+    description = config.robot()
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    ports = add_robot(builder, scene_graph, RobotConfig(plant=plant), add_scene=add_floor)
-    profile = drive_profile(duration_s)
+    ports = add_robot(builder, scene_graph, config, add_scene=add_floor)
+    profile = drive_profile(duration_s, robot=description)
     source = builder.AddSystem(TrajectorySource(profile))
     builder.Connect(source.get_output_port(), ports.v_ref)
     log_q = LogVectorOutput(ports.q, builder, log_period_s)
     log_v = LogVectorOutput(ports.v, builder, log_period_s)
     log_x = None
-    if plant == "multibody":
+    if plant == "multibody" and not description.holonomic:
         state_port = ports.plant.get_state_output_port(ports.instance)
         log_x = LogVectorOutput(state_port, builder, log_period_s)
     diagram = builder.Build()
 
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
-    ports.set_initial_state(context, Q0_DRIVE, np.zeros(5))
+    ports.set_initial_state(context, description.home_q(), np.zeros(description.num_v))
     simulator.Initialize()
     wall0, cpu0 = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(duration_s)
@@ -107,7 +132,8 @@ def run_drive(
     lateral = np.zeros(t.size)
     if log_x is not None:
         x = log_x.FindLog(context).data().T
-        lateral = lateral_velocities(x[:, :6], x[:, 6:])
+        nq = description.num_q
+        lateral = lateral_velocities(x[:, :nq], x[:, nq:])
     return {
         "t": t,
         "q": q,
@@ -117,10 +143,16 @@ def run_drive(
         "wall_s": wall,
         "cpu_s": cpu,
         "duration_s": duration_s,
+        "channels": channel_names(description),
     }
 
 
-CHANNELS = ("u (m/s)", "ω (rad/s)", "θ̇1 (rad/s)", "θ̇2 (rad/s)", "θ̇3 (rad/s)")
+def channel_names(robot: Robot | str | None = None) -> tuple[str, ...]:
+    """Names with units of the entries of v, e.g. ``("u (m/s)", "ω (rad/s)", …)``."""
+    robot = as_robot(robot)
+    return tuple(
+        f"{name} ({'m/s' if name in ('u', 'v_y') else 'rad/s'})" for name in robot.velocity_names
+    )
 
 
 def summarize(result: dict[str, object]) -> str:
@@ -130,7 +162,7 @@ def summarize(result: dict[str, object]) -> str:
     error = v_ref - v
     u_abs = np.abs(v[:, 0])
     lines = [f"{'channel':<14}{'RMS error':>12}{'max |error|':>14}{'max |ref|':>12}"]
-    for i, name in enumerate(CHANNELS):
+    for i, name in enumerate(result.get("channels") or channel_names()):
         lines.append(
             f"{name:<14}{np.sqrt(np.mean(error[:, i] ** 2)):>12.4f}"
             f"{np.max(np.abs(error[:, i])):>14.4f}{np.max(np.abs(v_ref[:, i])):>12.3f}"

@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from mmvs_drake.checks import require_nonnegative_diagonal, require_positive, require_size
-from mmvs_drake.robot.dimensions import NUM_Q, NUM_V
+from mmvs_drake.robot.description import Robot, as_robot
 
 #: Third entry of the seed of the odometry noise.
 ODOMETRY_STREAM = 3
@@ -26,30 +26,43 @@ ODOMETRY_STREAM = 3
 
 @dataclass
 class OdometryParams:
-    """Bias and noise of the reported q and v (all zero: the truth, the default).
+    """Bias and noise of the reported q and v (empty or all zero: the truth, the default).
+
+    Each list is empty (zero) or has one entry per entry of q (num_q) or v (num_v) of
+    the robot.
 
     Attributes
     ----------
-    q_bias : (6) added to ``[x, y, ψ, θ1, θ2, θ3]`` (m, rad).
-    q_noise_std : (6) standard deviations of the Gaussian noise of q (m, rad).
-    v_bias : (5) added to ``[u, ω, θ̇1, θ̇2, θ̇3]`` (m/s, rad/s).
-    v_noise_std : (5) standard deviations of the Gaussian noise of v (m/s, rad/s).
+    q_bias : (num_q) added to ``[x, y, ψ, θ1 … θn]`` (m, rad).
+    q_noise_std : (num_q) standard deviations of the Gaussian noise of q (m, rad).
+    v_bias : (num_v) added to v, e.g. ``[u, ω, θ̇1 … θ̇n]`` (m/s, rad/s).
+    v_noise_std : (num_v) standard deviations of the Gaussian noise of v (m/s, rad/s).
     """
 
-    q_bias: list[float] = field(default_factory=lambda: [0.0] * NUM_Q)
-    q_noise_std: list[float] = field(default_factory=lambda: [0.0] * NUM_Q)
-    v_bias: list[float] = field(default_factory=lambda: [0.0] * NUM_V)
-    v_noise_std: list[float] = field(default_factory=lambda: [0.0] * NUM_V)
+    q_bias: list[float] = field(default_factory=list)
+    q_noise_std: list[float] = field(default_factory=list)
+    v_bias: list[float] = field(default_factory=list)
+    v_noise_std: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self, prefix: str = "robot_faults.odometry") -> None:
-        """Raise ``ValueError`` naming the first invalid field."""
-        require_size(f"{prefix}.q_bias", self.q_bias, NUM_Q)
-        require_nonnegative_diagonal(f"{prefix}.q_noise_std", self.q_noise_std, NUM_Q)
-        require_size(f"{prefix}.v_bias", self.v_bias, NUM_V)
-        require_nonnegative_diagonal(f"{prefix}.v_noise_std", self.v_noise_std, NUM_V)
+    def validate(self, prefix: str = "robot_faults.odometry", robot: Robot | None = None) -> None:
+        """Raise ``ValueError`` naming the first invalid field (sizes: ``robot``'s if given)."""
+        for name, size_name in (
+            ("q_bias", "num_q"),
+            ("q_noise_std", "num_q"),
+            ("v_bias", "num_v"),
+            ("v_noise_std", "num_v"),
+        ):
+            values = getattr(self, name)
+            if not values:
+                continue
+            size = getattr(robot, size_name) if robot is not None else len(values)
+            if name.endswith("noise_std"):
+                require_nonnegative_diagonal(f"{prefix}.{name}", values, size)
+            else:
+                require_size(f"{prefix}.{name}", values, size)
 
     @property
     def active(self) -> bool:
@@ -60,34 +73,48 @@ class OdometryParams:
         )
 
 
+def _or_zeros(values: list[float], size: int) -> np.ndarray:
+    return np.asarray(values, dtype=float) if values else np.zeros(size)
+
+
 def odometry_reading(
     q: np.ndarray, v: np.ndarray, params: OdometryParams, seed: int, sample_index: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The reported (q (6), v (5)): truth + bias + noise of sample ``sample_index``."""
+    """The reported (q (num_q), v (num_v)): truth + bias + noise of sample ``sample_index``."""
+    q, v = np.asarray(q, float), np.asarray(v, float)
+    nq, nv = q.size, v.size
     rng = np.random.default_rng([int(seed), int(sample_index), ODOMETRY_STREAM])
-    noise = rng.normal(0.0, 1.0, NUM_Q + NUM_V)
-    q_meas = np.asarray(q, float) + params.q_bias + noise[:NUM_Q] * params.q_noise_std
-    v_meas = np.asarray(v, float) + params.v_bias + noise[NUM_Q:] * params.v_noise_std
+    noise = rng.normal(0.0, 1.0, nq + nv)
+    q_meas = q + _or_zeros(params.q_bias, nq) + noise[:nq] * _or_zeros(params.q_noise_std, nq)
+    v_meas = v + _or_zeros(params.v_bias, nv) + noise[nq:] * _or_zeros(params.v_noise_std, nv)
     return q_meas, v_meas
 
 
 class Odometry(LeafSystem):
     """The robot's odometry (:func:`odometry_reading`), no state.
 
-    Input ports ``q_true`` (6), ``v_true`` (5); output ports ``q`` (6), ``v`` (5),
-    with direct feedthrough. The noise is held over each ``sample_period_s``
-    (the plant step): sample k = round(t / sample_period_s).
+    Input ports ``q_true`` (num_q), ``v_true`` (num_v); output ports ``q``
+    (num_q), ``v`` (num_v), with direct feedthrough, sized by ``robot``
+    (default: the default robot). The noise is held over each
+    ``sample_period_s`` (the plant step): sample k = round(t / sample_period_s).
     """
 
-    def __init__(self, params: OdometryParams, seed: int, sample_period_s: float):
+    def __init__(
+        self,
+        params: OdometryParams,
+        seed: int,
+        sample_period_s: float,
+        robot: Robot | str | None = None,
+    ):
         super().__init__()
-        params.validate()
+        robot = as_robot(robot)
+        params.validate(robot=robot)
         require_positive("sample_period_s", sample_period_s)
         self._params, self._seed, self._period = params, int(seed), float(sample_period_s)
-        self._q = self.DeclareVectorInputPort("q_true", NUM_Q)
-        self._v = self.DeclareVectorInputPort("v_true", NUM_V)
-        self.DeclareVectorOutputPort("q", NUM_Q, self._calc_q)
-        self.DeclareVectorOutputPort("v", NUM_V, self._calc_v)
+        self._q = self.DeclareVectorInputPort("q_true", robot.num_q)
+        self._v = self.DeclareVectorInputPort("v_true", robot.num_v)
+        self.DeclareVectorOutputPort("q", robot.num_q, self._calc_q)
+        self.DeclareVectorOutputPort("v", robot.num_v, self._calc_v)
 
     def _reading(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         k = round(context.get_time() / self._period)

@@ -15,21 +15,21 @@ One module per concern:
 - :mod:`~mmvs_drake.robot.identification.validation`: open-loop simulation of
   the identified model and its validation fit (scipy);
 - :mod:`~mmvs_drake.robot.identification.command`: ``mmvs identify``, which
-  identifies χ of the multibody plant and writes
-  ``models/mobile_manipulator_chi.yaml``.
+  identifies χ of a robot's multibody plant and writes the file its
+  description's ``chi_file`` names (``models/mobile_manipulator_chi.yaml``
+  for the paper's robot).
 
 The public names of these modules are re-exported here.
 """
 
 from mmvs_drake.robot.identification.command import (
-    CHI_IDENTIFIED_PATH,
     add_arguments,
+    chi_identified_path,
     chi_yaml_text,
     identify,
     identify_from_args,
 )
 from mmvs_drake.robot.identification.excitation import (
-    NUM_V,
     Excitation,
     ExcitationParams,
     excitation_signal,
@@ -46,7 +46,6 @@ from mmvs_drake.robot.identification.least_squares import (
 )
 from mmvs_drake.robot.identification.runs import (
     NOISE_SEED_OFFSET,
-    NUM_Q,
     ExcitationData,
     ExcitationSource,
     add_measurement_noise,
@@ -60,11 +59,8 @@ from mmvs_drake.robot.identification.validation import (
 )
 
 __all__ = [
-    "CHI_IDENTIFIED_PATH",
     "METHOD",
     "NOISE_SEED_OFFSET",
-    "NUM_Q",
-    "NUM_V",
     "PARAMETER_NAMES",
     "U_ROW_PARAMETERS",
     "W_ROW_PARAMETERS",
@@ -76,6 +72,7 @@ __all__ = [
     "ValidationMetrics",
     "add_arguments",
     "add_measurement_noise",
+    "chi_identified_path",
     "chi_yaml_text",
     "excitation_signal",
     "fit_percent",

@@ -1,10 +1,12 @@
-"""``mmvs identify``: identify χ of the multibody robot, validate it, write the χ file.
+"""``mmvs identify``: identify χ of a robot's multibody plant, validate it, write the χ file.
 
-:func:`identify` runs an excitation of the multibody plant, fits χ
+:func:`identify` runs an excitation of the multibody plant of a differential
+robot (``--robot NAME``, default the default robot), fits χ
 (:func:`~mmvs_drake.robot.identification.least_squares.identify_chi`),
-scores it on a run with another seed, prints the report and writes
-:data:`CHI_IDENTIFIED_PATH` (read by the scenarios and
-``ReducedPlantParams.chi_file``). :func:`add_arguments` declares the
+scores it on a run with another seed, prints the report and writes the file
+the robot's description names (``chi_file``, :func:`chi_identified_path`;
+read by the reduced plant for that robot). An omnidirectional robot is
+refused: it has no Martins χ. :func:`add_arguments` declares the
 command's options and :func:`identify_from_args` runs it from them.
 """
 
@@ -18,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from mmvs_drake.robot import models
+from mmvs_drake.robot.description import DEFAULT_ROBOT, Robot, as_robot
 from mmvs_drake.robot.identification.least_squares import (
     METHOD,
     PARAMETER_NAMES,
@@ -26,13 +30,30 @@ from mmvs_drake.robot.identification.least_squares import (
 )
 from mmvs_drake.robot.identification.runs import run_excitation
 from mmvs_drake.robot.identification.validation import ValidationMetrics, validate_fit
-from mmvs_drake.robot.martins import validate_chi
-from mmvs_drake.robot.models import MODELS_DIR, ROBOT_CHI_FILE
-from mmvs_drake.robot.reduced_plant import ReducedPlantParams
+from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, validate_chi
 
-#: Where :func:`identify` writes the identified χ by default (read by scenarios
-#: and ``ReducedPlantParams.chi_file``).
-CHI_IDENTIFIED_PATH = Path(MODELS_DIR) / ROBOT_CHI_FILE
+
+def chi_identified_path(robot: Robot | str | None = None) -> Path:
+    """The file :func:`identify` writes for ``robot`` by default: its description's
+    ``chi_file`` (a ``package://mmvs_drake_models/`` URL) in the models folder."""
+    robot = as_robot(robot)
+    url = robot.description.chi_file
+    if not url.startswith(models.PACKAGE_URL_PREFIX):
+        raise ValueError(
+            f"robot {robot.name!r}: chi_file must be a URL {models.PACKAGE_URL_PREFIX}<file>, "
+            f"got {url!r}"
+        )
+    return Path(models.MODELS_DIR) / url[len(models.PACKAGE_URL_PREFIX) :]
+
+
+def _refuse_omnidirectional(robot: Robot) -> None:
+    if robot.holonomic:
+        raise ValueError(
+            f"mmvs identify: robot {robot.name!r} is {robot.kind}; only a differential "
+            "platform has a Martins χ to identify (an omnidirectional platform's "
+            "parameters are its description's chi_nominal)"
+        )
+
 
 DESCRIPTION = (
     "Identify the Martins parameters χ of the MULTIBODY robot from an excitation run "
@@ -50,7 +71,7 @@ def chi_yaml_text(
     date: str,
     comment_lines: Sequence[str] = (),
 ) -> str:
-    """The text of the χ file (``models/mobile_manipulator_chi.yaml``): ``chi`` and the
+    """The text of a χ file (e.g. ``models/mobile_manipulator_chi.yaml``): ``chi`` and the
     metadata keys, comments first."""
     chi = validate_chi("chi", chi)
     mapping = {
@@ -72,6 +93,12 @@ def _format_row(name: str, values: Sequence[float], fmt: str = "{:>11.5g}") -> s
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Declare the options of ``mmvs identify`` on ``parser``."""
+    parser.add_argument(
+        "--robot",
+        default=DEFAULT_ROBOT,
+        metavar="NAME",
+        help="the robot (models/robots/NAME.yaml, a differential one; default %(default)s)",
+    )
     parser.add_argument(
         "--duration",
         type=float,
@@ -119,9 +146,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out",
         type=Path,
-        default=CHI_IDENTIFIED_PATH,
+        default=None,
         metavar="FILE.yaml",
-        help="χ file to write (default models/mobile_manipulator_chi.yaml, the robot model's)",
+        help="χ file to write (default: the file the robot's description names, e.g. "
+        "models/mobile_manipulator_chi.yaml)",
     )
 
 
@@ -144,8 +172,8 @@ def _print_report(
         f"(rmse {metrics.rmse[0]:.3g} m/s, {metrics.rmse[1]:.3g} rad/s)"
     )
     print(
-        f"default reduced-plant χ on the same run: u {published.fit_u_percent:.2f} %, "
-        f"ω {published.fit_w_percent:.2f} %"
+        f"published Pioneer 3DX χ (Martins et al.) on the same run: "
+        f"u {published.fit_u_percent:.2f} %, ω {published.fit_w_percent:.2f} %"
     )
 
 
@@ -155,11 +183,21 @@ def _comment_lines(
     noise_std: tuple[float, float],
     validation_seed: int,
     validation_duration_s: float,
+    robot: Robot,
 ) -> list[str]:
     """The comment header of the χ file: provenance and the fit's figures."""
+    if robot.name == DEFAULT_ROBOT:  # the header of the committed file, unchanged
+        head = [
+            "Martins parameters χ = [θ1 … θ6] of the MULTIBODY robot (mmvs_drake.robot.",
+            "multibody_plant with default parameters), identified by",
+        ]
+    else:
+        head = [
+            f"Martins parameters χ = [θ1 … θ6] of the MULTIBODY robot {robot.name!r}",
+            "(mmvs_drake.robot.multibody_plant with its parameters), identified by",
+        ]
     return [
-        "Martins parameters χ = [θ1 … θ6] of the MULTIBODY robot (mmvs_drake.robot.",
-        "multibody_plant with default parameters), identified by",
+        *head,
         "mmvs_drake.robot.identification. Generated file: regenerate, do not edit.",
         f"command: {command.strip()}",
         f"filter bandwidth λ = {result.filter_bandwidth_rad_s:g} rad/s, "
@@ -178,34 +216,43 @@ def identify(
     validation_seed: int = 2,
     noise_std: tuple[float, float] = (0.0, 0.0),
     filter_bandwidth_rad_s: float = 10.0,
-    out: Path = CHI_IDENTIFIED_PATH,
+    out: Path | None = None,
     command: str = "mmvs identify",
+    robot: str = DEFAULT_ROBOT,
 ) -> Path:
-    """Identify χ of the multibody robot, validate it on another run, write it to ``out``.
+    """Identify χ of ``robot``'s multibody plant, validate it on another run, write it.
 
-    ``command`` is recorded in the file's header. Returns ``out``. Raises
-    ``ValueError`` if ``validation_seed`` equals ``seed`` (the validation
-    must be new data).
+    ``robot`` is a robot's name (or the path of its description); ``out``
+    defaults to its description's ``chi_file`` (:func:`chi_identified_path`).
+    ``command`` is recorded in the file's header. Returns the file written.
+    Raises ``ValueError`` if ``validation_seed`` equals ``seed`` (the
+    validation must be new data), for an omnidirectional robot, or if the
+    excitation exceeds the robot's velocity limits.
     """
+    description = as_robot(robot)
+    _refuse_omnidirectional(description)
+    out = Path(out) if out is not None else chi_identified_path(description)
     if seed == validation_seed:
         raise ValueError(
             "--validation-seed must differ from --seed (the validation must be new data)"
         )
     noise_std = (float(noise_std[0]), float(noise_std[1]))
-    print(f"excitation run: multibody plant, {duration_s:g} s, seed {seed}")
-    data = run_excitation("multibody", duration_s, seed, noise_std=noise_std)
+    print(f"excitation run: {description.name} multibody plant, {duration_s:g} s, seed {seed}")
+    data = run_excitation("multibody", duration_s, seed, noise_std=noise_std, robot=robot)
     result = identify_chi(
         data.t, data.v_ref[:, :2], data.v_p_measured, filter_bandwidth_rad_s=filter_bandwidth_rad_s
     )
     print(f"validation run: multibody plant, {validation_duration_s:g} s, seed {validation_seed}")
     validation = run_excitation(
-        "multibody", validation_duration_s, validation_seed, noise_std=noise_std
+        "multibody", validation_duration_s, validation_seed, noise_std=noise_std, robot=robot
     )
     metrics = validate_fit(result.chi, validation)
-    published = validate_fit(ReducedPlantParams().chi_vector(), validation)
+    published = validate_fit(CHI_P3DX_WITHOUT_LASER, validation)
     _print_report(result, metrics, published)
 
-    comments = _comment_lines(result, command, noise_std, validation_seed, validation_duration_s)
+    comments = _comment_lines(
+        result, command, noise_std, validation_seed, validation_duration_s, description
+    )
     text = chi_yaml_text(
         result.chi,
         duration_s,
@@ -224,8 +271,10 @@ def identify(
 
 def _command_line(args: argparse.Namespace) -> str:
     """The ``mmvs identify`` command that reproduces ``args``, every option spelled out."""
+    robot = getattr(args, "robot", DEFAULT_ROBOT)
     words = [
         "mmvs identify",
+        *([f"--robot {robot}"] if robot != DEFAULT_ROBOT else []),
         f"--duration {args.duration:g}",
         f"--seed {args.seed}",
         f"--validation-duration {args.validation_duration:g}",
@@ -234,7 +283,7 @@ def _command_line(args: argparse.Namespace) -> str:
         f"--noise-std-w {args.noise_std_w:g}",
         f"--filter-bandwidth {args.filter_bandwidth:g}",
     ]
-    if Path(args.out).resolve() != CHI_IDENTIFIED_PATH.resolve():
+    if args.out is not None and Path(args.out).resolve() != chi_identified_path(robot).resolve():
         words.append(f"--out {args.out}")
     return " ".join(words)
 
@@ -250,5 +299,6 @@ def identify_from_args(args: argparse.Namespace) -> int:
         filter_bandwidth_rad_s=args.filter_bandwidth,
         out=args.out,
         command=_command_line(args),
+        robot=getattr(args, "robot", DEFAULT_ROBOT),
     )
     return 0

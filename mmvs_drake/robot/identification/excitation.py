@@ -14,9 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mmvs_drake.checks import require_nonnegative, require_positive
-from mmvs_drake.robot.dimensions import NUM_V
-
-#: Size of the robot's velocity reference ``[u_ref, ω_ref, θ̇1, θ̇2, θ̇3]``.
+from mmvs_drake.robot.description import Robot, as_robot
 
 
 @dataclass
@@ -34,9 +32,12 @@ class ExcitationParams:
     Attributes
     ----------
     u_amplitude_m_s : float
-        Peak |u_ref| (m/s). Default 0.5, inside the Pioneer 3AT's 0.7 m/s.
+        Peak |u_ref| (m/s). Default 0.5 (our choice), inside the paper's
+        robot's 0.7 m/s; a run refuses an amplitude above its robot's limit
+        (:meth:`check_robot`).
     w_amplitude_rad_s : float
-        Peak |ω_ref| (rad/s). Default 1.5, inside the Pioneer 3AT's 2.4 rad/s.
+        Peak |ω_ref| (rad/s). Default 1.5 (our choice), inside the paper's
+        robot's 2.44 rad/s.
     base_frequency_hz : float
         Fundamental f₀ (Hz); the signal has period 1/f₀. Default 0.05 (20 s).
     max_frequency_hz : float
@@ -57,6 +58,26 @@ class ExcitationParams:
 
     def __post_init__(self) -> None:
         self.validate()
+
+    def check_robot(self, robot: Robot | str | None = None, prefix: str = "excitation") -> None:
+        """Raise ``ValueError`` unless ``robot`` is differential and the amplitudes are
+        within its velocity limits (its description's ``platform_velocity_limits``)."""
+        robot = as_robot(robot)
+        if robot.holonomic:
+            raise ValueError(
+                f"{prefix}: robot {robot.name!r} is {robot.kind}; the Martins χ (and its "
+                "excitation) is of a differential platform"
+            )
+        limits = robot.description.platform_velocity_limits
+        for name, amplitude, limit in (
+            ("u_amplitude_m_s", self.u_amplitude_m_s, limits[0]),
+            ("w_amplitude_rad_s", self.w_amplitude_rad_s, limits[1]),
+        ):
+            if amplitude > limit:
+                raise ValueError(
+                    f"{prefix}.{name} = {amplitude:g} exceeds the velocity limit {limit:g} of "
+                    f"robot {robot.name!r} (models/robots/{robot.name}.yaml)"
+                )
 
     def validate(self, prefix: str = "excitation") -> None:
         """Raise ``ValueError`` naming the offending field."""
@@ -122,13 +143,17 @@ class Excitation:
 
     Construction draws the harmonics and phases and scales the channels once;
     calls are cheap. ``Excitation(seed, params)(t)`` equals
-    ``excitation_signal(t, seed, params)``.
+    ``excitation_signal(t, seed, params)``. The output has one entry per entry of
+    ``robot``'s v (default: the default robot); the joints' are 0.
     """
 
-    def __init__(self, seed: int, params: ExcitationParams | None = None):
+    def __init__(
+        self, seed: int, params: ExcitationParams | None = None, robot: Robot | str | None = None
+    ):
         self.seed = int(seed)
         self.params = params if params is not None else ExcitationParams()
         self.params.validate()
+        self.num_v = as_robot(robot).num_v
         self._u_sine, self._w_sine = _multisines(self.seed, self.params)
 
     @property
@@ -137,17 +162,20 @@ class Excitation:
         return self._u_sine.frequencies_hz.copy(), self._w_sine.frequencies_hz.copy()
 
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
-        """(5,) or (N, 5) ``v_ref`` at time(s) ``t`` (s)."""
+        """(num_v,) or (N, num_v) ``v_ref`` at time(s) ``t`` (s)."""
         t = np.asarray(t, dtype=float)
         ramp = _ramp(t, self.params.ramp_s)
-        out = np.zeros((*t.shape, NUM_V))
+        out = np.zeros((*t.shape, self.num_v))
         out[..., 0] = ramp * self._u_sine(t)
         out[..., 1] = ramp * self._w_sine(t)
         return out
 
 
 def excitation_signal(
-    t: float | np.ndarray, seed: int, params: ExcitationParams | None = None
+    t: float | np.ndarray,
+    seed: int,
+    params: ExcitationParams | None = None,
+    robot: Robot | str | None = None,
 ) -> np.ndarray:
     """Persistently exciting velocity reference ``v_ref(t)`` (see :class:`ExcitationParams`).
 
@@ -156,11 +184,12 @@ def excitation_signal(
     t : float or (N,) time (s) from the start of the run, ≥ 0.
     seed : seed of the harmonic allotment and of the phases.
     params : the excitation's shape; default ``ExcitationParams()``.
+    robot : the robot (its size of v); default the default robot.
 
     Returns
     -------
-    (5,) or (N, 5) ``[u_ref (m/s), ω_ref (rad/s), 0, 0, 0]``; the arm joints are
+    (num_v,) or (N, num_v) ``[u_ref (m/s), ω_ref (rad/s), 0 …]``; the arm joints are
     held at zero rate. ``|u_ref| ≤ u_amplitude_m_s`` and
     ``|ω_ref| ≤ w_amplitude_rad_s`` everywhere.
     """
-    return Excitation(seed, params)(t)
+    return Excitation(seed, params, robot)(t)

@@ -19,12 +19,10 @@ from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, Leaf
 from pydrake.systems.primitives import LogVectorOutput
 
 from mmvs_drake.checks import require_positive, require_size
-from mmvs_drake.robot.dimensions import NUM_Q, NUM_V
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.identification.excitation import Excitation, ExcitationParams
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.plants import RobotConfig, add_robot
-
-#: Size of the robot's configuration ``[x, y, ψ, θ1, θ2, θ3]``.
 
 
 class ExcitationSource(LeafSystem):
@@ -32,7 +30,7 @@ class ExcitationSource(LeafSystem):
 
     Ports
     -----
-    output ``v_ref`` (5): ``[u_ref, ω_ref, 0, 0, 0]`` (m/s, rad/s) of
+    output ``v_ref`` (num_v): ``[u_ref, ω_ref, 0 …]`` (m/s, rad/s) of
     :class:`Excitation` at the context's time.
     """
 
@@ -40,7 +38,7 @@ class ExcitationSource(LeafSystem):
         super().__init__()
         self._excitation = excitation
         self.DeclareVectorOutputPort(
-            "v_ref", NUM_V, self._calc_v_ref, prerequisites_of_calc={self.time_ticket()}
+            "v_ref", excitation.num_v, self._calc_v_ref, prerequisites_of_calc={self.time_ticket()}
         )
 
     def _calc_v_ref(self, context: Context, output: BasicVector) -> None:
@@ -54,9 +52,9 @@ class ExcitationData:
     Attributes
     ----------
     t : (N,) sample times (s), uniformly spaced, from 0.
-    v_ref : (N, 5) the reference sent to the robot ``[u_ref, ω_ref, θ̇ref…]``.
-    q : (N, 6) ``[x, y, ψ, θ1, θ2, θ3]`` (m, rad).
-    v : (N, 5) the true ``[u, ω, θ̇1, θ̇2, θ̇3]`` (m/s, rad/s).
+    v_ref : (N, num_v) the reference sent to the robot ``[u_ref, ω_ref, θ̇ref…]``.
+    q : (N, num_q) ``[x, y, ψ, θ1 … θn]`` (m, rad).
+    v : (N, num_v) the true ``[u, ω, θ̇1 … θ̇n]`` (m/s, rad/s).
     v_p_measured : (N, 2) ``[u, ω]`` as measured: the true ones plus seeded
         Gaussian noise of standard deviations ``noise_std``.
     plant : "multibody" or "reduced".
@@ -95,7 +93,7 @@ def add_measurement_noise(v_p: np.ndarray, noise_std: Sequence[float], seed: int
 
 
 def _check_run_args(
-    duration_s: float, sample_period_s: float, noise_std: Sequence[float], q0
+    duration_s: float, sample_period_s: float, noise_std: Sequence[float], q0, robot: Robot
 ) -> tuple[tuple[float, float], np.ndarray]:
     """Validated ``noise_std`` and ``q0`` (default the origin, arm at θd) of an excitation run."""
     require_positive("duration_s", duration_s)
@@ -109,8 +107,8 @@ def _check_run_args(
     if len(noise_std) != 2 or any(not np.isfinite(s) or s < 0 for s in noise_std):
         raise ValueError(f"noise_std must be two finite values >= 0, got {list(noise_std)}")
     if q0 is None:
-        q0 = np.concatenate([np.zeros(3), RobotKinematics().optimal_arm_angles()])
-    return noise_std, require_size("q0", q0, NUM_Q)
+        q0 = np.concatenate([np.zeros(3), RobotKinematics(robot).optimal_arm_angles()])
+    return noise_std, require_size("q0", q0, robot.num_q)
 
 
 def _simulate_excitation(
@@ -136,7 +134,7 @@ def _simulate_excitation(
     if config.plant == "reduced":
         simulator.get_mutable_integrator().set_target_accuracy(1e-8)
     context = simulator.get_mutable_context()
-    robot.set_initial_state(context, q0, np.zeros(NUM_V))
+    robot.set_initial_state(context, q0, np.zeros(robot.robot.num_v))
     simulator.Initialize()
     simulator.AdvanceTo(duration_s)
 
@@ -155,12 +153,14 @@ def run_excitation(
     excitation_params: ExcitationParams | None = None,
     sample_period_s: float = 0.01,
     q0: Sequence[float] | None = None,
+    robot: str = "",
 ) -> ExcitationData:
     """Drive a robot plant with the excitation of ``seed`` and log ``v_ref``, ``q``, ``v``.
 
     The plant is built by ``mmvs_drake.robot.plants.add_robot`` from a
     :class:`~mmvs_drake.robot.plants.RobotConfig` or a plant name
-    (``"multibody"``, ``"reduced"``: default parameters), starts at rest at
+    (``"multibody"``, ``"reduced"``: default parameters of the robot named
+    ``robot``, empty: the default robot), starts at rest at
     ``q0`` and runs for ``duration_s`` (s) under :class:`ExcitationSource`;
     :func:`~pydrake.systems.primitives.LogVectorOutput` samples every
     ``sample_period_s`` (s). The reduced (continuous) plant is integrated with
@@ -176,18 +176,22 @@ def run_excitation(
         ``[u, ω]`` in ``v_p_measured``.
     excitation_params : shape of the excitation (default ``ExcitationParams()``).
     sample_period_s : logging period (s).
-    q0 : initial ``[x, y, ψ, θ1, θ2, θ3]``; default the origin with the arm at
+    robot : the robot's name (or description path) when a plant name is given.
+    q0 : initial ``[x, y, ψ, θ1 … θn]``; default the origin with the arm at
         its manipulability-optimal posture θd (``RobotKinematics.optimal_arm_angles``),
         the posture it holds while tracking.
     """
     if isinstance(config_or_plant_name, str):
-        config = RobotConfig(plant=config_or_plant_name)
+        names = {"name": robot} if robot else {}
+        config = RobotConfig(plant=config_or_plant_name, **names)
     else:
         config = config_or_plant_name
     config.validate()
-    noise_std, q0 = _check_run_args(duration_s, sample_period_s, noise_std, q0)
+    description = config.robot()
+    excitation = Excitation(seed, excitation_params, description)
+    excitation.params.check_robot(description)
+    noise_std, q0 = _check_run_args(duration_s, sample_period_s, noise_std, q0, description)
 
-    excitation = Excitation(seed, excitation_params)
     t, v_ref, q, v = _simulate_excitation(config, excitation, duration_s, sample_period_s, q0)
     v_p_measured = v[:, :2].copy()
     if any(s > 0 for s in noise_std):
