@@ -16,6 +16,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from scipy.optimize import brentq
 
 from mmvs_drake.experiments.metrics import VELOCITY_LIMITS
+from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.limits import (
     arm_payload_capacity_kg,
     check_payload,
@@ -23,7 +24,8 @@ from mmvs_drake.robot.limits import (
     robot_limits,
     static_joint_torques_Nm,
 )
-from mmvs_drake.robot.models import ROBOT_JOINTS, add_floor, add_mobile_manipulator
+from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER
+from mmvs_drake.robot.models import add_floor, add_mobile_manipulator
 from mmvs_drake.robot.multibody_plant import (
     MultibodyRobotParams,
     TireParams,
@@ -34,12 +36,16 @@ from mmvs_drake.robot.multibody_plant import (
 )
 from mmvs_drake.robot.plants import RobotConfig, make_robot_diagram
 from mmvs_drake.robot.reduced_plant import (
+    ReducedPlantParams,
     ReducedRobot,
     bounded_derivatives,
     bounded_references,
 )
 
 LIMITS = robot_limits()
+ROBOT_JOINTS = load_robot().arm_joints
+#: A reduced plant with the published Pioneer χ (θ4 < 1) and τ = 0.1 s joint servos.
+PUBLISHED = ReducedPlantParams(chi=list(CHI_P3DX_WITHOUT_LASER), joint_time_constants_s=[0.1] * 3)
 G = 9.81
 #: The arm near its manipulability optimum.
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.6155, -1.2310])
@@ -121,7 +127,7 @@ def _multibody_run(v_ref, duration_s, q0=Q0, add_scene=add_floor, payload_kg=0.0
 
 def _envelope_steady_speed(channel: int) -> float:
     """Closed form: the envelope's effort balances the channel's resistance."""
-    tires = TireParams()
+    tires = TireParams().filled()  # the robot's
     stall, no_load = LIMITS.effort[channel], LIMITS.no_load_speed[channel]
     if channel == 0:  # rolling resistance
         b, f_c, eps = tires.rolling_viscous_u, tires.rolling_coulomb_u_N, tires.coulomb_speed_u
@@ -151,7 +157,7 @@ def test_a_reference_far_above_the_limit_gives_the_envelope_steady_speed_multibo
 
 
 def test_a_reference_far_above_the_limits_saturates_at_the_no_load_speed_reduced():
-    robot = ReducedRobot()
+    robot = ReducedRobot(PUBLISHED)
     context = robot.CreateDefaultContext()
     robot.set_state(context, np.array([0, 0, 0, -2.5, -1.4, -2.1]), np.zeros(5))
     robot.get_input_port().FixValue(context, np.array([50.0, 0.0, 50.0, 50.0, 50.0]))
@@ -224,7 +230,7 @@ def test_constant_joint_rates_stop_at_the_position_limits_multibody():
 
 
 def test_constant_joint_rates_stop_at_the_position_limits_reduced():
-    robot = ReducedRobot()
+    robot = ReducedRobot(PUBLISHED)
     context = robot.CreateDefaultContext()
     robot.set_state(context, np.array([0, 0, 0, 1.6, 1.3, -1.5]), np.zeros(5))
     robot.get_input_port().FixValue(context, np.array([0, 0, 1.0, 1.0, -1.0]))

@@ -11,6 +11,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
 from mmvs_drake.robot import models
+from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.models import (
     MARKER_RADIUS_M,
     MARKER_SEPARATION_M,
@@ -27,7 +28,11 @@ from mmvs_drake.robot.models import (
 )
 
 REPO = Path(__file__).resolve().parents[1]
-MODEL_FILES = (models.ROBOT_MODEL, models.TARGET_MODEL, models.FLOOR_MODEL, models.ROBOT_CHI_FILE)
+#: The default robot's model and χ files (its description's URLs).
+ROBOT = load_robot()
+ROBOT_MODEL = ROBOT.description.model.removeprefix(models.PACKAGE_URL_PREFIX)
+ROBOT_CHI_FILE = ROBOT.description.chi_file.removeprefix(models.PACKAGE_URL_PREFIX)
+MODEL_FILES = (ROBOT_MODEL, models.TARGET_MODEL, models.FLOOR_MODEL, ROBOT_CHI_FILE)
 
 
 def test_every_model_file_exists():
@@ -68,7 +73,7 @@ def test_unresolvable_urls_are_named():
 
 
 def test_models_dir_without_package_xml_is_named(tmp_path, monkeypatch):
-    (tmp_path / models.ROBOT_MODEL).write_text(model_path(models.ROBOT_MODEL).read_text())
+    (tmp_path / ROBOT_MODEL).write_text(model_path(ROBOT_MODEL).read_text())
     monkeypatch.setattr(models, "MODELS_DIR", tmp_path)
     with pytest.raises(FileNotFoundError, match=str(tmp_path / "package.xml")):
         add_mobile_manipulator(MultibodyPlant(0.0))
@@ -79,7 +84,7 @@ def test_missing_model_file_is_named(tmp_path, monkeypatch):
         model_path("no_such_robot.sdf")
     monkeypatch.setattr(models, "MODELS_DIR", tmp_path)
     plant = MultibodyPlant(0.0)
-    with pytest.raises(FileNotFoundError, match=str(tmp_path / models.ROBOT_MODEL)):
+    with pytest.raises(FileNotFoundError, match=str(tmp_path / ROBOT_MODEL)):
         add_mobile_manipulator(plant)
 
 

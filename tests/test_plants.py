@@ -14,6 +14,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, PortDataType
 
 from mmvs_drake.robot import models
+from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.models import add_floor, add_obstacle, add_target
 from mmvs_drake.robot.plants import (
@@ -40,7 +41,8 @@ def _camera_pose_from_scene_graph(diagram, ports: RobotPorts, context) -> RigidT
     plant = ports.plant
     body = plant.GetBodyByName("camera_link", ports.instance)
     X_WL = query.GetPoseInWorld(plant.GetBodyFrameIdOrThrow(body.index()))
-    X_LC = plant.GetFrameByName(models.CAMERA_FRAME, ports.instance).GetFixedPoseInBodyFrame()
+    frame = ports.robot.description.camera_frame
+    X_LC = plant.GetFrameByName(frame, ports.instance).GetFixedPoseInBodyFrame()
     return X_WL @ X_LC
 
 
@@ -162,14 +164,27 @@ def test_unknown_plant_name_is_refused_naming_the_field_and_the_choices():
 
 def test_non_positive_servo_gain_in_the_config_is_refused_naming_the_gain():
     config = yaml_load_typed(
-        schema=RobotConfig, data="plant: multibody\nmultibody:\n  servo:\n    kp_w: -1.0\n"
+        schema=RobotConfig,
+        data="plant: multibody\nmultibody:\n  servo:\n    kp_platform: [155, -1.0]\n",
     )
-    with pytest.raises(ValueError, match=r"robot\.multibody\.servo\.kp_w must be > 0, got -1"):
+    with pytest.raises(ValueError, match=r"robot\.multibody\.servo\.kp_platform must be pos"):
         config.validate()
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    with pytest.raises(ValueError, match=r"servo\.kp_w must be > 0"):
+    with pytest.raises(ValueError, match=r"servo\.kp_platform must be positive definite"):
         add_robot(builder, scene_graph, config)
+    # A gain list of the wrong size for the robot (2 platform channels) is refused.
+    config = RobotConfig()
+    config.multibody.servo.kp_platform = [155.0, 10.7, 3.0]
+    with pytest.raises(ValueError, match=r"robot\.multibody\.servo\.kp_platform must have 2"):
+        config.validate()
+
+
+def test_the_config_names_the_robot():
+    assert RobotConfig().name == "pioneer_cyton"
+    assert RobotConfig().robot() is load_robot("pioneer_cyton")
+    with pytest.raises(FileNotFoundError, match=r"unknown robot 'no_such_robot'"):
+        RobotConfig(name="no_such_robot")
 
 
 @pytest.mark.parametrize("name", PLANT_NAMES)
@@ -182,6 +197,11 @@ def test_missing_model_file_is_reported_by_name(name, monkeypatch, tmp_path):
 
 
 def test_models_dir_environment_variable_pointing_at_an_empty_dir(tmp_path):
+    # The package and the robot descriptions are there; the robot's model is not.
+    (tmp_path / "package.xml").write_text((models.MODELS_DIR / "package.xml").read_text())
+    (tmp_path / "robots").mkdir()
+    for path in (models.MODELS_DIR / "robots").glob("*.yaml"):
+        (tmp_path / "robots" / path.name).write_text(path.read_text())
     code = (
         "from mmvs_drake.robot.plants import make_robot_diagram, RobotConfig\n"
         "make_robot_diagram(RobotConfig(plant='reduced'))\n"
