@@ -241,8 +241,10 @@ def test_non_positive_servo_gain_is_refused_naming_the_gain():
         MultibodyRobotParams(joint_reflected_inertia_kgm2=[1e-3] * 4).resolved(ROBOT)
     with pytest.raises(ValueError, match=r"multibody\.plant_config\.time_step must be > 0"):
         MultibodyRobotParams(plant_config=MultibodyPlantConfig(time_step=0.0))
-    with pytest.raises(ValueError, match=r"tires\.c_lat must be > 0"):
+    with pytest.raises(ValueError, match=r"tires\.c_lat must be >= 0"):
         TireParams(c_lat=-5.0)
+    with pytest.raises(ValueError, match=r"multibody\.tires\.c_lat must be > 0"):
+        MultibodyRobotParams(tires=TireParams(c_lat=0.0)).resolved(ROBOT)
     with pytest.raises(ValueError, match=r"servo\.setpoint_weight must be <= 1"):
         ServoParams(setpoint_weight=1.5)
     with pytest.raises(

@@ -346,7 +346,7 @@ class TireParams:
     def validate(self, prefix: str = "tires") -> None:
         """Raise ``ValueError`` naming the field (the given ones)."""
         checks = {
-            "c_lat": require_positive,
+            "c_lat": require_nonnegative,  # > 0 for a differential platform (resolved)
             "rolling_viscous_u": require_nonnegative,
             "rolling_coulomb_u_N": require_nonnegative,
             "scrub_viscous_w": require_nonnegative,
@@ -461,6 +461,8 @@ class MultibodyRobotParams:
             ),
         )
         out.validate(prefix, robot)
+        if not robot.holonomic:  # the lateral tire force holds the unicycle constraint
+            require_positive(f"{prefix}.tires.c_lat", out.tires.c_lat)
         return out
 
     @property

@@ -1,0 +1,43 @@
+# TEST-ONLY robot (tests/test_robot_sizes.py): the paper's robot (mobile_manipulator.sdf)
+# driven as an omnidirectional base, to test the omnidirectional multibody plant before
+# a real one (mecanum_cyton) is in models/. The platform values are the paper's robot's,
+# the lateral channel a copy of the forward one: its servo has the same design
+# (m = 13.05 kg, b = 2 N·s/m, a = 6 rad/s → kp = 155, ki = 470).
+name: pioneer_omni
+description: test robot, the paper's robot with an omnidirectional base
+model: package://mmvs_drake_models/mobile_manipulator.sdf
+platform_body: platform
+platform_kind: omnidirectional
+arm_joints: [theta1, theta2, theta3]
+camera_frame: camera
+camera_body: camera_link
+platform_velocity_limits: [0.7, 0.7, 2.44]
+platform_effort_limits: [60.0, 60.0, 15.0]
+no_load_speed_ratio: 1.05
+payload_rating_kg: {camera_link: 0.5, platform: 12.0}
+acceleration_limits: [5.0, 5.0, 10.0, 10.0, 10.0, 10.0]
+home_arm_angles: [0.0, 0.6155, -1.2310]
+chi_nominal: [13.05, 13.05, 0.56, 2.0, 2.0, 0.5]
+servo:
+  kp_platform: [155.0, 155.0, 10.7]
+  ki_platform: [470.0, 470.0, 56.0]
+  kp_joints: [1.77, 1.93, 0.57]
+  ki_joints: [35.6, 38.8, 11.7]
+  setpoint_weight: 0.5
+  joint_limit_gain: 10.0
+  overload_hold_s: 0.5
+tires: {coulomb_speed_u: 0.01, coulomb_speed_w: 0.02}
+omni_resistance: {viscous: [2.0, 2.0, 0.5], coulomb: [2.0, 2.0, 1.0]}
+joint_reflected_inertia_kgm2: [0.0035, 0.0035, 0.0035]
+joint_time_constants_s: [0.05, 0.05, 0.05]
+defaults:
+  kinematic: {W: [1, 1, 1, 1, 1, 1], D: [0.14, 0.14, 0.2, 0.02, 0.02, 0.02], L_D: [0.7, 0.7, 1.0, 0.1, 0.1, 0.1], k_v: [5, 5, 5]}
+  adaptive:
+    H: [33.4, 33.4, 16.7]
+    K_v: [10.0, 10.0, 10.0]
+    L_v: [1.0, 1.0, 2.0]
+    gamma_inv: [2.0, 2.0, 2.0]
+    Gamma: [0.0001, 0.0001, 0.0001]
+    hold_deceleration: [0.5, 0.5, 1.5, 2.0, 2.0, 2.0]
+    chi_min: [1.0, 1.0, 0.05]
+    chi_max: [30.0, 30.0, 2.0]

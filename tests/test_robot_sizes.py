@@ -1,0 +1,198 @@
+"""The plants are sized by the robot's description: a 2-joint arm and an omnidirectional base.
+
+Two test-only descriptions in ``tests/data/``: ``pioneer_arm2`` (the paper's robot with
+theta3 fixed: n = 2) and ``pioneer_omni`` (the paper's robot's model driven as an
+omnidirectional base). They and pioneer_arm2's model are written into a temporary copy
+of the models folder, which ``models.MODELS_DIR`` and ``description.ROBOTS_DIR`` point at.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.geometry import SceneGraph
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from mmvs_drake.robot import description, models
+from mmvs_drake.robot.description import load_robot
+from mmvs_drake.robot.identification import ExcitationParams, identify, run_excitation
+from mmvs_drake.robot.multibody_plant import DriveLaw, add_multibody_robot
+from mmvs_drake.robot.plants import RobotConfig, make_robot_diagram
+from mmvs_drake.robot.reduced_plant import ReducedRobot, SymbolicReducedRobot
+
+DATA = Path(__file__).resolve().parent / "data"
+ARM2 = "pioneer_arm2"
+OMNI = "pioneer_omni"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def test_robots(tmp_path_factory):
+    """A copy of the models folder with the test robots' descriptions in ``robots/`` and
+    pioneer_arm2.sdf (theta3 fixed), as MODELS_DIR and ROBOTS_DIR: the robots load by
+    name (``robot_limits`` reads a robot by its name)."""
+    folder = tmp_path_factory.mktemp("models")
+    for name in ("package.xml", "mobile_manipulator.sdf", "mobile_manipulator_chi.yaml"):
+        shutil.copy(models.MODELS_DIR / name, folder / name)
+    (folder / "robots").mkdir()
+    for path in [*DATA.glob("*.yaml"), description.ROBOTS_DIR / "pioneer_cyton.yaml"]:
+        shutil.copy(path, folder / "robots" / path.name)
+    sdf = (models.MODELS_DIR / "mobile_manipulator.sdf").read_text(encoding="utf-8")
+    fixed = sdf.replace(
+        '<joint name="theta3" type="revolute">', '<joint name="theta3" type="fixed">'
+    )
+    assert fixed != sdf
+    (folder / "pioneer_arm2.sdf").write_text(fixed, encoding="utf-8")
+    patch = pytest.MonkeyPatch()
+    patch.setattr(models, "MODELS_DIR", folder)
+    patch.setattr(description, "ROBOTS_DIR", folder / "robots")
+    yield folder
+    patch.undo()
+
+
+@pytest.fixture
+def arm2_models():
+    return load_robot(ARM2)
+
+
+@pytest.mark.parametrize("plant", ["multibody", "reduced"])
+def test_a_two_joint_robot_has_plants_of_its_sizes(arm2_models, plant):
+    robot = arm2_models
+    assert (robot.num_q, robot.num_v) == (5, 4)
+    diagram, ports = make_robot_diagram(RobotConfig(name=ARM2, plant=plant))
+    assert ports.robot is robot
+    assert ports.v_ref.size() == 4 and ports.q.size() == 5 and ports.v.size() == 4
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    ports.set_initial_state(context, robot.home_q(), np.zeros(4))
+    ports.v_ref.FixValue(context, [0.2, 0.0, 0.3, 0.0])
+    simulator.AdvanceTo(1.0)
+    v = ports.v.Eval(context)
+    # Both servos settle within 1 s (the designs' 0.7 s and 0.1 s): u and θ̇1 follow.
+    np.testing.assert_allclose(v[[0, 2]], [0.2, 0.3], rtol=0.03)
+    assert ports.q.Eval(context)[3] == pytest.approx(0.3 * 1.0, abs=0.05)
+    with pytest.raises(ValueError, match="set_state q must have 5 entries|q0 must have 5"):
+        ports.set_initial_state(context, np.zeros(6), np.zeros(4))
+
+
+def test_the_two_joint_drive_block_is_its_numpy_law(arm2_models):
+    """The C++ servo law of a 2-joint robot agrees with DriveLaw at random states."""
+    robot = arm2_models
+    builder = DiagramBuilder()
+    mb = add_multibody_robot(builder, builder.AddSystem(SceneGraph()), robot=robot)
+    params = mb.params
+    assert params.servo.kp_joints == [1.77, 1.93]  # the description's
+    law = DriveLaw(
+        params.servo, params.tires, params.time_step_s, None, params.joint_stop_gains(robot), robot
+    )
+    drive, servos = mb.drive, mb.drive.GetSubsystemByName("servos")
+    context = drive.CreateDefaultContext()
+    rng = np.random.default_rng(11)
+    stalled_seen = 0
+    for _ in range(100):
+        x = np.concatenate([rng.normal(size=2), [rng.uniform(-4, 4)], rng.uniform(-2.7, 2.7, 2)])
+        x = np.concatenate([x, rng.normal(size=5)])
+        v_ref, z = rng.normal(size=4), rng.normal(size=4) * 0.2
+        timers = rng.uniform(0.0, 1.0, size=2)
+        drive.GetInputPort("v_ref").FixValue(context, v_ref)
+        drive.GetInputPort("robot_state").FixValue(context, x)
+        servos.GetMyMutableContextFromRoot(context).SetDiscreteState(np.concatenate([z, timers]))
+        force, z_next, effort, stalled = law.evaluate(v_ref, x, z)
+        np.testing.assert_allclose(
+            drive.GetOutputPort("generalized_force").Eval(context), force, rtol=1e-12, atol=1e-9
+        )
+        np.testing.assert_allclose(drive.GetOutputPort("servo_effort").Eval(context), effort)
+        next_state = servos.EvalUniquePeriodicDiscreteUpdate(
+            servos.GetMyContextFromRoot(context)
+        ).value()
+        np.testing.assert_allclose(next_state[:4], z_next, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(next_state[4:], np.where(stalled, timers + law.dt, 0.0))
+        stalled_seen += int(np.sum(stalled))
+    assert stalled_seen > 3
+
+
+def test_parameters_of_the_wrong_size_for_the_robot_are_refused(arm2_models):
+    config = RobotConfig(name=ARM2)
+    config.multibody.servo.kp_joints = [1.0, 1.0, 1.0]  # 3 gains for 2 joints
+    with pytest.raises(ValueError, match=r"robot\.multibody\.servo\.kp_joints must have 2"):
+        config.validate()
+    config = RobotConfig(name=ARM2, plant="reduced")
+    config.reduced.joint_time_constants_s = [0.1] * 3
+    with pytest.raises(ValueError, match=r"robot\.reduced\.joint_time_constants_s must have 2"):
+        config.validate()
+
+
+def test_reduced_plants_of_a_two_joint_robot(arm2_models):
+    for robot_class in (ReducedRobot, SymbolicReducedRobot):
+        plant = robot_class(robot=arm2_models)
+        assert plant.GetInputPort("v_ref").size() == 4
+        assert plant.GetOutputPort("state").size() == 9
+        np.testing.assert_array_equal(plant.joint_time_constants_s, [0.05, 0.05])
+
+
+# ---------------------------------------------------------------------------------------
+# Omnidirectional platform
+# ---------------------------------------------------------------------------------------
+
+
+def _omni_step(channel: int, step: float, duration_s: float = 1.5):
+    robot = load_robot(OMNI)
+    builder = DiagramBuilder()
+    mb = add_multibody_robot(builder, builder.AddSystem(SceneGraph()), robot=robot)
+    builder.ExportInput(mb.drive.GetInputPort("v_ref"), "v_ref")
+    log_v = LogVectorOutput(mb.drive.GetOutputPort("v"), builder, 1e-3)
+    log_q = LogVectorOutput(mb.drive.GetOutputPort("q"), builder, 1e-3)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    mb.set_state(context, np.array([0.0, 0.0, 0.4, 0.0, 0.6155, -1.2310]), np.zeros(6))
+    v_ref = np.zeros(6)
+    v_ref[channel] = step
+    diagram.GetInputPort("v_ref").FixValue(context, v_ref)
+    simulator.AdvanceTo(duration_s)
+    log = log_v.FindLog(context)
+    return log.sample_times(), log.data().T, log_q.FindLog(context).data().T
+
+
+@pytest.mark.parametrize(
+    ("channel", "step", "max_settling_s"),
+    [(0, 0.3, 1.0), (1, 0.3, 1.0), (1, -0.4, 1.0), (2, 0.5, 0.7)],  # designs: 0.7, 0.7, 0.5 s
+)
+def test_omnidirectional_platform_step_responses(channel, step, max_settling_s):
+    t, v, q = _omni_step(channel, step)
+    e = (v[:, channel] - step) / step
+    assert np.max(e) < 0.02  # no overshoot beyond 2 %
+    outside = np.nonzero(np.abs(e) > 0.02)[0]
+    settling = t[outside[-1] + 1]
+    assert 0.2 < settling < max_settling_s
+    others = [i for i in range(3) if i != channel]
+    assert np.max(np.abs(v[:, others])) < 0.02 * abs(step)  # the channels are decoupled
+    if channel == 1:  # v_y moves P's origin along +y of P (ψ = 0.4)
+        displacement = q[-1, :2] - q[0, :2]
+        lateral = np.array([-np.sin(0.4), np.cos(0.4)])
+        assert displacement @ lateral == pytest.approx(np.trapezoid(v[:, 1], t), rel=1e-3)
+        assert abs(displacement @ [np.cos(0.4), np.sin(0.4)]) < 1e-3
+
+
+def test_omnidirectional_robot_is_refused_by_the_reduced_plant_and_identification():
+    with pytest.raises(ValueError, match=r"robot 'pioneer_omni' is omnidirectional"):
+        RobotConfig(name=OMNI, plant="reduced")
+    with pytest.raises(ValueError, match=r"robot 'pioneer_omni' is omnidirectional"):
+        ReducedRobot(robot=load_robot(OMNI))
+    with pytest.raises(
+        ValueError, match=r"mmvs identify: robot 'pioneer_omni' is omnidirectional"
+    ):
+        identify(robot=OMNI, duration_s=1.0, validation_duration_s=1.0)
+    _, ports = make_robot_diagram(RobotConfig(name=OMNI))
+    assert ports.v_ref.size() == 6 and ports.v.size() == 6 and ports.q.size() == 6
+
+
+def test_an_excitation_above_the_robots_limits_is_refused():
+    with pytest.raises(ValueError, match=r"excitation\.u_amplitude_m_s = 0\.8 exceeds"):
+        run_excitation(
+            "reduced", 1.0, seed=0, excitation_params=ExcitationParams(u_amplitude_m_s=0.8)
+        )
