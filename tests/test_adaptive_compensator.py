@@ -151,14 +151,26 @@ def test_lyapunov_by_hand():
 
 
 def _params(**kwargs) -> AdaptiveParams:
+    """Parameters of the tests: these gains, the rest (χ̂'s box, the hold's deceleration)
+    the default robot's (``AdaptiveParams.for_robot``)."""
     base = dict(
         chi_hat0=list(CHI * ERROR_25),
         gamma_inv=[1.0, 2.0, 0.5, 1.0, 3.0, 1.5],
         Gamma=[1e-3] * 6,
+        H=[33.4, 16.7],
+        K_v=[4.0, 4.0],
+        L_v=[1.0, 2.0],
         rate_hz=50.0,
     )
     base.update(kwargs)
-    return AdaptiveParams(**base)
+    return AdaptiveParams(**base).for_robot("pioneer_cyton")
+
+
+def _checked(**kwargs) -> AdaptiveParams:
+    """AdaptiveParams validated for the default robot (whose sizes the bad-input tests use)."""
+    params = AdaptiveParams(**kwargs)
+    params.validate("adaptive", "pioneer_cyton")
+    return params
 
 
 def test_zoh_step_by_hand():
@@ -886,9 +898,9 @@ def test_a_long_hold_neither_winds_up_the_estimate_nor_the_command():
 @pytest.mark.parametrize("gain", ["H", "K_v", "L_v"])
 def test_channel_gains_must_be_positive_definite_and_sized(gain):
     with pytest.raises(ValueError, match=rf"adaptive\.{gain} must have 2 entries"):
-        AdaptiveParams(**{gain: [1.0, 1.0, 1.0]})
+        _checked(**{gain: [1.0, 1.0, 1.0]})
     with pytest.raises(ValueError, match=rf"adaptive\.{gain} must have 5 entries"):
-        AdaptiveParams(
+        _checked(
             adaptation="full",
             chi_hat0=[1.0] * 12,
             gamma_inv=[1.0] * 12,
@@ -897,26 +909,27 @@ def test_channel_gains_must_be_positive_definite_and_sized(gain):
         )
     for bad in ([1.0, 0.0], [1.0, -2.0]):
         with pytest.raises(ValueError, match=rf"adaptive\.{gain} must be positive definite"):
-            AdaptiveParams(**{gain: bad})
+            _checked(**{gain: bad})
     with pytest.raises(ValueError, match=rf"adaptive\.{gain} must be finite"):
-        AdaptiveParams(**{gain: [1.0, np.nan]})
+        _checked(**{gain: [1.0, np.nan]})
 
 
 def test_parameter_gains_must_be_sized_and_signed():
     with pytest.raises(ValueError, match=r"adaptive\.gamma_inv must have 6 entries"):
-        AdaptiveParams(gamma_inv=[1.0] * 5)
+        _checked(gamma_inv=[1.0] * 5)
     with pytest.raises(ValueError, match=r"adaptive\.gamma_inv must be positive definite"):
-        AdaptiveParams(gamma_inv=[1.0] * 5 + [0.0])
+        _checked(gamma_inv=[1.0] * 5 + [0.0])
     with pytest.raises(ValueError, match=r"adaptive\.Gamma must have 6 entries"):
-        AdaptiveParams(Gamma=[0.0] * 7)
+        _checked(Gamma=[0.0] * 7)
     with pytest.raises(ValueError, match=r"adaptive\.Gamma must have all diagonal entries >= 0"):
-        AdaptiveParams(Gamma=[0.0] * 5 + [-1e-3])
-    AdaptiveParams(Gamma=[0.0] * 6)  # Γ = 0 is allowed
+        _checked(Gamma=[0.0] * 5 + [-1e-3])
+    _checked(Gamma=[0.0] * 6)  # Γ = 0 is allowed
     with pytest.raises(ValueError, match=r"adaptive\.chi_hat0 must have 6 entries"):
-        AdaptiveParams(chi_hat0=[1.0] * 12)
+        _checked(chi_hat0=[1.0] * 12)
     with pytest.raises(ValueError, match=r"adaptive\.chi_hat0 must have 12 entries"):
-        AdaptiveParams(
+        _checked(
             adaptation="full",
+            chi_hat0=[1.0] * 6,
             gamma_inv=[1.0] * 12,
             Gamma=[0.0] * 12,
             H=[1.0] * 5,
@@ -924,7 +937,7 @@ def test_parameter_gains_must_be_sized_and_signed():
             L_v=[1.0] * 5,
         )
     with pytest.raises(ValueError, match=r"adaptive\.chi_hat0 must be finite"):
-        AdaptiveParams(chi_hat0=[1.0] * 5 + [np.inf])
+        _checked(chi_hat0=[1.0] * 5 + [np.inf])
 
 
 @pytest.mark.parametrize(
@@ -939,7 +952,7 @@ def test_parameter_gains_must_be_sized_and_signed():
 )
 def test_bad_choices_name_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        AdaptiveParams(**kwargs)
+        _checked(**kwargs)
 
 
 def test_params_load_from_yaml_and_validate_with_prefix():
@@ -961,26 +974,26 @@ rate_hz: 50.0
 def test_box_and_hold_parameters_are_checked():
     lo, hi = default_chi_box("platform")
     with pytest.raises(ValueError, match=r"adaptive\.chi_min must have 6 entries"):
-        AdaptiveParams(chi_min=lo[:5])
+        _checked(chi_min=lo[:5])
     with pytest.raises(ValueError, match=r"adaptive\.chi_max must be finite"):
-        AdaptiveParams(chi_max=[*hi[:5], np.nan])
+        _checked(chi_max=[*hi[:5], np.nan])
     with pytest.raises(ValueError, match=r"adaptive\.chi_min must be < chi_max"):
-        AdaptiveParams(chi_min=[*lo[:3], 2.0, *lo[4:]])
+        _checked(chi_min=[*lo[:3], 2.0, *lo[4:]])
     with pytest.raises(ValueError, match=r"adaptive\.chi_min must be > 0 for the inertias"):
-        AdaptiveParams(chi_min=[0.0, *lo[1:]])
+        _checked(chi_min=[0.0, *lo[1:]])
     with pytest.raises(ValueError, match=r"adaptive\.chi_hat0 must lie in \[chi_min, chi_max\]"):
-        AdaptiveParams(chi_hat0=[1.5, 0.2, 0.0, 1.0, 0.0, 1.0])
+        _checked(chi_hat0=[1.5, 0.2, 0.0, 1.0, 0.0, 1.0])
     with pytest.raises(ValueError, match=r"adaptive\.hold_deceleration must have 5 entries"):
-        AdaptiveParams(hold_deceleration=[0.5, 1.5])
+        _checked(hold_deceleration=[0.5, 1.5])
     with pytest.raises(ValueError, match=r"adaptive\.hold_deceleration must be positive"):
-        AdaptiveParams(hold_deceleration=[0.5, 0.0, 2.0, 2.0, 2.0])
+        _checked(hold_deceleration=[0.5, 0.0, 2.0, 2.0, 2.0])
     with pytest.raises(ValueError, match=r"velocity_limits must have 5 entries"):
-        AdaptiveCompensator(AdaptiveParams(), velocity_limits=[0.7, 2.44])
-    block = AdaptiveCompensator(AdaptiveParams())
+        AdaptiveCompensator(_checked(), velocity_limits=[0.7, 2.44])
+    block = AdaptiveCompensator(_checked())
     with pytest.raises(ValueError, match=r"chi_hat must lie in \[chi_min, chi_max\]"):
         block.set_chi_hat(block.CreateDefaultContext(), [1.5, 0.2, 0.0, 1.0, 0.0, 1.0])
     params = yaml_load_typed(
         schema=AdaptiveParams, data="chi_max: [0.9, 0.9, 0.1, 1.5, 0.1, 1.5]\n"
     )
     params.validate()
-    assert params.chi_max[0] == 0.9 and params.chi_min == lo
+    assert params.chi_max[0] == 0.9 and params.for_robot("pioneer_cyton").chi_min == lo

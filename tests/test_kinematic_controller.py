@@ -667,13 +667,14 @@ def test_leaf_system_searches_for_search_time_s_then_stops_and_resumes(kinematic
     ],
 )
 def test_bad_parameters_name_the_field(field, value, message):
+    # A size is checked against the robot (here the default one, whose v has 5 entries).
     with pytest.raises(ValueError, match=message):
-        KinematicControllerParams(**{field: value})
+        KinematicControllerParams(**{field: value}).validate(robot="pioneer_cyton")
     # Also when set after construction (as yaml_load_typed does) and validated again.
     params = KinematicControllerParams()
     setattr(params, field, value)
     with pytest.raises(ValueError, match=message):
-        params.validate()
+        params.validate(robot="pioneer_cyton")
 
 
 def test_controller_rejects_invalid_params(kinematics):
@@ -697,7 +698,7 @@ def test_params_load_with_yaml_load_typed():
     assert params.use_manipulability is False and params.L_K == [0.15, 0.15, 0.15]
     bad = yaml_load_typed(schema=KinematicControllerParams, data="L_D: [0.7, 1.0, 0.1]\n")
     with pytest.raises(ValueError, match=r"kinematic\.L_D must have 5 entries"):
-        bad.validate()
+        bad.validate(robot="pioneer_cyton")
 
 
 def test_a_target_out_of_reach_is_given_up_after_give_up_s_and_resumed_when_near():

@@ -4,6 +4,7 @@ the fast path against the reference, θd, and the sizes of the controller's bloc
 import numpy as np
 import pytest
 from pydrake.math import RotationMatrix
+from pydrake.systems.analysis import Simulator
 
 from mmvs_drake.control.adaptive_compensator import AdaptiveCompensator, AdaptiveParams
 from mmvs_drake.control.kinematic_controller import (
@@ -103,13 +104,13 @@ def test_the_blocks_are_sized_by_the_robot(kin):
         assert compensator.GetInputPort(name).size() == robot.num_v
     assert compensator.GetOutputPort("v_ref").size() == robot.num_v
     np.testing.assert_array_equal(compensator.velocity_limits, robot_limits(robot).velocity)
-    context = compensator.CreateDefaultContext()
+    simulator = Simulator(compensator)
+    context = simulator.get_mutable_context()
     v_c = 0.5 * robot_limits(robot).velocity
     compensator.GetInputPort("v_c").FixValue(context, v_c)
     compensator.GetInputPort("v").FixValue(context, np.zeros(robot.num_v))
-    state = context.get_mutable_discrete_state()
-    compensator.CalcForcedDiscreteVariableUpdate(context, state)
-    v_ref = state.get_vector(1).CopyToVector()
+    simulator.AdvanceTo(0.5 / compensator.params.rate_hz)  # the sample at t = 0
+    v_ref = compensator.GetOutputPort("v_ref").Eval(context)
     assert v_ref.shape == (robot.num_v,)
     assert np.all(np.abs(v_ref) <= robot_limits(robot).velocity + 1e-12)
     p = robot.num_platform_v

@@ -26,7 +26,9 @@ def test_the_experiments_ship():
 
 @pytest.mark.parametrize("name", ["experiment1", "experiment2"])
 def test_experiments_hold_the_papers_values(name):
-    s = load_scenario(name)
+    # The robot-sized published values (D, L_D, H) are the paper's robot's
+    # (models/robots/pioneer_cyton.yaml), filled in when the scenario is resolved.
+    s = resolve_scenario(load_scenario(name))
     np.testing.assert_array_equal(s.xi0_px, PAPER[name]["xi0"])
     np.testing.assert_array_equal(s.kinematic.xi_d, PAPER[name]["xi_d"])
     np.testing.assert_allclose(s.kinematic.K, [0.12] * 3)

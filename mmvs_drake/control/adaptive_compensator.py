@@ -607,9 +607,14 @@ class AdaptiveParams:
                 for name in ("chi_hat0", "gamma_inv", "Gamma", "chi_min", "chi_max")
                 if len(getattr(self, name))
             }
-            if len(set(given.values())) > 1:
-                raise ValueError(f"{prefix}: the parameter vectors' sizes differ: {given}")
-            l = next(iter(given.values()), 0)
+            counts = list(given.values())
+            l = max(set(counts), key=counts.count) if counts else 0  # the most given size
+            for name, size in given.items():
+                if size != l:
+                    raise ValueError(
+                        f"{prefix}.{name} must have {l} entries (as the other parameter "
+                        f"vectors), got {size}"
+                    )
         if chi0.size not in (0, l):
             raise ValueError(f"{prefix}.chi_hat0 must have {l} entries{sizes}, got {chi0.size}")
         if not np.all(np.isfinite(chi0)):
@@ -625,10 +630,13 @@ class AdaptiveParams:
     def _validate_box(self, prefix: str, chi0: np.ndarray, robot, l: int, sizes: str) -> None:
         """chi_min, chi_max: l finite entries, chi_min < chi_max, inertias > 0, χ̂(0) inside."""
         box = {}
-        for name in ("chi_min", "chi_max"):
+        defaults = default_chi_box(self.adaptation, robot) if robot is not None else (None,) * 2
+        for name, default in zip(("chi_min", "chi_max"), defaults, strict=True):
             values = np.asarray(getattr(self, name), dtype=float).reshape(-1)
             if values.size == 0:
-                return  # the robot's (for_robot)
+                if default is None:
+                    return  # the robot's (for_robot), unknown here
+                values = np.asarray(default, dtype=float)  # the robot's
             if values.size != l:
                 raise ValueError(
                     f"{prefix}.{name} must have {l} entries{sizes}, got {values.size}"

@@ -532,13 +532,14 @@ class KinematicControllerParams:
             v, n = robot.num_v, robot.num_arm_joints
             sizes = {"W": v, "D": v, "L_D": v, "k_v": n, "theta_d": n}
             where = f" (robot {robot.name!r})"
-        for name in ("W", "D", "L_D", "k_v"):
-            if len(getattr(self, name)):
-                require_positive_diagonal(
-                    f"{prefix}.{name}{where}", getattr(self, name), sizes[name]
-                )
-        if len(self.theta_d):
-            require_size(f"{prefix}.theta_d{where}", self.theta_d, sizes["theta_d"])
+        try:
+            for name in ("W", "D", "L_D", "k_v"):
+                if len(getattr(self, name)):
+                    require_positive_diagonal(f"{prefix}.{name}", getattr(self, name), sizes[name])
+            if len(self.theta_d):
+                require_size(f"{prefix}.theta_d", self.theta_d, sizes["theta_d"])
+        except ValueError as err:
+            raise ValueError(f"{err}{where}") from None
         require_positive_diagonal(f"{prefix}.K", self.K, NUM_FEATURES)
         require_positive_diagonal(f"{prefix}.L_K", self.L_K, NUM_FEATURES)
         require_size(f"{prefix}.xi_d", self.xi_d, NUM_FEATURES)
@@ -796,10 +797,12 @@ class LawArrays:
     num_platform_v: int = 2
 
     @classmethod
-    def from_params(
-        cls, params: KinematicControllerParams, num_platform_v: int = 2
-    ) -> "LawArrays":
-        """The arrays of ``params`` (validated, robot-sized)."""
+    def from_params(cls, params: KinematicControllerParams, robot=None) -> "LawArrays":
+        """The arrays of ``params`` for ``robot`` (None: the default robot), its empty
+        fields the robot's (:meth:`KinematicControllerParams.for_robot`)."""
+        robot = as_robot(robot)
+        params = params.for_robot(robot)
+        num_platform_v = robot.num_platform_v
         W = np.asarray(params.W, dtype=float)
         k_v = np.asarray(params.k_v, dtype=float)
         return cls(
@@ -967,7 +970,7 @@ class KinematicController(LeafSystem):
         self._kinematics = kinematics
         self._separation = float(marker_separation_m)
         use_fast = fast and hasattr(kinematics, "camera_kinematics")
-        self._fast = LawArrays.from_params(params, robot.num_platform_v) if use_fast else None
+        self._fast = LawArrays.from_params(params, robot) if use_fast else None
         self._q = self.DeclareVectorInputPort("q", robot.num_q)
         self._features = self.DeclareVectorInputPort("features_px", 2 * NUM_MARKERS)
         self._valid = self.DeclareVectorInputPort("valid", num_valid)

@@ -15,6 +15,7 @@ platform_velocity_limits: [0.7, 0.7, 2.44]
 platform_effort_limits: [60.0, 60.0, 15.0]
 no_load_speed_ratio: 1.05
 payload_rating_kg: {camera_link: 0.5, platform: 12.0}
+footprint_half_extents_m: [0.254, 0.2485]
 acceleration_limits: [5.0, 5.0, 10.0, 10.0, 10.0, 10.0]
 home_arm_angles: [0.0, 0.6155, -1.2310]
 chi_nominal: [13.05, 13.05, 0.56, 2.0, 2.0, 0.5]
