@@ -202,7 +202,7 @@ def test_pi_servo_equivalent_chi_predicts_the_velocities():
     # The design rule of the description (a = 6, 6, 10): the PI-equivalent χ predicts
     # every channel within 3 % of its reference's amplitude (measured 1.5, 2.5, 0.6 %: what
     # it leaves out is mostly the coupling forces' derivative over ki, m·d(v_y ω)/dt / ki
-    # ≈ 21.75·0.3·0.8·0.9/783 = 6 mm/s on u); the naive m/kp ratios are off by 5-6 %.
+    # ≈ 21.75·0.3·0.8·0.9/783 = 6 mm/s on u); the naive m/kp ratios are off by 5-6.5 %.
     a = np.array([6.0, 6.0, 10.0])
     inertia = np.array([MASS, MASS, YAW_INERTIA])
     kp, ki = 2 * a * inertia - RESISTANCE, a**2 * inertia
