@@ -258,14 +258,24 @@ def inertia_matrix(
 ) -> np.ndarray:
     """M̄ of eq. (2) for the compensated channels, from a parameter vector χ.
 
-    ``platform``: diag(θ1, θ2) (Martins); ``full``: diag(θ1, θ2, a_1, …, a_n).
+    ``platform``: diag(θ1, θ2) (Martins) or the omnidirectional model's M̄; ``full``:
+    followed by diag(a_1, …, a_n).
     """
     robot = as_robot(robot)
     chi = np.asarray(chi, dtype=float).reshape(num_parameters(adaptation, robot))
-    platform = chi[_platform_inertias(robot)]
+    if robot.holonomic:  # M̄ couples v_y and ω (mmvs_drake.robot.omni.omni_mass_matrix)
+        from mmvs_drake.robot.omni import omni_mass_matrix
+
+        platform = omni_mass_matrix(chi[: num_platform_parameters(robot)])
+    else:
+        platform = np.diag(chi[:2])
     if adaptation == "platform":
-        return np.diag(platform)
-    return np.diag(np.concatenate([platform, chi[num_platform_parameters(robot) :: 2]]))
+        return platform
+    joints = chi[num_platform_parameters(robot) :: 2]
+    p, n = platform.shape[0], joints.size
+    M = np.zeros((p + n, p + n))
+    M[:p, :p], M[p:, p:] = platform, np.diag(joints)
+    return M
 
 
 def platform_control_regressor(robot: Robot, sigma, v, v_c) -> np.ndarray:

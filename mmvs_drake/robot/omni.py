@@ -96,6 +96,11 @@ import numpy as np
 NUM_OMNI_PARAMETERS = 11
 #: Platform velocities [u, v_y, ω].
 NUM_PLATFORM_V = 3
+#: The row of Φ (channel u, v_y or ω) in which each parameter appears: the rows use
+#: disjoint parameters (see :func:`omni_regressor`).
+OMNI_PARAMETER_CHANNELS = (0, 1, 2, 0, 1, 0, 1, 2, 0, 1, 2)
+#: Indices in χ of the diagonal of M̄ (χ1, χ2, χ3), which must stay > 0.
+OMNI_INERTIA_INDICES = (0, 1, 2)
 #: Indices (0-based) of the entries of χ_omni that must be > 0.
 POSITIVE_PARAMETERS = (0, 1, 2, 8, 9, 10)
 

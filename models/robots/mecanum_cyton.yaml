@@ -21,6 +21,8 @@ no_load_speed_ratio: 1.05            # as pioneer_cyton (the motors' torque-spee
 # camera_link: the arm's rating (same arm, limits.arm_payload_capacity_kg: 0.536 kg,
 # rated 0.5). platform: KUKA youBot datasheet payload, 20 kg.
 payload_rating_kg: {camera_link: 0.5, platform: 20.0}
+# Half-length and half-width (m) of the footprint: the youBot-class 0.58 × 0.38 m base.
+footprint_half_extents_m: [0.29, 0.19]
 # u̇, v̇_y (m/s²): below the stall acceleration less the resistance,
 # (80 − 6 − 4·0.8)/21.75 = 3.3 m/s² (v_y, the harder channel), so a reference ramping at the
 # limit can be followed: 3.0. ω̇, θ̈ (rad/s²): as pioneer_cyton, 10 (τ/I_P = 30/0.866 = 35).
@@ -82,3 +84,11 @@ defaults:
     # θ3..θ6 (a larger gain; the σ-modification small, γ⁻¹Γ ≤ 2e-4 /s).
     gamma_inv: [2.0, 2.0, 2.0, 20.0, 20.0, 20.0, 20.0, 20.0, 20.0, 20.0, 20.0]
     Gamma: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5, 1.0e-5]
+    # From the platform's limits (0.8, 0.8 m/s, 2.0 rad/s) a stop in about 1.5 s, as the
+    # Pioneer's; an arm joint stops from its 1 rad/s in 0.5 s.
+    hold_deceleration: [0.5, 0.5, 1.5, 2.0, 2.0, 2.0]
+    # The box of χ̂: the inertia terms χ1..3 (the servos' time constants, 0.1..0.17 s here)
+    # in [0.02, 1]; the coupling terms χ4..8 (0 for PI servos, m/k or m x_c/k for PD ones,
+    # below 0.1 here) in [−0.2, 0.2]; the static gains χ9..11 in [0.5, 2], as the Pioneer's.
+    chi_min: [0.02, 0.02, 0.02, -0.2, -0.2, -0.2, -0.2, -0.2, 0.5, 0.5, 0.5]
+    chi_max: [1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2, 0.2, 2.0, 2.0, 2.0]
