@@ -253,7 +253,8 @@ def test_list_prints_scenarios_robots_controllers_and_cameras(capsys):
     assert "experiment1" in names and "experiment2" in names
     for title in ("scenarios:", "robots:", "controllers:", "cameras:"):
         assert title in names
-    assert "mobile_manipulator" in names
+    for robot in ("pioneer_cyton", "husky_ur5e", "mecanum_cyton"):
+        assert f"{robot} (--robot {robot}" in text
     for mode in ("adaptive", "fixed", "none", "geometric", "rendered"):
         assert (
             f"--{'camera' if mode in ('geometric', 'rendered') else 'controller'} {mode})" in text

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from pydrake.math import RotationMatrix
 
+from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.kinematics import (
     RobotKinematics,
     nonholonomic_map,
     q_dot,
 )
-from mmvs_drake.robot.description import load_robot
 
 
 @pytest.fixture(scope="module")

@@ -30,7 +30,9 @@ def kin(request) -> RobotKinematics:
 def _random_q(kin: RobotKinematics, rng: np.random.Generator) -> np.ndarray:
     lo = np.maximum(kin.joint_lower_limits, -np.pi)
     hi = np.minimum(kin.joint_upper_limits, np.pi)
-    return np.concatenate([rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi, 1), rng.uniform(lo, hi)])
+    return np.concatenate(
+        [rng.uniform(-2, 2, 2), rng.uniform(-np.pi, np.pi, 1), rng.uniform(lo, hi)]
+    )
 
 
 def _pose_rate(kin: RobotKinematics, q: np.ndarray, v: np.ndarray, h: float) -> np.ndarray:
@@ -79,7 +81,9 @@ def test_theta_d_maximizes_the_manipulability(kin):
     assert w_d >= kin.arm_manipulability(kin.robot.home_q()[3:]) - 1e-12
     rng = np.random.default_rng(5)
     for _ in range(50):
-        theta = theta_d + np.concatenate([[0.0], rng.normal(0, 0.05, kin.robot.num_arm_joints - 1)])
+        theta = theta_d + np.concatenate(
+            [[0.0], rng.normal(0, 0.05, kin.robot.num_arm_joints - 1)]
+        )
         assert kin.arm_manipulability(theta) <= w_d * (1 + 1e-6)
 
 
@@ -120,12 +124,12 @@ def test_the_blocks_are_sized_by_the_robot(kin):
 def test_a_bad_description_names_its_file_and_field(tmp_path):
     text = robot_path("pioneer_cyton").read_text()
     bad = tmp_path / "bad_robot.yaml"
-    bad.write_text(text.replace("name: pioneer_cyton", "name: bad_robot").replace(
-        "home_arm_angles: [0.0, 0.6155, -1.2310]", "home_arm_angles: [0.0, 0.6155]"
-    ))
+    bad.write_text(
+        text.replace("name: pioneer_cyton", "name: bad_robot").replace(
+            "home_arm_angles: [0.0, 0.6155, -1.2310]", "home_arm_angles: [0.0, 0.6155]"
+        )
+    )
     with pytest.raises(ValueError, match=r"bad_robot\.yaml: home_arm_angles must have 3"):
         load_robot(str(bad))
     with pytest.raises(FileNotFoundError, match="known robots"):
         load_robot("no_such_robot")
-
-

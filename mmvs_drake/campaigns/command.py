@@ -4,7 +4,8 @@
 
     mmvs sweep SCENARIO --runs N --vary KEY=DIST [--vary ...] --out DIR
                [--controllers A,B,...] [--scheduler ADDRESS | --workers N] [--seed S]
-               [--save-signals] [--plant P] [--camera C] [--duration S] [--set KEY=VALUE ...]
+               [--save-signals] [--plant P] [--robot NAME] [--camera C] [--duration S]
+               [--set KEY=VALUE ...]
                [--bound-px B]
     mmvs report DIR [--replay-check K]
 
@@ -66,6 +67,7 @@ def _add_sweep_arguments(sweep: argparse.ArgumentParser) -> None:
         help="override a scenario field in every run",
     )
     sweep.add_argument("--plant", choices=("multibody", "reduced"), help="robot plant")
+    sweep.add_argument("--robot", metavar="NAME", help="the robot (mmvs list names them)")
     sweep.add_argument("--camera", choices=("geometric", "rendered"), help="camera model")
     sweep.add_argument("--duration", type=float, metavar="S", help="simulated time (s)")
     sweep.add_argument(
@@ -91,6 +93,7 @@ def cmd_sweep(args) -> int:
         seed=args.seed,
         sets=list(args.set),
         plant=args.plant,
+        robot=args.robot,
         camera=args.camera,
         duration_s=args.duration,
         bound_px=args.bound_px,

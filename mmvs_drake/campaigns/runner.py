@@ -66,8 +66,8 @@ class CampaignSpec:
     controllers : registry names (``mmvs list``), run on the same cases.
     seed : the campaign seed, from which each run's seed and values are drawn.
     sets : ``--set`` overrides applied to every run, before the sampled values.
-    plant, camera, duration_s : as ``mmvs run --plant/--camera/--duration`` (None: the
-        scenario's).
+    plant, camera, duration_s, robot : as ``mmvs run --plant/--camera/--duration/--robot``
+        (None: the scenario's).
     bound_px : the pass rule's final-error bound before the noise allowance (None: the
         fault catalogue's ``bound_px``).
     save_signals : also save each run's signals (``DIR/signals/…npz``).
@@ -80,6 +80,7 @@ class CampaignSpec:
     seed: int = 0
     sets: list[str] = field(default_factory=list)
     plant: str | None = None
+    robot: str | None = None
     camera: str | None = None
     duration_s: float | None = None
     bound_px: float | None = None
@@ -134,7 +135,11 @@ def run_args(spec: CampaignSpec, controller: str, seed: int, values: dict) -> li
     """The ``mmvs run`` arguments of one run: the spec's, the controller, the seed and the
     sampled values as ``--set`` (after the spec's own ``--set``)."""
     args = ["run", spec.scenario]
-    for flag, value in (("--plant", spec.plant), ("--camera", spec.camera)):
+    for flag, value in (
+        ("--plant", spec.plant),
+        ("--camera", spec.camera),
+        ("--robot", spec.robot),
+    ):
         if value is not None:
             args += [flag, value]
     if spec.duration_s is not None:
@@ -151,7 +156,7 @@ def scenario_of_args(args: list[str]):
     from mmvs_drake.scenarios.scenario import load_scenario
 
     parsed = make_parser().parse_args(args)
-    return load_scenario(parsed.scenario, _scenario_overrides(parsed))
+    return load_scenario(parsed.scenario, _scenario_overrides(parsed), robot=parsed.robot)
 
 
 def base_scenario(spec: CampaignSpec):

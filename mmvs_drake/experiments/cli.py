@@ -56,7 +56,9 @@ def _scenario_overrides(args) -> list[str]:
 def _load(args):
     from mmvs_drake.scenarios.scenario import load_scenario
 
-    return load_scenario(args.scenario, _scenario_overrides(args))
+    return load_scenario(
+        args.scenario, _scenario_overrides(args), robot=getattr(args, "robot", None)
+    )
 
 
 def _default_out(args, suffix: str = "") -> Path:
@@ -140,14 +142,25 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def _robot_line(name: str) -> str:
+    from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
+
+    robot = load_robot(name)
+    plants = "multibody" if robot.holonomic else "multibody, reduced"
+    default = ", the default" if name == DEFAULT_ROBOT else ""
+    return (
+        f"{name} (--robot {name}{default}): {robot.description.description}; "
+        f"{robot.kind}, {robot.num_arm_joints} arm joints, v of {robot.num_v}; plants: {plants}"
+    )
+
+
 def cmd_list(args) -> int:
-    from mmvs_drake.robot.models import ROBOT_MODEL
-    from mmvs_drake.robot.plants import PLANT_NAMES
+    from mmvs_drake.robot.description import available_robots
     from mmvs_drake.scenarios.scenario import CAMERA_TYPES, available_scenarios
 
     rows = {
         "scenarios": available_scenarios(),
-        "robots": [f"{Path(ROBOT_MODEL).stem} (plants: {', '.join(PLANT_NAMES)})"],
+        "robots": [_robot_line(name) for name in available_robots()],
         "controllers": [
             *(f"{n} (--controller {n}): {c.description}" for n, c in CONTROLLERS.items()),
             *(f"{a} (--controller {a}): {name}" for a, name in ALIASES.items()),
@@ -219,24 +232,30 @@ def _add_bench_parser(sub) -> None:
     bench.set_defaults(func=cmd_bench)
 
 
+def scenario_args(p, with_options: bool = True) -> None:
+    """The scenario argument, ``--set``, and (``with_options``) the run options."""
+    p.add_argument("scenario", help="scenario name (e.g. experiment1) or YAML path")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field")
+    if with_options:
+        p.add_argument(
+            "--plant", choices=("multibody", "reduced"), help="robot plant (robot.plant)"
+        )
+        p.add_argument(
+            "--camera", choices=("geometric", "rendered"), help="camera model (camera_type)"
+        )
+        p.add_argument("--duration", type=float, metavar="S", help="simulated time (s)")
+        p.add_argument("--seed", type=int, metavar="N", help="seed of the run and the camera")
+        p.add_argument(
+            "--robot",
+            metavar="NAME",
+            help="run on this robot (models/robots/NAME.yaml; mmvs list names them): the "
+            "scenario's robot-sized values for another robot are replaced by its own",
+        )
+
+
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mmvs", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-
-    def scenario_args(p, with_options: bool = True) -> None:
-        p.add_argument("scenario", help="scenario name (e.g. experiment1) or YAML path")
-        p.add_argument(
-            "--set", action="append", metavar="KEY=VALUE", help="override a scenario field"
-        )
-        if with_options:
-            p.add_argument(
-                "--plant", choices=("multibody", "reduced"), help="robot plant (robot.plant)"
-            )
-            p.add_argument(
-                "--camera", choices=("geometric", "rendered"), help="camera model (camera_type)"
-            )
-            p.add_argument("--duration", type=float, metavar="S", help="simulated time (s)")
-            p.add_argument("--seed", type=int, metavar="N", help="seed of the run and the camera")
 
     run = sub.add_parser("run", help="simulate a scenario and write its results")
     scenario_args(run)

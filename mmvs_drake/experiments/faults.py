@@ -154,8 +154,8 @@ def _safety(signals: dict, scenario) -> dict:
     clearance = np.asarray(signals["obstacle_clearance"], dtype=float)
     min_clearance = float(np.min(clearance)) if np.all(np.isfinite(clearance)) else None
     chi = np.asarray(signals["chi_hat"])
-    lower, upper = (np.asarray(b, dtype=float) for b in (scenario.adaptive.chi_min,
-                                                          scenario.adaptive.chi_max))  # fmt: skip
+    adaptive = scenario.adaptive.for_robot(scenario.robot.name)  # the robot's box if not given
+    lower, upper = (np.asarray(b, dtype=float) for b in (adaptive.chi_min, adaptive.chi_max))
     in_box = bool(np.all(chi >= lower - 1e-12) and np.all(chi <= upper + 1e-12))
     return {
         "finite": finite,

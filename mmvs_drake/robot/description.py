@@ -202,6 +202,11 @@ class RobotDescription:
                 f"{prefix}: no_load_speed_ratio must be in [1, 1.05], "
                 f"got {self.no_load_speed_ratio!r}"
             )
+        self._validate_payload_and_pose(prefix)
+        self._validate_drive(prefix)
+        self._validate_defaults(prefix)
+
+    def _validate_payload_and_pose(self, prefix: str) -> None:
         bodies = sorted({self.camera_body, self.platform_body})
         if sorted(self.payload_rating_kg) != bodies or not all(
             m >= 0 for m in self.payload_rating_kg.values()
@@ -213,7 +218,10 @@ class RobotDescription:
         require_positive_diagonal(
             f"{prefix}: footprint_half_extents_m", self.footprint_half_extents_m, 2
         )
-        require_size(f"{prefix}: home_arm_angles", self.home_arm_angles, n)
+        require_size(f"{prefix}: home_arm_angles", self.home_arm_angles, self.num_arm_joints)
+
+    def _validate_drive(self, prefix: str) -> None:
+        n, p = self.num_arm_joints, self.num_platform_v
         servo = self.servo
         require_positive_diagonal(f"{prefix}: servo.kp_platform", servo.kp_platform, p)
         require_size(f"{prefix}: servo.ki_platform", servo.ki_platform, p)
@@ -233,6 +241,9 @@ class RobotDescription:
                 f"{prefix}: omni_resistance.viscous", self.omni_resistance.viscous, p
             )
             require_size(f"{prefix}: omni_resistance.coulomb", self.omni_resistance.coulomb, p)
+
+    def _validate_defaults(self, prefix: str) -> None:
+        n, p = self.num_arm_joints, self.num_platform_v
         k = self.defaults.kinematic
         for name in ("W", "D", "L_D"):
             require_positive_diagonal(

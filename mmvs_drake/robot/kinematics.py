@@ -198,9 +198,12 @@ class RobotKinematics:
         L-BFGS-B from several starts (the home pose, and a seeded set spread over
         the limits, which guards against mirror branches); the best maximum is
         returned. A small pull to the home pose (1e-4 per rad² against w relative
-        to the home pose's) selects, among equal maxima, the one nearest home. For the paper's robot (shoulder-elbow 0.20 m, elbow-camera
-        0.20 m, both pitch angles elevations) this gives θd ≈ [0, 0.6155, −1.2310]
-        rad, close to the paper's [0, 0.6065, −1.2346] for the Cyton.
+        to the home pose's) selects, among equal maxima, the one nearest home (a
+        wrist's roll does not move the camera's origin). For the paper's robot
+        (shoulder-elbow 0.20 m, elbow-camera 0.20 m, both pitch angles elevations)
+        this gives θd ≈ [0, 0.6155, −1.2310] rad, close to the paper's
+        [0, 0.6065, −1.2346] for the Cyton; for husky_ur5e
+        [0, −0.6796, 1.0703, −0.2471, 1.7347, 0] rad.
         """
         return _optimal_arm_angles(self.robot.name, float(theta1), self)
 

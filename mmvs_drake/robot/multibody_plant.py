@@ -1122,6 +1122,15 @@ def _apply_plant_config(config: MultibodyPlantConfig, plant: MultibodyPlant) -> 
         drake_logger.setLevel(level)
 
 
+def _set_reflected_inertias(plant, instance, robot: Robot, inertias) -> None:
+    """Each arm joint's actuator (made by the model's ``<effort>``, whose effort limit is
+    ``robot_limits()``'s) gets the gear-reflected rotor inertia, at gear ratio 1."""
+    for name, inertia in zip(robot.arm_joints, inertias, strict=True):
+        actuator = plant.GetJointActuatorByName(name, instance)
+        actuator.set_default_rotor_inertia(float(inertia))
+        actuator.set_default_gear_ratio(1.0)
+
+
 def add_multibody_robot(
     builder: DiagramBuilder,
     scene_graph: SceneGraph,
@@ -1153,11 +1162,7 @@ def add_multibody_robot(
     _apply_plant_config(params.plant_config, plant)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
     instance = add_mobile_manipulator(plant, robot)
-    for name, inertia in zip(robot.arm_joints, params.joint_reflected_inertia_kgm2, strict=True):
-        # The model's <effort> made this actuator (its effort limit is robot_limits()'s).
-        actuator = plant.GetJointActuatorByName(name, instance)
-        actuator.set_default_rotor_inertia(float(inertia))
-        actuator.set_default_gear_ratio(1.0)
+    _set_reflected_inertias(plant, instance, robot, params.joint_reflected_inertia_kgm2)
     if add_scene is not None:
         add_scene(plant)
     plant.Finalize()

@@ -145,6 +145,17 @@ def _simulate_excitation(
     return t, v_ref, q, v
 
 
+def _robot_config(config_or_plant_name: RobotConfig | str, robot: str) -> RobotConfig:
+    """The validated config of a plant given by config or by name (of ``robot``'s plants)."""
+    if isinstance(config_or_plant_name, str):
+        names = {"name": robot} if robot else {}
+        config = RobotConfig(plant=config_or_plant_name, **names)
+    else:
+        config = config_or_plant_name
+    config.validate()
+    return config
+
+
 def run_excitation(
     config_or_plant_name: RobotConfig | str,
     duration_s: float,
@@ -181,12 +192,7 @@ def run_excitation(
         its manipulability-optimal posture θd (``RobotKinematics.optimal_arm_angles``),
         the posture it holds while tracking.
     """
-    if isinstance(config_or_plant_name, str):
-        names = {"name": robot} if robot else {}
-        config = RobotConfig(plant=config_or_plant_name, **names)
-    else:
-        config = config_or_plant_name
-    config.validate()
+    config = _robot_config(config_or_plant_name, robot)
     description = config.robot()
     excitation = Excitation(seed, excitation_params, description)
     excitation.params.check_robot(description)
@@ -197,13 +203,6 @@ def run_excitation(
     if any(s > 0 for s in noise_std):
         v_p_measured = add_measurement_noise(v_p_measured, noise_std, seed + NOISE_SEED_OFFSET)
     return ExcitationData(
-        t=t,
-        v_ref=v_ref,
-        q=q,
-        v=v,
-        v_p_measured=v_p_measured,
-        plant=config.plant,
-        seed=int(seed),
-        noise_std=noise_std,
-        excitation=excitation,
-    )
+        t=t, v_ref=v_ref, q=q, v=v, v_p_measured=v_p_measured, plant=config.plant,
+        seed=int(seed), noise_std=noise_std, excitation=excitation,
+    )  # fmt: skip
