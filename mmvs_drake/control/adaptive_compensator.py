@@ -13,14 +13,17 @@ Channels and parameters (``adaptation``)
 ``"platform"`` (the paper's experiments): only ``[u, ω]`` are compensated,
 with the Martins regressor (``mmvs_drake.robot.martins``), χ = [θ1 … θ6],
 l = 6; the arm channels get ``v_ref = v_c`` unchanged. All gains (H, K_v,
-L_v) then have 2 entries, γ⁻¹, Γ and χ̂(0) have 6.
+L_v) then have 2 entries, γ⁻¹, Γ and χ̂(0) have 6. For an omnidirectional
+platform the channels are ``[u, v_y, ω]`` and the regressor is its model's
+(``mmvs_drake.robot.omni``, l = 11; docs/robots.md). The sizes, and every gain a
+scenario leaves empty, are the robot's (``AdaptiveParams.for_robot``).
 
 ``"full"``: the arm joints are compensated as well. Each joint i has the
 servo model ``a_i θ̈_i + b_i θ̇_i = θ̇_ref,i`` (for a first-order servo with
 time constant τ_i: a_i = τ_i, b_i = 1), so its row of (16) is
 ``θ̇_ref,i = a_i σ_{2+i} + b_i θ̇_c,i``. The parameter vector is
-``χ = [θ1 … θ6, a_1, b_1, a_2, b_2, a_3, b_3]``, l = 12, and H, K_v, L_v have
-5 entries.
+``χ = [θ1 … θ6, a_1, b_1, …, a_n, b_n]``, l = 6 + 2n (12 for the paper's robot), and
+H, K_v, L_v have one entry per entry of v.
 
 Every gain is thus sized by the compensated channels (2 or 5): a gain of an
 uncompensated channel would have no effect, and is not asked for.
@@ -982,9 +985,9 @@ class AdaptiveCompensator(LeafSystem):
 
     Ports
     -----
-    input ``v_c`` (5): commanded velocity from the kinematic controller
-    ``[u, ω, θ̇1, θ̇2, θ̇3]`` (m/s, rad/s).
-    input ``v`` (5): measured robot velocity, same order.
+    input ``v_c`` (num_v): commanded velocity from the kinematic controller
+    (``[u, ω, θ̇1 … θ̇n]``, or ``[u, v_y, ω, θ̇1 … θ̇n]`` omnidirectional; m/s, rad/s).
+    input ``v`` (num_v): measured robot velocity, same order.
     input ``hold`` (1): 1.0 while the command is no command (the kinematic
     controller's safe stop, its ``stopped`` output): χ̂ and the reference
     filter freeze and v_ref ramps to 0 (see "Safety" in the module
@@ -1003,12 +1006,15 @@ class AdaptiveCompensator(LeafSystem):
     Parameters
     ----------
     params : the parameters (default :class:`AdaptiveParams`).
-    velocity_limits : (5) bounds of |v_ref| (m/s, rad/s); default
-        ``mmvs_drake.robot.limits.robot_limits().velocity``.
-    acceleration_limits : (5) bounds of the rate of change of v_ref (m/s², rad/s²),
+    velocity_limits : (num_v) bounds of |v_ref| (m/s, rad/s); default
+        ``mmvs_drake.robot.limits.robot_limits(robot).velocity``.
+    acceleration_limits : (num_v) bounds of the rate of change of v_ref (m/s², rad/s²),
         e.g. ``robot_limits().acceleration``; None (default): none.
     fast : take the fast path where it covers ``params`` (default; module
-        docstring); False: always the general path.
+        docstring; differential platforms); False: always the general path.
+    robot : the robot (a name or a Robot; None: the default robot): the sizes, the
+        platform's regressor (Martins' or the omnidirectional model's), and every
+        robot-sized parameter left empty (:meth:`AdaptiveParams.for_robot`).
     """
 
     def __init__(

@@ -331,7 +331,7 @@ def normalized_visual_jacobians(
     features_px : (4,) ``[u1, v1, u2, v2]`` (px).
     depths_m : (2,) ᶜz of the markers (m), > 0.
     R_CW : (3, 3) rotation from W to the camera frame C.
-    J_g : (6, 5) camera Jacobian, [linear; angular], expressed in W.
+    J_g : (6, num_v) camera Jacobian, [linear; angular], expressed in W.
     f_px : focal length (px).
     """
     J_I = stack_image_jacobians(features_px, depths_m, f_px)
@@ -915,12 +915,13 @@ class KinematicController(LeafSystem):
 
     Output ports (all held in the discrete state, updated at the same event)
     ------------------------------------------------------------------------
-    v_c : (5) commanded ``[u, ω, θ̇1, θ̇2, θ̇3]``, within ``velocity_limits``;
-        0 in a safe stop.
-    v_c_primary, v_c_secondary : (5) the two terms of eq. (9) (bounded with v_c).
+    v_c : (num_v) the commanded robot velocity (``[u, ω, θ̇1 … θ̇n]``, or
+        ``[u, v_y, ω, θ̇1 … θ̇n]`` for an omnidirectional platform), within
+        ``velocity_limits``; 0 in a safe stop.
+    v_c_primary, v_c_secondary : (num_v) the two terms of eq. (9) (bounded with v_c).
     v_c_scale : (1) the factor s of the bound (1: not limited).
     manipulability : (1) w = sqrt(det(J Jᵀ)) of the normalized visual
-        Jacobian J/f (3×5; multiply by f³ for the pixel J).
+        Jacobian J/f (3×num_v; multiply by f³ for the pixel J).
     arm_manipulability : (1) the arm's w (``RobotKinematics.arm_manipulability``).
     condition_number : (1) of J (scale invariant).
     dls_damping_squared : (1) λ² of the damped pseudo-inverse (0 = undamped).
@@ -935,8 +936,8 @@ class KinematicController(LeafSystem):
     kinematics : object with ``X_WC(q)``, ``camera_jacobian(q)`` and
         ``arm_manipulability(theta)`` (``mmvs_drake.robot.kinematics.RobotKinematics``).
     num_valid : size of the ``valid`` port, 2 or 1.
-    velocity_limits : (5) bounds of |v_c| (m/s, rad/s…); default
-        ``robot_limits().velocity``.
+    velocity_limits : (num_v) bounds of |v_c| (m/s, rad/s…); default
+        ``robot_limits(kinematics.robot).velocity``.
     marker_separation_m : distance of the markers on the mast (m), to predict them.
     fast : evaluate eq. (9) by the fast path (module docstring; default), when
         ``kinematics`` has ``camera_kinematics(q)``; False: the reference.

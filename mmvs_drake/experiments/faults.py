@@ -77,12 +77,15 @@ class FaultCatalogue:
     Attributes
     ----------
     scenario : shipped scenario name or YAML path.
+    robot : run every case on this robot (``mmvs faults --robot NAME``); None: the
+        scenario's.
     base_overrides : applied before each case's overrides.
     bound_px : the mild cases' bound (px): the scenario's own.
     cases : the cases.
     """
 
     scenario: str = "experiment2"
+    robot: Optional[str] = None
     base_overrides: list[str] = field(default_factory=list)
     bound_px: float = 4.0
     cases: list[FaultCase] = field(default_factory=list)
@@ -205,7 +208,11 @@ def run_case(catalogue: FaultCatalogue, case: FaultCase, duration_s: float | Non
 
     row = {"name": case.name, "level": case.level, "overrides": list(case.overrides)}
     try:
-        scenario = load_scenario(catalogue.scenario, [*catalogue.base_overrides, *case.overrides])
+        scenario = load_scenario(
+            catalogue.scenario,
+            [*catalogue.base_overrides, *case.overrides],
+            robot=catalogue.robot,
+        )
         result = run_scenario(scenario, None, figures=False, replay=False, duration_s=duration_s)
     except Exception as err:  # any error: the campaign goes on, the row says why
         last = traceback.format_exception_only(type(err), err)[-1].strip()
@@ -307,6 +314,7 @@ def add_faults_parser(sub) -> None:
     faults.add_argument(
         "--out", metavar="DIR", help="output folder (default results/SCENARIO_faults)"
     )
+    faults.add_argument("--robot", metavar="NAME", help="run the cases on this robot")
     faults.set_defaults(func=cmd_faults)
 
 
@@ -315,6 +323,8 @@ def cmd_faults(args) -> int:
     catalogue = load_catalogue(args.catalogue or CATALOGUE_FILE)
     if args.scenario:
         catalogue.scenario = args.scenario
+    if args.robot:
+        catalogue.robot = args.robot
     if args.only:
         unknown = sorted(set(args.only) - {c.name for c in catalogue.cases})
         if unknown:

@@ -120,7 +120,9 @@ defaults:
     # From the platform's limits (1.0 m/s, 1.8 rad/s) a stop in about 1.5 s, as the
     # Pioneer's; a joint stops from π rad/s in about 0.5 s (within its 10 rad/s²).
     hold_deceleration: [0.67, 1.2, 6.0, 6.0, 6.0, 6.0, 6.0, 6.0]
-    # The Pioneer's box: the servo time constants (1/a = 0.25 s, 0.17 s) put θ1/θ4 and
-    # θ2/θ6 well inside [0.05, 1]; the centripetal terms θ3, θ5 in [−0.2, 0.2].
-    chi_min: [0.05, 0.05, -0.2, 0.5, -0.2, 0.5]
-    chi_max: [1.0, 1.0, 0.2, 2.0, 0.2, 2.0]
+    # The box of χ̂. θ1, θ2 (identified 0.278, 0.213: the servo time constants 1/a =
+    # 0.25 s, 0.17 s) in [0.05, 1], as the Pioneer's; the centripetal terms θ3, θ5 in
+    # [−0.2, 0.2]; θ4, θ6 (identified 1.050, 0.997) in [0.45, 2.2], a factor 2.2 either
+    # way, so that χ̂(0) = 0.5 χ (the fault catalogue's chi-error-severe) is inside.
+    chi_min: [0.05, 0.05, -0.2, 0.45, -0.2, 0.45]
+    chi_max: [1.0, 1.0, 0.2, 2.2, 0.2, 2.2]
