@@ -23,7 +23,7 @@ from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.identification import ExcitationParams, identify, run_excitation
 from mmvs_drake.robot.multibody_plant import DriveLaw, add_multibody_robot
 from mmvs_drake.robot.plants import RobotConfig, make_robot_diagram
-from mmvs_drake.robot.reduced_plant import ReducedRobot, SymbolicReducedRobot
+from mmvs_drake.robot.reduced_plant import ReducedPlantParams, ReducedRobot, SymbolicReducedRobot
 
 DATA = Path(__file__).resolve().parent / "data"
 ARM2 = "pioneer_arm2"
@@ -178,17 +178,62 @@ def test_omnidirectional_platform_step_responses(channel, step, max_settling_s):
         assert abs(displacement @ [np.cos(0.4), np.sin(0.4)]) < 1e-3
 
 
-def test_omnidirectional_robot_is_refused_by_the_reduced_plant_and_identification():
-    with pytest.raises(ValueError, match=r"robot 'pioneer_omni' is omnidirectional"):
-        RobotConfig(name=OMNI, plant="reduced")
-    with pytest.raises(ValueError, match=r"robot 'pioneer_omni' is omnidirectional"):
-        ReducedRobot(robot=load_robot(OMNI))
+def test_omnidirectional_robot_is_refused_by_identification():
     with pytest.raises(
         ValueError, match=r"mmvs identify: robot 'pioneer_omni' is omnidirectional"
     ):
         identify(robot=OMNI, duration_s=1.0, validation_duration_s=1.0)
     _, ports = make_robot_diagram(RobotConfig(name=OMNI))
     assert ports.v_ref.size() == 6 and ports.v.size() == 6 and ports.q.size() == 6
+
+
+def test_the_omnidirectional_reduced_plant_in_cpp_equals_the_numpy_reference():
+    """Both reduced plants of an omnidirectional robot: its sizes, and the C++ derivatives
+    equal to the numpy ones at random states (every clamp and the coupled M̄)."""
+    robot = load_robot(OMNI)
+    reference, symbolic = ReducedRobot(robot=robot), SymbolicReducedRobot(robot=robot)
+    assert reference.GetInputPort("v_ref").size() == 6
+    assert symbolic.GetOutputPort("state").size() == 12
+    np.testing.assert_array_equal(reference.chi, robot.description.chi_nominal)
+    dynamics = symbolic.GetSubsystemByName("dynamics")
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-2, 2, 3), rng.uniform(-1, 1, 6)])
+        v_ref = rng.uniform(-1.2, 1.2, 6)
+        expected = _reference_derivatives(reference, x, v_ref)
+        context = dynamics.CreateDefaultContext()
+        context.SetContinuousState(x)
+        dynamics.get_input_port().FixValue(context, v_ref)
+        got = dynamics.EvalTimeDerivatives(context).CopyToVector()
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+
+
+def _reference_derivatives(plant, x, v_ref):
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState(x)
+    plant.GetInputPort("v_ref").FixValue(context, v_ref)
+    return plant.EvalTimeDerivatives(context).CopyToVector()
+
+
+def test_the_omnidirectional_reduced_plant_moves_sideways_as_its_model():
+    """A lateral step on the decoupled nominal model (χ4..8 = 0): v_y(t) = r (1 − e^{−t χ10/χ2})
+    / χ10, and P's origin moves along +y of P."""
+    chi = [0.2, 0.25, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.1, 1.0]
+    plant = ReducedRobot(ReducedPlantParams(chi=chi), robot=load_robot(OMNI))
+    simulator = Simulator(plant)
+    context = simulator.get_mutable_context()
+    plant.set_state(context, [0.0, 0.0, 0.4, 0.0, 0.6155, -1.2310], np.zeros(6))
+    r = 0.3
+    plant.GetInputPort("v_ref").FixValue(context, [0.0, r, 0.0, 0.0, 0.0, 0.0])
+    simulator.get_mutable_integrator().set_target_accuracy(1e-9)
+    simulator.AdvanceTo(0.5)
+    v = plant.GetOutputPort("v").Eval(context)
+    expected = r / 1.1 * (1.0 - np.exp(-0.5 * 1.1 / 0.25))
+    assert v[1] == pytest.approx(expected, rel=1e-6)
+    assert abs(v[0]) < 1e-12 and abs(v[2]) < 1e-12
+    q = plant.GetOutputPort("q").Eval(context)
+    assert q[:2] @ [np.cos(0.4), np.sin(0.4)] == pytest.approx(0.0, abs=1e-12)
+    assert q[:2] @ [-np.sin(0.4), np.cos(0.4)] > 0.0
 
 
 def test_an_excitation_above_the_robots_limits_is_refused():

@@ -146,11 +146,10 @@ def _robot_line(name: str) -> str:
     from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
 
     robot = load_robot(name)
-    plants = "multibody" if robot.holonomic else "multibody, reduced"
     default = ", the default" if name == DEFAULT_ROBOT else ""
     return (
         f"{name} (--robot {name}{default}): {robot.description.description}; "
-        f"{robot.kind}, {robot.num_arm_joints} arm joints, v of {robot.num_v}; plants: {plants}"
+        f"{robot.kind}, {robot.num_arm_joints} arm joints, v of {robot.num_v} entries"
     )
 
 

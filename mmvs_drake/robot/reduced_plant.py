@@ -13,6 +13,11 @@ platform)::
     [u̇, ω̇] = martins_accel(χ, [u, ω], [u_ref, ω_ref])           (platform servos)
     τ_i θ̈_i + θ̇_i = θ̇_ref,i                                       (joint servos)
 
+and for an omnidirectional platform (v = [u, v_y, ω, θ̇1 … θ̇n], u and v_y in P)
+``ẋ = u cos ψ − v_y sin ψ``, ``ẏ = u sin ψ + v_y cos ψ`` and
+``[u̇, v̇_y, ω̇] = omni_accel(χ, v_p, v_ref_p)`` (:mod:`mmvs_drake.robot.omni`,
+docs/robots.md).
+
 ``(x, y, ψ)`` is the pose of the platform frame P in the world W (its origin on
 the floor, ψ the yaw about +z). Written as eq. (2), ``M̄ v̇ + C̄(v) v = v_ref``
 with ``M̄ = diag(θ1, θ2, τ1 … τn)`` and ``C̄(v) = blkdiag([[θ4, −θ3 ω],
@@ -105,8 +110,9 @@ class ReducedPlantParams:
         limit is critically damped for τ up to 0.1 s, and at |θ̇_ref| ≤ 1 rad/s
         the clamp acts within 0.4 rad.
 
-    The reduced model is the Martins model of a differential platform; an
-    omnidirectional robot is refused (:meth:`check_robot`).
+    The platform is Martins' model for a differential robot and the model of
+    :mod:`mmvs_drake.robot.omni` (11 parameters, the description's ``chi_nominal``
+    unless ``chi`` is given) for an omnidirectional one.
     """
 
     chi: list[float] = field(default_factory=list)
@@ -135,28 +141,38 @@ class ReducedPlantParams:
         if self.chi_file:
             load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
         elif self.chi:
-            validate_chi(f"{prefix}.chi", self.chi)
+            holonomic = robot.holonomic if robot is not None else len(self.chi) == 11
+            if holonomic:
+                from mmvs_drake.robot.omni import validate_omni_chi
+
+                validate_omni_chi(f"{prefix}.chi", self.chi)
+            else:
+                validate_chi(f"{prefix}.chi", self.chi)
 
     @staticmethod
     def check_robot(robot: Robot, prefix: str = "reduced_plant") -> None:
-        """Raise ``ValueError`` unless the reduced model can be ``robot``'s (differential)."""
-        if robot.holonomic:
-            # The omnidirectional platform's reduced model (per-channel first-order
-            # servos on [u, v_y, ω], χ of the description's chi_nominal) is to come
-            # with mmvs_drake.robot.omni; until then only the multibody plant runs it.
-            raise ValueError(
-                f"{prefix}: the reduced plant models a differential platform (Martins); "
-                f"robot {robot.name!r} is {robot.kind}: use robot.plant = multibody"
-            )
+        """Every robot has a reduced model: Martins' (differential) or the
+        omnidirectional platform's (:mod:`mmvs_drake.robot.omni`)."""
 
     def chi_vector(self, prefix: str = "reduced_plant", robot: Robot | str | None = None):
-        """The effective χ (6,): ``chi_file`` when set, else ``chi``, else the robot's."""
+        """The effective χ: ``chi_file`` when set, else ``chi``, else the robot's (its
+        identified ``chi_file``, differential: 6 entries; its ``chi_nominal``,
+        omnidirectional: 11)."""
+        robot = as_robot(robot)
+        if robot.holonomic:
+            from mmvs_drake.robot.omni import validate_omni_chi
+
+            if self.chi_file:
+                raise ValueError(
+                    f"{prefix}.chi_file: a χ file holds Martins' 6 parameters; robot "
+                    f"{robot.name!r} is omnidirectional: give {prefix}.chi (11 entries)"
+                )
+            chi = self.chi or robot.description.chi_nominal
+            return validate_omni_chi(f"{prefix}.chi (robot {robot.name!r})", chi)
         if self.chi_file:
             return load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
         if self.chi:
             return validate_chi(f"{prefix}.chi", self.chi)
-        robot = as_robot(robot)
-        self.check_robot(robot, prefix)
         return load_chi_file(robot.description.chi_file, name=f"robot {robot.name!r}: chi_file")
 
     def time_constants(
@@ -205,29 +221,41 @@ def load_chi_file(path: str | Path, name: str = "chi_file") -> np.ndarray:
 def reduced_plant_derivatives(
     chi: np.ndarray, tau_s: np.ndarray, x: np.ndarray, v_ref: np.ndarray
 ) -> np.ndarray:
-    """Time derivative of the state ``x = [q (3 + n), v (2 + n)]`` of the reduced model.
+    """Time derivative of the state ``x = [q (3 + n), v (p + n)]`` of the reduced model.
+
+    The platform is told by the size of χ: 6 Martins parameters, a differential
+    platform (p = 2, v = [u, ω, θ̇…]); 11, the omnidirectional model of
+    :mod:`mmvs_drake.robot.omni` (p = 3, v = [u, v_y, ω, θ̇…], u and v_y in P).
 
     Parameters
     ----------
-    chi : (6,) Martins parameters θ1 … θ6.
+    chi : (6,) Martins parameters θ1 … θ6, or (11,) the omnidirectional model's.
     tau_s : (n,) joint servo time constants (s).
-    x : (5 + 2n,) state ``[x, y, ψ, θ1 … θn, u, ω, θ̇1 … θ̇n]``.
-    v_ref : (2 + n,) servo references ``[u_ref, ω_ref, θ̇1_ref … θ̇n_ref]``.
+    x : (3 + n + p + n,) state ``[x, y, ψ, θ1 … θn, v_platform, θ̇1 … θ̇n]``.
+    v_ref : (p + n,) servo references ``[v_platform_ref, θ̇1_ref … θ̇n_ref]``.
 
     Returns
     -------
-    (5 + 2n,) ``[q̇, v̇]``.
+    ``[q̇, v̇]``, the size of ``x``.
     """
     n = len(tau_s)
     nq = 3 + n
-    psi = x[2]
+    p = 3 if len(chi) == 11 else 2
+    c, s = np.cos(x[2]), np.sin(x[2])
     u = x[nq]
-    xdot = np.empty(2 * n + 5)
-    xdot[0] = u * np.cos(psi)
-    xdot[1] = u * np.sin(psi)
-    xdot[2:nq] = x[nq + 1 :]
-    xdot[nq : nq + 2] = martins_accel(chi, x[nq : nq + 2], v_ref[0:2])
-    xdot[nq + 2 :] = (v_ref[2:] - x[nq + 2 :]) / tau_s
+    lateral = x[nq + 1] if p == 3 else 0.0
+    xdot = np.empty(nq + p + n)
+    xdot[0] = u * c - lateral * s
+    xdot[1] = u * s + lateral * c
+    xdot[2] = x[nq + p - 1]  # ω
+    xdot[3:nq] = x[nq + p :]
+    if p == 3:
+        from mmvs_drake.robot.omni import omni_accel
+
+        xdot[nq : nq + 3] = omni_accel(chi, x[nq : nq + 3], v_ref[0:3])
+    else:
+        xdot[nq : nq + 2] = martins_accel(chi, x[nq : nq + 2], v_ref[0:2])
+    xdot[nq + p :] = (v_ref[p:] - x[nq + p :]) / tau_s
     return xdot
 
 
@@ -242,9 +270,10 @@ def bounded_references(
     the joint angles ``θ`` (rad) of the state ``x`` (5 + 2n).
     """
     n = len(limits.joint_lower_rad)
+    p = len(limits.platform_effort)
     r = np.clip(v_ref, -limits.no_load_speed, limits.no_load_speed)
-    r[2:] = joint_rate_clamp(
-        x[3 : 3 + n], r[2:], limits.joint_lower_rad, limits.joint_upper_rad, gain
+    r[p:] = joint_rate_clamp(
+        x[3 : 3 + n], r[p:], limits.joint_lower_rad, limits.joint_upper_rad, gain
     )
     return r
 
@@ -384,6 +413,41 @@ def _clip(value, lower, upper):
     return sym_min(sym_max(value, lower), upper)
 
 
+def _symbolic_platform_pose_rates(x, nq: int, p: int) -> list:
+    """[ẋ, ẏ, ψ̇] of P in W: the unicycle's (p = 2) or the holonomic base's (p = 3)."""
+    c, s, u = cos(x[2]), sin(x[2]), x[nq]
+    if p == 2:
+        return [u * c, u * s, Expression(x[nq + 1])]
+    v_y = x[nq + 1]
+    return [u * c - v_y * s, u * s + v_y * c, Expression(x[nq + 2])]
+
+
+def _symbolic_platform_accel(chi, v, r) -> list:
+    """The platform's accelerations as expressions: :func:`martins_accel` (6 parameters)
+    or :func:`mmvs_drake.robot.omni.omni_accel` (11), in the same closed forms."""
+    c = [float(k) for k in chi]
+    if len(c) == 6:
+        t1, t2, t3, t4, t5, t6 = c
+        u, w = v
+        return [
+            (t3 / t1) * w**2 - (t4 / t1) * u + r[0] / t1,
+            -(t5 / t2) * u * w - (t6 / t2) * w + r[1] / t2,
+        ]
+    u, v_y, w = v
+    # rhs = r − C̄(v) v with C̄ of omni_coriolis_matrix, then M̄⁻¹ as omni_accel solves it.
+    rhs = [
+        r[0] - (c[8] * u - c[3] * w * v_y - c[5] * w * w),
+        r[1] - (c[4] * w * u + c[9] * v_y),
+        r[2] - (c[7] * w * u + c[10] * w),
+    ]
+    det = c[1] * c[2] - c[6] * c[7]
+    return [
+        rhs[0] / c[0],
+        (c[2] * rhs[1] - c[6] * rhs[2]) / det,
+        (c[1] * rhs[2] - c[7] * rhs[1]) / det,
+    ]
+
+
 def symbolic_reduced_dynamics(
     chi: np.ndarray, tau_s: np.ndarray, limits: RobotLimits, gain: float
 ) -> tuple[np.ndarray, np.ndarray, list[Expression]]:
@@ -405,22 +469,18 @@ def symbolic_reduced_dynamics(
     and the 5 + 2n expressions of ẋ (units of the state per second).
     """
     n = len(tau_s)
-    nq, nv = 3 + n, 2 + n
+    p = 3 if len(chi) == 11 else 2
+    nq, nv = 3 + n, p + n
     x = MakeVectorVariable(nq + nv, "x")
     v_ref = MakeVectorVariable(nv, "v_ref")
     speed, lower, upper = limits.no_load_speed, limits.joint_lower_rad, limits.joint_upper_rad
     r = [_clip(v_ref[i], -speed[i], speed[i]) for i in range(nv)]
-    theta, rates = x[3:nq], x[nq + 2 :]
+    theta, rates = x[3:nq], x[nq + p :]
     for j in range(n):
-        r[2 + j] = _clip(r[2 + j], gain * (lower[j] - theta[j]), gain * (upper[j] - theta[j]))
-    t1, t2, t3, t4, t5, t6 = (float(c) for c in chi)
-    u, w = x[nq], x[nq + 1]
-    xdot = [u * cos(x[2]), u * sin(x[2]), Expression(w), *(Expression(d) for d in rates)]
-    xdot += [
-        (t3 / t1) * w**2 - (t4 / t1) * u + r[0] / t1,
-        -(t5 / t2) * u * w - (t6 / t2) * w + r[1] / t2,
-    ]
-    xdot += [(r[2 + j] - rates[j]) / float(tau_s[j]) for j in range(n)]
+        r[p + j] = _clip(r[p + j], gain * (lower[j] - theta[j]), gain * (upper[j] - theta[j]))
+    xdot = _symbolic_platform_pose_rates(x, nq, p) + [Expression(d) for d in rates]
+    xdot += _symbolic_platform_accel(chi, x[nq : nq + p], r[:p])
+    xdot += [(r[p + j] - rates[j]) / float(tau_s[j]) for j in range(n)]
     for i in range(nv):
         v = x[nq + i]
         outward = logical_and(sym_abs(v) >= speed[i], xdot[nq + i] * v > 0)

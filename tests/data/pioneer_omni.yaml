@@ -18,7 +18,7 @@ payload_rating_kg: {camera_link: 0.5, platform: 12.0}
 footprint_half_extents_m: [0.254, 0.2485]
 acceleration_limits: [5.0, 5.0, 10.0, 10.0, 10.0, 10.0]
 home_arm_angles: [0.0, 0.6155, -1.2310]
-chi_nominal: [13.05, 13.05, 0.56, 2.0, 2.0, 0.5]
+chi_nominal: [0.168, 0.169, 0.103, 0.01, 0.012, 0.002, 0.003, 0.004, 1.05, 1.04, 1.03]
 servo:
   kp_platform: [155.0, 155.0, 10.7]
   ki_platform: [470.0, 470.0, 56.0]
