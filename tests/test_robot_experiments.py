@@ -40,6 +40,7 @@ def test_experiment2_on_husky_ur5e():
     scenario = result.experiment.scenario  # resolved: q0 at the robot's home pose
     assert scenario.robot.name == "husky_ur5e" and len(scenario.q0) == 9
     _check(result, "husky_ur5e", 4.0)
+    assert result.metrics["robot"] == "husky_ur5e"
     assert result.metrics["min_obstacle_clearance_m"] > 0.1
     verdict = judge(result.signals, scenario, FaultCase(name="nominal"), 4.0)
     assert verdict["passed"], verdict

@@ -1,6 +1,8 @@
 """Every shipped robot through the blocks: descriptions, J_g against finite differences,
 the fast path against the reference, θd, and the sizes of the controller's blocks."""
 
+import re
+
 import numpy as np
 import pytest
 from pydrake.math import RotationMatrix
@@ -133,3 +135,43 @@ def test_a_bad_description_names_its_file_and_field(tmp_path):
         load_robot(str(bad))
     with pytest.raises(FileNotFoundError, match="known robots"):
         load_robot("no_such_robot")
+
+
+def test_a_robot_loaded_from_its_file_is_found_by_its_name(tmp_path):
+    """A description given by path (its model a package:// URL) is loaded once and then
+    found by its name, by every block."""
+    text = robot_path("husky_ur5e").read_text().replace("name: husky_ur5e", "name: my_husky")
+    path = tmp_path / "my_husky.yaml"
+    path.write_text(text)
+    robot = load_robot(str(path))
+    assert robot.name == "my_husky" and load_robot("my_husky") is robot
+    np.testing.assert_array_equal(
+        robot_limits("my_husky").velocity, robot_limits("husky_ur5e").velocity
+    )
+    assert RobotKinematics("my_husky").camera_jacobian(robot.home_q()).shape == (6, 8)
+    shadow = tmp_path / "husky_ur5e.yaml"
+    shadow.write_text(robot_path("husky_ur5e").read_text())
+    with pytest.raises(ValueError, match="is the name of a shipped robot"):
+        load_robot(str(shadow))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("camera_frame: camera", "camera_frame: camra", r"camera_frame: .* no frame named 'camra'"),
+        ("[shoulder_pan, shoulder_lift", "[shoulder_pn, shoulder_lift",
+         r"arm_joints: .* no joint named 'shoulder_pn'"),
+        ("platform_body: platform", "platform_body: base", r"platform_body: .* no body named"),
+    ],
+)  # fmt: skip
+def test_a_description_that_does_not_fit_its_model_names_the_field(tmp_path, old, new, message):
+    name = "bad_" + re.sub(r"\W+", "_", new).strip("_")  # one name per case (names are unique)
+    text = robot_path("husky_ur5e").read_text().replace("name: husky_ur5e", f"name: {name}")
+    assert old in text
+    text = text.replace(old, new)
+    if old.startswith("platform_body"):
+        text = text.replace("platform: 54.3", "base: 54.3")
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=rf"{name}\.yaml: {message}"):
+        RobotKinematics(load_robot(str(path)))

@@ -5,6 +5,7 @@ import re
 import numpy as np
 import pytest
 
+from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.scenarios.placement import features_of_target
 from mmvs_drake.scenarios.scenario import (
@@ -12,6 +13,7 @@ from mmvs_drake.scenarios.scenario import (
     load_scenario,
     reference_chi,
     resolve_scenario,
+    scenario_yaml,
 )
 
 PAPER = {
@@ -267,3 +269,24 @@ def test_the_schema_walk_accepts_what_drake_loads(name):
     dumped = scenario_yaml(load_scenario(name, ["camera.config.focal=!FovDegrees {x: 60}"]))
     assert "!FovDegrees" in dumped
     assert schema_problem(Scenario, parse_layer(dumped)) is None
+
+
+def test_another_robot_replaces_only_the_robot_sized_values():
+    """--robot keeps every value of the file that is not robot-sized (e.g. the plant's
+    step), drops the robot-sized ones for another robot, and changes nothing for the
+    file's own robot; an indexed override starts from the robot's own list."""
+    plain = load_scenario("experiment2")
+    own = load_scenario("experiment2", robot="pioneer_cyton")
+    assert scenario_yaml(own) == scenario_yaml(plain)
+    other = load_scenario("experiment2", robot="husky_ur5e")
+    assert other.robot.multibody.plant_config.time_step == 0.002
+    assert other.camera.config.fps == plain.camera.config.fps
+    assert other.kinematic.xi_d == plain.kinematic.xi_d and other.q0 == []
+    assert other.kinematic.theta_d == [] and other.robot.name == "husky_ur5e"
+    indexed = load_scenario("experiment2", ["q0[2]=0.1"], robot="husky_ur5e")
+    home = load_robot("husky_ur5e").home_q()
+    np.testing.assert_allclose(indexed.q0, [*home[:2], 0.1, *home[3:]])
+    # --set robot.name=X is --robot X.
+    assert scenario_yaml(load_scenario("experiment2", ["robot.name=husky_ur5e"])) == (
+        scenario_yaml(other)
+    )

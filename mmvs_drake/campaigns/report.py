@@ -280,7 +280,7 @@ def _spec_md(out: Path, frame: pd.DataFrame) -> list[str]:
     lines.append("")
     options = [
         f"--{k.replace('_s', '')} {spec[k]}"
-        for k in ("plant", "camera", "duration_s")
+        for k in ("robot", "plant", "camera", "duration_s")
         if spec.get(k) is not None
     ]
     lines.append(

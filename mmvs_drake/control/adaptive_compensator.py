@@ -25,8 +25,8 @@ time constant τ_i: a_i = τ_i, b_i = 1), so its row of (16) is
 ``χ = [θ1 … θ6, a_1, b_1, …, a_n, b_n]``, l = 6 + 2n (12 for the paper's robot), and
 H, K_v, L_v have one entry per entry of v.
 
-Every gain is thus sized by the compensated channels (2 or 5): a gain of an
-uncompensated channel would have no effect, and is not asked for.
+Every gain is thus sized by the compensated channels (the platform's 2 or 3, or all
+of v): a gain of an uncompensated channel would have no effect, and is not asked for.
 
 Modes
 -----
@@ -40,8 +40,10 @@ input.
 
 Lyapunov function
 -----------------
-For this model M̄ = diag(θ1, θ2[, a_i]) and H are diagonal, so H M̄ is
-symmetric positive definite, and along (2) with (16)-(17) and (24)::
+For the Martins model M̄ = diag(θ1, θ2[, a_i]) and H are diagonal, so H M̄ is
+symmetric positive definite (the omnidirectional model couples v_y and ω in M̄: H M̄
+is symmetric when h_vy χ7 = h_ω χ8, docs/robots.md), and along (2) with (16)-(17)
+and (24)::
 
     M̄ dṽ/dt = −M̄ L_v tanh(L_v⁻¹ K_v ṽ) − C̄(v) ṽ − Φ χ̃                  (21)
     V̇ = −ṽᵀ H M̄ L_v tanh(L_v⁻¹ K_v ṽ) − ṽᵀ H C̄(v) ṽ − χ̃ᵀ Γ χ̃ − χ̃ᵀ Γ χ  (26)
@@ -302,8 +304,8 @@ def control_regressor(
 
     Parameters
     ----------
-    sigma : σ of eq. (17) for the compensated channels (2 or 5), or all 5
-        channels (only the first 2 are used for ``platform``).
+    sigma : σ of eq. (17) for the compensated channels (the platform's 2 or 3, or all
+        of v), or all of v (only the platform's are used for ``platform``).
     v : measured velocity ``[u, ω, …]`` (≥ 2 entries; only u, ω are used).
     v_c : commanded velocity, same size as ``sigma``.
     adaptation : ``"platform"`` (Φ is 2×6, Martins rows) or ``"full"``
@@ -405,8 +407,8 @@ def ramp_to_zero(v_ref: np.ndarray, deceleration: np.ndarray, T: float) -> np.nd
 
     Parameters
     ----------
-    v_ref : (5) reference held over the last sample (m/s, rad/s).
-    deceleration : (5) the bound of the ramp's slope (m/s², rad/s²), > 0.
+    v_ref : (num_v) reference held over the last sample (m/s, rad/s).
+    deceleration : (num_v) the bound of the ramp's slope (m/s², rad/s²), > 0.
     T : sample period (s).
     """
     step = np.asarray(deceleration, dtype=float) * T
@@ -440,9 +442,9 @@ def lyapunov(
 
     Parameters
     ----------
-    v_tilde : velocity error of the compensated channels (2 or 5).
+    v_tilde : velocity error of the compensated channels (the platform's 2 or 3, or all of v).
     chi_tilde : χ̂ − χ (l).
-    H : diagonal of H (2 or 5).
+    H : diagonal of H (the platform's 2 or 3, or all of v).
     M_bar : M̄ (n×n matrix) or its diagonal (n), e.g. :func:`inertia_matrix`.
     gamma : diagonal of γ (l), i.e. ``1 / gamma_inv``.
     """
@@ -473,9 +475,9 @@ class AdaptiveParams:
         uses 0.5 to 2).
     Gamma : diagonal of the σ-modification Γ (l entries, ≥ 0; 0 disables the
         leakage). Default 1e-3 (the literature uses 1e-4 to 1e-3).
-    H : diagonal of H in (24) (2 or 5 entries, > 0). Default the paper's
+    H : diagonal of H in (24) (one per compensated channel, > 0). Default the paper's
         diag(33.4, 16.7).
-    K_v : diagonal of K_v in (17) (1/s; 2 or 5 entries, > 0). Default 4 1/s:
+    K_v : diagonal of K_v in (17) (1/s; one per compensated channel, > 0). Default 4 1/s:
         with the default 30 Hz hold the sampled error loop of a platform
         channel (plant pole a = θ4/θ1 or θ6/θ2, 1.8–4.9 1/s for the published
         sets) stays far below its deadbeat gain ``a/(exp(a T) − 1)``
@@ -483,7 +485,7 @@ class AdaptiveParams:
         1/s at 100 Hz is as far below it (≈ 96–97 1/s for the multibody
         robot's identified χ, a ≈ 5.6 and 8.1 1/s).
     L_v : diagonal of L_v in (17) (the saturation of the feedback
-        acceleration, m/s² and rad/s²; 2 or 5 entries, > 0). Default
+        acceleration, m/s² and rad/s²; one per compensated channel, > 0). Default
         [1.0 m/s², 2.0 rad/s²].
     rate_hz : control rate (Hz, > 0). Default 30 Hz, the default rate of the
         camera and of the kinematic controller; the scenarios use 100 Hz with
@@ -698,11 +700,11 @@ class CompensatorStep:
     """Result of one sample of the compensator (numpy arrays)."""
 
     chi_hat: np.ndarray  # χ̂_{k+1} (l)
-    v_ref: np.ndarray  # (5), held until the next sample
-    v_tilde: np.ndarray  # ṽ_k = v_c,k − v_k at the sample (5)
-    sigma: np.ndarray  # σ used in Φ (5); 0 on uncompensated channels and in mode "none"
-    v_c_dot: np.ndarray  # backward difference D_k = (v_c,k − v_c,k−1)/T (5)
-    saturated: np.ndarray  # (5) 1.0 where v_ref was clipped to the velocity limits
+    v_ref: np.ndarray  # (num_v), held until the next sample
+    v_tilde: np.ndarray  # ṽ_k = v_c,k − v_k at the sample (num_v)
+    sigma: np.ndarray  # σ used in Φ (num_v); 0 on uncompensated channels and in mode "none"
+    v_c_dot: np.ndarray  # backward difference D_k = (v_c,k − v_c,k−1)/T (num_v)
+    saturated: np.ndarray  # (num_v) 1.0 where v_ref was clipped to the velocity limits
 
 
 def compensator_step(
@@ -724,13 +726,13 @@ def compensator_step(
     ----------
     params : validated parameters (``rate_hz`` gives T = 1/rate_hz).
     chi_hat : χ̂_k (l).
-    v_c, v : commanded and measured velocity (5) at t_k (m/s, rad/s).
+    v_c, v : commanded and measured velocity (num_v) at t_k (m/s, rad/s).
     v_c_prev : v_c,k−1, or None at the first sample (then D_k = 0).
     v_c_dot_prev : D_k−1, or None when not available (first two samples);
         used by ``discretization="midpoint"`` only.
-    v_c_dot : when given, the known derivative of v_c (5) used instead of the
+    v_c_dot : when given, the known derivative of v_c (num_v) used instead of the
         backward difference (the reference filter's).
-    velocity_limits : (5) bounds of |v_ref| (m/s, rad/s), e.g.
+    velocity_limits : (num_v) bounds of |v_ref| (m/s, rad/s), e.g.
         ``robot_limits().velocity``; None: no saturation (the bare law). A
         compensated channel whose ``Φ χ̂_{k+1}`` exceeds its bound keeps its
         parameters at χ̂_k (see "Safety" in the module docstring).
@@ -829,7 +831,7 @@ def reference_box(
 def _saturate(
     v_ref: np.ndarray, box: tuple[np.ndarray, np.ndarray] | None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """v_ref clipped to the box ``(lo, hi)`` (a copy) and the flags (5) of the clipped
+    """v_ref clipped to the box ``(lo, hi)`` (a copy) and the flags (num_v) of the clipped
     channels; ``box`` None: unchanged."""
     v_ref = np.array(v_ref, dtype=float)
     if box is None:
@@ -848,7 +850,7 @@ class FilteredPlatformLaw:
     adaptive : χ̂ is updated (mode ``adaptive``), else held (``fixed``).
     H, K_v, L_v : (2) gains of the platform channels; gamma_inv, Gamma, chi_min,
         chi_max : (6) of θ1 … θ6.
-    limits : (5) velocity limits; step : (5) acceleration limits × T, or None.
+    limits : (num_v) velocity limits; step : (num_v) acceleration limits × T, or None.
     """
 
     T: float
@@ -934,10 +936,10 @@ def filtered_platform_step(
 
     Parameters
     ----------
-    chi_hat : χ̂_k (6). v_c, v : command and measured velocity (5) at t_k.
-    v_f : the filter's state after the last sample (5), or v after a hold.
-    v_c_prev : v_c,k−1 (5), or None when the filter does not move (first sample,
-        restart after a hold). v_ref_prev : the last v_ref (5).
+    chi_hat : χ̂_k (6). v_c, v : command and measured velocity (num_v) at t_k.
+    v_f : the filter's state after the last sample (num_v), or v after a hold.
+    v_c_prev : v_c,k−1 (num_v), or None when the filter does not move (first sample,
+        restart after a hold). v_ref_prev : the last v_ref (num_v).
 
     Returns
     -------
@@ -992,13 +994,13 @@ class AdaptiveCompensator(LeafSystem):
     controller's safe stop, its ``stopped`` output): χ̂ and the reference
     filter freeze and v_ref ramps to 0 (see "Safety" in the module
     docstring). May be left unconnected (read as 0).
-    output ``v_ref`` (5): servo references, held between samples, within
+    output ``v_ref`` (num_v): servo references, held between samples, within
     ``±velocity_limits`` and changing by at most ``acceleration_limits``·T per sample.
     output ``chi_hat`` (l): current estimate χ̂.
-    output ``v_tilde`` (5): ṽ = v_c − v at the last sample.
-    output ``sigma`` (5): σ of eq. (17) at the last sample (0 on uncompensated
+    output ``v_tilde`` (num_v): ṽ = v_c − v at the last sample.
+    output ``sigma`` (num_v): σ of eq. (17) at the last sample (0 on uncompensated
     channels, in mode ``none`` and while held).
-    output ``saturated`` (5): 1.0 on the channels clipped at the last sample.
+    output ``saturated`` (num_v): 1.0 on the channels clipped at the last sample.
 
     All outputs are discrete state (no direct feedthrough). Before the first
     sample (t = 0 in a Simulator) ``v_ref`` is 0 and ``chi_hat`` is χ̂(0).
@@ -1075,7 +1077,7 @@ class AdaptiveCompensator(LeafSystem):
 
     @property
     def velocity_limits(self) -> np.ndarray:
-        """(5) bounds of |v_ref| (m/s, rad/s)."""
+        """(num_v) bounds of |v_ref| (m/s, rad/s)."""
         return self._limits.copy()
 
     @property

@@ -6,7 +6,7 @@ The control law of the paper (§3.1) is::
     J#  = W⁻¹ Jᵀ (J W⁻¹ Jᵀ)⁻¹
     v0  = [−u_obs, ω_obs, k_v1 (θ1d − θ1), k_v2 (θ2d − θ2), k_v3 (θ3d − θ3)]
 
-with ``J = J_I · blkdiag(ᶜR_w, ᶜR_w) · J_g`` (3×5, the rows of u1, v1, v2) and
+with ``J = J_I · blkdiag(ᶜR_w, ᶜR_w) · J_g`` (3×num_v, the rows of u1, v1, v2) and
 the image-motion model of eq. (7), ``ξ̇ = J v − J_o ʷṗ``. With perfect velocity
 tracking (v = v_c) it gives the closed loop (13)::
 
@@ -228,7 +228,7 @@ def kinematic_control_law(
 
     Parameters
     ----------
-    J : (m, 5) visual Jacobian (ξ̇_n per v = [u, ω, θ̇1, θ̇2, θ̇3]).
+    J : (m, num_v) visual Jacobian (ξ̇_n per entry of v, e.g. [u, ω, θ̇1, θ̇2, θ̇3]).
     J_o : (m, 3k) target Jacobian with the sign of eq. (7): ξ̇_n = J v − J_o ʷṗ.
     p_dot_hat_W : (3k,) estimated velocities of the k markers in W (m/s).
     xi_tilde_n : (m,) normalized feature error ξ̃/f = (ξd − ξ)/f.
@@ -318,7 +318,7 @@ def normalized_visual_jacobians(
     J_g: np.ndarray,
     f_px: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The normalized ``J_n = J/f`` (3×5) and ``J_o,n = J_o/f`` (3×3) of eq. (7).
+    """The normalized ``J_n = J/f`` (3×num_v) and ``J_o,n = J_o/f`` (3×3) of eq. (7).
 
     ``J = select(J_I · blkdiag(R_CW, R_CW) · J_g)`` and
     ``J_o = select(stacked J_o(ᶜp_i, R_CW))`` with the rows of ξ = [u1, v1, v2]
@@ -404,16 +404,16 @@ class KinematicControllerParams:
 
     Attributes
     ----------
-    W : diagonal (5) of the weight of the minimum-norm solution, for
-        ``[u, ω, θ̇1, θ̇2, θ̇3]``. Default identity: the plain minimal-norm
-        solution that §3.1 describes. A heavier platform weight would make
-        the primary task lean on the arm, but the arm must also stay near θd
-        (the manipulability objective) and has limited reach, while tracking
-        a target that drives away can only be done by the platform; so no
-        channel is preferred by default.
+    W : diagonal (num_v) of the weight of the minimum-norm solution, for
+        ``[u, ω, θ̇1 … θ̇n]``. Default (empty): the robot's (identity for the
+        shipped robots): the plain minimal-norm solution that §3.1 describes.
+        A heavier platform weight would make the primary task lean on the arm,
+        but the arm must also stay near θd (the manipulability objective) and
+        has limited reach, while tracking a target that drives away can only be
+        done by the platform; so no channel is preferred by default.
     K : diagonal (3) of the feature gain (1/s), on normalized coordinates ξ/f.
     L_K : diagonal (3) of its saturation (1/s on ξ/f, i.e. f·L_K px/s).
-    D, L_D : diagonals (5) of the secondary-objective gain and saturation
+    D, L_D : diagonals (num_v) of the secondary-objective gain and saturation
         (the paper's values).
     theta_d : (3) arm angles of maximum manipulability (rad); default the
         paper's; scenarios set the ones of our arm
@@ -669,7 +669,7 @@ def compute_kinematic_command(
     the image diagnostics (ξ, ξ̃, w, condition number) are then NaN (no
     measurement). Safe stop otherwise, or if q, ʷṗ̂ (or ``obstacle_v`` when
     used) are not finite: ``v_c = 0`` and NaN diagnostics. The arm's
-    manipulability only needs q. ``velocity_limits`` (5): the bound of
+    manipulability only needs q. ``velocity_limits`` (num_v): the bound of
     :func:`bound_velocity` (None: unbounded). ``fast``: the gains of ``params``
     as arrays (:class:`LawArrays`) to take the fast path (module docstring), which
     ``kinematics`` then serves through ``camera_kinematics(q)``.
@@ -900,7 +900,7 @@ class KinematicController(LeafSystem):
 
     Input ports
     -----------
-    q : (6) ``[x, y, ψ, θ1, θ2, θ3]`` (m, m, rad, rad…).
+    q : (num_q) ``[x, y, ψ, θ1 … θn]`` (m, m, rad, rad…).
     features_px : (4) ``[u1, v1, u2, v2]`` (px from the principal point).
     valid : (num_valid) 1.0/0.0 per marker (num_valid = 2), or one flag for
         both (num_valid = 1).

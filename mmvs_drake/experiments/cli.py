@@ -101,7 +101,8 @@ def cmd_run(args) -> int:
     out = check_out_dir(_default_out(args))
     _warn_if_target_out_of_view(scenario)
     print(
-        f"mmvs run {scenario.name}: plant={scenario.robot.plant} camera={scenario.camera_type} "
+        f"mmvs run {scenario.name}: robot={scenario.robot.name} plant={scenario.robot.plant} "
+        f"camera={scenario.camera_type} "
         f"controller={scenario.kinematic.law}+{scenario.adaptive.mode} "
         f"duration={scenario.duration_s} s "
         f"seed={scenario.seed}"
@@ -235,6 +236,12 @@ def scenario_args(p, with_options: bool = True) -> None:
     """The scenario argument, ``--set``, and (``with_options``) the run options."""
     p.add_argument("scenario", help="scenario name (e.g. experiment1) or YAML path")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field")
+    p.add_argument(
+        "--robot",
+        metavar="NAME",
+        help="run on this robot (a name from mmvs list, or a description file NAME.yaml): "
+        "the scenario's robot-sized values for another robot are replaced by its own",
+    )
     if with_options:
         p.add_argument(
             "--plant", choices=("multibody", "reduced"), help="robot plant (robot.plant)"
@@ -244,12 +251,6 @@ def scenario_args(p, with_options: bool = True) -> None:
         )
         p.add_argument("--duration", type=float, metavar="S", help="simulated time (s)")
         p.add_argument("--seed", type=int, metavar="N", help="seed of the run and the camera")
-        p.add_argument(
-            "--robot",
-            metavar="NAME",
-            help="run on this robot (models/robots/NAME.yaml; mmvs list names them): the "
-            "scenario's robot-sized values for another robot are replaced by its own",
-        )
 
 
 def make_parser() -> argparse.ArgumentParser:

@@ -189,8 +189,12 @@ def chi_hat_figure(s: Mapping[str, np.ndarray]) -> Figure:
     """Fig. 15: the parameter estimate χ̂ over time (and the true χ when known)."""
     fig, ax = plt.subplots(figsize=(7, 3.8))
     chi = s["chi_hat"]
+    # More than the default cycle's 10 colours (an omnidirectional χ has 11): tab20's.
+    colors = plt.cm.tab20(np.linspace(0, 1, 20))[: chi.shape[1]] if chi.shape[1] > 10 else None
     for i in range(chi.shape[1]):
-        (line,) = ax.plot(s["t"], chi[:, i], label=f"$\\hat\\chi_{{{i + 1}}}$")
+        style = {"color": colors[i]} if colors is not None else {}
+        label = f"$\\hat\\chi_{{{i + 1}}}$"
+        (line,) = ax.plot(s["t"], chi[:, i], label=label, **style)
         if "chi_true" in s and i < len(s["chi_true"]):
             ax.axhline(s["chi_true"][i], color=line.get_color(), ls=":", lw=0.8)
     ax.set_xlabel("t (s)")

@@ -213,6 +213,7 @@ def run_scenario(
             "wall_time_s": float(wall),
             "realtime_factor": float(duration / max(wall, 1e-9)),
             "scenario": s.name,
+            "robot": s.robot.name,
             "plant": s.robot.plant,
             "camera": s.camera_type,
             "controller": s.adaptive.mode,

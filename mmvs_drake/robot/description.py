@@ -212,7 +212,8 @@ class RobotDescription:
             m >= 0 for m in self.payload_rating_kg.values()
         ):
             raise ValueError(
-                f"{prefix}: payload_rating_kg must give a mass >= 0 for each of {bodies}, "
+                f"{prefix}: payload_rating_kg must give a mass >= 0 (kg) for the camera_body "
+                f"{self.camera_body!r} and the platform_body {self.platform_body!r}, "
                 f"got {self.payload_rating_kg!r}"
             )
         require_positive_diagonal(
@@ -266,14 +267,16 @@ class Robot:
     Attributes
     ----------
     description : the validated :class:`RobotDescription`.
+    path : the description's file.
     name, kind : the robot's name and ``platform_kind``.
     num_arm_joints : n.
     num_platform_v : 2 (differential) or 3 (omnidirectional).
     num_q, num_v : sizes of q (3 + n) and of v, v_c, v_ref (num_platform_v + n).
     """
 
-    def __init__(self, description: RobotDescription):
+    def __init__(self, description: RobotDescription, path: str = ""):
         self.description = description
+        self.path = path or f"models/robots/{description.name}.yaml"
         self.name = description.name
         self.kind = description.platform_kind
         self.num_arm_joints = description.num_arm_joints
@@ -353,28 +356,66 @@ def available_robots() -> list[str]:
     return sorted(p.stem for p in ROBOTS_DIR.glob("*.yaml"))
 
 
-@functools.cache
+#: The robots loaded so far, by name: a robot loaded from a description path is then
+#: found by its name (``robot.name`` of a scenario, ``robot_limits``) in this process.
+_LOADED: dict[str, Robot] = {}
+
+
 def load_robot(name: str = DEFAULT_ROBOT) -> Robot:
-    """The robot ``name`` (cached: its file is read once).
+    """The robot ``name``: a shipped robot's name, the name of one loaded before, or the
+    path of a description file (``my_robot.yaml``, whose ``name`` must be its stem; its
+    ``model`` a ``package://mmvs_drake_models/`` URL, see docs/robots.md). Read once.
 
     Raises
     ------
     FileNotFoundError
         Unknown robot (the message lists the known ones).
     ValueError
-        A bad field, named with the file.
+        A bad field, named with the file; a description path whose robot has the name
+        of another robot already loaded or shipped.
     """
+    if name in _LOADED:
+        return _LOADED[name]
     path = robot_path(name)
+    robot = _load_description(str(path.resolve()))
+    known = _LOADED.get(robot.name)
+    if known is not None and known is not robot:
+        raise ValueError(
+            f"{path}: a robot named {robot.name!r} is already loaded from another file; "
+            "give this one another name (and file stem)"
+        )
+    _LOADED[robot.name] = _LOADED[name] = robot
+    return robot
+
+
+@functools.cache
+def _load_description(path: str) -> Robot:
     try:
-        description = yaml_load_typed(schema=RobotDescription, filename=str(path))
+        description = yaml_load_typed(schema=RobotDescription, filename=path)
     except (RuntimeError, ValueError, TypeError) as err:
         raise ValueError(f"{path}: {' '.join(str(err).split())}") from None
-    if description.name != path.stem:
+    stem = Path(path).stem
+    if description.name != stem:
         raise ValueError(
-            f"{path}: name must be the file's stem {path.stem!r}, got {description.name!r}"
+            f"{path}: name must be the file's stem {stem!r}, got {description.name!r}"
         )
-    description.validate(str(path))
-    return Robot(description)
+    shipped = ROBOTS_DIR / f"{stem}.yaml"
+    if shipped.is_file() and shipped.resolve() != Path(path):
+        raise ValueError(
+            f"{path}: {stem!r} is the name of a shipped robot ({shipped}); give yours another"
+        )
+    try:
+        description.validate(path)
+    except ValueError as err:
+        n, p = description.num_arm_joints, description.num_platform_v
+        hint = (
+            f" (v has {p + n} entries: {p} platform velocities for a {description.platform_kind}"
+            f" platform and {n} arm_joints)"
+            if "must have" in str(err)
+            else ""
+        )
+        raise ValueError(f"{err}{hint}") from None
+    return Robot(description, path)
 
 
 def as_robot(robot: "Robot | str | None") -> Robot:

@@ -168,9 +168,27 @@ def add_mobile_manipulator(plant: MultibodyPlant, robot=None) -> ModelInstanceIn
     url = robot.description.model
     resolve_url(url)  # FileNotFoundError naming the URL and path, before the parser.
     (instance,) = make_parser(plant).AddModels(url=url)
+    _check_robot_names(plant, instance, robot)
     _add_planar_base(plant, instance, robot.description.platform_body, "platform_planar")
     _check_robot_coordinates(plant, instance, robot)
     return instance
+
+
+def _check_robot_names(plant: MultibodyPlant, instance, robot) -> None:
+    """The bodies, frame and joints the description names must be in its model."""
+    d = robot.description
+    checks = [
+        ("platform_body", d.platform_body, plant.HasBodyNamed),
+        ("camera_body", d.camera_body, plant.HasBodyNamed),
+        ("camera_frame", d.camera_frame, plant.HasFrameNamed),
+        *(("arm_joints", joint, plant.HasJointNamed) for joint in d.arm_joints),
+    ]
+    for field_name, name, has in checks:
+        if not has(name, instance):
+            raise ValueError(
+                f"{robot.path}: {field_name}: the model {d.model} has no "
+                f"{field_name.split('_')[-1].rstrip('s')} named {name!r}"
+            )
 
 
 def _check_robot_coordinates(plant: MultibodyPlant, instance, robot) -> None:

@@ -62,9 +62,11 @@ def solve_target_placement(
     sol = least_squares(residual, x0, bounds=([-50, -50, 0.05], [50, 50, 3.0]), x_scale=0.1)
     error = np.max(np.abs(residual(sol.x)))
     if not np.isfinite(error) or error > tolerance_px:
+        shown = lambda v: "[" + ", ".join(f"{float(x):g}" for x in v) + "]"  # noqa: E731
         raise ValueError(
-            f"xi0_px {list(xi0)}: no target placement reproduces it within {tolerance_px} px "
-            f"from q0 {list(q0)} (best {error:.2f} px)"
+            f"xi0_px {shown(xi0)}: no target placement reproduces it within {tolerance_px} px "
+            f"from q0 {shown(q0)} (best {error:.2f} px): give a q0 whose camera can see such "
+            "an image (--set q0=[...], docs/robots.md#scenarios-and-robots), or another xi0_px"
         )
     pose = [float(sol.x[0]), float(sol.x[1]), float(target.initial_pose[2])]
     return dataclasses.replace(target, initial_pose=pose, mast_height_m=float(sol.x[2]))

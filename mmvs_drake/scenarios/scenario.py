@@ -285,6 +285,8 @@ def _indexed_list_yaml(text: str, key: str, index: int, raw: str, current: Scena
             f"--set {text}: {key} is not a list (it is {type(node).__name__}); "
             "only a list takes an index"
         )
+    if not len(node) and key in ROBOT_SIZED_KEYS:
+        node = _robot_value(current, key)  # the robot's own, which the scenario left out
     if index >= len(node):
         raise ValueError(
             f"--set {text}: index {index} is out of range: {key} has {len(node)} entries"
@@ -292,6 +294,21 @@ def _indexed_list_yaml(text: str, key: str, index: int, raw: str, current: Scena
     values = list(node)
     values[index] = yaml.safe_load(raw) if raw else None
     return yaml.safe_dump(values, default_flow_style=True, width=10**6).strip()
+
+
+def _robot_value(current: Scenario, key: str) -> list:
+    """The value the robot gives a robot-sized list the scenario leaves empty (as
+    :func:`resolve_scenario` fills it): q0 at the home pose, the controller's gains and θd,
+    the compensator's; [] where the robot gives none."""
+    robot = load_robot(current.robot.name)
+    if key == "q0":
+        return [float(x) for x in robot.home_q()]
+    head, _, name = key.partition(".")
+    if head == "kinematic":
+        return list(getattr(current.kinematic.for_robot(robot), name))
+    if head == "adaptive":
+        return list(getattr(current.adaptive.for_robot(robot), name))
+    return []
 
 
 def override_yaml(text: str, current: Scenario | None = None) -> str:
@@ -387,6 +404,11 @@ def _file_robot(text: str) -> str | None:
     return name if isinstance(name, str) else None
 
 
+def _robot_layer(robot: str) -> str:
+    """The layer that names the robot: ``robot: {name: …}`` (a name or a description path)."""
+    return yaml.safe_dump({"robot": {"name": robot}})
+
+
 def _without_robot_sized(text: str) -> str:
     """The layer ``text`` without the :data:`ROBOT_SIZED_KEYS` (as YAML)."""
     data = parse_layer(text)
@@ -421,7 +443,8 @@ def load_scenario(
     robot : run the scenario on this robot (``mmvs run --robot NAME``). A file that
         names another robot (or none, meaning :data:`DEFAULT_ROBOT`) has its
         :data:`ROBOT_SIZED_KEYS` dropped: they are for its robot, and this robot's
-        own values are used. Overrides are applied as given.
+        own values are used. Overrides are applied as given; an override
+        ``robot.name=NAME`` is the same as ``robot=NAME``.
 
     Raises
     ------
@@ -432,6 +455,12 @@ def load_scenario(
         the file or ``--set`` text that gave it.
     """
     names = [name_or_path] if isinstance(name_or_path, str) else list(name_or_path)
+    overrides = list(overrides)
+    for text in list(overrides):  # --set robot.name=X is --robot X
+        key, _, value = text.partition("=")
+        if key.strip() == "robot.name" and value.strip():
+            robot = str(yaml.safe_load(value))
+            overrides.remove(text)
     if robot is not None:
         load_robot(robot)  # an unknown robot is named before any file is read
     scenario = Scenario()
@@ -441,13 +470,13 @@ def load_scenario(
         source = str(path)
         if robot is not None:
             _check_layer(source, text)
-            if (_file_robot(text) or DEFAULT_ROBOT) != robot:
+            if (_file_robot(text) or DEFAULT_ROBOT) != load_robot(robot).name:
                 text = _without_robot_sized(text)
-            scenario = _load_layer(source, text + f"\nrobot:\n  name: {robot}\n", scenario)
-        else:
-            scenario = _load_layer(source, text, scenario)
+        scenario = _load_layer(source, text, scenario)
+        if robot is not None:  # one more layer naming only the robot (the file's rest kept)
+            scenario = _load_layer(f"--robot {robot}", _robot_layer(robot), scenario)
     if robot is not None and not names:
-        scenario = _load_layer("--robot", f"robot:\n  name: {robot}\n", scenario)
+        scenario = _load_layer(f"--robot {robot}", _robot_layer(robot), scenario)
     for text in overrides:
         scenario = _load_layer(f"--set {text}", override_yaml(text, scenario), scenario)
     return scenario

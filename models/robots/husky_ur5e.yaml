@@ -25,7 +25,7 @@ platform_velocity_limits: [1.0, 1.8]
 # acceleration limit asks at the largest yaw inertia (12.1 kg·m² × 6 + scrub
 # 2.71 × 1.8 + 5.42 = 83 N·m, arm stretched sideways).
 platform_effort_limits: [300.0, 85.0]
-# As the Pioneer's (models/mobile_manipulator.yaml): the motors' torque-speed
+# As the Pioneer's (models/robots/pioneer_cyton.yaml): the motors' torque-speed
 # envelope reaches 0 at 1.05 × each channel's velocity limit.
 no_load_speed_ratio: 1.05
 # Payload ratings (kg). camera_link: the UR5e datasheet's 5 kg payload less the
@@ -37,13 +37,13 @@ no_load_speed_ratio: 1.05
 payload_rating_kg:
   camera_link: 4.9
   platform: 54.3
+# Half-length and half-width (m) of the footprint: the Husky's 990 × 670 mm.
+footprint_half_extents_m: [0.495, 0.335]
 # Rates of change of the velocity references (m/s², rad/s²: u, ω, six joint rates).
 # u, ω: Clearpath's husky_control limits (3.0 m/s², 6.0 rad/s²). Joints, our choice
 # (UR does not publish acceleration limits): 10 rad/s² as the Pioneer's arm; at the
 # worst pose (stretched) every joint's stall torque covers its gravity load plus
 # M_ii × 10 rad/s² unloaded (shoulder_lift: 61 + 45 = 107 of 150 N·m).
-# Half-length and half-width (m) of the footprint: the Husky's 990 × 670 mm.
-footprint_half_extents_m: [0.495, 0.335]
 acceleration_limits: [3.0, 6.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
 # Home pose (rad; [0, -75, 90, -15, 90, 0] deg, our choice): upper arm 75° above the
 # horizontal, elbow at 90° (the elbow's best-conditioned angle, sin = 1), wrist_1 =
@@ -54,7 +54,8 @@ acceleration_limits: [3.0, 6.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
 # centre line.
 home_arm_angles: [0.0, -1.3089969389957472, 1.5707963267948966, -0.2617993877991494,
                   1.5707963267948966, 0.0]
-# Identified later (mmvs identify --robot husky_ur5e); not yet written.
+# Identified on the multibody robot by mmvs identify --robot husky_ur5e (u 89.2 %,
+# ω 93.7 % validation fit).
 chi_file: package://mmvs_drake_models/husky_ur5e_chi.yaml
 # PI velocity servos, the ServoParams design rule: double pole at s = −a,
 # kp = 2·a·m − b, ki = a²·m, β = 0.5, with m the mass-matrix diagonal at the home
@@ -107,8 +108,8 @@ defaults:
     L_D: [1.0, 0.74, 0.314, 0.314, 0.314, 0.314, 0.314, 0.314]
     k_v: [1.6, 1.6, 1.6, 1.6, 1.6, 1.6]
   adaptive:
-    # Started from the Pioneer's (experiment2.yaml), to be retuned once χ is
-    # identified: H the paper's; K_v = 10 /s stays far below the 100 Hz deadbeat
+    # The Pioneer's (experiment2.yaml), kept with the identified χ (Experiment II:
+    # 1.6 px): H the paper's; K_v = 10 /s stays far below the 100 Hz deadbeat
     # gain a/(exp(a·T) − 1) ≈ 98 /s for the servo poles a = 4, 6 /s; L_v the
     # Pioneer's fraction (0.2) of the acceleration limits [3, 6]; γ⁻¹ and Γ the
     # Pioneer's.
