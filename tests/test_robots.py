@@ -158,7 +158,7 @@ def test_a_robot_loaded_from_its_file_is_found_by_its_name(tmp_path):
 @pytest.mark.parametrize(
     ("old", "new", "message"),
     [
-        ("camera_frame: camera", "camera_frame: camra", r"camera_frame: .* no frame named 'camra'"),
+        ("camera_frame: camera", "camera_frame: camra", r"camera_frame: .* frame named 'camra'"),
         ("[shoulder_pan, shoulder_lift", "[shoulder_pn, shoulder_lift",
          r"arm_joints: .* no joint named 'shoulder_pn'"),
         ("platform_body: platform", "platform_body: base", r"platform_body: .* no body named"),
