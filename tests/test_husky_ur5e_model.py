@@ -30,7 +30,7 @@ SCHEMA_KEYS = {
     "camera_frame", "camera_body", "platform_velocity_limits", "platform_effort_limits",
     "no_load_speed_ratio", "payload_rating_kg", "acceleration_limits", "home_arm_angles",
     "chi_file", "servo", "tires", "joint_reflected_inertia_kgm2", "joint_time_constants_s",
-    "defaults", "footprint_half_extents_m",
+    "defaults", "footprint_half_extents_m", "laser",
 }  # fmt: skip
 JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 

@@ -26,7 +26,7 @@ from mmvs_drake.control.obstacle_avoidance import (
 )
 from mmvs_drake.robot.models import add_mobile_manipulator, add_obstacle, add_target
 
-PARAMS = ObstacleAvoidanceParams()
+PARAMS = ObstacleAvoidanceParams().for_robot("pioneer_cyton")  # the paper robot's laser
 RADIUS, HEIGHT = 0.2, 0.5
 
 

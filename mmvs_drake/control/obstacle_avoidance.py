@@ -56,8 +56,10 @@ deterministic, independent of the integrator.
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time and fails on string annotations.
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 import scipy.linalg
@@ -224,9 +226,9 @@ class ObstacleAvoidanceParams:
     I, B, K : virtual inertia, damping and stiffness of Z = I s² + B s + K.
     rate_hz : sample rate of the laser and of the discrete filter (Hz).
     offset_s : time of their first periodic update (s), 0 <= offset_s < 1/rate_hz.
-    laser_offset_x_m, laser_height_m : laser origin in the platform frame
-        P, forward of the reference point and above the floor (m); default the
-        laser of models/mobile_manipulator.sdf.
+    laser_offset_x_m, laser_height_m : laser origin in the platform frame P, forward
+        of the reference point and above the floor (m); None (default): the robot's,
+        its description's ``laser`` (:meth:`for_robot`).
     fov_rad : field of view centred forward (rad), ≤ π.
     max_range_m : maximum range (m); the reading when nothing is seen.
     obstacle_prefix : geometries whose model instance (scoped name) starts
@@ -243,8 +245,8 @@ class ObstacleAvoidanceParams:
     K: float = 1.0
     rate_hz: float = 30.0
     offset_s: float = 0.0
-    laser_offset_x_m: float = 0.20
-    laser_height_m: float = 0.30
+    laser_offset_x_m: Optional[float] = None
+    laser_height_m: Optional[float] = None
     fov_rad: float = float(np.pi)
     max_range_m: float = 8.0
     obstacle_prefix: str = "obstacle"
@@ -252,6 +254,20 @@ class ObstacleAvoidanceParams:
 
     def __post_init__(self) -> None:
         self.validate()
+
+    def for_robot(self, robot: Robot | str | None = None) -> "ObstacleAvoidanceParams":
+        """A copy with the laser's pose the robot's (its description's ``laser``) where
+        these parameters leave it out (None); itself when both are given."""
+        if self.laser_offset_x_m is not None and self.laser_height_m is not None:
+            return self
+        laser = as_robot(robot).description.laser
+        return dataclasses.replace(
+            self,
+            laser_offset_x_m=(
+                laser.offset_x_m if self.laser_offset_x_m is None else self.laser_offset_x_m
+            ),
+            laser_height_m=laser.height_m if self.laser_height_m is None else self.laser_height_m,
+        )
 
     def validate(self, prefix: str = "obstacle") -> None:
         """Raise ``ValueError`` naming the field (``"<prefix>.d_o_m …"``) on bad values."""
@@ -263,11 +279,12 @@ class ObstacleAvoidanceParams:
         require_positive(f"{prefix}.K", self.K)
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
         require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
-        if not np.isfinite(self.laser_offset_x_m):
+        if self.laser_offset_x_m is not None and not np.isfinite(self.laser_offset_x_m):
             raise ValueError(
                 f"{prefix}.laser_offset_x_m must be finite, got {self.laser_offset_x_m!r}"
             )
-        require_nonnegative(f"{prefix}.laser_height_m", self.laser_height_m)
+        if self.laser_height_m is not None:
+            require_nonnegative(f"{prefix}.laser_height_m", self.laser_height_m)
         require_positive(f"{prefix}.fov_rad", self.fov_rad)
         if self.fov_rad > np.pi + 1e-12:
             raise ValueError(f"{prefix}.fov_rad must be <= π, got {self.fov_rad!r}")
@@ -303,11 +320,14 @@ def cylinder_range_reading(
     q: np.ndarray,
     params: ObstacleAvoidanceParams,
     cylinders: Sequence[tuple[Sequence[float], float, float]],
+    robot: Robot | str | None = None,
 ) -> tuple[float, float]:
-    """(d, α) the laser reads from q for vertical cylinders ``(center_xy, radius, height)``.
+    """(d, α) the laser reads from q for vertical cylinders ``(center_xy, radius, height)``;
+    the laser where ``params`` put it, else where ``robot``'s description does.
 
     The plain-geometry counterpart of :class:`RangeSensor` (no SceneGraph).
     """
+    params = params.for_robot(robot)
     p_WL, psi = laser_origin(q, params.laser_offset_x_m, params.laser_height_m)
     points = [nearest_point_on_cylinder(p_WL, c, r, h) for c, r, h in cylinders]
     return nearest_reading(p_WL, psi, points, params.fov_rad, params.max_range_m)
@@ -358,6 +378,7 @@ class RangeSensor(LeafSystem):
         robot: Robot | str | None = None,
     ):
         super().__init__()
+        params = params.for_robot(robot)
         params.validate()
         self._params = params
         self._seed = int(seed)

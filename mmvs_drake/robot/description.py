@@ -119,6 +119,15 @@ class OmniResistance:
 
 
 @dataclass
+class LaserDescription:
+    """The range sensor (laser) of the obstacle avoidance: its origin in the platform
+    frame P, ``offset_x_m`` forward of P's origin and ``height_m`` above the floor (m)."""
+
+    offset_x_m: float = 0.0
+    height_m: float = 0.0
+
+
+@dataclass
 class RobotDescription:
     """One robot, as ``models/robots/<name>.yaml`` gives it (``docs/robots.md``).
 
@@ -138,6 +147,7 @@ class RobotDescription:
     payload_rating_kg : rated payload (kg) of ``camera_body`` and ``platform_body``.
     footprint_half_extents_m : half-length and half-width (m) of the platform's
         footprint rectangle about P (the obstacle clearance metric, the plots).
+    laser : the range sensor's origin in P (:class:`LaserDescription`).
     acceleration_limits : bounds of the velocity references' rates, one per entry of v.
     home_arm_angles : the arm's angles (rad) of q0 when a scenario gives no q0 for it.
     chi_file : ``package://`` URL of the identified Martins χ (differential drive).
@@ -161,6 +171,7 @@ class RobotDescription:
     no_load_speed_ratio: float = 1.05
     payload_rating_kg: dict[str, float] = field(default_factory=dict)
     footprint_half_extents_m: list[float] = field(default_factory=list)
+    laser: LaserDescription = field(default_factory=LaserDescription)
     acceleration_limits: list[float] = field(default_factory=list)
     home_arm_angles: list[float] = field(default_factory=list)
     chi_file: str = ""
@@ -220,6 +231,11 @@ class RobotDescription:
             f"{prefix}: footprint_half_extents_m", self.footprint_half_extents_m, 2
         )
         require_size(f"{prefix}: home_arm_angles", self.home_arm_angles, self.num_arm_joints)
+        if not (np.isfinite(self.laser.offset_x_m) and self.laser.height_m > 0):
+            raise ValueError(
+                f"{prefix}: laser must give a finite offset_x_m and a height_m > 0 (m), "
+                f"got {self.laser}"
+            )
 
     def _validate_drive(self, prefix: str) -> None:
         n, p = self.num_arm_joints, self.num_platform_v

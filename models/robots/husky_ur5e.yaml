@@ -39,6 +39,10 @@ payload_rating_kg:
   platform: 54.3
 # Half-length and half-width (m) of the footprint: the Husky's 990 × 670 mm.
 footprint_half_extents_m: [0.495, 0.335]
+# The laser of the obstacle avoidance: at the front bumper (a Husky's usual lidar
+# mount, our choice), 0.45 m ahead of P's origin (the front is at 0.495 m), 0.30 m above
+# the floor (below the 0.39 m top, above the 0.13 m clearance).
+laser: {offset_x_m: 0.45, height_m: 0.30}
 # Rates of change of the velocity references (m/s², rad/s²: u, ω, six joint rates).
 # u, ω: Clearpath's husky_control limits (3.0 m/s², 6.0 rad/s²). Joints, our choice
 # (UR does not publish acceleration limits): 10 rad/s² as the Pioneer's arm; at the

@@ -23,6 +23,10 @@ no_load_speed_ratio: 1.05            # as pioneer_cyton (the motors' torque-spee
 payload_rating_kg: {camera_link: 0.5, platform: 20.0}
 # Half-length and half-width (m) of the footprint: the youBot-class 0.58 × 0.38 m base.
 footprint_half_extents_m: [0.29, 0.19]
+# The laser of the obstacle avoidance: at the front (the youBot's usual Hokuyo mount,
+# our choice), 0.26 m ahead of P's origin (the front is at 0.29 m), 0.12 m above the
+# floor, on top of the 0.14 m chassis' front.
+laser: {offset_x_m: 0.26, height_m: 0.12}
 # u̇, v̇_y (m/s²): below the stall acceleration less the resistance,
 # (80 − 6 − 4·0.8)/21.75 = 3.3 m/s² (v_y, the harder channel), so a reference ramping at the
 # limit can be followed: 3.0. ω̇, θ̈ (rad/s²): as pioneer_cyton, 10 (τ/I_P = 30/0.866 = 35).

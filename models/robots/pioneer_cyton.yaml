@@ -32,6 +32,9 @@ payload_rating_kg:
   platform: 12.0
 # Half-length and half-width (m) of the footprint: the Pioneer 3AT's 0.508 × 0.497 m.
 footprint_half_extents_m: [0.254, 0.2485]
+# The laser of the obstacle avoidance (mobile_manipulator.sdf's `laser` visual): 0.20 m
+# ahead of P's origin, 0.30 m above the floor.
+laser: {offset_x_m: 0.20, height_m: 0.30}
 # Largest rates of change of the velocity references (m/s², rad/s²: u, ω, θ̇1..3) the
 # robot accepts, as a Pioneer's controller ramps its setpoints: 3 m/s² is about 0.3 g,
 # within the tires' traction; the yaw and joint rates' bounds keep the platform's and

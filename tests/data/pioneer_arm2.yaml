@@ -15,6 +15,7 @@ platform_effort_limits: [60.0, 15.0]
 no_load_speed_ratio: 1.05
 payload_rating_kg: {camera_link: 0.5, platform: 12.0}
 footprint_half_extents_m: [0.254, 0.2485]
+laser: {offset_x_m: 0.20, height_m: 0.30}
 acceleration_limits: [5.0, 10.0, 10.0, 10.0]
 home_arm_angles: [0.0, 0.6155]
 chi_file: package://mmvs_drake_models/mobile_manipulator_chi.yaml

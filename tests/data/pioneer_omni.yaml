@@ -16,6 +16,7 @@ platform_effort_limits: [60.0, 60.0, 15.0]
 no_load_speed_ratio: 1.05
 payload_rating_kg: {camera_link: 0.5, platform: 12.0}
 footprint_half_extents_m: [0.254, 0.2485]
+laser: {offset_x_m: 0.20, height_m: 0.30}
 acceleration_limits: [5.0, 5.0, 10.0, 10.0, 10.0, 10.0]
 home_arm_angles: [0.0, 0.6155, -1.2310]
 chi_nominal: [0.168, 0.169, 0.103, 0.01, 0.012, 0.002, 0.003, 0.004, 1.05, 1.04, 1.03]
