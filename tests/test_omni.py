@@ -313,7 +313,8 @@ def test_sdf_masses_and_camera():
 def test_servo_gains_from_the_mass_matrix(description):
     plant, _ = mecanum_plant()
     context = plant.CreateDefaultContext()
-    plant.SetPositions(context, np.concatenate([[0.0, 0.0, 0.0], description["home_arm_angles"]]))
+    theta_d = [0.0, 0.6155, -1.2310]  # the gains are designed at θd, the tracking posture
+    plant.SetPositions(context, np.concatenate([[0.0, 0.0, 0.0], theta_d]))
     mass_matrix = plant.CalcMassMatrix(context)
     servo = description["servo"]
     b = np.array(description["omni_resistance"]["viscous"])

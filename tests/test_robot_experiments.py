@@ -48,9 +48,9 @@ def test_experiment2_on_husky_ur5e():
 
 @pytest.mark.slow
 def test_experiment1_on_the_omnidirectional_robot():
-    """< 5 px from the paper's initial arm pose (the same Cyton-class arm); the lateral
-    channel is used and bounded."""
-    scenario, result = _run("experiment1", "mecanum_cyton", "q0=[0, 0, 0, -0.18, 0, 0]")
+    """< 5 px from the robot's own home pose (the scenario's q0 is the Cyton's on the
+    Pioneer); the lateral channel is used and bounded."""
+    scenario, result = _run("experiment1", "mecanum_cyton")
     assert scenario.robot.name == "mecanum_cyton"
     _check(result, "mecanum_cyton", 5.0)
     v_y = result.signals["v_c"][:, 1]

@@ -31,8 +31,11 @@ laser: {offset_x_m: 0.26, height_m: 0.12}
 # (80 − 6 − 4·0.8)/21.75 = 3.3 m/s² (v_y, the harder channel), so a reference ramping at the
 # limit can be followed: 3.0. ω̇, θ̈ (rad/s²): as pioneer_cyton, 10 (τ/I_P = 30/0.866 = 35).
 acceleration_limits: [3.0, 3.0, 10.0, 10.0, 10.0, 10.0]
-# θd of the arm (RobotKinematics.optimal_arm_angles): the arm and its heights are pioneer_cyton's.
-home_arm_angles: [0.0, 0.6155, -1.2310]
+# The arm's pose when a scenario gives no q0 for this robot (our choice): the upper arm
+# 0.35 rad up and the forearm level (θ2 + θ3 = 0), so the camera looks forward,
+# horizontally, 0.64 m above the floor, as a target placed from ξ(0) needs (at θd,
+# [0, 0.6155, −1.2310], the camera looks 0.62 rad down at the floor).
+home_arm_angles: [0.0, 0.35, -0.35]
 # No chi_file: the Martins χ (6) is for differential platforms. χ_omni (11, omni.py) of the
 # PI servos below, closed form (omni_chi_from_pi_servos): χ1..3 = ((1 − β) kp + b)/ki,
 # χ4..8 = 0 (the integral action rejects the coupling forces at low frequency), χ9..11 = 1:
@@ -43,13 +46,14 @@ home_arm_angles: [0.0, 0.6155, -1.2310]
 chi_nominal: [0.16794, 0.16922, 0.10262, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0]
 servo:
   # Double pole at −a (ServoParams' rule): kp = 2am − b, ki = a²m, with Drake's mass matrix
-  # of the planar joint at the home pose (m = 21.75 kg, I_P = 0.8663 kg·m² about P's origin)
+  # of the planar joint at θd, the arm's posture while it tracks (m = 21.75 kg, I_P =
+  # 0.8663 kg·m² about P's origin)
   # and b of omni_resistance. a = 6, 6, 10 rad/s as pioneer_cyton's u, ω (settling ≈ 4/a):
   #   u: 2·6·21.75 − 2 = 259, 36·21.75 = 783;  v_y: 261 − 4 = 257, 783;
   #   ω: 2·10·0.8663 − 0.45 = 16.88, 100·0.8663 = 86.63.
   kp_platform: [259.0, 257.0, 16.88]
   ki_platform: [783.0, 783.0, 86.63]
-  # Joints: a = 40 rad/s, inertias at the home pose with the reflected rotor inertia
+  # Joints: a = 40 rad/s, inertias at θd with the reflected rotor inertia
   # (0.02227, 0.02426, 0.00730 kg·m²), damping 0.01: pioneer_cyton's values (same arm).
   kp_joints: [1.77, 1.93, 0.57]
   ki_joints: [35.6, 38.8, 11.7]
