@@ -726,3 +726,59 @@ def test_a_target_out_of_reach_is_given_up_after_give_up_s_and_resumed_when_near
     # give_up_s = 0 disables the rule.
     off = KinematicControllerParams(give_up_s=0.0)
     assert out_of_reach_step(False, 10.0, command(500.0, 0.1), off, 0.04) == (False, 0.0)
+
+
+def test_lateral_barrier_of_an_omnidirectional_platform():
+    """The lateral speed towards the obstacle is at most gain·(d − stop) (closed form);
+    away from it, and for an obstacle straight ahead, the command is unchanged."""
+    from mmvs_drake.control.kinematic_controller import lateral_obstacle_barrier
+
+    v_c = np.array([0.2, -0.3, 0.1, 0.0, 0.0, 0.0])
+    alpha = 0.6  # clockwise from +x: the obstacle is to the right (−y of P)
+    limited, flag = lateral_obstacle_barrier(v_c, 0.9, alpha, 0.5, 0.7)
+    assert flag and limited[1] == pytest.approx(-0.5 * 0.2 / np.sin(alpha), rel=1e-14)
+    assert not lateral_obstacle_barrier(v_c, 1.1, alpha, 0.5, 0.7)[1]  # 0.17 < 0.2 m/s
+    np.testing.assert_array_equal(np.delete(limited, 1), np.delete(v_c, 1))
+    assert lateral_obstacle_barrier(v_c, 0.5, alpha, 0.5, 0.7)[0][1] == 0.0  # within stop
+    away, flag = lateral_obstacle_barrier(v_c, 0.5, -alpha, 0.5, 0.7)  # obstacle on the left
+    assert not flag and np.array_equal(away, v_c)
+    ahead, flag = lateral_obstacle_barrier(v_c, 0.5, 0.0, 0.5, 0.7)
+    assert not flag and np.array_equal(ahead, v_c)
+
+
+def test_the_controller_applies_the_lateral_barrier_only_to_a_holonomic_robot():
+    from mmvs_drake.robot.kinematics import RobotKinematics
+
+    for name, expect_limited in (("mecanum_cyton", True), ("pioneer_cyton", False)):
+        kin = RobotKinematics(name)
+        controller = KinematicController(KinematicControllerParams(), kin)
+        context = controller.CreateDefaultContext()
+        q = kin.robot.home_q()
+        X_CW = kin.X_WC(q).inverse()
+        p_WM = np.array([[1.6, -0.4, 0.95], [1.6, -0.4, 0.65]])  # ahead, to the right
+        p_CM = np.array([X_CW.multiply(p) for p in p_WM])
+        features = (550.0 * p_CM[:, :2] / p_CM[:, 2:]).reshape(-1)
+        controller.GetInputPort("q").FixValue(context, q)
+        controller.GetInputPort("features_px").FixValue(context, features)
+        controller.GetInputPort("valid").FixValue(context, [1.0, 1.0])
+        controller.GetInputPort("depths_m").FixValue(context, p_CM[:, 2])
+        controller.GetInputPort("target_v_W_hat").FixValue(context, [0.0, -0.3, 0.0])
+        controller.GetInputPort("target_p_W_hat").FixValue(context, p_WM.mean(axis=0))
+        controller.GetInputPort("range_distance_m").FixValue(context, [0.8])
+        controller.GetInputPort("range_incidence_rad").FixValue(context, [1.0])  # right
+        free = controller.CreateDefaultContext()
+        for port in ("q", "features_px", "valid", "depths_m", "target_v_W_hat", "target_p_W_hat"):
+            controller.GetInputPort(port).FixValue(
+                free, controller.GetInputPort(port).Eval(context)
+            )
+        values = []
+        for ctx in (context, free):
+            Simulator(controller, ctx).Initialize()  # the initialization update
+            values.append(controller.GetOutputPort("v_c").Eval(ctx).copy())
+        barred, unbarred = values
+        if expect_limited:
+            assert unbarred[1] < -0.05  # the law moves the base sideways, towards it
+            bound = 0.5 * (0.8 - 0.7) / np.sin(1.0)
+            assert barred[1] == pytest.approx(-bound, rel=1e-12)
+        else:
+            np.testing.assert_array_equal(barred, unbarred)
