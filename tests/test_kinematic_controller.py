@@ -406,7 +406,7 @@ def test_leaf_system_holds_the_command_of_the_core(kinematics):
     q, _, _, features, depths = random_scene(kinematics, rng)
     p_dot, obstacle_v = np.array([0.1, -0.05, 0.0]), np.array([0.2, -0.3])
     _fix_inputs(system, context, q, features, np.ones(2), depths, p_dot, obstacle_v)
-    assert system.num_input_ports() == 9  # with the laser reading (range_distance_m, …)
+    assert system.num_input_ports() == 7
     sizes = {
         "v_c": 5, "v_c_primary": 5, "v_c_secondary": 5, "v_c_scale": 1, "manipulability": 1,
         "arm_manipulability": 1, "condition_number": 1, "dls_damping_squared": 1,
