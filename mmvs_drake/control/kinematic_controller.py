@@ -285,39 +285,6 @@ def secondary_velocity(
     return np.concatenate([platform_v0(u_obs, w_obs, num_platform_v), k_v * (theta_d - theta)])
 
 
-def lateral_obstacle_barrier(
-    v_c: np.ndarray, distance_m: float, incidence_rad: float, gain: float, stop_m: float
-) -> tuple[np.ndarray, bool]:
-    """An omnidirectional platform's lateral speed towards a seen obstacle, bounded.
-
-    The paper's avoidance acts through u and ω, which for a unicycle are all the
-    motion of the platform; a holonomic base also moves sideways, which that
-    avoidance does not see. So the lateral component of the platform's velocity
-    towards the obstacle, ``v_y · n_y`` with ``n = [cos α, −sin α]`` the obstacle's
-    direction in P (α clockwise from +x, as the laser reads it), is held to at most
-    ``gain · max(d − stop_m, 0)``: it vanishes at ``stop_m`` from the laser, and a
-    lateral motion away from the obstacle is free (docs/robots.md).
-
-    Parameters
-    ----------
-    v_c : (3 + n) ``[u, v_y, ω, θ̇…]`` (m/s, rad/s).
-    distance_m, incidence_rad : the laser's reading (d, α) (m, rad).
-    gain : (1/s); stop_m : (m).
-
-    Returns
-    -------
-    (v_c, limited): the command (a copy) and whether v_y was bounded.
-    """
-    v_c = np.array(v_c, dtype=float)
-    n_y = -math.sin(float(incidence_rad))
-    toward = v_c[1] * n_y
-    bound = gain * max(float(distance_m) - stop_m, 0.0)
-    if toward <= bound or not math.isfinite(toward):
-        return v_c, False
-    v_c[1] = math.copysign(bound / abs(n_y), v_c[1])
-    return v_c, True
-
-
 def platform_v0(u_obs: float, w_obs: float, num_platform_v: int) -> list[float]:
     """The platform's part of v0: ``[−u_obs, ω_obs]`` or ``[−u_obs, 0, ω_obs]``."""
     if num_platform_v == 2:
@@ -505,14 +472,6 @@ class KinematicControllerParams:
         feedback); ``"ibvs"``, classic IBVS ``J# K ξ̃`` on the whole body (the gain K
         unsaturated, no feed-forward). Every law keeps the null-space objectives, the
         bound on v_c, the search and the stops.
-    lateral_gain, lateral_stop_m : an omnidirectional platform's lateral speed towards
-        the obstacle the laser sees is at most ``lateral_gain · (d − lateral_stop_m)``
-        (1/s, m; :func:`lateral_obstacle_barrier`). Defaults 0.5 /s and 0.7 m (our
-        choice): 0.15 m/s at 1 m from the laser, none within 0.7 m, which keeps the
-        side of a youBot-class base (0.19 m from its centre line, the laser 0.26 m
-        ahead) clear of an obstacle beside it. The barrier sees what the laser sees:
-        not an obstacle behind the laser's field of view. Unused for a differential
-        platform, which cannot move sideways.
     """
 
     W: list[float] = field(default_factory=list)
@@ -536,8 +495,6 @@ class KinematicControllerParams:
     give_up_error_px: float = 150.0
     give_up_s: float = 5.0
     law: str = "paper"
-    lateral_gain: float = 0.5
-    lateral_stop_m: float = 0.7
 
     def __post_init__(self) -> None:
         self.validate()
@@ -597,8 +554,6 @@ class KinematicControllerParams:
         require_positive(f"{prefix}.search_speed_fraction", self.search_speed_fraction)
         require_at_most(f"{prefix}.search_speed_fraction", self.search_speed_fraction, 1.0)
         require_nonnegative(f"{prefix}.give_up_s", self.give_up_s)
-        require_positive(f"{prefix}.lateral_gain", self.lateral_gain)
-        require_nonnegative(f"{prefix}.lateral_stop_m", self.lateral_stop_m)
         require_in(f"{prefix}.law", self.law, LAWS)
         if self.damping_threshold > 0 and self.damping <= 0:
             raise ValueError(
@@ -1024,10 +979,6 @@ class KinematicController(LeafSystem):
         self._target_v = self.DeclareVectorInputPort("target_v_W_hat", 3)
         self._target_p = self.DeclareVectorInputPort("target_p_W_hat", 3)
         self._obstacle_v = self.DeclareVectorInputPort("obstacle_v", 2)
-        # The laser's reading, for an omnidirectional platform's lateral barrier
-        # (lateral_obstacle_barrier); unconnected: no barrier.
-        self._range_d = self.DeclareVectorInputPort("range_distance_m", 1)
-        self._range_alpha = self.DeclareVectorInputPort("range_incidence_rad", 1)
         self._declare_state()
         self.DeclarePeriodicDiscreteUpdateEvent(
             1.0 / params.rate_hz, params.offset_s, self._update
@@ -1080,14 +1031,6 @@ class KinematicController(LeafSystem):
         given_up, timer = out_of_reach_step(
             reach[0] > 0.5, reach[1], command, self._params, 1.0 / rate
         )
-        if self.robot.holonomic and self._range_d.HasValue(context) and not command.stopped:
-            command.v_c, _ = lateral_obstacle_barrier(
-                command.v_c,
-                self._range_d.Eval(context)[0],
-                self._range_alpha.Eval(context)[0] if self._range_alpha.HasValue(context) else 0.0,
-                self._params.lateral_gain,
-                self._params.lateral_stop_m,
-            )
         if given_up:  # a safe stop that keeps the image diagnostics
             stop = _stop(command.arm_manipulability, self.robot.num_v)
             stop.xi_px, stop.xi_tilde_px = command.xi_px, command.xi_tilde_px

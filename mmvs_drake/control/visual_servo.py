@@ -130,14 +130,8 @@ def make_visual_servo_controller(
             controller.GetInputPort("features_px"),
         ],
         "valid": [reconstructor.GetInputPort("valid"), controller.GetInputPort("valid")],
-        "range_distance_m": [
-            avoidance.GetInputPort("distance_m"),
-            controller.GetInputPort("range_distance_m"),
-        ],
-        "range_incidence_rad": [
-            avoidance.GetInputPort("incidence_rad"),
-            controller.GetInputPort("range_incidence_rad"),
-        ],
+        "range_distance_m": [avoidance.GetInputPort("distance_m")],
+        "range_incidence_rad": [avoidance.GetInputPort("incidence_rad")],
     }
     for name in CONTROLLER_INPUTS:
         first, *others = inputs[name]
