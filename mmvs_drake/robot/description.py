@@ -22,6 +22,7 @@ its yaw rate. No module keeps a constant of a robot: each takes a
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
 import functools
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from mmvs_drake.checks import require_in, require_positive_diagonal, require_size
 from mmvs_drake.robot.models import MODELS_DIR, PACKAGE_URL_PREFIX
+from mmvs_drake.robot.omni import body_velocity, holonomic_map
 
 #: The robot a scenario runs when it names none: the paper's (Pioneer 3AT + Cyton).
 DEFAULT_ROBOT = "pioneer_cyton"
@@ -277,6 +279,17 @@ class RobotDescription:
         )
 
 
+def unicycle_velocity(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
+    """What odometry and encoders measure on a differential platform: ``v = [u, ω, θ̇…]``.
+
+    ``u = ẋ cos ψ + ẏ sin ψ`` (forward speed of P's origin along P's +x, m/s),
+    ``ω = ψ̇`` (rad/s); ``q`` (3 + n) and ``v_plant = [ẋ, ẏ, ψ̇, θ̇1..n]``
+    (3 + n, ẋ, ẏ in W). Returns 2 + n entries.
+    """
+    c, s = math.cos(q[2]), math.sin(q[2])
+    return np.array([v_plant[0] * c + v_plant[1] * s, v_plant[2], *v_plant[3:]], dtype=float)
+
+
 class Robot:
     """A loaded robot description and the sizes of its vectors.
 
@@ -331,24 +344,22 @@ class Robot:
         Differential: ``ẋ = u cos ψ, ẏ = u sin ψ, ψ̇ = ω``. Omnidirectional:
         ``ẋ = u cos ψ − v_y sin ψ, ẏ = u sin ψ + v_y cos ψ, ψ̇ = ω``.
         """
+        if self.holonomic:
+            return holonomic_map(q, self.num_arm_joints)
         c, s = np.cos(float(q[2])), np.sin(float(q[2]))
         n = np.zeros((self.num_q, self.num_v))
         n[0, 0], n[1, 0] = c, s
-        if self.holonomic:
-            n[0, 1], n[1, 1] = -s, c
-        n[2, self.num_platform_v - 1] = 1.0
-        n[3:, self.num_platform_v :] = np.eye(self.num_arm_joints)
+        n[2, 1] = 1.0
+        n[3:, 2:] = np.eye(self.num_arm_joints)
         return n
 
     def platform_velocity(self, q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
         """The robot's v from the plant's velocities ``[ẋ, ẏ, ψ̇, θ̇…]`` (what odometry
-        and encoders measure): the inverse of :meth:`platform_map` on its range."""
-        c, s = np.cos(float(q[2])), np.sin(float(q[2]))
-        xd, yd, wd = float(v_plant[0]), float(v_plant[1]), float(v_plant[2])
-        platform = (
-            [c * xd + s * yd, -s * xd + c * yd, wd] if self.holonomic else [c * xd + s * yd, wd]
-        )
-        return np.concatenate([platform, np.asarray(v_plant[3:], dtype=float)])
+        and encoders measure): the inverse of :meth:`platform_map` on its range
+        (:func:`unicycle_velocity`, :func:`~mmvs_drake.robot.omni.body_velocity`)."""
+        if self.holonomic:
+            return body_velocity(q, v_plant)
+        return unicycle_velocity(q, v_plant)
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, {self.kind}, n={self.num_arm_joints})"

@@ -136,7 +136,7 @@ from mmvs_drake.checks import (
     require_positive_diagonal,
     require_size,
 )
-from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.description import Robot, as_robot, unicycle_velocity
 from mmvs_drake.robot.limits import RobotLimits, joint_rate_clamp, robot_limits
 from mmvs_drake.robot.models import add_mobile_manipulator, check_robot_positions
 from mmvs_drake.robot.servo_law import (
@@ -489,17 +489,6 @@ class MultibodyRobotParams:
 # --------------------------------------------------------------------------------------
 # Functional core (plain numpy)
 # --------------------------------------------------------------------------------------
-
-
-def unicycle_velocity(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
-    """What odometry and encoders measure on a differential platform: ``v = [u, ω, θ̇…]``.
-
-    ``u = ẋ cos ψ + ẏ sin ψ`` (forward speed of P's origin along P's +x, m/s),
-    ``ω = ψ̇`` (rad/s); ``q`` (3 + n) and ``v_plant = [ẋ, ẏ, ψ̇, θ̇1..n]``
-    (3 + n, ẋ, ẏ in W). Returns 2 + n entries.
-    """
-    c, s = math.cos(q[2]), math.sin(q[2])
-    return np.array([v_plant[0] * c + v_plant[1] * s, v_plant[2], *v_plant[3:]], dtype=float)
 
 
 def lateral_velocity(q: np.ndarray, v_plant: np.ndarray) -> float:
