@@ -175,3 +175,14 @@ def test_a_description_that_does_not_fit_its_model_names_the_field(tmp_path, old
     path.write_text(text)
     with pytest.raises(ValueError, match=rf"{name}\.yaml: {message}"):
         RobotKinematics(load_robot(str(path)))
+
+
+def test_a_description_gives_every_servo_and_tire_value(tmp_path):
+    """The description's servo and tire model use the plant's own schema (drive_params),
+    every field given: none is filled in silently."""
+    text = robot_path("husky_ur5e").read_text().replace("name: husky_ur5e", "name: no_hold")
+    text = "\n".join(line for line in text.splitlines() if "overload_hold_s" not in line)
+    path = tmp_path / "no_hold.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=r"no_hold\.yaml: servo\.overload_hold_s must be given"):
+        load_robot(str(path))

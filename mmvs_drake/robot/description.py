@@ -30,6 +30,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 from mmvs_drake.checks import require_in, require_positive_diagonal, require_size
+from mmvs_drake.robot.drive_params import ServoParams, TireParams
 from mmvs_drake.robot.models import MODELS_DIR, PACKAGE_URL_PREFIX
 from mmvs_drake.robot.omni import body_velocity, holonomic_map
 
@@ -82,36 +83,6 @@ class RobotDefaults:
 
 
 @dataclass
-class ServoDescription:
-    """The multibody plant's PI velocity servos (``mmvs_drake.robot.multibody_plant``).
-
-    ``kp_platform``/``ki_platform``: one per platform velocity (N/(m/s), N·m/(rad/s));
-    ``kp_joints``/``ki_joints``: one per arm joint (N·m/(rad/s), N·m/rad).
-    """
-
-    kp_platform: list[float] = field(default_factory=list)
-    ki_platform: list[float] = field(default_factory=list)
-    kp_joints: list[float] = field(default_factory=list)
-    ki_joints: list[float] = field(default_factory=list)
-    setpoint_weight: float = 0.5
-    joint_limit_gain: float = 10.0
-    overload_hold_s: float = 0.5
-
-
-@dataclass
-class TireDescription:
-    """The tire / floor model of the multibody plant (``TireParams``)."""
-
-    c_lat: float = 0.0
-    rolling_viscous_u: float = 0.0
-    rolling_coulomb_u_N: float = 0.0
-    scrub_viscous_w: float = 0.0
-    scrub_coulomb_w_Nm: float = 0.0
-    coulomb_speed_u: float = 0.01
-    coulomb_speed_w: float = 0.02
-
-
-@dataclass
 class OmniResistance:
     """Resistance of an omnidirectional base per channel [u, v_y, ω]: viscous
     (N·s/m, N·s/m, N·m·s/rad) and Coulomb (N, N, N·m)."""
@@ -154,7 +125,9 @@ class RobotDescription:
     home_arm_angles : the arm's angles (rad) of q0 when a scenario gives no q0 for it.
     chi_file : ``package://`` URL of the identified Martins χ (differential drive).
     chi_nominal : the omnidirectional base's parameters, in closed form (docs/robots.md).
-    servo, tires, omni_resistance : the multibody plant's servos and floor model.
+    servo, tires, omni_resistance : the multibody plant's servos and floor model
+        (:class:`~mmvs_drake.robot.drive_params.ServoParams`, ``TireParams``: every
+        field given).
     joint_reflected_inertia_kgm2 : gear-reflected rotor inertia per arm joint (kg·m²).
     joint_time_constants_s : the reduced plant's first-order joint servos (s).
     defaults : robot-sized controller gains (:class:`RobotDefaults`).
@@ -178,8 +151,8 @@ class RobotDescription:
     home_arm_angles: list[float] = field(default_factory=list)
     chi_file: str = ""
     chi_nominal: list[float] = field(default_factory=list)
-    servo: ServoDescription = field(default_factory=ServoDescription)
-    tires: TireDescription = field(default_factory=TireDescription)
+    servo: ServoParams = field(default_factory=ServoParams)
+    tires: TireParams = field(default_factory=TireParams)
     omni_resistance: OmniResistance = field(default_factory=OmniResistance)
     joint_reflected_inertia_kgm2: list[float] = field(default_factory=list)
     joint_time_constants_s: list[float] = field(default_factory=list)
@@ -242,10 +215,15 @@ class RobotDescription:
     def _validate_drive(self, prefix: str) -> None:
         n, p = self.num_arm_joints, self.num_platform_v
         servo = self.servo
-        require_positive_diagonal(f"{prefix}: servo.kp_platform", servo.kp_platform, p)
-        require_size(f"{prefix}: servo.ki_platform", servo.ki_platform, p)
-        require_positive_diagonal(f"{prefix}: servo.kp_joints", servo.kp_joints, n)
-        require_size(f"{prefix}: servo.ki_joints", servo.ki_joints, n)
+        for name, size in (("kp_platform", p), ("ki_platform", p), ("kp_joints", n),
+                           ("ki_joints", n)):  # fmt: skip
+            require_size(f"{prefix}: servo.{name}", getattr(servo, name), size)
+        servo.validate(f"{prefix}: servo", self)  # the description has the robot's sizes
+        for part, params in (("servo", servo), ("tires", self.tires)):
+            for name, value in vars(params).items():
+                if value is None:
+                    raise ValueError(f"{prefix}: {part}.{name} must be given")
+        self.tires.validate(f"{prefix}: tires")
         require_positive_diagonal(
             f"{prefix}: joint_reflected_inertia_kgm2", self.joint_reflected_inertia_kgm2, n
         )

@@ -60,8 +60,13 @@ servo:
   setpoint_weight: 0.5               # puts the PI's zero on the double pole (ServoParams)
   joint_limit_gain: 10.0             # ServoParams' default (k <= a/4 for the joints)
   overload_hold_s: 0.5               # ServoParams' default
-# No `tires:` block: the mecanum rollers leave the base free sideways (no lateral
-# constraint, hence no c_lat); the floor only resists each channel. Viscous
+# The tire model of a unicycle does not apply: the mecanum rollers leave the base free
+# sideways (no lateral constraint: c_lat = 0) and the floor's resistance per channel is
+# omni_resistance below (the unicycle's rolling and scrub terms are 0). Only the Coulomb
+# terms' smoothing speeds are used, pioneer_cyton's (ε_u for u and v_y, ε_ω for ω).
+tires: {c_lat: 0.0, rolling_viscous_u: 0.0, rolling_coulomb_u_N: 0.0, scrub_viscous_w: 0.0,
+        scrub_coulomb_w_Nm: 0.0, coulomb_speed_u: 0.01, coulomb_speed_w: 0.02}
+# The floor only resists each channel. Viscous
 # [b_x N·s/m, b_y N·s/m, b_ω N·m·s/rad], Coulomb [F_cx N, F_cy N, τ_c N·m]; our choice:
 #   u: as pioneer_cyton's rolling resistance, b_x = 2, F_cx = 3.0 (0.014·m·g).
 #   v_y: twice u's: sideways, the wheels turn as fast as for u and the rollers also roll

@@ -28,7 +28,7 @@ servo:
   setpoint_weight: 0.5
   joint_limit_gain: 10.0
   overload_hold_s: 0.5
-tires: {coulomb_speed_u: 0.01, coulomb_speed_w: 0.02}
+tires: {c_lat: 0.0, rolling_viscous_u: 0.0, rolling_coulomb_u_N: 0.0, scrub_viscous_w: 0.0, scrub_coulomb_w_Nm: 0.0, coulomb_speed_u: 0.01, coulomb_speed_w: 0.02}
 omni_resistance: {viscous: [2.0, 2.0, 0.5], coulomb: [2.0, 2.0, 1.0]}
 joint_reflected_inertia_kgm2: [0.0035, 0.0035, 0.0035]
 joint_time_constants_s: [0.05, 0.05, 0.05]
