@@ -682,16 +682,12 @@ def robot_reference_chi(robot: Robot | str | None = None, adaptation: str = "pla
     """The robot's reference χ: the identified Martins χ of its ``chi_file``
     (differential) or its ``chi_nominal`` (omnidirectional); for ``full``, followed by
     the reduced plant's joint servos (:func:`full_chi`)."""
-    robot = as_robot(robot)
-    description = robot.description
-    if robot.holonomic:
-        chi = np.asarray(description.chi_nominal, dtype=float)
-    else:
-        from mmvs_drake.robot.reduced_plant import load_chi_file
+    from mmvs_drake.robot.reduced_plant import ReducedPlantParams
 
-        chi = load_chi_file(description.chi_file, f"models/robots/{robot.name}.yaml: chi_file")
+    robot = as_robot(robot)
+    chi = ReducedPlantParams().chi_vector(robot=robot)  # the robot's, as its reduced plant's
     if adaptation == "full":
-        chi = full_chi(chi, description.joint_time_constants_s)
+        chi = full_chi(chi, robot.description.joint_time_constants_s)
     return chi
 
 

@@ -34,7 +34,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from mmvs_drake.checks import require_in, require_positive, require_size
-from mmvs_drake.control.adaptive_compensator import AdaptiveParams, robot_reference_chi
+from mmvs_drake.control.adaptive_compensator import AdaptiveParams
 from mmvs_drake.control.kinematic_controller import KinematicControllerParams
 from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidanceParams
 from mmvs_drake.control.timing import LoopTiming
@@ -42,7 +42,6 @@ from mmvs_drake.control.visual_servo import VisualServoParams
 from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.plants import RobotConfig
-from mmvs_drake.robot.reduced_plant import load_chi_file
 from mmvs_drake.scenarios.faults import RobotFaults, check_plant
 from mmvs_drake.scenarios.placement import solve_target_placement
 from mmvs_drake.scenarios.target_motion import TargetParams, marker_positions, target_state
@@ -492,13 +491,8 @@ def reference_chi(scenario: Scenario) -> np.ndarray:
     """The platform's χ the scenario treats as true: the reduced plant's own
     (``robot.reduced.chi_file``/``chi``), or else the robot's (its identified
     ``chi_file`` for a differential drive, its ``chi_nominal`` for an omnidirectional
-    base: :func:`~mmvs_drake.control.adaptive_compensator.robot_reference_chi`)."""
-    reduced = scenario.robot.reduced
-    if reduced.chi_file:
-        return load_chi_file(reduced.chi_file, "robot.reduced.chi_file")
-    if len(reduced.chi):
-        return np.asarray(reduced.chi, dtype=float)
-    return robot_reference_chi(scenario.robot.name)
+    base), as the reduced plant takes it (``ReducedPlantParams.chi_vector``)."""
+    return scenario.robot.reduced.chi_vector("robot.reduced", scenario.robot.name)
 
 
 def _with_loop_timing(s: Scenario) -> Scenario:
