@@ -513,9 +513,9 @@ class KinematicControllerParams:
             if not len(getattr(self, name))
         }
         if not len(self.theta_d):
-            from mmvs_drake.robot.kinematics import RobotKinematics
+            from mmvs_drake.robot.kinematics import optimal_arm_angles
 
-            values["theta_d"] = [float(x) for x in RobotKinematics(robot).optimal_arm_angles()]
+            values["theta_d"] = [float(x) for x in optimal_arm_angles(robot)]
         return dataclasses.replace(self, **values) if values else self
 
     def validate(self, prefix: str = "kinematic", robot: Robot | str | None = None) -> None:

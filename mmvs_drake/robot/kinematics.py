@@ -205,7 +205,7 @@ class RobotKinematics:
         [0, 0.6065, −1.2346] for the Cyton; for husky_ur5e
         [0, −0.6796, 1.0703, −0.2471, 1.7347, 0] rad.
         """
-        return _optimal_arm_angles(self.robot.name, float(theta1), self)
+        return optimal_arm_angles(self.robot, theta1, self)
 
     def _search_arm_angles(self, theta1: float) -> np.ndarray:
         lower, upper = self.joint_lower_limits[1:], self.joint_upper_limits[1:]
@@ -242,9 +242,16 @@ class RobotKinematics:
 _THETA_D_CACHE: dict[tuple[str, float], np.ndarray] = {}
 
 
-def _optimal_arm_angles(name: str, theta1: float, kin: RobotKinematics) -> np.ndarray:
-    """θd of the robot ``name``, searched once per process (the search takes 0.1–1 s)."""
-    key = (name, theta1)
+def optimal_arm_angles(
+    robot: Robot | str | None = None,
+    theta1: float = 0.0,
+    kinematics: RobotKinematics | None = None,
+) -> np.ndarray:
+    """θd of ``robot`` (:meth:`RobotKinematics.optimal_arm_angles`), searched once per
+    process (the search takes 0.1–1 s); its kinematics are built only for that search."""
+    robot = as_robot(robot)
+    key = (robot.name, float(theta1))
     if key not in _THETA_D_CACHE:
-        _THETA_D_CACHE[key] = kin._search_arm_angles(theta1)
+        kin = kinematics if kinematics is not None else RobotKinematics(robot)
+        _THETA_D_CACHE[key] = kin._search_arm_angles(float(theta1))
     return _THETA_D_CACHE[key].copy()

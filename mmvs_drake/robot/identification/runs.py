@@ -21,7 +21,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from mmvs_drake.checks import require_positive, require_size
 from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.identification.excitation import Excitation, ExcitationParams
-from mmvs_drake.robot.kinematics import RobotKinematics
+from mmvs_drake.robot.kinematics import optimal_arm_angles
 from mmvs_drake.robot.plants import RobotConfig, add_robot
 
 
@@ -107,7 +107,7 @@ def _check_run_args(
     if len(noise_std) != 2 or any(not np.isfinite(s) or s < 0 for s in noise_std):
         raise ValueError(f"noise_std must be two finite values >= 0, got {list(noise_std)}")
     if q0 is None:
-        q0 = np.concatenate([np.zeros(3), RobotKinematics(robot).optimal_arm_angles()])
+        q0 = np.concatenate([np.zeros(3), optimal_arm_angles(robot)])
     return noise_std, require_size("q0", q0, robot.num_q)
 
 
