@@ -34,17 +34,15 @@ def footprint_clearance(
     a Robot; None: the default robot). Negative values mean overlap (a collision in
     the plane).
     """
-    PLATFORM_HALF_EXTENTS_M = np.asarray(
-        as_robot(robot).description.footprint_half_extents_m, dtype=float
-    )
+    half = np.asarray(as_robot(robot).description.footprint_half_extents_m, dtype=float)
     q = np.atleast_2d(q)
     d = np.asarray(center_xy, dtype=float)[None, :] - q[:, :2]
     c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
     local = np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], axis=1)
-    outside = np.maximum(np.abs(local) - PLATFORM_HALF_EXTENTS_M[None, :], 0.0)
+    outside = np.maximum(np.abs(local) - half[None, :], 0.0)
     dist_to_rect = np.linalg.norm(outside, axis=1)
-    inside = np.all(np.abs(local) <= PLATFORM_HALF_EXTENTS_M[None, :], axis=1)
-    depth_inside = np.min(PLATFORM_HALF_EXTENTS_M[None, :] - np.abs(local), axis=1)
+    inside = np.all(np.abs(local) <= half[None, :], axis=1)
+    depth_inside = np.min(half[None, :] - np.abs(local), axis=1)
     return np.where(inside, -depth_inside, dist_to_rect) - radius_m
 
 
