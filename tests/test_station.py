@@ -67,8 +67,16 @@ def test_the_experiment_is_the_station_the_controller_and_named_loggers():
     for name in ("v_ref", *CONTROLLER_OUTPUTS):
         assert controller.HasOutputPort(name)
     assert experiment.signal_names == list(SIGNALS)
-    for name in SIGNALS:
-        assert experiment.logger(name).get_name() == f"log_{name}"
+    assert experiment.signal_log.get_name() == "log_signals"
+    sizes = {
+        name: experiment.signal_slices[name].stop - experiment.signal_slices[name].start
+        for name in SIGNALS
+    }
+    station = experiment.station
+    for name, (system, port) in SIGNALS.items():
+        source = station if system == "station" else controller
+        assert sizes[name] == source.GetOutputPort(port).size(), name
+    assert experiment.signal_log.get_input_port().size() == sum(sizes.values())
     kinematic = controller.GetSubsystemByName("kinematic_controller")
     assert kinematic.get_name() == "kinematic_controller"
 
@@ -76,6 +84,8 @@ def test_the_experiment_is_the_station_the_controller_and_named_loggers():
 def test_the_scenario_chooses_the_loggers_by_name():
     experiment = build_diagram(load_scenario("experiment1", ["loggers=[q, v_ref, q]"]))
     assert experiment.signal_names == ["q", "v_ref"]
+    with pytest.raises(ValueError, match=r"loggers: give at least one signal"):
+        build_diagram(load_scenario("experiment1", ["loggers=[]"]))
     with pytest.raises(ValueError, match=r"loggers\[1\]: unknown signal 'speed'"):
         build_diagram(load_scenario("experiment1", ["loggers=[q, speed]"]))
 

@@ -8,25 +8,34 @@
     └──────────────────────────────────────┘                    │ avoidance, compensator     │
                                                                 └────────────────────────────┘
 
-:func:`build_diagram` builds it for a scenario; the loggers (``log_<signal>``,
-``LogVectorOutput`` at the frame rate) are the scenario's ``loggers``, by the
-names of :data:`SIGNALS`. The loop's timing is the scenario's
-:class:`~mmvs_drake.control.timing.LoopTiming` (``docs/architecture.md``).
+:func:`build_diagram` builds it for a scenario. The logged signals are the
+scenario's ``loggers``, by the names of :data:`SIGNALS`: a ``Multiplexer``
+(``log_signals_mux``) stacks them into one ``LogVectorOutput`` sink
+(``log_signals``) at the frame rate, and :meth:`ExperimentDiagram.signal_logs`
+splits the log by signal again. One sink rather than one per signal: every sink
+is a periodic event that the Simulator checks at every step, and 25 of them cost
+about a fifth of a geometric run on the reduced plant (``docs/performance.md``).
+The loop's timing is the scenario's :class:`~mmvs_drake.control.timing.LoopTiming`
+(``docs/architecture.md``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
 from mmvs_drake.checks import require_positive
 from mmvs_drake.control.visual_servo import add_visual_servo_controller
 from mmvs_drake.scenarios.scenario import Scenario, visual_servo_params
 from mmvs_drake.scenarios.station import Station, make_station
 from mmvs_drake.vision.frame_recorder import FrameRecorder
+
+#: The names of the Multiplexer that stacks the logged signals and of its one sink.
+SIGNAL_MUX, SIGNAL_LOG = "log_signals_mux", "log_signals"
 
 #: The signals an experiment can log: name → (subsystem, output port).
 SIGNALS = {
@@ -62,6 +71,10 @@ def logged_signals(scenario: Scenario) -> list[str]:
     """The names the scenario logs (all of :data:`SIGNALS` when ``loggers`` is null)."""
     if scenario.loggers is None:
         return list(SIGNALS)
+    if not scenario.loggers:
+        raise ValueError(
+            f"loggers: give at least one signal, or null for all of {sorted(SIGNALS)}"
+        )
     for i, name in enumerate(scenario.loggers):
         if name not in SIGNALS:
             raise ValueError(f"loggers[{i}]: unknown signal {name!r}; known: {sorted(SIGNALS)}")
@@ -73,12 +86,14 @@ class ExperimentDiagram:
     """A built experiment: its Diagram and the resolved scenario.
 
     Its parts are found by name: :attr:`station`, :attr:`controller`,
-    :meth:`logger`.
+    :attr:`signal_log`. ``signal_slices[name]`` is where signal ``name`` sits in
+    the rows of the one log (:meth:`signal_logs`).
     """
 
     diagram: Diagram
     scenario: Scenario
     signal_names: list[str]
+    signal_slices: dict[str, slice]
 
     @property
     def station(self) -> Station:
@@ -88,9 +103,17 @@ class ExperimentDiagram:
     def controller(self) -> Diagram:
         return self.diagram.GetSubsystemByName("visual_servo_controller")
 
-    def logger(self, name: str) -> VectorLogSink:
-        """The ``LogVectorOutput`` sink of signal ``name``."""
-        return self.diagram.GetSubsystemByName(f"log_{name}")
+    @property
+    def signal_log(self) -> VectorLogSink:
+        """The one ``LogVectorOutput`` sink of every logged signal (``log_signals``)."""
+        return self.diagram.GetSubsystemByName(SIGNAL_LOG)
+
+    def signal_logs(self, root_context: Context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The sample times (s) and each logged signal as an (N, size) array."""
+        log = self.signal_log.FindLog(root_context)
+        data = log.data().T
+        logs = {name: data[:, self.signal_slices[name]].copy() for name in self.signal_names}
+        return log.sample_times().copy(), logs
 
     def set_initial_conditions(self, root_context: Context) -> None:
         """The station's initial state (q0, v = 0, the target at its t = 0 pose)."""
@@ -121,14 +144,18 @@ def build_diagram(
     station = builder.AddSystem(make_station(scenario, meshcat))
     s = station.scenario
     add_visual_servo_controller(builder, station, visual_servo_params(s), station.kinematics)
-    for name in names:
-        system, port = SIGNALS[name]
-        sink = LogVectorOutput(
-            builder.GetSubsystemByName(system).GetOutputPort(port),
-            builder,
-            station.timing.frame_period_s,
-        )
-        sink.set_name(f"log_{name}")
+    ports = [builder.GetSubsystemByName(SIGNALS[n][0]).GetOutputPort(SIGNALS[n][1]) for n in names]
+    sizes = [port.size() for port in ports]
+    mux = builder.AddNamedSystem(SIGNAL_MUX, Multiplexer(sizes))
+    for i, port in enumerate(ports):
+        builder.Connect(port, mux.get_input_port(i))
+    LogVectorOutput(mux.get_output_port(), builder, station.timing.frame_period_s).set_name(
+        SIGNAL_LOG
+    )
+    ends = np.cumsum([0, *sizes])
+    slices = {
+        name: slice(int(a), int(b)) for name, a, b in zip(names, ends[:-1], ends[1:], strict=True)
+    }
     if video_fps is not None:
         camera = s.camera_params
         recorder = builder.AddNamedSystem(
@@ -137,4 +164,4 @@ def build_diagram(
         builder.Connect(station.GetOutputPort("color_image"), recorder.get_input_port())
     diagram = builder.Build()
     diagram.set_name(f"mmvs_{s.name}")
-    return ExperimentDiagram(diagram, s, names)
+    return ExperimentDiagram(diagram, s, names, slices)

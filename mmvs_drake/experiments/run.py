@@ -125,14 +125,9 @@ def collect_signals(experiment: ExperimentDiagram, root_context: Context) -> dic
     Signals the scenario does not log are left out, with those derived from them.
     """
     s = experiment.scenario
-    logs, t = {}, None
-    for name in experiment.signal_names:
-        log = experiment.logger(name).FindLog(root_context)
-        logs[name] = log.data().T.copy()
-        t = log.sample_times().copy() if t is None else t
-    n = min(len(v) for v in logs.values())
-    logs = {k: v[:n] for k, v in logs.items()}
-    signals = {"t": t[:n], "xi_d": np.asarray(s.kinematic.xi_d, dtype=float)}
+    t, logs = experiment.signal_logs(root_context)
+    n = len(t)
+    signals = {"t": t, "xi_d": np.asarray(s.kinematic.xi_d, dtype=float)}
     signals["chi_true"] = reference_chi(s)
     obstacle = s.obstacle_scene
     signals["obstacle"] = (
