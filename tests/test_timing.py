@@ -13,8 +13,10 @@ def test_the_shipped_timing_staggers_each_block_by_one_plant_step():
     # The compensator's first sample after each v_c is stage 5: 10 ms, i.e. 0 mod 10 ms.
     assert timing.compensator_offset_s(100.0) == pytest.approx(0.0)
     assert timing.compensator_offset_s(30.0) == pytest.approx(0.010)
-    # The target's geometry is posed one stage before each capture.
-    assert timing.target_hold_offset_s == pytest.approx(0.038)
+    # The target's geometry is posed one stage before each capture (rendered camera), at
+    # the capture itself for a geometric camera.
+    assert timing.target_hold_offset_s() == pytest.approx(0.038)
+    assert timing.target_hold_offset_s(rendered=False) == pytest.approx(0.0)
 
 
 def test_a_capture_offset_shifts_every_block():
@@ -22,7 +24,7 @@ def test_a_capture_offset_shifts_every_block():
     assert timing.offset_s("camera") == pytest.approx(0.039)
     assert timing.offset_s("alpha_beta_estimator") == pytest.approx(0.001)  # 41 ms mod 40
     assert timing.offset_s("kinematic_controller") == pytest.approx(0.007)
-    assert timing.target_hold_offset_s == pytest.approx(0.037)
+    assert timing.target_hold_offset_s() == pytest.approx(0.037)
     assert timing.compensator_offset_s(100.0) == pytest.approx(0.009)  # 49 ms mod 10
 
 

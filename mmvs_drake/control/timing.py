@@ -13,7 +13,8 @@ one step of the plant (the multibody plant's ``time_step``)::
     3      obstacle avoidance            t_c + k·T + 3·h
     4      kinematic controller          t_c + k·T + 4·h
     5      adaptive compensator          its own period, first sample at t_c + 5·h (mod period)
-    −1     target pose hold (rendering)  one stage before each capture
+    −1     target pose hold              one stage before each capture (rendered camera;
+                                         at the capture with a geometric one)
 
 So each block reads what its upstream block produced for the same frame, and
 the controller's v_c of frame k is out 4·h after the capture. The frame
@@ -109,8 +110,15 @@ class LoopTiming:
         t = self.capture_offset_s + STAGES.index("adaptive_compensator") * self.stage_s
         return _wrap(t, 1.0 / rate_hz)
 
-    @property
-    def target_hold_offset_s(self) -> float:
-        """Offset (s) of the hold that poses the target's geometry: one stage before each
-        capture, so the rendered image sees the target where the camera would."""
-        return _wrap(self.capture_offset_s - self.stage_s, self.frame_period_s)
+    def target_hold_offset_s(self, rendered: bool = True) -> float:
+        """Offset (s) of the hold that poses the target's geometry.
+
+        For a rendered camera, one stage before each capture, so the image rendered
+        at the capture sees the target there. A geometric camera reads the target's
+        markers from its motion directly, and the posed geometry only serves the
+        range sensor (stage 2) and the visualizer: its hold then samples at the
+        capture itself, which takes one event time (one integrator step) per frame
+        out of the simulation.
+        """
+        lead = self.stage_s if rendered else 0.0
+        return _wrap(self.capture_offset_s - lead, self.frame_period_s)

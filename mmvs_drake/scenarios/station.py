@@ -172,14 +172,19 @@ def _add_robot_and_scene(
 def _add_target(
     builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario, timing: LoopTiming
 ) -> None:
-    """The target's motion and its geometry, posed through a hold sampled one stage
-    before each capture: SceneGraph pulls poses at every plant step, the rendered
-    camera needs them only at frame times."""
+    """The target's motion and its geometry, posed through a hold sampled once per
+    frame (:meth:`~mmvs_drake.control.timing.LoopTiming.target_hold_offset_s`):
+    SceneGraph pulls poses at every plant step, the cameras and the range sensor
+    need them only at frame times."""
     motion = builder.AddSystem(TargetMotion(s.target))
     motion.set_name("target_motion")
     _, positions = add_kinematic_target(builder, scene_graph)
     hold = builder.AddSystem(
-        ZeroOrderHold(timing.frame_period_s, 4, offset_sec=timing.target_hold_offset_s)
+        ZeroOrderHold(
+            timing.frame_period_s,
+            4,
+            offset_sec=timing.target_hold_offset_s(rendered=s.camera_type == "rendered"),
+        )
     )
     hold.set_name("target_pose_hold")
     builder.Connect(motion.GetOutputPort("target_positions"), hold.get_input_port())
