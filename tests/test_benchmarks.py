@@ -39,6 +39,8 @@ def test_bench_prints_every_geometric_figure_beside_its_target(capsys):
         "the loop's Python per camera frame": "≤ 0.3 ms",
         "campaign throughput, reduced (60 s runs)": "",
         "campaign throughput, multibody (60 s runs)": "",
+        "floor: reduced, every Python update skipped": "",
+        "floor: multibody, every Python update skipped": "",
     }
     for name, target in expected.items():
         value, printed_target, met = rows[name]
@@ -51,3 +53,24 @@ def test_bench_prints_every_geometric_figure_beside_its_target(capsys):
 def test_bench_all_takes_no_options(argv, capsys):
     assert main(argv) == 2
     assert "need a benchmark name" in capsys.readouterr().err
+
+
+def test_the_floor_keeps_the_events_and_skips_the_work():
+    from pydrake.systems.framework import LeafSystem
+
+    from mmvs_drake.benchmarks.floor import skipped_updates
+    from mmvs_drake.experiments.diagram import build_diagram
+    from mmvs_drake.experiments.run import simulate
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    s = load_scenario("experiment2", ["robot.plant=reduced", "loggers=[v_ref, q]"])
+    declare = LeafSystem.DeclarePeriodicDiscreteUpdateEvent
+    with skipped_updates():
+        skipped = simulate(build_diagram(s), 2.0)
+    assert LeafSystem.DeclarePeriodicDiscreteUpdateEvent is declare  # restored
+    run = simulate(build_diagram(s), 2.0)
+    # The same event times, hence the same steps; no block at work, so no command.
+    assert skipped.simulator.get_num_steps_taken() == run.simulator.get_num_steps_taken()
+    assert abs(skipped.signals["v_ref"]).max() == 0.0
+    assert abs(run.signals["v_ref"]).max() > 0.01
+    assert abs(skipped.signals["q"] - skipped.signals["q"][0]).max() == 0.0

@@ -16,7 +16,9 @@ wall-clock asserts flaky):
   kinematic controller, the compensator's updates) ≤ 0.3 ms;
 - the peak memory of a geometric run ≤ 200 MiB;
 - campaign throughput: Experiment II runs (60 s) per hour per core, for both
-  plants (no target: the figure that sets what a campaign costs).
+  plants (no target: the figure that sets what a campaign costs);
+- the floor of each plant's run, with every Python update skipped
+  (:mod:`.floor`; no target: no speed-up of the blocks can pass it).
 
 Each Experiment II run is its own process (:mod:`.experiments`), so that its
 peak memory is its own. A campaign's run builds its diagram, simulates and
@@ -31,6 +33,7 @@ import sys
 from dataclasses import dataclass
 
 from mmvs_drake.benchmarks.experiments import measure_in_process
+from mmvs_drake.benchmarks.floor import floor_realtime_factor
 from mmvs_drake.benchmarks.plants import machine_info
 
 #: Experiment II's length (s): the throughput is for 60 s runs whatever ``--duration`` is.
@@ -81,6 +84,10 @@ def experiment_figures(duration: float | None, rendered: bool) -> list[Figure]:
     if rendered:
         row = measure_in_process("experiment2", "multibody", "rendered", duration)
         figures.append(Figure("Experiment II, rendered camera", row["realtime_factor"], "×", 3))
+    for plant in rows:
+        # No target: what the diagram costs with no block at work (benchmarks.floor).
+        floor = floor_realtime_factor("experiment2", plant, duration)["realtime_factor"]
+        figures.append(Figure(f"floor: {plant}, every Python update skipped", floor, "×"))
     peak = max(row["peak_rss_mib"] for row in rows.values())
     figures.append(Figure("peak memory, geometric runs", peak, "MiB", 200, at_least=False))
     for plant, row in rows.items():

@@ -205,6 +205,7 @@ BENCHMARK_NAMES = (
     "vision_rendered",
     "experiments",
     "loop_python",
+    "floor",
     "all",
 )
 
