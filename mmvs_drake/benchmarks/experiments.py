@@ -45,15 +45,20 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def measure_one(scenario: str, plant: str, camera: str, duration: float | None) -> dict:
-    """Runs one combination in this process; returns its figures."""
+def measure_one(
+    scenario: str, plant: str, camera: str, duration: float | None, overrides: list[str] = ()
+) -> dict:
+    """Runs one combination in this process; returns its figures.
+
+    ``overrides`` are more ``--set`` entries (``camera.config.renderer_class=RenderEngineGl``).
+    """
     from mmvs_drake.experiments.diagram import build_diagram
     from mmvs_drake.experiments.metrics import compute_metrics
     from mmvs_drake.experiments.run import simulate
     from mmvs_drake.scenarios.scenario import load_scenario
 
     start = time.perf_counter()
-    s = load_scenario(scenario, [f"robot.plant={plant}", f"camera_type={camera}"])
+    s = load_scenario(scenario, [f"robot.plant={plant}", f"camera_type={camera}", *overrides])
     experiment = build_diagram(s)
     sim_time = s.duration_s if duration is None else duration
     sim = simulate(experiment, sim_time)
@@ -72,12 +77,16 @@ def measure_one(scenario: str, plant: str, camera: str, duration: float | None) 
     }
 
 
-def measure_in_process(scenario: str, plant: str, camera: str, duration: float | None) -> dict:
+def measure_in_process(
+    scenario: str, plant: str, camera: str, duration: float | None, overrides: list[str] = ()
+) -> dict:
     """:func:`measure_one` in a fresh Python process, so that its peak memory is its own."""
     cmd = [sys.executable, "-m", "mmvs_drake.benchmarks.experiments", "--scenario", scenario]
     cmd += ["--one", plant, camera]
     if duration is not None:
         cmd += ["--duration", str(duration)]
+    for override in overrides:
+        cmd += ["--set", override]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"benchmark run {plant}/{camera} failed:\n{done.stderr[-2000:]}")
@@ -91,9 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plants", nargs="+", default=["multibody", "reduced"])
     parser.add_argument("--cameras", nargs="+", default=["geometric", "rendered"])
     parser.add_argument("--one", nargs=2, metavar=("PLANT", "CAMERA"), help=argparse.SUPPRESS)
+    parser.add_argument("--set", action="append", default=[], help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one:
-        print(json.dumps(measure_one(args.scenario, *args.one, args.duration)))
+        print(json.dumps(measure_one(args.scenario, *args.one, args.duration, args.set)))
         return 0
 
     info = machine_info()

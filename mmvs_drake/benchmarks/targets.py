@@ -84,6 +84,11 @@ def experiment_figures(duration: float | None, rendered: bool) -> list[Figure]:
     if rendered:
         row = measure_in_process("experiment2", "multibody", "rendered", duration)
         figures.append(Figure("Experiment II, rendered camera", row["realtime_factor"], "×", 3))
+        if os.environ.get("DISPLAY"):  # RenderEngineGl needs an X display (e.g. xvfb-run)
+            gl = ["camera.config.renderer_class=RenderEngineGl"]
+            row = measure_in_process("experiment2", "multibody", "rendered", duration, gl)
+            name = "Experiment II, rendered camera (RenderEngineGl)"
+            figures.append(Figure(name, row["realtime_factor"], "×", 3))
     for plant in rows:
         # No target: what the diagram costs with no block at work (benchmarks.floor).
         floor = floor_realtime_factor("experiment2", plant, duration)["realtime_factor"]
