@@ -86,8 +86,9 @@ def simulate(
     simulator.Initialize()
     # The diagram's objects live as long as the run: the garbage collector's
     # generation-2 passes over them cost about 12 % of a geometric run's time
-    # (Experiment II, reduced plant), so they are frozen out of its view.
-    gc.collect()
+    # (Experiment II, reduced plant), so they are frozen out of its view. No
+    # gc.collect() first: it took 0.1 s per run in a campaign's worker (85,000
+    # objects), and garbage frozen with the rest is collected after the unfreeze.
     gc.freeze()
     try:
         wall = _advance(simulator, duration, progress)
