@@ -61,8 +61,8 @@ adaptive:
   rate_hz: 100.0                              # our choice: faster than the camera, on a smooth
   reference_filter_s: 0.1                     #   filtered v_c (see adaptive_compensator.py)
 target:
-  initial_pose: [1.3, -0.3, 0.0]              # x, y: initial guess, solved from xi0_px; heading kept
-  mast_height_m: 0.45                         # initial guess, solved from xi0_px
+  initial_pose: [1.3, -0.3, 0.0]              # x, y: solved from xi0_px (when given); heading kept
+  mast_height_m: 0.45                         # solved from xi0_px (when given)
   path: line                                  # our choice (paper: not given): a Pioneer 3DX driving
   speed_mps: 0.1                              #   straight at 0.1 m/s after 2 s
   accel_mps2: 0.1

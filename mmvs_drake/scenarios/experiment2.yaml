@@ -62,8 +62,8 @@ adaptive:
   rate_hz: 100.0                              # our choice: faster than the camera, on a smooth
   reference_filter_s: 0.1                     #   filtered v_c (see adaptive_compensator.py)
 target:
-  initial_pose: [1.5, -0.4, 0.0]              # x, y: initial guess, solved from xi0_px; heading kept
-  mast_height_m: 0.6                          # initial guess, solved from xi0_px
+  initial_pose: [1.5, -0.4, 0.0]              # x, y: solved from xi0_px (when given); heading kept
+  mast_height_m: 0.6                          # solved from xi0_px (when given)
   path: arc                                   # our choice (paper: not given): a Pioneer 3DX
   speed_mps: 0.15                             #   turning a left-hand corner (0.9 rad at 0.03
   accel_mps2: 0.1                             #   rad/s) at 0.15 m/s from t = 2 s, then straight
