@@ -27,7 +27,6 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
-from scipy.optimize import minimize
 
 from mmvs_drake.robot.description import Robot, as_robot
 from mmvs_drake.robot.models import add_mobile_manipulator, check_robot_positions
@@ -208,6 +207,8 @@ class RobotKinematics:
         return optimal_arm_angles(self.robot, theta1, self)
 
     def _search_arm_angles(self, theta1: float) -> np.ndarray:
+        from scipy.optimize import minimize  # here: scipy.optimize costs a run ~20 MiB
+
         lower, upper = self.joint_lower_limits[1:], self.joint_upper_limits[1:]
         n = self.robot.num_arm_joints
         if n == 1:

@@ -80,8 +80,6 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, DiscreteValues
 from pydrake.systems.sensors import ImageRgba8U
-from scipy import ndimage
-from scipy.spatial import ConvexHull, QhullError
 
 from mmvs_drake.checks import require_nonnegative, require_positive
 from mmvs_drake.robot.models import MARKER_COLORS_RGB, MARKER_RADIUS_M, MARKER_SEPARATION_M
@@ -316,6 +314,8 @@ def largest_component(mask: np.ndarray) -> np.ndarray:
     Only the bounding box of the mask's pixels is labelled (exact: every
     component lies inside it). An empty mask gives an empty mask.
     """
+    from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
+
     out = np.zeros_like(mask, dtype=bool)
     rows_any = np.flatnonzero(mask.any(axis=1))
     if rows_any.size == 0:
@@ -408,6 +408,8 @@ def edge_weights(
     ``min_value``, and the local background lies beyond the ring; otherwise
     the pixel keeps its binary weight (1 in the blob, 0 outside).
     """
+    from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
+
     blob = np.asarray(blob, dtype=bool)
     weights = blob.astype(np.float64)
     dilated = ndimage.binary_dilation(blob, structure=_EIGHT_CONNECTED)
@@ -433,6 +435,9 @@ def convex_fill(blob: np.ndarray) -> np.ndarray:
     convex shape, which is not changed, so the area rule still sees it. A
     digitized disc is digitally convex, so filling does not change it.
     """
+    from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
+    from scipy.spatial import ConvexHull, QhullError
+
     blob = np.asarray(blob, dtype=bool)
     boundary = blob & ~ndimage.binary_erosion(blob, structure=_EIGHT_CONNECTED)
     ii, jj = np.nonzero(boundary)
