@@ -21,7 +21,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, EventStatus, LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageRgba8U
@@ -128,6 +127,8 @@ def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float) -> Path
     -------
     The path written.
     """
+    from PIL import Image  # here: a run without a video does not load Pillow
+
     require_positive("fps", fps)
     rgb = _as_rgb_frames(frames)
     path = Path(path)
