@@ -19,6 +19,7 @@ from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.models import add_floor, add_obstacle, add_target
 from mmvs_drake.robot.plants import (
     PLANT_NAMES,
+    CameraPoseFromQ,
     RobotConfig,
     RobotPorts,
     add_robot,
@@ -91,6 +92,16 @@ def test_add_robot_ports_are_the_same_in_a_users_builder():
         # "multibody": the plant is a system of the diagram; "reduced": it is kinematic only.
         assert (ports.plant in systems) == (name == "multibody")
     assert sizes["multibody"] == sizes["reduced"] == ("v_ref", 5, "q", 6, "v", 5, "X_WC")
+
+
+def test_add_robot_uses_the_kinematics_it_is_given():
+    kinematics = RobotKinematics()
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    add_robot(builder, scene_graph, RobotConfig(plant="reduced"), kinematics=kinematics)
+    assert builder.GetSubsystemByName("robot_camera_pose")._kinematics is kinematics
+    with pytest.raises(ValueError, match="kinematics of the robot 'pioneer_cyton' given for"):
+        CameraPoseFromQ(kinematics, robot="husky_ur5e")
 
 
 @pytest.mark.parametrize("name", PLANT_NAMES)

@@ -168,6 +168,10 @@ class CameraPoseFromQ(LeafSystem):
     ):
         super().__init__()
         robot = as_robot(robot)
+        if kinematics is not None and kinematics.robot.name != robot.name:
+            raise ValueError(
+                f"kinematics of the robot {kinematics.robot.name!r} given for {robot.name!r}"
+            )
         self._kinematics = kinematics if kinematics is not None else RobotKinematics(robot)
         # An object whose lifetime must match this system's (the kinematic-only
         # geometry plant of the reduced robot, which is no system of the diagram).
@@ -241,6 +245,7 @@ def add_robot(
     scene_graph: SceneGraph,
     config: RobotConfig | None = None,
     add_scene: SceneCallback | None = None,
+    kinematics: RobotKinematics | None = None,
 ) -> RobotPorts:
     """Builds the plant named by ``config.plant`` in ``builder``; returns its ports.
 
@@ -256,14 +261,15 @@ def add_robot(
         Other plants sharing ``scene_graph`` must not have collision geometry
         that can touch the robot's: Drake's MultibodyPlant refuses contact
         results with geometry it does not own (visual geometry is fine).
+    kinematics : the robot's kinematics for ``X_WC`` (e.g. the station's); default: its own.
 
     Raises
     ------
     FileNotFoundError
         If a model file is missing (named in the message).
     ValueError
-        If the configuration is invalid (the field is named) or ``add_scene``
-        added degrees of freedom.
+        If the configuration is invalid (the field is named), ``add_scene``
+        added degrees of freedom, or ``kinematics`` is another robot's.
     """
     config = config if config is not None else RobotConfig()
     config.validate()
@@ -279,8 +285,8 @@ def add_robot(
             builder, scene_graph, config.reduced, add_scene, description
         )
         set_state = source.set_state
-    camera_pose = builder.AddSystem(CameraPoseFromQ(keep_alive=plant, robot=description))
-    camera_pose.set_name("robot_camera_pose")
+    pose = CameraPoseFromQ(kinematics, keep_alive=plant, robot=description)
+    camera_pose = builder.AddNamedSystem("robot_camera_pose", pose)
     builder.Connect(source.GetOutputPort("q"), camera_pose.GetInputPort("q"))
     return RobotPorts(
         v_ref=source.GetInputPort("v_ref"),

@@ -99,7 +99,7 @@ class Station(Diagram):
         builder = DiagramBuilder()
         scene_graph = builder.AddSystem(SceneGraph())
         scene_graph.set_name("scene_graph")
-        self.robot = _add_robot_and_scene(builder, scene_graph, self.scenario)
+        self.robot = _add_robot_and_scene(builder, scene_graph, self.scenario, self.kinematics)
         _add_target(builder, scene_graph, self.scenario, self.timing)
         _add_camera(builder, scene_graph, self.scenario, self.robot)
         _add_range_sensor(builder, scene_graph, self.scenario, self.timing, self.robot)
@@ -157,7 +157,7 @@ def make_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station:
 
 
 def _add_robot_and_scene(
-    builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario
+    builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario, kinematics: RobotKinematics
 ) -> RobotPorts:
     obstacle = s.obstacle_scene
 
@@ -166,7 +166,7 @@ def _add_robot_and_scene(
         if obstacle.enabled:
             add_obstacle(plant, obstacle.center_xy, obstacle.radius_m, obstacle.height_m)
 
-    return add_robot(builder, scene_graph, s.robot, add_scene=add_scene)
+    return add_robot(builder, scene_graph, s.robot, add_scene=add_scene, kinematics=kinematics)
 
 
 def _add_target(
