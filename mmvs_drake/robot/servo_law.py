@@ -122,7 +122,10 @@ def _channel(k: ServoLawConstants, i: int, r, v, z, lo, hi) -> tuple:
     e = r - v
     raw = k.kp[i] * (k.beta * r - v) + k.ki[i] * z
     above, below = raw > hi, raw < lo
-    effort = sym.if_then_else(above, hi, sym.if_then_else(below, lo, raw))
+    # clip(raw, lo, hi) as min(max(·)): raw is evaluated once (lo ≤ hi always, so it is
+    # the same number as the nested if_then_else on above/below, which evaluates raw up
+    # to three times).
+    effort = _clip(raw, lo, hi)
     frozen = sym.logical_or(sym.logical_and(above, e > 0), sym.logical_and(below, e < 0))
     z_next = sym.if_then_else(frozen, z, z + k.dt * e)
     # Stalled: saturated (at hi or lo), and not moving along the effort (sign(τ)·v)
