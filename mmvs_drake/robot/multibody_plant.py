@@ -117,8 +117,8 @@ from pydrake.systems.framework import (
     Context,
     Diagram,
     DiagramBuilder,
-    DiscreteValues,
     LeafSystem,
+    State,
 )
 from pydrake.systems.primitives import (
     ConstantVectorSource,
@@ -656,6 +656,14 @@ class DriveMonitor(LeafSystem):
 
     State: whether the overload warning was given (1, 0 or 1), so that it is
     given once per run.
+
+    The check is an unrestricted update, in the plant's phase of the step: it
+    reads the servo block's outputs at the values the plant's step has just
+    evaluated them at (a cache hit). As a discrete update it came after the
+    plant's step and evaluated the servo block once more, for one flag. Either
+    way it sees the same values: ``overloaded`` and ``stall_timers`` are the
+    servo block's state, which changes only in the discrete phase, and
+    ``v_ref`` is the controllers' output, which does too.
     """
 
     def __init__(self, limits: RobotLimits, hold_s: float, robot: Robot | str | None = None):
@@ -667,10 +675,10 @@ class DriveMonitor(LeafSystem):
         self._overloaded = self.DeclareVectorInputPort("overloaded", 1)
         self._timers = self.DeclareVectorInputPort("stall_timers", self._robot.num_arm_joints)
         self._warned = self.DeclareDiscreteState(1)
-        self.DeclarePeriodicDiscreteUpdateEvent(MONITOR_PERIOD_S, 0.0, self._check)
-        self.DeclareInitializationDiscreteUpdateEvent(self._check)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(MONITOR_PERIOD_S, 0.0, self._check)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._check)
 
-    def _check(self, context: Context, discrete_state: DiscreteValues) -> None:
+    def _check(self, context: Context, state: State) -> None:
         v_ref = self._v_ref.Eval(context)
         if not np.isfinite(v_ref).all():
             raise ValueError(f"MultibodyRobotDrive: input v_ref must be finite, got {list(v_ref)}")
@@ -678,7 +686,7 @@ class DriveMonitor(LeafSystem):
             context.get_discrete_state(0).GetAtIndex(0) == 0.0
             and self._overloaded.Eval(context)[0]
         ):
-            discrete_state.set_value(0, [1.0])
+            state.get_mutable_discrete_state(self._warned).set_value([1.0])
             self._warn(context)
 
     def _warn(self, context: Context) -> None:
