@@ -888,35 +888,20 @@ class FilteredPlatformLaw:
         )  # fmt: skip
 
 
-def _clip(x: float, lo: float, hi: float) -> float:
-    """``np.clip`` of one float (``hi`` wins when lo > hi, as in numpy)."""
-    return min(max(x, lo), hi)
+def _floats(x) -> list[float]:
+    """The entries of a vector (array or sequence) as a list of floats."""
+    return x.tolist() if isinstance(x, np.ndarray) else [float(a) for a in x]
 
 
-def _box_floats(law: "FilteredPlatformLaw", v_ref_prev: list[float]) -> tuple[list, list]:
-    """:func:`reference_box` in floats: ``(lo, hi)``, 5 each."""
-    limits = law.limits
+def _box_floats(law: "FilteredPlatformLaw", v_ref_prev: list[float]) -> list[tuple]:
+    """:func:`reference_box` in floats: ``(lo, hi)`` per channel."""
     if law.step is None:
-        return [-x for x in limits], list(limits)
-    lo = [max(-x, p - d) for x, p, d in zip(limits, v_ref_prev, law.step, strict=True)]
-    hi = [min(x, p + d) for x, p, d in zip(limits, v_ref_prev, law.step, strict=True)]
-    return [min(a, b) for a, b in zip(lo, hi, strict=True)], hi
-
-
-def _adapted_floats(law, old: list[float], g: tuple, row_u: tuple, row_w: tuple) -> list:
-    """:func:`_adapted` in floats: the Euler step of (24) (``g`` = Φᵀ H ṽ), the box, and
-    the parameters of a channel whose ``Φ χ̂_{k+1}`` is beyond its limit kept."""
-    new = [
-        _clip(c + law.T * (gi * (gj - Gi * c)), a, b)
-        for c, gi, gj, Gi, a, b in zip(
-            old, law.gamma_inv, g, law.Gamma, law.chi_min, law.chi_max, strict=True
-        )
-    ]
-    if abs(row_u[0] * new[0] + row_u[1] * new[2] + row_u[2] * new[3]) > law.limits[0]:
-        new[0], new[2], new[3] = old[0], old[2], old[3]  # u saturated: θ1, θ3, θ4 kept
-    if abs(row_w[0] * new[1] + row_w[1] * new[4] + row_w[2] * new[5]) > law.limits[1]:
-        new[1], new[4], new[5] = old[1], old[4], old[5]  # ω saturated: θ2, θ5, θ6 kept
-    return new
+        return [(-x, x) for x in law.limits]
+    box = []
+    for x, p, d in zip(law.limits, v_ref_prev, law.step, strict=True):
+        hi = min(x, p + d)
+        box.append((min(max(-x, p - d), hi), hi))
+    return box
 
 
 def filtered_platform_step(
@@ -936,36 +921,48 @@ def filtered_platform_step(
     v_f : the filter's state after the last sample (num_v), or v after a hold.
     v_c_prev : v_c,k−1 (num_v), or None when the filter does not move (first sample,
         restart after a hold). v_ref_prev : the last v_ref (num_v).
+    Each is an array or a sequence of floats.
 
     Returns
     -------
     (χ̂_{k+1}, v_ref, ṽ = v_f − v, σ, saturated, v_f, v̇_f) as lists (6 or 5),
     as the block's general path.
     """
-    vc, vv, vf = (np.asarray(x, dtype=float).tolist() for x in (v_c, v, v_f))
+    vc, vv, vf = _floats(v_c), _floats(v), _floats(v_f)
     if v_c_prev is not None:
-        previous = np.asarray(v_c_prev, dtype=float).tolist()
-        vf = [p + (f - p) * law.decay for p, f in zip(previous, vf, strict=True)]
-    vf_dot = [(c - f) / law.tau_s for c, f in zip(vc, vf, strict=True)]
+        decay = law.decay
+        vf = [p + (f - p) * decay for p, f in zip(_floats(v_c_prev), vf, strict=True)]
+    tau = law.tau_s
+    vf_dot = [(c - f) / tau for c, f in zip(vc, vf, strict=True)]
     v_tilde = [f - x for f, x in zip(vf, vv, strict=True)]
-    lo, hi = _box_floats(law, np.asarray(v_ref_prev, dtype=float).tolist())
     (uc, wc), w, (eu, ew) = vf[:2], vv[1], v_tilde[:2]
     (Hu, Hw), (Ku, Kw), (Lu, Lw) = law.H, law.K_v, law.L_v
     su = vf_dot[0] + Lu * math.tanh(Ku * eu / Lu)  # eq. (17)
     sw = vf_dot[1] + Lw * math.tanh(Kw * ew / Lw)
-    row_u, row_w = (su, -w * wc, uc), (sw, w * uc, wc)  # Φ's rows on θ1, θ3, θ4 | θ2, θ5, θ6
-    new = np.asarray(chi_hat, dtype=float).tolist()
-    if law.adaptive:
-        hu, hw = Hu * eu, Hw * ew  # H ṽ, then Φᵀ H ṽ column by column
-        g = (su * hu, sw * hw, -w * wc * hu, uc * hu, w * uc * hw, wc * hw)
-        new = _adapted_floats(law, new, g, row_u, row_w)
+    a3, a5 = -w * wc, w * uc  # Φ's rows: [su, a3, uc] on θ1, θ3, θ4 | [sw, a5, wc] on θ2, θ5, θ6
+    new = _floats(chi_hat)
+    if law.adaptive:  # the Euler step of (24), g = Φᵀ H ṽ column by column, in the box
+        old, T, hu, hw = new, law.T, Hu * eu, Hw * ew
+        g = (su * hu, sw * hw, a3 * hu, uc * hu, a5 * hw, wc * hw)
+        new = [
+            min(max(c + T * (gi * (gj - Gi * c)), lo), hi)
+            for c, gi, gj, Gi, lo, hi in zip(
+                old, law.gamma_inv, g, law.Gamma, law.chi_min, law.chi_max, strict=True
+            )
+        ]
+        # A channel whose Φ χ̂_{k+1} is beyond its limit keeps its parameters.
+        if abs(su * new[0] + a3 * new[2] + uc * new[3]) > law.limits[0]:
+            new[0], new[2], new[3] = old[0], old[2], old[3]  # u saturated: θ1, θ3, θ4 kept
+        if abs(sw * new[1] + a5 * new[4] + wc * new[5]) > law.limits[1]:
+            new[1], new[4], new[5] = old[1], old[4], old[5]  # ω saturated: θ2, θ5, θ6 kept
     ref = [
-        row_u[0] * new[0] + row_u[1] * new[2] + row_u[2] * new[3],  # eq. (16)
-        row_w[0] * new[1] + row_w[1] * new[4] + row_w[2] * new[5],
+        su * new[0] + a3 * new[2] + uc * new[3],  # eq. (16)
+        sw * new[1] + a5 * new[4] + wc * new[5],
         *vc[2:],  # the arm channels: the command itself
     ]
-    saturated = [float(r < a or r > b) for r, a, b in zip(ref, lo, hi, strict=True)]
-    v_ref = [_clip(r, a, b) for r, a, b in zip(ref, lo, hi, strict=True)]
+    box = _box_floats(law, _floats(v_ref_prev))
+    saturated = [float(r < lo or r > hi) for r, (lo, hi) in zip(ref, box, strict=True)]
+    v_ref = [min(max(r, lo), hi) for r, (lo, hi) in zip(ref, box, strict=True)]  # np.clip
     sigma = [su, sw] + [0.0] * (len(vc) - 2)
     return new, v_ref, v_tilde, sigma, saturated, vf, vf_dot
 
@@ -1065,6 +1062,14 @@ class AdaptiveCompensator(LeafSystem):
         self.DeclareStateOutputPort("sigma", self._sigma)
         self.DeclareStateOutputPort("saturated", self._saturated)
         self._num_parameters = l
+        # The fast path's groups and their parts of the one array it writes (_track_fast).
+        sizes = (l, num_v, num_v, num_v, num_v, memory_size)
+        groups = (self._chi_hat, self._v_ref, self._v_tilde, self._sigma, self._saturated,
+                  self._memory)  # fmt: skip
+        ends = np.cumsum(sizes).tolist()
+        self._fast_groups = [
+            (g, slice(e - n, e)) for g, n, e in zip(groups, sizes, ends, strict=True)
+        ]
 
     @property
     def params(self) -> AdaptiveParams:
@@ -1102,18 +1107,21 @@ class AdaptiveCompensator(LeafSystem):
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         v_c = self._v_c_port.Eval(context)
         v = self._v_port.Eval(context)
-        if not (np.isfinite(v_c).all() and np.isfinite(v).all()):
+        v_c_list, v_list = v_c.tolist(), v.tolist()
+        if not all(map(math.isfinite, v_c_list + v_list)):
             raise ValueError(
                 f"AdaptiveCompensator: inputs must be finite, got v_c={list(v_c)}, v={list(v)}"
             )
-        memory = context.get_discrete_state(self._memory).CopyToVector()
+        state = context.get_discrete_state()  # every group, each read by one call below
+        memory = state.get_value(self._memory).copy()
         held = memory[self._HELD] > 0.5
         hold = self._hold_port.HasValue(context) and self._hold_port.Eval(context)[0] > 0.5
+        if not hold and self._fast is not None:
+            self._track_fast(state, discrete_state, v_c_list, v_list, memory.tolist(), held)
+            return
         memory[self._HELD] = 1.0 if hold else 0.0
         if hold:
             self._hold(context, discrete_state, v_c, v)
-        elif self._fast is not None:
-            self._track_fast(context, discrete_state, v_c, v, memory, restart=held)
         else:
             self._track(context, discrete_state, v_c, v, memory, restart=held)
         discrete_state.set_value(self._memory, memory)
@@ -1130,22 +1138,24 @@ class AdaptiveCompensator(LeafSystem):
         discrete_state.set_value(self._saturated, np.zeros(self.robot.num_v))
 
     def _track_fast(
-        self, context: Context, discrete_state: DiscreteValues, v_c, v, memory, restart: bool
-    ) -> None:
-        """:meth:`_track` by :func:`filtered_platform_step` (``memory`` updated in place)."""
-        state = context.get_discrete_state
+        self, state: DiscreteValues, discrete_state: DiscreteValues, v_c: list, v: list,
+        memory: list, restart: bool,
+    ) -> None:  # fmt: skip
+        """:meth:`_track` by :func:`filtered_platform_step`, with the memory: ``state`` is the
+        context's discrete state, ``v_c``, ``v`` and ``memory`` lists; every group is written
+        from one array."""
         count = memory[self._COUNT]
-        v_f = np.array(v, dtype=float) if restart else memory[self._FILTER]
         moving = not restart and count >= 1
-        step = filtered_platform_step(
-            self._fast, state(self._chi_hat).get_value(), v_c, v, v_f,
-            memory[self._PREV] if moving else None, state(self._v_ref).get_value(),
+        chi_hat, v_ref, v_tilde, sigma, saturated, v_f, v_f_dot = filtered_platform_step(
+            self._fast, state.get_value(self._chi_hat), v_c, v,
+            v if restart else memory[self._FILTER], memory[self._PREV] if moving else None,
+            state.get_value(self._v_ref),
         )  # fmt: skip
-        groups = (self._chi_hat, self._v_ref, self._v_tilde, self._sigma, self._saturated)
-        for group, value in zip(groups, step[:5], strict=True):
-            discrete_state.set_value(group, np.array(value))  # (from a list: slower)
-        memory[self._FILTER], memory[self._DOT] = step[5], step[6]
-        memory[self._PREV], memory[self._COUNT] = v_c, count + 1.0
+        # The memory in the order of _memory_layout: v_c,k, v̇_f, the count, v_f, held = 0.
+        memory = [*v_c, *v_f_dot, count + 1.0, *v_f, 0.0]
+        values = np.array([*chi_hat, *v_ref, *v_tilde, *sigma, *saturated, *memory])
+        for group, part in self._fast_groups:
+            discrete_state.set_value(group, values[part])
 
     def _track(
         self, context: Context, discrete_state: DiscreteValues, v_c, v, memory, restart: bool
