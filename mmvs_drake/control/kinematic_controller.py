@@ -591,17 +591,22 @@ class KinematicCommand:
     scale: float = 1.0
 
 
+def _floats(x) -> list[float]:
+    return np.asarray(x, dtype=float).ravel().tolist()
+
+
 def _all_finite(*arrays) -> bool:
-    return all(bool(np.isfinite(x).all()) for x in arrays)
+    """Every entry is finite (math.isfinite on the floats: no numpy reduction of a few entries)."""
+    return all(all(map(math.isfinite, _floats(x))) for x in arrays)
 
 
 def features_usable(valid: np.ndarray, features_px: np.ndarray, depths_m: np.ndarray) -> bool:
     """The features can be tracked: every marker valid, finite pixels, finite depths > 0."""
-    depths_m = np.asarray(depths_m, dtype=float)
+    depths = _floats(depths_m)
     return (
-        bool((np.asarray(valid) > 0.5).all())
-        and _all_finite(features_px, depths_m)
-        and bool((depths_m > 0).all())
+        all(x > 0.5 for x in _floats(valid))
+        and all(map(math.isfinite, _floats(features_px) + depths))
+        and all(z > 0 for z in depths)
     )
 
 
@@ -632,11 +637,12 @@ def out_of_reach_step(
     -------
     (given_up, timer_s) after this update.
     """
-    error = command.xi_tilde_px
-    tracking = not command.stopped and not command.searching and _all_finite(error)
-    far = tracking and float(np.max(np.abs(error))) > params.give_up_error_px
+    error = _floats(command.xi_tilde_px)
+    tracking = not command.stopped and not command.searching and all(map(math.isfinite, error))
+    largest = max(map(abs, error)) if tracking else math.nan  # max |ξ̃| (px)
+    far = tracking and largest > params.give_up_error_px
     if given_up:
-        near = tracking and float(np.max(np.abs(error))) < 0.5 * params.give_up_error_px
+        near = tracking and largest < 0.5 * params.give_up_error_px
         return (not near), 0.0
     if params.give_up_s <= 0 or not (far and command.scale < 1.0):
         return False, 0.0
@@ -1003,11 +1009,13 @@ class KinematicController(LeafSystem):
             ("lost_time_s", np.zeros(1)),
             ("out_of_reach", np.zeros(2)),
         ]
-        self._state = {}
+        self._state, self._parts, start = {}, [], 0
         for name, initial in groups:
             index = self.DeclareDiscreteState(BasicVector(initial))
             self._state[name] = index
             self.DeclareStateOutputPort(name, index)
+            self._parts.append((index, slice(start, start + initial.size)))  # in _update's array
+            start += initial.size
 
     def _optional(self, port, context: Context, size: int, default: float) -> np.ndarray:
         return port.Eval(context) if port.HasValue(context) else np.full(size, default)
@@ -1018,7 +1026,8 @@ class KinematicController(LeafSystem):
         depths = self._depths.Eval(context)
         usable = features_usable(valid, features, depths)
         rate = self._params.rate_hz
-        previous = context.get_discrete_state(self._state["lost_time_s"]).GetAtIndex(0)
+        state = context.get_discrete_state()  # every group, each read by one call
+        previous = state.get_value(self._state["lost_time_s"])[0]
         lost_time = 0.0 if usable else (round(previous * rate) + 1) / rate  # whole frames
         command = compute_kinematic_command(
             self._params, self._kinematics, self._q.Eval(context), features, valid, depths,
@@ -1027,7 +1036,7 @@ class KinematicController(LeafSystem):
             target_p_W_hat=None if usable else self._optional(self._target_p, context, 3, np.nan),
             lost_time_s=lost_time, marker_separation_m=self._separation, fast=self._fast,
         )  # fmt: skip
-        reach = context.get_discrete_state(self._state["out_of_reach"]).get_value()
+        reach = state.get_value(self._state["out_of_reach"])
         given_up, timer = out_of_reach_step(
             reach[0] > 0.5, reach[1], command, self._params, 1.0 / rate
         )
@@ -1035,22 +1044,15 @@ class KinematicController(LeafSystem):
             stop = _stop(command.arm_manipulability, self.robot.num_v)
             stop.xi_px, stop.xi_tilde_px = command.xi_px, command.xi_tilde_px
             command = stop
-        values = {
-            "out_of_reach": [1.0 if given_up else 0.0, timer],
-            "v_c": command.v_c,
-            "v_c_primary": command.primary,
-            "v_c_secondary": command.secondary,
-            "v_c_scale": [command.scale],
-            "manipulability": [command.manipulability],
-            "arm_manipulability": [command.arm_manipulability],
-            "condition_number": [command.condition_number],
-            "dls_damping_squared": [command.damping_squared],
-            "xi_px": command.xi_px,
-            "xi_tilde_px": command.xi_tilde_px,
-            "searching": [1.0 if command.searching else 0.0],
-            "stopped": [1.0 if command.stopped else 0.0],
-            "lost_time_s": [lost_time],
-        }
-        for name, value in values.items():
-            discrete_state.set_value(self._state[name], value)
+        # Every group in the order of _declare_state, written from one array.
+        values = np.concatenate([
+            command.v_c, command.primary, command.secondary,
+            [command.scale, command.manipulability, command.arm_manipulability,
+             command.condition_number, command.damping_squared],
+            command.xi_px, command.xi_tilde_px,
+            [1.0 if command.searching else 0.0, 1.0 if command.stopped else 0.0, lost_time,
+             1.0 if given_up else 0.0, timer],
+        ])  # fmt: skip
+        for index, part in self._parts:
+            discrete_state.set_value(index, values[part])
         return EventStatus.Succeeded()
