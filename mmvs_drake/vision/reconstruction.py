@@ -230,13 +230,9 @@ class TargetReconstructor(LeafSystem):
         p_WM, depths, ok = self._solve_now(context)
         value.set_value(np.concatenate([p_WM.reshape(-1), depths, [1.0 if ok else 0.0]]))
 
-    def _solve(self, context: Context) -> tuple[np.ndarray, np.ndarray, bool]:
-        x = self._solution.Eval(context)
-        return x[:6].reshape(2, 3), x[6:8], bool(x[8] > 0.5)
-
     def _solve_now(self, context: Context) -> tuple[np.ndarray, np.ndarray, bool]:
         nan = (np.full((2, 3), np.nan), np.full(2, np.nan), False)
-        if not (self._valid_port.Eval(context) > 0.5).all():
+        if not all(x > 0.5 for x in self._valid_port.Eval(context).tolist()):
             return nan
         X_WC = self._X_WC_port.Eval(context)
         try:
@@ -251,15 +247,16 @@ class TargetReconstructor(LeafSystem):
             return nan
         return p_WM, depths, True
 
+    # The outputs are parts of the cached solution [p_WM (6), depths (2), valid (1)].
     def _calc_p_WM(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._solve(context)[0].reshape(-1))
+        output.SetFromVector(self._solution.Eval(context)[:6])
 
     def _calc_depths(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._solve(context)[1])
+        output.SetFromVector(self._solution.Eval(context)[6:8])
 
     def _calc_target(self, context: Context, output: BasicVector) -> None:
         x = self._solution.Eval(context)  # target_point of p_WM, the mean of its two rows
         output.SetFromVector((x[:3] + x[3:6]) / 2.0)
 
     def _calc_valid(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, 1.0 if self._solve(context)[2] else 0.0)
+        output.SetAtIndex(0, 1.0 if self._solution.Eval(context)[8] > 0.5 else 0.0)
