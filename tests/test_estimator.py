@@ -16,6 +16,7 @@ from mmvs_drake.vision.estimator import (
     acceleration_lag,
     alpha_beta_step,
     estimator_update,
+    fast_estimator_update,
     growing_memory_gains,
     kalata_gains,
     noise_variance_ratios,
@@ -243,6 +244,30 @@ def test_initialization_and_coasting_when_invalid():
     p, v, coasting = _step(est, ctx, z0 + V_TARGET * 47 * T, valid=True)
     assert coasting == 0.0
     np.testing.assert_allclose(p, z0 + V_TARGET * 47 * T, atol=1e-9)
+
+
+@pytest.mark.parametrize("growing", [True, False])
+def test_fast_update_equals_the_reference(growing):
+    """fast_estimator_update (the block's, in floats) gives exactly the state of
+    estimator_update over a run with noise, invalid and non-finite measurements, coasts
+    beyond max_coast_s (dropped tracks) and restarts."""
+    params = AlphaBetaParams(rate_hz=25.0, growing_memory_start=growing, max_coast_s=0.3)
+    rng = np.random.default_rng(5)
+    s = np.zeros(STATE_SIZE)
+    s[6] = 1.0
+    coasted = dropped = 0
+    for k in range(600):
+        z = np.array([1.0, -0.5, 0.45]) + 0.01 * k + rng.normal(0.0, 0.01, 3)
+        valid = not (100 <= k % 200 < 120 or k % 37 == 0)
+        if k % 53 == 0:
+            z[rng.integers(3)] = np.nan  # valid but not finite: coasts
+        reference = estimator_update(s, z, valid, params)
+        fast = fast_estimator_update(s.tolist(), z.tolist(), valid, params)
+        np.testing.assert_array_equal(np.array(fast), reference, err_msg=f"sample {k}")
+        coasted += reference[6] > 0.5
+        dropped += reference[7] < 0.5 and s[7] > 0.5
+        s = reference
+    assert coasted > 50 and dropped >= 2
 
 
 def test_coasting_extrapolates_then_drops_the_track_after_max_coast_s():
