@@ -57,6 +57,7 @@ deterministic, independent of the integrator.
 # reads the dataclass field types at run time and fails on string annotations.
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Optional
@@ -101,9 +102,9 @@ def repulsion_forces(
     -------
     (F_u, F_ω); through Z⁻¹ with unit stiffness they become m/s and rad/s.
     """
-    if not (np.isfinite(d) and np.isfinite(alpha)) or d >= d_o:
+    if not (math.isfinite(d) and math.isfinite(alpha)) or d >= d_o:
         return 0.0, 0.0
-    weight = (d_o - d) * (0.5 * np.pi - abs(alpha))
+    weight = (d_o - d) * (0.5 * math.pi - abs(alpha))
     return float(k_u * weight), float(k_w * weight * sign_zero_positive(alpha))
 
 
@@ -475,7 +476,7 @@ class ObstacleAvoidance(LeafSystem):
 
     def _calc_obstacle_v(self, context: Context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._x).get_value()
-        output.SetFromVector([x[0], x[2]])
+        output.SetFromVector(x[::2])  # [u_obs, ω_obs]
 
     def _update(self, context: Context, discrete_state) -> EventStatus:
         p = self._params
@@ -486,6 +487,6 @@ class ObstacleAvoidance(LeafSystem):
         x_next = np.concatenate(
             [self._A_d @ x[:2] + self._b_d * forces[0], self._A_d @ x[2:] + self._b_d * forces[1]]
         )
-        discrete_state.get_mutable_vector(self._x).SetFromVector(x_next)
-        discrete_state.get_mutable_vector(self._forces).SetFromVector(forces)
+        discrete_state.set_value(self._x, x_next)
+        discrete_state.set_value(self._forces, np.array(forces))
         return EventStatus.Succeeded()
