@@ -182,6 +182,8 @@ def frame_faults(
     params : the camera's parameters (``drop_*``, ``marker_loss``, ``seed``).
     frame_index : index k of the frame, taken at :meth:`CameraParams.frame_time_s`.
     """
+    if params.drop_probability <= 0.0 and not params.marker_loss:  # no fault of this kind
+        return np.array(features_px, dtype=float).reshape(-1), np.array(valid, dtype=float)
     features = np.array(features_px, dtype=float).reshape(-1, 2)
     valid = np.array(valid, dtype=float)
     lost = np.zeros(params.num_markers, dtype=bool)
@@ -284,11 +286,10 @@ def geometric_camera_frame_by_marker(
             ok = abs(u) <= half_w and abs(v) <= half_h and area >= DETECTOR_MIN_AREA_PX
         xi += [u, v] if ok else [math.nan, math.nan]
         seen.append(ok)
-    seen = np.array(seen)
-    if params.occlusion:
+    features, seen = np.array(xi), np.array(seen)
+    if params.occlusion:  # (a marker out of view has NaN features already)
         seen &= ~occluded_markers(p_WC, p_WM, occluders, MARKER_RADIUS_M)
-    features = np.array(xi)
-    features[np.repeat(~seen, 2)] = np.nan
+        features[np.repeat(~seen, 2)] = np.nan
     return features + pixel_noise(params, frame_index), seen.astype(float)
 
 
@@ -344,15 +345,13 @@ class FeatureCamera(LeafSystem):
     def _push_frame(
         self, context: Context, discrete_state: DiscreteValues, features, valid
     ) -> None:
-        old = context.get_discrete_state(self._buffer).get_value()
-        features, valid = frame_faults(
-            features, valid, self._fault_params, self._frame_count(context)
-        )
+        state = context.get_discrete_state()  # both groups, each read by one call
+        k = int(state.get_value(self._counter)[0])
+        features, valid = frame_faults(features, valid, self._fault_params, k)
+        old = state.get_value(self._buffer)
         new = np.concatenate([features, valid, old[: -self._slot]])
-        discrete_state.get_mutable_vector(self._buffer).SetFromVector(new)
-        discrete_state.get_mutable_vector(self._counter).SetAtIndex(
-            0, self._frame_count(context) + 1
-        )
+        discrete_state.set_value(self._buffer, new)
+        discrete_state.set_value(self._counter, np.array([k + 1.0]))
 
     def _oldest(self, context: Context) -> np.ndarray:
         return context.get_discrete_state(self._buffer).get_value()[-self._slot :]
