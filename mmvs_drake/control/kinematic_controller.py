@@ -692,9 +692,9 @@ def compute_kinematic_command(
         arm_w = camera.arm_manipulability
     else:
         arm_w = kinematics.arm_manipulability(q[3:]) if q_finite else float("nan")
-    needed = [q, p_dot_hat_W] + ([obstacle_v] if params.use_obstacle_avoidance else [])
+    needed = [p_dot_hat_W] + ([obstacle_v] if params.use_obstacle_avoidance else [])
     num_v = as_robot(getattr(kinematics, "robot", None)).num_v
-    if not _all_finite(*needed):
+    if not (q_finite and _all_finite(*needed)):
         return _stop(arm_w, num_v)
     limits = np.full(num_v, np.inf) if velocity_limits is None else velocity_limits
     command = functools.partial(

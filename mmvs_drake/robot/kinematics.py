@@ -51,6 +51,10 @@ def manipulability_of(J: np.ndarray) -> float:
     return float(np.sqrt(max(np.linalg.det(G), 0.0)))
 
 
+#: The rows of Drake's [angular; linear] spatial-velocity Jacobian in the paper's order.
+_LINEAR_ANGULAR = np.array([3, 4, 5, 0, 1, 2])
+
+
 @dataclass(frozen=True)
 class CameraKinematics:
     """The camera's pose and Jacobian at one configuration q.
@@ -164,7 +168,7 @@ class RobotKinematics:
         J_drake = self._plant.CalcJacobianSpatialVelocity(
             self._context, JacobianWrtVariable.kV, self._camera, self._origin, world, world
         )
-        J = np.vstack([J_drake[3:], J_drake[:3]])  # [linear; angular], plant velocities
+        J = J_drake[_LINEAR_ANGULAR]  # [linear; angular], plant velocities (a copy)
         c, s = math.cos(float(q[2])), math.sin(float(q[2]))
         if self._p == 2:  # unicycle: u drives ẋ and ẏ; ω is ψ̇
             J[:, 1] = J[:, 0] * c + J[:, 1] * s
