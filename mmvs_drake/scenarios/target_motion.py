@@ -23,6 +23,7 @@ camera see it.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
+import math
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -191,8 +192,8 @@ def target_state(t: float, params: TargetParams) -> tuple[np.ndarray, np.ndarray
     if params.path == "arc" and params.speed_mps > 0:
         kappa = params.turn_rate_radps / params.speed_mps
     if abs(kappa) < 1e-12:
-        pose = np.array([x0 + s * np.cos(psi0), y0 + s * np.sin(psi0), psi0])
-        return pose, np.array([s_dot * np.cos(psi0), s_dot * np.sin(psi0), 0.0])
+        pose = np.array([x0 + s * math.cos(psi0), y0 + s * math.sin(psi0), psi0])
+        return pose, np.array([s_dot * math.cos(psi0), s_dot * math.sin(psi0), 0.0])
     s_arc = s
     if params.turn_angle_rad is not None:
         s_arc = min(s, params.turn_angle_rad / abs(kappa))
@@ -200,13 +201,13 @@ def target_state(t: float, params: TargetParams) -> tuple[np.ndarray, np.ndarray
     straight = s - s_arc
     pose = np.array(
         [
-            x0 + (np.sin(psi) - np.sin(psi0)) / kappa + straight * np.cos(psi),
-            y0 - (np.cos(psi) - np.cos(psi0)) / kappa + straight * np.sin(psi),
+            x0 + (math.sin(psi) - math.sin(psi0)) / kappa + straight * math.cos(psi),
+            y0 - (math.cos(psi) - math.cos(psi0)) / kappa + straight * math.sin(psi),
             psi,
         ]
     )
     yaw_rate = kappa * s_dot if straight == 0.0 else 0.0
-    velocity = np.array([s_dot * np.cos(psi), s_dot * np.sin(psi), yaw_rate])
+    velocity = np.array([s_dot * math.cos(psi), s_dot * math.sin(psi), yaw_rate])
     return pose, velocity
 
 
@@ -238,7 +239,7 @@ class TargetMotion(LeafSystem):
 
     def _calc_positions(self, context: Context, output: BasicVector) -> None:
         pose, _ = target_state(context.get_time(), self._params)
-        output.SetFromVector(np.append(pose, self._params.mast_height_m))
+        output.SetFromVector(np.array([*pose.tolist(), self._params.mast_height_m]))
 
     def _calc_p_WM(self, context: Context, output: BasicVector) -> None:
         pose, _ = target_state(context.get_time(), self._params)
