@@ -400,25 +400,24 @@ class RangeSensor(LeafSystem):
 
     def _obstacle_points(self, query: QueryObject, p_WL: np.ndarray) -> list[np.ndarray]:
         """Nearest points (W) of the obstacle geometries within the maximum range."""
-        inspector = query.inspector()
         points = []
         for result in query.ComputeSignedDistanceToPoint(p_WL, self._params.max_range_m):
             gid = result.id_G
             if self._ids is not None:
                 if gid not in self._ids:
                     continue
-            elif not self._obstacle(inspector, gid):
+            elif not self._obstacle(query, gid):
                 continue
             if result.distance <= 0:
                 points.append(p_WL.copy())  # laser inside the obstacle: d = 0
             else:
-                points.append(query.GetPoseInWorld(gid) @ result.p_GN)
+                points.append(query.GetPoseInWorld(gid).multiply(result.p_GN))
         return points
 
-    def _obstacle(self, inspector, gid: GeometryId) -> bool:
+    def _obstacle(self, query: QueryObject, gid: GeometryId) -> bool:
         known = self._is_obstacle.get(gid)
         if known is None:
-            known = is_obstacle_geometry(inspector, gid, self._params.obstacle_prefix)
+            known = is_obstacle_geometry(query.inspector(), gid, self._params.obstacle_prefix)
             self._is_obstacle[gid] = known
         return known
 
@@ -432,8 +431,8 @@ class RangeSensor(LeafSystem):
         if p.range_noise_std_m > 0 and d < p.max_range_m:
             sample = round((context.get_time() - p.offset_s) * p.rate_hz) + 1
             d = noisy_range_m(d, p, self._seed, max(sample, 0))
-        discrete_state.get_mutable_vector(self._d).SetFromVector([d])
-        discrete_state.get_mutable_vector(self._alpha).SetFromVector([alpha])
+        discrete_state.set_value(self._d, np.array([d]))
+        discrete_state.set_value(self._alpha, np.array([alpha]))
         return EventStatus.Succeeded()
 
 
