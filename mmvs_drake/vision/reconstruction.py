@@ -168,7 +168,13 @@ def reconstruct_markers_closed_form(
         raise DegenerateReconstructionError(
             f"reconstructed depths {[depth1, depth2]} put a marker behind the camera"
         )
-    p_WM = np.array([p_WC + depth1 * r1, p_WC + depth2 * r2])
+    px, py, pz = (float(c) for c in p_WC)  # p_WC + ᶜz_i r_i, entry by entry
+    p_WM = np.array(
+        [
+            [px + depth1 * x1, py + depth1 * y1, pz + depth1 * z1],
+            [px + depth2 * x2, py + depth2 * y2, pz + depth2 * z2],
+        ]
+    )
     return p_WM, np.array([depth1, depth2])
 
 
