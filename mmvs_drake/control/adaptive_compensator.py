@@ -893,17 +893,6 @@ def _floats(x) -> list[float]:
     return x.tolist() if isinstance(x, np.ndarray) else [float(a) for a in x]
 
 
-def _box_floats(law: "FilteredPlatformLaw", v_ref_prev: list[float]) -> list[tuple]:
-    """:func:`reference_box` in floats: ``(lo, hi)`` per channel."""
-    if law.step is None:
-        return [(-x, x) for x in law.limits]
-    box = []
-    for x, p, d in zip(law.limits, v_ref_prev, law.step, strict=True):
-        hi = min(x, p + d)
-        box.append((min(max(-x, p - d), hi), hi))
-    return box
-
-
 def filtered_platform_step(
     law: "FilteredPlatformLaw",
     chi_hat: np.ndarray,
@@ -960,9 +949,18 @@ def filtered_platform_step(
         sw * new[1] + a5 * new[4] + wc * new[5],
         *vc[2:],  # the arm channels: the command itself
     ]
-    box = _box_floats(law, _floats(v_ref_prev))
-    saturated = [float(r < lo or r > hi) for r, (lo, hi) in zip(ref, box, strict=True)]
-    v_ref = [min(max(r, lo), hi) for r, (lo, hi) in zip(ref, box, strict=True)]  # np.clip
+    # The saturation to reference_box (np.clip: hi wins when lo > hi), channel by channel.
+    v_ref, saturated = [], []
+    if law.step is None:
+        for r, x in zip(ref, law.limits, strict=True):
+            saturated.append(float(r < -x or r > x))
+            v_ref.append(min(max(r, -x), x))
+    else:
+        for r, x, p, d in zip(ref, law.limits, _floats(v_ref_prev), law.step, strict=True):
+            hi = min(x, p + d)
+            lo = min(max(-x, p - d), hi)
+            saturated.append(float(r < lo or r > hi))
+            v_ref.append(min(max(r, lo), hi))
     sigma = [su, sw] + [0.0] * (len(vc) - 2)
     return new, v_ref, v_tilde, sigma, saturated, vf, vf_dot
 
