@@ -113,6 +113,7 @@ from mmvs_drake.robot.kinematics import CameraKinematics
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
 from mmvs_drake.vision.projection import (
+    FEATURE_INDICES,
     NUM_FEATURES,
     NUM_MARKERS,
     project,
@@ -787,6 +788,10 @@ def _command_from_valid_inputs(
     )
 
 
+#: The entries of [u1, v1, u2, v2] that are ξ, as an index array.
+_XI = np.array(FEATURE_INDICES)
+
+
 @dataclass(frozen=True)
 class LawArrays:
     """The gains of :class:`KinematicControllerParams` as arrays, made once for the fast path."""
@@ -861,8 +866,10 @@ def fast_command_from_valid_inputs(
     rows = normalized_feature_rows(features_px, depths_m, f)
     R_CW = camera.R_WC.T
     J_o = rows[:, :3] @ R_CW
-    J = np.hstack([J_o, rows[:, 3:] @ R_CW]) @ camera.J_g
-    xi = features_px[[0, 1, 3]]
+    blocks = np.empty((3, 6))  # [J_o, rows_ω R_CW]: the image rows in W, per [v; ω] of C
+    blocks[:, :3], blocks[:, 3:] = J_o, rows[:, 3:] @ R_CW
+    J = blocks @ camera.J_g
+    xi = features_px[_XI]
     xi_tilde = a.xi_d - xi
     u_obs, w_obs = obstacle_v if params.use_obstacle_avoidance else (0.0, 0.0)
     v0 = np.concatenate([platform_v0(u_obs, w_obs, a.num_platform_v), a.k_v * (a.theta_d - q[3:])])
@@ -887,9 +894,9 @@ def fast_command_from_valid_inputs(
     primary, null_part = JW.T @ Y[:, 0], JW.T @ Y[:, 1]
     secondary = s0 - null_part
     v_c = primary + secondary
-    speed = np.abs(v_c)
-    over = speed > limits
-    scale = float(np.min(limits[over] / speed[over])) if over.any() else 1.0
+    speeds = zip(map(abs, v_c.tolist()), limits.tolist(), strict=True)
+    over = [lim / speed for speed, lim in speeds if speed > lim]
+    scale = min(over) if over else 1.0  # velocity_scale
     if scale != 1.0:  # (a product by 1.0 is exact: the unbounded command as it is)
         v_c, primary, secondary = scale * v_c, scale * primary, scale * secondary
     eig_J = eig if a.unit_weight else np.linalg.eigvalsh(J @ J.T)
