@@ -1111,12 +1111,13 @@ class AdaptiveCompensator(LeafSystem):
                 f"AdaptiveCompensator: inputs must be finite, got v_c={list(v_c)}, v={list(v)}"
             )
         state = context.get_discrete_state()  # every group, each read by one call below
-        memory = state.get_value(self._memory).copy()
+        memory = state.get_value(self._memory)
         held = memory[self._HELD] > 0.5
         hold = self._hold_port.HasValue(context) and self._hold_port.Eval(context)[0] > 0.5
         if not hold and self._fast is not None:
             self._track_fast(state, discrete_state, v_c_list, v_list, memory.tolist(), held)
             return
+        memory = memory.copy()  # updated in place below
         memory[self._HELD] = 1.0 if hold else 0.0
         if hold:
             self._hold(context, discrete_state, v_c, v)
