@@ -598,7 +598,10 @@ def _floats(x) -> list[float]:
 
 def _all_finite(*arrays) -> bool:
     """Every entry is finite (math.isfinite on the floats: no numpy reduction of a few entries)."""
-    return all(all(map(math.isfinite, _floats(x))) for x in arrays)
+    for x in arrays:
+        if not all(map(math.isfinite, _floats(x))):
+            return False
+    return True
 
 
 def features_usable(valid: np.ndarray, features_px: np.ndarray, depths_m: np.ndarray) -> bool:
@@ -834,8 +837,8 @@ def normalized_feature_rows(
     velocity of C, expressed in C). Its first three columns times R_CW are
     ``J_o,n`` of the same rows (:func:`normalized_visual_jacobians`).
     """
-    u1, v1, u2, v2 = (float(a) / f_px for a in features_px)
-    z1, z2 = float(depths_m[0]), float(depths_m[1])
+    u1, v1, u2, v2 = (a / f_px for a in _floats(features_px))
+    z1, z2 = _floats(depths_m)
     return np.array(
         [
             [-1.0 / z1, 0.0, u1 / z1, u1 * v1, -(1.0 + u1 * u1), v1],
