@@ -893,6 +893,23 @@ def _floats(x) -> list[float]:
     return x.tolist() if isinstance(x, np.ndarray) else [float(a) for a in x]
 
 
+def _saturated_floats(law: "FilteredPlatformLaw", ref: list, v_ref_prev: list) -> tuple:
+    """``(v_ref, saturated)``: ``ref`` clipped to :func:`reference_box` (np.clip: hi wins
+    when lo > hi) and 1.0 where it was, channel by channel in floats."""
+    v_ref, saturated = [], []
+    if law.step is None:
+        for r, x in zip(ref, law.limits, strict=True):
+            saturated.append(float(r < -x or r > x))
+            v_ref.append(min(max(r, -x), x))
+        return v_ref, saturated
+    for r, x, p, d in zip(ref, law.limits, v_ref_prev, law.step, strict=True):
+        hi = min(x, p + d)
+        lo = min(max(-x, p - d), hi)
+        saturated.append(float(r < lo or r > hi))
+        v_ref.append(min(max(r, lo), hi))
+    return v_ref, saturated
+
+
 def filtered_platform_step(
     law: "FilteredPlatformLaw",
     chi_hat: np.ndarray,
@@ -949,18 +966,7 @@ def filtered_platform_step(
         sw * new[1] + a5 * new[4] + wc * new[5],
         *vc[2:],  # the arm channels: the command itself
     ]
-    # The saturation to reference_box (np.clip: hi wins when lo > hi), channel by channel.
-    v_ref, saturated = [], []
-    if law.step is None:
-        for r, x in zip(ref, law.limits, strict=True):
-            saturated.append(float(r < -x or r > x))
-            v_ref.append(min(max(r, -x), x))
-    else:
-        for r, x, p, d in zip(ref, law.limits, _floats(v_ref_prev), law.step, strict=True):
-            hi = min(x, p + d)
-            lo = min(max(-x, p - d), hi)
-            saturated.append(float(r < lo or r > hi))
-            v_ref.append(min(max(r, lo), hi))
+    v_ref, saturated = _saturated_floats(law, ref, _floats(v_ref_prev))
     sigma = [su, sw] + [0.0] * (len(vc) - 2)
     return new, v_ref, v_tilde, sigma, saturated, vf, vf_dot
 

@@ -848,6 +848,12 @@ def normalized_feature_rows(
     )
 
 
+def _scale_of_floats(v: list[float], limits: list[float]) -> float:
+    """:func:`velocity_scale` of floats (the same quotients)."""
+    over = [lim / abs(x) for x, lim in zip(v, limits, strict=True) if abs(x) > lim]
+    return min(over) if over else 1.0
+
+
 def fast_command_from_valid_inputs(
     params: KinematicControllerParams,
     arrays: LawArrays,
@@ -897,9 +903,7 @@ def fast_command_from_valid_inputs(
     primary, null_part = JW.T @ Y[:, 0], JW.T @ Y[:, 1]
     secondary = s0 - null_part
     v_c = primary + secondary
-    speeds = zip(map(abs, v_c.tolist()), limits.tolist(), strict=True)
-    over = [lim / speed for speed, lim in speeds if speed > lim]
-    scale = min(over) if over else 1.0  # velocity_scale
+    scale = _scale_of_floats(v_c.tolist(), limits.tolist())
     if scale != 1.0:  # (a product by 1.0 is exact: the unbounded command as it is)
         v_c, primary, secondary = scale * v_c, scale * primary, scale * secondary
     eig_J = eig if a.unit_weight else np.linalg.eigvalsh(J @ J.T)
