@@ -113,6 +113,7 @@ from mmvs_drake.robot.kinematics import CameraKinematics
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
 from mmvs_drake.vision.projection import (
+    FEATURE_INDICES,
     NUM_FEATURES,
     NUM_MARKERS,
     project,
@@ -591,17 +592,25 @@ class KinematicCommand:
     scale: float = 1.0
 
 
+def _floats(x) -> list[float]:
+    return np.asarray(x, dtype=float).ravel().tolist()
+
+
 def _all_finite(*arrays) -> bool:
-    return all(bool(np.isfinite(x).all()) for x in arrays)
+    """Every entry is finite (math.isfinite on the floats: no numpy reduction of a few entries)."""
+    for x in arrays:
+        if not all(map(math.isfinite, _floats(x))):
+            return False
+    return True
 
 
 def features_usable(valid: np.ndarray, features_px: np.ndarray, depths_m: np.ndarray) -> bool:
     """The features can be tracked: every marker valid, finite pixels, finite depths > 0."""
-    depths_m = np.asarray(depths_m, dtype=float)
+    depths = _floats(depths_m)
     return (
-        bool((np.asarray(valid) > 0.5).all())
-        and _all_finite(features_px, depths_m)
-        and bool((depths_m > 0).all())
+        all(x > 0.5 for x in _floats(valid))
+        and all(map(math.isfinite, _floats(features_px) + depths))
+        and all(z > 0 for z in depths)
     )
 
 
@@ -632,11 +641,12 @@ def out_of_reach_step(
     -------
     (given_up, timer_s) after this update.
     """
-    error = command.xi_tilde_px
-    tracking = not command.stopped and not command.searching and _all_finite(error)
-    far = tracking and float(np.max(np.abs(error))) > params.give_up_error_px
+    error = _floats(command.xi_tilde_px)
+    tracking = not command.stopped and not command.searching and all(map(math.isfinite, error))
+    largest = max(map(abs, error)) if tracking else math.nan  # max |ξ̃| (px)
+    far = tracking and largest > params.give_up_error_px
     if given_up:
-        near = tracking and float(np.max(np.abs(error))) < 0.5 * params.give_up_error_px
+        near = tracking and largest < 0.5 * params.give_up_error_px
         return (not near), 0.0
     if params.give_up_s <= 0 or not (far and command.scale < 1.0):
         return False, 0.0
@@ -686,9 +696,9 @@ def compute_kinematic_command(
         arm_w = camera.arm_manipulability
     else:
         arm_w = kinematics.arm_manipulability(q[3:]) if q_finite else float("nan")
-    needed = [q, p_dot_hat_W] + ([obstacle_v] if params.use_obstacle_avoidance else [])
+    needed = [p_dot_hat_W] + ([obstacle_v] if params.use_obstacle_avoidance else [])
     num_v = as_robot(getattr(kinematics, "robot", None)).num_v
-    if not _all_finite(*needed):
+    if not (q_finite and _all_finite(*needed)):
         return _stop(arm_w, num_v)
     limits = np.full(num_v, np.inf) if velocity_limits is None else velocity_limits
     command = functools.partial(
@@ -781,6 +791,10 @@ def _command_from_valid_inputs(
     )
 
 
+#: The entries of [u1, v1, u2, v2] that are ξ, as an index array.
+_XI = np.array(FEATURE_INDICES)
+
+
 @dataclass(frozen=True)
 class LawArrays:
     """The gains of :class:`KinematicControllerParams` as arrays, made once for the fast path."""
@@ -823,8 +837,8 @@ def normalized_feature_rows(
     velocity of C, expressed in C). Its first three columns times R_CW are
     ``J_o,n`` of the same rows (:func:`normalized_visual_jacobians`).
     """
-    u1, v1, u2, v2 = (float(a) / f_px for a in features_px)
-    z1, z2 = float(depths_m[0]), float(depths_m[1])
+    u1, v1, u2, v2 = (a / f_px for a in _floats(features_px))
+    z1, z2 = _floats(depths_m)
     return np.array(
         [
             [-1.0 / z1, 0.0, u1 / z1, u1 * v1, -(1.0 + u1 * u1), v1],
@@ -832,6 +846,12 @@ def normalized_feature_rows(
             [0.0, -1.0 / z2, v2 / z2, 1.0 + v2 * v2, -u2 * v2, -u2],
         ]
     )
+
+
+def _scale_of_floats(v: list[float], limits: list[float]) -> float:
+    """:func:`velocity_scale` of floats (the same quotients)."""
+    over = [lim / abs(x) for x, lim in zip(v, limits, strict=True) if abs(x) > lim]
+    return min(over) if over else 1.0
 
 
 def fast_command_from_valid_inputs(
@@ -855,8 +875,10 @@ def fast_command_from_valid_inputs(
     rows = normalized_feature_rows(features_px, depths_m, f)
     R_CW = camera.R_WC.T
     J_o = rows[:, :3] @ R_CW
-    J = np.hstack([J_o, rows[:, 3:] @ R_CW]) @ camera.J_g
-    xi = features_px[[0, 1, 3]]
+    blocks = np.empty((3, 6))  # [J_o, rows_ω R_CW]: the image rows in W, per [v; ω] of C
+    blocks[:, :3], blocks[:, 3:] = J_o, rows[:, 3:] @ R_CW
+    J = blocks @ camera.J_g
+    xi = features_px[_XI]
     xi_tilde = a.xi_d - xi
     u_obs, w_obs = obstacle_v if params.use_obstacle_avoidance else (0.0, 0.0)
     v0 = np.concatenate([platform_v0(u_obs, w_obs, a.num_platform_v), a.k_v * (a.theta_d - q[3:])])
@@ -881,9 +903,7 @@ def fast_command_from_valid_inputs(
     primary, null_part = JW.T @ Y[:, 0], JW.T @ Y[:, 1]
     secondary = s0 - null_part
     v_c = primary + secondary
-    speed = np.abs(v_c)
-    over = speed > limits
-    scale = float(np.min(limits[over] / speed[over])) if over.any() else 1.0
+    scale = _scale_of_floats(v_c.tolist(), limits.tolist())
     if scale != 1.0:  # (a product by 1.0 is exact: the unbounded command as it is)
         v_c, primary, secondary = scale * v_c, scale * primary, scale * secondary
     eig_J = eig if a.unit_weight else np.linalg.eigvalsh(J @ J.T)
@@ -1003,11 +1023,13 @@ class KinematicController(LeafSystem):
             ("lost_time_s", np.zeros(1)),
             ("out_of_reach", np.zeros(2)),
         ]
-        self._state = {}
+        self._state, self._parts, start = {}, [], 0
         for name, initial in groups:
             index = self.DeclareDiscreteState(BasicVector(initial))
             self._state[name] = index
             self.DeclareStateOutputPort(name, index)
+            self._parts.append((index, slice(start, start + initial.size)))  # in _update's array
+            start += initial.size
 
     def _optional(self, port, context: Context, size: int, default: float) -> np.ndarray:
         return port.Eval(context) if port.HasValue(context) else np.full(size, default)
@@ -1018,7 +1040,8 @@ class KinematicController(LeafSystem):
         depths = self._depths.Eval(context)
         usable = features_usable(valid, features, depths)
         rate = self._params.rate_hz
-        previous = context.get_discrete_state(self._state["lost_time_s"]).GetAtIndex(0)
+        state = context.get_discrete_state()  # every group, each read by one call
+        previous = state.get_value(self._state["lost_time_s"])[0]
         lost_time = 0.0 if usable else (round(previous * rate) + 1) / rate  # whole frames
         command = compute_kinematic_command(
             self._params, self._kinematics, self._q.Eval(context), features, valid, depths,
@@ -1027,7 +1050,7 @@ class KinematicController(LeafSystem):
             target_p_W_hat=None if usable else self._optional(self._target_p, context, 3, np.nan),
             lost_time_s=lost_time, marker_separation_m=self._separation, fast=self._fast,
         )  # fmt: skip
-        reach = context.get_discrete_state(self._state["out_of_reach"]).get_value()
+        reach = state.get_value(self._state["out_of_reach"])
         given_up, timer = out_of_reach_step(
             reach[0] > 0.5, reach[1], command, self._params, 1.0 / rate
         )
@@ -1035,22 +1058,15 @@ class KinematicController(LeafSystem):
             stop = _stop(command.arm_manipulability, self.robot.num_v)
             stop.xi_px, stop.xi_tilde_px = command.xi_px, command.xi_tilde_px
             command = stop
-        values = {
-            "out_of_reach": [1.0 if given_up else 0.0, timer],
-            "v_c": command.v_c,
-            "v_c_primary": command.primary,
-            "v_c_secondary": command.secondary,
-            "v_c_scale": [command.scale],
-            "manipulability": [command.manipulability],
-            "arm_manipulability": [command.arm_manipulability],
-            "condition_number": [command.condition_number],
-            "dls_damping_squared": [command.damping_squared],
-            "xi_px": command.xi_px,
-            "xi_tilde_px": command.xi_tilde_px,
-            "searching": [1.0 if command.searching else 0.0],
-            "stopped": [1.0 if command.stopped else 0.0],
-            "lost_time_s": [lost_time],
-        }
-        for name, value in values.items():
-            discrete_state.set_value(self._state[name], value)
+        # Every group in the order of _declare_state, written from one array.
+        values = np.concatenate([
+            command.v_c, command.primary, command.secondary,
+            [command.scale, command.manipulability, command.arm_manipulability,
+             command.condition_number, command.damping_squared],
+            command.xi_px, command.xi_tilde_px,
+            [1.0 if command.searching else 0.0, 1.0 if command.stopped else 0.0, lost_time,
+             1.0 if given_up else 0.0, timer],
+        ])  # fmt: skip
+        for index, part in self._parts:
+            discrete_state.set_value(index, values[part])
         return EventStatus.Succeeded()

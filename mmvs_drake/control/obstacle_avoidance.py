@@ -57,6 +57,7 @@ deterministic, independent of the integrator.
 # reads the dataclass field types at run time and fails on string annotations.
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Optional
@@ -101,9 +102,9 @@ def repulsion_forces(
     -------
     (F_u, F_ω); through Z⁻¹ with unit stiffness they become m/s and rad/s.
     """
-    if not (np.isfinite(d) and np.isfinite(alpha)) or d >= d_o:
+    if not (math.isfinite(d) and math.isfinite(alpha)) or d >= d_o:
         return 0.0, 0.0
-    weight = (d_o - d) * (0.5 * np.pi - abs(alpha))
+    weight = (d_o - d) * (0.5 * math.pi - abs(alpha))
     return float(k_u * weight), float(k_w * weight * sign_zero_positive(alpha))
 
 
@@ -399,25 +400,24 @@ class RangeSensor(LeafSystem):
 
     def _obstacle_points(self, query: QueryObject, p_WL: np.ndarray) -> list[np.ndarray]:
         """Nearest points (W) of the obstacle geometries within the maximum range."""
-        inspector = query.inspector()
         points = []
         for result in query.ComputeSignedDistanceToPoint(p_WL, self._params.max_range_m):
             gid = result.id_G
             if self._ids is not None:
                 if gid not in self._ids:
                     continue
-            elif not self._obstacle(inspector, gid):
+            elif not self._obstacle(query, gid):
                 continue
             if result.distance <= 0:
                 points.append(p_WL.copy())  # laser inside the obstacle: d = 0
             else:
-                points.append(query.GetPoseInWorld(gid) @ result.p_GN)
+                points.append(query.GetPoseInWorld(gid).multiply(result.p_GN))
         return points
 
-    def _obstacle(self, inspector, gid: GeometryId) -> bool:
+    def _obstacle(self, query: QueryObject, gid: GeometryId) -> bool:
         known = self._is_obstacle.get(gid)
         if known is None:
-            known = is_obstacle_geometry(inspector, gid, self._params.obstacle_prefix)
+            known = is_obstacle_geometry(query.inspector(), gid, self._params.obstacle_prefix)
             self._is_obstacle[gid] = known
         return known
 
@@ -431,8 +431,8 @@ class RangeSensor(LeafSystem):
         if p.range_noise_std_m > 0 and d < p.max_range_m:
             sample = round((context.get_time() - p.offset_s) * p.rate_hz) + 1
             d = noisy_range_m(d, p, self._seed, max(sample, 0))
-        discrete_state.get_mutable_vector(self._d).SetFromVector([d])
-        discrete_state.get_mutable_vector(self._alpha).SetFromVector([alpha])
+        discrete_state.set_value(self._d, np.array([d]))
+        discrete_state.set_value(self._alpha, np.array([alpha]))
         return EventStatus.Succeeded()
 
 
@@ -475,7 +475,7 @@ class ObstacleAvoidance(LeafSystem):
 
     def _calc_obstacle_v(self, context: Context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._x).get_value()
-        output.SetFromVector([x[0], x[2]])
+        output.SetFromVector(x[::2])  # [u_obs, ω_obs]
 
     def _update(self, context: Context, discrete_state) -> EventStatus:
         p = self._params
@@ -486,6 +486,6 @@ class ObstacleAvoidance(LeafSystem):
         x_next = np.concatenate(
             [self._A_d @ x[:2] + self._b_d * forces[0], self._A_d @ x[2:] + self._b_d * forces[1]]
         )
-        discrete_state.get_mutable_vector(self._x).SetFromVector(x_next)
-        discrete_state.get_mutable_vector(self._forces).SetFromVector(forces)
+        discrete_state.set_value(self._x, x_next)
+        discrete_state.set_value(self._forces, np.array(forces))
         return EventStatus.Succeeded()
