@@ -119,7 +119,7 @@ def test_top_level_draws_the_children_and_their_wires_but_no_logger():
     names, wires, _ = _drawn(dot)
     assert sorted(names.values()) == ["mux", "station", "visual_servo_controller"]
     assert "log_" not in dot.replace("(log_*)", "")
-    assert "3 loggers not drawn (log_*)" in dot
+    assert "3 logging systems not drawn (log_*)" in dot
     expected = set()
     for (dst, u), (src, y) in root.connection_map().items():
         if not dst.get_name().startswith("log_"):
@@ -139,7 +139,7 @@ def test_deeper_drawing_opens_the_children_and_hides_by_name_and_pattern():
     leaves = {"plant", "camera_pose", "estimator", "pose_hold", "kinematic_controller", "split"}
     assert leaves | {"adaptive_compensator"} <= set(names.values())
     assert not {"scene_graph", "mux", "log_plant_state"} & set(names.values())
-    assert "4 loggers not drawn" in dot  # three at the root, one inside the station
+    assert "4 logging systems not drawn" in dot  # three at the root, one inside the station
     assert "not drawn: mux, scene_graph" in dot
     assert "<B>Fig. 3 check</B>" in dot
     # Wires inside each child diagram between drawn systems.
@@ -367,7 +367,7 @@ def test_svg_is_valid_xml_with_a_width_and_legible_at_readme_width(tmp_path):
     texts = _svg_texts(svg)
     assert {"station", "visual_servo_controller", "v_ref", "features"} <= set(texts)
     assert not any(t.startswith("log_") for t in texts)
-    assert "3 loggers not drawn (log_*)" in texts
+    assert "3 logging systems not drawn (log_*)" in texts
 
 
 def test_dot_text_can_be_written_as_is(tmp_path):
@@ -383,7 +383,7 @@ def test_one_svg_per_child_diagram(tmp_path):
     station = _svg_texts(paths[0].read_text())
     assert {"plant", "camera_pose", "v_ref", "q", "mmvs_nested / station"} <= set(station)
     assert "scene_graph" not in station and "log_plant_state" not in station
-    assert "1 logger not drawn (log_*)" in station
+    assert "1 logging system not drawn (log_*)" in station
     controller = _svg_texts(paths[1].read_text())
     assert {"estimator", "kinematic_controller", "adaptive_compensator"} <= set(controller)
 
@@ -421,6 +421,6 @@ def test_mmvs_diagram_writes_the_flat_loop_the_top_level_and_each_child(tmp_path
     assert "station" not in flat and "input ports" not in flat  # no frames, no port nodes
     top = _svg_texts((tmp_path / "fig3_root.svg").read_text())
     assert {"station", "visual_servo_controller"} <= set(top)
-    assert "3 loggers not drawn (log_*)" in top
+    assert "3 logging systems not drawn (log_*)" in top
     station = _svg_texts((tmp_path / "fig3_station.svg").read_text())
     assert "scene_graph" not in station  # hidden by FIG3_HIDE

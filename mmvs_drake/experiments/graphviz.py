@@ -4,7 +4,7 @@
 subsystem (a node whose HTML-like table label lists its ports), every wire
 (an edge between ``node:port`` ends) and, for nested diagrams drawn deeper
 than ``max_depth=1``, one cluster per child diagram with its exported ports.
-That is too much for a figure: Experiment II has 21 loggers and a
+That is too much for a figure: Experiment II logs 25 signals and has a
 MultibodyPlant with 44 ports. :func:`diagram_dot` parses Drake's text with
 pydot and
 
@@ -20,7 +20,7 @@ pydot and
 - optionally removes the ports left unconnected;
 - relabels each block with its name in bold over its short class name, its
   inputs listed above its outputs (narrower than Drake's two columns), and
-  lists what was left out in the caption ("21 loggers not drawn", ...).
+  lists what was left out in the caption ("2 logging systems not drawn", ...).
 
 :func:`write_svg` runs ``dot -Tsvg`` on the result; :func:`find_dot` finds the
 executable (``graphviz-pure`` from pip, or Graphviz's ``dot``).
@@ -48,7 +48,8 @@ from pathlib import Path
 import pydot
 from pydrake.systems.framework import Diagram, System
 
-#: Systems whose name starts with this are loggers (``LogVectorOutput`` sinks).
+#: Systems whose name starts with this log signals (``LogVectorOutput`` sinks and the
+#: ``Multiplexer`` that feeds an experiment's one sink).
 LOGGER_PREFIX = "log_"
 
 #: Executables tried by :func:`find_dot`, in order.
@@ -112,7 +113,8 @@ class _Omitted:
         lines = []
         if self.loggers:
             n = len(self.loggers)
-            lines.append(f"{n} logger{'s' if n != 1 else ''} not drawn ({LOGGER_PREFIX}*)")
+            plural = "s" if n != 1 else ""
+            lines.append(f"{n} logging system{plural} not drawn ({LOGGER_PREFIX}*)")
         if self.hidden:
             lines.append("not drawn: " + ", ".join(sorted(self.hidden)))
         if self.bypassed:
