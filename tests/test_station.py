@@ -7,6 +7,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from mmvs_drake.control.visual_servo import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 from mmvs_drake.experiments.diagram import SIGNALS, build_diagram
+from mmvs_drake.experiments.run import run_scenario
 from mmvs_drake.scenarios.scenario import load_scenario
 from mmvs_drake.scenarios.station import Station, make_station
 
@@ -84,6 +85,9 @@ def test_the_experiment_is_the_station_the_controller_and_named_loggers():
 def test_the_scenario_chooses_the_loggers_by_name():
     experiment = build_diagram(load_scenario("experiment1", ["loggers=[q, v_ref, q]"]))
     assert experiment.signal_names == ["q", "v_ref"]
+    # A run refuses, before simulating, a list that leaves out what its metrics read.
+    with pytest.raises(ValueError, match=r"loggers: this run needs the signals \['xi', "):
+        run_scenario(load_scenario("experiment1", ["loggers=[q, v_ref]"]))
     with pytest.raises(ValueError, match=r"loggers: give at least one signal"):
         build_diagram(load_scenario("experiment1", ["loggers=[]"]))
     with pytest.raises(ValueError, match=r"loggers\[1\]: unknown signal 'speed'"):

@@ -87,6 +87,21 @@ def chi_hat_relative_change(signals: Mapping[str, np.ndarray], window_s: float =
     return float(np.linalg.norm(chi[-1] - chi[k]) / max(np.linalg.norm(chi[-1]), 1e-12))
 
 
+#: The logged signals (names of ``diagram.SIGNALS``) that :func:`compute_metrics` reads;
+#: the clearance is computed from ``q_true``, or from ``q`` when only that is logged.
+METRIC_SIGNALS = (
+    "xi",
+    "valid",
+    "v",
+    "v_c",
+    "v_ref",
+    "chi_hat",
+    "target_v",
+    "target_v_hat",
+    "arm_manipulability",
+)
+
+
 def compute_metrics(signals: Mapping[str, np.ndarray], robot=None) -> dict:
     """The metrics of ``metrics.json`` (without the run's identity and timing) of a run of
     ``robot`` (a name or a Robot; None: the default robot)."""

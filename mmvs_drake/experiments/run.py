@@ -54,7 +54,7 @@ from pydrake.systems.framework import Context
 from tqdm import tqdm
 
 from mmvs_drake.experiments.diagram import ExperimentDiagram, build_diagram
-from mmvs_drake.experiments.metrics import compute_metrics, footprint_clearance
+from mmvs_drake.experiments.metrics import METRIC_SIGNALS, compute_metrics, footprint_clearance
 from mmvs_drake.scenarios.scenario import Scenario, reference_chi, scenario_yaml
 
 
@@ -198,6 +198,9 @@ def run_scenario(
     if out_dir is not None:
         check_out_dir(out_dir)
     experiment = build_diagram(scenario, video_fps=video_fps)
+    # Before the whole run, not after it.
+    written = out_dir is not None
+    check_logged_signals(experiment.signal_names, figures and written, replay and written)
     s = experiment.scenario
     duration = s.duration_s if duration_s is None else duration_s
     sim = simulate(experiment, duration, progress=progress)
@@ -257,6 +260,34 @@ def _write_run_files(
         recorder = experiment.diagram.GetSubsystemByName("frame_recorder")
         frames = recorder.frames(recorder.GetMyContextFromRoot(sim.context))
         save_video(frames, out / "camera.mp4", video_fps)
+
+
+#: The logged signals the paper's figures (``plots.py``) and the replay (``replay.py``) read.
+FIGURE_SIGNALS = ("features", "p_WM", "q", "xi", "v", "v_c", "v_ref", "chi_hat", "target_v")
+REPLAY_SIGNALS = ("q", "target_positions")
+
+
+def check_logged_signals(logged: list[str], figures: bool, replay: bool) -> None:
+    """Refuses, naming the field, a scenario's ``loggers`` that leaves out a signal
+    the run's metrics (:data:`~mmvs_drake.experiments.metrics.METRIC_SIGNALS`; the
+    clearance from ``q_true``, or ``q``), its figures or its replay read.
+
+    Raises
+    ------
+    ValueError
+        With the missing signals named.
+    """
+    needed = list(METRIC_SIGNALS)
+    needed += list(FIGURE_SIGNALS) if figures else []
+    needed += list(REPLAY_SIGNALS) if replay else []
+    missing = list(dict.fromkeys(name for name in needed if name not in logged))
+    if "q_true" not in logged and "q" not in logged and "q" not in missing:
+        missing.append("q_true")
+    if missing:
+        raise ValueError(
+            f"loggers: this run needs the signals {missing}, which the list leaves out: "
+            "add them, or set loggers to null (every signal)"
+        )
 
 
 #: What a run writes; a folder holding only these (or nothing) may be replaced by a new run.

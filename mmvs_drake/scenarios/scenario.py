@@ -139,7 +139,9 @@ class Scenario:
     target, obstacle_scene : the blocks' parameters (see each class).
     robot_faults : a payload and odometry faults (``faults.py``; none by default).
     loggers : the signals to log (names of :data:`mmvs_drake.experiments.diagram.SIGNALS`);
-        ``null``: all of them.
+        ``null``: all of them. ``mmvs run`` needs those its metrics, figures and
+        replay read, and refuses a list without them before it simulates
+        (``experiments.run.check_logged_signals``).
     """
 
     name: str = "custom"
