@@ -12,12 +12,13 @@ evaluations it makes, go. The robot then stands still (v_ref stays 0), while
 the plant is integrated, the target moves and every logged signal is still
 evaluated and logged at each frame.
 
-What is left is the cost of the diagram's structure alone: the Simulator's
-steps (one per event time), the plant's integration or time steps, the
-dependency tracking, the dispatch of each event into Python, the output
-ports the loggers pull. No speed-up of the blocks' own code can make a run
-faster than this, so it bounds what issue 10's targets can reach with this
-event structure (``docs/performance.md``).
+What is left is the cost of the diagram's structure: the Simulator's steps
+(one per event time), the plant's integration or time steps, the dependency
+tracking, the dispatch of each event into Python, and the output ports the
+loggers and holds pull (the target's motion, the camera pose, the
+reconstruction: blocks' output calculations, which do run). No speed-up of the
+blocks' update callbacks can make a run faster than this, so it bounds what
+issue 10's targets can reach with this event structure (``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -26,9 +27,10 @@ import argparse
 import contextlib
 import json
 import sys
-from collections.abc import Iterator
 
-from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.systems.framework import EventStatus
+
+from mmvs_drake.benchmarks.declarers import patched_declarers
 
 #: The declarers of the update events that are replaced by a callback that does nothing.
 _UPDATE_DECLARERS = (
@@ -43,26 +45,9 @@ def _does_nothing(*args) -> EventStatus:
     return EventStatus.DidNothing()
 
 
-@contextlib.contextmanager
-def skipped_updates() -> Iterator[None]:
+def skipped_updates() -> contextlib.AbstractContextManager:
     """While open, every update event a Python ``LeafSystem`` declares does nothing."""
-    originals = {name: getattr(LeafSystem, name) for name in _UPDATE_DECLARERS}
-
-    def declarer(original):
-        def declare(self, *args, **kwargs):
-            args = [_does_nothing if callable(a) else a for a in args]
-            kwargs = {k: _does_nothing if callable(a) else a for k, a in kwargs.items()}
-            return original(self, *args, **kwargs)
-
-        return declare
-
-    try:
-        for name, original in originals.items():
-            setattr(LeafSystem, name, declarer(original))
-        yield
-    finally:
-        for name, original in originals.items():
-            setattr(LeafSystem, name, original)
+    return patched_declarers(_UPDATE_DECLARERS, lambda system, callback: _does_nothing)
 
 
 def floor_realtime_factor(

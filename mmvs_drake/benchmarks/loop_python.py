@@ -32,9 +32,11 @@ import contextlib
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 from pydrake.systems.framework import LeafSystem
+
+from mmvs_drake.benchmarks.declarers import patched_declarers
 
 #: The blocks of the paper's controller whose Python is the loop's (by system name).
 LOOP_BLOCKS = (
@@ -107,30 +109,9 @@ class CallbackTimer:
         self.calls.clear()
 
 
-@contextlib.contextmanager
-def timed_callbacks(timer: CallbackTimer) -> Iterator[None]:
+def timed_callbacks(timer: CallbackTimer) -> contextlib.AbstractContextManager:
     """While open, every ``LeafSystem`` built declares its callbacks wrapped by ``timer``."""
-    originals = {name: getattr(LeafSystem, name) for name in _DECLARERS}
-
-    def declarer(original):
-        def declare(self, *args, **kwargs):
-            args = [timer.wrap(self, a) if _is_callback(a) else a for a in args]
-            kwargs = {k: timer.wrap(self, a) if _is_callback(a) else a for k, a in kwargs.items()}
-            return original(self, *args, **kwargs)
-
-        return declare
-
-    try:
-        for name, original in originals.items():
-            setattr(LeafSystem, name, declarer(original))
-        yield
-    finally:
-        for name, original in originals.items():
-            setattr(LeafSystem, name, original)
-
-
-def _is_callback(value) -> bool:
-    return callable(value) and not isinstance(value, type)
+    return patched_declarers(_DECLARERS, timer.wrap)
 
 
 def loop_python_per_frame_ms(

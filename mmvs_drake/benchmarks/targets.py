@@ -90,7 +90,7 @@ def experiment_figures(duration: float | None, rendered: bool) -> list[Figure]:
             name = "Experiment II, rendered camera (RenderEngineGl)"
             figures.append(Figure(name, row["realtime_factor"], "×", 3))
     for plant in rows:
-        # No target: what the diagram costs with no block at work (benchmarks.floor).
+        # No target: what the diagram costs with every update skipped (benchmarks.floor).
         floor = floor_realtime_factor("experiment2", plant, duration)["realtime_factor"]
         figures.append(Figure(f"floor: {plant}, every Python update skipped", floor, "×"))
     peak = max(row["peak_rss_mib"] for row in rows.values())
