@@ -657,9 +657,11 @@ class DriveMonitor(LeafSystem):
     State: whether the overload warning was given (1, 0 or 1), so that it is
     given once per run.
 
-    The check is an unrestricted update, in the plant's phase of the step: it
-    reads the servo block's outputs at the values the plant's step has just
-    evaluated them at (a cache hit). As a discrete update it came after the
+    The check is an unrestricted update, in the plant's phase of the step (with
+    sampled output ports, Drake's default, the plant steps by an unrestricted
+    update, and all of one instant's unrestricted updates read the same
+    context): it reads the servo block's outputs at the values the plant's step
+    has just evaluated them at (a cache hit). As a discrete update it came after the
     plant's step and evaluated the servo block once more, for one flag. Either
     way it sees the same values: ``overloaded`` and ``stall_timers`` are the
     servo block's state, which changes only in the discrete phase, and

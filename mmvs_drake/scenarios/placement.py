@@ -74,10 +74,10 @@ def placement_from_features(
         return nowhere, np.nan, "v1 = v2 needs the markers at infinite depth"
     depth = numerator / denominator
     if not np.isfinite(depth) or depth <= 0.0:
-        return nowhere, depth, f"it needs marker 1 behind the camera (at depth {depth:.3g} m)"
+        return nowhere, depth, f"it needs marker 1 behind the camera, at depth {depth:.3g} m"
     if depth - s * c[2] <= 0.0:
         depth_2 = depth - s * c[2]
-        return nowhere, depth, f"it needs marker 2 behind the camera (at depth {depth_2:.3g} m)"
+        return nowhere, depth, f"it needs marker 2 behind the camera, at depth {depth_2:.3g} m"
     p_C1 = depth * np.array([u1 / f_px, v1 / f_px, 1.0])
     return np.asarray(p_WC, dtype=float) + R_WC @ p_C1, depth, None
 
@@ -127,7 +127,7 @@ def solve_target_placement(
         if not error <= tolerance_px:
             problem = f"the placement found reproduces it within {error:.3g} px only"
     if problem is not None:
-        shown = lambda v: "[" + ", ".join(f"{float(x):g}" for x in v) + "]"  # noqa: E731
+        shown = lambda v: "[" + ", ".join(f"{float(x):.10g}" for x in v) + "]"  # noqa: E731
         raise ValueError(
             f"xi0_px {shown(xi0)}: no target placement reproduces it from q0 {shown(q0)} "
             f"({problem}): give a q0 whose camera can see such an image (--set q0=[...], "
