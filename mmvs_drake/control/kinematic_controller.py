@@ -1058,15 +1058,25 @@ class KinematicController(LeafSystem):
             stop = _stop(command.arm_manipulability, self.robot.num_v)
             stop.xi_px, stop.xi_tilde_px = command.xi_px, command.xi_tilde_px
             command = stop
-        # Every group in the order of _declare_state, written from one array.
-        values = np.concatenate([
-            command.v_c, command.primary, command.secondary,
-            [command.scale, command.manipulability, command.arm_manipulability,
-             command.condition_number, command.damping_squared],
-            command.xi_px, command.xi_tilde_px,
-            [1.0 if command.searching else 0.0, 1.0 if command.stopped else 0.0, lost_time,
-             1.0 if given_up else 0.0, timer],
-        ])  # fmt: skip
+        values = {
+            "v_c": command.v_c,
+            "v_c_primary": command.primary,
+            "v_c_secondary": command.secondary,
+            "v_c_scale": [command.scale],
+            "manipulability": [command.manipulability],
+            "arm_manipulability": [command.arm_manipulability],
+            "condition_number": [command.condition_number],
+            "dls_damping_squared": [command.damping_squared],
+            "xi_px": command.xi_px,
+            "xi_tilde_px": command.xi_tilde_px,
+            "searching": [1.0 if command.searching else 0.0],
+            "stopped": [1.0 if command.stopped else 0.0],
+            "lost_time_s": [lost_time],
+            "out_of_reach": [1.0 if given_up else 0.0, timer],
+        }
+        # One array in the groups' declared order (self._state's), sliced per group: one
+        # conversion instead of one small array per group.
+        values = np.concatenate([values[name] for name in self._state])
         for index, part in self._parts:
             discrete_state.set_value(index, values[part])
         return EventStatus.Succeeded()
