@@ -1147,8 +1147,8 @@ class AdaptiveCompensator(LeafSystem):
         memory: list, restart: bool,
     ) -> None:  # fmt: skip
         """:meth:`_track` by :func:`filtered_platform_step`, with the memory: ``state`` is the
-        context's discrete state, ``v_c``, ``v`` and ``memory`` lists; every group is written
-        from one array."""
+        context's discrete state, ``v_c``, ``v`` and ``memory`` lists (``memory`` updated in
+        place by :func:`_memory_layout`'s indices); every group is written from one array."""
         count = memory[self._COUNT]
         moving = not restart and count >= 1
         chi_hat, v_ref, v_tilde, sigma, saturated, v_f, v_f_dot = filtered_platform_step(
@@ -1156,8 +1156,8 @@ class AdaptiveCompensator(LeafSystem):
             v if restart else memory[self._FILTER], memory[self._PREV] if moving else None,
             state.get_value(self._v_ref),
         )  # fmt: skip
-        # The memory in the order of _memory_layout: v_c,k, v̇_f, the count, v_f, held = 0.
-        memory = [*v_c, *v_f_dot, count + 1.0, *v_f, 0.0]
+        memory[self._PREV], memory[self._DOT], memory[self._COUNT] = v_c, v_f_dot, count + 1.0
+        memory[self._FILTER], memory[self._HELD] = v_f, 0.0
         values = np.array([*chi_hat, *v_ref, *v_tilde, *sigma, *saturated, *memory])
         for group, part in self._fast_groups:
             discrete_state.set_value(group, values[part])
