@@ -270,13 +270,13 @@ def fast_estimator_update(
         s[_COASTING] = 1.0
         if initialized:
             s[_COASTED] += 1.0
-            s[0:3] = [x + T * v for x, v in zip(s[0:3], s[3:6], strict=True)]  # coasting
+            s[_P] = [x + T * v for x, v in zip(s[_P], s[_V], strict=True)]  # coasting
             if s[_COASTED] * T > params.max_coast_s * (1.0 + 1e-9):
-                s[3:6], s[_INITIALIZED], s[_COUNT] = [0.0, 0.0, 0.0], 0.0, 0.0
+                s[_V], s[_INITIALIZED], s[_COUNT] = [0.0, 0.0, 0.0], 0.0, 0.0
         return s
     s[_COASTED] = 0.0
     if not initialized:
-        s[0:6] = [*z, 0.0, 0.0, 0.0]
+        s[_P], s[_V] = list(z), [0.0, 0.0, 0.0]
         s[_INITIALIZED], s[_COUNT] = 1.0, 1.0
     else:
         alpha, beta = params.alpha, params.beta
@@ -284,10 +284,10 @@ def fast_estimator_update(
             alpha_n, beta_n = growing_memory_gains(int(s[_COUNT]))
             alpha, beta = max(alpha, alpha_n), max(beta, beta_n)
         gain_v = beta / T
-        x_pred = [x + T * v for x, v in zip(s[0:3], s[3:6], strict=True)]
+        x_pred = [x + T * v for x, v in zip(s[_P], s[_V], strict=True)]
         residual = [m - x for m, x in zip(z, x_pred, strict=True)]
-        s[0:3] = [x + alpha * r for x, r in zip(x_pred, residual, strict=True)]
-        s[3:6] = [v + gain_v * r for v, r in zip(s[3:6], residual, strict=True)]
+        s[_P] = [x + alpha * r for x, r in zip(x_pred, residual, strict=True)]
+        s[_V] = [v + gain_v * r for v, r in zip(s[_V], residual, strict=True)]
         s[_COUNT] += 1.0
     s[_COASTING] = 0.0
     return s
