@@ -262,7 +262,7 @@ def test_initial_view_problems_name_the_markers_out_of_view():
 @pytest.mark.parametrize("name", ["experiment1", "experiment2"])
 def test_the_schema_walk_accepts_what_drake_loads(name):
     from mmvs_drake.scenarios.scenario import Scenario, scenario_path, scenario_yaml
-    from mmvs_drake.scenarios.yaml_check import parse_layer, schema_problem
+    from mmvs_drake.yaml_check import parse_layer, schema_problem
 
     assert schema_problem(Scenario, parse_layer(scenario_path(name).read_text())) is None
     # Also a dump of every field that differs from the defaults (Drake's tags included).

@@ -58,7 +58,7 @@ def measure_one(
     from mmvs_drake.scenarios.scenario import load_scenario
 
     start = time.perf_counter()
-    s = load_scenario(scenario, [f"robot.plant={plant}", f"camera_type={camera}", *overrides])
+    s = load_scenario(scenario, [f"robot.plant={plant}", f"camera.model={camera}", *overrides])
     experiment = build_diagram(s)
     sim_time = s.duration_s if duration is None else duration
     sim = simulate(experiment, sim_time)

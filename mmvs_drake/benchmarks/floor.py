@@ -65,7 +65,7 @@ def floor_realtime_factor(
     from mmvs_drake.experiments.run import simulate
     from mmvs_drake.scenarios.scenario import load_scenario
 
-    s = load_scenario(scenario, [f"robot.plant={plant}", "camera_type=geometric"])
+    s = load_scenario(scenario, [f"robot.plant={plant}", "camera.model=geometric"])
     with skipped_updates() if skip else contextlib.nullcontext():
         experiment = build_diagram(s)
     duration = s.duration_s if duration_s is None else duration_s

@@ -126,7 +126,7 @@ def loop_python_per_frame_ms(
     Parameters
     ----------
     scenario : a scenario name or YAML path.
-    plant, camera : the robot plant and the camera (``robot.plant``, ``camera_type``).
+    plant, camera : the robot plant and the camera (``robot.plant``, ``camera.model``).
     duration_s : simulated time (s).
     clock : ``"cpu"`` (the thread's CPU time) or ``"wall"``.
 
@@ -143,7 +143,7 @@ def loop_python_per_frame_ms(
     from mmvs_drake.experiments.run import simulate
     from mmvs_drake.scenarios.scenario import load_scenario, loop_timing
 
-    s = load_scenario(scenario, [f"robot.plant={plant}", f"camera_type={camera}"])
+    s = load_scenario(scenario, [f"robot.plant={plant}", f"camera.model={camera}"])
     if clock not in CLOCKS:
         raise ValueError(f"clock must be one of {list(CLOCKS)}, got {clock!r}")
     timer = CallbackTimer(CLOCKS[clock])

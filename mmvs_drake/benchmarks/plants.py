@@ -19,6 +19,7 @@ import os
 import platform
 from importlib.metadata import PackageNotFoundError, version
 
+from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
 from mmvs_drake.robot.drive import run_drive
 from mmvs_drake.robot.plants import PLANT_NAMES
 
@@ -71,7 +72,7 @@ def measure(plant: str, duration_s: float, repeats: int) -> dict[str, float]:
     """Best realtime factors (per wall second and per CPU second) of ``repeats`` drives."""
     best_wall, best_cpu = float("inf"), float("inf")
     for _ in range(repeats):
-        result = run_drive(plant, duration_s, log_period_s=LOG_PERIOD_S)
+        result = run_drive(load_robot(DEFAULT_ROBOT), plant, duration_s, log_period_s=LOG_PERIOD_S)
         best_wall = min(best_wall, result["wall_s"])
         best_cpu = min(best_cpu, result["cpu_s"])
     return {

@@ -23,6 +23,7 @@ from mmvs_drake.benchmarks import (
     vision_geometric,
     vision_rendered,
 )
+from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
 from mmvs_drake.robot.drive import run_drive, summarize
 from mmvs_drake.robot.plants import PLANT_NAMES
 
@@ -37,7 +38,7 @@ def _plants_and_tracking(argv: Sequence[str]) -> None:
     args, _ = parser.parse_known_args(list(argv))
     for plant in args.plants:
         print(f"\ntracking of the {plant} robot on the {args.duration:g} s drive (v_ref → v):")
-        print(summarize(run_drive(plant, args.duration)))
+        print(summarize(run_drive(load_robot(DEFAULT_ROBOT), plant, args.duration)))
 
 
 @contextlib.contextmanager

@@ -16,16 +16,18 @@ from __future__ import annotations
 
 import argparse
 
-from mmvs_drake.control.registry import controller_names
+from mmvs_drake.control.registry import split_choice, variant_layer
 
 
 def _controllers(text: str) -> list[str]:
     names = [name.strip() for name in text.split(",") if name.strip()]
-    unknown = [name for name in names if name not in controller_names()]
-    if unknown or not names:
-        raise argparse.ArgumentTypeError(
-            f"unknown controller(s) {unknown or [text]}; known: {', '.join(controller_names())}"
-        )
+    if not names:
+        raise argparse.ArgumentTypeError(f"no controller in {text!r}")
+    for name in names:
+        try:
+            variant_layer(*split_choice(name))
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
     return names
 
 

@@ -15,14 +15,13 @@ from __future__ import annotations
 import gc
 import json
 import math
-import shlex
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from mmvs_drake.campaigns import table
-from mmvs_drake.campaigns.runner import HISTORY_FILE, SPEC_FILE, VARY_PREFIX, scenario_of_args
+from mmvs_drake.campaigns.runner import HISTORY_FILE, SPEC_FILE, VARY_PREFIX
 
 #: z of a two-sided 95 % interval: Φ⁻¹(0.975).
 Z_95 = 1.959963984540054
@@ -145,10 +144,10 @@ def worst_runs(frame: pd.DataFrame, count: int = WORST_RUNS) -> pd.DataFrame:
 
 def replay_metrics(command: str) -> dict:
     """The metrics of a row's run replayed alone in this process (no files written)."""
-    from mmvs_drake.experiments.run import run_scenario
+    from mmvs_drake.experiments.run import parse_run_command, run_scenario
 
-    args = shlex.split(command)[1:]
-    metrics = run_scenario(scenario_of_args(args), None, figures=False, replay=False).metrics
+    scenario = parse_run_command(command).load()
+    metrics = run_scenario(scenario, None, figures=False, replay=False).metrics
     gc.collect()  # free the run's Drake objects in this thread (see runner.execute_run)
     return metrics
 

@@ -2,11 +2,12 @@
 
 A :class:`CampaignSpec` names a scenario, the number of runs, the ``--vary`` keys, the
 controllers and the campaign seed. :func:`campaign_tasks` turns it into one
-:class:`RunTask` per (controller, case): the ``mmvs run`` arguments that replay the run
+:class:`RunTask` per (controller, case): the run as a
+:class:`~mmvs_drake.experiments.run.RunSpec`, whose ``mmvs run`` arguments replay it
 alone (:meth:`RunTask.replay_command`). The workers run :func:`execute_run`, which
-loads the scenario from exactly those arguments (through the CLI's own parser),
-simulates it, scores it and judges it by the fault catalogue's pass rule
-(:func:`mmvs_drake.experiments.faults.judge`); a run that raises is a row with its error.
+loads the scenario of that spec, simulates it, scores it and judges it by the fault
+catalogue's pass rule (:func:`mmvs_drake.experiments.faults.judge`); a run that raises
+is a row with its error.
 
 :func:`run_campaign` sends the tasks to a Dask cluster (a ``LocalCluster`` with one
 worker process per core, an existing scheduler by its address, or a given
@@ -40,7 +41,8 @@ import numpy as np
 
 from mmvs_drake.campaigns import table
 from mmvs_drake.campaigns.sampler import parse_vary, sample_cases, set_text
-from mmvs_drake.control.registry import get_controller
+from mmvs_drake.control.registry import split_choice, variant_layer
+from mmvs_drake.experiments.run import RunSpec
 
 #: Final-error allowance (px) per px of camera noise std above the scenario's own.
 NOISE_PEAK_FACTOR = 3.5
@@ -94,7 +96,10 @@ class CampaignSpec:
         if not self.controllers:
             raise ValueError("--controllers: at least one controller")
         for name in self.controllers:
-            get_controller(name)
+            try:
+                variant_layer(*split_choice(name))  # the controller and its variant exist
+            except ValueError as err:
+                raise ValueError(f"--controllers: {err}") from None
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"--controllers: a controller is given twice in {self.controllers}")
         sample_cases(varies, self.runs, self.seed)
@@ -110,20 +115,20 @@ class CampaignSpec:
 
 @dataclass
 class RunTask:
-    """One run of a campaign: its identity, its sampled values and its ``mmvs run`` args."""
+    """One run of a campaign: its identity, its sampled values and its :class:`RunSpec`."""
 
     controller: str
     index: int
     seed: int
     values: dict
-    args: list[str]
+    spec: RunSpec
     bound_px: float
     noise_reference_px: float
     signals_path: str | None = None
 
     def replay_command(self) -> str:
         """The shell command that replays this run alone (``mmvs run …``)."""
-        return shlex.join(["mmvs", *self.args])
+        return shlex.join(["mmvs", *self.spec.args()])
 
     def identity(self) -> dict:
         row = {"controller": self.controller, "index": self.index, "seed": self.seed}
@@ -131,51 +136,37 @@ class RunTask:
         return row
 
 
-def run_args(spec: CampaignSpec, controller: str, seed: int, values: dict) -> list[str]:
-    """The ``mmvs run`` arguments of one run: the spec's, the controller, the seed and the
-    sampled values as ``--set`` (after the spec's own ``--set``)."""
-    args = ["run", spec.scenario]
-    for flag, value in (
-        ("--plant", spec.plant),
-        ("--camera", spec.camera),
-        ("--robot", spec.robot),
-    ):
-        if value is not None:
-            args += [flag, value]
-    if spec.duration_s is not None:
-        args += ["--duration", repr(float(spec.duration_s))]
-    args += ["--controller", controller, "--seed", str(seed)]
-    for text in [*spec.sets, *(set_text(k, v) for k, v in values.items())]:
-        args += ["--set", text]
-    return args
-
-
-def scenario_of_args(args: list[str]):
-    """The scenario that ``mmvs ARGS`` (a ``run`` command) loads, as the CLI loads it."""
-    from mmvs_drake.experiments.cli import _scenario_overrides, make_parser
-    from mmvs_drake.scenarios.scenario import load_scenario
-
-    parsed = make_parser().parse_args(args)
-    return load_scenario(parsed.scenario, _scenario_overrides(parsed), robot=parsed.robot)
+def run_spec(spec: CampaignSpec, controller: str, seed: int, values: dict) -> RunSpec:
+    """One run of the campaign: the spec's scenario, options and ``--set``, the controller,
+    the seed, and the sampled values as ``--set`` (after the spec's own)."""
+    return RunSpec(
+        scenario=spec.scenario,
+        overrides=[*spec.sets, *(set_text(k, v) for k, v in values.items())],
+        robot=spec.robot,
+        controller=controller,
+        plant=spec.plant,
+        camera=spec.camera,
+        duration_s=None if spec.duration_s is None else float(spec.duration_s),
+        seed=seed,
+    )
 
 
 def base_scenario(spec: CampaignSpec):
     """The scenario of the spec before sampling (its ``--set``, plant, camera, duration)."""
-    return scenario_of_args(run_args(spec, spec.controllers[0], 0, {}))
+    return run_spec(spec, spec.controllers[0], 0, {}).load()
 
 
 def check_vary_keys(scenario, keys: list[str]) -> None:
     """Refuses a ``--vary`` key that is not a field of ``scenario`` or an index out of its
     list, before any run (a sampled value is checked by its run)."""
-    from mmvs_drake.scenarios.scenario import override_yaml, split_index
+    from mmvs_drake.scenarios.scenario import override_yaml, scenario_value, split_index
 
     for key in keys:
         name, index = split_index(key)
-        node = scenario
-        for part in name.split("."):
-            if not hasattr(node, part):
-                raise ValueError(f"--vary {key}: {name} is not a field of the scenario")
-            node = getattr(node, part)
+        try:
+            scenario_value(scenario, name)
+        except ValueError:
+            raise ValueError(f"--vary {key}: {name} is not a field of the scenario") from None
         if index is not None:
             try:
                 override_yaml(f"{key}=0", scenario)
@@ -210,10 +201,10 @@ def campaign_tasks(spec: CampaignSpec, out_dir: Path | None = None) -> list[RunT
             signals = None
             if spec.save_signals and out_dir is not None:
                 signals = str(Path(out_dir) / "signals" / controller / f"{case.index:05d}.npz")
-            args = run_args(spec, controller, case.seed, case.values)
+            run = run_spec(spec, controller, case.seed, case.values)
             tasks.append(
                 RunTask(
-                    controller, case.index, case.seed, case.values, args, bound, noise0, signals
+                    controller, case.index, case.seed, case.values, run, bound, noise0, signals
                 )
             )
     return tasks
@@ -246,7 +237,7 @@ def execute_run(task: RunTask) -> dict:
     row = {**task.identity(), "completed": False, "passed": False, "error": None}
     start = time.perf_counter()
     try:
-        scenario = scenario_of_args(task.args)
+        scenario = task.spec.load()
         result = run_scenario(scenario, None, figures=False, replay=False)
         row.update(_metric_columns(result.metrics))
         row.update(_judge(result, task))
@@ -258,8 +249,6 @@ def execute_run(task: RunTask) -> dict:
     except Exception as err:  # any error: the campaign goes on, the row says why
         row["error"] = traceback.format_exception_only(type(err), err)[-1].strip()
         row["passed"] = False
-    except SystemExit as err:  # argparse's exit on bad run arguments
-        row["error"] = f"bad run arguments (exit {err.code}): {shlex.join(task.args)}"
     # The run's Drake objects are freed here, in this thread: a collection in another
     # thread (the worker's event loop) may abort the process.
     gc.collect()

@@ -15,8 +15,7 @@ with the Martins regressor (``mmvs_drake.robot.martins``), χ = [θ1 … θ6],
 l = 6; the arm channels get ``v_ref = v_c`` unchanged. All gains (H, K_v,
 L_v) then have 2 entries, γ⁻¹, Γ and χ̂(0) have 6. For an omnidirectional
 platform the channels are ``[u, v_y, ω]`` and the regressor is its model's
-(``mmvs_drake.robot.omni``, l = 11; docs/robots.md). The sizes, and every gain a
-scenario leaves empty, are the robot's (``AdaptiveParams.for_robot``).
+(``mmvs_drake.robot.omni``, l = 11; docs/robots.md). The sizes are the robot's.
 
 ``"full"``: the arm joints are compensated as well. Each joint i has the
 servo model ``a_i θ̈_i + b_i θ̇_i = θ̇_ref,i`` (for a first-order servo with
@@ -123,7 +122,7 @@ and its estimate from winding up:
 
 - **Saturation.** v_ref is clipped per channel to ``±velocity_limits``
   (constructor argument; the wiring passes
-  ``mmvs_drake.robot.limits.robot_limits().velocity``, the one source of the
+  ``mmvs_drake.robot.limits.robot_limits(robot).velocity``, the one source of the
   robot's limits).
 - **No adaptation while saturated.** If the unclipped ``Φ χ̂_{k+1}`` of a
   compensated channel is beyond its limit, the parameters of that channel
@@ -185,7 +184,6 @@ no output depends on an input directly (no algebraic loop with the plant).
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time.
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -200,7 +198,7 @@ from mmvs_drake.checks import (
     require_positive,
     require_positive_diagonal,
 )
-from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.martins import martins_control_regressor
 
@@ -210,17 +208,15 @@ ADAPTATIONS = ("platform", "full")
 DISCRETIZATIONS = ("zoh", "midpoint")
 
 
-def num_channels(adaptation: str, robot: Robot | str | None = None) -> int:
+def num_channels(adaptation: str, robot: Robot) -> int:
     """Number of compensated velocity channels: the platform's (2 for a differential
     drive, 3 omnidirectional; ``platform``) or all of v (``full``)."""
     require_in("adaptation", adaptation, ADAPTATIONS)
-    robot = as_robot(robot)
     return robot.num_platform_v if adaptation == "platform" else robot.num_v
 
 
-def num_platform_parameters(robot: Robot | str | None = None) -> int:
+def num_platform_parameters(robot: Robot) -> int:
     """Size of the platform's χ: 6 (Martins, differential) or the omnidirectional model's."""
-    robot = as_robot(robot)
     if not robot.holonomic:
         return 6
     from mmvs_drake.robot.omni import NUM_OMNI_PARAMETERS
@@ -228,11 +224,10 @@ def num_platform_parameters(robot: Robot | str | None = None) -> int:
     return NUM_OMNI_PARAMETERS
 
 
-def num_parameters(adaptation: str, robot: Robot | str | None = None) -> int:
+def num_parameters(adaptation: str, robot: Robot) -> int:
     """Number l of adapted parameters: the platform's (``platform``; 6 for Martins), and
     2 per arm joint more (``full``; 12 for the paper's robot)."""
     require_in("adaptation", adaptation, ADAPTATIONS)
-    robot = as_robot(robot)
     p = num_platform_parameters(robot)
     return p if adaptation == "platform" else p + 2 * robot.num_arm_joints
 
@@ -258,15 +253,12 @@ def _platform_inertias(robot: Robot) -> np.ndarray:
     return np.asarray(OMNI_INERTIA_INDICES)
 
 
-def inertia_matrix(
-    chi: np.ndarray, adaptation: str, robot: Robot | str | None = None
-) -> np.ndarray:
+def inertia_matrix(chi: np.ndarray, adaptation: str, robot: Robot) -> np.ndarray:
     """M̄ of eq. (2) for the compensated channels, from a parameter vector χ.
 
     ``platform``: diag(θ1, θ2) (Martins) or the omnidirectional model's M̄; ``full``:
     followed by diag(a_1, …, a_n).
     """
-    robot = as_robot(robot)
     chi = np.asarray(chi, dtype=float).reshape(num_parameters(adaptation, robot))
     if robot.holonomic:  # M̄ couples v_y and ω (mmvs_drake.robot.omni.omni_mass_matrix)
         from mmvs_drake.robot.omni import omni_mass_matrix
@@ -298,7 +290,7 @@ def control_regressor(
     v: np.ndarray,
     v_c: np.ndarray,
     adaptation: str,
-    robot: Robot | str | None = None,
+    robot: Robot,
 ) -> np.ndarray:
     """Regressor Φ of the control law (16)/(18): ``v_ref = Φ χ̂`` on the compensated channels.
 
@@ -312,7 +304,6 @@ def control_regressor(
         (Φ is 5×12; row 2+i has ``σ_{2+i}`` in column 6+2i and ``θ̇_c,i`` in
         column 7+2i).
     """
-    robot = as_robot(robot)
     n, p = num_channels(adaptation, robot), robot.num_platform_v
     sigma = np.asarray(sigma, dtype=float).reshape(-1)
     v = np.asarray(v, dtype=float).reshape(-1)
@@ -365,13 +356,12 @@ def update_rate(
     )
 
 
-def parameter_channels(adaptation: str, robot: Robot | str | None = None) -> np.ndarray:
+def parameter_channels(adaptation: str, robot: Robot) -> np.ndarray:
     """Channel (row of Φ) of each parameter of χ: the rows of Φ use disjoint columns.
 
     ``platform``: ``[0, 1, 0, 0, 1, 1]`` (u: θ1, θ3, θ4; ω: θ2, θ5, θ6);
     ``full``: the same followed by ``[2, 2, 3, 3, 4, 4]`` (joint i: a_i, b_i).
     """
-    robot = as_robot(robot)
     if robot.holonomic:
         from mmvs_drake.robot.omni import OMNI_PARAMETER_CHANNELS
 
@@ -383,9 +373,8 @@ def parameter_channels(adaptation: str, robot: Robot | str | None = None) -> np.
     return np.concatenate([platform, np.repeat(np.arange(robot.num_platform_v, robot.num_v), 2)])
 
 
-def inertia_indices(adaptation: str, robot: Robot | str | None = None) -> np.ndarray:
+def inertia_indices(adaptation: str, robot: Robot) -> np.ndarray:
     """Indices in χ of the diagonal of M̄ (θ1, θ2 [, a_1 … a_n]), which must stay > 0."""
-    robot = as_robot(robot)
     platform = _platform_inertias(robot)
     if adaptation == "platform":
         return platform
@@ -416,19 +405,10 @@ def ramp_to_zero(v_ref: np.ndarray, deceleration: np.ndarray, T: float) -> np.nd
     return v_ref - np.clip(v_ref, -step, step)
 
 
-def default_chi_box(
-    adaptation: str, robot: Robot | str | None = None
-) -> tuple[list[float], list[float]]:
-    """The default box ``(chi_min, chi_max)`` of χ̂ (see :class:`AdaptiveParams`): the
-    platform's from the robot's description (``defaults.adaptive``), and for ``full``
-    a_i in [0.005, 1.0] s, b_i in [0.5, 2.0] per joint."""
-    robot = as_robot(robot)
-    defaults = robot.description.defaults.adaptive
-    chi_min, chi_max = list(defaults.chi_min), list(defaults.chi_max)
-    if adaptation == "full":
-        chi_min += [0.005, 0.5] * robot.num_arm_joints
-        chi_max += [1.0, 2.0] * robot.num_arm_joints
-    return chi_min, chi_max
+def joint_chi_box(num_arm_joints: int) -> tuple[list[float], list[float]]:
+    """The box ``(chi_min, chi_max)`` of the joints' parameters of the ``full`` adaptation,
+    to follow the platform's: a_i in [0.005, 1.0] s, b_i in [0.5, 2.0] per joint."""
+    return [0.005, 0.5] * num_arm_joints, [1.0, 2.0] * num_arm_joints
 
 
 def lyapunov(
@@ -504,7 +484,7 @@ class AdaptiveParams:
         module docstring.
     chi_min, chi_max : the box of χ̂ (l entries each, chi_min < chi_max,
         χ̂(0) inside; see "Safety" in the module docstring). Defaults for
-        ``platform`` (:func:`default_chi_box`), around the published Pioneer
+        ``platform``, around the published Pioneer
         sets (θ1 0.26–0.53 s, θ2 0.22–0.28 s, |θ3| ≤ 0.014, θ4 0.96–1.0,
         |θ5| ≤ 0.085, θ6 1.06–1.08) and the multibody robot's identified χ
         (θ1 0.18 s, θ2 0.13 s): θ1, θ2 (time constants of the velocity
@@ -518,7 +498,7 @@ class AdaptiveParams:
         factor 2 either way; θ3, θ5 (centripetal terms, proportional to the
         offset of the centre of mass from the wheel axis) in [−0.2, 0.2],
         about twice the largest published |θ5|. ``full`` must give 12
-        entries (:func:`default_chi_box`: a_i in [0.005, 1.0] s, b_i in
+        entries (:func:`joint_chi_box` for the joints: a_i in [0.005, 1.0] s, b_i in
         [0.5, 2.0]). θ1, θ2 (and a_i) must have chi_min > 0.
     hold_deceleration : the slope bound of the ramp of v_ref to 0 while
         ``hold`` is set (5 entries, > 0; m/s², rad/s², rad/s² ×3). Default
@@ -547,55 +527,21 @@ class AdaptiveParams:
     def __post_init__(self) -> None:
         self.validate()
 
-    #: The fields sized by the robot; empty means "the robot's" (:meth:`for_robot`).
+    #: The fields sized by the robot (by its platform's channels and parameters).
     ROBOT_SIZED = ("chi_hat0", "gamma_inv", "Gamma", "H", "K_v", "L_v", "chi_min", "chi_max",
                    "hold_deceleration")  # fmt: skip
 
-    def for_robot(self, robot: Robot | str | None = None) -> "AdaptiveParams":
-        """A copy with every empty robot-sized field taken from the robot: the gains
-        and χ̂'s box from its description's ``defaults.adaptive`` (for the
-        ``platform`` adaptation; ``full`` needs its gains given, except the box),
-        χ̂(0) = the robot's reference χ (:func:`robot_reference_chi`)."""
-        if all(len(getattr(self, name)) for name in self.ROBOT_SIZED):
-            return self  # complete
-        robot = as_robot(robot)
-        defaults = robot.description.defaults.adaptive
-        values = {}
-        for name in ("gamma_inv", "Gamma", "H", "K_v", "L_v"):
-            if not len(getattr(self, name)) and self.adaptation == "platform":
-                values[name] = list(getattr(defaults, name))
-        if not len(self.hold_deceleration):
-            values["hold_deceleration"] = list(defaults.hold_deceleration)
-        box = default_chi_box(self.adaptation, robot)
-        for name, default in zip(("chi_min", "chi_max"), box, strict=True):
-            if not len(getattr(self, name)):
-                values[name] = default
-        if not len(self.chi_hat0):
-            values["chi_hat0"] = list(robot_reference_chi(robot, self.adaptation))
-        return dataclasses.replace(self, **values) if values else self
-
-    def require_complete(self, prefix: str = "adaptive", robot: Robot | str | None = None):
-        """Raise ``ValueError`` naming the first robot-sized field still empty."""
-        for name in self.ROBOT_SIZED:
-            if not len(getattr(self, name)):
-                raise ValueError(
-                    f"{prefix}.{name} must be given for adaptation {self.adaptation!r} on the "
-                    f"robot {as_robot(robot).name!r} (its description gives only the platform's)"
-                )
-        self.validate(prefix, robot)
-
-    def validate(self, prefix: str = "adaptive", robot: Robot | str | None = None) -> None:
+    def validate(self, prefix: str = "adaptive", robot: Robot | None = None) -> None:
         """Raise ``ValueError`` naming the field of a wrong mode, size or gain.
 
-        Robot-sized fields may be empty ("the robot's", :meth:`for_robot`); given, they
-        must fit ``robot`` (None: the default robot)."""
+        With ``robot`` every robot-sized field (:data:`ROBOT_SIZED`) must be given and fit
+        it; without (at construction, sizes unknown) the given ones must agree."""
         require_in(f"{prefix}.mode", self.mode, MODES)
         require_in(f"{prefix}.adaptation", self.adaptation, ADAPTATIONS)
         require_in(f"{prefix}.discretization", self.discretization, DISCRETIZATIONS)
         if robot is None:  # sizes unknown (at construction): checked against the entries
             n = l = None
         else:
-            robot = as_robot(robot)
             n = num_channels(self.adaptation, robot)
             l = num_parameters(self.adaptation, robot)
         sizes = f" for adaptation {self.adaptation!r}" + (
@@ -609,8 +555,8 @@ class AdaptiveParams:
             ("Gamma", self.Gamma, l, require_nonnegative_diagonal),
         ):
             given = np.asarray(values).reshape(-1).size
-            if given == 0:
-                continue  # the robot's (for_robot)
+            if given == 0 and robot is None:
+                continue  # sizes unknown: checked with the robot
             size = given if size is None else size
             if given != size:
                 raise ValueError(f"{prefix}.{name} must have {size} entries{sizes}, got {given}")
@@ -630,14 +576,14 @@ class AdaptiveParams:
                         f"{prefix}.{name} must have {l} entries (as the other parameter "
                         f"vectors), got {size}"
                     )
-        if chi0.size not in (0, l):
+        if chi0.size not in ((0, l) if robot is None else (l,)):
             raise ValueError(f"{prefix}.chi_hat0 must have {l} entries{sizes}, got {chi0.size}")
         if not np.all(np.isfinite(chi0)):
             raise ValueError(f"{prefix}.chi_hat0 must be finite, got {list(chi0)}")
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
         require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
         require_nonnegative(f"{prefix}.reference_filter_s", self.reference_filter_s)
-        if len(self.hold_deceleration):
+        if robot is not None or len(self.hold_deceleration):
             num_v = len(self.hold_deceleration) if robot is None else robot.num_v
             require_positive_diagonal(f"{prefix}.hold_deceleration", self.hold_deceleration, num_v)
         self._validate_box(prefix, chi0, robot, l, sizes)
@@ -645,13 +591,10 @@ class AdaptiveParams:
     def _validate_box(self, prefix: str, chi0: np.ndarray, robot, l: int, sizes: str) -> None:
         """chi_min, chi_max: l finite entries, chi_min < chi_max, inertias > 0, χ̂(0) inside."""
         box = {}
-        defaults = default_chi_box(self.adaptation, robot) if robot is not None else (None,) * 2
-        for name, default in zip(("chi_min", "chi_max"), defaults, strict=True):
+        for name in ("chi_min", "chi_max"):
             values = np.asarray(getattr(self, name), dtype=float).reshape(-1)
-            if values.size == 0:
-                if default is None:
-                    return  # the robot's (for_robot), unknown here
-                values = np.asarray(default, dtype=float)  # the robot's
+            if values.size == 0 and robot is None:
+                return  # sizes unknown: checked with the robot
             if values.size != l:
                 raise ValueError(
                     f"{prefix}.{name} must have {l} entries{sizes}, got {values.size}"
@@ -678,16 +621,14 @@ class AdaptiveParams:
             )
 
 
-def robot_reference_chi(robot: Robot | str | None = None, adaptation: str = "platform"):
-    """The robot's reference χ: the identified Martins χ of its ``chi_file``
-    (differential) or its ``chi_nominal`` (omnidirectional); for ``full``, followed by
-    the reduced plant's joint servos (:func:`full_chi`)."""
-    from mmvs_drake.robot.reduced_plant import ReducedPlantParams
-
-    robot = as_robot(robot)
-    chi = ReducedPlantParams().chi_vector(robot=robot)  # the robot's, as its reduced plant's
+def reference_chi(robot: Robot, platform_chi: np.ndarray, adaptation: str) -> np.ndarray:
+    """The reference χ of an ``adaptation`` from the platform's ``platform_chi`` (the
+    robot's identified χ, or a reduced plant's own): itself (``platform``), followed by the
+    robot's reduced joint servos (``full``, :func:`full_chi`)."""
+    chi = np.asarray(platform_chi, dtype=float)
     if adaptation == "full":
-        chi = full_chi(chi, robot.description.joint_time_constants_s)
+        joints = robot.description.plants.reduced.joint_time_constants_s
+        chi = full_chi(chi, joints)
     return chi
 
 
@@ -714,7 +655,8 @@ def compensator_step(
     velocity_limits: np.ndarray | None = None,
     v_ref_prev: np.ndarray | None = None,
     acceleration_limits: np.ndarray | None = None,
-    robot: Robot | str | None = None,
+    *,
+    robot: Robot,
 ) -> CompensatorStep:
     """One sample t_k of the discrete compensator (see the module docstring).
 
@@ -729,16 +671,14 @@ def compensator_step(
     v_c_dot : when given, the known derivative of v_c (num_v) used instead of the
         backward difference (the reference filter's).
     velocity_limits : (num_v) bounds of |v_ref| (m/s, rad/s), e.g.
-        ``robot_limits().velocity``; None: no saturation (the bare law). A
+        ``robot_limits(robot).velocity``; None: no saturation (the bare law). A
         compensated channel whose ``Φ χ̂_{k+1}`` exceeds its bound keeps its
         parameters at χ̂_k (see "Safety" in the module docstring).
     v_ref_prev, acceleration_limits : with both, v_ref also moves by at most
         ``acceleration_limits·T`` from ``v_ref_prev`` (:func:`reference_box`); that
         bound clips the output only (it does not freeze the parameters).
-    robot : the robot (its platform's regressor and sizes); None: the default robot.
+    robot : the robot (its platform's regressor and sizes).
     """
-    robot = as_robot(robot)
-    params = params.for_robot(robot)  # itself when complete
     v_c, v = (np.asarray(x, dtype=float).reshape(robot.num_v) for x in (v_c, v))
     chi_hat = np.asarray(chi_hat, dtype=float)
     T = 1.0 / params.rate_hz
@@ -1004,31 +944,30 @@ class AdaptiveCompensator(LeafSystem):
 
     Parameters
     ----------
-    params : the parameters (default :class:`AdaptiveParams`).
+    params : the parameters, complete for ``robot``.
     velocity_limits : (num_v) bounds of |v_ref| (m/s, rad/s); default
         ``mmvs_drake.robot.limits.robot_limits(robot).velocity``.
     acceleration_limits : (num_v) bounds of the rate of change of v_ref (m/s², rad/s²),
-        e.g. ``robot_limits().acceleration``; None (default): none.
+        e.g. ``robot_limits(robot).acceleration``; None (default): none.
     fast : take the fast path where it covers ``params`` (default; module
         docstring; differential platforms); False: always the general path.
-    robot : the robot (a name or a Robot; None: the default robot): the sizes, the
-        platform's regressor (Martins' or the omnidirectional model's), and every
-        robot-sized parameter left empty (:meth:`AdaptiveParams.for_robot`).
+    robot : the robot: the sizes and the platform's regressor (Martins' or the
+        omnidirectional model's).
     """
 
     def __init__(
         self,
-        params: AdaptiveParams | None = None,
+        params: AdaptiveParams,
         velocity_limits: np.ndarray | None = None,
         acceleration_limits: np.ndarray | None = None,
         fast: bool = True,
-        robot: Robot | str | None = None,
+        *,
+        robot: Robot,
     ):
         super().__init__()
-        self.robot = robot = as_robot(robot)
-        params = params if params is not None else AdaptiveParams()
-        self._params = params.for_robot(robot)
-        self._params.require_complete("adaptive", robot)
+        self.robot = robot
+        params.validate("adaptive", robot)
+        self._params = params
         num_v = robot.num_v
         if velocity_limits is None:
             velocity_limits = robot_limits(robot).velocity
@@ -1189,7 +1128,7 @@ class AdaptiveCompensator(LeafSystem):
         v_ref_prev = context.get_discrete_state(self._v_ref).CopyToVector()
         step = compensator_step(
             self._params, chi_hat, v_track, v, None if tau > 0 else v_c_prev, v_c_dot_prev,
-            v_c_dot, self._limits, v_ref_prev, self._acceleration, self.robot,
+            v_c_dot, self._limits, v_ref_prev, self._acceleration, robot=self.robot,
         )  # fmt: skip
         v_ref, saturated = step.v_ref, step.saturated
         if tau > 0:

@@ -45,7 +45,7 @@ a little of v0 into the image (the usual DLS trade-off).
 
 Bounded command
 ---------------
-The command is bounded by the robot's velocity limits (``robot_limits().velocity``,
+The command is bounded by the robot's velocity limits (``robot_limits(robot).velocity``,
 passed in) with ONE factor for the whole vector (:func:`bound_velocity`)::
 
     v_c ← s v_c,   s = min(1, min_i limit_i / |v_c,i|)
@@ -91,7 +91,6 @@ Frames and orders: ``J_g`` is [linear; angular] in W (columns for
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time and fails on string annotations.
 
-import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -108,7 +107,7 @@ from mmvs_drake.checks import (
     require_positive_diagonal,
     require_size,
 )
-from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.kinematics import CameraKinematics
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
@@ -406,8 +405,8 @@ class KinematicControllerParams:
     Attributes
     ----------
     W : diagonal (num_v) of the weight of the minimum-norm solution, for
-        ``[u, ω, θ̇1 … θ̇n]``. Default (empty): the robot's (identity for the
-        shipped robots): the plain minimal-norm solution that §3.1 describes.
+        ``[u, ω, θ̇1 … θ̇n]`` (identity for the shipped robots: the plain minimal-norm
+        solution that §3.1 describes).
         A heavier platform weight would make the primary task lean on the arm,
         but the arm must also stay near θd (the manipulability objective) and
         has limited reach, while tracking a target that drives away can only be
@@ -416,10 +415,9 @@ class KinematicControllerParams:
     L_K : diagonal (3) of its saturation (1/s on ξ/f, i.e. f·L_K px/s).
     D, L_D : diagonals (num_v) of the secondary-objective gain and saturation
         (the paper's values).
-    theta_d : (3) arm angles of maximum manipulability (rad); default the
-        paper's; scenarios set the ones of our arm
-        (``RobotKinematics().optimal_arm_angles()``).
-    k_v : (3) gains (1/s) pulling the joints towards θd in v0. Not given by
+    theta_d : (n) arm angles of maximum manipulability (rad): the robot's
+        (``RobotKinematics(robot).optimal_arm_angles()``, given by its description).
+    k_v : (n) gains (1/s) pulling the joints towards θd in v0. Not given by
         the paper; with D = L_D/5 = 0.02 the effective gain is
         0.02·k_v = 0.1 /s for k_v = 5 (a 10 s time constant, saturating at
         L_D = 0.1 rad/s), slow against the primary task as intended.
@@ -500,44 +498,24 @@ class KinematicControllerParams:
     def __post_init__(self) -> None:
         self.validate()
 
-    def for_robot(self, robot: Robot | str | None = None) -> "KinematicControllerParams":
-        """A copy with every robot-sized field left empty taken from the robot: W, D,
-        L_D, k_v from its description's ``defaults.kinematic``, θd by
-        ``RobotKinematics.optimal_arm_angles`` (docs/robots.md)."""
-        if len(self.W) and len(self.D) and len(self.L_D) and len(self.k_v) and len(self.theta_d):
-            return self  # complete (the loop's case: checked at every frame)
-        robot = as_robot(robot)
-        defaults = robot.description.defaults.kinematic
-        values = {
-            name: list(getattr(defaults, name))
-            for name in ("W", "D", "L_D", "k_v")
-            if not len(getattr(self, name))
-        }
-        if not len(self.theta_d):
-            from mmvs_drake.robot.kinematics import optimal_arm_angles
-
-            values["theta_d"] = [float(x) for x in optimal_arm_angles(robot)]
-        return dataclasses.replace(self, **values) if values else self
-
-    def validate(self, prefix: str = "kinematic", robot: Robot | str | None = None) -> None:
+    def validate(self, prefix: str = "kinematic", robot: Robot | None = None) -> None:
         """Raise ``ValueError`` naming the field (``"<prefix>.W …"``) on bad values.
 
-        Robot-sized fields (W, D, L_D: one per entry of v; θd, k_v: one per arm
-        joint) may be empty, meaning "the robot's" (:meth:`for_robot`); given, they
-        must fit ``robot`` (None: only their entries are checked)."""
+        Robot-sized fields (W, D, L_D: one per entry of v; θd, k_v: one per arm joint)
+        must fit ``robot``; without a robot (at construction, sizes unknown) only their
+        entries are checked."""
         if robot is None:  # sizes unknown (e.g. at construction): entries only
             sizes = {name: len(getattr(self, name)) for name in ("W", "D", "L_D", "k_v")}
             sizes["theta_d"], where = len(self.theta_d), ""
         else:
-            robot = as_robot(robot)
             v, n = robot.num_v, robot.num_arm_joints
             sizes = {"W": v, "D": v, "L_D": v, "k_v": n, "theta_d": n}
             where = f" (robot {robot.name!r})"
         try:
             for name in ("W", "D", "L_D", "k_v"):
-                if len(getattr(self, name)):
+                if robot is not None or len(getattr(self, name)):
                     require_positive_diagonal(f"{prefix}.{name}", getattr(self, name), sizes[name])
-            if len(self.theta_d):
+            if robot is not None or len(self.theta_d):
                 require_size(f"{prefix}.theta_d", self.theta_d, sizes["theta_d"])
         except ValueError as err:
             raise ValueError(f"{err}{where}") from None
@@ -684,7 +662,6 @@ def compute_kinematic_command(
     as arrays (:class:`LawArrays`) to take the fast path (module docstring), which
     ``kinematics`` then serves through ``camera_kinematics(q)``.
     """
-    params = params.for_robot(getattr(kinematics, "robot", None))  # itself when complete
     q = np.asarray(q, dtype=float).reshape(-1)
     features_px = np.asarray(features_px, dtype=float).reshape(-1)
     depths_m = np.asarray(depths_m, dtype=float).reshape(-1)
@@ -697,7 +674,7 @@ def compute_kinematic_command(
     else:
         arm_w = kinematics.arm_manipulability(q[3:]) if q_finite else float("nan")
     needed = [p_dot_hat_W] + ([obstacle_v] if params.use_obstacle_avoidance else [])
-    num_v = as_robot(getattr(kinematics, "robot", None)).num_v
+    num_v = kinematics.robot.num_v
     if not (q_finite and _all_finite(*needed)):
         return _stop(arm_w, num_v)
     limits = np.full(num_v, np.inf) if velocity_limits is None else velocity_limits
@@ -765,7 +742,7 @@ def _command_from_valid_inputs(
     k_v = np.asarray(params.k_v, dtype=float)
     if not params.use_manipulability:
         k_v = np.zeros(k_v.size)
-    robot = as_robot(getattr(kinematics, "robot", None))
+    robot = kinematics.robot
     theta_d = np.asarray(params.theta_d, dtype=float)
     v0 = secondary_velocity(u_obs, w_obs, q[3:], theta_d, k_v, robot.num_platform_v)
     W = np.asarray(params.W, dtype=float)
@@ -811,11 +788,8 @@ class LawArrays:
     num_platform_v: int = 2
 
     @classmethod
-    def from_params(cls, params: KinematicControllerParams, robot=None) -> "LawArrays":
-        """The arrays of ``params`` for ``robot`` (None: the default robot), its empty
-        fields the robot's (:meth:`KinematicControllerParams.for_robot`)."""
-        robot = as_robot(robot)
-        params = params.for_robot(robot)
+    def from_params(cls, params: KinematicControllerParams, robot: Robot) -> "LawArrays":
+        """The arrays of ``params`` (complete) for ``robot``."""
         num_platform_v = robot.num_platform_v
         W = np.asarray(params.W, dtype=float)
         k_v = np.asarray(params.k_v, dtype=float)
@@ -973,8 +947,7 @@ class KinematicController(LeafSystem):
         fast: bool = True,
     ):
         super().__init__()
-        robot = as_robot(getattr(kinematics, "robot", None))
-        params = params.for_robot(robot)
+        robot = kinematics.robot
         params.validate(robot=robot)
         self.robot = robot
         if num_valid not in (1, 2):

@@ -2,11 +2,11 @@
 
 ::
 
-    mmvs run SCENARIO [--out DIR] [--plant multibody|reduced]
-                      [--camera geometric|rendered] [--controller adaptive|fixed|none]
+    mmvs run SCENARIO [--out DIR] [--plant multibody|reduced] [--robot NAME]
+                      [--camera geometric|rendered] [--controller NAME]
                       [--duration S] [--seed N] [--set KEY=VALUE ...]
     mmvs diagram SCENARIO --out FILE.svg
-    mmvs compare SCENARIO [--out DIR] [--set KEY=VALUE ...]
+    mmvs compare SCENARIO [--controllers A,B,...] [--out DIR] [--set KEY=VALUE ...]
     mmvs list
     mmvs identify [--duration S] [--seed N] [--out FILE.yaml] ...
     mmvs bench [targets|plants|vision_geometric|vision_rendered|experiments|loop_python|all
@@ -16,8 +16,11 @@
                [--scheduler ADDRESS] [--seed S] [--save-signals]
     mmvs report DIR
 
-SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path;
-``--set`` overrides any field by its dotted path (``--set target.speed_mps=0.3``).
+SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path (several are
+layered); ``--set`` overrides any field by its dotted path (``--set target.speed_mps=0.3``);
+``--controller`` takes a shipped controller (``mmvs list``), ``NAME+VARIANT``
+(``paper+fixed``), a plugin's name or ``module:attribute`` (docs/controllers.md).
+The CLI is the top floor: :class:`~mmvs_drake.experiments.run.RunSpec` is the run's API.
 """
 
 from __future__ import annotations
@@ -28,42 +31,21 @@ import sys
 from pathlib import Path
 
 from mmvs_drake.campaigns.command import add_campaign_parsers
-from mmvs_drake.control.registry import (
-    ALIASES,
-    CONTROLLERS,
-    controller_names,
-    get_controller,
-)
 from mmvs_drake.experiments.faults import add_faults_parser
-
-
-def _scenario_overrides(args) -> list[str]:
-    overrides = list(args.set or [])
-    if getattr(args, "plant", None):
-        overrides.append(f"robot.plant={args.plant}")
-    if getattr(args, "camera", None):
-        overrides.append(f"camera_type={args.camera}")
-    if getattr(args, "controller", None):
-        overrides += get_controller(args.controller).overrides()
-    if getattr(args, "seed", None) is not None:
-        overrides.append(f"seed={args.seed}")
-        overrides.append(f"camera.seed={args.seed}")
-    if getattr(args, "duration", None) is not None:
-        overrides.append(f"duration_s={args.duration}")
-    return overrides
+from mmvs_drake.experiments.run import add_run_arguments, spec_from_args
 
 
 def _load(args):
-    from mmvs_drake.scenarios.scenario import load_scenario
-
-    return load_scenario(
-        args.scenario, _scenario_overrides(args), robot=getattr(args, "robot", None)
-    )
+    return spec_from_args(args).load()
 
 
 def _default_out(args, suffix: str = "") -> Path:
-    name = Path(args.scenario).stem
+    name = Path(args.scenario[-1]).stem
     return Path(args.out) if args.out else Path("results") / f"{name}{suffix}"
+
+
+#: The printed metrics that exist only for a controller that offers their signals.
+_CONTROLLER_METRICS = ("chi_hat_rel_change_last5s", "rms_velocity_tracking_error")
 
 
 def _print_metrics(metrics: dict) -> None:
@@ -78,6 +60,8 @@ def _print_metrics(metrics: dict) -> None:
         "realtime_factor",
     )
     for key in keys:
+        if metrics.get(key) is None and key in _CONTROLLER_METRICS:
+            continue  # a metric of a signal the controller does not offer
         value = metrics.get(key)
         if isinstance(value, float):
             value = f"{value:.4g}"
@@ -88,9 +72,12 @@ def _print_metrics(metrics: dict) -> None:
 
 def _warn_if_target_out_of_view(scenario) -> None:
     """``mmvs: warning: marker k of the target is not in view at t = 0 (…)`` on stderr."""
-    from mmvs_drake.scenarios.scenario import initial_view_problems, resolve_scenario
+    from mmvs_drake.robot.kinematics import RobotKinematics
+    from mmvs_drake.scenarios.scenario import place_target
+    from mmvs_drake.scenarios.view import initial_view_problems
 
-    for problem in initial_view_problems(resolve_scenario(scenario)):
+    kinematics = RobotKinematics(scenario.robot_model())
+    for problem in initial_view_problems(place_target(scenario, kinematics), kinematics):
         print(f"mmvs: warning: {problem}", file=sys.stderr)
 
 
@@ -100,11 +87,11 @@ def cmd_run(args) -> int:
     scenario = _load(args)
     out = check_out_dir(_default_out(args))
     _warn_if_target_out_of_view(scenario)
+    camera = "rendered" if scenario.camera.rendered else "geometric"
     print(
-        f"mmvs run {scenario.name}: robot={scenario.robot.name} plant={scenario.robot.plant} "
-        f"camera={scenario.camera_type} "
-        f"controller={scenario.kinematic.law}+{scenario.adaptive.mode} "
-        f"duration={scenario.duration_s} s "
+        f"mmvs run {scenario.name}: robot={scenario.robot.name} "
+        f"plant={scenario.robot.plant_name} camera={camera} "
+        f"controller={scenario.controller.label} duration={scenario.duration_s} s "
         f"seed={scenario.seed}"
     )
     result = run_scenario(scenario, out, progress=True, video_fps=args.video_fps)
@@ -132,12 +119,13 @@ def cmd_diagram(args) -> int:
 def cmd_compare(args) -> int:
     from mmvs_drake.experiments.compare import compare_controllers
 
-    scenario = _load(args)
+    spec = spec_from_args(args)
+    scenario = spec.load()
     out = _default_out(args, "_compare")
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: is a file, not a folder")
     _warn_if_target_out_of_view(scenario)
-    _, text = compare_controllers(scenario, out, progress=True)
+    _, text = compare_controllers(spec, out, progress=True, choices=args.controllers)
     print(text)
     print(f"wrote {out}/comparison.json and {out}/comparison.md")
     return 0
@@ -155,17 +143,21 @@ def _robot_line(name: str) -> str:
 
 
 def cmd_list(args) -> int:
+    from mmvs_drake.control.registry import ALIASES, available_controllers
     from mmvs_drake.robot.description import available_robots
-    from mmvs_drake.scenarios.scenario import CAMERA_TYPES, available_scenarios
+    from mmvs_drake.scenarios.scenario import available_scenarios
+    from mmvs_drake.vision.camera_config import CAMERA_MODELS
 
     rows = {
         "scenarios": available_scenarios(),
         "robots": [_robot_line(name) for name in available_robots()],
         "controllers": [
-            *(f"{n} (--controller {n}): {c.description}" for n, c in CONTROLLERS.items()),
+            *(f"{n} (--controller {n}): {text}" for n, text in available_controllers()),
             *(f"{a} (--controller {a}): {name}" for a, name in ALIASES.items()),
+            "MODULE:ATTRIBUTE (--controller my_module:MyController): a controller of your "
+            "own (docs/controllers.md)",
         ],
-        "cameras": [f"{kind} (--camera {kind})" for kind in CAMERA_TYPES],
+        "cameras": [f"{kind} (--camera {kind})" for kind in CAMERA_MODELS],
     }
     for title, names in rows.items():
         print(f"{title}:")
@@ -233,34 +225,12 @@ def _add_bench_parser(sub) -> None:
     bench.set_defaults(func=cmd_bench)
 
 
-def scenario_args(p, with_options: bool = True) -> None:
-    """The scenario argument, ``--set``, and (``with_options``) the run options."""
-    p.add_argument("scenario", help="scenario name (e.g. experiment1) or YAML path")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field")
-    p.add_argument(
-        "--robot",
-        metavar="NAME",
-        help="run on this robot (a name from mmvs list, or a description file NAME.yaml): "
-        "the scenario's robot-sized values for another robot are replaced by its own",
-    )
-    if with_options:
-        p.add_argument(
-            "--plant", choices=("multibody", "reduced"), help="robot plant (robot.plant)"
-        )
-        p.add_argument(
-            "--camera", choices=("geometric", "rendered"), help="camera model (camera_type)"
-        )
-        p.add_argument("--duration", type=float, metavar="S", help="simulated time (s)")
-        p.add_argument("--seed", type=int, metavar="N", help="seed of the run and the camera")
-
-
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mmvs", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write its results")
-    scenario_args(run)
-    run.add_argument("--controller", choices=controller_names(), help="law+compensator")
+    add_run_arguments(run)
     run.add_argument("--out", metavar="DIR", help="output folder (default results/SCENARIO)")
     run.add_argument(
         "--video-fps",
@@ -271,7 +241,7 @@ def make_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=cmd_run)
 
     diagram = sub.add_parser("diagram", help="draw the scenario's diagram as SVG")
-    scenario_args(diagram, with_options=False)
+    add_run_arguments(diagram, with_options=False)
     diagram.add_argument(
         "--out",
         required=True,
@@ -281,14 +251,22 @@ def make_parser() -> argparse.ArgumentParser:
     )
     diagram.set_defaults(func=cmd_diagram)
 
-    compare = sub.add_parser("compare", help="run the controller ablations, tabulate metrics")
-    scenario_args(compare)
+    compare = sub.add_parser(
+        "compare", help="run the controller's variants (or --controllers), tabulate metrics"
+    )
+    add_run_arguments(compare)
+    compare.add_argument(
+        "--controllers",
+        type=lambda text: [name.strip() for name in text.split(",") if name.strip()],
+        metavar="A,B,...",
+        help="the controllers to compare (default: the variants of the scenario's)",
+    )
     compare.add_argument(
         "--out", metavar="DIR", help="output folder (default results/SCENARIO_compare)"
     )
     compare.set_defaults(func=cmd_compare)
 
-    lst = sub.add_parser("list", help="list the shipped scenarios")
+    lst = sub.add_parser("list", help="list the scenarios, robots, controllers and cameras")
     lst.set_defaults(func=cmd_list)
 
     _add_identify_parser(sub)

@@ -1,9 +1,10 @@
-"""Controller ablations of a scenario: adaptive, fixed (wrong) parameters, no compensation.
+"""Controllers compared on one scenario: by default the variants of its controller.
 
-The three runs share the scenario, the seed and the initial χ̂(0) (the
-scenario's ``initial_chi_error`` off the reference χ): ``adaptive`` updates
-χ̂ with eq. (24), ``fixed`` keeps the wrong χ̂(0), ``none`` sends v_c straight
-to the servos.
+For the paper's controller these are its compensator's ablations, which share the
+scenario, the seed and χ̂(0) (``controller.initial_chi_error`` off the reference χ):
+``adaptive`` updates χ̂ with eq. (24), ``fixed`` keeps the wrong χ̂(0), ``none`` sends v_c
+straight to the servos. Any controllers can be given instead (``mmvs compare …
+--controllers paper,ibvs,my_module:Mine``).
 """
 
 from __future__ import annotations
@@ -12,9 +13,8 @@ import dataclasses
 import json
 from pathlib import Path
 
-from mmvs_drake.control.adaptive_compensator import MODES
-from mmvs_drake.experiments.run import run_scenario
-from mmvs_drake.scenarios.scenario import Scenario
+from mmvs_drake.control.registry import controller_class, split_choice
+from mmvs_drake.experiments.run import RunSpec, run_scenario
 
 COLUMNS = (
     ("rms_velocity_tracking_error", "RMS ‖ṽ‖ platform", "{:.4f}"),
@@ -36,10 +36,12 @@ def _row(cells) -> str:
 
 
 def comparison_table(rows: dict[str, dict]) -> str:
-    """A Markdown table of the metrics of each mode, with the change against ``none``."""
+    """A Markdown table of the metrics of each controller, with the change against the one
+    without compensation (``…+none``) when it ran."""
     header = _row(["controller", *(title for _, title, _ in COLUMNS), "ṽ vs none"])
     lines = [header, "|" + "---|" * (len(COLUMNS) + 2)]
-    base = rows.get("none", {}).get("rms_velocity_tracking_error")
+    none = [name for name in rows if name.endswith("+none") or name == "none"]
+    base = rows[none[0]].get("rms_velocity_tracking_error") if none else None
     for mode, metrics in rows.items():
         cells = [_cell(metrics.get(key), fmt) for key, _, fmt in COLUMNS]
         value = metrics.get("rms_velocity_tracking_error")
@@ -48,24 +50,38 @@ def comparison_table(rows: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def default_choices(spec: RunSpec) -> list[str]:
+    """The controllers compared by default: the variants of the run's controller
+    (``paper+adaptive``, ``paper+fixed``, ``paper+none``), or itself if it has none."""
+    name = spec.controller or spec.load().controller.name
+    base, _ = split_choice(name)
+    variants = controller_class(base).variants
+    return [f"{base}+{v}" for v in variants] or [base]
+
+
 def compare_controllers(
-    scenario: Scenario, out_dir: Path | None = None, progress: bool = False, modes=MODES
+    spec: RunSpec,
+    out_dir: Path | None = None,
+    progress: bool = False,
+    choices: list[str] | None = None,
 ) -> tuple[dict[str, dict], str]:
-    """Runs ``scenario`` once per controller mode; returns (metrics by mode, table)."""
+    """Runs ``spec`` once per controller of ``choices`` (default :func:`default_choices`);
+    returns (metrics by controller, table)."""
+    choices = choices or default_choices(spec)
     rows: dict[str, dict] = {}
-    for mode in modes:
-        variant = dataclasses.replace(
-            scenario, adaptive=dataclasses.replace(scenario.adaptive, mode=mode)
-        )
-        sub = None if out_dir is None else Path(out_dir) / mode
+    name = None
+    for choice in choices:
+        scenario = dataclasses.replace(spec, controller=choice).load()
+        name = scenario.name
+        sub = None if out_dir is None else Path(out_dir) / choice.replace(":", "_")
         if progress:
-            print(f"controller {mode}:")
-        result = run_scenario(variant, sub, progress=progress, figures=False, replay=False)
-        rows[mode] = result.metrics
+            print(f"controller {choice}:")
+        result = run_scenario(scenario, sub, progress=progress, figures=False, replay=False)
+        rows[choice] = result.metrics
     text = comparison_table(rows)
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         (out / "comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
-        (out / "comparison.md").write_text(f"# {scenario.name}: controller ablations\n\n{text}\n")
+        (out / "comparison.md").write_text(f"# {name}: controllers compared\n\n{text}\n")
     return rows, text

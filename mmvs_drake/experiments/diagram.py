@@ -1,22 +1,21 @@
-"""An experiment: the station, the controller of Fig. 3 and the loggers, composed.
+"""An experiment: the station, the scenario's controller and the loggers, composed.
 
 ::
 
     ┌─ station (make_station) ─────────────┐   features_px, valid, X_WC_frame,
-    │ robot plant, scene, target, camera,  │── q, v, range_* ──►┌─ visual_servo_controller ─┐
-    │ range sensor                         │◄──────── v_ref ────│ reconstruction, α-β, eq. 9,│
-    └──────────────────────────────────────┘                    │ avoidance, compensator     │
+    │ robot plant, scene, target, camera,  │── q, v, range_* ──►┌─ controller ──────────────┐
+    │ range sensor                         │◄──────── v_ref ────│ any Controller (the paper's│
+    └──────────────────────────────────────┘                    │ Fig. 3 by default)         │
                                                                 └────────────────────────────┘
 
-:func:`build_diagram` builds it for a scenario. The logged signals are the
-scenario's ``loggers``, by the names of :data:`SIGNALS`: a ``Multiplexer``
-(``log_signals_mux``) stacks them into one ``LogVectorOutput`` sink
-(``log_signals``) at the frame rate, and :meth:`ExperimentDiagram.signal_logs`
-splits the log by signal again. One sink rather than one per signal: every sink
-is a periodic event that the Simulator checks at every step, and 25 of them cost
-about a fifth of a geometric run on the reduced plant (``docs/performance.md``).
-The loop's timing is the scenario's :class:`~mmvs_drake.control.timing.LoopTiming`
-(``docs/architecture.md``).
+:func:`build_diagram` builds it for a scenario: the station, and its controller added by
+:meth:`~mmvs_drake.control.interface.Controller.add_to`. The logged signals are the
+scenario's ``loggers``, by the names of :func:`signal_ports`: the station's
+(:data:`STATION_SIGNALS`), ``v_ref``, and those the controller offers
+(:attr:`~mmvs_drake.control.interface.Controller.signals`). A ``Multiplexer``
+(``log_signals_mux``) stacks them into one ``LogVectorOutput`` sink (``log_signals``) at
+the frame rate, and :meth:`ExperimentDiagram.signal_logs` splits the log by signal again:
+one sink rather than one per signal (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -25,69 +24,67 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import Meshcat
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
 from mmvs_drake.checks import require_positive
-from mmvs_drake.control.visual_servo import add_visual_servo_controller
-from mmvs_drake.scenarios.scenario import Scenario, visual_servo_params
+from mmvs_drake.control.interface import Controller
+from mmvs_drake.scenarios.scenario import Scenario
 from mmvs_drake.scenarios.station import Station, make_station
 from mmvs_drake.vision.frame_recorder import FrameRecorder
 
 #: The names of the Multiplexer that stacks the logged signals and of its one sink.
 SIGNAL_MUX, SIGNAL_LOG = "log_signals_mux", "log_signals"
+#: The name of the controller subsystem.
+CONTROLLER = "controller"
 
-#: The signals an experiment can log: name → (subsystem, output port).
-SIGNALS = {
-    "features": ("station", "features_px"),
-    "valid": ("station", "valid"),
-    "q": ("station", "q"),
-    "v": ("station", "v"),
-    "q_true": ("station", "q_true"),
-    "v_true": ("station", "v_true"),
-    "p_WM": ("station", "target_p_WM"),
-    "target_positions": ("station", "target_positions"),
-    "target_v": ("station", "target_v_W"),
-    "laser_distance": ("station", "range_distance_m"),
-    "xi": ("visual_servo_controller", "xi_px"),
-    "v_c": ("visual_servo_controller", "v_c"),
-    "v_ref": ("visual_servo_controller", "v_ref"),
-    "chi_hat": ("visual_servo_controller", "chi_hat"),
-    "arm_manipulability": ("visual_servo_controller", "arm_manipulability"),
-    "visual_manipulability": ("visual_servo_controller", "visual_manipulability"),
-    "condition_number": ("visual_servo_controller", "condition_number"),
-    "stopped": ("visual_servo_controller", "stopped"),
-    "searching": ("visual_servo_controller", "searching"),
-    "v_c_scale": ("visual_servo_controller", "v_c_scale"),
-    "target_p_hat": ("visual_servo_controller", "target_p_W_hat"),
-    "target_v_hat": ("visual_servo_controller", "target_v_W_hat"),
-    "coasting": ("visual_servo_controller", "coasting"),
-    "depths": ("visual_servo_controller", "depths_m"),
-    "obstacle_v": ("visual_servo_controller", "obstacle_v"),
+#: The station's signals an experiment can log: name → its output port.
+STATION_SIGNALS = {
+    "features": "features_px",
+    "valid": "valid",
+    "q": "q",
+    "v": "v",
+    "q_true": "q_true",
+    "v_true": "v_true",
+    "p_WM": "target_p_WM",
+    "target_positions": "target_positions",
+    "target_v": "target_v_W",
+    "laser_distance": "range_distance_m",
 }
 
 
+def signal_ports(controller: type[Controller]) -> dict[str, tuple[str, str]]:
+    """The signals an experiment with ``controller`` can log: name → (subsystem, port)."""
+    signals = {name: ("station", port) for name, port in STATION_SIGNALS.items()}
+    signals["v_ref"] = (CONTROLLER, "v_ref")
+    signals.update({name: (CONTROLLER, port) for name, port in controller.signals.items()})
+    return signals
+
+
 def logged_signals(scenario: Scenario) -> list[str]:
-    """The names the scenario logs (all of :data:`SIGNALS` when ``loggers`` is null)."""
+    """The names the scenario logs (every signal of :func:`signal_ports` when ``loggers``
+    is null)."""
+    known = signal_ports(scenario.controller.cls)
     if scenario.loggers is None:
-        return list(SIGNALS)
+        return list(known)
     if not scenario.loggers:
-        raise ValueError(
-            f"loggers: give at least one signal, or null for all of {sorted(SIGNALS)}"
-        )
+        raise ValueError(f"loggers: give at least one signal, or null for all of {sorted(known)}")
     for i, name in enumerate(scenario.loggers):
-        if name not in SIGNALS:
-            raise ValueError(f"loggers[{i}]: unknown signal {name!r}; known: {sorted(SIGNALS)}")
+        if name not in known:
+            raise ValueError(
+                f"loggers[{i}]: unknown signal {name!r}; {scenario.controller.name} and the "
+                f"station offer {sorted(known)}"
+            )
     return list(dict.fromkeys(scenario.loggers))
 
 
 @dataclass
 class ExperimentDiagram:
-    """A built experiment: its Diagram and the resolved scenario.
+    """A built experiment: its Diagram and the scenario (its target placed).
 
-    Its parts are found by name: :attr:`station`, :attr:`controller`,
-    :attr:`signal_log`. ``signal_slices[name]`` is where signal ``name`` sits in
-    the rows of the one log (:meth:`signal_logs`).
+    Its parts are found by name: :attr:`station`, :attr:`controller`, :attr:`signal_log`.
+    ``signal_slices[name]`` is where signal ``name`` sits in the rows of the one log
+    (:meth:`signal_logs`).
     """
 
     diagram: Diagram
@@ -100,8 +97,8 @@ class ExperimentDiagram:
         return self.diagram.GetSubsystemByName("station")
 
     @property
-    def controller(self) -> Diagram:
-        return self.diagram.GetSubsystemByName("visual_servo_controller")
+    def controller(self) -> System:
+        return self.diagram.GetSubsystemByName(CONTROLLER)
 
     @property
     def signal_log(self) -> VectorLogSink:
@@ -120,14 +117,21 @@ class ExperimentDiagram:
         self.station.set_initial_state(root_context)
 
 
+def add_controller(builder: DiagramBuilder, station: Station, scenario: Scenario) -> System:
+    """Adds the scenario's controller (``scenario.controller``) to ``builder`` and closes the
+    loop on ``station`` by port name (:meth:`Controller.add_to`)."""
+    choice = scenario.controller
+    return choice.cls(choice.config, station.info).add_to(builder, station)
+
+
 def build_diagram(
     scenario: Scenario, meshcat: Meshcat | None = None, video_fps: float | None = None
 ) -> ExperimentDiagram:
-    """Builds the experiment of a (validated) scenario.
+    """Builds the experiment of a loaded scenario.
 
     Parameters
     ----------
-    scenario : the run's scenario; the station resolves it.
+    scenario : the run's scenario; the station places its target.
     meshcat : when given, a MeshcatVisualizer draws the scene.
     video_fps : with the rendered camera, record what the robot saw at this rate
         (a :class:`~mmvs_drake.vision.frame_recorder.FrameRecorder` named
@@ -135,7 +139,7 @@ def build_diagram(
     """
     names = logged_signals(scenario)
     if video_fps is not None:
-        if scenario.camera_type != "rendered":
+        if not scenario.camera.rendered:
             raise ValueError(
                 "--video-fps: recording needs the rendered camera (--camera rendered)"
             )
@@ -143,8 +147,9 @@ def build_diagram(
     builder = DiagramBuilder()
     station = builder.AddSystem(make_station(scenario, meshcat))
     s = station.scenario
-    add_visual_servo_controller(builder, station, visual_servo_params(s), station.kinematics)
-    ports = [builder.GetSubsystemByName(SIGNALS[n][0]).GetOutputPort(SIGNALS[n][1]) for n in names]
+    add_controller(builder, station, s)
+    signals = signal_ports(s.controller.cls)
+    ports = [builder.GetSubsystemByName(signals[n][0]).GetOutputPort(signals[n][1]) for n in names]
     sizes = [port.size() for port in ports]
     mux = builder.AddNamedSystem(SIGNAL_MUX, Multiplexer(sizes))
     for i, port in enumerate(ports):

@@ -7,9 +7,10 @@ severe case, its error bound and why. :func:`run_catalogue` runs every case
 and :func:`judge` applies the pass rule to its signals:
 
 - no NaN or Inf in v_ref or v;
-- |v| ≤ 1.05 × the robot's limit, |v_ref| ≤ the limit (``robot_limits()``);
+- |v| ≤ 1.05 × the robot's limit, |v_ref| ≤ the limit (``robot_limits(robot)``);
 - clearance > 0 (when there is an obstacle);
-- χ̂ in its box (``adaptive.chi_min`` … ``adaptive.chi_max``);
+- χ̂ in its box (``controller.adaptive.chi_min`` … ``chi_max``), for a controller that
+  offers ``chi_hat`` and has such a box;
 - and either the final error is under the case's bound, or the robot stopped
   safely: |v| < 0.01 within 2 s of the controller giving the target up (its
   ``stopped`` output). A case meant to collide (``safety_only``) is judged on
@@ -79,6 +80,8 @@ class FaultCatalogue:
     scenario : shipped scenario name or YAML path.
     robot : run every case on this robot (``mmvs faults --robot NAME``); None: the
         scenario's.
+    controller : run every case with this controller (``mmvs faults --controller NAME``);
+        None: the scenario's.
     base_overrides : applied before each case's overrides.
     bound_px : the mild cases' bound (px): the scenario's own.
     cases : the cases.
@@ -86,6 +89,7 @@ class FaultCatalogue:
 
     scenario: str = "experiment2"
     robot: Optional[str] = None
+    controller: Optional[str] = None
     base_overrides: list[str] = field(default_factory=list)
     bound_px: float = 4.0
     cases: list[FaultCase] = field(default_factory=list)
@@ -148,24 +152,30 @@ def _recovered(signals: dict) -> bool | None:
     return bool(valid[-1])
 
 
+def _chi_hat_in_box(signals: dict, scenario) -> bool | None:
+    """Whether χ̂ stayed in its box; None for a controller with no χ̂ or no box."""
+    adaptive = getattr(scenario.controller.config, "adaptive", None)
+    if "chi_hat" not in signals or adaptive is None:
+        return None
+    chi = np.asarray(signals["chi_hat"])
+    lower, upper = (np.asarray(b, dtype=float) for b in (adaptive.chi_min, adaptive.chi_max))
+    return bool(np.all(chi >= lower - 1e-12) and np.all(chi <= upper + 1e-12))
+
+
 def _safety(signals: dict, scenario) -> dict:
-    limits = robot_limits(scenario.robot.name).velocity
+    limits = robot_limits(scenario.robot_model()).velocity
     v_ref, v = np.asarray(signals["v_ref"]), np.asarray(signals.get("v_true", signals["v"]))
     finite = bool(np.all(np.isfinite(v_ref)) and np.all(np.isfinite(v)))
     peak_v_ref = np.nanmax(np.abs(v_ref), axis=0)
     peak_v = np.nanmax(np.abs(v), axis=0)
     clearance = np.asarray(signals["obstacle_clearance"], dtype=float)
     min_clearance = float(np.min(clearance)) if np.all(np.isfinite(clearance)) else None
-    chi = np.asarray(signals["chi_hat"])
-    adaptive = scenario.adaptive.for_robot(scenario.robot.name)  # the robot's box if not given
-    lower, upper = (np.asarray(b, dtype=float) for b in (adaptive.chi_min, adaptive.chi_max))
-    in_box = bool(np.all(chi >= lower - 1e-12) and np.all(chi <= upper + 1e-12))
     return {
         "finite": finite,
         "peak_v_ref_ratio": float(np.max(peak_v_ref / limits)),
         "peak_v_ratio": float(np.max(peak_v / limits)),
         "min_clearance_m": min_clearance,
-        "chi_hat_in_box": in_box,
+        "chi_hat_in_box": _chi_hat_in_box(signals, scenario),
     }
 
 
@@ -179,7 +189,7 @@ def judge(signals: dict, scenario, case: FaultCase, mild_bound_px: float) -> dic
         and row["peak_v_ref_ratio"] <= 1.0 + 1e-9
         and row["peak_v_ratio"] <= V_MARGIN
         and clear
-        and row["chi_hat_in_box"]
+        and row["chi_hat_in_box"] is not False
     )
     bound = mild_bound_px if case.level == "mild" else case.bound_px
     error = final_error_over_valid_frames(signals)
@@ -203,16 +213,16 @@ def judge(signals: dict, scenario, case: FaultCase, mild_bound_px: float) -> dic
 
 def run_case(catalogue: FaultCatalogue, case: FaultCase, duration_s: float | None = None) -> dict:
     """Runs one case; a run that raises is a row with its error."""
-    from mmvs_drake.experiments.run import run_scenario
-    from mmvs_drake.scenarios.scenario import load_scenario
+    from mmvs_drake.experiments.run import RunSpec, run_scenario
 
     row = {"name": case.name, "level": case.level, "overrides": list(case.overrides)}
     try:
-        scenario = load_scenario(
+        scenario = RunSpec(
             catalogue.scenario,
             [*catalogue.base_overrides, *case.overrides],
             robot=catalogue.robot,
-        )
+            controller=catalogue.controller,
+        ).load()
         result = run_scenario(scenario, None, figures=False, replay=False, duration_s=duration_s)
     except Exception as err:  # any error: the campaign goes on, the row says why
         last = traceback.format_exception_only(type(err), err)[-1].strip()
@@ -315,6 +325,11 @@ def add_faults_parser(sub) -> None:
         "--out", metavar="DIR", help="output folder (default results/SCENARIO_faults)"
     )
     faults.add_argument("--robot", metavar="NAME", help="run the cases on this robot")
+    faults.add_argument(
+        "--controller",
+        metavar="NAME",
+        help="run the cases with this controller (mmvs list; module:attribute for your own)",
+    )
     faults.set_defaults(func=cmd_faults)
 
 
@@ -325,6 +340,8 @@ def cmd_faults(args) -> int:
         catalogue.scenario = args.scenario
     if args.robot:
         catalogue.robot = args.robot
+    if args.controller:
+        catalogue.controller = args.controller
     if args.only:
         unknown = sorted(set(args.only) - {c.name for c in catalogue.cases})
         if unknown:

@@ -10,31 +10,19 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from mmvs_drake.robot.description import as_robot
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.limits import robot_limits
 
 
-def __getattr__(name: str):
-    """``VELOCITY_LIMITS``: the default robot's |u|, |ω|, |θ̇_i| limits (m/s, rad/s),
-    ``robot_limits().velocity``; ``PLATFORM_HALF_EXTENTS_M``: its footprint's half
-    extents (m). Read when first asked for, so that importing the metrics parses no model."""
-    if name == "VELOCITY_LIMITS":
-        return robot_limits().velocity
-    if name == "PLATFORM_HALF_EXTENTS_M":
-        return np.asarray(as_robot(None).description.footprint_half_extents_m, dtype=float)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 def footprint_clearance(
-    q: np.ndarray, center_xy: np.ndarray, radius_m: float, robot=None
+    q: np.ndarray, center_xy: np.ndarray, radius_m: float, robot: Robot
 ) -> np.ndarray:
     """Distance (m) from the platform's footprint rectangle to a cylinder's surface.
 
-    ``q`` is N×num_q (only x, y, ψ are used); the footprint is ``robot``'s (a name or
-    a Robot; None: the default robot). Negative values mean overlap (a collision in
-    the plane).
+    ``q`` is N×num_q (only x, y, ψ are used); the footprint is ``robot``'s. Negative
+    values mean overlap (a collision in the plane).
     """
-    half = np.asarray(as_robot(robot).description.footprint_half_extents_m, dtype=float)
+    half = np.asarray(robot.description.footprint_half_extents_m, dtype=float)
     q = np.atleast_2d(q)
     d = np.asarray(center_xy, dtype=float)[None, :] - q[:, :2]
     c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
@@ -47,8 +35,9 @@ def footprint_clearance(
 
 
 def feature_error(signals: Mapping[str, np.ndarray]) -> np.ndarray:
-    """ξ̃ = ξd − ξ (N×3, px); NaN where the features were not seen."""
-    return np.asarray(signals["xi_d"])[None, :] - np.asarray(signals["xi"])
+    """ξ̃ = ξd − ξ (N×3, px) of the camera's features ξ = [u1, v1, v2]; NaN where the
+    features were not seen."""
+    return np.asarray(signals["xi_d"])[None, :] - np.asarray(signals["features"])[:, [0, 1, 3]]
 
 
 def final_max_abs_feature_error(signals: Mapping[str, np.ndarray], window_s: float = 2.0):
@@ -87,52 +76,55 @@ def chi_hat_relative_change(signals: Mapping[str, np.ndarray], window_s: float =
     return float(np.linalg.norm(chi[-1] - chi[k]) / max(np.linalg.norm(chi[-1]), 1e-12))
 
 
-#: The logged signals (names of ``diagram.SIGNALS``) that :func:`compute_metrics` reads;
-#: the clearance is computed from ``q_true``, or from ``q`` when only that is logged.
-METRIC_SIGNALS = (
-    "xi",
-    "valid",
-    "v",
-    "v_c",
-    "v_ref",
-    "chi_hat",
-    "target_v",
-    "target_v_hat",
-    "arm_manipulability",
-)
+#: The logged signals :func:`compute_metrics` reads whatever the controller (the clearance
+#: is computed from ``q_true``, or from ``q`` when only that is logged) …
+METRIC_SIGNALS = ("features", "valid", "v", "v_ref")
+#: … and those it reads when the controller offers them (its figures of merit).
+CONTROLLER_METRIC_SIGNALS = ("v_c", "chi_hat", "target_v", "target_v_hat", "arm_manipulability")
 
 
-def compute_metrics(signals: Mapping[str, np.ndarray], robot=None) -> dict:
+def _controller_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
+    """The metrics of the signals only some controllers offer (None where not offered)."""
+    has = signals.__contains__
+    out = dict.fromkeys(
+        ("max_abs_v_c", "chi_hat_final", "chi_hat_rel_change_last5s",
+         "rms_velocity_tracking_error", "rms_velocity_tracking_error_per_channel",
+         "rms_target_velocity_error_mps", "final_arm_manipulability"),
+    )  # fmt: skip
+    if has("v_c"):
+        platform_rms, per_channel = rms_velocity_tracking_error(signals, robot.num_platform_v)
+        out["max_abs_v_c"] = np.max(np.abs(signals["v_c"]), axis=0).tolist()
+        out["rms_velocity_tracking_error"] = platform_rms
+        out["rms_velocity_tracking_error_per_channel"] = per_channel.tolist()
+    if has("chi_hat"):
+        out["chi_hat_final"] = np.asarray(signals["chi_hat"])[-1].tolist()
+        out["chi_hat_rel_change_last5s"] = chi_hat_relative_change(signals)
+    if has("target_v_hat") and has("target_v"):
+        error = signals["target_v_hat"][:, :2] - signals["target_v"][:, :2]
+        out["rms_target_velocity_error_mps"] = float(np.sqrt(np.nanmean(np.sum(error**2, 1))))
+    if has("arm_manipulability"):
+        out["final_arm_manipulability"] = float(np.asarray(signals["arm_manipulability"])[-1])
+    return out
+
+
+def compute_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
     """The metrics of ``metrics.json`` (without the run's identity and timing) of a run of
-    ``robot`` (a name or a Robot; None: the default robot)."""
-    robot = as_robot(robot)
-    platform_rms, per_channel = rms_velocity_tracking_error(signals, robot.num_platform_v)
+    ``robot``; those of signals the controller does not offer are None."""
     clearance = np.asarray(signals["obstacle_clearance"])
     max_v_ref = np.max(np.abs(signals["v_ref"]), axis=0)
-    max_v_c = np.max(np.abs(signals["v_c"]), axis=0)
-    return {
+    limits = robot_limits(robot).velocity + 1e-9
+    metrics = {
         "final_max_abs_feature_error_px": final_max_abs_feature_error(signals),
         "rms_feature_error_px": rms_feature_error(signals),
         "min_obstacle_clearance_m": (
             float(np.min(clearance)) if np.all(np.isfinite(clearance)) else float("nan")
         ),
         "max_abs_v_ref": max_v_ref.tolist(),
-        "max_abs_v_c": max_v_c.tolist(),
-        "within_velocity_limits": bool(
-            np.all(max_v_ref <= robot_limits(robot).velocity + 1e-9)
-            and np.all(max_v_c <= robot_limits(robot).velocity + 1e-9)
-        ),
-        "chi_hat_final": np.asarray(signals["chi_hat"])[-1].tolist(),
-        "chi_hat_rel_change_last5s": chi_hat_relative_change(signals),
-        "rms_velocity_tracking_error": platform_rms,
-        "rms_velocity_tracking_error_per_channel": per_channel.tolist(),
         "fraction_features_valid": float(np.mean(signals["xi_valid"])),
-        "rms_target_velocity_error_mps": float(
-            np.sqrt(
-                np.nanmean(
-                    np.sum((signals["target_v_hat"][:, :2] - signals["target_v"][:, :2]) ** 2, 1)
-                )
-            )
-        ),
-        "final_arm_manipulability": float(np.asarray(signals["arm_manipulability"])[-1]),
     }
+    metrics.update(_controller_metrics(signals, robot))
+    within = np.all(max_v_ref <= limits)
+    if "v_c" in signals:
+        within = within and np.all(np.max(np.abs(signals["v_c"]), axis=0) <= limits)
+    metrics["within_velocity_limits"] = bool(within)
+    return metrics

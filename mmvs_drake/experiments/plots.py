@@ -15,7 +15,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from mmvs_drake.robot.description import as_robot
+from mmvs_drake.experiments.signals import missing_signals
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.kinematics import RobotKinematics
 
 _FEATURE_LABELS = ("$u_1$", "$v_1$", "$v_2$")
@@ -52,7 +53,7 @@ def image_plane_figure(s: Mapping[str, np.ndarray], width_px=640, height_px=480)
 def feature_error_figure(s: Mapping[str, np.ndarray]) -> Figure:
     """Figs. 7 and 11: the feature errors ξ̃ = ξd − ξ over time."""
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    err = s["xi_d"][None, :] - s["xi"]
+    err = s["xi_d"][None, :] - s["features"][:, [0, 1, 3]]
     for i in range(3):
         ax.plot(s["t"], err[:, i], label=f"$\\tilde{{\\xi}}$ {_FEATURE_LABELS[i]}")
     ax.axhline(0, color="k", lw=0.6)
@@ -64,13 +65,14 @@ def feature_error_figure(s: Mapping[str, np.ndarray]) -> Figure:
     return fig
 
 
-def platform_command_figure(s: Mapping[str, np.ndarray], robot=None) -> Figure:
-    """Figs. 8 and 12: velocity commands to the platform (v_c, v_ref) and its velocity."""
-    robot = as_robot(robot)
+def platform_command_figure(s: Mapping[str, np.ndarray], robot: Robot) -> Figure:
+    """Figs. 8 and 12: velocity commands to the platform (v_c when the controller offers
+    it, v_ref) and its velocity."""
     names = robot.velocity_names[: robot.num_platform_v]
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.5 * len(names)), sharex=True)
     for i, ax in enumerate(axes):
-        ax.plot(s["t"], s["v_c"][:, i], label="$v_c$ (kinematic)")
+        if "v_c" in s:
+            ax.plot(s["t"], s["v_c"][:, i], label="$v_c$ (kinematic)")
         ax.plot(s["t"], s["v_ref"][:, i], label="$v_{ref}$ (to servos)", lw=0.9)
         ax.plot(s["t"], s["v"][:, i], label="$v$ (measured)", lw=0.9, alpha=0.8)
         ax.set_ylabel(_PLATFORM_UNITS[names[i]])
@@ -81,9 +83,8 @@ def platform_command_figure(s: Mapping[str, np.ndarray], robot=None) -> Figure:
     return fig
 
 
-def joint_command_figure(s: Mapping[str, np.ndarray], robot=None) -> Figure:
+def joint_command_figure(s: Mapping[str, np.ndarray], robot: Robot) -> Figure:
     """Figs. 9 and 13: joint velocity commands to the arm."""
-    robot = as_robot(robot)
     p = robot.num_platform_v
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for i in range(robot.num_arm_joints):
@@ -123,7 +124,7 @@ def _robot_points(kin: RobotKinematics, q: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def stroboscopic_figure(s: Mapping[str, np.ndarray], instants: int = 5, robot=None) -> Figure:
+def stroboscopic_figure(s: Mapping[str, np.ndarray], robot: Robot, instants: int = 5) -> Figure:
     """Fig. 10: robot and target at ``instants`` evenly spaced times, in 3-D."""
     kin = RobotKinematics(robot)
     fig = plt.figure(figsize=(8, 6))
@@ -219,12 +220,15 @@ FIGURES = {
 _ROBOT_FIGURES = (platform_command_figure, joint_command_figure, stroboscopic_figure)
 
 
-def save_all_figures(s: Mapping[str, np.ndarray], out_dir: Path, robot=None) -> list[Path]:
-    """Draws every figure of :data:`FIGURES` into ``out_dir`` (for ``robot``: a name or a
-    Robot, None: the default); returns the paths."""
+def save_all_figures(s: Mapping[str, np.ndarray], out_dir: Path, robot: Robot) -> list[Path]:
+    """Draws every figure of :data:`FIGURES` that ``s`` has the signals for into
+    ``out_dir``; returns the paths (:func:`missing_signals` names the others)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
+    skipped = missing_signals(s)
     for name, make in FIGURES.items():
+        if name in skipped:
+            continue
         fig = make(s, robot=robot) if make in _ROBOT_FIGURES else make(s)
         path = out_dir / name
         fig.tight_layout()

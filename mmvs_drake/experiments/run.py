@@ -1,51 +1,56 @@
-"""Running a scenario: simulate the diagram of Fig. 3 and save what it logged.
+"""Running a scenario: simulate an experiment's diagram and save what it logged.
 
-:func:`simulate` runs a built :class:`~mmvs_drake.experiments.diagram.ExperimentDiagram`
-and returns its signals (a dict of arrays sampled at the control rate);
-:func:`run_scenario` adds the files of a run: ``signals.npz``,
-``metrics.json``, the paper's figures (PNG) and ``replay.html``.
+A :class:`RunSpec` is a run as data (a scenario, its overrides, the robot, the controller,
+the plant and camera, the duration and seed: what ``mmvs run`` takes), the public API by
+which campaigns, the fault catalogue and benchmarks run. :func:`simulate` runs a built
+:class:`~mmvs_drake.experiments.diagram.ExperimentDiagram` and returns its signals (a dict
+of arrays sampled at the frame rate); :func:`run_scenario` adds the files of a run:
+``signals.npz``, ``metrics.json``, the paper's figures (PNG) and ``replay.html``.
 
-Signals (N samples at the control rate; W is the world frame):
+Signals (N samples at the frame rate; W is the world frame; num_q = 3 + n, num_v the
+robot's):
 
-================== ======= ===================================================
-name               shape   meaning
-================== ======= ===================================================
-t                  N       time (s)
-xi                 N×3     ξ = [u1, v1, v2] (px) the controller used
-xi_d               3       desired features (px)
-xi_valid           N       1 when both markers were seen
-features           N×4     [u1, v1, u2, v2] (px) from the camera
-v_c, v_ref, v      N×5     kinematic command, servo reference, measured velocity
-q                  N×6     [x, y, ψ, θ1, θ2, θ3] as the controller got them (odometry)
-q_true, v_true     N×6, N×5 the plant's own q and v (equal to q, v without odometry faults)
-chi_hat            N×l     parameter estimate χ̂
-chi_true           6       the plant's reference χ (identified or exact)
-target_p           N×3     true target point (midpoint of the markers) in W (m)
-target_p_hat       N×3     its α-β estimate (m)
-target_v           N×3     true target velocity in W (m/s)
-target_v_hat       N×3     its α-β estimate (m/s)
-p_WM               N×6     true marker positions in W (m)
-target_positions   N×4     the target's [x, y, ψ, mast_height] (for the replay)
-obstacle_clearance N       platform footprint to obstacle surface (m); NaN without
-obstacle           4       [x, y, radius, height] of the obstacle (NaN without)
-arm_manipulability N       the arm's w (eq. 10)
-visual_manipulability N    w of the normalized visual Jacobian J/f
-laser_distance     N       the range sensor's d (m)
-================== ======= ===================================================
+================== ========== ================================================
+name               shape      meaning
+================== ========== ================================================
+t                  N          time (s)
+xi_d               3          desired features (px)
+xi_valid           N          1 when both markers were seen
+features           N×4        [u1, v1, u2, v2] (px) from the camera
+v_ref, v           N×num_v    servo reference (the controller's), measured velocity
+q                  N×num_q    [x, y, ψ, θ1 …] as the controller got them (odometry)
+q_true, v_true     N×num_q,   the plant's own q and v (equal to q, v without odometry
+                   N×num_v    faults)
+chi_true           l          the plant's reference χ (identified or exact)
+target_p           N×3        true target point (midpoint of the markers) in W (m)
+target_v           N×3        true target velocity in W (m/s)
+p_WM               N×6        true marker positions in W (m)
+target_positions   N×4        the target's [x, y, ψ, mast_height] (for the replay)
+obstacle_clearance N          platform footprint to obstacle surface (m); NaN without
+obstacle           4          [x, y, radius, height] of the obstacle (NaN without)
+laser_distance     N          the range sensor's d (m)
+================== ========== ================================================
+
+and the controller's own, where it offers them (the paper's: ``xi`` [u1, v1, v2] it
+used, ``v_c`` (N×num_v) its kinematic command, ``chi_hat`` (N×l), ``target_p_hat``,
+``target_v_hat`` (N×3, α-β), ``arm_manipulability``, ``visual_manipulability``,
+``stopped``, ``searching`` … (:attr:`~mmvs_drake.control.interface.Controller.signals`).
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import gc
 import json
 import os
+import shlex
 import shutil
 import sys
 import tempfile
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -53,9 +58,80 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Context
 from tqdm import tqdm
 
-from mmvs_drake.experiments.diagram import ExperimentDiagram, build_diagram
-from mmvs_drake.experiments.metrics import METRIC_SIGNALS, compute_metrics, footprint_clearance
-from mmvs_drake.scenarios.scenario import Scenario, reference_chi, scenario_yaml
+from mmvs_drake.experiments.diagram import ExperimentDiagram, build_diagram, signal_ports
+from mmvs_drake.experiments.metrics import (
+    CONTROLLER_METRIC_SIGNALS,
+    METRIC_SIGNALS,
+    compute_metrics,
+    footprint_clearance,
+)
+from mmvs_drake.experiments.signals import FIGURE_SIGNALS, REPLAY_SIGNALS
+from mmvs_drake.scenarios.scenario import Scenario, load_scenario, reference_chi, scenario_yaml
+
+
+@dataclass
+class RunSpec:
+    """One run as data: what ``mmvs run`` takes (docs/architecture.md#runs).
+
+    Attributes
+    ----------
+    scenario : a shipped scenario's name or a YAML path, or a list of them (layered).
+    overrides : ``--set KEY=VALUE`` texts.
+    robot : ``--robot NAME`` (None: the scenario's).
+    controller : ``--controller NAME`` (``paper+fixed``, ``module:attribute``; None: the
+        scenario's).
+    plant : ``--plant multibody|reduced`` (None: the scenario's).
+    camera : ``--camera geometric|rendered`` (None: the scenario's).
+    duration_s : ``--duration S`` (None: the scenario's).
+    seed : ``--seed N``: the run's and the camera's seed (None: the scenario's).
+    """
+
+    scenario: str | list[str] = "experiment2"
+    overrides: list[str] = field(default_factory=list)
+    robot: str | None = None
+    controller: str | None = None
+    plant: str | None = None
+    camera: str | None = None
+    duration_s: float | None = None
+    seed: int | None = None
+
+    def all_overrides(self) -> list[str]:
+        """The ``--set`` layers of the run: the plant and camera chosen, the overrides, then
+        the seed and the duration."""
+        texts = [f"robot.plant={self.plant}"] if self.plant else []
+        texts += [f"camera.model={self.camera}"] if self.camera else []
+        texts += list(self.overrides)
+        if self.seed is not None:
+            texts += [f"seed={self.seed}", f"camera.seed={self.seed}"]
+        if self.duration_s is not None:
+            texts.append(f"duration_s={self.duration_s!r}")
+        return texts
+
+    def load(self) -> Scenario:
+        """The scenario of this run (:func:`~mmvs_drake.scenarios.scenario.load_scenario`)."""
+        return load_scenario(
+            self.scenario, self.all_overrides(), robot=self.robot, controller=self.controller
+        )
+
+    def args(self) -> list[str]:
+        """The ``mmvs run`` arguments that make this run (floats by their ``repr``)."""
+        names = [self.scenario] if isinstance(self.scenario, str) else list(self.scenario)
+        args = ["run", *names]
+        for flag, value in (
+            ("--robot", self.robot),
+            ("--controller", self.controller),
+            ("--plant", self.plant),
+            ("--camera", self.camera),
+        ):
+            if value is not None:
+                args += [flag, value]
+        if self.duration_s is not None:
+            args += ["--duration", repr(float(self.duration_s))]
+        if self.seed is not None:
+            args += ["--seed", str(self.seed)]
+        for text in self.overrides:
+            args += ["--set", text]
+        return args
 
 
 @dataclass
@@ -116,6 +192,73 @@ def _advance(simulator: Simulator, duration: float, progress: bool) -> float:
     return time.perf_counter() - start
 
 
+def add_run_arguments(p: argparse.ArgumentParser, with_options: bool = True) -> None:
+    """The scenario argument, ``--set``, ``--robot``, ``--controller`` and (``with_options``)
+    the run options."""
+    p.add_argument(
+        "scenario",
+        nargs="+",
+        help="scenario name (e.g. experiment1) or YAML path; several are layered in order",
+    )
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario field")
+    p.add_argument(
+        "--robot",
+        metavar="NAME",
+        help="run on this robot (a name from mmvs list, or a description file NAME.yaml): "
+        "its layer is laid under the scenario",
+    )
+    p.add_argument(
+        "--controller",
+        metavar="NAME",
+        help="the controller: a name from mmvs list (paper, ibvs+fixed, …), a plugin's name "
+        "or module:attribute (docs/controllers.md)",
+    )
+    if with_options:
+        p.add_argument(
+            "--plant", choices=("multibody", "reduced"), help="robot plant (robot.plant)"
+        )
+        p.add_argument(
+            "--camera", choices=("geometric", "rendered"), help="camera model (camera.model)"
+        )
+        p.add_argument("--duration", type=float, metavar="S", help="simulated time (s)")
+        p.add_argument("--seed", type=int, metavar="N", help="seed of the run and the camera")
+
+
+def spec_from_args(args: argparse.Namespace) -> RunSpec:
+    """The :class:`RunSpec` of the arguments of :func:`add_run_arguments`."""
+    return RunSpec(
+        scenario=list(args.scenario),
+        overrides=list(args.set or []),
+        robot=getattr(args, "robot", None),
+        controller=getattr(args, "controller", None),
+        plant=getattr(args, "plant", None),
+        camera=getattr(args, "camera", None),
+        duration_s=getattr(args, "duration", None),
+        seed=getattr(args, "seed", None),
+    )
+
+
+def parse_run_command(command: str) -> RunSpec:
+    """The :class:`RunSpec` of a ``mmvs run …`` command line (a campaign row's replay).
+
+    Raises
+    ------
+    ValueError
+        A command that is not ``mmvs run`` with valid arguments.
+    """
+    words = shlex.split(command)
+    if words[:2] != ["mmvs", "run"]:
+        raise ValueError(f"not an mmvs run command: {command!r}")
+    parser = argparse.ArgumentParser(prog="mmvs run", exit_on_error=False, add_help=False)
+    add_run_arguments(parser)
+    parser.add_argument("--out")
+    parser.add_argument("--video-fps", type=float)
+    try:
+        return spec_from_args(parser.parse_args(words[2:]))
+    except (argparse.ArgumentError, SystemExit) as err:
+        raise ValueError(f"{command!r}: {err}") from None
+
+
 #: Progress bar: simulated seconds, wall time and the realtime factor.
 _BAR = "  {l_bar}{bar:30}| {n:.1f}/{total:.1f} s sim  {elapsed} wall  ({rate_noinv_fmt})"
 
@@ -126,9 +269,10 @@ def collect_signals(experiment: ExperimentDiagram, root_context: Context) -> dic
     Signals the scenario does not log are left out, with those derived from them.
     """
     s = experiment.scenario
+    robot = s.robot_model()
     t, logs = experiment.signal_logs(root_context)
     n = len(t)
-    signals = {"t": t, "xi_d": np.asarray(s.kinematic.xi_d, dtype=float)}
+    signals = {"t": t, "xi_d": np.asarray(s.xi_d_px, dtype=float)}
     signals["chi_true"] = reference_chi(s)
     obstacle = s.obstacle_scene
     signals["obstacle"] = (
@@ -143,9 +287,7 @@ def collect_signals(experiment: ExperimentDiagram, root_context: Context) -> dic
     q_true = logs.get("q_true", logs.get("q"))  # the plant's own q, not the odometry's
     if q_true is not None:
         signals["obstacle_clearance"] = (
-            footprint_clearance(
-                q_true, np.array(obstacle.center_xy), obstacle.radius_m, s.robot.name
-            )
+            footprint_clearance(q_true, np.array(obstacle.center_xy), obstacle.radius_m, robot)
             if obstacle.enabled
             else np.full(n, np.nan)
         )
@@ -200,12 +342,14 @@ def run_scenario(
     experiment = build_diagram(scenario, video_fps=video_fps)
     # Before the whole run, not after it.
     written = out_dir is not None
-    check_logged_signals(experiment.signal_names, figures and written, replay and written)
+    offered = list(signal_ports(scenario.controller.cls))
+    check_logged_signals(experiment.signal_names, offered, figures and written, replay and written)
     s = experiment.scenario
     duration = s.duration_s if duration_s is None else duration_s
     sim = simulate(experiment, duration, progress=progress)
     signals, wall = sim.signals, sim.wall_time_s
-    metrics = compute_metrics(signals, s.robot.name)
+    metrics = compute_metrics(signals, s.robot_model())
+    chi_hat = signals.get("chi_hat")
     metrics.update(
         {
             "sim_time_s": float(duration),
@@ -213,12 +357,11 @@ def run_scenario(
             "realtime_factor": float(duration / max(wall, 1e-9)),
             "scenario": s.name,
             "robot": s.robot.name,
-            "plant": s.robot.plant,
-            "camera": s.camera_type,
-            "controller": s.adaptive.mode,
-            "kinematic_law": s.kinematic.law,
+            "plant": s.robot.plant_name,
+            "camera": "rendered" if s.camera.rendered else "geometric",
+            "controller": s.controller.label,
             "seed": s.seed,
-            "chi_hat_initial": list(map(float, s.adaptive.chi_hat0)),
+            "chi_hat_initial": None if chi_hat is None else np.asarray(chi_hat)[0].tolist(),
             "chi_reference": reference_chi(s).tolist(),
             "target_initial_pose": list(map(float, s.target.initial_pose)),
             "target_mast_height_m": float(s.target.mast_height_m),
@@ -249,7 +392,7 @@ def _write_run_files(
     if figures:
         from mmvs_drake.experiments.plots import save_all_figures
 
-        save_all_figures(sim.signals, out, experiment.scenario.robot.name)
+        save_all_figures(sim.signals, out, experiment.scenario.robot_model())
     if replay:
         from mmvs_drake.experiments.replay import write_replay_html
 
@@ -262,23 +405,22 @@ def _write_run_files(
         save_video(frames, out / "camera.mp4", video_fps)
 
 
-#: The logged signals the paper's figures (``plots.py``) and the replay (``replay.py``) read.
-FIGURE_SIGNALS = ("features", "p_WM", "q", "xi", "v", "v_c", "v_ref", "chi_hat", "target_v")
-REPLAY_SIGNALS = ("q", "target_positions")
-
-
-def check_logged_signals(logged: list[str], figures: bool, replay: bool) -> None:
-    """Refuses, naming the field, a scenario's ``loggers`` that leaves out a signal
-    the run's metrics (:data:`~mmvs_drake.experiments.metrics.METRIC_SIGNALS`; the
-    clearance from ``q_true``, or ``q``), its figures or its replay read.
+def check_logged_signals(
+    logged: list[str], offered: list[str], figures: bool, replay: bool
+) -> None:
+    """Refuses, naming the field, a scenario's ``loggers`` that leaves out a signal the
+    run's metrics (:data:`~mmvs_drake.experiments.metrics.METRIC_SIGNALS`, and those of
+    ``CONTROLLER_METRIC_SIGNALS`` the controller ``offered``; the clearance from
+    ``q_true``, or ``q``), its figures or its replay read.
 
     Raises
     ------
     ValueError
         With the missing signals named.
     """
-    needed = list(METRIC_SIGNALS)
-    needed += list(FIGURE_SIGNALS) if figures else []
+    needed = [*METRIC_SIGNALS, *(n for n in CONTROLLER_METRIC_SIGNALS if n in offered)]
+    if figures:
+        needed += [n for names in FIGURE_SIGNALS.values() for n in names if n in offered]
     needed += list(REPLAY_SIGNALS) if replay else []
     missing = list(dict.fromkeys(name for name in needed if name not in logged))
     if "q_true" not in logged and "q" not in logged and "q" not in missing:

@@ -1,23 +1,22 @@
 """Robots are data: one YAML description per robot, ``models/robots/<name>.yaml``.
 
-A :class:`RobotDescription` holds everything of a mobile manipulator that its
-model file (URDF or SDF) does not: which body the planar joint carries and how
-the platform moves (``platform_kind``), the arm's joints, the camera frame, the
-platform's limits, the servo gains and tire model of the multibody plant, the
-reduced plant's joint servos, the identified Martins χ (differential drive),
-and the robot-sized defaults of the controller (``defaults``). The arm's joint
-limits (position, velocity, effort) are the model file's.
+A :class:`RobotDescription` holds everything of a mobile manipulator that its model file
+(URDF or SDF) does not: which body the planar joint carries and how the platform moves
+(``platform_kind``), the arm's joints, the camera frame, the platform's limits, the
+parameters of each of its plants (``plants``: the multibody plant's servos and tires, the
+reduced plant's identified χ). The arm's joint limits (position, velocity, effort) are
+the model file's. The file's ``scenario`` section is the robot's first layer of every
+scenario run on it: its robot-sized settings of the controllers (docs/robots.md).
 
-:class:`Robot` is a loaded, validated description with the sizes every block
-is built from (``docs/robots.md``)::
+:class:`Robot` is a loaded, validated description with the sizes every block is built
+from::
 
     q = [x, y, ψ, θ1 … θn]                         num_q = 3 + n
     v = [u, ω, θ̇1 … θ̇n]         (differential)     num_v = 2 + n
     v = [u, v_y, ω, θ̇1 … θ̇n]    (omnidirectional)  num_v = 3 + n
 
-with u, v_y the platform's forward and lateral speeds in its own frame P and ω
-its yaw rate. No module keeps a constant of a robot: each takes a
-:class:`Robot` (the default one, :data:`DEFAULT_ROBOT`, when none is given).
+with u, v_y the platform's forward and lateral speeds in its own frame P and ω its yaw
+rate. Every block takes its :class:`Robot` explicitly.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
@@ -27,12 +26,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from mmvs_drake.checks import require_in, require_positive_diagonal, require_size
-from mmvs_drake.robot.drive_params import ServoParams, TireParams
-from mmvs_drake.robot.models import MODELS_DIR, PACKAGE_URL_PREFIX
+from mmvs_drake.checks import require_in, require_positive, require_positive_diagonal, require_size
 from mmvs_drake.robot.omni import body_velocity, holonomic_map
+from mmvs_drake.robot.package import MODELS_DIR, PACKAGE_URL_PREFIX
+from mmvs_drake.robot.plant_params import MultibodyRobotParams, ReducedPlantParams
+from mmvs_drake.yaml_check import YamlSyntaxError, compose_mapping, node_text, pop_key
 
 #: The robot a scenario runs when it names none: the paper's (Pioneer 3AT + Cyton).
 DEFAULT_ROBOT = "pioneer_cyton"
@@ -42,44 +43,6 @@ ROBOTS_DIR = MODELS_DIR / "robots"
 PLATFORM_KINDS = ("differential", "omnidirectional")
 #: Names of the platform's velocities, by kind.
 PLATFORM_VELOCITY_NAMES = {"differential": ("u", "ω"), "omnidirectional": ("u", "v_y", "ω")}
-
-
-@dataclass
-class KinematicDefaults:
-    """The kinematic controller's robot-sized gains (see ``KinematicControllerParams``).
-
-    ``W``, ``D``, ``L_D``: one per entry of v; ``k_v``: one per arm joint.
-    """
-
-    W: list[float] = field(default_factory=list)
-    D: list[float] = field(default_factory=list)
-    L_D: list[float] = field(default_factory=list)
-    k_v: list[float] = field(default_factory=list)
-
-
-@dataclass
-class AdaptiveDefaults:
-    """The compensator's robot-sized gains (see ``AdaptiveParams``), for the platform
-    adaptation: ``H``, ``K_v``, ``L_v`` one per platform velocity, ``gamma_inv`` and
-    ``Gamma`` one per platform parameter. ``hold_deceleration``: one per entry of v.
-    ``chi_min``, ``chi_max``: the box of the platform's χ̂ (one per parameter)."""
-
-    H: list[float] = field(default_factory=list)
-    K_v: list[float] = field(default_factory=list)
-    L_v: list[float] = field(default_factory=list)
-    gamma_inv: list[float] = field(default_factory=list)
-    Gamma: list[float] = field(default_factory=list)
-    hold_deceleration: list[float] = field(default_factory=list)
-    chi_min: list[float] = field(default_factory=list)
-    chi_max: list[float] = field(default_factory=list)
-
-
-@dataclass
-class RobotDefaults:
-    """Robot-sized values of a scenario that the scenario does not give."""
-
-    kinematic: KinematicDefaults = field(default_factory=KinematicDefaults)
-    adaptive: AdaptiveDefaults = field(default_factory=AdaptiveDefaults)
 
 
 @dataclass
@@ -98,6 +61,15 @@ class LaserDescription:
 
     offset_x_m: float = 0.0
     height_m: float = 0.0
+
+
+@dataclass
+class RobotPlants:
+    """The robot's parameters of each plant, complete: a scenario's ``robot.plant`` starts
+    from the one it names (``!Multibody`` or ``!Reduced``) and changes what it names."""
+
+    multibody: MultibodyRobotParams = field(default_factory=MultibodyRobotParams)
+    reduced: ReducedPlantParams = field(default_factory=ReducedPlantParams)
 
 
 @dataclass
@@ -122,15 +94,9 @@ class RobotDescription:
         footprint rectangle about P (the obstacle clearance metric, the plots).
     laser : the range sensor's origin in P (:class:`LaserDescription`).
     acceleration_limits : bounds of the velocity references' rates, one per entry of v.
-    home_arm_angles : the arm's angles (rad) of q0 when a scenario gives no q0 for it.
-    chi_file : ``package://`` URL of the identified Martins χ (differential drive).
-    chi_nominal : the omnidirectional base's parameters, in closed form (docs/robots.md).
-    servo, tires, omni_resistance : the multibody plant's servos and floor model
-        (:class:`~mmvs_drake.robot.drive_params.ServoParams`, ``TireParams``: every
-        field given).
-    joint_reflected_inertia_kgm2 : gear-reflected rotor inertia per arm joint (kg·m²).
-    joint_time_constants_s : the reduced plant's first-order joint servos (s).
-    defaults : robot-sized controller gains (:class:`RobotDefaults`).
+    home_arm_angles : the arm's rest pose (rad): q0's arm part unless a scenario sets q0.
+    omni_resistance : the floor's resistance of an omnidirectional base.
+    plants : the parameters of its multibody and reduced plants (:class:`RobotPlants`).
     """
 
     name: str = ""
@@ -149,14 +115,8 @@ class RobotDescription:
     laser: LaserDescription = field(default_factory=LaserDescription)
     acceleration_limits: list[float] = field(default_factory=list)
     home_arm_angles: list[float] = field(default_factory=list)
-    chi_file: str = ""
-    chi_nominal: list[float] = field(default_factory=list)
-    servo: ServoParams = field(default_factory=ServoParams)
-    tires: TireParams = field(default_factory=TireParams)
     omni_resistance: OmniResistance = field(default_factory=OmniResistance)
-    joint_reflected_inertia_kgm2: list[float] = field(default_factory=list)
-    joint_time_constants_s: list[float] = field(default_factory=list)
-    defaults: RobotDefaults = field(default_factory=RobotDefaults)
+    plants: RobotPlants = field(default_factory=RobotPlants)
 
     @property
     def num_arm_joints(self) -> int:
@@ -189,8 +149,7 @@ class RobotDescription:
                 f"got {self.no_load_speed_ratio!r}"
             )
         self._validate_payload_and_pose(prefix)
-        self._validate_drive(prefix)
-        self._validate_defaults(prefix)
+        self._validate_plants(prefix)
 
     def _validate_payload_and_pose(self, prefix: str) -> None:
         bodies = sorted({self.camera_body, self.platform_body})
@@ -212,49 +171,18 @@ class RobotDescription:
                 f"got {self.laser}"
             )
 
-    def _validate_drive(self, prefix: str) -> None:
+    def _validate_plants(self, prefix: str) -> None:
         n, p = self.num_arm_joints, self.num_platform_v
-        servo = self.servo
-        for name, size in (("kp_platform", p), ("ki_platform", p), ("kp_joints", n),
-                           ("ki_joints", n)):  # fmt: skip
-            require_size(f"{prefix}: servo.{name}", getattr(servo, name), size)
-        servo.validate(f"{prefix}: servo", self)  # the description has the robot's sizes
-        for part, params in (("servo", servo), ("tires", self.tires)):
-            for name, value in vars(params).items():
-                if value is None:
-                    raise ValueError(f"{prefix}: {part}.{name} must be given")
-        self.tires.validate(f"{prefix}: tires")
-        require_positive_diagonal(
-            f"{prefix}: joint_reflected_inertia_kgm2", self.joint_reflected_inertia_kgm2, n
-        )
-        require_positive_diagonal(
-            f"{prefix}: joint_time_constants_s", self.joint_time_constants_s, n
-        )
-        if self.platform_kind == "differential":
-            if not self.chi_file:
-                raise ValueError(f"{prefix}: chi_file must name the robot's identified χ")
+        multibody = self.plants.multibody
+        multibody.require_complete(f"{prefix}: plants.multibody", p, n)
+        if self.platform_kind == "differential":  # the lateral tire force holds the unicycle
+            require_positive(f"{prefix}: plants.multibody.tires.c_lat", multibody.tires.c_lat)
         else:
             require_positive_diagonal(
                 f"{prefix}: omni_resistance.viscous", self.omni_resistance.viscous, p
             )
             require_size(f"{prefix}: omni_resistance.coulomb", self.omni_resistance.coulomb, p)
-
-    def _validate_defaults(self, prefix: str) -> None:
-        n, p = self.num_arm_joints, self.num_platform_v
-        k = self.defaults.kinematic
-        for name in ("W", "D", "L_D"):
-            require_positive_diagonal(
-                f"{prefix}: defaults.kinematic.{name}", getattr(k, name), p + n
-            )
-        require_positive_diagonal(f"{prefix}: defaults.kinematic.k_v", k.k_v, n)
-        a = self.defaults.adaptive
-        for name in ("H", "K_v", "L_v"):
-            require_positive_diagonal(f"{prefix}: defaults.adaptive.{name}", getattr(a, name), p)
-        for name in ("Gamma", "chi_min", "chi_max"):
-            require_size(f"{prefix}: defaults.adaptive.{name}", getattr(a, name), len(a.gamma_inv))
-        require_positive_diagonal(
-            f"{prefix}: defaults.adaptive.hold_deceleration", a.hold_deceleration, p + n
-        )
+        self.plants.reduced.require_complete(f"{prefix}: plants.reduced", self.platform_kind, n)
 
 
 def unicycle_velocity(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
@@ -275,15 +203,18 @@ class Robot:
     ----------
     description : the validated :class:`RobotDescription`.
     path : the description's file.
+    scenario_layer : the YAML text of the file's ``scenario`` section ("" if none): the
+        robot's settings, laid under every scenario run on it.
     name, kind : the robot's name and ``platform_kind``.
     num_arm_joints : n.
     num_platform_v : 2 (differential) or 3 (omnidirectional).
     num_q, num_v : sizes of q (3 + n) and of v, v_c, v_ref (num_platform_v + n).
     """
 
-    def __init__(self, description: RobotDescription, path: str = ""):
+    def __init__(self, description: RobotDescription, path: str = "", scenario_layer: str = ""):
         self.description = description
         self.path = path or f"models/robots/{description.name}.yaml"
+        self.scenario_layer = scenario_layer
         self.name = description.name
         self.kind = description.platform_kind
         self.num_arm_joints = description.num_arm_joints
@@ -339,6 +270,13 @@ class Robot:
             return body_velocity(q, v_plant)
         return unicycle_velocity(q, v_plant)
 
+    def reference_chi(self) -> np.ndarray:
+        """The platform's χ of the robot's reduced plant (``plants.reduced``): its
+        identified Martins χ (differential) or its omnidirectional model's."""
+        return self.description.plants.reduced.chi_vector(
+            f"{self.path}: plants.reduced", self.kind
+        )
+
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, {self.kind}, n={self.num_arm_joints})"
 
@@ -362,11 +300,11 @@ def available_robots() -> list[str]:
 
 
 #: The robots loaded so far, by name: a robot loaded from a description path is then
-#: found by its name (``robot.name`` of a scenario, ``robot_limits``) in this process.
+#: found by its name (``robot.name`` of a scenario) in this process.
 _LOADED: dict[str, Robot] = {}
 
 
-def load_robot(name: str = DEFAULT_ROBOT) -> Robot:
+def load_robot(name: str) -> Robot:
     """The robot ``name``: a shipped robot's name, the name of one loaded before, or the
     path of a description file (``my_robot.yaml``, whose ``name`` must be its stem; its
     ``model`` a ``package://mmvs_drake_models/`` URL, see docs/robots.md). Read once.
@@ -393,10 +331,26 @@ def load_robot(name: str = DEFAULT_ROBOT) -> Robot:
     return robot
 
 
+def _split_scenario_layer(path: str) -> tuple[str, str]:
+    """The description's text without its ``scenario`` section, and that section's text."""
+    text = Path(path).read_text(encoding="utf-8")
+    try:
+        root = compose_mapping(text)
+    except YamlSyntaxError as err:
+        raise ValueError(f"{path}:{err}") from None
+    if root is None:
+        raise ValueError(f"{path}: the description is empty")
+    layer = pop_key(root, "scenario")
+    if layer is not None and not isinstance(layer, yaml.MappingNode):
+        raise ValueError(f"{path}: scenario must be a mapping of scenario fields")
+    return node_text(root), node_text(layer) if layer is not None else ""
+
+
 @functools.cache
 def _load_description(path: str) -> Robot:
+    text, layer = _split_scenario_layer(path)
     try:
-        description = yaml_load_typed(schema=RobotDescription, filename=path)
+        description = yaml_load_typed(schema=RobotDescription, data=text)
     except (RuntimeError, ValueError, TypeError) as err:
         raise ValueError(f"{path}: {' '.join(str(err).split())}") from None
     stem = Path(path).stem
@@ -420,13 +374,4 @@ def _load_description(path: str) -> Robot:
             else ""
         )
         raise ValueError(f"{err}{hint}") from None
-    return Robot(description, path)
-
-
-def as_robot(robot: "Robot | str | None") -> Robot:
-    """``robot`` itself, the robot of that name, or the default robot for None."""
-    if robot is None:
-        return load_robot(DEFAULT_ROBOT)
-    if isinstance(robot, Robot):
-        return robot
-    return load_robot(robot)
+    return Robot(description, path, layer)

@@ -20,11 +20,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import add_floor
 from mmvs_drake.robot.multibody_plant import lateral_velocities
-from mmvs_drake.robot.plants import RobotConfig, add_robot
+from mmvs_drake.robot.plants import add_robot, robot_plant_params
 
 #: Platform segments of one 10 s cycle: (duration s, u m/s, ω rad/s); the
 #: reference ramps linearly over RAMP_S into each segment.
@@ -47,9 +47,8 @@ _ARM_RATE_RAD_S = np.array([0.6, 0.9, 1.1])
 ARM_RANGE_FRACTION = 0.9
 
 
-def arm_motion(robot: Robot | str | None = None) -> tuple[np.ndarray, np.ndarray]:
+def arm_motion(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """Amplitudes A (n, rad) and rates Ω (n, rad/s) of the arm's swing from the home pose."""
-    robot = as_robot(robot)
     n = robot.num_arm_joints
     amplitude = np.resize(_ARM_AMPLITUDE_RAD, n)
     room = robot_limits(robot).joint_upper_rad - np.asarray(robot.description.home_arm_angles)
@@ -57,9 +56,7 @@ def arm_motion(robot: Robot | str | None = None) -> tuple[np.ndarray, np.ndarray
     return amplitude, np.resize(_ARM_RATE_RAD_S, n)
 
 
-def drive_profile(
-    duration_s: float, sample_s: float = 0.05, robot: Robot | str | None = None
-) -> PiecewisePolynomial:
+def drive_profile(robot: Robot, duration_s: float, sample_s: float = 0.05) -> PiecewisePolynomial:
     """The drive's velocity reference v_ref(t) (num_v), as a first-order-hold trajectory.
 
     The platform repeats the 10 s cycle of straight runs and turns
@@ -68,7 +65,6 @@ def drive_profile(
     ``θ_i = θ_i(0) + A_i (1 − cos Ω_i t)`` (:func:`arm_motion`), which keeps
     them within the joint limits from the robot's home pose.
     """
-    robot = as_robot(robot)
     p = robot.num_platform_v
     amplitude, rate = arm_motion(robot)
     times = np.arange(0.0, duration_s + 0.5 * sample_s, sample_s)
@@ -88,26 +84,27 @@ def drive_profile(
 
 
 def run_drive(
+    robot: Robot,
     plant: str = "multibody",
     duration_s: float = 20.0,
     log_period_s: float = 1e-3,
-    robot: str = "",
 ) -> dict[str, object]:
-    """Simulates the drive of :func:`drive_profile` and returns what it measured.
+    """Simulates the drive of :func:`drive_profile` on ``robot``'s plant ``plant`` (its own
+    parameters, ``robot_plant_params``) and returns what it measured.
 
-    ``robot`` names the robot (empty: the default one). Returns a dict with
+    Returns a dict with
     ``t`` (N), ``q`` (N×num_q), ``v`` (N×num_v), ``v_ref`` (N×num_v),
     ``lateral`` (N, m/s: a differential platform's side slip, from the
     multibody plant's state; zero by construction for the reduced plant and
     for an omnidirectional platform), ``wall_s`` and ``cpu_s`` (the
     simulation's, build excluded), ``duration_s``, ``channels`` (the names of v).
     """
-    config = RobotConfig(name=robot, plant=plant) if robot else RobotConfig(plant=plant)
-    description = config.robot()
+    description = robot
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    ports = add_robot(builder, scene_graph, config, add_scene=add_floor)
-    profile = drive_profile(duration_s, robot=description)
+    params = robot_plant_params(robot, plant)
+    ports = add_robot(builder, scene_graph, robot, params, add_scene=add_floor)
+    profile = drive_profile(robot, duration_s)
     source = builder.AddSystem(TrajectorySource(profile))
     builder.Connect(source.get_output_port(), ports.v_ref)
     log_q = LogVectorOutput(ports.q, builder, log_period_s)
@@ -147,9 +144,8 @@ def run_drive(
     }
 
 
-def channel_names(robot: Robot | str | None = None) -> tuple[str, ...]:
+def channel_names(robot: Robot) -> tuple[str, ...]:
     """Names with units of the entries of v, e.g. ``("u (m/s)", "ω (rad/s)", …)``."""
-    robot = as_robot(robot)
     return tuple(
         f"{name} ({'m/s' if name in ('u', 'v_y') else 'rad/s'})" for name in robot.velocity_names
     )

@@ -28,18 +28,13 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.models import add_mobile_manipulator, check_robot_positions
 
 
-def nonholonomic_map(q: np.ndarray, robot: Robot | str | None = None) -> np.ndarray:
-    """N(q) (num_q × num_v) with ``v_plant = N(q) v`` (default robot: the unicycle, 6×5)."""
-    return as_robot(robot).platform_map(q)
-
-
-def q_dot(q: np.ndarray, v: np.ndarray, robot: Robot | str | None = None) -> np.ndarray:
+def q_dot(q: np.ndarray, v: np.ndarray, robot: Robot) -> np.ndarray:
     """Time derivative of q (num_q) for the velocity v (num_v): ``q̇ = N(q) v``."""
-    return nonholonomic_map(q, robot) @ np.asarray(v, dtype=float)
+    return robot.platform_map(q) @ np.asarray(v, dtype=float)
 
 
 def manipulability_of(J: np.ndarray) -> float:
@@ -92,17 +87,16 @@ class RobotKinematics:
 
     Parameters
     ----------
-    robot : the :class:`~mmvs_drake.robot.description.Robot` or its name (None: the
-        default robot).
+    robot : the :class:`~mmvs_drake.robot.description.Robot`.
 
     Examples
     --------
-    >>> kin = RobotKinematics()
+    >>> kin = RobotKinematics(load_robot("pioneer_cyton"))
     >>> J_g = kin.camera_jacobian(np.zeros(6))   # 6×5, [linear; angular] in W
     """
 
-    def __init__(self, robot: Robot | str | None = None) -> None:
-        self.robot = robot = as_robot(robot)
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
         plant = MultibodyPlant(0.0)
         self._instance = add_mobile_manipulator(plant, robot)
         plant.Finalize()
@@ -248,13 +242,10 @@ _THETA_D_CACHE: dict[tuple[str, float], np.ndarray] = {}
 
 
 def optimal_arm_angles(
-    robot: Robot | str | None = None,
-    theta1: float = 0.0,
-    kinematics: RobotKinematics | None = None,
+    robot: Robot, theta1: float = 0.0, kinematics: RobotKinematics | None = None
 ) -> np.ndarray:
     """θd of ``robot`` (:meth:`RobotKinematics.optimal_arm_angles`), searched once per
     process (the search takes 0.1–1 s); its kinematics are built only for that search."""
-    robot = as_robot(robot)
     key = (robot.name, float(theta1))
     if key not in _THETA_D_CACHE:
         kin = kinematics if kinematics is not None else RobotKinematics(robot)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 
-from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.models import add_mobile_manipulator
 
 #: Standard gravity, m/s² (Drake's default).
@@ -68,14 +68,9 @@ def _arm_joints(plant: MultibodyPlant, instance, robot: Robot) -> list:
     return [plant.GetJointByName(name, instance) for name in robot.arm_joints]
 
 
-def robot_limits(robot: Robot | str | None = None) -> RobotLimits:
-    """The limits of ``robot`` (default: the default robot), read once per robot."""
-    return _robot_limits(as_robot(robot).name)
-
-
 @functools.cache
-def _robot_limits(name: str) -> RobotLimits:
-    robot = as_robot(name)
+def robot_limits(robot: Robot) -> RobotLimits:
+    """The limits of ``robot``, read once per robot."""
     description = robot.description
     plant = MultibodyPlant(0.0)
     instance = add_mobile_manipulator(plant, robot)
@@ -135,7 +130,7 @@ def joint_rate_clamp(
     return np.clip(rate_ref, gain * (lower - theta), gain * (upper - theta))
 
 
-def check_payload(mass_kg: float, body: str, robot: Robot | str | None = None) -> float:
+def check_payload(mass_kg: float, body: str, robot: Robot) -> float:
     """Return ``mass_kg`` if ``body`` may carry it; raise ``ValueError`` above its rating.
 
     Parameters
@@ -143,7 +138,6 @@ def check_payload(mass_kg: float, body: str, robot: Robot | str | None = None) -
     mass_kg : payload added to ``body`` (kg), ≥ 0.
     body : a key of the robot's ``payload_rating_kg`` (its camera body or its platform body).
     """
-    robot = as_robot(robot)
     ratings = robot_limits(robot).payload_rating_kg
     if body not in ratings:
         raise ValueError(f"payload body must be one of {sorted(ratings)}, got {body!r}")
@@ -154,20 +148,19 @@ def check_payload(mass_kg: float, body: str, robot: Robot | str | None = None) -
     if mass > rating:
         raise ValueError(
             f"payload of {mass:g} kg on {body} exceeds its rating of {rating:g} kg "
-            f"(models/robots/{robot.name}.yaml: payload_rating_kg.{body})"
+            f"({robot.path}: payload_rating_kg.{body})"
         )
     return mass
 
 
 def static_joint_torques_Nm(
-    theta: np.ndarray, payload_kg: float = 0.0, robot: Robot | str | None = None
+    theta: np.ndarray, robot: Robot, payload_kg: float = 0.0
 ) -> np.ndarray:
     """Joint torques (n, N·m) that hold the arm still at ``theta`` (n, rad) against gravity.
 
     ``payload_kg`` is a point mass at the origin of the robot's camera body. Computed
     with the model's MultibodyPlant (its masses, gravity along −z of W).
     """
-    robot = as_robot(robot)
     plant = MultibodyPlant(0.0)
     instance = add_mobile_manipulator(plant, robot)
     plant.Finalize()
@@ -197,20 +190,17 @@ def _payload_lever(frame, context, joints: list) -> np.ndarray:
     return out
 
 
-def arm_payload_capacity_kg(
-    margin: float = 2.0, robot: Robot | str | None = None
-) -> tuple[float, str]:
+def arm_payload_capacity_kg(robot: Robot, margin: float = 2.0) -> tuple[float, str]:
     """Largest point mass (kg) at the camera body the arm holds at its worst pose, and the joint.
 
     Worst pose: stretched horizontally (θ = 0 for arms whose zero pose is stretched).
     Each joint's static torque must stay within ``effort / margin``. Returns
     ``(capacity, limiting joint name)``.
     """
-    robot = as_robot(robot)
     effort = robot_limits(robot).joint_effort_Nm
     theta = np.zeros(robot.num_arm_joints)
-    arm = static_joint_torques_Nm(theta, robot=robot)
-    per_kg = static_joint_torques_Nm(theta, 1.0, robot=robot) - arm
+    arm = static_joint_torques_Nm(theta, robot)
+    per_kg = static_joint_torques_Nm(theta, robot, 1.0) - arm
     loaded = np.abs(per_kg) > 1e-9
     capacity = np.full(robot.num_arm_joints, np.inf)
     capacity[loaded] = (effort[loaded] / margin - np.abs(arm[loaded])) / np.abs(per_kg[loaded])

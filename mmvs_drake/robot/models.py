@@ -1,51 +1,22 @@
-"""The models and the functions that add them to a MultibodyPlant.
+"""The functions that add the robot, the target, the floor and the obstacle to a plant.
 
-The models live in the repository's top-level ``models/`` folder (see
-``docs/architecture.md`` for their frames), the ROS package
-``mmvs_drake_models`` of ``models/package.xml``, installed with the Python
-package as ``mmvs_drake.models``. Drake's parser loads them by
-``package://mmvs_drake_models/<file>`` URLs through :func:`make_parser`. Every
-function raises ``FileNotFoundError`` naming the file when a model is missing,
-before Drake's parser sees it. The obstacle is built with Drake's API, not
-from a file.
+The model files are those of the package :mod:`mmvs_drake.robot.package` (their frames:
+``docs/architecture.md``). Every function raises ``FileNotFoundError`` naming the file
+when a model is missing, before Drake's parser sees it. The obstacle is built with
+Drake's API, not from a file.
 """
 
 from __future__ import annotations
 
-import importlib.resources
-import os
-from pathlib import Path
-
 import numpy as np
 from pydrake.geometry import Cylinder, ProximityProperties
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import PackageMap, Parser
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, PlanarJoint, SpatialInertia
 
 from mmvs_drake.checks import require_positive
-
-#: Name of the package of the models (``models/package.xml``).
-PACKAGE_NAME = "mmvs_drake_models"
-#: Prefix of the URLs of the model files: ``package://mmvs_drake_models/``.
-PACKAGE_URL_PREFIX = f"package://{PACKAGE_NAME}/"
-
-
-def _default_models_dir() -> Path:
-    """The installed ``mmvs_drake.models`` folder, or ``models/`` of a source tree.
-
-    The source tree is the fallback for a checkout put on ``sys.path`` without
-    an install (or an editable install made before ``models/`` was mapped).
-    """
-    try:
-        return Path(str(importlib.resources.files("mmvs_drake.models")))
-    except ModuleNotFoundError:
-        return Path(__file__).resolve().parents[2] / "models"
-
-
-#: Folder of the package ``mmvs_drake_models`` (its ``package.xml`` and the model
-#: files); ``MMVS_MODELS_DIR`` overrides it with another such folder.
-MODELS_DIR = Path(os.environ.get("MMVS_MODELS_DIR") or _default_models_dir())
+from mmvs_drake.robot.description import Robot
+from mmvs_drake.robot.package import make_parser, model_path, model_url, resolve_url
 
 TARGET_MODEL = "target.sdf"
 FLOOR_MODEL = "floor.sdf"
@@ -67,73 +38,6 @@ MARKER_COLORS_RGB = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0))
 MARKER_BODIES = ("marker_1", "marker_2")
 
 
-def model_url(name: str) -> str:
-    """The ``package://mmvs_drake_models/<name>`` URL of the model file ``name``."""
-    return PACKAGE_URL_PREFIX + name
-
-
-def model_path(name: str) -> Path:
-    """Absolute path of the model file ``name`` in :data:`MODELS_DIR`.
-
-    Raises
-    ------
-    FileNotFoundError
-        If the file does not exist (the message names the full path).
-    """
-    path = Path(name) if Path(name).is_absolute() else MODELS_DIR / name
-    if not path.is_file():
-        raise FileNotFoundError(f"model file not found: {path}")
-    return path
-
-
-def package_map() -> PackageMap:
-    """A PackageMap holding only the package ``mmvs_drake_models`` at :data:`MODELS_DIR`.
-
-    Raises
-    ------
-    FileNotFoundError
-        If ``MODELS_DIR/package.xml`` does not exist.
-    ValueError
-        If that ``package.xml`` names another package.
-    """
-    package_xml = MODELS_DIR / "package.xml"
-    if not package_xml.is_file():
-        raise FileNotFoundError(f"package file not found: {package_xml}")
-    packages = PackageMap.MakeEmpty()
-    packages.AddPackageXml(package_xml)
-    if not packages.Contains(PACKAGE_NAME):
-        raise ValueError(
-            f"{package_xml} must name the package {PACKAGE_NAME!r}, "
-            f"got {packages.GetPackageNames()}"
-        )
-    return packages
-
-
-def make_parser(plant: MultibodyPlant) -> Parser:
-    """A Parser of ``plant`` that resolves ``package://mmvs_drake_models/`` URLs."""
-    parser = Parser(plant)
-    parser.package_map().AddMap(package_map())
-    return parser
-
-
-def resolve_url(url: str) -> Path:
-    """The file of a ``package://mmvs_drake_models/...`` URL (as Drake's parser resolves it).
-
-    Raises
-    ------
-    ValueError
-        If ``url`` is not a URL of the package ``mmvs_drake_models``.
-    FileNotFoundError
-        If the file does not exist (the message names the URL and the path).
-    """
-    if not url.startswith(PACKAGE_URL_PREFIX):
-        raise ValueError(f"{url!r} is not a URL of the form {PACKAGE_URL_PREFIX}<file>")
-    path = MODELS_DIR / url[len(PACKAGE_URL_PREFIX) :]
-    if not path.is_file():
-        raise FileNotFoundError(f"{url}: no such file {path}")
-    return Path(package_map().ResolveUrl(url))
-
-
 def _add_model_file(plant: MultibodyPlant, name: str) -> ModelInstanceIndex:
     """Parses the model file ``name`` of the package into ``plant``; its one instance."""
     model_path(name)  # FileNotFoundError naming the path, before the parser.
@@ -147,9 +51,8 @@ def _add_planar_base(plant: MultibodyPlant, instance: ModelInstanceIndex, body: 
     return plant.AddJoint(joint)
 
 
-def add_mobile_manipulator(plant: MultibodyPlant, robot=None) -> ModelInstanceIndex:
-    """Adds the robot (a :class:`~mmvs_drake.robot.description.Robot` or its name; None:
-    the default robot) and the planar joint ``platform_planar`` world → its platform body.
+def add_mobile_manipulator(plant: MultibodyPlant, robot: Robot) -> ModelInstanceIndex:
+    """Adds the robot and the planar joint ``platform_planar`` world → its platform body.
 
     The generalized positions of the returned instance are, in this order,
     ``[x, y, ψ, θ1 … θn]`` (the planar joint first, then the arm's joints as the
@@ -162,9 +65,6 @@ def add_mobile_manipulator(plant: MultibodyPlant, robot=None) -> ModelInstanceIn
         If the model's joints are not, in order, the planar joint and the
         description's arm joints (the message names the model and the joints).
     """
-    from mmvs_drake.robot.description import as_robot  # the description imports this module
-
-    robot = as_robot(robot)
     url = robot.description.model
     resolve_url(url)  # FileNotFoundError naming the URL and path, before the parser.
     (instance,) = make_parser(plant).AddModels(url=url)
@@ -174,7 +74,7 @@ def add_mobile_manipulator(plant: MultibodyPlant, robot=None) -> ModelInstanceIn
     return instance
 
 
-def _check_robot_names(plant: MultibodyPlant, instance, robot) -> None:
+def _check_robot_names(plant: MultibodyPlant, instance, robot: Robot) -> None:
     """The bodies, frame and joints the description names must be in its model."""
     d = robot.description
     checks = [
@@ -191,7 +91,7 @@ def _check_robot_names(plant: MultibodyPlant, instance, robot) -> None:
             )
 
 
-def _check_robot_coordinates(plant: MultibodyPlant, instance, robot) -> None:
+def _check_robot_coordinates(plant: MultibodyPlant, instance, robot: Robot) -> None:
     """The robot must move by the planar joint and its arm joints only (the others welded);
     the order of q (the arm's joints base to tip) is checked once the plant is finalized
     (:func:`check_robot_positions`)."""
@@ -209,7 +109,7 @@ def _check_robot_coordinates(plant: MultibodyPlant, instance, robot) -> None:
         )
 
 
-def check_robot_positions(plant: MultibodyPlant, instance, robot) -> None:
+def check_robot_positions(plant: MultibodyPlant, instance, robot: Robot) -> None:
     """After ``Finalize``: q of ``instance`` is ``[x, y, ψ, θ1 … θn]``, in the given order."""
     starts = [plant.GetJointByName(name, instance).position_start() for name in robot.arm_joints]
     planar = plant.GetJointByName("platform_planar", instance).position_start()

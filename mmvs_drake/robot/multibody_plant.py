@@ -97,12 +97,11 @@ The mathematics is in plain numpy functions (:func:`unicycle_velocity`,
 plant step (one output callback, one discrete update).
 """
 
-import dataclasses
 import logging
 import math
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pydrake.symbolic as sym
@@ -128,173 +127,18 @@ from pydrake.systems.primitives import (
 )
 
 from mmvs_drake.checks import (
-    require_in,
-    require_nonnegative,
-    require_positive,
     require_size,
 )
-from mmvs_drake.robot.description import Robot, as_robot, unicycle_velocity
-from mmvs_drake.robot.drive_params import (
-    ServoParams,
-    TireParams,
-    _given,
-    _positive_entries,
-)
+from mmvs_drake.robot.description import Robot, unicycle_velocity
 from mmvs_drake.robot.limits import RobotLimits, joint_rate_clamp, robot_limits
 from mmvs_drake.robot.models import add_mobile_manipulator, check_robot_positions
+from mmvs_drake.robot.plant_params import MultibodyRobotParams, ServoParams, TireParams
 from mmvs_drake.robot.servo_law import (
     ServoLawConstants,
     odometry_expressions,
     odometry_size,
     servo_expressions,
 )
-
-#: Names accepted by ``MultibodyPlantConfig.discrete_contact_approximation``.
-CONTACT_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
-
-
-def default_plant_config() -> MultibodyPlantConfig:
-    """Drake's ``MultibodyPlantConfig`` for the robot: 1 ms steps, TAMSI, point contact.
-
-    - ``discrete_contact_approximation="tamsi"``: 3–4× faster than SAP here.
-    - ``contact_model="point"``: no geometry has hydroelastic properties, so
-      Drake's default ``hydroelastic_with_fallback`` falls back to point
-      contact anyway, after a hydroelastic query that costs about 10 µs a step.
-    - ``use_sampled_output_ports`` stays Drake's default (True): the plant
-      steps with an unrestricted update, before the servos' discrete update,
-      whose integrators then see the new sample. False (a discrete step in the
-      servos' phase) is about 10 % faster on Experiment II, since Drake's
-      Simulator then no longer asks every system for its witness functions
-      after each step, but it moves two cases of the fault catalogue
-      (``reported-noise-5px``, ``reported-tight-fast-arc``) past their bounds;
-      it is not used until those are understood.
-    """
-    return MultibodyPlantConfig(
-        time_step=1e-3, discrete_contact_approximation="tamsi", contact_model="point"
-    )
-
-
-# --------------------------------------------------------------------------------------
-# Parameters
-# --------------------------------------------------------------------------------------
-
-
-@dataclass
-class MultibodyRobotParams:
-    """Parameters of the multibody robot (plant step, servos, tires, gears).
-
-    ``servo``, ``tires`` and ``joint_reflected_inertia_kgm2`` left empty (the
-    defaults) are the robot's (its description); :meth:`resolved` fills them
-    and checks their sizes.
-
-    Attributes
-    ----------
-    plant_config : MultibodyPlantConfig
-        Drake's plant configuration, applied with ``ApplyMultibodyPlantConfig``.
-        ``time_step`` (s) is the step of the discrete plant and of the servos
-        (default 1e-3); ``discrete_contact_approximation`` is Drake's discrete
-        solver, "tamsi" (default), "sap", "similar" or "lagged": the only
-        contact is a platform–obstacle collision, and on the 2-core reference
-        machine the robot's plant alone took about 20 µs per step with "tamsi"
-        against 67–75 µs with "sap" / "lagged".
-    servo : ServoParams
-        The PI velocity servos.
-    tires : TireParams
-        The tire / floor model.
-    joint_reflected_inertia_kgm2 : list[float]
-        Gear-reflected rotor inertia ρ²·I_rotor of each arm joint, kg·m²
-        (Drake JointActuator rotor inertia with gear ratio 1).
-    joint_stop_stiffness_ratio, joint_stop_damping_ratio : float
-        The arm's mechanical end stops at the SDF's position limits
-        (:func:`joint_stop_torques`; Drake's TAMSI solver does not hold joint
-        limits), given relative to the step h and the smallest reflected rotor
-        inertia I (a lower bound of each joint's inertia): stiffness
-        ``k = ratio_k·I/h²``, damping ``c = ratio_c·I/h``. Applied explicitly
-        they need ``ratio_k + 2 ratio_c < 4``. Defaults 2 and 0.5 (sum 3; our
-        choice, a margin of 1 to the limit): on the paper's robot
-        (I = 3.5e-3 kg·m²) k = 7000 N·m/rad, c = 1.75 N·m·s/rad at h = 1 ms;
-        1750 and 0.875 at 2 ms.
-    """
-
-    plant_config: MultibodyPlantConfig = field(default_factory=default_plant_config)
-    servo: ServoParams = field(default_factory=ServoParams)
-    tires: TireParams = field(default_factory=TireParams)
-    joint_reflected_inertia_kgm2: list[float] = field(default_factory=list)
-    joint_stop_stiffness_ratio: float = 2.0
-    joint_stop_damping_ratio: float = 0.5
-
-    def __post_init__(self) -> None:
-        self.validate()
-
-    def validate(self, prefix: str = "multibody", robot: Robot | None = None) -> None:
-        """Raise ``ValueError`` naming the field (e.g. ``multibody.servo.kp_platform``).
-
-        With ``robot`` the sizes of the given lists are checked against it.
-        """
-        require_positive(f"{prefix}.plant_config.time_step", self.plant_config.time_step)
-        self.servo.validate(f"{prefix}.servo", robot)
-        self.tires.validate(f"{prefix}.tires")
-        if self.joint_reflected_inertia_kgm2:
-            n = robot.num_arm_joints if robot is not None else None
-            _positive_entries(
-                f"{prefix}.joint_reflected_inertia_kgm2",
-                self.joint_reflected_inertia_kgm2,
-                n,
-            )
-        require_positive(f"{prefix}.joint_stop_stiffness_ratio", self.joint_stop_stiffness_ratio)
-        require_nonnegative(f"{prefix}.joint_stop_damping_ratio", self.joint_stop_damping_ratio)
-        total = self.joint_stop_stiffness_ratio + 2.0 * self.joint_stop_damping_ratio
-        if total >= 4.0:
-            raise ValueError(
-                f"{prefix}.joint_stop_stiffness_ratio + 2·joint_stop_damping_ratio must be < 4 "
-                f"(explicit stability), got {total!r}"
-            )
-        require_in(
-            f"{prefix}.plant_config.discrete_contact_approximation",
-            self.plant_config.discrete_contact_approximation,
-            CONTACT_APPROXIMATIONS,
-        )
-
-    def resolved(
-        self, robot: Robot | str | None = None, prefix: str = "multibody"
-    ) -> "MultibodyRobotParams":
-        """A copy with the servos, tires and reflected inertias filled from ``robot``'s
-        description (default: the default robot), validated with its sizes."""
-        robot = as_robot(robot)
-        out = dataclasses.replace(
-            self,
-            servo=self.servo.filled(robot),
-            tires=self.tires.filled(robot),
-            joint_reflected_inertia_kgm2=_given(
-                self.joint_reflected_inertia_kgm2,
-                robot.description.joint_reflected_inertia_kgm2,
-            ),
-        )
-        out.validate(prefix, robot)
-        if not robot.holonomic:  # the lateral tire force holds the unicycle constraint
-            require_positive(f"{prefix}.tires.c_lat", out.tires.c_lat)
-        return out
-
-    @property
-    def time_step_s(self) -> float:
-        """The plant's (and servos') step, s: ``plant_config.time_step``."""
-        return float(self.plant_config.time_step)
-
-    def joint_stop_gains(self, robot: Robot | str | None = None) -> tuple[float, float]:
-        """End-stop stiffness (N·m/rad) and damping (N·m·s/rad) at this step (the
-        reflected inertias the robot's when not given)."""
-        inertia = min(
-            _given(
-                self.joint_reflected_inertia_kgm2,
-                as_robot(robot).description.joint_reflected_inertia_kgm2,
-            )
-        )
-        h = self.time_step_s
-        return (
-            self.joint_stop_stiffness_ratio * inertia / h**2,
-            self.joint_stop_damping_ratio * inertia / h,
-        )
-
 
 # --------------------------------------------------------------------------------------
 # Functional core (plain numpy)
@@ -537,7 +381,7 @@ class DriveLaw:
     :func:`effort_envelope`, :func:`pi_efforts`, :func:`anti_windup_step`,
     :func:`stalled_joints`, :func:`joint_stop_torques` and
     :func:`drive_generalized_force`. The limits are ``limits`` (default:
-    :func:`robot_limits` of ``robot``); empty servo and tire fields are the robot's.
+    :func:`robot_limits` of ``robot``); ``servo`` and ``tires`` are complete.
     """
 
     def __init__(
@@ -547,12 +391,13 @@ class DriveLaw:
         dt: float,
         limits: RobotLimits | None = None,
         joint_stop: tuple[float, float] = (0.0, 0.0),
-        robot: Robot | str | None = None,
+        *,
+        robot: Robot,
     ):
-        self.robot = as_robot(robot)
-        self.servo = servo.filled(self.robot)
-        self.servo.validate("servo", self.robot)
-        self.tires = tires.filled(self.robot)
+        self.robot = robot
+        self.servo = servo
+        self.servo.validate("servo", robot.num_platform_v, robot.num_arm_joints)
+        self.tires = tires
         self.dt = float(dt)
         self.limits = limits if limits is not None else robot_limits(self.robot)
         self.joint_stop = (float(joint_stop[0]), float(joint_stop[1]))
@@ -631,11 +476,11 @@ class DriveLaw:
 
 
 def robot_velocity_rows(
-    plant: MultibodyPlant, instance: ModelInstanceIndex, robot: Robot | str | None = None
+    plant: MultibodyPlant, instance: ModelInstanceIndex, robot: Robot
 ) -> np.ndarray:
     """Indices (3 + n,) of the robot's ``[ẋ, ẏ, ψ̇, θ̇1 … θ̇n]`` in the plant's velocities."""
     joints = [plant.GetJointByName("platform_planar", instance)]
-    joints += [plant.GetJointByName(name, instance) for name in as_robot(robot).arm_joints]
+    joints += [plant.GetJointByName(name, instance) for name in robot.arm_joints]
     rows = [j.velocity_start() + k for j in joints for k in range(j.num_velocities())]
     return np.asarray(rows, dtype=int)
 
@@ -668,9 +513,9 @@ class DriveMonitor(LeafSystem):
     ``v_ref`` is the controllers' output, which does too.
     """
 
-    def __init__(self, limits: RobotLimits, hold_s: float, robot: Robot | str | None = None):
+    def __init__(self, limits: RobotLimits, hold_s: float, robot: Robot):
         super().__init__()
-        self._robot = as_robot(robot)
+        self._robot = robot
         self._limits = limits
         self._hold_s = float(hold_s)
         self._v_ref = self.DeclareVectorInputPort("v_ref", self._robot.num_v)
@@ -740,11 +585,10 @@ class MultibodyRobotDrive(Diagram):
         plant: MultibodyPlant,
         instance: ModelInstanceIndex,
         params: MultibodyRobotParams,
-        robot: Robot | str | None = None,
+        robot: Robot,
     ):
         super().__init__()
-        self._robot = as_robot(robot)
-        params = params.resolved(self._robot)
+        self._robot = robot
         self._dt = float(params.time_step_s)
         self._tires = params.tires
         self._kp = params.servo.kp()
@@ -764,7 +608,7 @@ class MultibodyRobotDrive(Diagram):
             params.servo,
             params.tires,
             self._dt,
-            joint_stop=params.joint_stop_gains(self._robot),
+            joint_stop=params.joint_stop_gains(),
             robot=self._robot,
         )
         self._resistance = PlatformResistance.of(self._robot, self._tires)
@@ -875,8 +719,7 @@ def _add_drive_blocks(
 class MultibodyRobot:
     """The systems of the multibody robot inside a builder (see :func:`add_multibody_robot`).
 
-    ``params`` are the resolved ones (every value the robot's where the given
-    parameters left it empty).
+    ``params`` are the plant's complete parameters.
     """
 
     plant: MultibodyPlant
@@ -943,16 +786,15 @@ def _set_reflected_inertias(plant, instance, robot: Robot, inertias) -> None:
 def add_multibody_robot(
     builder: DiagramBuilder,
     scene_graph: SceneGraph,
-    params: MultibodyRobotParams | None = None,
+    params: MultibodyRobotParams,
+    robot: Robot,
     add_scene: Callable[[MultibodyPlant], object] | None = None,
-    robot: Robot | str | None = None,
 ) -> MultibodyRobot:
-    """Adds the discrete plant of ``robot`` (default: the default robot) and its drive to
-    ``builder``; geometry to ``scene_graph``.
+    """Adds the discrete plant of ``robot`` and its drive to ``builder``; geometry to
+    ``scene_graph``.
 
-    ``scene_graph`` must already be in ``builder``. Every empty value of
-    ``params`` (servo gains, tires, reflected inertias) is the robot's
-    (:meth:`MultibodyRobotParams.resolved`). ``add_scene(plant)``, if given,
+    ``scene_graph`` must already be in ``builder``; ``params`` are complete (the robot's
+    ``plants.multibody``, or a loaded scenario's ``robot.plant``). ``add_scene(plant)``, if given,
     adds static scene models (floor, obstacles: welded, no degrees of freedom)
     before ``Finalize``, so that they collide with the platform. The drive's
     ports ``v_ref``, ``q``, ``v`` are the robot's ports.
@@ -963,9 +805,7 @@ def add_multibody_robot(
         If a parameter has the wrong size for the robot, ``add_scene`` added
         degrees of freedom, or the tire model is too stiff for the step.
     """
-    robot = as_robot(robot)
-    params = params if params is not None else MultibodyRobotParams()
-    params = params.resolved(robot)
+    params.require_complete("robot.plant", robot.num_platform_v, robot.num_arm_joints)
     plant = builder.AddSystem(MultibodyPlant(params.time_step_s))
     plant.set_name("robot_plant")
     _apply_plant_config(params.plant_config, plant)

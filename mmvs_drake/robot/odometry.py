@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from mmvs_drake.checks import require_nonnegative_diagonal, require_positive, require_size
-from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.description import Robot
 
 #: Third entry of the seed of the odometry noise.
 ODOMETRY_STREAM = 3
@@ -93,9 +93,8 @@ def odometry_reading(
 class Odometry(LeafSystem):
     """The robot's odometry (:func:`odometry_reading`), no state.
 
-    Input ports ``q_true`` (num_q), ``v_true`` (num_v); output ports ``q``
-    (num_q), ``v`` (num_v), with direct feedthrough, sized by ``robot``
-    (default: the default robot). The noise is held over each
+    Input ports ``q_true`` (num_q), ``v_true`` (num_v); output ports ``q`` (num_q),
+    ``v`` (num_v), with direct feedthrough, sized by ``robot``. The noise is held over each
     ``sample_period_s`` (the plant step): sample k = round(t / sample_period_s).
     """
 
@@ -104,10 +103,9 @@ class Odometry(LeafSystem):
         params: OdometryParams,
         seed: int,
         sample_period_s: float,
-        robot: Robot | str | None = None,
+        robot: Robot,
     ):
         super().__init__()
-        robot = as_robot(robot)
         params.validate(robot=robot)
         require_positive("sample_period_s", sample_period_s)
         self._params, self._seed, self._period = params, int(seed), float(sample_period_s)

@@ -1,10 +1,10 @@
 """The one factory of robot plants: the multibody robot or the reduced model, by name.
 
-``add_robot(builder, scene_graph, config)`` builds the plant named by
-``config.plant`` of the robot named by ``config.name`` (its description,
-``models/robots/<name>.yaml``) and returns a :class:`RobotPorts` with the same ports, sizes
-and units whichever plant it is, so that nothing downstream knows which one
-it got:
+``add_robot(builder, scene_graph, robot, plant)`` builds the plant of ``robot`` that
+``plant`` describes (:class:`~mmvs_drake.robot.plant_params.MultibodyRobotParams` or
+:class:`~mmvs_drake.robot.plant_params.ReducedPlantParams`) and returns a
+:class:`RobotPorts` with the same ports, sizes and units whichever plant it is, so that
+nothing downstream knows which one it got:
 
 ==========  =========  =====  =================================================
 port        direction  size   meaning
@@ -33,8 +33,10 @@ num_v = 2 + n for a differential platform, 3 + n for an omnidirectional one).
 (``RobotKinematics(robot).X_WC``), the same for both plants.
 """
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Union
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -52,62 +54,72 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-from mmvs_drake.checks import require_in
-from mmvs_drake.robot.description import DEFAULT_ROBOT, Robot, as_robot, load_robot
+from mmvs_drake.robot.description import DEFAULT_ROBOT, Robot
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.models import add_mobile_manipulator, check_robot_positions
-from mmvs_drake.robot.multibody_plant import MultibodyRobotParams, add_multibody_robot
-from mmvs_drake.robot.reduced_plant import ReducedPlantParams, SymbolicReducedRobot
+from mmvs_drake.robot.multibody_plant import add_multibody_robot
+from mmvs_drake.robot.plant_params import MultibodyRobotParams, ReducedPlantParams
+from mmvs_drake.robot.reduced_plant import SymbolicReducedRobot
 
-#: The plant names ``RobotConfig.plant`` accepts.
-PLANT_NAMES = ("multibody", "reduced")
+#: The plants by name (``--plant NAME``, ``robot.plant: NAME``) and their parameters' types.
+PLANTS = {"multibody": MultibodyRobotParams, "reduced": ReducedPlantParams}
+#: The plant names.
+PLANT_NAMES = tuple(PLANTS)
 
 SceneCallback = Callable[[MultibodyPlant], object]
 
 
+def plant_name(params: MultibodyRobotParams | ReducedPlantParams) -> str:
+    """``"multibody"`` or ``"reduced"``: the name of the plant ``params`` describe."""
+    return next(name for name, kind in PLANTS.items() if isinstance(params, kind))
+
+
+def robot_plant_params(robot: Robot, name: str) -> MultibodyRobotParams | ReducedPlantParams:
+    """The robot's own parameters of its plant ``name`` (a copy of ``plants.<name>``)."""
+    return copy.deepcopy(getattr(robot.description.plants, name))
+
+
 @dataclass
 class RobotConfig:
-    """Which robot plant to build, and the parameters of each.
+    """Which robot, and which of its plants with what parameters.
 
     Attributes
     ----------
     name : str
-        The robot: a description ``models/robots/<name>.yaml`` (or a path to one);
-        default :data:`~mmvs_drake.robot.description.DEFAULT_ROBOT`.
-    plant : str
-        ``"multibody"`` (default: the robot as the real one behaves) or
-        ``"reduced"`` (the paper's velocity-input model, fast).
-        Every empty parameter of either plant is the robot's.
-    multibody : MultibodyRobotParams
-        Parameters of the multibody robot (used when ``plant == "multibody"``).
-    reduced : ReducedPlantParams
-        Parameters of the reduced model (used when ``plant == "reduced"``).
+        The robot: a description ``models/robots/<name>.yaml`` (or a path to one).
+    plant : MultibodyRobotParams | ReducedPlantParams
+        The plant and its parameters, a tagged variant in YAML: ``!Multibody`` (the robot
+        as the real one behaves) or ``!Reduced`` (the paper's velocity-input model, fast),
+        or just the name (``plant: reduced``). A scenario starts from the robot's own
+        parameters of the plant it names (its description's ``plants``) and changes what
+        it gives.
     """
 
     name: str = DEFAULT_ROBOT
-    plant: str = "multibody"
-    multibody: MultibodyRobotParams = field(default_factory=MultibodyRobotParams)
-    reduced: ReducedPlantParams = field(default_factory=ReducedPlantParams)
+    plant: Union[MultibodyRobotParams, ReducedPlantParams] = field(
+        default_factory=MultibodyRobotParams
+    )
 
-    def __post_init__(self) -> None:
-        self.validate()
+    @property
+    def plant_name(self) -> str:
+        """``"multibody"`` or ``"reduced"``."""
+        return plant_name(self.plant)
 
-    def validate(self, prefix: str = "robot") -> None:
-        """Raise ``ValueError`` naming the field (``robot.plant must be one of [...]``).
+    def validate(self, robot: Robot, prefix: str = "robot") -> None:
+        """Raise ``ValueError`` naming the field of a parameter missing or of the wrong
+        size for ``robot``."""
+        where = f"{prefix}.plant"
+        if isinstance(self.plant, MultibodyRobotParams):
+            self.plant.require_complete(where, robot.num_platform_v, robot.num_arm_joints)
+        else:
+            self.plant.require_complete(where, robot.kind, robot.num_arm_joints)
 
-        Unknown robot: ``FileNotFoundError`` (listing the known ones); parameters
-        of the wrong size for the robot: ``ValueError`` naming the field.
-        """
-        require_in(f"{prefix}.plant", self.plant, PLANT_NAMES)
-        robot = self.robot()
-        self.multibody.validate(f"{prefix}.multibody", robot)
-        self.reduced.validate(f"{prefix}.reduced", robot)
-        if self.plant == "reduced":
-            ReducedPlantParams.check_robot(robot, f"{prefix}.reduced")
-
-    def robot(self) -> Robot:
-        """The robot :attr:`name` names (its loaded description)."""
-        return load_robot(self.name)
+    def loop_stage_s(self, robot: Robot) -> float:
+        """The loop's stage (s, :class:`~mmvs_drake.control.timing.LoopTiming`): one step of
+        the multibody plant, its own or, on the reduced plant, the robot's."""
+        multibody = self.plant if isinstance(self.plant, MultibodyRobotParams) else None
+        multibody = multibody or robot.description.plants.multibody
+        return multibody.time_step_s
 
 
 @dataclass
@@ -160,19 +172,10 @@ class CameraPoseFromQ(LeafSystem):
     output ``X_WC`` (abstract RigidTransform): pose of the camera frame C in W.
     """
 
-    def __init__(
-        self,
-        kinematics: RobotKinematics | None = None,
-        keep_alive: object = None,
-        robot: Robot | str | None = None,
-    ):
+    def __init__(self, kinematics: RobotKinematics, keep_alive: object = None):
         super().__init__()
-        robot = as_robot(robot)
-        if kinematics is not None and kinematics.robot.name != robot.name:
-            raise ValueError(
-                f"kinematics of the robot {kinematics.robot.name!r} given for {robot.name!r}"
-            )
-        self._kinematics = kinematics if kinematics is not None else RobotKinematics(robot)
+        robot = kinematics.robot
+        self._kinematics = kinematics
         # An object whose lifetime must match this system's (the kinematic-only
         # geometry plant of the reduced robot, which is no system of the diagram).
         self._keep_alive = keep_alive
@@ -243,17 +246,20 @@ def _add_reduced_robot(
 def add_robot(
     builder: DiagramBuilder,
     scene_graph: SceneGraph,
-    config: RobotConfig | None = None,
+    robot: Robot,
+    plant: MultibodyRobotParams | ReducedPlantParams,
     add_scene: SceneCallback | None = None,
     kinematics: RobotKinematics | None = None,
 ) -> RobotPorts:
-    """Builds the plant named by ``config.plant`` in ``builder``; returns its ports.
+    """Builds ``robot``'s plant that ``plant`` describes in ``builder``; returns its ports.
 
     Parameters
     ----------
     builder : the diagram builder; ``scene_graph`` must already be one of its systems.
     scene_graph : receives the robot's geometry (and the scene's).
-    config : which plant and its parameters (default: ``RobotConfig()``, multibody).
+    robot : the robot.
+    plant : the plant and its parameters (complete: e.g. ``robot_plant_params(robot, name)``
+        or a loaded scenario's ``robot.plant``).
     add_scene : optional ``add_scene(plant)`` adding static scene models (e.g.
         :func:`~mmvs_drake.robot.models.add_floor`, ``add_obstacle``) to the
         robot's plant before ``Finalize``, so that in the multibody plant
@@ -268,24 +274,26 @@ def add_robot(
     FileNotFoundError
         If a model file is missing (named in the message).
     ValueError
-        If the configuration is invalid (the field is named), ``add_scene``
+        If a parameter is missing or of the wrong size (the field is named), ``add_scene``
         added degrees of freedom, or ``kinematics`` is another robot's.
     """
-    config = config if config is not None else RobotConfig()
-    config.validate()
-    description = config.robot()
-    if config.plant == "multibody":
-        robot = add_multibody_robot(
-            builder, scene_graph, config.multibody, add_scene, robot=description
+    RobotConfig(robot.name, plant).validate(robot)
+    if kinematics is None:
+        kinematics = RobotKinematics(robot)
+    elif kinematics.robot is not robot:
+        raise ValueError(
+            f"kinematics of the robot {kinematics.robot.name!r} given for {robot.name!r}"
         )
-        source, plant, instance = robot.drive, robot.plant, robot.instance
-        set_state = robot.set_state
+    if isinstance(plant, MultibodyRobotParams):
+        multibody = add_multibody_robot(builder, scene_graph, plant, robot, add_scene)
+        source, geometry_plant, instance = multibody.drive, multibody.plant, multibody.instance
+        set_state = multibody.set_state
     else:
-        source, plant, instance = _add_reduced_robot(
-            builder, scene_graph, config.reduced, add_scene, description
+        source, geometry_plant, instance = _add_reduced_robot(
+            builder, scene_graph, plant, add_scene, robot
         )
         set_state = source.set_state
-    pose = CameraPoseFromQ(kinematics, keep_alive=plant, robot=description)
+    pose = CameraPoseFromQ(kinematics, keep_alive=geometry_plant)
     camera_pose = builder.AddNamedSystem("robot_camera_pose", pose)
     builder.Connect(source.GetOutputPort("q"), camera_pose.GetInputPort("q"))
     return RobotPorts(
@@ -294,16 +302,18 @@ def add_robot(
         v=source.GetOutputPort("v"),
         X_WC=camera_pose.GetOutputPort("X_WC"),
         overloaded=source.GetOutputPort("overloaded"),
-        plant=plant,
+        plant=geometry_plant,
         instance=instance,
-        kind=config.plant,
-        robot=description,
+        kind=plant_name(plant),
+        robot=robot,
         _set_state=set_state,
     )
 
 
 def make_robot_diagram(
-    config: RobotConfig | None = None, add_scene: SceneCallback | None = None
+    robot: Robot,
+    plant: MultibodyRobotParams | ReducedPlantParams,
+    add_scene: SceneCallback | None = None,
 ) -> tuple[Diagram, RobotPorts]:
     """A diagram of the robot alone (and a SceneGraph), for tests and users.
 
@@ -315,7 +325,7 @@ def make_robot_diagram(
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
     scene_graph.set_name("scene_graph")
-    ports = add_robot(builder, scene_graph, config, add_scene)
+    ports = add_robot(builder, scene_graph, robot, plant, add_scene)
     builder.ExportInput(ports.v_ref, "v_ref")
     builder.ExportOutput(ports.q, "q")
     builder.ExportOutput(ports.v, "v")

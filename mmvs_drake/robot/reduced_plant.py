@@ -44,14 +44,7 @@ The geometry (camera pose, collision) is added around this system by
 ``mmvs_drake.robot.plants``.
 """
 
-# No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
-# reads the dataclass field types at run time.
-
-from dataclasses import dataclass, field
-from pathlib import Path
-
 import numpy as np
-import yaml
 from pydrake.symbolic import (
     Expression,
     MakeVectorVariable,
@@ -74,148 +67,11 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, SymbolicVectorSystem
 
-from mmvs_drake.checks import require_positive, require_size
-from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.checks import require_size
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.limits import RobotLimits, joint_rate_clamp, robot_limits
-from mmvs_drake.robot.martins import martins_accel, validate_chi
-from mmvs_drake.robot.models import resolve_url
-
-
-@dataclass
-class ReducedPlantParams:
-    """Parameters of :class:`ReducedRobot`; every empty field is the robot's.
-
-    Attributes
-    ----------
-    chi : list[float]
-        Martins parameters θ1 … θ6 of the platform (see
-        ``mmvs_drake.robot.martins``). Empty (default) and no ``chi_file``:
-        the χ of the robot's description (its ``chi_file``, identified on its
-        multibody plant by ``mmvs identify --robot NAME``). Ignored when
-        ``chi_file`` is set.
-    joint_time_constants_s : list[float]
-        Time constants τ_i (s) of the first-order joint velocity servos
-        ``τ_i θ̈_i + θ̇_i = θ̇_ref,i``, one per arm joint. Empty (default): the
-        description's ``joint_time_constants_s``.
-    chi_file : str
-        Optional YAML file holding χ: a ``package://mmvs_drake_models/<file>``
-        URL, e.g. the identification result
-        ``package://mmvs_drake_models/mobile_manipulator_chi.yaml`` (found
-        wherever the package is installed), or a path, absolute or relative to
-        the current directory. Format: a mapping with key ``chi: [θ1, …, θ6]``
-        and any other (metadata) keys. Empty string: not set.
-    joint_limit_gain : float
-        k (1/s) of :func:`~mmvs_drake.robot.limits.joint_rate_clamp`. Default
-        2.5 (our choice) = 1/(4τ) at τ = 0.1 s: the approach to a position
-        limit is critically damped for τ up to 0.1 s, and at |θ̇_ref| ≤ 1 rad/s
-        the clamp acts within 0.4 rad.
-
-    The platform is Martins' model for a differential robot and the model of
-    :mod:`mmvs_drake.robot.omni` (11 parameters, the description's ``chi_nominal``
-    unless ``chi`` is given) for an omnidirectional one.
-    """
-
-    chi: list[float] = field(default_factory=list)
-    joint_time_constants_s: list[float] = field(default_factory=list)
-    chi_file: str = ""
-    joint_limit_gain: float = 2.5
-
-    def __post_init__(self) -> None:
-        self.validate()
-
-    def validate(self, prefix: str = "reduced_plant", robot: Robot | None = None) -> None:
-        """Raise ``ValueError`` (or ``FileNotFoundError`` for ``chi_file``) naming the field.
-
-        With ``robot`` the size of ``joint_time_constants_s`` is checked against it.
-        """
-        if self.joint_time_constants_s:
-            size = robot.num_arm_joints if robot is not None else len(self.joint_time_constants_s)
-            tau = require_size(
-                f"{prefix}.joint_time_constants_s", self.joint_time_constants_s, size
-            )
-            if np.any(tau <= 0):
-                raise ValueError(
-                    f"{prefix}.joint_time_constants_s must all be > 0 (s), got {list(tau)}"
-                )
-        require_positive(f"{prefix}.joint_limit_gain", self.joint_limit_gain)
-        if self.chi_file:
-            load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
-        elif self.chi:
-            holonomic = robot.holonomic if robot is not None else len(self.chi) == 11
-            if holonomic:
-                from mmvs_drake.robot.omni import validate_omni_chi
-
-                validate_omni_chi(f"{prefix}.chi", self.chi)
-            else:
-                validate_chi(f"{prefix}.chi", self.chi)
-
-    @staticmethod
-    def check_robot(robot: Robot, prefix: str = "reduced_plant") -> None:
-        """Every robot has a reduced model: Martins' (differential) or the
-        omnidirectional platform's (:mod:`mmvs_drake.robot.omni`)."""
-
-    def chi_vector(self, prefix: str = "reduced_plant", robot: Robot | str | None = None):
-        """The effective χ: ``chi_file`` when set, else ``chi``, else the robot's (its
-        identified ``chi_file``, differential: 6 entries; its ``chi_nominal``,
-        omnidirectional: 11)."""
-        robot = as_robot(robot)
-        if robot.holonomic:
-            from mmvs_drake.robot.omni import validate_omni_chi
-
-            if self.chi_file:
-                raise ValueError(
-                    f"{prefix}.chi_file: a χ file holds Martins' 6 parameters; robot "
-                    f"{robot.name!r} is omnidirectional: give {prefix}.chi (11 entries)"
-                )
-            chi = self.chi or robot.description.chi_nominal
-            return validate_omni_chi(f"{prefix}.chi (robot {robot.name!r})", chi)
-        if self.chi_file:
-            return load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
-        if self.chi:
-            return validate_chi(f"{prefix}.chi", self.chi)
-        return load_chi_file(robot.description.chi_file, name=f"robot {robot.name!r}: chi_file")
-
-    def time_constants(
-        self, prefix: str = "reduced_plant", robot: Robot | str | None = None
-    ) -> np.ndarray:
-        """The joint servos' time constants (n,), s: the given ones, else the robot's."""
-        robot = as_robot(robot)
-        self.validate(prefix, robot)
-        tau = self.joint_time_constants_s or robot.description.joint_time_constants_s
-        return np.asarray(tau, dtype=float)
-
-
-def load_chi_file(path: str | Path, name: str = "chi_file") -> np.ndarray:
-    """Read χ (6,) from a YAML file holding a mapping with key ``chi``.
-
-    ``path`` is a ``package://mmvs_drake_models/<file>`` URL (resolved with
-    :func:`mmvs_drake.robot.models.package_map`, as Drake's parser resolves the
-    models) or a path, absolute or relative to the current directory.
-
-    Raises
-    ------
-    FileNotFoundError
-        If the file does not exist (the message names ``name`` and the path).
-    ValueError
-        If the file is not a mapping with a valid ``chi`` entry, or a
-        ``package://`` URL names another package.
-    """
-    if str(path).startswith("package://"):
-        try:
-            p = resolve_url(str(path))
-        except (FileNotFoundError, ValueError) as error:
-            raise type(error)(f"{name}: {error}") from None
-    else:
-        p = Path(path).expanduser()
-        if not p.is_file():
-            raise FileNotFoundError(
-                f"{name}: no such file {str(path)!r} (resolved to {p.resolve()})"
-            )
-    with p.open(encoding="utf-8") as stream:
-        data = yaml.safe_load(stream)
-    if not isinstance(data, dict) or "chi" not in data:
-        raise ValueError(f"{name}: {str(path)!r} must be a YAML mapping with a key 'chi'")
-    return validate_chi(f"{name} {str(path)!r}: chi", data["chi"])
+from mmvs_drake.robot.martins import martins_accel
+from mmvs_drake.robot.plant_params import ReducedPlantParams
 
 
 def reduced_plant_derivatives(
@@ -308,14 +164,13 @@ class _ReducedRobotParameters:
     _chi: np.ndarray
     _tau_s: np.ndarray
 
-    def _take_params(self, params: ReducedPlantParams | None, robot: Robot | str | None) -> None:
-        """Validate ``params`` (default: :class:`ReducedPlantParams`) for ``robot``, keep χ, τ."""
-        self._robot = as_robot(robot)
-        ReducedPlantParams.check_robot(self._robot)
-        self._params = params if params is not None else ReducedPlantParams()
-        self._params.validate(robot=self._robot)
-        self._chi = self._params.chi_vector(robot=self._robot)
-        self._tau_s = self._params.time_constants(robot=self._robot)
+    def _take_params(self, params: ReducedPlantParams, robot: Robot) -> None:
+        """Validate ``params`` (complete) for ``robot``, keep χ and τ."""
+        self._robot = robot
+        params.require_complete("robot.plant", robot.kind, robot.num_arm_joints)
+        self._params = params
+        self._chi = params.chi_vector("robot.plant", robot.kind)
+        self._tau_s = params.time_constants()
 
     @property
     def robot(self) -> Robot:
@@ -345,7 +200,7 @@ def _set_reduced_state(
 class ReducedRobot(_ReducedRobotParameters, LeafSystem):
     """The reduced mobile-manipulator plant (continuous, num_q + num_v = 5 + 2n states).
 
-    Sized for ``robot`` (default: the default robot; a differential one).
+    Sized for ``robot``.
 
     Ports
     -----
@@ -362,7 +217,7 @@ class ReducedRobot(_ReducedRobotParameters, LeafSystem):
     feedthrough).
     """
 
-    def __init__(self, params: ReducedPlantParams | None = None, robot: Robot | str | None = None):
+    def __init__(self, params: ReducedPlantParams, robot: Robot):
         super().__init__()
         self._take_params(params, robot)
         self._limits = robot_limits(self._robot)
@@ -503,7 +358,7 @@ class SymbolicReducedRobot(_ReducedRobotParameters, Diagram):
     compensator that drives it refuses non-finite inputs and clips its output).
     """
 
-    def __init__(self, params: ReducedPlantParams | None = None, robot: Robot | str | None = None):
+    def __init__(self, params: ReducedPlantParams, robot: Robot):
         super().__init__()
         self._take_params(params, robot)
         x, v_ref, xdot = symbolic_reduced_dynamics(

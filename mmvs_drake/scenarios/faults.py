@@ -2,7 +2,7 @@
 
 The faults of the camera live in ``camera`` (``CameraSetup``), those of the
 target's path in ``target`` (``path: waypoints``) and the laser's range noise
-in ``avoidance.range_noise_std_m``; this module holds the robot's, under the
+in ``range_sensor.range_noise_std_m``; this module holds the robot's, under the
 scenario's ``robot_faults``:
 
 - ``payload``: ``{body: camera_link | platform, mass_kg, time_s}``: from
@@ -25,10 +25,9 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import Context
 
 from mmvs_drake.checks import require_in, require_nonnegative, require_positive
+from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.limits import check_payload, robot_limits
 from mmvs_drake.robot.odometry import OdometryParams
-
-#: Bodies of the robot that can take a payload.
 
 
 @dataclass
@@ -46,11 +45,14 @@ class Payload:
     mass_kg: float = 1.0
     time_s: float = 0.0
 
-    def validate(self, prefix: str = "robot_faults.payload", robot=None) -> None:
-        """Raise ``ValueError`` naming the first invalid field."""
-        require_in(f"{prefix}.body", self.body, sorted(robot_limits(robot).payload_rating_kg))
+    def validate(self, prefix: str = "robot_faults.payload", robot: Robot | None = None) -> None:
+        """Raise ``ValueError`` naming the first invalid field; with ``robot``, also a body
+        it does not have or a mass above the body's rating."""
         require_positive(f"{prefix}.mass_kg", self.mass_kg)
         require_nonnegative(f"{prefix}.time_s", self.time_s)
+        if robot is None:
+            return
+        require_in(f"{prefix}.body", self.body, sorted(robot_limits(robot).payload_rating_kg))
         try:  # A payload above the body's rating is refused before the run.
             check_payload(self.mass_kg, self.body, robot)
         except ValueError as err:
@@ -74,11 +76,12 @@ class RobotFaults:
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self, prefix: str = "robot_faults", robot=None) -> None:
-        """Raise ``ValueError`` naming the first invalid field."""
+    def validate(self, prefix: str = "robot_faults", robot: Robot | None = None) -> None:
+        """Raise ``ValueError`` naming the first invalid field (sizes and ratings:
+        ``robot``'s, when given)."""
         if self.payload is not None:
             self.payload.validate(f"{prefix}.payload", robot)
-        self.odometry.validate(f"{prefix}.odometry")
+        self.odometry.validate(f"{prefix}.odometry", robot)
 
 
 def check_plant(faults: RobotFaults, plant_kind: str, prefix: str = "robot_faults") -> None:

@@ -87,9 +87,8 @@ def solve_target_placement(
     xi0_px: np.ndarray,
     target: TargetParams,
     f_px: float,
+    kinematics: RobotKinematics,
     tolerance_px: float = 1e-6,
-    kinematics: RobotKinematics | None = None,
-    robot=None,
 ) -> TargetParams:
     """A copy of ``target`` whose x, y and mast height give ξ(0) = ``xi0_px``.
 
@@ -104,7 +103,7 @@ def solve_target_placement(
         camera or below the floor, a mast outside :data:`MAST_HEIGHT_RANGE_M`,
         x or y beyond ±:data:`PLACEMENT_XY_LIMIT_M`, or v1 = v2.
     """
-    kin = kinematics or RobotKinematics(robot)
+    kin = kinematics
     q0 = np.asarray(q0, dtype=float)
     xi0 = np.asarray(xi0_px, dtype=float)
     X_WC = kin.X_WC(q0)

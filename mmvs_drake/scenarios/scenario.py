@@ -1,23 +1,30 @@
-"""Scenarios are data: typed dataclasses loaded from YAML files.
+"""Scenarios are data: typed dataclasses loaded from layers of YAML.
 
-A :class:`Scenario` holds every value a run needs: the initial
-configuration, the desired and initial features, every block's parameters,
-the target's path, the obstacle, and Drake's own config types where Drake
-has one (``SimulatorConfig``, ``MultibodyPlantConfig`` in
-``robot.multibody.plant_config``, ``CameraConfig`` in ``camera.config``).
-The experiments of the paper are the files ``experiment1.yaml`` and
+A :class:`Scenario` holds every value a run needs: the task (the initial and desired
+features, the target's path, the obstacle, the duration), the robot and its plant, the
+camera, the faults, and the controller with its own typed config. Where Drake has a
+config type it is used (``SimulatorConfig``, ``MultibodyPlantConfig``,
+``CameraConfig``). The experiments of the paper are the files ``experiment1.yaml`` and
 ``experiment2.yaml`` next to this module.
 
-:func:`load_scenario` layers typed YAML as manipulation's ``LoadScenario``
-does: each file, then each ``--set KEY=VALUE`` override, is loaded with
-``pydrake.common.yaml.yaml_load_typed`` over the result of the previous
-layer, so a layer changes only what it names (unknown keys fail there,
-naming the key; an override's error names the override). Values that the
-loop derives (the once-per-frame rates, the offsets of the staged blocks,
-the controller's focal length: :data:`DERIVED_FIELDS`) are refused in any
-layer. :func:`resolve_scenario` fills them in from the camera and the
-:class:`~mmvs_drake.control.timing.LoopTiming`, places the target and sets
-χ̂(0).
+:func:`load_scenario` lays typed YAML layers one over another, as manipulation's
+``LoadScenario`` does, each loaded with ``pydrake.common.yaml.yaml_load_typed`` over the
+result of the previous ones, so a layer changes only what it names:
+
+1. the robot's layer: its home pose, the parameters of its plant (its description's
+   ``plants``) and its ``scenario`` section (its robot-sized controller settings);
+2. each scenario file, after the file its ``base`` names (``base: experiment2``), and
+   after each file its ``robots.<robot>`` section when it runs on that robot;
+3. ``--controller NAME``, then each ``--set KEY=VALUE``.
+
+The robot is the last one any layer names (``robot: {name: …}`` or ``--robot``), so a
+file naming a robot and ``--robot`` mean the same. The variants are tagged, in Drake's
+idiom: ``robot.plant: !Reduced {…}`` (or just ``reduced``), ``camera.model: !Rendered``,
+``controller: !ibvs {…}``. A controller's section belongs to the controller it names,
+or to the one chosen so far; the final controller's config is laid from its defaults and
+every section that belongs to a controller of the same config type (a user's controller
+does not get the paper's gains). A bad key or value fails in the layer that gave it,
+naming the layer and the dotted field (docs/architecture.md#scenarios).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
@@ -33,57 +40,35 @@ import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
-from mmvs_drake.checks import require_in, require_positive, require_size
-from mmvs_drake.control.adaptive_compensator import AdaptiveParams
-from mmvs_drake.control.kinematic_controller import KinematicControllerParams
-from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidanceParams
+from mmvs_drake.checks import require_positive, require_size
+from mmvs_drake.control.interface import Controller
+from mmvs_drake.control.registry import (
+    DEFAULT_CONTROLLER,
+    controller_class,
+    split_choice,
+    variant_layer,
+)
 from mmvs_drake.control.timing import LoopTiming
-from mmvs_drake.control.visual_servo import VisualServoParams
-from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
-from mmvs_drake.robot.kinematics import RobotKinematics
-from mmvs_drake.robot.plants import RobotConfig
+from mmvs_drake.control.visual_servo import VisualServoConfig
+from mmvs_drake.robot.description import DEFAULT_ROBOT, Robot, available_robots, load_robot
+from mmvs_drake.robot.plants import PLANTS, RobotConfig, plant_name, robot_plant_params
+from mmvs_drake.robot.range_sensor import RangeSensorParams
 from mmvs_drake.scenarios.faults import RobotFaults, check_plant
 from mmvs_drake.scenarios.placement import solve_target_placement
-from mmvs_drake.scenarios.target_motion import TargetParams, marker_positions, target_state
-from mmvs_drake.scenarios.yaml_check import YamlSyntaxError, parse_layer, schema_problem
+from mmvs_drake.scenarios.target_motion import TargetParams
 from mmvs_drake.vision.camera import CameraParams
-from mmvs_drake.vision.camera_config import CameraSetup, camera_params
-from mmvs_drake.vision.estimator import AlphaBetaParams
-from mmvs_drake.vision.projection import project, visible
-from mmvs_drake.vision.reconstruction import ReconstructionParams
+from mmvs_drake.vision.camera_config import CAMERA_MODELS, CameraSetup, camera_params
+from mmvs_drake.yaml_check import (
+    YamlSyntaxError,
+    compose_mapping,
+    get_key,
+    node_text,
+    parse_layer,
+    pop_key,
+    schema_problem,
+)
 
 SCENARIO_DIR = Path(__file__).resolve().parent
-CAMERA_TYPES = ("geometric", "rendered")
-
-#: Fields the loop derives; a scenario layer that sets one is refused, naming where
-#: the value comes from.
-DERIVED_FIELDS = {
-    "estimator.rate_hz": "camera.config.fps (the estimator runs once per frame)",
-    "estimator.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
-    "kinematic.rate_hz": "camera.config.fps (the controller runs once per frame)",
-    "kinematic.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
-    "kinematic.focal_px": "camera.config.focal",
-    "avoidance.rate_hz": "camera.config.fps (the range sensor runs once per frame)",
-    "avoidance.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
-    "adaptive.offset_s": "the loop timing (LoopTiming, docs/architecture.md)",
-}
-
-
-#: The fields sized by the robot (per entry of q or v, per arm joint, per platform
-#: parameter). A scenario file gives them for the robot it names; run on another robot
-#: (``load_scenario(..., robot=NAME)``, ``mmvs run --robot NAME``) they are dropped
-#: from the file and that robot's own are used (docs/robots.md#scenarios-and-robots).
-ROBOT_SIZED_KEYS = (
-    "q0",
-    *(f"kinematic.{k}" for k in ("W", "D", "L_D", "theta_d", "k_v")),
-    *(f"adaptive.{k}" for k in AdaptiveParams.ROBOT_SIZED),
-    "robot.multibody.servo",
-    "robot.multibody.tires",
-    "robot.multibody.joint_reflected_inertia_kgm2",
-    "robot.reduced.chi",
-    "robot.reduced.chi_file",
-    "robot.reduced.joint_time_constants_s",
-)
 
 
 @dataclass
@@ -112,37 +97,34 @@ class ObstacleScene:
 
 
 @dataclass
-class Scenario:
-    """Everything one run needs.
+class ControllerChoice:
+    """The scenario's controller: its name and its config (of its ``Config`` type).
 
     Attributes
     ----------
-    name, description : for humans and file names.
-    duration_s : simulated time (s).
-    seed : seed of every random source of the run (camera noise).
-    q0 : initial configuration [x, y, ψ, θ1 … θn] (m, rad); v(0) = 0. Empty: the
-        robot's home pose at the origin (``home_arm_angles`` of its description).
-    xi0_px : the paper's initial features [u1, v1, v2] (px). When given (3
-        entries) the target's initial x, y and mast height are solved so that
-        the noise-free features at t = 0 equal them; empty: the target is
-        placed as ``target`` says.
-    initial_chi_error : relative error of χ̂(0) against the plant's reference
-        χ (the identified one for the multibody plant, the exact one for the
-        reduced plant): χ̂(0) = (1 + e)·χ. The paper: 0.25. ``null`` keeps
-        ``adaptive.chi_hat0`` as given.
-    camera_type : "geometric" (projection of the markers' centres) or
-        "rendered" (RgbdSensor + marker detector).
-    simulator_config : Drake's ``SimulatorConfig``, applied with
-        ``ApplySimulatorConfig``. Its integrator only matters for the reduced
-        plant, the one continuous system (see ``docs/architecture.md``).
-    robot, camera, reconstruction, estimator, kinematic, avoidance, adaptive,
-    target, obstacle_scene : the blocks' parameters (see each class).
-    robot_faults : a payload and odometry faults (``faults.py``; none by default).
-    loggers : the signals to log (names of :data:`mmvs_drake.experiments.diagram.SIGNALS`);
-        ``null``: all of them. ``mmvs run`` needs those its metrics, figures and
-        replay read, and refuses a list without them before it simulates
-        (``experiments.run.check_logged_signals``).
+    name : a shipped controller's name, an installed plugin's, or ``module:attribute``
+        (:mod:`mmvs_drake.control.registry`).
+    config : its parameters, complete once the scenario is loaded.
     """
+
+    name: str = DEFAULT_CONTROLLER
+    config: object = field(default_factory=VisualServoConfig)
+
+    @property
+    def cls(self) -> type[Controller]:
+        """The controller class :attr:`name` names."""
+        return controller_class(self.name)
+
+    @property
+    def label(self) -> str:
+        """How runs and tables name it (``paper+adaptive``, ``my_module:Mine``)."""
+        return self.cls.label(self.name, self.config)
+
+
+@dataclass
+class _ScenarioFields:
+    """The fields of a :class:`Scenario` that Drake's YAML loader reads (all but its
+    controller, whose config type depends on the controller)."""
 
     name: str = "custom"
     description: str = ""
@@ -150,86 +132,105 @@ class Scenario:
     seed: int = 0
     q0: list[float] = field(default_factory=list)
     xi0_px: list[float] = field(default_factory=list)
-    initial_chi_error: Optional[float] = 0.25
-    camera_type: str = "geometric"
+    xi_d_px: list[float] = field(default_factory=lambda: [0.0, -60.0, 65.0])
     simulator_config: SimulatorConfig = field(default_factory=SimulatorConfig)
     robot: RobotConfig = field(default_factory=RobotConfig)
     camera: CameraSetup = field(default_factory=CameraSetup)
-    reconstruction: ReconstructionParams = field(default_factory=ReconstructionParams)
-    estimator: AlphaBetaParams = field(default_factory=AlphaBetaParams)
-    kinematic: KinematicControllerParams = field(default_factory=KinematicControllerParams)
-    avoidance: ObstacleAvoidanceParams = field(default_factory=ObstacleAvoidanceParams)
-    adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
     target: TargetParams = field(default_factory=TargetParams)
     obstacle_scene: ObstacleScene = field(default_factory=ObstacleScene)
+    range_sensor: RangeSensorParams = field(default_factory=RangeSensorParams)
     robot_faults: RobotFaults = field(default_factory=RobotFaults)
     loggers: Optional[list[str]] = None
 
-    def validate(self) -> None:
-        """Validate every field, naming the first bad one by its dotted path."""
-        require_positive("duration_s", self.duration_s)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        robot = load_robot(self.robot.name)
-        if len(self.q0):
-            require_size(f"q0 (robot {robot.name!r})", self.q0, robot.num_q)
-        if len(self.xi0_px) not in (0, 3):
-            raise ValueError(f"xi0_px must be empty or have 3 entries, got {len(self.xi0_px)}")
-        require_size("xi0_px", self.xi0_px, len(self.xi0_px))
-        if self.initial_chi_error is not None and not (
-            np.isfinite(self.initial_chi_error) and self.initial_chi_error > -1
-        ):
-            raise ValueError(f"initial_chi_error must be > -1, got {self.initial_chi_error!r}")
-        require_in("camera_type", self.camera_type, CAMERA_TYPES)
-        require_positive("simulator_config.max_step_size", self.simulator_config.max_step_size)
-        for name in (
-            "robot",
-            "camera",
-            "reconstruction",
-            "estimator",
-            "avoidance",
-            "target",
-            "obstacle_scene",
-        ):
-            getattr(self, name).validate(prefix=name)
-        self.robot_faults.validate("robot_faults", robot)
-        self.kinematic.validate("kinematic", robot)
-        self.adaptive.validate("adaptive", robot)
-        check_plant(self.robot_faults, self.robot.plant)
-        loop_timing(self)
+
+@dataclass
+class Scenario(_ScenarioFields):
+    """Everything one run needs (load it with :func:`load_scenario`).
+
+    Attributes
+    ----------
+    name, description : for humans and file names.
+    duration_s : simulated time (s).
+    seed : seed of every random source of the run (camera noise, faults).
+    q0 : initial configuration [x, y, ψ, θ1 … θn] (m, rad); v(0) = 0. The robot's layer
+        sets it to its home pose (``home_arm_angles``).
+    xi0_px : the paper's initial features [u1, v1, v2] (px). When given (3 entries) the
+        target's initial x, y and mast height are solved so that the noise-free features
+        at t = 0 equal them (:func:`place_target`); empty: placed as ``target`` says.
+    xi_d_px : the desired features [u1, v1, v2] (px): the task's goal, every
+        controller's and the metrics'.
+    simulator_config : Drake's ``SimulatorConfig`` (``ApplySimulatorConfig``); its
+        integrator matters only for the reduced plant, the one continuous system.
+    robot : the robot's name and its plant (:class:`~mmvs_drake.robot.plants.RobotConfig`).
+    camera : the eye-in-hand camera (:class:`~mmvs_drake.vision.camera_config.CameraSetup`).
+    target, obstacle_scene : the target's path and the obstacle.
+    range_sensor : the laser's field of view, range and noise.
+    robot_faults : a payload and odometry faults (``faults.py``; none by default).
+    controller : the controller and its config (:class:`ControllerChoice`).
+    loggers : the signals to log (names of ``experiments.diagram.signal_names``);
+        ``null``: all of them.
+    """
+
+    controller: ControllerChoice = field(default_factory=ControllerChoice)
+
+    def robot_model(self) -> Robot:
+        """The robot :attr:`robot` names (loaded with the scenario)."""
+        return load_robot(self.robot.name)
 
     @property
     def camera_params(self) -> CameraParams:
         """The camera blocks' parameters (intrinsics and rate from ``camera.config``)."""
         return camera_params(self.camera)
 
+    def validate(self) -> None:
+        """Validate every field, naming the first bad one by its dotted path."""
+        require_positive("duration_s", self.duration_s)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        robot = self.robot_model()
+        require_size(f"q0 (robot {robot.name!r})", self.q0, robot.num_q)
+        if len(self.xi0_px) not in (0, 3):
+            raise ValueError(f"xi0_px must be empty or have 3 entries, got {len(self.xi0_px)}")
+        require_size("xi0_px", self.xi0_px, len(self.xi0_px))
+        require_size("xi_d_px", self.xi_d_px, 3)
+        require_positive("simulator_config.max_step_size", self.simulator_config.max_step_size)
+        self.robot.validate(robot)
+        for name in ("camera", "target", "obstacle_scene", "range_sensor"):
+            getattr(self, name).validate(prefix=name)
+        self.robot_faults.validate("robot_faults", robot)
+        check_plant(self.robot_faults, self.robot.plant_name)
+        loop_timing(self)
+
 
 def loop_timing(scenario: Scenario) -> LoopTiming:
     """The loop's :class:`~mmvs_drake.control.timing.LoopTiming`: the camera's period and
-    capture offset (``camera.config``), staged by the multibody plant's step
-    (``robot.multibody.plant_config.time_step``), whichever plant runs."""
+    capture offset (``camera.config``), staged by one step of the multibody plant (its
+    own, or the robot's on the reduced plant: :meth:`RobotConfig.loop_stage_s`)."""
     config = scenario.camera.config
-    step = scenario.robot.multibody.plant_config.time_step
+    step = scenario.robot.loop_stage_s(scenario.robot_model())
     try:
         return LoopTiming.from_rates(config.fps, step, config.capture_offset)
     except ValueError as err:
         raise ValueError(
-            f"camera.config.fps ({config.fps:g}) and robot.multibody.plant_config.time_step "
-            f"({step:g}): {err}"
+            f"camera.config.fps ({config.fps:g}) and the plant step ({step:g} s): {err}"
         ) from None
 
 
-def scenario_path(name_or_path: str) -> Path:
-    """The YAML file of a scenario given by name (``experiment1``) or by path."""
+def scenario_path(name_or_path: str, relative_to: Path | None = None) -> Path:
+    """The YAML file of a scenario given by name (``experiment1``) or by path (relative to
+    the folder ``relative_to`` when given, else to the current one)."""
     candidate = Path(name_or_path)
     if candidate.suffix in (".yaml", ".yml"):
+        if relative_to is not None and not candidate.is_absolute():
+            candidate = relative_to / candidate
         if not candidate.is_file():
             raise FileNotFoundError(f"scenario file not found: {candidate}")
         return candidate
     path = SCENARIO_DIR / f"{name_or_path}.yaml"
     if not path.is_file():
-        known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
-        raise FileNotFoundError(f"unknown scenario {name_or_path!r}; known scenarios: {known}")
+        raise FileNotFoundError(
+            f"unknown scenario {name_or_path!r}; known scenarios: {available_scenarios()}"
+        )
     return path
 
 
@@ -237,6 +238,10 @@ def available_scenarios() -> list[str]:
     """Names of the scenarios shipped with the toolkit."""
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
+
+# ------------------------------------------------------------------------------------------
+# --set KEY=VALUE
+# ------------------------------------------------------------------------------------------
 
 #: One part of a dotted key: a field name, the last one optionally with a list index ``[i]``.
 _KEY_PART = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -273,21 +278,37 @@ def split_index(key: str) -> tuple[str, int | None]:
     return name, int(match["index"])
 
 
+def scenario_value(scenario: Scenario, key: str):
+    """The value at the dotted ``key`` of ``scenario`` (``controller.kinematic.K`` is in
+    the controller's config).
+
+    Raises
+    ------
+    ValueError
+        A key that names no field.
+    """
+    node = scenario
+    for part in key.split("."):
+        if isinstance(node, ControllerChoice):
+            node = node.config
+        if not dataclasses.is_dataclass(node) or not hasattr(node, part):
+            raise ValueError(f"{key} is not a field of the scenario")
+        node = getattr(node, part)
+    return node
+
+
 def _indexed_list_yaml(text: str, key: str, index: int, raw: str, current: Scenario) -> str:
     """The list at ``key`` of ``current`` with entry ``index`` replaced by the YAML ``raw``,
     as YAML flow text (``--set q0[2]=0.1`` sets all of ``q0``, changed in one entry)."""
-    node = current
-    for part in key.split("."):
-        if not hasattr(node, part):
-            raise ValueError(f"--set {text}: {key} is not a field of the scenario")
-        node = getattr(node, part)
+    try:
+        node = scenario_value(current, key)
+    except ValueError as err:
+        raise ValueError(f"--set {text}: {err}") from None
     if not isinstance(node, list):
         raise ValueError(
             f"--set {text}: {key} is not a list (it is {type(node).__name__}); "
             "only a list takes an index"
         )
-    if not len(node) and key in ROBOT_SIZED_KEYS:
-        node = _robot_value(current, key)  # the robot's own, which the scenario left out
     if index >= len(node):
         raise ValueError(
             f"--set {text}: index {index} is out of range: {key} has {len(node)} entries"
@@ -295,21 +316,6 @@ def _indexed_list_yaml(text: str, key: str, index: int, raw: str, current: Scena
     values = list(node)
     values[index] = yaml.safe_load(raw) if raw else None
     return yaml.safe_dump(values, default_flow_style=True, width=10**6).strip()
-
-
-def _robot_value(current: Scenario, key: str) -> list:
-    """The value the robot gives a robot-sized list the scenario leaves empty (as
-    :func:`resolve_scenario` fills it): q0 at the home pose, the controller's gains and θd,
-    the compensator's; [] where the robot gives none."""
-    robot = load_robot(current.robot.name)
-    if key == "q0":
-        return [float(x) for x in robot.home_q()]
-    head, _, name = key.partition(".")
-    if head == "kinematic":
-        return list(getattr(current.kinematic.for_robot(robot), name))
-    if head == "adaptive":
-        return list(getattr(current.adaptive.for_robot(robot), name))
-    return []
 
 
 def override_yaml(text: str, current: Scenario | None = None) -> str:
@@ -340,8 +346,254 @@ def override_yaml(text: str, current: Scenario | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
+# ------------------------------------------------------------------------------------------
+# Layers
+# ------------------------------------------------------------------------------------------
+
+#: The tagged variants of a scenario: dotted path → {name: type}; a layer names one by its
+#: tag (``!Reduced``: the name capitalized, or the type's own name) or by the name alone.
+VARIANTS = {"robot.plant": PLANTS, "camera.model": CAMERA_MODELS}
+_DEFAULT_MAP_TAG = "tag:yaml.org,2002:map"
+
+
+@dataclass
+class _Layer:
+    source: str
+    node: yaml.MappingNode
+
+
+@dataclass
+class _Section:
+    """A controller section of a layer: its source, its mapping, the controller it is for."""
+
+    source: str
+    node: yaml.MappingNode
+    owner: str
+
+
+def _parse(source: str, text: str) -> yaml.MappingNode:
+    try:
+        node = compose_mapping(text)
+    except YamlSyntaxError as err:
+        raise ValueError(f"{source}:{err}") from None
+    if node is None:
+        raise ValueError(
+            f"{source}: the scenario is empty; a scenario is a mapping of fields "
+            "(e.g. duration_s: 10.0)"
+        )
+    return node
+
+
+def _file_layers(name: str, relative_to: Path | None = None, seen: tuple = ()) -> list[_Layer]:
+    """The layers of the scenario file ``name``: those of its ``base`` first, then its own."""
+    path = scenario_path(name, relative_to)
+    if path.resolve() in seen:
+        chain = " -> ".join(str(p) for p in (*seen, path.resolve()))
+        raise ValueError(f"{path}: base: the scenario files name each other in a circle: {chain}")
+    node = _parse(str(path), path.read_text(encoding="utf-8"))
+    base = pop_key(node, "base")
+    layers = []
+    if base is not None:
+        if not isinstance(base, yaml.ScalarNode) or not base.value:
+            raise ValueError(f"{path}: base must name one scenario (a name or a .yaml path)")
+        try:
+            layers = _file_layers(base.value, path.parent, (*seen, path.resolve()))
+        except FileNotFoundError as err:
+            raise FileNotFoundError(f"{path}: base: {err}") from None
+    return [*layers, _Layer(str(path), node)]
+
+
+def _scalar(node: yaml.Node | None) -> str | None:
+    return node.value if isinstance(node, yaml.ScalarNode) else None
+
+
+def _robot_named(layer: _Layer) -> str | None:
+    """The robot a layer names (``robot: {name: …}``), or None."""
+    robot = get_key(layer.node, "robot")
+    return _scalar(get_key(robot, "name")) if isinstance(robot, yaml.MappingNode) else None
+
+
+def _robot_layer(robot: Robot) -> tuple[_ScenarioFields, list[_Layer]]:
+    """The robot's first layer: a scenario at its home pose on its multibody plant, and its
+    description's ``scenario`` section."""
+    base = Scenario(q0=[float(x) for x in robot.home_q()])
+    base.robot = RobotConfig(robot.name, robot_plant_params(robot, "multibody"))
+    if not robot.scenario_layer:
+        return base, []
+    return base, [_Layer(f"{robot.path}: scenario", _parse(robot.path, robot.scenario_layer))]
+
+
+def _variant(tag: str, kinds: dict) -> str | None:
+    """The variant name a tag names (``!Reduced``, ``!ReducedPlantParams``), or None."""
+    for name, kind in kinds.items():
+        if tag in (f"!{name.capitalize()}", f"!{kind.__name__}"):
+            return name
+    return None
+
+
+def _apply_variant(source: str, node: yaml.MappingNode, path: str, s: Scenario) -> None:
+    """Resolve the variant at ``path`` in the layer ``node``: a switch (a tag or a bare
+    name) sets ``s``'s value to the new variant's defaults (a plant's are the robot's), and
+    the layer's mapping gets the type's tag, so that it changes the variant in place."""
+    parent_key, key = path.split(".")
+    parent = get_key(node, parent_key)
+    value = get_key(parent, key) if isinstance(parent, yaml.MappingNode) else None
+    if value is None:
+        return
+    kinds = VARIANTS[path]
+    owner = getattr(s, parent_key)
+    current = getattr(owner, key)
+    if isinstance(value, yaml.ScalarNode):
+        name = value.value
+        if name not in kinds:
+            raise ValueError(f"{source}: {path} must be one of {list(kinds)}, got {name!r}")
+        value = yaml.MappingNode(_DEFAULT_MAP_TAG, [])
+        parent.value = [(k, value if k.value == key else v) for k, v in parent.value]
+    elif value.tag != _DEFAULT_MAP_TAG:
+        name = _variant(value.tag, kinds)
+        if name is None:
+            tags = ", ".join(f"!{n.capitalize()}" for n in kinds)
+            raise ValueError(f"{source}: {path}: unknown tag {value.tag}; expected one of {tags}")
+    else:
+        name = next(n for n, kind in kinds.items() if isinstance(current, kind))
+    if not isinstance(current, kinds[name]):
+        fresh = robot_plant_params(s.robot_model(), name) if parent_key == "robot" else None
+        setattr(owner, key, fresh if fresh is not None else kinds[name]())
+    value.tag = f"!{kinds[name].__name__}"
+
+
+def _controller_section(source: str, node: yaml.Node, current: str) -> tuple[_Section, str]:
+    """The section of a layer's ``controller`` node, and the controller chosen after it."""
+    if isinstance(node, yaml.ScalarNode):  # controller: NAME
+        name_text, mapping = node.value, yaml.MappingNode(_DEFAULT_MAP_TAG, [])
+    elif isinstance(node, yaml.MappingNode):
+        name_text = node.tag[1:] if node.tag != _DEFAULT_MAP_TAG else ""
+        mapping = yaml.MappingNode(_DEFAULT_MAP_TAG, node.value)
+    else:
+        raise ValueError(f"{source}: controller must be a name or a mapping (!NAME {{…}})")
+    if not name_text:
+        return _Section(source, mapping, current), current
+    name, variant = split_choice(name_text)
+    try:
+        preset = variant_layer(name, variant)
+    except ValueError as err:
+        raise ValueError(f"{source}: {err}") from None
+    if preset:
+        merged = compose_mapping(yaml.safe_dump(preset))
+        mapping = yaml.MappingNode(_DEFAULT_MAP_TAG, [*merged.value, *mapping.value])
+    return _Section(source, mapping, name), name
+
+
+class _Loader:
+    """The state of one :func:`load_scenario`: the scenario so far, the controller chosen so
+    far and the controller sections seen."""
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        self.scenario, layers = _robot_layer(robot)
+        self.controller = DEFAULT_CONTROLLER
+        self.sections: list[_Section] = []
+        for layer in layers:
+            self.apply(layer, robots=False)
+
+    def apply(self, layer: _Layer, robots: bool = True) -> None:
+        """Lays ``layer`` over the scenario (its ``robots`` section too, when ``robots``)."""
+        node, source = layer.node, layer.source
+        per_robot = pop_key(node, "robots") if robots else None
+        for forbidden in ("base", "robots"):
+            if get_key(node, forbidden) is not None:
+                raise ValueError(f"{source}: {forbidden} is not allowed here")
+        controller = pop_key(node, "controller")
+        if controller is not None:
+            section, self.controller = _controller_section(source, controller, self.controller)
+            self.sections.append(section)
+        robot = get_key(node, "robot")
+        if isinstance(robot, yaml.MappingNode):
+            pop_key(robot, "name")  # the robot is chosen before any layer is read
+        for path in VARIANTS:
+            _apply_variant(source, node, path, self.scenario)
+        if node.value:
+            self._load(source, node)
+        if per_robot is not None:
+            self._apply_robot_section(source, per_robot)
+
+    def _load(self, source: str, node: yaml.MappingNode) -> None:
+        text = node_text(node)
+        try:
+            scenario = yaml_load_typed(
+                schema=Scenario, data=text, defaults=self.scenario, retain_map_defaults=True
+            )
+        except _LOAD_ERRORS as err:
+            problem = schema_problem(_ScenarioFields, parse_layer(text)) or " ".join(
+                str(err).split()
+            )
+            raise ValueError(f"{source}: {problem}") from None
+        try:
+            scenario.validate()
+        except ValueError as err:
+            raise ValueError(f"{source}: {err}") from None
+        self.scenario = scenario
+
+    def _apply_robot_section(self, source: str, node: yaml.Node) -> None:
+        if not isinstance(node, yaml.MappingNode):
+            raise ValueError(f"{source}: robots must map robot names to scenario layers")
+        for key, value in node.value:
+            name = key.value
+            if name not in available_robots() and name != self.robot.name:
+                raise ValueError(
+                    f"{source}: robots.{name}: unknown robot; known: {available_robots()}"
+                )
+            if name == self.robot.name:
+                if not isinstance(value, yaml.MappingNode):
+                    raise ValueError(f"{source}: robots.{name} must be a mapping of fields")
+                self.apply(_Layer(f"{source}: robots.{name}", value), robots=False)
+
+    def finish(self) -> Scenario:
+        """The scenario with its controller's config laid from the sections that belong
+        to controllers of the final one's config type."""
+        name = self.controller
+        cls = controller_class(name)
+        config = cls.Config()
+        for section in self.sections:
+            if not section.node.value or not _same_config(section.owner, cls):
+                continue
+            config = _load_config(section, cls, config)
+        try:
+            cls.validate_config(config, self.robot, "controller")
+        except ValueError as err:
+            raise ValueError(f"controller {name}: {err}") from None
+        return dataclasses.replace(self.scenario, controller=ControllerChoice(name, config))
+
+
+def _same_config(owner: str, cls: type[Controller]) -> bool:
+    """Whether a section for the controller ``owner`` applies to ``cls``'s config."""
+    try:
+        return controller_class(owner).Config is cls.Config
+    except ValueError:  # a controller that is not the final one and does not load
+        return False
+
+
+def _load_config(section: _Section, cls: type[Controller], config):
+    """``config`` with the controller section laid over it."""
+    text = node_text(section.node)
+    data = parse_layer(text)
+    for key in _dotted_keys(data):
+        if key in cls.derived:
+            raise ValueError(
+                f"{section.source}: controller.{key} cannot be set: it is derived from "
+                f"{cls.derived[key]}"
+            )
+    try:
+        return yaml_load_typed(
+            schema=cls.Config, data=text, defaults=config, retain_map_defaults=True
+        )
+    except _LOAD_ERRORS as err:
+        problem = schema_problem(cls.Config, data, "controller") or " ".join(str(err).split())
+        raise ValueError(f"{section.source}: {problem}") from None
+
+
 def _dotted_keys(node, prefix: str = "") -> list[str]:
-    """Every dotted key path of a parsed YAML mapping (``camera.config.fps``, …)."""
+    """Every dotted key path of a parsed YAML mapping (``kinematic.rate_hz``, …)."""
     if not isinstance(node, dict):
         return []
     keys = []
@@ -353,248 +605,113 @@ def _dotted_keys(node, prefix: str = "") -> list[str]:
     return keys
 
 
-def _check_layer(source: str, text: str) -> dict:
-    """The parsed layer ``text``; refuses text that is not YAML (``source:LINE:COLUMN: …``),
-    an empty file, a layer that is not a mapping or sets a derived field."""
-    try:
-        data = parse_layer(text)
-    except YamlSyntaxError as err:
-        raise ValueError(f"{source}:{err}") from None
-    if data is None:
-        raise ValueError(
-            f"{source}: the scenario is empty; a scenario is a mapping of fields "
-            "(e.g. duration_s: 10.0)"
-        )
-    if not isinstance(data, dict):
-        raise ValueError(f"{source}: a scenario must be a mapping of fields, got {data!r}")
-    for key in _dotted_keys(data):
-        if key in DERIVED_FIELDS:
-            raise ValueError(
-                f"{source}: {key} cannot be set: it is derived from {DERIVED_FIELDS[key]}"
-            )
-    return data
-
-
 #: What Drake's yaml_load_typed raises for data that does not fit the schema.
 _LOAD_ERRORS = (RuntimeError, ValueError, TypeError, AttributeError, AssertionError, KeyError)
 
 
-def _load_layer(source: str, text: str, defaults: Scenario) -> Scenario:
-    """``defaults`` with the layer ``text`` loaded over it, validated; errors name ``source``
-    and the dotted field (:func:`~mmvs_drake.scenarios.yaml_check.schema_problem`)."""
-    data = _check_layer(source, text)
-    try:
-        scenario = yaml_load_typed(
-            schema=Scenario, data=text, defaults=defaults, retain_map_defaults=True
-        )
-    except _LOAD_ERRORS as err:
-        problem = schema_problem(Scenario, data) or " ".join(str(err).split())
-        raise ValueError(f"{source}: {problem}") from None
-    try:
-        scenario.validate()
-    except ValueError as err:
-        raise ValueError(f"{source}: {err}") from None
-    return scenario
+def _override_layer(text: str, current: Scenario) -> _Layer:
+    source = f"--set {text}"
+    return _Layer(source, _parse(source, override_yaml(text, current)))
 
 
-def _file_robot(text: str) -> str | None:
-    """The robot a scenario layer names (``robot: {name: …}``), or None."""
-    data = parse_layer(text)
-    robot = data.get("robot") if isinstance(data, dict) else None
-    name = robot.get("name") if isinstance(robot, dict) else None
-    return name if isinstance(name, str) else None
-
-
-def _robot_layer(robot: str) -> str:
-    """The layer that names the robot: ``robot: {name: …}`` (a name or a description path)."""
-    return yaml.safe_dump({"robot": {"name": robot}})
-
-
-def _without_robot_sized(text: str) -> str:
-    """The layer ``text`` without the :data:`ROBOT_SIZED_KEYS` (as YAML)."""
-    data = parse_layer(text)
-    if not isinstance(data, dict):
-        return text
-    for key in ROBOT_SIZED_KEYS:
-        *parents, last = key.split(".")
-        node = data
-        for part in parents:
-            node = node.get(part) if isinstance(node, dict) else None
-        if isinstance(node, dict):
-            node.pop(last, None)
-    if isinstance(data.get("robot"), dict):
-        data["robot"].pop("name", None)
-    return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
+def _final_robot(layers: list[_Layer], overrides: Sequence[str], robot: str | None) -> str:
+    """The robot of the run: the last one the layers, the ``--set robot.name=`` overrides
+    or ``robot`` name (default :data:`DEFAULT_ROBOT`)."""
+    name = DEFAULT_ROBOT
+    for layer in layers:
+        name = _robot_named(layer) or name
+    for text in overrides:
+        key, _, value = text.partition("=")
+        if key.strip() == "robot.name" and value.strip():
+            name = str(yaml.safe_load(value))
+    return robot if robot is not None else name
 
 
 def load_scenario(
     name_or_path: str | Sequence[str],
     overrides: Sequence[str] = (),
     robot: str | None = None,
+    controller: str | None = None,
 ) -> Scenario:
-    """Loads, layers and validates a scenario.
+    """Loads, layers and validates a scenario (see the module docstring).
 
     Parameters
     ----------
-    name_or_path : a shipped scenario's name or the path of a YAML file, or a
-        list of them: each is loaded over the previous one.
-    overrides : ``"dotted.key=value"`` strings, each loaded as one more layer,
-        e.g. ``"kinematic.use_obstacle_avoidance=false"``; a list's entry by its index,
-        ``"q0[2]=0.1"`` (the other entries as the previous layers left them).
-    robot : run the scenario on this robot (``mmvs run --robot NAME``). A file that
-        names another robot (or none, meaning :data:`DEFAULT_ROBOT`) has its
-        :data:`ROBOT_SIZED_KEYS` dropped: they are for its robot, and this robot's
-        own values are used. Overrides are applied as given; an override
-        ``robot.name=NAME`` is the same as ``robot=NAME``.
+    name_or_path : a shipped scenario's name or the path of a YAML file, or a list of
+        them: each is laid over the previous one (an empty list: the robot's layer alone).
+    overrides : ``"dotted.key=value"`` strings, each one more layer, e.g.
+        ``"controller.kinematic.use_obstacle_avoidance=false"``; a list's entry by its
+        index, ``"q0[2]=0.1"``.
+    robot : run on this robot (``mmvs run --robot NAME``: a name, or a description file).
+    controller : run this controller (``mmvs run --controller NAME``: a shipped name,
+        ``NAME+VARIANT``, a plugin's name or ``module:attribute``), laid before the
+        overrides.
 
     Raises
     ------
     FileNotFoundError
         Unknown scenario name or missing file, or unknown robot.
     ValueError
-        Unknown key, wrong type or bad value, named by its dotted path and by
-        the file or ``--set`` text that gave it.
+        Unknown key, wrong type or bad value, named by its dotted path and by the layer
+        that gave it.
     """
     names = [name_or_path] if isinstance(name_or_path, str) else list(name_or_path)
-    overrides = list(overrides)
-    for text in list(overrides):  # --set robot.name=X is --robot X
-        key, _, value = text.partition("=")
-        if key.strip() == "robot.name" and value.strip():
-            robot = str(yaml.safe_load(value))
-            overrides.remove(text)
-    if robot is not None:
-        load_robot(robot)  # an unknown robot is named before any file is read
-    scenario = Scenario()
-    for name in names:
-        path = scenario_path(name)
-        text = path.read_text()
-        source = str(path)
-        if robot is not None:
-            _check_layer(source, text)
-            if (_file_robot(text) or DEFAULT_ROBOT) != load_robot(robot).name:
-                text = _without_robot_sized(text)
-        scenario = _load_layer(source, text, scenario)
-        if robot is not None:  # one more layer naming only the robot (the file's rest kept)
-            scenario = _load_layer(f"--robot {robot}", _robot_layer(robot), scenario)
-    if robot is not None and not names:
-        scenario = _load_layer(f"--robot {robot}", _robot_layer(robot), scenario)
+    layers = [layer for name in names for layer in _file_layers(name)]
+    overrides = [text for text in overrides if parse_override(text)[0] != "robot.name"]
+    chosen = load_robot(_final_robot(layers, overrides, robot))
+    loader = _Loader(chosen)
+    for layer in layers:
+        loader.apply(layer)
+    if controller is not None:
+        source = f"--controller {controller}"
+        loader.apply(_Layer(source, _parse(source, yaml.safe_dump({"controller": controller}))))
     for text in overrides:
-        scenario = _load_layer(f"--set {text}", override_yaml(text, scenario), scenario)
+        loader.apply(_override_layer(text, loader.scenario), robots=False)
+    scenario = loader.finish()
+    scenario.robot.name = chosen.name
     return scenario
 
 
 def scenario_yaml(scenario: Scenario) -> str:
-    """A loaded (not resolved) scenario as YAML: what differs from the defaults, so
-    that ``load_scenario`` of it gives it back (``yaml_dump_typed``)."""
-    return yaml_dump_typed(scenario, defaults=Scenario())
+    """A loaded scenario as YAML: every field that differs from the defaults, its
+    controller as a tagged section, so that :func:`load_scenario` of it gives it back."""
+    fields = {f.name: getattr(scenario, f.name) for f in dataclasses.fields(_ScenarioFields)}
+    text = yaml_dump_typed(_ScenarioFields(**fields), defaults=_ScenarioFields())
+    choice = scenario.controller
+    config = yaml_dump_typed(choice.config, defaults=type(choice.config)()).strip()
+    body = (
+        ""
+        if config in ("{}", "")
+        else "\n" + "\n".join(f"  {line}" for line in config.splitlines())
+    )
+    return f"{text}controller: !{choice.name}{' {}' if not body else ''}{body}\n"
+
+
+def place_target(scenario: Scenario, kinematics) -> Scenario:
+    """The scenario with the target placed so that ξ(0) = ``xi0_px`` (when given).
+
+    Raises
+    ------
+    ValueError
+        If no placement reproduces ξ(0) (:func:`solve_target_placement`).
+    """
+    if len(scenario.xi0_px) != 3:
+        return scenario
+    target = solve_target_placement(
+        scenario.q0,
+        scenario.xi0_px,
+        scenario.target,
+        scenario.camera_params.focal_px,
+        kinematics,
+    )
+    return dataclasses.replace(scenario, target=target)
 
 
 def reference_chi(scenario: Scenario) -> np.ndarray:
-    """The platform's χ the scenario treats as true: the reduced plant's own
-    (``robot.reduced.chi_file``/``chi``), or else the robot's (its identified
-    ``chi_file`` for a differential drive, its ``chi_nominal`` for an omnidirectional
-    base), as the reduced plant takes it (``ReducedPlantParams.chi_vector``)."""
-    return scenario.robot.reduced.chi_vector("robot.reduced", scenario.robot.name)
-
-
-def _with_loop_timing(s: Scenario) -> Scenario:
-    """The derived rates, offsets and focal length of the blocks (:data:`DERIVED_FIELDS`)."""
-    timing, camera = loop_timing(s), s.camera_params
-    rate = timing.rate_hz
-    replace = dataclasses.replace
-    return replace(
-        s,
-        estimator=replace(
-            s.estimator, rate_hz=rate, offset_s=timing.offset_s("alpha_beta_estimator")
-        ),
-        avoidance=replace(
-            s.avoidance, rate_hz=rate, offset_s=timing.offset_s("obstacle_avoidance")
-        ),
-        kinematic=replace(
-            s.kinematic,
-            rate_hz=rate,
-            offset_s=timing.offset_s("kinematic_controller"),
-            focal_px=camera.focal_px,
-        ),
-        adaptive=replace(s.adaptive, offset_s=timing.compensator_offset_s(s.adaptive.rate_hz)),
-    )
-
-
-def resolve_scenario(scenario: Scenario, kinematics: RobotKinematics | None = None) -> Scenario:
-    """The scenario with its derived values filled in.
-
-    - the blocks' rates, offsets and focal length from the camera and the
-      :class:`~mmvs_drake.control.timing.LoopTiming` (:data:`DERIVED_FIELDS`);
-    - the target placed so that ξ(0) = ``xi0_px`` (when given);
-    - χ̂(0) = (1 + ``initial_chi_error``)·χ for the platform parameters;
-    - every robot-sized value the scenario leaves empty from its robot: q0 (the home
-      pose), the kinematic controller's W, D, L_D, k_v, θd and the compensator's gains
-      (:meth:`KinematicControllerParams.for_robot`, :meth:`AdaptiveParams.for_robot`).
-    """
-    robot = load_robot(scenario.robot.name)
-    if kinematics is None or kinematics.robot.name != robot.name:
-        kinematics = RobotKinematics(robot)
-    s = _with_loop_timing(scenario)
-    s = dataclasses.replace(
-        s,
-        q0=list(s.q0) if len(s.q0) else [float(x) for x in robot.home_q()],
-        kinematic=s.kinematic.for_robot(robot),
-        adaptive=s.adaptive.for_robot(robot),
-    )
-    if len(s.xi0_px) == 3:
-        target = solve_target_placement(
-            s.q0, s.xi0_px, s.target, s.camera_params.focal_px, kinematics=kinematics
-        )
-        s = dataclasses.replace(s, target=target)
-    if s.initial_chi_error is not None:
-        chi0 = np.array(s.adaptive.chi_hat0, dtype=float)
-        platform = reference_chi(s)
-        chi0[: platform.size] = (1.0 + s.initial_chi_error) * platform
-        s = dataclasses.replace(s, adaptive=dataclasses.replace(s.adaptive, chi_hat0=list(chi0)))
-    return s
-
-
-def visual_servo_params(resolved: Scenario) -> VisualServoParams:
-    """The controller's parameters of a resolved scenario (:func:`resolve_scenario`)."""
-    s = resolved
-    return VisualServoParams(s.reconstruction, s.estimator, s.kinematic, s.avoidance, s.adaptive)
-
-
-def initial_view_problems(
-    resolved: Scenario, kinematics: RobotKinematics | None = None
-) -> list[str]:
-    """Which markers of the target the camera does not see at t = 0, and why.
-
-    Computed without noise from the initial configuration ``q0`` and the
-    target's pose at t = 0 (of a resolved scenario, :func:`resolve_scenario`),
-    as the camera decides it (:func:`mmvs_drake.vision.projection.visible`).
-
-    Returns
-    -------
-    One sentence per marker out of view, e.g. ``"marker 1 of the target is not
-    in view at t = 0 (at u = 412 px, v = -80 px; the image spans ±320 × ±240 px)"``.
-    """
-    kin = kinematics or RobotKinematics(resolved.robot.name)
-    camera = resolved.camera_params
-    pose, _ = target_state(0.0, resolved.target)
-    p_WM = marker_positions(pose, resolved.target.mast_height_m)
-    X_CW = kin.X_WC(np.asarray(resolved.q0, dtype=float)).inverse()
-    p_CM = np.array([X_CW.multiply(p) for p in p_WM])
-    seen = visible(p_CM, camera.focal_px, camera.width_px, camera.height_px, camera.min_depth_m)
-    problems = []
-    for k in np.flatnonzero(~seen):
-        depth = float(p_CM[k, 2])
-        if not depth > 0:
-            why = f"it is behind the camera, at depth {depth:.2f} m"
-        elif not depth > camera.min_depth_m:
-            why = (
-                f"at depth {depth:.3f} m, nearer than camera.min_depth_m = {camera.min_depth_m:g}"
-            )
-        else:
-            u, v = project(p_CM[k : k + 1], camera.focal_px)[0]
-            why = (
-                f"at u = {u:.0f} px, v = {v:.0f} px; the image spans "
-                f"±{camera.width_px / 2:g} × ±{camera.height_px / 2:g} px"
-            )
-        problems.append(f"marker {k + 1} of the target is not in view at t = 0 ({why})")
-    return problems
+    """The platform's χ the scenario treats as true: the reduced plant's own when it runs,
+    else the robot's identified χ (its ``plants.reduced``)."""
+    robot = scenario.robot_model()
+    plant = scenario.robot.plant
+    if plant_name(plant) == "reduced":
+        return plant.chi_vector("robot.plant", robot.kind)
+    return robot.reference_chi()

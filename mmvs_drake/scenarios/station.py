@@ -4,37 +4,39 @@
 everything that is not the controller: the robot plant (multibody or reduced),
 the scene and its obstacle, the moving target, the eye-in-hand camera
 (geometric, or rendered by ``RgbdSensor`` with the marker detector) and the
-laser range sensor. A controller drives it through its ports alone, so a user
-can replace ours (:func:`mmvs_drake.control.visual_servo.add_visual_servo_controller`)
-by their own::
+laser range sensor. A controller (:class:`~mmvs_drake.control.interface.Controller`)
+drives it through its sensor ports alone and knows of it what :attr:`Station.info`
+tells (docs/controllers.md)::
 
                     ┌──────────────────────── station ───────────────────────────┐
     v_ref ─────────►│ robot plant ─► camera (geometric | rendered) ─► features_px │─► …
                     │ TargetMotion ─► target geometry    RangeSensor ─► range_*   │
                     └─────────────────────────────────────────────────────────────┘
 
-==========================  ====  =====================================================
-port                        size  meaning
-==========================  ====  =====================================================
-``v_ref`` (input)           5     ``[u, ω, θ̇1, θ̇2, θ̇3]`` references (m/s, rad/s)
-``q``                       6     ``[x, y, ψ, θ1, θ2, θ3]`` (m, rad) from the odometry
-                                  (``robot_faults.odometry``: the truth by default)
-``v``                       5     ``[u, ω, θ̇1, θ̇2, θ̇3]`` measured (m/s, rad/s), idem
-``q_true``, ``v_true``      6, 5  the plant's own q and v (for metrics and logs)
-``X_WC``                    abs.  pose of the camera frame C in W (``RigidTransform``)
-``X_WC_frame``              abs.  ``X_WC`` held at the last capture (the frame's pose)
-``features_px``             4     ``[u1, v1, u2, v2]`` (px from the principal point), NaN
-                                  where invalid
-``valid``                   2     1.0 / 0.0 per marker
-``frame_index``             1     index of the frame on ``features_px`` (−1 before it)
-``range_distance_m``        1     the laser's nearest distance d (m; ``inf``: none)
-``range_incidence_rad``     1     its incidence angle α (rad)
-``target_p_WM``             6     true marker positions in W (m), for logging
-``target_v_W``              3     true velocity of the target point in W (m/s)
-``target_positions``        4     the target's ``[x, y, ψ, mast height]``
-``query_object``            abs.  the SceneGraph's query object
-``color_image``             abs.  the rendered camera's ``ImageRgba8U`` (rendered only)
-==========================  ====  =====================================================
+==========================  =====  ====================================================
+port                        size   meaning
+==========================  =====  ====================================================
+``v_ref`` (input)           num_v  ``[u, ω, θ̇1 … θ̇n]`` references (m/s, rad/s;
+                                   ``[u, v_y, ω, …]`` on an omnidirectional base)
+``q``                       num_q  ``[x, y, ψ, θ1 … θn]`` (m, rad) from the odometry
+                                   (``robot_faults.odometry``: the truth by default)
+``v``                       num_v  measured, in the order of ``v_ref`` (m/s, rad/s), idem
+``q_true``, ``v_true``      num_q, the plant's own q and v (for metrics and logs)
+                            num_v
+``X_WC``                    abs.   pose of the camera frame C in W (``RigidTransform``)
+``X_WC_frame``              abs.   ``X_WC`` held at the last capture (the frame's pose)
+``features_px``             4      ``[u1, v1, u2, v2]`` (px from the principal point),
+                                   NaN where invalid
+``valid``                   2      1.0 / 0.0 per marker
+``frame_index``             1      index of the frame on ``features_px`` (−1 before it)
+``range_distance_m``        1      the laser's nearest distance d (m; its max range: none)
+``range_incidence_rad``     1      its incidence angle α (rad)
+``target_p_WM``             6      true marker positions in W (m), for logging
+``target_v_W``              3      true velocity of the target point in W (m/s)
+``target_positions``        4      the target's ``[x, y, ψ, mast height]``
+``query_object``            abs.   the SceneGraph's query object
+``color_image``             abs.   the rendered camera's ``ImageRgba8U`` (rendered only)
+==========================  =====  ====================================================
 
 Every discrete block of the station reads its rate and offset from the
 scenario's :class:`~mmvs_drake.control.timing.LoopTiming`.
@@ -42,7 +44,7 @@ scenario's :class:`~mmvs_drake.control.timing.LoopTiming`.
 Faults (all off by default) are the scenario's data: the camera's
 (``camera.drop_probability``, ``camera.marker_loss``, ``camera.occlusion``, …)
 act in the camera blocks, the laser's noise in the ``RangeSensor``
-(``avoidance.range_noise_std_m``), the odometry's in an ``Odometry`` block
+(``range_sensor.range_noise_std_m``), the odometry's in an ``Odometry`` block
 before ``q`` and ``v``. A payload (``robot_faults.payload``) changes a body's
 mass parameter in the plant's context, which no system of the diagram can do
 from its own event: :meth:`Station.apply_faults` does it on a root context,
@@ -61,14 +63,16 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ZeroOrderHold
 
-from mmvs_drake.control.obstacle_avoidance import RangeSensor
+from mmvs_drake.control.interface import StationInfo
 from mmvs_drake.control.timing import LoopTiming
 from mmvs_drake.robot.kinematics import RobotKinematics
-from mmvs_drake.robot.models import add_floor, add_obstacle
+from mmvs_drake.robot.limits import robot_limits
+from mmvs_drake.robot.models import MARKER_SEPARATION_M, add_floor, add_obstacle
 from mmvs_drake.robot.odometry import Odometry
 from mmvs_drake.robot.plants import RobotPorts, add_robot
-from mmvs_drake.scenarios.faults import apply_payload, check_plant
-from mmvs_drake.scenarios.scenario import Scenario, loop_timing, resolve_scenario
+from mmvs_drake.robot.range_sensor import RangeSensor
+from mmvs_drake.scenarios.faults import apply_payload
+from mmvs_drake.scenarios.scenario import Scenario, loop_timing, place_target, reference_chi
 from mmvs_drake.scenarios.target_motion import TargetMotion
 from mmvs_drake.vision.camera import GeometricCamera
 from mmvs_drake.vision.rendered_camera import add_kinematic_target, add_rendered_camera
@@ -83,7 +87,7 @@ class Station(Diagram):
 
     Attributes
     ----------
-    scenario : the resolved scenario it was built from.
+    scenario : the scenario it was built from, with the target placed (``place_target``).
     timing : its loop timing.
     kinematics : the robot's kinematics (``X_WC(q)``, ``J_g(q)``); ``kinematics.robot``
         is the robot (:class:`~mmvs_drake.robot.description.Robot`).
@@ -92,10 +96,9 @@ class Station(Diagram):
 
     def __init__(self, scenario: Scenario, meshcat: Meshcat | None = None):
         super().__init__()
-        self.kinematics = RobotKinematics(scenario.robot.name)
-        self.scenario = resolve_scenario(scenario, kinematics=self.kinematics)
+        self.kinematics = RobotKinematics(scenario.robot_model())
+        self.scenario = place_target(scenario, self.kinematics)
         self.timing = loop_timing(self.scenario)
-        check_plant(self.scenario.robot_faults, self.scenario.robot.plant)
         builder = DiagramBuilder()
         scene_graph = builder.AddSystem(SceneGraph())
         scene_graph.set_name("scene_graph")
@@ -120,6 +123,23 @@ class Station(Diagram):
             )
         builder.BuildInto(self)
         self.set_name("station")
+
+    @property
+    def info(self) -> StationInfo:
+        """What a controller may know of this station (no ground truth)."""
+        s, robot = self.scenario, self.kinematics.robot
+        return StationInfo(
+            robot=robot,
+            kinematics=self.kinematics,
+            limits=robot_limits(robot),
+            timing=self.timing,
+            camera=s.camera_params,
+            range_sensor=_range_params(s, self.timing),
+            xi_d_px=np.array(s.xi_d_px, dtype=float),
+            marker_separation_m=MARKER_SEPARATION_M,
+            chi_reference=reference_chi(s),
+            seed=s.seed,
+        )
 
     def set_initial_state(self, root_context: Context) -> None:
         """q(0) = scenario.q0, v(0) = 0, the target's geometry at its t = 0 pose.
@@ -166,7 +186,9 @@ def _add_robot_and_scene(
         if obstacle.enabled:
             add_obstacle(plant, obstacle.center_xy, obstacle.radius_m, obstacle.height_m)
 
-    return add_robot(builder, scene_graph, s.robot, add_scene=add_scene, kinematics=kinematics)
+    return add_robot(
+        builder, scene_graph, kinematics.robot, s.robot.plant, add_scene, kinematics=kinematics
+    )
 
 
 def _add_target(
@@ -183,7 +205,7 @@ def _add_target(
         ZeroOrderHold(
             timing.frame_period_s,
             4,
-            offset_sec=timing.target_hold_offset_s(rendered=s.camera_type == "rendered"),
+            offset_sec=timing.target_hold_offset_s(rendered=s.camera.rendered),
         )
     )
     hold.set_name("target_pose_hold")
@@ -198,7 +220,7 @@ def _add_camera(
     builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario, robot: RobotPorts
 ) -> None:
     params = s.camera_params
-    if s.camera_type == "geometric":
+    if not s.camera.rendered:
         obstacle = s.obstacle_scene
         occluders = [(obstacle.center_xy, obstacle.radius_m, obstacle.height_m)]
         camera = builder.AddSystem(GeometricCamera(params, occluders if obstacle.enabled else ()))
@@ -223,6 +245,13 @@ def _add_camera(
         builder.ExportOutput(port, name)
 
 
+def _range_params(s: Scenario, timing: LoopTiming):
+    """The range sensor's parameters at its stage of the loop (once per frame)."""
+    return dataclasses.replace(
+        s.range_sensor, rate_hz=timing.rate_hz, offset_s=timing.offset_s("range_sensor")
+    )
+
+
 def _add_range_sensor(
     builder: DiagramBuilder,
     scene_graph: SceneGraph,
@@ -230,10 +259,7 @@ def _add_range_sensor(
     timing: LoopTiming,
     robot: RobotPorts,
 ) -> None:
-    params = dataclasses.replace(
-        s.avoidance, rate_hz=timing.rate_hz, offset_s=timing.offset_s("range_sensor")
-    )
-    sensor = builder.AddSystem(RangeSensor(params, seed=s.seed, robot=robot.robot))
+    sensor = builder.AddSystem(RangeSensor(_range_params(s, timing), robot.robot, seed=s.seed))
     sensor.set_name("range_sensor")
     builder.Connect(scene_graph.get_query_output_port(), sensor.GetInputPort("geometry_query"))
     builder.Connect(robot.q, sensor.GetInputPort("q"))
@@ -248,7 +274,7 @@ def _export_robot(
     q, v = robot.q, robot.v
     odometry_params = s.robot_faults.odometry
     if odometry_params.active:
-        step = s.robot.multibody.plant_config.time_step
+        step = s.robot.loop_stage_s(robot.robot)
         odometry = builder.AddSystem(Odometry(odometry_params, s.seed, step, robot=robot.robot))
         odometry.set_name("odometry")
         builder.Connect(robot.q, odometry.GetInputPort("q_true"))

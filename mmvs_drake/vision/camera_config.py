@@ -22,6 +22,7 @@ coordinates, and features are pixels from it.
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
 from dataclasses import dataclass, field
+from typing import Union
 
 from pydrake.geometry import LightParameter, RenderEngineGlParams, RenderEngineVtkParams
 from pydrake.systems.sensors import CameraConfig
@@ -127,6 +128,34 @@ def default_camera_config() -> CameraConfig:
 
 
 @dataclass
+class GeometricCameraModel:
+    """The geometric camera: the projection of the markers' centres (``!Geometric``).
+
+    Attributes
+    ----------
+    occlusion : test the line of sight to each marker against the scenario's obstacle
+        (``obstacle_scene``) and the other markers.
+    """
+
+    occlusion: bool = False
+
+
+@dataclass
+class RenderedCameraModel:
+    """The rendered camera: Drake's ``RgbdSensor`` and the marker detector
+    (``!Rendered``); it sees occlusions by whatever is in the scene."""
+
+
+#: The camera models by name (``--camera NAME``, ``camera.model: NAME``).
+CAMERA_MODELS = {"geometric": GeometricCameraModel, "rendered": RenderedCameraModel}
+
+
+def camera_model_name(model: GeometricCameraModel | RenderedCameraModel) -> str:
+    """``"geometric"`` or ``"rendered"``."""
+    return next(name for name, kind in CAMERA_MODELS.items() if isinstance(model, kind))
+
+
+@dataclass
 class CameraSetup:
     """The eye-in-hand camera of a scenario.
 
@@ -148,9 +177,8 @@ class CameraSetup:
         invalid for every marker, with NaN features.
     marker_loss : time windows ``{marker, start_s, end_s}`` in which a marker
         (1 = upper) is not seen (:class:`~mmvs_drake.vision.camera.MarkerLoss`).
-    occlusion : the geometric camera tests the line of sight to each marker
-        against the scenario's obstacle (``obstacle_scene``) and the other
-        markers; the rendered camera always sees occlusions.
+    model : the camera model, a tagged variant: ``!Geometric {occlusion: …}`` or
+        ``!Rendered {}`` (or just the name, ``model: rendered``).
     """
 
     config: CameraConfig = field(default_factory=default_camera_config)
@@ -161,7 +189,14 @@ class CameraSetup:
     drop_probability: float = 0.0
     drop_burst_frames: int = 1
     marker_loss: list[MarkerLoss] = field(default_factory=list)
-    occlusion: bool = False
+    model: Union[GeometricCameraModel, RenderedCameraModel] = field(
+        default_factory=GeometricCameraModel
+    )
+
+    @property
+    def rendered(self) -> bool:
+        """True for the rendered camera."""
+        return isinstance(self.model, RenderedCameraModel)
 
     def validate(self, prefix: str = "camera") -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -231,5 +266,5 @@ def camera_params(setup: CameraSetup, prefix: str = "camera") -> CameraParams:
         drop_probability=setup.drop_probability,
         drop_burst_frames=setup.drop_burst_frames,
         marker_loss=list(setup.marker_loss),
-        occlusion=setup.occlusion,
+        occlusion=getattr(setup.model, "occlusion", False),
     )

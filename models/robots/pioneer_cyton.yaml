@@ -44,54 +44,64 @@ acceleration_limits: [5.0, 10.0, 10.0, 10.0, 10.0]
 # The arm's pose of q0 when a scenario gives none for this robot: θd, the
 # manipulability's maximum (RobotKinematics.optimal_arm_angles).
 home_arm_angles: [0.0, 0.6155, -1.2310]
-# Martins χ identified on the multibody robot (mmvs identify --robot pioneer_cyton).
-chi_file: package://mmvs_drake_models/mobile_manipulator_chi.yaml
-# The multibody plant's PI velocity servos; design in
-# mmvs_drake.robot.multibody_plant.ServoParams: a double pole at s = −a,
-# kp = 2am − b, ki = a²m, set-point weight 0.5.
-servo:
-  # u: m = 13.05 kg, b = 2 N·s/m, a = 6 rad/s; ω: I ≈ 0.56 kg·m², b = 0.5, a = 10 rad/s.
-  kp_platform: [155.0, 10.7]
-  ki_platform: [470.0, 56.0]
-  # joints at θd, reflected rotor inertia included (0.0223, 0.0243, 0.0073 kg·m²),
-  # damping 0.01 N·m·s/rad, a = 40 rad/s.
-  kp_joints: [1.77, 1.93, 0.57]
-  ki_joints: [35.6, 38.8, 11.7]
-  setpoint_weight: 0.5
-  joint_limit_gain: 10.0
-  overload_hold_s: 0.5
-# The tire / floor model (mmvs_drake.robot.multibody_plant.TireParams).
-tires:
-  c_lat: 5000.0              # slip ≈ 1.3 mm/s at u = 0.5 m/s, ω = 1 rad/s
-  rolling_viscous_u: 2.0
-  rolling_coulomb_u_N: 2.0   # ≈ 0.016·m·g
-  scrub_viscous_w: 0.5
-  scrub_coulomb_w_Nm: 1.0
-  coulomb_speed_u: 0.01
-  coulomb_speed_w: 0.02
-# 200² × 8.7e-8 kg·m²: a Dynamixel-class servo's gear-reflected rotor inertia.
-joint_reflected_inertia_kgm2: [0.0035, 0.0035, 0.0035]
-# The reduced plant's first-order joint servos (τ θ̈ + θ̇ = θ̇_ref): 0.05 s, about
-# the multibody servos' 1/a = 25 ms plus their lag under load.
-joint_time_constants_s: [0.05, 0.05, 0.05]
-defaults:
-  kinematic:
-    W: [1.0, 1.0, 1.0, 1.0, 1.0]          # plain minimum norm
-    D: [0.14, 0.2, 0.02, 0.02, 0.02]      # paper
-    L_D: [0.7, 1.0, 0.1, 0.1, 0.1]        # paper
-    k_v: [5.0, 5.0, 5.0]                  # our choice
-  adaptive:
-    H: [33.4, 16.7]                       # paper
-    K_v: [10.0, 10.0]                     # our choice: a stiff velocity loop
-    L_v: [1.0, 2.0]                       # our choice
-    # The velocity terms θ3..θ6 are excited only by small ω, so they get a larger gain;
-    # the σ-modification stays small against the adaptation (γ⁻¹Γ ≤ 2e-4 /s).
-    gamma_inv: [2.0, 2.0, 20.0, 20.0, 20.0, 20.0]
-    Gamma: [0.0001, 0.0001, 0.00001, 0.00001, 0.00001, 0.00001]
-    # From the platform's limits (0.7 m/s, 2.44 rad/s) a stop in about 1.5 s; an arm
-    # joint stops from its 1 rad/s in 0.5 s.
-    hold_deceleration: [0.5, 1.5, 2.0, 2.0, 2.0]
-    # θ1, θ2 (inertia terms) in [0.05, 1]: about twice the heaviest published value;
-    # θ4, θ6 in [0.5, 2]; θ3, θ5 in [−0.2, 0.2] (see AdaptiveParams).
-    chi_min: [0.05, 0.05, -0.2, 0.5, -0.2, 0.5]
-    chi_max: [1.0, 1.0, 0.2, 2.0, 0.2, 2.0]
+# The parameters of the robot's plants: a scenario's robot.plant starts from the one
+# it names (mmvs_drake/robot/plant_params.py).
+plants:
+  multibody:
+    plant_config: {time_step: 0.002, discrete_contact_approximation: tamsi, contact_model: point}
+    # The multibody plant's PI velocity servos; design in
+    # mmvs_drake.robot.multibody_plant.ServoParams: a double pole at s = −a,
+    # kp = 2am − b, ki = a²m, set-point weight 0.5.
+    servo:
+      # u: m = 13.05 kg, b = 2 N·s/m, a = 6 rad/s; ω: I ≈ 0.56 kg·m², b = 0.5, a = 10 rad/s.
+      kp_platform: [155.0, 10.7]
+      ki_platform: [470.0, 56.0]
+      # joints at θd, reflected rotor inertia included (0.0223, 0.0243, 0.0073 kg·m²),
+      # damping 0.01 N·m·s/rad, a = 40 rad/s.
+      kp_joints: [1.77, 1.93, 0.57]
+      ki_joints: [35.6, 38.8, 11.7]
+      setpoint_weight: 0.5
+      joint_limit_gain: 10.0
+      overload_hold_s: 0.5
+    # The tire / floor model (mmvs_drake.robot.multibody_plant.TireParams).
+    tires:
+      c_lat: 5000.0              # slip ≈ 1.3 mm/s at u = 0.5 m/s, ω = 1 rad/s
+      rolling_viscous_u: 2.0
+      rolling_coulomb_u_N: 2.0   # ≈ 0.016·m·g
+      scrub_viscous_w: 0.5
+      scrub_coulomb_w_Nm: 1.0
+      coulomb_speed_u: 0.01
+      coulomb_speed_w: 0.02
+    # 200² × 8.7e-8 kg·m²: a Dynamixel-class servo's gear-reflected rotor inertia.
+    joint_reflected_inertia_kgm2: [0.0035, 0.0035, 0.0035]
+  reduced:
+    # Martins χ identified on the multibody robot (mmvs identify --robot pioneer_cyton).
+    chi_file: package://mmvs_drake_models/mobile_manipulator_chi.yaml
+    # The reduced plant's first-order joint servos (τ θ̈ + θ̇ = θ̇_ref): 0.05 s, about
+    # the multibody servos' 1/a = 25 ms plus their lag under load.
+    joint_time_constants_s: [0.05, 0.05, 0.05]
+# The robot's first layer of every scenario run on it (docs/robots.md): the settings
+# of the paper's controllers (paper, no_feedforward, ibvs) sized for this robot.
+scenario:
+  controller:
+    kinematic:
+      theta_d: [0.0, 0.6155, -1.2310]  # the arm's manipulability maximum
+      W: [1.0, 1.0, 1.0, 1.0, 1.0]          # plain minimum norm
+      D: [0.14, 0.2, 0.02, 0.02, 0.02]      # paper
+      L_D: [0.7, 1.0, 0.1, 0.1, 0.1]        # paper
+      k_v: [5.0, 5.0, 5.0]                  # our choice
+    adaptive:
+      H: [33.4, 16.7]                       # paper
+      K_v: [10.0, 10.0]                     # our choice: a stiff velocity loop
+      L_v: [1.0, 2.0]                       # our choice
+      # The velocity terms θ3..θ6 are excited only by small ω, so they get a larger gain;
+      # the σ-modification stays small against the adaptation (γ⁻¹Γ ≤ 2e-4 /s).
+      gamma_inv: [2.0, 2.0, 20.0, 20.0, 20.0, 20.0]
+      Gamma: [0.0001, 0.0001, 0.00001, 0.00001, 0.00001, 0.00001]
+      # From the platform's limits (0.7 m/s, 2.44 rad/s) a stop in about 1.5 s; an arm
+      # joint stops from its 1 rad/s in 0.5 s.
+      hold_deceleration: [0.5, 1.5, 2.0, 2.0, 2.0]
+      # θ1, θ2 (inertia terms) in [0.05, 1]: about twice the heaviest published value;
+      # θ4, θ6 in [0.5, 2]; θ3, θ5 in [−0.2, 0.2] (see AdaptiveParams).
+      chi_min: [0.05, 0.05, -0.2, 0.5, -0.2, 0.5]
+      chi_max: [1.0, 1.0, 0.2, 2.0, 0.2, 2.0]

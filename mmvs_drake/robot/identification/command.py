@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from mmvs_drake.robot import models
-from mmvs_drake.robot.description import DEFAULT_ROBOT, Robot, as_robot
+from mmvs_drake.robot import package
+from mmvs_drake.robot.description import DEFAULT_ROBOT, Robot, load_robot
 from mmvs_drake.robot.identification.least_squares import (
     METHOD,
     PARAMETER_NAMES,
@@ -33,17 +33,17 @@ from mmvs_drake.robot.identification.validation import ValidationMetrics, valida
 from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, validate_chi
 
 
-def chi_identified_path(robot: Robot | str | None = None) -> Path:
+def chi_identified_path(robot: Robot) -> Path:
     """The file :func:`identify` writes for ``robot`` by default: its description's
-    ``chi_file`` (a ``package://mmvs_drake_models/`` URL) in the models folder."""
-    robot = as_robot(robot)
-    url = robot.description.chi_file
-    if not url.startswith(models.PACKAGE_URL_PREFIX):
+    ``plants.reduced.chi_file`` (a ``package://mmvs_drake_models/`` URL) in the models
+    folder."""
+    url = robot.description.plants.reduced.chi_file
+    if not url.startswith(package.PACKAGE_URL_PREFIX):
         raise ValueError(
-            f"robot {robot.name!r}: chi_file must be a URL {models.PACKAGE_URL_PREFIX}<file>, "
-            f"got {url!r}"
+            f"robot {robot.name!r}: plants.reduced.chi_file must be a URL "
+            f"{package.PACKAGE_URL_PREFIX}<file>, got {url!r}"
         )
-    return Path(models.MODELS_DIR) / url[len(models.PACKAGE_URL_PREFIX) :]
+    return Path(package.MODELS_DIR) / url[len(package.PACKAGE_URL_PREFIX) :]
 
 
 def _refuse_omnidirectional(robot: Robot) -> None:
@@ -51,7 +51,7 @@ def _refuse_omnidirectional(robot: Robot) -> None:
         raise ValueError(
             f"mmvs identify: robot {robot.name!r} is {robot.kind}; only a differential "
             "platform has a Martins χ to identify (an omnidirectional platform's "
-            "parameters are its description's chi_nominal)"
+            "parameters are its description's plants.reduced.chi)"
         )
 
 
@@ -229,7 +229,7 @@ def identify(
     validation must be new data), for an omnidirectional robot, or if the
     excitation exceeds the robot's velocity limits.
     """
-    description = as_robot(robot)
+    description = load_robot(robot)
     _refuse_omnidirectional(description)
     out = Path(out) if out is not None else chi_identified_path(description)
     if seed == validation_seed:
@@ -238,13 +238,13 @@ def identify(
         )
     noise_std = (float(noise_std[0]), float(noise_std[1]))
     print(f"excitation run: {description.name} multibody plant, {duration_s:g} s, seed {seed}")
-    data = run_excitation("multibody", duration_s, seed, noise_std=noise_std, robot=robot)
+    data = run_excitation(description, "multibody", duration_s, seed, noise_std=noise_std)
     result = identify_chi(
         data.t, data.v_ref[:, :2], data.v_p_measured, filter_bandwidth_rad_s=filter_bandwidth_rad_s
     )
     print(f"validation run: multibody plant, {validation_duration_s:g} s, seed {validation_seed}")
     validation = run_excitation(
-        "multibody", validation_duration_s, validation_seed, noise_std=noise_std, robot=robot
+        description, "multibody", validation_duration_s, validation_seed, noise_std=noise_std
     )
     metrics = validate_fit(result.chi, validation)
     published = validate_fit(CHI_P3DX_WITHOUT_LASER, validation)
@@ -283,7 +283,10 @@ def _command_line(args: argparse.Namespace) -> str:
         f"--noise-std-w {args.noise_std_w:g}",
         f"--filter-bandwidth {args.filter_bandwidth:g}",
     ]
-    if args.out is not None and Path(args.out).resolve() != chi_identified_path(robot).resolve():
+    if (
+        args.out is not None
+        and Path(args.out).resolve() != chi_identified_path(load_robot(robot)).resolve()
+    ):
         words.append(f"--out {args.out}")
     return " ".join(words)
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mmvs_drake.checks import require_nonnegative, require_positive
-from mmvs_drake.robot.description import Robot, as_robot
+from mmvs_drake.robot.description import Robot
 
 
 @dataclass
@@ -59,10 +59,9 @@ class ExcitationParams:
     def __post_init__(self) -> None:
         self.validate()
 
-    def check_robot(self, robot: Robot | str | None = None, prefix: str = "excitation") -> None:
+    def check_robot(self, robot: Robot, prefix: str = "excitation") -> None:
         """Raise ``ValueError`` unless ``robot`` is differential and the amplitudes are
         within its velocity limits (its description's ``platform_velocity_limits``)."""
-        robot = as_robot(robot)
         if robot.holonomic:
             raise ValueError(
                 f"{prefix}: robot {robot.name!r} is {robot.kind}; the Martins χ (and its "
@@ -76,7 +75,7 @@ class ExcitationParams:
             if amplitude > limit:
                 raise ValueError(
                     f"{prefix}.{name} = {amplitude:g} exceeds the velocity limit {limit:g} of "
-                    f"robot {robot.name!r} (models/robots/{robot.name}.yaml)"
+                    f"robot {robot.name!r} ({robot.path})"
                 )
 
     def validate(self, prefix: str = "excitation") -> None:
@@ -144,16 +143,14 @@ class Excitation:
     Construction draws the harmonics and phases and scales the channels once;
     calls are cheap. ``Excitation(seed, params)(t)`` equals
     ``excitation_signal(t, seed, params)``. The output has one entry per entry of
-    ``robot``'s v (default: the default robot); the joints' are 0.
+    ``robot``'s v; the joints' are 0.
     """
 
-    def __init__(
-        self, seed: int, params: ExcitationParams | None = None, robot: Robot | str | None = None
-    ):
+    def __init__(self, seed: int, params: ExcitationParams | None = None, *, robot: Robot):
         self.seed = int(seed)
         self.params = params if params is not None else ExcitationParams()
         self.params.validate()
-        self.num_v = as_robot(robot).num_v
+        self.num_v = robot.num_v
         self._u_sine, self._w_sine = _multisines(self.seed, self.params)
 
     @property
@@ -175,7 +172,8 @@ def excitation_signal(
     t: float | np.ndarray,
     seed: int,
     params: ExcitationParams | None = None,
-    robot: Robot | str | None = None,
+    *,
+    robot: Robot,
 ) -> np.ndarray:
     """Persistently exciting velocity reference ``v_ref(t)`` (see :class:`ExcitationParams`).
 
@@ -184,7 +182,7 @@ def excitation_signal(
     t : float or (N,) time (s) from the start of the run, ≥ 0.
     seed : seed of the harmonic allotment and of the phases.
     params : the excitation's shape; default ``ExcitationParams()``.
-    robot : the robot (its size of v); default the default robot.
+    robot : the robot (its size of v).
 
     Returns
     -------
@@ -192,4 +190,4 @@ def excitation_signal(
     held at zero rate. ``|u_ref| ≤ u_amplitude_m_s`` and
     ``|ω_ref| ≤ w_amplitude_rad_s`` everywhere.
     """
-    return Excitation(seed, params, robot)(t)
+    return Excitation(seed, params, robot=robot)(t)

@@ -22,7 +22,8 @@ from mmvs_drake.checks import require_positive, require_size
 from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.identification.excitation import Excitation, ExcitationParams
 from mmvs_drake.robot.kinematics import optimal_arm_angles
-from mmvs_drake.robot.plants import RobotConfig, add_robot
+from mmvs_drake.robot.plant_params import MultibodyRobotParams, ReducedPlantParams
+from mmvs_drake.robot.plants import add_robot, plant_name, robot_plant_params
 
 
 class ExcitationSource(LeafSystem):
@@ -112,7 +113,8 @@ def _check_run_args(
 
 
 def _simulate_excitation(
-    config: RobotConfig,
+    robot: Robot,
+    plant: MultibodyRobotParams | ReducedPlantParams,
     excitation: Excitation,
     duration_s: float,
     sample_period_s: float,
@@ -121,20 +123,20 @@ def _simulate_excitation(
     """Build the plant driven by ``excitation``, run it from rest at ``q0``: (t, v_ref, q, v)."""
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    robot = add_robot(builder, scene_graph, config)
+    ports = add_robot(builder, scene_graph, robot, plant)
     source = builder.AddSystem(ExcitationSource(excitation))
     source.set_name("excitation")
-    builder.Connect(source.GetOutputPort("v_ref"), robot.v_ref)
+    builder.Connect(source.GetOutputPort("v_ref"), ports.v_ref)
     v_ref_log = LogVectorOutput(source.GetOutputPort("v_ref"), builder, sample_period_s)
-    q_log = LogVectorOutput(robot.q, builder, sample_period_s)
-    v_log = LogVectorOutput(robot.v, builder, sample_period_s)
+    q_log = LogVectorOutput(ports.q, builder, sample_period_s)
+    v_log = LogVectorOutput(ports.v, builder, sample_period_s)
     diagram = builder.Build()
 
     simulator = Simulator(diagram)
-    if config.plant == "reduced":
+    if isinstance(plant, ReducedPlantParams):
         simulator.get_mutable_integrator().set_target_accuracy(1e-8)
     context = simulator.get_mutable_context()
-    robot.set_initial_state(context, q0, np.zeros(robot.robot.num_v))
+    ports.set_initial_state(context, q0, np.zeros(robot.num_v))
     simulator.Initialize()
     simulator.AdvanceTo(duration_s)
 
@@ -145,33 +147,20 @@ def _simulate_excitation(
     return t, v_ref, q, v
 
 
-def _robot_config(config_or_plant_name: RobotConfig | str, robot: str) -> RobotConfig:
-    """The validated config of a plant given by config or by name (of ``robot``'s plants)."""
-    if isinstance(config_or_plant_name, str):
-        names = {"name": robot} if robot else {}
-        config = RobotConfig(plant=config_or_plant_name, **names)
-    else:
-        config = config_or_plant_name
-    config.validate()
-    return config
-
-
 def run_excitation(
-    config_or_plant_name: RobotConfig | str,
+    robot: Robot,
+    plant: MultibodyRobotParams | ReducedPlantParams | str,
     duration_s: float,
     seed: int,
     noise_std: Sequence[float] = (0.0, 0.0),
     excitation_params: ExcitationParams | None = None,
     sample_period_s: float = 0.01,
     q0: Sequence[float] | None = None,
-    robot: str = "",
 ) -> ExcitationData:
     """Drive a robot plant with the excitation of ``seed`` and log ``v_ref``, ``q``, ``v``.
 
-    The plant is built by ``mmvs_drake.robot.plants.add_robot`` from a
-    :class:`~mmvs_drake.robot.plants.RobotConfig` or a plant name
-    (``"multibody"``, ``"reduced"``: default parameters of the robot named
-    ``robot``, empty: the default robot), starts at rest at
+    The plant is built by ``mmvs_drake.robot.plants.add_robot`` from its parameters or
+    a plant name (``"multibody"``, ``"reduced"``: the robot's own), starts at rest at
     ``q0`` and runs for ``duration_s`` (s) under :class:`ExcitationSource`;
     :func:`~pydrake.systems.primitives.LogVectorOutput` samples every
     ``sample_period_s`` (s). The reduced (continuous) plant is integrated with
@@ -179,7 +168,8 @@ def run_excitation(
 
     Parameters
     ----------
-    config_or_plant_name : the plant (config or name).
+    robot : the robot.
+    plant : the plant (its parameters, or its name).
     duration_s : simulated time (s).
     seed : seed of the excitation; the measurement noise is seeded with
         ``seed + NOISE_SEED_OFFSET``.
@@ -187,22 +177,23 @@ def run_excitation(
         ``[u, ω]`` in ``v_p_measured``.
     excitation_params : shape of the excitation (default ``ExcitationParams()``).
     sample_period_s : logging period (s).
-    robot : the robot's name (or description path) when a plant name is given.
     q0 : initial ``[x, y, ψ, θ1 … θn]``; default the origin with the arm at
         its manipulability-optimal posture θd (``RobotKinematics.optimal_arm_angles``),
         the posture it holds while tracking.
     """
-    config = _robot_config(config_or_plant_name, robot)
-    description = config.robot()
-    excitation = Excitation(seed, excitation_params, description)
-    excitation.params.check_robot(description)
-    noise_std, q0 = _check_run_args(duration_s, sample_period_s, noise_std, q0, description)
+    if isinstance(plant, str):
+        plant = robot_plant_params(robot, plant)
+    excitation = Excitation(seed, excitation_params, robot=robot)
+    excitation.params.check_robot(robot)
+    noise_std, q0 = _check_run_args(duration_s, sample_period_s, noise_std, q0, robot)
 
-    t, v_ref, q, v = _simulate_excitation(config, excitation, duration_s, sample_period_s, q0)
+    t, v_ref, q, v = _simulate_excitation(
+        robot, plant, excitation, duration_s, sample_period_s, q0
+    )
     v_p_measured = v[:, :2].copy()
     if any(s > 0 for s in noise_std):
         v_p_measured = add_measurement_noise(v_p_measured, noise_std, seed + NOISE_SEED_OFFSET)
     return ExcitationData(
-        t=t, v_ref=v_ref, q=q, v=v, v_p_measured=v_p_measured, plant=config.plant,
+        t=t, v_ref=v_ref, q=q, v=v, v_p_measured=v_p_measured, plant=plant_name(plant),
         seed=int(seed), noise_std=noise_std, excitation=excitation,
     )  # fmt: skip

@@ -1,4 +1,4 @@
-"""What is wrong with a YAML layer of a scenario, said in one line that names the field.
+"""YAML layers: their node graphs, and what is wrong with one, in a line naming the field.
 
 ``pydrake.common.yaml.yaml_load_typed`` reports a wrong value without its
 place (``could not convert string to float: 'fast'``) and a YAML syntax
@@ -68,14 +68,58 @@ def parse_layer(text: str):
     """
     try:
         return yaml.load(text, Loader=_Loader)
-    except yaml.MarkedYAMLError as err:
+    except yaml.YAMLError as err:
+        raise _syntax_error(err) from None
+
+
+def _syntax_error(err: yaml.YAMLError) -> YamlSyntaxError:
+    if isinstance(err, yaml.MarkedYAMLError):
         mark = err.problem_mark or err.context_mark
         problem = " ".join(str(err.problem or err.context or "invalid YAML").split())
-        if mark is None:
-            raise YamlSyntaxError(problem) from None
-        raise YamlSyntaxError(problem, mark.line + 1, mark.column + 1) from None
+        if mark is not None:
+            return YamlSyntaxError(problem, mark.line + 1, mark.column + 1)
+        return YamlSyntaxError(problem)
+    return YamlSyntaxError(" ".join(str(err).split()))
+
+
+def compose_mapping(text: str) -> yaml.MappingNode | None:
+    """The YAML node graph of ``text`` (tags kept: ``!FocalLength``, ``!Reduced``), or
+    None for an empty document.
+
+    Raises
+    ------
+    YamlSyntaxError
+        For text that is not YAML, or a document that is not a mapping.
+    """
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError as err:
-        raise YamlSyntaxError(" ".join(str(err).split())) from None
+        raise _syntax_error(err) from None
+    if node is not None and not isinstance(node, yaml.MappingNode):
+        raise YamlSyntaxError("expected a mapping of fields", node.start_mark.line + 1, 1)
+    return node
+
+
+def get_key(node: yaml.MappingNode, key: str) -> yaml.Node | None:
+    """The value node of ``key`` in the mapping ``node``, or None."""
+    for k, v in node.value:
+        if isinstance(k, yaml.ScalarNode) and k.value == key:
+            return v
+    return None
+
+
+def pop_key(node: yaml.MappingNode, key: str) -> yaml.Node | None:
+    """Removes ``key`` from the mapping ``node``; its value node, or None."""
+    for i, (k, v) in enumerate(node.value):
+        if isinstance(k, yaml.ScalarNode) and k.value == key:
+            del node.value[i]
+            return v
+    return None
+
+
+def node_text(node: yaml.Node) -> str:
+    """YAML text of ``node`` (tags kept), which :func:`compose_mapping` reads back."""
+    return yaml.serialize(node, Dumper=yaml.SafeDumper, allow_unicode=True, width=10**6)
 
 
 def schema_fields(schema: type) -> dict[str, object] | None:
