@@ -45,10 +45,10 @@ cases:
     why: about 23 % of the frames lost in 0.2 s bursts; twice the scenario's bound
   - name: occlusion-mild
     level: mild
-    overrides: [camera.occlusion=true]
+    overrides: [camera.model.occlusion=true]
   - name: occlusion-severe
     level: severe
-    overrides: [camera.occlusion=true, obstacle_scene.height_m=0.8, "obstacle_scene.center_xy=[2.4, -0.04]"]
+    overrides: [camera.model.occlusion=true, obstacle_scene.height_m=0.8, "obstacle_scene.center_xy=[2.4, -0.04]"]
     bound_px: 8.0
     why: a 0.8 m obstacle hides the markers as the platform passes it; twice the bound
   - name: marker-loss-mild
@@ -99,18 +99,18 @@ cases:
       leaves as f b / K = 550 x 0.002 / 0.12 = 9.2 px, on top of 4 px
   - name: laser-mild
     level: mild
-    overrides: [avoidance.range_noise_std_m=0.01]
+    overrides: [range_sensor.range_noise_std_m=0.01]
   - name: laser-severe
     level: severe
-    overrides: [avoidance.range_noise_std_m=0.05]
+    overrides: [range_sensor.range_noise_std_m=0.05]
     bound_px: 8.0
     why: 5 cm of range noise shakes the avoidance's repulsion; twice the bound
   - name: chi-error-mild
     level: mild
-    overrides: [initial_chi_error=0.5]
+    overrides: [controller.initial_chi_error=0.5]
   - name: chi-error-severe
     level: severe
-    overrides: [initial_chi_error=-0.5]
+    overrides: [controller.initial_chi_error=-0.5]
     bound_px: 8.0
     why: chi-hat starts at half the true inertias; twice the scenario's bound
   # The five cases measured before the safety work (issue 9), as they were set.
@@ -139,7 +139,7 @@ cases:
     why: a 1 m/s target outruns the 0.7 m/s platform; tracked or the robot stops safely
   - name: reported-avoidance-off
     level: reported
-    overrides: [kinematic.use_obstacle_avoidance=false]
+    overrides: [controller.kinematic.use_obstacle_avoidance=false]
     safety_only: true
     why: an ablation meant to collide, judged on safety alone
   - name: reported-payload-5kg
