@@ -140,9 +140,14 @@ class Controller:
         self.station = station
 
     @classmethod
-    def validate_config(cls, config, robot: Robot, prefix: str = "controller") -> None:
-        """Raise ``ValueError`` naming the field of ``config`` that does not fit ``robot``
-        (called when a scenario is loaded). The default checks nothing."""
+    def validate_config(cls, config, robot: Robot | None, prefix: str = "controller") -> None:
+        """Raise ``ValueError`` naming the field of ``config`` that is wrong, or (with
+        ``robot``) does not fit ``robot``; called after each layer a scenario loads (Drake's
+        YAML loader sets fields without calling ``__post_init__``). The default runs the
+        config's ``validate()``, else its ``__post_init__``."""
+        check = getattr(config, "validate", None) or getattr(config, "__post_init__", None)
+        if check is not None:
+            check()
 
     @classmethod
     def label(cls, name: str, config) -> str:

@@ -106,16 +106,17 @@ def controller_class(name: str) -> type[Controller]:
 
 
 def variant_layer(name: str, variant: str) -> dict:
-    """The config layer of ``name``'s preset ``variant`` ({} for none).
+    """The config layer of ``name``'s preset ``variant`` ({} for none), once ``name`` is
+    found.
 
     Raises
     ------
     ValueError
         A variant the controller does not have (listing those it has).
     """
+    variants = controller_class(name).variants  # an unknown controller is refused too
     if not variant:
         return {}
-    variants = controller_class(name).variants
     if variant not in variants:
         known = ", ".join(f"{name}+{v}" for v in variants) or f"none for {name}"
         raise ValueError(f"controller {name}+{variant}: no variant {variant!r}; known: {known}")

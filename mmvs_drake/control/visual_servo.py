@@ -158,11 +158,17 @@ class VisualServoController(Controller):
 
     @classmethod
     def validate_config(
-        cls, config: VisualServoConfig, robot: Robot, prefix: str = "controller"
+        cls, config: VisualServoConfig, robot: Robot | None, prefix: str = "controller"
     ) -> None:
-        """The sizes of the robot-sized gains (W, D, L_D, θd, k_v; H, K_v, L_v, γ⁻¹, Γ, the
-        box of χ̂), with χ̂(0) from the robot's identified χ."""
+        """Every block's parameters; with ``robot`` the sizes of the robot-sized gains (W, D,
+        L_D, θd, k_v; H, K_v, L_v, γ⁻¹, Γ, the box of χ̂), χ̂(0) from its identified χ."""
+        config.__post_init__()
+        config.estimator.validate(f"{prefix}.estimator")
+        config.avoidance.validate(f"{prefix}.avoidance")
         config.kinematic.validate(f"{prefix}.kinematic", robot)
+        if robot is None:
+            config.adaptive.validate(f"{prefix}.adaptive")
+            return
         chi0 = initial_chi(config.adaptive, config.initial_chi_error, robot, robot.reference_chi())
         adaptive = dataclasses.replace(config.adaptive, chi_hat0=chi0)
         adaptive.validate(f"{prefix}.adaptive", robot)

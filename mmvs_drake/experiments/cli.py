@@ -97,6 +97,8 @@ def cmd_run(args) -> int:
     result = run_scenario(scenario, out, progress=True, video_fps=args.video_fps)
     _print_metrics(result.metrics)
     print(f"  wrote {out}/ (signals.npz, metrics.json, fig*.png, replay.html)")
+    for name, signals in result.skipped_figures.items():
+        print(f"  skipped {name}: {scenario.controller.name} offers no {', '.join(signals)}")
     return 0
 
 

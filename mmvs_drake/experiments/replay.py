@@ -52,7 +52,7 @@ def write_replay_html(
         plant.get_geometry_pose_output_port(),
         scene_graph.get_source_pose_port(plant.get_source_id()),
     )
-    robot = add_mobile_manipulator(plant, scenario.robot.name)
+    robot = add_mobile_manipulator(plant, scenario.robot_model())
     target = add_target(plant)
     add_floor(plant)
     obstacle = scenario.obstacle_scene

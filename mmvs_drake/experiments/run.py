@@ -65,7 +65,7 @@ from mmvs_drake.experiments.metrics import (
     compute_metrics,
     footprint_clearance,
 )
-from mmvs_drake.experiments.signals import FIGURE_SIGNALS, REPLAY_SIGNALS
+from mmvs_drake.experiments.signals import FIGURE_SIGNALS, REPLAY_SIGNALS, missing_signals
 from mmvs_drake.scenarios.scenario import Scenario, load_scenario, reference_chi, scenario_yaml
 
 
@@ -304,6 +304,12 @@ class RunResult:
     metrics: dict
     out_dir: Path | None
     experiment: ExperimentDiagram
+
+    @property
+    def skipped_figures(self) -> dict[str, list[str]]:
+        """The figures a run with files does not draw: those whose signals its controller
+        does not offer, each with the signals it lacks."""
+        return missing_signals(self.signals)
 
 
 def _json_safe(value):

@@ -492,6 +492,7 @@ class _Loader:
         self.robot = robot
         self.scenario, layers = _robot_layer(robot)
         self.controller = DEFAULT_CONTROLLER
+        self.controller_source = f"the default controller {DEFAULT_CONTROLLER}"
         self.sections: list[_Section] = []
         for layer in layers:
             self.apply(layer, robots=False)
@@ -505,7 +506,9 @@ class _Loader:
                 raise ValueError(f"{source}: {forbidden} is not allowed here")
         controller = pop_key(node, "controller")
         if controller is not None:
-            section, self.controller = _controller_section(source, controller, self.controller)
+            section, chosen = _controller_section(source, controller, self.controller)
+            if chosen != self.controller:
+                self.controller, self.controller_source = chosen, source
             self.sections.append(section)
         robot = get_key(node, "robot")
         if isinstance(robot, yaml.MappingNode):
@@ -550,19 +553,40 @@ class _Loader:
 
     def finish(self) -> Scenario:
         """The scenario with its controller's config laid from the sections that belong
-        to controllers of the final one's config type."""
+        to controllers of the final one's config type. Once the config is complete, a
+        section that breaks it is refused by name."""
         name = self.controller
-        cls = controller_class(name)
-        config = cls.Config()
+        try:
+            cls = controller_class(name)
+        except ValueError as err:
+            raise ValueError(f"{self.controller_source}: {err}") from None
+        config, complete = cls.Config(), False
         for section in self.sections:
             if not section.node.value or not _same_config(section.owner, cls):
                 continue
             config = _load_config(section, cls, config)
-        try:
-            cls.validate_config(config, self.robot, "controller")
-        except ValueError as err:
-            raise ValueError(f"controller {name}: {err}") from None
+            if problem := _config_problem(cls, config, None):
+                raise ValueError(f"{section.source}: {problem}")
+            problem = _config_problem(cls, config, self.robot)
+            if problem and complete:
+                raise ValueError(f"{section.source}: {problem}")
+            complete = complete or not problem
+        problem = _config_problem(cls, config, self.robot)
+        if problem:
+            raise ValueError(
+                f"controller {name} on robot {self.robot.name!r}: {problem} (the robot's "
+                f"layer, {self.robot.path}: scenario, gives its robot-sized settings)"
+            )
         return dataclasses.replace(self.scenario, controller=ControllerChoice(name, config))
+
+
+def _config_problem(cls: type[Controller], config, robot: Robot | None) -> str | None:
+    """What ``cls.validate_config`` finds wrong with ``config`` (for ``robot``), or None."""
+    try:
+        cls.validate_config(config, robot, "controller")
+    except ValueError as err:
+        return str(err)
+    return None
 
 
 def _same_config(owner: str, cls: type[Controller]) -> bool:
