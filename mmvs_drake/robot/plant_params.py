@@ -10,6 +10,7 @@ The laws that use them are in :mod:`mmvs_drake.robot.multibody_plant` and
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Union
 
 import numpy as np
 import yaml
@@ -325,14 +326,13 @@ class ReducedPlantParams:
 
     Attributes
     ----------
-    chi : list[float]
+    chi : list[float] | str
         The platform's parameters: Martins' θ1 … θ6 (differential,
         :mod:`mmvs_drake.robot.martins`) or the omnidirectional model's 11
-        (:mod:`mmvs_drake.robot.omni`). Give ``chi`` or ``chi_file``, not both.
-    chi_file : str
-        A YAML file holding Martins' χ (``chi: [θ1, …, θ6]`` and any metadata keys), as
-        ``mmvs identify`` writes it: a ``package://mmvs_drake_models/<file>`` URL or a
-        path, absolute or relative to the current directory. Empty: not set.
+        (:mod:`mmvs_drake.robot.omni`); or the YAML file that holds Martins' χ
+        (``chi: [θ1, …, θ6]`` and any metadata keys), as ``mmvs identify`` writes it: a
+        ``package://mmvs_drake_models/<file>`` URL or a path, absolute or relative to the
+        current directory.
     joint_time_constants_s : list[float]
         Time constants τ_i (s) of the first-order joint velocity servos
         ``τ_i θ̈_i + θ̇_i = θ̇_ref,i``, one per arm joint.
@@ -341,8 +341,7 @@ class ReducedPlantParams:
         τ = 0.1 s, a critically damped approach to a position limit for τ up to 0.1 s.
     """
 
-    chi: list[float] = field(default_factory=list)
-    chi_file: str = ""
+    chi: Union[list[float], str] = field(default_factory=list)
     joint_time_constants_s: list[float] = field(default_factory=list)
     joint_limit_gain: float = 2.5
 
@@ -350,7 +349,7 @@ class ReducedPlantParams:
         self.validate()
 
     def validate(self, prefix: str = "reduced", num_arm_joints: int | None = None) -> None:
-        """Raise ``ValueError`` (or ``FileNotFoundError`` for ``chi_file``) naming the field.
+        """Raise ``ValueError`` (or ``FileNotFoundError`` for a χ file) naming the field.
 
         The size of ``joint_time_constants_s`` is checked against ``num_arm_joints`` when
         it is given.
@@ -365,13 +364,8 @@ class ReducedPlantParams:
                     f"{prefix}.joint_time_constants_s must all be > 0 (s), got {list(tau)}"
                 )
         require_positive(f"{prefix}.joint_limit_gain", self.joint_limit_gain)
-        if self.chi and self.chi_file:
-            raise ValueError(
-                f"{prefix}: give chi or chi_file, not both (got chi = {list(self.chi)} and "
-                f"chi_file = {self.chi_file!r}; set the other to [] or '')"
-            )
-        if self.chi_file:
-            load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
+        if isinstance(self.chi, str) and self.chi:
+            load_chi_file(self.chi, name=f"{prefix}.chi")
 
     def require_complete(self, prefix: str, platform_kind: str, num_arm_joints: int) -> None:
         """Raise ``ValueError`` naming the first field left out or of the wrong size."""
@@ -381,23 +375,25 @@ class ReducedPlantParams:
         self.chi_vector(prefix, platform_kind)
 
     def chi_vector(self, prefix: str, platform_kind: str) -> np.ndarray:
-        """χ of a ``platform_kind`` platform: ``chi_file``'s or ``chi``.
+        """χ of a ``platform_kind`` platform: the values of ``chi``, or of its file.
 
         Raises
         ------
         ValueError
-            Neither given, or of the wrong size for the platform (named by ``prefix``).
+            None given, or of the wrong size for the platform (named by ``prefix``).
         """
         size = CHI_SIZES[platform_kind]
-        if self.chi_file:
+        if isinstance(self.chi, str):
+            if not self.chi:
+                raise ValueError(f"{prefix}.chi must be given (the values or a χ file)")
             if size != 6:
                 raise ValueError(
-                    f"{prefix}.chi_file: a χ file holds Martins' 6 parameters; an "
-                    f"{platform_kind} platform takes {prefix}.chi ({size} entries)"
+                    f"{prefix}.chi: a χ file holds Martins' 6 parameters; an "
+                    f"{platform_kind} platform takes the {size} values of its model"
                 )
-            return load_chi_file(self.chi_file, name=f"{prefix}.chi_file")
+            return load_chi_file(self.chi, name=f"{prefix}.chi")
         if not self.chi:
-            raise ValueError(f"{prefix}: chi or chi_file must be given")
+            raise ValueError(f"{prefix}.chi must be given (the values or a χ file)")
         if size == 11:
             return validate_omni_chi(f"{prefix}.chi", self.chi)
         return validate_chi(f"{prefix}.chi", self.chi)
@@ -407,7 +403,7 @@ class ReducedPlantParams:
         return np.asarray(self.joint_time_constants_s, dtype=float)
 
 
-def load_chi_file(path: str | Path, name: str = "chi_file") -> np.ndarray:
+def load_chi_file(path: str | Path, name: str = "chi") -> np.ndarray:
     """Read χ (6,) from a YAML file holding a mapping with key ``chi``.
 
     ``path`` is a ``package://mmvs_drake_models/<file>`` URL (resolved with

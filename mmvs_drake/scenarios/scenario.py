@@ -681,8 +681,8 @@ def load_scenario(
     """
     names = [name_or_path] if isinstance(name_or_path, str) else list(name_or_path)
     layers = [layer for name in names for layer in _file_layers(name)]
-    overrides = [text for text in overrides if parse_override(text)[0] != "robot.name"]
     chosen = load_robot(_final_robot(layers, overrides, robot))
+    overrides = [text for text in overrides if parse_override(text)[0] != "robot.name"]
     loader = _Loader(chosen)
     for layer in layers:
         loader.apply(layer)

@@ -103,7 +103,7 @@ plants:
   reduced:
     # Identified on the multibody robot by mmvs identify --robot husky_ur5e (u 89.2 %,
     # ω 93.7 % validation fit).
-    chi_file: package://mmvs_drake_models/husky_ur5e_chi.yaml
+    chi: package://mmvs_drake_models/husky_ur5e_chi.yaml
     # The reduced plant's first-order joint servos: 1/a of the joint servos above.
     joint_time_constants_s: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
 # The robot's first layer of every scenario run on it (docs/robots.md): the settings

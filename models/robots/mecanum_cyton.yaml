@@ -75,7 +75,7 @@ plants:
             scrub_coulomb_w_Nm: 0.0, coulomb_speed_u: 0.01, coulomb_speed_w: 0.02}
     joint_reflected_inertia_kgm2: [3.5e-3, 3.5e-3, 3.5e-3]   # as pioneer_cyton (Dynamixel-class servos)
   reduced:
-    # No chi_file: the Martins χ (6) is for differential platforms. χ_omni (11, omni.py) of the
+    # No χ file: the Martins χ (6) is for differential platforms. χ_omni (11, omni.py) of the
     # PI servos below, closed form (omni_chi_from_pi_servos): χ1..3 = ((1 − β) kp + b)/ki,
     # χ4..8 = 0 (the integral action rejects the coupling forces at low frequency), χ9..11 = 1:
     #   χ1 = (0.5·259 + 2)/783 = 0.16794   χ2 = (0.5·257 + 4)/783 = 0.16922

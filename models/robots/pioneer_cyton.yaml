@@ -76,7 +76,7 @@ plants:
     joint_reflected_inertia_kgm2: [0.0035, 0.0035, 0.0035]
   reduced:
     # Martins χ identified on the multibody robot (mmvs identify --robot pioneer_cyton).
-    chi_file: package://mmvs_drake_models/mobile_manipulator_chi.yaml
+    chi: package://mmvs_drake_models/mobile_manipulator_chi.yaml
     # The reduced plant's first-order joint servos (τ θ̈ + θ̇ = θ̇_ref): 0.05 s, about
     # the multibody servos' 1/a = 25 ms plus their lag under load.
     joint_time_constants_s: [0.05, 0.05, 0.05]

@@ -16,7 +16,7 @@ One module per concern:
   the identified model and its validation fit (scipy);
 - :mod:`~mmvs_drake.robot.identification.command`: ``mmvs identify``, which
   identifies χ of a robot's multibody plant and writes the file its
-  description's ``chi_file`` names (``models/mobile_manipulator_chi.yaml``
+  description's ``plants.reduced.chi`` names (``models/mobile_manipulator_chi.yaml``
   for the paper's robot).
 
 The public names of these modules are re-exported here.

@@ -4,7 +4,7 @@
 robot (``--robot NAME``, default the default robot), fits χ
 (:func:`~mmvs_drake.robot.identification.least_squares.identify_chi`),
 scores it on a run with another seed, prints the report and writes the file
-the robot's description names (``chi_file``, :func:`chi_identified_path`;
+the robot's description names (``plants.reduced.chi``, :func:`chi_identified_path`;
 read by the reduced plant for that robot). An omnidirectional robot is
 refused: it has no Martins χ. :func:`add_arguments` declares the
 command's options and :func:`identify_from_args` runs it from them.
@@ -35,12 +35,12 @@ from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, validate_chi
 
 def chi_identified_path(robot: Robot) -> Path:
     """The file :func:`identify` writes for ``robot`` by default: its description's
-    ``plants.reduced.chi_file`` (a ``package://mmvs_drake_models/`` URL) in the models
-    folder."""
-    url = robot.description.plants.reduced.chi_file
-    if not url.startswith(package.PACKAGE_URL_PREFIX):
+    ``plants.reduced.chi`` (a ``package://mmvs_drake_models/`` URL of a χ file) in the
+    models folder."""
+    url = robot.description.plants.reduced.chi
+    if not isinstance(url, str) or not url.startswith(package.PACKAGE_URL_PREFIX):
         raise ValueError(
-            f"robot {robot.name!r}: plants.reduced.chi_file must be a URL "
+            f"robot {robot.name!r}: plants.reduced.chi must be a URL "
             f"{package.PACKAGE_URL_PREFIX}<file>, got {url!r}"
         )
     return Path(package.MODELS_DIR) / url[len(package.PACKAGE_URL_PREFIX) :]
@@ -223,7 +223,7 @@ def identify(
     """Identify χ of ``robot``'s multibody plant, validate it on another run, write it.
 
     ``robot`` is a robot's name (or the path of its description); ``out``
-    defaults to its description's ``chi_file`` (:func:`chi_identified_path`).
+    defaults to its description's χ file (:func:`chi_identified_path`).
     ``command`` is recorded in the file's header. Returns the file written.
     Raises ``ValueError`` if ``validation_seed`` equals ``seed`` (the
     validation must be new data), for an omnidirectional robot, or if the
