@@ -11,10 +11,14 @@ import functools
 import numpy as np
 import pytest
 
+from paper_robot import PIONEER
+
 from mmvs_drake.experiments.compare import compare_controllers
-from mmvs_drake.experiments.metrics import VELOCITY_LIMITS
-from mmvs_drake.experiments.run import run_scenario
+from mmvs_drake.experiments.run import RunSpec, run_scenario
+from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.scenarios.scenario import load_scenario
+
+VELOCITY_LIMITS = robot_limits(PIONEER).velocity
 
 FINAL_ERROR_BOUND_PX = {"experiment1": 5.0, "experiment2": 4.0}
 
@@ -34,6 +38,8 @@ def _check_paper_bounds(name: str, result) -> None:
     assert np.mean(s["xi_valid"][s["t"] > 0.05]) == 1.0
     # The feature error does decrease: the first second's error is far larger.
     first = np.nanmax(np.abs(s["xi_d"] - s["xi"])[(s["t"] > 0.05) & (s["t"] < 1.0)])
+    # The metrics' error on the camera's features is the error of the features it used.
+    np.testing.assert_array_equal(s["features"][:, [0, 1, 3]], s["xi"])
     assert first > 5 * m["final_max_abs_feature_error_px"]
     if name == "experiment2":
         assert m["min_obstacle_clearance_m"] > 0.1, m["min_obstacle_clearance_m"]
@@ -52,7 +58,7 @@ def test_paper_bounds_hold(name, plant):
 @pytest.mark.parametrize("name", ["experiment1", "experiment2"])
 def test_rendered_images_drive_the_loop_as_the_geometric_camera_does(name):
     """The first 8 s with rendered images: the loop converges as with the geometric camera."""
-    rendered = _run(name, "camera_type=rendered", "duration_s=8")
+    rendered = _run(name, "camera.model=rendered", "duration_s=8")
     geometric = _run(name, "duration_s=8")
     r, g = rendered.signals, geometric.signals
     assert np.mean(r["xi_valid"][r["t"] > 0.05]) == 1.0
@@ -72,7 +78,7 @@ def test_rendered_images_drive_the_loop_as_the_geometric_camera_does(name):
 @pytest.mark.render
 @pytest.mark.parametrize("name", ["experiment1", "experiment2"])
 def test_paper_bounds_hold_with_rendered_images(name):
-    result = _run(name, "camera_type=rendered")
+    result = _run(name, "camera.model=rendered")
     _check_paper_bounds(name, result)
     # The detector saw what the geometry says: compare with the geometric run's features.
     geometric = _run(name, "robot.plant=multibody")
@@ -95,7 +101,7 @@ def test_experiment2_velocity_estimate_follows_the_target():
 
 @pytest.mark.slow
 def test_without_obstacle_avoidance_the_platform_hits_the_obstacle():
-    result = _run("experiment2", "kinematic.use_obstacle_avoidance=false")
+    result = _run("experiment2", "controller.kinematic.use_obstacle_avoidance=false")
     assert result.metrics["min_obstacle_clearance_m"] < 0.05
     with_avoidance = _run("experiment2", "robot.plant=multibody")
     # The laser saw the obstacle, and avoidance happened in the middle of the run.
@@ -106,9 +112,9 @@ def test_without_obstacle_avoidance_the_platform_hits_the_obstacle():
 
 @pytest.mark.slow
 def test_adaptive_compensation_beats_no_compensation_on_a_faster_target():
-    scenario = load_scenario("experiment2", ["target.speed_mps=0.3"])
-    rows, table = compare_controllers(scenario, None, modes=("adaptive", "none"))
-    adaptive = rows["adaptive"]["rms_velocity_tracking_error"]
-    none = rows["none"]["rms_velocity_tracking_error"]
+    spec = RunSpec("experiment2", ["target.speed_mps=0.3"])
+    rows, table = compare_controllers(spec, None, choices=["paper+adaptive", "paper+none"])
+    adaptive = rows["paper+adaptive"]["rms_velocity_tracking_error"]
+    none = rows["paper+none"]["rms_velocity_tracking_error"]
     assert adaptive <= 0.7 * none, table
-    assert "adaptive" in table and "none" in table
+    assert "paper+adaptive" in table and "paper+none" in table

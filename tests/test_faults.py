@@ -10,10 +10,13 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
-from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidanceParams, noisy_range_m
+from paper_robot import PIONEER
+
+from mmvs_drake.control.visual_servo import PaperController
 from mmvs_drake.robot.odometry import Odometry, OdometryParams, odometry_reading
+from mmvs_drake.robot.range_sensor import RangeSensorParams, noisy_range_m
 from mmvs_drake.scenarios.faults import Payload, RobotFaults, payload_mass_kg
-from mmvs_drake.scenarios.scenario import Scenario, load_scenario, reference_chi, resolve_scenario
+from mmvs_drake.scenarios.scenario import load_scenario, reference_chi
 from mmvs_drake.scenarios.station import make_station
 from mmvs_drake.vision.camera import (
     CameraParams,
@@ -209,7 +212,7 @@ def test_odometry_bias_is_added_and_noise_has_the_given_std():
 
 def test_odometry_system_holds_the_noise_over_a_plant_step():
     params = OdometryParams(q_noise_std=[0.1] * 6)
-    odometry = Odometry(params, seed=2, sample_period_s=0.002)
+    odometry = Odometry(params, seed=2, sample_period_s=0.002, robot=PIONEER)
     context = odometry.CreateDefaultContext()
     odometry.GetInputPort("q_true").FixValue(context, np.zeros(6))
     odometry.GetInputPort("v_true").FixValue(context, np.zeros(5))
@@ -268,21 +271,21 @@ def test_payload_is_refused_for_the_reduced_plant_and_named():
             ["robot.plant=reduced", "robot_faults.payload={body: platform, mass_kg: 5.0}"],
         )
     with pytest.raises(ValueError, match="robot_faults.payload.body"):
-        RobotFaults(payload=Payload(body="wheel"))
+        RobotFaults(payload=Payload(body="wheel")).validate("robot_faults", PIONEER)
 
 
 # --------------------------------------------------------------------------- laser noise
 
 
 def test_range_noise_has_the_given_std_and_stays_in_range():
-    params = ObstacleAvoidanceParams(range_noise_std_m=0.05)
+    params = RangeSensorParams(range_noise_std_m=0.05)
     d = np.array([noisy_range_m(2.0, params, 1, k) for k in range(20000)])
     assert d.mean() == pytest.approx(2.0, abs=5 * 0.05 / np.sqrt(20000))
     assert d.std() == pytest.approx(0.05, rel=0.03)
     near = [noisy_range_m(0.01, params, 1, k) for k in range(200)]
     assert min(near) == 0.0
-    with pytest.raises(ValueError, match="avoidance.range_noise_std_m must be >= 0"):
-        load_scenario("experiment2", ["avoidance.range_noise_std_m=-1.0"])
+    with pytest.raises(ValueError, match="range_sensor.range_noise_std_m must be >= 0"):
+        load_scenario("experiment2", ["range_sensor.range_noise_std_m=-1.0"])
 
 
 # --------------------------------------------------------------------- dynamics, defaults
@@ -290,19 +293,21 @@ def test_range_noise_has_the_given_std_and_stays_in_range():
 
 @pytest.mark.parametrize("error", [-0.5, 0.5])
 def test_initial_chi_error_up_to_half_is_accepted(error):
-    scenario = load_scenario("experiment2", [f"initial_chi_error={error}"])
-    resolved = resolve_scenario(scenario)
+    scenario = load_scenario("experiment2", [f"controller.initial_chi_error={error}"])
+    params = PaperController(scenario.controller.config, make_station(scenario).info)
     np.testing.assert_allclose(
-        resolved.adaptive.chi_hat0[:6], (1 + error) * reference_chi(scenario), rtol=1e-12
+        params.block_params().adaptive.chi_hat0[:6],
+        (1 + error) * reference_chi(scenario),
+        rtol=1e-12,
     )
 
 
 def test_every_fault_is_off_by_default():
-    s = Scenario()
+    s = load_scenario([])
     assert s.camera.drop_probability == 0.0 and not s.camera.marker_loss
-    assert not s.camera.occlusion
+    assert not s.camera.model.occlusion
     assert s.robot_faults.payload is None and not s.robot_faults.odometry.active
-    assert s.avoidance.range_noise_std_m == 0.0
+    assert s.range_sensor.range_noise_std_m == 0.0
     station = make_station(load_scenario("experiment2"))
     names = [station.GetSystems()[i].get_name() for i in range(len(station.GetSystems()))]
     assert "odometry" not in names
@@ -324,7 +329,7 @@ def test_station_camera_is_occluded_by_the_scenario_obstacle(occlusion):
             f"obstacle_scene.center_xy=[{middle[0]}, {middle[1]}]",
             "obstacle_scene.radius_m=0.05",
             "obstacle_scene.height_m=2.0",
-            f"camera.occlusion={str(occlusion).lower()}",
+            f"camera.model.occlusion={str(occlusion).lower()}",
         ],
     )
     station = make_station(scenario)

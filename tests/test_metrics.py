@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
+from paper_robot import PIONEER
+
 from mmvs_drake.experiments.metrics import (
-    PLATFORM_HALF_EXTENTS_M,
     chi_hat_relative_change,
     compute_metrics,
     final_max_abs_feature_error,
@@ -14,17 +15,22 @@ from mmvs_drake.experiments.metrics import (
 
 
 def test_footprint_clearance_closed_form():
-    a, b = PLATFORM_HALF_EXTENTS_M
+    a, b = PIONEER.description.footprint_half_extents_m
     q = np.zeros((4, 6))
     q[1, 2] = np.pi / 2  # rotated: the long side now faces +y
     q[2, :2] = [1.0, 1.0]
     centers = [(1.0, 0.0), (0.0, 1.0), (1.0 + a + 0.3, 1.0 + b + 0.4), (0.1, 0.0)]
     expected = [1.0 - a - 0.2, 1.0 - a - 0.2, 0.5 - 0.2, None]
     for k in range(3):
-        got = footprint_clearance(q[k : k + 1], centers[k], 0.2)[0]
+        got = footprint_clearance(q[k : k + 1], centers[k], 0.2, PIONEER)[0]
         assert got == pytest.approx(expected[k], abs=1e-12)
     # A centre inside the footprint is a collision (negative clearance).
-    assert footprint_clearance(q[3:4], centers[3], 0.2)[0] < -0.2
+    assert footprint_clearance(q[3:4], centers[3], 0.2, PIONEER)[0] < -0.2
+
+
+def _features(xi: np.ndarray) -> np.ndarray:
+    """[u1, v1, u2, v2] of ξ = [u1, v1, v2] (u2 = u1: a vertical mast)."""
+    return np.column_stack([xi[:, 0], xi[:, 1], xi[:, 0], xi[:, 2]])
 
 
 def _signals(n=301, T=30.0):
@@ -41,7 +47,7 @@ def _signals(n=301, T=30.0):
     return {
         "t": t,
         "xi_d": xi_d,
-        "xi": xi_d[None, :] - err,
+        "features": _features(xi_d[None, :] - err),
         "xi_valid": np.ones(n),
         "v_c": v_c,
         "v": v,
@@ -67,7 +73,7 @@ def test_metrics_match_their_definitions():
         s["chi_hat"][-1]
     )
     assert chi_hat_relative_change(s) == pytest.approx(expected_change)
-    m = compute_metrics(s)
+    m = compute_metrics(s, PIONEER)
     assert m["min_obstacle_clearance_m"] == pytest.approx(0.5)
     np.testing.assert_allclose(m["max_abs_v_ref"], [0.33, 0.11, 0, 0, 0])
     assert m["within_velocity_limits"] is True
@@ -76,11 +82,26 @@ def test_metrics_match_their_definitions():
 
 def test_unseen_features_at_the_end_make_the_final_error_nan():
     s = _signals()
-    s["xi"][-3:] = np.nan
+    s["features"][-3:] = np.nan
     assert np.isnan(final_max_abs_feature_error(s))
 
 
 def test_commands_beyond_the_limits_are_flagged():
     s = _signals()
     s["v_ref"][10, 1] = 2.5  # |ω| > 2.4 rad/s
-    assert compute_metrics(s)["within_velocity_limits"] is False
+    assert compute_metrics(s, PIONEER)["within_velocity_limits"] is False
+
+
+def test_a_controller_without_the_papers_signals_gets_the_metrics_of_the_truth():
+    """Without v_c, χ̂, the target's estimate and the manipulability, their metrics are None
+    and the others are as with them."""
+    s = _signals()
+    full = compute_metrics(s, PIONEER)
+    for name in ("v_c", "chi_hat", "target_v_hat", "arm_manipulability"):
+        del s[name]
+    bare = compute_metrics(s, PIONEER)
+    for key in ("max_abs_v_c", "chi_hat_final", "rms_velocity_tracking_error",
+                "rms_target_velocity_error_mps", "final_arm_manipulability"):  # fmt: skip
+        assert bare[key] is None and full[key] is not None, key
+    for key in ("final_max_abs_feature_error_px", "min_obstacle_clearance_m", "max_abs_v_ref"):
+        assert bare[key] == full[key], key

@@ -5,8 +5,9 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from mmvs_drake.control.visual_servo import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
-from mmvs_drake.experiments.diagram import SIGNALS, build_diagram
+from mmvs_drake.control.interface import SENSOR_PORTS, TRUTH_PORTS
+from mmvs_drake.control.visual_servo import INPUTS, OUTPUTS, PaperController
+from mmvs_drake.experiments.diagram import build_diagram, signal_ports
 from mmvs_drake.experiments.run import run_scenario
 from mmvs_drake.scenarios.scenario import load_scenario
 from mmvs_drake.scenarios.station import Station, make_station
@@ -38,6 +39,18 @@ def test_station_exports_the_documented_ports(station):
     for name in ("X_WC", "X_WC_frame", "query_object"):
         assert station.HasOutputPort(name)
     assert not station.HasOutputPort("color_image")  # the geometric camera has no image
+    # Every output is a sensor or the truth.
+    outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
+    assert outputs == (set(SENSOR_PORTS) - {"color_image"}) | set(TRUTH_PORTS)
+
+
+def test_the_station_tells_a_controller_what_it_may_know(station):
+    info = station.info
+    assert info.robot is station.kinematics.robot and info.robot.name == "pioneer_cyton"
+    assert info.camera.focal_px == 550.0 and info.timing.rate_hz == 25.0
+    np.testing.assert_array_equal(info.xi_d_px, station.scenario.xi_d_px)
+    assert info.range_sensor.rate_hz == 25.0  # at the loop's rate
+    assert info.marker_separation_m == 0.30
 
 
 def test_a_station_at_rest_shows_the_scenarios_initial_features(station):
@@ -63,18 +76,20 @@ def test_the_experiment_is_the_station_the_controller_and_named_loggers():
     experiment = build_diagram(load_scenario("experiment1"))
     assert isinstance(experiment.station, Station)
     controller = experiment.controller
-    for name in CONTROLLER_INPUTS:
+    assert controller.get_name() == "controller"
+    for name in INPUTS:
         assert controller.HasInputPort(name)
-    for name in ("v_ref", *CONTROLLER_OUTPUTS):
+    for name in OUTPUTS:
         assert controller.HasOutputPort(name)
-    assert experiment.signal_names == list(SIGNALS)
+    signals = signal_ports(PaperController)
+    assert experiment.signal_names == list(signals)
     assert experiment.signal_log.get_name() == "log_signals"
     sizes = {
         name: experiment.signal_slices[name].stop - experiment.signal_slices[name].start
-        for name in SIGNALS
+        for name in signals
     }
     station = experiment.station
-    for name, (system, port) in SIGNALS.items():
+    for name, (system, port) in signals.items():
         source = station if system == "station" else controller
         assert sizes[name] == source.GetOutputPort(port).size(), name
     assert experiment.signal_log.get_input_port().size() == sum(sizes.values())
@@ -86,7 +101,7 @@ def test_the_scenario_chooses_the_loggers_by_name():
     experiment = build_diagram(load_scenario("experiment1", ["loggers=[q, v_ref, q]"]))
     assert experiment.signal_names == ["q", "v_ref"]
     # A run refuses, before simulating, a list that leaves out what its metrics read.
-    with pytest.raises(ValueError, match=r"loggers: this run needs the signals \['xi', "):
+    with pytest.raises(ValueError, match=r"loggers: this run needs the signals \['features', "):
         run_scenario(load_scenario("experiment1", ["loggers=[q, v_ref]"]))
     with pytest.raises(ValueError, match=r"loggers: give at least one signal"):
         build_diagram(load_scenario("experiment1", ["loggers=[]"]))
@@ -96,7 +111,7 @@ def test_the_scenario_chooses_the_loggers_by_name():
 
 @pytest.mark.render
 def test_a_rendered_station_exports_its_image():
-    station = make_station(load_scenario("experiment1", ["camera_type=rendered"]))
+    station = make_station(load_scenario("experiment1", ["camera.model=rendered"]))
     assert station.HasOutputPort("color_image")
     sensor = station.GetSubsystemByName("rgbd_sensor_eye_in_hand")
     assert sensor.get_name() == "rgbd_sensor_eye_in_hand"
