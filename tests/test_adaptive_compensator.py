@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER, adaptive_params
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import (
@@ -24,9 +25,9 @@ from mmvs_drake.control.adaptive_compensator import (
     AdaptiveParams,
     compensator_step,
     control_regressor,
-    default_chi_box,
     full_chi,
     inertia_matrix,
+    joint_chi_box,
     lyapunov,
     num_channels,
     num_parameters,
@@ -43,7 +44,9 @@ from mmvs_drake.robot.martins import (
     martins_mass_matrix,
     martins_regressor,
 )
-from mmvs_drake.robot.reduced_plant import ReducedPlantParams, ReducedRobot
+from mmvs_drake.robot.plant_params import ReducedPlantParams
+from mmvs_drake.robot.reduced_plant import ReducedRobot
+from mmvs_drake.scenarios.scenario import load_scenario
 
 CHI = CHI_P3DX_WITHOUT_LASER  # the heaviest published Pioneer set
 #: "An error of 25 % in model parameters", alternating in sign.
@@ -51,7 +54,14 @@ ERROR_25 = 1.0 + 0.25 * np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
 TAU = np.array([0.05, 0.1, 0.2])
 #: Velocity limits far from the closed-loop runs that test the law itself (m/s, rad/s).
 FAR_LIMITS = np.full(5, 100.0)
-LIMITS = robot_limits().velocity  # [0.7 m/s, 2.44 rad/s, 1, 1, 1 rad/s]
+LIMITS = robot_limits(PIONEER).velocity  # [0.7 m/s, 2.44 rad/s, 1, 1, 1 rad/s]
+#: χ̂'s box of the ``platform`` adaptation: the robot's (its layer's).
+PLATFORM_BOX = (list(adaptive_params().chi_min), list(adaptive_params().chi_max))
+#: χ̂'s box of the ``full`` adaptation: the platform's, then the joints' (joint_chi_box).
+FULL_BOX = tuple(
+    platform + joints
+    for platform, joints in zip(PLATFORM_BOX, joint_chi_box(PIONEER.num_arm_joints), strict=True)
+)
 
 
 # --------------------------------------------------------------------------
@@ -63,7 +73,7 @@ def test_platform_regressor_by_hand():
     sigma = np.array([0.3, -0.2, 9.0, 9.0, 9.0])  # arm entries must be ignored
     v = np.array([0.5, 0.4, 7.0, 7.0, 7.0])
     v_c = np.array([0.6, 0.1, 8.0, 8.0, 8.0])
-    phi = control_regressor(sigma, v, v_c, "platform")
+    phi = control_regressor(sigma, v, v_c, "platform", PIONEER)
     expected = np.array(
         [
             [0.3, 0.0, -0.4 * 0.1, 0.6, 0.0, 0.0],
@@ -79,7 +89,7 @@ def test_platform_regressor_by_hand():
     )
     # With v_c = v it is the identification regressor.
     np.testing.assert_array_equal(
-        control_regressor(sigma, v, v, "platform"), martins_regressor(sigma[:2], v[:2])
+        control_regressor(sigma, v, v, "platform", PIONEER), martins_regressor(sigma[:2], v[:2])
     )
 
 
@@ -87,9 +97,11 @@ def test_full_regressor_by_hand():
     sigma = np.array([0.3, -0.2, 0.5, -0.7, 1.1])
     v = np.array([0.5, 0.4, 0.1, 0.2, 0.3])
     v_c = np.array([0.6, 0.1, -0.4, 0.9, 0.25])
-    phi = control_regressor(sigma, v, v_c, "full")
+    phi = control_regressor(sigma, v, v_c, "full", PIONEER)
     assert phi.shape == (5, 12)
-    np.testing.assert_array_equal(phi[:2, :6], control_regressor(sigma, v, v_c, "platform"))
+    np.testing.assert_array_equal(
+        phi[:2, :6], control_regressor(sigma, v, v_c, "platform", PIONEER)
+    )
     np.testing.assert_array_equal(phi[:2, 6:], 0.0)
     np.testing.assert_array_equal(phi[2:, :6], 0.0)
     expected_arm = np.zeros((3, 6))
@@ -102,11 +114,11 @@ def test_full_regressor_by_hand():
     np.testing.assert_array_equal(chi_full[6:], [0.05, 1.0, 0.1, 1.0, 0.2, 1.0])
     np.testing.assert_allclose((phi @ chi_full)[2:], TAU * sigma[2:] + v_c[2:], rtol=1e-15)
     np.testing.assert_array_equal(
-        inertia_matrix(chi_full, "full"), np.diag([CHI[0], CHI[1], 0.05, 0.1, 0.2])
+        inertia_matrix(chi_full, "full", PIONEER), np.diag([CHI[0], CHI[1], 0.05, 0.1, 0.2])
     )
-    np.testing.assert_array_equal(inertia_matrix(CHI, "platform"), np.diag(CHI[:2]))
-    assert (num_channels("platform"), num_parameters("platform")) == (2, 6)
-    assert (num_channels("full"), num_parameters("full")) == (5, 12)
+    np.testing.assert_array_equal(inertia_matrix(CHI, "platform", PIONEER), np.diag(CHI[:2]))
+    assert (num_channels("platform", PIONEER), num_parameters("platform", PIONEER)) == (2, 6)
+    assert (num_channels("full", PIONEER), num_parameters("full", PIONEER)) == (5, 12)
 
 
 def test_sigma_term_by_hand():
@@ -152,7 +164,7 @@ def test_lyapunov_by_hand():
 
 def _params(**kwargs) -> AdaptiveParams:
     """Parameters of the tests: these gains, the rest (χ̂'s box, the hold's deceleration)
-    the default robot's (``AdaptiveParams.for_robot``)."""
+    the paper robot's (its layer's, ``paper_robot.adaptive_params``)."""
     base = dict(
         chi_hat0=list(CHI * ERROR_25),
         gamma_inv=[1.0, 2.0, 0.5, 1.0, 3.0, 1.5],
@@ -163,13 +175,22 @@ def _params(**kwargs) -> AdaptiveParams:
         rate_hz=50.0,
     )
     base.update(kwargs)
-    return AdaptiveParams(**base).for_robot("pioneer_cyton")
+    return adaptive_params(**base)
 
 
 def _checked(**kwargs) -> AdaptiveParams:
-    """AdaptiveParams validated for the default robot (whose sizes the bad-input tests use)."""
+    """AdaptiveParams of ``kwargs`` validated for the paper's robot (whose sizes the
+    bad-input tests use): checked at construction, then the robot-sized fields left out
+    set to the robot's (its layer's; for ``full``, χ̂'s box :data:`FULL_BOX`), as a
+    scenario's layers set them, and validated with the robot."""
     params = AdaptiveParams(**kwargs)
-    params.validate("adaptive", "pioneer_cyton")
+    robot_layer = adaptive_params()
+    box = dict(zip(("chi_min", "chi_max"), FULL_BOX, strict=True))
+    for name in AdaptiveParams.ROBOT_SIZED:
+        if not len(getattr(params, name)):
+            full_box = params.adaptation == "full" and name in box
+            setattr(params, name, box[name] if full_box else getattr(robot_layer, name))
+    params.validate("adaptive", PIONEER)
     return params
 
 
@@ -180,7 +201,7 @@ def test_zoh_step_by_hand():
     v_c = np.array([0.3, 0.2, 0.1, -0.1, 0.05])
     v_c_prev = np.array([0.29, 0.21, 0.0, 0.0, 0.0])
     v = np.array([0.25, 0.3, 0.2, 0.2, 0.2])
-    step = compensator_step(p, chi_hat, v_c, v, v_c_prev)
+    step = compensator_step(p, chi_hat, v_c, v, v_c_prev, robot=PIONEER)
     D = (v_c - v_c_prev) / T
     v_tilde = v_c - v
     sigma = D[:2] + np.array(p.L_v) * np.tanh(np.array(p.K_v) * v_tilde[:2] / np.array(p.L_v))
@@ -200,7 +221,7 @@ def test_zoh_step_by_hand():
     np.testing.assert_allclose(step.v_ref[:2], phi @ chi_next, rtol=1e-14)
     np.testing.assert_array_equal(step.v_ref[2:], v_c[2:])
     # First sample: v̇_c = 0.
-    first = compensator_step(p, chi_hat, v_c, v, None)
+    first = compensator_step(p, chi_hat, v_c, v, None, robot=PIONEER)
     np.testing.assert_array_equal(first.v_c_dot, 0.0)
     np.testing.assert_allclose(first.sigma[:2], sigma - D[:2], rtol=1e-14)  # feedback part only
 
@@ -227,7 +248,7 @@ def test_midpoint_step_by_hand():
         ]
     )
     chi_next = chi_hat + T * np.array(p.gamma_inv) * (phi.T @ (np.array(p.H) * (v_c_s - v_s)))
-    step = compensator_step(p, chi_hat, v_c, v, v_c_prev, D_prev)
+    step = compensator_step(p, chi_hat, v_c, v, v_c_prev, D_prev, robot=PIONEER)
     np.testing.assert_allclose(step.sigma[:2], sigma, rtol=1e-14)
     np.testing.assert_allclose(step.chi_hat, chi_next, rtol=1e-14)
     np.testing.assert_allclose(step.v_ref[:2], phi @ chi_next, rtol=1e-14)
@@ -239,12 +260,12 @@ def test_modes_none_and_fixed_step():
     v_c = np.array([0.3, 0.2, 0.1, -0.1, 0.05])
     v = np.array([0.25, 0.3, 0.2, 0.2, 0.2])
     chi0 = CHI * ERROR_25
-    none = compensator_step(_params(mode="none"), chi0, v_c, v, v_c * 0.9)
+    none = compensator_step(_params(mode="none"), chi0, v_c, v, v_c * 0.9, robot=PIONEER)
     np.testing.assert_array_equal(none.v_ref, v_c)
     np.testing.assert_array_equal(none.chi_hat, chi0)
-    fixed = compensator_step(_params(mode="fixed"), chi0, v_c, v, v_c * 0.9)
+    fixed = compensator_step(_params(mode="fixed"), chi0, v_c, v, v_c * 0.9, robot=PIONEER)
     np.testing.assert_array_equal(fixed.chi_hat, chi0)
-    phi = control_regressor(fixed.sigma, v, v_c, "platform")
+    phi = control_regressor(fixed.sigma, v, v_c, "platform", PIONEER)
     np.testing.assert_allclose(fixed.v_ref[:2], phi @ chi0, rtol=1e-14)
 
 
@@ -254,7 +275,7 @@ def test_modes_none_and_fixed_step():
 
 
 def test_ports_state_and_rate():
-    block = AdaptiveCompensator(_params(rate_hz=40.0))
+    block = AdaptiveCompensator(_params(rate_hz=40.0), robot=PIONEER)
     assert block.GetInputPort("v_c").size() == 5
     assert block.GetInputPort("v").size() == 5
     assert block.GetOutputPort("v_ref").size() == 5
@@ -263,23 +284,26 @@ def test_ports_state_and_rate():
     assert block.GetOutputPort("sigma").size() == 5
     assert block.GetInputPort("hold").size() == 1
     assert block.GetOutputPort("saturated").size() == 5
-    np.testing.assert_array_equal(block.velocity_limits, robot_limits().velocity)  # the default
+    np.testing.assert_array_equal(
+        block.velocity_limits, robot_limits(PIONEER).velocity
+    )  # the default
     assert not block.HasAnyDirectFeedthrough()
     attribute = block.GetUniquePeriodicDiscreteUpdateAttribute()
     assert attribute.period_sec() == pytest.approx(1 / 40.0)
     assert attribute.offset_sec() == 0.0
     full = AdaptiveCompensator(
-        AdaptiveParams(
+        adaptive_params(
             adaptation="full",
             chi_hat0=list(full_chi(CHI, TAU)),
-            chi_min=default_chi_box("full")[0],
-            chi_max=default_chi_box("full")[1],
+            chi_min=FULL_BOX[0],
+            chi_max=FULL_BOX[1],
             gamma_inv=[1.0] * 12,
             Gamma=[0.0] * 12,
             H=[33.4, 16.7, 5.0, 5.0, 5.0],
             K_v=[4.0] * 5,
             L_v=[1.0, 2.0, 2.0, 2.0, 2.0],
-        )
+        ),
+        robot=PIONEER,
     )
     assert full.GetOutputPort("chi_hat").size() == 12
     assert full.num_parameters == 12
@@ -287,7 +311,7 @@ def test_ports_state_and_rate():
 
 def test_block_update_equals_the_step_function():
     p = _params(discretization="midpoint")
-    block = AdaptiveCompensator(p)
+    block = AdaptiveCompensator(p, robot=PIONEER)
     context = block.CreateDefaultContext()
     np.testing.assert_array_equal(block.GetOutputPort("chi_hat").Eval(context), p.chi_hat0)
     np.testing.assert_array_equal(block.GetOutputPort("v_ref").Eval(context), 0.0)
@@ -299,7 +323,7 @@ def test_block_update_equals_the_step_function():
         block.GetInputPort("v_c").FixValue(context, v_c)
         block.GetInputPort("v").FixValue(context, v)
         expected = compensator_step(
-            p, chi_hat, v_c, v, v_c_prev, v_c_dot_prev, velocity_limits=LIMITS
+            p, chi_hat, v_c, v, v_c_prev, v_c_dot_prev, velocity_limits=LIMITS, robot=PIONEER
         )
         updated = block.EvalUniquePeriodicDiscreteUpdate(context)
         context.SetDiscreteState(updated)
@@ -327,7 +351,7 @@ def test_block_update_equals_the_step_function():
 
 
 @pytest.mark.parametrize("mode", ["adaptive", "fixed"])
-@pytest.mark.parametrize("acceleration", [None, robot_limits().acceleration])
+@pytest.mark.parametrize("acceleration", [None, robot_limits(PIONEER).acceleration])
 def test_fast_path_equals_the_general_path(mode, acceleration):
     """The block's fast path (filtered_platform_step) and its general path (fast=False)
     hold the same state after every sample of a random run: steps and ramps of v_c up
@@ -339,7 +363,9 @@ def test_fast_path_equals_the_general_path(mode, acceleration):
         gamma_inv=[2.0, 2.0, 20.0, 20.0, 20.0, 20.0],
         chi_min=list(CHI * ERROR_25 - 0.02), chi_max=list(CHI * ERROR_25 + 0.02),
     )  # fmt: skip
-    blocks = [AdaptiveCompensator(p, LIMITS, acceleration, fast=f) for f in (True, False)]
+    blocks = [
+        AdaptiveCompensator(p, LIMITS, acceleration, fast=f, robot=PIONEER) for f in (True, False)
+    ]
     assert blocks[0]._fast is not None and blocks[1]._fast is None
     contexts = [b.CreateDefaultContext() for b in blocks]
     saturated = held = 0
@@ -365,14 +391,14 @@ def test_fast_path_equals_the_general_path(mode, acceleration):
 
 
 def test_fast_path_covers_the_filtered_platform_law_only():
-    covered = AdaptiveCompensator(_params(reference_filter_s=0.1), LIMITS)
+    covered = AdaptiveCompensator(_params(reference_filter_s=0.1), LIMITS, robot=PIONEER)
     assert covered._fast is not None
     for kwargs in (
         dict(reference_filter_s=0.0),
         dict(reference_filter_s=0.1, discretization="midpoint"),
         dict(reference_filter_s=0.1, mode="none"),
     ):
-        assert AdaptiveCompensator(_params(**kwargs), LIMITS)._fast is None, kwargs
+        assert AdaptiveCompensator(_params(**kwargs), LIMITS, robot=PIONEER)._fast is None, kwargs
 
 
 # --------------------------------------------------------------------------
@@ -417,9 +443,9 @@ def _closed_loop(
 ) -> _Run:
     builder = DiagramBuilder()
     robot = builder.AddSystem(
-        ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)))
+        ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)), PIONEER)
     )
-    block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=limits))
+    block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=limits, robot=PIONEER))
     source = builder.AddSystem(_Reference(scale))
     builder.Connect(source.get_output_port(), block.GetInputPort("v_c"))
     builder.Connect(robot.GetOutputPort("v"), block.GetInputPort("v"))
@@ -494,7 +520,7 @@ def test_adaptation_converges_and_lyapunov_never_increases():
     assert np.max(err[:, -1]) < 0.05
 
     H = np.array(params.H)
-    M_bar = inertia_matrix(CHI, "platform")
+    M_bar = inertia_matrix(CHI, "platform", PIONEER)
     V = np.array(
         [
             lyapunov(run.v_tilde[:2, k], run.chi_hat[:, k] - CHI, H, M_bar, 1.0 / gamma_inv)
@@ -507,7 +533,7 @@ def test_adaptation_converges_and_lyapunov_never_increases():
             (g_half[:, None] * phi.T) @ np.diag(H / np.diag(M_bar)) @ (phi * g_half[None, :])
         ).max()
         for phi in (
-            control_regressor(run.sigma[:, k], run.v[:, k], run.v_c[:, k], "platform")
+            control_regressor(run.sigma[:, k], run.v[:, k], run.v_c[:, k], "platform", PIONEER)
             for k in range(run.t.size)
         )
     )
@@ -543,7 +569,7 @@ def test_sigma_modification_keeps_the_estimate_bounded():
     params = _params(gamma_inv=list(gamma_inv), Gamma=list(Gamma), rate_hz=30.0)
     run = _closed_loop(params, duration=120.0, scale=0.5)
     H = np.array(params.H)
-    M_bar = inertia_matrix(CHI, "platform")
+    M_bar = inertia_matrix(CHI, "platform", PIONEER)
     gamma = 1.0 / gamma_inv
     alpha_1 = _sym_hc_min_eig(H, run.v[1])
     assert alpha_1 > 0
@@ -597,7 +623,7 @@ def test_fixed_mode_holds_the_initial_estimate():
     )
     phi_chi = np.column_stack(
         [
-            control_regressor(run.sigma[:, k], run.v[:, k], run.v_c[:, k], "platform")
+            control_regressor(run.sigma[:, k], run.v[:, k], run.v_c[:, k], "platform", PIONEER)
             @ np.asarray(params.chi_hat0)
             for k in range(run.t.size)
         ]
@@ -618,11 +644,11 @@ def test_midpoint_removes_most_of_the_sampling_bias():
 
 def test_full_adaptation_identifies_the_joint_servos():
     chi_true = full_chi(CHI, TAU)
-    params = AdaptiveParams(
+    params = adaptive_params(
         adaptation="full",
         chi_hat0=list(chi_true * np.concatenate([ERROR_25, ERROR_25])),
-        chi_min=default_chi_box("full")[0],
-        chi_max=default_chi_box("full")[1],
+        chi_min=FULL_BOX[0],
+        chi_max=FULL_BOX[1],
         gamma_inv=[1.0, 1.0, 1.0, 1.0, 3.0, 1.0] + [1.0] * 6,
         Gamma=[0.0] * 12,
         H=[33.4, 16.7, 20.0, 20.0, 20.0],
@@ -648,22 +674,26 @@ def test_ramp_to_zero_and_projection_by_hand():
     np.testing.assert_allclose(
         ramp_to_zero(v_ref, a, T), [0.595, 0.0, 0.0, -0.98, 0.0], rtol=1e-14, atol=1e-17
     )
-    lo, hi = default_chi_box("platform")
+    lo, hi = PLATFORM_BOX
     chi = np.array([1.7, 0.01, -0.3, 1.0, 0.25, 0.4])
     np.testing.assert_array_equal(project_chi(chi, lo, hi), [1.0, 0.05, -0.2, 1.0, 0.2, 0.5])
-    np.testing.assert_array_equal(parameter_channels("platform"), [0, 1, 0, 0, 1, 1])
-    np.testing.assert_array_equal(parameter_channels("full")[6:], [2, 2, 3, 3, 4, 4])
+    np.testing.assert_array_equal(parameter_channels("platform", PIONEER), [0, 1, 0, 0, 1, 1])
+    np.testing.assert_array_equal(parameter_channels("full", PIONEER)[6:], [2, 2, 3, 3, 4, 4])
 
 
 def test_saturation_clips_v_ref_in_every_mode():
     v_c = np.array([0.9, -3.0, 1.4, -0.2, -1.2])  # u, ω, θ̇1, θ̇3 beyond the limits
     v = np.zeros(5)
     clipped = np.clip(v_c, -LIMITS, LIMITS)
-    none = compensator_step(_params(mode="none"), CHI, v_c, v, v_c, velocity_limits=LIMITS)
+    none = compensator_step(
+        _params(mode="none"), CHI, v_c, v, v_c, velocity_limits=LIMITS, robot=PIONEER
+    )
     np.testing.assert_array_equal(none.v_ref, clipped)
     np.testing.assert_array_equal(none.saturated, [1, 1, 1, 0, 1])
-    fixed = compensator_step(_params(mode="fixed"), CHI, v_c, v, v_c, velocity_limits=LIMITS)
-    phi = control_regressor(fixed.sigma, v, v_c, "platform")
+    fixed = compensator_step(
+        _params(mode="fixed"), CHI, v_c, v, v_c, velocity_limits=LIMITS, robot=PIONEER
+    )
+    phi = control_regressor(fixed.sigma, v, v_c, "platform", PIONEER)
     # v = 0: v_ref = M σ + diag(θ4, θ6) v_c with σ = L_v tanh(K_v v_c / L_v), beyond both limits.
     unclipped = [
         CHI[0] * np.tanh(4.0 * 0.9) + CHI[3] * 0.9,
@@ -672,7 +702,9 @@ def test_saturation_clips_v_ref_in_every_mode():
     np.testing.assert_allclose(phi @ CHI, unclipped, rtol=1e-14)
     np.testing.assert_array_equal(fixed.v_ref, [0.7, -2.44, 1.0, -0.2, -1.0])
     # The block clips the unfiltered arm channels of the filtered law as well.
-    block = AdaptiveCompensator(_params(reference_filter_s=0.1), velocity_limits=LIMITS)
+    block = AdaptiveCompensator(
+        _params(reference_filter_s=0.1), velocity_limits=LIMITS, robot=PIONEER
+    )
     context = block.CreateDefaultContext()
     block.GetInputPort("v_c").FixValue(context, v_c)
     block.GetInputPort("v").FixValue(context, v)
@@ -690,9 +722,9 @@ def test_parameters_of_a_saturated_channel_do_not_adapt():
     v_c = np.array([0.69, 0.5, 0.0, 0.0, 0.0])
     v_c_prev = np.array([0.6, 0.52, 0.0, 0.0, 0.0])
     v = np.array([0.5, 0.45, 0.0, 0.0, 0.0])
-    free = compensator_step(p, chi_hat, v_c, v, v_c_prev)
+    free = compensator_step(p, chi_hat, v_c, v, v_c_prev, robot=PIONEER)
     assert free.v_ref[0] > LIMITS[0] and abs(free.v_ref[1]) < LIMITS[1]
-    step = compensator_step(p, chi_hat, v_c, v, v_c_prev, velocity_limits=LIMITS)
+    step = compensator_step(p, chi_hat, v_c, v, v_c_prev, velocity_limits=LIMITS, robot=PIONEER)
     u_params, w_params = [0, 2, 3], [1, 4, 5]
     np.testing.assert_array_equal(step.chi_hat[u_params], chi_hat[u_params])
     np.testing.assert_array_equal(step.chi_hat[w_params], free.chi_hat[w_params])
@@ -708,8 +740,8 @@ def test_an_update_that_leaves_the_box_lands_on_its_boundary():
     chi_hat = np.asarray(p.chi_hat0)
     v_c = np.array([0.3, 0.2, 0.0, 0.0, 0.0])
     v = np.array([-0.3, -0.2, 0.0, 0.0, 0.0])
-    step = compensator_step(p, chi_hat, v_c, v, v_c)
-    phi = control_regressor(step.sigma, v, v_c, "platform")
+    step = compensator_step(p, chi_hat, v_c, v, v_c, robot=PIONEER)
+    phi = control_regressor(step.sigma, v, v_c, "platform", PIONEER)
     euler = chi_hat + 0.02 * gamma_inv * (phi.T @ (np.array(p.H) * (v_c - v)[:2]))
     lo, hi = np.array(p.chi_min), np.array(p.chi_max)
     inside = [1, 2, 4, 5]
@@ -722,7 +754,7 @@ def test_an_update_that_leaves_the_box_lands_on_its_boundary():
 def _held_block(tau: float = 0.1):
     """A block after 20 tracking samples at fixed inputs (v_ref ≠ 0), then held."""
     p = _params(rate_hz=100.0, reference_filter_s=tau)
-    block = AdaptiveCompensator(p, velocity_limits=LIMITS)
+    block = AdaptiveCompensator(p, velocity_limits=LIMITS, robot=PIONEER)
     context = block.CreateDefaultContext()
     v_c, v = np.array([0.4, -0.5, 0.3, -0.2, 0.1]), np.array([0.35, -0.4, 0.25, -0.1, 0.05])
     block.GetInputPort("v_c").FixValue(context, v_c)
@@ -771,7 +803,7 @@ def test_restart_after_a_hold_is_bumpless():
     # ṽ = 0 at the restart: only the leakage moves χ̂.
     leak = 1.0 - np.array(p.gamma_inv) * np.array(p.Gamma) / p.rate_hz
     np.testing.assert_allclose(out["chi_hat"], held["chi_hat"] * leak, rtol=1e-14)
-    phi = control_regressor(sigma, v, v, "platform")
+    phi = control_regressor(sigma, v, v, "platform", PIONEER)
     np.testing.assert_allclose(out["v_ref"][:2], phi @ out["chi_hat"], rtol=1e-12)
     np.testing.assert_array_equal(out["v_ref"][2:], v_c[2:])
     # A command equal to the present motion resumes it without a step: v_ref = C(v) v.
@@ -780,7 +812,7 @@ def test_restart_after_a_hold_is_bumpless():
     np.testing.assert_array_equal(same["sigma"], 0.0)
     np.testing.assert_allclose(
         same["v_ref"][:2],
-        control_regressor(np.zeros(2), v, v, "platform") @ same["chi_hat"],
+        control_regressor(np.zeros(2), v, v, "platform", PIONEER) @ same["chi_hat"],
         rtol=1e-12,
     )
 
@@ -827,9 +859,9 @@ def _lost_target_run(hold_wired: bool, duration: float = 25.0) -> dict:
     )
     builder = DiagramBuilder()
     robot = builder.AddSystem(
-        ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)))
+        ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)), PIONEER)
     )
-    block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=LIMITS))
+    block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=LIMITS, robot=PIONEER))
     source = builder.AddSystem(_LostTarget())
     pushed = builder.AddSystem(Adder(2, 5))
     builder.Connect(source.GetOutputPort("v_c"), block.GetInputPort("v_c"))
@@ -972,7 +1004,7 @@ rate_hz: 50.0
 
 
 def test_box_and_hold_parameters_are_checked():
-    lo, hi = default_chi_box("platform")
+    lo, hi = PLATFORM_BOX
     with pytest.raises(ValueError, match=r"adaptive\.chi_min must have 6 entries"):
         _checked(chi_min=lo[:5])
     with pytest.raises(ValueError, match=r"adaptive\.chi_max must be finite"):
@@ -988,12 +1020,17 @@ def test_box_and_hold_parameters_are_checked():
     with pytest.raises(ValueError, match=r"adaptive\.hold_deceleration must be positive"):
         _checked(hold_deceleration=[0.5, 0.0, 2.0, 2.0, 2.0])
     with pytest.raises(ValueError, match=r"velocity_limits must have 5 entries"):
-        AdaptiveCompensator(_checked(), velocity_limits=[0.7, 2.44])
-    block = AdaptiveCompensator(_checked())
+        AdaptiveCompensator(_checked(), velocity_limits=[0.7, 2.44], robot=PIONEER)
+    block = AdaptiveCompensator(_checked(), robot=PIONEER)
     with pytest.raises(ValueError, match=r"chi_hat must lie in \[chi_min, chi_max\]"):
         block.set_chi_hat(block.CreateDefaultContext(), [1.5, 0.2, 0.0, 1.0, 0.0, 1.0])
     params = yaml_load_typed(
         schema=AdaptiveParams, data="chi_max: [0.9, 0.9, 0.1, 1.5, 0.1, 1.5]\n"
     )
     params.validate()
-    assert params.chi_max[0] == 0.9 and params.for_robot("pioneer_cyton").chi_min == lo
+    assert params.chi_max[0] == 0.9
+    # In a scenario the robot's layer gives the fields a later layer leaves out.
+    adaptive = load_scenario(
+        [], ["controller.adaptive.chi_max=[0.9, 0.9, 0.1, 1.5, 0.1, 1.5]"]
+    ).controller.config.adaptive
+    assert adaptive.chi_max == params.chi_max and adaptive.chi_min == lo

@@ -14,26 +14,34 @@ import dataclasses
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER, kinematic_params
 from scenes import F_PX, random_scene
 
 from mmvs_drake.control.kinematic_controller import (
     LAWS,
-    KinematicControllerParams,
     compute_kinematic_command,
     normalized_visual_jacobians,
 )
-from mmvs_drake.control.registry import ALIASES, CONTROLLERS, get_controller
-from mmvs_drake.experiments.cli import _scenario_overrides, make_parser
+from mmvs_drake.control.registry import (
+    ALIASES,
+    BUILTIN,
+    choice_names,
+    controller_class,
+    split_choice,
+    variant_layer,
+)
+from mmvs_drake.experiments.cli import make_parser
+from mmvs_drake.experiments.run import spec_from_args
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.scenarios.scenario import load_scenario
 
-LIMITS = robot_limits().velocity
+LIMITS = robot_limits(PIONEER).velocity
 
 
 @pytest.fixture(scope="module")
 def kinematics() -> RobotKinematics:
-    return RobotKinematics()
+    return RobotKinematics(PIONEER)
 
 
 def _expected_error_rate_n(law, params, xi_tilde_n, J_o_n, p_dot):
@@ -47,7 +55,7 @@ def _expected_error_rate_n(law, params, xi_tilde_n, J_o_n, p_dot):
 @pytest.mark.parametrize("law", LAWS)
 def test_each_law_gives_its_closed_loop(kinematics, law):
     rng = np.random.default_rng(31)
-    base = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()), law=law)
+    base = kinematic_params(theta_d=list(kinematics.optimal_arm_angles()), law=law)
     checked = 0
     while checked < 5:
         q, _, _, features, depths = random_scene(kinematics, rng)
@@ -79,7 +87,7 @@ def test_ibvs_differs_from_the_paper_only_by_its_primary_term(kinematics):
     """Far off (tanh saturated), IBVS asks for more than the paper's law; same secondary."""
     rng = np.random.default_rng(32)
     q, _, _, features, depths = random_scene(kinematics, rng)
-    paper = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
+    paper = kinematic_params(theta_d=list(kinematics.optimal_arm_angles()))
     ibvs = dataclasses.replace(paper, law="ibvs")
     args = (kinematics, q, features, np.ones(2), depths, np.zeros(3), np.zeros(2))
     a, b = compute_kinematic_command(paper, *args), compute_kinematic_command(ibvs, *args)
@@ -100,7 +108,7 @@ def test_ibvs_differs_from_the_paper_only_by_its_primary_term(kinematics):
 def test_every_law_keeps_the_bound_and_the_search(kinematics, law):
     rng = np.random.default_rng(33)
     # Stiff gains, so that every law (the saturated ones too) asks for more than the limits.
-    params = KinematicControllerParams(
+    params = kinematic_params(
         theta_d=list(kinematics.optimal_arm_angles()), law=law, K=[3.0] * 3, L_K=[3.0] * 3
     )
     q, _, _, features, depths = random_scene(kinematics, rng)
@@ -130,19 +138,28 @@ def test_every_law_keeps_the_bound_and_the_search(kinematics, law):
 
 
 def test_an_unknown_law_is_refused_by_name():
-    with pytest.raises(ValueError, match=r"kinematic\.law"):
-        load_scenario("experiment2", ["kinematic.law=visual_magic"])
+    # The law is the controller's: an unknown controller is refused by name, and the
+    # derived field kinematic.law cannot be set in a layer, naming where it comes from.
+    with pytest.raises(ValueError, match=r"unknown controller 'visual_magic'"):
+        load_scenario("experiment2", controller="visual_magic")
+    with pytest.raises(ValueError, match=r"controller\.kinematic\.law cannot be set"):
+        load_scenario("experiment2", ["controller.kinematic.law=visual_magic"])
+    with pytest.raises(ValueError, match=r"kinematic\.law must be one of"):
+        kinematic_params(law="visual_magic")
 
 
 def test_registry_names_every_law_with_every_mode_and_keeps_the_old_names():
-    assert len(CONTROLLERS) == 9
-    assert {(c.law, c.mode) for c in CONTROLLERS.values()} == {
-        (law, mode) for law in LAWS for mode in ("adaptive", "fixed", "none")
-    }
+    assert [cls.law for cls in BUILTIN.values()] == list(LAWS)
+    variants = [split_choice(name) for name in choice_names() if "+" in name]
+    assert len(variants) == 9
+    assert {
+        (controller_class(name).law, variant_layer(name, variant)["adaptive"]["mode"])
+        for name, variant in variants
+    } == {(law, mode) for law in LAWS for mode in ("adaptive", "fixed", "none")}
     assert ALIASES == {"adaptive": "paper+adaptive", "fixed": "paper+fixed", "none": "paper+none"}
-    assert get_controller("none") is CONTROLLERS["paper+none"]
-    with pytest.raises(ValueError, match="unknown controller 'pid'; known: paper\\+adaptive"):
-        get_controller("pid")
+    assert split_choice("none") == ("paper", "none")
+    with pytest.raises(ValueError, match="unknown controller 'pid'; known: paper, no_feedforward"):
+        controller_class("pid")
 
 
 @pytest.mark.parametrize(
@@ -155,17 +172,21 @@ def test_registry_names_every_law_with_every_mode_and_keeps_the_old_names():
 )
 def test_run_controller_selects_the_law_and_the_compensator(name, law, mode):
     args = make_parser().parse_args(["run", "experiment2", "--controller", name])
-    scenario = load_scenario(args.scenario, _scenario_overrides(args))
-    assert (scenario.kinematic.law, scenario.adaptive.mode) == (law, mode)
+    scenario = spec_from_args(args).load()
+    choice = scenario.controller
+    assert (choice.cls.law, choice.config.adaptive.mode) == (law, mode)
 
 
 def test_set_takes_a_list_entry_by_its_index():
     base = load_scenario("experiment2")
-    changed = load_scenario("experiment2", ["q0[2]=0.25", "kinematic.K[1]=0.2", "q0[5]=-0.1"])
+    changed = load_scenario(
+        "experiment2", ["q0[2]=0.25", "controller.kinematic.K[1]=0.2", "q0[5]=-0.1"]
+    )
     expected_q0 = list(base.q0)
     expected_q0[2], expected_q0[5] = 0.25, -0.1
     assert changed.q0 == expected_q0
-    assert changed.kinematic.K == [base.kinematic.K[0], 0.2, base.kinematic.K[2]]
+    K = base.controller.config.kinematic.K
+    assert changed.controller.config.kinematic.K == [K[0], 0.2, K[2]]
     # An index over an earlier layer's list: the layers apply in order.
     assert load_scenario("experiment2", ["q0=[1, 2, 3, 4, 5, 6]", "q0[0]=9"]).q0 == [
         9.0,

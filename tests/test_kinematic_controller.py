@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER, kinematic_params
 from pydrake.systems.analysis import Simulator
 from scenes import F_PX, random_scene, true_features
 
@@ -34,7 +35,7 @@ from mmvs_drake.robot.kinematics import RobotKinematics, q_dot
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
 
-LIMITS = robot_limits().velocity
+LIMITS = robot_limits(PIONEER).velocity
 #: The block takes the fast path; it equals the reference core to rounding
 #: (test_fast_path_equals_the_reference), not bit for bit.
 FAST_RTOL = 1e-9
@@ -42,7 +43,7 @@ FAST_RTOL = 1e-9
 
 @pytest.fixture(scope="module")
 def kinematics() -> RobotKinematics:
-    return RobotKinematics()
+    return RobotKinematics(PIONEER)
 
 
 def _random_gains(rng):
@@ -203,7 +204,7 @@ def test_secondary_velocity_components():
 def test_closed_loop_obeys_eq13_with_real_kinematics(kinematics):
     """ξ̇ from eq. (7) and from finite differences of the true projection, against (13)."""
     rng = np.random.default_rng(7)
-    params = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
+    params = kinematic_params(theta_d=list(kinematics.optimal_arm_angles()))
     checked = 0
     while checked < 6:
         q, p_W1, p_W2, features, depths = random_scene(kinematics, rng)
@@ -234,7 +235,7 @@ def test_closed_loop_obeys_eq13_with_real_kinematics(kinematics):
         # (b) central differences of the true projection: robot moved by v_c
         # through the unicycle map, markers moved by ṗ.
         h = 1e-5
-        q_rate = q_dot(q, cmd.v_c)
+        q_rate = q_dot(q, cmd.v_c, PIONEER)
         f_plus, _ = true_features(
             kinematics, q + h * q_rate, p_W1 + h * p_dot_W, p_W2 + h * p_dot_W
         )
@@ -266,7 +267,7 @@ def _rk4_closed_form(xi_tilde0_n, K, L_K, T, steps=2000):
 def test_lyapunov_function_decreases_along_a_trajectory(kinematics):
     """V = ½ξ̃ᵀξ̃ (eq. 14) decreases with v = v_c, the target moving; ξ̃(T) matches (13)."""
     rng = np.random.default_rng(8)
-    params = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
+    params = kinematic_params(theta_d=list(kinematics.optimal_arm_angles()))
     q = np.array([0.0, 0.0, 0.0, -0.1, 0.6, -1.2])
     X_WC = kinematics.X_WC(q)
     p_W1 = X_WC @ np.array([0.05, -0.15, 1.5])
@@ -286,8 +287,8 @@ def test_lyapunov_function_decreases_along_a_trajectory(kinematics):
         assert not cmd.stopped and cmd.damping_squared == 0.0
         V.append(0.5 * float(cmd.xi_tilde_px @ cmd.xi_tilde_px))
         # Heun (RK2) step of the robot with v = v_c held, the target at constant speed.
-        q_mid = q + dt * q_dot(q, cmd.v_c)
-        q = q + 0.5 * dt * (q_dot(q, cmd.v_c) + q_dot(q_mid, cmd.v_c))
+        q_mid = q + dt * q_dot(q, cmd.v_c, PIONEER)
+        q = q + 0.5 * dt * (q_dot(q, cmd.v_c, PIONEER) + q_dot(q_mid, cmd.v_c, PIONEER))
         p_W1, p_W2 = p_W1 + dt * p_dot_W, p_W2 + dt * p_dot_W
     features, _ = true_features(kinematics, q, p_W1, p_W2)
     xi_tilde_T = np.asarray(params.xi_d) - features[[0, 1, 3]]
@@ -329,8 +330,8 @@ def test_fast_path_equals_the_reference(kinematics):
     for trial in range(120):
         gains = {} if trial % 2 else {k: list(v) for k, v in _random_gains(rng).items()}
         law = LAWS[trial % len(LAWS)]  # every primary law (issue 12's baselines) too
-        params = KinematicControllerParams(theta_d=theta_d, law=law, **gains)
-        arrays = LawArrays.from_params(params)
+        params = kinematic_params(theta_d=theta_d, law=law, **gains)
+        arrays = LawArrays.from_params(params, PIONEER)
         q, p_W1, p_W2, features, depths = random_scene(kinematics, rng)
         p_dot, obstacle_v = rng.normal(0, 0.3, 3), rng.normal(0, 0.3, 2)
         limits = LIMITS * (0.05 if trial % 3 == 0 else 1.0)
@@ -349,14 +350,14 @@ def test_fast_path_equals_the_reference(kinematics):
 def test_fast_path_hands_a_singular_undamped_jacobian_to_the_reference(kinematics):
     """Both markers at one pixel and depth, no damping: J W⁻¹ Jᵀ is singular, and the
     reference's Moore–Penrose truncation decides (the fast path returns None)."""
-    params = KinematicControllerParams(
+    params = kinematic_params(
         theta_d=list(kinematics.optimal_arm_angles()), damping_threshold=0.0, damping=0.0
     )
     q = np.array([0.0, 0.0, 0.2, 0.1, 0.6, -1.2])
     features, depths = np.array([10.0, -20.0, 10.0, -20.0]), np.array([1.5, 1.5])
     args = (params, kinematics, q, features, np.ones(2), depths, np.zeros(3), np.zeros(2))
     camera = kinematics.camera_kinematics(q)
-    arrays = LawArrays.from_params(params)
+    arrays = LawArrays.from_params(params, PIONEER)
     assert (
         fast_command_from_valid_inputs(
             params, arrays, camera, q, features, depths, np.zeros(3), np.zeros(2),
@@ -375,7 +376,7 @@ def test_fast_path_hands_a_singular_undamped_jacobian_to_the_reference(kinematic
 
 
 def _make_controller(kinematics, params=None, num_valid=2):
-    params = params or KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
+    params = params or kinematic_params(theta_d=list(kinematics.optimal_arm_angles()))
     system = KinematicController(params, kinematics, num_valid=num_valid)
     context = system.CreateDefaultContext()
     return system, context, params
@@ -469,15 +470,13 @@ def test_unconnected_obstacle_port_reads_zero_and_switches_work(kinematics):
     )
     np.testing.assert_allclose(_output(system, context, "v_c"), expected.v_c, rtol=FAST_RTOL)
     # Both secondary objectives off: no null-space term at all.
-    off = KinematicControllerParams(
-        theta_d=theta_d, use_obstacle_avoidance=False, use_manipulability=False
-    )
+    off = kinematic_params(theta_d=theta_d, use_obstacle_avoidance=False, use_manipulability=False)
     cmd = compute_kinematic_command(
         off, kinematics, q, features, np.ones(2), depths, p_dot, np.array([1.0, 1.0])
     )
     np.testing.assert_allclose(cmd.secondary, 0.0, atol=1e-15)
     # Obstacle term alone: v0 = [−u_obs, ω_obs, 0, 0, 0] projected.
-    obs_only = KinematicControllerParams(theta_d=theta_d, use_manipulability=False)
+    obs_only = kinematic_params(theta_d=theta_d, use_manipulability=False)
     cmd = compute_kinematic_command(
         obs_only, kinematics, q, features, np.ones(2), depths, p_dot, np.array([0.3, -0.5])
     )
@@ -548,7 +547,7 @@ def test_bound_velocity_scales_the_whole_vector_by_one_factor():
 def test_command_over_the_limits_is_the_unbounded_one_scaled(kinematics):
     """The law's command, including J_o ʷṗ, comes out s·v_c (same image-space direction)."""
     rng = np.random.default_rng(21)
-    params = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
+    params = kinematic_params(theta_d=list(kinematics.optimal_arm_angles()))
     checked = 0
     while checked < 5:
         q, _, _, features, depths = random_scene(kinematics, rng)
@@ -586,7 +585,7 @@ def test_virtual_features_of_the_true_midpoint_are_thetrue_features(kinematics):
 def test_search_runs_the_law_on_the_predicted_features_then_stops(kinematics):
     """Invalid features, p̂ = the markers' midpoint: the tracking command, bounded, searching."""
     rng = np.random.default_rng(23)
-    params = KinematicControllerParams(theta_d=list(kinematics.optimal_arm_angles()))
+    params = kinematic_params(theta_d=list(kinematics.optimal_arm_angles()))
     q, p_W1, p_W2, features, depths = random_scene(kinematics, rng)
     p_dot, p_hat = np.array([0.3, -0.2, 0.0]), 0.5 * (p_W1 + p_W2)
     common = (params, kinematics, q)
@@ -610,7 +609,7 @@ def test_search_runs_the_law_on_the_predicted_features_then_stops(kinematics):
 
 def test_leaf_system_searches_for_search_time_s_then_stops_and_resumes(kinematics):
     rng = np.random.default_rng(24)
-    params = KinematicControllerParams(
+    params = kinematic_params(
         theta_d=list(kinematics.optimal_arm_angles()), rate_hz=25.0, search_time_s=0.2
     )
     system, context, _ = _make_controller(kinematics, params)
@@ -667,23 +666,23 @@ def test_leaf_system_searches_for_search_time_s_then_stops_and_resumes(kinematic
     ],
 )
 def test_bad_parameters_name_the_field(field, value, message):
-    # A size is checked against the robot (here the default one, whose v has 5 entries).
+    # A size is checked against the robot (here the paper's, whose v has 5 entries).
     with pytest.raises(ValueError, match=message):
-        KinematicControllerParams(**{field: value}).validate(robot="pioneer_cyton")
+        kinematic_params(**{field: value}).validate(robot=PIONEER)
     # Also when set after construction (as yaml_load_typed does) and validated again.
-    params = KinematicControllerParams()
+    params = kinematic_params()
     setattr(params, field, value)
     with pytest.raises(ValueError, match=message):
-        params.validate(robot="pioneer_cyton")
+        params.validate(robot=PIONEER)
 
 
 def test_controller_rejects_invalid_params(kinematics):
-    params = KinematicControllerParams()
+    params = kinematic_params()
     params.L_K = [0.15, -1.0, 0.15]
     with pytest.raises(ValueError, match=r"kinematic\.L_K must be positive definite"):
         KinematicController(params, kinematics)
     with pytest.raises(ValueError, match="num_valid"):
-        KinematicController(KinematicControllerParams(), kinematics, num_valid=3)
+        KinematicController(kinematic_params(), kinematics, num_valid=3)
 
 
 def test_params_load_with_yaml_load_typed():
@@ -696,15 +695,20 @@ def test_params_load_with_yaml_load_typed():
     params.validate()
     assert params.W == [2.0, 2.0, 1.0, 1.0, 1.0] and params.K == [0.1, 0.1, 0.1]
     assert params.use_manipulability is False and params.L_K == [0.15, 0.15, 0.15]
-    bad = yaml_load_typed(schema=KinematicControllerParams, data="L_D: [0.7, 1.0, 0.1]\n")
+    # Over the robot's complete parameters (its layer), a wrong size is named.
+    bad = yaml_load_typed(
+        schema=KinematicControllerParams,
+        data="L_D: [0.7, 1.0, 0.1]\n",
+        defaults=kinematic_params(),
+    )
     with pytest.raises(ValueError, match=r"kinematic\.L_D must have 5 entries"):
-        bad.validate(robot="pioneer_cyton")
+        bad.validate(robot=PIONEER)
 
 
 def test_a_target_out_of_reach_is_given_up_after_give_up_s_and_resumed_when_near():
     from mmvs_drake.control.kinematic_controller import KinematicCommand, out_of_reach_step
 
-    params = KinematicControllerParams(give_up_error_px=150.0, give_up_s=0.2)
+    params = kinematic_params(give_up_error_px=150.0, give_up_s=0.2)
     zero = np.zeros(5)
 
     def command(error_px, scale, stopped=False):
@@ -724,5 +728,5 @@ def test_a_target_out_of_reach_is_given_up_after_give_up_s_and_resumed_when_near
     assert out_of_reach_step(True, 0.0, command(100.0, 0.5), params, 0.04)[0]
     assert not out_of_reach_step(True, 0.0, command(70.0, 0.5), params, 0.04)[0]
     # give_up_s = 0 disables the rule.
-    off = KinematicControllerParams(give_up_s=0.0)
+    off = kinematic_params(give_up_s=0.0)
     assert out_of_reach_step(False, 10.0, command(500.0, 0.1), off, 0.04) == (False, 0.0)

@@ -7,8 +7,11 @@ must give ω_obs < 0 (turn right, away from it).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+from paper_robot import PIONEER, kinematic_params
 from pydrake.geometry import HalfSpace, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
@@ -18,15 +21,20 @@ from pydrake.systems.framework import DiagramBuilder
 from mmvs_drake.control.obstacle_avoidance import (
     ObstacleAvoidance,
     ObstacleAvoidanceParams,
-    RangeSensor,
-    cylinder_range_reading,
     impedance_zoh,
     repulsion_forces,
     sign_zero_positive,
 )
+from mmvs_drake.control.visual_servo import PaperController
+from mmvs_drake.robot.description import LaserDescription
 from mmvs_drake.robot.models import add_mobile_manipulator, add_obstacle, add_target
+from mmvs_drake.robot.range_sensor import RangeSensor, RangeSensorParams, cylinder_range_reading
+from mmvs_drake.scenarios.scenario import load_scenario
+from mmvs_drake.scenarios.station import make_station
 
-PARAMS = ObstacleAvoidanceParams().for_robot("pioneer_cyton")  # the paper robot's laser
+PARAMS = ObstacleAvoidanceParams()
+SENSOR = RangeSensorParams()
+LASER = PIONEER.description.laser  # the paper robot's laser
 RADIUS, HEIGHT = 0.2, 0.5
 
 
@@ -137,7 +145,7 @@ def test_obstacle_avoidance_system_step_response():
 # --------------------------------------------------------------------------------------------
 
 
-def _build_scene(obstacles, q, params=PARAMS, explicit_ids=False):
+def _build_scene(obstacles, q, sensor_params=SENSOR, explicit_ids=False):
     """Plant with the robot (at q), the target, a floor half-space, and cylinders.
 
     The robot's chassis (2.3 cm below the laser), the floor (0.3 m below it) and
@@ -146,7 +154,7 @@ def _build_scene(obstacles, q, params=PARAMS, explicit_ids=False):
     """
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-    robot = add_mobile_manipulator(plant)
+    robot = add_mobile_manipulator(plant, PIONEER)
     target = add_target(plant)
     plant.RegisterCollisionGeometry(
         plant.world_body(), RigidTransform(), HalfSpace(), "floor_collision", CoulombFriction()
@@ -171,9 +179,9 @@ def _build_scene(obstacles, q, params=PARAMS, explicit_ids=False):
                 plant.GetBodyByName("obstacle", instances[-1])
             )
         ]
-    sensor = builder.AddSystem(RangeSensor(params, obstacle_geometry_ids=ids))
+    sensor = builder.AddSystem(RangeSensor(sensor_params, PIONEER, obstacle_geometry_ids=ids))
     builder.Connect(scene_graph.get_query_output_port(), sensor.GetInputPort("geometry_query"))
-    avoidance = builder.AddSystem(ObstacleAvoidance(params))
+    avoidance = builder.AddSystem(ObstacleAvoidance(PARAMS))
     builder.Connect(sensor.GetOutputPort("distance_m"), avoidance.GetInputPort("distance_m"))
     builder.Connect(sensor.GetOutputPort("incidence_rad"), avoidance.GetInputPort("incidence_rad"))
     diagram = builder.Build()
@@ -190,7 +198,7 @@ def _build_scene(obstacles, q, params=PARAMS, explicit_ids=False):
 
 
 def _laser_xy(q):
-    return np.array(q[:2]) + PARAMS.laser_offset_x_m * np.array([np.cos(q[2]), np.sin(q[2])])
+    return np.array(q[:2]) + LASER.offset_x_m * np.array([np.cos(q[2]), np.sin(q[2])])
 
 
 def _read(sensor, context):
@@ -224,7 +232,9 @@ def test_range_sensor_matches_the_analytic_cylinder_distance():
         assert alpha == pytest.approx(alpha_expected, abs=1e-9)
         assert alpha == pytest.approx(-rng_bearing, abs=1e-9)
         # The plain-geometry function agrees.
-        d_plain, alpha_plain = cylinder_range_reading(q, PARAMS, [(center, RADIUS, HEIGHT)])
+        d_plain, alpha_plain = cylinder_range_reading(
+            q, SENSOR, [(center, RADIUS, HEIGHT)], PIONEER
+        )
         assert d_plain == pytest.approx(d_expected, abs=1e-12)
         assert alpha_plain == pytest.approx(alpha_expected, abs=1e-12)
 
@@ -245,10 +255,10 @@ def test_range_sensor_picks_the_nearest_obstacle_and_ignores_those_behind():
     assert alpha > 0  # on the right
     # Only an obstacle behind: nothing is read (max range, α = 0).
     _diagram, context, sensor, _ = _build_scene([near_behind], q)
-    assert _read(sensor, context) == (PARAMS.max_range_m, 0.0)
+    assert _read(sensor, context) == (SENSOR.max_range_m, 0.0)
     # Beyond the maximum range: nothing either.
-    params = ObstacleAvoidanceParams(max_range_m=2.0)
-    _diagram, context, sensor, _ = _build_scene([L + 2.5 * heading], q, params=params)
+    params = RangeSensorParams(max_range_m=2.0)
+    _diagram, context, sensor, _ = _build_scene([L + 2.5 * heading], q, sensor_params=params)
     assert _read(sensor, context) == (2.0, 0.0)
 
 
@@ -306,19 +316,12 @@ def test_platform_turns_away_from_the_obstacle_side(psi):
     ("field", "value", "message"),
     [
         ("d_o_m", 0.0, r"obstacle\.d_o_m must be > 0"),
-        ("d_o_m", 9.0, r"obstacle\.d_o_m must be < obstacle\.max_range_m"),
         ("k_u_obs", -1.0, r"obstacle\.k_u_obs must be > 0"),
         ("k_w_obs", 0.0, r"obstacle\.k_w_obs must be > 0"),
         ("I", 0.0, r"obstacle\.I must be > 0"),
         ("B", -0.5, r"obstacle\.B must be > 0"),
         ("K", float("nan"), r"obstacle\.K must be > 0"),
         ("rate_hz", 0.0, r"obstacle\.rate_hz must be > 0"),
-        ("laser_offset_x_m", float("inf"), r"obstacle\.laser_offset_x_m must be finite"),
-        ("laser_height_m", -0.1, r"obstacle\.laser_height_m must be >= 0"),
-        ("fov_rad", 4.0, r"obstacle\.fov_rad must be <= π"),
-        ("fov_rad", 0.0, r"obstacle\.fov_rad must be > 0"),
-        ("max_range_m", -1.0, r"obstacle\.max_range_m must be > 0"),
-        ("obstacle_prefix", "", r"obstacle\.obstacle_prefix must be a non-empty string"),
     ],
 )
 def test_bad_parameters_name_the_field(field, value, message):
@@ -330,6 +333,50 @@ def test_bad_parameters_name_the_field(field, value, message):
         params.validate()
     with pytest.raises(ValueError, match=message):
         ObstacleAvoidance(params)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("fov_rad", 4.0, r"range_sensor\.fov_rad must be <= π"),
+        ("fov_rad", 0.0, r"range_sensor\.fov_rad must be > 0"),
+        ("max_range_m", -1.0, r"range_sensor\.max_range_m must be > 0"),
+        ("obstacle_prefix", "", r"range_sensor\.obstacle_prefix must be a non-empty string"),
+    ],
+)
+def test_bad_range_sensor_parameters_name_the_field(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        RangeSensorParams(**{field: value})
+    params = RangeSensorParams()
+    setattr(params, field, value)
+    with pytest.raises(ValueError, match=message):
+        params.validate()
+    with pytest.raises(ValueError, match=message):
+        RangeSensor(params, PIONEER)
+
+
+@pytest.mark.parametrize(
+    "laser", [LaserDescription(float("inf"), LASER.height_m), LaserDescription(0.1, -0.1)]
+)
+def test_a_bad_laser_pose_of_the_robot_is_refused(laser):
+    """The laser's pose is the robot description's: a bad one is named with its file."""
+    description = dataclasses.replace(PIONEER.description, laser=laser)
+    with pytest.raises(ValueError, match=r"robot\.yaml: laser must give a finite offset_x_m"):
+        description.validate("robot.yaml")
+
+
+def test_an_avoidance_distance_beyond_the_laser_range_is_refused():
+    """d_o (controller.avoidance) must be less than the laser's range (range_sensor), which
+    the controller learns from the station."""
+    scenario = load_scenario([], ["controller.avoidance.d_o_m=9.0", "robot.plant=reduced"])
+    station = make_station(scenario)
+    controller = PaperController(station.scenario.controller.config, station.info)
+    with pytest.raises(
+        ValueError,
+        match=r"controller\.avoidance\.d_o_m \(9 m\) must be less than the laser's "
+        r"range_sensor\.max_range_m \(8 m\)",
+    ):
+        controller.block_params()
 
 
 # --------------------------------------------------------------------------------------------
@@ -350,10 +397,7 @@ def _kinematic_run(kin, use_obstacle_avoidance, center, radius, T=30.0):
 
     The target is only its two marker points here (it drives through the cylinder).
     """
-    from mmvs_drake.control.kinematic_controller import (
-        KinematicControllerParams,
-        compute_kinematic_command,
-    )
+    from mmvs_drake.control.kinematic_controller import compute_kinematic_command
     from mmvs_drake.robot.kinematics import q_dot
     from mmvs_drake.vision.projection import project
 
@@ -369,7 +413,7 @@ def _kinematic_run(kin, use_obstacle_avoidance, center, radius, T=30.0):
         return project(p_C, f).reshape(-1), p_C[:, 2]
 
     xi0, _ = features(q, p_T)
-    kc = KinematicControllerParams(
+    kc = kinematic_params(
         theta_d=list(kin.optimal_arm_angles()),
         xi_d=list(xi0[[0, 1, 3]]),
         rate_hz=1 / dt,
@@ -379,13 +423,13 @@ def _kinematic_run(kin, use_obstacle_avoidance, center, radius, T=30.0):
     clearance, error_px = np.inf, 0.0
     for _ in range(round(T / dt)):
         xi, depths = features(q, p_T)
-        d, alpha = cylinder_range_reading(q, params, [(center, radius, 0.35)])
+        d, alpha = cylinder_range_reading(q, SENSOR, [(center, radius, 0.35)], PIONEER)
         F_u, F_w = repulsion_forces(d, alpha, params.d_o_m, params.k_u_obs, params.k_w_obs)
         x = np.concatenate([A_d @ x[:2] + b_d * F_u, A_d @ x[2:] + b_d * F_w])
         cmd = compute_kinematic_command(
             kc, kin, q, xi, np.ones(2), depths, v_T, np.array([x[0], x[2]])
         )
-        q = q + dt * q_dot(q, cmd.v_c)
+        q = q + dt * q_dot(q, cmd.v_c, PIONEER)
         p_T = p_T + dt * v_T[:2]
         clearance = min(clearance, _footprint_clearance(q, center, radius))
         error_px = max(error_px, float(np.max(np.abs(cmd.xi_tilde_px))))
@@ -395,7 +439,7 @@ def _kinematic_run(kin, use_obstacle_avoidance, center, radius, T=30.0):
 def test_default_gains_take_the_platform_round_an_obstacle_on_its_path():
     from mmvs_drake.robot.kinematics import RobotKinematics
 
-    kin = RobotKinematics()
+    kin = RobotKinematics(PIONEER)
     center, radius = np.array([2.25, 0.2]), 0.3  # on the path, a little to the left
     clearance_off, _, _ = _kinematic_run(kin, False, center, radius)
     assert clearance_off < 0  # without avoidance the platform drives into it

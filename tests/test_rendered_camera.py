@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER
 from PIL import Image
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
@@ -112,7 +113,7 @@ class Rig:
 
 @pytest.fixture(scope="module")
 def rig() -> Rig:
-    kinematics = RobotKinematics()
+    kinematics = RobotKinematics(PIONEER)
     q_level = np.concatenate([[0.0, 0.0, 0.0], LEVEL_ARM])
     camera_height = float(kinematics.X_WC(q_level).translation()[2])
 
@@ -121,7 +122,7 @@ def rig() -> Rig:
     robot = MultibodyPlant(0.0)
     robot.set_name("robot_plant")
     robot.RegisterAsSourceForSceneGraph(scene_graph)
-    add_mobile_manipulator(robot)
+    add_mobile_manipulator(robot, PIONEER)
     add_floor(robot)
     # Tall enough to hide marker 2 (at camera height) but not marker 1 from 1 m in front.
     add_obstacle(robot, OBSTACLE_XY, OBSTACLE_RADIUS, camera_height + 0.07)
@@ -399,6 +400,7 @@ _GL_FRAME = textwrap.dedent(
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
     from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+    from mmvs_drake.robot.description import load_robot
     from mmvs_drake.robot.models import add_floor, add_mobile_manipulator
     from mmvs_drake.vision.camera import CameraParams
     from mmvs_drake.vision.camera_config import default_camera_config
@@ -410,7 +412,7 @@ _GL_FRAME = textwrap.dedent(
     scene_graph = builder.AddSystem(SceneGraph())
     robot = MultibodyPlant(0.0)
     robot.RegisterAsSourceForSceneGraph(scene_graph)
-    add_mobile_manipulator(robot)
+    add_mobile_manipulator(robot, load_robot("pioneer_cyton"))
     add_floor(robot)
     robot.Finalize()
     to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(robot))

@@ -5,7 +5,7 @@ robot (1.2 m/s against the platform's 0.7 m/s) on a tight arc: a full circle
 of radius 1.2 m (1 rad/s), or a quarter turn to the right (−1 rad/s). Both
 leave the image. The kinematic controller then searches with the virtual
 features of the α-β estimator's prediction (``kinematic_controller.py``) for
-``kinematic.search_time_s`` and stops after it. The loggers are the
+``controller.kinematic.search_time_s`` and stops after it. The loggers are the
 controller's own outputs (``searching``, ``stopped``, ``v_c``, ``xi_px``) and the
 station's ``valid``, once per camera frame.
 """
@@ -14,16 +14,17 @@ import functools
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from mmvs_drake.control.visual_servo import add_visual_servo_controller
+from mmvs_drake.experiments.diagram import add_controller
 from mmvs_drake.robot.limits import robot_limits
-from mmvs_drake.scenarios.scenario import load_scenario, visual_servo_params
+from mmvs_drake.scenarios.scenario import load_scenario
 from mmvs_drake.scenarios.station import make_station
 
-LIMITS = robot_limits().velocity
+LIMITS = robot_limits(PIONEER).velocity
 FAST_ARC = (
     "robot.plant=reduced",
     "target.path=arc",
@@ -44,9 +45,7 @@ def _run(duration_s: float, *overrides: str) -> dict[str, np.ndarray]:
     builder = DiagramBuilder()
     station = builder.AddSystem(make_station(scenario))
     s = station.scenario
-    controller = add_visual_servo_controller(
-        builder, station, visual_servo_params(s), station.kinematics
-    )
+    controller = add_controller(builder, station, s)
     period = station.timing.frame_period_s
     logs = {
         n: LogVectorOutput(controller.GetOutputPort(n), builder, period) for n in CONTROLLER_LOGS
@@ -61,8 +60,8 @@ def _run(duration_s: float, *overrides: str) -> dict[str, np.ndarray]:
     out = {name: log.FindLog(context).data().T for name, log in logs.items()}
     out["t"] = logs["v_c"].FindLog(context).sample_times()
     out["valid"] = np.all(out["valid"] > 0.5, axis=1)
-    out["error_px"] = np.max(np.abs(out["xi_px"] - np.asarray(s.kinematic.xi_d)), axis=1)
-    out["search_time_s"] = s.kinematic.search_time_s
+    out["error_px"] = np.max(np.abs(out["xi_px"] - np.asarray(s.xi_d_px)), axis=1)
+    out["search_time_s"] = s.controller.config.kinematic.search_time_s
     return out
 
 
@@ -104,7 +103,7 @@ def test_a_target_that_left_the_view_is_searched_for_and_reacquired():
 
 @pytest.mark.slow
 def test_without_the_search_the_same_target_is_lost_for_good():
-    s = _run(16.0, *CIRCLE, "kinematic.search_time_s=0.0")
+    s = _run(16.0, *CIRCLE, "controller.kinematic.search_time_s=0.0")
     lost, found = _losses(s)
     assert len(lost) == 1 and len(found) == 0, (lost, found)
     t = s["t"]
