@@ -7,6 +7,7 @@ changes only what it is about: ``kinematic_params(K=[0.2] * 3)``.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 
@@ -28,14 +29,15 @@ def _config(robot_name: str):
 
 def kinematic_params(robot=PIONEER, **changes) -> KinematicControllerParams:
     """The kinematic controller's parameters of a scenario on ``robot``, with ``changes``."""
-    return dataclasses.replace(_config(robot.name).kinematic, **changes)
+    return dataclasses.replace(copy.deepcopy(_config(robot.name).kinematic), **changes)
 
 
 def adaptive_params(robot=PIONEER, **changes) -> AdaptiveParams:
     """The compensator's parameters of a scenario on ``robot`` with χ̂(0) its reference χ,
     with ``changes``."""
     params = dataclasses.replace(
-        _config(robot.name).adaptive, chi_hat0=[float(x) for x in robot.reference_chi()]
+        copy.deepcopy(_config(robot.name).adaptive),
+        chi_hat0=[float(x) for x in robot.reference_chi()],
     )
     return dataclasses.replace(params, **changes)
 

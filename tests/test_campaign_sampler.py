@@ -19,7 +19,7 @@ VARY = dict(
     parse_vary(text)
     for text in (
         "camera.noise_std_px=uniform(0,2)",
-        "initial_chi_error=normal(0, 0.2)",
+        "controller.initial_chi_error=normal(0, 0.2)",
         "target.path=choice(arc, straight)",
         "q0[2]=[-0.3, 0.0, 0.3]",
     )
@@ -61,10 +61,12 @@ def test_cases_are_reproducible_and_independent_of_the_run_count_and_other_keys(
     other = sample_cases(VARY, 40, 12)
     assert all(x.values != y.values for x, y in zip(a, other, strict=True))
     # One key fewer: the other keys' values and the seeds stay.
-    fewer = {k: v for k, v in VARY.items() if k != "initial_chi_error"}
+    fewer = {k: v for k, v in VARY.items() if k != "controller.initial_chi_error"}
     for x, y in zip(a, sample_cases(fewer, 40, 11), strict=True):
         assert y.seed == x.seed
-        assert y.values == {k: v for k, v in x.values.items() if k != "initial_chi_error"}
+        assert y.values == {
+            k: v for k, v in x.values.items() if k != "controller.initial_chi_error"
+        }
     seeds = [c.seed for c in a]
     assert len(set(seeds)) == len(seeds) and seeds[3] == run_seed(11, 3)
 
@@ -72,7 +74,7 @@ def test_cases_are_reproducible_and_independent_of_the_run_count_and_other_keys(
 def test_sampled_values_follow_their_distributions():
     cases = sample_cases(VARY, 2000, 5)
     noise = np.array([c.values["camera.noise_std_px"] for c in cases])
-    chi = np.array([c.values["initial_chi_error"] for c in cases])
+    chi = np.array([c.values["controller.initial_chi_error"] for c in cases])
     paths = [c.values["target.path"] for c in cases]
     heading = [c.values["q0[2]"] for c in cases]
     assert 0.0 <= noise.min() and noise.max() < 2.0
@@ -90,7 +92,9 @@ def test_sampled_values_load_as_overrides_exactly():
     overrides = [set_text(k, v) for k, v in case.values.items()]
     scenario = load_scenario("experiment2", overrides)
     assert scenario.camera.noise_std_px == case.values["camera.noise_std_px"]  # bit for bit
-    assert scenario.initial_chi_error == case.values["initial_chi_error"]
+    assert (
+        scenario.controller.config.initial_chi_error == case.values["controller.initial_chi_error"]
+    )
     assert scenario.q0[2] == case.values["q0[2]"]
     assert set_text("a", 1e-05) == "a=1.0e-05" and float("1.0e-05") == 1e-05
     assert set_text("b", True) == "b=true"
@@ -129,4 +133,4 @@ def test_sweep_refuses_an_unknown_controller(capsys):
 
     with pytest.raises(SystemExit):
         main(["sweep", "experiment2", "--runs", "2", "--out", "x", "--controllers", "pid"])
-    assert "unknown controller(s) ['pid']" in capsys.readouterr().err
+    assert "unknown controller 'pid'" in capsys.readouterr().err

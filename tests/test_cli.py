@@ -88,7 +88,7 @@ def test_run_writes_metrics_figures_and_replay(short_run):
     for key in METRICS:
         assert key in metrics, key
     assert metrics["plant"] == "reduced" and metrics["seed"] == 4
-    assert metrics["camera"] == "geometric" and metrics["controller"] == "adaptive"
+    assert metrics["camera"] == "geometric" and metrics["controller"] == "paper+adaptive"
     assert metrics["sim_time_s"] == pytest.approx(3.0)
     assert len(metrics["max_abs_v_ref"]) == 5
     for name in FIGURES:
@@ -161,8 +161,10 @@ def test_run_saves_what_the_robot_saw(tmp_path):
 @pytest.mark.parametrize(
     "argv,message",
     [
-        (["run", "experiment1", "--set", "kinematic.bogus=1"], "bogus"),
-        (["run", "experiment1", "--set", "adaptive.H=[1, -1]"], "adaptive.H"),
+        (["run", "experiment1", "--set", "controller.kinematic.bogus=1"], "bogus"),
+        (["run", "experiment1", "--set", "controller.adaptive.H=[1, -1]"], "adaptive.H"),
+        (["run", "experiment1", "--controller", "pid"], "unknown controller 'pid'"),
+        (["run", "experiment1", "--controller", "nomodule:X"], "cannot import the module"),
         (["run", "experiment1", "--set", "robot.plant=tank"], "robot.plant"),
         (["run", "experiment1", "--set", "noequals"], "KEY=VALUE"),
         (["run", "no_such_scenario"], "no_such_scenario"),
@@ -259,6 +261,8 @@ def test_list_prints_scenarios_robots_controllers_and_cameras(capsys):
         assert (
             f"--{'camera' if mode in ('geometric', 'rendered') else 'controller'} {mode})" in text
         )
+    for name in ("paper", "no_feedforward", "ibvs", "ibvs+fixed", "MODULE:ATTRIBUTE"):
+        assert f"{name} (--controller" in text, name
 
 
 def test_identify_writes_the_chi_file(tmp_path, capsys):

@@ -221,4 +221,3 @@ def test_a_run_logs_the_controller_signals_it_offers():
     assert {"v_ref", "v_c", "chi_hat", "features", "q_true"} <= set(names)
     with pytest.raises(ValueError, match=r"loggers\[0\]: unknown signal 'v_cc'"):
         build_diagram(load_scenario("experiment1", ["loggers=[v_cc]"]))
-

@@ -36,7 +36,7 @@ def _signals(n=100, v=0.1, stopped_from=None, xi_error=1.0):
     return {
         "t": t,
         "xi_d": np.zeros(3),
-        "xi": np.full((n, 3), xi_error),
+        "features": np.full((n, 4), xi_error),
         "xi_valid": 1.0 - stopped,
         "v_ref": np.tile([0.1, 0.1, 0.1, 0.1, 0.1], (n, 1)),
         "v": np.outer(speed, np.ones(5)),
@@ -57,7 +57,7 @@ def test_the_pass_rule_on_hand_made_signals():
     assert not judge(fast, scenario, mild, 4.0)["passed"]
     # A target given up, then the robot still: stopped safely.
     lost = _signals(stopped_from=1.0)
-    lost["xi"][lost["stopped"] > 0] = np.nan
+    lost["features"][lost["stopped"] > 0] = np.nan
     row = judge(lost, scenario, mild, 4.0)
     assert row["passed"] and row["stopped_at_s"] == pytest.approx(1.0)
     # Still moving 2 s after giving it up: not safe.
@@ -70,6 +70,11 @@ def test_the_pass_rule_on_hand_made_signals():
     box = _signals()
     box["chi_hat"][-1, 0] = -1.0
     assert not judge(box, scenario, mild, 4.0)["chi_hat_in_box"]
+    # A controller with no χ̂ is judged on the rest (its box check does not apply).
+    plain = _signals()
+    del plain["chi_hat"]
+    row = judge(plain, scenario, mild, 4.0)
+    assert row["chi_hat_in_box"] is None and row["passed"]
 
 
 def test_the_table_is_valid_markdown():

@@ -9,6 +9,7 @@ import pytest
 
 from mmvs_drake.experiments.faults import FaultCase, judge
 from mmvs_drake.experiments.run import run_scenario
+from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.scenarios.scenario import load_scenario
 
@@ -22,7 +23,7 @@ def _run(name: str, robot: str, *overrides: str):
 def _check(result, robot: str, bound_px: float) -> None:
     m, s = result.metrics, result.signals
     assert m["final_max_abs_feature_error_px"] < bound_px, m
-    limits = robot_limits(robot).velocity
+    limits = robot_limits(load_robot(robot)).velocity
     assert s["v_ref"].shape[1] == limits.size == s["v_c"].shape[1]
     assert np.all(np.max(np.abs(s["v_ref"]), axis=0) <= limits + 1e-12), m["max_abs_v_ref"]
     assert np.all(np.max(np.abs(s["v_c"]), axis=0) <= limits + 1e-12), m["max_abs_v_c"]
@@ -37,7 +38,7 @@ def test_experiment2_on_husky_ur5e():
     catalogue's pass rule (finite, within the limits, clear, χ̂ in its box, not stopped,
     final error ≤ 4 px) on the paper's Experiment II."""
     _, result = _run("experiment2", "husky_ur5e")
-    scenario = result.experiment.scenario  # resolved: q0 at the robot's home pose
+    scenario = result.experiment.scenario  # the robot's layer: q0 at its home pose
     assert scenario.robot.name == "husky_ur5e" and len(scenario.q0) == 9
     _check(result, "husky_ur5e", 4.0)
     assert result.metrics["robot"] == "husky_ur5e"
@@ -54,6 +55,6 @@ def test_experiment1_on_the_omnidirectional_robot():
     assert scenario.robot.name == "mecanum_cyton"
     _check(result, "mecanum_cyton", 5.0)
     v_y = result.signals["v_c"][:, 1]
-    assert 1e-3 < np.max(np.abs(v_y)) <= robot_limits("mecanum_cyton").velocity[1]
+    assert 1e-3 < np.max(np.abs(v_y)) <= robot_limits(load_robot("mecanum_cyton")).velocity[1]
     chi = result.signals["chi_hat"]
     assert chi.shape[1] == 11 and np.all(np.isfinite(chi))

@@ -161,7 +161,7 @@ def test_installed_wheel_runs_experiment1_from_another_directory(tmp_path):
         [
             python,
             "-c",
-            "import mmvs_drake, mmvs_drake.robot.models as m; "
+            "import mmvs_drake, mmvs_drake.robot.package as m; "
             "print(mmvs_drake.__file__); print(m.MODELS_DIR)",
         ],
         elsewhere,

@@ -63,7 +63,7 @@ def measure_one(
     sim_time = s.duration_s if duration is None else duration
     sim = simulate(experiment, sim_time)
     signals, wall = sim.signals, sim.wall_time_s
-    metrics = compute_metrics(signals)
+    metrics = compute_metrics(signals, s.robot_model())
     run_wall = time.perf_counter() - start
     return {
         "plant": plant,

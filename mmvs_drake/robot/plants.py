@@ -243,6 +243,18 @@ def _add_reduced_robot(
     return robot, geometry_plant, instance
 
 
+def _checked(robot: Robot, plant, kinematics: RobotKinematics | None) -> RobotKinematics:
+    """The robot's kinematics (``kinematics`` or new), once ``plant`` fits ``robot``."""
+    RobotConfig(robot.name, plant).validate(robot)
+    if kinematics is None:
+        return RobotKinematics(robot)
+    if kinematics.robot is not robot:
+        raise ValueError(
+            f"kinematics of the robot {kinematics.robot.name!r} given for {robot.name!r}"
+        )
+    return kinematics
+
+
 def add_robot(
     builder: DiagramBuilder,
     scene_graph: SceneGraph,
@@ -258,15 +270,13 @@ def add_robot(
     builder : the diagram builder; ``scene_graph`` must already be one of its systems.
     scene_graph : receives the robot's geometry (and the scene's).
     robot : the robot.
-    plant : the plant and its parameters (complete: e.g. ``robot_plant_params(robot, name)``
+    plant : the plant and its parameters, complete (``robot_plant_params(robot, name)``
         or a loaded scenario's ``robot.plant``).
-    add_scene : optional ``add_scene(plant)`` adding static scene models (e.g.
-        :func:`~mmvs_drake.robot.models.add_floor`, ``add_obstacle``) to the
-        robot's plant before ``Finalize``, so that in the multibody plant
-        obstacles collide with the robot. It must add welded models only.
-        Other plants sharing ``scene_graph`` must not have collision geometry
-        that can touch the robot's: Drake's MultibodyPlant refuses contact
-        results with geometry it does not own (visual geometry is fine).
+    add_scene : optional ``add_scene(plant)`` adding welded scene models (floor,
+        obstacles) to the robot's plant before ``Finalize``, so that obstacles collide with
+        the multibody robot; other plants of ``scene_graph`` must not have collision
+        geometry that can touch the robot's (Drake refuses contact with geometry a plant
+        does not own).
     kinematics : the robot's kinematics for ``X_WC`` (e.g. the station's); default: its own.
 
     Raises
@@ -274,16 +284,10 @@ def add_robot(
     FileNotFoundError
         If a model file is missing (named in the message).
     ValueError
-        If a parameter is missing or of the wrong size (the field is named), ``add_scene``
-        added degrees of freedom, or ``kinematics`` is another robot's.
+        A parameter missing or of the wrong size (named), ``add_scene`` adding degrees of
+        freedom, or ``kinematics`` of another robot.
     """
-    RobotConfig(robot.name, plant).validate(robot)
-    if kinematics is None:
-        kinematics = RobotKinematics(robot)
-    elif kinematics.robot is not robot:
-        raise ValueError(
-            f"kinematics of the robot {kinematics.robot.name!r} given for {robot.name!r}"
-        )
+    kinematics = _checked(robot, plant, kinematics)
     if isinstance(plant, MultibodyRobotParams):
         multibody = add_multibody_robot(builder, scene_graph, plant, robot, add_scene)
         source, geometry_plant, instance = multibody.drive, multibody.plant, multibody.instance

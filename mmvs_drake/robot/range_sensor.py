@@ -185,7 +185,7 @@ class RangeSensor(LeafSystem):
         ``params.obstacle_prefix`` (e.g. ``obstacle::obstacle_collision``). The
         robot's own geometry, the floor and the target are thereby ignored.
     seed : seed of the range noise (``params.range_noise_std_m``):
-        :func:`range_noise_m`.
+        :func:`noisy_range_m`.
     robot : the robot whose ``q`` the sensor reads; the laser sits at its description's
         ``laser`` pose.
     """
