@@ -10,7 +10,6 @@ import functools
 
 import numpy as np
 import pytest
-
 from paper_robot import PIONEER
 
 from mmvs_drake.experiments.compare import compare_controllers

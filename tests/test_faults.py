@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
-
-from paper_robot import PIONEER
 
 from mmvs_drake.control.visual_servo import PaperController
 from mmvs_drake.robot.odometry import Odometry, OdometryParams, odometry_reading

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from paper_robot import PIONEER
 
 from mmvs_drake.experiments.metrics import (
