@@ -16,7 +16,6 @@ from mmvs_drake.vision.estimator import (
     acceleration_lag,
     alpha_beta_step,
     estimator_update,
-    fast_estimator_update,
     growing_memory_gains,
     kalata_gains,
     noise_variance_ratios,
@@ -247,14 +246,14 @@ def test_initialization_and_coasting_when_invalid():
 
 
 @pytest.mark.parametrize("growing", [True, False])
-def test_fast_update_equals_the_reference(growing):
-    """fast_estimator_update (the block's, in floats) gives exactly the state of
-    estimator_update over a run with noise, invalid and non-finite measurements, coasts
-    beyond max_coast_s (dropped tracks) and restarts."""
+def test_block_updates_by_estimator_update(growing):
+    """The block's state is exactly estimator_update's over a run with noise, invalid and
+    non-finite measurements, coasts beyond max_coast_s (dropped tracks) and restarts."""
     params = AlphaBetaParams(rate_hz=25.0, growing_memory_start=growing, max_coast_s=0.3)
+    est = AlphaBetaEstimator(params)
+    ctx = est.CreateDefaultContext()
     rng = np.random.default_rng(5)
-    s = np.zeros(STATE_SIZE)
-    s[6] = 1.0
+    s = ctx.get_discrete_state_vector().CopyToVector()
     coasted = dropped = 0
     for k in range(600):
         z = np.array([1.0, -0.5, 0.45]) + 0.01 * k + rng.normal(0.0, 0.01, 3)
@@ -262,8 +261,10 @@ def test_fast_update_equals_the_reference(growing):
         if k % 53 == 0:
             z[rng.integers(3)] = np.nan  # valid but not finite: coasts
         reference = estimator_update(s, z, valid, params)
-        fast = fast_estimator_update(s.tolist(), z.tolist(), valid, params)
-        np.testing.assert_array_equal(np.array(fast), reference, err_msg=f"sample {k}")
+        _step(est, ctx, z, valid)
+        np.testing.assert_array_equal(
+            ctx.get_discrete_state_vector().CopyToVector(), reference, err_msg=f"sample {k}"
+        )
         coasted += reference[6] > 0.5
         dropped += reference[7] < 0.5 and s[7] > 0.5
         s = reference

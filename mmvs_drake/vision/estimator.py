@@ -84,7 +84,6 @@ estimator's rate must equal the camera's.
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
 # reads the dataclass field types at run time and fails on string annotations.
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -256,43 +255,6 @@ def estimator_update(state: np.ndarray, z: np.ndarray, valid: bool, params: Alph
     return s
 
 
-def fast_estimator_update(
-    state: list[float], z: list[float], valid: bool, params: AlphaBetaParams
-) -> list[float]:
-    """:func:`estimator_update` in floats (what the block runs): the same operations on
-    each axis, so the same state; ``state`` (10) and ``z`` (3) are lists, and so is the
-    result."""
-    s = list(state)
-    T = params.period_s
-    valid = bool(valid) and all(map(math.isfinite, z))
-    initialized = s[_INITIALIZED] > 0.5
-    if not valid:
-        s[_COASTING] = 1.0
-        if initialized:
-            s[_COASTED] += 1.0
-            s[_P] = [x + T * v for x, v in zip(s[_P], s[_V], strict=True)]  # coasting
-            if s[_COASTED] * T > params.max_coast_s * (1.0 + 1e-9):
-                s[_V], s[_INITIALIZED], s[_COUNT] = [0.0, 0.0, 0.0], 0.0, 0.0
-        return s
-    s[_COASTED] = 0.0
-    if not initialized:
-        s[_P], s[_V] = list(z), [0.0, 0.0, 0.0]
-        s[_INITIALIZED], s[_COUNT] = 1.0, 1.0
-    else:
-        alpha, beta = params.alpha, params.beta
-        if params.growing_memory_start:
-            alpha_n, beta_n = growing_memory_gains(int(s[_COUNT]))
-            alpha, beta = max(alpha, alpha_n), max(beta, beta_n)
-        gain_v = beta / T
-        x_pred = [x + T * v for x, v in zip(s[_P], s[_V], strict=True)]
-        residual = [m - x for m, x in zip(z, x_pred, strict=True)]
-        s[_P] = [x + alpha * r for x, r in zip(x_pred, residual, strict=True)]
-        s[_V] = [v + gain_v * r for v, r in zip(s[_V], residual, strict=True)]
-        s[_COUNT] += 1.0
-    s[_COASTING] = 0.0
-    return s
-
-
 class AlphaBetaEstimator(LeafSystem):
     """Discrete α-β estimator of the target's position and velocity in W.
 
@@ -341,11 +303,10 @@ class AlphaBetaEstimator(LeafSystem):
         return self._params
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        s = context.get_discrete_state(self._state).get_value().tolist()
-        z = self._z_port.Eval(context).tolist()
+        s = context.get_discrete_state(self._state).get_value()
         valid = self._valid_port.Eval(context)[0] > 0.5
         discrete_state.set_value(
-            self._state, np.array(fast_estimator_update(s, z, valid, self._params))
+            self._state, estimator_update(s, self._z_port.Eval(context), valid, self._params)
         )
 
     def _s(self, context: Context) -> np.ndarray:
