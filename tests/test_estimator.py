@@ -24,7 +24,7 @@ from mmvs_drake.vision.projection import project
 from mmvs_drake.vision.reconstruction import (
     ReconstructionParams,
     TargetReconstructor,
-    reconstruct_markers,
+    reconstruct_markers_closed_form,
     target_point,
 )
 
@@ -149,7 +149,10 @@ def _measured_target(t: float, rng, sigma_px: float) -> np.ndarray:
     p_WM = np.vstack([base + (0.5 + DH) * UP, base + 0.5 * UP])
     xi = project((p_WM - X_WC.translation()) @ R_WC, F).reshape(-1)
     noisy = xi + (rng.normal(0.0, sigma_px, 4) if sigma_px > 0 else 0.0)
-    return target_point(reconstruct_markers(noisy, F, X_WC, DH)[0])
+    p_WM, _ = reconstruct_markers_closed_form(
+        noisy, F, X_WC.rotation().matrix(), X_WC.translation(), DH
+    )
+    return target_point(p_WM)
 
 
 def test_constant_velocity_target_through_the_camera_chain():

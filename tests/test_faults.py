@@ -21,7 +21,7 @@ from mmvs_drake.vision.camera import (
     MarkerLoss,
     frame_dropped,
     frame_faults,
-    geometric_camera_frame,
+    geometric_camera_frame_by_marker,
     pixel_noise,
 )
 from mmvs_drake.vision.detector import MarkerDetector, detect_markers
@@ -137,9 +137,9 @@ def test_geometric_camera_hides_markers_behind_the_obstacle_only_with_occlusion(
     cylinders = [((2.0, 0.0), 0.2, 0.45)]
     np.testing.assert_array_equal(occluded_markers(P_WC, p_WM, cylinders), [False, True])
     on = CameraParams(noise_std_px=0.0, occlusion=True)
-    _, valid = geometric_camera_frame(R_WC, P_WC, p_WM, on, 0, cylinders)
+    _, valid = geometric_camera_frame_by_marker(R_WC, P_WC, p_WM, on, 0, cylinders)
     np.testing.assert_array_equal(valid, [1.0, 0.0])
-    _, valid = geometric_camera_frame(
+    _, valid = geometric_camera_frame_by_marker(
         R_WC, P_WC, p_WM, CameraParams(noise_std_px=0.0), 0, cylinders
     )
     np.testing.assert_array_equal(valid, [1.0, 1.0])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles.camera import geometric_camera_frame
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
@@ -12,7 +13,6 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from mmvs_drake.vision.camera import (
     CameraParams,
     GeometricCamera,
-    geometric_camera_frame,
     geometric_camera_frame_by_marker,
 )
 from mmvs_drake.vision.occlusion import Cylinder
@@ -176,7 +176,7 @@ def test_markers_behind_camera_or_outside_image_are_invalid_and_nan():
         "below image": [[1.5, 0.0, 0.65], [1.0, 0.0, 0.05]],  # v = +247.5 px
     }
     for name, p_WM in cases.items():
-        features, valid = geometric_camera_frame(R_WC, p_WC, np.array(p_WM), params, 0)
+        features, valid = geometric_camera_frame_by_marker(R_WC, p_WC, np.array(p_WM), params, 0)
         bad = 1 if name == "below image" else 0
         good = 1 - bad
         assert valid[bad] == 0.0, name
@@ -194,8 +194,8 @@ def test_markers_behind_camera_or_outside_image_are_invalid_and_nan():
     assert np.all(np.isnan(features[:2])) and np.all(np.isfinite(features[2:]))
 
 
-def test_frame_by_marker_equals_the_reference():
-    """The block's per-marker frame gives the reference's features (bit for bit, NaN where
+def test_frame_by_marker_equals_the_numpy_oracle():
+    """The block's per-marker frame gives the numpy oracle's features (bit for bit, NaN where
     invalid) and validity: markers in view, behind, too close, outside the image, too far
     to be detected, not finite, and hidden by an occluder."""
     rng = np.random.default_rng(4)

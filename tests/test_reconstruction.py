@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from oracles.reconstruction import reconstruct_markers
 from pydrake.math import RigidTransform, RotationMatrix
 from scipy.spatial.transform import Rotation
 
@@ -10,13 +11,19 @@ from mmvs_drake.vision.reconstruction import (
     DegenerateReconstructionError,
     ReconstructionParams,
     TargetReconstructor,
-    reconstruct_markers,
     reconstruct_markers_closed_form,
     target_point,
 )
 
 F = 550.0
 DH = 0.30
+
+
+def _solve(features_px, X_WC: RigidTransform):
+    """The package's reconstruction (the block's) at the pose X_WC."""
+    return reconstruct_markers_closed_form(
+        features_px, F, X_WC.rotation().matrix(), X_WC.translation(), DH
+    )
 
 
 def _random_view(rng: np.random.Generator):
@@ -38,12 +45,9 @@ def test_exact_from_noise_free_features_at_random_poses():
     rng = np.random.default_rng(0)
     for _ in range(200):
         X_WC, p_WM, p_CM, xi = _random_view(rng)
-        p_hat, z_hat = reconstruct_markers(xi, F, X_WC, DH)
+        p_hat, z_hat = _solve(xi, X_WC)
         np.testing.assert_allclose(p_hat, p_WM, atol=1e-9)
         np.testing.assert_allclose(z_hat, p_CM[:, 2], rtol=1e-9)
-        # A 4×4 pose works the same.
-        p_hat2, _ = reconstruct_markers(xi, F, X_WC.GetAsMatrix4(), DH)
-        np.testing.assert_allclose(p_hat2, p_WM, atol=1e-9)
 
 
 def _normalized_depth_errors(sigma_px: float, n: int, seed: int) -> np.ndarray:
@@ -53,7 +57,7 @@ def _normalized_depth_errors(sigma_px: float, n: int, seed: int) -> np.ndarray:
     for _ in range(n):
         X_WC, _, p_CM, xi = _random_view(rng)
         noisy = xi + rng.normal(0.0, sigma_px, 4)
-        _, z_hat = reconstruct_markers(noisy, F, X_WC, DH)
+        _, z_hat = _solve(noisy, X_WC)
         scale = p_CM[:, 2] * np.sqrt(2) * sigma_px / np.linalg.norm(xi[:2] - xi[2:])
         out.append((z_hat - p_CM[:, 2]) / scale)
     return np.asarray(out)
@@ -76,35 +80,33 @@ def test_degrades_gracefully_with_pixel_noise():
     X_WC = RigidTransform(RotationMatrix(R_WC), [0.0, 0.0, 0.5])
     p_WM = np.array([[1.3, 0.0, 0.5 + DH / 2], [1.3, 0.0, 0.5 - DH / 2]])
     xi = project((p_WM - X_WC.translation()) @ R_WC, F).reshape(-1)
-    z = np.array(
-        [reconstruct_markers(xi + rng.normal(0, 0.5, 4), F, X_WC, DH)[1][0] for _ in range(2000)]
-    )
+    z = np.array([_solve(xi + rng.normal(0, 0.5, 4), X_WC)[1][0] for _ in range(2000)])
     assert z.std() == pytest.approx(1.3**2 * np.sqrt(2) * 0.5 / (F * DH), rel=0.15)
 
 
 def test_degenerate_geometry_raises():
     X_WC = RigidTransform()  # C = W: looking along W's +z, i.e. straight up the mast
     with pytest.raises(DegenerateReconstructionError, match="parallel"):
-        reconstruct_markers(np.array([10.0, 20.0, 10.0, 20.0]), F, X_WC, DH)
+        _solve(np.array([10.0, 20.0, 10.0, 20.0]), X_WC)
     with pytest.raises(DegenerateReconstructionError, match="not finite"):
-        reconstruct_markers(np.array([np.nan, 0.0, 1.0, 2.0]), F, X_WC, DH)
+        _solve(np.array([np.nan, 0.0, 1.0, 2.0]), X_WC)
     # Camera looking along +x: marker 1 imaged *below* marker 2 cannot be the upper one.
     R_WC = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
     X = RigidTransform(RotationMatrix(R_WC), [0.0, 0.0, 0.5])
     with pytest.raises(DegenerateReconstructionError, match="behind"):
-        reconstruct_markers(np.array([0.0, 60.0, 0.0, -60.0]), F, X, DH)
+        _solve(np.array([0.0, 60.0, 0.0, -60.0]), X)
 
 
-def test_closed_form_equals_the_reference():
+def test_closed_form_equals_the_numpy_oracle():
     """The closed form (normal equations, cross-product degeneracy test) gives the SVD and
-    lstsq reference's positions and depths, with and without pixel noise, and refuses
+    lstsq oracle's positions and depths, with and without pixel noise, and refuses
     the same degenerate inputs with the same errors."""
     rng = np.random.default_rng(5)
     for k in range(300):
         X_WC, _, _, xi = _random_view(rng)
         xi = xi + (rng.normal(0.0, 2.0, 4) if k % 2 else 0.0)
         args = (F, X_WC.rotation().matrix(), X_WC.translation(), DH)
-        p_ref, z_ref = reconstruct_markers(xi, F, X_WC, DH)
+        p_ref, z_ref = reconstruct_markers(xi, *args)
         p_fast, z_fast = reconstruct_markers_closed_form(xi, *args)
         np.testing.assert_allclose(p_fast, p_ref, rtol=0, atol=1e-10)
         np.testing.assert_allclose(z_fast, z_ref, rtol=1e-10)
@@ -118,12 +120,12 @@ def test_closed_form_equals_the_reference():
     for R, xi, match in cases:
         X = RigidTransform(RotationMatrix(R), [0.0, 0.0, 0.5])
         with pytest.raises(DegenerateReconstructionError, match=match):
-            reconstruct_markers(np.array(xi), F, X, DH)
+            reconstruct_markers(np.array(xi), F, R, X.translation(), DH)
         with pytest.raises(DegenerateReconstructionError, match=match):
             reconstruct_markers_closed_form(np.array(xi), F, R, X.translation(), DH)
     # 2.4e-6 rad apart, just above the threshold: both solve (a mast 2.3 km away).
     xi = np.array([10.0, 20.0, 10.0 + 1.3e-3, 20.0])
-    _, z_ref = reconstruct_markers(xi, F, RigidTransform([0.0, 0.0, 0.5]), DH)
+    _, z_ref = reconstruct_markers(xi, F, np.eye(3), np.array([0.0, 0.0, 0.5]), DH)
     _, z_fast = reconstruct_markers_closed_form(xi, F, np.eye(3), np.array([0.0, 0.0, 0.5]), DH)
     np.testing.assert_allclose(z_fast, z_ref, rtol=1e-3)  # cond(A) ≈ 1e6 here
 
@@ -164,13 +166,9 @@ def test_leaf_system_outputs_and_invalid_inputs():
 def test_bad_separation_names_the_field(value):
     with pytest.raises(ValueError, match="reconstruction.marker_separation_m"):
         ReconstructionParams(marker_separation_m=value)
-    with pytest.raises(ValueError, match="separation_m"):
-        reconstruct_markers(np.zeros(4), F, RigidTransform(), value)
 
 
 def test_bad_focal_names_the_field():
-    with pytest.raises(ValueError, match="f_px"):
-        reconstruct_markers(np.zeros(4), 0.0, RigidTransform(), DH)
     with pytest.raises(ValueError, match="camera.focal_px"):
         TargetReconstructor(focal_px=-1.0)
 

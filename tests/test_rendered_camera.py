@@ -35,7 +35,7 @@ from mmvs_drake.robot.models import (
     add_mobile_manipulator,
     add_obstacle,
 )
-from mmvs_drake.vision.camera import CameraParams, geometric_camera_frame
+from mmvs_drake.vision.camera import CameraParams, geometric_camera_frame_by_marker
 from mmvs_drake.vision.camera_config import (
     RENDER_ENGINES,
     default_camera_config,
@@ -103,7 +103,7 @@ class Rig:
         """GeometricCamera's frame (noise-free) for the same poses, and p_CM (2, 3)."""
         X_WC = self.kinematics.X_WC(q)
         p_WM = _marker_positions(target)
-        features, valid = geometric_camera_frame(
+        features, valid = geometric_camera_frame_by_marker(
             X_WC.rotation().matrix(), X_WC.translation(), p_WM, PARAMS, 0
         )
         p_CM = np.array([X_WC.inverse() @ p for p in p_WM])

@@ -10,7 +10,7 @@ by the other markers (``occlusion``, ``occlusion.py``). A dropped frame or a
 lost marker is invalid (``valid`` = 0) with NaN features, like a marker out of
 view. Every random draw is seeded by ``seed`` and the frame index.
 
-The mathematics is :func:`geometric_camera_frame` (plain numpy);
+The mathematics is :func:`geometric_camera_frame_by_marker`;
 :class:`GeometricCamera` is the thin Drake adapter. The rendered camera plus
 marker detector (``rendered_camera.py``, ``detector.py``) has the same output
 ports, so the rest of the diagram does not know which one it got.
@@ -34,7 +34,7 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 from mmvs_drake.checks import require_nonnegative, require_offset, require_positive
 from mmvs_drake.robot.models import MARKER_RADIUS_M
 from mmvs_drake.vision.occlusion import Cylinder, occluded_markers
-from mmvs_drake.vision.projection import NUM_MARKERS, project, visible
+from mmvs_drake.vision.projection import NUM_MARKERS
 
 #: Third entry of the seed of the drop draws (the pixel noise of frame k uses ``[seed, k]``).
 DROP_STREAM = 1
@@ -204,16 +204,7 @@ def frame_faults(
 DETECTOR_MIN_AREA_PX = 12
 
 
-def marker_image_area_px(z_m: np.ndarray, f_px: float) -> np.ndarray:
-    """Image area (px) of a marker of radius ``MARKER_RADIUS_M`` at depths ᶜz (m), π(f R/ᶜz)²;
-    0 behind the camera."""
-    z = np.asarray(z_m, dtype=float)
-    with np.errstate(divide="ignore"):
-        radius = np.where(z > 0, f_px * MARKER_RADIUS_M / np.where(z > 0, z, 1.0), 0.0)
-    return np.pi * radius**2
-
-
-def geometric_camera_frame(
+def geometric_camera_frame_by_marker(
     R_WC: np.ndarray,
     p_WC: np.ndarray,
     p_WM: np.ndarray,
@@ -240,37 +231,12 @@ def geometric_camera_frame(
     valid : (r,) 1.0 if the marker is seen, else 0.0. Validity is decided on the
         noise-free geometry: behind the camera (ᶜz <= min_depth_m), outside
         the image (|u| > width/2 or |v| > height/2), too far to be detected (its
-        image smaller than the detector's ``min_area_px``), or, with ``params.occlusion``,
-        hidden behind an occluder or another marker.
-    """
-    r = params.num_markers
-    p_WM = np.asarray(p_WM, dtype=float).reshape(r, 3)
-    R_WC = np.asarray(R_WC, dtype=float).reshape(3, 3)
-    p_CM = (p_WM - np.asarray(p_WC, dtype=float).reshape(1, 3)) @ R_WC  # rows R_CW (p_WM − p_WC)
-    seen = visible(p_CM, params.focal_px, params.width_px, params.height_px, params.min_depth_m)
-    seen &= marker_image_area_px(p_CM[:, 2], params.focal_px) >= DETECTOR_MIN_AREA_PX
-    if params.occlusion:
-        seen &= ~occluded_markers(p_WC, p_WM, occluders, MARKER_RADIUS_M)
-    xi = np.full((r, 2), np.nan)
-    xi[seen] = project(p_CM[seen], params.focal_px)
-    # The noise of frame k does not depend on which markers are seen.
-    return xi.reshape(-1) + pixel_noise(params, frame_index), seen.astype(float)
+        image ``π (f R/ᶜz)²`` smaller than the detector's ``min_area_px``), or, with
+        ``params.occlusion``, hidden behind an occluder or another marker.
 
-
-def geometric_camera_frame_by_marker(
-    R_WC: np.ndarray,
-    p_WC: np.ndarray,
-    p_WM: np.ndarray,
-    params: CameraParams,
-    frame_index: int,
-    occluders: Sequence[Cylinder] = (),
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`geometric_camera_frame`, one marker at a time in floats (what the block runs).
-
-    The same arithmetic as :func:`~mmvs_drake.vision.projection.visible`,
-    :func:`marker_image_area_px` and :func:`~mmvs_drake.vision.projection.project`
-    (``f·x/z``; ``π (f R/z)²``), so the same features, validity and noise; the
-    occlusion test is the same function.
+    One marker at a time in floats: the pinhole ``f·x/z`` of
+    :func:`~mmvs_drake.vision.projection.project` and the image test of
+    :func:`~mmvs_drake.vision.projection.visible`, written out.
     """
     r = params.num_markers
     p_WM = np.asarray(p_WM, dtype=float).reshape(r, 3)
@@ -377,7 +343,7 @@ class GeometricCamera(FeatureCamera):
 
     Output ports ``features_px``, ``valid``, ``frame_index`` and the frame
     buffer (latency) are those of :class:`FeatureCamera`; frame k is
-    :func:`geometric_camera_frame` at ``k / rate_hz``.
+    :func:`geometric_camera_frame_by_marker` at ``k / rate_hz``.
 
     Parameters
     ----------

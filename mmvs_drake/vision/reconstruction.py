@@ -19,14 +19,13 @@ noise-free features). The geometry degenerates when the two rays are
 pixel — or when the solution puts a marker behind the camera;
 :class:`DegenerateReconstructionError` is raised then.
 
-Plain numpy in :func:`reconstruct_markers` (SVD and ``lstsq``, the reference);
-:func:`reconstruct_markers_closed_form` solves the same 3×2 least squares by
-its 2×2 normal equations in floats, with the same degeneracy test written as
-``|r̂1 × r̂2| / (1 + |r̂1 · r̂2|)`` (the ratio of the singular values of two unit
-columns, tan of half their angle), and is what :class:`TargetReconstructor`,
-the thin Drake adapter, uses (tested equal to the reference to 1e-10 at
-random views; the normal equations' relative error is about cond(A)² ε, ~1e-14
-for a mast 0.3 m long 1–3 m away, 1e-4 only when the rays are 3e-6 rad apart).
+:func:`reconstruct_markers_closed_form` solves the 3×2 least squares by its 2×2
+normal equations in floats, with the degeneracy test on the ratio of the singular
+values of the two unit rays, written as ``|r̂1 × r̂2| / (1 + |r̂1 · r̂2|)`` (tan of
+half their angle); :class:`TargetReconstructor` is its thin Drake adapter. The
+normal equations' relative error is about cond(A)² ε: ~1e-14 for a mast 0.3 m
+long 1–3 m away, 1e-4 only when the rays are 3e-6 rad apart (the tests compare
+it with an SVD and ``lstsq`` solution).
 """
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
@@ -73,25 +72,16 @@ class ReconstructionParams:
         require_positive(f"{prefix}.marker_separation_m", self.marker_separation_m)
 
 
-def _pose(X_WC) -> tuple[np.ndarray, np.ndarray]:
-    if isinstance(X_WC, RigidTransform):
-        return X_WC.rotation().matrix(), X_WC.translation()
-    X = np.asarray(X_WC, dtype=float)
-    if X.shape != (4, 4):
-        raise ValueError(f"X_WC must be a RigidTransform or a 4×4 matrix, got shape {X.shape}")
-    return X[:3, :3], X[:3, 3]
-
-
-def reconstruct_markers(
-    features_px: np.ndarray, f_px: float, X_WC, separation_m: float
+def reconstruct_markers_closed_form(
+    features_px: np.ndarray, f_px: float, R_WC: np.ndarray, p_WC: np.ndarray, separation_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """World positions and depths of the two markers of a vertical mast.
+    """World positions and depths of the two markers of a vertical mast (module docstring).
 
     Parameters
     ----------
     features_px : (4,) ``[u1, v1, u2, v2]`` (px), marker 1 (upper) first.
-    f_px : focal length (px).
-    X_WC : pose of the camera frame C in W (``RigidTransform`` or 4×4 matrix).
+    f_px : focal length (px), > 0.
+    R_WC : (3, 3) rotation of C in W; p_WC : (3,) position of C in W (m).
     separation_m : Δh, height of marker 1 above marker 2 (m), > 0.
 
     Returns
@@ -104,44 +94,6 @@ def reconstruct_markers(
     DegenerateReconstructionError
         Non-finite features, (nearly) parallel rays, or a solution with a
         marker at or behind the camera plane.
-    """
-    require_positive("f_px", f_px)
-    require_positive("separation_m", separation_m)
-    xi = np.asarray(features_px, dtype=float).reshape(-1)
-    if xi.size != 4:
-        raise ValueError(f"features_px must have 4 entries [u1, v1, u2, v2], got {xi.size}")
-    if not np.all(np.isfinite(xi)):
-        raise DegenerateReconstructionError(f"features_px are not finite: {list(xi)}")
-    R_WC, p_WC = _pose(X_WC)
-    rays_C = np.column_stack([xi.reshape(2, 2) / f_px, np.ones(2)])  # rows [u/f, v/f, 1]
-    r1, r2 = rays_C @ R_WC.T  # rows R_WC [u/f, v/f, 1]
-    A = np.column_stack([r1, -r2])
-    unit = A / np.linalg.norm(A, axis=0)
-    s = np.linalg.svd(unit, compute_uv=False)
-    if s[1] < MIN_RAY_SINGULAR_RATIO * s[0]:
-        raise DegenerateReconstructionError(
-            "the rays of the two markers are parallel (mast seen end-on or coincident features)"
-        )
-    b = np.array([0.0, 0.0, separation_m])
-    depths, *_ = np.linalg.lstsq(A, b, rcond=None)
-    if not np.all(depths > 0):
-        raise DegenerateReconstructionError(
-            f"reconstructed depths {list(depths)} put a marker behind the camera"
-        )
-    p_WM = p_WC + depths[:, None] * np.vstack([r1, r2])
-    return p_WM, depths
-
-
-def reconstruct_markers_closed_form(
-    features_px: np.ndarray, f_px: float, R_WC: np.ndarray, p_WC: np.ndarray, separation_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`reconstruct_markers` in closed form (module docstring); same results and errors.
-
-    Parameters
-    ----------
-    features_px : (4,) ``[u1, v1, u2, v2]`` (px). f_px : focal length (px), > 0.
-    R_WC : (3, 3) rotation of C in W; p_WC : (3,) position of C in W (m).
-    separation_m : Δh (m), > 0.
     """
     u1, v1, u2, v2 = (float(x) for x in features_px)
     if not all(map(math.isfinite, (u1, v1, u2, v2))):
@@ -189,7 +141,7 @@ def target_point(p_WM: np.ndarray) -> np.ndarray:
 
 
 class TargetReconstructor(LeafSystem):
-    """Stateless adapter of :func:`reconstruct_markers` (direct feedthrough).
+    """Stateless adapter of :func:`reconstruct_markers_closed_form` (direct feedthrough).
 
     Input ports
     -----------
