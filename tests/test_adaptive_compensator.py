@@ -43,7 +43,7 @@ from mmvs_drake.robot.martins import (
     martins_mass_matrix,
     martins_regressor,
 )
-from mmvs_drake.robot.reduced_plant import ReducedPlantParams, ReducedRobot
+from mmvs_drake.robot.reduced_plant import ReducedPlantParams, SymbolicReducedRobot
 
 CHI = CHI_P3DX_WITHOUT_LASER  # the heaviest published Pioneer set
 #: "An error of 25 % in model parameters", alternating in sign.
@@ -417,7 +417,7 @@ def _closed_loop(
 ) -> _Run:
     builder = DiagramBuilder()
     robot = builder.AddSystem(
-        ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)))
+        SymbolicReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)))
     )
     block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=limits))
     source = builder.AddSystem(_Reference(scale))
@@ -827,7 +827,7 @@ def _lost_target_run(hold_wired: bool, duration: float = 25.0) -> dict:
     )
     builder = DiagramBuilder()
     robot = builder.AddSystem(
-        ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)))
+        SymbolicReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)))
     )
     block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=LIMITS))
     source = builder.AddSystem(_LostTarget())

@@ -8,6 +8,8 @@ import warnings
 
 import numpy as np
 import pytest
+from oracles.drive import overload_timers_step, stalled_joints
+from oracles.reduced_plant import bounded_derivatives, bounded_references
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
@@ -31,16 +33,9 @@ from mmvs_drake.robot.multibody_plant import (
     TireParams,
     add_multibody_robot,
     effort_envelope,
-    overload_timers_step,
-    stalled_joints,
 )
 from mmvs_drake.robot.plants import RobotConfig, make_robot_diagram
-from mmvs_drake.robot.reduced_plant import (
-    ReducedPlantParams,
-    ReducedRobot,
-    bounded_derivatives,
-    bounded_references,
-)
+from mmvs_drake.robot.reduced_plant import ReducedPlantParams, SymbolicReducedRobot
 
 LIMITS = robot_limits()
 ROBOT_JOINTS = load_robot().arm_joints
@@ -157,7 +152,7 @@ def test_a_reference_far_above_the_limit_gives_the_envelope_steady_speed_multibo
 
 
 def test_a_reference_far_above_the_limits_saturates_at_the_no_load_speed_reduced():
-    robot = ReducedRobot(PUBLISHED)
+    robot = SymbolicReducedRobot(PUBLISHED)
     context = robot.CreateDefaultContext()
     robot.set_state(context, np.array([0, 0, 0, -2.5, -1.4, -2.1]), np.zeros(5))
     robot.get_input_port().FixValue(context, np.array([50.0, 0.0, 50.0, 50.0, 50.0]))
@@ -230,7 +225,7 @@ def test_constant_joint_rates_stop_at_the_position_limits_multibody():
 
 
 def test_constant_joint_rates_stop_at_the_position_limits_reduced():
-    robot = ReducedRobot(PUBLISHED)
+    robot = SymbolicReducedRobot(PUBLISHED)
     context = robot.CreateDefaultContext()
     robot.set_state(context, np.array([0, 0, 0, 1.6, 1.3, -1.5]), np.zeros(5))
     robot.get_input_port().FixValue(context, np.array([0, 0, 1.0, 1.0, -1.0]))

@@ -6,6 +6,16 @@ import math
 
 import numpy as np
 import pytest
+from oracles.drive import (
+    anti_windup_step,
+    drive_generalized_force,
+    drive_step,
+    joint_stop_torques,
+    lateral_velocity,
+    pi_efforts,
+    resistance_efforts,
+    stalled_joints,
+)
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlantConfig
@@ -14,7 +24,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from mmvs_drake.robot.description import load_robot
+from mmvs_drake.robot.description import load_robot, unicycle_velocity
 from mmvs_drake.robot.limits import joint_rate_clamp, robot_limits
 from mmvs_drake.robot.models import add_floor
 from mmvs_drake.robot.multibody_plant import (
@@ -23,16 +33,8 @@ from mmvs_drake.robot.multibody_plant import (
     ServoParams,
     TireParams,
     add_multibody_robot,
-    anti_windup_step,
-    drive_generalized_force,
     effort_envelope,
-    joint_stop_torques,
     lateral_velocities,
-    lateral_velocity,
-    pi_efforts,
-    resistance_efforts,
-    stalled_joints,
-    unicycle_velocity,
 )
 
 #: The arm near its manipulability optimum, where the servo gains were designed.
@@ -129,7 +131,7 @@ def test_drive_law_equals_the_reference_functions():
     n_saturated = n_clamped = n_stalled = n_stopped = 0
     for _ in range(200):
         x, v_ref, z = _random_drive_point(rng)
-        force, z_next, law_effort, stalled = law.evaluate(v_ref, x, z)
+        force, z_next, law_effort, stalled = drive_step(law, v_ref, x, z)
         v = unicycle_velocity(x[:6], x[6:])
         r = v_ref.copy()
         r[2:] = joint_rate_clamp(
@@ -172,7 +174,7 @@ def _random_drive_point(rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def test_the_drive_block_evaluates_the_drive_law_in_cpp():
-    """The drive's SymbolicVectorSystems agree with DriveLaw's numpy reference everywhere."""
+    """The drive's SymbolicVectorSystems agree with the numpy oracle everywhere."""
     params = MultibodyRobotParams().resolved()
     builder = DiagramBuilder()
     robot = add_multibody_robot(builder, builder.AddSystem(SceneGraph()))
@@ -190,7 +192,7 @@ def test_the_drive_block_evaluates_the_drive_law_in_cpp():
         drive.GetInputPort("robot_state").FixValue(context, x)
         servo_context = servos.GetMyMutableContextFromRoot(context)
         servo_context.SetDiscreteState(np.concatenate([z, timers]))
-        force, z_next, effort, stalled = law.evaluate(v_ref, x, z)
+        force, z_next, effort, stalled = drive_step(law, v_ref, x, z)
         np.testing.assert_allclose(
             drive.GetOutputPort("generalized_force").Eval(context), force, rtol=1e-12, atol=1e-9
         )

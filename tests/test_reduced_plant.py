@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles.reduced_plant import ReducedRobot, reduced_plant_derivatives
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -14,13 +15,11 @@ from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.martins import CHI_P3DX_WITH_LASER, CHI_P3DX_WITHOUT_LASER
 from mmvs_drake.robot.reduced_plant import (
     ReducedPlantParams,
-    ReducedRobot,
     SymbolicReducedRobot,
     load_chi_file,
-    reduced_plant_derivatives,
 )
 
-#: Both implementations of the reduced model: the Python reference and the C++-evaluated one.
+#: The package's reduced model (evaluated in C++) and its numpy oracle.
 ROBOT_CLASSES = [ReducedRobot, SymbolicReducedRobot]
 
 
@@ -97,7 +96,7 @@ def test_ports_state_and_no_direct_feedthrough(robot_class):
     )
 
 
-def _constant_input_diagram(params: ReducedPlantParams, v_ref, robot_class=ReducedRobot):
+def _constant_input_diagram(params: ReducedPlantParams, v_ref, robot_class=SymbolicReducedRobot):
     builder = DiagramBuilder()
     robot = builder.AddSystem(robot_class(params))
     source = builder.AddSystem(ConstantVectorSource(np.asarray(v_ref, dtype=float)))
@@ -209,14 +208,6 @@ def test_symbolic_derivatives_equal_the_reference_also_at_the_limits():
     assert bounded > 300  # the bounds acted in most draws
 
 
-def test_non_finite_input_is_an_error():
-    robot = ReducedRobot()
-    context = robot.CreateDefaultContext()
-    robot.get_input_port().FixValue(context, [0.0, np.nan, 0.0, 0.0, 0.0])
-    with pytest.raises(ValueError, match="v_ref must be finite"):
-        robot.EvalTimeDerivatives(context)
-
-
 @pytest.mark.parametrize(
     "kwargs, match",
     [
@@ -239,7 +230,7 @@ def test_chi_file(tmp_path):
     good.write_text(f"chi: {chi}\nsource: test run\nresidual_rms: 0.001\n", encoding="utf-8")
     params = ReducedPlantParams(chi_file=str(good))
     np.testing.assert_array_equal(params.chi_vector(), chi)
-    np.testing.assert_array_equal(ReducedRobot(params).chi, chi)  # the file wins over `chi`
+    np.testing.assert_array_equal(SymbolicReducedRobot(params).chi, chi)  # the file wins
     np.testing.assert_array_equal(load_chi_file(good), chi)
 
     missing = tmp_path / "nope.yaml"
@@ -302,8 +293,8 @@ def test_empty_params_are_the_robots_chi_and_time_constants():
         )
     # Given values win over the robot's.
     params = ReducedPlantParams(chi=list(CHI_P3DX_WITH_LASER), joint_time_constants_s=[0.2] * 3)
-    np.testing.assert_array_equal(ReducedRobot(params).chi, CHI_P3DX_WITH_LASER)
-    np.testing.assert_array_equal(ReducedRobot(params).joint_time_constants_s, [0.2] * 3)
+    np.testing.assert_array_equal(SymbolicReducedRobot(params).chi, CHI_P3DX_WITH_LASER)
+    np.testing.assert_array_equal(SymbolicReducedRobot(params).joint_time_constants_s, [0.2] * 3)
 
 
 # The plant's speed (simulated seconds per wall second) is timed, not asserted: `mmvs bench

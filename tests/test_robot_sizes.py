@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from oracles.drive import drive_step
+from oracles.reduced_plant import ReducedRobot
 from pydrake.geometry import SceneGraph
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -23,7 +25,7 @@ from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.identification import ExcitationParams, identify, run_excitation
 from mmvs_drake.robot.multibody_plant import DriveLaw, add_multibody_robot
 from mmvs_drake.robot.plants import RobotConfig, make_robot_diagram
-from mmvs_drake.robot.reduced_plant import ReducedPlantParams, ReducedRobot, SymbolicReducedRobot
+from mmvs_drake.robot.reduced_plant import ReducedPlantParams, SymbolicReducedRobot
 
 DATA = Path(__file__).resolve().parent / "data"
 ARM2 = "pioneer_arm2"
@@ -80,7 +82,7 @@ def test_a_two_joint_robot_has_plants_of_its_sizes(arm2_models, plant):
 
 
 def test_the_two_joint_drive_block_is_its_numpy_law(arm2_models):
-    """The C++ servo law of a 2-joint robot agrees with DriveLaw at random states."""
+    """The C++ servo law of a 2-joint robot agrees with the numpy oracle at random states."""
     robot = arm2_models
     builder = DiagramBuilder()
     mb = add_multibody_robot(builder, builder.AddSystem(SceneGraph()), robot=robot)
@@ -101,7 +103,7 @@ def test_the_two_joint_drive_block_is_its_numpy_law(arm2_models):
         drive.GetInputPort("v_ref").FixValue(context, v_ref)
         drive.GetInputPort("robot_state").FixValue(context, x)
         servos.GetMyMutableContextFromRoot(context).SetDiscreteState(np.concatenate([z, timers]))
-        force, z_next, effort, stalled = law.evaluate(v_ref, x, z)
+        force, z_next, effort, stalled = drive_step(law, v_ref, x, z)
         np.testing.assert_allclose(
             drive.GetOutputPort("generalized_force").Eval(context), force, rtol=1e-12, atol=1e-9
         )
@@ -219,7 +221,7 @@ def test_the_omnidirectional_reduced_plant_moves_sideways_as_its_model():
     """A lateral step on the decoupled nominal model (χ4..8 = 0): v_y(t) = r (1 − e^{−t χ10/χ2})
     / χ10, and P's origin moves along +y of P."""
     chi = [0.2, 0.25, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.1, 1.0]
-    plant = ReducedRobot(ReducedPlantParams(chi=chi), robot=load_robot(OMNI))
+    plant = SymbolicReducedRobot(ReducedPlantParams(chi=chi), robot=load_robot(OMNI))
     simulator = Simulator(plant)
     context = simulator.get_mutable_context()
     plant.set_state(context, [0.0, 0.0, 0.4, 0.0, 0.6155, -1.2310], np.zeros(6))

@@ -90,8 +90,10 @@ class ServoParams:
         k ≤ a/4 (the paper's robot: 10/s at a = 40 rad/s; at
         |θ̇_ref| ≤ 1 rad/s the clamp acts only within 0.1 rad).
     overload_hold_s : float
-        A joint servo saturated without making way (:func:`stalled_joints`)
-        for longer than this (s) is overloaded.
+        A joint servo saturated without making way (its PI asks for more than
+        the envelope gives, and the joint moves in the direction of its effort at
+        less than a tenth of its no-load speed) for longer than this (s) is
+        overloaded.
     """
 
     kp_platform: list[float] = field(default_factory=list)

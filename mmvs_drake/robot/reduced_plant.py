@@ -24,21 +24,18 @@ with ``M̄ = diag(θ1, θ2, τ1 … τn)`` and ``C̄(v) = blkdiag([[θ4, −θ3 
 [θ5 ω, θ6]], Iₙ)``; Ḡ = 0 (planar platform, servoed joints).
 
 The robot's limits (:func:`~mmvs_drake.robot.limits.robot_limits`) hold as on
-the multibody robot (:func:`bounded_references`, :func:`bounded_derivatives`):
-the references are saturated at the channels' no-load speeds (1.05 × the
+the multibody robot: the references are saturated at the channels' no-load speeds (1.05 × the
 velocity limits) and the joint rates clamped towards the position limits
 (:func:`~mmvs_drake.robot.limits.joint_rate_clamp`); a velocity state at its
 no-load speed does not grow further (the Martins platform's steady speed is
 ``u_ref/θ4``, above u_ref when θ4 < 1), and a joint at a position limit does not
 move past it.
 
-Two implementations of the same equations: :class:`ReducedRobot`, a Python
-``LeafSystem`` over the numpy functions (the reference, which also refuses a
-non-finite ``v_ref``), and :class:`SymbolicReducedRobot`, the Diagram the
-experiments use, whose derivatives are the same equations as symbolic
-expressions (:func:`symbolic_reduced_dynamics`) evaluated in C++ by
-``SymbolicVectorSystem``: the error-controlled integrator calls them ~40,000
-times per minute of simulation, about 4 µs each instead of 29 µs.
+:class:`SymbolicReducedRobot` is the plant: its derivatives are these equations as
+symbolic expressions (:func:`symbolic_reduced_dynamics`) evaluated in C++ by
+``SymbolicVectorSystem``, which the error-controlled integrator calls ~40,000 times
+per minute of simulation. The tests compare it with a numpy oracle of the same
+equations (``tests/oracles/reduced_plant.py``).
 
 The geometry (camera pose, collision) is added around this system by
 ``mmvs_drake.robot.plants``.
@@ -65,25 +62,22 @@ from pydrake.symbolic import abs as sym_abs
 from pydrake.symbolic import max as sym_max
 from pydrake.symbolic import min as sym_min
 from pydrake.systems.framework import (
-    BasicVector,
     Context,
-    ContinuousStateIndex,
     Diagram,
     DiagramBuilder,
-    LeafSystem,
 )
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, SymbolicVectorSystem
 
 from mmvs_drake.checks import require_positive, require_size
 from mmvs_drake.robot.description import Robot, as_robot
-from mmvs_drake.robot.limits import RobotLimits, joint_rate_clamp, robot_limits
-from mmvs_drake.robot.martins import martins_accel, validate_chi
+from mmvs_drake.robot.limits import RobotLimits, robot_limits
+from mmvs_drake.robot.martins import validate_chi
 from mmvs_drake.robot.models import resolve_url
 
 
 @dataclass
 class ReducedPlantParams:
-    """Parameters of :class:`ReducedRobot`; every empty field is the robot's.
+    """Parameters of :class:`SymbolicReducedRobot`; every empty field is the robot's.
 
     Attributes
     ----------
@@ -218,88 +212,6 @@ def load_chi_file(path: str | Path, name: str = "chi_file") -> np.ndarray:
     return validate_chi(f"{name} {str(path)!r}: chi", data["chi"])
 
 
-def reduced_plant_derivatives(
-    chi: np.ndarray, tau_s: np.ndarray, x: np.ndarray, v_ref: np.ndarray
-) -> np.ndarray:
-    """Time derivative of the state ``x = [q (3 + n), v (p + n)]`` of the reduced model.
-
-    The platform is told by the size of χ: 6 Martins parameters, a differential
-    platform (p = 2, v = [u, ω, θ̇…]); 11, the omnidirectional model of
-    :mod:`mmvs_drake.robot.omni` (p = 3, v = [u, v_y, ω, θ̇…], u and v_y in P).
-
-    Parameters
-    ----------
-    chi : (6,) Martins parameters θ1 … θ6, or (11,) the omnidirectional model's.
-    tau_s : (n,) joint servo time constants (s).
-    x : (3 + n + p + n,) state ``[x, y, ψ, θ1 … θn, v_platform, θ̇1 … θ̇n]``.
-    v_ref : (p + n,) servo references ``[v_platform_ref, θ̇1_ref … θ̇n_ref]``.
-
-    Returns
-    -------
-    ``[q̇, v̇]``, the size of ``x``.
-    """
-    n = len(tau_s)
-    nq = 3 + n
-    p = 3 if len(chi) == 11 else 2
-    c, s = np.cos(x[2]), np.sin(x[2])
-    u = x[nq]
-    lateral = x[nq + 1] if p == 3 else 0.0
-    xdot = np.empty(nq + p + n)
-    xdot[0] = u * c - lateral * s
-    xdot[1] = u * s + lateral * c
-    xdot[2] = x[nq + p - 1]  # ω
-    xdot[3:nq] = x[nq + p :]
-    if p == 3:
-        from mmvs_drake.robot.omni import omni_accel
-
-        xdot[nq : nq + 3] = omni_accel(chi, x[nq : nq + 3], v_ref[0:3])
-    else:
-        xdot[nq : nq + 2] = martins_accel(chi, x[nq : nq + 2], v_ref[0:2])
-    xdot[nq + p :] = (v_ref[p:] - x[nq + p :]) / tau_s
-    return xdot
-
-
-def bounded_references(
-    x: np.ndarray, v_ref: np.ndarray, limits: RobotLimits, gain: float
-) -> np.ndarray:
-    """The references (2 + n) the reduced robot's servos follow.
-
-    ``v_ref`` saturated at ``±limits.no_load_speed`` (m/s, rad/s), then the
-    joint rates clamped towards the position limits by
-    :func:`~mmvs_drake.robot.limits.joint_rate_clamp` with ``gain`` (1/s), at
-    the joint angles ``θ`` (rad) of the state ``x`` (5 + 2n).
-    """
-    n = len(limits.joint_lower_rad)
-    p = len(limits.platform_effort)
-    r = np.clip(v_ref, -limits.no_load_speed, limits.no_load_speed)
-    r[p:] = joint_rate_clamp(
-        x[3 : 3 + n], r[p:], limits.joint_lower_rad, limits.joint_upper_rad, gain
-    )
-    return r
-
-
-def bounded_derivatives(x: np.ndarray, xdot: np.ndarray, limits: RobotLimits) -> np.ndarray:
-    """``xdot`` (5 + 2n) with the robot's state limits held.
-
-    A velocity at or beyond its no-load speed (``|v_i| ≥ limits.no_load_speed``)
-    does not grow further (``v̇_i = 0`` if ``v̇_i v_i > 0``), and a joint at or
-    past a position limit does not move further out (``θ̇_i`` of ``q̇`` set to 0
-    if it points out).
-    """
-    n = len(limits.joint_lower_rad)
-    nq = 3 + n
-    out = np.array(xdot, dtype=float)
-    v = x[nq:]
-    outward = (np.abs(v) >= limits.no_load_speed) & (out[nq:] * v > 0)
-    out[nq:][outward] = 0.0
-    theta = x[3:nq]
-    past = ((theta >= limits.joint_upper_rad) & (out[3:nq] > 0)) | (
-        (theta <= limits.joint_lower_rad) & (out[3:nq] < 0)
-    )
-    out[3:nq][past] = 0.0
-    return out
-
-
 class _ReducedRobotParameters:
     """The robot and true parameters of a reduced robot (``self._chi``, ``self._tau_s``)."""
 
@@ -340,67 +252,6 @@ def _set_reduced_state(
     q = require_size(f"{name}.set_state q", q, robot.num_q)
     v = require_size(f"{name}.set_state v", v, robot.num_v)
     system.GetMyMutableContextFromRoot(context).SetContinuousState(np.concatenate([q, v]))
-
-
-class ReducedRobot(_ReducedRobotParameters, LeafSystem):
-    """The reduced mobile-manipulator plant (continuous, num_q + num_v = 5 + 2n states).
-
-    Sized for ``robot`` (default: the default robot; a differential one).
-
-    Ports
-    -----
-    input ``v_ref`` (2 + n): servo references ``[u_ref, ω_ref, θ̇1_ref … θ̇n_ref]``
-    (m/s, rad/s).
-    output ``q`` (3 + n): ``[x, y, ψ, θ1 … θn]`` (pose of P in W; joint angles).
-    output ``v`` (2 + n): ``[u, ω, θ̇1 … θ̇n]``.
-    output ``state`` (5 + 2n): ``[q, v]``.
-    output ``overloaded`` (1): always 0.0 (a velocity-input model has no efforts
-    to saturate; the multibody drive's port of the same name is the real one).
-
-    The robot's limits hold (:func:`bounded_references`,
-    :func:`bounded_derivatives`). No output depends on the input (no direct
-    feedthrough).
-    """
-
-    def __init__(self, params: ReducedPlantParams | None = None, robot: Robot | str | None = None):
-        super().__init__()
-        self._take_params(params, robot)
-        self._limits = robot_limits(self._robot)
-        self._gain = float(self._params.joint_limit_gain)
-        nq, nv = self._robot.num_q, self._robot.num_v
-        self._nq = nq
-
-        self._v_ref_port = self.DeclareVectorInputPort("v_ref", nv)
-        self.DeclareContinuousState(nq + nv)
-        xc = {self.xc_ticket()}
-        self.DeclareVectorOutputPort("q", nq, self._calc_q, prerequisites_of_calc=xc)
-        self.DeclareVectorOutputPort("v", nv, self._calc_v, prerequisites_of_calc=xc)
-        self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
-        self.DeclareVectorOutputPort(
-            "overloaded", 1, self._calc_overloaded, prerequisites_of_calc={self.nothing_ticket()}
-        )
-
-    def set_state(self, context: Context, q: np.ndarray, v: np.ndarray) -> None:
-        """Set ``q`` (num_q) and ``v`` (num_v) in this system's context or a root context."""
-        _set_reduced_state(self, self._robot, "ReducedRobot", context, q, v)
-
-    def DoCalcTimeDerivatives(self, context: Context, derivatives) -> None:
-        v_ref = self._v_ref_port.Eval(context)
-        if not np.all(np.isfinite(v_ref)):
-            raise ValueError(f"ReducedRobot: input v_ref must be finite, got {list(v_ref)}")
-        x = context.get_continuous_state_vector().CopyToVector()
-        r = bounded_references(x, v_ref, self._limits, self._gain)
-        xdot = reduced_plant_derivatives(self._chi, self._tau_s, x, r)
-        derivatives.get_mutable_vector().SetFromVector(bounded_derivatives(x, xdot, self._limits))
-
-    def _calc_overloaded(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, 0.0)
-
-    def _calc_q(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[: self._nq])
-
-    def _calc_v(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[self._nq :])
 
 
 # --------------------------------------------------------------------------------------------
@@ -451,12 +302,14 @@ def _symbolic_platform_accel(chi, v, r) -> list:
 def symbolic_reduced_dynamics(
     chi: np.ndarray, tau_s: np.ndarray, limits: RobotLimits, gain: float
 ) -> tuple[np.ndarray, np.ndarray, list[Expression]]:
-    """The bounded dynamics of :class:`ReducedRobot` as symbolic expressions.
+    """The bounded dynamics of the reduced plant (module docstring) as symbolic expressions.
 
-    The same equations as :func:`bounded_references`,
-    :func:`reduced_plant_derivatives` and :func:`bounded_derivatives`
-    (``np.clip(a, lo, hi)`` is ``min(max(a, lo), hi)``, the "does not grow
-    further" rules are ``if_then_else``).
+    The references saturated at the no-load speeds (``min(max(·))``) and the joint
+    rates clamped as :func:`~mmvs_drake.robot.limits.joint_rate_clamp`; the platform's
+    accelerations of :func:`~mmvs_drake.robot.martins.martins_accel` (or
+    :func:`~mmvs_drake.robot.omni.omni_accel`) and the joints' first-order servos; a
+    velocity at its no-load speed that does not grow further and a joint at a position
+    limit that does not move past it (``if_then_else``).
 
     Parameters
     ----------
@@ -495,7 +348,22 @@ def symbolic_reduced_dynamics(
 
 
 class SymbolicReducedRobot(_ReducedRobotParameters, Diagram):
-    """:class:`ReducedRobot` with its derivatives evaluated in C++ (same ports and methods).
+    """The reduced mobile-manipulator plant (continuous, num_q + num_v = 5 + 2n states).
+
+    Sized for ``robot`` (default: the default robot).
+
+    Ports
+    -----
+    input ``v_ref`` (num_v): servo references ``[u_ref, ω_ref, θ̇1_ref … θ̇n_ref]``
+    (m/s, rad/s; ``[u_ref, v_y_ref, ω_ref, …]`` omnidirectional).
+    output ``q`` (num_q): ``[x, y, ψ, θ1 … θn]`` (pose of P in W; joint angles).
+    output ``v`` (num_v): ``[u, ω, θ̇1 … θ̇n]``.
+    output ``state`` (num_q + num_v): ``[q, v]``.
+    output ``overloaded`` (1): always 0.0 (a velocity-input model has no efforts
+    to saturate; the multibody drive's port of the same name is the real one).
+
+    The robot's limits hold (module docstring). No output depends on the input (no
+    direct feedthrough).
 
     A ``SymbolicVectorSystem`` of :func:`symbolic_reduced_dynamics` (output:
     the state), a ``Demultiplexer`` into ``q`` and ``v`` and a constant

@@ -8,21 +8,18 @@ expressions, for two :class:`~pydrake.systems.primitives.SymbolicVectorSystem`
 blocks that Drake evaluates in C++:
 
 - :func:`odometry_expressions`: what odometry and encoders measure, from the
-  plant's state (``Robot.platform_velocity``,
-  :func:`~mmvs_drake.robot.multibody_plant.lateral_velocity`);
+  plant's state (``Robot.platform_velocity``, the side slip along P's +y);
 - :func:`servo_expressions`: the PI servos with set-point weight, the
   torque–speed envelope, conditional-integration anti-windup, the joint-limit
   clamp of the references, the end stops, the tire forces, and the stall
   timers of the overload monitor
-  (:func:`~mmvs_drake.robot.multibody_plant.pi_efforts`, ``effort_envelope``,
-  ``anti_windup_step``, ``joint_stop_torques``, ``drive_generalized_force``,
-  ``stalled_joints``, ``overload_timers_step``, and
+  (:func:`~mmvs_drake.robot.multibody_plant.effort_envelope`,
   :func:`~mmvs_drake.robot.limits.joint_rate_clamp`).
 
 The sizes are the robot's (n arm joints, a differential or omnidirectional
-platform: :class:`ServoLawConstants`). Those numpy functions stay the
-reference: ``tests/test_multibody_plant.py`` checks the blocks against them at
-random states that reach every branch.
+platform: :class:`ServoLawConstants`). The tests check the blocks against a numpy
+oracle of the same laws (``tests/oracles/drive.py``) at random states that reach
+every branch.
 """
 
 from __future__ import annotations
@@ -139,7 +136,9 @@ def _channel(k: ServoLawConstants, i: int, r, v, z, lo, hi) -> tuple:
 
 
 def _stop_torque(k: ServoLawConstants, j: int, theta, rate) -> sym.Expression:
-    """End stop of joint j, as :func:`~mmvs_drake.robot.multibody_plant.joint_stop_torques`."""
+    """End stop of joint j: past the upper limit ``−k (θ − θ_upper) − c·max(θ̇, 0)``, past
+    the lower ``k (θ_lower − θ) − c·min(θ̇, 0)``, else 0 (the damper resists only outward
+    motion)."""
     up, lo = k.joint_upper[j], k.joint_lower[j]
     past_up = -k.stop_stiffness * (theta - up) - k.stop_damping * sym.max(rate, 0.0)
     past_lo = -k.stop_stiffness * (theta - lo) - k.stop_damping * sym.min(rate, 0.0)
