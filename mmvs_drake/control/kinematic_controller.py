@@ -205,6 +205,35 @@ def weighted_pseudoinverse(
     return W_inv_sqrt @ J_w_pinv
 
 
+def primary_feature_rate(
+    law: str,
+    J_o: np.ndarray,
+    p_dot_hat_W: np.ndarray,
+    xi_tilde_n: np.ndarray,
+    K: np.ndarray,
+    L_K: np.ndarray,
+) -> np.ndarray:
+    """The image rate (m,) that J# turns into the primary command, by the primary ``law``.
+
+    ``"paper"``: ``J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃_n)`` (eq. 9); ``"no_feedforward"``:
+    ``L_K tanh(L_K⁻¹ K ξ̃_n)``; ``"ibvs"``: ``K ξ̃_n`` (:data:`LAWS`). The only place where
+    the law is chosen: both evaluations of eq. (9) call it.
+
+    Parameters
+    ----------
+    law : one of :data:`LAWS`.
+    J_o : (m, 3k) target Jacobian (normalized, the sign of eq. 7).
+    p_dot_hat_W : (3k,) estimated marker velocities in W (m/s).
+    xi_tilde_n : (m,) normalized feature error ξ̃/f.
+    K, L_K : (m,) diagonals of the feature gain and its saturation (1/s).
+    """
+    K_xi = K * xi_tilde_n
+    if law == "ibvs":
+        return K_xi
+    rate = L_K * np.tanh(K_xi / L_K)
+    return J_o @ p_dot_hat_W + rate if law == "paper" else rate
+
+
 def kinematic_control_law(
     J: np.ndarray,
     J_o: np.ndarray,
@@ -218,7 +247,7 @@ def kinematic_control_law(
     L_D: np.ndarray,
     damping_threshold: float = 0.0,
     damping: float = 0.0,
-    saturate: bool = True,
+    law: str = "paper",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eq. (9): ``v_c = J#(J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃)) + (I − J#J) L_D tanh(L_D⁻¹ D v0)``.
 
@@ -238,12 +267,13 @@ def kinematic_control_law(
     K, L_K : (m,) diagonals of the feature gain and its saturation (1/s, 1/s).
     D, L_D : (5,) diagonals of the secondary gain and its saturation.
     damping_threshold, damping : see :func:`weighted_pseudoinverse`.
-    saturate : False replaces ``L_K tanh(L_K⁻¹ K ξ̃)`` by ``K ξ̃`` (classic IBVS).
+    law : the primary law (:data:`LAWS`): the image rate of :func:`primary_feature_rate`
+        replaces ``J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃)`` (``"paper"``, eq. 9 itself).
 
     Returns
     -------
     (v_c, primary, secondary), each (5,): v_c = primary + secondary, with
-    ``primary = J#(J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃))`` and
+    ``primary = J#(J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃))`` (the law's rate) and
     ``secondary = (I − J#J) L_D tanh(L_D⁻¹ D v0)``.
     """
     J = np.asarray(J, dtype=float)
@@ -253,11 +283,8 @@ def kinematic_control_law(
     D = np.asarray(D, dtype=float).reshape(-1)
     L_D = np.asarray(L_D, dtype=float).reshape(-1)
     J_pinv = weighted_pseudoinverse(J, W, damping_threshold, damping)
-    K_xi = K * np.asarray(xi_tilde_n, dtype=float).reshape(-1)
-    feature_rate = np.asarray(J_o, dtype=float) @ np.asarray(p_dot_hat_W, dtype=float).reshape(
-        -1
-    ) + (L_K * np.tanh(K_xi / L_K) if saturate else K_xi)
-    primary = J_pinv @ feature_rate
+    J_o, p_dot, xi_n = (np.asarray(a, dtype=float) for a in (J_o, p_dot_hat_W, xi_tilde_n))
+    primary = J_pinv @ primary_feature_rate(law, J_o, p_dot.reshape(-1), xi_n.reshape(-1), K, L_K)
     null_projector = np.eye(n) - J_pinv @ J
     secondary = null_projector @ (L_D * np.tanh(D * np.asarray(v0, dtype=float).reshape(-1) / L_D))
     return primary + secondary, primary, secondary
@@ -769,10 +796,9 @@ def _command_from_valid_inputs(
     theta_d = np.asarray(params.theta_d, dtype=float)
     v0 = secondary_velocity(u_obs, w_obs, q[3:], theta_d, k_v, robot.num_platform_v)
     W = np.asarray(params.W, dtype=float)
-    feedforward = p_dot_hat_W if params.law == "paper" else np.zeros_like(p_dot_hat_W)
     v_c, primary, secondary = kinematic_control_law(
-        J_n, J_o_n, feedforward, xi_tilde / f, v0, W, params.K, params.L_K, params.D,
-        params.L_D, params.damping_threshold, params.damping, saturate=params.law != "ibvs",
+        J_n, J_o_n, p_dot_hat_W, xi_tilde / f, v0, W, params.K, params.L_K, params.D,
+        params.L_D, params.damping_threshold, params.damping, law=params.law,
     )  # fmt: skip
     v_c, scale = bound_velocity(v_c, limits)
     sigma_min = float(np.linalg.svd(J_n / np.sqrt(W), compute_uv=False)[-1])
@@ -891,12 +917,7 @@ def fast_command_from_valid_inputs(
     )
     if eig[0] + lam_sq <= 1e-12 * eig[2]:
         return None
-    # The primary law (params.law): the feed-forward only in the paper's law, the tanh
-    # in all but classic IBVS (as the reference, compute_kinematic_command).
-    K_xi = a.K * (xi_tilde / f)
-    rates = a.L_K * np.tanh(K_xi / a.L_K) if params.law != "ibvs" else K_xi
-    if params.law == "paper":
-        rates = J_o @ p_dot_hat_W + rates
+    rates = primary_feature_rate(params.law, J_o, p_dot_hat_W, xi_tilde / f, a.K, a.L_K)
     if lam_sq > 0.0:
         A = A + lam_sq * np.eye(NUM_FEATURES)
     Y = np.linalg.solve(A, np.array([rates, J @ s0]).T)
