@@ -45,7 +45,7 @@ from mmvs_drake.robot.martins import (
     martins_regressor,
 )
 from mmvs_drake.robot.plant_params import ReducedPlantParams
-from mmvs_drake.robot.reduced_plant import ReducedRobot
+from mmvs_drake.robot.reduced_plant import SymbolicReducedRobot
 from mmvs_drake.scenarios.scenario import load_scenario
 
 CHI = CHI_P3DX_WITHOUT_LASER  # the heaviest published Pioneer set
@@ -443,7 +443,9 @@ def _closed_loop(
 ) -> _Run:
     builder = DiagramBuilder()
     robot = builder.AddSystem(
-        ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)), PIONEER)
+        SymbolicReducedRobot(
+            ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)), PIONEER
+        )
     )
     block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=limits, robot=PIONEER))
     source = builder.AddSystem(_Reference(scale))
@@ -859,7 +861,9 @@ def _lost_target_run(hold_wired: bool, duration: float = 25.0) -> dict:
     )
     builder = DiagramBuilder()
     robot = builder.AddSystem(
-        ReducedRobot(ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)), PIONEER)
+        SymbolicReducedRobot(
+            ReducedPlantParams(chi=list(CHI), joint_time_constants_s=list(TAU)), PIONEER
+        )
     )
     block = builder.AddSystem(AdaptiveCompensator(params, velocity_limits=LIMITS, robot=PIONEER))
     source = builder.AddSystem(_LostTarget())
