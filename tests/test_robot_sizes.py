@@ -2,8 +2,9 @@
 
 Two test-only descriptions in ``tests/data/``: ``pioneer_arm2`` (the paper's robot with
 theta3 fixed: n = 2) and ``pioneer_omni`` (the paper's robot's model driven as an
-omnidirectional base). They and pioneer_arm2's model are written into a temporary copy
-of the models folder, which ``models.MODELS_DIR`` and ``description.ROBOTS_DIR`` point at.
+omnidirectional base), loaded from their files (``load_robot(path)``). pioneer_arm2's
+model is written into a temporary copy of the models folder, which
+``package.MODELS_DIR`` points at.
 """
 
 from __future__ import annotations
@@ -13,17 +14,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER, adaptive_params, kinematic_params, reduced_params
 from pydrake.geometry import SceneGraph
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from mmvs_drake.robot import description, models
+from mmvs_drake.robot import package
 from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.identification import ExcitationParams, identify, run_excitation
 from mmvs_drake.robot.multibody_plant import DriveLaw, add_multibody_robot
-from mmvs_drake.robot.plants import RobotConfig, make_robot_diagram
-from mmvs_drake.robot.reduced_plant import ReducedPlantParams, ReducedRobot, SymbolicReducedRobot
+from mmvs_drake.robot.plants import RobotConfig, make_robot_diagram, robot_plant_params
+from mmvs_drake.robot.reduced_plant import ReducedRobot, SymbolicReducedRobot
+from mmvs_drake.scenarios.scenario import load_scenario
 
 DATA = Path(__file__).resolve().parent / "data"
 ARM2 = "pioneer_arm2"
@@ -32,24 +35,22 @@ OMNI = "pioneer_omni"
 
 @pytest.fixture(scope="module", autouse=True)
 def test_robots(tmp_path_factory):
-    """A copy of the models folder with the test robots' descriptions in ``robots/`` and
-    pioneer_arm2.sdf (theta3 fixed), as MODELS_DIR and ROBOTS_DIR: the robots load by
-    name (``robot_limits`` reads a robot by its name)."""
+    """A copy of the models folder with pioneer_arm2.sdf (theta3 fixed) as MODELS_DIR,
+    where the test robots' models and χ file are found; the robots are loaded from their
+    files, then by name."""
     folder = tmp_path_factory.mktemp("models")
     for name in ("package.xml", "mobile_manipulator.sdf", "mobile_manipulator_chi.yaml"):
-        shutil.copy(models.MODELS_DIR / name, folder / name)
-    (folder / "robots").mkdir()
-    for path in [*DATA.glob("*.yaml"), description.ROBOTS_DIR / "pioneer_cyton.yaml"]:
-        shutil.copy(path, folder / "robots" / path.name)
-    sdf = (models.MODELS_DIR / "mobile_manipulator.sdf").read_text(encoding="utf-8")
+        shutil.copy(package.MODELS_DIR / name, folder / name)
+    sdf = (package.MODELS_DIR / "mobile_manipulator.sdf").read_text(encoding="utf-8")
     fixed = sdf.replace(
         '<joint name="theta3" type="revolute">', '<joint name="theta3" type="fixed">'
     )
     assert fixed != sdf
     (folder / "pioneer_arm2.sdf").write_text(fixed, encoding="utf-8")
     patch = pytest.MonkeyPatch()
-    patch.setattr(models, "MODELS_DIR", folder)
-    patch.setattr(description, "ROBOTS_DIR", folder / "robots")
+    patch.setattr(package, "MODELS_DIR", folder)
+    for name in (ARM2, OMNI):
+        assert load_robot(str(DATA / f"{name}.yaml")).name == name
     yield folder
     patch.undo()
 
@@ -59,11 +60,26 @@ def arm2_models():
     return load_robot(ARM2)
 
 
+@pytest.mark.parametrize("name", [ARM2, OMNI])
+def test_the_test_robots_scenario_layers_fit_them(name):
+    """Each test robot's ``scenario`` layer gives the controller's robot-sized gains, of
+    its sizes, and its reduced plant's χ lies in the compensator's box."""
+    robot = load_robot(name)
+    assert load_scenario([], robot=name).robot_model() is robot
+    kinematic = kinematic_params(robot)
+    kinematic.validate("kinematic", robot)
+    assert len(kinematic.theta_d) == robot.num_arm_joints
+    adaptive = adaptive_params(robot)
+    adaptive.validate("adaptive", robot)  # chi_hat0 = the reference χ, inside the box
+    assert len(adaptive.K_v) == robot.num_platform_v
+    np.testing.assert_array_equal(adaptive.chi_hat0, robot.reference_chi())
+
+
 @pytest.mark.parametrize("plant", ["multibody", "reduced"])
 def test_a_two_joint_robot_has_plants_of_its_sizes(arm2_models, plant):
     robot = arm2_models
     assert (robot.num_q, robot.num_v) == (5, 4)
-    diagram, ports = make_robot_diagram(RobotConfig(name=ARM2, plant=plant))
+    diagram, ports = make_robot_diagram(robot, robot_plant_params(robot, plant))
     assert ports.robot is robot
     assert ports.v_ref.size() == 4 and ports.q.size() == 5 and ports.v.size() == 4
     simulator = Simulator(diagram)
@@ -83,11 +99,16 @@ def test_the_two_joint_drive_block_is_its_numpy_law(arm2_models):
     """The C++ servo law of a 2-joint robot agrees with DriveLaw at random states."""
     robot = arm2_models
     builder = DiagramBuilder()
-    mb = add_multibody_robot(builder, builder.AddSystem(SceneGraph()), robot=robot)
-    params = mb.params
-    assert params.servo.kp_joints == [1.77, 1.93]  # the description's
+    params = robot_plant_params(robot, "multibody")
+    mb = add_multibody_robot(builder, builder.AddSystem(SceneGraph()), params, robot)
+    assert mb.params.servo.kp_joints == [1.77, 1.93]  # the description's
     law = DriveLaw(
-        params.servo, params.tires, params.time_step_s, None, params.joint_stop_gains(robot), robot
+        params.servo,
+        params.tires,
+        params.time_step_s,
+        None,
+        params.joint_stop_gains(),
+        robot=robot,
     )
     drive, servos = mb.drive, mb.drive.GetSubsystemByName("servos")
     context = drive.CreateDefaultContext()
@@ -116,19 +137,28 @@ def test_the_two_joint_drive_block_is_its_numpy_law(arm2_models):
 
 
 def test_parameters_of_the_wrong_size_for_the_robot_are_refused(arm2_models):
-    config = RobotConfig(name=ARM2)
-    config.multibody.servo.kp_joints = [1.0, 1.0, 1.0]  # 3 gains for 2 joints
-    with pytest.raises(ValueError, match=r"robot\.multibody\.servo\.kp_joints must have 2"):
-        config.validate()
-    config = RobotConfig(name=ARM2, plant="reduced")
-    config.reduced.joint_time_constants_s = [0.1] * 3
-    with pytest.raises(ValueError, match=r"robot\.reduced\.joint_time_constants_s must have 2"):
-        config.validate()
+    robot = arm2_models
+    multibody = robot_plant_params(robot, "multibody")
+    multibody.servo.kp_joints = [1.0, 1.0, 1.0]  # 3 gains for 2 joints
+    with pytest.raises(ValueError, match=r"robot\.plant\.servo\.kp_joints must have 2"):
+        RobotConfig(ARM2, multibody).validate(robot)
+    with pytest.raises(ValueError, match=r"robot\.plant\.servo\.kp_joints must have 2"):
+        load_scenario([], ["robot.plant.servo.kp_joints=[1.0, 1.0, 1.0]"], robot=ARM2)
+    reduced = robot_plant_params(robot, "reduced")
+    reduced.joint_time_constants_s = [0.1] * 3
+    with pytest.raises(ValueError, match=r"robot\.plant\.joint_time_constants_s must have 2"):
+        RobotConfig(ARM2, reduced).validate(robot)
+    with pytest.raises(ValueError, match=r"robot\.plant\.joint_time_constants_s must have 2"):
+        load_scenario(
+            [],
+            ["robot.plant=reduced", "robot.plant.joint_time_constants_s=[0.1, 0.1, 0.1]"],
+            robot=ARM2,
+        )
 
 
 def test_reduced_plants_of_a_two_joint_robot(arm2_models):
     for robot_class in (ReducedRobot, SymbolicReducedRobot):
-        plant = robot_class(robot=arm2_models)
+        plant = robot_class(robot_plant_params(arm2_models, "reduced"), arm2_models)
         assert plant.GetInputPort("v_ref").size() == 4
         assert plant.GetOutputPort("state").size() == 9
         np.testing.assert_array_equal(plant.joint_time_constants_s, [0.05, 0.05])
@@ -142,7 +172,8 @@ def test_reduced_plants_of_a_two_joint_robot(arm2_models):
 def _omni_step(channel: int, step: float, duration_s: float = 1.5):
     robot = load_robot(OMNI)
     builder = DiagramBuilder()
-    mb = add_multibody_robot(builder, builder.AddSystem(SceneGraph()), robot=robot)
+    params = robot_plant_params(robot, "multibody")
+    mb = add_multibody_robot(builder, builder.AddSystem(SceneGraph()), params, robot)
     builder.ExportInput(mb.drive.GetInputPort("v_ref"), "v_ref")
     log_v = LogVectorOutput(mb.drive.GetOutputPort("v"), builder, 1e-3)
     log_q = LogVectorOutput(mb.drive.GetOutputPort("q"), builder, 1e-3)
@@ -183,7 +214,8 @@ def test_omnidirectional_robot_is_refused_by_identification():
         ValueError, match=r"mmvs identify: robot 'pioneer_omni' is omnidirectional"
     ):
         identify(robot=OMNI, duration_s=1.0, validation_duration_s=1.0)
-    _, ports = make_robot_diagram(RobotConfig(name=OMNI))
+    robot = load_robot(OMNI)
+    _, ports = make_robot_diagram(robot, robot_plant_params(robot, "multibody"))
     assert ports.v_ref.size() == 6 and ports.v.size() == 6 and ports.q.size() == 6
 
 
@@ -191,10 +223,12 @@ def test_the_omnidirectional_reduced_plant_in_cpp_equals_the_numpy_reference():
     """Both reduced plants of an omnidirectional robot: its sizes, and the C++ derivatives
     equal to the numpy ones at random states (every clamp and the coupled M̄)."""
     robot = load_robot(OMNI)
-    reference, symbolic = ReducedRobot(robot=robot), SymbolicReducedRobot(robot=robot)
+    params = robot_plant_params(robot, "reduced")
+    reference, symbolic = ReducedRobot(params, robot), SymbolicReducedRobot(params, robot)
     assert reference.GetInputPort("v_ref").size() == 6
     assert symbolic.GetOutputPort("state").size() == 12
-    np.testing.assert_array_equal(reference.chi, robot.description.chi_nominal)
+    np.testing.assert_array_equal(reference.chi, robot.description.plants.reduced.chi)
+    np.testing.assert_array_equal(reference.chi, robot.reference_chi())
     dynamics = symbolic.GetSubsystemByName("dynamics")
     rng = np.random.default_rng(4)
     for _ in range(50):
@@ -219,7 +253,8 @@ def test_the_omnidirectional_reduced_plant_moves_sideways_as_its_model():
     """A lateral step on the decoupled nominal model (χ4..8 = 0): v_y(t) = r (1 − e^{−t χ10/χ2})
     / χ10, and P's origin moves along +y of P."""
     chi = [0.2, 0.25, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.1, 1.0]
-    plant = ReducedRobot(ReducedPlantParams(chi=chi), robot=load_robot(OMNI))
+    robot = load_robot(OMNI)
+    plant = ReducedRobot(reduced_params(robot, chi=chi), robot)
     simulator = Simulator(plant)
     context = simulator.get_mutable_context()
     plant.set_state(context, [0.0, 0.0, 0.4, 0.0, 0.6155, -1.2310], np.zeros(6))
@@ -239,5 +274,9 @@ def test_the_omnidirectional_reduced_plant_moves_sideways_as_its_model():
 def test_an_excitation_above_the_robots_limits_is_refused():
     with pytest.raises(ValueError, match=r"excitation\.u_amplitude_m_s = 0\.8 exceeds"):
         run_excitation(
-            "reduced", 1.0, seed=0, excitation_params=ExcitationParams(u_amplitude_m_s=0.8)
+            PIONEER,
+            "reduced",
+            1.0,
+            seed=0,
+            excitation_params=ExcitationParams(u_amplitude_m_s=0.8),
         )
