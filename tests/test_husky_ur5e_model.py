@@ -18,7 +18,7 @@ from pydrake.math import RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, PlanarJoint
 
-from mmvs_drake.robot.models import PACKAGE_URL_PREFIX, make_parser
+from mmvs_drake.robot.package import PACKAGE_URL_PREFIX, make_parser
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 SDF = MODELS / "husky_ur5e.sdf"
@@ -29,9 +29,11 @@ SCHEMA_KEYS = {
     "name", "description", "model", "platform_body", "platform_kind", "arm_joints",
     "camera_frame", "camera_body", "platform_velocity_limits", "platform_effort_limits",
     "no_load_speed_ratio", "payload_rating_kg", "acceleration_limits", "home_arm_angles",
-    "chi_file", "servo", "tires", "joint_reflected_inertia_kgm2", "joint_time_constants_s",
-    "defaults", "footprint_half_extents_m", "laser",
+    "footprint_half_extents_m", "laser", "plants", "scenario",
 }  # fmt: skip
+#: Keys of its plants' parameters (plants.multibody, plants.reduced).
+MULTIBODY_KEYS = {"plant_config", "servo", "tires", "joint_reflected_inertia_kgm2"}
+REDUCED_KEYS = {"chi_file", "joint_time_constants_s"}
 JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 
 # Universal Robots, UR5e technical specifications / DH parameters (standard DH, m, rad).
@@ -51,13 +53,23 @@ HUSKY_MAX_SPEED_MPS = 1.0
 HUSKY_TOP_M = 0.39
 CAMERA_MASS_KG = 0.1  # the SDF's camera_link (our choice)
 
-H_S = 0.002  # the plant step of the scenarios (experiment2.yaml), s
+H_S = 0.002  # the robot's plant step (plants.multibody.plant_config.time_step), s
 G = 9.81  # Drake's default gravity, m/s²
 
 
 @pytest.fixture(scope="module")
 def description() -> dict:
     return yaml_load(filename=str(DESCRIPTION))
+
+
+def multibody(description) -> dict:
+    """The description's multibody plant parameters (plants.multibody)."""
+    return description["plants"]["multibody"]
+
+
+def reduced(description) -> dict:
+    """The description's reduced plant parameters (plants.reduced)."""
+    return description["plants"]["reduced"]
 
 
 def make_plant(reflected_inertia=None) -> tuple[MultibodyPlant, object]:
@@ -110,24 +122,30 @@ def dh_forward_kinematics(theta: np.ndarray) -> np.ndarray:
 
 def test_description_has_the_schema_keys_and_names_the_model(description):
     assert set(description) == SCHEMA_KEYS
+    assert set(multibody(description)) == MULTIBODY_KEYS
+    assert set(reduced(description)) == REDUCED_KEYS
+    assert set(description["scenario"]) == {"controller"}
     assert description["name"] == "husky_ur5e"
     assert description["model"] == PACKAGE_URL_PREFIX + SDF.name
-    assert description["chi_file"] == PACKAGE_URL_PREFIX + "husky_ur5e_chi.yaml"
+    assert reduced(description)["chi_file"] == PACKAGE_URL_PREFIX + "husky_ur5e_chi.yaml"
     assert description["arm_joints"] == list(JOINTS)
     assert description["platform_kind"] == "differential"
+    assert multibody(description)["plant_config"]["time_step"] == H_S
     n, delta = len(JOINTS), 2 + len(JOINTS)
-    for key, size in (
-        ("acceleration_limits", delta),
-        ("home_arm_angles", n),
-        ("joint_reflected_inertia_kgm2", n),
-        ("joint_time_constants_s", n),
+    for part, key, size in (
+        (description, "acceleration_limits", delta),
+        (description, "home_arm_angles", n),
+        (multibody(description), "joint_reflected_inertia_kgm2", n),
+        (reduced(description), "joint_time_constants_s", n),
     ):
-        assert len(description[key]) == size, key
-    servo = description["servo"]
+        assert len(part[key]) == size, key
+    servo = multibody(description)["servo"]
     assert len(servo["kp_platform"]) == len(servo["ki_platform"]) == 2
     assert len(servo["kp_joints"]) == len(servo["ki_joints"]) == n
-    kinematic, adaptive = description["defaults"]["kinematic"], description["defaults"]["adaptive"]
-    assert [len(kinematic[k]) for k in ("W", "D", "L_D", "k_v")] == [delta, delta, delta, n]
+    controller = description["scenario"]["controller"]
+    kinematic, adaptive = controller["kinematic"], controller["adaptive"]
+    sizes = [len(kinematic[k]) for k in ("theta_d", "W", "D", "L_D", "k_v")]
+    assert sizes == [n, delta, delta, delta, n]
     assert [len(adaptive[k]) for k in ("H", "K_v", "L_v", "gamma_inv", "Gamma")] == [2, 2, 2, 6, 6]
     assert description["platform_velocity_limits"][0] == HUSKY_MAX_SPEED_MPS
 
@@ -230,7 +248,7 @@ def test_home_pose_camera_looks_forward_horizontally(description):
 
 def servo_inertias(description) -> tuple[np.ndarray, np.ndarray]:
     """Mass-matrix diagonal at the home pose: [m (u), I_ψ (ω)] and the joints' (6)."""
-    plant, _ = make_plant(description["joint_reflected_inertia_kgm2"])
+    plant, _ = make_plant(multibody(description)["joint_reflected_inertia_kgm2"])
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, positions(plant, [0, 0, 0], description["home_arm_angles"]))
     M = plant.CalcMassMatrix(context)
@@ -243,12 +261,12 @@ def servo_inertias(description) -> tuple[np.ndarray, np.ndarray]:
 
 def test_servo_gains_follow_the_design_rule_on_the_mass_matrix(description):
     """ServoParams' rule kp = 2am − b, ki = a²m (double pole at −a), m from Drake at home."""
-    servo, tires = description["servo"], description["tires"]
+    servo, tires = multibody(description)["servo"], multibody(description)["tires"]
     platform, arm = servo_inertias(description)
     plant, _ = make_plant()
     damping = np.array([plant.GetJointByName(name).default_damping() for name in JOINTS])
     # Joints: a = 1 / joint_time_constants_s (the description's own statement).
-    a_joint = 1.0 / np.array(description["joint_time_constants_s"])
+    a_joint = 1.0 / np.array(reduced(description)["joint_time_constants_s"])
     np.testing.assert_allclose(servo["kp_joints"], 2 * a_joint * arm - damping, rtol=0.02)
     np.testing.assert_allclose(servo["ki_joints"], a_joint**2 * arm, rtol=0.02)
     # Platform: the bandwidth a from ki = a²m, then kp must be 2am − b.
@@ -264,9 +282,9 @@ def test_servo_gains_follow_the_design_rule_on_the_mass_matrix(description):
 
 def test_explicit_servo_loops_are_stable_at_2_ms_in_every_posture(description):
     """kp·h/I ≪ 2 on the mass-matrix diagonal, and ρ(h·M_arm⁻¹·Kp) ≪ 2, over random postures."""
-    servo = description["servo"]
+    servo = multibody(description)["servo"]
     kp_arm = np.array(servo["kp_joints"])
-    plant, _ = make_plant(description["joint_reflected_inertia_kgm2"])
+    plant, _ = make_plant(multibody(description)["joint_reflected_inertia_kgm2"])
     context = plant.CreateDefaultContext()
     rows = arm_velocity_indices(plant)
     yaw_row = plant.GetJointByName("platform_planar").velocity_start() + 2
@@ -288,7 +306,7 @@ def test_explicit_servo_loops_are_stable_at_2_ms_in_every_posture(description):
     assert worst_rho < 0.3
     # The yaw stall torque covers the yaw acceleration limit at the largest yaw inertia
     # (plus the scrub at the yaw-rate limit), and stays within traction.
-    tires = description["tires"]
+    tires = multibody(description)["tires"]
     w_max = description["platform_velocity_limits"][1]
     scrub = tires["scrub_viscous_w"] * w_max + tires["scrub_coulomb_w_Nm"]
     tau_w = description["platform_effort_limits"][1]
@@ -298,7 +316,7 @@ def test_explicit_servo_loops_are_stable_at_2_ms_in_every_posture(description):
 
 def test_platform_efforts_tires_and_joint_accelerations_are_consistent(description):
     mass = HUSKY_MASS_KG + UR5E_WEIGHT_KG + CAMERA_MASS_KG
-    tires, accel = description["tires"], description["acceleration_limits"]
+    tires, accel = multibody(description)["tires"], description["acceleration_limits"]
     # Tires: the explicit lateral force is within the refusal bound c_lat·h/m ≤ 1.
     assert tires["c_lat"] * H_S / mass <= 1.0
     f_u = description["platform_effort_limits"][0]
@@ -306,7 +324,7 @@ def test_platform_efforts_tires_and_joint_accelerations_are_consistent(descripti
     assert mass * accel[0] + rolling <= f_u <= 0.5 * mass * G
     # Joints at the worst (stretched, horizontal) pose, unloaded: gravity + M_ii·θ̈_max
     # within the stall torque; with the rated payload at the camera link, gravity alone.
-    plant, _ = make_plant(description["joint_reflected_inertia_kgm2"])
+    plant, _ = make_plant(multibody(description)["joint_reflected_inertia_kgm2"])
     context = plant.CreateDefaultContext()
     stretched = np.array([0.0, 0.0, 0.0, 0.0, np.pi / 2, 0.0])  # tool axis forward
     plant.SetPositions(context, positions(plant, [0, 0, 0], stretched))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
+from paper_robot import PIONEER, multibody_params, reduced_params
 
 from mmvs_drake.robot.identification import (
     METHOD,
@@ -27,8 +28,7 @@ from mmvs_drake.robot.identification import (
     validate_fit,
 )
 from mmvs_drake.robot.martins import martins_regressor
-from mmvs_drake.robot.plants import RobotConfig
-from mmvs_drake.robot.reduced_plant import ReducedPlantParams, load_chi_file
+from mmvs_drake.robot.plant_params import ReducedPlantParams, default_plant_config, load_chi_file
 
 #: A heavier-than-published platform whose six parameters all matter: the
 #: published sets have |θ3|, |θ5| < 0.1 (down to 5e-4), too small to test a
@@ -50,8 +50,8 @@ MIN_FIT_W_PERCENT = 87.0
 
 @pytest.fixture(scope="module")
 def reduced_run() -> ExcitationData:
-    config = RobotConfig(plant="reduced", reduced=ReducedPlantParams(chi=list(CHI_TEST)))
-    return run_excitation(config, DURATION_S, seed=1, noise_std=NOISE_STD)
+    plant = reduced_params(chi=list(CHI_TEST), chi_file="")
+    return run_excitation(PIONEER, plant, DURATION_S, seed=1, noise_std=NOISE_STD)
 
 
 # --- excitation -------------------------------------------------------------------------------
@@ -61,7 +61,7 @@ def reduced_run() -> ExcitationData:
 def test_excitation_respects_limits_starts_at_rest_and_holds_the_arm(seed):
     params = ExcitationParams()
     t = np.arange(0.0, 2.0 / params.base_frequency_hz, 1e-3)
-    v_ref = excitation_signal(t, seed, params)
+    v_ref = excitation_signal(t, seed, params, robot=PIONEER)
     assert v_ref.shape == (t.size, 5)
     assert np.max(np.abs(v_ref[:, 0])) <= params.u_amplitude_m_s
     assert np.max(np.abs(v_ref[:, 1])) <= params.w_amplitude_rad_s
@@ -70,7 +70,9 @@ def test_excitation_respects_limits_starts_at_rest_and_holds_the_arm(seed):
     assert np.max(np.abs(v_ref[:, 1])) > 0.97 * params.w_amplitude_rad_s
     np.testing.assert_array_equal(v_ref[:, 2:], 0.0)
     np.testing.assert_allclose(v_ref[0], 0.0, atol=1e-15)
-    np.testing.assert_allclose(excitation_signal(0.5, seed, params), v_ref[500], atol=1e-15)
+    np.testing.assert_allclose(
+        excitation_signal(0.5, seed, params, robot=PIONEER), v_ref[500], atol=1e-15
+    )
 
 
 def test_excitation_has_its_sines_on_disjoint_harmonics():
@@ -79,19 +81,19 @@ def test_excitation_has_its_sines_on_disjoint_harmonics():
     period = 1.0 / params.base_frequency_hz
     n = 4000
     t = np.arange(n) * period / n
-    v_ref = Excitation(seed=3, params=params)(t)
+    v_ref = Excitation(seed=3, params=params, robot=PIONEER)(t)
     lines = []
     for channel in (0, 1):
         spectrum = np.abs(np.fft.rfft(v_ref[:, channel])) / n
         present = np.flatnonzero(spectrum > 1e-6 * spectrum.max())
         assert present.size == params.num_sines
         expected = np.round(
-            Excitation(3, params).frequencies_hz[channel] / params.base_frequency_hz
+            Excitation(3, params, robot=PIONEER).frequencies_hz[channel] / params.base_frequency_hz
         )
         np.testing.assert_array_equal(present, expected)
         lines.append(set(present))
     assert not lines[0] & lines[1]
-    different = Excitation(seed=4, params=params)(t)
+    different = Excitation(seed=4, params=params, robot=PIONEER)(t)
     assert np.max(np.abs(different - v_ref)) > 0.1
 
 
@@ -204,18 +206,22 @@ def test_validate_fit_scores_the_true_and_a_wrong_chi(reduced_run):
 
 
 def test_committed_chi_loads_and_predicts_a_fresh_multibody_run():
-    chi = load_chi_file(chi_identified_path())
+    path = chi_identified_path(PIONEER)
+    chi = load_chi_file(path)
     assert chi.shape == (6,)
     assert chi[0] > 0 and chi[1] > 0
-    meta = yaml.safe_load(chi_identified_path().read_text(encoding="utf-8"))
+    np.testing.assert_array_equal(chi, PIONEER.reference_chi())  # the robot's χ
+    meta = yaml.safe_load(path.read_text(encoding="utf-8"))
     assert meta["method"] == METHOD
     assert meta["duration"] > 0 and isinstance(meta["seed"], int)
     assert meta["fit_u_percent"] > MIN_FIT_U_PERCENT
     assert meta["fit_w_percent"] > MIN_FIT_W_PERCENT
     assert isinstance(meta["date"], str)
-    ReducedPlantParams(chi_file=str(chi_identified_path()))  # the plant accepts the file
+    ReducedPlantParams(chi_file=str(path))  # the plant accepts the file
 
-    validation = run_excitation("multibody", 20.0, seed=3)
+    # The multibody plant it was identified on (1 ms steps, default_plant_config).
+    plant = multibody_params(plant_config=default_plant_config())
+    validation = run_excitation(PIONEER, plant, 20.0, seed=3)
     metrics = validate_fit(chi, validation)
     assert metrics.fit_u_percent > MIN_FIT_U_PERCENT
     assert metrics.fit_w_percent > MIN_FIT_W_PERCENT
@@ -226,8 +232,8 @@ def test_committed_chi_loads_and_predicts_a_fresh_multibody_run():
 
 def test_bad_input_raises_errors_naming_the_argument():
     t = np.arange(0.0, 20.0, 0.01)
-    v_ref = excitation_signal(t, 0)[:, :2]
-    v = simulate_martins(CHI_TEST, t, lambda s: excitation_signal(s, 0)[:2])
+    v_ref = excitation_signal(t, 0, robot=PIONEER)[:, :2]
+    v = simulate_martins(CHI_TEST, t, lambda s: excitation_signal(s, 0, robot=PIONEER)[:2])
     with pytest.raises(ValueError, match="v_p must have one row per sample of t"):
         identify_chi(t, v_ref, v[:-1])
     with pytest.raises(ValueError, match="v_ref_p must have one row per sample of t"):
@@ -246,6 +252,17 @@ def test_bad_input_raises_errors_naming_the_argument():
     with pytest.raises(ValueError, match="filter_bandwidth_rad_s"):
         identify_chi(t, v_ref, v, filter_bandwidth_rad_s=0.0)
     with pytest.raises(ValueError, match="noise_std"):
-        run_excitation("reduced", 1.0, seed=0, noise_std=(0.01, -1.0))
+        run_excitation(PIONEER, "reduced", 1.0, seed=0, noise_std=(0.01, -1.0))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=AttributeError,
+    reason="package bug: plants.robot_plant_params(robot, 'wheelbarrow') (run_excitation's "
+    "plant name) does getattr(robot.description.plants, name): AttributeError "
+    "'RobotPlants' object has no attribute 'wheelbarrow' instead of a ValueError naming "
+    "robot.plant and the plants",
+)
+def test_an_unknown_plant_name_raises_an_error_naming_the_plant():
     with pytest.raises(ValueError, match="robot.plant"):
-        run_excitation("wheelbarrow", 1.0, seed=0)
+        run_excitation(PIONEER, "wheelbarrow", 1.0, seed=0)

@@ -2,19 +2,16 @@
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER
 from pydrake.math import RotationMatrix
 
-from mmvs_drake.robot.description import load_robot
-from mmvs_drake.robot.kinematics import (
-    RobotKinematics,
-    nonholonomic_map,
-    q_dot,
-)
+from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
+from mmvs_drake.robot.kinematics import RobotKinematics, q_dot
 
 
 @pytest.fixture(scope="module")
 def kin() -> RobotKinematics:
-    return RobotKinematics()
+    return RobotKinematics(PIONEER)
 
 
 def _flow(q: np.ndarray, k: int, s: float) -> np.ndarray:
@@ -81,13 +78,15 @@ def test_camera_kinematics_equals_the_separate_methods(kin):
         assert fast.arm_manipulability == pytest.approx(w, rel=1e-12, abs=1e-15)
 
 
-def test_nonholonomic_map_is_the_unicycle():
+def test_the_platform_map_is_the_unicycle():
     q = np.array([0.3, -0.2, 0.7, 0.1, 0.2, 0.3])
     v = np.array([0.4, -0.5, 0.1, 0.2, 0.3])
     np.testing.assert_allclose(
-        q_dot(q, v), [0.4 * np.cos(0.7), 0.4 * np.sin(0.7), -0.5, 0.1, 0.2, 0.3], rtol=1e-14
+        q_dot(q, v, PIONEER),
+        [0.4 * np.cos(0.7), 0.4 * np.sin(0.7), -0.5, 0.1, 0.2, 0.3],
+        rtol=1e-14,
     )
-    assert np.linalg.matrix_rank(nonholonomic_map(q)) == 5
+    assert np.linalg.matrix_rank(PIONEER.platform_map(q)) == 5
 
 
 def test_camera_frame_follows_drake_convention_at_home(kin):
@@ -131,9 +130,10 @@ def test_optimal_arm_angles_maximize_manipulability(kin):
 def test_sizes_match_the_robot_model(kin):
     """The default robot's sizes are those of its model and of J_g: 6 positions, 5
     velocities (a unicycle platform and 3 joints)."""
-    robot = load_robot()
+    robot = load_robot(DEFAULT_ROBOT)
+    assert robot is PIONEER
     assert robot.arm_joints == ("theta1", "theta2", "theta3")
     assert (robot.num_q, robot.num_v, robot.num_arm_joints) == (6, 5, 3)
     q = np.zeros(robot.num_q)
-    assert nonholonomic_map(q).shape == (6, 5)
+    assert robot.platform_map(q).shape == (6, 5)
     assert kin.camera_jacobian(q).shape == (6, 5)

@@ -8,6 +8,7 @@ import warnings
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER, multibody_params
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
@@ -15,8 +16,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 from scipy.optimize import brentq
 
-from mmvs_drake.experiments.metrics import VELOCITY_LIMITS
-from mmvs_drake.robot.description import load_robot
+from mmvs_drake.experiments.metrics import compute_metrics
 from mmvs_drake.robot.limits import (
     arm_payload_capacity_kg,
     check_payload,
@@ -27,23 +27,28 @@ from mmvs_drake.robot.limits import (
 from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER
 from mmvs_drake.robot.models import add_floor, add_mobile_manipulator
 from mmvs_drake.robot.multibody_plant import (
-    MultibodyRobotParams,
-    TireParams,
     add_multibody_robot,
     effort_envelope,
     overload_timers_step,
     stalled_joints,
 )
-from mmvs_drake.robot.plants import RobotConfig, make_robot_diagram
-from mmvs_drake.robot.reduced_plant import (
+from mmvs_drake.robot.plant_params import (
+    MultibodyRobotParams,
     ReducedPlantParams,
+    default_plant_config,
+)
+from mmvs_drake.robot.plants import make_robot_diagram, robot_plant_params
+from mmvs_drake.robot.reduced_plant import (
     ReducedRobot,
     bounded_derivatives,
     bounded_references,
 )
 
-LIMITS = robot_limits()
-ROBOT_JOINTS = load_robot().arm_joints
+LIMITS = robot_limits(PIONEER)
+ROBOT_JOINTS = PIONEER.arm_joints
+#: The paper's robot's multibody plant at 1 ms steps (``default_plant_config``; the
+#: robot's own step is 2 ms), the step the figures below were measured at.
+ONE_MS = multibody_params(plant_config=default_plant_config())
 #: A reduced plant with the published Pioneer χ (θ4 < 1) and τ = 0.1 s joint servos.
 PUBLISHED = ReducedPlantParams(chi=list(CHI_P3DX_WITHOUT_LASER), joint_time_constants_s=[0.1] * 3)
 G = 9.81
@@ -62,7 +67,22 @@ def test_limits_are_the_description_and_the_sdf():
     np.testing.assert_array_equal(LIMITS.effort, [60.0, 15.0, 6.0, 6.0, 3.0])
     np.testing.assert_allclose(LIMITS.no_load_speed, 1.05 * LIMITS.velocity, rtol=1e-15)
     assert LIMITS.payload_rating_kg == {"camera_link": 0.5, "platform": 12.0}
-    np.testing.assert_array_equal(VELOCITY_LIMITS, LIMITS.velocity)
+    # The metrics' velocity limits are these: v_ref at the limits is within, 1e-6 above not.
+    n = 3
+    signals = {
+        "t": np.arange(n, dtype=float),
+        "xi_d": np.zeros(3),
+        "features": np.zeros((n, 4)),
+        "xi_valid": np.ones(n),
+        "obstacle_clearance": np.ones(n),
+        "v": np.zeros((n, 5)),
+        "v_ref": np.tile(LIMITS.velocity, (n, 1)),
+    }
+    assert compute_metrics(signals, PIONEER)["within_velocity_limits"] is True
+    for k in range(5):
+        above = dict(signals, v_ref=signals["v_ref"].copy())
+        above["v_ref"][1, k] = -(LIMITS.velocity[k] + 1e-6)
+        assert compute_metrics(above, PIONEER)["within_velocity_limits"] is False
     with pytest.raises(ValueError):
         LIMITS.velocity[0] = 1.0  # read-only
 
@@ -70,7 +90,7 @@ def test_limits_are_the_description_and_the_sdf():
 def test_the_multibody_robot_has_one_actuator_per_joint_with_the_sdf_effort():
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    robot = add_multibody_robot(builder, scene_graph)
+    robot = add_multibody_robot(builder, scene_graph, ONE_MS, PIONEER)
     plant = robot.plant
     actuators = [plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices()]
     assert sorted(a.joint().name() for a in actuators) == sorted(ROBOT_JOINTS)
@@ -105,7 +125,7 @@ def _multibody_run(v_ref, duration_s, q0=Q0, add_scene=add_floor, payload_kg=0.0
     """Run the multibody robot at a constant v_ref; (t, q, v, overloaded) logged at 1 ms."""
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    robot = add_multibody_robot(builder, scene_graph, MultibodyRobotParams(), add_scene)
+    robot = add_multibody_robot(builder, scene_graph, ONE_MS, PIONEER, add_scene)
     builder.ExportInput(robot.drive.GetInputPort("v_ref"), "v_ref")
     logs = [
         LogVectorOutput(robot.drive.GetOutputPort(name), builder, 1e-3)
@@ -127,7 +147,7 @@ def _multibody_run(v_ref, duration_s, q0=Q0, add_scene=add_floor, payload_kg=0.0
 
 def _envelope_steady_speed(channel: int) -> float:
     """Closed form: the envelope's effort balances the channel's resistance."""
-    tires = TireParams().filled()  # the robot's
+    tires = PIONEER.description.plants.multibody.tires  # the robot's
     stall, no_load = LIMITS.effort[channel], LIMITS.no_load_speed[channel]
     if channel == 0:  # rolling resistance
         b, f_c, eps = tires.rolling_viscous_u, tires.rolling_coulomb_u_N, tires.coulomb_speed_u
@@ -157,7 +177,7 @@ def test_a_reference_far_above_the_limit_gives_the_envelope_steady_speed_multibo
 
 
 def test_a_reference_far_above_the_limits_saturates_at_the_no_load_speed_reduced():
-    robot = ReducedRobot(PUBLISHED)
+    robot = ReducedRobot(PUBLISHED, PIONEER)
     context = robot.CreateDefaultContext()
     robot.set_state(context, np.array([0, 0, 0, -2.5, -1.4, -2.1]), np.zeros(5))
     robot.get_input_port().FixValue(context, np.array([50.0, 0.0, 50.0, 50.0, 50.0]))
@@ -230,7 +250,7 @@ def test_constant_joint_rates_stop_at_the_position_limits_multibody():
 
 
 def test_constant_joint_rates_stop_at_the_position_limits_reduced():
-    robot = ReducedRobot(PUBLISHED)
+    robot = ReducedRobot(PUBLISHED, PIONEER)
     context = robot.CreateDefaultContext()
     robot.set_state(context, np.array([0, 0, 0, 1.6, 1.3, -1.5]), np.zeros(5))
     robot.get_input_port().FixValue(context, np.array([0, 0, 1.0, 1.0, -1.0]))
@@ -253,13 +273,13 @@ def test_constant_joint_rates_stop_at_the_position_limits_reduced():
 def test_static_torques_and_payload_capacity_are_the_hand_computed_ones():
     # Horizontal arm: θ2 carries link2 (0.25 kg at 0.10 m), link3 (0.20 kg at 0.29 m),
     # the camera link (0.05 kg at 0.38 m); θ3 link3 (0.09 m) and the camera (0.18 m).
-    tau = static_joint_torques_Nm(np.zeros(3))
+    tau = static_joint_torques_Nm(np.zeros(3), PIONEER)
     tau2 = G * (0.25 * 0.10 + 0.20 * 0.29 + 0.05 * 0.38)
     tau3 = G * (0.20 * 0.09 + 0.05 * 0.18)
     np.testing.assert_allclose(tau, [0.0, tau2, tau3], atol=1e-9)
-    per_kg = static_joint_torques_Nm(np.zeros(3), 1.0) - tau
+    per_kg = static_joint_torques_Nm(np.zeros(3), PIONEER, 1.0) - tau
     np.testing.assert_allclose(per_kg, [0.0, G * 0.38, G * 0.18], atol=1e-9)
-    capacity, joint = arm_payload_capacity_kg(margin=2.0)
+    capacity, joint = arm_payload_capacity_kg(PIONEER, margin=2.0)
     assert joint == "theta2"
     assert capacity == pytest.approx((3.0 - tau2) / (G * 0.38), rel=1e-9)
     assert capacity == pytest.approx(0.536, abs=1e-3)
@@ -267,16 +287,16 @@ def test_static_torques_and_payload_capacity_are_the_hand_computed_ones():
 
 
 def test_check_payload_refuses_a_mass_above_the_rating_naming_it():
-    assert check_payload(0.5, "camera_link") == 0.5
-    assert check_payload(12.0, "platform") == 12.0
+    assert check_payload(0.5, "camera_link", PIONEER) == 0.5
+    assert check_payload(12.0, "platform", PIONEER) == 12.0
     with pytest.raises(ValueError, match=r"5 kg on camera_link exceeds its rating of 0.5 kg"):
-        check_payload(5.0, "camera_link")
+        check_payload(5.0, "camera_link", PIONEER)
     with pytest.raises(ValueError, match="platform"):
-        check_payload(12.5, "platform")
+        check_payload(12.5, "platform", PIONEER)
     with pytest.raises(ValueError, match="must be one of"):
-        check_payload(0.1, "link2")
+        check_payload(0.1, "link2", PIONEER)
     with pytest.raises(ValueError, match=">= 0"):
-        check_payload(-1.0, "platform")
+        check_payload(-1.0, "platform", PIONEER)
 
 
 def test_stall_detection_and_timers():
@@ -298,9 +318,9 @@ def test_nominal_arm_is_not_overloaded():
 
 
 def test_five_kg_at_the_camera_link_overloads_the_arm_but_not_past_its_limits():
-    check_payload(0.5, "camera_link")
+    check_payload(0.5, "camera_link", PIONEER)
     with pytest.raises(ValueError):
-        check_payload(5.0, "camera_link")
+        check_payload(5.0, "camera_link", PIONEER)
     with pytest.warns(RuntimeWarning, match=r"theta2.*rating is 0.5 kg") as record:
         t, q, _, overloaded = _multibody_run(np.zeros(5), 3.0, payload_kg=5.0)
     assert sum("overloaded" in str(w.message) for w in record) == 1
@@ -316,7 +336,7 @@ def test_five_kg_at_the_camera_link_overloads_the_arm_but_not_past_its_limits():
 
 def test_the_sdf_holds_efforts_drake_reads():
     plant = MultibodyPlant(0.0)
-    instance = add_mobile_manipulator(plant)
+    instance = add_mobile_manipulator(plant, PIONEER)
     plant.Finalize()
     efforts = [plant.GetJointActuatorByName(n, instance).effort_limit() for n in ROBOT_JOINTS]
     np.testing.assert_array_equal(efforts, LIMITS.joint_effort_Nm)
@@ -325,13 +345,15 @@ def test_the_sdf_holds_efforts_drake_reads():
 def test_end_stops_too_stiff_for_explicit_steps_are_refused_naming_the_fields():
     with pytest.raises(ValueError, match="multibody.joint_stop_stiffness_ratio"):
         MultibodyRobotParams(joint_stop_stiffness_ratio=3.0, joint_stop_damping_ratio=0.6)
-    k, c = MultibodyRobotParams().joint_stop_gains()
+    k, c = ONE_MS.joint_stop_gains()
     assert (k, c) == pytest.approx((2.0 * 3.5e-3 / 1e-6, 0.5 * 3.5e-3 / 1e-3))
+    k, c = multibody_params().joint_stop_gains()  # the robot's own 2 ms step
+    assert (k, c) == pytest.approx((2.0 * 3.5e-3 / 4e-6, 0.5 * 3.5e-3 / 2e-3))
 
 
 @pytest.mark.parametrize("plant", ["multibody", "reduced"])
 def test_both_plants_have_the_overloaded_port(plant):
-    diagram, ports = make_robot_diagram(RobotConfig(plant=plant), add_floor)
+    diagram, ports = make_robot_diagram(PIONEER, robot_plant_params(PIONEER, plant), add_floor)
     context = diagram.CreateDefaultContext()
     ports.set_initial_state(context, Q0, np.zeros(5))
     ports.v_ref.FixValue(context, np.zeros(5))

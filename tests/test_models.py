@@ -6,12 +6,12 @@ from xml.etree import ElementTree
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
-from mmvs_drake.robot import models
-from mmvs_drake.robot.description import load_robot
+from mmvs_drake.robot import models, package
 from mmvs_drake.robot.models import (
     MARKER_RADIUS_M,
     MARKER_SEPARATION_M,
@@ -21,17 +21,14 @@ from mmvs_drake.robot.models import (
     add_mobile_manipulator,
     add_obstacle,
     add_target,
-    model_path,
-    model_url,
-    package_map,
-    resolve_url,
 )
+from mmvs_drake.robot.package import model_path, model_url, package_map, resolve_url
 
 REPO = Path(__file__).resolve().parents[1]
-#: The default robot's model and χ files (its description's URLs).
-ROBOT = load_robot()
-ROBOT_MODEL = ROBOT.description.model.removeprefix(models.PACKAGE_URL_PREFIX)
-ROBOT_CHI_FILE = ROBOT.description.chi_file.removeprefix(models.PACKAGE_URL_PREFIX)
+#: The paper's robot's model and χ files (its description's URLs).
+ROBOT = PIONEER
+ROBOT_MODEL = ROBOT.description.model.removeprefix(package.PACKAGE_URL_PREFIX)
+ROBOT_CHI_FILE = ROBOT.description.plants.reduced.chi_file.removeprefix(package.PACKAGE_URL_PREFIX)
 MODEL_FILES = (ROBOT_MODEL, models.TARGET_MODEL, models.FLOOR_MODEL, ROBOT_CHI_FILE)
 
 
@@ -41,10 +38,10 @@ def test_every_model_file_exists():
 
 
 def test_package_xml_names_the_package():
-    root = ElementTree.parse(models.MODELS_DIR / "package.xml").getroot()
+    root = ElementTree.parse(package.MODELS_DIR / "package.xml").getroot()
     assert root.get("format") == "2"
-    assert root.findtext("name") == models.PACKAGE_NAME == "mmvs_drake_models"
-    assert package_map().GetPackageNames() == [models.PACKAGE_NAME]
+    assert root.findtext("name") == package.PACKAGE_NAME == "mmvs_drake_models"
+    assert package_map().GetPackageNames() == [package.PACKAGE_NAME]
 
 
 def test_every_package_url_of_the_code_resolves_to_a_file():
@@ -53,15 +50,15 @@ def test_every_package_url_of_the_code_resolves_to_a_file():
     pattern = re.compile(r"package://[\w.-]+/[\w./-]*[\w]")
     for path in [*REPO.glob("mmvs_drake/**/*.py"), *REPO.glob("mmvs_drake/**/*.yaml")]:
         urls.update(pattern.findall(path.read_text(encoding="utf-8")))
-    for path in [*models.MODELS_DIR.glob("*.sdf"), *models.MODELS_DIR.glob("*.yaml")]:
+    for path in [*package.MODELS_DIR.glob("*.sdf"), *package.MODELS_DIR.glob("*.yaml")]:
         urls.update(pattern.findall(path.read_text(encoding="utf-8")))
     assert "package://mmvs_drake_models/mobile_manipulator_chi.yaml" in urls  # the scenarios'
     resolver = package_map()
     for url in sorted(urls):
-        assert url.startswith(models.PACKAGE_URL_PREFIX), url
+        assert url.startswith(package.PACKAGE_URL_PREFIX), url
         path = Path(resolver.ResolveUrl(url))  # Drake's resolution, as the parser does it
         assert path.is_file(), url
-        expected = models.MODELS_DIR / url.removeprefix(models.PACKAGE_URL_PREFIX)
+        expected = package.MODELS_DIR / url.removeprefix(package.PACKAGE_URL_PREFIX)
         assert path == resolve_url(url) == expected
 
 
@@ -74,18 +71,18 @@ def test_unresolvable_urls_are_named():
 
 def test_models_dir_without_package_xml_is_named(tmp_path, monkeypatch):
     (tmp_path / ROBOT_MODEL).write_text(model_path(ROBOT_MODEL).read_text())
-    monkeypatch.setattr(models, "MODELS_DIR", tmp_path)
+    monkeypatch.setattr(package, "MODELS_DIR", tmp_path)
     with pytest.raises(FileNotFoundError, match=str(tmp_path / "package.xml")):
-        add_mobile_manipulator(MultibodyPlant(0.0))
+        add_mobile_manipulator(MultibodyPlant(0.0), ROBOT)
 
 
 def test_missing_model_file_is_named(tmp_path, monkeypatch):
     with pytest.raises(FileNotFoundError, match="no_such_robot.sdf"):
         model_path("no_such_robot.sdf")
-    monkeypatch.setattr(models, "MODELS_DIR", tmp_path)
+    monkeypatch.setattr(package, "MODELS_DIR", tmp_path)
     plant = MultibodyPlant(0.0)
     with pytest.raises(FileNotFoundError, match=str(tmp_path / ROBOT_MODEL)):
-        add_mobile_manipulator(plant)
+        add_mobile_manipulator(plant, ROBOT)
 
 
 def test_target_markers_match_constants():
@@ -117,7 +114,7 @@ def test_marker_radius_matches_sdf():
 
 def test_robot_positions_are_q():
     plant = MultibodyPlant(0.0)
-    robot = add_mobile_manipulator(plant)
+    robot = add_mobile_manipulator(plant, ROBOT)
     plant.Finalize()
     assert plant.num_positions(robot) == 6
     assert plant.num_velocities(robot) == 6

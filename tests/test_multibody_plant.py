@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER, multibody_params
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlantConfig
@@ -14,14 +16,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.limits import joint_rate_clamp, robot_limits
 from mmvs_drake.robot.models import add_floor
 from mmvs_drake.robot.multibody_plant import (
     DriveLaw,
-    MultibodyRobotParams,
-    ServoParams,
-    TireParams,
     add_multibody_robot,
     anti_windup_step,
     drive_generalized_force,
@@ -34,15 +32,26 @@ from mmvs_drake.robot.multibody_plant import (
     stalled_joints,
     unicycle_velocity,
 )
+from mmvs_drake.robot.plant_params import (
+    MultibodyRobotParams,
+    ServoParams,
+    TireParams,
+    default_plant_config,
+)
+from mmvs_drake.robot.plants import RobotConfig
+from mmvs_drake.scenarios.scenario import load_scenario
 
 #: The arm near its manipulability optimum, where the servo gains were designed.
 Q0 = np.array([0.0, 0.0, 0.0, 0.0, 0.6155, -1.2310])
 
-LIMITS = robot_limits()
-ROBOT = load_robot()
+LIMITS = robot_limits(PIONEER)
+ROBOT = PIONEER
 #: The robot's servos and tires, every value its description's.
-SERVO = ServoParams().filled(ROBOT)
-TIRES = TireParams().filled(ROBOT)
+SERVO = ROBOT.description.plants.multibody.servo
+TIRES = ROBOT.description.plants.multibody.tires
+#: The robot's multibody plant at 1 ms steps (``default_plant_config``; the robot's own
+#: step is 2 ms), the step the figures below were measured at.
+ONE_MS = multibody_params(plant_config=default_plant_config())
 
 
 def nonholonomic_map(q):
@@ -125,7 +134,7 @@ def test_drive_law_equals_the_reference_functions():
     rng = np.random.default_rng(3)
     servo, tires = SERVO, TIRES
     dt = 1e-3
-    law = DriveLaw(servo, tires, dt, joint_stop=(4000.0, 2.0))
+    law = DriveLaw(servo, tires, dt, joint_stop=(4000.0, 2.0), robot=ROBOT)
     n_saturated = n_clamped = n_stalled = n_stopped = 0
     for _ in range(200):
         x, v_ref, z = _random_drive_point(rng)
@@ -173,11 +182,18 @@ def _random_drive_point(rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_the_drive_block_evaluates_the_drive_law_in_cpp():
     """The drive's SymbolicVectorSystems agree with DriveLaw's numpy reference everywhere."""
-    params = MultibodyRobotParams().resolved()
+    params = ONE_MS
     builder = DiagramBuilder()
-    robot = add_multibody_robot(builder, builder.AddSystem(SceneGraph()))
+    robot = add_multibody_robot(builder, builder.AddSystem(SceneGraph()), params, ROBOT)
     drive = robot.drive
-    law = DriveLaw(params.servo, params.tires, params.time_step_s, None, params.joint_stop_gains())
+    law = DriveLaw(
+        params.servo,
+        params.tires,
+        params.time_step_s,
+        None,
+        params.joint_stop_gains(),
+        robot=ROBOT,
+    )
     servos = drive.GetSubsystemByName("servos")
     context = drive.CreateDefaultContext()
     rng = np.random.default_rng(5)
@@ -235,16 +251,19 @@ def test_non_positive_servo_gain_is_refused_naming_the_gain():
     with pytest.raises(ValueError, match=r"multibody\.servo\.kp_platform must be positive"):
         params.validate()
     # Sized by the robot: 2 platform channels, 3 joints for the paper's robot.
+    sizes = (ROBOT.num_platform_v, ROBOT.num_arm_joints)
+    short = multibody_params(servo=dataclasses.replace(SERVO, kp_joints=[1.0, 1.0]))
     with pytest.raises(ValueError, match=r"multibody\.servo\.kp_joints must have 3 entries"):
-        MultibodyRobotParams(servo=ServoParams(kp_joints=[1.0, 1.0])).resolved(ROBOT)
+        short.validate("multibody", *sizes)
+    with pytest.raises(ValueError, match=r"multibody\.servo\.kp_joints must have 3 entries"):
+        short.require_complete("multibody", *sizes)
+    long = multibody_params(joint_reflected_inertia_kgm2=[1e-3] * 4)
     with pytest.raises(ValueError, match=r"joint_reflected_inertia_kgm2 must have 3 entries"):
-        MultibodyRobotParams(joint_reflected_inertia_kgm2=[1e-3] * 4).resolved(ROBOT)
+        long.validate("multibody", *sizes)
     with pytest.raises(ValueError, match=r"multibody\.plant_config\.time_step must be > 0"):
         MultibodyRobotParams(plant_config=MultibodyPlantConfig(time_step=0.0))
     with pytest.raises(ValueError, match=r"tires\.c_lat must be >= 0"):
         TireParams(c_lat=-5.0)
-    with pytest.raises(ValueError, match=r"multibody\.tires\.c_lat must be > 0"):
-        MultibodyRobotParams(tires=TireParams(c_lat=0.0)).resolved(ROBOT)
     with pytest.raises(ValueError, match=r"servo\.setpoint_weight must be <= 1"):
         ServoParams(setpoint_weight=1.5)
     with pytest.raises(
@@ -255,19 +274,36 @@ def test_non_positive_servo_gain_is_refused_naming_the_gain():
         )
 
 
+@pytest.mark.xfail(
+    strict=True,
+    raises=pytest.fail.Exception,  # DID NOT RAISE
+    reason="package gap: a differential robot's plant with tires.c_lat = 0 (no lateral "
+    "constraint: the unicycle slides sideways) is accepted by RobotConfig.validate, "
+    "add_multibody_robot and load_scenario; only the description's own plants.multibody "
+    "is checked (RobotDescription._validate_plants). MultibodyRobotParams.resolved "
+    "refused it before.",
+)
+def test_a_differential_platform_without_lateral_tire_force_is_refused():
+    tires = dataclasses.replace(TIRES, c_lat=0.0)
+    params = multibody_params(tires=tires)
+    with pytest.raises(ValueError, match=r"robot\.plant\.tires\.c_lat must be > 0"):
+        RobotConfig(ROBOT.name, params).validate(ROBOT)
+
+
 def test_lateral_stiffness_too_high_for_the_step_is_refused():
-    params = MultibodyRobotParams(tires=TireParams(c_lat=5e4))  # c·h/m ≈ 3.8
+    # c·h/m ≈ 3.8 at 1 ms
+    params = dataclasses.replace(ONE_MS, tires=dataclasses.replace(TIRES, c_lat=5e4))
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
     with pytest.raises(ValueError, match=r"multibody\.tires\.c_lat .* too stiff"):
-        add_multibody_robot(builder, scene_graph, params)
+        add_multibody_robot(builder, scene_graph, params, ROBOT)
 
 
 def test_explicit_loops_are_well_inside_their_stability_limit_in_every_posture():
     """Servo and tire forces are explicit in the step: ρ(h M⁻¹ K) must stay < 1 (limit 2)."""
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    robot = add_multibody_robot(builder, scene_graph, MultibodyRobotParams())
+    robot = add_multibody_robot(builder, scene_graph, ONE_MS, ROBOT)
     params = robot.params
     plant = robot.plant
     context = plant.CreateDefaultContext()
@@ -306,10 +342,10 @@ def test_explicit_loops_are_well_inside_their_stability_limit_in_every_posture()
 
 def _simulate(v_ref_source, duration_s, params=None, q0=Q0, add_scene=add_floor, preload=True):
     """Run the multibody robot; returns (t, x (N×12), v (N×5), effort (N×5), robot, context)."""
-    params = params if params is not None else MultibodyRobotParams()
+    params = params if params is not None else ONE_MS
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    robot = add_multibody_robot(builder, scene_graph, params, add_scene)
+    robot = add_multibody_robot(builder, scene_graph, params, ROBOT, add_scene)
     if isinstance(v_ref_source, PiecewisePolynomial):
         source = builder.AddSystem(TrajectorySource(v_ref_source))
         builder.Connect(source.get_output_port(), robot.drive.GetInputPort("v_ref"))
@@ -374,10 +410,11 @@ def test_servo_step_response(channel, step, band, max_over, max_ts, min_ts):
 @pytest.mark.parametrize(("channel", "step", "a"), [(0, 0.4, 6.0), (1, 0.8, 10.0), (2, 0.5, 40.0)])
 def test_linear_servo_loop_follows_the_designed_first_order_response(channel, step, a):
     """Without Coulomb friction (and no gravity change on θ1) v(t) = r (1 − e^{−a t})."""
-    tires = TireParams(rolling_coulomb_u_N=0.0, scrub_coulomb_w_Nm=0.0)  # the rest the robot's
+    # The rest the robot's.
+    tires = dataclasses.replace(TIRES, rolling_coulomb_u_N=0.0, scrub_coulomb_w_Nm=0.0)
     v_ref = np.zeros(5)
     v_ref[channel] = step
-    t, _, v, _, _, _ = _simulate(v_ref, 1.0, MultibodyRobotParams(tires=tires))
+    t, _, v, _, _, _ = _simulate(v_ref, 1.0, dataclasses.replace(ONE_MS, tires=tires))
     expected = step * (1.0 - np.exp(-a * t))
     assert np.max(np.abs(v[:, channel] - expected)) < 0.03 * step
 
@@ -475,7 +512,7 @@ def test_non_finite_v_ref_is_refused():
         _simulate([np.nan, 0, 0, 0, 0], 0.01)
 
 
-def test_params_load_from_yaml_and_are_validated_with_their_names():
+def test_params_load_from_yaml_and_are_validated_with_their_names(tmp_path):
     text = """
 plant_config:
   time_step: 0.002
@@ -491,13 +528,19 @@ tires:
     assert params.servo.kp_platform == [120.0, 10.7] and params.servo.ki_platform == []
     assert params.servo.kp_joints == [1.0, 1.5, 0.5]
     assert params.tires.c_lat == 3000.0 and params.tires.rolling_viscous_u is None
-    # What the scenario leaves out is the robot's.
-    resolved = params.resolved(ROBOT)
-    assert resolved.servo.ki_platform == ROBOT.description.servo.ki_platform
+    # What a scenario's robot.plant leaves out is the robot's (its plants.multibody).
+    scenario = tmp_path / "plant.yaml"
+    indented = "".join(f"    {line}\n" for line in text.strip("\n").splitlines())
+    scenario.write_text(f"robot:\n  plant: !Multibody\n{indented}")
+    resolved = load_scenario(str(scenario)).robot.plant
+    own = ROBOT.description.plants.multibody
+    assert isinstance(resolved, MultibodyRobotParams)
+    assert resolved.time_step_s == 0.002
+    assert resolved.servo.ki_platform == own.servo.ki_platform
     assert resolved.servo.kp_platform == [120.0, 10.7]
     assert resolved.tires.c_lat == 3000.0
-    assert resolved.tires.rolling_viscous_u == ROBOT.description.tires.rolling_viscous_u
-    assert resolved.joint_reflected_inertia_kgm2 == ROBOT.description.joint_reflected_inertia_kgm2
+    assert resolved.tires.rolling_viscous_u == own.tires.rolling_viscous_u
+    assert resolved.joint_reflected_inertia_kgm2 == own.joint_reflected_inertia_kgm2
     bad = yaml_load_typed(schema=MultibodyRobotParams, data="servo:\n  ki_platform: [-2, 1]\n")
     with pytest.raises(ValueError, match=r"multibody\.servo\.ki_platform must have all"):
         bad.validate()

@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from paper_robot import PIONEER
 from pydrake.multibody.plant import MultibodyPlant
 from scipy.integrate import solve_ivp
 
-from mmvs_drake.robot import models
+from mmvs_drake.robot import models, package
 from mmvs_drake.robot.martins import martins_control_regressor, martins_regressor
 from mmvs_drake.robot.omni import (
     NUM_OMNI_PARAMETERS,
@@ -263,7 +264,7 @@ def test_validate_omni_chi():
 
 def mecanum_plant():
     plant = MultibodyPlant(0.0)
-    (instance,) = models.make_parser(plant).AddModels(file_name=str(SDF))
+    (instance,) = package.make_parser(plant).AddModels(file_name=str(SDF))
     models._add_planar_base(plant, instance, "platform", "platform_planar")
     plant.Finalize()
     return plant, instance
@@ -284,7 +285,7 @@ def test_sdf_masses_and_camera():
     assert plant.CalcTotalMass(context) == pytest.approx(21.75, abs=1e-12)
     # The same arm at the same heights: the camera's pose is pioneer_cyton's.
     pioneer = MultibodyPlant(0.0)
-    models.add_mobile_manipulator(pioneer)
+    models.add_mobile_manipulator(pioneer, PIONEER)
     pioneer.Finalize()
     pioneer_context = pioneer.CreateDefaultContext()
     rng = np.random.default_rng(5)
@@ -316,23 +317,26 @@ def test_servo_gains_from_the_mass_matrix(description):
     theta_d = [0.0, 0.6155, -1.2310]  # the gains are designed at θd, the tracking posture
     plant.SetPositions(context, np.concatenate([[0.0, 0.0, 0.0], theta_d]))
     mass_matrix = plant.CalcMassMatrix(context)
-    servo = description["servo"]
+    servo = description["plants"]["multibody"]["servo"]
     b = np.array(description["omni_resistance"]["viscous"])
     inertia = np.diag(mass_matrix)[:3]
     a = np.array([6.0, 6.0, 10.0])
     np.testing.assert_allclose(servo["kp_platform"], 2 * a * inertia - b, rtol=0.02)
     np.testing.assert_allclose(servo["ki_platform"], a**2 * inertia, rtol=0.02)
-    joints = np.diag(mass_matrix)[3:] + np.array(description["joint_reflected_inertia_kgm2"])
+    joints = np.diag(mass_matrix)[3:] + np.array(
+        description["plants"]["multibody"]["joint_reflected_inertia_kgm2"]
+    )
     np.testing.assert_allclose(servo["kp_joints"], 2 * 40.0 * joints - 0.01, rtol=0.02)
     np.testing.assert_allclose(servo["ki_joints"], 40.0**2 * joints, rtol=0.02)
-    # χ_nominal is the closed form of the written gains.
+    # The reduced plant's χ is the closed form of the written gains.
     chi = omni_chi_from_pi_servos(
         servo["kp_platform"], servo["ki_platform"], b, servo["setpoint_weight"]
     )
-    np.testing.assert_allclose(description["chi_nominal"], chi, rtol=1e-4, atol=1e-12)
-    validate_omni_chi("chi_nominal", description["chi_nominal"])
-    h = description["defaults"]["adaptive"]["H"]
-    assert omni_yaw_rate_bound(description["chi_nominal"], h) == np.inf
+    chi_nominal = description["plants"]["reduced"]["chi"]
+    np.testing.assert_allclose(chi_nominal, chi, rtol=1e-4, atol=1e-12)
+    validate_omni_chi("plants.reduced.chi", chi_nominal)
+    h = description["scenario"]["controller"]["adaptive"]["H"]
+    assert omni_yaw_rate_bound(chi_nominal, h) == np.inf
 
 
 def test_description_sizes(description):
@@ -342,9 +346,12 @@ def test_description_sizes(description):
         assert len(description[key]) == 3
     assert len(description["acceleration_limits"]) == 3 + n
     for key in ("kp_platform", "ki_platform"):
-        assert len(description["servo"][key]) == 3
-    kinematic, adaptive = description["defaults"]["kinematic"], description["defaults"]["adaptive"]
-    assert [len(kinematic[k]) for k in ("W", "D", "L_D", "k_v")] == [3 + n] * 3 + [n]
+        assert len(description["plants"]["multibody"]["servo"][key]) == 3
+    assert len(description["plants"]["reduced"]["chi"]) == NUM_OMNI_PARAMETERS
+    controller = description["scenario"]["controller"]
+    kinematic, adaptive = controller["kinematic"], controller["adaptive"]
+    sizes = [len(kinematic[k]) for k in ("W", "D", "L_D", "k_v", "theta_d")]
+    assert sizes == [3 + n] * 3 + [n] * 2
     assert [len(adaptive[k]) for k in ("H", "K_v", "L_v")] == [3] * 3
     assert [len(adaptive[k]) for k in ("gamma_inv", "Gamma")] == [NUM_OMNI_PARAMETERS] * 2
     resistance = description["omni_resistance"]

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER
 
 from mmvs_drake.robot.description import available_robots, load_robot
 from mmvs_drake.robot.kinematics import RobotKinematics
@@ -88,7 +89,7 @@ def test_the_experiments_placement_is_the_least_squares_one(name, robot):
 )
 def test_an_image_no_placement_gives_is_reported_with_its_reason(xi0, reason):
     s = load_scenario("experiment1")
-    kin = RobotKinematics()
+    kin = RobotKinematics(PIONEER)
     with pytest.raises(ValueError, match=f"^xi0_px \\[.*{reason}") as err:
         solve_target_placement(s.q0, xi0, s.target, F_PX, kinematics=kin)
     assert "give a q0 whose camera can see such an image" in str(err.value)
@@ -96,7 +97,7 @@ def test_an_image_no_placement_gives_is_reported_with_its_reason(xi0, reason):
 
 def test_a_target_beyond_the_placement_range_is_reported():
     s = load_scenario("experiment1")
-    kin = RobotKinematics()
+    kin = RobotKinematics(PIONEER)
     xi0 = features_of_target(kin, np.array(s.q0), np.array([60.0, 0.0]), 0.8, F_PX)
     with pytest.raises(ValueError, match=r"^xi0_px \[.*x, y = 60, [-0-9.e]+ m, beyond ±50 m"):
         solve_target_placement(s.q0, xi0, s.target, F_PX, kinematics=kin)

@@ -4,19 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from paper_robot import PIONEER, reduced_params
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from mmvs_drake.robot.description import load_robot
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.martins import CHI_P3DX_WITH_LASER, CHI_P3DX_WITHOUT_LASER
+from mmvs_drake.robot.plant_params import ReducedPlantParams, load_chi_file
 from mmvs_drake.robot.reduced_plant import (
-    ReducedPlantParams,
     ReducedRobot,
     SymbolicReducedRobot,
-    load_chi_file,
     reduced_plant_derivatives,
 )
 
@@ -52,11 +51,13 @@ def test_derivatives_match_martins_and_servo_equations(chi, robot_class):
     if chi is None:  # a random valid χ
         chi = np.concatenate([rng.uniform(0.1, 2.0, 2), rng.uniform(-0.5, 1.5, 4)])
     tau = np.array([0.05, 0.1, 0.3])
-    robot = robot_class(ReducedPlantParams(chi=list(chi), joint_time_constants_s=list(tau)))
+    robot = robot_class(
+        ReducedPlantParams(chi=list(chi), joint_time_constants_s=list(tau)), PIONEER
+    )
     context = robot.CreateDefaultContext()
     # Inside the robot's limits, where they do not act (tests/test_limits.py tests them):
     # joints farther than |θ̇_ref|/k = 0.4 rad from their limits, speeds below the limits.
-    lim = robot_limits()
+    lim = robot_limits(PIONEER)
     for _ in range(20):
         theta = rng.uniform(lim.joint_lower_rad + 0.45, lim.joint_upper_rad - 0.45)
         x = np.concatenate(
@@ -78,7 +79,7 @@ def test_derivatives_match_martins_and_servo_equations(chi, robot_class):
 
 @pytest.mark.parametrize("robot_class", ROBOT_CLASSES)
 def test_ports_state_and_no_direct_feedthrough(robot_class):
-    robot = robot_class()
+    robot = robot_class(reduced_params(), PIONEER)
     assert robot.GetInputPort("v_ref").size() == 5
     assert robot.GetOutputPort("q").size() == 6
     assert robot.GetOutputPort("v").size() == 5
@@ -99,7 +100,7 @@ def test_ports_state_and_no_direct_feedthrough(robot_class):
 
 def _constant_input_diagram(params: ReducedPlantParams, v_ref, robot_class=ReducedRobot):
     builder = DiagramBuilder()
-    robot = builder.AddSystem(robot_class(params))
+    robot = builder.AddSystem(robot_class(params, PIONEER))
     source = builder.AddSystem(ConstantVectorSource(np.asarray(v_ref, dtype=float)))
     builder.Connect(source.get_output_port(), robot.GetInputPort("v_ref"))
     return builder.Build(), robot
@@ -109,7 +110,7 @@ def test_joint_first_order_step_response():
     tau = np.array([0.05, 0.1, 0.2])
     step = np.array([0.4, -0.3, 0.8])
     diagram, robot = _constant_input_diagram(
-        ReducedPlantParams(joint_time_constants_s=list(tau)), [0.0, 0.0, *step]
+        reduced_params(joint_time_constants_s=list(tau)), [0.0, 0.0, *step]
     )
     simulator = Simulator(diagram)
     simulator.get_mutable_integrator().set_target_accuracy(1e-10)
@@ -127,7 +128,7 @@ def test_joint_first_order_step_response():
     # The time constant itself: after t = τ_i the joint rate reached 1 − e⁻¹ of the step.
     for i, tau_i in enumerate(tau):
         diagram_i, robot_i = _constant_input_diagram(
-            ReducedPlantParams(joint_time_constants_s=list(tau)), [0.0, 0.0, *step]
+            reduced_params(joint_time_constants_s=list(tau)), [0.0, 0.0, *step]
         )
         sim_i = Simulator(diagram_i)
         sim_i.get_mutable_integrator().set_target_accuracy(1e-10)
@@ -142,7 +143,7 @@ def test_platform_steady_circle_matches_unicycle():
     _, _, t3, t4, t5, t6 = chi
     u, w = 0.4, 0.5
     v_ref = [t4 * u - t3 * w * w, t5 * u * w + t6 * w, 0.0, 0.0, 0.0]
-    diagram, robot = _constant_input_diagram(ReducedPlantParams(chi=list(chi)), v_ref)
+    diagram, robot = _constant_input_diagram(reduced_params(chi=list(chi), chi_file=""), v_ref)
     simulator = Simulator(diagram)
     simulator.get_mutable_integrator().set_target_accuracy(1e-10)
     psi0 = 0.3
@@ -161,7 +162,7 @@ def test_platform_steady_circle_matches_unicycle():
 
 @pytest.mark.parametrize("robot_class", ROBOT_CLASSES)
 def test_set_state_from_root_context_and_sizes(robot_class):
-    diagram, robot = _constant_input_diagram(ReducedPlantParams(), np.zeros(5), robot_class)
+    diagram, robot = _constant_input_diagram(reduced_params(), np.zeros(5), robot_class)
     root = diagram.CreateDefaultContext()
     robot.set_state(root, np.arange(6.0), np.arange(5.0))
     np.testing.assert_array_equal(
@@ -182,10 +183,10 @@ def test_symbolic_derivatives_equal_the_reference_also_at_the_limits():
     the reference saturation, the joint-limit clamp and both "no further" rules act.
     """
     rng = np.random.default_rng(7)
-    params = ReducedPlantParams(chi=list(CHI_P3DX_WITH_LASER), joint_limit_gain=3.0)
-    reference, symbolic = ReducedRobot(params), SymbolicReducedRobot(params)
+    params = reduced_params(chi=list(CHI_P3DX_WITH_LASER), chi_file="", joint_limit_gain=3.0)
+    reference, symbolic = ReducedRobot(params, PIONEER), SymbolicReducedRobot(params, PIONEER)
     c_ref, c_sym = reference.CreateDefaultContext(), symbolic.CreateDefaultContext()
-    lim = robot_limits()
+    lim = robot_limits(PIONEER)
     bounded = 0
     for _ in range(400):
         theta = rng.uniform(lim.joint_lower_rad - 0.3, lim.joint_upper_rad + 0.3)
@@ -210,7 +211,7 @@ def test_symbolic_derivatives_equal_the_reference_also_at_the_limits():
 
 
 def test_non_finite_input_is_an_error():
-    robot = ReducedRobot()
+    robot = ReducedRobot(reduced_params(), PIONEER)
     context = robot.CreateDefaultContext()
     robot.get_input_port().FixValue(context, [0.0, np.nan, 0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="v_ref must be finite"):
@@ -220,17 +221,20 @@ def test_non_finite_input_is_an_error():
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"joint_time_constants_s": [0.1, 0.0, 0.1]}, r"reduced_plant\.joint_time_constants_s"),
-        ({"joint_time_constants_s": [0.1, -0.2, 0.1]}, r"reduced_plant\.joint_time_constants_s"),
+        ({"joint_time_constants_s": [0.1, 0.0, 0.1]}, r"reduced\.joint_time_constants_s"),
+        ({"joint_time_constants_s": [0.1, -0.2, 0.1]}, r"reduced\.joint_time_constants_s"),
         ({"joint_time_constants_s": [0.1, 0.1]}, r"joint_time_constants_s must have 3 entries"),
-        ({"chi": [0.3, 0.3, 0.0, 1.0, 0.0]}, r"reduced_plant\.chi must have 6 entries"),
-        ({"chi": [0.0, 0.3, 0.0, 1.0, 0.0, 1.0]}, r"reduced_plant\.chi: θ1 and θ2 must be > 0"),
-        ({"chi": [0.3, 0.3, np.inf, 1.0, 0.0, 1.0]}, r"reduced_plant\.chi must be finite"),
+        ({"chi": [0.3, 0.3, 0.0, 1.0, 0.0]}, r"robot\.plant\.chi must have 6 entries"),
+        ({"chi": [0.0, 0.3, 0.0, 1.0, 0.0, 1.0]}, r"robot\.plant\.chi: θ1 and θ2 must be > 0"),
+        ({"chi": [0.3, 0.3, np.inf, 1.0, 0.0, 1.0]}, r"robot\.plant\.chi must be finite"),
     ],
 )
 def test_bad_params_name_the_field(kwargs, match):
+    # The values checkable alone are refused by the parameters (``reduced.…``), the sizes
+    # and χ by the plant, for its robot (``robot.plant.…``, a scenario's path).
+    values = {"chi": list(CHI_P3DX_WITHOUT_LASER), "joint_time_constants_s": [0.05] * 3}
     with pytest.raises(ValueError, match=match):
-        ReducedPlantParams(**kwargs).validate(robot=load_robot())  # sizes: the robot's
+        ReducedRobot(ReducedPlantParams(**{**values, **kwargs}), PIONEER)
 
 
 def test_chi_file(tmp_path):
@@ -238,12 +242,18 @@ def test_chi_file(tmp_path):
     chi = [0.61, 0.27, -0.01, 1.02, 0.03, 1.1]
     good.write_text(f"chi: {chi}\nsource: test run\nresidual_rms: 0.001\n", encoding="utf-8")
     params = ReducedPlantParams(chi_file=str(good))
-    np.testing.assert_array_equal(params.chi_vector(), chi)
-    np.testing.assert_array_equal(ReducedRobot(params).chi, chi)  # the file wins over `chi`
+    np.testing.assert_array_equal(params.chi_vector("reduced", "differential"), chi)
+    # The file given wins over the robot's (its plants.reduced.chi_file).
+    np.testing.assert_array_equal(
+        ReducedRobot(reduced_params(chi_file=str(good)), PIONEER).chi, chi
+    )
     np.testing.assert_array_equal(load_chi_file(good), chi)
+    # χ and a χ file together are refused, naming both.
+    with pytest.raises(ValueError, match=r"reduced: give chi or chi_file, not both"):
+        ReducedPlantParams(chi=chi, chi_file=str(good))
 
     missing = tmp_path / "nope.yaml"
-    with pytest.raises(FileNotFoundError, match=r"reduced_plant\.chi_file: .*nope\.yaml"):
+    with pytest.raises(FileNotFoundError, match=r"reduced\.chi_file: .*nope\.yaml"):
         ReducedPlantParams(chi_file=str(missing))
 
     no_key = tmp_path / "no_key.yaml"
@@ -273,10 +283,12 @@ def test_chi_file_as_a_package_url(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # a URL does not depend on the current directory
     chi = load_chi_file(url)
     assert chi.shape == (6,) and chi[0] > 0 and chi[1] > 0
-    np.testing.assert_array_equal(ReducedPlantParams(chi_file=url).chi_vector(), chi)
-    with pytest.raises(FileNotFoundError, match=r"reduced_plant\.chi_file: .*nope\.yaml"):
+    np.testing.assert_array_equal(
+        ReducedPlantParams(chi_file=url).chi_vector("reduced", "differential"), chi
+    )
+    with pytest.raises(FileNotFoundError, match=r"reduced\.chi_file: .*nope\.yaml"):
         ReducedPlantParams(chi_file="package://mmvs_drake_models/nope.yaml")
-    with pytest.raises(ValueError, match=r"reduced_plant\.chi_file: .*package://other/chi\.yaml"):
+    with pytest.raises(ValueError, match=r"reduced\.chi_file: .*package://other/chi\.yaml"):
         ReducedPlantParams(chi_file="package://other/chi.yaml")
 
 
@@ -288,22 +300,27 @@ def test_params_load_from_yaml():
     assert params.joint_time_constants_s == [0.2, 0.1, 0.05]
     assert params.chi_file == ""
     bad = yaml_load_typed(schema=ReducedPlantParams, data="joint_time_constants_s: [0.2, 0, 1]")
-    with pytest.raises(ValueError, match=r"robot\.reduced\.joint_time_constants_s"):
-        bad.validate(prefix="robot.reduced")
+    with pytest.raises(ValueError, match=r"robot\.plant\.joint_time_constants_s"):
+        bad.validate(prefix="robot.plant")
 
 
-def test_empty_params_are_the_robots_chi_and_time_constants():
-    robot = load_robot()
+def test_the_robots_params_are_its_chi_and_time_constants():
+    robot = PIONEER
+    own = robot.description.plants.reduced
     for robot_class in ROBOT_CLASSES:
-        plant = robot_class()
-        np.testing.assert_array_equal(plant.chi, load_chi_file(robot.description.chi_file))
-        np.testing.assert_array_equal(
-            plant.joint_time_constants_s, robot.description.joint_time_constants_s
-        )
+        plant = robot_class(reduced_params(), robot)
+        np.testing.assert_array_equal(plant.chi, load_chi_file(own.chi_file))
+        np.testing.assert_array_equal(plant.chi, robot.reference_chi())
+        np.testing.assert_array_equal(plant.joint_time_constants_s, own.joint_time_constants_s)
+        # Parameters are complete: none is filled in from the robot.
+        with pytest.raises(ValueError, match=r"robot\.plant\.joint_time_constants_s must be"):
+            robot_class(ReducedPlantParams(), robot)
+        with pytest.raises(ValueError, match=r"robot\.plant: chi or chi_file must be given"):
+            robot_class(ReducedPlantParams(joint_time_constants_s=[0.2] * 3), robot)
     # Given values win over the robot's.
     params = ReducedPlantParams(chi=list(CHI_P3DX_WITH_LASER), joint_time_constants_s=[0.2] * 3)
-    np.testing.assert_array_equal(ReducedRobot(params).chi, CHI_P3DX_WITH_LASER)
-    np.testing.assert_array_equal(ReducedRobot(params).joint_time_constants_s, [0.2] * 3)
+    np.testing.assert_array_equal(ReducedRobot(params, robot).chi, CHI_P3DX_WITH_LASER)
+    np.testing.assert_array_equal(ReducedRobot(params, robot).joint_time_constants_s, [0.2] * 3)
 
 
 # The plant's speed (simulated seconds per wall second) is timed, not asserted: `mmvs bench

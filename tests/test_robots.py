@@ -5,17 +5,16 @@ import re
 
 import numpy as np
 import pytest
+from paper_robot import adaptive_params, kinematic_params
 from pydrake.math import RotationMatrix
 from pydrake.systems.analysis import Simulator
 
-from mmvs_drake.control.adaptive_compensator import AdaptiveCompensator, AdaptiveParams
-from mmvs_drake.control.kinematic_controller import (
-    KinematicController,
-    KinematicControllerParams,
-)
+from mmvs_drake.control.adaptive_compensator import AdaptiveCompensator
+from mmvs_drake.control.kinematic_controller import KinematicController
 from mmvs_drake.robot.description import available_robots, load_robot, robot_path
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.limits import robot_limits
+from mmvs_drake.scenarios.scenario import load_scenario
 
 ROBOTS = available_robots()
 
@@ -26,7 +25,7 @@ def test_the_robots_are_shipped():
 
 @pytest.fixture(scope="module", params=ROBOTS)
 def kin(request) -> RobotKinematics:
-    return RobotKinematics(request.param)
+    return RobotKinematics(load_robot(request.param))
 
 
 def _random_q(kin: RobotKinematics, rng: np.random.Generator) -> np.ndarray:
@@ -98,14 +97,15 @@ def test_the_platform_map_and_its_inverse(kin):
 
 
 def test_the_blocks_are_sized_by_the_robot(kin):
-    """The kinematic controller and the compensator take their sizes, gains and limits
-    from the robot: ports, state and outputs, and a first update."""
+    """The kinematic controller and the compensator, with the robot's parameters (its
+    scenario layer's), take their sizes and limits from the robot: ports, state and
+    outputs, and a first update."""
     robot = kin.robot
-    controller = KinematicController(KinematicControllerParams(), kin)
+    controller = KinematicController(kinematic_params(robot), kin)
     assert controller.GetInputPort("q").size() == robot.num_q
     for name in ("v_c", "v_c_primary", "v_c_secondary"):
         assert controller.GetOutputPort(name).size() == robot.num_v
-    compensator = AdaptiveCompensator(AdaptiveParams(), robot=robot)
+    compensator = AdaptiveCompensator(adaptive_params(robot), robot=robot)
     for name in ("v_c", "v"):
         assert compensator.GetInputPort(name).size() == robot.num_v
     assert compensator.GetOutputPort("v_ref").size() == robot.num_v
@@ -139,16 +139,19 @@ def test_a_bad_description_names_its_file_and_field(tmp_path):
 
 def test_a_robot_loaded_from_its_file_is_found_by_its_name(tmp_path):
     """A description given by path (its model a package:// URL) is loaded once and then
-    found by its name, by every block."""
+    found by its name (load_robot, a scenario's robot.name)."""
     text = robot_path("husky_ur5e").read_text().replace("name: husky_ur5e", "name: my_husky")
     path = tmp_path / "my_husky.yaml"
     path.write_text(text)
     robot = load_robot(str(path))
     assert robot.name == "my_husky" and load_robot("my_husky") is robot
+    assert load_scenario([], robot="my_husky").robot_model() is robot
     np.testing.assert_array_equal(
-        robot_limits("my_husky").velocity, robot_limits("husky_ur5e").velocity
+        robot_limits(load_robot("my_husky")).velocity,
+        robot_limits(load_robot("husky_ur5e")).velocity,
     )
-    assert RobotKinematics("my_husky").camera_jacobian(robot.home_q()).shape == (6, 8)
+    jacobian = RobotKinematics(load_robot("my_husky")).camera_jacobian(robot.home_q())
+    assert jacobian.shape == (6, 8)
     shadow = tmp_path / "husky_ur5e.yaml"
     shadow.write_text(robot_path("husky_ur5e").read_text())
     with pytest.raises(ValueError, match="is the name of a shipped robot"):
@@ -178,11 +181,13 @@ def test_a_description_that_does_not_fit_its_model_names_the_field(tmp_path, old
 
 
 def test_a_description_gives_every_servo_and_tire_value(tmp_path):
-    """The description's servo and tire model use the plant's own schema (drive_params),
-    every field given: none is filled in silently."""
+    """The description's servo and tire model (plants.multibody) use the plant's own
+    schema (plant_params), every field given: none is filled in silently."""
     text = robot_path("husky_ur5e").read_text().replace("name: husky_ur5e", "name: no_hold")
     text = "\n".join(line for line in text.splitlines() if "overload_hold_s" not in line)
     path = tmp_path / "no_hold.yaml"
     path.write_text(text)
-    with pytest.raises(ValueError, match=r"no_hold\.yaml: servo\.overload_hold_s must be given"):
+    with pytest.raises(
+        ValueError, match=r"no_hold\.yaml: plants\.multibody\.servo\.overload_hold_s must be given"
+    ):
         load_robot(str(path))
