@@ -54,6 +54,7 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
+from mmvs_drake.checks import require_in, require_positive
 from mmvs_drake.robot.description import DEFAULT_ROBOT, Robot
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.models import add_mobile_manipulator, check_robot_positions
@@ -70,12 +71,25 @@ SceneCallback = Callable[[MultibodyPlant], object]
 
 
 def plant_name(params: MultibodyRobotParams | ReducedPlantParams) -> str:
-    """``"multibody"`` or ``"reduced"``: the name of the plant ``params`` describe."""
-    return next(name for name, kind in PLANTS.items() if isinstance(params, kind))
+    """``"multibody"`` or ``"reduced"``: the name of the plant ``params`` describe.
+
+    Raises
+    ------
+    ValueError
+        ``params`` of neither plant (a plant's name, for instance).
+    """
+    for name, kind in PLANTS.items():
+        if isinstance(params, kind):
+            return name
+    raise ValueError(
+        f"robot.plant must be a MultibodyRobotParams or a ReducedPlantParams (in a scenario: "
+        f"!Multibody, !Reduced, or one of {list(PLANTS)}), got {params!r}"
+    )
 
 
 def robot_plant_params(robot: Robot, name: str) -> MultibodyRobotParams | ReducedPlantParams:
     """The robot's own parameters of its plant ``name`` (a copy of ``plants.<name>``)."""
+    require_in("robot.plant", name, PLANT_NAMES)
     return copy.deepcopy(getattr(robot.description.plants, name))
 
 
@@ -109,8 +123,11 @@ class RobotConfig:
         """Raise ``ValueError`` naming the field of a parameter missing or of the wrong
         size for ``robot``."""
         where = f"{prefix}.plant"
+        plant_name(self.plant)  # a plant's parameters, not its name
         if isinstance(self.plant, MultibodyRobotParams):
             self.plant.require_complete(where, robot.num_platform_v, robot.num_arm_joints)
+            if not robot.holonomic:  # the lateral tire force holds the unicycle constraint
+                require_positive(f"{where}.tires.c_lat", self.plant.tires.c_lat)
         else:
             self.plant.require_complete(where, robot.kind, robot.num_arm_joints)
 

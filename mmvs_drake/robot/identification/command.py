@@ -13,6 +13,7 @@ command's options and :func:`identify_from_args` runs it from them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 from collections.abc import Sequence
 from pathlib import Path
@@ -31,6 +32,8 @@ from mmvs_drake.robot.identification.least_squares import (
 from mmvs_drake.robot.identification.runs import run_excitation
 from mmvs_drake.robot.identification.validation import ValidationMetrics, validate_fit
 from mmvs_drake.robot.martins import CHI_P3DX_WITHOUT_LASER, validate_chi
+from mmvs_drake.robot.plant_params import MultibodyRobotParams, default_plant_config
+from mmvs_drake.robot.plants import robot_plant_params
 
 
 def chi_identified_path(robot: Robot) -> Path:
@@ -44,6 +47,13 @@ def chi_identified_path(robot: Robot) -> Path:
             f"{package.PACKAGE_URL_PREFIX}<file>, got {url!r}"
         )
     return Path(package.MODELS_DIR) / url[len(package.PACKAGE_URL_PREFIX) :]
+
+
+def identification_plant(robot: Robot) -> MultibodyRobotParams:
+    """The multibody plant χ is identified on: the robot's, at 1 ms steps
+    (``default_plant_config``), as the shipped χ files were identified."""
+    params = robot_plant_params(robot, "multibody")
+    return dataclasses.replace(params, plant_config=default_plant_config())
 
 
 def _refuse_omnidirectional(robot: Robot) -> None:
@@ -238,13 +248,14 @@ def identify(
         )
     noise_std = (float(noise_std[0]), float(noise_std[1]))
     print(f"excitation run: {description.name} multibody plant, {duration_s:g} s, seed {seed}")
-    data = run_excitation(description, "multibody", duration_s, seed, noise_std=noise_std)
+    plant = identification_plant(description)
+    data = run_excitation(description, plant, duration_s, seed, noise_std=noise_std)
     result = identify_chi(
         data.t, data.v_ref[:, :2], data.v_p_measured, filter_bandwidth_rad_s=filter_bandwidth_rad_s
     )
     print(f"validation run: multibody plant, {validation_duration_s:g} s, seed {validation_seed}")
     validation = run_excitation(
-        description, "multibody", validation_duration_s, validation_seed, noise_std=noise_std
+        description, plant, validation_duration_s, validation_seed, noise_std=noise_std
     )
     metrics = validate_fit(result.chi, validation)
     published = validate_fit(CHI_P3DX_WITHOUT_LASER, validation)
