@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import pytest
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
     Demultiplexer,
     Gain,
@@ -18,12 +21,12 @@ from pydrake.systems.primitives import (
 
 from mmvs_drake.experiments import graphviz
 from mmvs_drake.experiments.graphviz import (
+    FIG3,
     DotNotFoundError,
-    diagram_dot,
-    effective_font_px,
+    drake_dot,
     find_dot,
-    svg_size_pt,
-    write_subsystem_svgs,
+    loop_dot,
+    write_diagram_svgs,
     write_svg,
 )
 
@@ -47,7 +50,7 @@ def _station() -> Diagram:
     return station
 
 
-def _controller() -> Diagram:
+def _controller(name: str) -> Diagram:
     """estimator → pose_hold → kinematic_controller → split (one output unused) → compensator."""
     b = DiagramBuilder()
     estimator = b.AddNamedSystem("estimator", PassThrough(2))
@@ -62,15 +65,15 @@ def _controller() -> Diagram:
     b.ExportInput(estimator.get_input_port(), "features")
     b.ExportOutput(compensator.get_output_port(), "v_ref")
     controller = b.Build()
-    controller.set_name("visual_servo_controller")
+    controller.set_name(name)
     return controller
 
 
-def nested_diagram() -> Diagram:
-    """The lead's layout: a station, a visual-servo controller, and loggers at the root."""
+def nested_diagram(controller: str = "visual_servo_controller") -> Diagram:
+    """The lead's layout: a station, a controller, a mux and loggers at the root."""
     b = DiagramBuilder()
     station = b.AddSystem(_station())
-    controller = b.AddSystem(_controller())
+    controller = b.AddSystem(_controller(controller))
     mux = b.AddNamedSystem("mux", Multiplexer([1, 1]))  # its second input stays open
     b.Connect(station.GetOutputPort("q"), controller.GetInputPort("features"))
     b.Connect(controller.GetOutputPort("v_ref"), mux.get_input_port(0))
@@ -85,190 +88,120 @@ def nested_diagram() -> Diagram:
 
 # ----------------------------------------------------------------------------- helpers
 
+_NODE = re.compile(r"^(b\d+) \[label=<.*?<B>(.*?)</B>", re.M)
+_WIRE = re.compile(r"^(b\d+):(y\d+):e -> (b\d+):(u\d+):w( \[style=dashed\])?;$", re.M)
 
-def _drawn(dot_text: str) -> tuple[dict[str, str], set[tuple[str, str, str, str]], list[str]]:
-    """Names of the drawn systems by node id, wires as (from, port, to, port), and edge styles."""
-    graph = graphviz._parse(dot_text)  # pydot, memoized (nested clusters are slow without)
-    stack, names, wires, styles = [graph], {}, set(), []
-    while stack:
-        g = stack.pop()
-        stack.extend(g.get_subgraphs())
-        for node in g.get_nodes():
-            bold = re.search(r"<B>(.*?)</B>", node.get("label") or "")
-            if bold:
-                names[node.get_name()] = bold.group(1)
-        for edge in g.get_edges():
-            src, sp = edge.get_source().split(":")[:2]
-            dst, dp = edge.get_destination().split(":")[:2]
-            wires.add((src, sp, dst, dp))
-            styles.append(edge.get("style") or "")
-    named = {(names.get(s, s), sp, names.get(d, d), dp) for s, sp, d, dp in wires}
-    return names, named, styles
+
+def _drawn(dot_text: str) -> tuple[set[str], set[tuple[str, str, str, str]], int]:
+    """Names of the drawn blocks, wires as (from, port, to, port), and the dashed wires' count."""
+    names = dict(_NODE.findall(dot_text))
+    wires = _WIRE.findall(dot_text)
+    named = {(names[s], sp, names[d], dp) for s, sp, d, dp, _ in wires}
+    assert len(named) == len(wires)  # no wire drawn twice
+    return set(names.values()), named, sum(bool(w[4]) for w in wires)
 
 
 def _svg_texts(svg: str) -> list[str]:
     return [t.text or "" for t in ET.fromstring(svg).iter() if t.tag.endswith("text")]
 
 
-# ----------------------------------------------------------------------------- DOT
+def _effective_font_px(svg: str, width_px: float = 900.0) -> float:
+    """Smallest text size (px) of the SVG when it is scaled to ``width_px`` wide."""
+    root = ET.fromstring(svg)
+    sizes = [float(t.get("font-size")) for t in root.iter() if t.get("font-size")]
+    return min(sizes) * width_px / float(root.get("viewBox").split()[2])
 
 
-def test_top_level_draws_the_children_and_their_wires_but_no_logger():
+def _svg(dot_text: str, tmp_path) -> str:
+    return write_svg(dot_text, tmp_path / "drawing.svg").read_text()
+
+
+CONTROLLER_WIRES = {
+    ("estimator", "y0", "pose_hold", "u0"),
+    ("pose_hold", "y0", "kinematic_controller", "u0"),
+    ("kinematic_controller", "y0", "split", "u0"),
+    ("split", "y0", "adaptive_compensator", "u0"),
+}
+
+# ----------------------------------------------------------------------------- the loop
+
+
+def test_depth_one_draws_the_children_and_their_wires_but_no_logger():
     root = nested_diagram()
-    dot = diagram_dot(root)
-    names, wires, _ = _drawn(dot)
-    assert sorted(names.values()) == ["mux", "station", "visual_servo_controller"]
-    assert "log_" not in dot.replace("(log_*)", "")
-    assert "3 logging systems not drawn (log_*)" in dot
-    expected = set()
-    for (dst, u), (src, y) in root.connection_map().items():
-        if not dst.get_name().startswith("log_"):
-            expected.add((src.get_name(), f"y{int(y)}", dst.get_name(), f"u{int(u)}"))
-    assert len(expected) == 3
-    assert wires == expected
+    dot = loop_dot(root, max_depth=1)
+    names, wires, dashed = _drawn(dot)
+    assert names == {"mux", "station", "visual_servo_controller"}
+    expected = {
+        (src.get_name(), f"y{int(y)}", dst.get_name(), f"u{int(u)}")
+        for (dst, u), (src, y) in root.connection_map().items()
+        if not dst.get_name().startswith("log_")
+    }
+    assert len(expected) == 3 and wires == expected and dashed == 0
+    assert "3 logging systems not drawn (log_*)" in dot and "log_q" not in dot
     # mux's second input is open, the station's camera_pose feeds only a logger.
     assert "2 unconnected ports not drawn" in dot
     assert ">camera_pose<" not in dot and ">q<" in dot
 
 
-def test_deeper_drawing_opens_the_children_and_hides_by_name_and_pattern():
-    dot = diagram_dot(
-        nested_diagram(), max_depth=2, hide=["scene_graph", "mu*"], title="Fig. 3 check"
-    )
-    names, wires, _ = _drawn(dot)
-    leaves = {"plant", "camera_pose", "estimator", "pose_hold", "kinematic_controller", "split"}
-    assert leaves | {"adaptive_compensator"} <= set(names.values())
-    assert not {"scene_graph", "mux", "log_plant_state"} & set(names.values())
+def test_depth_two_wires_block_to_block_through_the_exported_ports():
+    dot = loop_dot(nested_diagram(), max_depth=2)
+    names, wires, dashed = _drawn(dot)
+    assert names == {
+        "plant", "scene_graph", "camera_pose", "estimator", "pose_hold",
+        "kinematic_controller", "split", "adaptive_compensator", "mux",
+    }  # fmt: skip
+    # station.q (the plant's output) feeds the controller's exported input "features",
+    # the controller's v_ref the root's mux, the mux the station's exported v_ref.
+    across = {
+        ("plant", "y0", "estimator", "u0"),
+        ("adaptive_compensator", "y0", "mux", "u0"),
+        ("mux", "y0", "plant", "u0"),
+    }
+    inside = {("plant", "y0", "scene_graph", "u0"), ("scene_graph", "y0", "camera_pose", "u0")}
+    assert wires == across | inside | CONTROLLER_WIRES and dashed == 0
     assert "4 logging systems not drawn" in dot  # three at the root, one inside the station
-    assert "not drawn: mux, scene_graph" in dot
-    assert "<B>Fig. 3 check</B>" in dot
-    # Wires inside each child diagram between drawn systems.
-    checked = 0
-    for child in nested_diagram().GetSystems():
-        if not isinstance(child, Diagram):
-            continue
-        for (dst, u), (src, y) in child.connection_map().items():
-            if {src.get_name(), dst.get_name()} <= set(names.values()):
-                assert (src.get_name(), f"y{int(y)}", dst.get_name(), f"u{int(u)}") in wires
-                checked += 1
-    # The controller's chain; each of the station's wires touches scene_graph or a logger.
-    assert checked == 4
-    assert not any("scene_graph" in w for wire in wires for w in wire)
-    # Clusters carry the child diagrams' names.
-    assert "<B>station</B>" in dot and "<B>visual_servo_controller</B>" in dot
+    assert not re.search(r"\bs\d+(in|out)\b", dot)  # no exported-port nodes
+    # split's second output is read by nothing: not drawn.
+    split = re.search(r"<B>split</B>.*?</TABLE>", dot).group(0)
+    assert 'PORT="y0"' in split and 'PORT="y1"' not in split
 
 
-def test_bypassed_system_becomes_a_dashed_wire():
-    dot = diagram_dot(nested_diagram(), max_depth=2, bypass=["*_hold"])
-    names, wires, styles = _drawn(dot)
-    assert "pose_hold" not in names.values()
-    assert ("estimator", "y0", "kinematic_controller", "u0") in wires
-    assert styles.count("dashed") == 1
-    assert "drawn as dashed wires: pose_hold" in dot
+def test_hidden_blocks_by_name_pattern_or_class_and_blocks_left_without_wires():
+    dot = loop_dot(nested_diagram(), max_depth=2, hide=["scene_graph", "mu*", "Demultiplexer"])
+    names, wires, _ = _drawn(dot)
+    assert not {"scene_graph", "mux", "split", "camera_pose"} & names
+    assert "not drawn: mux, scene_graph, split" in dot
+    # camera_pose read only scene_graph and fed only a logger, the compensator read only
+    # split and fed only mux: no wire left.
+    assert "not drawn, no wires left: adaptive_compensator, camera_pose" in dot
+    assert wires == {
+        ("plant", "y0", "estimator", "u0"),
+        ("estimator", "y0", "pose_hold", "u0"),
+        ("pose_hold", "y0", "kinematic_controller", "u0"),
+    }
 
 
-def test_a_chain_of_bypassed_systems_becomes_one_wire_and_loops_vanish():
-    _, wires, styles = _drawn(
-        diagram_dot(nested_diagram(), max_depth=2, bypass=["est*", "*_hold"])
-    )
-    into_kinematic = [w for w in wires if w[2:] == ("kinematic_controller", "u0")]
-    assert len(into_kinematic) == 1
-    assert re.fullmatch(r"s\d+in", into_kinematic[0][0])  # from the controller's input ports
-    assert styles.count("dashed") == 1
+def test_bypassed_blocks_become_dashed_wires_a_chain_one_wire_and_loops_vanish():
+    dot = loop_dot(nested_diagram(), max_depth=2, bypass=["*_hold", "mux"])
+    names, wires, dashed = _drawn(dot)
+    assert not {"pose_hold", "mux"} & names
+    assert {
+        ("estimator", "y0", "kinematic_controller", "u0"),
+        ("adaptive_compensator", "y0", "plant", "u0"),  # across two boundaries
+    } <= wires
+    assert dashed == 2 and "drawn as dashed wires: mux, pose_hold" in dot
+    _, wires, dashed = _drawn(loop_dot(nested_diagram(), bypass=["est*", "*_hold"]))
+    assert [w for w in wires if w[2] == "kinematic_controller"] == [
+        ("plant", "y0", "kinematic_controller", "u0")
+    ]
+    assert dashed == 1
     # station → controller → mux → station would be a wire from the station to itself.
-    names, wires, styles = _drawn(
-        diagram_dot(nested_diagram(), bypass=["visual_servo_controller", "mux"])
-    )
-    assert list(names.values()) == ["station"]
-    assert wires == set() and styles == []
+    dot = loop_dot(nested_diagram(), max_depth=1, bypass=["visual_servo_controller", "mux"])
+    assert _drawn(dot)[:2] == (set(), set())
+    assert "not drawn, no wires left: station" in dot
 
 
-class _LongPortNames(LeafSystem):
-    """One input and one output with MultibodyPlant-like long names."""
-
-    def __init__(self):
-        super().__init__()
-        self.DeclareVectorInputPort("applied_generalized_force", 1)
-        self.DeclareVectorOutputPort("mobile_manipulator_state", 1, self._calc_state)
-
-    def _calc_state(self, context, output):
-        output.SetFromVector(self.get_input_port().Eval(context))
-
-
-def test_stacked_ports_make_narrower_blocks_than_drakes_two_columns():
-    b = DiagramBuilder()
-    plant = b.AddNamedSystem("plant", _LongPortNames())
-    integrator = b.AddNamedSystem("integrator", Integrator(1))
-    b.Connect(plant.get_output_port(), integrator.get_input_port())
-    b.Connect(integrator.get_output_port(), plant.get_input_port())
-    diagram = b.Build()
-    widths = {}
-    for stacked in (True, False):
-        dot = diagram_dot(diagram, stack_ports=stacked)
-        label = re.search(r"<B>plant</B>.*?</TABLE>", dot, re.S).group(0)
-        rows = re.findall(r"<TR>(.*?)</TR>", label, re.S)
-        assert any('PORT="u0"' in r and 'PORT="y0"' in r for r in rows) is not stacked
-        widths[stacked] = svg_size_pt(graphviz.dot_to_svg(dot))[0]
-    assert widths[True] < widths[False] - 100
-
-
-def test_unconnected_ports_can_be_kept():
-    dot = diagram_dot(nested_diagram(), max_depth=2, hide_unconnected_ports=False)
-    assert "unconnected port" not in dot
-    split_label = re.search(r"<B>split</B>.*?</TABLE>", dot, re.S).group(0)
-    assert split_label.count('PORT="y') == 2
-
-
-# ----------------------------------------------------------------------------- flattened
-
-
-def _port_node_ids(dot_text: str) -> set[str]:
-    """Node ids of exported-port nodes (``s{N}in``, ``s{N}out``) anywhere in the DOT text."""
-    return set(re.findall(r"\bs\d+(?:in|out)\b", dot_text))
-
-
-def test_flattened_view_wires_block_to_block_through_the_export_boundaries():
-    dot = diagram_dot(nested_diagram(), max_depth=2, flatten=True)
-    names, wires, styles = _drawn(dot)
-    leaves = {"plant", "camera_pose", "estimator", "pose_hold", "kinematic_controller", "split"}
-    assert set(names.values()) == leaves | {"scene_graph", "adaptive_compensator", "mux"}
-    assert _port_node_ids(dot) == set()
-    assert "input ports" not in dot and "output ports" not in dot
-    # station.q (the plant's output) feeds the controller's exported input "features".
-    assert ("plant", "y0", "estimator", "u0") in wires
-    assert ("adaptive_compensator", "y0", "mux", "u0") in wires
-    assert ("mux", "y0", "plant", "u0") in wires
-    # Inside the child diagrams nothing changes; camera_pose's output, exported
-    # only to a logger, is not drawn, nor is any wire to an exported port.
-    assert ("estimator", "y0", "pose_hold", "u0") in wires
-    assert not any(w[0] == "camera_pose" for w in wires)
-    assert len(wires) == 9 and "dashed" not in styles
-    # The child diagrams are kept as frames with their names, or not.
-    assert "<B>station</B>" in dot and "<B>visual_servo_controller</B>" in dot
-    unframed = diagram_dot(nested_diagram(), max_depth=2, flatten=True, clusters=False)
-    assert "<B>station</B>" not in unframed and _drawn(unframed)[1] == wires
-
-
-def test_flattened_view_bypasses_across_boundaries_and_drops_isolated_blocks():
-    dot = diagram_dot(
-        nested_diagram(),
-        max_depth=2,
-        flatten=True,
-        hide=["scene_graph"],
-        bypass=["mux", "*_hold"],
-        hide_isolated=True,
-    )
-    names, wires, styles = _drawn(dot)
-    # compensator → mux (root) → plant (station) becomes one dashed wire.
-    assert ("adaptive_compensator", "y0", "plant", "u0") in wires
-    assert ("estimator", "y0", "kinematic_controller", "u0") in wires
-    assert styles.count("dashed") == 2
-    # camera_pose read only scene_graph and fed only a logger: no wire left.
-    assert "camera_pose" not in names.values()
-    assert "not drawn, no wires left: camera_pose" in dot
-
-
-def test_flattening_follows_wires_through_several_levels():
+def test_wires_are_followed_through_several_levels():
     b = DiagramBuilder()
     inner = b.AddSystem(_station())  # station inside "cell", both opened
     b.ExportInput(inner.GetInputPort("v_ref"), "v_ref")
@@ -277,18 +210,109 @@ def test_flattening_follows_wires_through_several_levels():
     cell.set_name("cell")
     b = DiagramBuilder()
     cell = b.AddSystem(cell)
-    controller = b.AddSystem(_controller())
+    controller = b.AddSystem(_controller("controller"))
     b.Connect(cell.GetOutputPort("q"), controller.GetInputPort("features"))
     mux = b.AddNamedSystem("mux", Multiplexer([1, 1]))
     b.Connect(controller.GetOutputPort("v_ref"), mux.get_input_port(0))
     b.Connect(controller.GetOutputPort("v_ref"), mux.get_input_port(1))
     b.Connect(mux.get_output_port(), cell.GetInputPort("v_ref"))
-    dot = diagram_dot(b.Build(), max_depth=3, flatten=True)
-    _, wires, _ = _drawn(dot)
-    assert ("plant", "y0", "estimator", "u0") in wires
-    assert ("mux", "y0", "plant", "u0") in wires
-    assert ("adaptive_compensator", "y0", "mux", "u1") in wires
-    assert _port_node_ids(dot) == set()
+    _, wires, _ = _drawn(loop_dot(b.Build(), max_depth=3))
+    assert {
+        ("plant", "y0", "estimator", "u0"),
+        ("mux", "y0", "plant", "u0"),
+        ("adaptive_compensator", "y0", "mux", "u0"),
+        ("adaptive_compensator", "y0", "mux", "u1"),
+    } <= wires
+
+
+def test_the_loop_is_the_same_text_for_two_builds_of_the_same_diagram():
+    # Drake's node ids (system ids) differ between the two builds; the drawing must not.
+    first, second = nested_diagram(), nested_diagram()
+    assert first.GetGraphvizString() != second.GetGraphvizString()
+    assert loop_dot(first) == loop_dot(second)
+
+
+def test_svg_is_valid_xml_and_legible_at_readme_width(tmp_path):
+    svg = _svg(loop_dot(nested_diagram()), tmp_path)
+    root = ET.fromstring(svg)
+    assert float(root.get("width").rstrip("pt")) > 100
+    assert _effective_font_px(svg, width_px=900) >= 10
+    texts = _svg_texts(svg)
+    assert {"mmvs_nested", "plant", "kinematic_controller", "Integrator", "u"} <= set(texts)
+    assert "4 logging systems not drawn (log_*)" in texts
+    assert {t.get("font-family") for t in root.iter() if t.get("font-family")} == {"Arial"}
+
+
+def test_dot_text_can_be_written_as_is(tmp_path):
+    assert {"a", "b"} <= set(_svg_texts(_svg("digraph g { a -> b }", tmp_path)))
+    with pytest.raises(RuntimeError, match="-Tsvg failed"):
+        write_svg("digraph g { a -> }", tmp_path / "bad.svg")
+
+
+def test_missing_dot_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(graphviz, "_search_dirs", lambda: [tmp_path])
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(DotNotFoundError, match="pip install graphviz-pure"):
+        find_dot()
+    fake = tmp_path / "dot"
+    fake.write_text("#!/bin/sh\nexit 0\n")
+    fake.chmod(0o755)
+    assert find_dot() == fake
+
+
+# ----------------------------------------------------------------------------- Drake's drawing
+
+
+def test_drakes_drawing_keeps_drakes_lines_with_its_wires_sorted():
+    root = nested_diagram()
+    raw = root.GetGraphvizString(max_depth=2)
+    dot = drake_dot(root, max_depth=2)
+    assert sorted(dot.splitlines()) == sorted(raw.splitlines())
+    runs, run = [], []  # the runs of consecutive wire lines
+    for line in [*dot.splitlines(), ""]:
+        if " -> " in line:
+            run.append(line)
+        elif run:
+            runs, run = [*runs, run], []
+    assert sum(map(len, runs)) == raw.count(" -> ") > 10
+    assert len(runs) >= 3 and all(run == sorted(run) for run in runs)  # a run per cluster
+
+
+def test_mmvs_diagram_writes_the_loop_and_drakes_drawings_named_by_the_diagram(
+    tmp_path, monkeypatch
+):
+    from mmvs_drake.experiments import diagram as diagram_module
+    from mmvs_drake.experiments.cli import main
+
+    built = type("Built", (), {"diagram": nested_diagram(controller="controller")})
+    monkeypatch.setattr(diagram_module, "build_diagram", lambda scenario: built)
+    assert main(["diagram", "experiment1", "--out", str(tmp_path / "fig3.svg")]) == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["fig3.svg", "fig3_controller.svg", "fig3_root.svg", "fig3_station.svg"]
+    flat = _svg_texts((tmp_path / "fig3.svg").read_text())
+    assert {"plant", "estimator", "kinematic_controller", "adaptive_compensator"} <= set(flat)
+    assert "station" not in flat and "input ports" not in flat  # no frames, no port nodes
+    top = _svg_texts((tmp_path / "fig3_root.svg").read_text())  # Drake's: loggers too
+    assert {"name=station", "name=controller", "name=log_v_ref"} <= set(top)
+    station = _svg_texts((tmp_path / "fig3_station.svg").read_text())
+    assert {"name=plant", "name=scene_graph", "name=log_plant_state"} <= set(station)
+
+
+def test_a_multibody_plant_is_drawn_split_in_its_diagrams_drawing(tmp_path):
+    inner = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(inner, time_step=0.01)
+    plant.Finalize()
+    cell = inner.Build()
+    cell.set_name("cell")
+    b = DiagramBuilder()
+    b.AddSystem(cell)
+    paths = write_diagram_svgs(b.Build(), tmp_path / "x.svg")
+    assert [p.name for p in paths] == ["x.svg", "x_root.svg", "x_cell.svg"]
+    texts = _svg_texts(paths[2].read_text())
+    assert texts.count("name=plant") == 2 and "(split)" in texts  # inputs, outputs
+
+
+# ----------------------------------------------------------------------------- the README's
 
 
 @pytest.fixture(scope="module")
@@ -308,30 +332,18 @@ def _port_id(diagram: Diagram, system: str, port: str, output: bool) -> str:
     raise KeyError(system)
 
 
-def test_fig3_view_of_experiment2_is_the_papers_loop_legible_at_readme_width(experiment2):
-    dot = diagram_dot(experiment2, **graphviz.FIG3_FLAT)
-    names, wires, _ = _drawn(dot)
-    fig3 = {
-        "robot_drive",
-        "target_motion",
-        "geometric_camera",
-        "range_sensor",
-        "target_reconstructor",
-        "alpha_beta_estimator",
-        "obstacle_avoidance",
-        "kinematic_controller",
-        "adaptive_compensator",
-    }
-    assert set(names.values()) == fig3
-    assert _port_node_ids(dot) == set()
+def test_the_readme_figure_is_the_papers_loop_legible_at_readme_width(experiment2, tmp_path):
+    dot = loop_dot(experiment2, **FIG3)
+    names, wires, dashed = _drawn(dot)
+    assert names == {
+        "robot_drive", "target_motion", "geometric_camera", "range_sensor",
+        "target_reconstructor", "alpha_beta_estimator", "obstacle_avoidance",
+        "kinematic_controller", "adaptive_compensator",
+    }  # fmt: skip
 
     def wire(src, y, dst, u):
-        return (
-            src,
-            _port_id(experiment2, src, y, output=True),
-            dst,
-            _port_id(experiment2, dst, u, output=False),
-        )
+        out, into = _port_id(experiment2, src, y, True), _port_id(experiment2, dst, u, False)
+        return (src, out, dst, into)
 
     for w in [
         ("geometric_camera", "features_px", "kinematic_controller", "features_px"),
@@ -347,80 +359,24 @@ def test_fig3_view_of_experiment2_is_the_papers_loop_legible_at_readme_width(exp
         ("robot_drive", "q", "geometric_camera", "X_WC"),  # through robot_camera_pose
     ]:
         assert wire(*w) in wires, w
-    svg = graphviz.dot_to_svg(dot)
+    # q → robot_camera_pose → camera_pose_at_frame → the camera and the reconstructor.
+    assert dashed == 2
+    assert "drawn as dashed wires: camera_pose_at_frame, robot_camera_pose" in dot
+    svg = _svg(dot, tmp_path)
     texts = set(_svg_texts(svg))
     for hidden in ("scene_graph", "robot_plant", "robot_camera_pose", "camera_pose_at_frame"):
         assert hidden not in texts
     assert not any(t.startswith(("log_", "DrakeLcm", "meshcat")) for t in texts)
-    assert effective_font_px(svg, width_px=900) >= 10
+    assert _effective_font_px(svg, width_px=900) >= 10
 
 
-# ----------------------------------------------------------------------------- SVG
-
-
-def test_svg_is_valid_xml_with_a_width_and_legible_at_readme_width(tmp_path):
-    path = write_svg(nested_diagram(), tmp_path / "sub" / "top.svg")
-    svg = path.read_text()
-    width, height = svg_size_pt(svg)
-    assert width > 100 and height > 50
-    assert effective_font_px(svg, width_px=900) >= 10
-    texts = _svg_texts(svg)
-    assert {"station", "visual_servo_controller", "v_ref", "features"} <= set(texts)
-    assert not any(t.startswith("log_") for t in texts)
-    assert "3 logging systems not drawn (log_*)" in texts
-
-
-def test_dot_text_can_be_written_as_is(tmp_path):
-    path = write_svg("digraph g { a -> b }", tmp_path / "ab.svg")
-    assert {"a", "b"} <= set(_svg_texts(path.read_text()))
-    with pytest.raises(TypeError, match="max_depth"):
-        write_svg("digraph g { a -> b }", tmp_path / "x.svg", max_depth=2)
-
-
-def test_one_svg_per_child_diagram(tmp_path):
-    paths = write_subsystem_svgs(nested_diagram(), tmp_path, stem="fig3", hide=["scene_graph"])
-    assert [p.name for p in paths] == ["fig3_station.svg", "fig3_visual_servo_controller.svg"]
-    station = _svg_texts(paths[0].read_text())
-    assert {"plant", "camera_pose", "v_ref", "q", "mmvs_nested / station"} <= set(station)
-    assert "scene_graph" not in station and "log_plant_state" not in station
-    assert "1 logging system not drawn (log_*)" in station
-    controller = _svg_texts(paths[1].read_text())
-    assert {"estimator", "kinematic_controller", "adaptive_compensator"} <= set(controller)
-
-
-def test_missing_dot_is_a_clear_error(tmp_path, monkeypatch):
-    monkeypatch.setattr(graphviz, "_search_dirs", lambda: [tmp_path])
-    monkeypatch.setenv("PATH", str(tmp_path))
-    with pytest.raises(DotNotFoundError, match="pip install graphviz-pure"):
-        find_dot()
-    with pytest.raises(DotNotFoundError):
-        write_svg(nested_diagram(), tmp_path / "none.svg")
-    fake = tmp_path / "dot"
-    fake.write_text("#!/bin/sh\nexit 0\n")
-    fake.chmod(0o755)
-    assert find_dot() == fake
-
-
-def test_an_unnamed_leaf_system_is_drawn_under_its_class_name():
-    svg = graphviz.dot_to_svg(diagram_dot(Integrator(2), hide_unconnected_ports=False))
-    assert {"Integrator", "u0", "y0"} <= set(_svg_texts(svg))
-
-
-def test_mmvs_diagram_writes_the_flat_loop_the_top_level_and_each_child(tmp_path, monkeypatch):
-    from mmvs_drake.experiments import diagram as diagram_module
-    from mmvs_drake.experiments.cli import main
-
-    built = type("Built", (), {"diagram": nested_diagram()})
-    monkeypatch.setattr(diagram_module, "build_diagram", lambda scenario: built)
-    assert main(["diagram", "experiment1", "--out", str(tmp_path / "fig3.svg")]) == 0
-    names = sorted(p.name for p in tmp_path.iterdir())
-    children = ["fig3_station.svg", "fig3_visual_servo_controller.svg"]
-    assert names == ["fig3.svg", "fig3_root.svg", *children]
-    flat = _svg_texts((tmp_path / "fig3.svg").read_text())
-    assert {"plant", "estimator", "kinematic_controller", "adaptive_compensator"} <= set(flat)
-    assert "station" not in flat and "input ports" not in flat  # no frames, no port nodes
-    top = _svg_texts((tmp_path / "fig3_root.svg").read_text())
-    assert {"station", "visual_servo_controller"} <= set(top)
-    assert "3 logging systems not drawn (log_*)" in top
-    station = _svg_texts((tmp_path / "fig3_station.svg").read_text())
-    assert "scene_graph" not in station  # hidden by FIG3_HIDE
+@pytest.mark.slow
+def test_two_runs_of_mmvs_diagram_write_the_same_bytes(tmp_path):
+    # Two processes: Drake's wires come in the order of their ports' addresses.
+    for run in ("a", "b"):
+        command = [sys.executable, "-m", "mmvs_drake.experiments.cli", "diagram", "experiment2"]
+        subprocess.run([*command, "--out", str(tmp_path / run / "e.svg")], check=True)
+    files = sorted(p.name for p in (tmp_path / "a").iterdir())
+    assert len(files) == 4
+    for name in files:
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name

@@ -118,13 +118,8 @@ def cmd_diagram(args) -> int:
     from mmvs_drake.experiments.diagram import build_diagram
 
     diagram = build_diagram(_load(args)).diagram
-    out = Path(args.out)
-    style = dict(hide=graphviz.FIG3_HIDE, bypass=graphviz.FIG3_BYPASS)
     # The loop of Fig. 3 (the README's picture), the two subsystems' interface, their insides.
-    paths = [graphviz.write_svg(diagram, out, **graphviz.FIG3_FLAT)]
-    paths.append(graphviz.write_svg(diagram, out.with_name(f"{out.stem}_root.svg"), **style))
-    paths += graphviz.write_subsystem_svgs(diagram, out.parent, stem=out.stem, **style)
-    for path in paths:
+    for path in graphviz.write_diagram_svgs(diagram, Path(args.out)):
         print(f"wrote {path}")
     return 0
 
