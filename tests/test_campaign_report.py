@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -10,7 +11,6 @@ from scipy.stats import norm
 
 from mmvs_drake.campaigns import table
 from mmvs_drake.campaigns.report import (
-    Z_95,
     summary_rows,
     wilson_interval,
     worst_runs,
@@ -34,25 +34,43 @@ def test_wilson_interval_matches_the_published_values(k, n, low, high):
     assert hi == pytest.approx(high, abs=5e-5)
 
 
-def test_wilson_interval_closed_forms_at_the_ends():
-    # k = n: [n/(n + z²), 1]; k = 0: [0, z²/(n + z²)]; z = Φ⁻¹(0.975).
-    assert Z_95 == pytest.approx(norm.ppf(0.975), rel=1e-14)
-    for n in (1, 10, 200):
-        lo, hi = wilson_interval(n, n)
-        assert lo == pytest.approx(n / (n + Z_95**2), rel=1e-12)
-        assert hi == pytest.approx(1.0, rel=1e-12)
-        lo, hi = wilson_interval(0, n)
-        assert lo == pytest.approx(0.0, abs=1e-15) and hi == pytest.approx(
-            Z_95**2 / (n + Z_95**2), rel=1e-12
-        )
-    # 198 of 200: the interval of the must-show figure.
-    lo, hi = wilson_interval(198, 200)
-    p, z, n = 0.99, Z_95, 200
+def _wilson(k: int, n: int, z: float) -> tuple[float, float]:
+    """Wilson's interval in closed form: (p̂ + z²/2n ∓ z √(p̂(1−p̂)/n + z²/4n²)) / (1 + z²/n)."""
+    p = k / n
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    assert lo == pytest.approx((p + z * z / (2 * n) - half) / (1 + z * z / n), rel=1e-12)
-    assert math.isnan(wilson_interval(0, 0)[0])
+    return tuple((p + z * z / (2 * n) + sign * half) / (1 + z * z / n) for sign in (-1, 1))
+
+
+def test_wilson_interval_is_the_closed_form():
+    z = norm.ppf(0.975)  # a two-sided 95 % interval
+    for k, n in [(0, 1), (0, 10), (3, 10), (10, 10), (198, 200), (0, 200), (200, 200)]:
+        lo, hi = wilson_interval(k, n)
+        expected = _wilson(k, n, z)
+        assert lo == pytest.approx(expected[0], rel=1e-12, abs=1e-15), (k, n)
+        assert hi == pytest.approx(expected[1], rel=1e-12), (k, n)
+    # At the ends: k = 0 gives [0, z²/(n + z²)], k = n gives [n/(n + z²), 1].
+    assert wilson_interval(0, 10) == pytest.approx((0.0, z * z / (10 + z * z)), rel=1e-12)
+    assert wilson_interval(10, 10) == pytest.approx((10 / (10 + z * z), 1.0), rel=1e-12)
+    z99 = norm.ppf(0.995)
+    assert wilson_interval(3, 10, confidence=0.99) == pytest.approx(_wilson(3, 10, z99), rel=1e-12)
+    assert all(math.isnan(x) for x in wilson_interval(0, 0))
     with pytest.raises(ValueError, match="0 <= successes <= n"):
         wilson_interval(3, 2)
+
+
+def _table_rows(text: str) -> list[list[str]]:
+    """The cells of every Markdown table row of ``text``; each table's rows have its header's
+    number of cells (a ``\\|`` inside a cell does not separate)."""
+    rows, width = [], None
+    for line in text.splitlines():
+        if not line.startswith("|"):
+            width = None
+            continue
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+        width = width or len(cells)
+        assert len(cells) == width, line
+        rows.append(cells)
+    return rows
 
 
 def _made_up_rows(rng, controller, n, failures):
@@ -103,7 +121,8 @@ def test_report_of_a_made_up_table(tmp_path):
     path = write_report(tmp_path)
     text = path.read_text()
     assert "cases that every controller ran" not in text  # both ran all 20
-    assert "| paper+adaptive | 20 | 19 | 18 | 90.0 % | " in text
+    rows = _table_rows(text)
+    assert ["paper+adaptive", "20", "19", "18", "90.0 %"] in [r[:5] for r in rows]
     assert f"[{100 * lo:.1f} %, {100 * hi:.1f} %]" in text
     assert "`mmvs run experiment2 --seed 103 --out results/replay_paper_adaptive_3`" in text
     assert "1 run(s) raised." not in text and "2 run(s) raised." in text
@@ -112,7 +131,9 @@ def test_report_of_a_made_up_table(tmp_path):
     text = write_report(tmp_path).read_text()
     assert "On the 10 cases that every controller ran:" in text
     k = sum(1 for i in range(10) if i not in (3, 7))
-    assert f"| paper+adaptive | 10 | 9 | {k} | {10 * k:.1f} % |" in text
+    assert ["paper+adaptive", "10", "9", str(k), f"{10 * k:.1f} %"] in [
+        r[:5] for r in _table_rows(text)
+    ]
     for name in ("fig_success", "fig_histograms", "fig_cdfs", "fig_scatter"):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
         assert f"![{name}]({name}.png)" in text

@@ -27,7 +27,7 @@ def _check_markdown_table(text: str) -> list[list[str]]:
     num_separators = len(SEPARATOR.findall(rows[0]))
     for row in rows:
         assert len(SEPARATOR.findall(row)) == num_separators, row
-    assert re.fullmatch(r"\|(---\|)+", rows[1]), rows[1]
+    assert re.fullmatch(r"\|(:?-{3,}:?\|)+", rows[1]), rows[1]
     return [[cell.strip() for cell in SEPARATOR.split(row)[1:-1]] for row in rows]
 
 
@@ -40,15 +40,24 @@ def test_comparison_table_is_a_valid_markdown_table():
     assert cells[2][-1] == "-50.0 %" and cells[4][-1] == "+0.0 %"
 
 
+def test_the_table_keeps_each_columns_format_and_marks_missing_values():
+    cells = _check_markdown_table(comparison_table(METRICS))
+    assert cells[2][1:4] == ["0.0500", "1.50", "—"]
+    assert cells[3][1] == "0.0800" and cells[3][-2] == "12.0"
+    assert cells[4][4] == "0.400"
+
+
+class FakeResult:
+    def __init__(self, metrics):
+        self.metrics = metrics
+
+
+def _fake_run(scenario, out_dir, **kwargs):
+    return FakeResult(METRICS[scenario.adaptive.mode])
+
+
 def test_compare_writes_a_valid_markdown_table(tmp_path, monkeypatch):
-    class FakeResult:
-        def __init__(self, metrics):
-            self.metrics = metrics
-
-    def fake_run(scenario, out_dir, **kwargs):
-        return FakeResult(METRICS[scenario.adaptive.mode])
-
-    monkeypatch.setattr(compare, "run_scenario", fake_run)
+    monkeypatch.setattr(compare, "run_scenario", _fake_run)
     rows, _ = compare.compare_controllers(load_scenario("experiment1"), tmp_path)
     assert list(rows) == list(MODES)
     text = (tmp_path / "comparison.md").read_text()

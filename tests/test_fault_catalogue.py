@@ -1,5 +1,7 @@
 """The fault catalogue: every case (≤ 20 s simulated) passes the pass rule; the rule itself."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -77,6 +79,17 @@ def test_the_table_is_valid_markdown():
     table = faults_markdown(rows).splitlines()
     header_bars = table[0].replace("\\|", "").count("|")
     assert all(line.replace("\\|", "").count("|") == header_bars for line in table[:3])
+    passed = {
+        "name": "noise-mild", "level": "mild", "completed": True, "finite": True,
+        "peak_v_ref_ratio": 0.81234, "peak_v_ratio": 0.9, "min_clearance_m": None,
+        "chi_hat_in_box": True, "final_error_px": 1.234, "stopped_at_s": None,
+        "recovered": None, "bound_px": 4.0, "passed": True,
+    }  # fmt: skip
+    table = faults_markdown([*rows, passed]).splitlines()
+    cells = [c.strip() for c in re.split(r"(?<!\\)\|", table[3])[1:-1]]
+    assert cells == ["noise-mild", "mild", "yes", "yes", "0.812", "0.9", "—", "yes", "1.23 px",
+                     "4", "yes"]  # fmt: skip
+    assert re.split(r"(?<!\\)\|", table[2])[1].strip() == "a\\|b"
 
 
 @pytest.mark.slow

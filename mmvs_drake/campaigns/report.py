@@ -14,18 +14,17 @@ from __future__ import annotations
 
 import gc
 import json
-import math
 import shlex
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.stats import binomtest
 
 from mmvs_drake.campaigns import table
 from mmvs_drake.campaigns.runner import HISTORY_FILE, SPEC_FILE, VARY_PREFIX, scenario_of_args
+from mmvs_drake.experiments.markdown import cell, markdown_table
 
-#: z of a two-sided 95 % interval: Φ⁻¹(0.975).
-Z_95 = 1.959963984540054
 #: The metrics the report summarises: column → (title, unit).
 METRICS = {
     "judged_final_error_px": ("final error", "px"),
@@ -36,20 +35,15 @@ PERCENTILES = (5, 25, 50, 75, 95)
 WORST_RUNS = 5
 
 
-def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion ``successes / n``.
-
-    ``(p̂ + z²/2n ∓ z √(p̂(1−p̂)/n + z²/4n²)) / (1 + z²/n)``; (nan, nan) for n = 0.
-    """
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion ``successes / n``, by scipy's
+    ``binomtest(...).proportion_ci(method="wilson")``; (nan, nan) for n = 0."""
     if n < 0 or not 0 <= successes <= n:
         raise ValueError(f"need 0 <= successes <= n, got {successes} of {n}")
     if n == 0:
         return float("nan"), float("nan")
-    p = successes / n
-    centre = p + z * z / (2 * n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    scale = 1 + z * z / n
-    return max(0.0, (centre - half) / scale), min(1.0, (centre + half) / scale)
+    ci = binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def varied_keys(frame: pd.DataFrame) -> list[str]:
@@ -88,18 +82,8 @@ def common_cases(frame: pd.DataFrame) -> pd.DataFrame:
     return frame[frame["index"].isin(shared)]
 
 
-def _fmt(value, digits: int = 3) -> str:
-    if value is None or (isinstance(value, float) and not np.isfinite(value)):
-        return "—"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}"
-    return str(value).replace("|", "\\|")
-
-
 def _md_table(header: list[str], rows: list[list]) -> list[str]:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows]
-    return lines
+    return markdown_table(header, rows).splitlines()
 
 
 def _summary_md(frame: pd.DataFrame) -> list[str]:
@@ -335,8 +319,8 @@ def _worst_md(frame: pd.DataFrame, replay_check: int) -> list[str]:
                 row = r.get("final_max_abs_feature_error_px")
                 same = again == row or (again is None and row is None)
                 lines += [
-                    f"  - replayed: final max |ξ̃| {_fmt(again, 6)} px, the row's "
-                    f"{_fmt(row, 6)} px: {'identical' if same else 'DIFFERENT'}"
+                    f"  - replayed: final max |ξ̃| {cell(again, 6)} px, the row's "
+                    f"{cell(row, 6)} px: {'identical' if same else 'DIFFERENT'}"
                 ]
         lines.append("")
     return lines

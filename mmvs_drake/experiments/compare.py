@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 from mmvs_drake.control.adaptive_compensator import MODES
+from mmvs_drake.experiments.markdown import markdown_table
 from mmvs_drake.experiments.run import run_scenario
 from mmvs_drake.scenarios.scenario import Scenario
 
@@ -30,22 +31,17 @@ def _cell(value, fmt: str) -> str:
     return "—" if value is None else fmt.format(value)
 
 
-def _row(cells) -> str:
-    """A Markdown table row; a ``|`` inside a cell is escaped as ``\\|``."""
-    return "| " + " | ".join(str(cell).replace("|", "\\|") for cell in cells) + " |"
-
-
 def comparison_table(rows: dict[str, dict]) -> str:
     """A Markdown table of the metrics of each mode, with the change against ``none``."""
-    header = _row(["controller", *(title for _, title, _ in COLUMNS), "ṽ vs none"])
-    lines = [header, "|" + "---|" * (len(COLUMNS) + 2)]
+    header = ["controller", *(title for _, title, _ in COLUMNS), "ṽ vs none"]
     base = rows.get("none", {}).get("rms_velocity_tracking_error")
+    table_rows = []
     for mode, metrics in rows.items():
         cells = [_cell(metrics.get(key), fmt) for key, _, fmt in COLUMNS]
         value = metrics.get("rms_velocity_tracking_error")
         change = "—" if not base or value is None else f"{100.0 * (value - base) / base:+.1f} %"
-        lines.append(_row([mode, *cells, change]))
-    return "\n".join(lines)
+        table_rows.append([mode, *cells, change])
+    return markdown_table(header, table_rows)
 
 
 def compare_controllers(

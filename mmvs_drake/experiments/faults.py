@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
+from mmvs_drake.experiments.markdown import markdown_table
 from mmvs_drake.experiments.metrics import feature_error
 from mmvs_drake.robot.limits import robot_limits
 
@@ -238,14 +239,9 @@ def run_catalogue(
     return rows
 
 
-def _cell(value) -> str:
-    if value is None:
-        return "—"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.3g}"
-    return str(value).replace("|", "\\|")
+def _yes_no(value):
+    """A boolean as yes or no; anything else as it is (for ``markdown_table``'s cells)."""
+    return ("yes" if value else "no") if isinstance(value, bool) else value
 
 
 def _outcome(row: dict) -> str:
@@ -269,21 +265,21 @@ def _outcome(row: dict) -> str:
 def faults_markdown(rows: list[dict]) -> str:
     """The table of ``faults.md``: one row per case, every cell escaped."""
     header = [
-        "case", "level", "completed", "finite v, v_ref", "peak \\|v_ref\\|/limit",
-        "peak \\|v\\|/limit", "min clearance (m)", "χ̂ in box", "final error or stop",
+        "case", "level", "completed", "finite v, v_ref", "peak |v_ref|/limit",
+        "peak |v|/limit", "min clearance (m)", "χ̂ in box", "final error or stop",
         "bound (px)", "passed",
     ]  # fmt: skip
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    cells = []
     for row in rows:
-        cells = [
+        values = [
             row["name"], row["level"], row.get("completed"), row.get("finite"),
             row.get("peak_v_ref_ratio"), row.get("peak_v_ratio"), row.get("min_clearance_m"),
             row.get("chi_hat_in_box"), _outcome(row), row.get("bound_px"), row.get("passed"),
         ]  # fmt: skip
-        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+        cells.append([_yes_no(v) for v in values])
     passed = sum(bool(r.get("passed")) for r in rows)
-    lines += ["", f"{passed} of {len(rows)} cases passed."]
-    return "\n".join(lines) + "\n"
+    table = markdown_table(header, cells)
+    return f"{table}\n\n{passed} of {len(rows)} cases passed.\n"
 
 
 def write_report(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
