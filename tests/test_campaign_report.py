@@ -106,6 +106,9 @@ def test_report_of_a_made_up_table(tmp_path):
     table.write_part(rows[:13], tmp_path)
     table.write_part(rows[13:], tmp_path)
     (tmp_path / "campaign.json").write_text(json.dumps({"scenario": "experiment2", "runs": 20}))
+    # Two calls of mmvs sweep, each on 2 threads.
+    calls = [{"wall_time_s": t, "ran": n, "threads": 2} for t, n in ((30.0, 13), (60.0, 27))]
+    (tmp_path / "history.jsonl").write_text("".join(json.dumps(c) + "\n" for c in calls))
     frame = table.read_table(tmp_path)
     assert len(frame) == 40 and list(frame["controller"][:2]) == ["ibvs+none"] * 2
     summary = {r["controller"]: r for r in summary_rows(frame)}
@@ -125,10 +128,16 @@ def test_report_of_a_made_up_table(tmp_path):
     assert ["paper+adaptive", "20", "19", "18", "90.0 %"] in [r[:5] for r in rows]
     assert f"[{100 * lo:.1f} %, {100 * hi:.1f} %]" in text
     assert "`mmvs run experiment2 --seed 103 --out results/replay_paper_adaptive_3`" in text
-    assert "1 run(s) raised." not in text and "2 run(s) raised." in text
+    assert "1 run raised." not in text and "2 runs raised." in text
+    assert (
+        "- wall time 1.5 min for 40 runs in 2 calls on 2 worker threads: 1600 runs per hour"
+        in text
+    )
     # One controller with fewer cases: the side-by-side summary on the shared ones.
     table.write_part(_made_up_rows(rng, "no_feedforward+none", 10, set()), tmp_path)
+    (tmp_path / "history.jsonl").write_text('{"wall_time_s": 60.0, "ran": 50, "threads": 1}\n')
     text = write_report(tmp_path).read_text()
+    assert "for 50 runs in 1 call on 1 worker thread: 3000 runs per hour" in text
     assert "On the 10 cases that every controller ran:" in text
     k = sum(1 for i in range(10) if i not in (3, 7))
     assert ["paper+adaptive", "10", "9", str(k), f"{10 * k:.1f} %"] in [

@@ -63,3 +63,13 @@ def test_compare_writes_a_valid_markdown_table(tmp_path, monkeypatch):
     text = (tmp_path / "comparison.md").read_text()
     cells = _check_markdown_table(text)
     assert len(cells) == 2 + len(MODES)
+
+
+def test_compare_prints_each_runs_result_on_its_line(monkeypatch, capsys):
+    monkeypatch.setattr(compare, "run_scenario", _fake_run)
+    compare.compare_controllers(load_scenario("experiment1"), progress=True)
+    assert capsys.readouterr().out.splitlines() == [
+        "controller adaptive: RMS ‖ṽ‖ platform 0.0500, final max |ξ̃| (px) 1.50",
+        "controller fixed: RMS ‖ṽ‖ platform 0.0800, final max |ξ̃| (px) —",
+        "controller none: RMS ‖ṽ‖ platform 0.1000, final max |ξ̃| (px) —",
+    ]

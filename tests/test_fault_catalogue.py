@@ -1,10 +1,12 @@
 """The fault catalogue: every case (≤ 20 s simulated) passes the pass rule; the rule itself."""
 
+import argparse
 import re
 
 import numpy as np
 import pytest
 
+from mmvs_drake.experiments import faults
 from mmvs_drake.experiments.faults import (
     FaultCase,
     faults_markdown,
@@ -79,6 +81,7 @@ def test_the_table_is_valid_markdown():
     table = faults_markdown(rows).splitlines()
     header_bars = table[0].replace("\\|", "").count("|")
     assert all(line.replace("\\|", "").count("|") == header_bars for line in table[:3])
+    assert table[-1] == "0 of 1 case passed."
     passed = {
         "name": "noise-mild", "level": "mild", "completed": True, "finite": True,
         "peak_v_ref_ratio": 0.81234, "peak_v_ratio": 0.9, "min_clearance_m": None,
@@ -90,6 +93,18 @@ def test_the_table_is_valid_markdown():
     assert cells == ["noise-mild", "mild", "yes", "yes", "0.812", "0.9", "—", "yes", "1.23 px",
                      "4", "yes"]  # fmt: skip
     assert re.split(r"(?<!\\)\|", table[2])[1].strip() == "a\\|b"
+    assert table[-1] == "1 of 2 cases passed."
+
+
+def test_mmvs_faults_counts_one_case_in_the_singular(tmp_path, monkeypatch, capsys):
+    row = {"name": "noise-mild", "level": "mild", "completed": True, "passed": True}
+    monkeypatch.setattr(faults, "run_catalogue", lambda catalogue, progress: [row])
+    args = argparse.Namespace(
+        catalogue=None, scenario=None, robot=None, only=["noise-mild"], out=str(tmp_path)
+    )
+    assert faults.cmd_faults(args) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "mmvs faults experiment2: 1 case" and "1 of 1 case passed." in out
 
 
 @pytest.mark.slow

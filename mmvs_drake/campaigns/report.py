@@ -257,6 +257,11 @@ def save_scatter_figure(frame: pd.DataFrame, path: Path) -> Path | None:
     return path
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 run``, ``2 runs``."""
+    return f"{n} {noun}{'s' * (n != 1)}"
+
+
 def _spec_md(out: Path, frame: pd.DataFrame) -> list[str]:
     spec = json.loads((out / SPEC_FILE).read_text()) if (out / SPEC_FILE).is_file() else {}
     done = frame["index"].nunique()
@@ -283,10 +288,12 @@ def _spec_md(out: Path, frame: pd.DataFrame) -> list[str]:
         calls = [json.loads(line) for line in history.read_text().splitlines() if line.strip()]
         wall = sum(c["wall_time_s"] for c in calls)
         ran = sum(c["ran"] for c in calls)
-        workers = sorted({c.get("threads") for c in calls})
+        workers = sorted({c["threads"] for c in calls if c.get("threads")})
+        threads = " and ".join(map(str, workers)) or "?"
         lines.append(
-            f"- wall time {wall / 60:.1f} min for {ran} runs in {len(calls)} call(s) on "
-            f"{workers} worker thread(s): {3600 * ran / max(wall, 1e-9):.0f} runs per hour; "
+            f"- wall time {wall / 60:.1f} min for {_count(ran, 'run')} in "
+            f"{_count(len(calls), 'call')} on {threads} worker thread"
+            f"{'s' * (workers != [1])}: {3600 * ran / max(wall, 1e-9):.0f} runs per hour; "
             f"the runs' own wall times sum to {frame['wall_time_s'].sum() / 60:.1f} min"
         )
     return lines
@@ -347,7 +354,7 @@ def write_report(out_dir: str | Path, replay_check: int = 0) -> Path:
     lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
     lines += _worst_md(frame, replay_check)
     errors = frame[frame["error"].notna()] if "error" in frame.columns else frame.iloc[:0]
-    lines += ["## Errors", "", f"{len(errors)} run(s) raised."]
+    lines += ["## Errors", "", f"{_count(len(errors), 'run')} raised."]
     lines += [
         f"- {r['controller']} run {r['index']}: {r['error']}"
         for _, r in errors.head(10).iterrows()

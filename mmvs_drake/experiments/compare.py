@@ -44,20 +44,29 @@ def comparison_table(rows: dict[str, dict]) -> str:
     return markdown_table(header, table_rows)
 
 
+def _summary(metrics: dict) -> str:
+    """``RMS ‖ṽ‖ platform 0.0123, final max |ξ̃| (px) 1.71``: the run's line on the console."""
+    return ", ".join(f"{title} {_cell(metrics.get(key), fmt)}" for key, title, fmt in COLUMNS[:2])
+
+
 def compare_controllers(
     scenario: Scenario, out_dir: Path | None = None, progress: bool = False, modes=MODES
 ) -> tuple[dict[str, dict], str]:
-    """Runs ``scenario`` once per controller mode; returns (metrics by mode, table)."""
+    """Runs ``scenario`` once per controller mode; returns (metrics by mode, table).
+
+    With ``progress``, each run's progress bar (on a terminal) and then its line,
+    ``controller MODE: RMS ‖ṽ‖ platform …, final max |ξ̃| (px) …``.
+    """
     rows: dict[str, dict] = {}
     for mode in modes:
         variant = dataclasses.replace(
             scenario, adaptive=dataclasses.replace(scenario.adaptive, mode=mode)
         )
         sub = None if out_dir is None else Path(out_dir) / mode
-        if progress:
-            print(f"controller {mode}:")
         result = run_scenario(variant, sub, progress=progress, figures=False, replay=False)
         rows[mode] = result.metrics
+        if progress:
+            print(f"controller {mode}: {_summary(result.metrics)}", flush=True)
     text = comparison_table(rows)
     if out_dir is not None:
         out = Path(out_dir)

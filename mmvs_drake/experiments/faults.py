@@ -244,6 +244,10 @@ def _yes_no(value):
     return ("yes" if value else "no") if isinstance(value, bool) else value
 
 
+def _cases(n: int) -> str:
+    return f"{n} case{'s' * (n != 1)}"
+
+
 def _outcome(row: dict) -> str:
     if row.get("refused"):
         return f"refused before the run: {row.get('error', '').split(': ', 1)[-1]}"
@@ -279,7 +283,7 @@ def faults_markdown(rows: list[dict]) -> str:
         cells.append([_yes_no(v) for v in values])
     passed = sum(bool(r.get("passed")) for r in rows)
     table = markdown_table(header, cells)
-    return f"{table}\n\n{passed} of {len(rows)} cases passed.\n"
+    return f"{table}\n\n{passed} of {_cases(len(rows))} passed.\n"
 
 
 def write_report(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
@@ -329,7 +333,7 @@ def cmd_faults(args) -> int:
     out = (
         Path(args.out) if args.out else Path("results") / f"{Path(catalogue.scenario).stem}_faults"
     )
-    print(f"mmvs faults {catalogue.scenario}: {len(catalogue.cases)} cases")
+    print(f"mmvs faults {catalogue.scenario}: {_cases(len(catalogue.cases))}")
     rows = run_catalogue(catalogue, progress=True)
     md, js = write_report(rows, out)
     print(faults_markdown(rows))
