@@ -143,6 +143,22 @@ def _label(block: System, inputs: list[int], outputs: list[int]) -> str:
     return '<<TABLE BORDER="0" CELLSPACING="0" CELLPADDING="2">' + "".join(rows) + "</TABLE>>"
 
 
+def _caption(blocks, logged, hidden, dashed, drawn, used_ports) -> list[str]:
+    """What :func:`loop_dot` left out, by the indices of the blocks."""
+
+    def names(ks) -> str:
+        return ", ".join(sorted(blocks[k].get_name() for k in ks))
+
+    unused = sum(blocks[k].num_input_ports() + blocks[k].num_output_ports() for k in drawn)
+    unused -= used_ports
+    isolated = set(range(len(blocks))) - set(drawn) - logged - hidden
+    caption = [f"{len(logged)} logging system{'s' * (len(logged) != 1)} not drawn (log_*)"]
+    caption += [f"not drawn: {names(hidden - dashed)}"] if hidden - dashed else []
+    caption += [f"drawn as dashed wires: {names(dashed)}"] if dashed else []
+    caption += [f"not drawn, no wires left: {names(isolated)}"] if isolated else []
+    return [*caption, f"{unused} unconnected port{'s' * (unused != 1)} not drawn"]
+
+
 def loop_dot(
     diagram: Diagram,
     max_depth: int = 2,
@@ -183,18 +199,7 @@ def loop_dot(
             dashed.update([k] if _bypass(wires, k) else [])
     ports = {(w[0], "y", w[1]) for w in wires} | {(w[2], "u", w[3]) for w in wires}
     drawn = sorted({k for k, _, _ in ports})
-    unused = sum(blocks[k].num_input_ports() + blocks[k].num_output_ports() for k in drawn)
-    unused -= len(ports)
-
-    def names(ks) -> str:
-        return ", ".join(sorted(blocks[k].get_name() for k in ks))
-
-    caption = [f"{len(logged)} logging system{'s' * (len(logged) != 1)} not drawn (log_*)"]
-    caption += [f"not drawn: {names(hidden - dashed)}"] if hidden - dashed else []
-    caption += [f"drawn as dashed wires: {names(dashed)}"] if dashed else []
-    isolated = set(range(len(blocks))) - set(drawn) - logged - hidden
-    caption += [f"not drawn, no wires left: {names(isolated)}"] if isolated else []
-    caption += [f"{unused} unconnected port{'s' * (unused != 1)} not drawn"]
+    caption = _caption(blocks, logged, hidden, dashed, drawn, len(ports))
     text = [
         f"<B>{html.escape(diagram.get_name() or type(diagram).__name__)}</B>",
         *map(html.escape, caption),
