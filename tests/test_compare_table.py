@@ -3,16 +3,21 @@
 import re
 
 from mmvs_drake.experiments import compare
-from mmvs_drake.experiments.compare import COLUMNS, MODES, comparison_table
-from mmvs_drake.scenarios.scenario import load_scenario
+from mmvs_drake.experiments.compare import COLUMNS, comparison_table
+from mmvs_drake.experiments.run import RunSpec
+
+MODES = ("paper+adaptive", "paper+fixed", "paper+none")
 
 #: A ``|`` that separates cells: not escaped as ``\|``.
 SEPARATOR = re.compile(r"(?<!\\)\|")
 
 METRICS = {
-    "adaptive": {"rms_velocity_tracking_error": 0.05, "final_max_abs_feature_error_px": 1.5},
-    "fixed": {"rms_velocity_tracking_error": 0.08, "realtime_factor": 12.0},
-    "none": {"rms_velocity_tracking_error": 0.1, "min_obstacle_clearance_m": 0.4},
+    "paper+adaptive": {
+        "rms_velocity_tracking_error": 0.05,
+        "final_max_abs_feature_error_px": 1.5,
+    },
+    "paper+fixed": {"rms_velocity_tracking_error": 0.08, "realtime_factor": 12.0},
+    "paper+none": {"rms_velocity_tracking_error": 0.1, "min_obstacle_clearance_m": 0.4},
 }
 
 
@@ -27,7 +32,7 @@ def _check_markdown_table(text: str) -> list[list[str]]:
     num_separators = len(SEPARATOR.findall(rows[0]))
     for row in rows:
         assert len(SEPARATOR.findall(row)) == num_separators, row
-    assert re.fullmatch(r"\|(---\|)+", rows[1]), rows[1]
+    assert re.fullmatch(r"\|(:?-{3,}:?\|)+", rows[1]), rows[1]
     return [[cell.strip() for cell in SEPARATOR.split(row)[1:-1]] for row in rows]
 
 
@@ -40,17 +45,49 @@ def test_comparison_table_is_a_valid_markdown_table():
     assert cells[2][-1] == "-50.0 %" and cells[4][-1] == "+0.0 %"
 
 
+def test_the_table_keeps_each_columns_format_and_marks_missing_values():
+    cells = _check_markdown_table(comparison_table(METRICS))
+    assert cells[2][1:4] == ["0.0500", "1.50", "—"]
+    assert cells[3][1] == "0.0800" and cells[3][-2] == "12.0"
+    assert cells[4][4] == "0.400"
+
+
+class FakeResult:
+    def __init__(self, metrics):
+        self.metrics = metrics
+
+
+def _fake_run(scenario, out_dir, **kwargs):
+    return FakeResult(METRICS[scenario.controller.label])
+
+
 def test_compare_writes_a_valid_markdown_table(tmp_path, monkeypatch):
-    class FakeResult:
-        def __init__(self, metrics):
-            self.metrics = metrics
-
-    def fake_run(scenario, out_dir, **kwargs):
-        return FakeResult(METRICS[scenario.adaptive.mode])
-
-    monkeypatch.setattr(compare, "run_scenario", fake_run)
-    rows, _ = compare.compare_controllers(load_scenario("experiment1"), tmp_path)
+    monkeypatch.setattr(compare, "run_scenario", _fake_run)
+    rows, _ = compare.compare_controllers(RunSpec("experiment1"), tmp_path)
     assert list(rows) == list(MODES)
     text = (tmp_path / "comparison.md").read_text()
     cells = _check_markdown_table(text)
     assert len(cells) == 2 + len(MODES)
+
+
+def test_compare_prints_each_runs_result_on_its_line(monkeypatch, capsys):
+    monkeypatch.setattr(compare, "run_scenario", _fake_run)
+    compare.compare_controllers(RunSpec("experiment1"), progress=True)
+    assert capsys.readouterr().out.splitlines() == [
+        "controller paper+adaptive: RMS ‖ṽ‖ platform 0.0500, final max |ξ̃| (px) 1.50",
+        "controller paper+fixed: RMS ‖ṽ‖ platform 0.0800, final max |ξ̃| (px) —",
+        "controller paper+none: RMS ‖ṽ‖ platform 0.1000, final max |ξ̃| (px) —",
+    ]
+
+
+def test_compare_runs_the_controllers_it_is_given(monkeypatch):
+    monkeypatch.setattr(compare, "run_scenario", _fake_run)
+    rows, text = compare.compare_controllers(
+        RunSpec("experiment1"), choices=["paper+none", "paper+adaptive"]
+    )
+    assert list(rows) == ["paper+none", "paper+adaptive"]
+    assert compare.default_choices(RunSpec("experiment1", controller="ibvs")) == [
+        "ibvs+adaptive",
+        "ibvs+fixed",
+        "ibvs+none",
+    ]

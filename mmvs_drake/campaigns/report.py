@@ -14,17 +14,16 @@ from __future__ import annotations
 
 import gc
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.stats import binomtest
 
 from mmvs_drake.campaigns import table
 from mmvs_drake.campaigns.runner import HISTORY_FILE, SPEC_FILE, VARY_PREFIX
+from mmvs_drake.experiments.markdown import cell, markdown_table
 
-#: z of a two-sided 95 % interval: Φ⁻¹(0.975).
-Z_95 = 1.959963984540054
 #: The metrics the report summarises: column → (title, unit).
 METRICS = {
     "judged_final_error_px": ("final error", "px"),
@@ -35,20 +34,15 @@ PERCENTILES = (5, 25, 50, 75, 95)
 WORST_RUNS = 5
 
 
-def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion ``successes / n``.
-
-    ``(p̂ + z²/2n ∓ z √(p̂(1−p̂)/n + z²/4n²)) / (1 + z²/n)``; (nan, nan) for n = 0.
-    """
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion ``successes / n``, by scipy's
+    ``binomtest(...).proportion_ci(method="wilson")``; (nan, nan) for n = 0."""
     if n < 0 or not 0 <= successes <= n:
         raise ValueError(f"need 0 <= successes <= n, got {successes} of {n}")
     if n == 0:
         return float("nan"), float("nan")
-    p = successes / n
-    centre = p + z * z / (2 * n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    scale = 1 + z * z / n
-    return max(0.0, (centre - half) / scale), min(1.0, (centre + half) / scale)
+    ci = binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def varied_keys(frame: pd.DataFrame) -> list[str]:
@@ -87,18 +81,8 @@ def common_cases(frame: pd.DataFrame) -> pd.DataFrame:
     return frame[frame["index"].isin(shared)]
 
 
-def _fmt(value, digits: int = 3) -> str:
-    if value is None or (isinstance(value, float) and not np.isfinite(value)):
-        return "—"
-    if isinstance(value, float):
-        return f"{value:.{digits}g}"
-    return str(value).replace("|", "\\|")
-
-
 def _md_table(header: list[str], rows: list[list]) -> list[str]:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows]
-    return lines
+    return markdown_table(header, rows).splitlines()
 
 
 def _summary_md(frame: pd.DataFrame) -> list[str]:
@@ -272,6 +256,11 @@ def save_scatter_figure(frame: pd.DataFrame, path: Path) -> Path | None:
     return path
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 run``, ``2 runs``."""
+    return f"{n} {noun}{'s' * (n != 1)}"
+
+
 def _spec_md(out: Path, frame: pd.DataFrame) -> list[str]:
     spec = json.loads((out / SPEC_FILE).read_text()) if (out / SPEC_FILE).is_file() else {}
     done = frame["index"].nunique()
@@ -298,10 +287,12 @@ def _spec_md(out: Path, frame: pd.DataFrame) -> list[str]:
         calls = [json.loads(line) for line in history.read_text().splitlines() if line.strip()]
         wall = sum(c["wall_time_s"] for c in calls)
         ran = sum(c["ran"] for c in calls)
-        workers = sorted({c.get("threads") for c in calls})
+        workers = sorted({c["threads"] for c in calls if c.get("threads")})
+        threads = " and ".join(map(str, workers)) or "?"
         lines.append(
-            f"- wall time {wall / 60:.1f} min for {ran} runs in {len(calls)} call(s) on "
-            f"{workers} worker thread(s): {3600 * ran / max(wall, 1e-9):.0f} runs per hour; "
+            f"- wall time {wall / 60:.1f} min for {_count(ran, 'run')} in "
+            f"{_count(len(calls), 'call')} on {threads} worker thread"
+            f"{'s' * (workers != [1])}: {3600 * ran / max(wall, 1e-9):.0f} runs per hour; "
             f"the runs' own wall times sum to {frame['wall_time_s'].sum() / 60:.1f} min"
         )
     return lines
@@ -334,8 +325,8 @@ def _worst_md(frame: pd.DataFrame, replay_check: int) -> list[str]:
                 row = r.get("final_max_abs_feature_error_px")
                 same = again == row or (again is None and row is None)
                 lines += [
-                    f"  - replayed: final max |ξ̃| {_fmt(again, 6)} px, the row's "
-                    f"{_fmt(row, 6)} px: {'identical' if same else 'DIFFERENT'}"
+                    f"  - replayed: final max |ξ̃| {cell(again, 6)} px, the row's "
+                    f"{cell(row, 6)} px: {'identical' if same else 'DIFFERENT'}"
                 ]
         lines.append("")
     return lines
@@ -362,7 +353,7 @@ def write_report(out_dir: str | Path, replay_check: int = 0) -> Path:
     lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures] + [""]
     lines += _worst_md(frame, replay_check)
     errors = frame[frame["error"].notna()] if "error" in frame.columns else frame.iloc[:0]
-    lines += ["## Errors", "", f"{len(errors)} run(s) raised."]
+    lines += ["## Errors", "", f"{_count(len(errors), 'run')} raised."]
     lines += [
         f"- {r['controller']} run {r['index']}: {r['error']}"
         for _, r in errors.head(10).iterrows()

@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from mmvs_drake.control.registry import controller_class, split_choice
+from mmvs_drake.experiments.markdown import markdown_table
 from mmvs_drake.experiments.run import RunSpec, run_scenario
 
 COLUMNS = (
@@ -30,24 +31,24 @@ def _cell(value, fmt: str) -> str:
     return "—" if value is None else fmt.format(value)
 
 
-def _row(cells) -> str:
-    """A Markdown table row; a ``|`` inside a cell is escaped as ``\\|``."""
-    return "| " + " | ".join(str(cell).replace("|", "\\|") for cell in cells) + " |"
-
-
 def comparison_table(rows: dict[str, dict]) -> str:
     """A Markdown table of the metrics of each controller, with the change against the one
     without compensation (``…+none``) when it ran."""
-    header = _row(["controller", *(title for _, title, _ in COLUMNS), "ṽ vs none"])
-    lines = [header, "|" + "---|" * (len(COLUMNS) + 2)]
+    header = ["controller", *(title for _, title, _ in COLUMNS), "ṽ vs none"]
     none = [name for name in rows if name.endswith("+none") or name == "none"]
     base = rows[none[0]].get("rms_velocity_tracking_error") if none else None
+    table_rows = []
     for mode, metrics in rows.items():
         cells = [_cell(metrics.get(key), fmt) for key, _, fmt in COLUMNS]
         value = metrics.get("rms_velocity_tracking_error")
         change = "—" if not base or value is None else f"{100.0 * (value - base) / base:+.1f} %"
-        lines.append(_row([mode, *cells, change]))
-    return "\n".join(lines)
+        table_rows.append([mode, *cells, change])
+    return markdown_table(header, table_rows)
+
+
+def _summary(metrics: dict) -> str:
+    """``RMS ‖ṽ‖ platform 0.0123, final max |ξ̃| (px) 1.71``: the run's line on the console."""
+    return ", ".join(f"{title} {_cell(metrics.get(key), fmt)}" for key, title, fmt in COLUMNS[:2])
 
 
 def default_choices(spec: RunSpec) -> list[str]:
@@ -66,7 +67,11 @@ def compare_controllers(
     choices: list[str] | None = None,
 ) -> tuple[dict[str, dict], str]:
     """Runs ``spec`` once per controller of ``choices`` (default :func:`default_choices`);
-    returns (metrics by controller, table)."""
+    returns (metrics by controller, table).
+
+    With ``progress``, each run's progress bar (on a terminal) and then its line,
+    ``controller NAME: RMS ‖ṽ‖ platform …, final max |ξ̃| (px) …``.
+    """
     choices = choices or default_choices(spec)
     rows: dict[str, dict] = {}
     name = None
@@ -74,10 +79,10 @@ def compare_controllers(
         scenario = dataclasses.replace(spec, controller=choice).load()
         name = scenario.name
         sub = None if out_dir is None else Path(out_dir) / choice.replace(":", "_")
-        if progress:
-            print(f"controller {choice}:")
         result = run_scenario(scenario, sub, progress=progress, figures=False, replay=False)
         rows[choice] = result.metrics
+        if progress:
+            print(f"controller {choice}: {_summary(result.metrics)}", flush=True)
     text = comparison_table(rows)
     if out_dir is not None:
         out = Path(out_dir)
