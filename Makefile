@@ -7,10 +7,16 @@ NOTEBOOK_STAMP := $(VENV)/.installed-notebook
 
 .PHONY: demo test test-all lint format bench notebook clean
 
+# setuptools tells every editable install of a package that is not under src/ that "folders
+# in your working directory with the same name as your package ... may take precedence" (pip
+# >= 26 prints it as a 10-line warning). Here that folder is the installed package itself,
+# so the notice says nothing: EDITABLE_QUIET filters that one message by its first words.
+EDITABLE_QUIET := PYTHONWARNINGS="ignore:Editable installation."
+
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(EDITABLE_QUIET) $(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
 # The main job: the paper's two experiments end to end (results in results/).
@@ -43,7 +49,7 @@ bench: $(STAMP)
 # refuses to start as root unless told to: JUPYTER_ARGS adds --allow-root for root.
 JUPYTER_ARGS ?= $(if $(filter 0,$(shell id -u)),--allow-root)
 $(NOTEBOOK_STAMP): $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[dev,notebook]'
+	$(EDITABLE_QUIET) $(BIN)/python -m pip install --quiet -e '.[dev,notebook]'
 	touch $(NOTEBOOK_STAMP)
 
 notebook: $(NOTEBOOK_STAMP)

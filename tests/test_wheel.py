@@ -10,6 +10,7 @@ and the χ file must come from the installed package.
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import math
 import os
@@ -47,17 +48,42 @@ def _pyproject() -> dict:
         return tomllib.load(stream)
 
 
-def test_pyproject_lists_every_package_and_maps_models():
+def _folders(root: Path) -> list[Path]:
+    """``root`` and the folders under it, less caches and hidden folders."""
+    below = [
+        p
+        for p in root.rglob("*")
+        if p.is_dir()
+        and not any(part == "__pycache__" or part.startswith(".") for part in p.parts)
+    ]
+    return [root, *below]
+
+
+def _package_of(folder: Path) -> str:
+    """The package a folder of the source tree installs as (``models/`` as mmvs_drake.models)."""
+    models = REPO / "models"
+    if folder.is_relative_to(models):
+        return ".".join(("mmvs_drake", "models", *folder.relative_to(models).parts))
+    return ".".join(folder.relative_to(REPO).parts)
+
+
+def test_pyproject_lists_every_folder_and_its_data_files():
+    # A folder left out of `packages` is not installed, and setuptools prints a 40-line
+    # "Package would be ignored" banner for it (Python imports any folder as a package).
     setuptools_config = _pyproject()["tool"]["setuptools"]
-    found = {
-        ".".join(init.relative_to(REPO).parts[:-1])
-        for init in (REPO / "mmvs_drake").rglob("__init__.py")
-    }
-    assert set(setuptools_config["packages"]) == found | {"mmvs_drake.models"}
     assert setuptools_config["package-dir"] == {"mmvs_drake.models": "models"}
-    data = setuptools_config["package-data"]["mmvs_drake.models"]
-    for pattern in ("*.sdf", "*.xml", "*.yaml"):
-        assert pattern in data
+    folders = {
+        _package_of(folder): folder
+        for folder in _folders(REPO / "mmvs_drake") + _folders(REPO / "models")
+    }
+    assert sorted(setuptools_config["packages"]) == sorted(folders)
+    assert {"mmvs_drake.models.robots", "mmvs_drake.scenarios.catalogues"} <= set(folders)
+    data = setuptools_config["package-data"]
+    for package, folder in folders.items():
+        for path in folder.iterdir():
+            if path.is_file() and path.suffix not in (".py", ".pyc"):
+                patterns = data.get(package, [])
+                assert any(fnmatch.fnmatch(path.name, p) for p in patterns), (package, path.name)
     assert (REPO / "models" / "package.xml").is_file()
 
 
@@ -136,7 +162,10 @@ def test_installed_wheel_runs_experiment1_from_another_directory(tmp_path):
     dist = tmp_path / "dist"
     pip = [sys.executable, "-m", "pip"]
     offline = ["--quiet", "--no-deps", "--no-index"]
-    _run([*pip, "wheel", *offline, "--no-build-isolation", "-w", dist, source], tmp_path, env, 300)
+    build = _run(
+        [*pip, "wheel", *offline, "--no-build-isolation", "-w", dist, source], tmp_path, env, 300
+    )
+    assert "would be ignored" not in build.stdout + build.stderr  # a folder left unlisted
     (wheel,) = dist.glob("mmvs_drake-*.whl")
     timings["build_s"] = time.perf_counter() - start
 
