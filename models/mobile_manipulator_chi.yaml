@@ -1,7 +1,7 @@
 # Martins parameters χ = [θ1 … θ6] of the MULTIBODY robot (mmvs_drake.robot.
 # multibody_plant with default parameters), identified by
 # mmvs_drake.robot.identification. Generated file: regenerate, do not edit.
-# command: mmvs identify --duration 90 --seed 1 --validation-duration 40 --validation-seed 2 --noise-std-u 0 --noise-std-w 0 --filter-bandwidth 10
+# command: mmvs identify --duration 90 --seed 1 --validation-duration 40 --validation-seed 2 --noise-std-u 0 --noise-std-w 0 --filter-bandwidth 10 --write-model
 # filter bandwidth λ = 10 rad/s, noise std (u, ω) = (0.0, 0.0)
 # std errors (Newey-West): 0.00062, 0.000694, 0.000736, 0.00284, 0.0157, 0.00222
 # condition number 1.14

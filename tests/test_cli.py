@@ -2,6 +2,7 @@
 
 import json
 import re
+import shutil
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -231,9 +232,11 @@ def test_identify_help_lists_its_options(capsys):
         "--noise-std-w",
         "--filter-bandwidth",
         "--out",
+        "--write-model",
     ):
         assert option in text, option
-    assert "mobile_manipulator_chi.yaml" in text  # the default χ file
+    assert "results/identify/" in text  # the default χ file's folder
+    assert "models/mobile_manipulator_chi.yaml" in text  # what --write-model replaces
 
 
 def test_bench_help_names_the_benchmarks(capsys):
@@ -261,18 +264,82 @@ def test_list_prints_scenarios_robots_controllers_and_cameras(capsys):
         )
 
 
-def test_identify_writes_the_chi_file(tmp_path, capsys):
-    out = tmp_path / "chi.yaml"
-    argv = ["identify", "--duration", "8", "--validation-duration", "4", "--out", str(out)]
+def test_identify_writes_results_not_the_shipped_chi_file(tmp_path, monkeypatch, capsys):
+    from mmvs_drake.robot.identification import chi_identified_path
+
+    shipped = chi_identified_path()
+    before = shipped.read_bytes()
+    monkeypatch.chdir(tmp_path)
+    argv = ["identify", "--duration", "8", "--validation-duration", "4"]
     assert main(argv) == 0
-    assert f"wrote {out}" in capsys.readouterr().out
+    out = tmp_path / "results" / "identify" / "mobile_manipulator_chi.yaml"
+    printed = capsys.readouterr().out
+    assert "wrote results/identify/mobile_manipulator_chi.yaml" in printed
+    assert "--set robot.reduced.chi_file=results/identify/mobile_manipulator_chi.yaml" in printed
+    assert shipped.read_bytes() == before  # the χ every later run reads is untouched
     text = out.read_text(encoding="utf-8")
     meta = yaml.safe_load(text)
     assert len(meta["chi"]) == 6 and meta["duration"] == 8.0 and meta["seed"] == 1
     assert meta["fit_u_percent"] > 50 and meta["fit_w_percent"] > 50
     # The header records the command that regenerates the file.
     assert "# command: mmvs identify --duration 8 --seed 1 --validation-duration 4" in text
-    assert f"--out {out}" in text
+    assert "--out" not in text and "--write-model" not in text
+    # A run reads it.
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    scenario = load_scenario("experiment2", [f"robot.reduced.chi_file={out}"])
+    assert scenario.robot.reduced.chi_file == str(out)
+
+
+def test_identify_write_model_replaces_the_robots_chi_file_in_a_checkout(tmp_path, monkeypatch):
+    from mmvs_drake.robot import models
+    from mmvs_drake.robot.identification import chi_identified_path
+
+    checkout = tmp_path / "models"  # a copy of the models folder of a checkout
+    shutil.copytree(models.MODELS_DIR, checkout, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(models, "MODELS_DIR", checkout)
+    shipped = chi_identified_path()
+    assert shipped == checkout / "mobile_manipulator_chi.yaml"
+    before = shipped.read_text(encoding="utf-8")
+    argv = ["identify", "--duration", "8", "--validation-duration", "4", "--write-model"]
+    assert main(argv) == 0
+    text = shipped.read_text(encoding="utf-8")
+    assert text != before and yaml.safe_load(text)["duration"] == 8.0
+    assert "--validation-seed 2 --noise-std-u 0" in text and text.count("--write-model") == 1
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--write-model", "--out", "x.yaml"], "--out and --write-model: give one"),
+        (["--out", "{models}/mobile_manipulator_chi.yaml"], "is in the shipped models folder"),
+        (["--out", "{models}/other.yaml"], "--write-model (without --out) replaces"),
+    ],
+)
+def test_identify_refuses_to_write_into_the_models_folder(argv, message, tmp_path, capsys):
+    from mmvs_drake.robot import models
+
+    folder = sorted(models.MODELS_DIR.iterdir())
+    argv = [a.format(models=models.MODELS_DIR) for a in argv]
+    assert main(["identify", *argv]) == 2  # at once, before the excitation run
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert sorted(models.MODELS_DIR.iterdir()) == folder
+
+
+def test_identify_write_model_refuses_an_installed_package(tmp_path, monkeypatch, capsys):
+    from mmvs_drake.robot import models
+
+    site = tmp_path / "venv" / "lib" / "python3.11" / "site-packages"
+    installed = site / "mmvs_drake" / "models"
+    shutil.copytree(models.MODELS_DIR, installed, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(models, "MODELS_DIR", installed)
+    before = (installed / "mobile_manipulator_chi.yaml").read_bytes()
+    assert main(["identify", "--write-model"]) == 2
+    err = capsys.readouterr().err
+    assert f"belongs to the package installed in {site}" in err
+    assert "--set robot.reduced.chi_file=FILE" in err
+    assert (installed / "mobile_manipulator_chi.yaml").read_bytes() == before
 
 
 def test_identify_refuses_to_validate_on_its_own_seed(capsys):

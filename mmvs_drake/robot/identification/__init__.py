@@ -15,7 +15,8 @@ One module per concern:
 - :mod:`~mmvs_drake.robot.identification.validation`: open-loop simulation of
   the identified model and its validation fit (scipy);
 - :mod:`~mmvs_drake.robot.identification.command`: ``mmvs identify``, which
-  identifies χ of a robot's multibody plant and writes the file its
+  identifies χ of a robot's multibody plant and writes it to ``--out``
+  (default ``results/identify/``), or with ``--write-model`` to the file its
   description's ``chi_file`` names (``models/mobile_manipulator_chi.yaml``
   for the paper's robot).
 
@@ -26,6 +27,7 @@ from mmvs_drake.robot.identification.command import (
     add_arguments,
     chi_identified_path,
     chi_yaml_text,
+    default_out_path,
     identify,
     identify_from_args,
 )
@@ -74,6 +76,7 @@ __all__ = [
     "add_measurement_noise",
     "chi_identified_path",
     "chi_yaml_text",
+    "default_out_path",
     "excitation_signal",
     "fit_percent",
     "identify",

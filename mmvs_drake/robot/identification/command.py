@@ -1,19 +1,24 @@
-"""``mmvs identify``: identify χ of a robot's multibody plant, validate it, write the χ file.
+"""``mmvs identify``: identify χ of a robot's multibody plant, validate it, write a χ file.
 
 :func:`identify` runs an excitation of the multibody plant of a differential
 robot (``--robot NAME``, default the default robot), fits χ
 (:func:`~mmvs_drake.robot.identification.least_squares.identify_chi`),
-scores it on a run with another seed, prints the report and writes the file
-the robot's description names (``chi_file``, :func:`chi_identified_path`;
-read by the reduced plant for that robot). An omnidirectional robot is
-refused: it has no Martins χ. :func:`add_arguments` declares the
-command's options and :func:`identify_from_args` runs it from them.
+scores it on a run with another seed, prints the report and writes a χ file:
+``--out FILE.yaml`` (default ``results/identify/<the robot's χ file name>``,
+:func:`default_out_path`). The robot's shipped χ file (its description's
+``chi_file``, :func:`chi_identified_path`, which every later run of the
+reduced plant reads) is replaced only with ``--write-model``, and only in a
+source checkout: an installed package's copy is refused, as is an ``--out``
+inside the models folder. An omnidirectional robot is refused: it has no
+Martins χ. :func:`add_arguments` declares the command's options and
+:func:`identify_from_args` runs it from them.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import sysconfig
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -46,6 +51,63 @@ def chi_identified_path(robot: Robot | str | None = None) -> Path:
     return Path(models.MODELS_DIR) / url[len(models.PACKAGE_URL_PREFIX) :]
 
 
+#: The folder :func:`identify` writes its χ file into by default (relative to the
+#: current folder, as ``mmvs run`` writes ``results/SCENARIO``).
+DEFAULT_OUT_DIR = Path("results") / "identify"
+
+
+def default_out_path(robot: Robot | str | None = None) -> Path:
+    """Where :func:`identify` writes ``robot``'s χ by default: ``results/identify/`` and
+    the name of the robot's shipped χ file (e.g. ``mobile_manipulator_chi.yaml``)."""
+    return DEFAULT_OUT_DIR / chi_identified_path(robot).name
+
+
+def _installed_location(path: Path) -> Path | None:
+    """The site-packages folder that holds ``path`` (an installed package), or None."""
+    path = path.resolve()
+    for key in ("purelib", "platlib"):
+        site = Path(sysconfig.get_paths()[key]).resolve()
+        if path.is_relative_to(site):
+            return site
+    for parent in path.parents:
+        if parent.name in ("site-packages", "dist-packages"):
+            return parent
+    return None
+
+
+def _destination(robot: Robot, out: Path | None, write_model: bool) -> Path:
+    """The χ file :func:`identify` writes, checked before anything runs.
+
+    Raises
+    ------
+    ValueError
+        For ``out`` with ``write_model``, ``write_model`` on an installed
+        package's file, or an ``out`` inside the shipped models folder.
+    """
+    shipped = chi_identified_path(robot)
+    if write_model:
+        if out is not None:
+            raise ValueError(
+                "--out and --write-model: give one (--write-model writes the "
+                f"robot's χ file {shipped})"
+            )
+        site = _installed_location(shipped)
+        if site is not None:
+            raise ValueError(
+                f"--write-model: {shipped} belongs to the package installed in {site}, "
+                "which is not changed; write to --out and use that file with "
+                "--set robot.reduced.chi_file=FILE"
+            )
+        return shipped
+    out = Path(out) if out is not None else default_out_path(robot)
+    if out.resolve().is_relative_to(Path(models.MODELS_DIR).resolve()):
+        raise ValueError(
+            f"--out {out}: is in the shipped models folder {models.MODELS_DIR}; "
+            f"--write-model (without --out) replaces the robot's χ file {shipped.name}"
+        )
+    return out
+
+
 def _refuse_omnidirectional(robot: Robot) -> None:
     if robot.holonomic:
         raise ValueError(
@@ -58,7 +120,7 @@ def _refuse_omnidirectional(robot: Robot) -> None:
 DESCRIPTION = (
     "Identify the Martins parameters χ of the MULTIBODY robot from an excitation run "
     "(state-variable-filter least squares), validate them on a run with another seed "
-    "and write them to a YAML file."
+    "and write them to a YAML file (--out; the robot's own χ file only with --write-model)."
 )
 
 
@@ -143,13 +205,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="RAD_S",
         help="bandwidth λ of the state-variable filter (rad/s; default %(default)g)",
     )
+    _add_output_arguments(parser)
+
+
+def _add_output_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--out`` and ``--write-model``: where ``mmvs identify`` writes χ."""
     parser.add_argument(
         "--out",
         type=Path,
         default=None,
         metavar="FILE.yaml",
-        help="χ file to write (default: the file the robot's description names, e.g. "
-        "models/mobile_manipulator_chi.yaml)",
+        help=f"χ file to write (default {DEFAULT_OUT_DIR}/ and the name of the robot's χ "
+        "file, e.g. mobile_manipulator_chi.yaml); a run reads it with "
+        "--set robot.reduced.chi_file=FILE.yaml",
+    )
+    parser.add_argument(
+        "--write-model",
+        action="store_true",
+        help="replace the robot's shipped χ file instead (the file its description names, "
+        "e.g. models/mobile_manipulator_chi.yaml, read by every later run of the reduced "
+        "plant); refused for an installed package",
     )
 
 
@@ -219,19 +294,23 @@ def identify(
     out: Path | None = None,
     command: str = "mmvs identify",
     robot: str = DEFAULT_ROBOT,
+    write_model: bool = False,
 ) -> Path:
     """Identify χ of ``robot``'s multibody plant, validate it on another run, write it.
 
-    ``robot`` is a robot's name (or the path of its description); ``out``
-    defaults to its description's ``chi_file`` (:func:`chi_identified_path`).
+    ``robot`` is a robot's name (or the path of its description). The file
+    written is ``out`` (default :func:`default_out_path`), or with
+    ``write_model`` the robot's shipped χ file (:func:`chi_identified_path`).
     ``command`` is recorded in the file's header. Returns the file written.
-    Raises ``ValueError`` if ``validation_seed`` equals ``seed`` (the
-    validation must be new data), for an omnidirectional robot, or if the
-    excitation exceeds the robot's velocity limits.
+    Raises ``ValueError``, before any run, if ``validation_seed`` equals
+    ``seed`` (the validation must be new data), for an omnidirectional robot,
+    for ``out`` with ``write_model``, for ``write_model`` on an installed
+    package, or for an ``out`` in the models folder; and if the excitation
+    exceeds the robot's velocity limits.
     """
     description = as_robot(robot)
     _refuse_omnidirectional(description)
-    out = Path(out) if out is not None else chi_identified_path(description)
+    out = _destination(description, out, write_model)
     if seed == validation_seed:
         raise ValueError(
             "--validation-seed must differ from --seed (the validation must be new data)"
@@ -262,11 +341,21 @@ def identify(
         datetime.date.today().isoformat(),
         comments,
     )
-    out = Path(out)
+    _write(out, text, None if write_model else chi_identified_path(description))
+    return out
+
+
+def _write(out: Path, text: str, shipped: Path | None) -> None:
+    """Write ``text`` to ``out`` and say so; with ``shipped`` (``out`` is not the robot's
+    χ file), how a run reads ``out`` and how to replace ``shipped`` instead."""
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text, encoding="utf-8")
     print(f"wrote {out}")
-    return out
+    if shipped is not None:
+        print(
+            f"  a run reads it with --set robot.reduced.chi_file={out}; --write-model "
+            f"replaces the robot's χ file {shipped.name} instead"
+        )
 
 
 def _command_line(args: argparse.Namespace) -> str:
@@ -283,7 +372,9 @@ def _command_line(args: argparse.Namespace) -> str:
         f"--noise-std-w {args.noise_std_w:g}",
         f"--filter-bandwidth {args.filter_bandwidth:g}",
     ]
-    if args.out is not None and Path(args.out).resolve() != chi_identified_path(robot).resolve():
+    if getattr(args, "write_model", False):
+        words.append("--write-model")
+    elif args.out is not None:
         words.append(f"--out {args.out}")
     return " ".join(words)
 
@@ -300,5 +391,6 @@ def identify_from_args(args: argparse.Namespace) -> int:
         out=args.out,
         command=_command_line(args),
         robot=getattr(args, "robot", DEFAULT_ROBOT),
+        write_model=getattr(args, "write_model", False),
     )
     return 0
