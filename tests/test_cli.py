@@ -355,6 +355,11 @@ def test_bench_plants_passes_its_options_and_reports_tracking(capsys):
     assert "drive: 2 s simulated" in out and "reduced" in rows and "multibody" not in rows
     assert "tracking of the reduced robot on the 2 s drive" in out
     assert "distance driven" in out
+    # One figure is the realtime factor (the table's), the other says what it measures.
+    header = next(line for line in out.splitlines() if line.startswith("plant"))
+    assert "realtime factor" in header
+    assert "realtime" not in out.split("tracking of")[1]
+    assert "q and v logged every 1 ms" in out and "the logging included" in out
 
 
 # --- the output folder: checked first, written whole ---------------------------------------------

@@ -98,14 +98,16 @@ def main(argv: list[str] | None = None) -> None:
         f"best of {args.repeats}"
     )
     print(
-        f"{'plant':<11}{'wall s':>9}{'sim s / wall s':>16}{'sim s / CPU s':>15}{'target':>9}  met"
+        "  realtime factor: simulated s per wall s of the plant alone (build not timed); "
+        "per CPU s: per CPU s of this process"
     )
+    print(f"{'plant':<11}{'wall s':>9}{'realtime factor':>17}{'per CPU s':>11}{'target':>9}  met")
     for plant in args.plants:
         m = measure(plant, args.duration, args.repeats)
         target = TARGETS[plant]
         met = "yes" if m["rtf_wall"] >= target else "no"
         print(
-            f"{plant:<11}{m['wall_s']:>9.2f}{m['rtf_wall']:>15.1f}x{m['rtf_cpu']:>14.1f}x"
+            f"{plant:<11}{m['wall_s']:>9.2f}{m['rtf_wall']:>16.1f}x{m['rtf_cpu']:>10.1f}x"
             f"{target:>8.0f}x  {met}"
         )
 

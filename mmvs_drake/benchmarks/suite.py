@@ -36,6 +36,7 @@ def _plants_and_tracking(argv: Sequence[str]) -> None:
     parser.add_argument("--plants", nargs="+", default=list(PLANT_NAMES))
     args, _ = parser.parse_known_args(list(argv))
     for plant in args.plants:
+        # Logged every millisecond for the errors' maxima: slower than the table's runs.
         print(f"\ntracking of the {plant} robot on the {args.duration:g} s drive (v_ref → v):")
         print(summarize(run_drive(plant, args.duration)))
 

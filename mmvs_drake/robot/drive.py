@@ -5,8 +5,9 @@ The velocity reference ``v_ref = [u, ω, θ̇1 … θ̇n]`` of :func:`drive_prof
 the while) is fed to the robot of :func:`mmvs_drake.robot.plants.add_robot` by
 :func:`run_drive`; :func:`summarize` reports what it measured: the tracking
 error of each servo channel, the largest lateral slip of the platform, the
-distance driven and the realtime factor. ``mmvs bench plants`` times it and
-prints the report.
+distance driven and the run's wall time. ``mmvs bench plants`` times it
+(logging at 30 Hz: the plants' realtime factors) and prints the report of a
+run logged every millisecond, whose wall time is mostly the logging's.
 """
 
 from __future__ import annotations
@@ -100,7 +101,8 @@ def run_drive(
     ``lateral`` (N, m/s: a differential platform's side slip, from the
     multibody plant's state; zero by construction for the reduced plant and
     for an omnidirectional platform), ``wall_s`` and ``cpu_s`` (the
-    simulation's, build excluded), ``duration_s``, ``channels`` (the names of v).
+    simulation's, build excluded), ``duration_s``, ``log_period_s``, ``channels``
+    (the names of v).
     """
     config = RobotConfig(name=robot, plant=plant) if robot else RobotConfig(plant=plant)
     description = config.robot()
@@ -143,6 +145,7 @@ def run_drive(
         "wall_s": wall,
         "cpu_s": cpu,
         "duration_s": duration_s,
+        "log_period_s": log_period_s,
         "channels": channel_names(description),
     }
 
@@ -152,6 +155,19 @@ def channel_names(robot: Robot | str | None = None) -> tuple[str, ...]:
     robot = as_robot(robot)
     return tuple(
         f"{name} ({'m/s' if name in ('u', 'v_y') else 'rad/s'})" for name in robot.velocity_names
+    )
+
+
+def _run_time_line(result: dict[str, object]) -> str:
+    """How long the drive took, with how often it was logged: a run logged every few
+    milliseconds spends most of its time logging (each sample stops the integrator),
+    so its simulated seconds per wall second are not the plant's realtime factor."""
+    duration, wall = result["duration_s"], result["wall_s"]
+    period = result.get("log_period_s")
+    logged = f", q and v logged every {1e3 * period:g} ms" if period else ""
+    return (
+        f"run time: {duration:.1f} s simulated in {wall:.2f} s wall{logged} "
+        f"({duration / wall:.1f} simulated s per wall s, the logging included)"
     )
 
 
@@ -175,8 +191,6 @@ def summarize(result: dict[str, object]) -> str:
         f"(at t = {t[k]:.3f} s, u = {v[k, 0]:.3f} m/s, ω = {v[k, 1]:.3f} rad/s); "
         f"max of |slip| / (1 % |u| + 1 mm/s): {np.max(excess):.3f}",
         f"distance driven: {distance:.2f} m; final q = {np.array2string(q[-1], precision=3)}",
-        f"simulated {result['duration_s']:.1f} s in {result['wall_s']:.2f} s wall "
-        f"({result['duration_s'] / result['wall_s']:.1f}x realtime; "
-        f"{result['duration_s'] / result['cpu_s']:.1f}x per CPU second)",
+        _run_time_line(result),
     ]
     return "\n".join(lines)
