@@ -138,6 +138,5 @@ def test_ctrl_c_is_one_line_and_status_130(tmp_path):
         process.kill()
     assert process.returncode == 130
     assert err.splitlines() == ["mmvs: interrupted (Ctrl-C)"]
-    # Nothing that looks like a finished run: no metrics.json, no staging folder left.
-    assert not (out / "metrics.json").exists()
-    assert [p.name for p in tmp_path.iterdir()] == ["e2"] and not any(out.iterdir())
+    # Nothing left: no output folder (created only when a run writes), no staging folder.
+    assert list(tmp_path.iterdir()) == []

@@ -128,7 +128,7 @@ def test_diagram_svg(tmp_path):
 
 
 @pytest.mark.render
-def test_run_saves_what_the_robot_saw(tmp_path):
+def test_run_saves_what_the_robot_saw(tmp_path, capsys):
     out = tmp_path / "video"
     argv = [
         "run",
@@ -147,6 +147,8 @@ def test_run_saves_what_the_robot_saw(tmp_path):
     assert main(argv) == 0
     videos = list(out.glob("camera.*"))
     assert [v.name for v in videos] == ["camera.mp4"]  # imageio-ffmpeg is a dependency
+    (wrote,) = [line for line in capsys.readouterr().out.splitlines() if "wrote" in line]
+    assert wrote.endswith("replay.html, camera.mp4, fig*.png)"), wrote
     import imageio.v2 as imageio
 
     with imageio.get_reader(videos[0]) as reader:
@@ -386,13 +388,17 @@ def test_a_staged_folder_replaces_the_old_one_only_when_complete(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
-def test_check_out_dir_creates_a_missing_folder_and_refuses_others(tmp_path, monkeypatch):
+def test_check_out_dir_creates_nothing_and_refuses_bad_folders(tmp_path, monkeypatch):
     from mmvs_drake.experiments.run import check_out_dir
 
-    assert check_out_dir(tmp_path / "a" / "b").is_dir()
+    assert check_out_dir(tmp_path / "a" / "b") == tmp_path / "a" / "b"
+    assert list(tmp_path.iterdir()) == []  # checked, not created
+    (tmp_path / "a" / "b").mkdir(parents=True)
     (tmp_path / "file").write_text("x")
     with pytest.raises(ValueError, match="is a file, not a folder"):
         check_out_dir(tmp_path / "file")
+    with pytest.raises(ValueError, match=r"cannot create the folder \(.*file is a file\)"):
+        check_out_dir(tmp_path / "file" / "run")
     with pytest.raises(ValueError, match=r"not a run's \(a, file\)"):
         check_out_dir(tmp_path)
     # A run replaces its folder: never the one we stand in, nor one that holds it.
@@ -400,6 +406,47 @@ def test_check_out_dir_creates_a_missing_folder_and_refuses_others(tmp_path, mon
     for out in (".", ".."):
         with pytest.raises(ValueError, match="is the current folder or holds it"):
             check_out_dir(out)
+
+
+def test_a_staged_folder_creates_its_parents_and_removes_them_if_interrupted(tmp_path):
+    from mmvs_drake.experiments.run import staged_out_dir
+
+    out = tmp_path / "new" / "deeper" / "run"
+    with pytest.raises(KeyboardInterrupt), staged_out_dir(out):
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+    with staged_out_dir(out) as staging:
+        (staging / "metrics.json").write_text("{}\n")
+    assert [p.name for p in out.iterdir()] == ["metrics.json"]
+
+
+@pytest.mark.parametrize("how", ["--video-fps without the rendered camera", "Ctrl-C"])
+def test_a_failed_run_leaves_no_output_folder(how, tmp_path, monkeypatch, capsys):
+    from mmvs_drake.experiments import run
+
+    out = tmp_path / "results" / "e1"
+    argv = ["run", "experiment1", "--plant", "reduced", "--duration", "1", "--out", str(out)]
+    if how == "Ctrl-C":
+
+        def interrupted(*args, **kwargs):
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(run, "simulate", interrupted)
+        assert main(argv) == 130
+    else:
+        assert main([*argv, "--video-fps", "5"]) == 2
+        assert "--camera rendered" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_wrote_line_names_the_files_of_the_run(tmp_path):
+    from mmvs_drake.experiments.cli import _written_files
+
+    for name in ("metrics.json", "signals.npz", "fig06_a.png", "fig07_b.png", "replay.html"):
+        (tmp_path / name).write_bytes(b"")
+    assert _written_files(tmp_path) == ["signals.npz", "metrics.json", "replay.html", "fig*.png"]
+    (tmp_path / "camera.mp4").write_bytes(b"")
+    assert "camera.mp4" in _written_files(tmp_path)
 
 
 def test_a_run_writes_metrics_last(tmp_path, monkeypatch):

@@ -109,8 +109,20 @@ def cmd_run(args) -> int:
     )
     result = run_scenario(scenario, out, progress=True, video_fps=args.video_fps)
     _print_metrics(result.metrics)
-    print(f"  wrote {out}/ (signals.npz, metrics.json, fig*.png, replay.html)")
+    print(f"  wrote {out}/ ({', '.join(_written_files(out))})")
     return 0
+
+
+def _written_files(out: Path) -> list[str]:
+    """The files of a run in ``out``, in :data:`RUN_FILES`'s order (figures as fig*.png)."""
+    from mmvs_drake.experiments.run import RUN_FILES
+
+    names = sorted(p.name for p in out.iterdir() if p.is_file())
+    written = []
+    for pattern in RUN_FILES:
+        matches = [name for name in names if Path(name).match(pattern)]
+        written += [pattern] if len(matches) > 1 else matches
+    return written
 
 
 def cmd_diagram(args) -> int:

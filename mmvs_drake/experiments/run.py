@@ -299,8 +299,9 @@ def _is_run_file(path: Path) -> bool:
 
 
 def check_out_dir(out_dir: str | Path) -> Path:
-    """Makes sure a run can write ``out_dir``: a folder (created if missing) that is
-    empty or holds a previous run's files only, in a writable parent folder.
+    """Makes sure a run can write ``out_dir``, without creating it: a folder that is
+    empty or holds a previous run's files only, in a writable parent folder, or a
+    missing folder whose nearest existing parent is a writable folder.
 
     Raises
     ------
@@ -316,10 +317,13 @@ def check_out_dir(out_dir: str | Path) -> Path:
         raise ValueError(
             f"--out {out}: is the current folder or holds it; a run needs a folder of its own"
         )
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ValueError(f"--out {out}: cannot create the folder ({err.strerror})") from None
+    if not out.exists():  # created when the run writes it (staged_out_dir)
+        existing = next(p for p in target.parents if p.exists())
+        if not existing.is_dir():
+            raise ValueError(f"--out {out}: cannot create the folder ({existing} is a file)")
+        if not os.access(existing, os.W_OK | os.X_OK):
+            raise ValueError(f"--out {out}: cannot create the folder ({existing} is not writable)")
+        return out
     parent = out.resolve().parent
     if not (os.access(out, os.W_OK | os.X_OK) and os.access(parent, os.W_OK | os.X_OK)):
         raise ValueError(f"--out {out}: the folder or its parent {parent} is not writable")
@@ -336,13 +340,22 @@ def check_out_dir(out_dir: str | Path) -> Path:
 @contextlib.contextmanager
 def staged_out_dir(out_dir: str | Path) -> Iterator[Path]:
     """A staging folder next to ``out_dir`` (``.NAME.partial-…``) that replaces
-    ``out_dir`` when the ``with`` block ends normally, and is removed if it raises."""
+    ``out_dir`` when the ``with`` block ends normally, and is removed if it raises
+    (with the missing parent folders it created)."""
     out = check_out_dir(out_dir).resolve()
+    created = [p for p in (out.parent, *out.parent.parents) if not p.exists()]  # deepest first
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"--out {out_dir}: cannot create the folder ({err.strerror})") from None
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     try:
         yield staging
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
+        for folder in created:
+            with contextlib.suppress(OSError):
+                folder.rmdir()
         raise
     os.chmod(staging, 0o777 & ~_umask())
     old = staging.with_name(staging.name.replace(".partial-", ".old-"))
