@@ -14,6 +14,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.legend_handler import HandlerTuple
+from matplotlib.lines import Line2D
 
 from mmvs_drake.robot.description import as_robot
 from mmvs_drake.robot.kinematics import RobotKinematics
@@ -70,9 +72,11 @@ def platform_command_figure(s: Mapping[str, np.ndarray], robot=None) -> Figure:
     names = robot.velocity_names[: robot.num_platform_v]
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.5 * len(names)), sharex=True)
     for i, ax in enumerate(axes):
-        ax.plot(s["t"], s["v_c"][:, i], label="$v_c$ (kinematic)")
-        ax.plot(s["t"], s["v_ref"][:, i], label="$v_{ref}$ (to servos)", lw=0.9)
-        ax.plot(s["t"], s["v"][:, i], label="$v$ (measured)", lw=0.9, alpha=0.8)
+        # The three nearly coincide: v_c as a wide light band underneath, so that it shows
+        # around the thin v_ref and v drawn over it instead of being hidden by them.
+        ax.plot(s["t"], s["v_c"][:, i], label="$v_c$ (kinematic)", lw=3.5, alpha=0.5)
+        ax.plot(s["t"], s["v_ref"][:, i], label="$v_{ref}$ (to servos)", lw=0.6, alpha=0.8)
+        ax.plot(s["t"], s["v"][:, i], label="$v$ (measured)", lw=0.7, ls="--")
         ax.set_ylabel(_PLATFORM_UNITS[names[i]])
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
@@ -154,9 +158,34 @@ def stroboscopic_figure(s: Mapping[str, np.ndarray], instants: int = 5, robot=No
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     ax.set_title(f"Mobile manipulator and target (stroboscopic; z ×{Z_EXAGGERATION:g})")
+    _stroboscopic_legend(s, colors, ax)
     ax.view_init(elev=28, azim=-75)
     _equal_aspect(ax, np.vstack([s["q"][:, :2], s["target_p"][:, :2]]))
     return fig
+
+
+def _stroboscopic_legend(s: Mapping[str, np.ndarray], colors: np.ndarray, ax) -> None:
+    """A legend on ``ax`` naming what :func:`stroboscopic_figure` draws (colour: the instant)."""
+    mid = colors[len(colors) // 2]
+    markers = [Line2D([], [], color=c, marker="o", ms=4, ls="none") for c in ("red", "blue")]
+    entries = [
+        (Line2D([], [], color=mid, marker="o", ms=2), "robot: platform, arm, camera"),
+        (Line2D([], [], color=mid, ls="--", lw=0.8), "camera's optical axis"),
+        ((Line2D([], [], color=mid, lw=1.5), *markers), "target: mast, markers 1 (red), 2 (blue)"),
+        (Line2D([], [], color="tab:gray", lw=0.8), "robot's path"),
+        (Line2D([], [], color="tab:green", lw=0.8), "target's path"),
+    ]
+    if "obstacle" in s and np.all(np.isfinite(s["obstacle"])):
+        entries.append((Line2D([], [], color="tab:orange"), "obstacle"))
+    entries.append((Line2D([], [], ls="none"), "colour: the instant (labelled in s)"))
+    handles, labels = zip(*entries, strict=True)
+    ax.legend(
+        handles,
+        labels,
+        handler_map={tuple: HandlerTuple(ndivide=None)},
+        loc="upper left",
+        fontsize=7,
+    )
 
 
 def _equal_aspect(ax, xy: np.ndarray) -> None:
@@ -197,9 +226,15 @@ def chi_hat_figure(s: Mapping[str, np.ndarray]) -> Figure:
         (line,) = ax.plot(s["t"], chi[:, i], label=label, **style)
         if "chi_true" in s and i < len(s["chi_true"]):
             ax.axhline(s["chi_true"][i], color=line.get_color(), ls=":", lw=0.8)
+    handles, _ = ax.get_legend_handles_labels()
+    if "chi_true" in s:
+        handles.append(
+            Line2D([], [], color="0.3", ls=":", lw=0.8, label="χ of the plant (dotted)")
+        )
     ax.set_xlabel("t (s)")
+    ax.set_ylabel("$\\hat\\chi_i$ (SI; each $\\theta_i$ its own unit)")
     ax.set_title("Evolution of the adaptive parameters $\\hat\\chi$")
-    ax.legend(fontsize=7, ncol=3)
+    ax.legend(handles=handles, fontsize=7, ncol=4)
     ax.grid(alpha=0.3)
     return fig
 
@@ -218,14 +253,51 @@ FIGURES = {
 #: The figures drawn for a robot (sized by it): they take ``robot=``.
 _ROBOT_FIGURES = (platform_command_figure, joint_command_figure, stroboscopic_figure)
 
+#: The paper's number of each figure a shipped experiment draws (Experiment I: Figs. 6–9;
+#: Experiment II: Figs. 10–15, its feature errors and commands being Figs. 11–13).
+PAPER_FIGURES = {
+    "experiment1": {
+        "fig06_image_plane.png": 6,
+        "fig07_feature_errors.png": 7,
+        "fig08_platform_commands.png": 8,
+        "fig09_joint_commands.png": 9,
+    },
+    "experiment2": {
+        "fig07_feature_errors.png": 11,
+        "fig08_platform_commands.png": 12,
+        "fig09_joint_commands.png": 13,
+        "fig10_stroboscopic.png": 10,
+        "fig14_target_velocity.png": 14,
+        "fig15_chi_hat.png": 15,
+    },
+}
 
-def save_all_figures(s: Mapping[str, np.ndarray], out_dir: Path, robot=None) -> list[Path]:
-    """Draws every figure of :data:`FIGURES` into ``out_dir`` (for ``robot``: a name or a
-    Robot, None: the default); returns the paths."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
+
+def draw_figures(
+    s: Mapping[str, np.ndarray], robot=None, scenario: str | None = None
+) -> dict[str, Figure]:
+    """Every figure of :data:`FIGURES`, by file name, for ``robot`` (a name or a Robot,
+    None: the default); for a shipped experiment's ``scenario`` (its name) each title
+    names the paper's figure it corresponds to (:data:`PAPER_FIGURES`)."""
+    numbers = PAPER_FIGURES.get(scenario or "", {})
+    figures = {}
     for name, make in FIGURES.items():
         fig = make(s, robot=robot) if make in _ROBOT_FIGURES else make(s)
+        if name in numbers:
+            ax = fig.axes[0]
+            ax.set_title(f"{ax.get_title()} — the paper's Fig. {numbers[name]}")
+        figures[name] = fig
+    return figures
+
+
+def save_all_figures(
+    s: Mapping[str, np.ndarray], out_dir: Path, robot=None, scenario: str | None = None
+) -> list[Path]:
+    """Draws every figure of :data:`FIGURES` (:func:`draw_figures`) into ``out_dir``;
+    returns the paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fig in draw_figures(s, robot, scenario).items():
         path = out_dir / name
         fig.tight_layout()
         fig.savefig(path, dpi=110)

@@ -249,7 +249,8 @@ def _write_run_files(
     if figures:
         from mmvs_drake.experiments.plots import save_all_figures
 
-        save_all_figures(sim.signals, out, experiment.scenario.robot.name)
+        resolved = experiment.scenario
+        save_all_figures(sim.signals, out, resolved.robot.name, scenario=resolved.name)
     if replay:
         from mmvs_drake.experiments.replay import write_replay_html
 
