@@ -228,7 +228,8 @@ def save_distribution_figures(frame: pd.DataFrame, out_dir: Path) -> list[Path]:
 
 
 def save_scatter_figure(frame: pd.DataFrame, path: Path) -> Path | None:
-    """Each metric (rows) against each varied key (columns); a failed run is a cross."""
+    """Each metric (rows) against each varied key (columns), or with one varied key the
+    metrics side by side (one row, wide enough for the title); a failed run is a cross."""
     import matplotlib.pyplot as plt
 
     keys = varied_keys(frame)
@@ -236,17 +237,18 @@ def save_scatter_figure(frame: pd.DataFrame, path: Path) -> Path | None:
         return None
     controllers = list(dict.fromkeys(frame["controller"]))
     colors = _colors(controllers)
+    one_key = len(keys) == 1
+    shape = (1, len(METRICS)) if one_key else (len(METRICS), len(keys))
     fig, axes = plt.subplots(
-        len(METRICS),
-        len(keys),
+        *shape,
         squeeze=False,
         layout="constrained",
-        figsize=(3.2 * len(keys), 2.6 * len(METRICS)),
+        figsize=(3.6 * len(METRICS), 3.2) if one_key else (3.2 * len(keys), 2.6 * len(METRICS)),
     )
     passed = frame["passed"].fillna(False).astype(bool)
     for i, (column, (title, unit)) in enumerate(METRICS.items()):
         for j, key in enumerate(keys):
-            ax = axes[i, j]
+            ax = axes[0, i] if one_key else axes[i, j]
             x = pd.to_numeric(frame[f"{VARY_PREFIX}{key}"], errors="coerce")
             y = pd.to_numeric(frame.get(column), errors="coerce")
             for controller in controllers:
@@ -262,9 +264,9 @@ def save_scatter_figure(frame: pd.DataFrame, path: Path) -> Path | None:
                         color=colors[controller],
                         label=controller if ok else None,
                     )
-            if i == len(METRICS) - 1:
+            if one_key or i == len(METRICS) - 1:
                 ax.set_xlabel(key)
-            if j == 0:
+            if one_key or j == 0:
                 ax.set_ylabel(f"{title} ({unit})")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("each metric against each varied key (x: failed the pass rule)", fontsize=10)
