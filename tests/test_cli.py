@@ -2,6 +2,7 @@
 
 import json
 import re
+import shutil
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -127,7 +128,7 @@ def test_diagram_svg(tmp_path):
 
 
 @pytest.mark.render
-def test_run_saves_what_the_robot_saw(tmp_path):
+def test_run_saves_what_the_robot_saw(tmp_path, capsys):
     out = tmp_path / "video"
     argv = [
         "run",
@@ -146,6 +147,8 @@ def test_run_saves_what_the_robot_saw(tmp_path):
     assert main(argv) == 0
     videos = list(out.glob("camera.*"))
     assert [v.name for v in videos] == ["camera.mp4"]  # imageio-ffmpeg is a dependency
+    (wrote,) = [line for line in capsys.readouterr().out.splitlines() if "wrote" in line]
+    assert wrote.endswith("replay.html, camera.mp4, fig*.png)"), wrote
     import imageio.v2 as imageio
 
     with imageio.get_reader(videos[0]) as reader:
@@ -233,9 +236,11 @@ def test_identify_help_lists_its_options(capsys):
         "--noise-std-w",
         "--filter-bandwidth",
         "--out",
+        "--write-model",
     ):
         assert option in text, option
-    assert "mobile_manipulator_chi.yaml" in text  # the default χ file
+    assert "results/identify/" in text  # the default χ file's folder
+    assert "models/mobile_manipulator_chi.yaml" in text  # what --write-model replaces
 
 
 def test_bench_help_names_the_benchmarks(capsys):
@@ -265,18 +270,82 @@ def test_list_prints_scenarios_robots_controllers_and_cameras(capsys):
         assert f"{name} (--controller" in text, name
 
 
-def test_identify_writes_the_chi_file(tmp_path, capsys):
-    out = tmp_path / "chi.yaml"
-    argv = ["identify", "--duration", "8", "--validation-duration", "4", "--out", str(out)]
+def test_identify_writes_results_not_the_shipped_chi_file(tmp_path, monkeypatch, capsys):
+    from mmvs_drake.robot.identification import chi_identified_path
+
+    shipped = chi_identified_path()
+    before = shipped.read_bytes()
+    monkeypatch.chdir(tmp_path)
+    argv = ["identify", "--duration", "8", "--validation-duration", "4"]
     assert main(argv) == 0
-    assert f"wrote {out}" in capsys.readouterr().out
+    out = tmp_path / "results" / "identify" / "mobile_manipulator_chi.yaml"
+    printed = capsys.readouterr().out
+    assert "wrote results/identify/mobile_manipulator_chi.yaml" in printed
+    assert "--set robot.reduced.chi_file=results/identify/mobile_manipulator_chi.yaml" in printed
+    assert shipped.read_bytes() == before  # the χ every later run reads is untouched
     text = out.read_text(encoding="utf-8")
     meta = yaml.safe_load(text)
     assert len(meta["chi"]) == 6 and meta["duration"] == 8.0 and meta["seed"] == 1
     assert meta["fit_u_percent"] > 50 and meta["fit_w_percent"] > 50
     # The header records the command that regenerates the file.
     assert "# command: mmvs identify --duration 8 --seed 1 --validation-duration 4" in text
-    assert f"--out {out}" in text
+    assert "--out" not in text and "--write-model" not in text
+    # A run reads it.
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    scenario = load_scenario("experiment2", [f"robot.reduced.chi_file={out}"])
+    assert scenario.robot.reduced.chi_file == str(out)
+
+
+def test_identify_write_model_replaces_the_robots_chi_file_in_a_checkout(tmp_path, monkeypatch):
+    from mmvs_drake.robot import models
+    from mmvs_drake.robot.identification import chi_identified_path
+
+    checkout = tmp_path / "models"  # a copy of the models folder of a checkout
+    shutil.copytree(models.MODELS_DIR, checkout, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(models, "MODELS_DIR", checkout)
+    shipped = chi_identified_path()
+    assert shipped == checkout / "mobile_manipulator_chi.yaml"
+    before = shipped.read_text(encoding="utf-8")
+    argv = ["identify", "--duration", "8", "--validation-duration", "4", "--write-model"]
+    assert main(argv) == 0
+    text = shipped.read_text(encoding="utf-8")
+    assert text != before and yaml.safe_load(text)["duration"] == 8.0
+    assert "--validation-seed 2 --noise-std-u 0" in text and text.count("--write-model") == 1
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--write-model", "--out", "x.yaml"], "--out and --write-model: give one"),
+        (["--out", "{models}/mobile_manipulator_chi.yaml"], "is in the shipped models folder"),
+        (["--out", "{models}/other.yaml"], "--write-model (without --out) replaces"),
+    ],
+)
+def test_identify_refuses_to_write_into_the_models_folder(argv, message, tmp_path, capsys):
+    from mmvs_drake.robot import models
+
+    folder = sorted(models.MODELS_DIR.iterdir())
+    argv = [a.format(models=models.MODELS_DIR) for a in argv]
+    assert main(["identify", *argv]) == 2  # at once, before the excitation run
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert sorted(models.MODELS_DIR.iterdir()) == folder
+
+
+def test_identify_write_model_refuses_an_installed_package(tmp_path, monkeypatch, capsys):
+    from mmvs_drake.robot import models
+
+    site = tmp_path / "venv" / "lib" / "python3.11" / "site-packages"
+    installed = site / "mmvs_drake" / "models"
+    shutil.copytree(models.MODELS_DIR, installed, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(models, "MODELS_DIR", installed)
+    before = (installed / "mobile_manipulator_chi.yaml").read_bytes()
+    assert main(["identify", "--write-model"]) == 2
+    err = capsys.readouterr().err
+    assert f"belongs to the package installed in {site}" in err
+    assert "--set robot.reduced.chi_file=FILE" in err
+    assert (installed / "mobile_manipulator_chi.yaml").read_bytes() == before
 
 
 def test_identify_refuses_to_validate_on_its_own_seed(capsys):
@@ -292,6 +361,11 @@ def test_bench_plants_passes_its_options_and_reports_tracking(capsys):
     assert "drive: 2 s simulated" in out and "reduced" in rows and "multibody" not in rows
     assert "tracking of the reduced robot on the 2 s drive" in out
     assert "distance driven" in out
+    # One figure is the realtime factor (the table's), the other says what it measures.
+    header = next(line for line in out.splitlines() if line.startswith("plant"))
+    assert "realtime factor" in header
+    assert "realtime" not in out.split("tracking of")[1]
+    assert "q and v logged every 1 ms" in out and "the logging included" in out
 
 
 # --- the output folder: checked first, written whole ---------------------------------------------
@@ -318,13 +392,17 @@ def test_a_staged_folder_replaces_the_old_one_only_when_complete(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
-def test_check_out_dir_creates_a_missing_folder_and_refuses_others(tmp_path, monkeypatch):
+def test_check_out_dir_creates_nothing_and_refuses_bad_folders(tmp_path, monkeypatch):
     from mmvs_drake.experiments.run import check_out_dir
 
-    assert check_out_dir(tmp_path / "a" / "b").is_dir()
+    assert check_out_dir(tmp_path / "a" / "b") == tmp_path / "a" / "b"
+    assert list(tmp_path.iterdir()) == []  # checked, not created
+    (tmp_path / "a" / "b").mkdir(parents=True)
     (tmp_path / "file").write_text("x")
     with pytest.raises(ValueError, match="is a file, not a folder"):
         check_out_dir(tmp_path / "file")
+    with pytest.raises(ValueError, match=r"cannot create the folder \(.*file is a file\)"):
+        check_out_dir(tmp_path / "file" / "run")
     with pytest.raises(ValueError, match=r"not a run's \(a, file\)"):
         check_out_dir(tmp_path)
     # A run replaces its folder: never the one we stand in, nor one that holds it.
@@ -332,6 +410,47 @@ def test_check_out_dir_creates_a_missing_folder_and_refuses_others(tmp_path, mon
     for out in (".", ".."):
         with pytest.raises(ValueError, match="is the current folder or holds it"):
             check_out_dir(out)
+
+
+def test_a_staged_folder_creates_its_parents_and_removes_them_if_interrupted(tmp_path):
+    from mmvs_drake.experiments.run import staged_out_dir
+
+    out = tmp_path / "new" / "deeper" / "run"
+    with pytest.raises(KeyboardInterrupt), staged_out_dir(out):
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+    with staged_out_dir(out) as staging:
+        (staging / "metrics.json").write_text("{}\n")
+    assert [p.name for p in out.iterdir()] == ["metrics.json"]
+
+
+@pytest.mark.parametrize("how", ["--video-fps without the rendered camera", "Ctrl-C"])
+def test_a_failed_run_leaves_no_output_folder(how, tmp_path, monkeypatch, capsys):
+    from mmvs_drake.experiments import run
+
+    out = tmp_path / "results" / "e1"
+    argv = ["run", "experiment1", "--plant", "reduced", "--duration", "1", "--out", str(out)]
+    if how == "Ctrl-C":
+
+        def interrupted(*args, **kwargs):
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(run, "simulate", interrupted)
+        assert main(argv) == 130
+    else:
+        assert main([*argv, "--video-fps", "5"]) == 2
+        assert "--camera rendered" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_wrote_line_names_the_files_of_the_run(tmp_path):
+    from mmvs_drake.experiments.cli import _written_files
+
+    for name in ("metrics.json", "signals.npz", "fig06_a.png", "fig07_b.png", "replay.html"):
+        (tmp_path / name).write_bytes(b"")
+    assert _written_files(tmp_path) == ["signals.npz", "metrics.json", "replay.html", "fig*.png"]
+    (tmp_path / "camera.mp4").write_bytes(b"")
+    assert "camera.mp4" in _written_files(tmp_path)
 
 
 def test_a_run_writes_metrics_last(tmp_path, monkeypatch):

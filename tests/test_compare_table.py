@@ -82,7 +82,7 @@ def test_compare_prints_each_runs_result_on_its_line(monkeypatch, capsys):
 
 def test_compare_runs_the_controllers_it_is_given(monkeypatch):
     monkeypatch.setattr(compare, "run_scenario", _fake_run)
-    rows, text = compare.compare_controllers(
+    rows, _ = compare.compare_controllers(
         RunSpec("experiment1"), choices=["paper+none", "paper+adaptive"]
     )
     assert list(rows) == ["paper+none", "paper+adaptive"]

@@ -88,8 +88,7 @@ def test_no_import_from_a_higher_layer(path):
     for name in _imports(ast.parse(path.read_text())):
         other = _layer(name)
         assert other is None or other <= own, (
-            f"{_module_name(path)} ({LAYERS[own] or 'top-level'}) imports {name} "
-            f"({LAYERS[other]})"
+            f"{_module_name(path)} ({LAYERS[own] or 'top-level'}) imports {name} ({LAYERS[other]})"
         )
 
 
