@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from mmvs_drake.experiments.cli import main
+from mmvs_drake.robot.description import load_robot
 
 SIGNALS_N5 = ("v_c", "v_ref", "v")
 SIGNALS_N3 = ("xi", "target_p", "target_p_hat", "target_v", "target_v_hat")
@@ -273,7 +274,7 @@ def test_list_prints_scenarios_robots_controllers_and_cameras(capsys):
 def test_identify_writes_results_not_the_shipped_chi_file(tmp_path, monkeypatch, capsys):
     from mmvs_drake.robot.identification import chi_identified_path
 
-    shipped = chi_identified_path()
+    shipped = chi_identified_path(load_robot("pioneer_cyton"))
     before = shipped.read_bytes()
     monkeypatch.chdir(tmp_path)
     argv = ["identify", "--duration", "8", "--validation-duration", "4"]
@@ -281,7 +282,8 @@ def test_identify_writes_results_not_the_shipped_chi_file(tmp_path, monkeypatch,
     out = tmp_path / "results" / "identify" / "mobile_manipulator_chi.yaml"
     printed = capsys.readouterr().out
     assert "wrote results/identify/mobile_manipulator_chi.yaml" in printed
-    assert "--set robot.reduced.chi_file=results/identify/mobile_manipulator_chi.yaml" in printed
+    hint = "--plant reduced --set robot.plant.chi=results/identify/mobile_manipulator_chi.yaml"
+    assert hint in printed
     assert shipped.read_bytes() == before  # the χ every later run reads is untouched
     text = out.read_text(encoding="utf-8")
     meta = yaml.safe_load(text)
@@ -293,18 +295,18 @@ def test_identify_writes_results_not_the_shipped_chi_file(tmp_path, monkeypatch,
     # A run reads it.
     from mmvs_drake.scenarios.scenario import load_scenario
 
-    scenario = load_scenario("experiment2", [f"robot.reduced.chi_file={out}"])
-    assert scenario.robot.reduced.chi_file == str(out)
+    scenario = load_scenario("experiment2", ["robot.plant=reduced", f"robot.plant.chi={out}"])
+    assert scenario.robot.plant.chi == str(out)
 
 
 def test_identify_write_model_replaces_the_robots_chi_file_in_a_checkout(tmp_path, monkeypatch):
-    from mmvs_drake.robot import models
+    from mmvs_drake.robot import package as models
     from mmvs_drake.robot.identification import chi_identified_path
 
     checkout = tmp_path / "models"  # a copy of the models folder of a checkout
     shutil.copytree(models.MODELS_DIR, checkout, ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.setattr(models, "MODELS_DIR", checkout)
-    shipped = chi_identified_path()
+    shipped = chi_identified_path(load_robot("pioneer_cyton"))
     assert shipped == checkout / "mobile_manipulator_chi.yaml"
     before = shipped.read_text(encoding="utf-8")
     argv = ["identify", "--duration", "8", "--validation-duration", "4", "--write-model"]
@@ -323,7 +325,7 @@ def test_identify_write_model_replaces_the_robots_chi_file_in_a_checkout(tmp_pat
     ],
 )
 def test_identify_refuses_to_write_into_the_models_folder(argv, message, tmp_path, capsys):
-    from mmvs_drake.robot import models
+    from mmvs_drake.robot import package as models
 
     folder = sorted(models.MODELS_DIR.iterdir())
     argv = [a.format(models=models.MODELS_DIR) for a in argv]
@@ -334,7 +336,7 @@ def test_identify_refuses_to_write_into_the_models_folder(argv, message, tmp_pat
 
 
 def test_identify_write_model_refuses_an_installed_package(tmp_path, monkeypatch, capsys):
-    from mmvs_drake.robot import models
+    from mmvs_drake.robot import package as models
 
     site = tmp_path / "venv" / "lib" / "python3.11" / "site-packages"
     installed = site / "mmvs_drake" / "models"
@@ -344,7 +346,7 @@ def test_identify_write_model_refuses_an_installed_package(tmp_path, monkeypatch
     assert main(["identify", "--write-model"]) == 2
     err = capsys.readouterr().err
     assert f"belongs to the package installed in {site}" in err
-    assert "--set robot.reduced.chi_file=FILE" in err
+    assert "--plant reduced --set robot.plant.chi=FILE" in err
     assert (installed / "mobile_manipulator_chi.yaml").read_bytes() == before
 
 

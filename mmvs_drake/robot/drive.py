@@ -93,13 +93,11 @@ def run_drive(
     """Simulates the drive of :func:`drive_profile` on ``robot``'s plant ``plant`` (its own
     parameters, ``robot_plant_params``) and returns what it measured.
 
-    Returns a dict with
-    ``t`` (N), ``q`` (N×num_q), ``v`` (N×num_v), ``v_ref`` (N×num_v),
-    ``lateral`` (N, m/s: a differential platform's side slip, from the
-    multibody plant's state; zero by construction for the reduced plant and
-    for an omnidirectional platform), ``wall_s`` and ``cpu_s`` (the
-    simulation's, build excluded), ``duration_s``, ``log_period_s``, ``channels``
-    (the names of v).
+    Returns a dict with ``t`` (N), ``q`` (N×num_q), ``v`` (N×num_v), ``v_ref``
+    (N×num_v), ``lateral`` (N, m/s: a differential platform's side slip, from the multibody
+    plant's state; zero for the reduced plant and an omnidirectional platform), ``wall_s``
+    and ``cpu_s`` (the simulation's, build excluded), ``duration_s``, ``log_period_s``,
+    ``channels`` (the names of v).
     """
     description = robot
     builder = DiagramBuilder()
