@@ -3,9 +3,9 @@
 import logging
 
 import numpy as np
-from pydrake.geometry import Meshcat
+import psutil
 
-from mmvs_drake.experiments.replay import write_replay_html
+from mmvs_drake.experiments.replay import recorder_meshcat, write_replay_html
 from mmvs_drake.scenarios.scenario import load_scenario
 
 NOTICE = "Meshcat listening"
@@ -27,6 +27,16 @@ def test_write_replay_html_prints_no_meshcat_url(tmp_path, capfd, caplog):
     assert NOTICE not in out and NOTICE not in err and NOTICE not in caplog.text
     # Drake's logger is as it was, and the check above would see the notice.
     assert logging.getLogger("drake").level == drake_level
-    Meshcat()
+    recorder_meshcat()
     out, err = capfd.readouterr()
     assert NOTICE in out + err + caplog.text
+
+
+def test_the_recording_meshcat_listens_on_loopback_only():
+    meshcat = recorder_meshcat()
+    ips = {
+        c.laddr.ip
+        for c in psutil.Process().net_connections(kind="inet")
+        if c.status == psutil.CONN_LISTEN and c.laddr.port == meshcat.port()
+    }
+    assert ips and ips <= {"127.0.0.1", "::1"}, ips

@@ -6,7 +6,9 @@ kinematic — is posed at the logged configurations and recorded into a
 Meshcat animation, which ``Meshcat.StaticHtml()`` writes as one HTML file
 that opens in a browser without a server. The Meshcat server that records
 it lives only while the file is written, so its "Meshcat listening at
-http://localhost:…" notice is silenced (:func:`_quiet_drake_log`).
+http://localhost:…" notice is silenced (:func:`_quiet_drake_log`), and it
+listens on loopback only (:func:`recorder_meshcat`; Drake's default is every
+interface).
 """
 
 from __future__ import annotations
@@ -16,7 +18,14 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
+from pydrake.geometry import (
+    Meshcat,
+    MeshcatParams,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Role,
+    SceneGraph,
+)
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
@@ -40,6 +49,11 @@ def _quiet_drake_log(level: int = logging.WARNING):
         logger.setLevel(saved)
 
 
+def recorder_meshcat() -> Meshcat:
+    """A Meshcat that listens on localhost only: a recorder nobody else need reach."""
+    return Meshcat(MeshcatParams(host="localhost"))
+
+
 def write_replay_html(
     signals: dict[str, np.ndarray], scenario, path: Path, fps: float = 15.0
 ) -> Path:
@@ -60,7 +74,7 @@ def write_replay_html(
         add_obstacle(plant, obstacle.center_xy, obstacle.radius_m, obstacle.height_m)
     plant.Finalize()
     with _quiet_drake_log():
-        meshcat = Meshcat()  # a recorder for StaticHtml, not a viewer: no URL to announce
+        meshcat = recorder_meshcat()  # for StaticHtml, not a viewer: no URL to announce
     visualizer = MeshcatVisualizer.AddToBuilder(
         builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
     )
