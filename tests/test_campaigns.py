@@ -6,27 +6,21 @@ for the pass rule to mean something; the sixth has a camera latency of −1 fram
 the scenario refuses: a row with its error, the campaign goes on.
 """
 
-import contextlib
 import gc
 import json
-import os
 import shlex
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from processes import dask_cluster
 
 from mmvs_drake.campaigns import table
 from mmvs_drake.campaigns.runner import CampaignSpec, run_campaign
 from mmvs_drake.campaigns.sampler import parse_vary, sample_cases
 from mmvs_drake.experiments.cli import main
 
-REPO = Path(__file__).resolve().parents[1]
 VARY = [
     "camera.noise_std_px=uniform(0,2)",
     "initial_chi_error=uniform(-0.5,0.5)",
@@ -107,55 +101,11 @@ def test_the_replay_command_of_a_row_reproduces_its_metrics(local_campaign, tmp_
         assert metrics[key] == row[key], key  # bit for bit
 
 
-def _start(argv: list[str], log: Path) -> subprocess.Popen:
-    """A process in a session of its own (stopped with its children by its group)."""
-    env = {**os.environ, "PYTHONPATH": str(REPO)}  # the workers import this checkout
-    return subprocess.Popen(
-        argv,
-        stdout=log.open("w"),
-        stderr=subprocess.STDOUT,
-        env=env,
-        cwd=REPO,
-        start_new_session=True,
-    )
-
-
-def _stop(process: subprocess.Popen) -> None:
-    with contextlib.suppress(ProcessLookupError):
-        os.killpg(process.pid, signal.SIGTERM)
-    try:
-        process.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        os.killpg(process.pid, signal.SIGKILL)
-        process.wait(timeout=30)
-
-
 @pytest.mark.slow
 def test_a_scheduler_and_two_worker_processes_give_the_same_table(local_campaign, tmp_path):
-    dask = str(Path(sys.executable).parent / "dask")
-    file = tmp_path / "scheduler.json"
-    # Should this test die before its cleanup, the scheduler ends once idle for 5 min and
-    # the workers 1 min after it.
-    scheduler = f"scheduler --scheduler-file {file} --port 0 --dashboard-address :0"
-    scheduler += " --idle-timeout 300s"
-    processes = [_start([dask, *scheduler.split()], tmp_path / "scheduler.log")]
-    try:
-        deadline = time.monotonic() + 60
-        while not file.is_file() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        address = json.loads(file.read_text())["address"]
-        worker = f"worker {address} --nthreads 1 --nworkers 1 --no-dashboard --death-timeout 60s"
-        for k in range(2):
-            processes.append(_start([dask, *worker.split()], tmp_path / f"worker{k}.log"))
-        from dask.distributed import Client
-
-        with Client(address) as client:
-            client.wait_for_workers(2, timeout=90)
-        out = tmp_path / "remote"
+    out = tmp_path / "remote"
+    with dask_cluster(tmp_path, workers=2) as (address, _):
         assert main(_sweep_argv(out, 6, "--scheduler", address)) == 0
-    finally:
-        for process in reversed(processes):
-            _stop(process)
     local = table.comparable(table.read_table(local_campaign))
     remote = table.comparable(table.read_table(out))
     pd.testing.assert_frame_equal(local, remote)

@@ -3,10 +3,11 @@
 ::
 
     mmvs sweep SCENARIO --runs N --vary KEY=DIST [--vary ...] --out DIR
-               [--controllers A,B,...] [--scheduler ADDRESS | --workers N] [--seed S]
-               [--save-signals] [--plant P] [--robot NAME] [--camera C] [--duration S]
-               [--set KEY=VALUE ...]
-               [--bound-px B]
+               [--controllers A,B,...] [--seed S] [--save-signals]
+               [--workers N [--dashboard] | --scheduler ADDRESS
+                [--tls-ca-file CA --tls-cert CERT --tls-key KEY]]
+               [--plant P] [--robot NAME] [--camera C] [--duration S]
+               [--set KEY=VALUE ...] [--bound-px B]
     mmvs report DIR [--replay-check K]
 
 This module imports nothing heavy: Dask, pandas and pyarrow load when a command runs.
@@ -15,6 +16,10 @@ This module imports nothing heavy: Dask, pandas and pyarrow load when a command 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import sys
+import warnings
+from collections.abc import Iterator
 
 from mmvs_drake.control.registry import controller_names
 
@@ -50,11 +55,31 @@ def _add_sweep_arguments(sweep: argparse.ArgumentParser) -> None:
     )
     cluster = sweep.add_mutually_exclusive_group()
     cluster.add_argument(
-        "--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786)"
+        "--scheduler",
+        metavar="ADDRESS",
+        help="an existing Dask scheduler: tls://HOST:8786 with the --tls-* files, or "
+        "tcp://HOST:8786 unencrypted (on a network you trust)",
     )
     cluster.add_argument(
         "--workers", type=int, metavar="N", help="worker processes of the local cluster (cores)"
     )
+    sweep.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="serve the local cluster's Dask dashboard on 127.0.0.1 and print its URL "
+        "(needs bokeh)",
+    )
+    for flag, what, key in (
+        ("--tls-ca-file", "the CA that signed the cluster's certificates", "ca-file"),
+        ("--tls-cert", "this client's certificate", "client.cert"),
+        ("--tls-key", "this client's private key (if not in --tls-cert)", "client.key"),
+    ):
+        sweep.add_argument(
+            flag,
+            metavar="FILE",
+            help=f"with --scheduler tls://…: {what}, PEM (default: Dask's config key "
+            f"distributed.comm.tls.{key})",
+        )
     sweep.add_argument("--seed", type=int, default=0, metavar="S", help="the campaign seed")
     sweep.add_argument(
         "--save-signals", action="store_true", help="save each run's signals (DIR/signals/)"
@@ -79,11 +104,34 @@ def _add_sweep_arguments(sweep: argparse.ArgumentParser) -> None:
     )
 
 
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """An unencrypted scheduler's warning as one ``mmvs: warning: …`` line on stderr."""
+    from mmvs_drake.campaigns.cluster import UnencryptedSchedulerWarning
+
+    with warnings.catch_warnings():
+        shown = warnings.showwarning
+
+        def show(message, category, *rest, **kwargs):
+            if issubclass(category, UnencryptedSchedulerWarning):
+                print(f"mmvs: warning: {message}", file=sys.stderr)
+            else:
+                shown(message, category, *rest, **kwargs)
+
+        warnings.showwarning = show
+        yield
+
+
 def cmd_sweep(args) -> int:
     """``mmvs sweep``: runs (or resumes) the campaign, prints each controller's pass count."""
+    from mmvs_drake.campaigns.cluster import scheduler_security
     from mmvs_drake.campaigns.report import summary_rows
     from mmvs_drake.campaigns.runner import CampaignSpec, run_campaign
     from mmvs_drake.campaigns.table import read_table
+
+    if args.dashboard and args.scheduler:
+        raise ValueError("--dashboard: for the local cluster only, not with --scheduler")
+    security = scheduler_security(args.scheduler, args.tls_ca_file, args.tls_cert, args.tls_key)
 
     spec = CampaignSpec(
         scenario=args.scenario,
@@ -103,9 +151,16 @@ def cmd_sweep(args) -> int:
         f"mmvs sweep {spec.scenario}: {spec.runs} cases x {len(spec.controllers)} "
         f"controller(s) -> {args.out}"
     )
-    result = run_campaign(
-        spec, args.out, scheduler=args.scheduler, workers=args.workers, progress=True
-    )
+    with _one_line_warnings():
+        result = run_campaign(
+            spec,
+            args.out,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            progress=True,
+            security=security,
+            dashboard=args.dashboard,
+        )
     print(
         f"  ran {result.ran} run(s), {result.skipped} already done, in {result.wall_time_s:.1f} s"
     )

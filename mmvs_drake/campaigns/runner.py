@@ -8,11 +8,12 @@ loads the scenario from exactly those arguments (through the CLI's own parser),
 simulates it, scores it and judges it by the fault catalogue's pass rule
 (:func:`mmvs_drake.experiments.faults.judge`); a run that raises is a row with its error.
 
-:func:`run_campaign` sends the tasks to a Dask cluster (a ``LocalCluster`` with one
-worker process per core, an existing scheduler by its address, or a given
-``Client``), keeps a bounded number in flight, and writes the rows to the table as
-they come (:mod:`mmvs_drake.campaigns.table`): no signals reach the client, and a
-rerun skips the runs the table has.
+:func:`run_campaign` sends the tasks to a Dask cluster (a ``LocalCluster`` on 127.0.0.1
+with one worker process per core, an existing scheduler by its address, over TLS for a
+``tls://`` one, or a given ``Client``: :mod:`mmvs_drake.campaigns.cluster`), keeps a
+bounded number in flight, and writes the rows to the table as they come
+(:mod:`mmvs_drake.campaigns.table`): no signals reach the client, and a rerun skips the
+runs the table has.
 
 The pass rule's final-error bound is the catalogue's (``bound_px``, 4 px for
 Experiment II) plus 3.5 px per px of camera noise above the scenario's own
@@ -32,13 +33,13 @@ import socket
 import sys
 import time
 import traceback
-from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from mmvs_drake.campaigns import table
+from mmvs_drake.campaigns.cluster import campaign_client
 from mmvs_drake.campaigns.sampler import parse_vary, sample_cases, set_text
 from mmvs_drake.control.registry import get_controller
 
@@ -313,32 +314,6 @@ def prepare_out_dir(spec: CampaignSpec, out_dir: str | Path) -> Path:
     return out
 
 
-@contextlib.contextmanager
-def campaign_client(scheduler: str | None = None, workers: int | None = None) -> Iterator:
-    """A ``dask.distributed.Client``: of the scheduler at ``scheduler`` (an address such as
-    ``tcp://10.0.0.5:8786``), else of a new ``LocalCluster`` of ``workers`` worker
-    processes (default one per core), one thread each, no dashboard."""
-    from dask.distributed import Client, LocalCluster
-
-    if scheduler:
-        with Client(scheduler) as client:
-            yield client
-        return
-    n = workers or os.cpu_count() or 1
-    with (
-        LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",
-            scheduler_port=0,
-            silence_logs=40,
-        ) as cluster,
-        Client(cluster) as client,
-    ):
-        yield client
-
-
 @dataclass
 class CampaignResult:
     """What :func:`run_campaign` did: the table's folder, how many runs it ran this time and
@@ -411,6 +386,8 @@ def run_campaign(
     scheduler: str | None = None,
     workers: int | None = None,
     progress: bool = False,
+    security=None,
+    dashboard: bool = False,
 ) -> CampaignResult:
     """Runs the campaign ``spec`` into ``out_dir`` (``runs.parquet``), skipping the runs
     the folder's table has (resume). From Python or a notebook::
@@ -425,6 +402,9 @@ def run_campaign(
     scheduler : the address of an existing scheduler (when no ``client``).
     workers : the number of worker processes of the ``LocalCluster`` (default: cores).
     progress : show a progress bar on stderr.
+    security : a ``distributed.security.Security`` for ``scheduler`` (a ``tls://`` one;
+        :func:`mmvs_drake.campaigns.cluster.scheduler_security`).
+    dashboard : the local cluster serves Dask's dashboard on 127.0.0.1 (its URL printed).
     """
     start = time.perf_counter()
     campaign_tasks(spec)  # a bad argument is refused before the folder is made
@@ -437,7 +417,9 @@ def run_campaign(
         if todo:
             with contextlib.ExitStack() as stack:
                 if client is None:
-                    client = stack.enter_context(campaign_client(scheduler, workers))
+                    client = stack.enter_context(
+                        campaign_client(scheduler, workers, security, dashboard)
+                    )
                 threads = sum(client.nthreads().values())
                 _send(client, todo, out, progress, written)
     finally:  # an interrupted call is logged too, with the runs it wrote
