@@ -47,6 +47,15 @@ def listening(pid: int) -> dict[tuple[str, int], int]:
     return found
 
 
+def sigint_blocked_and_ignored(pid: int) -> tuple[bool, bool]:
+    """Whether SIGINT is blocked in the main thread of ``pid``, and ignored (Linux)."""
+    status = dict(
+        line.split(":\t", 1) for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+    )
+    bit = 1 << (signal.SIGINT - 1)
+    return bool(int(status["SigBlk"], 16) & bit), bool(int(status["SigIgn"], 16) & bit)
+
+
 @contextlib.contextmanager
 def dask_cluster(tmp_path: Path, workers: int, options: tuple[str, ...] = (), security=None):
     """A ``dask scheduler`` and ``workers`` one-thread ``dask worker`` processes on

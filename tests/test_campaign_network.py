@@ -1,12 +1,14 @@
-"""What a campaign exposes on the network (mmvs_drake.campaigns.cluster).
+"""What a campaign exposes on the network, and Ctrl-C (mmvs_drake.campaigns.cluster).
 
 A local campaign listens on loopback only (its processes' sockets, listed with psutil
-while it runs, with the dashboard asked for).
+while it runs, with the dashboard asked for); Ctrl-C (SIGINT to the process group, as a
+terminal sends it) prints one line, exits 130 and leaves a table that a rerun resumes.
 A remote campaign runs over TLS against a scheduler and a worker started with a CA and
 certificates made here (trustme), which refuse a client without them. Every socket is
 on 127.0.0.1; short runs of Experiment II on the reduced plant, started on target.
 """
 
+import json
 import os
 import signal
 import socket
@@ -24,6 +26,7 @@ from processes import (
     REPO,
     dask_cluster,
     listening,
+    sigint_blocked_and_ignored,
     start,
     stop,
 )
@@ -39,6 +42,7 @@ from mmvs_drake.campaigns.cluster import (
 from mmvs_drake.experiments.cli import main
 
 LOOPBACK = {"127.0.0.1", "::1"}
+INTERRUPTED = "mmvs: interrupted (Ctrl-C)\n"
 
 
 def _sweep_argv(out, runs: int, *extra: str) -> list[str]:
@@ -185,6 +189,8 @@ def interrupted_sweep(tmp_path_factory):
                 status = _status(url[0].split("dashboard: ")[1])
             time.sleep(0.05)
         listeners.update(listening(process.pid))
+        workers = set(listeners.values()) - {process.pid}
+        masks = {pid: sigint_blocked_and_ignored(pid) for pid in workers}
         os.killpg(process.pid, signal.SIGINT)
         stderr = process.communicate(timeout=60)[1]
     finally:
@@ -197,6 +203,7 @@ def interrupted_sweep(tmp_path_factory):
         "listeners": listeners,
         "pid": process.pid,
         "dashboard_status": status,
+        "worker_sigint": masks,
         "rows": len(table.read_table(out)),
     }
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -217,6 +224,23 @@ def test_a_local_campaign_listens_on_loopback_only(interrupted_sweep):
     port = int(url[0].split(":")[-1].split("/")[0])
     assert listeners.get(("127.0.0.1", port)) == first["pid"]
     assert first["dashboard_status"] == 200
+
+
+@pytest.mark.slow
+def test_ctrl_c_prints_one_line_exits_130_and_the_rerun_resumes(interrupted_sweep):
+    out, first, rerun = interrupted_sweep
+    assert first["stderr"] == INTERRUPTED
+    assert first["returncode"] == 130
+    # The worker process started with SIGINT blocked, and its preload ignores it.
+    assert list(first["worker_sigint"].values()) == [(True, True)], first["worker_sigint"]
+    done = first["rows"]
+    assert 1 <= done < 6  # the first run at least finished before Ctrl-C
+    assert rerun.returncode == 0, rerun.stderr
+    assert f"ran {6 - done} run(s), {done} already done" in rerun.stdout
+    frame = table.read_table(out)
+    assert list(frame["index"]) == list(range(6)) and frame["completed"].all()
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [(h["ran"], h["interrupted"]) for h in history] == [(done, True), (6 - done, False)]
 
 
 # A remote campaign over TLS.

@@ -1,4 +1,4 @@
-"""Where a campaign's Dask cluster listens, and how the client reaches it.
+"""Where a campaign's Dask cluster listens, how the client reaches it, and Ctrl-C.
 
 Nothing listens beyond this machine unless the user asks. :func:`campaign_client`'s
 ``LocalCluster`` binds its scheduler, nannies and workers to 127.0.0.1, and its
@@ -15,6 +15,13 @@ with a certificate signed by that CA. A ``tcp://`` address off this machine is a
 (:func:`exposure_warning`): whoever reaches such a scheduler can read the runs and run
 code on its workers.
 
+Ctrl-C in a terminal sends SIGINT to every process of its foreground group, the
+``LocalCluster``'s worker processes included, each of which would print a traceback as
+it died under the client. Here the client alone handles it (it writes the rows it has and
+closes the cluster) and the workers ignore it, as CPython's resource tracker does
+(bpo-33613): they are started with SIGINT blocked (:func:`_sigint_blocked`; a blocked
+signal stays blocked through fork and exec) and ignore it once started
+(:func:`dask_setup`, a Dask preload, which also covers a worker the nanny restarts).
 """
 
 from __future__ import annotations
@@ -22,6 +29,8 @@ from __future__ import annotations
 import contextlib
 import ipaddress
 import os
+import signal
+import threading
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -143,6 +152,35 @@ def scheduler_security(
     )
 
 
+def dask_setup(worker) -> None:
+    """Dask's preload hook, run in each worker process of :func:`campaign_client`'s
+    ``LocalCluster`` as it starts: the worker ignores SIGINT (the module docstring)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """SIGINT blocked in this thread while inside, so in the threads it starts and in the
+    processes they start (the mask is inherited); a SIGINT that comes meanwhile is
+    delivered on exit. Does nothing off the main thread or without ``pthread_sigmask``.
+
+    The resource tracker is started first: it unblocks SIGINT in the thread that starts
+    it, which would otherwise be the cluster's event loop, before the workers."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(
+        signal, "pthread_sigmask"
+    ):
+        yield
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _connect(scheduler: str, security):
     """A ``Client`` of ``scheduler``; a failed connection is one ``OSError`` naming the
     address and Dask's last error (a refused TLS handshake, a port that is closed)."""
@@ -171,7 +209,7 @@ def campaign_client(
     scheduler : an existing scheduler's address (``tls://10.0.0.5:8786``; a ``tcp://``
         one off this machine gives an :class:`UnencryptedSchedulerWarning`).
     workers : else the worker processes of a new ``LocalCluster`` on 127.0.0.1 (default
-        one per core), one thread each.
+        one per core), one thread each, with SIGINT blocked (the module docstring).
     security : a ``distributed.security.Security`` for ``scheduler`` (None: from Dask's
         config, :func:`scheduler_security`).
     dashboard : the local cluster serves Dask's dashboard on 127.0.0.1 (a free port) and
@@ -209,19 +247,21 @@ def campaign_client(
             )
     n = workers or os.cpu_count() or 1
     with contextlib.ExitStack() as stack:
-        cluster = stack.enter_context(
-            LocalCluster(
-                n_workers=n,
-                threads_per_worker=1,
-                processes=True,
-                host=LOOPBACK_HOST,
-                scheduler_port=0,
-                dashboard_address=f"{LOOPBACK_HOST}:0",
-                # The HTTP endpoint is there either way; the dashboard only if asked.
-                scheduler_kwargs={"dashboard": dashboard},
-                silence_logs=40,
+        with _sigint_blocked():
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    host=LOOPBACK_HOST,
+                    scheduler_port=0,
+                    dashboard_address=f"{LOOPBACK_HOST}:0",
+                    # The HTTP endpoint is there either way; the dashboard only if asked.
+                    scheduler_kwargs={"dashboard": dashboard},
+                    silence_logs=40,
+                    preload=[__name__],  # dask_setup
+                )
             )
-        )
         client = stack.enter_context(Client(cluster))
         if dashboard:
             print(f"  dashboard: {client.dashboard_link}", flush=True)
