@@ -128,12 +128,10 @@ def test_bad_tls_arguments_are_refused_naming_the_flag(certificates, tmp_path):
 def test_the_cli_prints_one_warning_for_an_unencrypted_remote_scheduler(
     monkeypatch, tmp_path, capsys
 ):
-    from mmvs_drake.campaigns import cluster
-
     def refuse(scheduler, security):  # no connection leaves this machine
-        raise OSError(f"--scheduler {scheduler}: refused here")
+        raise OSError("refused here")
 
-    monkeypatch.setattr(cluster, "_connect", refuse)
+    monkeypatch.setattr("dask.distributed.Client", refuse)
     argv = _sweep_argv(tmp_path / "out", 2, "--scheduler", "tcp://10.0.0.5:8786")
     assert main(argv) == 2
     lines = capsys.readouterr().err.splitlines()

@@ -21,13 +21,15 @@ it died under the client. Here the client alone handles it (it writes the rows i
 closes the cluster) and the workers ignore it, as CPython's resource tracker does
 (bpo-33613): they are started with SIGINT blocked (:func:`_sigint_blocked`; a blocked
 signal stays blocked through fork and exec) and ignore it once started
-(:func:`dask_setup`, a Dask preload, which also covers a worker the nanny restarts).
+(:func:`dask_setup`, a Dask preload, which also covers a worker the nanny restarts),
+and a closing worker logs nothing (:func:`dask_teardown`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import ipaddress
+import logging
 import os
 import signal
 import threading
@@ -158,6 +160,13 @@ def dask_setup(worker) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def dask_teardown(worker) -> None:
+    """Dask's preload hook as a worker of that ``LocalCluster`` starts to close: it logs
+    nothing more (its close may cut a heartbeat still in flight, which Dask logs as an
+    ERROR with a traceback that says nothing about the campaign)."""
+    logging.disable(logging.CRITICAL)
+
+
 @contextlib.contextmanager
 def _sigint_blocked() -> Iterator[None]:
     """SIGINT blocked in this thread while inside, so in the threads it starts and in the
@@ -181,11 +190,22 @@ def _sigint_blocked() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def _connect(scheduler: str, security):
-    """A ``Client`` of ``scheduler``; a failed connection is one ``OSError`` naming the
-    address and Dask's last error (a refused TLS handshake, a port that is closed)."""
+def _remote_client(scheduler: str, security, dashboard: bool):
+    """A ``Client`` of ``scheduler`` (:func:`campaign_client`'s arguments); a failed
+    connection is one ``OSError`` naming the address and Dask's last error (a refused TLS
+    handshake, a port that is closed)."""
     from dask.distributed import Client
 
+    if dashboard:
+        raise ValueError(
+            "--dashboard: for the local cluster only (a scheduler serves its own: "
+            "dask scheduler --dashboard-address 127.0.0.1:8787)"
+        )
+    text = exposure_warning(scheduler)
+    if text is not None:
+        warnings.warn(text, UnencryptedSchedulerWarning, stacklevel=4)
+    if security is None:
+        security = scheduler_security(scheduler)
     try:
         return Client(scheduler, security=security)
     except OSError as err:
@@ -193,6 +213,37 @@ def _connect(scheduler: str, security):
         if cause and cause not in text:
             text += f" ({cause})"
         raise OSError(f"--scheduler {scheduler}: {text}") from err
+
+
+@contextlib.contextmanager
+def _local_cluster(workers: int | None, dashboard: bool) -> Iterator:
+    """The ``LocalCluster`` of :func:`campaign_client`, closed on exit."""
+    from dask.distributed import LocalCluster
+
+    if dashboard:
+        import importlib.util
+
+        if importlib.util.find_spec("bokeh") is None:
+            raise ValueError(
+                "--dashboard: Dask's dashboard needs bokeh (pip install 'mmvs_drake[dashboard]')"
+            )
+    with contextlib.ExitStack() as stack:
+        with _sigint_blocked():  # entered inside: a SIGINT delivered on unblocking closes it
+            cluster = stack.enter_context(
+                LocalCluster(
+                    n_workers=workers or os.cpu_count() or 1,
+                    threads_per_worker=1,
+                    processes=True,
+                    host=LOOPBACK_HOST,
+                    scheduler_port=0,
+                    dashboard_address=f"{LOOPBACK_HOST}:0",
+                    # The HTTP endpoint is there either way; the dashboard only if asked.
+                    scheduler_kwargs={"dashboard": dashboard},
+                    silence_logs=40,
+                    preload=[__name__],  # dask_setup, dask_teardown
+                )
+            )
+        yield cluster
 
 
 @contextlib.contextmanager
@@ -220,49 +271,15 @@ def campaign_client(
     ValueError
         ``dashboard`` with a ``scheduler``, or without bokeh.
     OSError
-        The scheduler could not be reached (:func:`_connect`).
+        The scheduler could not be reached.
     """
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
     if scheduler:
-        if dashboard:
-            raise ValueError(
-                "--dashboard: for the local cluster only (a scheduler serves its own: "
-                "dask scheduler --dashboard-address 127.0.0.1:8787)"
-            )
-        text = exposure_warning(scheduler)
-        if text is not None:
-            warnings.warn(text, UnencryptedSchedulerWarning, stacklevel=3)
-        if security is None:
-            security = scheduler_security(scheduler)
-        with _connect(scheduler, security) as client:
+        with _remote_client(scheduler, security, dashboard) as client:
             yield client
         return
-    if dashboard:
-        import importlib.util
-
-        if importlib.util.find_spec("bokeh") is None:
-            raise ValueError(
-                "--dashboard: Dask's dashboard needs bokeh (pip install 'mmvs_drake[dashboard]')"
-            )
-    n = workers or os.cpu_count() or 1
-    with contextlib.ExitStack() as stack:
-        with _sigint_blocked():
-            cluster = stack.enter_context(
-                LocalCluster(
-                    n_workers=n,
-                    threads_per_worker=1,
-                    processes=True,
-                    host=LOOPBACK_HOST,
-                    scheduler_port=0,
-                    dashboard_address=f"{LOOPBACK_HOST}:0",
-                    # The HTTP endpoint is there either way; the dashboard only if asked.
-                    scheduler_kwargs={"dashboard": dashboard},
-                    silence_logs=40,
-                    preload=[__name__],  # dask_setup
-                )
-            )
-        client = stack.enter_context(Client(cluster))
+    with _local_cluster(workers, dashboard) as cluster, Client(cluster) as client:
         if dashboard:
             print(f"  dashboard: {client.dashboard_link}", flush=True)
         yield client

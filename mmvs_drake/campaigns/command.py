@@ -34,25 +34,8 @@ def _controllers(text: str) -> list[str]:
     return names
 
 
-def _add_sweep_arguments(sweep: argparse.ArgumentParser) -> None:
-    sweep.add_argument("scenario", help="scenario name (e.g. experiment2) or YAML path")
-    sweep.add_argument("--runs", type=int, required=True, metavar="N", help="sampled cases")
-    sweep.add_argument(
-        "--vary",
-        action="append",
-        default=[],
-        metavar="KEY=DIST",
-        help="a scenario field (as --set takes it, q0[2] for a list's entry) and its "
-        "distribution: uniform(a,b), normal(m,s), choice(a,b,...) or a list [a,b,...]",
-    )
-    sweep.add_argument("--out", required=True, metavar="DIR", help="the campaign's folder")
-    sweep.add_argument(
-        "--controllers",
-        type=_controllers,
-        default=["paper+adaptive"],
-        metavar="A,B,...",
-        help="controllers run on the same cases (mmvs list; default paper+adaptive)",
-    )
+def _add_cluster_arguments(sweep: argparse.ArgumentParser) -> None:
+    """Where the runs go: a local cluster (its size, its dashboard) or a scheduler (TLS)."""
     cluster = sweep.add_mutually_exclusive_group()
     cluster.add_argument(
         "--scheduler",
@@ -80,6 +63,28 @@ def _add_sweep_arguments(sweep: argparse.ArgumentParser) -> None:
             help=f"with --scheduler tls://…: {what}, PEM (default: Dask's config key "
             f"distributed.comm.tls.{key})",
         )
+
+
+def _add_sweep_arguments(sweep: argparse.ArgumentParser) -> None:
+    sweep.add_argument("scenario", help="scenario name (e.g. experiment2) or YAML path")
+    sweep.add_argument("--runs", type=int, required=True, metavar="N", help="sampled cases")
+    sweep.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=DIST",
+        help="a scenario field (as --set takes it, q0[2] for a list's entry) and its "
+        "distribution: uniform(a,b), normal(m,s), choice(a,b,...) or a list [a,b,...]",
+    )
+    sweep.add_argument("--out", required=True, metavar="DIR", help="the campaign's folder")
+    sweep.add_argument(
+        "--controllers",
+        type=_controllers,
+        default=["paper+adaptive"],
+        metavar="A,B,...",
+        help="controllers run on the same cases (mmvs list; default paper+adaptive)",
+    )
+    _add_cluster_arguments(sweep)
     sweep.add_argument("--seed", type=int, default=0, metavar="S", help="the campaign seed")
     sweep.add_argument(
         "--save-signals", action="store_true", help="save each run's signals (DIR/signals/)"
