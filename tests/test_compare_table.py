@@ -14,6 +14,7 @@ SEPARATOR = re.compile(r"(?<!\\)\|")
 METRICS = {
     "paper+adaptive": {
         "rms_velocity_tracking_error": 0.05,
+        "true_final_max_abs_feature_error_px": 1.2,
         "final_max_abs_feature_error_px": 1.5,
     },
     "paper+fixed": {"rms_velocity_tracking_error": 0.08, "realtime_factor": 12.0},
@@ -40,16 +41,16 @@ def test_comparison_table_is_a_valid_markdown_table():
     cells = _check_markdown_table(comparison_table(METRICS))
     header = cells[0]
     assert len(header) == len(COLUMNS) + 2
-    assert r"final max \|ξ̃\| (px)" in header  # the title's bars are escaped, not separators
+    assert r"final max \|ξ̃\| true (px)" in header  # the title's bars are escaped, not separators
     assert [row[0] for row in cells[2:]] == list(METRICS)
     assert cells[2][-1] == "-50.0 %" and cells[4][-1] == "+0.0 %"
 
 
 def test_the_table_keeps_each_columns_format_and_marks_missing_values():
     cells = _check_markdown_table(comparison_table(METRICS))
-    assert cells[2][1:4] == ["0.0500", "1.50", "—"]
+    assert cells[2][1:5] == ["0.0500", "1.20", "1.50", "—"]
     assert cells[3][1] == "0.0800" and cells[3][-2] == "12.0"
-    assert cells[4][4] == "0.400"
+    assert cells[4][5] == "0.400"
 
 
 class FakeResult:
@@ -74,9 +75,9 @@ def test_compare_prints_each_runs_result_on_its_line(monkeypatch, capsys):
     monkeypatch.setattr(compare, "run_scenario", _fake_run)
     compare.compare_controllers(RunSpec("experiment1"), progress=True)
     assert capsys.readouterr().out.splitlines() == [
-        "controller paper+adaptive: RMS ‖ṽ‖ platform 0.0500, final max |ξ̃| (px) 1.50",
-        "controller paper+fixed: RMS ‖ṽ‖ platform 0.0800, final max |ξ̃| (px) —",
-        "controller paper+none: RMS ‖ṽ‖ platform 0.1000, final max |ξ̃| (px) —",
+        "controller paper+adaptive: RMS ‖ṽ‖ platform 0.0500, final max |ξ̃| true (px) 1.20",
+        "controller paper+fixed: RMS ‖ṽ‖ platform 0.0800, final max |ξ̃| true (px) —",
+        "controller paper+none: RMS ‖ṽ‖ platform 0.1000, final max |ξ̃| true (px) —",
     ]
 
 

@@ -63,7 +63,7 @@ def test_metrics_match_their_definitions():
     s = _signals()
     t = s["t"]
     # max over the last 2 s of max_i |ξ̃_i| is the first feature at t = 28 s.
-    assert final_max_abs_feature_error(s) == pytest.approx(100 * np.exp(-0.2 * 28.0))
+    assert final_max_abs_feature_error(s) == (pytest.approx(100 * np.exp(-0.2 * 28.0)), 21, 21)
     platform, per_channel = rms_velocity_tracking_error(s)
     assert platform == pytest.approx(np.hypot(0.01, 0.02))
     np.testing.assert_allclose(per_channel[:2], [0.01, 0.02])
@@ -79,10 +79,32 @@ def test_metrics_match_their_definitions():
     assert m["rms_target_velocity_error_mps"] == pytest.approx(np.sqrt(2) * 0.01)
 
 
-def test_unseen_features_at_the_end_make_the_final_error_nan():
+def test_the_final_error_is_over_the_seen_samples_of_its_window():
+    """Unseen samples in the last 2 s are left out and counted; NaN only if none was seen."""
     s = _signals()
-    s["features"][-3:] = np.nan
-    assert np.isnan(final_max_abs_feature_error(s))
+    s["features"][-3:] = np.nan  # the last three of the 21 samples at t >= 28 s
+    value, seen, samples = final_max_abs_feature_error(s)
+    assert (value, seen, samples) == (pytest.approx(100 * np.exp(-0.2 * 28.0)), 18, 21)
+    s["features"][-21] = np.nan  # t = 28 s unseen too: the max is at t = 28.1 s
+    assert final_max_abs_feature_error(s)[0] == pytest.approx(100 * np.exp(-0.2 * 28.1))
+    s["features"][-21:] = np.nan
+    value, seen, samples = final_max_abs_feature_error(s)
+    assert np.isnan(value) and (seen, samples) == (0, 21)
+
+
+def test_the_true_error_is_reported_beside_the_measured_one():
+    """features_true (noise-free) gives the true_… metrics; the measured ones keep the
+    camera's noise; without features_true the true metrics are None."""
+    s = _signals()
+    assert compute_metrics(s, PIONEER)["true_final_max_abs_feature_error_px"] is None
+    s["features_true"] = s["features"].copy()
+    rng = np.random.default_rng(0)
+    s["features"] = s["features"] + rng.normal(0.0, 2.0, s["features"].shape)
+    m = compute_metrics(s, PIONEER)
+    assert m["true_final_max_abs_feature_error_px"] == pytest.approx(100 * np.exp(-0.2 * 28.0))
+    assert m["true_rms_feature_error_px"] < m["rms_feature_error_px"]
+    err = s["xi_d"][None, :] - s["features_true"][:, [0, 1, 3]]
+    assert m["true_rms_feature_error_px"] == pytest.approx(np.sqrt(np.mean(err**2)))
 
 
 def test_commands_beyond_the_limits_are_flagged():

@@ -16,6 +16,7 @@ VECTOR_PORTS = {
     "q": 6,
     "v": 5,
     "features_px": 4,
+    "features_true_px": 4,
     "valid": 2,
     "frame_index": 1,
     "range_distance_m": 1,
@@ -70,6 +71,10 @@ def test_a_station_at_rest_shows_the_scenarios_initial_features(station):
     xi = features[[0, 1, 3]]
     np.testing.assert_allclose(xi, station.scenario.xi0_px, atol=1.0)
     assert np.all(station.GetOutputPort("valid").Eval(station_context) == 1.0)
+    # At rest, noise off, the true features are the camera's (the same pinhole, the same
+    # pose): they differ only by the camera's noise and latency, and here there is none.
+    true = station.GetOutputPort("features_true_px").Eval(station_context)
+    np.testing.assert_allclose(true, features, atol=1e-9)
 
 
 def test_the_experiment_is_the_station_the_controller_and_named_loggers():

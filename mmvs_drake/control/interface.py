@@ -55,6 +55,7 @@ TRUTH_PORTS = (
     "q_true",
     "v_true",
     "X_WC",
+    "features_true_px",
     "target_p_WM",
     "target_v_W",
     "target_positions",

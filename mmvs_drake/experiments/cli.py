@@ -44,13 +44,21 @@ def _default_out(args, suffix: str = "") -> Path:
     return Path(args.out) if args.out else Path("results") / f"{name}{suffix}"
 
 
-#: The printed metrics that exist only for a controller that offers their signals.
-_CONTROLLER_METRICS = ("chi_hat_rel_change_last5s", "rms_velocity_tracking_error")
+#: The printed metrics that exist only when their signals are logged (the controller's
+#: own, the true features).
+_CONTROLLER_METRICS = (
+    "chi_hat_rel_change_last5s",
+    "rms_velocity_tracking_error",
+    "true_final_max_abs_feature_error_px",
+    "true_rms_feature_error_px",
+)
 
 
 def _print_metrics(metrics: dict) -> None:
     keys = (
+        "true_final_max_abs_feature_error_px",
         "final_max_abs_feature_error_px",
+        "true_rms_feature_error_px",
         "rms_feature_error_px",
         "min_obstacle_clearance_m",
         "max_abs_v_ref",
@@ -67,6 +75,12 @@ def _print_metrics(metrics: dict) -> None:
             value = f"{value:.4g}"
         elif isinstance(value, list):
             value = "[" + ", ".join(f"{v:.3g}" for v in value) + "]"
+        if key == "final_max_abs_feature_error_px":
+            seen, samples = metrics["final_window_seen_samples"], metrics["final_window_samples"]
+            if seen == 0:
+                value = f"no valid sample in the last 2 s ({samples} samples)"
+            elif seen < samples:
+                value = f"{value} (over the {seen} of {samples} samples seen in the last 2 s)"
         print(f"  {key:34s} {value}")
 
 

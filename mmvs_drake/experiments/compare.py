@@ -19,7 +19,8 @@ from mmvs_drake.experiments.run import RunSpec, run_scenario
 
 COLUMNS = (
     ("rms_velocity_tracking_error", "RMS ‖ṽ‖ platform", "{:.4f}"),
-    ("final_max_abs_feature_error_px", "final max |ξ̃| (px)", "{:.2f}"),
+    ("true_final_max_abs_feature_error_px", "final max |ξ̃| true (px)", "{:.2f}"),
+    ("final_max_abs_feature_error_px", "final max |ξ̃| measured (px)", "{:.2f}"),
     ("rms_feature_error_px", "RMS ξ̃ (px)", "{:.2f}"),
     ("min_obstacle_clearance_m", "min clearance (m)", "{:.3f}"),
     ("chi_hat_rel_change_last5s", "χ̂ change last 5 s", "{:.2e}"),

@@ -41,6 +41,7 @@ CONTROLLER = "controller"
 #: The station's signals an experiment can log: name → its output port.
 STATION_SIGNALS = {
     "features": "features_px",
+    "features_true": "features_true_px",
     "valid": "valid",
     "q": "q",
     "v": "v",

@@ -34,27 +34,52 @@ def footprint_clearance(
     return np.where(inside, -depth_inside, dist_to_rect) - radius_m
 
 
-def feature_error(signals: Mapping[str, np.ndarray]) -> np.ndarray:
-    """ξ̃ = ξd − ξ (N×3, px) of the camera's features ξ = [u1, v1, v2]; NaN where the
-    features were not seen."""
-    return np.asarray(signals["xi_d"])[None, :] - np.asarray(signals["features"])[:, [0, 1, 3]]
+def feature_error(signals: Mapping[str, np.ndarray], key: str = "features") -> np.ndarray:
+    """ξ̃ = ξd − ξ (N×3, px) of the features ξ = [u1, v1, v2] logged as ``key``: the
+    camera's (``features``, NaN where not seen) or the true ones (``features_true``)."""
+    return np.asarray(signals["xi_d"])[None, :] - np.asarray(signals[key])[:, [0, 1, 3]]
 
 
-def final_max_abs_feature_error(signals: Mapping[str, np.ndarray], window_s: float = 2.0):
-    """max over the last ``window_s`` of max_i |ξ̃_i| (px); NaN if unseen there."""
+def final_max_abs_feature_error(
+    signals: Mapping[str, np.ndarray], window_s: float = 2.0, key: str = "features"
+) -> tuple[float, int, int]:
+    """max over the last ``window_s`` of max_i |ξ̃_i| (px), over the samples where all of
+    ξ was seen; with the number of those samples and of all samples in the window.
+
+    The value is NaN only when no sample of the window was seen.
+    """
     t = signals["t"]
-    last = t >= t[-1] - window_s
-    err = np.abs(feature_error(signals)[last])
-    if not np.all(np.isfinite(err)):
-        return float("nan")
-    return float(np.max(err))
+    err = np.abs(feature_error(signals, key)[t >= t[-1] - window_s])
+    seen = np.all(np.isfinite(err), axis=1)
+    value = float(np.max(err[seen])) if np.any(seen) else float("nan")
+    return value, int(np.count_nonzero(seen)), len(err)
 
 
-def rms_feature_error(signals: Mapping[str, np.ndarray]) -> float:
+def rms_feature_error(signals: Mapping[str, np.ndarray], key: str = "features") -> float:
     """RMS of ξ̃ (px) over the run and the three features (seen samples only)."""
-    err = feature_error(signals)
+    err = feature_error(signals, key)
     err = err[np.all(np.isfinite(err), axis=1)]
     return float(np.sqrt(np.mean(err**2))) if err.size else float("nan")
+
+
+def feature_error_metrics(signals: Mapping[str, np.ndarray]) -> dict:
+    """The feature-error metrics: on the camera's measured features and, when logged, on
+    the true ones (``true_…``; None when ``features_true`` is not logged)."""
+    final, seen, samples = final_max_abs_feature_error(signals)
+    out = {
+        "final_max_abs_feature_error_px": final,
+        "final_window_seen_samples": seen,
+        "final_window_samples": samples,
+        "rms_feature_error_px": rms_feature_error(signals),
+        "true_final_max_abs_feature_error_px": None,
+        "true_rms_feature_error_px": None,
+    }
+    if "features_true" in signals:
+        out["true_final_max_abs_feature_error_px"] = final_max_abs_feature_error(
+            signals, key="features_true"
+        )[0]
+        out["true_rms_feature_error_px"] = rms_feature_error(signals, "features_true")
+    return out
 
 
 def rms_velocity_tracking_error(
@@ -114,8 +139,7 @@ def compute_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
     max_v_ref = np.max(np.abs(signals["v_ref"]), axis=0)
     limits = robot_limits(robot).velocity + 1e-9
     metrics = {
-        "final_max_abs_feature_error_px": final_max_abs_feature_error(signals),
-        "rms_feature_error_px": rms_feature_error(signals),
+        **feature_error_metrics(signals),
         "min_obstacle_clearance_m": (
             float(np.min(clearance)) if np.all(np.isfinite(clearance)) else float("nan")
         ),

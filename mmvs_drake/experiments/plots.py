@@ -53,16 +53,23 @@ def image_plane_figure(s: Mapping[str, np.ndarray], width_px=640, height_px=480)
 
 
 def feature_error_figure(s: Mapping[str, np.ndarray]) -> Figure:
-    """Figs. 7 and 11: the feature errors ξ̃ = ξd − ξ over time."""
+    """Figs. 7 and 11: the feature errors ξ̃ = ξd − ξ over time, measured (the camera's
+    features) and, when logged, true (``features_true``, dashed)."""
     fig, ax = plt.subplots(figsize=(7, 3.6))
     err = s["xi_d"][None, :] - s["features"][:, [0, 1, 3]]
     for i in range(3):
-        ax.plot(s["t"], err[:, i], label=f"$\\tilde{{\\xi}}$ {_FEATURE_LABELS[i]}")
+        ax.plot(s["t"], err[:, i], lw=0.8, color=f"C{i}",
+                label=f"$\\tilde{{\\xi}}$ {_FEATURE_LABELS[i]} (measured)")  # fmt: skip
+    if "features_true" in s:  # the truth the run is judged on, over the noisy measurement
+        true = s["xi_d"][None, :] - s["features_true"][:, [0, 1, 3]]
+        for i in range(3):
+            ax.plot(s["t"], true[:, i], lw=1.4, ls="--", color=f"C{i}",
+                    label=f"$\\tilde{{\\xi}}$ {_FEATURE_LABELS[i]} (true)")  # fmt: skip
     ax.axhline(0, color="k", lw=0.6)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("feature error (px)")
     ax.set_title("Time evolution of $\\tilde{\\xi}$")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     return fig
 

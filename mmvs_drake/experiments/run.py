@@ -17,6 +17,7 @@ t                  N          time (s)
 xi_d               3          desired features (px)
 xi_valid           N          1 when both markers were seen
 features           N×4        [u1, v1, u2, v2] (px) from the camera
+features_true      N×4        the same, true: projected from the true camera pose (truth)
 v_ref, v           N×num_v    servo reference (the controller's), measured velocity
 q                  N×num_q    [x, y, ψ, θ1 …] as the controller got them (odometry)
 q_true, v_true     N×num_q,   the plant's own q and v (equal to q, v without odometry

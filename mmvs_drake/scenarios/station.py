@@ -28,6 +28,9 @@ port                        size   meaning
 ``features_px``             4      ``[u1, v1, u2, v2]`` (px from the principal point),
                                    NaN where invalid
 ``valid``                   2      1.0 / 0.0 per marker
+``features_true_px``        4      the true ``[u1, v1, u2, v2]`` (px): the true markers
+                                   projected from the true camera pose, no noise,
+                                   latency or view test (ground truth, for judging)
 ``frame_index``             1      index of the frame on ``features_px`` (−1 before it)
 ``range_distance_m``        1      the laser's nearest distance d (m; its max range: none)
 ``range_incidence_rad``     1      its incidence angle α (rad)
@@ -76,6 +79,7 @@ from mmvs_drake.scenarios.scenario import Scenario, loop_timing, place_target, r
 from mmvs_drake.scenarios.target_motion import TargetMotion
 from mmvs_drake.vision.camera import GeometricCamera
 from mmvs_drake.vision.rendered_camera import add_kinematic_target, add_rendered_camera
+from mmvs_drake.vision.true_features import TrueFeatures
 
 
 class Station(Diagram):
@@ -105,6 +109,7 @@ class Station(Diagram):
         self.robot = _add_robot_and_scene(builder, scene_graph, self.scenario, self.kinematics)
         _add_target(builder, scene_graph, self.scenario, self.timing)
         _add_camera(builder, scene_graph, self.scenario, self.robot)
+        _add_true_features(builder, self.scenario, self.robot)
         _add_range_sensor(builder, scene_graph, self.scenario, self.timing, self.robot)
         hold = builder.AddSystem(
             ZeroOrderHold(
@@ -243,6 +248,17 @@ def _add_camera(
         }
     for name, port in ports.items():
         builder.ExportOutput(port, name)
+
+
+def _add_true_features(builder: DiagramBuilder, s: Scenario, robot: RobotPorts) -> None:
+    """The features a noise-free, latency-free camera would see now: the truth a run is
+    judged on (``features_true_px``)."""
+    truth = builder.AddSystem(TrueFeatures(s.camera_params.focal_px))
+    truth.set_name("true_features")
+    builder.Connect(robot.X_WC, truth.GetInputPort("X_WC"))
+    motion = builder.GetSubsystemByName("target_motion")
+    builder.Connect(motion.GetOutputPort("p_WM"), truth.GetInputPort("p_WM"))
+    builder.ExportOutput(truth.GetOutputPort("features_true_px"), "features_true_px")
 
 
 def _range_params(s: Scenario, timing: LoopTiming):
