@@ -448,3 +448,30 @@ def test_controller_sections_belong_to_their_controller(tmp_path, monkeypatch):
         load_scenario(
             "experiment2", ["controller.kinematic.K=[1, 1, 1]"], controller="other_law:Other"
         )
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("camera.noise_std_px=1e6", r"camera.noise_std_px = 1e\+06 is beyond 240: noise larger"),
+        ("xi_d_px=[0, -300, 65]", r"xi_d_px\[1\] = -300 is beyond 240"),
+        ("camera.latency_frames=1600", r"camera.latency_frames = 1600 is 64 s at 25 fps"),
+        ("range_sensor.range_noise_std_m=50", r"range_noise_std_m = 50 is beyond 8"),
+        ("target.turn_rate_radps=300", r"turn_rate_radps = 300 is beyond 244: 100× the robot"),
+        (
+            "robot_faults.odometry.v_bias=[100, 0, 0, 0, 0]",
+            r"v_bias\[0\] = 100 is beyond 70: 100× u",
+        ),
+        ("robot_faults.odometry.q_bias=[0, 0, 7, 0, 0, 0]", r"q_bias\[2\] = 7 is beyond 3.14"),
+    ],
+)
+def test_values_beyond_their_physical_range_are_refused(override, message):
+    """A value no experiment could want (docs/architecture.md#physical-ranges) is refused,
+    naming its field and the bound it broke."""
+    with pytest.raises(ValueError, match=message):
+        load_scenario("experiment2", [override])
+
+
+def test_large_but_physical_values_pass():
+    s = load_scenario("experiment2", ["camera.noise_std_px=20", "target.turn_rate_radps=2.0"])
+    assert s.camera_params.noise_std_px == 20.0

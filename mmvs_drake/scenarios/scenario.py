@@ -55,6 +55,7 @@ from mmvs_drake.robot.plants import PLANTS, RobotConfig, plant_name, robot_plant
 from mmvs_drake.robot.range_sensor import RangeSensorParams
 from mmvs_drake.scenarios.faults import RobotFaults, check_plant
 from mmvs_drake.scenarios.placement import solve_target_placement
+from mmvs_drake.scenarios.plausibility import check_plausible
 from mmvs_drake.scenarios.target_motion import TargetParams
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.camera_config import CAMERA_MODELS, CameraSetup, camera_params
@@ -200,6 +201,7 @@ class Scenario(_ScenarioFields):
         self.robot_faults.validate("robot_faults", robot)
         check_plant(self.robot_faults, self.robot.plant_name)
         loop_timing(self)
+        check_plausible(self)
 
 
 def loop_timing(scenario: Scenario) -> LoopTiming:
