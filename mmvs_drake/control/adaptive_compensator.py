@@ -1,184 +1,50 @@
 """Adaptive dynamic compensation, eqs. (16)-(18) and (24) of the paper.
 
-The compensator receives the velocity ``v_c`` asked for by the kinematic
-controller and the measured velocity ``v`` and sends the servo references::
+The compensator takes the kinematic controller's command ``v_c`` and the measured
+velocity ``v`` (num_v each: ``[u, ω, θ̇1 … θ̇n]``, or ``[u, v_y, ω, θ̇1 … θ̇n]`` on an
+omnidirectional base; m/s, rad/s) and sends the servo references::
 
     ṽ     = v_c − v                                             (velocity error)
     σ     = v̇_c + L_v tanh(L_v⁻¹ K_v ṽ)                         (17)
     v_ref = M̂ σ + Ĉ(v) v_c = Φ(v, σ, v_c) χ̂                     (16), (18)
     dχ̂/dt = γ⁻¹ Φᵀ H ṽ − γ⁻¹ Γ χ̂                              (24)
 
-Channels and parameters (``adaptation``)
-----------------------------------------
-``"platform"`` (the paper's experiments): only ``[u, ω]`` are compensated,
-with the Martins regressor (``mmvs_drake.robot.martins``), χ = [θ1 … θ6],
-l = 6; the arm channels get ``v_ref = v_c`` unchanged. All gains (H, K_v,
-L_v) then have 2 entries, γ⁻¹, Γ and χ̂(0) have 6. For an omnidirectional
-platform the channels are ``[u, v_y, ω]`` and the regressor is its model's
-(``mmvs_drake.robot.omni``, l = 11; docs/robots.md). The sizes are the robot's.
+with the Lyapunov function V = ½ ṽᵀ H M̄ ṽ + ½ χ̃ᵀ γ χ̃ of eq. (22)
+(docs/paper.md#compensator-lyapunov). Φ depends on v, σ and v_c only: no ``q`` input.
 
-``"full"``: the arm joints are compensated as well. Each joint i has the
-servo model ``a_i θ̈_i + b_i θ̇_i = θ̇_ref,i`` (for a first-order servo with
-time constant τ_i: a_i = τ_i, b_i = 1), so its row of (16) is
-``θ̇_ref,i = a_i σ_{2+i} + b_i θ̇_c,i``. The parameter vector is
-``χ = [θ1 … θ6, a_1, b_1, …, a_n, b_n]``, l = 6 + 2n (12 for the paper's robot), and
-H, K_v, L_v have one entry per entry of v.
+``adaptation``: ``"platform"`` (the paper's experiments) compensates the platform's
+channels, ``[u, ω]`` with Martins' regressor (:mod:`mmvs_drake.robot.martins`,
+χ = [θ1 … θ6], l = 6) or ``[u, v_y, ω]`` with the omnidirectional model's
+(:mod:`mmvs_drake.robot.omni`, l = 11), and passes ``v_c`` to the arm unchanged;
+``"full"`` adds each arm joint as the servo ``a_i θ̈_i + b_i θ̇_i = θ̇_ref,i``
+(χ = [χ_platform, a_1, b_1, …, a_n, b_n]). H, K_v, L_v have one entry per compensated
+channel; γ⁻¹, Γ, χ̂(0) and the box one per parameter. ``mode``: ``"adaptive"`` (the law
+above), ``"fixed"`` (``v_ref = Φ χ̂(0)``, no update), ``"none"`` (``v_ref = v_c``).
 
-Every gain is thus sized by the compensated channels (the platform's 2 or 3, or all
-of v): a gain of an uncompensated channel would have no effect, and is not asked for.
+At each sample t_k, T = 1/rate_hz (docs/paper.md#compensator-discretization):
 
-Modes
------
-``"adaptive"``: the full law above. ``"fixed"``: ``v_ref = Φ χ̂(0)``, no
-update (a fixed-parameter inverse-dynamics compensator). ``"none"``:
-``v_ref = v_c`` (no compensation; the robot's own servos only).
-
-The paper's model (2) does not depend on q for this robot (planar platform,
-servoed joints): Φ depends on v, σ and v_c only, so the block has no ``q``
-input.
-
-Lyapunov function
------------------
-For the Martins model M̄ = diag(θ1, θ2[, a_i]) and H are diagonal, so H M̄ is
-symmetric positive definite (the omnidirectional model couples v_y and ω in M̄: H M̄
-is symmetric when h_vy χ7 = h_ω χ8, docs/robots.md), and along (2) with (16)-(17)
-and (24)::
-
-    M̄ dṽ/dt = −M̄ L_v tanh(L_v⁻¹ K_v ṽ) − C̄(v) ṽ − Φ χ̃                  (21)
-    V̇ = −ṽᵀ H M̄ L_v tanh(L_v⁻¹ K_v ṽ) − ṽᵀ H C̄(v) ṽ − χ̃ᵀ Γ χ̃ − χ̃ᵀ Γ χ  (26)
-
-with V of eq. (22) (:func:`lyapunov`). The cross terms ±ṽᵀHΦχ̃ cancel
-exactly; the paper's skew-symmetry step is not needed, ṽᵀHC̄ṽ ≥ 0 holds as
-long as the symmetric part of H C̄(v) is positive definite (with the paper's
-H and the published χ sets: for |ω| below about 50 rad/s). So Γ = 0 gives
-V̇ ≤ 0 in continuous time, and Γ > 0 gives V̇ ≤ −λ V + ρ (33) with
-ρ = ½ χᵀ Γ χ and λ = min(2 α₁ / λ_max(H M̄), minᵢ Γᵢ γᵢ⁻¹),
-α₁ = λ_min(sym(H C̄)) (Young's inequality on χ̃ᵀΓχ), hence
-V(t) ≤ max(V(0), ρ/λ).
-
-Discrete time
--------------
-The block runs at ``rate_hz``. The default, 30 Hz, is the default rate of the
-camera and of the kinematic controller that produces ``v_c``, so that the
-backward difference ``D_k = (v_c,k − v_c,k−1) / T`` sees one step of the
-kinematic controller's staircase per sample (first sample ``D_0 = 0``). The
-scenarios run the camera and the kinematic controller at 25 Hz and this block
-at 100 Hz on a filtered command, whose derivative is known without
-differencing (see "Reference filter"). At each sample t_k, with
-T = 1/rate_hz:
-
-1. the law's signals: ``discretization="zoh"`` (default) takes them at t_k,
-   ``v̇_c ≈ D_k``, ``v_c,k``, ``v_k``; ``"midpoint"`` takes them at the middle
-   t_k + T/2 of the hold interval, ``v̇_c ≈ 2 D_k − D_{k−1}``,
-   ``v_c ≈ v_c,k + ½ T D_k`` and ``v ≈ v_k + ½ T σ_k`` (σ_k: eq. (17) at t_k;
-   under compensation v̇ ≈ σ);
+1. the law's signals: ``discretization="zoh"`` takes ``v_c,k``, ``v_k`` and
+   ``v̇_c ≈ D_k = (v_c,k − v_c,k−1)/T`` (``D_0 = 0``); ``"midpoint"`` takes them at
+   t_k + T/2: ``v̇_c ≈ 2 D_k − D_{k−1}``, ``v_c,k + ½ T D_k``, ``v_k + ½ T σ_k``;
 2. ``ṽ``, ``σ`` (17) and ``Φ`` (18) from those signals;
-3. explicit Euler step of (24): ``χ̂_{k+1} = χ̂_k + T (γ⁻¹ Φᵀ H ṽ − γ⁻¹ Γ χ̂_k)``;
-4. ``v_ref,k = Φ χ̂_{k+1}``, held until t_{k+1} (arm channels: ``v_c,k`` in
-   ``platform`` adaptation).
+3. ``χ̂_{k+1} = χ̂_k + T (γ⁻¹ Φᵀ H ṽ − γ⁻¹ Γ χ̂_k)``, clipped to ``[chi_min, chi_max]``;
+4. ``v_ref,k = Φ χ̂_{k+1}`` (the updated estimate), held until t_{k+1}.
 
-Using the updated estimate in step 4 (a semi-implicit, "symplectic" Euler)
-makes the discrete update itself dissipative: with Γ = 0 the χ̃-part of V
-grows per step by ``T gᵀ χ̃_k + ½ T² gᵀ γ⁻¹ g`` (``g = Φᵀ H ṽ``) while the
-plant's cross term, driven by ``Φ χ̃_{k+1}``, removes ``T gᵀ χ̃_k + T² gᵀ γ⁻¹ g``
-to first order; with ``v_ref,k = Φ χ̂_k`` the net ``−½ T² gᵀ γ⁻¹ g`` would be
-``+½ T² gᵀ γ⁻¹ g``.
+With ``reference_filter_s = τ_f > 0`` the block tracks ``v_f = v_c/(τ_f s + 1)``,
+computed exactly at each sample, with ``v̇_f = (v_c − v_f)/τ_f`` in place of ``D_k``
+(docs/paper.md#compensator-reference-filter).
 
-What remains of the discretization in V:
+Safety (docs/paper.md#compensator-safety): v_ref stays within ``±velocity_limits`` and
+moves by at most ``acceleration_limits·T`` per sample; a compensated channel whose
+unclipped ``Φ χ̂_{k+1}`` is beyond its limit keeps its parameters at χ̂_k
+(:func:`parameter_channels`); while the input ``hold`` is 1, χ̂ and the filter freeze
+and v_ref ramps to 0 at ``hold_deceleration``; after it the filter restarts from v and
+``D`` from 0.
 
-- the one-sample lag of the exchange between ṽ and χ̃: during the interval
-  the plant integrates ``M̄⁻¹ Φ χ̃`` into ṽ, the update sees it only at the
-  next sample. This can raise V at one sample by about
-  ``T² (Φχ̃)ᵀ H M̄⁻¹ (Φχ̃) ≤ (T ωₙ)² V``, with
-  ``ωₙ² = λ_max(γ^{-1/2} Φᵀ H M̄⁻¹ Φ γ^{-1/2})`` the natural frequency of that
-  exchange. ``T ωₙ`` must stay well below 1, or the discrete loop loses
-  stability. For ``platform`` the two rows of Φ use disjoint columns, so
-  ``ωₙ² = maxᵢ (Hᵢ/M̄ᵢ) Σⱼ γ⁻¹ⱼ Φᵢⱼ²``. With the paper's H,
-  M̄ ≈ diag(0.5, 0.2) (the Pioneer 3DX-without-laser set) and the default
-  γ⁻¹ = 1, ωₙ ≈ 9 |Φ| rad/s: about 33 rad/s at |ω| = 2 rad/s, u = 0.5 m/s,
-  so T ωₙ ≈ 1.1 at the default 30 Hz (1.3 at 25 Hz): marginal. The scenarios
-  (100 Hz, γ⁻¹ = [2, 2, 20, 20, 20, 20], the multibody robot's identified
-  M̄ ≈ diag(0.18, 0.13)) have ωₙ ≈ 12 rad/s at u = 0.2 m/s, |ω| = 0.1 rad/s
-  and ≈ 19 rad/s at 0.3 m/s, 0.3 rad/s (σ ≈ 0), i.e. T ωₙ ≈ 0.12–0.19; at
-  the robot's limits (0.7 m/s, 2.4 rad/s) it would be ≈ 350 rad/s,
-  T ωₙ ≈ 3.5, so their large γ⁻¹ on θ3 … θ6 relies on their gentle motion.
-  Lower γ⁻¹ or raise ``rate_hz`` for strong excitation.
-- the hold of the law over T while v, v_c and C(v) change, and the error of
-  the difference quotient: a disturbance of (21) of order
-  ``T (‖v̈_c‖ + ‖M̄⁻¹C̄‖ ‖v̇_c‖)`` with ``zoh``, O(T²) with ``midpoint``. It
-  leaves a floor of ṽ and a bias of χ̂ of the same order (χ̂ converges to the
-  parameters of the sampled loop, not exactly to χ), and V fluctuates at that
-  floor. With smooth, exciting v_c at 30 Hz (the rate of
-  tests/test_adaptive_compensator.py) the ``zoh`` bias is a few % on
-  θ1, θ2, θ4, θ6 and tens of % on the small θ3, θ5; ``midpoint`` brings all
-  of them below 1 %. The bias scales with T. ``midpoint`` extrapolates v_c,
-  so it amplifies noise and steps of v_c (a step gives a one-sample
-  overshoot); ``zoh`` is the default.
-
-Safety: limits, hold, bounded estimate
---------------------------------------
-Whatever the input, the block keeps its command inside the robot's limits
-and its estimate from winding up:
-
-- **Saturation.** v_ref is clipped per channel to ``±velocity_limits``
-  (constructor argument; the wiring passes
-  ``mmvs_drake.robot.limits.robot_limits(robot).velocity``, the one source of the
-  robot's limits).
-- **No adaptation while saturated.** If the unclipped ``Φ χ̂_{k+1}`` of a
-  compensated channel is beyond its limit, the parameters of that channel
-  keep their value χ̂_k (the plant then sees the clipped reference, so the
-  error ṽ of that channel no longer measures χ̃). The rows of Φ use
-  disjoint columns (u: θ1, θ3, θ4; ω: θ2, θ5, θ6; joint i: a_i, b_i;
-  :func:`parameter_channels`), so the other channels adapt on.
-- **Hold.** While the input ``hold`` is 1 (the kinematic controller's safe
-  stop: the features are invalid, v_c = 0 is no command to track), χ̂ and the
-  reference filter freeze and v_ref ramps to 0 with at most
-  ``hold_deceleration`` per channel (:func:`ramp_to_zero`). Without it a
-  stopped loop winds up: with v_c = 0 and any residual ṽ (a push, a bias,
-  noise on v) the θ1, θ2 entries of (24) grow as γ⁻¹ H σ ṽ ≥ 0 (σ and ṽ have
-  the same sign), which raises the velocity loop's gain θ̂ K_v / θ until the
-  sampled loop goes unstable. When ``hold`` returns to 0 the block restarts
-  bumplessly: the filter restarts from the measured v (v_f = v, so ṽ = 0 and
-  v_ref ≈ Φ(σ, v, v) χ̂ continues the robot's present motion) and the
-  backward difference from scratch (D = 0), as at the first sample.
-- **Projection.** After every update χ̂ is clipped to the box
-  ``[chi_min, chi_max]`` (:func:`project_chi`). For a box the projection is
-  the Euclidean one onto a convex set containing χ, so ‖χ̂ − χ‖ does not grow
-  by it and the Lyapunov argument above is kept (the standard projection
-  modification); θ1, θ2 (and a_i) stay > 0, so M̂ stays positive definite.
-
-Reference filter
-----------------
-v_c is a staircase: the kinematic controller updates it at the camera rate.
-Its backward difference is a train of spikes, and at each sample the error
-``ṽ = v_c − v`` is largest exactly when σ is (the plant has not yet
-responded to the new step), so ``Φᵀ H ṽ`` has a positive mean in the θ1, θ2
-entries and the estimate of the inertia drifts up, however small γ⁻¹ (it
-drifts more slowly). ``reference_filter_s = τ_f > 0`` removes the cause: the
-compensator tracks the filtered command ``v_f = v_c/(τ_f s + 1)``, computed
-exactly at every sample (the staircase is piecewise constant), whose
-derivative ``(v_c − v_f)/τ_f`` is bounded and known without differencing.
-With τ_f of a few camera frames (the scenarios: τ_f = 0.1 s, 2.5 frames at
-25 Hz and 10 samples of the 100 Hz compensator) the filter's lag is small
-against the kinematic loop (time constant 1/K ≈ 8.3 s) and the block can run
-faster than the camera (the scenarios: 100 Hz), giving the servos a smooth
-reference.
-
-Fast path
----------
-The scenarios' configuration (``platform`` adaptation, ``zoh``, a reference
-filter, mode ``adaptive`` or ``fixed``) runs a sample in plain floats,
-:func:`filtered_platform_step`: the filter, eq. (17), the two rows of Φ
-(disjoint columns), the Euler step of (24) with its box and per-channel
-freeze, and the saturation, with the gains turned into arrays once
-(:class:`FilteredPlatformLaw`). It is tested equal to the general path
-(``compensator_step`` as the block composes it, ``fast=False``) to 1e-12 over
-random runs with holds, saturation and the box; any other configuration
-takes the general path.
-
-In continuous time (T → 0) both vanish and Γ = 0 gives V̇ ≤ 0 exactly. v_ref,
-χ̂ and the diagnostics are held discrete state, so runs are deterministic and
-no output depends on an input directly (no algebraic loop with the plant).
+The scenarios' configuration (``platform``, ``zoh``, a reference filter, mode ``adaptive``
+or ``fixed``, a differential platform) runs in floats, :func:`filtered_platform_step`,
+tested equal to the general path (``fast=False``) to 1e-12. Every output is discrete
+state: runs are deterministic and there is no algebraic loop with the plant.
 """
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
@@ -296,13 +162,18 @@ def control_regressor(
 
     Parameters
     ----------
-    sigma : σ of eq. (17) for the compensated channels (the platform's 2 or 3, or all
-        of v), or all of v (only the platform's are used for ``platform``).
-    v : measured velocity ``[u, ω, …]`` (≥ 2 entries; only u, ω are used).
+    sigma : σ of eq. (17) for the compensated channels (the platform's p = 2 or 3, or
+        all of v), or all of v (only the platform's are used for ``platform``).
+    v : measured velocity (≥ p entries; only the platform's are used; m/s, rad/s).
     v_c : commanded velocity, same size as ``sigma``.
-    adaptation : ``"platform"`` (Φ is 2×6, Martins rows) or ``"full"``
-        (Φ is 5×12; row 2+i has ``σ_{2+i}`` in column 6+2i and ``θ̇_c,i`` in
-        column 7+2i).
+    adaptation : ``"platform"`` or ``"full"``.
+    robot : the robot (its platform's regressor and sizes).
+
+    Returns
+    -------
+    Φ : ``platform``: the platform's (p × l_p: Martins' 2×6, the omnidirectional 3×11);
+        ``full``: (num_v × (l_p + 2n)), row p+i with ``σ_{p+i}`` in column l_p+2i and
+        ``θ̇_c,i`` in column l_p+1+2i.
     """
     n, p = num_channels(adaptation, robot), robot.num_platform_v
     sigma = np.asarray(sigma, dtype=float).reshape(-1)
@@ -359,8 +230,9 @@ def update_rate(
 def parameter_channels(adaptation: str, robot: Robot) -> np.ndarray:
     """Channel (row of Φ) of each parameter of χ: the rows of Φ use disjoint columns.
 
-    ``platform``: ``[0, 1, 0, 0, 1, 1]`` (u: θ1, θ3, θ4; ω: θ2, θ5, θ6);
-    ``full``: the same followed by ``[2, 2, 3, 3, 4, 4]`` (joint i: a_i, b_i).
+    ``platform``: Martins' ``[0, 1, 0, 0, 1, 1]`` (u: θ1, θ3, θ4; ω: θ2, θ5, θ6) or the
+    omnidirectional model's; ``full``: followed by ``p, p, p+1, p+1, …`` (joint i: a_i,
+    b_i on channel p+i, p the platform's channels).
     """
     if robot.holonomic:
         from mmvs_drake.robot.omni import OMNI_PARAMETER_CHANNELS
@@ -443,69 +315,38 @@ def _default_list(values) -> list[float]:
 
 @dataclass
 class AdaptiveParams:
-    """Parameters of :class:`AdaptiveCompensator` (defaults: ``platform`` adaptation).
+    """Parameters of :class:`AdaptiveCompensator`.
+
+    n is the number of compensated channels (:func:`num_channels`), l the number of
+    parameters (:func:`num_parameters`). The robot-sized fields (:data:`ROBOT_SIZED`) are
+    empty here: the robot's layer gives all of them but chi_hat0 (docs/robots.md), and a
+    block needs them complete. Why the layers' values: docs/paper.md#compensator-gains.
 
     Attributes
     ----------
-    mode : ``"adaptive"``, ``"fixed"`` or ``"none"`` (see the module docstring).
-    adaptation : ``"platform"`` (l = 6, 2 channels) or ``"full"`` (l = 12, 5 channels).
-    chi_hat0 : χ̂(0), l entries. Default: the Pioneer 3DX-without-laser set, the
-        default χ of ``ReducedPlantParams`` (a scenario sets its own, e.g. 25 % off).
-    gamma_inv : diagonal of γ⁻¹ (l entries, > 0). Default 1 (the literature
-        uses 0.5 to 2).
-    Gamma : diagonal of the σ-modification Γ (l entries, ≥ 0; 0 disables the
-        leakage). Default 1e-3 (the literature uses 1e-4 to 1e-3).
-    H : diagonal of H in (24) (one per compensated channel, > 0). Default the paper's
-        diag(33.4, 16.7).
-    K_v : diagonal of K_v in (17) (1/s; one per compensated channel, > 0). Default 4 1/s:
-        with the default 30 Hz hold the sampled error loop of a platform
-        channel (plant pole a = θ4/θ1 or θ6/θ2, 1.8–4.9 1/s for the published
-        sets) stays far below its deadbeat gain ``a/(exp(a T) − 1)``
-        (≈ 28–29 1/s at 30 Hz, ≈ 23–24 1/s at 25 Hz). The scenarios' K_v = 10
-        1/s at 100 Hz is as far below it (≈ 96–97 1/s for the multibody
-        robot's identified χ, a ≈ 5.6 and 8.1 1/s).
-    L_v : diagonal of L_v in (17) (the saturation of the feedback
-        acceleration, m/s² and rad/s²; one per compensated channel, > 0). Default
-        [1.0 m/s², 2.0 rad/s²].
-    rate_hz : control rate (Hz, > 0). Default 30 Hz, the default rate of the
-        camera and of the kinematic controller; the scenarios use 100 Hz with
-        a reference filter, the camera 25 Hz (see the module docstring).
-    offset_s : time of the first periodic update (s), 0 <= offset_s < 1/rate_hz
-        (the full diagram runs the compensator just after the controller).
-    reference_filter_s : time constant τ_f (s, ≥ 0) of a first-order filter of
-        the kinematic command, ``v_f = v_c / (τ_f s + 1)``; the compensator then
-        tracks v_f and takes v̇_c from the filter exactly, ``(v_c − v_f)/τ_f``,
-        instead of differencing the staircase v_c. 0 (default): no filter, the
-        paper's law with the backward difference. See "Reference filter" in the
-        module docstring.
-    discretization : ``"zoh"`` (default: the law evaluated at the sample) or
-        ``"midpoint"`` (the law at the middle of the hold interval; O(T²)
-        instead of O(T) sampling error, for smooth, low-noise v_c). See the
-        module docstring.
-    chi_min, chi_max : the box of χ̂ (l entries each, chi_min < chi_max,
-        χ̂(0) inside; see "Safety" in the module docstring). Defaults for
-        ``platform``, around the published Pioneer
-        sets (θ1 0.26–0.53 s, θ2 0.22–0.28 s, |θ3| ≤ 0.014, θ4 0.96–1.0,
-        |θ5| ≤ 0.085, θ6 1.06–1.08) and the multibody robot's identified χ
-        (θ1 0.18 s, θ2 0.13 s): θ1, θ2 (time constants of the velocity
-        servos, s) in [0.05, 1.0], the lower bound about a third of the
-        lightest identified value (M̂ stays positive definite), the upper one
-        about twice the heaviest published value, and low enough that the
-        sampled velocity loop's gain K_v θ̂/θ stays below its deadbeat gain
-        (≈ 1/T) for the lightest robot at the scenarios' K_v = 10 1/s, 100 Hz
-        (10 · 1.0/0.127 ≈ 79 1/s); θ4, θ6 (the servos' inverse static gains,
-        1 + friction and back-EMF terms in Martins' model) in [0.5, 2.0], a
-        factor 2 either way; θ3, θ5 (centripetal terms, proportional to the
-        offset of the centre of mass from the wheel axis) in [−0.2, 0.2],
-        about twice the largest published |θ5|. ``full`` must give 12
-        entries (:func:`joint_chi_box` for the joints: a_i in [0.005, 1.0] s, b_i in
-        [0.5, 2.0]). θ1, θ2 (and a_i) must have chi_min > 0.
-    hold_deceleration : the slope bound of the ramp of v_ref to 0 while
-        ``hold`` is set (5 entries, > 0; m/s², rad/s², rad/s² ×3). Default
-        [0.5 m/s², 1.5 rad/s², 2, 2, 2 rad/s²]: from the platform's limits
-        (0.7 m/s, 2.44 rad/s) a stop in about 1.5 s, gentle against the
-        platform's tyre grip and below L_v, and an arm joint stops from its
-        1 rad/s in 0.5 s.
+    mode : ``"adaptive"``, ``"fixed"`` or ``"none"`` (module docstring).
+    adaptation : ``"platform"`` (the platform's channels) or ``"full"`` (all of v).
+    chi_hat0 : χ̂(0) (l). The paper's controller fills an empty one from the station's
+        reference χ and ``initial_chi_error``.
+    gamma_inv : diagonal of γ⁻¹ in (24) (l, > 0).
+    Gamma : diagonal of the σ-modification Γ in (24) (l, ≥ 0; 0: no leakage).
+    H : diagonal of H in (24) (n, > 0).
+    K_v : diagonal of K_v in (17) (n, 1/s, > 0).
+    L_v : diagonal of L_v in (17), the saturation of the feedback acceleration (n, > 0;
+        m/s², rad/s²).
+    rate_hz : sample rate (Hz, > 0).
+    offset_s : time of the first sample (s), 0 <= offset_s < 1/rate_hz (the loop's
+        stage after each new v_c, :mod:`mmvs_drake.control.timing`).
+    reference_filter_s : τ_f (s, ≥ 0) of the command filter ``v_f = v_c/(τ_f s + 1)``;
+        0: no filter, v̇_c by the backward difference (the paper's law).
+    discretization : ``"zoh"`` (the law at the sample, O(T) sampling error) or
+        ``"midpoint"`` (at the middle of the hold interval, O(T²), for smooth, low-noise
+        v_c).
+    chi_min, chi_max : the box of χ̂ (l each; chi_min < chi_max, χ̂(0) inside, chi_min > 0
+        for the inertias of :func:`inertia_indices`); the joints' part for ``full`` is
+        :func:`joint_chi_box`.
+    hold_deceleration : slope bound of the ramp of v_ref to 0 while ``hold`` is set
+        (num_v, > 0; m/s², rad/s²).
     """
 
     mode: str = "adaptive"
@@ -732,7 +573,7 @@ def _command_derivative(v_c, v_c_prev, v_c_dot, T: float) -> np.ndarray:
 def _law_signals(
     params: AdaptiveParams, v_c: np.ndarray, v: np.ndarray, D: np.ndarray, v_c_dot_prev, n: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """v_c, v and v̇_c (5 each) at which the law is evaluated (``discretization``)."""
+    """v_c, v and v̇_c (num_v each) at which the law is evaluated (``discretization``)."""
     if params.discretization == "zoh":
         return v_c, v, D
     # "midpoint": the law at t_k + T/2, the middle of the hold interval.
@@ -749,7 +590,7 @@ def reference_box(
     acceleration_limits: np.ndarray | None,
     T: float,
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """The bounds ``(lo, hi)`` (5 each) of this sample's v_ref: ``±velocity_limits``, and
+    """The bounds ``(lo, hi)`` (num_v each) of this sample's v_ref: ``±velocity_limits``, and
     with ``v_ref_prev`` and ``acceleration_limits`` within ``±acceleration_limits·T`` of
     the previous v_ref (the robot's acceleration limits). None: no bound."""
     if velocity_limits is None:
@@ -871,7 +712,7 @@ def filtered_platform_step(
 
     Returns
     -------
-    (χ̂_{k+1}, v_ref, ṽ = v_f − v, σ, saturated, v_f, v̇_f) as lists (6 or 5),
+    (χ̂_{k+1}, v_ref, ṽ = v_f − v, σ, saturated, v_f, v̇_f) as lists (6 or num_v),
     as the block's general path.
     """
     vc, vv, vf = _floats(v_c), _floats(v), _floats(v_f)
@@ -1105,7 +946,7 @@ class AdaptiveCompensator(LeafSystem):
         self, context: Context, discrete_state: DiscreteValues, v_c, v, memory, restart: bool
     ) -> None:
         """A sample of the law; ``restart`` (the first after a hold) starts it afresh from v.
-        ``memory`` (:data:`_MEMORY_SIZE` entries) is updated in place."""
+        ``memory`` (:func:`_memory_layout`) is updated in place."""
         count = memory[self._COUNT]
         fresh = restart or count < 1
         v_c_prev = None if fresh else memory[self._PREV].copy()

@@ -1,91 +1,39 @@
 """Minimum-norm visual kinematic controller, eq. (9), with its null-space objectives.
 
-The control law of the paper (§3.1) is::
+The control law of the paper (§3.1)::
 
     v_c = J# (J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃)) + (I − J# J) L_D tanh(L_D⁻¹ D v0)       (9)
     J#  = W⁻¹ Jᵀ (J W⁻¹ Jᵀ)⁻¹
-    v0  = [−u_obs, ω_obs, k_v1 (θ1d − θ1), k_v2 (θ2d − θ2), k_v3 (θ3d − θ3)]
+    v0  = [−u_obs, ω_obs, k_v1 (θ1d − θ1), …, k_vn (θnd − θn)]
 
-with ``J = J_I · blkdiag(ᶜR_w, ᶜR_w) · J_g`` (3×num_v, the rows of u1, v1, v2) and
-the image-motion model of eq. (7), ``ξ̇ = J v − J_o ʷṗ``. With perfect velocity
-tracking (v = v_c) it gives the closed loop (13)::
+with ``J = J_I · blkdiag(ᶜR_w, ᶜR_w) · J_g`` (3×num_v, the rows of ξ = [u1, v1, v2]) and
+the image motion of eq. (7), ``ξ̇ = J v − J_o ʷṗ``; with v = v_c the closed loop is (13),
+``ξ̃̇ = −L_K tanh(L_K⁻¹ K ξ̃)``.
 
-    ξ̃̇ = −L_K tanh(L_K⁻¹ K ξ̃)
+Conventions: K and L_K act on normalized coordinates ξ/f, so the law takes ``J/f``,
+``J_o/f`` and ``ξ̃/f`` (docs/paper.md#normalized-gains and #kinematic-normalized); ports,
+logs and plots are in pixels. ``J_g`` is [linear; angular] in W (columns in the order of
+v), the image Jacobian acts on the camera's [v_C; w_C] expressed in C, and ᶜR_w = R_CW.
 
-Normalized image coordinates
-----------------------------
-As docs/paper.md#normalized-gains explains, K and L_K act on
-ξ/f, not on pixels. This module therefore writes the whole law in normalized
-coordinates: the image Jacobians are divided by the focal length,
-``J_n = J/f``, ``J_o,n = J_o/f``, and the error is ``ξ̃_n = ξ̃/f``. Eq. (7)
-divided by f reads ``ξ̇_n = J_n v − J_o,n ʷṗ``, so the closed loop is exactly
-(13) in normalized coordinates, ``ξ̃̇_n = −L_K tanh(L_K⁻¹ K ξ̃_n)``, i.e. in
-pixels ``ξ̃̇ = −f L_K tanh(L_K⁻¹ K ξ̃ / f)``. (Equivalently: the pixel law with
-``L_K`` replaced by ``f L_K``; ``J_n# = f J#`` and the null-space projector
-``I − J_n# J_n = I − J# J`` is the same.) The damping threshold of the
-pseudo-inverse below is therefore a threshold on the singular values of the
-*normalized* Jacobian. Ports, logs and plots stay in pixels.
+Beyond eq. (9):
 
-Damped pseudo-inverse
----------------------
-:func:`weighted_pseudoinverse` computes J# through the SVD of
-``J_w = J W^{-1/2}`` (σ_1 ≥ … ≥ σ_m). When the smallest singular value σ_m
-drops below ``damping_threshold`` ε it switches to damped least squares
-``W⁻¹Jᵀ(JW⁻¹Jᵀ + λ²I)⁻¹`` with the variable damping of Maciejewski & Klein /
-Nakamura::
+- near a singularity J# is damped least squares, ``λ² = λ_max² (1 − (σ_m/ε)²)`` for
+  σ_m < ε, σ_m the smallest singular value of ``J W^{-1/2}``
+  (:func:`weighted_pseudoinverse`; docs/paper.md#damped-pseudoinverse);
+- the command is scaled into the robot's velocity limits by one factor,
+  ``s = min(1, min_i limit_i / |v_c,i|)``, which keeps its direction
+  (:func:`bound_velocity`);
+- with the features invalid the law runs for ``search_time_s`` on the virtual features
+  of the estimator's prediction ʷp̂ (markers at ʷp̂ ± [0, 0, h/2],
+  :func:`predicted_marker_points`, :func:`virtual_features`) with ʷṗ̂ as the target's
+  velocity, then stops (v_c = 0); it stops at once without a finite ʷp̂ or with a
+  predicted marker nearer than ``search_min_depth_m``. Valid features resume tracking;
+- a target out of reach (the command bounded while the error stays large) stops the
+  robot (:func:`out_of_reach_step`).
 
-    λ² = λ_max² (1 − (σ_m/ε)²)   if σ_m < ε,   else 0
-
-so J# is continuous in J and stays bounded as σ_m → 0: the gain along the
-weakest direction is ``σ_m/(σ_m² + λ²)``, which for λ_max = ε equals σ_m/ε²,
-never more than its value 1/ε at the threshold.
-Above the threshold it is the exact weighted right inverse (J J# = I). Under
-damping the primary task is tracked only approximately and ``I − J# J`` leaks
-a little of v0 into the image (the usual DLS trade-off).
-
-Bounded command
----------------
-The command is bounded by the robot's velocity limits (``robot_limits(robot).velocity``,
-passed in) with ONE factor for the whole vector (:func:`bound_velocity`)::
-
-    v_c ← s v_c,   s = min(1, min_i limit_i / |v_c,i|)
-
-so every component is within its limit and the direction of v_c (hence the
-commanded image motion J v_c, including the target-velocity term J_o ʷṗ̂) is
-kept; only the speed along it drops. ``primary`` and ``secondary`` are scaled
-by the same s, so v_c = primary + secondary still holds.
-
-Target loss and search
-----------------------
-When the features are invalid (the target left the view), the controller
-searches for ``search_time_s``: it predicts the markers from the α-β
-estimator's coasting estimate ʷp̂ of the target (the markers' midpoint,
-marker 1 at +h/2 and marker 2 at −h/2 on the vertical mast,
-:func:`predicted_marker_points`), projects them into the camera with the
-current ``X_WC(q)`` (:func:`virtual_features`) and runs the same bounded law (9)
-on these virtual features and depths, with ʷṗ̂ as the target velocity. The
-camera thus turns (and the platform drives) towards where the target should
-be. The search ends in a safe stop (v_c = 0) after ``search_time_s``, or at
-once if there is no estimate (ʷp̂ not finite) or a predicted marker is not at
-least ``search_min_depth_m`` in front of the camera. Valid features resume
-normal tracking at the next update.
-
-Fast path
----------
-The block evaluates the same command through :func:`fast_command_from_valid_inputs`:
-the pose and J_g from one ``RobotKinematics.camera_kinematics`` call, the
-normalized image rows of ξ written out (``J_o,n`` is their translational
-block times R_CW), and J# never formed: with ``A = J W⁻¹ Jᵀ`` (3×3) one solve
-``(A + λ² I) Y = [J_o ʷṗ + L_K tanh(·), J s0]`` gives ``primary = W⁻¹ Jᵀ Y₁``
-and ``secondary = s0 − W⁻¹ Jᵀ Y₂``, the SVD identity
-``W^{-1/2} V S (S² + λ²)⁻¹ Uᵀ = W⁻¹ Jᵀ (A + λ² I)⁻¹``; σ_min, w and the condition
-number come from the eigenvalues of A (of J Jᵀ when W ≠ I). It is tested
-against the reference (:func:`compute_kinematic_command` without ``fast``) to
-1e-9, and hands an (almost) exactly singular, undamped J back to it.
-
-Frames and orders: ``J_g`` is [linear; angular] in W (columns for
-``v = [u, ω, θ̇1, θ̇2, θ̇3]``), the image Jacobian acts on the camera's
-[v_C; w_C] expressed in C, and ᶜR_w = R_CW.
+The block evaluates eq. (9) by one 3×3 solve (:func:`fast_command_from_valid_inputs`),
+tested equal to the SVD form (:func:`compute_kinematic_command` without ``fast``) to
+1e-9 (docs/paper.md#kinematic-solve).
 """
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
@@ -183,7 +131,7 @@ def weighted_pseudoinverse(
     W : (n,) diagonal or (n, n) symmetric positive definite weight.
     damping_threshold : ε; below it on σ_min(J W^{-1/2}) the damped least
         squares ``W⁻¹Jᵀ(JW⁻¹Jᵀ + λ²I)⁻¹`` with
-        λ² = damping² (1 − (σ_min/ε)²) is used (see the module docstring).
+        λ² = damping² (1 − (σ_min/ε)²) is used (docs/paper.md#damped-pseudoinverse).
     damping : λ_max (> 0 to keep J# finite at an exactly singular J).
 
     Returns
@@ -251,27 +199,27 @@ def kinematic_control_law(
     """Eq. (9): ``v_c = J#(J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃)) + (I − J#J) L_D tanh(L_D⁻¹ D v0)``.
 
     All image quantities must be in the same units; this project passes the
-    **normalized** ones (see the module docstring): ``J = J_pixel/f``,
+    **normalized** ones (docs/paper.md#kinematic-normalized): ``J = J_pixel/f``,
     ``J_o = J_o_pixel/f``, ``xi_tilde_n = ξ̃_px/f``. Then the closed loop with
     v = v_c is ``ξ̃̇_n = −L_K tanh(L_K⁻¹ K ξ̃_n)`` (eq. 13).
 
     Parameters
     ----------
-    J : (m, num_v) visual Jacobian (ξ̇_n per entry of v, e.g. [u, ω, θ̇1, θ̇2, θ̇3]).
+    J : (m, n) visual Jacobian (ξ̇_n per entry of v, n = num_v).
     J_o : (m, 3k) target Jacobian with the sign of eq. (7): ξ̇_n = J v − J_o ʷṗ.
     p_dot_hat_W : (3k,) estimated velocities of the k markers in W (m/s).
     xi_tilde_n : (m,) normalized feature error ξ̃/f = (ξd − ξ)/f.
-    v0 : (5,) secondary velocity (see :func:`secondary_velocity`).
-    W : (5,) diagonal or (5, 5) weight of the minimum-norm solution.
+    v0 : (n,) secondary velocity (see :func:`secondary_velocity`).
+    W : (n,) diagonal or (n, n) weight of the minimum-norm solution.
     K, L_K : (m,) diagonals of the feature gain and its saturation (1/s, 1/s).
-    D, L_D : (5,) diagonals of the secondary gain and its saturation.
+    D, L_D : (n,) diagonals of the secondary gain and its saturation.
     damping_threshold, damping : see :func:`weighted_pseudoinverse`.
     law : the primary law (:data:`LAWS`): the image rate of :func:`primary_feature_rate`
         replaces ``J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃)`` (``"paper"``, eq. 9 itself).
 
     Returns
     -------
-    (v_c, primary, secondary), each (5,): v_c = primary + secondary, with
+    (v_c, primary, secondary), each (n,): v_c = primary + secondary, with
     ``primary = J#(J_o ʷṗ + L_K tanh(L_K⁻¹ K ξ̃))`` (the law's rate) and
     ``secondary = (I − J#J) L_D tanh(L_D⁻¹ D v0)``.
     """
@@ -429,75 +377,41 @@ def virtual_features(X_WC, p_WM: np.ndarray, f_px: float) -> tuple[np.ndarray, n
 class KinematicControllerParams:
     """Gains and settings of the kinematic controller, eq. (9).
 
+    W, D, L_D, theta_d and k_v are robot-sized and empty here: the robot's layer gives
+    them (docs/robots.md). The paper's controller sets xi_d, focal_px, rate_hz, offset_s
+    and law from the station (``VisualServoController.derived``). Why the values:
+    docs/paper.md#kinematic-defaults.
+
     Attributes
     ----------
-    W : diagonal (num_v) of the weight of the minimum-norm solution, for
-        ``[u, ω, θ̇1 … θ̇n]`` (identity for the shipped robots: the plain minimal-norm
-        solution that §3.1 describes).
-        A heavier platform weight would make the primary task lean on the arm,
-        but the arm must also stay near θd (the manipulability objective) and
-        has limited reach, while tracking a target that drives away can only be
-        done by the platform; so no channel is preferred by default.
-    K : diagonal (3) of the feature gain (1/s), on normalized coordinates ξ/f.
-    L_K : diagonal (3) of its saturation (1/s on ξ/f, i.e. f·L_K px/s).
-    D, L_D : diagonals (num_v) of the secondary-objective gain and saturation
-        (the paper's values).
-    theta_d : (n) arm angles of maximum manipulability (rad): the robot's
-        (``RobotKinematics(robot).optimal_arm_angles()``, given by its description).
-    k_v : (n) gains (1/s) pulling the joints towards θd in v0. Not given by
-        the paper; with D = L_D/5 = 0.02 the effective gain is
-        0.02·k_v = 0.1 /s for k_v = 5 (a 10 s time constant, saturating at
-        L_D = 0.1 rad/s), slow against the primary task as intended.
-    xi_d : (3) desired features ``[u1, v1, v2]`` (px); default Experiment I.
-    focal_px : focal length (px) of the camera giving the features.
+    W : diagonal of the weight of the minimum-norm solution (num_v, > 0).
+    K : diagonal of the feature gain (3, 1/s), on normalized coordinates ξ/f.
+    L_K : diagonal of its saturation (3, 1/s on ξ/f, i.e. f·L_K px/s).
+    D, L_D : diagonals of the secondary-objective gain and its saturation (num_v, > 0).
+    theta_d : arm angles θd of maximum manipulability (n, rad).
+    k_v : gains pulling the joints towards θd in v0 (n, 1/s, > 0).
+    xi_d : desired features ``[u1, v1, v2]`` (3, px).
+    focal_px : focal length of the camera giving the features (px).
     rate_hz : rate of the discrete update (Hz).
-    offset_s : time of the first periodic update (s), 0 <= offset_s < 1/rate_hz;
-        the full diagram places the controller a few ms after each camera frame
-        so that it sees that frame's features and estimate.
-    damping_threshold : ε on σ_min of ``(J/f) W^{-1/2}`` below which damped
-        least squares engages (see the module docstring). σ_min of our robot's
-        J/f is small by nature: the third feature direction (the separation
-        v2 − v1, i.e. depth) only responds to motion along the optical axis,
-        with a sensitivity of about Δh/ᶜz² (0.3 m / (2 m)² ≈ 0.075). Over 300
-        random configurations with the markers in view at 0.8–4 m (θ1 ∈
-        [−0.5, 0.5], θ2 ∈ [−0.3, 1], θ3 ∈ [−1.5, 0], W = I) its percentiles
-        were 1 %: 0.0026, 5 %: 0.0034, 50 %: 0.021, 95 %: 0.16. ε = 0.01 leaves
-        the typical case exact and damps the near-singular tail, where the
-        exact J# would ask for more than 100 (m/s)/(1/s).
-    damping : λ_max of the damped least squares, reached at σ_min = 0; with
-        λ_max = ε the weakest-direction gain σ/(σ² + λ²) = σ/ε² never exceeds
-        1/ε = 100 (on the W^{1/2} scale).
-    use_obstacle_avoidance : use ``[−u_obs, ω_obs]`` from the ``obstacle_v``
-        port in v0 (else 0).
-    use_manipulability : use ``k_v(θd − θ)`` in v0 (else 0).
-    search_time_s : how long (s) after the features become invalid the
-        controller searches for the target with the virtual features of the
-        estimator's prediction before it stops (0: stop at once, the old
-        behaviour). Default 3 s: at the default L_K the saturated law turns the
-        camera by at most about f·L_K = 82 px/s ≈ 0.15 rad/s of image motion
-        per feature on its own, plus the feed-forward of ʷṗ̂, so a target that
-        just left a 640 px image is back in view well within 3 s if the
-        prediction holds; longer, and the α-β straight-line prediction of a
-        manoeuvring target is no longer worth following.
-    search_min_depth_m : a predicted marker closer than this in front of the
-        camera (or behind it) ends the search in a stop (m).
-    search_speed_fraction : the search moves at most this fraction of the
-        robot's limits (default 0.5): the target's place is only predicted, and a
-        robot rushing at its limits while its arm swings makes the platform's
-        accelerations drive the arm's joints past their servos' no-load speed.
-    give_up_error_px, give_up_s : a target out of reach: when the command has
-        been bounded by the robot's limits (scale < 1) while max |ξ̃| exceeded
-        ``give_up_error_px`` for ``give_up_s``, the robot cannot catch the
-        target (it is faster than the platform) and stops safely; it resumes
-        when max |ξ̃| falls below half that error. Default 150 px for 5 s: the
-        paper's experiments start from 162 px but never saturate, and a target
-        that keeps the saturated robot 150 px off for 5 s is running away.
-        ``give_up_s = 0`` disables the rule.
-    law : the primary law (:data:`LAWS`): ``"paper"``, eq. (9); ``"no_feedforward"``,
-        eq. (9) without J_o ʷṗ̂ (a baseline: the target's motion is left to the
-        feedback); ``"ibvs"``, classic IBVS ``J# K ξ̃`` on the whole body (the gain K
-        unsaturated, no feed-forward). Every law keeps the null-space objectives, the
-        bound on v_c, the search and the stops.
+    offset_s : time of the first periodic update (s), 0 <= offset_s < 1/rate_hz (the
+        loop's stage after the frame's estimate, :mod:`mmvs_drake.control.timing`).
+    damping_threshold : ε on σ_min of ``(J/f) W^{-1/2}`` below which damped least
+        squares engages (≥ 0; 0: never; docs/paper.md#damped-pseudoinverse).
+    damping : λ_max of the damped least squares, reached at σ_min = 0 (> 0 when ε > 0).
+    use_obstacle_avoidance : put ``[−u_obs, ω_obs]`` of the ``obstacle_v`` port in v0
+        (else 0).
+    use_manipulability : put ``k_v(θd − θ)`` in v0 (else 0).
+    search_time_s : how long (s) the controller searches for a lost target on the
+        estimator's prediction before it stops (0: stop at once).
+    search_min_depth_m : a predicted marker closer than this in front of the camera
+        (or behind it) ends the search in a stop (m).
+    search_speed_fraction : the fraction (0, 1] of the robot's velocity limits the
+        search may use.
+    give_up_error_px, give_up_s : a bounded command (scale < 1) with max |ξ̃| above
+        ``give_up_error_px`` (px) for ``give_up_s`` (s; 0: never) stops the robot
+        (:func:`out_of_reach_step`); it resumes below half that error.
+    law : the primary law, one of :data:`LAWS` (:func:`primary_feature_rate`); every
+        law keeps the null-space objectives, the bound, the search and the stops.
     """
 
     W: list[float] = field(default_factory=list)
@@ -676,18 +590,18 @@ def compute_kinematic_command(
 ) -> KinematicCommand:
     """One evaluation of eq. (9) from the controller's inputs (see :class:`KinematicController`).
 
-    Tracking: all markers valid (``valid >= 0.5``), finite features, depths > 0.
-    Search (module docstring): the features are not usable, ``lost_time_s``
-    (s since they were last usable, counting this update) is at most
-    ``params.search_time_s`` and ʷp̂ = ``target_p_W_hat`` (m, W) is finite:
-    eq. (9) on :func:`virtual_features` of :func:`predicted_marker_points`;
-    the image diagnostics (ξ, ξ̃, w, condition number) are then NaN (no
-    measurement). Safe stop otherwise, or if q, ʷṗ̂ (or ``obstacle_v`` when
-    used) are not finite: ``v_c = 0`` and NaN diagnostics. The arm's
-    manipulability only needs q. ``velocity_limits`` (num_v): the bound of
-    :func:`bound_velocity` (None: unbounded). ``fast``: the gains of ``params``
-    as arrays (:class:`LawArrays`) to take the fast path (module docstring), which
-    ``kinematics`` then serves through ``camera_kinematics(q)``.
+    - Tracking: every marker valid (``valid >= 0.5``), finite features, depths > 0.
+    - Search (module docstring): the features are not usable, ``lost_time_s`` (s since
+      they were last usable, counting this update) is at most ``params.search_time_s``
+      and ʷp̂ = ``target_p_W_hat`` (m, W) is finite: eq. (9) on :func:`virtual_features`
+      of :func:`predicted_marker_points`, with NaN image diagnostics (ξ, ξ̃, w, condition
+      number: no measurement).
+    - Safe stop otherwise, or if q, ʷṗ̂ (or ``obstacle_v`` when used) are not finite:
+      ``v_c = 0`` and NaN diagnostics. The arm's manipulability needs q only.
+
+    ``velocity_limits`` (num_v): the bound of :func:`bound_velocity` (None: unbounded).
+    ``fast``: the gains of ``params`` as arrays (:class:`LawArrays`) to evaluate eq. (9)
+    by the 3×3 solve, with ``kinematics.camera_kinematics(q)``.
     """
     q = np.asarray(q, dtype=float).reshape(-1)
     features_px = np.asarray(features_px, dtype=float).reshape(-1)
@@ -800,7 +714,7 @@ _XI = np.array(FEATURE_INDICES)
 
 @dataclass(frozen=True)
 class LawArrays:
-    """The gains of :class:`KinematicControllerParams` as arrays, made once for the fast path."""
+    """The gains of :class:`KinematicControllerParams` as arrays, made once for the 3×3 solve."""
 
     W_inv: np.ndarray  # (num_v) diagonal of W⁻¹
     unit_weight: bool  # W = I: J W⁻¹ Jᵀ is J Jᵀ
@@ -866,7 +780,7 @@ def fast_command_from_valid_inputs(
     arm_w: float,
     limits: np.ndarray,
 ) -> KinematicCommand | None:
-    """:func:`_command_from_valid_inputs` by the fast path (module docstring).
+    """:func:`_command_from_valid_inputs` by one 3×3 solve (docs/paper.md#kinematic-solve).
 
     Returns None when ``J W⁻¹ Jᵀ + λ² I`` is singular to 1e-12 of its largest
     eigenvalue (undamped and rank deficient): the reference decides then.
@@ -954,8 +868,8 @@ class KinematicController(LeafSystem):
     velocity_limits : (num_v) bounds of |v_c| (m/s, rad/s…); default
         ``robot_limits(kinematics.robot).velocity``.
     marker_separation_m : distance of the markers on the mast (m), to predict them.
-    fast : evaluate eq. (9) by the fast path (module docstring; default), when
-        ``kinematics`` has ``camera_kinematics(q)``; False: the reference.
+    fast : evaluate eq. (9) by the 3×3 solve (default), when ``kinematics`` has
+        ``camera_kinematics(q)``; False: the SVD form.
     """
 
     def __init__(

@@ -11,30 +11,18 @@ for d < d_o (zero beyond), where d is the distance to the obstacle and α the
 incidence angle, measured by the laser rangefinder of the Pioneer
 (:mod:`mmvs_drake.robot.range_sensor`).
 
-Convention for α (Fig. 4 of the paper is not readable)
--------------------------------------------------------
-α is the bearing of the nearest obstacle point N seen from the laser origin L,
-measured **clockwise** from the platform's forward axis +x_P (z up), i.e.
-positive to the platform's right::
+Convention for α (Fig. 4 of the paper is not readable): the bearing of the nearest
+obstacle point N seen from the laser origin L, **clockwise** from the platform's
+forward axis +x_P (z up), i.e. positive to the platform's right::
 
     α = −atan2(ʸp_LN, ˣp_LN)      (p_LN expressed in the platform frame P)
 
-so that α ∈ [−π/2, π/2] in the 180° field of view. An obstacle on the left
-(α < 0) gives ω_obs < 0 (clockwise): the platform turns right, away from it;
-an obstacle on the right turns it left; for an obstacle dead ahead (α = 0,
-sign(0) = 1) the platform turns left and passes it on its right-hand side.
-The factor π/2 − |α| is largest dead ahead and vanishes at the edge of the
-field of view, and ``−u_obs`` slows the platform down (cautious behaviour).
+α ∈ [−π/2, π/2] in the 180° field of view. An obstacle on the left (α < 0) gives
+ω_obs < 0: the platform turns right, away from it; one dead ahead (α = 0) turns it left.
 
-Impedance filter
-----------------
-Z⁻¹ = 1/(I s² + B s + K) is implemented by its exact zero-order-hold
-discretization at the control rate (``scipy.linalg.expm`` of the augmented
-state matrix). The forces come from a sampled sensor and feed a discrete
-controller, so holding them over a period is exactly what happens; the ZOH
-solution equals the continuous response at every sample, is stable for any
-rate (it is a matrix exponential), and keeps the block discrete and
-deterministic, independent of the integrator.
+Z⁻¹ = 1/(I s² + B s + K) is applied by its exact zero-order-hold discretization at the
+control rate (:func:`impedance_zoh`): the forces come from a sampled sensor, and the
+block stays discrete and deterministic. Why the defaults: docs/paper.md#avoidance-design.
 """
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
@@ -114,36 +102,16 @@ def impedance_zoh(I: float, B: float, K: float, dt: float) -> tuple[np.ndarray, 
 
 @dataclass
 class ObstacleAvoidanceParams:
-    """Gains of eqs. (11)–(12) and the impedance Z.
-
-    Defaults are for a Pioneer 3AT (0.508 × 0.497 m) passing a cylinder of
-    0.15–0.3 m radius at up to 0.3 m/s:
-
-    - ``I, B, K = 0.05, 0.5, 1.0``: unit static gain (in the steady state
-      u_obs, ω_obs equal F_u, F_ω), poles at −2.76 and −7.24 rad/s (ζ = 1.12,
-      no overshoot, dominant time constant 0.36 s): smooth, yet settled within
-      about 1.5 s.
-    - ``d_o_m = 1.5``: avoidance starts 1.5 m from the laser to the obstacle's
-      surface, 5 s of warning at 0.3 m/s, many impedance time constants.
-    - ``k_u_obs = 1.0``, ``k_w_obs = 4.0``: an obstacle dead ahead at 0.5 m
-      gives u_obs ≈ 1.57 m/s and ω_obs ≈ 6.3 rad/s, which the paper's D, L_D
-      (0.14, 0.7 and 0.2, 1 for the platform) turn into 0.21 m/s of slowing
-      and 0.85 rad/s of turning in v0, before the null-space projection.
-
-    These were chosen in a kinematic closed loop (eq. 9 with v = v_c and the
-    real RobotKinematics, 30 Hz, a target 2 m ahead driving straight at
-    0.15 or 0.3 m/s, a cylinder of radius 0.15 or 0.3 m on the platform's
-    path, centred or 0.2–0.3 m to one side; 12 cases): the clearance between
-    the platform's footprint and the cylinder was ≥ 0.109 m in every case
-    (≥ 0.32 m at 0.15 m/s), with |ξ̃| < 0.5 px throughout, whereas
-    d_o = 1 m, k_ω = 2 collided in 9 of the 12. ``tests/test_obstacle_avoidance.py``
-    repeats the 0.3 m/s, 0.3 m case.
+    """Gains of eqs. (11)–(12) and the impedance Z (defaults: Experiment II's, for a
+    Pioneer 3AT passing a cylinder; docs/paper.md#avoidance-design).
 
     Attributes
     ----------
-    d_o_m : distance (m) at which avoidance starts.
-    k_u_obs, k_w_obs : gains of eqs. (11) and (12).
-    I, B, K : virtual inertia, damping and stiffness of Z = I s² + B s + K.
+    d_o_m : distance d_o (m) from the laser to the obstacle's surface at which
+        avoidance starts.
+    k_u_obs, k_w_obs : gains k_u, k_ω of eqs. (11) and (12) (> 0).
+    I, B, K : virtual inertia, damping and stiffness of Z = I s² + B s + K (> 0); with
+        K = 1 the static gain is 1, so u_obs, ω_obs settle at F_u, F_ω (m/s, rad/s).
     rate_hz : sample rate of the discrete filter (Hz).
     offset_s : time of its first periodic update (s), 0 <= offset_s < 1/rate_hz.
     """

@@ -12,7 +12,7 @@ A controller is named in a scenario (``controller: !NAME {…}``), on the comman
 ``NAME+VARIANT`` picks one of the controller's named presets
 (:attr:`~mmvs_drake.control.interface.Controller.variants`): ``paper+fixed`` is the paper's
 law with the compensator's parameters frozen. ``adaptive``, ``fixed`` and ``none`` alone
-stay the names of ``paper+adaptive``, ``paper+fixed`` and ``paper+none``.
+are aliases of ``paper+adaptive``, ``paper+fixed`` and ``paper+none``.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ BUILTIN: dict[str, type[Controller]] = {
 }
 #: The entry-point group in which an installed package registers its controllers.
 ENTRY_POINT_GROUP = "mmvs_drake.controllers"
-#: The older names: a compensator mode alone is the paper's law with it.
+#: Aliases: a compensator mode alone names the paper's law with it.
 ALIASES = {mode: f"paper+{mode}" for mode in PaperController.variants}
 #: The controller of a scenario that names none.
 DEFAULT_CONTROLLER = "paper"
