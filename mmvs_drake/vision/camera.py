@@ -81,8 +81,8 @@ class CameraParams:
     Attributes
     ----------
     width_px, height_px : image size (px); the principal point is its centre.
-    focal_px : focal length f (px); not given by the paper, 640×480 and f = 550 px
-        are our choice (docs/paper.md#our-choices).
+    focal_px : focal length f (px); 640×480 and f = 550 px are our choice
+        (docs/paper.md#our-choices).
     rate_hz : frame rate (Hz); frames are taken at t = capture_offset_s + k / rate_hz.
     capture_offset_s : time of the first frame (s), 0 <= capture_offset_s < 1/rate_hz.
     noise_std_px : standard deviation of the Gaussian noise added to every
@@ -93,10 +93,8 @@ class CameraParams:
         ``np.random.default_rng([seed, k])``, so runs are reproducible.
     min_depth_m : a marker with ᶜz <= min_depth_m is not seen (m).
     num_markers : number r of markers (the paper uses 2).
-    drop_probability : probability (0…1) that a drop of frames starts at a frame;
-        0: no drops. Frame k is dropped when a drop started at one of the frames
-        k − drop_burst_frames + 1 … k (draws ``default_rng([seed, j, 1])``), so
-        a fraction 1 − (1 − p)^B of the frames is dropped.
+    drop_probability : probability p (0…1) that a drop of frames starts at a frame
+        (:func:`frame_dropped`); 0: no drops.
     drop_burst_frames : length B (frames, >= 1) of a drop.
     marker_loss : time windows in which a marker is not seen (:class:`MarkerLoss`).
     occlusion : whether the geometric camera tests the line of sight to each
@@ -156,9 +154,10 @@ def pixel_noise(params: CameraParams, frame_index: int) -> np.ndarray:
 def frame_dropped(params: CameraParams, frame_index: int) -> bool:
     """Whether frame k is dropped: a drop started at one of the last ``drop_burst_frames`` frames.
 
-    A drop starts at frame j with probability ``drop_probability``, drawn from
+    A drop starts at frame j with probability p = ``drop_probability``, drawn from
     ``default_rng([seed, j, DROP_STREAM])``: a pure function of the seed and
-    the frame index (no state), so runs are reproducible.
+    the frame index (no state), so runs are reproducible. A fraction
+    1 − (1 − p)^B of the frames is dropped (B = ``drop_burst_frames``).
     """
     if params.drop_probability <= 0.0:
         return False

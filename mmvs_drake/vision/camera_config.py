@@ -52,21 +52,9 @@ def _lights() -> list[LightParameter]:
 def default_render_engine() -> RenderEngineVtkParams:
     """RenderEngineVtk with a white point light at the camera and a weak sky light.
 
-    A point light at the camera's origin lights a sphere symmetrically about
-    the line of sight through its centre, so every pixel of a marker's image
-    is lit; Drake's default headlight leaves a dark crescent on an off-axis
-    marker that pulls its centroid towards the image centre (up to ≈ 0.9 px
-    at 0.8–2.5 m, measured). The directional light makes the floor visible.
-
-    Nothing else of ``RenderEngineVtkParams`` costs time here: shadows, SSAO,
-    tone mapping (exposure) and environment maps are off by default. The
-    engine always runs an FXAA pass (the anti-aliasing that the detector's
-    sub-pixel edges use), which no parameter turns off. With llvmpipe (Mesa's
-    software OpenGL, as on the reference machine) a 640×480 image takes about
-    15–18 ms of wall time and 30 ms of CPU time over its threads, of which
-    about 10 ms of wall time also for an image of the empty sky (the fixed
-    cost and the FXAA pass); the two lights cost about 15 % of the CPU time
-    over Drake's single default headlight (measured).
+    The point light lights every pixel of a marker's image, which Drake's default
+    headlight does not (docs/paper.md#detector-design); the sky light shows the floor.
+    The engine's FXAA pass is the anti-aliasing the detector's sub-pixel edges use.
     """
     return RenderEngineVtkParams(lights=_lights())
 
@@ -75,10 +63,8 @@ def gl_render_engine() -> RenderEngineGlParams:
     """RenderEngineGl with the lights of :func:`default_render_engine`.
 
     It needs an X display (``DISPLAY``; on a headless machine e.g. Xvfb,
-    ``Xvfb :99 &`` then ``DISPLAY=:99``). It has no anti-aliasing, so a
-    marker's edge pixels are all or nothing and the detector's centroid is
-    that of the binary blob (features within about 0.1 px of VTK's, measured
-    on the benchmark's frames); it takes about half of VTK's CPU time.
+    ``Xvfb :99 &`` then ``DISPLAY=:99``). It has no anti-aliasing, so the detector's
+    centroid is that of the binary blob (docs/paper.md#detector-design).
     """
     return RenderEngineGlParams(lights=_lights())
 

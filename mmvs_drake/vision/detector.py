@@ -1,74 +1,37 @@
 """Colour-marker detector: features of the target's markers from a colour image.
 
 The mathematics is :func:`detect_markers` (plain numpy + ``scipy.ndimage``);
-:class:`MarkerDetector` is the thin Drake adapter with the same output ports
-and timing as :class:`mmvs_drake.vision.camera.GeometricCamera`, so that the
-rest of the diagram does not know whether its features come from geometry or
-from rendered images.
+:class:`MarkerDetector` is the thin Drake adapter with the output ports and timing of
+:class:`mmvs_drake.vision.camera.GeometricCamera`, so the rest of the diagram does not
+know whether its features come from geometry or from rendered images.
 
-Pixel convention
-----------------
-An image is an array ``(H, W, 4)`` (RGBA, uint8), row 0 at the top; the
-centre of the pixel in row ``i`` and column ``j`` is the point ``(j, i)``.
-Features are pixels from the principal point at the image centre, u right,
-v down::
+Pixels: an image is an array ``(H, W, 4)`` (RGBA, uint8), row 0 at the top, the centre
+of the pixel in row ``i`` and column ``j`` at ``(j, i)``. Features are pixels from the
+principal point at the image centre, u right, v down: ``u = j − (W − 1)/2``,
+``v = i − (H − 1)/2`` (the centre of a 640×480 image lies between the columns 319 and
+320): the convention of ``projection.project``, which ``rendered_camera.camera_info``
+gives Drake's intrinsics.
 
-    u = j − (W − 1)/2,   v = i − (H − 1)/2
+One marker:
 
-(e.g. the centre of a 640×480 image is between the columns 319 and 320).
-``rendered_camera.camera_info`` sets Drake's intrinsics so that this is the
-convention of ``projection.project``; ``tests/test_rendered_camera.py``
-checks it on rendered images.
+1. colour: a pixel belongs to marker k when the angle between its RGB vector and the
+   marker's colour is at most ``max_color_angle_deg`` and its brightest channel is at
+   least ``min_value``;
+2. blob: the largest 8-connected component of those pixels, filled to its convex hull;
+3. centroid: the area-weighted mean of the pixel centres, the pixels at the blob's edge
+   weighted by their coverage (:func:`edge_weights`), the others by 1.
 
-Detection of one marker
------------------------
-1. Colour: a pixel belongs to marker k when the angle between its RGB vector
-   and the marker's colour is at most ``max_color_angle_deg`` and its
-   brightest channel is at least ``min_value`` (a chromaticity test, so that
-   shading, which scales the RGB vector, does not matter; the brightness floor
-   keeps dark, badly quantized pixels out).
-2. Blob: the largest 8-connected component of those pixels, filled to its
-   convex hull (the image of a sphere is convex; the mast that runs into a
-   marker bites a notch out of its rim when seen from above or below, which
-   would bias the centroid by up to ≈ 1 px at 0.9 m).
-3. Centroid: the area-weighted mean of the pixel centres. Pixels inside the
-   blob weigh 1; pixels at its edge weigh their fractional coverage by the
-   marker, found by unmixing their colour between the marker's colour and the
-   local background (:func:`edge_weights`), so the centroid of an
-   anti-aliased image is sub-pixel accurate (≈ 0.01 px on synthetic discs).
-   In an image without anti-aliasing the weights are 0 or 1 and the centroid
-   is that of the binary blob (errors up to ≈ 0.2 px for a radius of 5 px).
+A marker that is not valid has NaN features. Not valid: *absent* (area below
+``min_area_px``), *leaving the image* (the blob touches the border), or, when both
+markers passed those rules, *partly occluded*: its area is below
+``min_area_fraction`` of ``π·(radius_to_separation·d12)²``, d12 the pixel distance
+between the two centroids.
 
-Validity (a marker that is not valid has NaN features)
-------------------------------------------------------
-- *absent*: the blob's area is below ``min_area_px``;
-- *leaving the image*: the blob touches the image border (a marker partly
-  outside the image has a biased centroid);
-- *partly occluded* (markers 1 and 2, when both passed the two rules above):
-  its area is below ``min_area_fraction`` of the area expected from the
-  distance between the two blobs. The markers are spheres of radius R a
-  separation Δh apart on a vertical mast, so a marker's image radius is about
-  ``(R/Δh)·d12`` where ``d12`` is the pixel distance between the two
-  centroids. Foreshortening of the mast (a camera well above or below the
-  markers) makes ``d12`` shorter and the rule more lenient, never stricter.
-  A marker that lost less than about a fifth of its area is not flagged (its
-  centroid is then off by up to ≈ 0.2 of its image radius, ≈ 1.5 px at 2 m
-  for a straight cut), and neither is a partly occluded marker whose partner
-  is not seen.
+:class:`MarkerDetector` runs :func:`track_markers`: each marker is looked for first in a
+region around its blob of the previous frame, with the same numbers as
+:func:`detect_markers` on the whole image, which stays the reference.
 
-Regions (:func:`track_markers`, what :class:`MarkerDetector` runs)
------------------------------------------------------------------
-Each marker is first looked for in a region around its blob of the previous
-frame (``region_margin_px``); the blob found there is used if it is clear of
-the region's sides, so that it is a whole blob of the image and its edge
-window lies in the region: it is then measured on the same pixels, with the
-same arithmetic, as by :func:`detect_markers`. A marker without a region (not
-valid in the previous frame), not found whole in it, or not valid, is
-searched for in the whole image. :func:`detect_markers` stays the reference.
-
-Perspective: the image of a sphere is an ellipse whose centre lies slightly
-farther from the principal point than the projection of the sphere's centre
-(:func:`sphere_image_ellipse`; below 1 px for the markers at 0.8 m or more).
+Accuracy figures and the reasons for the thresholds: docs/paper.md#detector-design.
 """
 
 from __future__ import annotations
@@ -97,23 +60,18 @@ EDGE_MARGIN_PX = 3
 
 @dataclass
 class DetectorParams:
-    """Thresholds of the colour-marker detector (see the module docstring).
+    """Thresholds of the colour-marker detector (why: docs/paper.md#detector-design).
 
     Attributes
     ----------
-    max_color_angle_deg : largest angle (deg) in RGB space between a pixel and
-        the marker's colour. The red bodies of the robot and the target
-        (diffuse (0.70, 0.10, 0.10) and (0.75, 0.12, 0.10)) are at about 11°
-        from the red marker's pure red, so the default 8° separates them.
+    max_color_angle_deg : largest angle (deg, < 90) in RGB space between a pixel and
+        the marker's colour.
     min_value : smallest brightest channel of a marker pixel, as a fraction of
         255 (pixels darker than this are too quantized to judge their colour).
     min_area_px : smallest blob area (px) of a valid marker.
-    min_area_fraction : smallest ratio of a marker's blob area to the area
+    min_area_fraction : smallest ratio (0…1) of a marker's blob area to the area
         ``π·(radius_to_separation·d12)²`` expected from the distance d12 (px)
-        between the blobs of markers 1 and 2; 0 disables the rule. Whole
-        markers at 0.8–2.5 m gave ratios of 0.88–2.1 in 150 random rendered
-        views (the two markers' depths differ, the mast is foreshortened), so
-        0.8 flags a marker that has lost about a fifth of its area or more.
+        between the blobs of markers 1 and 2; 0 disables the rule.
     radius_to_separation : marker radius over the distance between the
         markers' centres (``MARKER_RADIUS_M / MARKER_SEPARATION_M`` = 0.1).
     reject_border : whether a blob touching the image border is invalid.
@@ -125,12 +83,9 @@ class DetectorParams:
         of 255, for its coverage to be trusted.
     region_margin_px : margin (px) of the region around a marker's last blob
         in which :func:`track_markers` looks for it in the next frame (0: always
-        search the whole image); it must exceed ``EDGE_MARGIN_PX``. The markers
-        of Experiments I and II move at most 3 px per frame; 48 px is the image
-        motion of a camera turning at 2.2 rad/s (the platform's limit is
-        2.44 rad/s) at f = 550 px and 25 fps. A marker that leaves its region
-        is found by the full-frame search anyway: the margin sets the speed,
-        not the result.
+        search the whole image); it must exceed ``EDGE_MARGIN_PX``. It sets the
+        speed, not the result: a marker outside its region is found by the
+        full-frame search.
     """
 
     max_color_angle_deg: float = 8.0
@@ -236,10 +191,9 @@ def sphere_image_ellipse(
         a = f·sin ρ cos ρ / (cos²α − sin²ρ)   (radial semi-axis)
         b = f·sin ρ / sqrt(cos²α − sin²ρ)    (tangential semi-axis)
 
-    The filled ellipse's area centroid is its centre, which lies farther from
-    the principal point than the projection ``f·tan α`` of S by about
-    ``f·tan α·sec²α·ρ²`` (0.4 px for R = 0.03 m at 0.8 m and u = 250 px):
-    the perspective bias of a centroid detector.
+    The filled ellipse's area centroid is its centre, farther from the principal
+    point than the projection ``f·tan α`` of S: the perspective bias of a centroid
+    detector (docs/paper.md#detector-design).
 
     Parameters
     ----------
@@ -398,14 +352,12 @@ def edge_weights(
     as ``p = α·ĉ + β·b``, ĉ the unit marker colour and b its *local*
     background: the first pixel beyond the ring on the way out from the
     blob's centroid (8-neighbour steps, at most ``EDGE_MARGIN_PX``). Least
-    squares in (α, β) give the coverage ``a = 1 − β`` clipped to [0, 1].
+    squares in (α, β) give the coverage ``a = 1 − β`` clipped to [0, 1]
+    (docs/paper.md#detector-design).
 
-    Shading of the marker only scales α, so it does not change a. A pixel of
-    another object next to the marker (the mast, a red body) has the colour of
-    its own outer neighbour, so it gets β ≈ 1, a ≈ 0. The unmixing is trusted
-    only when it explains the pixel (residual at most ``unmix_tolerance`` of
-    255), the marker brightness it implies, ``α/a``, is at least
-    ``min_value``, and the local background lies beyond the ring; otherwise
+    The unmixing is trusted only when it explains the pixel (residual at most
+    ``unmix_tolerance`` of 255), the marker brightness it implies, ``α/a``, is at
+    least ``min_value``, and the local background lies beyond the ring; otherwise
     the pixel keeps its binary weight (1 in the blob, 0 outside).
     """
     from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
@@ -427,13 +379,9 @@ def edge_weights(
 def convex_fill(blob: np.ndarray) -> np.ndarray:
     """``blob`` (h, w) bool plus the pixels whose centres lie in the convex hull of its pixels.
 
-    The image of a sphere is convex; a thin object in front of its rim (the
-    target's mast, which runs into the markers) bites a notch out of the
-    colour blob and would pull the centroid away from it. Filling the blob's
-    convex hull restores the notch (up to the tiny circular segment under the
-    hull's chord across it). A straight cut (the edge of an obstacle) leaves a
-    convex shape, which is not changed, so the area rule still sees it. A
-    digitized disc is digitally convex, so filling does not change it.
+    The image of a sphere is convex: filling restores a notch bitten out of its rim by
+    the target's mast, and leaves a straight cut (an obstacle's edge) and a digitized
+    disc unchanged (docs/paper.md#detector-design).
     """
     from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
     from scipy.spatial import ConvexHull, QhullError

@@ -1,85 +1,26 @@
 """α-β estimator of the target's position and velocity in W (the paper's ref. [24]).
 
-The kinematic controller's eq. (9) needs the target's velocity ʷṗ; the paper
-estimates it "by using the visual position sensing of the object, for
-instance by an α-β filter". Each axis of W is filtered independently, with
-period ``T = 1/rate_hz``::
+Eq. (9) needs the target's velocity ʷṗ, which the paper estimates "by an α-β filter"
+from the visual position of the target. Each axis of W (m, m/s) is filtered on its own,
+with period ``T = 1/rate_hz``::
 
     predict:  x⁻ = x̂ + T v̂,   v⁻ = v̂
     correct:  x̂ = x⁻ + α (z − x⁻),   v̂ = v⁻ + (β/T)(z − x⁻)
 
-Properties used by the tests (x: true position, e = x − x̂ after the update):
+- Track start: the first valid measurement sets p̂ = z, v̂ = 0. With
+  ``growing_memory_start`` the gains are ``max(α, α_n)``, ``max(β, β_n)`` with the
+  least-squares line fit's ``α_n = 2(2n+1)/((n+1)(n+2))``, ``β_n = 6/((n+1)(n+2))``
+  for the (n+1)-th measurement.
+- Invalid measurements (``valid`` = 0 or non-finite): the estimate coasts,
+  ``p̂ += T v̂``, v̂ unchanged, ``coasting`` = 1. After ``max_coast_s`` of consecutive
+  coasting the track is dropped: p̂ is NaN, v̂ = 0, and the next valid measurement
+  starts a new track.
+- Timing: a discrete update reads the values from before the updates of its instant,
+  so ``offset_s`` places the estimator just after the camera's frame (the loop's
+  stage, :mod:`mmvs_drake.control.timing`); its rate must equal the camera's.
 
-- Stable iff 0 < α < 2 and 0 < β < 4 − 2α (Jury); we require 0 < α ≤ 1.
-- A constant-velocity target (ramp) is tracked with zero steady-state error.
-- A constant acceleration a leaves the steady lag ``e = a T² (1 − α)/β`` in
-  position (``a T²/β`` in the prediction) and ``a T (α/β − 1/2)`` in velocity.
-- White measurement noise of variance σ² gives the steady variances
-  ``σ_x²/σ² = (2α² + 2β − 3αβ) / (α (4 − 2α − β))`` and
-  ``σ_v²/σ² = 2β² / (T² α (4 − 2α − β))``; raw differencing ``(z_k − z_{k−1})/T``
-  has ``2σ²/T²``, so the filter divides the velocity variance by
-  ``α (4 − 2α − β)/β²``.
-
-Choice of the gains (the paper gives none): the steady-state Kalman filter of
-a target with piecewise-constant white acceleration of standard deviation σ_a,
-measured with noise σ_n, is the α-β filter of Kalata's tracking index
-``Λ = σ_a T² / σ_n`` (:func:`kalata_gains`); the gains depend on Λ alone. The
-default gains, which the scenarios also use, are those of Λ = 1/21:
-α = 13/49 ≈ 0.2653, β = 2/49 ≈ 0.0408. They were designed for T = 1/30 s
-(the default ``rate_hz``) with σ_a = 0.3 m/s² (the Pioneer 3DX target's
-default acceleration limit, 300 mm/s²) and σ_n = 7 mm (the depth noise of the
-mast reconstruction with 0.5 px of pixel noise at 1.3 m, the distance of
-Experiment I: ``z²·√2·σ_px/(f·Δh)`` ≈ 7.2 mm, checked in
-tests/test_reconstruction.py): 0.3 · (1/30)² / 0.007 = 1/21.
-
-The scenarios run at 25 Hz. At T = 0.04 s the same σ_a and σ_n give
-Λ = 0.0686, whose Kalata gains are α ≈ 0.309, β ≈ 0.057; the scenarios keep
-0.2653 and 0.0408, which at T = 0.04 s are the Kalata design for
-σ_a/σ_n = 1/(21 T²) ≈ 29.8 s⁻²: σ_a ≈ 0.21 m/s² with σ_n = 7 mm, or
-σ_n ≈ 10 mm (the depth noise at about 1.5 m) with σ_a = 0.3 m/s². That is a
-somewhat smoother and slower filter than the 25 Hz design for the original
-σ_a, σ_n.
-
-Per frame, the gains fix the poles (modulus 6/7), the position noise
-(σ_x = 0.457 σ_n) and the velocity noise (σ_v = 0.0605 σ_n / T); with the
-velocity lag ``a T (α/β − 1/2) = 6 a T`` under a constant acceleration a, in
-time this gives:
-
-- at 30 Hz: pole time constant 0.22 s, velocity lag 0.20 s × a, velocity
-  noise 1.82 σ_n per second, i.e. ≈ 13 mm/s along the line of sight and
-  ≈ 2 mm/s across it (lateral noise ``z·σ_px/f`` ≈ 1.2 mm at 1.3 m);
-- at 25 Hz (the scenarios): 0.26 s, 0.24 s × a, 1.51 σ_n per second, i.e.
-  ≈ 11 mm/s along the line of sight and ≈ 1.8 mm/s across it. (The 25 Hz
-  Kalata gains 0.309, 0.057 would give 0.20 s × a and 1.99 σ_n per second.)
-
-Track start: the first valid measurement sets p̂ = z, v̂ = 0. Until the fixed
-gains are reached, the gains of the growing-memory least-squares line fit are
-used, ``α_n = 2(2n+1)/((n+1)(n+2))``, ``β_n = 6/((n+1)(n+2))`` for the
-(n+1)-th measurement — the estimate is then exactly the least-squares line
-through all measurements so far — taken as ``max(α, α_n)``, ``max(β, β_n)``
-(Brookner, *Tracking and Kalman Filtering Made Easy*, §1.2.10 track
-initiation). Without it (``growing_memory_start = False``, as in the
-scenarios) the zero initial velocity decays only with the filter's poles
-(modulus 6/7 per frame: after 1 s, (6/7)^30 ≈ 1 % of the initial velocity
-error is left at 30 Hz, (6/7)^25 ≈ 2 % at 25 Hz).
-
-Invalid measurements (``valid`` = 0 or non-finite): the estimate coasts on its
-prediction, ``p̂ += T v̂``, v̂ unchanged, and the ``coasting`` output is 1.
-Coasting is bounded: a straight-line prediction of a manoeuvring target is
-worth little after a few seconds (its error grows like a t²/2 under an
-acceleration a), so after ``max_coast_s`` of consecutive coasting the track is
-dropped: p̂ becomes NaN (the output, as before the first measurement), v̂ = 0,
-and the next valid measurement starts a new track (p̂ = z, v̂ = 0). The
-prediction therefore never drifts further than ``max_coast_s·|v̂|`` from the
-last estimate (the kinematic controller searches along it for at most its
-``search_time_s``).
-
-Timing: a Drake discrete update reads the values *before* the updates of the
-same instant. An estimator updating at the camera's instants k/rate_hz would
-therefore filter the previous frame. ``offset_s`` (default 1 ms) places the
-estimator's updates just after the camera's, so frame k taken at k·T is
-filtered at k·T + offset_s and its estimate is available from then on; the
-estimator's rate must equal the camera's.
+The filter's properties and the choice of the gains (Kalata's design for the tracking
+index Λ = 1/21, α = 13/49, β = 2/49) are in docs/paper.md#alpha-beta-design.
 """
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
@@ -103,11 +44,11 @@ STATE_SIZE = 10
 
 @dataclass
 class AlphaBetaParams:
-    """Gains and timing of the α-β estimator (see the module docstring for the design).
+    """Gains and timing of the α-β estimator (design: docs/paper.md#alpha-beta-design).
 
     Attributes
     ----------
-    alpha : position gain α, 0 < α ≤ 1 (default: Kalata design, Λ = 1/21).
+    alpha : position gain α, 0 < α ≤ 1.
     beta : velocity gain β (velocity correction β/T per metre), 0 < β < 4 − 2α.
     rate_hz : update rate (Hz); must equal the camera's frame rate.
     offset_s : time of the first update (s), 0 <= offset_s < 1/rate_hz; a small
@@ -115,9 +56,7 @@ class AlphaBetaParams:
     growing_memory_start : start the track with least-squares (growing-memory)
         gains until they fall to α, β.
     max_coast_s : longest run of invalid measurements (s) the estimate coasts
-        through; after it the track is dropped (module docstring). Default 4 s:
-        longer than the controller's default search (3 s), and at the target
-        speeds of the scenarios (≤ 1 m/s) no more than 4 m of extrapolation.
+        through; after it the track is dropped.
     """
 
     alpha: float = 0.2653

@@ -8,31 +8,22 @@ Plain numpy, no Drake. Conventions (docs/architecture.md, docs/paper.md#conventi
   minus sign for an inverting lens; we do not use it).
 - Spatial velocities are the paper's order **[linear; angular]**. The image
   Jacobian ``J_i`` acts on the camera's spatial velocity relative to W
-  *expressed in C*, ``[v_C; w_C]`` (6); the robot's ``J_g`` (6×5) gives the
+  *expressed in C*, ``[v_C; w_C]`` (6); the robot's ``J_g`` (6×num_v) gives the
   same velocity expressed in W, hence ``blkdiag(R_CW, R_CW)`` between them.
 
-With ``x = ᶜx/ᶜz``, ``y = ᶜy/ᶜz`` and a point P fixed in W, the coordinates of
-P in C move as ``ṗ_CP = −v_C − w_C × p_CP``. Differentiating ``ξ = f·[x, y]``
-gives, for pixels ``(u, v) = f·(x, y)`` and depth ``z = ᶜz``::
+For a point fixed in W at pixels ``(u, v)`` and depth ``z = ᶜz``
+(docs/paper.md#image-jacobian)::
 
     J_i = [[−f/z,    0,  u/z,     u·v/f, −(f²+u²)/f,  v],
            [   0, −f/z,  v/z, (f²+v²)/f,     −u·v/f, −u]]
 
-(Corke's interaction matrix scaled to pixels). Compared with the paper's J_i
-the signs of the translational diagonal ``f/z`` and of the whole ``w_y``
-column (``(f²+u²)/f`` and ``u·v/f``) are flipped by the non-inverting
-convention (docs/paper.md#image-jacobian); the other entries agree.
+and for a point moving in W at ``ʷṗ``, with the sign that keeps the paper's eq. (7),
+``ξ̇ = J v − J_o ʷṗ``, as printed (docs/paper.md#target-jacobian)::
 
-A point moving in W with velocity ``ʷṗ`` and a still camera give
-``ṗ_CP = R_CW ʷṗ`` and ``ξ̇ = (f/z)[[1, 0, −x], [0, 1, −y]] R_CW ʷṗ``. We define
-``J_o`` with the opposite sign so that the paper's eq. (7) holds literally::
+    J_o_i = −(f/ᶜz)·[[1, 0, −ᶜx/ᶜz], [0, 1, −ᶜy/ᶜz]]·R_CW
 
-    ξ̇ = J v − J_o ʷṗ,   J_o_i = −(f/ᶜz)·[[1, 0, −ᶜx/ᶜz], [0, 1, −ᶜy/ᶜz]]·R_CW
-
-and the kinematic controller's eq. (9) can be used as printed
-(``v_c = J#(J_o ʷṗ + …)``). Since the markers sit on the axis of a vertical
-mast at the centre of the target platform, they all move with the target's
-velocity: the stacked ``J_o`` is (2r×3) and multiplies that one velocity.
+The markers share the target's one velocity, so the stacked ``J_o`` is (2r×3).
+Derivation: docs/paper.md#projection-derivation.
 """
 
 from __future__ import annotations
@@ -221,7 +212,7 @@ def visual_jacobian(
 
     Returns
     -------
-    (3, n) if ``select`` (3×5 for the robot), else (2r, n); px/s per unit of v.
+    (3, n) if ``select``, else (2r, n); px/s per unit of v.
     """
     R = np.asarray(R_CW, dtype=float).reshape(3, 3)
     J_I = np.asarray(J_I, dtype=float)

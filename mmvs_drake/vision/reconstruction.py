@@ -20,12 +20,9 @@ pixel — or when the solution puts a marker behind the camera;
 :class:`DegenerateReconstructionError` is raised then.
 
 :func:`reconstruct_markers_closed_form` solves the 3×2 least squares by its 2×2
-normal equations in floats, with the degeneracy test on the ratio of the singular
-values of the two unit rays, written as ``|r̂1 × r̂2| / (1 + |r̂1 · r̂2|)`` (tan of
-half their angle); :class:`TargetReconstructor` is its thin Drake adapter. The
-normal equations' relative error is about cond(A)² ε: ~1e-14 for a mast 0.3 m
-long 1–3 m away, 1e-4 only when the rays are 3e-6 rad apart (the tests compare
-it with an SVD and ``lstsq`` solution).
+normal equations, with the degeneracy test ``|r̂1 × r̂2| / (1 + |r̂1 · r̂2|)`` (the
+tangent of half the rays' angle; accuracy: docs/paper.md#reconstruction-accuracy);
+:class:`TargetReconstructor` is its thin Drake adapter.
 """
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
@@ -57,9 +54,9 @@ class ReconstructionParams:
 
     Attributes
     ----------
-    marker_separation_m : Δh, height of marker 1 above marker 2 (m), > 0;
-        defaults to ``mmvs_drake.robot.models.MARKER_SEPARATION_M``, the
-        separation in ``models/target.sdf``.
+    marker_separation_m : Δh, height of marker 1 above marker 2 (m), > 0; default the
+        target model's ``MARKER_SEPARATION_M``, the paper's controller passes the
+        station's (``StationInfo.marker_separation_m``).
     """
 
     marker_separation_m: float = MARKER_SEPARATION_M
@@ -131,11 +128,10 @@ def reconstruct_markers_closed_form(
 
 
 def target_point(p_WM: np.ndarray) -> np.ndarray:
-    """The point of the target that the estimator tracks: the midpoint of the markers.
+    """The point of the target that the estimator tracks: the midpoint of the markers (m, W).
 
-    Both markers sit on the axis of a vertical mast at the centre of the target
-    platform, so every point of that axis moves with the target's (horizontal)
-    velocity; the midpoint averages the two markers' reconstruction noise.
+    Every point of the mast's axis moves with the target's velocity; the midpoint
+    averages the two markers' reconstruction noise.
     """
     return np.asarray(p_WM, dtype=float).reshape(2, 3).mean(axis=0)
 

@@ -1,49 +1,32 @@
 """Rendered camera: Drake's ``RgbdSensor`` (RenderEngineVtk or Gl) + the marker detector.
 
-:func:`add_rendered_camera` adds to a diagram a colour camera rigidly attached
-to the robot's ``camera`` frame C and a :class:`MarkerDetector` fed by its
-images; the result has the output ports of ``GeometricCamera``
-(``features_px``, ``valid``, ``frame_index``) plus the colour image.
-:func:`add_kinematic_target` registers the target in its own
-MultibodyPlant whose poses come from an input port, the way the full diagram
-moves the target.
+:func:`add_rendered_camera` adds to a diagram a colour camera rigidly attached to the
+robot's ``camera`` frame C and a :class:`MarkerDetector` fed by its images; the result
+has the output ports of ``GeometricCamera`` (``features_px``, ``valid``,
+``frame_index``) plus the colour image. :func:`add_kinematic_target` registers the
+target in its own MultibodyPlant whose poses come from an input port, the way the full
+diagram moves the target.
 
-Frames and pixels
------------------
-- The sensor is Drake's own, built by ``ApplyCameraConfig`` from a
-  ``CameraConfig`` (LCM opted out) whose ``X_PB`` is the ``camera`` frame
-  itself, so the sensor's body frame B is C and ``X_BC`` is the identity. Drake's render
-  cameras and the frame C share the convention +z optical axis, +x right,
-  +y down (``CameraInfo``), so no rotation is needed.
-- Intrinsics: ``f = camera.focal_px`` for both axes and the principal point at
-  the centre of the image. RenderEngineVtk measures ``CameraInfo``'s principal
-  point from the corner of the image: pixel ``(i, j)`` (row, column) covers
-  ``[j, j + 1] × [i, i + 1]``, its centre is at ``(j + ½, i + ½)``, and the
-  image centre is ``(W/2, H/2)``, which is what :func:`camera_info` sets. In
-  the detector's pixel-index coordinates (pixel centres at integers) that is
-  ``((W − 1)/2, (H − 1)/2)``, so ``u = j − (W − 1)/2``, ``v = i − (H − 1)/2``.
-  ``tests/test_rendered_camera.py`` checks that a marker on the optical axis
-  is detected at u = v = 0 within 0.05 px. (Measured while writing this
-  module: with ``CameraInfo(W, H, fov_y)``, whose principal point is
-  ``(W/2 − ½, H/2 − ½)``, every feature comes out 0.5 px up and left.)
-- Lighting (``camera_config.default_render_engine``): a white point light at
-  the camera's origin, so that a sphere is lit symmetrically about the line of
-  sight through its centre and every pixel of its image is lit, plus a weaker
-  directional light from above so that the floor is visible. Drake's default
-  light, a directional headlight along +z of the camera, leaves a dark
-  crescent on the outer side of an off-axis marker, which pulls its centroid
-  towards the image centre (up to ≈ 0.9 px at 0.8–2.5 m, measured).
+Frames and pixels:
 
-Timing: the ``RgbdSensor`` renders on demand; the ``MarkerDetector`` samples
-its image with a periodic discrete update at ``capture_offset + k / fps``, so one image is
-rendered per frame (a ``FrameRecorder`` on ``color_image`` with the same
-period reuses the cached image). Only the colour image is rendered: the
-config asks for no depth or label image and nothing evaluates those ports.
+- The sensor is built by ``ApplyCameraConfig`` from a ``CameraConfig`` (LCM opted out)
+  whose ``X_PB`` is the ``camera`` frame, so the sensor's body frame B is C and ``X_BC``
+  is the identity: Drake's render cameras and C share +z optical axis, +x right, +y down.
+- Intrinsics: ``f = camera.focal_px`` on both axes and the principal point at
+  ``(W/2, H/2)`` in ``CameraInfo``'s coordinates (from the image corner, pixel
+  ``(i, j)`` covering ``[j, j + 1] × [i, i + 1]``), i.e. ``((W − 1)/2, (H − 1)/2)`` in
+  pixel indices: ``u = j − (W − 1)/2``, ``v = i − (H − 1)/2``, the detector's
+  convention (docs/paper.md#detector-design).
+- Lighting: :func:`~mmvs_drake.vision.camera_config.default_render_engine`.
 
-Renderer: RenderEngineVtk by default (headless, EGL); a config whose
-``renderer_class`` is the bare name ``RenderEngineGl`` gets RenderEngineGl
-with the same lights (it needs an X display), see
-:func:`~mmvs_drake.vision.camera_config.resolve_renderer`.
+Timing: the ``RgbdSensor`` renders on demand; the ``MarkerDetector`` samples its image
+with a periodic discrete update at ``capture_offset + k / fps``, so one image is
+rendered per frame (a ``FrameRecorder`` on ``color_image`` with the same period reuses
+the cached image). Only the colour image is rendered.
+
+Renderer: RenderEngineVtk by default (headless, EGL); a config whose ``renderer_class``
+is the bare name ``RenderEngineGl`` gets RenderEngineGl with the same lights (it needs
+an X display), see :func:`~mmvs_drake.vision.camera_config.resolve_renderer`.
 """
 
 from __future__ import annotations
