@@ -2,7 +2,7 @@
 # avoidance and manipulability control in the null space. Its setup (camera, loop, gains)
 # is paper_setup.yaml's; here is the task. The values the paper does not give are our
 # choices, documented next to them; the avoidance's gains are ObstacleAvoidanceParams'
-# defaults (our choice, see mmvs_drake/control/obstacle_avoidance.py).
+# defaults (our choice, docs/paper.md#avoidance-design).
 base: paper_setup
 name: experiment2
 description: >-

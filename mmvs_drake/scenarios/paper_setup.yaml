@@ -16,4 +16,4 @@ controller:
                                   #   two noisy frames (a spike in v_c)
   adaptive:
     rate_hz: 100.0                # our choice: faster than the camera, on a smooth
-    reference_filter_s: 0.1       #   filtered v_c (see adaptive_compensator.py)
+    reference_filter_s: 0.1       #   filtered v_c (docs/paper.md#compensator-reference-filter)

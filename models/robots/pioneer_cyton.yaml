@@ -102,6 +102,6 @@ scenario:
       # joint stops from its 1 rad/s in 0.5 s.
       hold_deceleration: [0.5, 1.5, 2.0, 2.0, 2.0]
       # θ1, θ2 (inertia terms) in [0.05, 1]: about twice the heaviest published value;
-      # θ4, θ6 in [0.5, 2]; θ3, θ5 in [−0.2, 0.2] (see AdaptiveParams).
+      # θ4, θ6 in [0.5, 2]; θ3, θ5 in [−0.2, 0.2] (docs/paper.md#compensator-gains).
       chi_min: [0.05, 0.05, -0.2, 0.5, -0.2, 0.5]
       chi_max: [1.0, 1.0, 0.2, 2.0, 0.2, 2.0]
