@@ -34,7 +34,7 @@ from mmvs_drake.robot.omni import (
 MODELS = Path(__file__).resolve().parents[1] / "models"
 SDF = MODELS / "mecanum_cyton.sdf"
 DESCRIPTION = MODELS / "robots" / "mecanum_cyton.yaml"
-#: Martins' θ1..θ6 are these entries of χ_omni when v_y ≡ 0 (omni.py's docstring).
+#: Martins' θ1..θ6 are these entries of χ_omni when v_y ≡ 0 (docs/paper.md#omni-model).
 MARTINS_OF_OMNI = [0, 2, 5, 8, 7, 10]
 
 

@@ -93,7 +93,7 @@ class RobotDescription:
     footprint_half_extents_m : half-length and half-width (m) of the platform's
         footprint rectangle about P (the obstacle clearance metric, the plots).
     laser : the range sensor's origin in P (:class:`LaserDescription`).
-    acceleration_limits : bounds of the velocity references' rates, one per entry of v.
+    acceleration_limits : bounds of the velocity references' rates (num_v; m/s², rad/s²).
     home_arm_angles : the arm's rest pose (rad): q0's arm part unless a scenario sets q0.
     omni_resistance : the floor's resistance of an omnidirectional base.
     plants : the parameters of its multibody and reduced plants (:class:`RobotPlants`).

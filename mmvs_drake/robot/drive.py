@@ -1,13 +1,11 @@
 """A test drive: the robot follows a path with turns and arm motion through its own servos.
 
-The velocity reference ``v_ref = [u, ω, θ̇1 … θ̇n]`` of :func:`drive_profile`
-(straight runs, left and right turns, a turn on the spot, the arm swinging all
-the while) is fed to the robot of :func:`mmvs_drake.robot.plants.add_robot` by
-:func:`run_drive`; :func:`summarize` reports what it measured: the tracking
-error of each servo channel, the largest lateral slip of the platform, the
-distance driven and the run's wall time. ``mmvs bench plants`` times it
-(logging at 30 Hz: the plants' realtime factors) and prints the report of a
-run logged every millisecond, whose wall time is mostly the logging's.
+The velocity reference ``v_ref`` (num_v, m/s and rad/s) of :func:`drive_profile`
+(straight runs, left and right turns, a turn on the spot, the arm swinging all the
+while) drives the robot of :func:`mmvs_drake.robot.plants.add_robot` in
+:func:`run_drive`; :func:`summarize` reports the tracking error of each servo channel,
+the largest side slip of the platform, the distance driven and the wall time.
+``mmvs bench plants`` times it (docs/performance.md).
 """
 
 from __future__ import annotations

@@ -188,24 +188,18 @@ class RobotKinematics:
         return manipulability_of(self.arm_position_jacobian(theta))
 
     def optimal_arm_angles(self, theta1: float = 0.0) -> np.ndarray:
-        """θd = argmax w(θ) within the joint limits, found numerically.
+        """θd (n, rad) = argmax w(θ) within the joint limits, found numerically.
 
-        θ1 is held at ``theta1`` (0, as the paper's): for a first joint about the
-        vertical axis w does not depend on it. The other joints are searched by
-        L-BFGS-B from several starts (the home pose, and a seeded set spread over
-        the limits, which guards against mirror branches); the best maximum is
-        returned. A small pull to the home pose (1e-4 per rad² against w relative
-        to the home pose's) selects, among equal maxima, the one nearest home (a
-        wrist's roll does not move the camera's origin). For the paper's robot
-        (shoulder-elbow 0.20 m, elbow-camera 0.20 m, both pitch angles elevations)
-        this gives θd ≈ [0, 0.6155, −1.2310] rad, close to the paper's
-        [0, 0.6065, −1.2346] for the Cyton; for husky_ur5e
-        [0, −0.6796, 1.0703, −0.2471, 1.7347, 0] rad.
+        θ1 is held at ``theta1`` (w does not depend on a first joint about the vertical).
+        The other joints are searched by L-BFGS-B from the home pose and a seeded set of
+        starts; a pull to the home pose of 1e-4 per rad² (against w relative to the home
+        pose's) picks the nearest of equal maxima. Values for the shipped robots:
+        docs/paper.md#theta-d-robots.
         """
         return optimal_arm_angles(self.robot, theta1, self)
 
     def _search_arm_angles(self, theta1: float) -> np.ndarray:
-        from scipy.optimize import minimize  # here: scipy.optimize costs a run ~20 MiB
+        from scipy.optimize import minimize  # here: a run without this search does not load it
 
         lower, upper = self.joint_lower_limits[1:], self.joint_upper_limits[1:]
         n = self.robot.num_arm_joints
@@ -244,8 +238,8 @@ _THETA_D_CACHE: dict[tuple[str, float], np.ndarray] = {}
 def optimal_arm_angles(
     robot: Robot, theta1: float = 0.0, kinematics: RobotKinematics | None = None
 ) -> np.ndarray:
-    """θd of ``robot`` (:meth:`RobotKinematics.optimal_arm_angles`), searched once per
-    process (the search takes 0.1–1 s); its kinematics are built only for that search."""
+    """θd (n, rad) of ``robot`` (:meth:`RobotKinematics.optimal_arm_angles`), searched once
+    per process and cached; ``kinematics`` (else new ones) serve only that search."""
     key = (robot.name, float(theta1))
     if key not in _THETA_D_CACHE:
         kin = kinematics if kinematics is not None else RobotKinematics(robot)

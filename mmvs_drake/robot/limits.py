@@ -1,20 +1,11 @@
 """The robot's limits, given once: its description (``models/robots/<name>.yaml``)
 and its model file (the arm's joint limits, e.g. in ``mobile_manipulator.sdf``).
 
-Every block that bounds a command or a state reads :func:`robot_limits` of its robot; no other
-module holds a limit of the robot. :func:`joint_rate_clamp` is the law both
-plants' joint servos use to stop at the position limits; :func:`check_payload`
-refuses a payload above a body's rating.
-
-Payload rating (camera link)
-----------------------------
-:func:`arm_payload_capacity_kg` computes the largest point mass at the camera
-link's origin that the arm holds at its worst pose (stretched horizontally,
-θ2 = θ3 = 0, where gravity's torque on both pitch joints is largest) with each
-joint's static torque at most ``effort / margin``. With the SDF's masses and
-efforts [6, 6, 3] N·m and margin 2: θ2 carries 1.00 N·m of arm and
-0.38 m × g per kg of payload → 0.536 kg; θ3 0.265 N·m and 0.18 m × g → 0.70 kg.
-The description rates the camera link at 0.5 kg (θ2 limits).
+Every block that bounds a command or a state reads :func:`robot_limits` of its robot; no
+other module holds a limit of the robot. :func:`joint_rate_clamp` is the law both plants'
+joint servos use to stop at the position limits; :func:`check_payload` refuses a payload
+above a body's rating, and :func:`arm_payload_capacity_kg` computes the camera link's
+(docs/paper.md#payload-rating).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
@@ -41,7 +32,8 @@ class RobotLimits:
         description, the joints' from the model file.
     joint_lower_rad, joint_upper_rad : (n) position limits of θ1..θn (rad).
     joint_effort_Nm : (n) effort limits of the arm's joints (N·m), the model file's.
-    platform_effort : (2 or 3) stall efforts of the platform's drive, the description's.
+    platform_effort : (num_platform_v) stall efforts of the platform's drive (N, N·m),
+        the description's.
     no_load_speed : (num_v) speeds (m/s, rad/s) at which each channel's available
         effort falls to 0: ``no_load_speed_ratio × velocity``.
     payload_rating_kg : rated payload of the camera body and the platform body (kg).
@@ -193,9 +185,9 @@ def _payload_lever(frame, context, joints: list) -> np.ndarray:
 def arm_payload_capacity_kg(robot: Robot, margin: float = 2.0) -> tuple[float, str]:
     """Largest point mass (kg) at the camera body the arm holds at its worst pose, and the joint.
 
-    Worst pose: stretched horizontally (θ = 0 for arms whose zero pose is stretched).
-    Each joint's static torque must stay within ``effort / margin``. Returns
-    ``(capacity, limiting joint name)``.
+    Worst pose: stretched horizontally (θ = 0 for arms whose zero pose is stretched),
+    where gravity's torque on the pitch joints is largest. Each joint's static torque
+    must stay within ``effort / margin``. Returns ``(capacity, limiting joint name)``.
     """
     effort = robot_limits(robot).joint_effort_Nm
     theta = np.zeros(robot.num_arm_joints)

@@ -1,96 +1,24 @@
-"""The robot as the commercial one behaves: a discrete MultibodyPlant driven by its own servos.
+"""The multibody robot: a discrete MultibodyPlant driven by the robot's own velocity servos.
 
-Every size, gain and limit is the robot's (``models/robots/<name>.yaml``,
-:class:`~mmvs_drake.robot.description.Robot`: n arm joints, a differential or
-an omnidirectional platform). The input is the velocity reference
-``v_ref = [u, ω, θ̇1 … θ̇n]`` (differential) or ``[u, v_y, ω, θ̇1 … θ̇n]``
-(omnidirectional, velocities in P) (m/s, rad/s) that a commercial mobile
-manipulator accepts. As on the Pioneer's and the Cyton's on-board loops, one
-PI velocity servo per channel turns it into efforts: a forward force ``F_u``
-(N, along +x of the platform frame P) — and on an omnidirectional platform a
-lateral force ``F_y`` (N, along +y of P) — and a yaw torque ``τ_ω`` (N·m,
-about +z) on the platform, and the joint torques ``τ1..n`` (N·m). The
-efforts are saturated by the motors' torque–speed envelope
-(:func:`effort_envelope`: the stall effort at rest, falling linearly to 0 at
-the no-load speed, 1.05 × the channel's velocity limit, so that no
-reference drives a channel faster than that) and the integrators stop
-integrating while their channel is saturated in the direction of the error
-(conditional-integration anti-windup). Every limit is the robot's
-(:func:`~mmvs_drake.robot.limits.robot_limits`). The joint rate references are
-clamped towards the joints' position limits
-(:func:`~mmvs_drake.robot.limits.joint_rate_clamp`), and a joint servo
-stalled against a load it cannot carry raises the ``overloaded`` output (and
-one warning). Mechanical end stops (a spring–damper past each limit) hold the SDF's
-joint position limits, which Drake's TAMSI solver does not enforce.
+Input: the velocity reference ``v_ref`` (num_v; m/s, rad/s) a commercial mobile
+manipulator accepts, ``[u, ω, θ̇1 … θ̇n]`` or, omnidirectional, ``[u, v_y, ω, θ̇1 … θ̇n]``
+(u, v_y of P's origin along P's +x, +y). Per channel a PI servo with set-point weight β
+gives the effort (N along P's axes; N·m about its +z and at the joints)::
 
-Steady speeds under a reference far above the limit (closed form, the
-envelope against the resistance): u = (F_s − F_c)/(F_s/u_nl + b_u), on the
-paper's robot 58/(60/0.735 + 2) = 0.6935 m/s; θ̇1 = τ_s/(τ_s/θ̇_nl + d) =
-1.048 rad/s (d the joint damping); all ≤ 1.05 × the limits.
+    effort = clip(kp·(β·v_ref − v) + ki·∫(v_ref − v) dt, lower(v), upper(v))
 
-The rigid-body dynamics (platform and arm, gravity, the arm's reaction to the
-platform's motion, joint limits, contact with scene obstacles) are those of one
-discrete MultibodyPlant (default step 1 ms). Its generalized coordinates are
-those of ``mmvs_drake.robot.models.add_mobile_manipulator``: positions
-``[x, y, ψ, θ1 … θn]``, velocities ``v_plant = [ẋ, ẏ, ψ̇, θ̇1 … θ̇n]``
-with ẋ, ẏ of P's origin in W, expressed in W.
+within the motors' torque–speed envelope (:func:`effort_envelope`), with anti-windup, the
+joint references clamped towards the position limits and spring–damper end stops at them
+(Drake's TAMSI solver does not hold joint limits). A tire model replaces wheel contact:
+``F_lat = −c_lat·v_lat`` across P (differential) and ``−(b·v + c·tanh(v/ε))`` per platform
+channel. The parameters are the robot's ``plants.multibody``, the limits its
+:func:`~mmvs_drake.robot.limits.robot_limits`.
 
-Wheels and floor (the choice)
------------------------------
-Rolling without slipping is not simulated with wheel contact: four wheel
-bodies in stiff frictional contact with the floor would need contact queries
-and a stiff frictional solve at every step, and a smaller step to keep the
-wheels from slipping, far slower than the 10× realtime this plant must reach
-(not measured here). The planar joint keeps the platform on the
-floor and a *tire model* gives the forces the wheels exert, applied at P's
-origin as generalized forces of the planar joint:
-
-* lateral force ``F_lat = −c_lat·v_lat`` along +y of P, with
-  ``v_lat = −ẋ sin ψ + ẏ cos ψ`` the lateral (side-slip) velocity of P's
-  origin: the low-speed (viscous) form of a tire's cornering force. It makes
-  the unicycle constraint ``v_lat = 0`` hold up to a slip
-  ``v_lat ≈ m·u·ω / c_lat`` in a steady turn (the paper's robot: 1.3 mm/s at
-  u = 0.5 m/s, ω = 1 rad/s with c_lat = 5000 N·s/m and m = 13 kg);
-* rolling resistance ``−(b_u u + F_c tanh(u/ε_u))`` along +x of P and
-  skid-steer scrub resistance ``−(b_ω ω + τ_c tanh(ω/ε_ω))`` about +z.
-
-An omnidirectional platform (mecanum or omni wheels) has no lateral tire
-force: its servos drive ``[u, v_y, ω]`` through ``[F_x, F_y, τ_ω]`` in P,
-mapped to the planar joint's generalized forces like the differential
-platform's, against a resistance per channel ``−(b_i v_i + c_i tanh(v_i/ε_i))``
-(:class:`PlatformResistance`; the description's ``omni_resistance``).
-
-These forces are computed from the state at the start of each step and are
-therefore explicit in the plant's step; the lateral one is stable while
-``c_lat·h/m < 2`` (h the step, m the robot's mass) and
-:class:`MultibodyRobotDrive` refuses ``c_lat·h/m > 1`` (the paper's robot: 0.38).
-
-Measured on the paper's robot (``tests/test_multibody_plant.py``, 30 Hz steps of v_ref with
-u ≤ 0.5 m/s, |ω| ≤ 1 rad/s, arm moving): the largest side slip is 1.30 mm/s,
-in the steady turn at u = 0.5 m/s, ω = 1 rad/s, within 0.5 % of the closed
-form m·u·ω/c_lat; that is at most 22 % of the allowed 1 % of |u| + 1 mm/s.
-
-Arm servos and gears
---------------------
-Each arm joint has the :class:`~pydrake.multibody.tree.JointActuator` that
-Drake's parser makes from the SDF's ``<effort>`` (the joint's stall torque);
-:func:`add_multibody_robot` sets its rotor inertia to the servo's
-gear-reflected inertia ``ρ²·I_rotor`` (the description's
-``joint_reflected_inertia_kgm2``; the paper's robot: Dynamixel-like,
-200² × 8.7e-8 kg·m² ≈ 3.5e-3 kg·m², comparable to the links'). It is part of the mass matrix,
-as on the real servo, and bounds the joint's effective inertia from below,
-which keeps the explicit velocity loops well inside their stability limit in
-every configuration. The torques
-themselves are applied through the plant's applied-generalized-force input
-(the actuation input is fed zeros).
-
-Outputs are what odometry and encoders measure (ideal sensors): ``q`` (num_q) and
-``v`` (num_v) = ``Robot.platform_velocity(q, v_plant)``, with
-``u = ẋ cos ψ + ẏ sin ψ``, ``v_y = −ẋ sin ψ + ẏ cos ψ`` (omnidirectional), ``ω = ψ̇``.
-
-The servo and tire laws are symbolic expressions (:mod:`mmvs_drake.robot.servo_law`)
-that :class:`MultibodyRobotDrive` evaluates in C++ at every plant step; the tests
-compare them with a numpy oracle of the same laws (``tests/oracles/drive.py``).
+Coordinates: ``q = [x, y, ψ, θ1 … θn]``, ``v_plant = [ẋ, ẏ, ψ̇, θ̇1 … θ̇n]`` (ẋ, ẏ of P's
+origin in W; :func:`~mmvs_drake.robot.models.add_mobile_manipulator`). The outputs ``q``
+and ``v = Robot.platform_velocity(q, v_plant)`` are ideal odometry and encoders. The laws
+(:mod:`mmvs_drake.robot.servo_law`) run in C++ at every plant step. Design, the explicit
+step's stability, measured responses: docs/paper.md#the-multibody-plant.
 """
 
 import logging
@@ -141,7 +69,8 @@ from mmvs_drake.robot.servo_law import (
 
 
 def lateral_velocities(q: np.ndarray, v_plant: np.ndarray) -> np.ndarray:
-    """:func:`lateral_velocity` for sample arrays ``q`` (N×num_q) and ``v_plant`` (N×num_q)."""
+    """Side slip ``v_lat = −ẋ sin ψ + ẏ cos ψ`` (N, m/s along P's +y) of samples ``q``
+    (N×num_q) and ``v_plant`` (N×num_q)."""
     q = np.atleast_2d(q)
     v_plant = np.atleast_2d(v_plant)
     return -v_plant[:, 0] * np.sin(q[:, 2]) + v_plant[:, 1] * np.cos(q[:, 2])
@@ -152,16 +81,13 @@ def effort_envelope(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The motors' torque–speed envelope: ``(lower, upper)`` effort bounds (num_v,) at speed v.
 
-    A voltage-limited DC drive with a current (stall) limit, per channel::
+    Per channel, with τ_s the stall effort and v_nl the no-load speed (N and m/s for u
+    and v_y, N·m and rad/s for the others)::
 
         upper = τ_s·clip(1 − v/v_nl, −1, 1),   lower = −τ_s·clip(1 + v/v_nl, −1, 1)
 
-    with τ_s the stall effort and v_nl the no-load speed (units of the channel:
-    N and m/s for u and v_y, N·m and rad/s for the others). The effort
-    available in the direction of motion falls linearly from τ_s at rest to 0
-    at v_nl (back-EMF); against the motion the full τ_s brakes. Beyond v_nl
-    the upper bound is negative: the drive can only brake, so no steady speed
-    exceeds v_nl.
+    A voltage-limited DC drive with a current limit: no steady speed exceeds v_nl
+    (docs/paper.md#effort-envelope).
     """
     ratio = np.asarray(v, dtype=float) / no_load
     upper = stall * np.clip(1.0 - ratio, -1.0, 1.0)
@@ -185,7 +111,7 @@ class PlatformResistance:
 
     @staticmethod
     def of(robot: Robot, tires: TireParams) -> "PlatformResistance":
-        """The resistance of ``robot``'s platform with the (filled) tire model ``tires``."""
+        """The resistance of ``robot``'s platform with the tire model ``tires``."""
         if robot.holonomic:
             omni = robot.description.omni_resistance
             return PlatformResistance(
@@ -290,18 +216,12 @@ class DriveMonitor(LeafSystem):
     input ``overloaded`` (1): the servo block's overload flag.
     input ``stall_timers`` (n): how long each joint servo has been stalled (s).
 
-    State: whether the overload warning was given (1, 0 or 1), so that it is
-    given once per run.
+    State: whether the overload warning was given (1, 0 or 1): it is given once per run.
 
-    The check is an unrestricted update, in the plant's phase of the step (with
-    sampled output ports, Drake's default, the plant steps by an unrestricted
-    update, and all of one instant's unrestricted updates read the same
-    context): it reads the servo block's outputs at the values the plant's step
-    has just evaluated them at (a cache hit). As a discrete update it came after the
-    plant's step and evaluated the servo block once more, for one flag. Either
-    way it sees the same values: ``overloaded`` and ``stall_timers`` are the
-    servo block's state, which changes only in the discrete phase, and
-    ``v_ref`` is the controllers' output, which does too.
+    The check is an unrestricted update, in the plant's phase of the step, so that it
+    reads the servo block's outputs as the plant's step has just evaluated them (cached);
+    its inputs change only in the discrete phase (the servo block's state, the
+    controller's output).
     """
 
     def __init__(self, limits: RobotLimits, hold_s: float, robot: Robot):
@@ -344,11 +264,9 @@ class DriveMonitor(LeafSystem):
 class MultibodyRobotDrive(Diagram):
     """The robot's servos and tires: v_ref and the plant's state in, generalized force out.
 
-    A Diagram of three blocks: ``odometry`` and ``servos``, two
-    :class:`~pydrake.systems.primitives.SymbolicVectorSystem` evaluated in
-    C++ (the expressions of :mod:`mmvs_drake.robot.servo_law`, checked against a
-    numpy oracle in the tests), and a Python :class:`DriveMonitor`.
-    Sizes are the robot's (n arm joints, p = 2 or 3 platform velocities).
+    A Diagram of ``odometry`` and ``servos``, two ``SymbolicVectorSystem`` of
+    :mod:`mmvs_drake.robot.servo_law` (C++), and a Python :class:`DriveMonitor`. Sizes
+    are the robot's (n arm joints).
 
     Ports
     -----
@@ -360,11 +278,9 @@ class MultibodyRobotDrive(Diagram):
     output ``q`` (num_q): odometry and encoders ``[x, y, ψ, θ1 … θn]``.
     output ``v`` (num_v): ``Robot.platform_velocity`` of the plant's state.
     output ``servo_effort`` (num_v): the saturated efforts (N, N·m).
-    output ``overloaded`` (1): 1.0 while a joint servo has been stalled
-    (saturated, holding against a load it cannot
-    carry) for more than ``servo.overload_hold_s``, else 0.0. The first time,
-    a Python warning names the joint and the camera body's payload rating
-    (checked every ``MONITOR_PERIOD_S``).
+    output ``overloaded`` (1): 1.0 while a joint servo has been stalled (saturated,
+    holding against a load it cannot carry) for more than ``servo.overload_hold_s``,
+    else 0.0; the first time, a warning names the joint and the camera body's rating.
 
     State (of ``servos``, discrete, updated every ``time_step_s``): the servo
     integrators ``∫(v_ref − v) dt`` (num_v, m and rad) with conditional-integration
@@ -420,10 +336,8 @@ class MultibodyRobotDrive(Diagram):
     def steady_integrators(self, v: np.ndarray, holding_torques: np.ndarray) -> np.ndarray:
         """Integrator values (num_v,) whose efforts hold the robot at ``v`` with v_ref = v.
 
-        ``holding_torques`` (n) are the joint torques that balance gravity (N·m);
-        the platform channels balance the platform's resistance. At
-        ``v_ref = v`` the proportional term is ``kp (β − 1) v``, which the
-        integral term makes up. A channel with ki = 0 gets 0.
+        ``holding_torques`` (n, N·m) balance gravity on the joints; the platform channels
+        balance the platform's resistance. A channel with ki = 0 gets 0.
         """
         v = np.asarray(v, dtype=float)
         p = self._robot.num_platform_v
@@ -438,8 +352,8 @@ class MultibodyRobotDrive(Diagram):
         return np.where(self._ki > 0, needed / safe_ki, 0.0)
 
     def set_integrators(self, context: Context, integrals: np.ndarray) -> None:
-        """Set the servo integrators (num_v) in this system's or a root context (stall
-        timers: 0)."""
+        """Set the servo integrators (num_v, m and rad) in this system's or a root
+        context; the stall timers to 0."""
         z = require_size("MultibodyRobotDrive integrators", integrals, self._robot.num_v)
         servo_context = self._servos.GetMyMutableContextFromRoot(context)
         servo_context.SetDiscreteState(np.concatenate([z, np.zeros(self._robot.num_arm_joints)]))
@@ -508,10 +422,8 @@ def _add_drive_blocks(
 
 @dataclass
 class MultibodyRobot:
-    """The systems of the multibody robot inside a builder (see :func:`add_multibody_robot`).
-
-    ``params`` are the plant's complete parameters.
-    """
+    """The systems of the multibody robot inside a builder (:func:`add_multibody_robot`):
+    its plant and model instance, its drive, its parameters and its robot."""
 
     plant: MultibodyPlant
     instance: ModelInstanceIndex
@@ -524,13 +436,11 @@ class MultibodyRobot:
     ) -> None:
         """Set the robot's state from ``q`` (num_q) and the robot's ``v`` (num_v).
 
-        ``context`` is the plant's own or any root context containing it. The
-        plant velocities are ``N(q) v`` (``Robot.platform_map``: no lateral
-        slip for a differential platform). With ``preload_servos`` the servo
-        integrators are set to the values that hold the robot at (q, v)
-        (gravity on the joints, the platform's resistance), as on a real robot
-        that is already standing and holding its arm when the experiment
-        starts; otherwise they are zeroed.
+        ``context`` is the plant's own or any root context containing it. The plant
+        velocities are ``N(q) v`` (``Robot.platform_map``: no side slip). With
+        ``preload_servos`` the servo integrators hold the robot at (q, v) against
+        gravity and the platform's resistance, as a robot already standing when an
+        experiment starts; otherwise they are zeroed.
         """
         q = require_size("multibody robot q0", q, self.robot.num_q)
         v = require_size("multibody robot v0", v, self.robot.num_v)
@@ -550,10 +460,8 @@ class MultibodyRobot:
 def _apply_plant_config(config: MultibodyPlantConfig, plant: MultibodyPlant) -> None:
     """``ApplyMultibodyPlantConfig``, without Drake's deprecation notice for "tamsi".
 
-    Drake 1.51 deprecates TAMSI (removal announced for a later release); it is
-    still our default because it is 3–4× faster than SAP or "lagged" on this
-    robot (see :class:`MultibodyRobotParams`), so its notice is not printed
-    on every run.
+    TAMSI is the robots' solver, the fastest on this plant (docs/performance.md), so
+    its notice is not printed on every run.
     """
     drake_logger = logging.getLogger("drake")
     level = drake_logger.level
@@ -566,8 +474,8 @@ def _apply_plant_config(config: MultibodyPlantConfig, plant: MultibodyPlant) -> 
 
 
 def _set_reflected_inertias(plant, instance, robot: Robot, inertias) -> None:
-    """Each arm joint's actuator (made by the model's ``<effort>``, whose effort limit is
-    ``robot_limits()``'s) gets the gear-reflected rotor inertia, at gear ratio 1."""
+    """Give each arm joint's actuator (the model's ``<effort>``) its gear-reflected rotor
+    inertia (kg·m²), at gear ratio 1."""
     for name, inertia in zip(robot.arm_joints, inertias, strict=True):
         actuator = plant.GetJointActuatorByName(name, instance)
         actuator.set_default_rotor_inertia(float(inertia))

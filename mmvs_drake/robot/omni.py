@@ -1,89 +1,21 @@
 """The omnidirectional (mecanum) platform: kinematics and velocity-input dynamic model.
 
 Plain numpy, no Drake. The platform frame P has its origin on the floor at the
-footprint's centre, +x forward, +z up. Positions ``q = [x, y, ψ, θ1 … θn]``
-(P's origin in W, yaw, arm joint angles); the platform has as many velocities
-as positions, the body-frame ``v = [u, v_y, ω, θ̇1 … θ̇n]``: forward and
-lateral speed of P's origin expressed in P (m/s) and yaw rate (rad/s). The
-plant's generalized velocities ``v_plant = [ẋ, ẏ, ψ̇, θ̇…]`` (ẋ, ẏ in W) are
-``v_plant = N(q) v`` with ``ẋ = u cos ψ − v_y sin ψ``, ``ẏ = u sin ψ + v_y cos ψ``,
-``ψ̇ = ω`` (:func:`holonomic_map`); :func:`body_velocity` is the inverse
-(what wheel odometry measures).
+footprint's centre, +x forward, +z up. ``q = [x, y, ψ, θ1 … θn]`` (P's origin in W, yaw,
+arm joint angles); ``v = [u, v_y, ω, θ̇1 … θ̇n]``, the forward and lateral speed of P's
+origin expressed in P (m/s) and the yaw rate (rad/s). The plant's velocities are
+``v_plant = N(q) v`` (:func:`holonomic_map`; :func:`body_velocity` is the inverse).
 
-The velocity-input model (derivation)
--------------------------------------
-Martins et al. (2008) write the unicycle's dynamics with the robot's own
-velocity servos inside, so that the inputs are the servos' references. The
-same steps for the omni platform, all quantities in P:
+The model, Martins' velocity-input form for three channels, linear in
+χ = [χ1 … χ11] (:data:`NUM_OMNI_PARAMETERS`)::
 
-1. Rigid body (mass m, yaw inertia I_P about P's origin, centre of mass at
-   ``x_c`` ahead of P's origin, on the x axis by left-right symmetry; the arm's
-   motion relative to the platform is neglected, as Martins does). The
-   acceleration of P's origin in P is ``[u̇ − ω v_y, v̇_y + ω u]``, the centre of
-   mass's adds ``[−x_c ω², x_c ω̇]``; Newton about the centre of mass and Euler
-   about P's origin give::
+    v_ref = M̄ v̇ + C̄(v) v = Y(v̇, v) χ
+    M̄ = [[χ1, 0, 0], [0, χ2, χ7], [0, χ8, χ3]]
+    C̄(v) = [[χ9, −χ4 ω, −χ6 ω], [χ5 ω, χ10, 0], [χ8 ω, 0, χ11]]
 
-       m (u̇ − v_y ω − x_c ω²)          = F_x − b_x u
-       m (v̇_y + u ω + x_c ω̇)          = F_y − b_y v_y
-       I_P ω̇ + m x_c (v̇_y + u ω)       = τ   − b_ω ω
-
-   with the floor's viscous resistances b (the mecanum rollers leave the
-   platform free sideways: no lateral constraint, only resistance). With
-   ``x_c = 0`` these are ``m(u̇ − v_y ω) = F_x``, ``m(v̇_y + u ω) = F_y``,
-   ``I ω̇ = τ`` plus resistance.
-2. One PD velocity servo per channel, as Martins models the Pioneer's:
-   ``F_i = k_i (v_ref,i − v_i) − d_i v̇_i`` (k_i in N·s/m or N·m·s/rad, d_i in
-   kg or kg·m²).
-3. Eliminating F and dividing each row by its k_i::
-
-       v_ref = M̄ v̇ + C̄(v) v,      M̄ = K⁻¹(M + D),  C̄ = K⁻¹(C(v) + K + B)
-
-   linear in χ = [χ1 … χ11] (:data:`NUM_OMNI_PARAMETERS`)::
-
-       χ1 = (m + d_x)/k_x   χ2 = (m + d_y)/k_y   χ3 = (I_P + d_ω)/k_ω
-       χ4 = m/k_x           χ5 = m/k_y
-       χ6 = m x_c/k_x       χ7 = m x_c/k_y       χ8 = m x_c/k_ω
-       χ9 = 1 + b_x/k_x     χ10 = 1 + b_y/k_y    χ11 = 1 + b_ω/k_ω
-
-       M̄ = [[χ1, 0, 0], [0, χ2, χ7], [0, χ8, χ3]]
-       C̄(v) = [[χ9, −χ4 ω, −χ6 ω], [χ5 ω, χ10, 0], [χ8 ω, 0, χ11]]
-
-   (:func:`omni_chi_from_pd_servos`). With ``v_y ≡ 0`` the u and ω rows are
-   Martins' model with ``θ = (χ1, χ3, χ6, χ9, χ8, χ11)``.
-
-Signs: χ1, χ2, χ3 (inertias over gains) and χ9, χ10, χ11 (1 + resistance over
-gain, ≥ 1 for a physical drive) are positive; χ4, χ5 are ≥ 0 (mass over gain);
-χ6, χ7, χ8 have the sign of x_c. :func:`validate_omni_chi` requires the six
-positive ones to be > 0 and ``det M̄ > 0``.
-
-The compensator's Lyapunov argument
------------------------------------
-The paper's proof needs ``H M̄`` symmetric positive definite and
-``sym(H C̄)`` positive definite. With ``H = K`` (the servo gains) and the true
-parameters, ``H M̄ = M + D`` (symmetric; positive definite since
-``(m + d_y)(I_P + d_ω) − (m x_c)² ≥ m I_cm > 0``) and ``H C̄ = K + B + S(v)`` with
-``S = [[0, −mω, −m x_c ω], [mω, 0, 0], [m x_c ω, 0, 0]]`` skew-symmetric, so
-``sym(H C̄) = K + B`` is positive definite at every speed. For a diagonal H > 0
-and any χ: ``H M̄`` is symmetric iff ``h2 χ7 = h3 χ8`` (always so when
-χ7 = χ8 = 0) and then positive definite iff ``h2 χ2 · h3 χ3 > (h2 χ7)²``;
-``sym(H C̄)`` is positive definite iff::
-
-    ω² [ (h2 χ5 − h1 χ4)² / (4 h2 χ10) + (h3 χ8 − h1 χ6)² / (4 h3 χ11) ] < h1 χ9
-
-(Schur complement on the u row), a bound on the yaw rate alone
-(:func:`omni_yaw_rate_bound`).
-
-PI servos (the multibody plant's)
----------------------------------
-The robots' simulated servos are PI with set-point weight β
-(``effort = kp(β v_ref − v) + ki ∫(v_ref − v)``, ``ServoParams``). Per channel,
-``m s² + (kp + b) s + ki`` against ``β kp s + ki``; the first two terms of the
-low-frequency expansion of ``v/v_ref`` match the model's ``1/(χ_M s + χ_C)`` for
-``χ_C = 1`` and ``χ_M = ((1 − β) kp + b)/ki``. The integral action rejects the
-coupling forces of step 1 at low frequency (they enter only through their time
-derivative over ki, outside the model's form), so χ4 … χ8 = 0 to that order
-(:func:`omni_chi_from_pi_servos`); the Pioneer's identified θ3, θ5 ≈ 0 and
-θ4, θ6 ≈ 1 (models/mobile_manipulator_chi.yaml) have this shape.
+χ1, χ2, χ3, χ9, χ10, χ11 are > 0 and ``det M̄ > 0`` (:func:`validate_omni_chi`). The
+derivation from a rigid body under PD servos, the PI-servo equivalent and the
+compensator's Lyapunov conditions: docs/paper.md#omni-model.
 """
 
 from __future__ import annotations
@@ -243,7 +175,7 @@ def omni_chi_from_pd_servos(
     kd: np.ndarray,
     resistance: np.ndarray,
 ) -> np.ndarray:
-    """χ_omni of a rigid platform under PD velocity servos (exact, module docstring).
+    """χ_omni of a rigid platform under PD velocity servos (exact; docs/paper.md#omni-model).
 
     Parameters
     ----------
@@ -278,7 +210,7 @@ def omni_chi_from_pd_servos(
 def omni_chi_from_pi_servos(
     kp: np.ndarray, ki: np.ndarray, resistance: np.ndarray, setpoint_weight: float
 ) -> np.ndarray:
-    """χ_omni equivalent to PI servos with set-point weight β (module docstring).
+    """χ_omni equivalent to PI servos with set-point weight β (docs/paper.md#omni-pi-servos).
 
     ``χ_M = ((1 − β) kp + b)/ki`` for χ1..3, 0 for the coupling terms χ4..8,
     1 for χ9..11: the first two terms of each channel's low-frequency expansion.
@@ -301,7 +233,7 @@ def omni_yaw_rate_bound(chi: np.ndarray, h: np.ndarray) -> float:
 
     ``h`` (3) is the diagonal of H > 0. ``inf`` when the off-diagonal terms
     vanish (``h2 χ5 = h1 χ4`` and ``h3 χ8 = h1 χ6``: the true parameters with
-    H = K); the condition is in the module docstring. Raises ``ValueError`` if
+    H = K); the condition is in docs/paper.md#omni-lyapunov. Raises ``ValueError`` if
     a diagonal entry ``h_i χ_{9,10,11}`` is not > 0 (no speed works).
     """
     c = _vec("chi", chi, NUM_OMNI_PARAMETERS)

@@ -24,8 +24,8 @@ PACKAGE_URL_PREFIX = f"package://{PACKAGE_NAME}/"
 def _default_models_dir() -> Path:
     """The installed ``mmvs_drake.models`` folder, or ``models/`` of a source tree.
 
-    The source tree is the fallback for a checkout put on ``sys.path`` without
-    an install (or an editable install made before ``models/`` was mapped).
+    The source tree is the fallback for a checkout put on ``sys.path`` without an
+    install, or an editable install that does not map ``models/``.
     """
     try:
         return Path(str(importlib.resources.files("mmvs_drake.models")))

@@ -43,41 +43,17 @@ def _nonnegative_entries(name: str, values: list[float], size: int | None) -> No
 
 @dataclass
 class ServoParams:
-    """Gains and limits of the robot's own PI velocity servos.
+    """Gains of the robot's own PI velocity servos (its description's
+    ``plants.multibody.servo``).
 
     Per channel, with ``e = v_ref − v``::
 
         effort = sat(kp·(β·v_ref − v) + ki·∫e dt)
 
-    a PI with set-point weight β (the ISA form found in commercial drives):
-    the integral acts on the error, the proportional term on ``β·v_ref − v``.
-
-    Design rule (the values are the robot's, ``servo`` of its description
-    ``models/robots/<name>.yaml``, where each is derived). For a channel of
-    inertia m and viscous friction b the loop is ``m s² + (kp + b) s + ki``
-    with the zero of ``β kp s + ki``. The gains put a double pole at
-    ``s = −a`` (``kp = 2 a m − b``, ``ki = a² m``) and β = 0.5 puts the zero on
-    it, so the step response is first order, ``1 − e^{−a t}``: no overshoot,
-    2 % settling ≈ 4/a. The platform's channels use the whole robot's mass and
-    yaw inertia; the joints' use their inertias at the arm's optimal posture
-    θd, reflected rotor inertia included, and a faster a than the platform's.
-    In other postures the inertia, hence the speed, changes, as on the real
-    arm; while a joint moves against a changing gravity torque the PI lags by
-    ``(dτ_g/dt)/ki``.
-
-    Measured step responses of the paper's robot (``pioneer_cyton``, from rest
-    at θd, Coulomb friction included): u 0.3 m/s: no overshoot, 2 % settling
-    0.72 s; ω 0.5 rad/s: none, 0.51 s; θ̇1 0.5 rad/s: none, 3 % settling
-    0.09 s; θ̇2 ±0.3 rad/s: ≤ 1.3 %, 0.09 s; θ̇3 ±0.3 rad/s: none, 0.10 s.
-
-    Limits are the robot's, from :func:`~mmvs_drake.robot.limits.robot_limits`
-    (not parameters): stall efforts and the motors' torque–speed envelope
-    (:func:`effort_envelope`), and the joints' position limits, towards which
-    :func:`~mmvs_drake.robot.limits.joint_rate_clamp` brings each joint rate
-    reference to 0 with ``joint_limit_gain``.
-
-    A robot's description gives every field (``plants.multibody.servo``); a scenario
-    changes what it names.
+    a PI with set-point weight β, the ISA form of commercial drives. The effort bounds
+    and position limits are the robot's (:func:`~mmvs_drake.robot.limits.robot_limits`).
+    An empty or None field is not given (``MultibodyRobotParams.require_complete``
+    refuses it). Gain design and step responses: docs/paper.md#servo-design.
 
     Attributes
     ----------
@@ -85,21 +61,16 @@ class ServoParams:
         Proportional gains of the platform's loops, one per platform velocity
         ``[u, ω]`` or ``[u, v_y, ω]``: N/(m/s), N·m/(rad/s).
     ki_platform : list[float]  Integral gains of the platform's loops, N/m, N·m/rad.
-    kp_joints : list[float]  Proportional gains of the joint-rate loops, N·m/(rad/s).
-    ki_joints : list[float]  Integral gains of the joint-rate loops, N·m/rad.
-    setpoint_weight : float  β in [0, 1] (1: a plain PI); the robot's 0.5 puts
-        the PI's zero on the double pole.
+    kp_joints : list[float]  Proportional gains of the joint-rate loops (n), N·m/(rad/s).
+    ki_joints : list[float]  Integral gains of the joint-rate loops (n), N·m/rad.
+    setpoint_weight : float  β in [0, 1] (1: a plain PI).
     joint_limit_gain : float
         k (1/s) of :func:`~mmvs_drake.robot.limits.joint_rate_clamp`: a joint at
-        distance d (rad) from a position limit moves towards it at most k·d.
-        With the joint loops' 1/a lag the approach is critically damped when
-        k ≤ a/4 (the paper's robot: 10/s at a = 40 rad/s; at
-        |θ̇_ref| ≤ 1 rad/s the clamp acts only within 0.1 rad).
+        distance d (rad) from a position limit moves towards it at most at k·d.
     overload_hold_s : float
-        A joint servo saturated without making way (its PI asks for more than
-        the envelope gives, and the joint moves in the direction of its effort at
-        less than a tenth of its no-load speed) for longer than this (s) is
-        overloaded.
+        A joint servo saturated without making way (its PI asks for more than the
+        envelope gives, and the joint moves along its effort at less than a tenth of its
+        no-load speed) for longer than this (s) is overloaded.
     """
 
     kp_platform: list[float] = field(default_factory=list)
@@ -147,20 +118,21 @@ class ServoParams:
 
 @dataclass
 class TireParams:
-    """The tire / floor model of the platform (see the module docstring).
+    """The tire / floor model of the platform (its description's ``plants.multibody.tires``).
 
-    A robot's description gives every field (``plants.multibody.tires``). An
-    omnidirectional platform has no lateral tire force and its resistance is
-    the description's ``omni_resistance``; of this model it uses only the
-    smoothing speeds ``coulomb_speed_u`` (u and v_y) and ``coulomb_speed_w``.
+    Forces at P's origin: ``F_lat = −c_lat·v_lat`` along P's +y (v_lat the side slip),
+    ``−(b_u u + F_c tanh(u/ε_u))`` along +x (rolling) and ``−(b_ω ω + τ_c tanh(ω/ε_ω))``
+    about +z (skid-steer scrub). An omnidirectional platform has no lateral force and
+    its resistance is the description's ``omni_resistance``; it uses only
+    ``coulomb_speed_u`` (u and v_y) and ``coulomb_speed_w`` of this model. A None field
+    is not given. Design and the explicit step's limit: docs/paper.md#tire-model.
 
     Attributes
     ----------
     c_lat : float
-        Lateral viscous coefficient, N/(m/s): ``F_lat = −c_lat·v_lat``; the
-        explicit step needs ``c_lat·h/m < 2`` and :class:`MultibodyRobotDrive`
-        refuses more than 1 (the paper's robot: 5000, slip ≈ 1.3 mm/s at
-        u = 0.5 m/s, ω = 1 rad/s, ``c_lat·h/m ≈ 0.38`` at h = 1 ms).
+        Lateral viscous coefficient, N/(m/s);
+        :class:`~mmvs_drake.robot.multibody_plant.MultibodyRobotDrive` refuses
+        ``c_lat·h/m > 1`` (h the plant's step, m the robot's mass).
     rolling_viscous_u : float  Viscous rolling resistance b_u, N/(m/s).
     rolling_coulomb_u_N : float  Coulomb rolling resistance F_c, N.
     scrub_viscous_w : float  Viscous yaw (skid-steer scrub) resistance b_ω, N·m/(rad/s).
@@ -183,7 +155,7 @@ class TireParams:
     def validate(self, prefix: str = "tires") -> None:
         """Raise ``ValueError`` naming the field (the given ones)."""
         checks = {
-            "c_lat": require_nonnegative,  # > 0 for a differential platform (resolved)
+            "c_lat": require_nonnegative,  # > 0 on a differential platform (RobotConfig)
             "rolling_viscous_u": require_nonnegative,
             "rolling_coulomb_u_N": require_nonnegative,
             "scrub_viscous_w": require_nonnegative,
@@ -203,18 +175,11 @@ CONTACT_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
 def default_plant_config() -> MultibodyPlantConfig:
     """Drake's ``MultibodyPlantConfig`` for the robot: 1 ms steps, TAMSI, point contact.
 
-    - ``discrete_contact_approximation="tamsi"``: 3–4× faster than SAP here.
-    - ``contact_model="point"``: no geometry has hydroelastic properties, so
-      Drake's default ``hydroelastic_with_fallback`` falls back to point
-      contact anyway, after a hydroelastic query that costs about 10 µs a step.
-    - ``use_sampled_output_ports`` stays Drake's default (True): the plant
-      steps with an unrestricted update, before the servos' discrete update,
-      whose integrators then see the new sample. False (a discrete step in the
-      servos' phase) is about 10 % faster on Experiment II, since Drake's
-      Simulator then no longer asks every system for its witness functions
-      after each step, but it moves two cases of the fault catalogue
-      (``reported-noise-5px``, ``reported-tight-fast-arc``) past their bounds;
-      it is not used until those are understood.
+    TAMSI is the cheapest solver here, and point contact is what Drake's default
+    falls back to anyway (no geometry has hydroelastic properties). Sampled output
+    ports stay on (Drake's default): the plant steps by an unrestricted update before
+    the servos' discrete update, whose integrators then see the new sample; off, two
+    fault-catalogue cases move past their bounds (docs/performance.md).
     """
     return MultibodyPlantConfig(
         time_step=1e-3, discrete_contact_approximation="tamsi", contact_model="point"
@@ -228,25 +193,23 @@ class MultibodyRobotParams:
     Attributes
     ----------
     plant_config : MultibodyPlantConfig
-        Drake's plant configuration, applied with ``ApplyMultibodyPlantConfig``.
-        ``time_step`` (s) is the step of the discrete plant and of the servos;
-        ``discrete_contact_approximation`` is Drake's discrete solver, "tamsi",
-        "sap", "similar" or "lagged" (the only contact is a platform–obstacle
-        collision: docs/performance.md compares their costs).
+        Drake's plant configuration (``ApplyMultibodyPlantConfig``): ``time_step`` (s)
+        is the step of the discrete plant and of the servos;
+        ``discrete_contact_approximation`` one of :data:`CONTACT_APPROXIMATIONS` (the
+        only contact is a platform–obstacle collision).
     servo : ServoParams
         The PI velocity servos.
     tires : TireParams
         The tire / floor model.
     joint_reflected_inertia_kgm2 : list[float]
-        Gear-reflected rotor inertia ρ²·I_rotor of each arm joint, kg·m²
-        (Drake JointActuator rotor inertia with gear ratio 1).
+        Gear-reflected rotor inertia ρ²·I_rotor of each arm joint (n), kg·m² (Drake's
+        JointActuator rotor inertia, at gear ratio 1; docs/paper.md#reflected-inertia).
     joint_stop_stiffness_ratio, joint_stop_damping_ratio : float
-        The arm's mechanical end stops at the model's position limits
-        (:func:`~mmvs_drake.robot.multibody_plant.joint_stop_torques`; Drake's TAMSI
-        solver does not hold joint limits), relative to the step h and the smallest
-        reflected rotor inertia I: stiffness ``k = ratio_k·I/h²``, damping
-        ``c = ratio_c·I/h``. Applied explicitly they need ``ratio_k + 2 ratio_c < 4``
-        (docs/paper.md#the-multibody-plant).
+        The arm's end stops at the model's position limits (Drake's TAMSI solver does
+        not hold joint limits), relative to the step h and the smallest reflected rotor
+        inertia I: stiffness ``k = ratio_k·I/h²`` (N·m/rad), damping ``c = ratio_c·I/h``
+        (N·m·s/rad). The explicit step needs ``ratio_k + 2 ratio_c < 4``
+        (docs/paper.md#end-stops).
     """
 
     plant_config: MultibodyPlantConfig = field(default_factory=default_plant_config)
@@ -292,8 +255,8 @@ class MultibodyRobotParams:
         )
 
     def require_complete(self, prefix: str, num_platform_v: int, num_arm_joints: int) -> None:
-        """Raise ``ValueError`` naming the first field a robot's description leaves out, or
-        of the wrong size (``servo``, ``tires`` and the reflected inertias must all be given)."""
+        """Raise ``ValueError`` naming the first field left out (``servo``, ``tires`` and the
+        reflected inertias must all be given) or of the wrong size."""
         for part in ("servo", "tires"):
             for name, value in vars(getattr(self, part)).items():
                 if value is None or (isinstance(value, list) and not value):
@@ -339,8 +302,8 @@ class ReducedPlantParams:
         Time constants τ_i (s) of the first-order joint velocity servos
         ``τ_i θ̈_i + θ̇_i = θ̇_ref,i``, one per arm joint.
     joint_limit_gain : float
-        k (1/s) of :func:`~mmvs_drake.robot.limits.joint_rate_clamp`: 2.5 = 1/(4τ) at
-        τ = 0.1 s, a critically damped approach to a position limit for τ up to 0.1 s.
+        k (1/s) of :func:`~mmvs_drake.robot.limits.joint_rate_clamp`; 2.5 approaches a
+        position limit without overshoot for τ up to 0.1 s (docs/paper.md#reduced-plant).
     """
 
     chi: Union[list[float], str] = field(default_factory=list)
@@ -401,7 +364,7 @@ class ReducedPlantParams:
         return validate_chi(f"{prefix}.chi", self.chi)
 
     def time_constants(self) -> np.ndarray:
-        """The joint servos' time constants (n,), s."""
+        """The joint servos' time constants τ (n,), s."""
         return np.asarray(self.joint_time_constants_s, dtype=float)
 
 

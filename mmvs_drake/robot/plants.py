@@ -19,18 +19,13 @@ overloaded  output     1      1.0 while an arm servo is stalled (reduced: 0.0)
 (sizes from :class:`~mmvs_drake.robot.description.Robot`: num_q = 3 + n,
 num_v = 2 + n for a differential platform, 3 + n for an omnidirectional one).
 
-* ``"multibody"`` (:mod:`mmvs_drake.robot.multibody_plant`): the robot as the
-  commercial one behaves: a discrete MultibodyPlant driven by its own
-  velocity servos, with a tire model; its geometry is the dynamic plant's,
-  so scene obstacles collide with the platform.
-* ``"reduced"`` (:mod:`mmvs_drake.robot.reduced_plant`): the paper's
-  velocity-input model (Martins platform, first-order joint servos). Its
-  geometry is a kinematic-only MultibodyPlant of the same model that is *not*
-  a system of the diagram: ``MultibodyPositionToGeometryPose`` places it in
-  the SceneGraph from the reduced model's ``q``. No contact is simulated.
+* ``"multibody"`` (:mod:`mmvs_drake.robot.multibody_plant`): a discrete MultibodyPlant
+  driven by the robot's own velocity servos; scene obstacles collide with the platform.
+* ``"reduced"`` (:mod:`mmvs_drake.robot.reduced_plant`): the paper's velocity-input
+  model. Its geometry is a kinematic-only MultibodyPlant, not a system of the diagram,
+  posed from ``q`` by ``MultibodyPositionToGeometryPose``; no contact.
 
-``X_WC`` is computed from ``q`` by :class:`CameraPoseFromQ`
-(``RobotKinematics(robot).X_WC``), the same for both plants.
+``X_WC`` is :class:`CameraPoseFromQ` of ``q`` (``RobotKinematics(robot).X_WC``) for both.
 """
 
 import copy
@@ -172,9 +167,8 @@ class RobotPorts:
     def set_initial_state(self, root_context: Context, q0: np.ndarray, v0: np.ndarray) -> None:
         """Set the robot's state to ``q0`` (num_q) and ``v0`` (num_v) in ``root_context``.
 
-        ``root_context`` is the context of the diagram that contains the robot
-        (any root context that contains it). For the multibody robot the plant
-        velocities are ``N(q0) v0`` (no side slip) and the servo integrators
+        ``root_context`` is any root context that contains the robot. On the multibody
+        plant the velocities are ``N(q0) v0`` (no side slip) and the servo integrators
         hold the robot there (gravity on the arm, rolling resistance).
         """
         self._set_state(root_context, q0, v0)

@@ -1,44 +1,29 @@
-"""Reduced (velocity-input) model of the mobile manipulator as a Drake LeafSystem.
+"""The reduced (velocity-input) model of the mobile manipulator: the fast plant.
 
-The fast plant of the toolkit: the paper's model (1)-(2) with the platform's
-servo dynamics of Martins et al. (2008) and first-order velocity servos on the
-arm joints, no geometry, no contact. State and orders follow
-``docs/architecture.md``, sized by the robot (n arm joints; a differential
-platform)::
+The paper's model (1)–(2) with the platform's servo dynamics of Martins et al. (2008)
+and first-order velocity servos on the arm joints; no geometry, no contact
+(:mod:`mmvs_drake.robot.plants` adds the camera pose and the geometry). Sized by the
+robot (n arm joints), on a differential platform::
 
-    q = [x, y, ψ, θ1 … θn]      (m, m, rad, rad …)
+    q = [x, y, ψ, θ1 … θn]      (m, m, rad, rad …; the pose of P in W)
     v = [u, ω, θ̇1 … θ̇n]        (m/s, rad/s, rad/s …)
 
-    ẋ = u cos ψ,  ẏ = u sin ψ,  ψ̇ = ω,  θ̇_i = v[2 + i]        (unicycle, P in W)
-    [u̇, ω̇] = martins_accel(χ, [u, ω], [u_ref, ω_ref])           (platform servos)
-    τ_i θ̈_i + θ̇_i = θ̇_ref,i                                       (joint servos)
+    ẋ = u cos ψ,  ẏ = u sin ψ,  ψ̇ = ω,  θ̇_i = v[2 + i]
+    [u̇, ω̇] = martins_accel(χ, [u, ω], [u_ref, ω_ref])
+    τ_i θ̈_i + θ̇_i = θ̇_ref,i
 
-and for an omnidirectional platform (v = [u, v_y, ω, θ̇1 … θ̇n], u and v_y in P)
-``ẋ = u cos ψ − v_y sin ψ``, ``ẏ = u sin ψ + v_y cos ψ`` and
-``[u̇, v̇_y, ω̇] = omni_accel(χ, v_p, v_ref_p)`` (:mod:`mmvs_drake.robot.omni`,
-docs/robots.md).
+that is eq. (2), ``M̄ v̇ + C̄(v) v = v_ref`` with ``M̄ = diag(θ1, θ2, τ1 … τn)``,
+``C̄(v) = blkdiag([[θ4, −θ3 ω], [θ5 ω, θ6]], Iₙ)`` and Ḡ = 0. On an omnidirectional
+platform ``v = [u, v_y, ω, θ̇1 … θ̇n]`` (u, v_y in P), ``ẋ = u cos ψ − v_y sin ψ``,
+``ẏ = u sin ψ + v_y cos ψ`` and the platform's accelerations are
+:func:`~mmvs_drake.robot.omni.omni_accel` (docs/robots.md).
 
-``(x, y, ψ)`` is the pose of the platform frame P in the world W (its origin on
-the floor, ψ the yaw about +z). Written as eq. (2), ``M̄ v̇ + C̄(v) v = v_ref``
-with ``M̄ = diag(θ1, θ2, τ1 … τn)`` and ``C̄(v) = blkdiag([[θ4, −θ3 ω],
-[θ5 ω, θ6]], Iₙ)``; Ḡ = 0 (planar platform, servoed joints).
-
-The robot's limits (:func:`~mmvs_drake.robot.limits.robot_limits`) hold as on
-the multibody robot: the references are saturated at the channels' no-load speeds (1.05 × the
-velocity limits) and the joint rates clamped towards the position limits
-(:func:`~mmvs_drake.robot.limits.joint_rate_clamp`); a velocity state at its
-no-load speed does not grow further (the Martins platform's steady speed is
-``u_ref/θ4``, above u_ref when θ4 < 1), and a joint at a position limit does not
-move past it.
-
-:class:`SymbolicReducedRobot` is the plant: its derivatives are these equations as
-symbolic expressions (:func:`symbolic_reduced_dynamics`) evaluated in C++ by
-``SymbolicVectorSystem``, which the error-controlled integrator calls ~40,000 times
-per minute of simulation. The tests compare it with a numpy oracle of the same
-equations (``tests/oracles/reduced_plant.py``).
-
-The geometry (camera pose, collision) is added around this system by
-``mmvs_drake.robot.plants``.
+The robot's limits (:func:`~mmvs_drake.robot.limits.robot_limits`) hold as on the
+multibody plant: the references are saturated at the no-load speeds, the joint rates
+clamped towards the position limits (:func:`~mmvs_drake.robot.limits.joint_rate_clamp`),
+no velocity grows past its no-load speed and no joint moves past a limit
+(docs/paper.md#reduced-plant). :class:`SymbolicReducedRobot` evaluates the equations in
+C++; the tests compare it with a numpy oracle (``tests/oracles/reduced_plant.py``).
 """
 
 import numpy as np
@@ -90,7 +75,8 @@ class _ReducedRobotParameters:
 
     @property
     def chi(self) -> np.ndarray:
-        """The plant's true Martins parameters χ (6,) (a copy)."""
+        """The plant's true platform parameters χ (6 Martins', or 11 omnidirectional; a
+        copy)."""
         return self._chi.copy()
 
     @property
@@ -167,13 +153,14 @@ def symbolic_reduced_dynamics(
 
     Parameters
     ----------
-    chi : (6,) Martins parameters θ1 … θ6; tau_s : (n,) joint time constants (s).
+    chi : (6,) Martins' θ1 … θ6, or (11,) the omnidirectional model's χ.
+    tau_s : (n,) joint time constants (s).
     limits : the robot's limits; gain : k (1/s) of the joint-limit clamp.
 
     Returns
     -------
-    (x, v_ref, xdot): the state variables (5 + 2n), the input variables (2 + n)
-    and the 5 + 2n expressions of ẋ (units of the state per second).
+    (x, v_ref, xdot): the state variables (num_q + num_v), the input variables (num_v)
+    and the num_q + num_v expressions of ẋ (units of the state per second).
     """
     n = len(tau_s)
     p = 3 if len(chi) == 11 else 2
@@ -202,27 +189,24 @@ def symbolic_reduced_dynamics(
 
 
 class SymbolicReducedRobot(_ReducedRobotParameters, Diagram):
-    """The reduced mobile-manipulator plant (continuous, num_q + num_v = 5 + 2n states).
-
-    Sized for ``robot`` (default: the default robot).
+    """The reduced mobile-manipulator plant (continuous, num_q + num_v states), sized
+    for ``robot``; ``params`` are complete.
 
     Ports
     -----
     input ``v_ref`` (num_v): servo references ``[u_ref, ω_ref, θ̇1_ref … θ̇n_ref]``
     (m/s, rad/s; ``[u_ref, v_y_ref, ω_ref, …]`` omnidirectional).
     output ``q`` (num_q): ``[x, y, ψ, θ1 … θn]`` (pose of P in W; joint angles).
-    output ``v`` (num_v): ``[u, ω, θ̇1 … θ̇n]``.
+    output ``v`` (num_v): ``[u, ω, θ̇1 … θ̇n]`` (``[u, v_y, ω, …]`` omnidirectional).
     output ``state`` (num_q + num_v): ``[q, v]``.
     output ``overloaded`` (1): always 0.0 (a velocity-input model has no efforts
     to saturate; the multibody drive's port of the same name is the real one).
 
-    The robot's limits hold (module docstring). No output depends on the input (no
-    direct feedthrough).
-
-    A ``SymbolicVectorSystem`` of :func:`symbolic_reduced_dynamics` (output:
-    the state), a ``Demultiplexer`` into ``q`` and ``v`` and a constant
-    ``overloaded`` = 0.0. A non-finite ``v_ref`` is not refused here (the
-    compensator that drives it refuses non-finite inputs and clips its output).
+    The robot's limits hold (module docstring); no output depends on the input. A
+    ``SymbolicVectorSystem`` of :func:`symbolic_reduced_dynamics`, a ``Demultiplexer``
+    into ``q`` and ``v`` and a constant ``overloaded``. A non-finite ``v_ref`` is not
+    refused here (the compensator that drives it refuses non-finite inputs, clips its
+    output).
     """
 
     def __init__(self, params: ReducedPlantParams, robot: Robot):

@@ -1,25 +1,21 @@
 """The multibody robot's servo and tire laws as symbolic expressions, evaluated in C++.
 
-The servos run at the plant's step (500 Hz), so a Python callback there costs
-more than the rest of the loop together (``mmvs bench``: about 120 µs per
-step for two callbacks, against 16 µs for Drake's own step of the plant).
-This module writes the same laws once more, as ``pydrake.symbolic``
-expressions, for two :class:`~pydrake.systems.primitives.SymbolicVectorSystem`
-blocks that Drake evaluates in C++:
+Two :class:`~pydrake.systems.primitives.SymbolicVectorSystem` blocks of
+:class:`~mmvs_drake.robot.multibody_plant.MultibodyRobotDrive` evaluate them at every
+plant step (a Python callback there would cost more than the rest of the loop:
+docs/performance.md):
 
-- :func:`odometry_expressions`: what odometry and encoders measure, from the
-  plant's state (``Robot.platform_velocity``, the side slip along P's +y);
-- :func:`servo_expressions`: the PI servos with set-point weight, the
-  torque–speed envelope, conditional-integration anti-windup, the joint-limit
-  clamp of the references, the end stops, the tire forces, and the stall
-  timers of the overload monitor
-  (:func:`~mmvs_drake.robot.multibody_plant.effort_envelope`,
-  :func:`~mmvs_drake.robot.limits.joint_rate_clamp`).
+- :func:`odometry_expressions`: what odometry and encoders measure, from the plant's
+  state (``Robot.platform_velocity``, the side slip along P's +y, the envelope);
+- :func:`servo_expressions`: the PI servos with set-point weight, the torque–speed
+  envelope (:func:`~mmvs_drake.robot.multibody_plant.effort_envelope`),
+  conditional-integration anti-windup, the joint-limit clamp of the references
+  (:func:`~mmvs_drake.robot.limits.joint_rate_clamp`), the end stops, the tire forces
+  and the stall timers of the overload monitor.
 
-The sizes are the robot's (n arm joints, a differential or omnidirectional
-platform: :class:`ServoLawConstants`). The tests check the blocks against a numpy
-oracle of the same laws (``tests/oracles/drive.py``) at random states that reach
-every branch.
+Sizes are the robot's (:class:`ServoLawConstants`). The tests compare the blocks with a
+numpy oracle of the same laws (``tests/oracles/drive.py``) at states that reach every
+branch.
 """
 
 from __future__ import annotations
@@ -46,9 +42,9 @@ class ServoLawConstants:
     ----------
     num_arm_joints : n.
     holonomic : an omnidirectional platform (3 platform channels, no lateral tire force).
-    kp, ki : proportional (N·s/m, N·m·s/rad) and integral gains of the PI servos.
+    kp, ki : (num_v) proportional (N·s/m, N·m·s/rad) and integral (N/m, N·m/rad) gains.
     beta : set-point weight of the proportional term.
-    stall, no_load : stall efforts (N, N·m) and no-load speeds (m/s, rad/s).
+    stall, no_load : (num_v) stall efforts (N, N·m) and no-load speeds (m/s, rad/s).
     joint_lower, joint_upper : the joints' position limits (n, rad).
     clamp_gain : gain (1/s) of the joint-rate clamp towards the position limits.
     stop_stiffness, stop_damping : end stops (N·m/rad, N·m·s/rad).

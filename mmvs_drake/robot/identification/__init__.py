@@ -8,8 +8,8 @@ One module per concern:
 - :mod:`~mmvs_drake.robot.identification.excitation`: the multisine
   excitation signals (numpy);
 - :mod:`~mmvs_drake.robot.identification.least_squares`: the state-variable
-  filter, the least squares and their Newey–West standard errors (numpy; the
-  method is described there);
+  filter, the least squares and their Newey–West standard errors (numpy;
+  docs/paper.md#identification);
 - :mod:`~mmvs_drake.robot.identification.runs`: excitation runs on either
   robot plant (Drake);
 - :mod:`~mmvs_drake.robot.identification.validation`: open-loop simulation of

@@ -1,7 +1,7 @@
 """``mmvs identify``: identify χ of a robot's multibody plant, validate it, write a χ file.
 
 :func:`identify` runs an excitation of the multibody plant of a differential
-robot (``--robot NAME``, default the default robot), fits χ
+robot (``--robot NAME``, default :data:`~mmvs_drake.robot.description.DEFAULT_ROBOT`), fits χ
 (:func:`~mmvs_drake.robot.identification.least_squares.identify_chi`),
 scores it on a run with another seed, prints the report and writes a χ file:
 ``--out FILE.yaml`` (default ``results/identify/<the robot's χ file name>``,

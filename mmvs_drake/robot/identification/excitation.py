@@ -27,26 +27,17 @@ class ExcitationParams:
     uncorrelated), with seeded random phases. Each channel is scaled so its
     peak over one period is its amplitude, then multiplied by a smooth ramp
     ``(1 − cos(π t / ramp_s)) / 2`` over the first ``ramp_s`` seconds, so the
-    record starts at rest. The arm joint references are 0.
+    record starts at rest. The arm joint references are 0. The defaults' reasons:
+    docs/paper.md#excitation.
 
     Attributes
     ----------
-    u_amplitude_m_s : float
-        Peak |u_ref| (m/s). Default 0.5 (our choice), inside the paper's
-        robot's 0.7 m/s; a run refuses an amplitude above its robot's limit
-        (:meth:`check_robot`).
-    w_amplitude_rad_s : float
-        Peak |ω_ref| (rad/s). Default 1.5 (our choice), inside the paper's
-        robot's 2.44 rad/s.
-    base_frequency_hz : float
-        Fundamental f₀ (Hz); the signal has period 1/f₀. Default 0.05 (20 s).
-    max_frequency_hz : float
-        Highest harmonic (Hz). Default 1.2, about 2–4 times the corner
-        frequency θ4/(2π θ1) of the published Pioneer sets.
-    num_sines : int
-        Sinusoids per channel. Default 6.
-    ramp_s : float
-        Duration of the start-up ramp (s). Default 2.
+    u_amplitude_m_s : float  Peak |u_ref| (m/s), within the robot's limit (:meth:`check_robot`).
+    w_amplitude_rad_s : float  Peak |ω_ref| (rad/s), within the robot's limit.
+    base_frequency_hz : float  Fundamental f₀ (Hz); the signal has period 1/f₀.
+    max_frequency_hz : float  Highest harmonic (Hz).
+    num_sines : int  Sinusoids per channel.
+    ramp_s : float  Duration of the start-up ramp (s).
     """
 
     u_amplitude_m_s: float = 0.5

@@ -1,51 +1,19 @@
 """State-variable filter and least squares of the Martins parameters χ, Newey–West errors.
 
-The platform's velocity-input model (``mmvs_drake.robot.martins``) is linear in
+The platform's velocity-input model (:mod:`mmvs_drake.robot.martins`) is linear in
 χ = [θ1 … θ6]::
 
     u_ref = θ1 u̇ − θ3 ω² + θ4 u
     ω_ref = θ2 ω̇ + θ5 u ω + θ6 ω            i.e.  v_ref = Φ(v̇, v) χ
 
-so χ follows from a record of ``v_ref`` and ``v = [u, ω]`` by linear least
-squares, as Martins et al. (2008) identified their Pioneers. The
-accelerations are never obtained by differencing the (noisy) velocities.
-Both sides of the regression are passed through the same stable low-pass
-filter ``F(s) = λ² / (s + λ)²`` (the *state-variable filter* of continuous-time
-identification, Young 1981; Garnier & Wang 2008). Its realization::
-
-    ż₁ = z₂,   ż₂ = λ² (y − z₁) − 2 λ z₂        →   z₁ = F[y],  z₂ = s F[y] = F[ẏ]
-
-gives the filtered signal and, exactly, the filtered derivative. Because the
-model is linear in χ and F is linear and time-invariant, the filtered
-regression holds exactly::
-
-    F[u_ref] = θ1 F[u̇] − θ3 F[ω²] + θ4 F[u]
-    F[ω_ref] = θ2 F[ω̇] + θ5 F[u ω] + θ6 F[ω]
-
-where the products ``ω²`` and ``u ω`` are formed first and then filtered as
-signals (``F[ω²] ≠ F[ω]²``). The filter runs on the samples with its exact
-discretization for inputs linear between samples (first-order hold), so its
-only error is that of the linear interpolation of the sampled signals. The
-initial condition of the filter is the steady state of the first sample, which
-is exact for a record that starts at rest (the excitation of this module ramps
-in from zero); the first ``discard_s`` seconds are dropped anyway.
-
-The two rows share no parameter: (θ1, θ3, θ4) come from the ``u`` row and
-(θ2, θ5, θ6) from the ``ω`` row, each an ordinary least-squares problem. The
-standard errors are heteroscedasticity- and autocorrelation-consistent
-(Newey–West, Bartlett kernel, ``⌈6/(λ dt)⌉`` lags, about the filter's memory):
-filtering colours the residuals, so the plain OLS formula σ² (ΦᵀΦ)⁻¹ would
-understate them (by 2–3 times with the defaults). Measurement noise on
-``u, ω`` also enters the regressors, which biases least squares towards zero by about
-var(filtered noise) / var(filtered signal) (errors in variables); with the
-default λ = 10 rad/s, σ_u = 5 mm/s and σ_ω = 0.01 rad/s on the default
-excitation this is of order 0.1 %, below the standard errors of a 60 s run,
-and no correction is applied.
-
-Choice of λ: the regression holds for any λ; λ weights the frequencies of the
-fit. Higher λ passes more of the derivative's noise (its variance grows as
-λ³), lower λ discounts the fast part of the response that fixes θ1, θ2. On the
-multibody robot the validation fit varies by < 1 % for λ from 3 to 40 rad/s.
+Both sides pass through the same filter ``F(s) = λ²/(s + λ)²``, whose realization
+``ż₁ = z₂, ż₂ = λ²(y − z₁) − 2λ z₂`` gives ``F[y]`` and, exactly, ``F[ẏ]``, so the
+regression holds on filtered signals with no differentiated velocity (the products
+``ω²``, ``u ω`` are filtered as signals of their own). Each row is an ordinary least
+squares: (θ1, θ3, θ4) from the u row, (θ2, θ5, θ6) from the ω row, with Newey–West
+(HAC, Bartlett) standard errors, as the filter colours the residuals. Units: v in m/s
+and rad/s, t in s, λ in rad/s. The method, its error terms and the choice of λ:
+docs/paper.md#identification.
 
 The numpy core of the identification, with no Drake: :func:`state_variable_filter`,
 :func:`regressor_from_signals` and :func:`identify_chi`.
@@ -281,8 +249,8 @@ def identify_chi(
 ) -> IdentificationResult:
     """Least-squares estimate of χ from a record of ``v_ref`` and ``v`` of the platform.
 
-    See the module docstring for the method (state-variable filter + ordinary
-    least squares per row, Newey–West standard errors).
+    State-variable filter and ordinary least squares per row, Newey–West standard
+    errors (module docstring).
 
     Parameters
     ----------
@@ -290,9 +258,8 @@ def identify_chi(
     v_ref_p : (N, 2) reference velocities [u_ref, ω_ref] (m/s, rad/s) sent to
         the platform's servos.
     v_p : (N, 2) measured platform velocities [u, ω] (m/s, rad/s).
-    filter_bandwidth_rad_s : λ of ``F(s) = λ²/(s+λ)²`` (rad/s). Default 10:
-        above the platform's corner θ4/θ1 ≈ 2–4 rad/s, well below the noise of
-        a 100 Hz record.
+    filter_bandwidth_rad_s : λ of ``F(s) = λ²/(s+λ)²`` (rad/s): above the platform's
+        corner θ4/θ1, well below the noise of the record (docs/paper.md#identification).
     discard_s : initial stretch (s) left out of the regression (filter start-up).
     max_condition_number : refuse a regression whose column-normalized
         condition number exceeds this (insufficient excitation).
