@@ -2,7 +2,7 @@
 
 Every ``...Params`` dataclass of the toolkit calls these from its ``validate()``
 method, so that a bad value in a scenario file fails at load time with the
-dotted name of the field (``"control.kinematic.K"``), never deep inside Drake.
+dotted name of the field (``"controller.kinematic.K"``), never deep inside Drake.
 """
 
 from __future__ import annotations

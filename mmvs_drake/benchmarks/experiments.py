@@ -11,9 +11,8 @@ timed), plus the peak resident memory of the process and the wall time of one
 whole run (building, simulating and the metrics: what a campaign's worker
 spends per run).
 
-Targets on the 2-core reference machine (issue 10, "Fast enough for
-campaigns"): reduced + geometric ≥ 100×, multibody + geometric ≥ 30×,
-rendered ≥ 3× real time.
+Targets on the 2-core reference machine (docs/performance.md): reduced + geometric
+≥ 100×, multibody + geometric ≥ 30×, rendered ≥ 3× real time.
 """
 
 import argparse

@@ -17,8 +17,8 @@ What is left is the cost of the diagram's structure: the Simulator's steps
 tracking, the dispatch of each event into Python, and the output ports the
 loggers and holds pull (the target's motion, the camera pose, the
 reconstruction: blocks' output calculations, which do run). No speed-up of the
-blocks' update callbacks can make a run faster than this, so it bounds what
-issue 10's targets can reach with this event structure (``docs/performance.md``).
+blocks' update callbacks can make a run faster than this, so it bounds what the
+speed targets can reach with this event structure (``docs/performance.md``).
 """
 
 from __future__ import annotations

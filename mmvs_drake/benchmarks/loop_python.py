@@ -18,11 +18,10 @@ The clock is the thread's CPU time (``time.thread_time``) by default, so that
 on a shared machine the time the process waits for a core is not counted;
 ``--clock wall`` uses ``time.perf_counter``. The timer's own cost (two clock
 readings and a closure per callback, under a microsecond) falls partly inside
-the figure. Overrides of
-``LeafSystem`` virtuals (``DoCalcTimeDerivatives`` of the reduced plant) are
-not declared callbacks and are not timed: no loop block has one.
+the figure. Overrides of ``LeafSystem`` virtuals (``DoCalcTimeDerivatives``) are not
+declared callbacks and are not timed: no loop block has one.
 
-Target (issue 10): the loop's Python ≤ 0.3 ms per camera frame.
+Target (docs/performance.md): the loop's Python ≤ 0.3 ms per camera frame.
 """
 
 from __future__ import annotations
@@ -47,7 +46,7 @@ LOOP_BLOCKS = (
     "adaptive_compensator",
 )
 
-#: The target of issue 10 (ms of the loop's Python per camera frame).
+#: The target (ms of the loop's Python per camera frame; docs/performance.md).
 TARGET_MS_PER_FRAME = 0.3
 
 #: The clocks the timer can read: the thread's CPU time, or wall time.

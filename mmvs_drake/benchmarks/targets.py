@@ -2,10 +2,9 @@
 
 ``python -m mmvs_drake.benchmarks.targets [--duration S] [--frames N] [--skip-rendered]``
 
-The targets are those of issue 10 ("Fast enough for campaigns"), on the
-2-core reference machine. Each figure is measured, printed beside its target
-with whether it is met, and no test asserts a time (a shared machine makes
-wall-clock asserts flaky):
+The targets are those of docs/performance.md, on the 2-core reference machine. Each
+figure is measured and printed beside its target with whether it is met; no test
+asserts a time (a shared machine makes wall-clock asserts flaky):
 
 - Experiment II, reduced + geometric: simulated s per wall s ≥ 100;
 - Experiment II, multibody + geometric: ≥ 30;

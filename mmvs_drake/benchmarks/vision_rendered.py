@@ -24,7 +24,7 @@ over N frames (N >= 50):
   threads (the renderer's included) per frame, which depends less on what
   else the machine runs.
 
-Target (issue 10, the 2-core reference machine): Experiment II with the
+Target (docs/performance.md, the 2-core reference machine): Experiment II with the
 rendered camera at 640×480 at 3× real time or more, i.e. at most
 ``TARGET_MS_PER_FRAME`` = 13 ms per frame for render + detection in a
 Simulator (the camera runs at 25 fps). Machine information is printed with

@@ -17,10 +17,8 @@ bounded number in flight, and writes the rows to the table as they come
 runs the table has.
 
 The pass rule's final-error bound is the catalogue's (``bound_px``, 4 px for
-Experiment II) plus 3.5 px per px of camera noise above the scenario's own
-(:data:`NOISE_PEAK_FACTOR`): the final error is the largest of 150 noisy samples,
-about 3.5 standard deviations above the noise-free one. The catalogue bounds its
-severe noise case the same way (4 + 3.5 × 3 px, from σ = 0, so looser than this).
+Experiment II) plus :data:`NOISE_PEAK_FACTOR` px per px of camera noise std above the
+scenario's own (docs/paper.md#noise-allowance).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The cases of a campaign: ``--vary KEY=DIST`` parsed, and sampled per run from one seed.
 
-``KEY`` is a scenario field as ``--set`` takes it: a dotted path (``target.speed_mps``),
-its last part optionally indexed (``q0[2]``, the initial heading ψ), or a top-level
-field such as ``initial_chi_error`` (χ̂(0) = (1 + e)·χ on the platform's parameters).
+``KEY`` is a scenario field as ``--set`` takes it: a dotted path (``target.speed_mps``,
+``controller.initial_chi_error``: χ̂(0) = (1 + e)·χ on the platform's parameters), its
+last part optionally indexed (``q0[2]``, the initial heading ψ).
 ``DIST`` is one of
 
 - ``uniform(a,b)``: uniform on [a, b);

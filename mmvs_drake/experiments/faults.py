@@ -52,9 +52,9 @@ class FaultCase:
     Attributes
     ----------
     name : short name (a row of the table).
-    level : "mild" (judged against the scenario's own bound), "severe" (its
-        own ``bound_px``) or "reported" (a case measured before the faults
-        work, kept to show before/after; judged like a severe one).
+    level : "mild" (judged against the scenario's own bound), "severe" (its own
+        ``bound_px``) or "reported" (a failure once reported, kept as a regression
+        case; judged like a severe one).
     overrides : ``--set`` texts applied over the catalogue's base.
     bound_px : the final-error bound of a severe or reported case (px).
     why : the justification of ``bound_px``.

@@ -1,6 +1,6 @@
 """A self-contained Meshcat replay (``replay.html``) of a run, from its logged signals.
 
-The run itself is simulated without visualization (faster); afterwards a
+The run itself is simulated without visualization; afterwards a
 scene-only diagram — the robot, the target, the floor and the obstacle, all
 kinematic — is posed at the logged configurations and recorded into a
 Meshcat animation, which ``Meshcat.StaticHtml()`` writes as one HTML file

@@ -167,8 +167,8 @@ class Scenario(_ScenarioFields):
     range_sensor : the laser's field of view, range and noise.
     robot_faults : a payload and odometry faults (``faults.py``; none by default).
     controller : the controller and its config (:class:`ControllerChoice`).
-    loggers : the signals to log (names of ``experiments.diagram.signal_names``);
-        ``null``: all of them.
+    loggers : the signals to log (names of
+        :func:`~mmvs_drake.experiments.diagram.signal_ports`); ``null``: all of them.
     """
 
     controller: ControllerChoice = field(default_factory=ControllerChoice)

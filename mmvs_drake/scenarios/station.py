@@ -42,7 +42,7 @@ Every discrete block of the station reads its rate and offset from the
 scenario's :class:`~mmvs_drake.control.timing.LoopTiming`.
 
 Faults (all off by default) are the scenario's data: the camera's
-(``camera.drop_probability``, ``camera.marker_loss``, ``camera.occlusion``, …)
+(``camera.drop_probability``, ``camera.marker_loss``, ``camera.model.occlusion``, …)
 act in the camera blocks, the laser's noise in the ``RangeSensor``
 (``range_sensor.range_noise_std_m``), the odometry's in an ``Odometry`` block
 before ``q`` and ``v``. A payload (``robot_faults.payload``) changes a body's
@@ -172,7 +172,8 @@ class Station(Diagram):
 
 
 def make_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station:
-    """The :class:`Station` of ``scenario`` (resolved here); Meshcat draws it if given."""
+    """The :class:`Station` of a loaded ``scenario`` (its target placed here); Meshcat
+    draws it if given."""
     return Station(scenario, meshcat)
 
 
