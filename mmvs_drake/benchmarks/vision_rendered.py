@@ -4,10 +4,9 @@
 
 The scene is the robot (kinematic), the floor, the target and its markers in
 view, at the camera's size (640×480 by default). The robot turns between
-frames (yaw 0.15·sin(0.3 k) rad at frame k: up to 0.045 rad, about 25 px,
-per frame, far more than in the experiments, where the markers move at most
-3 px per frame) so that every frame is rendered anew. Figures, each averaged
-over N frames (N >= 50):
+frames (yaw 0.15·sin(0.3 k) rad at frame k: up to about 25 px per frame, against
+at most 3 px in the experiments) so that every frame is rendered anew. Figures,
+each averaged over N frames (N >= 50):
 
 - *render*: evaluating the sensor's colour image (RenderEngineVtk, headless,
   or ``--renderer RenderEngineGl``, which needs an X display: ``DISPLAY``);

@@ -16,13 +16,11 @@ with a certificate signed by that CA. A ``tcp://`` address off this machine is a
 code on its workers.
 
 Ctrl-C in a terminal sends SIGINT to every process of its foreground group, the
-``LocalCluster``'s worker processes included, each of which would print a traceback as
-it died under the client. Here the client alone handles it (it writes the rows it has and
-closes the cluster) and the workers ignore it, as CPython's resource tracker does
-(bpo-33613): they are started with SIGINT blocked (:func:`_sigint_blocked`; a blocked
-signal stays blocked through fork and exec) and ignore it once started
-(:func:`dask_setup`, a Dask preload, which also covers a worker the nanny restarts),
-and a closing worker logs nothing (:func:`dask_teardown`).
+workers included. The client alone handles it (it writes the rows it has and closes the
+cluster); the workers ignore it, as CPython's resource tracker does (bpo-33613): they
+start with SIGINT blocked (:func:`_sigint_blocked`; the mask survives fork and exec),
+ignore it once started (:func:`dask_setup`, a Dask preload, also for a worker the nanny
+restarts), and log nothing as they close (:func:`dask_teardown`).
 """
 
 from __future__ import annotations
