@@ -1,21 +1,14 @@
 """Kinematics of a mobile manipulator from its MultibodyPlant.
 
-``RobotKinematics(robot)`` keeps a private, continuous MultibodyPlant of the
-robot's model (no SceneGraph) and evaluates the camera pose ``X_WC(q)``, the
-camera Jacobian ``J_g(q)`` of eq. (1) and the arm's manipulability (eq. 10).
-
-``q = [x, y, ψ, θ1 … θn]`` and v is the robot's velocity: ``[u, ω, θ̇1 … θ̇n]``
-for a differential-drive platform, ``[u, v_y, ω, θ̇1 … θ̇n]`` for an
-omnidirectional one (u, v_y in the platform frame P). The plant's own
-generalized velocities are ``v_plant = [ẋ, ẏ, ψ̇, θ̇1 … θ̇n]``; the platform's
-kinematics give ``v_plant = N(q) v`` (:meth:`~mmvs_drake.robot.description.Robot.platform_map`:
-the unicycle ``ẋ = u cos ψ``, ``ẏ = u sin ψ``, ``ψ̇ = ω``, or the holonomic
-base's rotation of ``[u, v_y]`` by ψ).
-
-:meth:`RobotKinematics.camera_kinematics` is the loop's fast path: the pose,
-``J_g`` and the arm's manipulability from one setting of the plant's
-positions, N(q) applied by its platform columns (tested equal to the separate
-methods).
+``RobotKinematics(robot)`` keeps a private, continuous MultibodyPlant of the robot's model
+(no SceneGraph) and evaluates the camera pose ``X_WC(q)``, the camera Jacobian ``J_g(q)``
+of eq. (1) (rows [linear; angular], in W) and the arm's manipulability (eq. 10).
+``q = [x, y, ψ, θ1 … θn]``; v is the robot's, ``[u, ω, θ̇1 … θ̇n]`` (differential) or
+``[u, v_y, ω, θ̇1 … θ̇n]`` (omnidirectional; u, v_y in P), and the plant's
+``v_plant = [ẋ, ẏ, ψ̇, θ̇1 … θ̇n] = N(q) v``
+(:meth:`~mmvs_drake.robot.description.Robot.platform_map`).
+:meth:`RobotKinematics.camera_kinematics` computes the pose, ``J_g`` and the
+manipulability from one setting of the plant's positions, for the loop.
 """
 
 from __future__ import annotations
