@@ -170,7 +170,7 @@ def summarize(result: dict[str, object]) -> str:
     error = v_ref - v
     u_abs = np.abs(v[:, 0])
     lines = [f"{'channel':<14}{'RMS error':>12}{'max |error|':>14}{'max |ref|':>12}"]
-    for i, name in enumerate(result.get("channels") or channel_names()):
+    for i, name in enumerate(result["channels"]):
         lines.append(
             f"{name:<14}{np.sqrt(np.mean(error[:, i] ** 2)):>12.4f}"
             f"{np.max(np.abs(error[:, i])):>14.4f}{np.max(np.abs(v_ref[:, i])):>12.3f}"
