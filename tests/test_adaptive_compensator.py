@@ -345,9 +345,16 @@ def test_block_update_equals_the_step_function():
     np.testing.assert_array_equal(block.GetOutputPort("chi_hat").Eval(context), CHI)
     with pytest.raises(ValueError, match="chi_hat must have 6 entries"):
         block.set_chi_hat(context, CHI[:5])
+    # A non-finite v (a failed odometry) holds the sample: v_ref ramps to 0, χ̂ freezes.
     block.GetInputPort("v").FixValue(context, [np.nan, 0, 0, 0, 0])
-    with pytest.raises(ValueError, match="inputs must be finite"):
-        block.EvalUniquePeriodicDiscreteUpdate(context)
+    block.GetInputPort("v_c").FixValue(context, [0.2, 0.1, 0.0, 0.0, 0.0])
+    context.SetDiscreteState(block._v_ref, [0.3, -0.002, 0.0, 0.0, 0.0])
+    held = block.EvalUniquePeriodicDiscreteUpdate(context)
+    np.testing.assert_array_equal(held.get_value(block._chi_hat), CHI)
+    step = np.asarray(p.hold_deceleration) / p.rate_hz
+    np.testing.assert_allclose(
+        held.get_value(block._v_ref), [0.3 - step[0], 0.0, 0.0, 0.0, 0.0], atol=1e-15
+    )
 
 
 @pytest.mark.parametrize("mode", ["adaptive", "fixed"])

@@ -9,12 +9,16 @@ from paper_robot import PIONEER
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
 from pydrake.systems.sensors import ImageRgba8U
+from pydrake.trajectories import PiecewisePolynomial
 
 from mmvs_drake.control.visual_servo import PaperController
 from mmvs_drake.robot.odometry import Odometry, OdometryParams, odometry_reading
 from mmvs_drake.robot.range_sensor import RangeSensorParams, noisy_range_m
 from mmvs_drake.scenarios.faults import Payload, RobotFaults, payload_mass_kg
+from mmvs_drake.scenarios.outage import Outage, SensorOutage
 from mmvs_drake.scenarios.scenario import load_scenario, reference_chi
 from mmvs_drake.scenarios.station import make_station
 from mmvs_drake.vision.camera import (
@@ -307,9 +311,17 @@ def test_every_fault_is_off_by_default():
     assert not s.camera.model.occlusion
     assert s.robot_faults.payload is None and not s.robot_faults.odometry.active
     assert s.range_sensor.range_noise_std_m == 0.0
+    outage = s.robot_faults.outage
+    assert outage.camera is None and outage.odometry is None and outage.laser is None
     station = make_station(load_scenario("experiment2"))
-    names = [station.GetSystems()[i].get_name() for i in range(len(station.GetSystems()))]
-    assert "odometry" not in names
+    names = [system.get_name() for system in station.GetSystems()]
+    assert not any(name.endswith("_outage") for name in names)
+    # The odometry is always there (the controller's q and v), the truth when inactive.
+    context = station.CreateDefaultContext()
+    station.set_initial_state(context)
+    for port in ("q", "v"):
+        measured = station.GetOutputPort(port).Eval(context)
+        assert measured.tolist() == station.GetOutputPort(f"{port}_true").Eval(context).tolist()
 
 
 @pytest.mark.parametrize("occlusion", [False, True])
@@ -346,3 +358,31 @@ def test_a_payload_above_the_bodys_rating_is_refused_at_load_naming_the_field():
         load_scenario(
             "experiment2", ["robot_faults.payload={body: camera_link, mass_kg: 5.0, time_s: 1}"]
         )
+
+
+def test_an_outage_freezes_or_blanks_a_sensor_over_its_window():
+    """A SensorOutage passes its input outside [start_s, end_s); inside, it repeats the
+    value at start_s (freeze) or gives NaN (nan)."""
+    for mode in ("freeze", "nan"):
+        builder = DiagramBuilder()
+        ramp = PiecewisePolynomial.FirstOrderHold([0.0, 10.0], [[0.0, 10.0]])
+        clock = builder.AddSystem(TrajectorySource(ramp))  # a sensor reading the time
+        outage = builder.AddSystem(SensorOutage({"reading": 1}, Outage(1.0, 2.0, mode)))
+        builder.Connect(clock.get_output_port(), outage.GetInputPort("reading"))
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        shown = []
+        for t in (0.5, 1.0, 1.5, 1.99, 2.0, 2.5):
+            simulator.AdvanceTo(t)
+            shown.append(
+                outage.GetOutputPort("reading").Eval(outage.GetMyContextFromRoot(context))[0]
+            )
+        if mode == "freeze":
+            assert shown == [0.5, 1.0, 1.0, 1.0, 2.0, 2.5]
+        else:
+            assert shown[0] == 0.5 and np.all(np.isnan(shown[1:4])) and shown[4:] == [2.0, 2.5]
+    with pytest.raises(ValueError, match=r"robot_faults\.outage\.laser\.mode must be one of"):
+        load_scenario("experiment2", ["robot_faults.outage.laser={start_s: 1.0, mode: stuck}"])
+    with pytest.raises(ValueError, match=r"outage\.camera\.end_s must be > start_s"):
+        load_scenario("experiment2", ["robot_faults.outage.camera={start_s: 2.0, end_s: 1.0}"])

@@ -359,9 +359,12 @@ def test_the_readme_figure_is_the_papers_loop_legible_at_readme_width(experiment
         ("robot_drive", "q", "geometric_camera", "X_WC"),  # through robot_camera_pose
     ]:
         assert wire(*w) in wires, w
-    # q → robot_camera_pose → camera_pose_at_frame → the camera and the reconstructor.
-    assert dashed == 2
-    assert "drawn as dashed wires: camera_pose_at_frame, robot_camera_pose" in dot
+    # q → robot_camera_pose → the camera; the odometry's q → its camera pose →
+    # camera_pose_at_frame → the reconstructor; the odometry's q, v to the controller; the
+    # compensator's v_ref through the safety filter (and what the filter reads) to the drive.
+    assert dashed == 11
+    assert ("drawn as dashed wires: camera_pose_at_frame, camera_pose_from_odometry, "
+            "odometry, robot_camera_pose, safety_filter") in dot  # fmt: skip
     svg = _svg(dot, tmp_path)
     texts = set(_svg_texts(svg))
     for hidden in ("scene_graph", "robot_plant", "robot_camera_pose", "camera_pose_at_frame"):

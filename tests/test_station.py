@@ -5,7 +5,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from mmvs_drake.control.interface import SENSOR_PORTS, TRUTH_PORTS
+from mmvs_drake.control.interface import REPORT_PORTS, SENSOR_PORTS, TRUTH_PORTS
 from mmvs_drake.control.visual_servo import INPUTS, OUTPUTS, PaperController
 from mmvs_drake.experiments.diagram import build_diagram, signal_ports
 from mmvs_drake.experiments.run import run_scenario
@@ -40,9 +40,10 @@ def test_station_exports_the_documented_ports(station):
     for name in ("X_WC", "X_WC_frame", "query_object"):
         assert station.HasOutputPort(name)
     assert not station.HasOutputPort("color_image")  # the geometric camera has no image
-    # Every output is a sensor or the truth.
+    # Every output is a sensor, the truth or a report of the safety filter.
     outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
-    assert outputs == (set(SENSOR_PORTS) - {"color_image"}) | set(TRUTH_PORTS)
+    expected = (set(SENSOR_PORTS) - {"color_image"}) | set(TRUTH_PORTS) | set(REPORT_PORTS)
+    assert outputs == expected
 
 
 def test_the_station_tells_a_controller_what_it_may_know(station):

@@ -892,14 +892,17 @@ class AdaptiveCompensator(LeafSystem):
         v_c = self._v_c_port.Eval(context)
         v = self._v_port.Eval(context)
         v_c_list, v_list = v_c.tolist(), v.tolist()
-        if not all(map(math.isfinite, v_c_list + v_list)):
-            raise ValueError(
-                f"AdaptiveCompensator: inputs must be finite, got v_c={list(v_c)}, v={list(v)}"
-            )
+        # A non-finite input (a failed odometry, a NaN command) is nothing to track or learn
+        # from: the sample holds (v_ref ramps to 0, χ̂ freezes) until the inputs are finite.
+        failed = not all(map(math.isfinite, v_c_list + v_list))
+        if failed:
+            v_c, v = np.zeros_like(v_c), np.zeros_like(v)
         state = context.get_discrete_state()  # every group, each read by one call below
         memory = state.get_value(self._memory)
         held = memory[self._HELD] > 0.5
-        hold = self._hold_port.HasValue(context) and self._hold_port.Eval(context)[0] > 0.5
+        hold = failed or (
+            self._hold_port.HasValue(context) and self._hold_port.Eval(context)[0] > 0.5
+        )
         if not hold and self._fast is not None:
             self._track_fast(state, discrete_state, v_c_list, v_list, memory.tolist(), held)
             return

@@ -1,8 +1,9 @@
 """What a controller of the station is: the contract every controller implements.
 
 A controller reads the station's sensors (:data:`SENSOR_PORTS`), never its ground truth
-(:data:`TRUTH_PORTS`), and drives the robot by one output, ``v_ref``: the velocity
-references of the robot's own servos, ``[u, ω, θ̇1 … θ̇n]`` (``[u, v_y, ω, …]`` on an
+(:data:`TRUTH_PORTS`), and drives the robot by one output, ``v_ref``, which reaches the
+servos through the station's safety filter: the velocity references of the robot's own
+servos, ``[u, ω, θ̇1 … θ̇n]`` (``[u, v_y, ω, …]`` on an
 omnidirectional base; m/s, rad/s). docs/controllers.md shows how to write one::
 
     @dataclass
@@ -61,6 +62,9 @@ TRUTH_PORTS = (
     "target_positions",
     "query_object",
 )
+#: The station's reports of its safety filter (for metrics and logs), no sensor either:
+#: the servos' command and what the filter did (docs/paper.md#safety-filter).
+REPORT_PORTS = ("v_cmd", "safety_active", "safety_amount", "safety_stale")
 
 
 @dataclass(frozen=True)

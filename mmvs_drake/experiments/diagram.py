@@ -51,6 +51,10 @@ STATION_SIGNALS = {
     "target_positions": "target_positions",
     "target_v": "target_v_W",
     "laser_distance": "range_distance_m",
+    "v_cmd": "v_cmd",
+    "safety_active": "safety_active",
+    "safety_amount": "safety_amount",
+    "safety_stale": "safety_stale",
 }
 
 

@@ -31,16 +31,20 @@ LOGGER_PREFIX = "log_"
 #: Executables tried by :func:`find_dot`, in order.
 DOT_NAMES = ("graphviz-pure", "dot")
 #: :func:`loop_dot`'s arguments for the loop of Fig. 3: the blocks of the root's child
-#: diagrams; the plants, the scene graph and constant or geometry plumbing left out;
-#: holds and the camera's pose (a function of q) drawn as dashed wires. Patterns match a
+#: diagrams; the plants, the scene graph, the true features (for judging) and constant
+#: or geometry plumbing left out;
+#: holds, the camera's pose (a function of q), the odometry and the station's safety
+#: filter (no blocks of the paper's loop) drawn as dashed wires. Patterns match a
 #: system's name or its class name, so that renaming a subsystem changes nothing.
 FIG3 = dict(
     max_depth=2,
     hide=(
         "MultibodyPlant", "SceneGraph", "ConstantVectorSource", "SharedPointerSystem",
-        "MeshcatVisualizer", "MultibodyPositionToGeometryPose",
+        "MeshcatVisualizer", "MultibodyPositionToGeometryPose", "TrueFeatures",
     ),
-    bypass=("ZeroOrderHold", "CameraPoseFromQ"),
+    bypass=(
+        "ZeroOrderHold", "CameraPoseFromQ", "_OdometryCameraPose", "Odometry", "SafetyFilter",
+    ),
 )  # fmt: skip
 
 #: Drawn by Drake as two nodes, inputs and outputs (its ``split`` option): the plant's

@@ -132,6 +132,23 @@ def _controller_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict
     return out
 
 
+def safety_metrics(signals: Mapping[str, np.ndarray]) -> dict:
+    """How often and how much the station's safety filter changed v_ref (None when its
+    signals are not logged): samples and fraction of the run it acted, its largest change
+    (|Δv|/limit), and the fraction of the run an input was stale."""
+    out = dict.fromkeys(("safety_active_samples", "safety_active_fraction",
+                         "safety_max_amount", "safety_stale_fraction"))  # fmt: skip
+    if "safety_active" in signals:
+        active = np.asarray(signals["safety_active"]) > 0
+        out["safety_active_samples"] = int(np.count_nonzero(active))
+        out["safety_active_fraction"] = float(np.mean(active))
+    if "safety_amount" in signals:
+        out["safety_max_amount"] = float(np.max(signals["safety_amount"]))
+    if "safety_stale" in signals:
+        out["safety_stale_fraction"] = float(np.mean(np.asarray(signals["safety_stale"]) > 0))
+    return out
+
+
 def compute_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
     """The metrics of ``metrics.json`` (without the run's identity and timing) of a run of
     ``robot``; those of signals the controller does not offer are None."""
@@ -147,6 +164,7 @@ def compute_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
         "fraction_features_valid": float(np.mean(signals["xi_valid"])),
     }
     metrics.update(_controller_metrics(signals, robot))
+    metrics.update(safety_metrics(signals))
     within = np.all(max_v_ref <= limits)
     if "v_c" in signals:
         within = within and np.all(np.max(np.abs(signals["v_c"]), axis=0) <= limits)

@@ -19,6 +19,10 @@ xi_valid           N          1 when both markers were seen
 features           N×4        [u1, v1, u2, v2] (px) from the camera
 features_true      N×4        the same, true: projected from the true camera pose (truth)
 v_ref, v           N×num_v    servo reference (the controller's), measured velocity
+v_cmd              N×num_v    what the servos got: v_ref after the safety filter
+safety_active      N          bits of the filter's constraints that changed v_ref (0: none)
+safety_amount      N          its change, max |Δv|/limit
+safety_stale       N          bits of the inputs its watchdog found stale (0: none)
 q                  N×num_q    [x, y, ψ, θ1 …] as the controller got them (odometry)
 q_true, v_true     N×num_q,   the plant's own q and v (equal to q, v without odometry
                    N×num_v    faults)

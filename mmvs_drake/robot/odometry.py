@@ -3,8 +3,9 @@
 The controller reads the robot's pose and velocities from its odometry; a
 real one is noisy and biased. :func:`odometry_reading` is the mathematics
 (plain numpy); :class:`Odometry` is its Drake adapter, which the station puts
-between the plant and the ``q`` / ``v`` it exports to the controller when
-:class:`OdometryParams` is active (the truth stays on ``q_true`` / ``v_true``).
+between the plant and the ``q`` / ``v`` it exports to the controller (the
+truth stays on ``q_true`` / ``v_true``); with :class:`OdometryParams` inactive
+it reports the truth exactly.
 
 The noise of sample k (k = round(t / sample_period_s)) is drawn from
 ``np.random.default_rng([seed, k, ODOMETRY_STREAM])``: a pure function of the
@@ -109,12 +110,15 @@ class Odometry(LeafSystem):
         params.validate(robot=robot)
         require_positive("sample_period_s", sample_period_s)
         self._params, self._seed, self._period = params, int(seed), float(sample_period_s)
+        self._active = params.active
         self._q = self.DeclareVectorInputPort("q_true", robot.num_q)
         self._v = self.DeclareVectorInputPort("v_true", robot.num_v)
         self.DeclareVectorOutputPort("q", robot.num_q, self._calc_q)
         self.DeclareVectorOutputPort("v", robot.num_v, self._calc_v)
 
     def _reading(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        if not self._active:
+            return self._q.Eval(context), self._v.Eval(context)
         k = round(context.get_time() / self._period)
         return odometry_reading(
             self._q.Eval(context), self._v.Eval(context), self._params, self._seed, k

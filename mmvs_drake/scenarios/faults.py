@@ -11,6 +11,9 @@ scenario's ``robot_faults``:
   mass, hence its centre of mass, is unchanged). Multibody plant only.
 - ``odometry``: bias and seeded noise of the q and v the station exports to
   the controller (``mmvs_drake.robot.odometry``).
+- ``outage``: a sensor that goes stale, ``{camera | odometry | laser: {start_s, end_s,
+  mode}}``: it repeats its last output (``freeze``) or gives NaN (``nan``)
+  (``mmvs_drake.scenarios.outage``).
 
 Everything is off by default.
 """
@@ -28,6 +31,7 @@ from mmvs_drake.checks import require_in, require_nonnegative, require_positive
 from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.limits import check_payload, robot_limits
 from mmvs_drake.robot.odometry import OdometryParams
+from mmvs_drake.scenarios.outage import Outage
 
 
 @dataclass
@@ -60,6 +64,29 @@ class Payload:
 
 
 @dataclass
+class SensorOutages:
+    """Outages of the robot's sensors (:class:`~mmvs_drake.scenarios.outage.Outage`; none
+    by default).
+
+    Attributes
+    ----------
+    camera : its ``features_px``, ``valid`` and ``frame_index``.
+    odometry : its ``q`` and ``v``.
+    laser : its ``range_distance_m`` and ``range_incidence_rad``.
+    """
+
+    camera: Optional[Outage] = None
+    odometry: Optional[Outage] = None
+    laser: Optional[Outage] = None
+
+    def validate(self, prefix: str = "robot_faults.outage") -> None:
+        for name in ("camera", "odometry", "laser"):
+            outage = getattr(self, name)
+            if outage is not None:
+                outage.validate(f"{prefix}.{name}")
+
+
+@dataclass
 class RobotFaults:
     """The robot's faults (none by default).
 
@@ -68,10 +95,12 @@ class RobotFaults:
     payload : a :class:`Payload`, or ``null`` (None): none.
     odometry : bias and noise of the reported q and v (``OdometryParams``),
         seeded by the scenario's ``seed``.
+    outage : stale sensors (:class:`SensorOutages`).
     """
 
     payload: Optional[Payload] = None
     odometry: OdometryParams = field(default_factory=OdometryParams)
+    outage: SensorOutages = field(default_factory=SensorOutages)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -82,6 +111,7 @@ class RobotFaults:
         if self.payload is not None:
             self.payload.validate(f"{prefix}.payload", robot)
         self.odometry.validate(f"{prefix}.odometry", robot)
+        self.outage.validate(f"{prefix}.outage")
 
 
 def check_plant(faults: RobotFaults, plant_kind: str, prefix: str = "robot_faults") -> None:

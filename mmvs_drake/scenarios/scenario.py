@@ -48,6 +48,7 @@ from mmvs_drake.control.registry import (
     split_choice,
     variant_layer,
 )
+from mmvs_drake.control.safety_filter import SafetyFilterParams
 from mmvs_drake.control.timing import LoopTiming
 from mmvs_drake.control.visual_servo import VisualServoConfig
 from mmvs_drake.robot.description import DEFAULT_ROBOT, Robot, available_robots, load_robot
@@ -141,6 +142,7 @@ class _ScenarioFields:
     obstacle_scene: ObstacleScene = field(default_factory=ObstacleScene)
     range_sensor: RangeSensorParams = field(default_factory=RangeSensorParams)
     robot_faults: RobotFaults = field(default_factory=RobotFaults)
+    safety_filter: SafetyFilterParams = field(default_factory=SafetyFilterParams)
     loggers: Optional[list[str]] = None
 
 
@@ -166,7 +168,10 @@ class Scenario(_ScenarioFields):
     camera : the eye-in-hand camera (:class:`~mmvs_drake.vision.camera_config.CameraSetup`).
     target, obstacle_scene : the target's path and the obstacle.
     range_sensor : the laser's field of view, range and noise.
-    robot_faults : a payload and odometry faults (``faults.py``; none by default).
+    robot_faults : a payload, odometry faults and stale sensors (``faults.py``; none by
+        default).
+    safety_filter : the filter on the station's v_ref, beneath every controller
+        (:class:`~mmvs_drake.control.safety_filter.SafetyFilterParams`; on by default).
     controller : the controller and its config (:class:`ControllerChoice`).
     loggers : the signals to log (names of
         :func:`~mmvs_drake.experiments.diagram.signal_ports`); ``null``: all of them.
@@ -196,7 +201,7 @@ class Scenario(_ScenarioFields):
         require_size("xi_d_px", self.xi_d_px, 3)
         require_positive("simulator_config.max_step_size", self.simulator_config.max_step_size)
         self.robot.validate(robot)
-        for name in ("camera", "target", "obstacle_scene", "range_sensor"):
+        for name in ("camera", "target", "obstacle_scene", "range_sensor", "safety_filter"):
             getattr(self, name).validate(prefix=name)
         self.robot_faults.validate("robot_faults", robot)
         check_plant(self.robot_faults, self.robot.plant_name)

@@ -4,27 +4,35 @@
 everything that is not the controller: the robot plant (multibody or reduced),
 the scene and its obstacle, the moving target, the eye-in-hand camera
 (geometric, or rendered by ``RgbdSensor`` with the marker detector) and the
-laser range sensor. A controller (:class:`~mmvs_drake.control.interface.Controller`)
-drives it through its sensor ports alone and knows of it what :attr:`Station.info`
-tells (docs/controllers.md)::
+laser range sensor, the odometry, and the safety filter on its input. A controller
+(:class:`~mmvs_drake.control.interface.Controller`) drives it through its sensor ports
+alone and knows of it what :attr:`Station.info` tells (docs/controllers.md)::
 
-                    ┌──────────────────────── station ───────────────────────────┐
-    v_ref ─────────►│ robot plant ─► camera (geometric | rendered) ─► features_px │─► …
-                    │ TargetMotion ─► target geometry    RangeSensor ─► range_*   │
-                    └─────────────────────────────────────────────────────────────┘
+                ┌──────────────────────────── station ──────────────────────────────┐
+    v_ref ─────►│ SafetyFilter ─► robot plant ─► camera (geometric | rendered) ─► … │─► …
+                │   ▲ q, v, range_*, frame_index  Odometry ─► q, v ─► X_WC_frame    │
+                │ TargetMotion ─► target geometry    RangeSensor ─► range_*         │
+                └───────────────────────────────────────────────────────────────────┘
 
 ==========================  =====  ====================================================
 port                        size   meaning
 ==========================  =====  ====================================================
 ``v_ref`` (input)           num_v  ``[u, ω, θ̇1 … θ̇n]`` references (m/s, rad/s;
-                                   ``[u, v_y, ω, …]`` on an omnidirectional base)
+                                   ``[u, v_y, ω, …]`` on an omnidirectional base),
+                                   through the safety filter to the servos
+``v_cmd``                   num_v  what the servos get: v_ref after the safety filter
+``safety_active``           1      the bits of the filter's constraints that changed
+                                   v_ref (0: none; ``control/safety_filter.py``)
+``safety_amount``           1      its change, max |Δv|/limit
+``safety_stale``            1      the bits of the inputs its watchdog finds stale
 ``q``                       num_q  ``[x, y, ψ, θ1 … θn]`` (m, rad) from the odometry
                                    (``robot_faults.odometry``: the truth by default)
 ``v``                       num_v  measured, in the order of ``v_ref`` (m/s, rad/s), idem
 ``q_true``, ``v_true``      num_q, the plant's own q and v (for metrics and logs)
                             num_v
 ``X_WC``                    abs.   pose of the camera frame C in W (``RigidTransform``)
-``X_WC_frame``              abs.   ``X_WC`` held at the last capture (the frame's pose)
+``X_WC_frame``              abs.   the camera's pose from the odometry's q (the robot's
+                                   kinematics), held at the last capture
 ``features_px``             4      ``[u1, v1, u2, v2]`` (px from the principal point),
                                    NaN where invalid
 ``valid``                   2      1.0 / 0.0 per marker
@@ -47,8 +55,9 @@ scenario's :class:`~mmvs_drake.control.timing.LoopTiming`.
 Faults (all off by default) are the scenario's data: the camera's
 (``camera.drop_probability``, ``camera.marker_loss``, ``camera.model.occlusion``, …)
 act in the camera blocks, the laser's noise in the ``RangeSensor``
-(``range_sensor.range_noise_std_m``), the odometry's in an ``Odometry`` block
-before ``q`` and ``v``. A payload (``robot_faults.payload``) changes a body's
+(``range_sensor.range_noise_std_m``), the odometry's in the ``Odometry`` block
+before ``q`` and ``v``; a stale sensor (``robot_faults.outage``) is a
+``SensorOutage`` block after it. A payload (``robot_faults.payload``) changes a body's
 mass parameter in the plant's context, which no system of the diagram can do
 from its own event: :meth:`Station.apply_faults` does it on a root context,
 and :meth:`Station.fault_monitor` is the simulator monitor that calls it after
@@ -62,19 +71,28 @@ import dataclasses
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
-from pydrake.math import RigidTransform
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import (
+    Context,
+    Diagram,
+    DiagramBuilder,
+    EventStatus,
+    OutputPort,
+    System,
+)
 from pydrake.systems.primitives import ZeroOrderHold
 
 from mmvs_drake.control.interface import StationInfo
+from mmvs_drake.control.safety_filter import SafetyFilter
 from mmvs_drake.control.timing import LoopTiming
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.robot.models import MARKER_SEPARATION_M, add_floor, add_obstacle
 from mmvs_drake.robot.odometry import Odometry
-from mmvs_drake.robot.plants import RobotPorts, add_robot
+from mmvs_drake.robot.plants import CameraPoseFromQ, RobotPorts, add_robot
 from mmvs_drake.robot.range_sensor import RangeSensor
 from mmvs_drake.scenarios.faults import apply_payload
+from mmvs_drake.scenarios.outage import Outage, SensorOutage
 from mmvs_drake.scenarios.scenario import Scenario, loop_timing, place_target, reference_chi
 from mmvs_drake.scenarios.target_motion import TargetMotion
 from mmvs_drake.vision.camera import GeometricCamera
@@ -108,20 +126,26 @@ class Station(Diagram):
         scene_graph.set_name("scene_graph")
         self.robot = _add_robot_and_scene(builder, scene_graph, self.scenario, self.kinematics)
         _add_target(builder, scene_graph, self.scenario, self.timing)
-        _add_camera(builder, scene_graph, self.scenario, self.robot)
+        camera, camera_ports = _add_camera(builder, scene_graph, self.scenario, self.robot)
         _add_true_features(builder, self.scenario, self.robot)
-        _add_range_sensor(builder, scene_graph, self.scenario, self.timing, self.robot)
-        hold = builder.AddSystem(
-            ZeroOrderHold(
-                self.timing.frame_period_s,
-                AbstractValue.Make(RigidTransform()),
-                offset_sec=self.timing.capture_offset_s,
-            )
-        )
-        hold.set_name("camera_pose_at_frame")
-        builder.Connect(self.robot.X_WC, hold.get_input_port())
-        builder.ExportOutput(hold.get_output_port(), "X_WC_frame")
-        _export_robot(builder, scene_graph, self.scenario, self.robot)
+        laser = _add_range_sensor(builder, scene_graph, self.scenario, self.timing, self.robot)
+        odometry = _add_odometry(builder, self.scenario, self.robot)
+        self.sensors = [
+            camera,
+            laser["range_distance_m"].get_system(),
+            odometry["q"].get_system(),
+        ]
+        outage = self.scenario.robot_faults.outage
+        ports = {
+            **_with_outage(builder, "camera", camera_ports, outage.camera),
+            **_with_outage(builder, "laser", laser, outage.laser),
+            **_with_outage(builder, "odometry", odometry, outage.odometry),
+        }
+        for name, port in ports.items():
+            builder.ExportOutput(port, name)
+        _add_camera_pose_at_frame(builder, self.kinematics, self.timing, ports["q"])
+        _add_safety_filter(builder, self.scenario, self.timing, self.robot, ports)
+        _export_truth(builder, scene_graph, self.robot)
         if meshcat is not None:
             MeshcatVisualizer.AddToBuilder(
                 builder, scene_graph, meshcat, MeshcatVisualizerParams(role=Role.kIllustration)
@@ -224,7 +248,10 @@ def _add_target(
 
 def _add_camera(
     builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario, robot: RobotPorts
-) -> None:
+) -> tuple[System, dict[str, OutputPort]]:
+    """The camera (geometric, or rendered: an image sensor and the marker detector): the
+    sensor and its ``features_px``, ``valid``, ``frame_index`` ports (a rendered camera's
+    ``color_image`` is exported here)."""
     params = s.camera_params
     if not s.camera.rendered:
         obstacle = s.obstacle_scene
@@ -235,20 +262,33 @@ def _add_camera(
         motion = builder.GetSubsystemByName("target_motion")
         builder.Connect(motion.GetOutputPort("p_WM"), camera.GetInputPort("p_WM"))
         names = ("features_px", "valid", "frame_index")
-        ports = {name: camera.GetOutputPort(name) for name in names}
-    else:
-        frame = robot.plant.GetFrameByName(robot.robot.description.camera_frame, robot.instance)
-        rendered = add_rendered_camera(
-            builder, scene_graph, robot.plant, frame, params, config=s.camera.config
-        )
-        ports = {
-            "features_px": rendered.features_px,
-            "valid": rendered.valid,
-            "frame_index": rendered.frame_index,
-            "color_image": rendered.color_image,
-        }
+        return camera, {name: camera.GetOutputPort(name) for name in names}
+    frame = robot.plant.GetFrameByName(robot.robot.description.camera_frame, robot.instance)
+    rendered = add_rendered_camera(
+        builder, scene_graph, robot.plant, frame, params, config=s.camera.config
+    )
+    builder.ExportOutput(rendered.color_image, "color_image")
+    ports = {
+        "features_px": rendered.features_px,
+        "valid": rendered.valid,
+        "frame_index": rendered.frame_index,
+    }
+    return rendered.color_image.get_system(), ports
+
+
+def _with_outage(
+    builder: DiagramBuilder, sensor: str, ports: dict[str, OutputPort], outage: Outage | None
+) -> dict[str, OutputPort]:
+    """The sensor's ports, through a :class:`SensorOutage` named ``<sensor>_outage`` when
+    the scenario gives one (``robot_faults.outage.<sensor>``)."""
+    if outage is None:
+        return ports
+    block = builder.AddNamedSystem(
+        f"{sensor}_outage", SensorOutage({n: p.size() for n, p in ports.items()}, outage)
+    )
     for name, port in ports.items():
-        builder.ExportOutput(port, name)
+        builder.Connect(port, block.GetInputPort(name))
+    return {name: block.GetOutputPort(name) for name in ports}
 
 
 def _add_true_features(builder: DiagramBuilder, s: Scenario, robot: RobotPorts) -> None:
@@ -275,30 +315,98 @@ def _add_range_sensor(
     s: Scenario,
     timing: LoopTiming,
     robot: RobotPorts,
-) -> None:
+) -> dict[str, OutputPort]:
+    """The laser (at the robot's true pose): its ``range_distance_m``, ``range_incidence_rad``."""
     sensor = builder.AddSystem(RangeSensor(_range_params(s, timing), robot.robot, seed=s.seed))
     sensor.set_name("range_sensor")
     builder.Connect(scene_graph.get_query_output_port(), sensor.GetInputPort("geometry_query"))
     builder.Connect(robot.q, sensor.GetInputPort("q"))
-    builder.ExportOutput(sensor.GetOutputPort("distance_m"), "range_distance_m")
-    builder.ExportOutput(sensor.GetOutputPort("incidence_rad"), "range_incidence_rad")
+    return {
+        "range_distance_m": sensor.GetOutputPort("distance_m"),
+        "range_incidence_rad": sensor.GetOutputPort("incidence_rad"),
+    }
 
 
-def _export_robot(
-    builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario, robot: RobotPorts
+def _add_odometry(
+    builder: DiagramBuilder, s: Scenario, robot: RobotPorts
+) -> dict[str, OutputPort]:
+    """The odometry (``robot_faults.odometry``; the truth exactly when inactive): q, v."""
+    step = s.robot.loop_stage_s(robot.robot)
+    odometry = builder.AddSystem(
+        Odometry(s.robot_faults.odometry, s.seed, step, robot=robot.robot)
+    )
+    odometry.set_name("odometry")
+    builder.Connect(robot.q, odometry.GetInputPort("q_true"))
+    builder.Connect(robot.v, odometry.GetInputPort("v_true"))
+    return {"q": odometry.GetOutputPort("q"), "v": odometry.GetOutputPort("v")}
+
+
+def _add_camera_pose_at_frame(
+    builder: DiagramBuilder, kinematics: RobotKinematics, timing: LoopTiming, q: OutputPort
 ) -> None:
-    builder.ExportInput(robot.v_ref, "v_ref")
-    q, v = robot.q, robot.v
-    odometry_params = s.robot_faults.odometry
-    if odometry_params.active:
-        step = s.robot.loop_stage_s(robot.robot)
-        odometry = builder.AddSystem(Odometry(odometry_params, s.seed, step, robot=robot.robot))
-        odometry.set_name("odometry")
-        builder.Connect(robot.q, odometry.GetInputPort("q_true"))
-        builder.Connect(robot.v, odometry.GetInputPort("v_true"))
-        q, v = odometry.GetOutputPort("q"), odometry.GetOutputPort("v")
-    builder.ExportOutput(q, "q")
-    builder.ExportOutput(v, "v")
+    """``X_WC_frame``: the camera's pose from the odometry's q (the robot's kinematics),
+    held at each capture. The physical camera keeps the true pose (``X_WC``)."""
+    pose = builder.AddNamedSystem("camera_pose_from_odometry", _OdometryCameraPose(kinematics))
+    builder.Connect(q, pose.GetInputPort("q"))
+    hold = builder.AddSystem(
+        ZeroOrderHold(
+            timing.frame_period_s,
+            AbstractValue.Make(RigidTransform()),
+            offset_sec=timing.capture_offset_s,
+        )
+    )
+    hold.set_name("camera_pose_at_frame")
+    builder.Connect(pose.GetOutputPort("X_WC"), hold.get_input_port())
+    builder.ExportOutput(hold.get_output_port(), "X_WC_frame")
+
+
+class _OdometryCameraPose(CameraPoseFromQ):
+    """:class:`CameraPoseFromQ` of the odometry's q: a non-finite q (a failed odometry)
+    gives a pose of NaN, not an error (the safety filter's watchdog stops the robot)."""
+
+    def _calc_X_WC(self, context, output) -> None:
+        if np.all(np.isfinite(self._q_port.Eval(context))):
+            super()._calc_X_WC(context, output)
+        else:
+            output.set_value(_NAN_POSE)
+
+
+_NAN_POSE = RigidTransform(RotationMatrix(np.full((3, 3), np.nan)), np.full(3, np.nan))
+
+
+def _add_safety_filter(
+    builder: DiagramBuilder,
+    s: Scenario,
+    timing: LoopTiming,
+    robot: RobotPorts,
+    ports: dict[str, OutputPort],
+) -> None:
+    """The station's input ``v_ref`` through the :class:`SafetyFilter` to the servos; its
+    command and reports are the outputs ``v_cmd``, ``safety_active``, ``safety_amount``,
+    ``safety_stale``."""
+    params = s.safety_filter
+    sensor = _range_params(s, timing)
+    block = builder.AddNamedSystem(
+        "safety_filter",
+        SafetyFilter(
+            params,
+            robot.robot,
+            robot_limits(robot.robot),
+            timing.frame_period_s,
+            sensor.max_range_m,
+            offset_s=timing.compensator_offset_s(params.rate_hz),
+        ),
+    )
+    builder.ExportInput(block.GetInputPort("v_ref"), "v_ref")
+    for name in ("q", "v", "range_distance_m", "range_incidence_rad", "frame_index"):
+        builder.Connect(ports[name], block.GetInputPort(name))
+    builder.Connect(block.GetOutputPort("v_cmd"), robot.v_ref)
+    builder.ExportOutput(block.GetOutputPort("v_cmd"), "v_cmd")
+    for name in ("active", "amount", "stale"):
+        builder.ExportOutput(block.GetOutputPort(name), f"safety_{name}")
+
+
+def _export_truth(builder: DiagramBuilder, scene_graph: SceneGraph, robot: RobotPorts) -> None:
     builder.ExportOutput(robot.q, "q_true")
     builder.ExportOutput(robot.v, "v_true")
     builder.ExportOutput(robot.X_WC, "X_WC")
