@@ -78,8 +78,11 @@ def test_a_campaign_on_a_local_cluster_has_one_judged_row_per_run(local_campaign
     ):
         assert key in frame.columns, key
     assert ran["completed"].all() and ran["passed"].all() and ran["error"].isna().all()
-    noise = ran["vary:camera.noise_std_px"].to_numpy()
-    np.testing.assert_allclose(ran["bound_px"], 4.0 + 3.5 * np.maximum(0.0, noise - 0.5))
+    # Judged on the true error, against the catalogue's 4 px whatever the noise.
+    np.testing.assert_array_equal(ran["bound_px"], 4.0)
+    np.testing.assert_array_equal(
+        ran["judged_final_error_px"], ran["true_final_max_abs_feature_error_px"]
+    )
     assert (ran["judged_final_error_px"] < ran["bound_px"]).all()
     assert (ran["min_obstacle_clearance_m"] > 0).all() and (ran["sim_time_s"] == 3.0).all()
     assert not failed["completed"] and not failed["passed"]

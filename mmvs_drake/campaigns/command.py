@@ -106,8 +106,8 @@ def _add_sweep_arguments(sweep: argparse.ArgumentParser) -> None:
         "--bound-px",
         type=float,
         metavar="B",
-        help="the pass rule's final-error bound before the noise allowance (default: the "
-        "fault catalogue's)",
+        help="the pass rule's bound of the true final error, px (default: the fault "
+        "catalogue's, 4)",
     )
 
 

@@ -2,8 +2,8 @@
 
 - the success rate of each controller under the pass rule, with its 95 % Wilson
   score interval (:func:`wilson_interval`);
-- the percentiles of the final error (the pass rule's: max |ξ̃| over the frames seen
-  in the last 2 s), the minimum obstacle clearance and the platform's RMS ṽ;
+- the percentiles of the final error (the pass rule's: max |ξ̃| of the true features
+  over the last 2 s), the minimum obstacle clearance and the platform's RMS ṽ;
 - their histograms and empirical CDFs (``fig_histograms.png``, ``fig_cdfs.png``);
 - each metric against each varied key (``fig_scatter.png``; a failed run is a cross);
 - the worst runs of each controller, with the ``mmvs run`` command that replays each
@@ -280,9 +280,9 @@ def _spec_md(out: Path, frame: pd.DataFrame) -> list[str]:
     lines += [f"- varied: `{text}`" for text in spec.get("vary", [])]
     lines.append(f"- controllers: {', '.join(dict.fromkeys(frame['controller']))}")
     lines.append(
-        "- pass rule: the fault catalogue's (mmvs_drake/experiments/faults.py), the final-error "
-        "bound its `bound_px` + 3.5 px per px of noise std above the scenario's own "
-        "(mmvs_drake/campaigns/runner.py)"
+        "- pass rule: the fault catalogue's (mmvs_drake/experiments/faults.py), on the true "
+        f"final error, bound {spec.get('bound_px') or 'the catalogue’s 4'} px whatever the "
+        "noise (mmvs_drake/campaigns/runner.py)"
     )
     history = out / HISTORY_FILE
     if history.is_file():

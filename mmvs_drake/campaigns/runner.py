@@ -16,9 +16,9 @@ bounded number in flight, and writes the rows to the table as they come
 (:mod:`mmvs_drake.campaigns.table`): no signals reach the client, and a rerun skips the
 runs the table has.
 
-The pass rule's final-error bound is the catalogue's (``bound_px``, 4 px for
-Experiment II) plus :data:`NOISE_PEAK_FACTOR` px per px of camera noise std above the
-scenario's own (docs/paper.md#noise-allowance).
+The pass rule judges the true final error (the true features' max |ξ̃| over the last
+2 s) against the catalogue's bound (``bound_px``, 4 px for Experiment II) or
+``--bound-px``, whatever the camera's noise (docs/paper.md#noise-allowance).
 """
 
 from __future__ import annotations
@@ -43,8 +43,6 @@ from mmvs_drake.campaigns.sampler import parse_vary, sample_cases, set_text
 from mmvs_drake.control.registry import split_choice, variant_layer
 from mmvs_drake.experiments.run import RunSpec
 
-#: Final-error allowance (px) per px of camera noise std above the scenario's own.
-NOISE_PEAK_FACTOR = 3.5
 #: Column prefix of the sampled values (``vary:q0[2]``).
 VARY_PREFIX = "vary:"
 SPEC_FILE = "campaign.json"
@@ -69,8 +67,8 @@ class CampaignSpec:
     sets : ``--set`` overrides applied to every run, before the sampled values.
     plant, camera, duration_s, robot : as ``mmvs run --plant/--camera/--duration/--robot``
         (None: the scenario's).
-    bound_px : the pass rule's final-error bound before the noise allowance (None: the
-        fault catalogue's ``bound_px``).
+    bound_px : the pass rule's bound of the true final error (None: the fault
+        catalogue's ``bound_px``).
     save_signals : also save each run's signals (``DIR/signals/…npz``).
     """
 
@@ -122,7 +120,6 @@ class RunTask:
     values: dict
     spec: RunSpec
     bound_px: float
-    noise_reference_px: float
     signals_path: str | None = None
 
     def replay_command(self) -> str:
@@ -191,7 +188,6 @@ def campaign_tasks(spec: CampaignSpec, out_dir: Path | None = None) -> list[RunT
     spec.validate()
     base = base_scenario(spec)
     check_vary_keys(base, [parse_vary(text)[0] for text in spec.vary])
-    noise0 = float(base.camera.noise_std_px)
     bound = default_bound_px() if spec.bound_px is None else float(spec.bound_px)
     varies = dict(parse_vary(text) for text in spec.vary)
     tasks = []
@@ -202,9 +198,7 @@ def campaign_tasks(spec: CampaignSpec, out_dir: Path | None = None) -> list[RunT
                 signals = str(Path(out_dir) / "signals" / controller / f"{case.index:05d}.npz")
             run = run_spec(spec, controller, case.seed, case.values)
             tasks.append(
-                RunTask(
-                    controller, case.index, case.seed, case.values, run, bound, noise0, signals
-                )
+                RunTask(controller, case.index, case.seed, case.values, run, bound, signals)
             )
     return tasks
 
@@ -218,14 +212,12 @@ def _metric_columns(metrics: dict) -> dict:
 
 
 def _judge(result, task: RunTask) -> dict:
-    """The fault catalogue's pass rule, with the noise allowance of the module docstring."""
+    """The fault catalogue's pass rule (on the true error) with the campaign's bound."""
     from mmvs_drake.experiments.faults import FaultCase, judge
 
     scenario = result.experiment.scenario
-    noise = float(scenario.camera.noise_std_px)
-    bound = task.bound_px + NOISE_PEAK_FACTOR * max(0.0, noise - task.noise_reference_px)
-    case = FaultCase(name="campaign", level="severe", bound_px=bound)
-    row = judge(result.signals, scenario, case, bound)
+    case = FaultCase(name="campaign", level="severe", bound_px=task.bound_px)
+    row = judge(result.signals, scenario, case, task.bound_px)
     return {("judged_final_error_px" if k == "final_error_px" else k): v for k, v in row.items()}
 
 

@@ -244,27 +244,40 @@ def secondary_velocity(
     theta_d: np.ndarray,
     k_v: np.ndarray,
     num_platform_v: int = 2,
+    slide_arm_m: float = 0.0,
 ) -> np.ndarray:
     """v0 of §3.1.2: ``[−u_obs, ω_obs, k_v (θd − θ)]`` (m/s, rad/s, rad/s…).
 
     ``u_obs`` (m/s) slows the platform down (it is subtracted), ``ω_obs``
     (rad/s) turns it away from the obstacle, and the arm joints are pulled
     towards the angles θd of maximum manipulability with gains k_v (1/s).
-    For an omnidirectional platform (``num_platform_v = 3``, v = [u, v_y, ω, …])
-    the objective asks for no lateral speed: ``[−u_obs, 0, ω_obs, k_v (θd − θ)]``
-    (docs/robots.md#the-loop-on-an-omnidirectional-base).
+    For an omnidirectional platform (``num_platform_v = 3``, v = [u, v_y, ω, …]) the
+    turn becomes a slide: ``[−u_obs, ℓ ω_obs, 0, k_v (θd − θ)]`` with ℓ =
+    ``slide_arm_m`` (:func:`platform_v0`; docs/robots.md#the-loop-on-an-omnidirectional-base).
     """
     theta = np.asarray(theta, dtype=float).reshape(-1)
     theta_d = np.asarray(theta_d, dtype=float).reshape(-1)
     k_v = np.asarray(k_v, dtype=float).reshape(-1)
-    return np.concatenate([platform_v0(u_obs, w_obs, num_platform_v), k_v * (theta_d - theta)])
+    platform = platform_v0(u_obs, w_obs, num_platform_v, slide_arm_m)
+    return np.concatenate([platform, k_v * (theta_d - theta)])
 
 
-def platform_v0(u_obs: float, w_obs: float, num_platform_v: int) -> list[float]:
-    """The platform's part of v0: ``[−u_obs, ω_obs]`` or ``[−u_obs, 0, ω_obs]``."""
+def platform_v0(
+    u_obs: float, w_obs: float, num_platform_v: int, slide_arm_m: float = 0.0
+) -> list[float]:
+    """The platform's part of v0: ``[−u_obs, ω_obs]``, or on an omnidirectional base
+    ``[−u_obs, ℓ ω_obs, 0]``: the turn away that the paper asks of a unicycle, which would
+    swing the footprint's front sideways at ℓ ω_obs (ℓ its half-length), is a slide at
+    that speed, the heading kept (a turn alone does not take a holonomic base off its path).
+    """
     if num_platform_v == 2:
         return [-float(u_obs), float(w_obs)]
-    return [-float(u_obs), 0.0, float(w_obs)]
+    return [-float(u_obs), float(slide_arm_m) * float(w_obs), 0.0]
+
+
+def avoidance_slide_arm_m(robot: Robot) -> float:
+    """ℓ of :func:`platform_v0`: the footprint's half-length (m)."""
+    return float(robot.description.footprint_half_extents_m[0])
 
 
 def manipulability(J: np.ndarray) -> float:
@@ -685,7 +698,9 @@ def _command_from_valid_inputs(
         k_v = np.zeros(k_v.size)
     robot = kinematics.robot
     theta_d = np.asarray(params.theta_d, dtype=float)
-    v0 = secondary_velocity(u_obs, w_obs, q[3:], theta_d, k_v, robot.num_platform_v)
+    v0 = secondary_velocity(
+        u_obs, w_obs, q[3:], theta_d, k_v, robot.num_platform_v, avoidance_slide_arm_m(robot)
+    )
     W = np.asarray(params.W, dtype=float)
     v_c, primary, secondary = kinematic_control_law(
         J_n, J_o_n, p_dot_hat_W, xi_tilde / f, v0, W, params.K, params.L_K, params.D,
@@ -726,6 +741,7 @@ class LawArrays:
     theta_d: np.ndarray
     k_v: np.ndarray  # zero when the manipulability objective is off
     num_platform_v: int = 2
+    slide_arm_m: float = 0.0  # ℓ of platform_v0 (omnidirectional bases)
 
     @classmethod
     def from_params(cls, params: KinematicControllerParams, robot: Robot) -> "LawArrays":
@@ -738,6 +754,7 @@ class LawArrays:
             *(np.asarray(g, dtype=float) for g in (params.K, params.L_K, params.D, params.L_D)),
             np.asarray(params.xi_d, dtype=float), np.asarray(params.theta_d, dtype=float),
             k_v if params.use_manipulability else np.zeros(k_v.size), num_platform_v,
+            avoidance_slide_arm_m(robot),
         )  # fmt: skip
 
 
@@ -795,7 +812,8 @@ def fast_command_from_valid_inputs(
     xi = features_px[_XI]
     xi_tilde = a.xi_d - xi
     u_obs, w_obs = obstacle_v if params.use_obstacle_avoidance else (0.0, 0.0)
-    v0 = np.concatenate([platform_v0(u_obs, w_obs, a.num_platform_v), a.k_v * (a.theta_d - q[3:])])
+    platform = platform_v0(u_obs, w_obs, a.num_platform_v, a.slide_arm_m)
+    v0 = np.concatenate([platform, a.k_v * (a.theta_d - q[3:])])
     s0 = a.L_D * np.tanh(a.D * v0 / a.L_D)
     JW = J * a.W_inv
     A = JW @ J.T

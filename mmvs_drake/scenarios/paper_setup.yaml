@@ -10,6 +10,16 @@ description: The paper's setup (camera, loop, gains) with the default target and
 seed: 1
 camera:
   seed: 1
+robots:
+  husky_ur5e:                     # our choice: θd's shoulder_lift and elbow (the arm's
+    q0: [0.0, 0.0, 0.0, 0.0, -0.6795561076105948, 1.0703410797663082,
+         -0.3907849721557134, 1.5707963267948966, 0.0]
+                                  #   manipulability maximum), wrist_1 = −(shoulder_lift +
+                                  #   elbow) and wrist_2 = 90° as in its home pose: the
+                                  #   camera looks level, 0.57 m high, and only the wrist
+                                  #   has 0.15 rad to go to θd (from its home, shoulder and
+                                  #   elbow 0.6 rad: a pull that cost the heavy base's
+                                  #   tracking 6-8 px for 20 s)
 controller:
   estimator:
     growing_memory_start: false   # start from v = 0: the least-squares start differences
