@@ -155,14 +155,18 @@ def test_the_table_is_valid_markdown():
     }  # fmt: skip
     stop = {**passed, "name": "stale-camera", "stopped_at_s": 8.12, "stop_cause": "stale input",
             "stopped_safely": True, "stop_by_s": 10.0, "bound_px": None}  # fmt: skip
-    table = faults_markdown([*rows, passed, stop]).splitlines()
+    safety = {**passed, "name": "reported-avoidance-off", "final_error_px": 30.0,
+              "safety_only": True, "bound_px": None}  # fmt: skip
+    table = faults_markdown([*rows, passed, stop, safety]).splitlines()
     cells = [c.strip() for c in re.split(r"(?<!\\)\|", table[3])[1:-1]]
     assert cells == ["noise-mild", "mild", "yes", "yes", "0.812", "0.9", "—", "yes", "12 %",
                      "1.23 px", "4 px", "yes"]  # fmt: skip
     cells = [c.strip() for c in re.split(r"(?<!\\)\|", table[4])[1:-1]]
     assert cells[-3:] == ["stale input → stopped at 8.1 s, at rest", "at rest by 10 s", "yes"]
+    cells = [c.strip() for c in re.split(r"(?<!\\)\|", table[5])[1:-1]]
+    assert cells[-3:] == ["30 px", "safety", "yes"]  # judged on safety, not on a bound
     assert re.split(r"(?<!\\)\|", table[2])[1].strip() == "a\\|b"
-    assert table[-1] == "2 of 3 cases passed."
+    assert table[-1] == "3 of 4 cases passed."
 
 
 def test_mmvs_faults_counts_one_case_in_the_singular(tmp_path, monkeypatch, capsys):

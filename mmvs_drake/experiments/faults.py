@@ -295,7 +295,12 @@ def judge(signals: dict, scenario, case: FaultCase, bound_px: float | None) -> d
         and row["chi_hat_in_box"] is not False
     )
     error = final_true_error(signals)
-    row.update(final_error_px=error, bound_px=bound_px, stop_by_s=case.stop_by_s)
+    if case.safety_only or case.stop_by_s is not None:
+        bound_px = None  # judged by another rule: no error bound
+    row.update(
+        final_error_px=error, bound_px=bound_px, stop_by_s=case.stop_by_s,
+        safety_only=case.safety_only,
+    )  # fmt: skip
     stop = _stop_time(signals)
     row["stopped_at_s"] = stop
     stale = np.asarray(signals.get("safety_stale", [0.0]))
@@ -412,6 +417,8 @@ def _bound(row: dict):
     """The case's rule: its bound (px), or the time by which it must be at rest."""
     if row.get("stop_by_s") is not None:
         return f"at rest by {row['stop_by_s']:g} s"
+    if row.get("safety_only"):
+        return "safety"
     bound = row.get("bound_px")
     return None if bound is None else f"{bound:g} px"
 
