@@ -33,8 +33,8 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -q -m "not long"
 
-# Every test, the full-length rendered experiments and the 27 fault cases too (what CI
-# runs).
+# Every test, the full-length rendered experiments and the fault catalogue (32 cases) on
+# each shipped robot too (what CI runs).
 test-all: lint
 	$(BIN)/python -m pytest -q
 
