@@ -20,8 +20,12 @@ import contextlib
 import sys
 import warnings
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 from mmvs_drake.control.registry import split_choice, variant_layer
+
+if TYPE_CHECKING:
+    from mmvs_drake.campaigns.runner import CampaignSpec
 
 
 def _controllers(text: str) -> list[str]:
@@ -129,18 +133,12 @@ def _one_line_warnings() -> Iterator[None]:
         yield
 
 
-def cmd_sweep(args) -> int:
-    """``mmvs sweep``: runs (or resumes) the campaign, prints each controller's pass count."""
-    from mmvs_drake.campaigns.cluster import scheduler_security
-    from mmvs_drake.campaigns.report import summary_rows
-    from mmvs_drake.campaigns.runner import CampaignSpec, run_campaign
-    from mmvs_drake.campaigns.table import read_table
+def campaign_spec_from_args(args: argparse.Namespace) -> CampaignSpec:
+    """The :class:`~mmvs_drake.campaigns.runner.CampaignSpec` of ``mmvs sweep``'s
+    arguments."""
+    from mmvs_drake.campaigns.runner import CampaignSpec
 
-    if args.dashboard and args.scheduler:
-        raise ValueError("--dashboard: for the local cluster only, not with --scheduler")
-    security = scheduler_security(args.scheduler, args.tls_ca_file, args.tls_cert, args.tls_key)
-
-    spec = CampaignSpec(
+    return CampaignSpec(
         scenario=args.scenario,
         runs=args.runs,
         vary=list(args.vary),
@@ -154,6 +152,19 @@ def cmd_sweep(args) -> int:
         bound_px=args.bound_px,
         save_signals=args.save_signals,
     )
+
+
+def cmd_sweep(args) -> int:
+    """``mmvs sweep``: runs (or resumes) the campaign, prints each controller's pass count."""
+    from mmvs_drake.campaigns.cluster import scheduler_security
+    from mmvs_drake.campaigns.report import summary_rows
+    from mmvs_drake.campaigns.runner import run_campaign
+    from mmvs_drake.campaigns.table import read_table
+
+    if args.dashboard and args.scheduler:
+        raise ValueError("--dashboard: for the local cluster only, not with --scheduler")
+    security = scheduler_security(args.scheduler, args.tls_ca_file, args.tls_cert, args.tls_key)
+    spec = campaign_spec_from_args(args)
     print(
         f"mmvs sweep {spec.scenario}: {spec.runs} cases x {len(spec.controllers)} "
         f"controller(s) -> {args.out}"

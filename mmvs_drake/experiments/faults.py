@@ -25,7 +25,7 @@ import json
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 import yaml
@@ -34,6 +34,9 @@ from pydrake.common.yaml import yaml_load_typed
 from mmvs_drake.experiments.markdown import markdown_table
 from mmvs_drake.experiments.metrics import feature_error
 from mmvs_drake.robot.limits import robot_limits
+
+if TYPE_CHECKING:
+    from mmvs_drake.experiments.run import RunSpec
 
 #: The shipped catalogue.
 CATALOGUE_FILE = Path(__file__).resolve().parents[1] / "scenarios" / "catalogues" / "faults.yaml"
@@ -212,18 +215,24 @@ def judge(signals: dict, scenario, case: FaultCase, mild_bound_px: float) -> dic
     return row
 
 
+def case_spec(catalogue: FaultCatalogue, case: FaultCase) -> "RunSpec":
+    """The :class:`~mmvs_drake.experiments.run.RunSpec` of one case: the catalogue's
+    scenario, robot and controller, its base overrides, then the case's."""
+    from mmvs_drake.experiments.run import RunSpec
+
+    overrides = [*catalogue.base_overrides, *case.overrides]
+    return RunSpec(
+        catalogue.scenario, overrides, robot=catalogue.robot, controller=catalogue.controller
+    )
+
+
 def run_case(catalogue: FaultCatalogue, case: FaultCase, duration_s: float | None = None) -> dict:
     """Runs one case; a run that raises is a row with its error."""
-    from mmvs_drake.experiments.run import RunSpec, run_scenario
+    from mmvs_drake.experiments.run import run_scenario
 
     row = {"name": case.name, "level": case.level, "overrides": list(case.overrides)}
     try:
-        scenario = RunSpec(
-            catalogue.scenario,
-            [*catalogue.base_overrides, *case.overrides],
-            robot=catalogue.robot,
-            controller=catalogue.controller,
-        ).load()
+        scenario = case_spec(catalogue, case).load()
         result = run_scenario(scenario, None, figures=False, replay=False, duration_s=duration_s)
     except Exception as err:  # any error: the campaign goes on, the row says why
         last = traceback.format_exception_only(type(err), err)[-1].strip()
@@ -333,8 +342,15 @@ def add_faults_parser(sub) -> None:
     faults.set_defaults(func=cmd_faults)
 
 
-def cmd_faults(args) -> int:
-    """``mmvs faults``: writes faults.md and faults.json; exit 1 if a case failed."""
+def catalogue_from_args(args) -> FaultCatalogue:
+    """The catalogue ``mmvs faults`` runs: ``--catalogue`` (default the shipped one) with
+    the scenario, ``--robot``, ``--controller`` and the ``--only`` cases of ``args``.
+
+    Raises
+    ------
+    ValueError
+        A bad catalogue, or an ``--only`` case it does not have.
+    """
     catalogue = load_catalogue(args.catalogue or CATALOGUE_FILE)
     if args.scenario:
         catalogue.scenario = args.scenario
@@ -347,6 +363,12 @@ def cmd_faults(args) -> int:
         if unknown:
             raise ValueError(f"--only: unknown case(s) {unknown}")
         catalogue.cases = [c for c in catalogue.cases if c.name in args.only]
+    return catalogue
+
+
+def cmd_faults(args) -> int:
+    """``mmvs faults``: writes faults.md and faults.json; exit 1 if a case failed."""
+    catalogue = catalogue_from_args(args)
     out = (
         Path(args.out) if args.out else Path("results") / f"{Path(catalogue.scenario).stem}_faults"
     )
