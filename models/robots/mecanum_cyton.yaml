@@ -98,7 +98,7 @@ scenario:
       k_v: [5.0, 5.0, 5.0]                                 # as experiment2 (same arm)
     adaptive:
       # Channels u, v_y, ω. H: the paper's u value for both translational channels (same servo
-      # design a = 6), its ω value for ω; H·M̄ is symmetric since χ7 = χ8 = 0 in chi_nominal
+      # design a = 6), its ω value for ω; H·M̄ is symmetric since χ7 = χ8 = 0 in plants.reduced.chi
       # (for an identified χ: h2·χ7 = h3·χ8, see omni.py).
       H: [33.4, 33.4, 16.7]
       K_v: [10.0, 10.0, 10.0]                              # as experiment2: a stiff velocity loop
