@@ -39,6 +39,7 @@ FIG3 = dict(
     hide=(
         "MultibodyPlant", "SceneGraph", "ConstantVectorSource", "SharedPointerSystem",
         "MeshcatVisualizer", "MultibodyPositionToGeometryPose",
+        "TrueFeatures",  # the truth a run is judged on: feeds the loggers, not the loop
     ),
     bypass=("ZeroOrderHold", "CameraPoseFromQ"),
 )  # fmt: skip

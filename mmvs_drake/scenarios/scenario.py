@@ -55,7 +55,7 @@ from mmvs_drake.robot.plants import PLANTS, RobotConfig, plant_name, robot_plant
 from mmvs_drake.robot.range_sensor import RangeSensorParams
 from mmvs_drake.scenarios.faults import RobotFaults, check_plant
 from mmvs_drake.scenarios.placement import solve_target_placement
-from mmvs_drake.scenarios.plausibility import check_plausible
+from mmvs_drake.scenarios.plausibility import plausibility_problems
 from mmvs_drake.scenarios.target_motion import TargetParams
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.camera_config import CAMERA_MODELS, CameraSetup, camera_params
@@ -201,7 +201,17 @@ class Scenario(_ScenarioFields):
         self.robot_faults.validate("robot_faults", robot)
         check_plant(self.robot_faults, self.robot.plant_name)
         loop_timing(self)
-        check_plausible(self)
+        problems = plausibility_problems(
+            robot,
+            self.camera_params,
+            self.xi_d_px,
+            self.duration_s,
+            self.target,
+            self.range_sensor,
+            self.robot_faults.odometry,
+        )
+        if problems:
+            raise ValueError(problems[0])
 
 
 def loop_timing(scenario: Scenario) -> LoopTiming:
