@@ -8,6 +8,7 @@
     mmvs diagram SCENARIO --out FILE.svg
     mmvs compare SCENARIO [--controllers A,B,...] [--out DIR] [--set KEY=VALUE ...]
     mmvs list
+    mmvs check --robot NAME [--static]
     mmvs identify [--duration S] [--seed N] [--out FILE.yaml] ...
     mmvs bench [targets|plants|vision_geometric|vision_rendered|experiments|loop_python|all
                 [OPTIONS ...]]
@@ -155,13 +156,21 @@ def cmd_compare(args) -> int:
 
 
 def _robot_line(name: str) -> str:
+    """One robot of ``mmvs list``, marked NOT READY when its description does not load or
+    its last ``mmvs check`` failed (mmvs_drake.robot.check.quick_problem)."""
+    from mmvs_drake.robot.check import quick_problem
     from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
 
-    robot = load_robot(name)
+    problem = quick_problem(name)
+    mark = f"; NOT READY: {problem} (mmvs check --robot {name})" if problem else ""
+    try:
+        robot = load_robot(name)
+    except (ValueError, FileNotFoundError):
+        return f"{name} (--robot {name}){mark}"
     default = ", the default" if name == DEFAULT_ROBOT else ""
     return (
         f"{name} (--robot {name}{default}): {robot.description.description}; "
-        f"{robot.kind}, {robot.num_arm_joints} arm joints, v of {robot.num_v} entries"
+        f"{robot.kind}, {robot.num_arm_joints} arm joints, v of {robot.num_v} entries{mark}"
     )
 
 
@@ -187,6 +196,14 @@ def cmd_list(args) -> int:
         for name in names:
             print(f"  {name}")
     return 0
+
+
+def cmd_check(args) -> int:
+    from mmvs_drake.robot.check import check_robot
+
+    report = check_robot(args.robot, drive=not args.static)
+    print(report.text())
+    return 0 if report.ready else 1
 
 
 def cmd_identify(args) -> int:
@@ -291,6 +308,21 @@ def make_parser() -> argparse.ArgumentParser:
 
     lst = sub.add_parser("list", help="list the scenarios, robots, controllers and cameras")
     lst.set_defaults(func=cmd_list)
+
+    check = sub.add_parser(
+        "check",
+        help="find what would go wrong with a robot (model, limits, camera, plants)",
+        description=(
+            "Load the robot's description and model, check its joints, camera, servos, "
+            "payload and self-collisions, build both plants and run a 1 s standstill and "
+            "a 3 s drive on each; every problem names the field to fix. Ends with 'ready'."
+        ),
+    )
+    check.add_argument(
+        "--robot", required=True, metavar="NAME", help="a robot's name or description path"
+    )
+    check.add_argument("--static", action="store_true", help="skip the plants' runs")
+    check.set_defaults(func=cmd_check)
 
     _add_identify_parser(sub)
     _add_bench_parser(sub)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
 
 from mmvs_drake.checks import require_in, require_positive, require_positive_diagonal, require_size
@@ -64,6 +65,27 @@ class LaserDescription:
 
 
 @dataclass
+class CameraMount:
+    """A camera frame added in code to a published model that has none where it is wanted.
+
+    ``parent``: the body (or frame) the camera is fixed to; ``X_PC``: the camera frame C in
+    the parent's frame P, Drake's transform YAML (``{translation: [x, y, z], rotation: !Rpy
+    {deg: [r, p, y]}}``; Drake's camera convention for C: +z optical axis, +x right, +y
+    down). The frame is named by the description's ``camera_frame``.
+    """
+
+    parent: str = ""
+    X_PC: Transform = field(default_factory=Transform)
+
+
+#: How the robot's own links collide (``self_collision_filter``): ``all_pairs`` filters
+#: every pair of the robot's geometries (the servos, not contact, keep the arm off
+#: itself, as on the robots simulated here), ``adjacent`` only Drake's own filter
+#: (a body and its parent, and bodies welded together).
+SELF_COLLISION_FILTERS = ("all_pairs", "adjacent")
+
+
+@dataclass
 class RobotPlants:
     """The robot's parameters of each plant, complete: a scenario's ``robot.plant`` starts
     from the one it names (``!Multibody`` or ``!Reduced``) and changes what it names."""
@@ -80,12 +102,21 @@ class RobotDescription:
     ----------
     name : the robot's name (``mmvs run --robot NAME``); the file's stem.
     description : one line for ``mmvs list``.
-    model : ``package://mmvs_drake_models/...`` URL of the model file (URDF or SDF).
+    model : the model file (URDF or SDF): a ``package://mmvs_drake_models/...`` URL, or a
+        path relative to the description's folder (or absolute).
     platform_body : the body the planar joint world → platform carries.
     platform_kind : ``"differential"`` or ``"omnidirectional"``.
-    arm_joints : the arm's revolute joints, base to tip (n ≥ 1).
+    arm_joints : the arm's joints, base to tip (n ≥ 1): revolute or continuous (θ in rad,
+        effort N·m) or prismatic (θ in m, effort N); a continuous joint has no position
+        limit.
+    locked_joints : joints of the model welded at the given position (rad or m) at load:
+        every joint of the model other than ``arm_joints`` must be fixed or locked.
     camera_frame : the camera's frame (Drake's camera convention: +z optical axis).
+    camera_mount : adds ``camera_frame`` to the model (:class:`CameraMount`) when given.
     camera_body : the body that carries a payload at the camera.
+    self_collision_filter : :data:`SELF_COLLISION_FILTERS` (default ``all_pairs``).
+    vendor_files_sha256 : SHA-256 of a published model's files, by path relative to the
+        models folder (``mmvs check`` and the tests verify them).
     platform_velocity_limits : ``|u|, (|v_y|,) |ω|`` (m/s, rad/s).
     platform_effort_limits : stall efforts ``F_u, (F_y,) τ_ω`` (N, N·m).
     no_load_speed_ratio : each drive channel's no-load speed / its velocity limit.
@@ -105,8 +136,12 @@ class RobotDescription:
     platform_body: str = "platform"
     platform_kind: str = "differential"
     arm_joints: list[str] = field(default_factory=list)
+    locked_joints: dict[str, float] = field(default_factory=dict)
     camera_frame: str = "camera"
+    camera_mount: CameraMount = field(default_factory=CameraMount)
     camera_body: str = "camera_link"
+    self_collision_filter: str = "all_pairs"
+    vendor_files_sha256: dict[str, str] = field(default_factory=dict)
     platform_velocity_limits: list[float] = field(default_factory=list)
     platform_effort_limits: list[float] = field(default_factory=list)
     no_load_speed_ratio: float = 1.05
@@ -129,14 +164,33 @@ class RobotDescription:
     def validate(self, prefix: str) -> None:
         """Raise ``ValueError`` naming the field (``<file>: arm_joints must …``)."""
         require_in(f"{prefix}: platform_kind", self.platform_kind, PLATFORM_KINDS)
-        if not self.model.startswith(PACKAGE_URL_PREFIX):
+        require_in(
+            f"{prefix}: self_collision_filter", self.self_collision_filter, SELF_COLLISION_FILTERS
+        )
+        if not self.model or (
+            "://" in self.model and not self.model.startswith(PACKAGE_URL_PREFIX)
+        ):
             raise ValueError(
-                f"{prefix}: model must be a URL {PACKAGE_URL_PREFIX}<file>, got {self.model!r}"
+                f"{prefix}: model must be a URL {PACKAGE_URL_PREFIX}<file> or a path to the "
+                f"model file (relative to the description's folder), got {self.model!r}"
             )
         n, p = self.num_arm_joints, self.num_platform_v
         if n < 1 or len(set(self.arm_joints)) != n:
             raise ValueError(
                 f"{prefix}: arm_joints must name n >= 1 distinct joints, got {self.arm_joints}"
+            )
+        both = sorted(set(self.arm_joints) & set(self.locked_joints))
+        if both:
+            raise ValueError(f"{prefix}: locked_joints must not name arm_joints, got {both}")
+        for name, value in self.locked_joints.items():
+            if not np.isfinite(value):
+                raise ValueError(
+                    f"{prefix}: locked_joints.{name} must be a finite position, got {value!r}"
+                )
+        if self.camera_mount.parent and self.camera_mount.X_PC.base_frame:
+            raise ValueError(
+                f"{prefix}: camera_mount.X_PC must not give a base_frame (it is "
+                f"camera_mount.parent, {self.camera_mount.parent!r})"
             )
         for name in ("platform_velocity_limits", "platform_effort_limits"):
             require_positive_diagonal(f"{prefix}: {name}", getattr(self, name), p)
@@ -221,6 +275,16 @@ class Robot:
         self.num_platform_v = description.num_platform_v
         self.num_q = 3 + self.num_arm_joints
         self.num_v = self.num_platform_v + self.num_arm_joints
+
+    @property
+    def model_file(self) -> Path:
+        """The model file (URDF or SDF): its ``model`` URL resolved, or its path taken
+        relative to the description's folder."""
+        model = self.description.model
+        if model.startswith(PACKAGE_URL_PREFIX):
+            return MODELS_DIR / model[len(PACKAGE_URL_PREFIX) :]
+        path = Path(model)
+        return path if path.is_absolute() else Path(self.path).parent / path
 
     @property
     def holonomic(self) -> bool:

@@ -180,13 +180,30 @@ class RobotKinematics:
         """
         return manipulability_of(self.arm_position_jacobian(theta))
 
+    @property
+    def manipulability_scales(self) -> np.ndarray:
+        """Per-joint scales s (n) of :meth:`scaled_arm_manipulability`: each joint's velocity
+        limit (m/s or rad/s), so that column j of J·diag(s) is the camera's velocity (m/s)
+        at joint j's full speed, whatever its unit."""
+        return self.joint_velocity_limits.copy()
+
+    def scaled_arm_manipulability(self, theta: np.ndarray) -> float:
+        """w of J·diag(s) (:meth:`manipulability_scales`): the volume (m³/s³) of the camera
+        velocities the joints reach at their speed limits. It mixes prismatic (m) and
+        revolute (rad) joints in one unit; for an arm of equal limits it is w times a
+        constant, with the same maximum."""
+        return manipulability_of(self.arm_position_jacobian(theta) * self.manipulability_scales)
+
     def optimal_arm_angles(self, theta1: float = 0.0) -> np.ndarray:
-        """θd (n, rad) = argmax w(θ) within the joint limits, found numerically.
+        """θd (n; rad, m) = argmax of the scaled w (:meth:`scaled_arm_manipulability`) within
+        the joint limits, the camera looking at the workspace, found numerically.
 
         θ1 is held at ``theta1`` (w does not depend on a first joint about the vertical).
         The other joints are searched by L-BFGS-B from the home pose and a seeded set of
-        starts; a pull to the home pose of 1e-4 per rad² (against w relative to the home
-        pose's) picks the nearest of equal maxima. Values for the shipped robots:
+        starts; a pull to the home pose of 1e-4 per unit² (against w relative to the home
+        pose's) picks the nearest of equal maxima, and a penalty keeps the optical axis
+        within :data:`LOOK_ELEVATION_LIMIT_RAD` of the horizontal and ahead
+        (:func:`looks_at_workspace`). Values for the shipped robots:
         docs/paper.md#theta-d-robots.
         """
         return optimal_arm_angles(self.robot, theta1, self)
@@ -202,13 +219,14 @@ class RobotKinematics:
         home = np.clip(
             np.asarray(self.robot.description.home_arm_angles[1:], dtype=float), lower, upper
         )
-        scale = max(self.arm_manipulability(np.concatenate([[theta1], home])), 1e-9)
+        scale = max(self.scaled_arm_manipulability(np.concatenate([[theta1], home])), 1e-9)
 
         def cost(x: np.ndarray) -> float:
             # w relative to the home pose's, and a small pull to the home pose, which picks
             # among equal maxima the nearest to home (a wrist's roll does not change w).
-            w = self.arm_manipulability(np.concatenate([[theta1], x])) / scale
-            return -w + 1e-4 * float(np.sum((x - home) ** 2))
+            theta = np.concatenate([[theta1], x])
+            w = self.scaled_arm_manipulability(theta) / scale
+            return -w + 1e-4 * float(np.sum((x - home) ** 2)) + self._look_penalty(theta)
 
         rng = np.random.default_rng(0)
         span_lo, span_hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
@@ -223,6 +241,42 @@ class RobotKinematics:
             if best is None or res.fun < best.fun - 1e-12:
                 best = res
         return np.concatenate([[theta1], best.x])
+
+    def _look_penalty(self, theta: np.ndarray) -> float:
+        """10 per rad² of the optical axis beyond the elevation or heading limit (0 when
+        the camera looks at the workspace, :func:`looks_at_workspace`)."""
+        elevation, heading = look_direction(
+            self.X_WC(np.concatenate([[0.0, 0.0, 0.0], theta])).rotation().matrix()
+        )
+        over = max(abs(elevation) - LOOK_ELEVATION_LIMIT_RAD, 0.0)
+        behind = max(abs(heading) - LOOK_HEADING_LIMIT_RAD, 0.0)
+        return 10.0 * (over**2 + behind**2)
+
+
+#: The camera looks at the workspace, not at the floor or the sky: its optical axis within
+#: this elevation (rad) of the horizontal (docs/paper.md#theta-d-robots) ...
+LOOK_ELEVATION_LIMIT_RAD = math.radians(45.0)
+#: ... and within this bearing (rad) of the platform's forward axis.
+LOOK_HEADING_LIMIT_RAD = math.radians(45.0)
+
+
+def look_direction(R_WC: np.ndarray, psi: float = 0.0) -> tuple[float, float]:
+    """(elevation, heading) in rad of the camera's optical axis (+z of C): its angle above
+    the horizontal, and its bearing from the platform's +x (yaw ``psi``), left positive."""
+    z = np.asarray(R_WC, dtype=float)[:, 2]
+    elevation = math.asin(float(np.clip(z[2], -1.0, 1.0)))
+    heading = math.atan2(float(z[1]), float(z[0])) - psi
+    return elevation, math.atan2(math.sin(heading), math.cos(heading))
+
+
+def looks_at_workspace(R_WC: np.ndarray, psi: float = 0.0) -> bool:
+    """True if the optical axis is within :data:`LOOK_ELEVATION_LIMIT_RAD` of the
+    horizontal and :data:`LOOK_HEADING_LIMIT_RAD` of the platform's forward axis."""
+    elevation, heading = look_direction(R_WC, psi)
+    return (
+        abs(elevation) <= LOOK_ELEVATION_LIMIT_RAD + 1e-9
+        and abs(heading) <= LOOK_HEADING_LIMIT_RAD + 1e-9
+    )
 
 
 _THETA_D_CACHE: dict[tuple[str, float], np.ndarray] = {}

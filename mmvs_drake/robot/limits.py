@@ -14,9 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from mmvs_drake.robot.description import Robot
-from mmvs_drake.robot.models import add_mobile_manipulator
+from mmvs_drake.robot.models import add_mobile_manipulator, arm_actuators, joint_units
 
 #: Standard gravity, m/s² (Drake's default).
 GRAVITY_M_S2 = 9.81
@@ -30,8 +31,10 @@ class RobotLimits:
     ----------
     velocity : (num_v) bounds of ``|v|`` (m/s, rad/s): the platform's from the
         description, the joints' from the model file.
-    joint_lower_rad, joint_upper_rad : (n) position limits of θ1..θn (rad).
-    joint_effort_Nm : (n) effort limits of the arm's joints (N·m), the model file's.
+    joint_lower_rad, joint_upper_rad : (n) position limits of θ1..θn (rad; m for a
+        prismatic joint; ∓inf for a continuous joint).
+    joint_effort_Nm : (n) effort limits of the arm's joints (N·m; N for a prismatic
+        joint), the model file's.
     platform_effort : (num_platform_v) stall efforts of the platform's drive (N, N·m),
         the description's.
     no_load_speed : (num_v) speeds (m/s, rad/s) at which each channel's available
@@ -49,6 +52,17 @@ class RobotLimits:
     no_load_speed: np.ndarray
     payload_rating_kg: dict
     acceleration: np.ndarray
+    joint_types: tuple[str, ...] = ()
+
+    @property
+    def joint_position_units(self) -> tuple[str, ...]:
+        """Unit of each joint's position: ``"m"`` (prismatic) or ``"rad"``."""
+        return tuple("m" if kind == "prismatic" else "rad" for kind in self.joint_types)
+
+    @property
+    def joint_effort_units(self) -> tuple[str, ...]:
+        """Unit of each joint's effort: ``"N"`` (prismatic) or ``"N·m"``."""
+        return tuple("N" if kind == "prismatic" else "N·m" for kind in self.joint_types)
 
     @property
     def effort(self) -> np.ndarray:
@@ -71,17 +85,27 @@ def robot_limits(robot: Robot) -> RobotLimits:
     lower = np.array([j.position_lower_limits()[0] for j in joints])
     upper = np.array([j.position_upper_limits()[0] for j in joints])
     rate = np.array([j.velocity_upper_limits()[0] for j in joints])
-    effort = np.array(
-        [plant.GetJointActuatorByName(name, instance).effort_limit() for name in robot.arm_joints]
-    )
+    effort = np.array([a.effort_limit() for a in arm_actuators(plant, instance, robot)])
     where = f"{description.model} (robot {robot.name!r})"
-    for label, values in (("velocity", rate), ("effort", effort)):
-        if not np.all(np.isfinite(values) & (values > 0)):
+    for label, values, unit in (("velocity", rate, "/s"), ("effort", effort, "")):
+        bad = [
+            f"{j.name()} {v!r} {joint_units(j)[0 if unit else 1]}{unit}"
+            for j, v in zip(joints, values, strict=True)
+            if not (np.isfinite(v) and v > 0)
+        ]
+        if bad:
             raise ValueError(
-                f"{where}: the arm joints' {label} limits must be finite and > 0, got {values}"
+                f"{where}: the arm joints' {label} limits must be finite and > 0 "
+                f"(<limit {label}=...>), got {', '.join(bad)}"
             )
-    if not np.all(np.isfinite(lower) & np.isfinite(upper) & (lower < upper)):
-        raise ValueError(f"{where}: the arm joints' position limits must be finite, lower < upper")
+    for joint, lo, hi in zip(joints, lower, upper, strict=True):
+        continuous = joint.type_name() == "revolute" and lo == -np.inf and hi == np.inf
+        if not continuous and not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(
+                f"{where}: arm joint {joint.name()!r}: its position limits must be finite, "
+                f"lower < upper ({joint_units(joint)[0]}; only a continuous joint has none), "
+                f"got [{lo!r}, {hi!r}]"
+            )
     velocity = np.concatenate([description.platform_velocity_limits, rate])
     for array in (velocity, lower, upper, effort):
         array.setflags(write=False)  # shared by every block: read-only
@@ -94,6 +118,7 @@ def robot_limits(robot: Robot) -> RobotLimits:
         no_load_speed=_read_only(description.no_load_speed_ratio * velocity),
         payload_rating_kg=dict(description.payload_rating_kg),
         acceleration=_read_only(description.acceleration_limits),
+        joint_types=tuple(j.type_name() for j in joints),
     )
 
 
@@ -148,7 +173,8 @@ def check_payload(mass_kg: float, body: str, robot: Robot) -> float:
 def static_joint_torques_Nm(
     theta: np.ndarray, robot: Robot, payload_kg: float = 0.0
 ) -> np.ndarray:
-    """Joint torques (n, N·m) that hold the arm still at ``theta`` (n, rad) against gravity.
+    """Joint efforts (n; N·m, N for a prismatic joint) that hold the arm still at ``theta``
+    (n; rad, m) against gravity.
 
     ``payload_kg`` is a point mass at the origin of the robot's camera body. Computed
     with the model's MultibodyPlant (its masses, gravity along −z of W).
@@ -165,32 +191,35 @@ def static_joint_torques_Nm(
     gravity = plant.CalcGravityGeneralizedForces(context)
     holding = -np.array([gravity[j.velocity_start()] for j in joints])
     if payload_kg:
-        body = plant.GetFrameByName(robot.description.camera_body, instance)
-        holding += payload_kg * _payload_lever(body, context, joints)
+        frame = plant.GetFrameByName(robot.description.camera_body, instance)
+        holding += payload_kg * _payload_lever(plant, frame, context, joints)
     return holding
 
 
-def _payload_lever(frame, context, joints: list) -> np.ndarray:
-    """Holding torque per kg at ``frame``'s origin (n, N·m/kg): ``−a·(r × m g)``."""
-    p_payload = frame.CalcPoseInWorld(context).translation()
+def _payload_lever(plant, frame, context, joints: list) -> np.ndarray:
+    """Holding effort per kg at ``frame``'s origin (n; N·m/kg, N/kg): ``−J_vᵀ·g``, J_v the
+    translational Jacobian of the point w.r.t. the joint rates (any joint type)."""
+    world = plant.world_frame()
+    J = plant.CalcJacobianTranslationalVelocity(
+        context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world
+    )
     weight = np.array([0.0, 0.0, -GRAVITY_M_S2])
-    out = np.empty(len(joints))
-    for k, joint in enumerate(joints):
-        X_WJ = joint.frame_on_child().CalcPoseInWorld(context)
-        axis_W = X_WJ.rotation() @ joint.revolute_axis()
-        out[k] = -axis_W @ np.cross(p_payload - X_WJ.translation(), weight)
-    return out
+    return np.array([-(J[:, j.velocity_start()] @ weight) for j in joints])
 
 
 def arm_payload_capacity_kg(robot: Robot, margin: float = 2.0) -> tuple[float, str]:
     """Largest point mass (kg) at the camera body the arm holds at its worst pose, and the joint.
 
     Worst pose: stretched horizontally (θ = 0 for arms whose zero pose is stretched),
-    where gravity's torque on the pitch joints is largest. Each joint's static torque
-    must stay within ``effort / margin``. Returns ``(capacity, limiting joint name)``.
+    where gravity's torque on the pitch joints is largest (a vertical prismatic joint
+    carries the same load in every pose). Each joint's static effort (N·m, or N for a
+    prismatic joint) must stay within ``effort / margin``. A continuous or prismatic joint
+    whose zero is outside its limits is taken at the nearest limit. Returns
+    ``(capacity, limiting joint name)``.
     """
-    effort = robot_limits(robot).joint_effort_Nm
-    theta = np.zeros(robot.num_arm_joints)
+    limits = robot_limits(robot)
+    effort = limits.joint_effort_Nm
+    theta = np.clip(np.zeros(robot.num_arm_joints), limits.joint_lower_rad, limits.joint_upper_rad)
     arm = static_joint_torques_Nm(theta, robot)
     per_kg = static_joint_torques_Nm(theta, robot, 1.0) - arm
     loaded = np.abs(per_kg) > 1e-9

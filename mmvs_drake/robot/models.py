@@ -1,22 +1,34 @@
 """The functions that add the robot, the target, the floor and the obstacle to a plant.
 
 The model files are those of the package :mod:`mmvs_drake.robot.package` (their frames:
-``docs/architecture.md``). Every function raises ``FileNotFoundError`` naming the file
-when a model is missing, before Drake's parser sees it. The obstacle is built with
-Drake's API, not from a file.
+``docs/architecture.md``) or, for a robot, its description's model file as its vendor
+publishes it (:mod:`mmvs_drake.robot.model_file` fixes its meshes and packages at load;
+:func:`add_mobile_manipulator` locks joints, mounts the camera and creates actuators in
+code: docs/robots.md#bring-your-own-robot). Every function raises ``FileNotFoundError``
+naming the file when a model is missing, before Drake's parser sees it. The obstacle is
+built with Drake's API, not from a file.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.geometry import Cylinder, ProximityProperties
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.geometry import CollisionFilterDeclaration, Cylinder, ProximityProperties
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex, PlanarJoint, SpatialInertia
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    JointActuator,
+    ModelInstanceIndex,
+    PlanarJoint,
+    SpatialInertia,
+    WeldJoint,
+)
 
 from mmvs_drake.checks import require_positive
 from mmvs_drake.robot.description import Robot
-from mmvs_drake.robot.package import make_parser, model_path, model_url, resolve_url
+from mmvs_drake.robot.model_file import model_package_map, prepared_urdf
+from mmvs_drake.robot.package import make_parser, model_path, model_url, package_map
 
 TARGET_MODEL = "target.sdf"
 FLOOR_MODEL = "floor.sdf"
@@ -54,6 +66,10 @@ def _add_planar_base(plant: MultibodyPlant, instance: ModelInstanceIndex, body: 
 def add_mobile_manipulator(plant: MultibodyPlant, robot: Robot) -> ModelInstanceIndex:
     """Adds the robot and the planar joint ``platform_planar`` world → its platform body.
 
+    The model file is parsed as its vendor publishes it (:func:`parse_robot_model`); then
+    the description's ``locked_joints`` are welded at their positions, its
+    ``camera_mount`` adds the camera frame, and each arm joint without an actuator gets
+    one named after the joint, with the model's effort limit (:func:`arm_actuators`).
     The generalized positions of the returned instance are, in this order,
     ``[x, y, ψ, θ1 … θn]`` (the planar joint first, then the arm's joints as the
     description lists them), and the generalized velocities ``[ẋ, ẏ, ψ̇, θ̇1 … θ̇n]``
@@ -63,15 +79,147 @@ def add_mobile_manipulator(plant: MultibodyPlant, robot: Robot) -> ModelInstance
     ------
     ValueError
         If the model's joints are not, in order, the planar joint and the
-        description's arm joints (the message names the model and the joints).
+        description's arm joints, or a named joint, body or frame is missing (the
+        message names the description's field and the model).
     """
-    url = robot.description.model
-    resolve_url(url)  # FileNotFoundError naming the URL and path, before the parser.
-    (instance,) = make_parser(plant).AddModels(url=url)
+    instance, efforts = parse_robot_model(plant, robot)
+    _lock_joints(plant, instance, robot)
+    _mount_camera(plant, instance, robot)
     _check_robot_names(plant, instance, robot)
+    _add_missing_actuators(plant, instance, robot, efforts)
     _add_planar_base(plant, instance, robot.description.platform_body, "platform_planar")
     _check_robot_coordinates(plant, instance, robot)
     return instance
+
+
+def parse_robot_model(plant: MultibodyPlant, robot: Robot) -> tuple[ModelInstanceIndex, dict]:
+    """Parses the robot's model file into ``plant``: its instance and the ``<limit effort>``
+    of each joint (N or N·m) a URDF gives (an SDF's are on the actuators Drake makes).
+
+    A URDF is read through :func:`~mmvs_drake.robot.model_file.prepared_urdf` (its meshes
+    and ``package://`` URLs resolved and converted in memory); an SDF as it is.
+    """
+    path = robot.model_file
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{robot.path}: model {robot.description.model}: no such file {path}"
+        )
+    parser = make_parser(plant)
+    if path.suffix.lower() == ".urdf":
+        packages = model_package_map(path, package_map())
+        names = tuple(sorted(packages.GetPackageNames()))
+        prepared = prepared_urdf(
+            str(path.resolve()), names, tuple(packages.GetPath(n) for n in names)
+        )
+        (instance,) = parser.AddModelsFromString(prepared.text, "urdf")
+        return instance, dict(prepared.effort_limits)
+    (instance,) = parser.AddModels(file_name=str(path))
+    return instance, {}
+
+
+def _lock_joints(plant: MultibodyPlant, instance, robot: Robot) -> None:
+    """Weld each of ``locked_joints`` at its position (rad or m): its actuators removed,
+    the joint replaced by a weld of the same name and the same frames, at the pose the
+    joint has at that position."""
+    for name, value in robot.description.locked_joints.items():
+        field_name = f"{robot.path}: locked_joints.{name}"
+        if not plant.HasJointNamed(name, instance):
+            raise ValueError(
+                f"{field_name}: the model {robot.description.model} has no such joint"
+            )
+        joint = plant.GetJointByName(name, instance)
+        kind = joint.type_name()
+        if kind == "revolute":
+            X_FM = RigidTransform(AngleAxis(float(value), joint.revolute_axis()), np.zeros(3))
+        elif kind == "prismatic":
+            X_FM = RigidTransform(float(value) * np.asarray(joint.translation_axis()))
+        else:
+            raise ValueError(
+                f"{field_name}: only revolute, continuous and prismatic joints can be locked, "
+                f"the model's is {kind!r}"
+            )
+        lower, upper = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
+        if not lower <= value <= upper:
+            raise ValueError(
+                f"{field_name}: {value!r} is outside the joint's limits [{lower:g}, {upper:g}] "
+                f"({joint_units(joint)[0]})"
+            )
+        for actuator in joint_actuators(plant, instance).get(name, ()):
+            plant.RemoveJointActuator(actuator)
+        parent, child = joint.frame_on_parent(), joint.frame_on_child()
+        plant.RemoveJoint(joint)
+        plant.AddJoint(WeldJoint(name, parent, child, X_FM))
+
+
+def _mount_camera(plant: MultibodyPlant, instance, robot: Robot) -> None:
+    """Add ``camera_frame`` on ``camera_mount.parent`` at ``camera_mount.X_PC``, if given."""
+    d = robot.description
+    mount = d.camera_mount
+    if not mount.parent:
+        return
+    if not plant.HasFrameNamed(mount.parent, instance):
+        raise ValueError(
+            f"{robot.path}: camera_mount.parent: the model {d.model} has no body or frame "
+            f"named {mount.parent!r}"
+        )
+    if plant.HasFrameNamed(d.camera_frame, instance):
+        raise ValueError(
+            f"{robot.path}: camera_frame: the model {d.model} has a frame {d.camera_frame!r} "
+            "already; give camera_mount's frame another name, or drop camera_mount"
+        )
+    parent = plant.GetFrameByName(mount.parent, instance)
+    X_PC = mount.X_PC.GetDeterministicValue()
+    plant.AddFrame(FixedOffsetFrame(d.camera_frame, parent, X_PC, instance))
+
+
+def joint_units(joint) -> tuple[str, str]:
+    """(position, effort) units of a joint: ``("m", "N")`` for a prismatic joint,
+    ``("rad", "N·m")`` otherwise."""
+    return ("m", "N") if joint.type_name() == "prismatic" else ("rad", "N·m")
+
+
+def joint_actuators(plant: MultibodyPlant, instance) -> dict[str, list[JointActuator]]:
+    """The actuators of ``instance``'s joints, by joint name (whatever their own names)."""
+    actuators: dict[str, list[JointActuator]] = {}
+    for index in plant.GetJointActuatorIndices():  # (per instance: only once finalized)
+        actuator = plant.get_joint_actuator(index)
+        if actuator.model_instance() != instance:
+            continue
+        actuators.setdefault(actuator.joint().name(), []).append(actuator)
+    return actuators
+
+
+def arm_actuators(plant: MultibodyPlant, instance, robot: Robot) -> list[JointActuator]:
+    """The actuator of each arm joint (n), in the order of ``arm_joints``."""
+    actuators = joint_actuators(plant, instance)
+    out = []
+    for name in robot.arm_joints:
+        found = actuators.get(name, [])
+        if len(found) != 1:
+            raise ValueError(
+                f"{robot.description.model}: arm joint {name!r} must have one actuator, "
+                f"has {len(found)}"
+            )
+        out.append(found[0])
+    return out
+
+
+def _add_missing_actuators(plant: MultibodyPlant, instance, robot: Robot, efforts: dict) -> None:
+    """An actuator named after its joint, with the model's ``<limit effort>``, for each arm
+    joint the model gives none (a URDF without ``<transmission>``)."""
+    actuated = joint_actuators(plant, instance)
+    for name in robot.arm_joints:
+        if name in actuated:
+            continue
+        joint = plant.GetJointByName(name, instance)
+        effort = float(efforts.get(name, 0.0))
+        if not (np.isfinite(effort) and effort > 0):
+            raise ValueError(
+                f"{robot.description.model}: arm joint {name!r} has no actuator and no "
+                f"effort limit > 0 (<limit effort=...> in {joint_units(joint)[1]}) to make one "
+                f"from; got {efforts.get(name)!r}"
+            )
+        plant.AddJointActuator(name, joint, effort)
 
 
 def _check_robot_names(plant: MultibodyPlant, instance, robot: Robot) -> None:
@@ -102,11 +250,74 @@ def _check_robot_coordinates(plant: MultibodyPlant, instance, robot: Robot) -> N
     }
     expected = {"platform_planar", *robot.arm_joints}
     if moving != expected:
+        others = sorted(moving - expected)
         raise ValueError(
-            f"{robot.description.model}: the robot {robot.name!r} must move by the planar "
-            f"joint and its arm_joints {list(robot.arm_joints)} only; the model's moving joints "
-            f"are {sorted(moving)} (make the others fixed, or list them in arm_joints)"
+            f"{robot.path}: the robot {robot.name!r} must move by the planar joint and its "
+            f"arm_joints {list(robot.arm_joints)} only; the model {robot.description.model} "
+            f"also moves by {others} (list them in locked_joints with the position to weld "
+            f"them at, or in arm_joints)"
+            if others
+            else f"{robot.path}: arm_joints: the model's moving joints are {sorted(moving)}"
         )
+
+
+def filter_self_collisions(plant: MultibodyPlant, scene_graph, instance, robot: Robot) -> None:
+    """Apply the description's ``self_collision_filter`` to the finalized ``plant``.
+
+    ``all_pairs``: no two geometries of the robot collide (Drake's
+    ``CollisionFilterDeclaration().ExcludeWithin`` of all its bodies' geometries); the
+    robot still collides with the scene. ``adjacent``: Drake's own filter (a body and its
+    parent, bodies welded together); a robot whose other links touch at its home pose
+    is then refused, the pairs named (:func:`self_contacts`).
+    """
+    if robot.description.self_collision_filter == "adjacent":
+        touching = self_contacts(robot)
+        if touching:
+            raise ValueError(
+                f"{robot.path}: self_collision_filter: with 'adjacent', the robot's links "
+                f"touch at the home pose ({'; '.join(touching)}): their contact would jam "
+                "the joints; use all_pairs, or move home_arm_angles"
+            )
+        return
+    bodies = [plant.get_body(index) for index in plant.GetBodyIndices(instance)]
+    geometries = plant.CollectRegisteredGeometries(bodies)
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeWithin(geometries)
+    )
+
+
+_SELF_CONTACTS: dict[tuple[str, tuple[float, ...]], list[str]] = {}
+
+
+def self_contacts(robot: Robot, q: np.ndarray | None = None) -> list[str]:
+    """The pairs of the robot's links in contact at ``q`` (default: the home pose) under
+    Drake's own filter only (adjacent bodies and welded bodies never collide), as
+    ``"body_a–body_b (depth d mm)"``; cached per robot and q."""
+    q = robot.home_q() if q is None else np.asarray(q, dtype=float)
+    key = (robot.name, tuple(float(x) for x in q))
+    if key in _SELF_CONTACTS:
+        return list(_SELF_CONTACTS[key])
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    instance = add_mobile_manipulator(plant, robot)
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), instance, q)
+    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+    inspector = query.inspector()
+    pairs = []
+    for pair in query.ComputePointPairPenetration():
+        names = sorted(
+            plant.GetBodyFromFrameId(inspector.GetFrameId(g)).name()
+            for g in (pair.id_A, pair.id_B)
+        )
+        pairs.append(f"{names[0]}–{names[1]} (depth {1e3 * pair.depth:.1f} mm)")
+    _SELF_CONTACTS[key] = sorted(pairs)
+    return list(_SELF_CONTACTS[key])
 
 
 def check_robot_positions(plant: MultibodyPlant, instance, robot: Robot) -> None:

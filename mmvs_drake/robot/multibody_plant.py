@@ -54,7 +54,12 @@ from mmvs_drake.checks import (
 )
 from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.limits import RobotLimits, robot_limits
-from mmvs_drake.robot.models import add_mobile_manipulator, check_robot_positions
+from mmvs_drake.robot.models import (
+    add_mobile_manipulator,
+    arm_actuators,
+    check_robot_positions,
+    filter_self_collisions,
+)
 from mmvs_drake.robot.plant_params import MultibodyRobotParams, ServoParams, TireParams
 from mmvs_drake.robot.servo_law import (
     ServoLawConstants,
@@ -251,10 +256,13 @@ class DriveMonitor(LeafSystem):
         body = self._robot.description.camera_body
         rating = self._limits.payload_rating_kg[body]
         joint = int(np.argmax(self._timers.Eval(context)))
+        kind = self._limits.joint_types[joint] if self._limits.joint_types else "revolute"
+        effort = ("stall force", "N") if kind == "prismatic" else ("stall torque", "N·m")
         warnings.warn(
             f"robot overloaded: the servo of joint {self._robot.arm_joints[joint]} has been "
             f"saturated holding against its load for more than {self._hold_s:g} s "
-            f"(stall torque {self._limits.joint_effort_Nm[joint]:g} N·m); "
+            f"({effort[0]} {self._limits.joint_effort_Nm[joint]:g} {effort[1]}; a joint "
+            "jammed against contact or a limit stalls too); "
             f"the {body}'s payload rating is {rating:g} kg",
             RuntimeWarning,
             stacklevel=2,
@@ -475,9 +483,8 @@ def _apply_plant_config(config: MultibodyPlantConfig, plant: MultibodyPlant) -> 
 
 def _set_reflected_inertias(plant, instance, robot: Robot, inertias) -> None:
     """Give each arm joint's actuator (the model's ``<effort>``) its gear-reflected rotor
-    inertia (kg·m²), at gear ratio 1."""
-    for name, inertia in zip(robot.arm_joints, inertias, strict=True):
-        actuator = plant.GetJointActuatorByName(name, instance)
+    inertia (kg·m²; kg for a prismatic joint), at gear ratio 1."""
+    for actuator, inertia in zip(arm_actuators(plant, instance, robot), inertias, strict=True):
         actuator.set_default_rotor_inertia(float(inertia))
         actuator.set_default_gear_ratio(1.0)
 
@@ -515,6 +522,7 @@ def add_multibody_robot(
         add_scene(plant)
     plant.Finalize()
     check_robot_positions(plant, instance, robot)
+    filter_self_collisions(plant, scene_graph, instance, robot)
     if plant.num_positions() != robot.num_q or plant.num_velocities() != robot.num_q:
         raise ValueError(
             "add_scene must add only welded (static) models to the robot's plant; "

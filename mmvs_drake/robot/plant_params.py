@@ -41,6 +41,28 @@ def _nonnegative_entries(name: str, values: list[float], size: int | None) -> No
         require_nonnegative_diagonal(name, values, size if size is not None else len(values))
 
 
+def pi_servo_gains(inertia: float, damping: float, a: float) -> tuple[float, float, float]:
+    """``(kp, ki, a')`` of a PI velocity servo by the design rule (docs/paper.md#servo-design).
+
+    For a channel of inertia m > 0 (kg, kg·m²) and viscous damping b ≥ 0 (N·s/m,
+    N·m·s/rad), the closed loop ``m s² + (kp + b) s + ki`` gets a double pole at
+    ``−a'`` with ``a' = max(a, b/m)``::
+
+        kp = 2 a' m − b,    ki = a'² m
+
+    so ``kp ≥ a' m > 0`` for every positive m, b and a: a damping above ``2 a m`` (which
+    would ask for a negative kp at the pole a) moves the pole to ``b/m``, where the
+    plant's own damping is half the loop's. ``a`` in rad/s.
+    """
+    if not (inertia > 0 and damping >= 0 and a > 0):
+        raise ValueError(
+            f"servo design needs inertia > 0, damping >= 0, a > 0; got {inertia!r}, "
+            f"{damping!r}, {a!r}"
+        )
+    pole = max(float(a), float(damping) / float(inertia))
+    return 2.0 * pole * inertia - damping, pole**2 * inertia, pole
+
+
 @dataclass
 class ServoParams:
     """Gains of the robot's own PI velocity servos (its description's

@@ -1,9 +1,10 @@
 """The platform's laser rangefinder: the nearest obstacle's distance and incidence.
 
-:class:`RangeSensor` plays the role of the Pioneer's laser. It queries SceneGraph with
-``QueryObject.ComputeSignedDistanceToPoint`` from the laser origin (exact, closed-form
-for cylinders, boxes, spheres, capsules, half-spaces), keeps only the obstacle
-geometries, and reports the nearest of their witness points that lies in the field of
+:class:`RangeSensor` plays the role of the Pioneer's laser. It queries only the scene's
+obstacle geometries, never the robot's own (whose meshes may not support a distance
+query): from SceneGraph their poses and shapes, and the nearest point of each shape to
+the laser origin in closed form (:func:`nearest_point_on_shape`: cylinders, boxes,
+spheres). It reports the nearest of these witness points that lies in the field of
 view: d is the Euclidean distance |p_LN| (0 when L is inside an obstacle) and α the
 bearing of N from L, clockwise from the platform's forward axis (positive to its right;
 :mod:`mmvs_drake.control.obstacle_avoidance` states the convention). For the vertical
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.geometry import GeometryId, QueryObject
+from pydrake.geometry import Box, Cylinder, GeometryId, QueryObject, Role, Sphere
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem
 
 from mmvs_drake.checks import require_nonnegative, require_offset, require_positive
@@ -126,6 +127,35 @@ def nearest_point_on_cylinder(
     return np.array([xy[0], xy[1], np.clip(p[2], 0.0, height)])
 
 
+def nearest_point_on_shape(shape, p_GQ: np.ndarray) -> np.ndarray:
+    """Nearest point (in the geometry's frame G, m) of a solid shape to a point Q (in G).
+
+    Drake's shapes in their own frames: a ``Cylinder`` about +z centred on G's origin, a
+    ``Box`` centred on it, a ``Sphere``. For Q inside the shape, Q itself (distance 0).
+
+    Raises
+    ------
+    ValueError
+        For another shape (the obstacles are cylinders, boxes or spheres).
+    """
+    p = np.asarray(p_GQ, dtype=float)
+    if isinstance(shape, Cylinder):
+        r, half = shape.radius(), 0.5 * shape.length()
+        radial = np.linalg.norm(p[:2])
+        xy = p[:2] * (r / radial) if radial > r else p[:2]
+        return np.array([xy[0], xy[1], np.clip(p[2], -half, half)])
+    if isinstance(shape, Box):
+        half = 0.5 * np.array([shape.width(), shape.depth(), shape.height()])
+        return np.clip(p, -half, half)
+    if isinstance(shape, Sphere):
+        d = np.linalg.norm(p)
+        return p * (shape.radius() / d) if d > shape.radius() else p
+    raise ValueError(
+        f"range sensor: an obstacle's shape must be a Cylinder, Box or Sphere, got "
+        f"{type(shape).__name__}"
+    )
+
+
 #: Third entry of the seed of the range noise.
 RANGE_STREAM = 2
 
@@ -203,9 +233,9 @@ class RangeSensor(LeafSystem):
         self._laser = robot.description.laser
         self._seed = int(seed)
         self._ids = None if obstacle_geometry_ids is None else set(obstacle_geometry_ids)
-        # Whether a geometry is an obstacle, by id: a memo of is_obstacle_geometry (the
-        # names of the scene's geometries do not change), not state.
-        self._is_obstacle: dict[GeometryId, bool] = {}
+        # The obstacles' geometries found by name: a memo of is_obstacle_geometry (the
+        # scene's geometries do not change), not state.
+        self._found: list[GeometryId] | None = None
         self._query = self.DeclareAbstractInputPort("geometry_query", Value(QueryObject()))
         self._q = self.DeclareVectorInputPort("q", robot.num_q)
         self._d = self.DeclareDiscreteState(BasicVector([params.max_range_m]))
@@ -220,25 +250,28 @@ class RangeSensor(LeafSystem):
     def _obstacle_points(self, query: QueryObject, p_WL: np.ndarray) -> list[np.ndarray]:
         """Nearest points (W) of the obstacle geometries within the maximum range."""
         points = []
-        for result in query.ComputeSignedDistanceToPoint(p_WL, self._params.max_range_m):
-            gid = result.id_G
-            if self._ids is not None:
-                if gid not in self._ids:
-                    continue
-            elif not self._obstacle(query, gid):
-                continue
-            if result.distance <= 0:
-                points.append(p_WL.copy())  # laser inside the obstacle: d = 0
-            else:
-                points.append(query.GetPoseInWorld(gid).multiply(result.p_GN))
+        inspector = query.inspector()
+        for gid in self._obstacle_ids(query):
+            X_WG = query.GetPoseInWorld(gid)
+            p_GL = X_WG.inverse().multiply(p_WL)
+            p_WN = X_WG.multiply(nearest_point_on_shape(inspector.GetShape(gid), p_GL))
+            if np.linalg.norm(p_WN - p_WL) <= self._params.max_range_m:
+                points.append(p_WN)
         return points
 
-    def _obstacle(self, query: QueryObject, gid: GeometryId) -> bool:
-        known = self._is_obstacle.get(gid)
-        if known is None:
-            known = is_obstacle_geometry(query.inspector(), gid, self._params.obstacle_prefix)
-            self._is_obstacle[gid] = known
-        return known
+    def _obstacle_ids(self, query: QueryObject) -> list[GeometryId]:
+        """The obstacles' proximity geometries (given, or found by name once: the scene's
+        geometries do not change)."""
+        if self._ids is not None:
+            return sorted(self._ids, key=lambda gid: gid.get_value())
+        if self._found is None:
+            inspector = query.inspector()
+            self._found = [
+                gid
+                for gid in inspector.GetAllGeometryIds(Role.kProximity)
+                if is_obstacle_geometry(inspector, gid, self._params.obstacle_prefix)
+            ]
+        return self._found
 
     def _update(self, context: Context, discrete_state) -> EventStatus:
         p = self._params

@@ -50,6 +50,20 @@ class ExcitationParams:
     def __post_init__(self) -> None:
         self.validate()
 
+    @staticmethod
+    def for_robot(robot: Robot) -> ExcitationParams:
+        """The defaults, each amplitude capped at 80 % of the robot's velocity limit where
+        the default would exceed it (a slow robot; the shipped faster ones keep 0.5 m/s
+        and 1.5 rad/s)."""
+        params = ExcitationParams()
+        limits = robot.description.platform_velocity_limits
+        if len(limits) >= 2:
+            if params.u_amplitude_m_s > limits[0]:
+                params.u_amplitude_m_s = 0.8 * float(limits[0])
+            if params.w_amplitude_rad_s > limits[-1]:
+                params.w_amplitude_rad_s = 0.8 * float(limits[-1])
+        return params
+
     def check_robot(self, robot: Robot, prefix: str = "excitation") -> None:
         """Raise ``ValueError`` unless ``robot`` is differential and the amplitudes are
         within its velocity limits (its description's ``platform_velocity_limits``)."""
@@ -139,7 +153,7 @@ class Excitation:
 
     def __init__(self, seed: int, params: ExcitationParams | None = None, *, robot: Robot):
         self.seed = int(seed)
-        self.params = params if params is not None else ExcitationParams()
+        self.params = params if params is not None else ExcitationParams.for_robot(robot)
         self.params.validate()
         self.num_v = robot.num_v
         self._u_sine, self._w_sine = _multisines(self.seed, self.params)
@@ -172,7 +186,7 @@ def excitation_signal(
     ----------
     t : float or (N,) time (s) from the start of the run, ≥ 0.
     seed : seed of the harmonic allotment and of the phases.
-    params : the excitation's shape; default ``ExcitationParams()``.
+    params : the excitation's shape; default ``ExcitationParams.for_robot(robot)``.
     robot : the robot (its size of v).
 
     Returns

@@ -175,7 +175,7 @@ def run_excitation(
         ``seed + NOISE_SEED_OFFSET``.
     noise_std : (σ_u m/s, σ_ω rad/s) of the Gaussian noise added to the logged
         ``[u, ω]`` in ``v_p_measured``.
-    excitation_params : shape of the excitation (default ``ExcitationParams()``).
+    excitation_params : shape of the excitation (default ``ExcitationParams.for_robot(robot)``).
     sample_period_s : logging period (s).
     q0 : initial ``[x, y, ψ, θ1 … θn]``; default the origin with the arm at
         its manipulability-optimal posture θd (``RobotKinematics.optimal_arm_angles``),
