@@ -144,9 +144,12 @@ def run_drive(
 
 
 def channel_names(robot: Robot) -> tuple[str, ...]:
-    """Names with units of the entries of v, e.g. ``("u (m/s)", "ω (rad/s)", …)``."""
+    """Names with units of the entries of v, e.g. ``("u (m/s)", "ω (rad/s)", …)``; a
+    prismatic joint's rate in m/s."""
+    units = ["m/s"] * (robot.num_platform_v - 1) + ["rad/s"]
+    units += [f"{unit}/s" for unit in robot_limits(robot).joint_position_units]
     return tuple(
-        f"{name} ({'m/s' if name in ('u', 'v_y') else 'rad/s'})" for name in robot.velocity_names
+        f"{name} ({unit})" for name, unit in zip(robot.velocity_names, units, strict=True)
     )
 
 
