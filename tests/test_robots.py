@@ -12,7 +12,7 @@ from pydrake.systems.analysis import Simulator
 from mmvs_drake.control.adaptive_compensator import AdaptiveCompensator
 from mmvs_drake.control.kinematic_controller import KinematicController
 from mmvs_drake.robot.description import available_robots, load_robot, robot_path
-from mmvs_drake.robot.kinematics import RobotKinematics
+from mmvs_drake.robot.kinematics import RobotKinematics, looks_at_workspace
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.scenarios.scenario import load_scenario
 
@@ -75,9 +75,11 @@ def test_the_fast_path_equals_the_reference(kin):
 
 
 def test_theta_d_maximizes_the_manipulability(kin):
-    """θd is a local maximum of w within the joint limits (seeded perturbations)."""
+    """θd is a local maximum of the velocity-scaled w within the joint limits among the
+    postures whose camera looks at the workspace (seeded perturbations)."""
     theta_d = kin.optimal_arm_angles()
     w_d = kin.arm_manipulability(theta_d)
+    w_s = kin.scaled_arm_manipulability(theta_d)
     assert np.all(theta_d >= kin.joint_lower_limits) and np.all(theta_d <= kin.joint_upper_limits)
     assert w_d >= kin.arm_manipulability(kin.robot.home_q()[3:]) - 1e-12
     rng = np.random.default_rng(5)
@@ -85,7 +87,11 @@ def test_theta_d_maximizes_the_manipulability(kin):
         theta = theta_d + np.concatenate(
             [[0.0], rng.normal(0, 0.05, kin.robot.num_arm_joints - 1)]
         )
-        assert kin.arm_manipulability(theta) <= w_d * (1 + 1e-6)
+        theta = np.clip(theta, kin.joint_lower_limits, kin.joint_upper_limits)
+        R_WC = kin.X_WC(np.concatenate([[0.0, 0.0, 0.0], theta])).rotation().matrix()
+        if not looks_at_workspace(R_WC):
+            continue  # the search keeps the camera on the workspace
+        assert kin.scaled_arm_manipulability(theta) <= w_s * (1 + 1e-6)
 
 
 def test_the_platform_map_and_its_inverse(kin):

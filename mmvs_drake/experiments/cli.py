@@ -218,6 +218,23 @@ def cmd_bench(args) -> int:
     return run_benchmarks(args.benchmark, args.options)
 
 
+def _add_check_parser(sub) -> None:
+    check = sub.add_parser(
+        "check",
+        help="find what would go wrong with a robot (model, limits, camera, plants)",
+        description=(
+            "Load the robot's description and model, check its joints, camera, servos, "
+            "payload and self-collisions, build both plants and run a 1 s standstill and "
+            "a 3 s drive on each; every problem names the field to fix. Ends with 'ready'."
+        ),
+    )
+    check.add_argument(
+        "--robot", required=True, metavar="NAME", help="a robot's name or description path"
+    )
+    check.add_argument("--static", action="store_true", help="skip the plants' runs")
+    check.set_defaults(func=cmd_check)
+
+
 def _add_identify_parser(sub) -> None:
     from mmvs_drake.robot.identification.command import DESCRIPTION, add_arguments
 
@@ -309,21 +326,7 @@ def make_parser() -> argparse.ArgumentParser:
     lst = sub.add_parser("list", help="list the scenarios, robots, controllers and cameras")
     lst.set_defaults(func=cmd_list)
 
-    check = sub.add_parser(
-        "check",
-        help="find what would go wrong with a robot (model, limits, camera, plants)",
-        description=(
-            "Load the robot's description and model, check its joints, camera, servos, "
-            "payload and self-collisions, build both plants and run a 1 s standstill and "
-            "a 3 s drive on each; every problem names the field to fix. Ends with 'ready'."
-        ),
-    )
-    check.add_argument(
-        "--robot", required=True, metavar="NAME", help="a robot's name or description path"
-    )
-    check.add_argument("--static", action="store_true", help="skip the plants' runs")
-    check.set_defaults(func=cmd_check)
-
+    _add_check_parser(sub)
     _add_identify_parser(sub)
     _add_bench_parser(sub)
     add_faults_parser(sub)

@@ -104,15 +104,15 @@ def check_robot(name: str, drive: bool = True) -> CheckReport:
 
 
 def _check_vendor_files(robot, report: CheckReport) -> bool:
+    from mmvs_drake.robot import package
     from mmvs_drake.robot.model_file import sha256_of
-    from mmvs_drake.robot.package import MODELS_DIR
 
     expected = robot.description.vendor_files_sha256
     if not expected:
         return True
     bad = []
     for relative, digest in expected.items():
-        path = MODELS_DIR / relative
+        path = package.MODELS_DIR / relative
         if not path.is_file():
             bad.append(f"{relative} (missing)")
         elif sha256_of(path) != digest:
@@ -163,17 +163,21 @@ def _check_model(robot, report: CheckReport) -> bool:
 
 
 def _check_kinematics(robot, report: CheckReport) -> bool:
-    from mmvs_drake.robot.kinematics import RobotKinematics, look_direction, looks_at_workspace
-    from mmvs_drake.scenarios.scenario import load_scenario
+    import yaml
+
+    from mmvs_drake.robot.kinematics import (
+        RobotKinematics,
+        look_direction,
+        looks_at_workspace,
+        optimal_arm_angles,
+    )
 
     kinematics = RobotKinematics(robot)
-    try:
-        theta_d = np.asarray(
-            load_scenario([], robot=robot.name).controller.config.kinematic.theta_d, dtype=float
-        )
-    except (ValueError, AttributeError) as err:
-        report.add("error", "scenario", _one_line(err))
-        return False
+    layer = yaml.safe_load(robot.scenario_layer or "{}") or {}
+    given = (layer.get("controller") or {}).get("kinematic", {}).get("theta_d")
+    theta_d = np.asarray(
+        given if given is not None else optimal_arm_angles(robot, 0.0, kinematics), dtype=float
+    )
     ok = True
     for field_name, theta in (
         ("home_arm_angles", np.asarray(robot.description.home_arm_angles, dtype=float)),

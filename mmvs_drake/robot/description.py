@@ -280,9 +280,11 @@ class Robot:
     def model_file(self) -> Path:
         """The model file (URDF or SDF): its ``model`` URL resolved, or its path taken
         relative to the description's folder."""
+        from mmvs_drake.robot import package  # its MODELS_DIR as it is now (tests move it)
+
         model = self.description.model
         if model.startswith(PACKAGE_URL_PREFIX):
-            return MODELS_DIR / model[len(PACKAGE_URL_PREFIX) :]
+            return package.MODELS_DIR / model[len(PACKAGE_URL_PREFIX) :]
         path = Path(model)
         return path if path.is_absolute() else Path(self.path).parent / path
 
