@@ -58,3 +58,20 @@ def test_experiment1_on_the_omnidirectional_robot():
     assert 1e-3 < np.max(np.abs(v_y)) <= robot_limits(load_robot("mecanum_cyton")).velocity[1]
     chi = result.signals["chi_hat"]
     assert chi.shape[1] == 11 and np.all(np.isfinite(chi))
+
+
+@pytest.mark.long
+@pytest.mark.parametrize("plant", ["multibody", "reduced"])
+def test_experiment2_on_the_stretch_from_its_vendors_urdf(plant):
+    """stretch_se3 (docs/robots.md#stretch_se3): the true final error within the paper's
+    4 px on both plants, clear of the obstacle, within its limits, χ̂ in its box."""
+    scenario, result = _run("experiment2", "stretch_se3", f"robot.plant={plant}")
+    m = result.metrics
+    assert m["true_final_max_abs_feature_error_px"] < 4.0, m
+    assert m["final_max_abs_feature_error_px"] < 4.0, m
+    assert m["min_obstacle_clearance_m"] > 0.1
+    limits = robot_limits(load_robot("stretch_se3")).velocity
+    assert np.all(np.max(np.abs(result.signals["v_ref"]), axis=0) <= limits + 1e-12)
+    adaptive = scenario.controller.config.adaptive
+    chi = result.signals["chi_hat"][-1]
+    assert np.all(chi >= np.array(adaptive.chi_min)) and np.all(chi <= np.array(adaptive.chi_max))
