@@ -49,6 +49,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
+from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
 from mmvs_drake.robot.models import add_floor, add_mobile_manipulator
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.camera_config import (
@@ -86,7 +87,7 @@ def _build_scene(params: CameraParams, record: bool, renderer: str = "RenderEngi
     robot = MultibodyPlant(0.0)
     robot.set_name("robot_plant")
     robot.RegisterAsSourceForSceneGraph(scene_graph)
-    add_mobile_manipulator(robot)
+    add_mobile_manipulator(robot, load_robot(DEFAULT_ROBOT))
     add_floor(robot)
     robot.Finalize()
     robot_q = builder.AddSystem(ConstantVectorSource(_Q0))
