@@ -42,7 +42,7 @@ def test_station_exports_the_documented_ports(station):
     assert not station.HasOutputPort("color_image")  # the geometric camera has no image
     # Every output is a sensor or the truth.
     outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
-    assert outputs == (set(SENSOR_PORTS) - {"color_image"}) | set(TRUTH_PORTS)
+    assert outputs == (set(SENSOR_PORTS) - {"color_image", "tag_corners_px"}) | set(TRUTH_PORTS)
 
 
 def test_the_station_tells_a_controller_what_it_may_know(station):

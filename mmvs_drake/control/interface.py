@@ -49,6 +49,7 @@ SENSOR_PORTS = {
     "range_distance_m": "the laser's nearest distance d (m)",
     "range_incidence_rad": "its incidence α (rad, positive to the platform's right)",
     "color_image": "the rendered camera's image (ImageRgba8U; rendered camera only)",
+    "tag_corners_px": "the tags' corners [u, v] × 4 per marker (px, ideal camera; tags only)",
 }
 #: The station's ground truth (for metrics and logs): never a controller's input.
 TRUTH_PORTS = (
@@ -56,6 +57,7 @@ TRUTH_PORTS = (
     "v_true",
     "X_WC",
     "features_true_px",
+    "tag_poses_true",
     "target_p_WM",
     "target_v_W",
     "target_positions",
@@ -84,6 +86,9 @@ class StationInfo:
     chi_reference : the robot's reference platform χ: its identified one, or the reduced
         plant's own when that runs (what the experiments' initial_chi_error is relative to).
     seed : the run's seed, for a controller's own random choices.
+    markers : the target's markers, as a lab knows its target: the paper's spheres
+        (:class:`~mmvs_drake.vision.markers.SphereMarkers`) or tags, with their ids and
+        size (None: the spheres).
     """
 
     robot: Robot
@@ -96,6 +101,7 @@ class StationInfo:
     marker_separation_m: float
     chi_reference: np.ndarray
     seed: int = 0
+    markers: object = None
 
 
 @dataclass

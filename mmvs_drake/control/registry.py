@@ -3,7 +3,7 @@
 A controller is named in a scenario (``controller: !NAME {…}``), on the command line
 (``mmvs run … --controller NAME``) or in a campaign (``--controllers A,B``) by one of:
 
-- a shipped controller: :data:`BUILTIN` (``paper``, ``no_feedforward``, ``ibvs``);
+- a shipped controller: :data:`BUILTIN` (``paper``, ``no_feedforward``, ``ibvs``, ``pbvs``);
 - a controller an installed package registers in the entry-point group
   :data:`ENTRY_POINT_GROUP` (``mmvs_drake.controllers``), by its entry point's name;
 - ``module:attribute``, a :class:`~mmvs_drake.control.interface.Controller` subclass in
@@ -21,6 +21,7 @@ import importlib
 from importlib.metadata import entry_points
 
 from mmvs_drake.control.interface import Controller
+from mmvs_drake.control.pbvs import PbvsController
 from mmvs_drake.control.visual_servo import (
     IbvsController,
     NoFeedforwardController,
@@ -32,6 +33,7 @@ BUILTIN: dict[str, type[Controller]] = {
     "paper": PaperController,
     "no_feedforward": NoFeedforwardController,
     "ibvs": IbvsController,
+    "pbvs": PbvsController,
 }
 #: The entry-point group in which an installed package registers its controllers.
 ENTRY_POINT_GROUP = "mmvs_drake.controllers"

@@ -42,6 +42,7 @@ CONTROLLER = "controller"
 STATION_SIGNALS = {
     "features": "features_px",
     "features_true": "features_true_px",
+    "tag_poses_true": "tag_poses_true",
     "valid": "valid",
     "q": "q",
     "v": "v",

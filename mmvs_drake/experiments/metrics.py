@@ -101,6 +101,55 @@ def chi_hat_relative_change(signals: Mapping[str, np.ndarray], window_s: float =
     return float(np.linalg.norm(chi[-1] - chi[k]) / max(np.linalg.norm(chi[-1]), 1e-12))
 
 
+def pose_flip_metrics(signals: Mapping[str, np.ndarray]) -> dict:
+    """The pose flips of a controller that logs ``pose_estimate`` (the PBVS's: per frame
+    its time, the tag, the chosen IPPE solution and both solutions,
+    ``control/pbvs.py``) against the truth ``tag_poses_true`` at the frame's time
+    (``vision/pose.py``: a flip is the chosen rotation > 30° from the truth while the
+    other solution is within 5°). None where either is not logged.
+
+    ``pose_flips_per_min`` counts the controller's choices, ``pose_flips_lowest_error_per_min``
+    the frames in which IPPE's lowest-error solution would have been a flip; per minute of
+    the run. ``pose_median_rotation_error_deg``: the median angle of the chosen rotation
+    from the truth.
+    """
+    from mmvs_drake.vision.pose import is_flip, rotation_angle_deg
+
+    keys = ("pose_frames", "pose_flips", "pose_flips_per_min", "pose_flips_lowest_error_per_min",
+            "pose_median_rotation_error_deg")  # fmt: skip
+    out = dict.fromkeys(keys)
+    if "pose_estimate" not in signals or "tag_poses_true" not in signals:
+        return out
+    t, estimate = np.asarray(signals["t"]), np.asarray(signals["pose_estimate"])
+    truth = np.asarray(signals["tag_poses_true"])
+    frame_times, first = np.unique(estimate[:, 0], return_index=True)
+    chosen_flips = lowest_flips = frames = 0
+    errors = []
+    for time_s, i in zip(frame_times, first, strict=True):
+        row = estimate[i]
+        if not np.isfinite(time_s) or not np.isfinite(row[2]):
+            continue
+        k, choice = int(row[1]) - 1, int(row[2])
+        j = int(np.argmin(np.abs(t - time_s)))
+        R_true = truth[j, 12 * k : 12 * k + 9].reshape(3, 3)
+        R = [row[3 + 12 * m : 12 + 12 * m].reshape(3, 3) for m in (0, 1)]
+        frames += 1
+        errors.append(rotation_angle_deg(R[choice], R_true))
+        if not np.all(np.isfinite(R[1])):
+            continue
+        chosen_flips += is_flip(R[choice], R[1 - choice], R_true)
+        lowest_flips += is_flip(R[0], R[1], R_true)
+    minutes = max(float(t[-1] - t[0]), 1e-9) / 60.0
+    out.update(
+        pose_frames=frames,
+        pose_flips=int(chosen_flips),
+        pose_flips_per_min=chosen_flips / minutes,
+        pose_flips_lowest_error_per_min=lowest_flips / minutes,
+        pose_median_rotation_error_deg=float(np.median(errors)) if errors else float("nan"),
+    )
+    return out
+
+
 #: The logged signals :func:`compute_metrics` reads whatever the controller (the clearance
 #: is computed from ``q_true``, or from ``q`` when only that is logged) …
 METRIC_SIGNALS = ("features", "valid", "v", "v_ref")
@@ -147,6 +196,7 @@ def compute_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
         "fraction_features_valid": float(np.mean(signals["xi_valid"])),
     }
     metrics.update(_controller_metrics(signals, robot))
+    metrics.update(pose_flip_metrics(signals))
     within = np.all(max_v_ref <= limits)
     if "v_c" in signals:
         within = within and np.all(np.max(np.abs(signals["v_c"]), axis=0) <= limits)

@@ -121,13 +121,17 @@ def check_robot_positions(plant: MultibodyPlant, instance, robot: Robot) -> None
         )
 
 
-def add_target(plant: MultibodyPlant) -> ModelInstanceIndex:
+def add_target(plant: MultibodyPlant, sdf_text: str | None = None) -> ModelInstanceIndex:
     """Adds the target and the planar joint ``target_planar`` world→``target_base``.
 
     Positions of the instance: ``[x, y, ψ, mast_height]``; ``mast_height`` is
-    the height (m) of marker_2's centre above the floor.
+    the height (m) of marker_2's centre above the floor. ``sdf_text``: the target's SDF
+    with other markers (``vision.fiducials.tag_target_sdf``), default ``TARGET_MODEL``.
     """
-    instance = _add_model_file(plant, TARGET_MODEL)
+    if sdf_text is None:
+        instance = _add_model_file(plant, TARGET_MODEL)
+    else:
+        (instance,) = make_parser(plant).AddModelsFromString(sdf_text, "sdf")
     _add_planar_base(plant, instance, "target_base", "target_planar")
     return instance
 

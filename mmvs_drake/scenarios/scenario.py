@@ -59,6 +59,7 @@ from mmvs_drake.scenarios.plausibility import check_plausible
 from mmvs_drake.scenarios.target_motion import TargetParams
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.camera_config import CAMERA_MODELS, CameraSetup, camera_params
+from mmvs_drake.vision.markers import MARKER_KINDS
 from mmvs_drake.yaml_check import (
     YamlSyntaxError,
     compose_mapping,
@@ -354,7 +355,11 @@ def override_yaml(text: str, current: Scenario | None = None) -> str:
 
 #: The tagged variants of a scenario: dotted path → {name: type}; a layer names one by its
 #: tag (``!Reduced``: the name capitalized, or the type's own name) or by the name alone.
-VARIANTS = {"robot.plant": PLANTS, "camera.model": CAMERA_MODELS}
+VARIANTS = {
+    "robot.plant": PLANTS,
+    "camera.model": CAMERA_MODELS,
+    "target.markers": MARKER_KINDS,
+}
 _DEFAULT_MAP_TAG = "tag:yaml.org,2002:map"
 
 

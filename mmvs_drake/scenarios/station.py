@@ -32,6 +32,9 @@ port                        size   meaning
                                    projected from the true camera pose, no noise,
                                    latency or view test (ground truth, for judging)
 ``frame_index``             1      index of the frame on ``features_px`` (−1 before it)
+``tag_corners_px``          8      the tags' corners (ideal camera, px; tags only)
+``tag_poses_true``          24     the true poses of the tags' frames in C (truth):
+                                   ``[R_CG (9), p_CG (3)]`` per marker
 ``range_distance_m``        1      the laser's nearest distance d (m; its max range: none)
 ``range_incidence_rad``     1      its incidence angle α (rad)
 ``target_p_WM``             6      true marker positions in W (m), for logging
@@ -78,8 +81,9 @@ from mmvs_drake.scenarios.faults import apply_payload
 from mmvs_drake.scenarios.scenario import Scenario, loop_timing, place_target, reference_chi
 from mmvs_drake.scenarios.target_motion import TargetMotion
 from mmvs_drake.vision.camera import GeometricCamera
+from mmvs_drake.vision.markers import is_tag
 from mmvs_drake.vision.rendered_camera import add_kinematic_target, add_rendered_camera
-from mmvs_drake.vision.true_features import TrueFeatures
+from mmvs_drake.vision.true_features import TrueFeatures, TrueTagPoses
 
 
 class Station(Diagram):
@@ -144,6 +148,7 @@ class Station(Diagram):
             marker_separation_m=MARKER_SEPARATION_M,
             chi_reference=reference_chi(s),
             seed=s.seed,
+            markers=s.target.markers,
         )
 
     def set_initial_state(self, root_context: Context) -> None:
@@ -205,7 +210,7 @@ def _add_target(
     need them only at frame times."""
     motion = builder.AddSystem(TargetMotion(s.target))
     motion.set_name("target_motion")
-    _, positions = add_kinematic_target(builder, scene_graph)
+    _, positions = add_kinematic_target(builder, scene_graph, markers=s.target.markers)
     hold = builder.AddSystem(
         ZeroOrderHold(
             timing.frame_period_s,
@@ -224,21 +229,30 @@ def _add_target(
 def _add_camera(
     builder: DiagramBuilder, scene_graph: SceneGraph, s: Scenario, robot: RobotPorts
 ) -> None:
-    params = s.camera_params
+    params, tags = s.camera_params, is_tag(s.target.markers)
     if not s.camera.rendered:
         obstacle = s.obstacle_scene
         occluders = [(obstacle.center_xy, obstacle.radius_m, obstacle.height_m)]
-        camera = builder.AddSystem(GeometricCamera(params, occluders if obstacle.enabled else ()))
+        camera = builder.AddSystem(
+            GeometricCamera(params, occluders if obstacle.enabled else (), tags=tags)
+        )
         camera.set_name("geometric_camera")
         builder.Connect(robot.X_WC, camera.GetInputPort("X_WC"))
         motion = builder.GetSubsystemByName("target_motion")
-        builder.Connect(motion.GetOutputPort("p_WM"), camera.GetInputPort("p_WM"))
-        names = ("features_px", "valid", "frame_index")
+        target = "tag_corners_W" if tags else "p_WM"
+        builder.Connect(motion.GetOutputPort(target), camera.GetInputPort(target))
+        names = ("features_px", "valid", "frame_index", *(("tag_corners_px",) if tags else ()))
         ports = {name: camera.GetOutputPort(name) for name in names}
     else:
         frame = robot.plant.GetFrameByName(robot.robot.description.camera_frame, robot.instance)
         rendered = add_rendered_camera(
-            builder, scene_graph, robot.plant, frame, params, config=s.camera.config
+            builder,
+            scene_graph,
+            robot.plant,
+            frame,
+            params,
+            config=s.camera.config,
+            markers=s.target.markers,
         )
         ports = {
             "features_px": rendered.features_px,
@@ -246,6 +260,8 @@ def _add_camera(
             "frame_index": rendered.frame_index,
             "color_image": rendered.color_image,
         }
+        if tags:
+            ports["tag_corners_px"] = rendered.tag_corners_px
     for name, port in ports.items():
         builder.ExportOutput(port, name)
 
@@ -259,6 +275,14 @@ def _add_true_features(builder: DiagramBuilder, s: Scenario, robot: RobotPorts) 
     motion = builder.GetSubsystemByName("target_motion")
     builder.Connect(motion.GetOutputPort("p_WM"), truth.GetInputPort("p_WM"))
     builder.ExportOutput(truth.GetOutputPort("features_true_px"), "features_true_px")
+    poses = builder.AddSystem(TrueTagPoses())
+    poses.set_name("true_tag_poses")
+    builder.Connect(robot.X_WC, poses.GetInputPort("X_WC"))
+    builder.Connect(motion.GetOutputPort("p_WM"), poses.GetInputPort("p_WM"))
+    builder.Connect(
+        motion.GetOutputPort("target_positions"), poses.GetInputPort("target_positions")
+    )
+    builder.ExportOutput(poses.GetOutputPort("tag_poses_true"), "tag_poses_true")
 
 
 def _range_params(s: Scenario, timing: LoopTiming):

@@ -25,13 +25,21 @@ camera see it.
 # No `from __future__ import annotations`: yaml_load_typed reads field types at run time.
 import math
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Optional, Union
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from mmvs_drake.checks import require_in, require_nonnegative, require_positive, require_size
 from mmvs_drake.robot.models import MARKER_SEPARATION_M
+from mmvs_drake.vision.markers import (
+    AprilTagMarkers,
+    ArucoMarkers,
+    SphereMarkers,
+    is_tag,
+    tag_corners_W,
+    validate_markers,
+)
 
 PATHS = ("static", "line", "arc", "waypoints")
 
@@ -92,6 +100,9 @@ class TargetParams:
     waypoints : the points of a "waypoints" path (:class:`Waypoint`), visited
         from ``start_time_s`` (none: the target stands); ``speed_mps``,
         ``accel_mps2`` and the turn do not apply to it.
+    markers : the markers on the mast, a tagged variant: ``spheres`` (the paper's, the
+        default), ``!Apriltag {family, ids, size_m}`` or ``!Aruco {dictionary, ids,
+        size_m}`` (:mod:`~mmvs_drake.vision.markers`).
     """
 
     initial_pose: list[float] = field(default_factory=lambda: [1.5, 0.0, 0.0])
@@ -103,6 +114,9 @@ class TargetParams:
     turn_rate_radps: float = 0.0
     turn_angle_rad: Optional[float] = None
     waypoints: list[Waypoint] = field(default_factory=list)
+    markers: Union[SphereMarkers, AprilTagMarkers, ArucoMarkers] = field(
+        default_factory=SphereMarkers
+    )
 
     def __post_init__(self) -> None:
         self.validate()
@@ -122,6 +136,7 @@ class TargetParams:
             require_positive(f"{prefix}.turn_angle_rad", self.turn_angle_rad)
         for i, waypoint in enumerate(self.waypoints):
             waypoint.validate(f"{prefix}.waypoints[{i}]")
+        validate_markers(self.markers, f"{prefix}.markers")
 
 
 def path_distance(t: float, params: TargetParams) -> tuple[float, float]:
@@ -227,6 +242,8 @@ class TargetMotion(LeafSystem):
     target_positions : (4) [x, y, ψ, mast_height] for the target's kinematic plant.
     p_WM : (6) world positions of marker 1 then marker 2 (m).
     v_W : (3) translational velocity of the target (and of both markers) in W (m/s).
+    tag_corners_W : (24) world positions of the tags' corners (m), marker 1 first
+        (``markers.tag_corners_W``; tags only).
     """
 
     def __init__(self, params: TargetParams) -> None:
@@ -236,6 +253,14 @@ class TargetMotion(LeafSystem):
         self.DeclareVectorOutputPort("target_positions", 4, self._calc_positions)
         self.DeclareVectorOutputPort("p_WM", 6, self._calc_p_WM)
         self.DeclareVectorOutputPort("v_W", 3, self._calc_v_W)
+        if is_tag(params.markers):
+            self.DeclareVectorOutputPort("tag_corners_W", 24, self._calc_corners)
+
+    def _calc_corners(self, context: Context, output: BasicVector) -> None:
+        pose, _ = target_state(context.get_time(), self._params)
+        centres = marker_positions(pose, self._params.mast_height_m)
+        corners = tag_corners_W(centres, pose[2], self._params.markers.size_m)
+        output.SetFromVector(corners.reshape(-1))
 
     def _calc_positions(self, context: Context, output: BasicVector) -> None:
         pose, _ = target_state(context.get_time(), self._params)

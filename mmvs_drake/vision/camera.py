@@ -99,6 +99,10 @@ class CameraParams:
     marker_loss : time windows in which a marker is not seen (:class:`MarkerLoss`).
     occlusion : whether the geometric camera tests the line of sight to each
         marker against the occluders it is given and the other markers.
+    calibration : the camera's calibration file (:mod:`~mmvs_drake.vision.calibration`:
+        a path, a package URL or a shipped name); empty: the ideal pinhole, no lens.
+    undistort : whether the features are undistorted through the calibration before
+        they leave the camera (false: the lens's distortion stays in, an ablation).
     """
 
     width_px: int = 640
@@ -115,9 +119,21 @@ class CameraParams:
     drop_burst_frames: int = 1
     marker_loss: list[MarkerLoss] = field(default_factory=list)
     occlusion: bool = False
+    calibration: str = ""
+    undistort: bool = True
 
     def __post_init__(self) -> None:
         self.validate()
+
+    @property
+    def lens(self):
+        """The :class:`~mmvs_drake.vision.calibration.CameraCalibration` of
+        :attr:`calibration`, or None for the ideal pinhole."""
+        if not self.calibration:
+            return None
+        from mmvs_drake.vision.calibration import load_calibration
+
+        return load_calibration(self.calibration)
 
     def validate(self, prefix: str = "camera") -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -139,6 +155,19 @@ class CameraParams:
             loss.validate(f"{prefix}.marker_loss[{i}]", self.num_markers)
         if not isinstance(self.occlusion, bool):
             raise ValueError(f"{prefix}.occlusion must be true or false, got {self.occlusion!r}")
+        if not isinstance(self.undistort, bool):
+            raise ValueError(f"{prefix}.undistort must be true or false, got {self.undistort!r}")
+        if self.calibration:
+            try:
+                lens = self.lens
+            except (FileNotFoundError, ValueError) as err:
+                raise ValueError(f"{prefix}.calibration: {err}") from None
+            if (lens.width_px, lens.height_px) != (self.width_px, self.height_px):
+                raise ValueError(
+                    f"{prefix}.calibration {self.calibration!r} is for {lens.width_px}×"
+                    f"{lens.height_px} px images; the camera's are {self.width_px}×"
+                    f"{self.height_px} (camera.config.width, height)"
+                )
 
     def frame_time_s(self, frame_index: int) -> float:
         """Time (s) at which frame ``frame_index`` is taken."""
@@ -149,6 +178,13 @@ def pixel_noise(params: CameraParams, frame_index: int) -> np.ndarray:
     """The pixel noise (2r, px) of frame k: ``default_rng([seed, k])``, std ``noise_std_px``."""
     rng = np.random.default_rng([int(params.seed), int(frame_index)])
     return (rng.normal(0.0, 1.0, (params.num_markers, 2)) * params.noise_std_px).reshape(-1)
+
+
+def corner_noise(params: CameraParams, frame_index: int) -> np.ndarray:
+    """The pixel noise (8r, px) of the tags' corners in frame k: ``default_rng([seed, k])``,
+    std ``noise_std_px``, independent per corner and coordinate."""
+    rng = np.random.default_rng([int(params.seed), int(frame_index)])
+    return (rng.normal(0.0, 1.0, (4 * params.num_markers, 2)) * params.noise_std_px).reshape(-1)
 
 
 def frame_dropped(params: CameraParams, frame_index: int) -> bool:
@@ -258,6 +294,134 @@ def geometric_camera_frame_by_marker(
     return features + pixel_noise(params, frame_index), seen.astype(float)
 
 
+#: The geometric camera's model of a tag detector: a tag is seen when each side of its
+#: image is at least ``TAG_MIN_SIDE_PX`` long and its normal makes at most
+#: ``TAG_MAX_VIEW_ANGLE_DEG`` with the line of sight (docs/vision.md#the-geometric-camera).
+TAG_MIN_SIDE_PX = 16.0
+TAG_MAX_VIEW_ANGLE_DEG = 75.0
+
+
+def _inside_image(pixels: np.ndarray, params: CameraParams) -> np.ndarray:
+    """Which pixels (N, 2, OpenCV's coordinates) lie on the image (its border included)."""
+    x, y = pixels[:, 0], pixels[:, 1]
+    return (
+        np.isfinite(x)
+        & np.isfinite(y)
+        & (x >= -0.5)
+        & (x <= params.width_px - 0.5)
+        & (y >= -0.5)
+        & (y <= params.height_px - 0.5)
+    )
+
+
+def geometric_camera_frame_lens(
+    R_WC: np.ndarray,
+    p_WC: np.ndarray,
+    p_WM: np.ndarray,
+    params: CameraParams,
+    frame_index: int,
+    occluders: Sequence[Cylinder] = (),
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`geometric_camera_frame_by_marker` through the calibrated lens of ``params``.
+
+    A marker's centre is projected through K and D (``cv2.projectPoints``), seen when
+    that pixel is on the image, gets the pixel noise there (where a detector's errors
+    are), and is taken to the ideal camera's features by ``cv2.undistortPoints``
+    (``params.undistort``; without it the distortion stays in): what the rendered
+    camera's detector does.
+    """
+    from mmvs_drake.vision.calibration import pixels_to_features, project_pixels
+
+    lens = params.lens
+    r = params.num_markers
+    p_WM = np.asarray(p_WM, dtype=float).reshape(r, 3)
+    p_CM = (p_WM - np.asarray(p_WC, dtype=float).reshape(1, 3)) @ R_WC
+    seen = np.all(np.isfinite(p_CM), axis=1) & (p_CM[:, 2] > params.min_depth_m)
+    pixels = np.full((r, 2), np.nan)
+    if np.any(seen):
+        pixels[seen] = project_pixels(p_CM[seen], lens)
+        area = np.pi * (lens.fx * MARKER_RADIUS_M / p_CM[seen, 2]) ** 2
+        seen[seen] = _inside_image(pixels[seen], params) & (area >= DETECTOR_MIN_AREA_PX)
+    if params.occlusion:
+        seen &= ~occluded_markers(p_WC, p_WM, occluders, MARKER_RADIUS_M)
+    pixels[~seen] = np.nan
+    noisy = pixels + pixel_noise(params, frame_index).reshape(r, 2)
+    features = pixels_to_features(noisy, lens, params.focal_px, params.undistort)
+    return features.reshape(-1), seen.astype(float)
+
+
+def tag_corner_pixels(p_CP: np.ndarray, params: CameraParams) -> np.ndarray:
+    """(N, 2) pixels (OpenCV's coordinates) of points of C (N, 3, in front): through the
+    lens of ``params``, or the ideal pinhole ``f·[x/z, y/z]`` + the image centre."""
+    p = np.asarray(p_CP, dtype=float).reshape(-1, 3)
+    lens = params.lens
+    if lens is not None:
+        from mmvs_drake.vision.calibration import project_pixels
+
+        return project_pixels(p, lens)
+    centre = 0.5 * (np.array([params.width_px, params.height_px]) - 1.0)
+    return params.focal_px * p[:, :2] / p[:, 2:3] + centre
+
+
+def geometric_tag_frame(
+    R_WC: np.ndarray,
+    p_WC: np.ndarray,
+    corners_W: np.ndarray,
+    params: CameraParams,
+    frame_index: int,
+    occluders: Sequence[Cylinder] = (),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One frame of the tags' corners and centres, as the rendered camera's tag detector
+    gives them (``vision/tag_detector.py``): projected (through the lens, if any), noise
+    on each corner's pixel, undistorted into the ideal camera, the centre the
+    intersection of the diagonals.
+
+    Parameters
+    ----------
+    R_WC, p_WC : the camera frame C in W (3×3, 3 m).
+    corners_W : (r, 4, 3) or (12r,) the tags' corners in W (m), marker 1 first, in the
+        order of :func:`~mmvs_drake.vision.markers.tag_corners_G`.
+    params : the camera (its lens: ``params.calibration``).
+    frame_index : k, the noise's draw (:func:`corner_noise`).
+    occluders : cylinders that hide a tag when ``params.occlusion`` (any corner's line of
+        sight blocked).
+
+    Returns
+    -------
+    features_px : (2r,) ``[u1, v1, u2, v2]`` of the centres (px), NaN where not seen.
+    valid : (r,) 1.0 where seen: every corner in front (ᶜz > ``min_depth_m``) and on the
+        image, the tag facing the camera within ``TAG_MAX_VIEW_ANGLE_DEG``, each side of its
+        image at least ``TAG_MIN_SIDE_PX``, and (``params.occlusion``) not occluded.
+    corners_px : (8r,) the corners in the ideal camera (px), NaN where not seen.
+    """
+    from mmvs_drake.vision.tag_detector import tag_frame
+
+    r = params.num_markers
+    corners_W = np.asarray(corners_W, dtype=float).reshape(r, 4, 3)
+    p_CP = (corners_W.reshape(-1, 3) - np.asarray(p_WC, dtype=float).reshape(1, 3)) @ R_WC
+    p_CP = p_CP.reshape(r, 4, 3)
+    seen = np.all(np.isfinite(p_CP), axis=(1, 2)) & np.all(
+        p_CP[:, :, 2] > params.min_depth_m, axis=1
+    )
+    pixels = np.full((r, 4, 2), np.nan)
+    cos_max = np.cos(np.radians(TAG_MAX_VIEW_ANGLE_DEG))
+    for k in np.flatnonzero(seen):
+        pixels[k] = tag_corner_pixels(p_CP[k], params)
+        centre = p_CP[k].mean(axis=0)
+        away = np.cross(p_CP[k, 1] - p_CP[k, 0], p_CP[k, 3] - p_CP[k, 0])  # along −z_G
+        facing = away @ centre / (np.linalg.norm(away) * np.linalg.norm(centre))
+        sides = np.linalg.norm(pixels[k] - np.roll(pixels[k], -1, axis=0), axis=1)
+        seen[k] = (
+            bool(np.all(_inside_image(pixels[k], params)))
+            and facing >= cos_max
+            and float(np.min(sides)) >= TAG_MIN_SIDE_PX
+        )
+    if params.occlusion:
+        blocked = occluded_markers(p_WC, corners_W.reshape(-1, 3), occluders, 0.0)
+        seen &= ~blocked.reshape(r, 4).any(axis=1)
+    return tag_frame(pixels, seen, params, params.lens, frame_index)
+
+
 class FeatureCamera(LeafSystem):
     """Base of the cameras: a latency buffer of frames and the feature output ports.
 
@@ -280,14 +444,18 @@ class FeatureCamera(LeafSystem):
         −1 before the first one.
     """
 
-    def _declare_frames(self, camera: CameraParams) -> None:
+    def _declare_frames(self, camera: CameraParams, corners: bool = False) -> None:
+        """``corners``: the frames carry the tags' corners too (8r), on ``tag_corners_px``."""
         r = camera.num_markers
         self._r = r
         self._fault_params = camera
-        self._slot = 3 * r
+        self._corners = 8 * r if corners else 0
+        self._slot = 3 * r + self._corners
         self._slots = camera.latency_frames + 1
         self._counter = self.DeclareDiscreteState(1)
         empty_slot = np.concatenate([np.full(2 * r, np.nan), np.zeros(r)])
+        if corners:
+            empty_slot = np.concatenate([empty_slot, np.full(8 * r, np.nan)])
         self._buffer = self.DeclareDiscreteState(np.tile(empty_slot, self._slots))
         self.DeclarePeriodicDiscreteUpdateEvent(
             1.0 / camera.rate_hz, camera.capture_offset_s, self._update
@@ -302,19 +470,30 @@ class FeatureCamera(LeafSystem):
         self.DeclareVectorOutputPort(
             "frame_index", 1, self._calc_frame_index, prerequisites_of_calc=state_only
         )
+        if corners:
+            self.DeclareVectorOutputPort(
+                "tag_corners_px", 8 * r, self._calc_corners, prerequisites_of_calc=state_only
+            )
 
     def _frame_count(self, context: Context) -> int:
         """Index k of the frame being taken now (frames taken so far)."""
         return int(context.get_discrete_state(self._counter).GetAtIndex(0))
 
     def _push_frame(
-        self, context: Context, discrete_state: DiscreteValues, features, valid
+        self, context: Context, discrete_state: DiscreteValues, features, valid, corners=None
     ) -> None:
+        """Pushes one frame; ``corners`` (8r) with a camera declared with corners (NaN for
+        the markers the frame's faults lose)."""
         state = context.get_discrete_state()  # both groups, each read by one call
         k = int(state.get_value(self._counter)[0])
         features, valid = frame_faults(features, valid, self._fault_params, k)
         old = state.get_value(self._buffer)
-        new = np.concatenate([features, valid, old[: -self._slot]])
+        if self._corners:
+            corners = np.array(corners, dtype=float).reshape(self._r, 8)
+            corners[valid < 0.5] = np.nan
+            new = np.concatenate([features, valid, corners.reshape(-1), old[: -self._slot]])
+        else:
+            new = np.concatenate([features, valid, old[: -self._slot]])
         discrete_state.set_value(self._buffer, new)
         discrete_state.set_value(self._counter, np.array([k + 1.0]))
 
@@ -325,7 +504,10 @@ class FeatureCamera(LeafSystem):
         output.SetFromVector(self._oldest(context)[: 2 * self._r])
 
     def _calc_valid(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._oldest(context)[2 * self._r :])
+        output.SetFromVector(self._oldest(context)[2 * self._r : 3 * self._r])
+
+    def _calc_corners(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._oldest(context)[3 * self._r :])
 
     def _calc_frame_index(self, context: Context, output: BasicVector) -> None:
         shown = self._frame_count(context) - self._slots
@@ -338,30 +520,44 @@ class GeometricCamera(FeatureCamera):
     Input ports
     -----------
     X_WC : abstract ``RigidTransform``, pose of the camera frame C in W.
-    p_WM : (3r) world positions of the markers (m), marker 1 first.
+    p_WM : (3r) world positions of the markers (m), marker 1 first (spheres).
+    tag_corners_W : (12r) world positions of the tags' corners (m), marker 1 first, in
+        the order of ``markers.tag_corners_G`` (tags, instead of ``p_WM``).
 
     Output ports ``features_px``, ``valid``, ``frame_index`` and the frame
     buffer (latency) are those of :class:`FeatureCamera`; frame k is
-    :func:`geometric_camera_frame_by_marker` at ``k / rate_hz``.
+    :func:`geometric_camera_frame_by_marker` at ``k / rate_hz`` (through the lens:
+    :func:`geometric_camera_frame_lens`; tags: :func:`geometric_tag_frame`, with the
+    output ``tag_corners_px`` (8r)).
 
     Parameters
     ----------
     params : the camera's parameters (defaults if None).
     occluders : vertical cylinders on the floor (``occlusion.Cylinder``: centre
         (x, y) in W, radius, height, m) that hide markers when ``params.occlusion``.
+    tags : whether the markers are tags (their corners are projected).
     """
 
-    def __init__(self, params: CameraParams | None = None, occluders: Sequence[Cylinder] = ()):
+    def __init__(
+        self,
+        params: CameraParams | None = None,
+        occluders: Sequence[Cylinder] = (),
+        tags: bool = False,
+    ):
         super().__init__()
         self._params = params if params is not None else CameraParams()
         self._params.validate()
         self._occluders = tuple((tuple(c), float(r), float(h)) for c, r, h in occluders)
+        self._tags = bool(tags)
         r = self._params.num_markers
         self._X_WC_port = self.DeclareAbstractInputPort(
             "X_WC", AbstractValue.Make(RigidTransform())
         )
-        self._p_WM_port = self.DeclareVectorInputPort("p_WM", 3 * r)
-        self._declare_frames(self._params)
+        if self._tags:
+            self._corners_port = self.DeclareVectorInputPort("tag_corners_W", 12 * r)
+        else:
+            self._p_WM_port = self.DeclareVectorInputPort("p_WM", 3 * r)
+        self._declare_frames(self._params, corners=self._tags)
 
     @property
     def params(self) -> CameraParams:
@@ -369,12 +565,18 @@ class GeometricCamera(FeatureCamera):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         X_WC: RigidTransform = self._X_WC_port.Eval(context)
-        features, valid = geometric_camera_frame_by_marker(
-            X_WC.rotation().matrix(),
-            X_WC.translation(),
-            self._p_WM_port.Eval(context),
-            self._params,
-            self._frame_count(context),
-            self._occluders,
+        R_WC, p_WC, k = X_WC.rotation().matrix(), X_WC.translation(), self._frame_count(context)
+        if self._tags:
+            corners_W = self._corners_port.Eval(context)
+            frame = geometric_tag_frame(R_WC, p_WC, corners_W, self._params, k, self._occluders)
+            self._push_frame(context, discrete_state, *frame)
+            return
+        frame_by = (
+            geometric_camera_frame_by_marker
+            if not self._params.calibration
+            else geometric_camera_frame_lens
+        )
+        features, valid = frame_by(
+            R_WC, p_WC, self._p_WM_port.Eval(context), self._params, k, self._occluders
         )
         self._push_frame(context, discrete_state, features, valid)

@@ -165,6 +165,15 @@ class CameraSetup:
         (1 = upper) is not seen (:class:`~mmvs_drake.vision.camera.MarkerLoss`).
     model : the camera model, a tagged variant: ``!Geometric {occlusion: …}`` or
         ``!Rendered {}`` (or just the name, ``model: rendered``).
+    calibration : the lens: an OpenCV or ROS ``camera_info`` calibration file (a path, a
+        ``package://`` URL or a shipped name, ``webcam_640x480``;
+        :mod:`~mmvs_drake.vision.calibration`). Empty (the default): the ideal pinhole
+        of ``config``. With one, the rendered camera renders at its K and distorts the
+        image by its D, the geometric camera projects through both, and the features are
+        undistorted into the ideal camera of ``config`` (its focal and centre), the
+        coordinates of the truth ``features_true_px``.
+    undistort : undistort the features through the calibration (false: the lens's
+        distortion reaches the controller, an ablation).
     """
 
     config: CameraConfig = field(default_factory=default_camera_config)
@@ -178,6 +187,8 @@ class CameraSetup:
     model: Union[GeometricCameraModel, RenderedCameraModel] = field(
         default_factory=GeometricCameraModel
     )
+    calibration: str = ""
+    undistort: bool = True
 
     @property
     def rendered(self) -> bool:
@@ -253,4 +264,6 @@ def camera_params(setup: CameraSetup, prefix: str = "camera") -> CameraParams:
         drop_burst_frames=setup.drop_burst_frames,
         marker_loss=list(setup.marker_loss),
         occlusion=getattr(setup.model, "occlusion", False),
+        calibration=setup.calibration,
+        undistort=setup.undistort,
     )

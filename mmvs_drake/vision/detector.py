@@ -785,5 +785,16 @@ class MarkerDetector(FeatureCamera):
             )
         else:
             features, valid = detect_markers(image.data, self._colors, self._detector)
-        features = features + pixel_noise(self._camera, self._frame_count(context))
+        noise = pixel_noise(self._camera, self._frame_count(context))
+        lens = self._camera.lens
+        if lens is None:
+            features = features + noise
+        else:  # the noise in the lens's image, then its features in the ideal camera
+            from mmvs_drake.vision.calibration import pixels_to_features
+
+            centre = 0.5 * (np.array([self._camera.width_px, self._camera.height_px]) - 1.0)
+            pixels = features.reshape(-1, 2) + centre + noise.reshape(-1, 2)
+            features = pixels_to_features(
+                pixels, lens, self._camera.focal_px, self._camera.undistort
+            ).reshape(-1)
         self._push_frame(context, discrete_state, features, valid)

@@ -48,6 +48,7 @@ from mmvs_drake.robot.models import MARKER_BODIES, add_target
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.camera_config import default_camera_config, resolve_renderer
 from mmvs_drake.vision.detector import DetectorParams, MarkerDetector
+from mmvs_drake.vision.markers import Markers, is_tag
 
 
 def camera_info(params: CameraParams) -> CameraInfo:
@@ -78,6 +79,15 @@ def camera_config(params: CameraParams, base: CameraConfig | None = None) -> Cam
     config.center_x, config.center_y = info.center_x(), info.center_y()
     config.fps = params.rate_hz
     config.capture_offset = params.capture_offset_s
+    lens = params.lens
+    if lens is not None:  # the lens's K, grown by the margin the distortion maps need
+        from mmvs_drake.vision.calibration import render_margin_px
+        from mmvs_drake.vision.lens import render_camera_info
+
+        info = render_camera_info(lens, render_margin_px(lens))
+        config.width, config.height = info.width(), info.height()
+        config.focal = CameraConfig.FocalLength(x=info.focal_x(), y=info.focal_y())
+        config.center_x, config.center_y = info.center_x(), info.center_y()
     return config
 
 
@@ -95,9 +105,12 @@ class RenderedCameraPorts:
     valid : output port (r), 1.0 / 0.0 per marker.
     frame_index : output port (1), index of the frame on the outputs (−1 before the first).
     color_image : output port (abstract ``ImageRgba8U``) of the sensor, rendered
-        on demand (the detector samples it at ``k / rate_hz``).
+        on demand (the detector samples it at ``k / rate_hz``); through the lens
+        (``LensDistortion``) when the camera has a calibration.
     sensor : the ``RgbdSensor``.
-    detector : the ``MarkerDetector``.
+    detector : the ``MarkerDetector`` (spheres) or ``TagDetector`` (tags).
+    tag_corners_px : output port (8r) of the tags' corners (tags only, else None).
+    lens : the ``LensDistortion`` (with a calibration, else None).
     """
 
     features_px: OutputPort
@@ -105,7 +118,9 @@ class RenderedCameraPorts:
     frame_index: OutputPort
     color_image: OutputPort
     sensor: RgbdSensor
-    detector: MarkerDetector
+    detector: object
+    tag_corners_px: OutputPort | None = None
+    lens: object = None
 
 
 def add_rendered_camera(
@@ -118,8 +133,12 @@ def add_rendered_camera(
     config: CameraConfig | None = None,
     detector_params: DetectorParams | None = None,
     name: str = "rendered_camera",
+    markers: Markers | None = None,
 ) -> RenderedCameraPorts:
-    """Adds an ``RgbdSensor`` on ``camera_frame`` (``ApplyCameraConfig``) and a ``MarkerDetector``.
+    """Adds an ``RgbdSensor`` on ``camera_frame`` (``ApplyCameraConfig``) and a detector: a
+    ``MarkerDetector`` for spheres, a ``TagDetector`` for ``markers`` that are tags; with
+    a calibration (``params.calibration``) the sensor renders at its K and a
+    ``LensDistortion`` distorts the image the detector sees.
 
     Parameters
     ----------
@@ -136,8 +155,9 @@ def add_rendered_camera(
         name (default :func:`~mmvs_drake.vision.camera_config.default_camera_config`);
         its intrinsics and timing are set from ``params`` (:func:`camera_config`),
         its ``X_PB`` to ``camera_frame``, and LCM publishing is opted out.
-    detector_params : detector thresholds (defaults if None).
+    detector_params : detector thresholds (defaults if None; spheres).
     name : name of the detector system (``<name>_detector``).
+    markers : the target's markers (default: the paper's spheres).
     """
     params.validate()
     if isinstance(camera_frame, str):
@@ -150,21 +170,39 @@ def add_rendered_camera(
         config=config, builder=builder, lcm_buses=buses, plant=plant, scene_graph=scene_graph
     )
     sensor = builder.GetMutableSubsystemByName(f"rgbd_sensor_{config.name}")
-    detector = builder.AddSystem(MarkerDetector(params, detector_params))
+    image, lens = sensor.color_image_output_port(), None
+    if params.lens is not None:
+        from mmvs_drake.vision.lens import LensDistortion
+
+        lens = builder.AddSystem(LensDistortion(params.lens))
+        lens.set_name(f"{name}_lens")
+        builder.Connect(image, lens.GetInputPort("pinhole_image"))
+        image = lens.GetOutputPort("color_image")
+    if is_tag(markers):
+        from mmvs_drake.vision.tag_detector import TagDetector
+
+        detector = builder.AddSystem(TagDetector(params, markers, params.lens))
+    else:
+        detector = builder.AddSystem(MarkerDetector(params, detector_params))
     detector.set_name(f"{name}_detector")
-    builder.Connect(sensor.color_image_output_port(), detector.GetInputPort("color_image"))
+    builder.Connect(image, detector.GetInputPort("color_image"))
     return RenderedCameraPorts(
         features_px=detector.GetOutputPort("features_px"),
         valid=detector.GetOutputPort("valid"),
         frame_index=detector.GetOutputPort("frame_index"),
-        color_image=sensor.color_image_output_port(),
+        color_image=image,
         sensor=sensor,
         detector=detector,
+        tag_corners_px=detector.GetOutputPort("tag_corners_px") if is_tag(markers) else None,
+        lens=lens,
     )
 
 
 def add_kinematic_target(
-    builder: DiagramBuilder, scene_graph: SceneGraph, name: str = "target_plant"
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    name: str = "target_plant",
+    markers: Markers | None = None,
 ) -> tuple[MultibodyPlant, InputPort]:
     """Registers the target in its own (kinematic) MultibodyPlant with ``scene_graph``.
 
@@ -176,6 +214,8 @@ def add_kinematic_target(
     ----------
     builder, scene_graph : the diagram under construction and its SceneGraph.
     name : name of the plant (also its SceneGraph source name: must be unique).
+    markers : the target's markers: tags replace the spheres
+        (:func:`~mmvs_drake.vision.fiducials.tag_target_sdf`); default the spheres.
 
     Returns
     -------
@@ -187,7 +227,12 @@ def add_kinematic_target(
     target_plant = MultibodyPlant(0.0)
     target_plant.set_name(name)
     target_plant.RegisterAsSourceForSceneGraph(scene_graph)
-    add_target(target_plant)
+    if is_tag(markers):
+        from mmvs_drake.vision.fiducials import tag_target_sdf
+
+        add_target(target_plant, tag_target_sdf(markers))
+    else:
+        add_target(target_plant)
     target_plant.Finalize()
     to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(target_plant))
     to_pose.set_name(f"{name}_to_pose")

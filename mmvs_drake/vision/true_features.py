@@ -72,3 +72,55 @@ class TrueFeatures(LeafSystem):
                 X_WC.rotation().matrix(), X_WC.translation(), self._p_WM.Eval(context), self._f
             )
         )
+
+
+def true_tag_poses(
+    R_WC: np.ndarray, p_WC: np.ndarray, p_WM: np.ndarray, psi_rad: float
+) -> np.ndarray:
+    """(r, 12) the true poses of the tags' frames G in C: ``R_CG`` row by row (9), then
+    ``p_CG`` (3, m), marker 1 first (the frames of :mod:`~mmvs_drake.vision.markers`).
+
+    Parameters
+    ----------
+    R_WC, p_WC : the camera frame C in W (3×3, 3 m).
+    p_WM : (r, 3) or (3r,) the tags' centres in W (m).
+    psi_rad : the target's heading (rad).
+    """
+    from mmvs_drake.vision.markers import tag_rotations_W
+
+    R_CW = np.asarray(R_WC, dtype=float).T
+    centres = np.asarray(p_WM, dtype=float).reshape(-1, 3)
+    p_CG = (centres - np.asarray(p_WC, dtype=float).reshape(1, 3)) @ R_CW.T
+    R_CG = R_CW @ tag_rotations_W(psi_rad)
+    return np.hstack([np.tile(R_CG.reshape(1, 9), (len(centres), 1)), p_CG])
+
+
+class TrueTagPoses(LeafSystem):
+    """Drake adapter of :func:`true_tag_poses` (no state, direct feedthrough): the truth
+    a pose estimate from a tag is judged on (for spheres, the frames tags would have).
+
+    Input ports
+    -----------
+    X_WC : abstract ``RigidTransform``, the true pose of the camera frame C in W.
+    p_WM : (3r) true world positions of the markers (m), marker 1 first.
+    target_positions : (4) the target's ``[x, y, ψ, mast_height]``.
+
+    Output ports
+    ------------
+    tag_poses_true : (12r) ``[R_CG (9, row-major), p_CG (3, m)]`` per marker.
+    """
+
+    def __init__(self, num_markers: int = NUM_MARKERS):
+        super().__init__()
+        self._X_WC = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self._p_WM = self.DeclareVectorInputPort("p_WM", 3 * num_markers)
+        self._positions = self.DeclareVectorInputPort("target_positions", 4)
+        self.DeclareVectorOutputPort("tag_poses_true", 12 * num_markers, self._calc)
+
+    def _calc(self, context: Context, output: BasicVector) -> None:
+        X_WC: RigidTransform = self._X_WC.Eval(context)
+        psi = float(self._positions.Eval(context)[2])
+        poses = true_tag_poses(
+            X_WC.rotation().matrix(), X_WC.translation(), self._p_WM.Eval(context), psi
+        )
+        output.SetFromVector(poses.reshape(-1))
