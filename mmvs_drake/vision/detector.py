@@ -1,6 +1,7 @@
 """Colour-marker detector: features of the target's markers from a colour image.
 
-The mathematics is :func:`detect_markers` (plain numpy + ``scipy.ndimage``);
+The mathematics is :func:`detect_markers` (numpy, and OpenCV for the image operations:
+connected components, dilation and erosion, the convex hull, the moments);
 :class:`MarkerDetector` is the thin Drake adapter with the output ports and timing of
 :class:`mmvs_drake.vision.camera.GeometricCamera`, so the rest of the diagram does not
 know whether its features come from geometry or from rendered images.
@@ -53,7 +54,8 @@ from mmvs_drake.vision.camera import (
     pixel_noise,
 )
 
-_EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
+#: The 3×3 structuring element of 8-connected dilation and erosion.
+_KERNEL = np.ones((3, 3), dtype=np.uint8)
 #: Margin (px) of the window around a blob used by :func:`edge_weights`.
 EDGE_MARGIN_PX = 3
 
@@ -266,9 +268,10 @@ def largest_component(mask: np.ndarray) -> np.ndarray:
     """Boolean mask (H, W) of the largest 8-connected component of ``mask``.
 
     Only the bounding box of the mask's pixels is labelled (exact: every
-    component lies inside it). An empty mask gives an empty mask.
+    component lies inside it), by ``cv2.connectedComponentsWithStats``. An empty
+    mask gives an empty mask.
     """
-    from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
+    import cv2
 
     out = np.zeros_like(mask, dtype=bool)
     rows_any = np.flatnonzero(mask.any(axis=1))
@@ -277,13 +280,13 @@ def largest_component(mask: np.ndarray) -> np.ndarray:
     cols_any = np.flatnonzero(mask.any(axis=0))
     r0, r1 = rows_any[0], rows_any[-1] + 1
     c0, c1 = cols_any[0], cols_any[-1] + 1
-    crop = mask[r0:r1, c0:c1]
-    labels, count = ndimage.label(crop, structure=_EIGHT_CONNECTED)
-    if count > 1:
-        sizes = np.bincount(labels.ravel())
-        sizes[0] = 0
-        crop = labels == int(np.argmax(sizes))
-    out[r0:r1, c0:c1] = crop
+    crop = np.ascontiguousarray(mask[r0:r1, c0:c1], dtype=np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(crop, connectivity=8)
+    if count > 2:
+        largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        out[r0:r1, c0:c1] = labels == largest
+    else:
+        out[r0:r1, c0:c1] = crop.astype(bool)
     return out
 
 
@@ -360,12 +363,9 @@ def edge_weights(
     least ``min_value``, and the local background lies beyond the ring; otherwise
     the pixel keeps its binary weight (1 in the blob, 0 outside).
     """
-    from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
-
     blob = np.asarray(blob, dtype=bool)
     weights = blob.astype(np.float64)
-    dilated = ndimage.binary_dilation(blob, structure=_EIGHT_CONNECTED)
-    interior = ndimage.binary_erosion(blob, structure=_EIGHT_CONNECTED, border_value=1)
+    dilated, interior = _dilate(blob), _erode(blob, border_in_blob=True)
     ii, jj = np.nonzero(dilated & ~interior)
     if ii.size == 0:
         return weights
@@ -376,31 +376,60 @@ def edge_weights(
     return weights
 
 
+def _dilate(blob: np.ndarray) -> np.ndarray:
+    """The 8-connected dilation of ``blob`` (bool), nothing beyond the border (``cv2.dilate``)."""
+    import cv2
+
+    u8 = np.ascontiguousarray(blob, dtype=np.uint8)
+    return cv2.dilate(u8, _KERNEL, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+
+
+def _erode(blob: np.ndarray, border_in_blob: bool) -> np.ndarray:
+    """The 8-connected erosion of ``blob`` (bool), the pixels beyond the border counted in
+    the blob (``border_in_blob``) or not (``cv2.erode``)."""
+    import cv2
+
+    u8 = np.ascontiguousarray(blob, dtype=np.uint8)
+    value = 1 if border_in_blob else 0
+    return cv2.erode(u8, _KERNEL, borderType=cv2.BORDER_CONSTANT, borderValue=value).astype(bool)
+
+
 def convex_fill(blob: np.ndarray) -> np.ndarray:
     """``blob`` (h, w) bool plus the pixels whose centres lie in the convex hull of its pixels.
 
     The image of a sphere is convex: filling restores a notch bitten out of its rim by
     the target's mast, and leaves a straight cut (an obstacle's edge) and a digitized
-    disc unchanged (docs/paper.md#detector-design).
+    disc unchanged (docs/paper.md#detector-design). The hull is ``cv2.convexHull`` of the
+    blob's boundary pixels; a pixel is in it when its centre is on the inner side of every
+    edge (a tolerance of 1e-9 px keeps the pixels on the hull).
     """
-    from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
-    from scipy.spatial import ConvexHull, QhullError
+    import cv2
 
     blob = np.asarray(blob, dtype=bool)
-    boundary = blob & ~ndimage.binary_erosion(blob, structure=_EIGHT_CONNECTED)
+    boundary = blob & ~_erode(blob, border_in_blob=False)
     ii, jj = np.nonzero(boundary)
     if ii.size < 3 or np.ptp(ii) == 0 or np.ptp(jj) == 0:
         return blob
-    points = np.column_stack([jj, ii]).astype(float)
-    try:
-        hull = ConvexHull(points)
-    except QhullError:
+    points = np.column_stack([jj, ii]).astype(np.float32)
+    hull = cv2.convexHull(points, clockwise=False).reshape(-1, 2).astype(np.float64)
+    if len(hull) < 3:
         return blob
     r0, r1, c0, c1 = ii.min(), ii.max() + 1, jj.min(), jj.max() + 1
     gi, gj = np.mgrid[r0:r1, c0:c1]
     grid = np.column_stack([gj.ravel(), gi.ravel()]).astype(float)
-    # Facets n·x + d <= 0 inside; a small tolerance keeps pixels on the hull.
-    inside = np.all(grid @ hull.equations[:, :2].T + hull.equations[:, 2] <= 1e-9, axis=1)
+    # Edge a → b of the hull: inside where the cross product (b − a) × (x − a) has the
+    # sign of the hull's orientation (its signed area).
+    edges = np.roll(hull, -1, axis=0) - hull
+    area = 0.5 * np.sum(
+        hull[:, 0] * np.roll(hull, -1, axis=0)[:, 1] - np.roll(hull, -1, axis=0)[:, 0] * hull[:, 1]
+    )
+    sign = 1.0 if area > 0 else -1.0
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    cross = (
+        edges[None, :, 0] * (grid[:, None, 1] - hull[None, :, 1])
+        - edges[None, :, 1] * (grid[:, None, 0] - hull[None, :, 0])
+    ) / lengths[None, :]
+    inside = np.all(sign * cross >= -1e-9, axis=1)
     out = blob.copy()
     out[r0:r1, c0:c1] |= inside.reshape(gi.shape)
     return out
@@ -461,6 +490,8 @@ def component_blob(
     holds the window of the component (its box grown by ``EDGE_MARGIN_PX``,
     clipped to the image): :func:`track_markers` checks that.
     """
+    import cv2
+
     params = params if params is not None else DetectorParams()
     h, w = component.shape if image_shape is None else image_shape
     box = _box(component, origin)
@@ -482,13 +513,12 @@ def component_blob(
             weights[added] = 1.0
     else:
         weights = window.astype(np.float64)
-    total = float(weights.sum())
-    ii, jj = np.nonzero(weights)
-    ww = weights[ii, jj]
+    moments = cv2.moments(np.ascontiguousarray(weights, dtype=np.float64))
+    total = float(moments["m00"])
     centroid = np.array(
         [
-            (ww @ (jj + c0)) / total - 0.5 * (w - 1),
-            (ww @ (ii + r0)) / total - 0.5 * (h - 1),
+            moments["m10"] / total + c0 - 0.5 * (w - 1),
+            moments["m01"] / total + r0 - 0.5 * (h - 1),
         ]
     )
     return Blob(total, centroid, touches, box)
