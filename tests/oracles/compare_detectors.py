@@ -18,11 +18,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from oracles.detector import use_scipy  # noqa: E402
-
-from mmvs_drake.benchmarks.vision_rendered import _rendered_frames  # noqa: E402
-from mmvs_drake.vision.camera_config import CameraSetup, camera_params  # noqa: E402
-from mmvs_drake.vision.detector import detect_markers, track_markers  # noqa: E402
+from mmvs_drake.benchmarks.vision_rendered import _rendered_frames
+from mmvs_drake.vision.camera_config import CameraSetup, camera_params
+from mmvs_drake.vision.detector import detect_markers, track_markers
+from oracles.detector import use_scipy
 
 
 def _run(images: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, float, float]:
