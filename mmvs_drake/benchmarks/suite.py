@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 
 from mmvs_drake.benchmarks import (
     experiments,
+    flips,
     floor,
     loop_python,
     plants,
@@ -63,6 +64,7 @@ BENCHMARKS: dict[str, tuple[str, Callable[[Sequence[str]], object]]] = {
     "vision_rendered": ("rendered camera", lambda argv: vision_rendered.main(list(argv))),
     "experiments": ("Experiment II", lambda argv: experiments.main(list(argv))),
     "loop_python": ("the loop's Python per frame", lambda argv: loop_python.main(list(argv))),
+    "flips": ("pose flips of a tag per minute", lambda argv: flips.main(list(argv))),
     "floor": (
         "Experiment II with every Python update skipped",
         lambda argv: floor.main(list(argv)),

@@ -160,9 +160,12 @@ def theta_u(R: np.ndarray) -> np.ndarray:
 
 
 def theta_u_jacobian(theta_u_vec: np.ndarray) -> np.ndarray:
-    """``L_θu`` (3×3) with ``d(θu)/dt = L_θu ω`` for the rotation error ``c*R_c`` and the
-    camera's angular velocity ω in C (Chaumette & Hutchinson 2006, eq. 29):
-    ``I − (θ/2)[u]× + (1 − sinc θ / sinc²(θ/2))[u]×²``."""
+    """``L_θu`` (3×3) with ``d(θu)/dt = L_θu ω`` for the rotation error ``c*R_c`` (the
+    current camera frame in the desired one) and the camera's angular velocity ω in the
+    current frame C, where ``d(c*R_c)/dt = c*R_c [ω]×``: the inverse right Jacobian of
+    SO(3), ``I + (θ/2)[u]× + (1 − sinc θ / sinc²(θ/2))[u]×²`` (C&H 2006 print the linear
+    term with the other sign, for the other side's ω; finite differences of this one are
+    tests/test_real_vision.py's). ``L_θu θu = θu`` either way."""
     tu = np.asarray(theta_u_vec, dtype=float).reshape(3)
     theta = float(np.linalg.norm(tu))
     if theta < 1e-9:
@@ -170,4 +173,4 @@ def theta_u_jacobian(theta_u_vec: np.ndarray) -> np.ndarray:
     u = tu / theta
     ux = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
     sinc = lambda x: np.sinc(x / np.pi)  # noqa: E731 (sin x / x)
-    return np.eye(3) - 0.5 * theta * ux + (1.0 - sinc(theta) / sinc(0.5 * theta) ** 2) * ux @ ux
+    return np.eye(3) + 0.5 * theta * ux + (1.0 - sinc(theta) / sinc(0.5 * theta) ** 2) * ux @ ux
