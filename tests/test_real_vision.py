@@ -233,7 +233,7 @@ def test_geometric_camera_through_the_lens_gives_the_pinhole_features(tmp_path):
 
 def test_tag_geometry_faces_the_targets_back_upright():
     corners = tag_corners_W(np.array([[1.0, 2.0, 0.9], [1.0, 2.0, 0.6]]), 0.0, 0.12)
-    tl, tr, br, bl = corners[0]
+    tl, tr, _br, bl = corners[0]
     np.testing.assert_allclose(tr - tl, [0.0, -0.12, 0.0], atol=1e-15)  # x_G = −y_T
     np.testing.assert_allclose(tl - bl, [0.0, 0.0, 0.12], atol=1e-15)  # y_G = z_T (up)
     np.testing.assert_allclose(np.mean(corners, axis=1), [[1, 2, 0.9], [1, 2, 0.6]])

@@ -94,11 +94,11 @@ def flip_run(
     flips = dict.fromkeys(rules, 0)
     errors: dict[str, list[float]] = {rule: [] for rule in rules}
     frames, sides = 0, []
-    for k in range(int(round(seconds * FPS))):
+    for k in range(round(seconds * FPS)):
         R_CG = tag_rotation(k / FPS, sweep_deg)
         corners_C = p_CG + corners_G @ R_CG.T
         # Both tags of the station's camera model; the second far off to the side, unseen.
-        both = np.stack([corners_C, corners_C + [100.0, 0.0, 0.0]])
+        both = np.stack([corners_C, corners_C + np.array([100.0, 0.0, 0.0])])
         _, valid, corners_px = geometric_tag_frame(np.eye(3), np.zeros(3), both, camera, k)
         if valid[0] < 0.5:
             for rule in rules:
