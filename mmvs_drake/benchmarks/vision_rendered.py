@@ -1,6 +1,7 @@
-"""Time per frame of the rendered camera (RgbdSensor + RenderEngineVtk + MarkerDetector).
+"""Time per frame of the rendered camera (RgbdSensor + RenderEngineVtk + its detector).
 
-``python -m mmvs_drake.benchmarks.vision_rendered [--frames N] [--renderer ENGINE]``
+``python -m mmvs_drake.benchmarks.vision_rendered [--frames N] [--renderer ENGINE]
+[--backend EGL|GLX] [--markers spheres|apriltag|aruco] [--calibration NAME]``
 
 The scene is the robot (kinematic), the floor, the target and its markers in
 view, at the camera's size (640×480 by default). The robot turns between
@@ -10,7 +11,12 @@ per frame, far more than in the experiments, where the markers move at most
 over N frames (N >= 50):
 
 - *render*: evaluating the sensor's colour image (RenderEngineVtk, headless,
-  or ``--renderer RenderEngineGl``, which needs an X display: ``DISPLAY``);
+  or ``--renderer RenderEngineGl``, which needs an X display: ``DISPLAY``; VTK's
+  ``--backend``: ``RenderEngineVtkParams.backend``, EGL or GLX, default Drake's choice);
+- *lens* (with ``--calibration``): distorting the render into the lens's image
+  (``cv2.remap``, ``vision/lens.py``);
+- *detect* of tags (``--markers apriltag|aruco``): ``cv2.aruco`` on the frame and the
+  corners undistorted (``tag_detector.detect_tags`` + ``tag_frame``);
 - *detect*: on those images, in order, :func:`~mmvs_drake.vision.detector.track_markers`
   (what the ``MarkerDetector`` runs: each marker looked for in a region around
   its last blob, the whole image when that fails; the frames that needed the
@@ -57,9 +63,11 @@ from mmvs_drake.vision.camera_config import (
     CameraSetup,
     camera_params,
     default_camera_config,
+    default_render_engine,
 )
 from mmvs_drake.vision.detector import detect_markers, track_markers
 from mmvs_drake.vision.frame_recorder import FrameRecorder
+from mmvs_drake.vision.markers import MARKER_KINDS, Markers, SphereMarkers, is_tag
 from mmvs_drake.vision.rendered_camera import (
     RenderedCameraPorts,
     add_kinematic_target,
@@ -81,7 +89,13 @@ class _Scene:
     ports: RenderedCameraPorts
 
 
-def _build_scene(params: CameraParams, record: bool, renderer: str = "RenderEngineVtk") -> _Scene:
+def _build_scene(
+    params: CameraParams,
+    record: bool,
+    renderer: str = "RenderEngineVtk",
+    markers: Markers | None = None,
+    backend: str = "",
+) -> _Scene:
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
     robot = MultibodyPlant(0.0)
@@ -96,12 +110,18 @@ def _build_scene(params: CameraParams, record: bool, renderer: str = "RenderEngi
     builder.Connect(
         to_pose.get_output_port(), scene_graph.get_source_pose_port(robot.get_source_id())
     )
-    _, target_input = add_kinematic_target(builder, scene_graph)
+    _, target_input = add_kinematic_target(builder, scene_graph, markers=markers)
     target = builder.AddSystem(ConstantVectorSource(_TARGET))
     builder.Connect(target.get_output_port(), target_input)
     config = default_camera_config()
     config.renderer_class = renderer  # our lights for it (camera_config.resolve_renderer)
-    ports = add_rendered_camera(builder, scene_graph, robot, "camera", params, config=config)
+    if renderer == "RenderEngineVtk":
+        engine = default_render_engine()
+        engine.backend = backend
+        config.renderer_class = engine
+    ports = add_rendered_camera(
+        builder, scene_graph, robot, "camera", params, config=config, markers=markers
+    )
     if record:
         recorder = builder.AddSystem(
             FrameRecorder(1.0 / params.rate_hz, params.width_px, params.height_px)
@@ -124,16 +144,20 @@ class FrameTimes:
     Attributes
     ----------
     render : evaluating the colour image.
-    track : ``track_markers`` on the frames in order (the detector's own path).
-    full_frame : ``detect_markers`` on each frame (the full-frame search alone).
+    track : ``track_markers`` on the frames in order (the detector's own path); tags:
+        ``detect_tags`` + ``tag_frame``.
+    full_frame : ``detect_markers`` on each frame (the full-frame search alone); tags: as
+        ``track``.
     full_frame_searches : frames in which ``track_markers`` searched the whole
         image for a marker (the first one always does).
+    lens : distorting the render into the lens's image (0 without a calibration).
     """
 
     render: float
     track: float
     full_frame: float
     full_frame_searches: int
+    lens: float = 0.0
 
 
 def _cpu_s() -> float:
@@ -143,30 +167,65 @@ def _cpu_s() -> float:
 
 
 def _rendered_frames(
-    frames: int, params: CameraParams, renderer: str
-) -> tuple[list[np.ndarray], float]:
-    """``frames`` colour images of the turning robot's view, and seconds per render."""
-    scene = _build_scene(params, record=False, renderer=renderer)
+    frames: int,
+    params: CameraParams,
+    renderer: str,
+    markers: Markers | None = None,
+    backend: str = "",
+) -> tuple[list[np.ndarray], float, float]:
+    """``frames`` colour images of the turning robot's view (the lens's, with a
+    calibration), seconds per render and per lens remap."""
+    scene = _build_scene(params, False, renderer, markers, backend)
     context = scene.diagram.CreateDefaultContext()
     sensor_context = scene.ports.sensor.GetMyContextFromRoot(context)
-    port = scene.ports.color_image
-    port.Eval(sensor_context)  # the first render initializes the renderer
+    render_port = scene.ports.sensor.color_image_output_port()
+    lens = scene.ports.lens
+    lens_context = lens.GetMyContextFromRoot(context) if lens is not None else None
+    render_port.Eval(sensor_context)  # the first render initializes the renderer
     images = []
-    render = 0.0
+    render = remap = 0.0
     for k in range(frames):
         _set_yaw(scene, context, k + 1)
         start = time.perf_counter()
-        image = port.Eval(sensor_context)
+        image = render_port.Eval(sensor_context)
         render += time.perf_counter() - start
+        if lens is not None:
+            start = time.perf_counter()
+            image = scene.ports.color_image.Eval(lens_context)
+            remap += time.perf_counter() - start
         images.append(np.array(image.data, copy=True))
-    return images, render / frames
+    return images, render / frames, remap / frames
+
+
+def _time_tags(images: list[np.ndarray], params: CameraParams, markers: Markers) -> float:
+    """Seconds per frame of ``detect_tags`` + ``tag_frame`` (the TagDetector's update)."""
+    from mmvs_drake.vision.tag_detector import detect_tags, make_aruco_detector, tag_frame
+
+    detector = make_aruco_detector(markers)
+    lens = params.lens
+    total = 0.0
+    for k, rgba in enumerate(images):
+        start = time.perf_counter()
+        corners, found = detect_tags(rgba, detector, markers.ids)
+        _, valid, _ = tag_frame(corners, found, params, lens, k)
+        total += time.perf_counter() - start
+        if not np.all(valid == 1.0):
+            raise RuntimeError("benchmark scene: a tag left the camera's view")
+    return total / len(images)
 
 
 def time_render_and_detect(
-    frames: int, params: CameraParams, renderer: str = "RenderEngineVtk"
+    frames: int,
+    params: CameraParams,
+    renderer: str = "RenderEngineVtk",
+    markers: Markers | None = None,
+    backend: str = "",
 ) -> FrameTimes:
     """Seconds per frame of rendering the colour image and of detecting the markers in it."""
-    images, render = _rendered_frames(frames, params, renderer)
+    images, render, remap = _rendered_frames(frames, params, renderer, markers, backend)
+    if is_tag(markers):
+        detect = _time_tags(images, params, markers)
+        return FrameTimes(render, detect, detect, 0, remap)
     regions = np.full((params.num_markers, 4), -1)
     track, searches = 0.0, 0
     for rgba in images:
@@ -182,14 +241,19 @@ def time_render_and_detect(
         start = time.perf_counter()
         detect_markers(rgba)
         full += time.perf_counter() - start
-    return FrameTimes(render, track / frames, full / frames, searches)
+    return FrameTimes(render, track / frames, full / frames, searches, remap)
 
 
 def time_simulated(
-    frames: int, params: CameraParams, record: bool, renderer: str = "RenderEngineVtk"
+    frames: int,
+    params: CameraParams,
+    record: bool,
+    renderer: str = "RenderEngineVtk",
+    markers: Markers | None = None,
+    backend: str = "",
 ) -> tuple[float, float]:
     """Wall and CPU seconds per frame of a Simulator run (render + detection [+ recording])."""
-    scene = _build_scene(params, record=record, renderer=renderer)
+    scene = _build_scene(params, record, renderer, markers, backend)
     simulator = Simulator(scene.diagram)
     context = simulator.get_mutable_context()
     simulator.Initialize()
@@ -234,6 +298,7 @@ def machine_info() -> dict[str, str]:
         "numpy": np.__version__,
         "scipy": _package_version("scipy"),
         "drake": _package_version("drake"),
+        "opencv-python-headless": _package_version("opencv-python-headless"),
         "DISPLAY": os.environ.get("DISPLAY", "(unset: headless EGL)"),
     }
 
@@ -244,17 +309,30 @@ def _verdict(ms: float) -> str:
 
 
 def _rows(
-    times: FrameTimes, simulated: tuple[float, float], recorded: tuple[float, float], frames: int
+    times: FrameTimes,
+    simulated: tuple[float, float],
+    recorded: tuple[float, float],
+    frames: int,
+    tags: bool = False,
 ) -> list[tuple[str, float, str]]:
     """(figure, ms per frame, remark) of the printed table."""
-    render, track = times.render * 1e3, times.track * 1e3
+    render, track, lens = times.render * 1e3, times.track * 1e3, times.lens * 1e3
     searched = f"{times.full_frame_searches} of {frames} frames searched whole"
     wall, cpu = simulated[0] * 1e3, simulated[1] * 1e3
+    rows = [("render", render, "")]
+    if times.lens:
+        rows.append(("lens (cv2.remap)", lens, ""))
+    if tags:
+        rows.append(("detect (cv2.aruco + undistort)", track, ""))
+    else:
+        rows += [
+            ("detect (track_markers: regions)", track, searched),
+            ("detect (detect_markers: full frame)", times.full_frame * 1e3, "markers lost"),
+        ]
+    total = render + lens + track
     return [
-        ("render", render, ""),
-        ("detect (track_markers: regions)", track, searched),
-        ("detect (detect_markers: full frame)", times.full_frame * 1e3, "markers lost"),
-        ("render + detect (regions)", render + track, _verdict(render + track)),
+        *rows,
+        ("render + lens + detect" if times.lens else "render + detect", total, _verdict(total)),
         ("Simulator, render + detect", wall, f"{_verdict(wall)}; CPU {cpu:.1f} ms"),
         ("Simulator, + FrameRecorder", recorded[0] * 1e3, f"CPU {recorded[1] * 1e3:.1f} ms"),
     ]
@@ -269,21 +347,36 @@ def main(argv: list[str] | None = None) -> int:
         default="RenderEngineVtk",
         help="render engine (RenderEngineGl needs an X display)",
     )
+    parser.add_argument(
+        "--backend",
+        choices=("", "EGL", "GLX"),
+        default="",
+        help="RenderEngineVtkParams.backend (default: Drake's choice)",
+    )
+    parser.add_argument("--markers", choices=list(MARKER_KINDS), default="spheres")
+    parser.add_argument(
+        "--calibration", default="", help="the camera's lens (e.g. webcam_640x480)"
+    )
     args = parser.parse_args(argv)
     if args.frames < 50:
         parser.error("--frames must be >= 50")
     # The scenarios' camera (640×480, f = 550 px, 25 fps), noise-free.
-    params = camera_params(CameraSetup(noise_std_px=0.0))
-    times = time_render_and_detect(args.frames, params, args.renderer)
-    simulated = time_simulated(args.frames, params, False, args.renderer)
-    recorded = time_simulated(args.frames, params, True, args.renderer)
+    params = camera_params(CameraSetup(noise_std_px=0.0, calibration=args.calibration))
+    markers = MARKER_KINDS[args.markers]()
+    markers = None if isinstance(markers, SphereMarkers) else markers
+    run = (params, args.renderer, markers, args.backend)
+    times = time_render_and_detect(args.frames, *run)
+    simulated = time_simulated(args.frames, params, False, *run[1:])
+    recorded = time_simulated(args.frames, params, True, *run[1:])
     for key, value in machine_info().items():
         print(f"{key:>10}: {value}")
+    engine = args.renderer + (f" (backend {args.backend})" if args.backend else "")
     print(
         f"rendered camera {params.width_px}×{params.height_px}, f = {params.focal_px:g} px, "
-        f"{args.renderer}, mean over {args.frames} frames:"
+        f"{engine}, {args.markers}, lens {args.calibration or 'none'}, mean over "
+        f"{args.frames} frames:"
     )
-    for label, ms, remark in _rows(times, simulated, recorded, args.frames):
+    for label, ms, remark in _rows(times, simulated, recorded, args.frames, is_tag(markers)):
         print(f"  {label:<36}: {ms:7.2f} ms/frame" + (f"   ({remark})" if remark else ""))
     print(
         f"  → at most {1.0 / simulated[0]:.0f} rendered frames per second of wall time, "
