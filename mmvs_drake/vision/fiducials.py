@@ -111,8 +111,10 @@ def tag_mesh(dictionary: str, tag_id: int, folder: Path | None = None) -> Path:
 
     folder = Path(folder) if folder is not None else cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
-    stem = f"{dictionary.lower()}_{int(tag_id):05d}_c{CELL_PX}"
-    ok, png = cv2.imencode(".png", tag_image(dictionary, tag_id))
+    stem = f"{dictionary.lower()}_{int(tag_id):05d}_c{CELL_PX}_rgb"
+    # RGB, not grey: RenderEngineGl ignores a grey texture (VTK takes either).
+    rgb = cv2.cvtColor(tag_image(dictionary, tag_id), cv2.COLOR_GRAY2BGR)
+    ok, png = cv2.imencode(".png", rgb)
     if not ok:
         raise RuntimeError(f"cannot encode the image of tag {tag_id} of {dictionary}")
     _write_atomically(folder / f"{stem}.png", png.tobytes())
