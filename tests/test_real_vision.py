@@ -429,3 +429,15 @@ def test_experiment_on_tags_loads_with_every_shipped_controller():
         scenario = load_scenario("experiment2", ["target.markers=apriltag"], controller=name)
         assert scenario.target.markers == AprilTagMarkers()
     assert PIONEER.num_v == 5
+
+
+def test_a_scenario_with_tags_and_a_lens_round_trips_through_its_yaml(tmp_path):
+    from mmvs_drake.scenarios.scenario import scenario_yaml
+
+    scenario = load_scenario("real_vision", ["target.markers.ids=[5, 9]"], controller="pbvs")
+    path = tmp_path / "again.yaml"
+    path.write_text(scenario_yaml(scenario))
+    again = load_scenario(str(path))
+    assert again.target.markers == AprilTagMarkers(ids=[5, 9])
+    assert again.camera.calibration == "webcam_640x480"
+    assert again.controller.label == "pbvs+continuity"

@@ -18,6 +18,7 @@ xi_d               3          desired features (px)
 xi_valid           N          1 when both markers were seen
 features           N×4        [u1, v1, u2, v2] (px) from the camera
 features_true      N×4        the same, true: projected from the true camera pose (truth)
+tag_poses_true     N×24       the tags' frames in C, [R_CG (9), p_CG (3)] per marker (truth)
 v_ref, v           N×num_v    servo reference (the controller's), measured velocity
 q                  N×num_q    [x, y, ψ, θ1 …] as the controller got them (odometry)
 q_true, v_true     N×num_q,   the plant's own q and v (equal to q, v without odometry
@@ -35,7 +36,8 @@ laser_distance     N          the range sensor's d (m)
 and the controller's own, where it offers them (the paper's: ``xi`` [u1, v1, v2] it
 used, ``v_c`` (N×num_v) its kinematic command, ``chi_hat`` (N×l), ``target_p_hat``,
 ``target_v_hat`` (N×3, α-β), ``arm_manipulability``, ``visual_manipulability``,
-``stopped``, ``searching`` … (:attr:`~mmvs_drake.control.interface.Controller.signals`).
+``stopped``, ``searching`` …; the PBVS's ``pose_estimate``, ``pose_error``:
+:attr:`~mmvs_drake.control.interface.Controller.signals`).
 """
 
 from __future__ import annotations

@@ -783,6 +783,7 @@ class MarkerDetector(FeatureCamera):
         )
         self._declare_frames(self._camera)
         self._regions = self.DeclareDiscreteState(np.full(4 * r, -1.0))
+        self._lens = self._camera.lens
 
     @property
     def camera_params(self) -> CameraParams:
@@ -816,7 +817,7 @@ class MarkerDetector(FeatureCamera):
         else:
             features, valid = detect_markers(image.data, self._colors, self._detector)
         noise = pixel_noise(self._camera, self._frame_count(context))
-        lens = self._camera.lens
+        lens = self._lens
         if lens is None:
             features = features + noise
         else:  # the noise in the lens's image, then its features in the ideal camera
