@@ -30,6 +30,7 @@ from mmvs_drake.control.registry import (
     split_choice,
     variant_layer,
 )
+from mmvs_drake.control.visual_servo import VisualServoController
 from mmvs_drake.experiments.cli import make_parser
 from mmvs_drake.experiments.run import spec_from_args
 from mmvs_drake.robot.kinematics import RobotKinematics
@@ -149,8 +150,13 @@ def test_an_unknown_law_is_refused_by_name():
 
 
 def test_registry_names_every_law_with_every_mode_and_keeps_the_old_names():
-    assert [cls.law for cls in BUILTIN.values()] == list(LAWS)
+    # The paper's controller and its baselines (pbvs, a controller of its own, has its
+    # own variants: its disambiguation).
+    laws = {name: cls for name, cls in BUILTIN.items() if issubclass(cls, VisualServoController)}
+    assert [cls.law for cls in laws.values()] == list(LAWS)
+    assert set(BUILTIN) - set(laws) == {"pbvs"}
     variants = [split_choice(name) for name in choice_names() if "+" in name]
+    variants = [(name, variant) for name, variant in variants if name in laws]
     assert len(variants) == 9
     assert {
         (controller_class(name).law, variant_layer(name, variant)["adaptive"]["mode"])

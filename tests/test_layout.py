@@ -49,10 +49,24 @@ def _layer(module: str) -> int | None:
     return None
 
 
-def _imports(tree: ast.AST) -> list[str]:
-    """Every module an AST imports, at any depth (function-level imports too)."""
-    names = []
+def _type_checking_nodes(tree: ast.AST) -> set[int]:
+    """The ids of the nodes under ``if TYPE_CHECKING:``: imports for annotations only,
+    never run."""
+    skipped = set()
     for node in ast.walk(tree):
+        if isinstance(node, ast.If) and ast.unparse(node.test).endswith("TYPE_CHECKING"):
+            skipped |= {id(sub) for stmt in node.body for sub in ast.walk(stmt)}
+    return skipped
+
+
+def _imports(tree: ast.AST) -> list[str]:
+    """Every module an AST imports, at any depth (function-level imports too; not those
+    under ``if TYPE_CHECKING:``, which never run)."""
+    names = []
+    skipped = _type_checking_nodes(tree)
+    for node in ast.walk(tree):
+        if id(node) in skipped:
+            continue
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             names.append(node.module)
             names += [f"{node.module}.{alias.name}" for alias in node.names]

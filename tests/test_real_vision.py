@@ -31,7 +31,12 @@ from mmvs_drake.vision.calibration import (
     project_pixels,
     render_margin_px,
 )
-from mmvs_drake.vision.camera import CameraParams, geometric_camera_frame_lens, geometric_tag_frame
+from mmvs_drake.vision.camera import (
+    CameraParams,
+    geometric_camera_frame_lens,
+    geometric_tag_frame,
+    tag_centres,
+)
 from mmvs_drake.vision.markers import (
     AprilTagMarkers,
     ArucoMarkers,
@@ -48,7 +53,6 @@ from mmvs_drake.vision.pose import (
     rotation_angle_deg,
     theta_u,
 )
-from mmvs_drake.vision.tag_detector import tag_centres
 from mmvs_drake.vision.true_features import true_features_px, true_tag_poses
 
 F = 550.0

@@ -183,7 +183,7 @@ def test_tags_are_detected_where_cv2_project_points_puts_their_corners(tag_rig):
 def test_tag_detector_gives_the_true_features_through_the_lens(tag_rig):
     """TagDetector's frame: the undistorted centres of the tags within 0.8 px of the ideal
     camera's projection of their true centres (features_true_px's coordinates)."""
-    from mmvs_drake.vision.tag_detector import tag_frame
+    from mmvs_drake.vision.camera import tag_frame
 
     rig = tag_rig
     markers = AprilTagMarkers()

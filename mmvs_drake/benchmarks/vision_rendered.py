@@ -199,7 +199,8 @@ def _rendered_frames(
 
 def _time_tags(images: list[np.ndarray], params: CameraParams, markers: Markers) -> float:
     """Seconds per frame of ``detect_tags`` + ``tag_frame`` (the TagDetector's update)."""
-    from mmvs_drake.vision.tag_detector import detect_tags, make_aruco_detector, tag_frame
+    from mmvs_drake.vision.camera import tag_frame
+    from mmvs_drake.vision.tag_detector import detect_tags, make_aruco_detector
 
     detector = make_aruco_detector(markers)
     lens = params.lens

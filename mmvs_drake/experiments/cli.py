@@ -220,6 +220,7 @@ BENCHMARK_NAMES = (
     "vision_rendered",
     "experiments",
     "loop_python",
+    "flips",
     "floor",
     "all",
 )

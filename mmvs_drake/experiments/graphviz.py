@@ -39,6 +39,7 @@ FIG3 = dict(
     hide=(
         "MultibodyPlant", "SceneGraph", "ConstantVectorSource", "SharedPointerSystem",
         "MeshcatVisualizer", "MultibodyPositionToGeometryPose",
+        "TrueFeatures", "TrueTagPoses",  # the ground truth, for judging: not in Fig. 3
     ),
     bypass=("ZeroOrderHold", "CameraPoseFromQ"),
 )  # fmt: skip

@@ -363,6 +363,62 @@ def tag_corner_pixels(p_CP: np.ndarray, params: CameraParams) -> np.ndarray:
     return params.focal_px * p[:, :2] / p[:, 2:3] + centre
 
 
+def tag_centres(corners: np.ndarray) -> np.ndarray:
+    """(r, 2) intersections of the diagonals 0–2 and 1–3 of each tag's corners (r, 4, 2):
+    the image of the square's centre under a pinhole (NaN when the corners are)."""
+    c = np.asarray(corners, dtype=float).reshape(-1, 4, 2)
+    a, b = c[:, 0], c[:, 2]
+    p, q = c[:, 1], c[:, 3]
+    d1, d2 = b - a, q - p
+    denominator = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    w = p - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (w[:, 0] * d2[:, 1] - w[:, 1] * d2[:, 0]) / denominator
+    return a + s[:, None] * d1
+
+
+def image_to_features(
+    pixels: np.ndarray,
+    camera: CameraParams,
+    calibration,
+) -> np.ndarray:
+    """(N, 2) features of the ideal camera of pixels (N, 2, OpenCV's coordinates): through
+    the calibration (``camera.undistort``), or from the image centre without one."""
+    x = np.asarray(pixels, dtype=float).reshape(-1, 2)
+    if calibration is None:
+        centre = 0.5 * (np.array([camera.width_px, camera.height_px]) - 1.0)
+        return x - centre
+    from mmvs_drake.vision.calibration import pixels_to_features
+
+    return pixels_to_features(x, calibration, camera.focal_px, camera.undistort)
+
+
+def tag_frame(
+    corners_px: np.ndarray,
+    found: np.ndarray,
+    camera: CameraParams,
+    calibration,
+    frame_index: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steps 2–4 of the module docstring for one frame of detected corners.
+
+    Returns
+    -------
+    features_px : (2r,) ``[u1, v1, u2, v2]`` of the tags' centres (ideal camera, px),
+        NaN where not found.
+    valid : (r,) 1.0 / 0.0.
+    corners_features_px : (8r,) the corners in the ideal camera (px), marker by marker,
+        corner by corner ``[u, v]``; NaN where not found.
+    """
+    r = len(found)
+    noisy = np.asarray(corners_px, dtype=float).reshape(-1, 2) + corner_noise(
+        camera, frame_index
+    ).reshape(-1, 2)
+    corners = image_to_features(noisy, camera, calibration).reshape(r, 4, 2)
+    corners[~np.asarray(found, dtype=bool)] = np.nan
+    return tag_centres(corners).reshape(-1), np.asarray(found, dtype=float), corners.reshape(-1)
+
+
 def geometric_tag_frame(
     R_WC: np.ndarray,
     p_WC: np.ndarray,
@@ -394,8 +450,6 @@ def geometric_tag_frame(
         image at least ``TAG_MIN_SIDE_PX``, and (``params.occlusion``) not occluded.
     corners_px : (8r,) the corners in the ideal camera (px), NaN where not seen.
     """
-    from mmvs_drake.vision.tag_detector import tag_frame
-
     r = params.num_markers
     corners_W = np.asarray(corners_W, dtype=float).reshape(r, 4, 3)
     p_CP = (corners_W.reshape(-1, 3) - np.asarray(p_WC, dtype=float).reshape(1, 3)) @ R_WC

@@ -155,7 +155,7 @@ def add_rendered_camera(
         name (default :func:`~mmvs_drake.vision.camera_config.default_camera_config`);
         its intrinsics and timing are set from ``params`` (:func:`camera_config`),
         its ``X_PB`` to ``camera_frame``, and LCM publishing is opted out.
-    detector_params : detector thresholds (defaults if None; spheres).
+    detector_params : the spheres' detector thresholds (defaults if None).
     name : name of the detector system (``<name>_detector``).
     markers : the target's markers (default: the paper's spheres).
     """
@@ -166,24 +166,11 @@ def add_rendered_camera(
     config.X_PB = Transform(base_frame=_scoped_name(plant, camera_frame))
     config.lcm_bus = "opt_out"
     buses = ApplyLcmBusConfig({"opt_out": None}, builder)
-    ApplyCameraConfig(
-        config=config, builder=builder, lcm_buses=buses, plant=plant, scene_graph=scene_graph
-    )
+    ApplyCameraConfig(config=config, builder=builder, lcm_buses=buses, plant=plant,
+                      scene_graph=scene_graph)  # fmt: skip
     sensor = builder.GetMutableSubsystemByName(f"rgbd_sensor_{config.name}")
-    image, lens = sensor.color_image_output_port(), None
-    if params.lens is not None:
-        from mmvs_drake.vision.lens import LensDistortion
-
-        lens = builder.AddSystem(LensDistortion(params.lens))
-        lens.set_name(f"{name}_lens")
-        builder.Connect(image, lens.GetInputPort("pinhole_image"))
-        image = lens.GetOutputPort("color_image")
-    if is_tag(markers):
-        from mmvs_drake.vision.tag_detector import TagDetector
-
-        detector = builder.AddSystem(TagDetector(params, markers, params.lens))
-    else:
-        detector = builder.AddSystem(MarkerDetector(params, detector_params))
+    image, lens = _add_lens(builder, sensor.color_image_output_port(), params, name)
+    detector = builder.AddSystem(_detector(params, markers, detector_params))
     detector.set_name(f"{name}_detector")
     builder.Connect(image, detector.GetInputPort("color_image"))
     return RenderedCameraPorts(
@@ -196,6 +183,28 @@ def add_rendered_camera(
         tag_corners_px=detector.GetOutputPort("tag_corners_px") if is_tag(markers) else None,
         lens=lens,
     )
+
+
+def _detector(params: CameraParams, markers, detector_params: DetectorParams | None):
+    """A ``TagDetector`` for tags, else the spheres' ``MarkerDetector``."""
+    if is_tag(markers):
+        from mmvs_drake.vision.tag_detector import TagDetector
+
+        return TagDetector(params, markers, params.lens)
+    return MarkerDetector(params, detector_params)
+
+
+def _add_lens(builder: DiagramBuilder, image: OutputPort, params: CameraParams, name: str):
+    """The lens's image port and its ``LensDistortion`` (with a calibration), else the
+    render's port and None."""
+    if params.lens is None:
+        return image, None
+    from mmvs_drake.vision.lens import LensDistortion
+
+    lens = builder.AddSystem(LensDistortion(params.lens))
+    lens.set_name(f"{name}_lens")
+    builder.Connect(image, lens.GetInputPort("pinhole_image"))
+    return lens.GetOutputPort("color_image"), lens
 
 
 def add_kinematic_target(

@@ -1,7 +1,8 @@
 """Fiducial detector: the tags' corners and centres in a colour image, by ``cv2.aruco``.
 
-The mathematics is plain functions (:func:`detect_tags`, :func:`tag_centres`,
-:func:`image_to_features`); :class:`TagDetector` is the thin Drake adapter with the ports
+The mathematics is plain functions (:func:`detect_tags`; steps 2–4 below are the camera's
+measurement model of a tag, :func:`~mmvs_drake.vision.camera.tag_frame`, which the
+geometric camera shares); :class:`TagDetector` is the thin Drake adapter with the ports
 and timing of the other cameras (``features_px``, ``valid``, ``frame_index``) and the
 tags' corners (``tag_corners_px``), so the controllers do not know whether their features
 come from spheres or tags, from geometry or from images.
@@ -26,7 +27,8 @@ One frame:
    (:func:`~mmvs_drake.vision.calibration.pixels_to_features`; without a calibration the
    image is the ideal pinhole's: pixels from the image centre);
 4. a tag's centre is the intersection of its diagonals (the image of the square's centre
-   under any pinhole view, :func:`tag_centres`), marker 1's ``(u1, v1)``, marker 2's
+   under any pinhole view, :func:`~mmvs_drake.vision.camera.tag_centres`), marker 1's
+   ``(u1, v1)``, marker 2's
    ``(u2, v2)``.
 """
 
@@ -39,8 +41,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context, DiscreteValues
 from pydrake.systems.sensors import ImageRgba8U
 
-from mmvs_drake.vision.calibration import CameraCalibration, pixels_to_features
-from mmvs_drake.vision.camera import CameraParams, FeatureCamera, corner_noise
+from mmvs_drake.vision.calibration import CameraCalibration
+from mmvs_drake.vision.camera import CameraParams, FeatureCamera, tag_frame
 from mmvs_drake.vision.markers import TagMarkers, dictionary_name
 
 #: ``DetectorParams.corner_refinement`` → the ``cv2.aruco.CORNER_REFINE_*`` name.
@@ -116,60 +118,6 @@ def detect_tags(rgba: np.ndarray, detector, ids) -> tuple[np.ndarray, np.ndarray
             corners[k] = np.asarray(detected[flat.index(int(tag_id))], dtype=float).reshape(4, 2)
             found[k] = True
     return corners, found
-
-
-def tag_centres(corners: np.ndarray) -> np.ndarray:
-    """(r, 2) intersections of the diagonals 0–2 and 1–3 of each tag's corners (r, 4, 2):
-    the image of the square's centre under a pinhole (NaN when the corners are)."""
-    c = np.asarray(corners, dtype=float).reshape(-1, 4, 2)
-    a, b = c[:, 0], c[:, 2]
-    p, q = c[:, 1], c[:, 3]
-    d1, d2 = b - a, q - p
-    denominator = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-    w = p - a
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (w[:, 0] * d2[:, 1] - w[:, 1] * d2[:, 0]) / denominator
-    return a + s[:, None] * d1
-
-
-def image_to_features(
-    pixels: np.ndarray,
-    camera: CameraParams,
-    calibration: CameraCalibration | None,
-) -> np.ndarray:
-    """(N, 2) features of the ideal camera of pixels (N, 2, OpenCV's coordinates): through
-    the calibration (``camera.undistort``), or from the image centre without one."""
-    x = np.asarray(pixels, dtype=float).reshape(-1, 2)
-    if calibration is None:
-        centre = 0.5 * (np.array([camera.width_px, camera.height_px]) - 1.0)
-        return x - centre
-    return pixels_to_features(x, calibration, camera.focal_px, camera.undistort)
-
-
-def tag_frame(
-    corners_px: np.ndarray,
-    found: np.ndarray,
-    camera: CameraParams,
-    calibration: CameraCalibration | None,
-    frame_index: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Steps 2–4 of the module docstring for one frame of detected corners.
-
-    Returns
-    -------
-    features_px : (2r,) ``[u1, v1, u2, v2]`` of the tags' centres (ideal camera, px),
-        NaN where not found.
-    valid : (r,) 1.0 / 0.0.
-    corners_features_px : (8r,) the corners in the ideal camera (px), marker by marker,
-        corner by corner ``[u, v]``; NaN where not found.
-    """
-    r = len(found)
-    noisy = np.asarray(corners_px, dtype=float).reshape(-1, 2) + corner_noise(
-        camera, frame_index
-    ).reshape(-1, 2)
-    corners = image_to_features(noisy, camera, calibration).reshape(r, 4, 2)
-    corners[~np.asarray(found, dtype=bool)] = np.nan
-    return tag_centres(corners).reshape(-1), np.asarray(found, dtype=float), corners.reshape(-1)
 
 
 class TagDetector(FeatureCamera):

@@ -46,7 +46,7 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
     params = camera_params(CameraSetup(noise_std_px=0.0))
-    images, _ = _rendered_frames(args.frames, params, "RenderEngineVtk")
+    images, _, _ = _rendered_frames(args.frames, params, "RenderEngineVtk")
     best = {"opencv": [np.inf, np.inf], "scipy": [np.inf, np.inf]}
     results = {}
     for _ in range(args.rounds):
