@@ -254,6 +254,7 @@ BENCHMARK_NAMES = (
     "vision_rendered",
     "experiments",
     "loop_python",
+    "flips",
     "floor",
     "all",
 )
