@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mmvs_drake.cache import cache_dir
+
 #: Length of the standstill (s) and of the drive (s) of the check.
 STANDSTILL_S = 1.0
 DRIVE_S = 3.0
@@ -352,9 +354,7 @@ def _fingerprint(robot) -> str:
 
 
 def _verdict_path(name: str) -> Path:
-    from mmvs_drake.robot.model_file import cache_dir
-
-    return cache_dir() / "check" / f"{name}.json"
+    return cache_dir("check") / f"{name}.json"
 
 
 def _store_verdict(robot, report: CheckReport) -> None:

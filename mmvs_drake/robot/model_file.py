@@ -11,7 +11,7 @@ rewrites the URDF's text in memory before ``Parser.AddModelsFromString``:
   beside it, ``ROS_PACKAGE_PATH`` where set, and ``mmvs_drake_models``), relative paths
   against the model's folder;
 - a mesh in another format is converted to OBJ with trimesh, once, into
-  :func:`cache_dir` (outside the package), keyed by its bytes' SHA-256;
+  :func:`~mmvs_drake.cache.cache_dir` (outside the package), keyed by its bytes' SHA-256;
 - a visual mesh that is missing or cannot be read is dropped (one warning per model
   lists them); a collision mesh that is missing or cannot be read is refused, naming
   the link and the file.
@@ -36,6 +36,8 @@ from urllib.parse import unquote, urlparse
 
 from pydrake.multibody.parsing import PackageMap
 
+from mmvs_drake.cache import cache_dir
+
 #: Mesh formats Drake's proximity geometry (a convex hull) takes, by extension.
 COLLISION_MESH_FORMATS = (".obj", ".vtk", ".gltf")
 #: Mesh formats every visual consumer (Meshcat, RenderEngineVtk) takes.
@@ -44,25 +46,15 @@ VISUAL_MESH_FORMATS = (".obj", ".gltf")
 _LOG = logging.getLogger("mmvs_drake.robot")
 
 
-def cache_dir() -> Path:
-    """Folder of the converted meshes: ``MMVS_CACHE_DIR``, else the user's cache folder
-    (platformdirs, e.g. ``~/.cache/mmvs_drake``); never inside the models package."""
-    override = os.environ.get("MMVS_CACHE_DIR")
-    if override:
-        return Path(override)
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir("mmvs_drake"))
-
-
 def convert_mesh(path: Path) -> Path:
-    """An OBJ copy of the mesh ``path`` (any format trimesh reads), in :func:`cache_dir`.
+    """An OBJ copy of the mesh ``path`` (any format trimesh reads), in the cache's
+    ``meshes`` folder (:func:`~mmvs_drake.cache.cache_dir`).
 
     The copy is named by the SHA-256 of the source's bytes, written once (atomically) and
     reused. Raises ``ValueError`` naming the file if trimesh cannot read it as one mesh.
     """
     data = path.read_bytes()
-    target = cache_dir() / "meshes" / f"{hashlib.sha256(data).hexdigest()}.obj"
+    target = cache_dir("meshes") / f"{hashlib.sha256(data).hexdigest()}.obj"
     if target.is_file():
         return target
     import trimesh

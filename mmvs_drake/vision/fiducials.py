@@ -4,8 +4,8 @@ A tag is drawn by OpenCV's ``cv2.aruco.generateImageMarker`` (OpenCV is Apache-2
 images are generated, not shipped) with a white margin of one cell, and mapped onto a
 unit quad (an OBJ with texture coordinates and an MTL naming the PNG). The files are
 written once per (dictionary, id) into a cache folder outside the package
-(:func:`cache_dir`), each written to a temporary name and renamed, so that processes
-that build stations at the same time never read a partial file.
+(:func:`~mmvs_drake.cache.cache_dir`), each written to a temporary name and renamed, so
+that processes that build stations at the same time never read a partial file.
 
 :func:`tag_target_sdf` is ``models/target.sdf`` with the two spheres replaced by the
 tags: each marker link holds a textured quad (its tag, facing the target's back, centred
@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RollPitchYaw, RotationMatrix
 
+from mmvs_drake.cache import cache_dir
 from mmvs_drake.robot.models import MARKER_BODIES, TARGET_MODEL
 from mmvs_drake.robot.package import model_path
 from mmvs_drake.vision.markers import (
@@ -68,16 +69,6 @@ map_Kd {png}
 """
 
 
-def cache_dir() -> Path:
-    """The folder of generated tag files: ``$MMVS_DRAKE_CACHE/tags``, else
-    ``$XDG_CACHE_HOME/mmvs_drake/tags``, else ``~/.cache/mmvs_drake/tags``."""
-    root = os.environ.get("MMVS_DRAKE_CACHE")
-    if not root:
-        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-        root = str(Path(xdg) / "mmvs_drake")
-    return Path(root) / "tags"
-
-
 def tag_image(dictionary: str, tag_id: int, cell_px: int = CELL_PX) -> np.ndarray:
     """The tag's image (uint8 grey, 255 white): ``generateImageMarker`` of
     ``bits + 2`` cells of ``cell_px`` pixels, in a white margin of one cell."""
@@ -106,10 +97,10 @@ def _write_atomically(path: Path, data: bytes) -> None:
 
 def tag_mesh(dictionary: str, tag_id: int, folder: Path | None = None) -> Path:
     """The OBJ of the textured unit quad of one tag (written with its MTL and PNG into
-    ``folder``, default :func:`cache_dir`, unless they are there already)."""
+    ``folder``, default :func:`~mmvs_drake.cache.cache_dir`, unless they are there already)."""
     import cv2
 
-    folder = Path(folder) if folder is not None else cache_dir()
+    folder = Path(folder) if folder is not None else cache_dir("tags")
     folder.mkdir(parents=True, exist_ok=True)
     stem = f"{dictionary.lower()}_{int(tag_id):05d}_c{CELL_PX}_rgb"
     # RGB, not grey: RenderEngineGl ignores a grey texture (VTK takes either).
@@ -157,7 +148,8 @@ def _tag_visuals(link: ET.Element, name: str, mesh: Path, markers: TagMarkers) -
 def tag_target_sdf(markers: TagMarkers, folder: Path | None = None) -> str:
     """The SDF text of the target with ``markers`` (tags) instead of the spheres.
 
-    The tags' files are :func:`tag_mesh`'s (in ``folder``, default :func:`cache_dir`).
+    The tags' files are :func:`tag_mesh`'s (in ``folder``, default the cache's ``tags``
+    folder, :func:`~mmvs_drake.cache.cache_dir`).
     """
     tree = ET.parse(model_path(TARGET_MODEL))
     model = tree.getroot().find("model")
