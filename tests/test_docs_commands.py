@@ -122,6 +122,21 @@ COMMANDS = {
     '--set "camera.marker_loss=[{marker: 2, start_s: 8.0, end_s: 9.0}]" '
     "--set camera.model.occlusion=true "
     '--set "robot_faults.payload={body: camera_link, mass_kg: 0.4, time_s: 10.0}"': RUN,
+    # docs/vision.md
+    "mmvs run experiment2 --set target.markers=apriltag --camera rendered": LONG,
+    "mmvs run real_vision --camera rendered": LONG,
+    "mmvs run real_vision --controller pbvs": RUN,
+    "mmvs run real_vision --set camera.undistort=false": LONG,
+    "mmvs bench flips": (PARSE, "a benchmark: its table of poses is its point"),
+    "mmvs bench vision_rendered --backend EGL --markers apriltag --calibration webcam_640x480": (
+        PARSE,
+        "a benchmark: its frame timings are its point",
+    ),
+    "mmvs sweep real_vision --runs 8 --plant reduced --seed 1 "
+    '--vary "camera.noise_std_px=[0.5,0.5,1.0,1.0]" '
+    '--vary "camera.calibration=[webcam_640x480,barrel_640x480]" '
+    '--vary "q0[2]=uniform(-0.2,0.2)" '
+    "--controllers paper+adaptive,ibvs+adaptive,pbvs --workers 1 --out results/real_vision": LONG,
 }
 
 #: The rewritings for speed, by subcommand: (option, value) set on the command.
