@@ -5,12 +5,17 @@ import pytest
 from paper_robot import PIONEER
 
 from mmvs_drake.experiments.metrics import (
+    centred_moving_mean,
+    chatter,
     chi_hat_relative_change,
     compute_metrics,
     final_max_abs_feature_error,
     footprint_clearance,
+    moving_mean_samples,
+    rate_at_limit_fraction,
     rms_velocity_tracking_error,
 )
+from mmvs_drake.robot.limits import robot_limits
 
 
 def test_footprint_clearance_closed_form():
@@ -122,7 +127,76 @@ def test_a_controller_without_the_papers_signals_gets_the_metrics_of_the_truth()
         del s[name]
     bare = compute_metrics(s, PIONEER)
     for key in ("max_abs_v_c", "chi_hat_final", "rms_velocity_tracking_error",
-                "rms_target_velocity_error_mps", "final_arm_manipulability"):  # fmt: skip
+                "rms_target_velocity_error_mps", "final_arm_manipulability",
+                "chatter_v_c"):  # fmt: skip
         assert bare[key] is None and full[key] is not None, key
     for key in ("final_max_abs_feature_error_px", "min_obstacle_clearance_m", "max_abs_v_ref"):
         assert bare[key] == full[key], key
+
+
+def test_chatter_of_a_sinusoid_about_a_ramp_is_its_rms():
+    """A sinusoid of amplitude A at 5 Hz (5 periods in the 25 samples of the 1 s window at
+    25 Hz) about a ramp: its centred mean is the ramp exactly, its chatter A/√2 (to 1e-3: the
+    measured 29.5 s are not a whole number of periods); a ramp alone has none. At 1.3 Hz the
+    moving mean of N = 25 samples keeps the sinusoid times H = sin(π f N T)/(N sin(π f T)),
+    so the chatter is |1 − H| A/√2."""
+    t = np.arange(0, 60.0, 0.04)
+    A = 0.03
+    ramp = 0.1 + 0.004 * t
+    x = np.column_stack([ramp + A * np.sin(2 * np.pi * 5.0 * t), ramp, ramp + A * np.sin(
+        2 * np.pi * 1.3 * t)])  # fmt: skip
+    assert moving_mean_samples(0.04) == 25 and moving_mean_samples(1 / 30) == 31
+    np.testing.assert_allclose(centred_moving_mean(x[:, 1], 25)[12:-12], ramp[12:-12], atol=1e-12)
+    got = chatter(t, x)
+    assert got[0] == pytest.approx(A / np.sqrt(2), rel=1e-3)
+    assert got[1] == pytest.approx(0.0, abs=1e-12)
+    H = np.sin(np.pi * 1.3 * 25 * 0.04) / (25 * np.sin(np.pi * 1.3 * 0.04))
+    assert got[2] == pytest.approx(abs(1 - H) * A / np.sqrt(2), rel=2e-3)
+
+
+def test_chatter_is_over_t_from_30_s_or_the_second_half():
+    """Chatter only in t < 30 s does not count in a 60 s run; a 20 s run is measured over its
+    last 10 s; the edges, where the window does not fit, and NaN samples are left out."""
+    t = np.arange(0, 60.0, 0.04)
+    x = np.where(t < 29.0, np.sin(2 * np.pi * 5.0 * t), 0.0)
+    assert chatter(t, x)[0] == pytest.approx(0.0, abs=1e-12)
+    short = t < 20.0
+    y = np.where(t[short] >= 10.0, 0.02 * np.sin(2 * np.pi * 5.0 * t[short]), 5.0)
+    # Samples from 9.52 s on see the step at 10 s in their window: those up to 10.48 s
+    # carry the step's part; from 10.5 s on the chatter is the sinusoid's.
+    assert chatter(t[short][:-1], y[:-1])[0] > 0.02 / np.sqrt(2)
+    late = np.where(t[short] >= 9.0, 0.02 * np.sin(2 * np.pi * 5.0 * t[short]), 5.0)
+    assert chatter(t[short], late)[0] == pytest.approx(0.02 / np.sqrt(2), rel=2e-3)
+    x[-200] = np.nan
+    assert np.isfinite(chatter(t, x)[0])
+
+
+def test_the_rate_at_the_limit_is_the_fraction_of_intervals_at_it():
+    """A ramp at the limit for 1 s of a 10 s signal (within the 5 % tolerance), and one at
+    90 % of it, which is not at the limit."""
+    t = np.arange(0, 10.0 + 1e-9, 0.04)
+    a = 5.0
+    x = np.zeros((t.size, 2))
+    x[:, 0] = a * np.clip(t - 2.0, 0.0, 1.0)
+    x[:, 1] = 0.9 * a * np.clip(t - 2.0, 0.0, 1.0)
+    got = rate_at_limit_fraction(t, x, [a, a])
+    np.testing.assert_allclose(got, [25 / 250, 0.0])
+
+
+def test_every_run_reports_chatter_per_channel():
+    """compute_metrics: chatter of v_c, v_ref and v per channel, and the fraction of the run
+    at the acceleration limit, of the signals given."""
+    s = _signals(n=601, T=60.0)
+    rng = np.random.default_rng(3)
+    s["v_ref"] = s["v_ref"] + 0.01 * np.sin(2 * np.pi * 5.0 * s["t"])[:, None]
+    s["v"] = s["v"] + rng.normal(0.0, 0.002, s["v"].shape)
+    m = compute_metrics(s, PIONEER)
+    t = s["t"]
+    np.testing.assert_allclose(m["chatter_v_ref"], chatter(t, s["v_ref"]), rtol=1e-12)
+    np.testing.assert_allclose(m["chatter_v"], chatter(t, s["v"]), rtol=1e-12)
+    np.testing.assert_allclose(m["chatter_v_c"], np.zeros(5), atol=1e-12)
+    assert m["chatter_v"][0] == pytest.approx(0.002, rel=0.2)  # white noise: about its std
+    limits = robot_limits(PIONEER).acceleration
+    np.testing.assert_allclose(
+        m["v_ref_rate_at_limit_fraction"], rate_at_limit_fraction(t, s["v_ref"], limits)
+    )

@@ -101,6 +101,95 @@ def chi_hat_relative_change(signals: Mapping[str, np.ndarray], window_s: float =
     return float(np.linalg.norm(chi[-1] - chi[k]) / max(np.linalg.norm(chi[-1]), 1e-12))
 
 
+#: Chatter (docs/paper.md#chatter-metric): the width of the centred moving mean (s), the
+#: time from which it is measured (s; over the second half of a shorter run), and the
+#: relative tolerance of "at the acceleration limit".
+CHATTER_WINDOW_S = 1.0
+CHATTER_FROM_S = 30.0
+RATE_LIMIT_TOLERANCE = 0.05
+
+
+def moving_mean_samples(period_s: float, window_s: float = CHATTER_WINDOW_S) -> int:
+    """The odd number of samples n of a centred moving mean ``window_s`` wide at a sample
+    period ``period_s``: ``round(window_s/period_s)``, plus one when even (25 at 25 Hz)."""
+    n = max(1, round(window_s / period_s))
+    return n + 1 - n % 2
+
+
+def centred_moving_mean(x: np.ndarray, n: int) -> np.ndarray:
+    """The mean of each sample's n (odd) centred neighbours (N×c, per column); NaN where the
+    window does not fit in the signal or holds a NaN."""
+    x = np.asarray(x, dtype=float)
+    x2 = x.reshape(len(x), -1)
+    out = np.full(x2.shape, np.nan)
+    h = n // 2
+    if len(x2) >= n:
+        cumsum = np.vstack([np.zeros((1, x2.shape[1])), np.cumsum(x2, axis=0)])
+        out[h : len(x2) - h] = (cumsum[n:] - cumsum[:-n]) / n  # NaN spreads over its windows
+    return out.reshape(x.shape)
+
+
+def chatter(
+    t: np.ndarray, x: np.ndarray, window_s: float = CHATTER_WINDOW_S,
+    from_s: float = CHATTER_FROM_S,
+) -> np.ndarray:  # fmt: skip
+    """Chatter of each channel of x (N×c): the RMS of x about its own centred moving mean of
+    ``window_s`` (:func:`centred_moving_mean`, :func:`moving_mean_samples` of the median
+    sample period), over the samples with t ≥ min(from_s, t_end/2) whose window is whole and
+    finite (the second half of a run shorter than 2·from_s). NaN for a channel with none.
+
+    A sinusoid of amplitude A faster than the window (an integer number of periods in it)
+    about any ramp gives A/√2; a signal linear over each window gives 0.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float).reshape(len(t), -1)
+    if len(t) < 2:
+        return np.full(x.shape[1], np.nan)
+    mean = centred_moving_mean(x, moving_mean_samples(float(np.median(np.diff(t))), window_s))
+    late = t >= min(from_s, 0.5 * t[-1])
+    out = np.full(x.shape[1], np.nan)
+    for j in range(x.shape[1]):
+        d = (x[:, j] - mean[:, j])[late]
+        d = d[np.isfinite(d)]
+        if d.size:
+            out[j] = np.sqrt(np.mean(d**2))
+    return out
+
+
+def rate_at_limit_fraction(
+    t: np.ndarray, x: np.ndarray, limits: np.ndarray, tolerance: float = RATE_LIMIT_TOLERANCE
+) -> np.ndarray:
+    """Per channel of x (N×c), the fraction of the logged intervals over which the rate
+    |Δx/Δt| is at its limit: ≥ (1 − tolerance)·limit (c limits, > 0), over the whole run.
+
+    On the logged samples (the frame rate), so a sample at the limit is a reference that
+    moved at its acceleration limit during the whole interval.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float).reshape(len(t), -1)
+    if len(t) < 2:
+        return np.zeros(x.shape[1])
+    rate = np.abs(np.diff(x, axis=0)) / np.diff(t)[:, None]
+    limits = np.asarray(limits, dtype=float).reshape(1, -1)
+    return np.mean(rate >= (1.0 - tolerance) * limits, axis=0)
+
+
+def chatter_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
+    """The chatter of v_ref, the measured v and (when offered) v_c per channel (m/s, rad/s;
+    :func:`chatter`), and the fraction of the run v_ref's rate sits at the robot's
+    acceleration limits per channel (:func:`rate_at_limit_fraction`)."""
+    t = signals["t"]
+    out = {
+        "chatter_v_c": chatter(t, signals["v_c"]).tolist() if "v_c" in signals else None,
+        "chatter_v_ref": chatter(t, signals["v_ref"]).tolist(),
+        "chatter_v": chatter(t, signals["v"]).tolist(),
+        "v_ref_rate_at_limit_fraction": rate_at_limit_fraction(
+            t, signals["v_ref"], robot_limits(robot).acceleration
+        ).tolist(),
+    }
+    return out
+
+
 #: The logged signals :func:`compute_metrics` reads whatever the controller (the clearance
 #: is computed from ``q_true``, or from ``q`` when only that is logged) …
 METRIC_SIGNALS = ("features", "valid", "v", "v_ref")
@@ -147,6 +236,7 @@ def compute_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
         "fraction_features_valid": float(np.mean(signals["xi_valid"])),
     }
     metrics.update(_controller_metrics(signals, robot))
+    metrics.update(chatter_metrics(signals, robot))
     within = np.all(max_v_ref <= limits)
     if "v_c" in signals:
         within = within and np.all(np.max(np.abs(signals["v_c"]), axis=0) <= limits)
