@@ -15,6 +15,7 @@ from mmvs_drake.vision.estimator import (
     AlphaBetaParams,
     acceleration_lag,
     alpha_beta_step,
+    derived_gains,
     estimator_update,
     growing_memory_gains,
     kalata_gains,
@@ -72,6 +73,26 @@ def test_default_gains_are_the_kalata_design_and_the_steady_kalman_gain():
         K = (P @ H.T / (H @ P @ H.T + sigma_n**2)).ravel()
         a, b = kalata_gains(lam)
         np.testing.assert_allclose([a, b], [K[0], K[1] * T], rtol=1e-8)
+
+
+def test_derived_gains_are_the_steady_kalman_filter_of_the_noise_and_manoeuvre():
+    """derived_gains(σ_w, σ_v, T): the steady Kalman gain of the piecewise-constant white
+    acceleration model (scipy's solve_discrete_are), at the noise of 0.5 to 5 px and the
+    manoeuvres of Experiment II; more noise or a gentler target gives smaller gains."""
+    T25 = 0.04
+    F_ = np.array([[1.0, T25], [0.0, 1.0]])
+    G = np.array([[T25**2 / 2], [T25]])
+    H = np.array([[1.0, 0.0]])
+    gains = []
+    for sigma_w, sigma_v in [(0.05, 0.0117), (0.05, 0.117), (0.3, 0.0467), (0.01, 0.2)]:
+        P = solve_discrete_are(F_.T, H.T, sigma_w**2 * G @ G.T, np.array([[sigma_v**2]]))
+        K = (P @ H.T / (H @ P @ H.T + sigma_v**2)).ravel()
+        alpha, beta = derived_gains(sigma_w, sigma_v, T25)
+        np.testing.assert_allclose([alpha, beta], [K[0], K[1] * T25], rtol=1e-8)
+        gains.append(alpha)
+    assert gains[1] < gains[0] and gains[3] < gains[1]
+    with pytest.raises(ValueError, match="noise_std_m"):
+        derived_gains(0.05, 0.0, T25)
 
 
 def test_closed_form_noise_ratios_equal_the_lyapunov_solution():

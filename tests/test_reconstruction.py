@@ -13,6 +13,7 @@ from mmvs_drake.vision.reconstruction import (
     TargetReconstructor,
     reconstruct_markers_closed_form,
     target_point,
+    target_point_noise_std_m,
 )
 
 F = 550.0
@@ -82,6 +83,26 @@ def test_degrades_gracefully_with_pixel_noise():
     xi = project((p_WM - X_WC.translation()) @ R_WC, F).reshape(-1)
     z = np.array([_solve(xi + rng.normal(0, 0.5, 4), X_WC)[1][0] for _ in range(2000)])
     assert z.std() == pytest.approx(1.3**2 * np.sqrt(2) * 0.5 / (F * DH), rel=0.15)
+
+
+def test_target_point_noise_is_the_first_order_propagation():
+    """The reconstructed midpoint's noise along the line of sight (W x here) and across it
+    (W y), by Monte Carlo through the closed form, against target_point_noise_std_m: within
+    10 % (2000 draws at 0.5 and 2 px, 1.65 m: the depth of Experiment II's ξd)."""
+    rng = np.random.default_rng(5)
+    R_WC = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # looks along +x
+    X_WC = RigidTransform(RotationMatrix(R_WC), [0.0, 0.0, 0.5])
+    z0 = 1.65
+    p_WM = np.array([[z0, 0.0, 0.5 + DH / 2], [z0, 0.0, 0.5 - DH / 2]])
+    xi = project((p_WM - X_WC.translation()) @ R_WC, F).reshape(-1)
+    for sigma in (0.5, 2.0):
+        points = np.array(
+            [target_point(_solve(xi + rng.normal(0, sigma, 4), X_WC)[0]) for _ in range(2000)]
+        )
+        along, across = target_point_noise_std_m(z0, sigma, F, DH)
+        assert points[:, 0].std() == pytest.approx(along, rel=0.1)
+        assert points[:, 1].std() == pytest.approx(across, rel=0.1)
+    assert target_point_noise_std_m(z0, 0.5, F, DH)[0] == pytest.approx(0.01167, abs=1e-5)
 
 
 def test_degenerate_geometry_raises():

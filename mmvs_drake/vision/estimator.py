@@ -19,8 +19,10 @@ with period ``T = 1/rate_hz``::
   so ``offset_s`` places the estimator just after the camera's frame (the loop's
   stage, :mod:`mmvs_drake.control.timing`); its rate must equal the camera's.
 
-The filter's properties and the choice of the gains (Kalata's design for the tracking
-index Λ = 1/21, α = 13/49, β = 2/49) are in docs/paper.md#alpha-beta-design.
+The filter's properties are in docs/paper.md#alpha-beta-design. The paper's controller
+derives α, β from the camera's noise and the target's manoeuvre (:func:`derived_gains`,
+docs/paper.md#alpha-beta-noise); the defaults here are the fixed gains of Kalata's design
+for Λ = 1/21 (α = 13/49, β = 2/49), the ablation.
 """
 
 # No `from __future__ import annotations`: pydrake.common.yaml.yaml_load_typed
@@ -41,6 +43,10 @@ _COUNT = 8
 _COASTED = 9
 STATE_SIZE = 10
 
+#: The fixed (hand-set) gains: Kalata's design for Λ = 1/21, 13/49 and 2/49 to 4 digits
+#: (docs/paper.md#alpha-beta-design); the ablation of the derived ones.
+FIXED_GAINS = (0.2653, 0.0408)
+
 
 @dataclass
 class AlphaBetaParams:
@@ -48,8 +54,9 @@ class AlphaBetaParams:
 
     Attributes
     ----------
-    alpha : position gain α, 0 < α ≤ 1.
-    beta : velocity gain β (velocity correction β/T per metre), 0 < β < 4 − 2α.
+    alpha : position gain α, 0 < α ≤ 1 (the paper's controller derives it from the noise).
+    beta : velocity gain β (velocity correction β/T per metre), 0 < β < 4 − 2α (derived
+        with α).
     rate_hz : update rate (Hz); must equal the camera's frame rate.
     offset_s : time of the first update (s), 0 <= offset_s < 1/rate_hz; a small
         positive offset puts each update just after the camera's frame.
@@ -59,8 +66,8 @@ class AlphaBetaParams:
         through; after it the track is dropped.
     """
 
-    alpha: float = 0.2653
-    beta: float = 0.0408
+    alpha: float = FIXED_GAINS[0]
+    beta: float = FIXED_GAINS[1]
     rate_hz: float = 30.0
     offset_s: float = 0.001
     growing_memory_start: bool = True
@@ -145,6 +152,24 @@ def kalata_gains(tracking_index: float) -> tuple[float, float]:
     r = (4.0 + lam - np.sqrt(8.0 * lam + lam * lam)) / 4.0
     alpha = 1.0 - r * r
     return alpha, 2.0 * (2.0 - alpha) - 4.0 * np.sqrt(1.0 - alpha)
+
+
+def tracking_index(accel_std_mps2: float, noise_std_m: float, period_s: float) -> float:
+    """Kalata's tracking index ``Λ = σ_w T² / σ_v`` of a target whose acceleration is white
+    and piecewise constant over each period, of std ``accel_std_mps2`` (σ_w), measured every
+    ``period_s`` (T) with noise of std ``noise_std_m`` (σ_v)."""
+    require_positive("accel_std_mps2", accel_std_mps2)
+    require_positive("noise_std_m", noise_std_m)
+    require_positive("period_s", period_s)
+    return float(accel_std_mps2) * float(period_s) ** 2 / float(noise_std_m)
+
+
+def derived_gains(
+    accel_std_mps2: float, noise_std_m: float, period_s: float
+) -> tuple[float, float]:
+    """The α-β gains of the steady-state Kalman filter for that target and noise:
+    :func:`kalata_gains` of :func:`tracking_index` (docs/paper.md#alpha-beta-noise)."""
+    return kalata_gains(tracking_index(accel_std_mps2, noise_std_m, period_s))
 
 
 def noise_variance_ratios(alpha: float, beta: float, T: float) -> tuple[float, float]:

@@ -136,6 +136,23 @@ def target_point(p_WM: np.ndarray) -> np.ndarray:
     return np.asarray(p_WM, dtype=float).reshape(2, 3).mean(axis=0)
 
 
+def target_point_noise_std_m(
+    depth_m: float, noise_std_px: float, f_px: float, separation_m: float
+) -> tuple[float, float]:
+    """The noise of the reconstructed target point (:func:`target_point`) from pixel noise:
+    ``(σ along the line of sight, σ across it)`` (m), to first order, for a mast facing the
+    camera at ``depth_m`` with independent noise ``noise_std_px`` on every coordinate::
+
+        σ_z = √2 z² σ / (f Δh)     the depth follows from the separation v2 − v1 = f Δh / z
+        σ_⊥ = z σ / (√2 f)         the midpoint of two rays, each off by z σ / f
+
+    (docs/paper.md#alpha-beta-noise).
+    """
+    z, sigma = float(depth_m), float(noise_std_px)
+    along = math.sqrt(2.0) * z * z * sigma / (f_px * separation_m)
+    return along, z * sigma / (math.sqrt(2.0) * f_px)
+
+
 class TargetReconstructor(LeafSystem):
     """Stateless adapter of :func:`reconstruct_markers_closed_form` (direct feedthrough).
 
