@@ -19,12 +19,14 @@ from pydrake.systems.framework import (
     LeafSystem,
 )
 from pydrake.systems.primitives import Adder, VectorLogSink
+from scipy.linalg import expm
 
 from mmvs_drake.control.adaptive_compensator import (
     AdaptiveCompensator,
     AdaptiveParams,
     compensator_step,
     control_regressor,
+    dead_zone,
     full_chi,
     inertia_matrix,
     joint_chi_box,
@@ -34,6 +36,8 @@ from mmvs_drake.control.adaptive_compensator import (
     parameter_channels,
     project_chi,
     ramp_to_zero,
+    reference_filter_derivative,
+    reference_filter_step,
     sigma_term,
     update_rate,
 )
@@ -352,16 +356,19 @@ def test_block_update_equals_the_step_function():
 
 @pytest.mark.parametrize("mode", ["adaptive", "fixed"])
 @pytest.mark.parametrize("acceleration", [None, robot_limits(PIONEER).acceleration])
-def test_fast_path_equals_the_general_path(mode, acceleration):
+@pytest.mark.parametrize("order, width", [(1, []), (2, [0.02, 0.05])])
+def test_fast_path_equals_the_general_path(mode, acceleration, order, width):
     """The block's fast path (filtered_platform_step) and its general path (fast=False)
     hold the same state after every sample of a random run: steps and ramps of v_c up
     to beyond the limits (saturation, frozen channels), a narrow χ̂ box that the update
-    leaves, holds and restarts."""
+    leaves, holds and restarts; with the first- and the second-order reference filter (the
+    latter with a dead zone)."""
     rng = np.random.default_rng(31 if acceleration is None else 32)
     p = _params(
         mode=mode, rate_hz=100.0, reference_filter_s=0.1, K_v=[10.0, 8.0],
         gamma_inv=[2.0, 2.0, 20.0, 20.0, 20.0, 20.0],
         chi_min=list(CHI * ERROR_25 - 0.02), chi_max=list(CHI * ERROR_25 + 0.02),
+        reference_filter_order=order, dead_zone_width=width,
     )  # fmt: skip
     blocks = [
         AdaptiveCompensator(p, LIMITS, acceleration, fast=f, robot=PIONEER) for f in (True, False)
@@ -399,6 +406,71 @@ def test_fast_path_covers_the_filtered_platform_law_only():
         dict(reference_filter_s=0.1, mode="none"),
     ):
         assert AdaptiveCompensator(_params(**kwargs), LIMITS, robot=PIONEER)._fast is None, kwargs
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_the_reference_filter_step_is_exact(order):
+    """reference_filter_step over T with v_c held equals the matrix exponential of
+    v_c/(τ s + 1) (order 1) or v_c/(τ s + 1)² (order 2, state [v_f, v̇_f])."""
+    tau, T = 0.05, 0.01
+    v_f, a_f, v_c = np.array([0.1, -0.3]), np.array([0.4, 0.2]), np.array([0.25, 0.1])
+    got_v, got_a = reference_filter_step(v_f, a_f, v_c, 1 / T, tau, order)
+    for i in range(2):
+        if order == 1:
+            A = np.array([[-1 / tau, 1 / tau], [0.0, 0.0]])  # [v_f, v_c]
+            x = expm(A * T) @ [v_f[i], v_c[i]]
+            assert got_v[i] == pytest.approx(x[0], rel=1e-12)
+            assert got_a[i] == a_f[i]  # not a state of order 1
+        else:
+            A = np.array([[0.0, 1.0, 0.0], [-1 / tau**2, -2 / tau, 1 / tau**2], [0, 0, 0]])
+            x = expm(A * T) @ [v_f[i], a_f[i], v_c[i]]
+            np.testing.assert_allclose([got_v[i], got_a[i]], x[:2], rtol=1e-11)
+
+
+def test_the_second_order_filter_derivative_does_not_carry_the_commands_steps():
+    """At a step Δ of v_c: order 1's v̇_f jumps by Δ/τ at once; order 2's is a state,
+    continuous at the step, and its largest value is Δ/(e τ) (the critically damped
+    response's peak, at t = τ)."""
+    tau, T, delta = 0.05, 0.001, 0.1
+    v0 = np.zeros(1)
+    assert reference_filter_derivative(v0, v0, v0 + delta, tau, 1)[0] == pytest.approx(delta / tau)
+    assert reference_filter_derivative(v0, v0, v0 + delta, tau, 2)[0] == 0.0
+    v_f, a_f, peak = v0, v0, 0.0
+    for _ in range(int(0.3 / T)):
+        v_f, a_f = reference_filter_step(v_f, a_f, v0 + delta, 1 / T, tau, 2)
+        peak = max(peak, float(a_f[0]))
+    assert peak == pytest.approx(delta / (np.e * tau), rel=1e-3)
+    assert v_f[0] == pytest.approx(delta * (1 - 7 * np.exp(-6)), rel=1e-6)  # at t = 6τ
+
+
+def test_the_dead_zone_by_hand_and_in_the_update():
+    """dead_zone(ṽ, δ) = ṽ − clip(ṽ, −δ, δ); the update (24) learns from it: an error
+    inside the zone leaves χ̂ (Γ = 0) as it is, one outside it steps by the excess."""
+    np.testing.assert_allclose(
+        dead_zone([0.005, -0.02, 0.03], [0.01, 0.01, 0.0]), [0.0, -0.01, 0.03]
+    )
+    p = _params(rate_hz=50.0, Gamma=[0.0] * 6, dead_zone_width=[0.01, 0.02])
+    free = _params(rate_hz=50.0, Gamma=[0.0] * 6)
+    chi_hat = np.asarray(p.chi_hat0)
+    v_c, v_c_prev = np.array([0.3, 0.2, 0.0, 0.0, 0.0]), np.array([0.29, 0.21, 0, 0, 0])
+    inside = compensator_step(p, chi_hat, v_c, v_c - [0.008, -0.015, 0, 0, 0], v_c_prev,
+                              robot=PIONEER)  # fmt: skip
+    np.testing.assert_array_equal(inside.chi_hat, chi_hat)
+    v = v_c - np.array([0.03, -0.05, 0.0, 0.0, 0.0])
+    step = compensator_step(p, chi_hat, v_c, v, v_c_prev, robot=PIONEER)
+    phi = control_regressor(step.sigma, v, v_c, "platform", PIONEER)
+    excess = np.array([0.02, -0.03])
+    expected = chi_hat + 0.02 * np.asarray(p.gamma_inv) * (phi.T @ (np.asarray(p.H) * excess))
+    np.testing.assert_allclose(step.chi_hat, expected, rtol=1e-13)
+    # σ and v_ref keep the whole ṽ: only the update sees the zone.
+    unzoned = compensator_step(free, chi_hat, v_c, v, v_c_prev, robot=PIONEER)
+    np.testing.assert_array_equal(step.sigma, unzoned.sigma)
+    with pytest.raises(ValueError, match="dead_zone_width"):
+        AdaptiveParams(dead_zone_width=[-0.01, 0.0])
+    with pytest.raises(ValueError, match="adaptive.dead_zone_width must have 2"):
+        _params(dead_zone_width=[0.01]).validate("adaptive", PIONEER)
+    with pytest.raises(ValueError, match="reference_filter_order"):
+        AdaptiveParams(reference_filter_order=3)
 
 
 # --------------------------------------------------------------------------

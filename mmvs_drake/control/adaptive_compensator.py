@@ -27,12 +27,20 @@ At each sample t_k, T = 1/rate_hz (docs/paper.md#compensator-discretization):
    ``v̇_c ≈ D_k = (v_c,k − v_c,k−1)/T`` (``D_0 = 0``); ``"midpoint"`` takes them at
    t_k + T/2: ``v̇_c ≈ 2 D_k − D_{k−1}``, ``v_c,k + ½ T D_k``, ``v_k + ½ T σ_k``;
 2. ``ṽ``, ``σ`` (17) and ``Φ`` (18) from those signals;
-3. ``χ̂_{k+1} = χ̂_k + T (γ⁻¹ Φᵀ H ṽ − γ⁻¹ Γ χ̂_k)``, clipped to ``[chi_min, chi_max]``;
+3. ``χ̂_{k+1} = χ̂_k + T (γ⁻¹ Φᵀ H ṽ − γ⁻¹ Γ χ̂_k)``, clipped to ``[chi_min, chi_max]``
+   (ṽ through the dead zone, when given);
 4. ``v_ref,k = Φ χ̂_{k+1}`` (the updated estimate), held until t_{k+1}.
 
-With ``reference_filter_s = τ_f > 0`` the block tracks ``v_f = v_c/(τ_f s + 1)``,
-computed exactly at each sample, with ``v̇_f = (v_c − v_f)/τ_f`` in place of ``D_k``
-(docs/paper.md#compensator-reference-filter).
+With ``reference_filter_s = τ_f > 0`` the block tracks the filtered command v_f, computed
+exactly at each sample, with its derivative v̇_f in place of ``D_k``
+(docs/paper.md#compensator-reference-filter, :func:`reference_filter_step`):
+``reference_filter_order`` 1, ``v_f = v_c/(τ_f s + 1)`` with ``v̇_f = (v_c − v_f)/τ_f``;
+2, ``v_f = v_c/(τ_f s + 1)²``, whose v̇_f is a state of the filter (it does not carry
+v_c's steps, docs/paper.md#compensator-smooth-derivative).
+
+With ``dead_zone_width`` δ (one per compensated channel) the update (24) takes
+``ṽ − clip(ṽ, −δ, δ)`` in place of ṽ (:func:`dead_zone`): an error the camera's noise can
+explain teaches χ̂ nothing (docs/paper.md#compensator-dead-zone). σ and v_ref keep ṽ.
 
 Safety (docs/paper.md#compensator-safety): v_ref stays within ``±velocity_limits`` and
 moves by at most ``acceleration_limits·T`` per sample; a compensated channel whose
@@ -227,6 +235,46 @@ def update_rate(
     )
 
 
+def dead_zone(v_tilde: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """The error the update (24) learns from: ``ṽ − clip(ṽ, −δ, δ)`` per channel, 0 inside
+    the zone and continuous at its edges (δ ≥ 0, the units of ṽ; δ = 0: ṽ itself)."""
+    v_tilde = np.asarray(v_tilde, dtype=float)
+    width = np.asarray(width, dtype=float)
+    return v_tilde - np.clip(v_tilde, -width, width)
+
+
+REFERENCE_FILTER_ORDERS = (1, 2)
+
+
+def reference_filter_step(
+    v_f: np.ndarray, a_f: np.ndarray, v_c: np.ndarray, rate_hz: float, tau: float, order: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The reference filter's state ``(v_f, a_f)`` one sample (T = 1/rate_hz) later with
+    ``v_c`` held: the exact response of ``v_c/(τ s + 1)`` (order 1; ``a_f`` is not a state
+    and comes back as given) or of ``v_c/(τ s + 1)²`` (order 2; ``a_f = v̇_f``), per entry.
+    With λ = 1/τ, e = v_f − v_c and d = exp(−λT), order 2 is ``e⁺ = (e + (a + λ e) T) d``,
+    ``a⁺ = (a − λ (a + λ e) T) d``.
+    """
+    v_f, a_f, v_c = (np.asarray(x, dtype=float) for x in (v_f, a_f, v_c))
+    d = math.exp(-1.0 / (rate_hz * tau))
+    e = v_f - v_c
+    if order == 1:
+        return v_c + e * d, a_f
+    lam = 1.0 / tau
+    c = (a_f + lam * e) * (1.0 / rate_hz)
+    return v_c + (e + c) * d, (a_f - lam * c) * d
+
+
+def reference_filter_derivative(
+    v_f: np.ndarray, a_f: np.ndarray, v_c: np.ndarray, tau: float, order: int
+) -> np.ndarray:
+    """v̇_f just after a sample at which the command became ``v_c``: ``(v_c − v_f)/τ``
+    (order 1, it jumps with v_c) or the state ``a_f`` (order 2, continuous)."""
+    if order == 1:
+        return (np.asarray(v_c, dtype=float) - np.asarray(v_f, dtype=float)) / tau
+    return np.asarray(a_f, dtype=float).copy()
+
+
 def parameter_channels(adaptation: str, robot: Robot) -> np.ndarray:
     """Channel (row of Φ) of each parameter of χ: the rows of Φ use disjoint columns.
 
@@ -337,8 +385,13 @@ class AdaptiveParams:
     rate_hz : sample rate (Hz, > 0).
     offset_s : time of the first sample (s), 0 <= offset_s < 1/rate_hz (the loop's
         stage after each new v_c, :mod:`mmvs_drake.control.timing`).
-    reference_filter_s : τ_f (s, ≥ 0) of the command filter ``v_f = v_c/(τ_f s + 1)``;
-        0: no filter, v̇_c by the backward difference (the paper's law).
+    reference_filter_s : τ_f (s, ≥ 0) of the command filter; 0: no filter, v̇_c by the
+        backward difference (the paper's law).
+    reference_filter_order : 1, ``v_f = v_c/(τ_f s + 1)``, or 2, ``v_c/(τ_f s + 1)²`` (its
+        derivative a state; docs/paper.md#compensator-smooth-derivative).
+    dead_zone_width : δ of the update's dead zone (n, ≥ 0; m/s, rad/s), empty: none. The
+        paper's controller derives it from the camera's noise
+        (docs/paper.md#compensator-dead-zone).
     discretization : ``"zoh"`` (the law at the sample, O(T) sampling error) or
         ``"midpoint"`` (at the middle of the hold interval, O(T²), for smooth, low-noise
         v_c).
@@ -360,6 +413,8 @@ class AdaptiveParams:
     rate_hz: float = 30.0
     offset_s: float = 0.0
     reference_filter_s: float = 0.0
+    reference_filter_order: int = 1
+    dead_zone_width: list[float] = field(default_factory=list)
     discretization: str = "zoh"
     chi_min: list[float] = field(default_factory=list)
     chi_max: list[float] = field(default_factory=list)
@@ -423,11 +478,27 @@ class AdaptiveParams:
             raise ValueError(f"{prefix}.chi_hat0 must be finite, got {list(chi0)}")
         require_positive(f"{prefix}.rate_hz", self.rate_hz)
         require_offset(f"{prefix}.offset_s", self.offset_s, self.rate_hz)
-        require_nonnegative(f"{prefix}.reference_filter_s", self.reference_filter_s)
+        self._validate_smoothing(prefix, n, sizes)
         if robot is not None or len(self.hold_deceleration):
             num_v = len(self.hold_deceleration) if robot is None else robot.num_v
             require_positive_diagonal(f"{prefix}.hold_deceleration", self.hold_deceleration, num_v)
         self._validate_box(prefix, chi0, robot, l, sizes)
+
+    def _validate_smoothing(self, prefix: str, n: int | None, sizes: str) -> None:
+        """The reference filter (τ_f ≥ 0, order 1 or 2) and the dead zone (n widths ≥ 0)."""
+        require_nonnegative(f"{prefix}.reference_filter_s", self.reference_filter_s)
+        require_in(
+            f"{prefix}.reference_filter_order", self.reference_filter_order,
+            REFERENCE_FILTER_ORDERS,
+        )  # fmt: skip
+        width = np.asarray(self.dead_zone_width, dtype=float).reshape(-1)
+        if width.size and n is not None and width.size != n:
+            raise ValueError(
+                f"{prefix}.dead_zone_width must have {n} entries{sizes} (or none), "
+                f"got {width.size}"
+            )
+        if not np.all(np.isfinite(width) & (width >= 0)):
+            raise ValueError(f"{prefix}.dead_zone_width must be >= 0, got {list(width)}")
 
     def _validate_box(self, prefix: str, chi0: np.ndarray, robot, l: int, sizes: str) -> None:
         """chi_min, chi_max: l finite entries, chi_min < chi_max, inertias > 0, χ̂(0) inside."""
@@ -551,6 +622,8 @@ def _adapted(
     if params.mode != "adaptive":
         return chi_hat.copy()
     T = 1.0 / params.rate_hz
+    if len(params.dead_zone_width):
+        v_tilde_n = dead_zone(v_tilde_n, params.dead_zone_width)
     rate = update_rate(phi, params.H, v_tilde_n, params.gamma_inv, params.Gamma, chi_hat)
     chi_next = project_chi(chi_hat + T * rate, params.chi_min, params.chi_max)
     if velocity_limits is None:
@@ -624,7 +697,9 @@ class FilteredPlatformLaw:
     Attributes
     ----------
     T, tau_s, decay : sample period, filter time constant (s) and ``exp(−T/τ_f)``.
+    order : the reference filter's order (1 or 2).
     adaptive : χ̂ is updated (mode ``adaptive``), else held (``fixed``).
+    dead_zone : (2) δ of the update's dead zone, or None.
     H, K_v, L_v : (2) gains of the platform channels; gamma_inv, Gamma, chi_min,
         chi_max : (6) of θ1 … θ6.
     limits : (num_v) velocity limits; step : (num_v) acceleration limits × T, or None.
@@ -633,7 +708,9 @@ class FilteredPlatformLaw:
     T: float
     tau_s: float
     decay: float
+    order: int
     adaptive: bool
+    dead_zone: tuple[float, ...] | None
     H: tuple[float, ...]
     K_v: tuple[float, ...]
     L_v: tuple[float, ...]
@@ -663,9 +740,10 @@ class FilteredPlatformLaw:
         ]  # fmt: skip
         limits = tuple(float(x) for x in limits)
         step = None if acceleration is None else tuple(float(a) * T for a in acceleration)
+        width = tuple(float(x) for x in params.dead_zone_width) or None
         return cls(
-            T, tau, math.exp(-1.0 / (params.rate_hz * tau)), params.mode == "adaptive",
-            *floats, limits, step,
+            T, tau, math.exp(-1.0 / (params.rate_hz * tau)), int(params.reference_filter_order),
+            params.mode == "adaptive", width, *floats, limits, step,
         )  # fmt: skip
 
 
@@ -691,6 +769,26 @@ def _saturated_floats(law: "FilteredPlatformLaw", ref: list, v_ref_prev: list) -
     return v_ref, saturated
 
 
+def _filter_floats(law: "FilteredPlatformLaw", vc: list, vf: list, a_f, v_c_prev) -> tuple:
+    """``(v_f, v̇_f)`` of the fast path: :func:`reference_filter_step` over the last sample
+    (when ``v_c_prev`` is given) and :func:`reference_filter_derivative`, in floats."""
+    af = [0.0] * len(vf) if a_f is None else _floats(a_f)
+    decay, tau = law.decay, law.tau_s
+    if law.order == 1:
+        if v_c_prev is not None:
+            vf = [p + (f - p) * decay for p, f in zip(_floats(v_c_prev), vf, strict=True)]
+        return vf, [(c - f) / tau for c, f in zip(vc, vf, strict=True)]
+    if v_c_prev is not None:
+        lam, T = 1.0 / tau, law.T
+        moved = []
+        for p, f, a in zip(_floats(v_c_prev), vf, af, strict=True):
+            e = f - p
+            c = (a + lam * e) * T
+            moved.append((p + (e + c) * decay, (a - lam * c) * decay))
+        vf, af = [m[0] for m in moved], [m[1] for m in moved]
+    return vf, af
+
+
 def filtered_platform_step(
     law: "FilteredPlatformLaw",
     chi_hat: np.ndarray,
@@ -699,6 +797,7 @@ def filtered_platform_step(
     v_f: np.ndarray,
     v_c_prev: np.ndarray | None,
     v_ref_prev: np.ndarray,
+    a_f: np.ndarray | None = None,
 ) -> tuple[list[float], ...]:
     """One tracking sample of the block on the fast path (module docstring), in floats.
 
@@ -707,7 +806,8 @@ def filtered_platform_step(
     chi_hat : χ̂_k (6). v_c, v : command and measured velocity (num_v) at t_k.
     v_f : the filter's state after the last sample (num_v), or v after a hold.
     v_c_prev : v_c,k−1 (num_v), or None when the filter does not move (first sample,
-        restart after a hold). v_ref_prev : the last v_ref (num_v).
+        restart after a hold). v_ref_prev : the last v_ref (num_v). a_f : the
+        second-order filter's v̇_f (num_v); None: 0 (after a hold; unused by order 1).
     Each is an array or a sequence of floats.
 
     Returns
@@ -715,12 +815,8 @@ def filtered_platform_step(
     (χ̂_{k+1}, v_ref, ṽ = v_f − v, σ, saturated, v_f, v̇_f) as lists (6 or num_v),
     as the block's general path.
     """
-    vc, vv, vf = _floats(v_c), _floats(v), _floats(v_f)
-    if v_c_prev is not None:
-        decay = law.decay
-        vf = [p + (f - p) * decay for p, f in zip(_floats(v_c_prev), vf, strict=True)]
-    tau = law.tau_s
-    vf_dot = [(c - f) / tau for c, f in zip(vc, vf, strict=True)]
+    vc, vv = _floats(v_c), _floats(v)
+    vf, vf_dot = _filter_floats(law, vc, _floats(v_f), a_f, v_c_prev)
     v_tilde = [f - x for f, x in zip(vf, vv, strict=True)]
     (uc, wc), w, (eu, ew) = vf[:2], vv[1], v_tilde[:2]
     (Hu, Hw), (Ku, Kw), (Lu, Lw) = law.H, law.K_v, law.L_v
@@ -729,7 +825,9 @@ def filtered_platform_step(
     a3, a5 = -w * wc, w * uc  # Φ's rows: [su, a3, uc] on θ1, θ3, θ4 | [sw, a5, wc] on θ2, θ5, θ6
     new = _floats(chi_hat)
     if law.adaptive:  # the Euler step of (24), g = Φᵀ H ṽ column by column, in the box
-        old, T, hu, hw = new, law.T, Hu * eu, Hw * ew
+        (zu, zw) = law.dead_zone or (0.0, 0.0)  # dead_zone(ṽ, δ): the error it learns from
+        du, dw = eu - min(max(eu, -zu), zu), ew - min(max(ew, -zw), zw)
+        old, T, hu, hw = new, law.T, Hu * du, Hw * dw
         g = (su * hu, sw * hw, a3 * hu, uc * hu, a5 * hw, wc * hw)
         new = [
             min(max(c + T * (gi * (gj - Gi * c)), lo), hi)
@@ -754,8 +852,9 @@ def filtered_platform_step(
 
 def _memory_layout(num_v: int) -> tuple:
     """The compensator's memory (one discrete-state group): v_c,k−1 (num_v), v̇_c,k−1
-    (num_v), the number of tracking samples (1), the reference filter's v_f (num_v),
-    held (1): the slices and indices, and the size."""
+    (num_v; the second-order reference filter's state v̇_f), the number of tracking samples
+    (1), the reference filter's v_f (num_v), held (1): the slices and indices, and the
+    size."""
     m = num_v
     return slice(0, m), slice(m, 2 * m), 2 * m, slice(2 * m + 1, 3 * m + 1), 3 * m + 1, 3 * m + 2
 
@@ -934,7 +1033,7 @@ class AdaptiveCompensator(LeafSystem):
         chi_hat, v_ref, v_tilde, sigma, saturated, v_f, v_f_dot = filtered_platform_step(
             self._fast, state.get_value(self._chi_hat), v_c, v,
             v if restart else memory[self._FILTER], memory[self._PREV] if moving else None,
-            state.get_value(self._v_ref),
+            state.get_value(self._v_ref), None if restart else memory[self._DOT],
         )  # fmt: skip
         memory[self._PREV], memory[self._DOT], memory[self._COUNT] = v_c, v_f_dot, count + 1.0
         memory[self._FILTER], memory[self._HELD] = v_f, 0.0
@@ -951,19 +1050,20 @@ class AdaptiveCompensator(LeafSystem):
         fresh = restart or count < 1
         v_c_prev = None if fresh else memory[self._PREV].copy()
         v_c_dot_prev = None if restart or count < 2 else memory[self._DOT].copy()
-        tau = self._params.reference_filter_s
+        tau, order = self._params.reference_filter_s, self._params.reference_filter_order
         v_c_dot = None
         v_track = v_c
         if tau > 0:
-            # Exact response of v_f over the last interval, with v_c,k−1 held;
-            # after a hold, v_f restarts from the measured velocity.
-            v_f = memory[self._FILTER].copy()
+            # Exact response of the filter over the last interval, with v_c,k−1 held;
+            # after a hold, it restarts from the measured velocity (and v̇_f = 0).
+            v_f, a_f = memory[self._FILTER].copy(), memory[self._DOT].copy()
             if restart:
-                v_f = np.array(v, dtype=float)
+                v_f, a_f = np.array(v, dtype=float), np.zeros(v_f.size)
             elif v_c_prev is not None:
-                a = np.exp(-1.0 / (self._params.rate_hz * tau))
-                v_f = v_c_prev + (v_f - v_c_prev) * a
-            v_track, v_c_dot = v_f, (v_c - v_f) / tau
+                v_f, a_f = reference_filter_step(
+                    v_f, a_f, v_c_prev, self._params.rate_hz, tau, order
+                )
+            v_track, v_c_dot = v_f, reference_filter_derivative(v_f, a_f, v_c, tau, order)
             memory[self._FILTER] = v_f
         chi_hat = context.get_discrete_state(self._chi_hat).CopyToVector()
         v_ref_prev = context.get_discrete_state(self._v_ref).CopyToVector()
