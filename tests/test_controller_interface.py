@@ -117,7 +117,7 @@ def test_the_shipped_names_aliases_and_variants():
     s = load_scenario("experiment2", controller="ibvs+fixed")
     assert (s.controller.name, s.controller.label) == ("ibvs", "ibvs+fixed")
     # The paper's settings of experiment2 apply to ibvs (the same config type).
-    assert s.controller.config.adaptive.reference_filter_s == 0.1
+    assert s.controller.config.adaptive.reference_filter_s == 0.05
 
 
 def _plugin(tmp_path, monkeypatch) -> None:

@@ -20,6 +20,8 @@ from mmvs_drake.scenarios.scenario import (
 )
 from mmvs_drake.scenarios.station import make_station
 from mmvs_drake.vision.camera_config import RenderedCameraModel
+from mmvs_drake.vision.estimator import FIXED_GAINS, derived_gains
+from mmvs_drake.vision.reconstruction import target_point_noise_std_m
 
 PIONEER = load_robot("pioneer_cyton")
 KIN = RobotKinematics(PIONEER)
@@ -129,6 +131,9 @@ def test_unknown_key_is_named():
         ("controller.kinematic.focal_px=500", "kinematic.focal_px cannot be set"),
         ("controller.kinematic.xi_d=[0, 0, 0]", "kinematic.xi_d cannot be set: .* xi_d_px"),
         ("controller.kinematic.law=ibvs", "kinematic.law cannot be set"),
+        ("controller.estimator.alpha=0.3", "estimator.alpha cannot be set: .*noise_std_px"),
+        ("controller.adaptive.dead_zone_width=[0, 0]", "dead_zone_width cannot be set"),
+        ("controller.noise_design.estimator_gains=paper", "noise_design.estimator_gains"),
         ("camera.config.fps=100", "must hold more than 6 plant steps"),
         ("camera.model=stereo", "camera.model"),
         ("duration_s=0", "duration_s"),
@@ -195,6 +200,31 @@ def test_derived_values_come_from_the_loop_timing():
     assert s.kinematic.offset_s == pytest.approx(0.008)
     assert s.adaptive.offset_s == pytest.approx(0.0)  # 10 ms mod the 10 ms period
     assert s.kinematic.focal_px == 550.0
+
+
+def test_the_estimator_gains_and_the_dead_zone_come_from_the_noise():
+    """α, β: Kalata's for the depth noise at ξd's depth (1.65 m in Experiment II) and the
+    target's manoeuvre (its ramp's 0.1 m/s² with the corner's, σ_w a third of it); a dead zone per
+    platform channel that grows with the noise; the fixed gains and no zone as ablations."""
+    widths = []
+    for noise in (0.5, 2.0):
+        p = block_params(load_scenario("experiment2", [f"camera.noise_std_px={noise}"]))
+        along = target_point_noise_std_m(1.65, noise, 550.0, 0.3)[0]
+        gains = derived_gains(np.hypot(0.1, 0.15 * 0.03) / 3, along, 0.04)
+        assert (p.estimator.alpha, p.estimator.beta) == pytest.approx(gains, rel=1e-12)
+        widths.append(p.adaptive.dead_zone_width)
+    assert len(widths[0]) == 2 and np.all(np.array(widths[1]) > np.array(widths[0]))
+    ablated = block_params(
+        load_scenario(
+            "experiment2",
+            [
+                "controller.noise_design.estimator_gains=fixed",
+                "controller.noise_design.dead_zone=false",
+            ],
+        )
+    )
+    assert (ablated.estimator.alpha, ablated.estimator.beta) == FIXED_GAINS
+    assert ablated.adaptive.dead_zone_width == []
 
 
 def test_a_resolved_scenario_dumps_to_yaml_that_loads_back(tmp_path):
@@ -330,7 +360,7 @@ def test_another_robot_swaps_the_robots_layer_and_keeps_the_task():
     assert other.xi_d_px == plain.xi_d_px and other.target == plain.target
     np.testing.assert_array_equal(other.q0, husky.home_q())  # robots.pioneer_cyton not applied
     assert len(other.controller.config.kinematic.theta_d) == 6
-    assert other.controller.config.adaptive.reference_filter_s == 0.1  # paper_setup's
+    assert other.controller.config.adaptive.reference_filter_s == 0.05  # paper_setup's
     assert other.robot.name == "husky_ur5e"
     indexed = load_scenario("experiment2", ["q0[2]=0.1"], robot="husky_ur5e")
     home = husky.home_q()

@@ -9,6 +9,7 @@ from mmvs_drake.scenarios.target_motion import (
     TargetParams,
     Waypoint,
     marker_positions,
+    max_acceleration_mps2,
     target_state,
 )
 
@@ -166,3 +167,25 @@ def test_waypoints_load_from_an_override_and_are_validated_by_name():
         TargetParams(path="waypoints", waypoints=[Waypoint(speed_mps=0.0)])
     with pytest.raises(ValueError, match=r"target.waypoints\[1\].wait_s"):
         TargetParams(waypoints=[Waypoint(), Waypoint(wait_s=-1.0)])
+
+
+def test_the_models_largest_acceleration_is_the_ramps_or_the_arcs():
+    """max |a| over a path, by finite differences of its velocity, against
+    max_acceleration_mps2: the ramp's 0.1 m/s² on a line, with the centripetal v ω at the
+    ramp's end on an arc."""
+    for params, expected in [
+        (TargetParams(path="line", speed_mps=0.3, accel_mps2=0.1, start_time_s=1.0), 0.1),
+        (
+            TargetParams(path="arc", speed_mps=0.15, turn_rate_radps=0.03, accel_mps2=0.1),
+            np.hypot(0.1, 0.0045),
+        ),
+        (
+            TargetParams(path="arc", speed_mps=0.8, turn_rate_radps=0.5, accel_mps2=0.1),
+            np.hypot(0.1, 0.4),
+        ),
+    ]:
+        t = np.arange(0.0, 20.0, 1e-3)
+        v = np.array([target_state(tk, params)[1][:2] for tk in t])
+        accel = np.linalg.norm(np.diff(v, axis=0), axis=1) / 1e-3
+        assert max_acceleration_mps2(params) == pytest.approx(expected)
+        assert np.max(accel) == pytest.approx(expected, rel=1e-2)

@@ -83,6 +83,9 @@ class StationInfo:
     marker_separation_m : Δh of the target's markers (m), known to the controller.
     chi_reference : the robot's reference platform χ: its identified one, or the reduced
         plant's own when that runs (what the experiments' initial_chi_error is relative to).
+    target_max_accel_mps2 : the largest acceleration of the target's model (m/s²), the
+        manoeuvre a tracker is designed for (the task says what the target may do, not
+        where it is; :func:`~mmvs_drake.scenarios.target_motion.max_acceleration_mps2`).
     seed : the run's seed, for a controller's own random choices.
     """
 
@@ -95,6 +98,7 @@ class StationInfo:
     xi_d_px: np.ndarray
     marker_separation_m: float
     chi_reference: np.ndarray
+    target_max_accel_mps2: float
     seed: int = 0
 
 

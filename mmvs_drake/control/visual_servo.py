@@ -34,6 +34,7 @@ from mmvs_drake.control.adaptive_compensator import (
 )
 from mmvs_drake.control.interface import Controller
 from mmvs_drake.control.kinematic_controller import KinematicController, KinematicControllerParams
+from mmvs_drake.control.noise_design import NoiseDesign, noise_settings
 from mmvs_drake.control.obstacle_avoidance import ObstacleAvoidance, ObstacleAvoidanceParams
 from mmvs_drake.robot.description import Robot
 from mmvs_drake.vision.estimator import AlphaBetaEstimator, AlphaBetaParams
@@ -70,6 +71,7 @@ OUTPUTS = {
 }
 
 _TIMING = "the loop timing (camera.config.fps and the plant step; docs/architecture.md)"
+_NOISE = "camera.noise_std_px and the target's manoeuvre (docs/paper.md#noise-design)"
 
 
 @dataclass
@@ -85,6 +87,8 @@ class VisualServoConfig:
     initial_chi_error : the relative error e of χ̂(0) for the platform's parameters:
         χ̂(0) = (1 + e)·χ, χ the station's reference (``StationInfo.chi_reference``); the
         paper's experiments: 0.25. ``null``: ``adaptive.chi_hat0`` as given (empty: χ).
+    noise_design : how the estimator's gains and the adaptation's dead zone follow from
+        the camera's noise (:mod:`mmvs_drake.control.noise_design`), and their ablations.
     """
 
     estimator: AlphaBetaParams = field(default_factory=AlphaBetaParams)
@@ -92,6 +96,7 @@ class VisualServoConfig:
     avoidance: ObstacleAvoidanceParams = field(default_factory=ObstacleAvoidanceParams)
     adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
     initial_chi_error: Optional[float] = 0.25
+    noise_design: NoiseDesign = field(default_factory=NoiseDesign)
 
     def __post_init__(self) -> None:
         e = self.initial_chi_error
@@ -148,6 +153,9 @@ class VisualServoController(Controller):
         "avoidance.rate_hz": "camera.config.fps (the avoidance runs once per frame)",
         "avoidance.offset_s": _TIMING,
         "adaptive.offset_s": _TIMING,
+        "estimator.alpha": f"{_NOISE}; noise_design.estimator_gains=fixed for the fixed ones",
+        "estimator.beta": f"{_NOISE}; noise_design.estimator_gains=fixed for the fixed ones",
+        "adaptive.dead_zone_width": f"{_NOISE}; noise_design.dead_zone=false for none",
     }
     variants: ClassVar = {mode: {"adaptive": {"mode": mode}} for mode in MODES}
 
@@ -163,6 +171,7 @@ class VisualServoController(Controller):
         """Every block's parameters; with ``robot`` the sizes of the robot-sized gains (W, D,
         L_D, θd, k_v; H, K_v, L_v, γ⁻¹, Γ, the box of χ̂), χ̂(0) from its identified χ."""
         config.__post_init__()
+        config.noise_design.validate(f"{prefix}.noise_design")
         config.estimator.validate(f"{prefix}.estimator")
         config.avoidance.validate(f"{prefix}.avoidance")
         config.kinematic.validate(f"{prefix}.kinematic", robot)
@@ -182,15 +191,19 @@ class VisualServoController(Controller):
                 f"controller.avoidance.d_o_m ({c.avoidance.d_o_m:g} m) must be less than the "
                 f"laser's range_sensor.max_range_m ({s.range_sensor.max_range_m:g} m)"
             )
+        alpha, beta, dead_zone = noise_settings(c.noise_design, s, c.kinematic.K, c.adaptive)
         adaptive = replace(
             c.adaptive,
             offset_s=timing.compensator_offset_s(c.adaptive.rate_hz),
             chi_hat0=initial_chi(c.adaptive, c.initial_chi_error, s.robot, s.chi_reference),
+            dead_zone_width=dead_zone,
         )
         return replace(
             c,
             estimator=replace(
                 c.estimator,
+                alpha=alpha,
+                beta=beta,
                 rate_hz=timing.rate_hz,
                 offset_s=timing.offset_s("alpha_beta_estimator"),
             ),

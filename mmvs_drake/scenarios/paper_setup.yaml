@@ -16,4 +16,6 @@ controller:
                                   #   two noisy frames (a spike in v_c)
   adaptive:
     rate_hz: 100.0                # our choice: faster than the camera, on a smooth
-    reference_filter_s: 0.1       #   filtered v_c (docs/paper.md#compensator-reference-filter)
+    reference_filter_s: 0.05      #   filtered v_c, v_c/(0.05 s + 1)², whose derivative is
+    reference_filter_order: 2     #   a state, not v_c's steps; its lag 0.1 s
+                                  #   (docs/paper.md#compensator-smooth-derivative)

@@ -76,7 +76,7 @@ from mmvs_drake.robot.plants import RobotPorts, add_robot
 from mmvs_drake.robot.range_sensor import RangeSensor
 from mmvs_drake.scenarios.faults import apply_payload
 from mmvs_drake.scenarios.scenario import Scenario, loop_timing, place_target, reference_chi
-from mmvs_drake.scenarios.target_motion import TargetMotion
+from mmvs_drake.scenarios.target_motion import TargetMotion, max_acceleration_mps2
 from mmvs_drake.vision.camera import GeometricCamera
 from mmvs_drake.vision.rendered_camera import add_kinematic_target, add_rendered_camera
 from mmvs_drake.vision.true_features import TrueFeatures
@@ -143,6 +143,7 @@ class Station(Diagram):
             xi_d_px=np.array(s.xi_d_px, dtype=float),
             marker_separation_m=MARKER_SEPARATION_M,
             chi_reference=reference_chi(s),
+            target_max_accel_mps2=max_acceleration_mps2(s.target),
             seed=s.seed,
         )
 

@@ -124,6 +124,15 @@ class TargetParams:
             waypoint.validate(f"{prefix}.waypoints[{i}]")
 
 
+def max_acceleration_mps2(params: TargetParams) -> float:
+    """The largest acceleration (m/s²) of the target's model: its speed ramp's
+    ``accel_mps2``, with, on an arc, the centripetal ``speed_mps·|turn_rate_radps|`` at the
+    ramp's end. A ``waypoints`` path changes speed in steps, beyond any model; it keeps
+    ``accel_mps2``."""
+    centripetal = abs(params.speed_mps * params.turn_rate_radps) if params.path == "arc" else 0.0
+    return math.hypot(params.accel_mps2, centripetal)
+
+
 def path_distance(t: float, params: TargetParams) -> tuple[float, float]:
     """Arc length s (m) travelled and speed ṡ (m/s) at time t (s)."""
     tau = max(t - params.start_time_s, 0.0)
