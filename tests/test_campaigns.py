@@ -75,6 +75,9 @@ def test_a_campaign_on_a_local_cluster_has_one_judged_row_per_run(local_campaign
         "chi_hat_in_box",
         "judged_final_error_px",
         "bound_px",
+        "chatter_v_ref",
+        "chatter_v_ref_u",
+        "v_ref_rate_at_limit_fraction_u",
     ):
         assert key in frame.columns, key
     assert ran["completed"].all() and ran["passed"].all() and ran["error"].isna().all()

@@ -89,14 +89,14 @@ def test_the_table_is_valid_markdown():
     assert table[-1] == "0 of 1 case passed."
     passed = {
         "name": "noise-mild", "level": "mild", "completed": True, "finite": True,
-        "peak_v_ref_ratio": 0.81234, "peak_v_ratio": 0.9, "min_clearance_m": None,
-        "chi_hat_in_box": True, "final_error_px": 1.234, "stopped_at_s": None,
-        "recovered": None, "bound_px": 4.0, "passed": True,
+        "peak_v_ref_ratio": 0.81234, "peak_v_ratio": 0.9, "chatter_v_ref_u_mps": 0.004412,
+        "min_clearance_m": None, "chi_hat_in_box": True, "final_error_px": 1.234,
+        "stopped_at_s": None, "recovered": None, "bound_px": 4.0, "passed": True,
     }  # fmt: skip
     table = faults_markdown([*rows, passed]).splitlines()
     cells = [c.strip() for c in re.split(r"(?<!\\)\|", table[3])[1:-1]]
-    assert cells == ["noise-mild", "mild", "yes", "yes", "0.812", "0.9", "—", "yes", "1.23 px",
-                     "4", "yes"]  # fmt: skip
+    assert cells == ["noise-mild", "mild", "yes", "yes", "0.812", "0.9", "0.00441", "—", "yes",
+                     "1.23 px", "4", "yes"]  # fmt: skip
     assert re.split(r"(?<!\\)\|", table[2])[1].strip() == "a\\|b"
     assert table[-1] == "1 of 2 cases passed."
 

@@ -90,6 +90,20 @@ def test_platform_commands_draw_v_c_as_a_band_under_v_ref_and_v():
         assert others[1].get_linestyle() != others[0].get_linestyle()
 
 
+def test_platform_commands_draw_v_ref_with_its_one_second_mean():
+    """The dotted line is v_ref's centred 1 s mean (the chatter metric's reference): a
+    5 Hz sinusoid about a ramp, sampled at 25 Hz over 4 s, gives the ramp where the
+    window fits, NaN at the edges."""
+    s = _signals(n=101)
+    s["v_ref"] = np.outer(0.1 + 0.05 * s["t"], np.ones(5))
+    s["v_ref"][:, 0] += 0.02 * np.sin(2 * np.pi * 5.0 * s["t"])
+    ax = platform_command_figure(s, PIONEER).axes[0]
+    mean = {line.get_label(): line for line in ax.get_lines()}["$v_{ref}$, 1 s mean"]
+    y = mean.get_ydata()
+    assert np.all(np.isnan(y[:12])) and np.all(np.isnan(y[-12:]))
+    np.testing.assert_allclose(y[12:-12], 0.1 + 0.05 * s["t"][12:-12], atol=1e-12)
+
+
 @pytest.mark.parametrize("scenario", ["experiment1", "experiment2", "my_scenario"])
 def test_titles_name_the_papers_figures_of_the_shipped_experiments(scenario):
     figures = draw_figures(_signals(), PIONEER, scenario=scenario)

@@ -18,6 +18,7 @@ from mmvs_drake.benchmarks import (
     experiments,
     floor,
     loop_python,
+    noise,
     plants,
     targets,
     vision_geometric,
@@ -67,6 +68,7 @@ BENCHMARKS: dict[str, tuple[str, Callable[[Sequence[str]], object]]] = {
         "Experiment II with every Python update skipped",
         lambda argv: floor.main(list(argv)),
     ),
+    "noise": ("true error against chatter at each noise", lambda argv: noise.main(list(argv))),
 }
 
 

@@ -3,7 +3,8 @@
 - the success rate of each controller under the pass rule, with its 95 % Wilson
   score interval (:func:`wilson_interval`);
 - the percentiles of the final error (the pass rule's: max |ξ̃| over the frames seen
-  in the last 2 s), the minimum obstacle clearance and the platform's RMS ṽ;
+  in the last 2 s), the minimum obstacle clearance, the platform's RMS ṽ and the chatter
+  of v_ref[u];
 - their histograms and empirical CDFs (``fig_histograms.png``, ``fig_cdfs.png``);
 - each metric against each varied key (``fig_scatter.png``; a failed run is a cross);
 - the worst runs of each controller, with the ``mmvs run`` command that replays each
@@ -29,6 +30,7 @@ METRICS = {
     "judged_final_error_px": ("final error", "px"),
     "min_obstacle_clearance_m": ("min clearance", "m"),
     "rms_velocity_tracking_error": ("RMS ṽ (platform)", "m/s, rad/s"),
+    "chatter_v_ref_u": ("chatter of v_ref[u]", "m/s"),
 }
 PERCENTILES = (5, 25, 50, 75, 95)
 WORST_RUNS = 5
@@ -233,7 +235,8 @@ def save_scatter_figure(frame: pd.DataFrame, path: Path) -> Path | None:
         for j, key in enumerate(keys):
             ax = axes[0, i] if one_key else axes[i, j]
             x = pd.to_numeric(frame[f"{VARY_PREFIX}{key}"], errors="coerce")
-            y = pd.to_numeric(frame.get(column), errors="coerce")
+            y = pd.to_numeric(frame.get(column, np.nan), errors="coerce")
+            y = y if isinstance(y, pd.Series) else pd.Series(np.nan, index=frame.index)
             for controller in controllers:
                 mine = frame["controller"] == controller
                 for ok, marker in ((True, "o"), (False, "x")):

@@ -210,10 +210,14 @@ def campaign_tasks(spec: CampaignSpec, out_dir: Path | None = None) -> list[RunT
 
 
 def _metric_columns(metrics: dict) -> dict:
-    """The run's metrics as columns: all of ``metrics.json`` but the run's identity."""
+    """The run's metrics as columns: all of ``metrics.json`` but the run's identity, and the
+    forward channel's chatter as numbers (``chatter_v_ref_u`` …, docs/paper.md#chatter-metric)."""
     skip = ("scenario", "seed", "controller", "chi_reference", "target_mast_height_m")
     row = {k: v for k, v in metrics.items() if k not in skip}
     row["sim_wall_time_s"] = row.pop("wall_time_s")
+    for name in ("chatter_v_c", "chatter_v_ref", "chatter_v", "v_ref_rate_at_limit_fraction"):
+        values = metrics.get(name)
+        row[f"{name}_u"] = None if values is None else values[0]
     return row
 
 

@@ -9,7 +9,7 @@
     mmvs compare SCENARIO [--controllers A,B,...] [--out DIR] [--set KEY=VALUE ...]
     mmvs list
     mmvs identify [--duration S] [--seed N] [--out FILE.yaml] ...
-    mmvs bench [targets|plants|vision_geometric|vision_rendered|experiments|loop_python|all
+    mmvs bench [targets|plants|vision_geometric|vision_rendered|experiments|loop_python|noise|all
                 [OPTIONS ...]]
     mmvs faults [SCENARIO] [--only NAME ...] [--out DIR]
     mmvs sweep SCENARIO --runs N --vary KEY=DIST ... --out DIR [--controllers A,B,...]
@@ -82,6 +82,16 @@ def _print_metrics(metrics: dict) -> None:
             elif seen < samples:
                 value = f"{value} (over the {seen} of {samples} samples seen in the last 2 s)"
         print(f"  {key:34s} {value}")
+    print(f"  {'chatter of u (v_c, v_ref, v)':34s} {_chatter_text(metrics)}")
+
+
+def _chatter_text(metrics: dict) -> str:
+    """The forward channel's chatter (docs/paper.md#chatter-metric) of v_c (when offered),
+    v_ref and v, and how much of the run v_ref's rate sat at its acceleration limit."""
+    values = [metrics.get(k) for k in ("chatter_v_c", "chatter_v_ref", "chatter_v")]
+    text = ", ".join("—" if v is None or v[0] is None else f"{v[0]:.3g}" for v in values)
+    fraction = (metrics.get("v_ref_rate_at_limit_fraction") or [0.0])[0]
+    return f"{text} m/s; v_ref[u] at its acceleration limit {100 * fraction:.1f} % of the run"
 
 
 def _warn_if_target_out_of_view(scenario) -> None:
@@ -221,6 +231,7 @@ BENCHMARK_NAMES = (
     "experiments",
     "loop_python",
     "floor",
+    "noise",
     "all",
 )
 

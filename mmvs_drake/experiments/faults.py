@@ -243,6 +243,7 @@ def run_case(catalogue: FaultCatalogue, case: FaultCase, duration_s: float | Non
                 "passed": False}  # fmt: skip
     row.update(completed=True, **judge(result.signals, result.experiment.scenario, case,
                                        catalogue.bound_px))  # fmt: skip
+    row["chatter_v_ref_u_mps"] = result.metrics["chatter_v_ref"][0]  # its forward channel
     return row
 
 
@@ -289,14 +290,15 @@ def faults_markdown(rows: list[dict]) -> str:
     """The table of ``faults.md``: one row per case, every cell escaped."""
     header = [
         "case", "level", "completed", "finite v, v_ref", "peak |v_ref|/limit",
-        "peak |v|/limit", "min clearance (m)", "χ̂ in box", "final error or stop",
-        "bound (px)", "passed",
+        "peak |v|/limit", "chatter v_ref[u] (m/s)", "min clearance (m)", "χ̂ in box",
+        "final error or stop", "bound (px)", "passed",
     ]  # fmt: skip
     cells = []
     for row in rows:
         values = [
             row["name"], row["level"], row.get("completed"), row.get("finite"),
-            row.get("peak_v_ref_ratio"), row.get("peak_v_ratio"), row.get("min_clearance_m"),
+            row.get("peak_v_ref_ratio"), row.get("peak_v_ratio"),
+            row.get("chatter_v_ref_u_mps"), row.get("min_clearance_m"),
             row.get("chi_hat_in_box"), _outcome(row), row.get("bound_px"), row.get("passed"),
         ]  # fmt: skip
         cells.append([_yes_no(v) for v in values])

@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.legend_handler import HandlerTuple
 from matplotlib.lines import Line2D
 
+from mmvs_drake.experiments.metrics import centred_moving_mean, moving_mean_samples
 from mmvs_drake.experiments.signals import missing_signals
 from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.kinematics import RobotKinematics
@@ -76,16 +77,20 @@ def feature_error_figure(s: Mapping[str, np.ndarray]) -> Figure:
 
 def platform_command_figure(s: Mapping[str, np.ndarray], robot: Robot) -> Figure:
     """Figs. 8 and 12: velocity commands to the platform (v_c when the controller offers
-    it, v_ref) and its velocity."""
+    it, v_ref with its centred 1 s mean, the chatter metric's reference,
+    docs/paper.md#chatter-metric) and its velocity."""
     names = robot.velocity_names[: robot.num_platform_v]
     fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.5 * len(names)), sharex=True)
+    t = s["t"]
+    mean = centred_moving_mean(s["v_ref"], moving_mean_samples(float(np.median(np.diff(t)))))
     for i, ax in enumerate(axes):
         # The three nearly coincide: v_c (when the controller offers it) as a wide light band
         # underneath, so that it shows around the thin v_ref and v drawn over it.
         if "v_c" in s:
-            ax.plot(s["t"], s["v_c"][:, i], label="$v_c$ (kinematic)", lw=3.5, alpha=0.5)
-        ax.plot(s["t"], s["v_ref"][:, i], label="$v_{ref}$ (to servos)", lw=0.6, alpha=0.8)
-        ax.plot(s["t"], s["v"][:, i], label="$v$ (measured)", lw=0.7, ls="--")
+            ax.plot(t, s["v_c"][:, i], label="$v_c$ (kinematic)", lw=3.5, alpha=0.5)
+        ax.plot(t, s["v_ref"][:, i], label="$v_{ref}$ (to servos)", lw=0.6, alpha=0.8)
+        ax.plot(t, mean[:, i], label="$v_{ref}$, 1 s mean", lw=1.0, color="k", ls=":")
+        ax.plot(t, s["v"][:, i], label="$v$ (measured)", lw=0.7, ls="--")
         ax.set_ylabel(_PLATFORM_UNITS[names[i]])
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
