@@ -6,8 +6,10 @@ these tests check the judgement and that a short run reports every figure.
 
 from __future__ import annotations
 
+import json
 import re
 
+import numpy as np
 import pytest
 
 from mmvs_drake.benchmarks.targets import Figure
@@ -74,3 +76,27 @@ def test_the_floor_keeps_the_events_and_skips_the_work():
     assert abs(skipped.signals["v_ref"]).max() == 0.0
     assert abs(run.signals["v_ref"]).max() > 0.01
     assert abs(skipped.signals["q"] - skipped.signals["q"][0]).max() == 0.0
+
+
+def test_the_noise_tradeoff_writes_its_table_figure_and_rows(tmp_path):
+    """mmvs bench noise's outputs from made-up rows: a Markdown line per run, a small PNG,
+    the rows as JSON; every ablation's overrides load; χ̂'s time on its box's edge."""
+    from mmvs_drake.benchmarks.noise import ABLATIONS, edge_fraction, write_outputs
+    from mmvs_drake.scenarios.scenario import load_scenario
+
+    rows = [
+        {"ablation": a, "noise_px": n, "true_error_px": e, "measured_error_px": 2 * e,
+         "chatter_v_c_u": c / 2, "chatter_v_ref_u": c, "chatter_v_u": c / 3,
+         "rate_at_limit_u": 0.0, "chi_hat_final": [0.2] * 6, "chi_hat_on_edge": 0.25}
+        for a, e0, c0 in (("derived", 1.0, 0.004), ("paper", 2.0, 0.03))
+        for n, e, c in ((0.5, e0, c0), (2.0, 2 * e0, 4 * c0))
+    ]  # fmt: skip
+    md, png, js = write_outputs(rows, tmp_path)
+    lines = md.read_text().splitlines()
+    assert len(lines) == 2 + len(rows) and "| paper " in lines[-1] and "25.0 %" in lines[-1]
+    assert 0 < png.stat().st_size < 150_000
+    assert json.loads(js.read_text()) == rows
+    for _, overrides in ABLATIONS.values():
+        load_scenario("experiment2", overrides)
+    chi = np.array([[0.5, 0.5], [1.0, 0.5], [0.5, 0.0002], [0.5, 0.3]])
+    assert edge_fraction(chi, [0.0, 0.0], [1.0, 1.0]) == 0.5

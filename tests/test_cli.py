@@ -25,6 +25,10 @@ METRICS = (
     "sim_time_s",
     "wall_time_s",
     "realtime_factor",
+    "chatter_v_c",
+    "chatter_v_ref",
+    "chatter_v",
+    "v_ref_rate_at_limit_fraction",
     "scenario",
     "plant",
     "camera",
@@ -93,12 +97,28 @@ def test_run_writes_metrics_figures_and_replay(short_run):
     assert metrics["camera"] == "geometric" and metrics["controller"] == "paper+adaptive"
     assert metrics["sim_time_s"] == pytest.approx(3.0)
     assert len(metrics["max_abs_v_ref"]) == 5
+    assert len(metrics["chatter_v_ref"]) == len(metrics["v_ref_rate_at_limit_fraction"]) == 5
     for name in FIGURES:
         path = short_run / name
         assert path.is_file() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     html = (short_run / "replay.html").read_text()
     assert html.lstrip().lower().startswith("<!doctype html") or "<html" in html[:200].lower()
     assert len(html) > 100_000  # self-contained: the Meshcat viewer and the recording
+
+
+def test_the_printout_gives_the_forward_channels_chatter():
+    from mmvs_drake.experiments.cli import _chatter_text
+
+    metrics = {
+        "chatter_v_c": [0.0029, 1.0],
+        "chatter_v_ref": [0.00441, 1.0],
+        "chatter_v": [0.0019, 1.0],
+        "v_ref_rate_at_limit_fraction": [0.012, 0.0],
+    }
+    expected = "0.0029, 0.00441, 0.0019 m/s; v_ref[u] at its acceleration limit 1.2 % of the run"
+    assert _chatter_text(metrics) == expected
+    metrics["chatter_v_c"] = None  # a controller that offers no v_c
+    assert _chatter_text(metrics).startswith("—, 0.00441, 0.0019 m/s")
 
 
 def test_same_seed_same_signals(tmp_path):

@@ -9,7 +9,8 @@ Each (ablation, noise) pair is one run of the scenario (Experiment II, multibody
 (printed, and ``DIR/tradeoff.md``) gives the true final error
 (``true_final_max_abs_feature_error_px``), the measured one, the chatter of v_c, v_ref and
 the measured v of the forward channel u (docs/paper.md#chatter-metric), the fraction of the
-run v_ref[u]'s rate sits at its acceleration limit, and whether χ̂ ended on its box's edge;
+run v_ref[u]'s rate sits at its acceleration limit, and the fraction χ̂ spends on its box's
+edge;
 ``DIR/tradeoff.png`` plots the true error against the chatter of v_ref[u], one line per
 ablation through its noise levels; ``DIR/tradeoff.json`` holds the rows.
 """
@@ -21,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 #: The ablations: name → (what it is, its ``--set`` overrides). "derived" is the design
-#: itself; each other removes one part of it; "paper" removes all three (the loop before).
+#: itself; the next three remove one part of it each; "dead_zone_only" keeps only the dead
+#: zone; "paper" removes all three (the loop before).
 ABLATIONS = {
     "derived": ("derived α-β gains, dead zone, second-order filter (the design)", []),
     "fixed_gains": (
@@ -36,8 +38,16 @@ ABLATIONS = {
             "controller.adaptive.reference_filter_s=0.1",
         ],
     ),
+    "dead_zone_only": (
+        "the dead zone alone: fixed gains, first-order filter",
+        [
+            "controller.noise_design.estimator_gains=fixed",
+            "controller.adaptive.reference_filter_order=1",
+            "controller.adaptive.reference_filter_s=0.1",
+        ],
+    ),
     "paper": (
-        "all three: fixed gains, no dead zone, first-order filter",
+        "none of the three: fixed gains, no dead zone, first-order filter",
         [
             "controller.noise_design.estimator_gains=fixed",
             "controller.noise_design.dead_zone=false",
@@ -51,10 +61,13 @@ NOISE_LEVELS_PX = (0.5, 1.0, 2.0, 5.0)
 EDGE_FRACTION = 1e-3
 
 
-def _on_edge(chi: np.ndarray, lower, upper) -> bool:
+def edge_fraction(chi_hat: np.ndarray, lower, upper) -> float:
+    """The fraction of the samples of χ̂ (N×l) with an entry on its box's edge (within
+    :data:`EDGE_FRACTION` of the box's width of a bound)."""
     lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     tolerance = EDGE_FRACTION * (upper - lower)
-    return bool(np.any((chi <= lower + tolerance) | (chi >= upper - tolerance)))
+    chi = np.atleast_2d(np.asarray(chi_hat, dtype=float))
+    return float(np.mean(np.any((chi <= lower + tolerance) | (chi >= upper - tolerance), axis=1)))
 
 
 def run_one(scenario: str, ablation: str, noise_px: float, duration_s=None, seed=None) -> dict:
@@ -78,9 +91,9 @@ def run_one(scenario: str, ablation: str, noise_px: float, duration_s=None, seed
         "chi_hat_on_edge": None,
     }
     adaptive = getattr(result.experiment.scenario.controller.config, "adaptive", None)
-    if m["chi_hat_final"] is not None and adaptive is not None:
-        row["chi_hat_on_edge"] = _on_edge(
-            np.asarray(m["chi_hat_final"]), adaptive.chi_min, adaptive.chi_max
+    if "chi_hat" in result.signals and adaptive is not None:
+        row["chi_hat_on_edge"] = edge_fraction(
+            result.signals["chi_hat"], adaptive.chi_min, adaptive.chi_max
         )
     return row
 
@@ -114,6 +127,10 @@ def _cell(value, digits: int = 3) -> str:
     return f"{value:.{digits}g}"
 
 
+def _percent(fraction) -> str:
+    return "—" if fraction is None else f"{100 * fraction:.1f} %"
+
+
 def tradeoff_markdown(rows: list[dict]) -> str:
     """The table of the rows: one line per (ablation, noise)."""
     from mmvs_drake.experiments.markdown import markdown_table
@@ -121,14 +138,14 @@ def tradeoff_markdown(rows: list[dict]) -> str:
     header = [
         "ablation", "noise (px)", "true error (px)", "measured error (px)",
         "chatter v_c[u] (m/s)", "chatter v_ref[u] (m/s)", "chatter u (m/s)",
-        "v_ref[u] rate at limit", "χ̂ on its box's edge",
+        "v_ref[u] rate at its limit", "χ̂ on its box's edge",
     ]  # fmt: skip
     cells = [
         [
             r["ablation"], _cell(r["noise_px"]), _cell(r["true_error_px"]),
             _cell(r["measured_error_px"]), _cell(r["chatter_v_c_u"], 2),
             _cell(r["chatter_v_ref_u"], 2), _cell(r["chatter_v_u"], 2),
-            f"{100 * r['rate_at_limit_u']:.1f} %", _cell(r["chi_hat_on_edge"]),
+            _percent(r["rate_at_limit_u"]), _percent(r["chi_hat_on_edge"]),
         ]
         for r in rows
     ]  # fmt: skip
@@ -141,7 +158,7 @@ def tradeoff_figure(rows: list[dict]):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    markers = "os^vD"
+    markers = "os^vPD"
     for k, ablation in enumerate(dict.fromkeys(r["ablation"] for r in rows)):
         mine = sorted((r for r in rows if r["ablation"] == ablation), key=lambda r: r["noise_px"])
         x = [r["chatter_v_ref_u"] for r in mine]
@@ -150,10 +167,11 @@ def tradeoff_figure(rows: list[dict]):
         for r, xi, yi in zip(mine, x, y, strict=True):
             ax.annotate(f"{r['noise_px']:g}", (xi, yi), textcoords="offset points",
                         xytext=(4, 3), fontsize=7)  # fmt: skip
-    ax.axhline(4.0, color="0.5", ls=":", lw=0.8)
-    ax.text(ax.get_xlim()[0], 4.0, " 4 px (the paper's bound)", va="bottom", fontsize=7)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.axhline(4.0, color="0.5", ls=":", lw=0.8)
+    ax.text(0.01, 4.0, "4 px, the paper's bound", va="bottom", fontsize=7,
+            transform=ax.get_yaxis_transform())  # fmt: skip
     ax.set_xlabel("chatter of $v_{ref}[u]$ (m/s, RMS about its 1 s mean, t ≥ 30 s)")
     ax.set_ylabel("true final max $|\\tilde\\xi|$ (px)")
     ax.set_title("Error against chatter; labels: camera noise (px)")
