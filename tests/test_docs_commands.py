@@ -122,6 +122,8 @@ COMMANDS = {
     '--set "camera.marker_loss=[{marker: 2, start_s: 8.0, end_s: 9.0}]" '
     "--set camera.model.occlusion=true "
     '--set "robot_faults.payload={body: camera_link, mass_kg: 0.4, time_s: 10.0}"': RUN,
+    # docs/paper.md
+    "mmvs bench noise": (PARSE, "24 runs of 60 s: the trade-off table is its point"),
 }
 
 #: The rewritings for speed, by subcommand: (option, value) set on the command.
