@@ -49,7 +49,40 @@ def _check_paper_bounds(name: str, result) -> None:
 @pytest.mark.parametrize("name", ["experiment1", "experiment2"])
 @pytest.mark.parametrize("plant", ["multibody", "reduced"])
 def test_paper_bounds_hold(name, plant):
-    _check_paper_bounds(name, _run(name, f"robot.plant={plant}"))
+    result = _run(name, f"robot.plant={plant}")
+    _check_paper_bounds(name, result)
+    m = result.metrics
+    # Smooth commands at the default 0.5 px (docs/paper.md#noise-tradeoff): v_ref[u]
+    # chatters by less than 5 mm/s about its 1 s mean, its rate never at its limit.
+    assert m["chatter_v_ref"][0] <= 0.005, m["chatter_v_ref"]
+    assert m["v_ref_rate_at_limit_fraction"][0] <= 0.01, m["v_ref_rate_at_limit_fraction"]
+    if (name, plant) == ("experiment2", "multibody"):
+        # The true error no worse than the paper's loop's 1.83 px by more than 0.3 px.
+        assert m["true_final_max_abs_feature_error_px"] <= 1.83 + 0.3, m
+
+
+@pytest.mark.slow
+@pytest.mark.long
+@pytest.mark.parametrize(
+    "noise_px, bound_px, chatter_v_ref, chatter_v",
+    [(2.0, 2.5, 0.02, 0.01), (5.0, 4.0, 0.05, 0.02)],
+)
+def test_experiment2_stays_accurate_and_smooth_under_camera_noise(
+    noise_px, bound_px, chatter_v_ref, chatter_v
+):
+    """Experiment II, multibody, 60 s, at 2 and 5 px of noise (issues 20 and 25): the true
+    final error within 2.5 and 4 px (the paper's loop: 3.46, 11.0 px), v_ref[u] and the
+    measured u smooth, v_ref's rate off its limit, χ̂ off the edges of its box."""
+    m = _run("experiment2", f"camera.noise_std_px={noise_px}").metrics
+    assert m["true_final_max_abs_feature_error_px"] <= bound_px, m
+    assert m["chatter_v_ref"][0] <= chatter_v_ref, m["chatter_v_ref"]
+    assert m["chatter_v"][0] <= chatter_v, m["chatter_v"]
+    assert m["v_ref_rate_at_limit_fraction"][0] <= 0.01, m["v_ref_rate_at_limit_fraction"]
+    s = load_scenario("experiment2").controller.config.adaptive
+    chi = np.asarray(m["chi_hat_final"])
+    width = np.asarray(s.chi_max) - np.asarray(s.chi_min)
+    assert np.all(chi > np.asarray(s.chi_min) + 0.01 * width), chi
+    assert np.all(chi < np.asarray(s.chi_max) - 0.01 * width), chi
 
 
 @pytest.mark.slow
