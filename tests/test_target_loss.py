@@ -2,9 +2,12 @@
 
 Experiment II (reduced plant, geometric camera) with a target faster than the
 robot (1.2 m/s against the platform's 0.7 m/s) on a tight arc: a full circle
-of radius 1.2 m (1 rad/s), or a quarter turn to the right (−1 rad/s). Both
-leave the image. The kinematic controller then searches with the virtual
-features of the α-β estimator's prediction (``kinematic_controller.py``) for
+of radius 1.2 m (1 rad/s), or a quarter turn to the right (−1 rad/s). With the
+fixed α-β gains (0.2653, 0.0408) both leave the image. (With the gains derived for
+this target's 3.2 m/s² of manoeuvre, docs/paper.md#alpha-beta-noise, the estimate
+follows it closely enough that the circle never leaves the image:
+:func:`test_the_derived_gains_keep_the_circling_target_in_view`.) The kinematic
+controller then searches with the virtual features of the α-β estimator's prediction (``kinematic_controller.py``) for
 ``controller.kinematic.search_time_s`` and stops after it. The loggers are the
 controller's own outputs (``searching``, ``stopped``, ``v_c``, ``xi_px``) and the
 station's ``valid``, once per camera frame.
@@ -30,6 +33,7 @@ FAST_ARC = (
     "target.path=arc",
     "target.speed_mps=1.2",
     "target.accel_mps2=3.0",
+    "controller.noise_design.estimator_gains=fixed",
 )
 #: A full circle to the left, then straight on: lost near the end of the circle.
 CIRCLE = (*FAST_ARC, "target.turn_rate_radps=1.0", "target.turn_angle_rad=6.28")
@@ -85,7 +89,7 @@ def test_a_target_that_left_the_view_is_searched_for_and_reacquired():
     lost, found = _losses(s)
     assert len(lost) == 1 and len(found) == 1, (lost, found)
     t_lost, t_found = lost[0], found[0]
-    # Measured: lost at 7.92 s, back in view at 8.28 s (0.36 s of search).
+    # Measured: lost at 7.92 s, back in view at 8.48 s (0.56 s of search).
     assert 5.0 < t_lost < t_found <= t_lost + 2.0
     t = s["t"]
     searching = (t >= t_lost) & (t < t_found)
@@ -94,7 +98,7 @@ def test_a_target_that_left_the_view_is_searched_for_and_reacquired():
     assert np.linalg.norm(s["v_c"][searching], axis=1).min() > 0.1  # it moves to search
     _assert_within_limits(s)
     # Tracked again: valid to the end, the error comes down from its value at re-acquisition
-    # (293 px) to ≈ 70 px, the lag behind a target faster than the robot.
+    # (302 px) to ≈ 84 px, the lag behind a target faster than the robot.
     assert np.all(s["valid"][t >= t_found])
     at_found = s["error_px"][np.searchsorted(t, t_found)]
     assert np.max(s["error_px"][t > t[-1] - 1.0]) < 0.5 * at_found
@@ -118,7 +122,7 @@ def test_the_search_times_out_and_the_robot_stops():
     lost, found = _losses(s)
     assert len(lost) == 1 and len(found) == 0, (lost, found)
     t, t_lost, search_s = s["t"], lost[0], s["search_time_s"]
-    # Measured: lost at 4.56 s; searching 75 frames (to 7.52 s), stopped from 7.56 s.
+    # Measured: lost at 4.76 s; searching 75 frames (to 7.72 s), stopped from 7.76 s.
     searching = (t >= t_lost) & (t < t_lost + search_s - 1e-6)
     after = t >= t_lost + search_s - 1e-6
     assert searching.sum() > 0 and after.sum() > 0
@@ -128,3 +132,14 @@ def test_the_search_times_out_and_the_robot_stops():
     np.testing.assert_array_equal(s["stopped"][after, 0], 1.0)
     np.testing.assert_array_equal(s["searching"][after, 0], 0.0)
     _assert_within_limits(s)
+
+
+@pytest.mark.slow
+def test_the_derived_gains_keep_the_circling_target_in_view():
+    """The circle of the search tests with the derived α-β gains (α = 0.42, β = 0.11 for
+    σ_w = 1.08 m/s² at 0.5 px, against the fixed 0.2653, 0.0408): never lost."""
+    derived = tuple(o for o in CIRCLE if not o.startswith("controller.noise_design"))
+    s = _run(16.0, *derived)
+    lost, found = _losses(s)
+    assert len(lost) == 0 and len(found) == 0, (lost, found)
+    assert np.all(s["valid"][s["t"] > 0.1])
