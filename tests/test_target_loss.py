@@ -7,7 +7,8 @@ fixed α-β gains (0.2653, 0.0408) both leave the image. (With the gains derived
 this target's 3.2 m/s² of manoeuvre, docs/paper.md#alpha-beta-noise, the estimate
 follows it closely enough that the circle never leaves the image:
 :func:`test_the_derived_gains_keep_the_circling_target_in_view`.) The kinematic
-controller then searches with the virtual features of the α-β estimator's prediction (``kinematic_controller.py``) for
+controller then searches with the virtual features of the α-β estimator's
+prediction (``kinematic_controller.py``) for
 ``controller.kinematic.search_time_s`` and stops after it. The loggers are the
 controller's own outputs (``searching``, ``stopped``, ``v_c``, ``xi_px``) and the
 station's ``valid``, once per camera frame.
