@@ -137,6 +137,8 @@ COMMANDS = {
     '--vary "camera.calibration=[webcam_640x480,barrel_640x480]" '
     '--vary "q0[2]=uniform(-0.2,0.2)" '
     "--controllers paper+adaptive,ibvs+adaptive,pbvs --workers 1 --out results/real_vision": LONG,
+    # docs/paper.md
+    "mmvs bench noise": (PARSE, "24 runs of 60 s: the trade-off table is its point"),
 }
 
 #: The rewritings for speed, by subcommand: (option, value) set on the command.
