@@ -149,8 +149,9 @@ def test_the_table_is_valid_markdown():
     assert table[-1] == "0 of 1 case passed."
     passed = {
         "name": "noise-mild", "level": "mild", "completed": True, "finite": True,
-        "peak_v_ref_ratio": 0.81234, "peak_v_ratio": 0.9, "min_clearance_m": None,
-        "chi_hat_in_box": True, "filter_active_fraction": 0.125, "final_error_px": 1.234,
+        "peak_v_ref_ratio": 0.81234, "peak_v_ratio": 0.9, "chatter_v_ref_u_mps": 0.004412,
+        "min_clearance_m": None, "chi_hat_in_box": True, "filter_active_fraction": 0.125,
+        "final_error_px": 1.234,
         "stopped_at_s": None, "recovered": None, "bound_px": 4.0, "passed": True,
     }  # fmt: skip
     stop = {**passed, "name": "stale-camera", "stopped_at_s": 8.12, "stop_cause": "stale input",
@@ -159,8 +160,8 @@ def test_the_table_is_valid_markdown():
               "safety_only": True, "bound_px": None}  # fmt: skip
     table = faults_markdown([*rows, passed, stop, safety]).splitlines()
     cells = [c.strip() for c in re.split(r"(?<!\\)\|", table[3])[1:-1]]
-    assert cells == ["noise-mild", "mild", "yes", "yes", "0.812", "0.9", "—", "yes", "12 %",
-                     "1.23 px", "4 px", "yes"]  # fmt: skip
+    assert cells == ["noise-mild", "mild", "yes", "yes", "0.812", "0.9", "0.00441", "—", "yes",
+                     "12 %", "1.23 px", "4 px", "yes"]  # fmt: skip
     cells = [c.strip() for c in re.split(r"(?<!\\)\|", table[4])[1:-1]]
     assert cells[-3:] == ["stale input → stopped at 8.1 s, at rest", "at rest by 10 s", "yes"]
     cells = [c.strip() for c in re.split(r"(?<!\\)\|", table[5])[1:-1]]

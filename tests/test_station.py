@@ -42,8 +42,8 @@ def test_station_exports_the_documented_ports(station):
     assert not station.HasOutputPort("color_image")  # the geometric camera has no image
     # Every output is a sensor, the truth or a report of the safety filter.
     outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
-    expected = (set(SENSOR_PORTS) - {"color_image"}) | set(TRUTH_PORTS) | set(REPORT_PORTS)
-    assert outputs == expected
+    sensors = set(SENSOR_PORTS) - {"color_image", "tag_corners_px"}
+    assert outputs == sensors | set(TRUTH_PORTS) | set(REPORT_PORTS)
 
 
 def test_the_station_tells_a_controller_what_it_may_know(station):

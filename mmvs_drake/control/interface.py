@@ -50,6 +50,7 @@ SENSOR_PORTS = {
     "range_distance_m": "the laser's nearest distance d (m)",
     "range_incidence_rad": "its incidence α (rad, positive to the platform's right)",
     "color_image": "the rendered camera's image (ImageRgba8U; rendered camera only)",
+    "tag_corners_px": "the tags' corners [u, v] × 4 per marker (px, ideal camera; tags only)",
 }
 #: The station's ground truth (for metrics and logs): never a controller's input.
 TRUTH_PORTS = (
@@ -57,6 +58,7 @@ TRUTH_PORTS = (
     "v_true",
     "X_WC",
     "features_true_px",
+    "tag_poses_true",
     "target_p_WM",
     "target_v_W",
     "target_positions",
@@ -87,7 +89,13 @@ class StationInfo:
     marker_separation_m : Δh of the target's markers (m), known to the controller.
     chi_reference : the robot's reference platform χ: its identified one, or the reduced
         plant's own when that runs (what the experiments' initial_chi_error is relative to).
+    target_max_accel_mps2 : the largest acceleration of the target's model (m/s²), the
+        manoeuvre a tracker is designed for (the task says what the target may do, not
+        where it is; :func:`~mmvs_drake.scenarios.target_motion.max_acceleration_mps2`).
     seed : the run's seed, for a controller's own random choices.
+    markers : the target's markers, as a lab knows its target: the paper's spheres
+        (:class:`~mmvs_drake.vision.markers.SphereMarkers`) or tags, with their ids and
+        size (None: the spheres).
     """
 
     robot: Robot
@@ -99,7 +107,9 @@ class StationInfo:
     xi_d_px: np.ndarray
     marker_separation_m: float
     chi_reference: np.ndarray
+    target_max_accel_mps2: float
     seed: int = 0
+    markers: object = None
 
 
 @dataclass

@@ -33,7 +33,7 @@ import multiprocessing
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 import yaml
@@ -44,6 +44,9 @@ from mmvs_drake.experiments.markdown import markdown_table
 from mmvs_drake.experiments.metrics import feature_error
 from mmvs_drake.robot.description import Robot
 from mmvs_drake.robot.limits import robot_limits
+
+if TYPE_CHECKING:
+    from mmvs_drake.experiments.run import RunSpec
 
 #: The shipped catalogue.
 CATALOGUE_FILE = Path(__file__).resolve().parents[1] / "scenarios" / "catalogues" / "faults.yaml"
@@ -328,21 +331,28 @@ def catalogue_robot(catalogue: FaultCatalogue) -> Robot:
     return RunSpec(catalogue.scenario, list(catalogue.base_overrides)).load().robot_model()
 
 
+def case_spec(catalogue: FaultCatalogue, case: FaultCase) -> "RunSpec":
+    """The :class:`~mmvs_drake.experiments.run.RunSpec` of one case: the catalogue's
+    scenario, robot and controller, its base overrides, then the case's, sized for the
+    robot (:meth:`FaultCase.overrides_for`)."""
+    from mmvs_drake.experiments.run import RunSpec
+
+    sized = case.overrides_for(catalogue_robot(catalogue), catalogue)
+    overrides = [*catalogue.base_overrides, *sized]
+    return RunSpec(
+        catalogue.scenario, overrides, robot=catalogue.robot, controller=catalogue.controller
+    )
+
+
 def run_case(catalogue: FaultCatalogue, case: FaultCase, duration_s: float | None = None) -> dict:
     """Runs one case; a run that raises is a row with its error."""
-    from mmvs_drake.experiments.run import RunSpec, run_scenario
+    from mmvs_drake.experiments.run import run_scenario
 
     row = {"name": case.name, "level": case.level, "overrides": list(case.overrides)}
     try:
-        robot = catalogue_robot(catalogue)
-        overrides = case.overrides_for(robot, catalogue)
-        row["overrides"] = overrides
-        scenario = RunSpec(
-            catalogue.scenario,
-            [*catalogue.base_overrides, *overrides],
-            robot=catalogue.robot,
-            controller=catalogue.controller,
-        ).load()
+        spec = case_spec(catalogue, case)
+        row["overrides"] = spec.overrides[len(catalogue.base_overrides) :]
+        scenario = spec.load()
         result = run_scenario(scenario, None, figures=False, replay=False, duration_s=duration_s)
     except Exception as err:  # any error: the campaign goes on, the row says why
         last = traceback.format_exception_only(type(err), err)[-1].strip()
@@ -353,6 +363,7 @@ def run_case(catalogue: FaultCatalogue, case: FaultCase, duration_s: float | Non
                 "passed": False}  # fmt: skip
     row.update(completed=True, **judge(result.signals, result.experiment.scenario, case,
                                        catalogue.bound_of(case)))  # fmt: skip
+    row["chatter_v_ref_u_mps"] = result.metrics["chatter_v_ref"][0]  # its forward channel
     return row
 
 
@@ -427,14 +438,15 @@ def faults_markdown(rows: list[dict]) -> str:
     """The table of ``faults.md``: one row per case, every cell escaped."""
     header = [
         "case", "level", "completed", "finite v_cmd, v", "peak |v_cmd|/limit",
-        "peak |v|/limit", "min clearance (m)", "χ̂ in box", "filter acted",
-        "final true error or stop", "bound", "passed",
+        "peak |v|/limit", "chatter v_ref[u] (m/s)", "min clearance (m)", "χ̂ in box",
+        "filter acted", "final true error or stop", "bound", "passed",
     ]  # fmt: skip
     cells = []
     for row in rows:
         values = [
             row["name"], row["level"], row.get("completed"), row.get("finite"),
-            row.get("peak_v_ref_ratio"), row.get("peak_v_ratio"), row.get("min_clearance_m"),
+            row.get("peak_v_ref_ratio"), row.get("peak_v_ratio"),
+            row.get("chatter_v_ref_u_mps"), row.get("min_clearance_m"),
             row.get("chi_hat_in_box"), _fraction(row.get("filter_active_fraction")),
             _outcome(row), _bound(row), row.get("passed"),
         ]  # fmt: skip
@@ -488,8 +500,15 @@ def add_faults_parser(sub) -> None:
     faults.set_defaults(func=cmd_faults)
 
 
-def cmd_faults(args) -> int:
-    """``mmvs faults``: writes faults.md and faults.json; exit 1 if a case failed."""
+def catalogue_from_args(args) -> FaultCatalogue:
+    """The catalogue ``mmvs faults`` runs: ``--catalogue`` (default the shipped one) with
+    the scenario, ``--robot``, ``--controller`` and the ``--only`` cases of ``args``.
+
+    Raises
+    ------
+    ValueError
+        A bad catalogue, or an ``--only`` case it does not have.
+    """
     catalogue = load_catalogue(args.catalogue or CATALOGUE_FILE)
     if args.scenario:
         catalogue.scenario = args.scenario
@@ -502,6 +521,12 @@ def cmd_faults(args) -> int:
         if unknown:
             raise ValueError(f"--only: unknown case(s) {unknown}")
         catalogue.cases = [c for c in catalogue.cases if c.name in args.only]
+    return catalogue
+
+
+def cmd_faults(args) -> int:
+    """``mmvs faults``: writes faults.md and faults.json; exit 1 if a case failed."""
+    catalogue = catalogue_from_args(args)
     out = (
         Path(args.out) if args.out else Path("results") / f"{Path(catalogue.scenario).stem}_faults"
     )

@@ -40,7 +40,8 @@ FIG3 = dict(
     max_depth=2,
     hide=(
         "MultibodyPlant", "SceneGraph", "ConstantVectorSource", "SharedPointerSystem",
-        "MeshcatVisualizer", "MultibodyPositionToGeometryPose", "TrueFeatures",
+        "MeshcatVisualizer", "MultibodyPositionToGeometryPose",
+        "TrueFeatures", "TrueTagPoses",  # the ground truth, for judging: not in Fig. 3
     ),
     bypass=(
         "ZeroOrderHold", "CameraPoseFromQ", "_OdometryCameraPose", "Odometry", "SafetyFilter",

@@ -56,10 +56,11 @@ from mmvs_drake.robot.plants import PLANTS, RobotConfig, plant_name, robot_plant
 from mmvs_drake.robot.range_sensor import RangeSensorParams
 from mmvs_drake.scenarios.faults import RobotFaults, check_plant
 from mmvs_drake.scenarios.placement import solve_target_placement
-from mmvs_drake.scenarios.plausibility import check_plausible
+from mmvs_drake.scenarios.plausibility import plausibility_problems
 from mmvs_drake.scenarios.target_motion import TargetParams
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.camera_config import CAMERA_MODELS, CameraSetup, camera_params
+from mmvs_drake.vision.markers import MARKER_KINDS
 from mmvs_drake.yaml_check import (
     YamlSyntaxError,
     compose_mapping,
@@ -206,7 +207,17 @@ class Scenario(_ScenarioFields):
         self.robot_faults.validate("robot_faults", robot)
         check_plant(self.robot_faults, self.robot.plant_name)
         loop_timing(self)
-        check_plausible(self)
+        problems = plausibility_problems(
+            robot,
+            self.camera_params,
+            self.xi_d_px,
+            self.duration_s,
+            self.target,
+            self.range_sensor,
+            self.robot_faults.odometry,
+        )
+        if problems:
+            raise ValueError(problems[0])
 
 
 def loop_timing(scenario: Scenario) -> LoopTiming:
@@ -359,7 +370,11 @@ def override_yaml(text: str, current: Scenario | None = None) -> str:
 
 #: The tagged variants of a scenario: dotted path → {name: type}; a layer names one by its
 #: tag (``!Reduced``: the name capitalized, or the type's own name) or by the name alone.
-VARIANTS = {"robot.plant": PLANTS, "camera.model": CAMERA_MODELS}
+VARIANTS = {
+    "robot.plant": PLANTS,
+    "camera.model": CAMERA_MODELS,
+    "target.markers": MARKER_KINDS,
+}
 _DEFAULT_MAP_TAG = "tag:yaml.org,2002:map"
 
 
