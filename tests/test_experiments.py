@@ -133,8 +133,13 @@ def test_experiment2_velocity_estimate_follows_the_target():
 
 @pytest.mark.slow
 def test_without_obstacle_avoidance_the_platform_hits_the_obstacle():
-    result = _run("experiment2", "controller.kinematic.use_obstacle_avoidance=false")
+    """Without the paper's avoidance the platform drives into the obstacle, unless the
+    station's safety filter is on beneath it (docs/paper.md#safety-filter)."""
+    off = "controller.kinematic.use_obstacle_avoidance=false"
+    result = _run("experiment2", off, "safety_filter.enabled=false")
     assert result.metrics["min_obstacle_clearance_m"] < 0.05
+    filtered = _run("experiment2", off).metrics
+    assert filtered["min_obstacle_clearance_m"] > 0.05 and filtered["safety_active_fraction"] > 0
     with_avoidance = _run("experiment2", "robot.plant=multibody")
     # The laser saw the obstacle, and avoidance happened in the middle of the run.
     s = with_avoidance.signals

@@ -358,13 +358,15 @@ def test_another_robot_swaps_the_robots_layer_and_keeps_the_task():
     assert other.robot.plant.plant_config.time_step == 0.002
     assert other.camera.config.fps == plain.camera.config.fps
     assert other.xi_d_px == plain.xi_d_px and other.target == plain.target
-    np.testing.assert_array_equal(other.q0, husky.home_q())  # robots.pioneer_cyton not applied
+    # robots.pioneer_cyton not applied; robots.husky_ur5e (paper_setup's start pose) is.
+    start = load_scenario("paper_setup", robot="husky_ur5e").q0
+    assert len(start) == husky.num_q and not np.allclose(start, husky.home_q())
+    np.testing.assert_array_equal(other.q0, start)
     assert len(other.controller.config.kinematic.theta_d) == 6
     assert other.controller.config.adaptive.reference_filter_s == 0.05  # paper_setup's
     assert other.robot.name == "husky_ur5e"
     indexed = load_scenario("experiment2", ["q0[2]=0.1"], robot="husky_ur5e")
-    home = husky.home_q()
-    np.testing.assert_allclose(indexed.q0, [*home[:2], 0.1, *home[3:]])
+    np.testing.assert_allclose(indexed.q0, [*start[:2], 0.1, *start[3:]])
     # --set robot.name=X is --robot X, and so is a file that names the robot.
     assert scenario_yaml(load_scenario("experiment2", ["robot.name=husky_ur5e"])) == (
         scenario_yaml(other)

@@ -35,6 +35,10 @@ FAST_ARC = (
     "target.speed_mps=1.2",
     "target.accel_mps2=3.0",
     "controller.noise_design.estimator_gains=fixed",
+    # The search is the controller's: measured without the safety filter's barrier, which
+    # brakes this chase at full speed near the obstacle and changes when the target is
+    # lost (tests/test_safety_filter.py tests the barrier).
+    "safety_filter.clearance=false",
 )
 #: A full circle to the left, then straight on: lost near the end of the circle.
 CIRCLE = (*FAST_ARC, "target.turn_rate_radps=1.0", "target.turn_angle_rad=6.28")
