@@ -122,6 +122,8 @@ COMMANDS = {
     '--set "camera.marker_loss=[{marker: 2, start_s: 8.0, end_s: 9.0}]" '
     "--set camera.model.occlusion=true "
     '--set "robot_faults.payload={body: camera_link, mass_kg: 0.4, time_s: 10.0}"': RUN,
+    'mmvs run experiment2 --duration 12 --set "robot_faults.outage.camera={start_s: 8.0, '
+    'mode: freeze}"': RUN,
     # docs/vision.md
     "mmvs run experiment2 --set target.markers=apriltag --camera rendered": LONG,
     "mmvs run real_vision --camera rendered": LONG,
