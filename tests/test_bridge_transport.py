@@ -108,7 +108,7 @@ def _exchange(station: Link, control, count: int = 20) -> list:
         station.publish("/odom", codec.encode_odometry(k * 0.002, q, v, PIONEER))
         station.publish("/clock", codec.encode_clock(k * 0.002))
     received, quiet = [], 0
-    while len(received) < 2 * count and quiet < 10 and time.monotonic() < deadline:
+    while len(received) < 2 * count and quiet < 3 and time.monotonic() < deadline:
         messages = inbox.drain(timeout_s=0.1)
         received += messages
         quiet = 0 if messages or not received else quiet + 1

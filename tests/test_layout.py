@@ -17,6 +17,7 @@ LAYERS = (
     "control",
     "scenarios",
     "experiments",
+    "bridge",
     "campaigns",
     "benchmarks",
     "cli",

@@ -15,6 +15,9 @@
     mmvs sweep SCENARIO --runs N --vary KEY=DIST ... --out DIR [--controllers A,B,...]
                [--scheduler ADDRESS] [--seed S] [--save-signals]
     mmvs report DIR
+    mmvs station SCENARIO [--listen ENDPOINT] [--realtime-factor R] [--record FILE.mcap]
+    mmvs control SCENARIO [--controller NAME] [--connect ENDPOINT]
+    mmvs replay FILE.mcap [--controller NAME] [--out FILE.mcap]
 
 SCENARIO is a shipped scenario's name (``experiment1``) or a YAML path (several are
 layered); ``--set`` overrides any field by its dotted path (``--set target.speed_mps=0.3``);
@@ -30,6 +33,7 @@ import os
 import sys
 from pathlib import Path
 
+from mmvs_drake.bridge.command import add_bridge_parsers, add_record_argument, run_recording
 from mmvs_drake.campaigns.command import add_campaign_parsers
 from mmvs_drake.experiments.faults import add_faults_parser
 from mmvs_drake.experiments.run import add_run_arguments, spec_from_args
@@ -94,7 +98,10 @@ def cmd_run(args) -> int:
         f"controller={scenario.controller.label} duration={scenario.duration_s} s "
         f"seed={scenario.seed}"
     )
-    result = run_scenario(scenario, out, progress=True, video_fps=args.video_fps)
+    with run_recording(args, scenario) as extend:
+        result = run_scenario(
+            scenario, out, progress=True, video_fps=args.video_fps, extend=extend
+        )
     _print_metrics(result.metrics)
     print(f"  wrote {out}/ ({', '.join(_written_files(out))})")
     for name, signals in result.skipped_figures.items():
@@ -247,6 +254,7 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="FPS",
         help="with --camera rendered: save what the robot saw (camera.mp4 or camera.gif)",
     )
+    add_record_argument(run)
     run.set_defaults(func=cmd_run)
 
     diagram = sub.add_parser("diagram", help="draw the scenario's diagram as SVG")
@@ -282,6 +290,7 @@ def make_parser() -> argparse.ArgumentParser:
     _add_bench_parser(sub)
     add_faults_parser(sub)
     add_campaign_parsers(sub)
+    add_bridge_parsers(sub)
     return parser
 
 

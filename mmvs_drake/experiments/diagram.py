@@ -20,6 +20,7 @@ one sink rather than one per signal (docs/performance.md).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,8 +125,15 @@ def add_controller(builder: DiagramBuilder, station: Station, scenario: Scenario
     return choice.cls(choice.config, station.info).add_to(builder, station)
 
 
+#: A hook that adds systems to an experiment: ``extend(builder, station, controller)``.
+Extension = Callable[[DiagramBuilder, Station, System], None]
+
+
 def build_diagram(
-    scenario: Scenario, meshcat: Meshcat | None = None, video_fps: float | None = None
+    scenario: Scenario,
+    meshcat: Meshcat | None = None,
+    video_fps: float | None = None,
+    extend: Extension | None = None,
 ) -> ExperimentDiagram:
     """Builds the experiment of a loaded scenario.
 
@@ -136,6 +144,8 @@ def build_diagram(
     video_fps : with the rendered camera, record what the robot saw at this rate
         (a :class:`~mmvs_drake.vision.frame_recorder.FrameRecorder` named
         ``frame_recorder``).
+    extend : called with the builder, the station and the controller before the build
+        (``mmvs run --record`` adds its recorders so).
     """
     names = logged_signals(scenario)
     if video_fps is not None:
@@ -147,7 +157,7 @@ def build_diagram(
     builder = DiagramBuilder()
     station = builder.AddSystem(make_station(scenario, meshcat))
     s = station.scenario
-    add_controller(builder, station, s)
+    controller = add_controller(builder, station, s)
     signals = signal_ports(s.controller.cls)
     ports = [builder.GetSubsystemByName(signals[n][0]).GetOutputPort(signals[n][1]) for n in names]
     sizes = [port.size() for port in ports]
@@ -167,6 +177,8 @@ def build_diagram(
             "frame_recorder", FrameRecorder(1.0 / video_fps, camera.width_px, camera.height_px)
         )
         builder.Connect(station.GetOutputPort("color_image"), recorder.get_input_port())
+    if extend is not None:
+        extend(builder, station, controller)
     diagram = builder.Build()
     diagram.set_name(f"mmvs_{s.name}")
     return ExperimentDiagram(diagram, s, names, slices)

@@ -58,7 +58,12 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Context
 from tqdm import tqdm
 
-from mmvs_drake.experiments.diagram import ExperimentDiagram, build_diagram, signal_ports
+from mmvs_drake.experiments.diagram import (
+    ExperimentDiagram,
+    Extension,
+    build_diagram,
+    signal_ports,
+)
 from mmvs_drake.experiments.metrics import (
     CONTROLLER_METRIC_SIGNALS,
     METRIC_SIGNALS,
@@ -332,6 +337,7 @@ def run_scenario(
     replay: bool = True,
     duration_s: float | None = None,
     video_fps: float | None = None,
+    extend: Extension | None = None,
 ) -> RunResult:
     """Builds, simulates and scores a scenario; writes its files to ``out_dir`` if given.
 
@@ -341,11 +347,12 @@ def run_scenario(
     run leaves no folder that looks complete, a rerun never mixes old and new files.
 
     With ``video_fps`` (rendered camera only) what the robot saw is also saved,
-    as ``camera.mp4`` when imageio-ffmpeg is installed, else ``camera.gif``.
+    as ``camera.mp4`` when imageio-ffmpeg is installed, else ``camera.gif``. ``extend``
+    adds systems to the experiment (:func:`~mmvs_drake.experiments.diagram.build_diagram`).
     """
     if out_dir is not None:
         check_out_dir(out_dir)
-    experiment = build_diagram(scenario, video_fps=video_fps)
+    experiment = build_diagram(scenario, video_fps=video_fps, extend=extend)
     # Before the whole run, not after it.
     written = out_dir is not None
     offered = list(signal_ports(scenario.controller.cls))

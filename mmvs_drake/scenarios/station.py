@@ -127,19 +127,7 @@ class Station(Diagram):
     @property
     def info(self) -> StationInfo:
         """What a controller may know of this station (no ground truth)."""
-        s, robot = self.scenario, self.kinematics.robot
-        return StationInfo(
-            robot=robot,
-            kinematics=self.kinematics,
-            limits=robot_limits(robot),
-            timing=self.timing,
-            camera=s.camera_params,
-            range_sensor=_range_params(s, self.timing),
-            xi_d_px=np.array(s.xi_d_px, dtype=float),
-            marker_separation_m=MARKER_SEPARATION_M,
-            chi_reference=reference_chi(s),
-            seed=s.seed,
-        )
+        return station_info(self.scenario, self.kinematics)
 
     def set_initial_state(self, root_context: Context) -> None:
         """q(0) = scenario.q0, v(0) = 0, the target's geometry at its t = 0 pose.
@@ -169,6 +157,25 @@ class Station(Diagram):
         step: a payload is on from the first step that ends at or after its ``time_s``."""
         self.apply_faults(root_context)
         return EventStatus.Succeeded()
+
+
+def station_info(scenario: Scenario, kinematics: RobotKinematics | None = None) -> StationInfo:
+    """The :class:`StationInfo` of ``scenario``'s station, without building it (a
+    controller in a process of its own knows the same)."""
+    kinematics = kinematics or RobotKinematics(scenario.robot_model())
+    robot, timing = kinematics.robot, loop_timing(scenario)
+    return StationInfo(
+        robot=robot,
+        kinematics=kinematics,
+        limits=robot_limits(robot),
+        timing=timing,
+        camera=scenario.camera_params,
+        range_sensor=_range_params(scenario, timing),
+        xi_d_px=np.array(scenario.xi_d_px, dtype=float),
+        marker_separation_m=MARKER_SEPARATION_M,
+        chi_reference=reference_chi(scenario),
+        seed=scenario.seed,
+    )
 
 
 def make_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Station:

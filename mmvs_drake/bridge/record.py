@@ -1,0 +1,211 @@
+"""Runs recorded as MCAP: every topic with its ROS 2 schema, the bytes that travel.
+
+:class:`McapRecorder` is a sink (``recorder(topic, t_s, data)``) that writes an MCAP file
+of the ``ros2`` profile: each topic a channel of ``cdr`` messages whose schema is the
+type's ``ros2msg`` definition (:func:`~mmvs_drake.bridge.topics.schema`), with rosbag2's
+channel metadata (``offered_qos_profiles``, ``topic_type_hash``), so Foxglove and
+``ros2 bag`` (Jazzy's MCAP storage) open it. Log and publish times are the station's
+simulated nanoseconds. The file is written as ``.NAME.partial`` beside it and renamed at
+:meth:`McapRecorder.close`: an interrupted run leaves no file that looks complete. The
+``mcap`` library writes and reads it; the messages are ``rosbags``' CDR, as on the link.
+:func:`read_recording` reads one back.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from mmvs_drake.bridge import codec
+from mmvs_drake.bridge.topics import TOPICS, schema, type_hash
+
+#: The MCAP metadata record that holds the run's scenario (YAML) and what made it.
+METADATA = "mmvs_drake"
+
+#: rosbag2's QoS of a recorded topic: reliable, volatile, keep last 10.
+QOS_PROFILE = """\
+- history: 1
+  depth: 10
+  reliability: 1
+  durability: 2
+  deadline: {sec: 9223372036, nsec: 854775807}
+  lifespan: {sec: 9223372036, nsec: 854775807}
+  liveliness: 1
+  liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}
+  avoid_ros_namespace_conventions: false
+"""
+
+
+def check_record_path(path: str | Path, flag: str = "--record") -> Path:
+    """The path of a recording to write: not a folder, in an existing writable folder.
+
+    Raises
+    ------
+    ValueError
+        Naming the flag and the path.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{flag} {path}: is a folder; give a file, e.g. run.mcap")
+    folder = path.resolve().parent
+    if not folder.is_dir():
+        raise ValueError(f"{flag} {path}: no folder {folder}")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{flag} {path}: the folder {folder} is not writable")
+    return path
+
+
+class McapRecorder:
+    """A sink that writes what it gets to an MCAP file (see the module docstring).
+
+    Parameters
+    ----------
+    path : the file.
+    names : topic → its name on the link (remapped names; default the map's).
+    metadata : the :data:`METADATA` record's entries (e.g. ``{"scenario": yaml}``).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        names: dict[str, str] | None = None,
+        metadata: dict[str, str] | None = None,
+    ):
+        self.path = check_record_path(path)
+        self.names = names or {name: name for name in TOPICS}
+        self._partial = self.path.with_name(f".{self.path.name}.partial")
+        self._file = self._partial.open("wb")
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self._writer.start(profile="ros2", library="mmvs_drake (mcap, rosbags)")
+        self._writer.add_metadata(METADATA, dict(metadata or {}))
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self.counts: dict[str, int] = {}
+        self.bytes: dict[str, int] = {}
+
+    def _channel(self, name: str, type_name: str) -> int:
+        if name not in self._channels:
+            if type_name not in self._schemas:
+                self._schemas[type_name] = self._writer.register_schema(
+                    type_name, "ros2msg", schema(type_name).encode()
+                )
+            self._channels[name] = self._writer.register_channel(
+                name,
+                "cdr",
+                self._schemas[type_name],
+                {"offered_qos_profiles": QOS_PROFILE, "topic_type_hash": type_hash(type_name)},
+            )
+        return self._channels[name]
+
+    def write(self, name: str, type_name: str, t_ns: int, data: bytes) -> None:
+        """One message of type ``type_name`` on the channel ``name``, logged at ``t_ns``."""
+        channel = self._channel(name, type_name)
+        count = self.counts.get(name, 0)
+        self._writer.add_message(
+            channel, log_time=t_ns, data=data, publish_time=t_ns, sequence=count
+        )
+        self.counts[name] = count + 1
+        self.bytes[name] = self.bytes.get(name, 0) + len(data)
+
+    def __call__(self, topic: str, t_s: float, data: bytes) -> None:
+        """The sink: ``topic`` of the map, under its (remapped) name."""
+        self.write(self.names[topic], TOPICS[topic].type, codec.stamp_ns(t_s), data)
+
+    def close(self) -> None:
+        """Finish the file and give it its name."""
+        self._writer.finish()
+        self._file.close()
+        os.replace(self._partial, self.path)
+
+    def abort(self) -> None:
+        """Drop the file."""
+        with contextlib.suppress(Exception):
+            self._file.close()
+        self._partial.unlink(missing_ok=True)
+
+    def __enter__(self) -> McapRecorder:
+        return self
+
+    def __exit__(self, kind, value, traceback) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.abort()
+
+
+@dataclass
+class Recording:
+    """An MCAP file read back.
+
+    Attributes
+    ----------
+    path : the file.
+    messages : topic (the map's name) → its messages as (log time ns, CDR bytes), in order.
+    types : topic → its schema's type name.
+    metadata : the :data:`METADATA` record (empty for a file we did not write).
+    """
+
+    path: Path
+    messages: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)
+    types: dict[str, str] = field(default_factory=dict)
+    metadata: dict[str, str] = field(default_factory=dict)
+
+    def require(self, topics, why: str) -> None:
+        """Raise ``ValueError`` naming the first of ``topics`` the file lacks."""
+        for topic in topics:
+            if topic not in self.messages:
+                have = ", ".join(sorted(self.messages)) or "none"
+                raise ValueError(f"{self.path}: no topic {topic} ({why}); it has {have}")
+
+
+def read_recording(path: str | Path, names: dict[str, str] | None = None) -> Recording:
+    """The messages of an MCAP file of CDR messages; a topic named as ``names`` maps it
+    (remapped names) is filed under its name in the topic map.
+
+    Raises
+    ------
+    ValueError
+        A missing file, or one that is no MCAP of CDR messages, in one line.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    wire = {name: topic for topic, name in (names or {t: t for t in TOPICS}).items()}
+    recording = Recording(path)
+    try:
+        with path.open("rb") as file:
+            reader = make_reader(file)
+            for record in reader.iter_metadata():
+                if record.name == METADATA:
+                    recording.metadata = dict(record.metadata)
+            for schema_record, channel, message in reader.iter_messages(log_time_order=False):
+                if channel.message_encoding != "cdr":
+                    continue
+                topic = wire.get(channel.topic, channel.topic)
+                recording.messages.setdefault(topic, []).append((message.log_time, message.data))
+                recording.types[topic] = schema_record.name if schema_record else ""
+    except (OSError, ValueError, McapError) as err:
+        raise ValueError(f"{path}: cannot read it as MCAP ({err})") from None
+    for items in recording.messages.values():
+        items.sort(key=lambda item: item[0])
+    return recording
+
+
+def recording_extension(sink):
+    """The ``extend`` hook of :func:`~mmvs_drake.experiments.run.run_scenario` that adds
+    the bridge's publishers, writing to ``sink``: the station's sensors and the
+    controller's commands, as the station and the control node publish them."""
+    from mmvs_drake.bridge.wiring import add_command_recorder, add_sensor_publisher
+
+    def extend(builder, station, controller) -> None:
+        info, rendered = station.info, station.scenario.camera.rendered
+        add_sensor_publisher(builder, station, info, sink, rendered)
+        add_command_recorder(builder, controller, info, sink)
+
+    return extend
