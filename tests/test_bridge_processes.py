@@ -3,7 +3,7 @@ started, killed and restarted by the tests; every socket on 127.0.0.1.
 
 - a short Experiment II across two processes follows the one-process run, and each
   process's sockets are on loopback (psutil, while they run);
-- the station's watchdog stops the robot when its controller is killed, and a restarted
+- the station's watchdog stops the robot when its controller is killed, and a new
   controller resumes from the robot at rest within the acceleration limits (bumpless);
 - a controller whose station goes silent gives up in one line;
 - bad endpoints are one line, exit 2.
@@ -47,7 +47,8 @@ class Node:
 
     def __init__(self, log: Path, *args: str):
         self.log = log
-        env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
+        path = os.pathsep.join((str(REPO), str(REPO / "examples")))  # examples: a controller
+        env = dict(os.environ, PYTHONPATH=path, PYTHONUNBUFFERED="1")
         env.pop("MMVS_TRACEBACK", None)
         self.process = subprocess.Popen(
             [sys.executable, "-m", "mmvs_drake.bridge", *args],
@@ -150,9 +151,7 @@ def _commands_since(path: Path, robot, start_s: float) -> tuple[np.ndarray, np.n
     )
 
 
-def test_a_killed_controller_stops_the_robot_and_a_restarted_one_resumes_bumplessly(
-    tmp_path, nodes
-):
+def test_a_killed_controller_stops_the_robot_and_another_one_resumes_bumplessly(tmp_path, nodes):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run = [*SCENARIO, "--duration", "120"]  # ended by Ctrl-C, once the restart is seen
     files = ["--out", str(tmp_path / "station"), "--record", str(tmp_path / "s.mcap")]
@@ -162,12 +161,16 @@ def test_a_killed_controller_stops_the_robot_and_a_restarted_one_resumes_bumples
     time.sleep(1.5)
     first.kill()
     time.sleep(1.0)
+    # Another controller (examples/proportional_controller.py), whose first command jumps
+    # from rest to its proportional law: the gate must ramp it.
     second = nodes(
-        tmp_path / "second.log", "control", *run, "--connect", endpoint, "--silence", "1"
-    )
+        tmp_path / "second.log", "control", *run, "--connect", endpoint, "--silence", "1",
+        "--out", str(tmp_path / "second"),
+        "--controller", "proportional_controller:ProportionalController",
+    )  # fmt: skip
     second.wait_for("following the station's clock")
     started = float(second.text().split("clock from t = ")[1].split()[0])
-    time.sleep(2.0)
+    time.sleep(3.0)
     station.process.send_signal(signal.SIGINT)
     assert station.wait() == 130, station.text()
     assert "interrupted (Ctrl-C) at t = " in station.text()
@@ -187,14 +190,16 @@ def test_a_killed_controller_stops_the_robot_and_a_restarted_one_resumes_bumples
     robot = RunSpec("experiment2").load().robot_model()
     t, resumed = _commands_since(tmp_path / "s.mcap", robot, started)
     assert np.max(np.abs(resumed[0])) <= 1e-3  # from the robot at rest
-    # The resumption: the gate ramps to the controller's command (here within 0.1 s; the
-    # controller's own command follows, at the rate of its compensator).
-    ramp = t < started + 0.1
+    # The resumption: the gate ramps to the controller's command until it catches up
+    # (control.json), then the controller's own command follows.
+    caught_up = json.loads((tmp_path / "second" / "control.json").read_text())["resumed_at_s"]
+    assert caught_up and started + 1.0 <= caught_up[0] < started + 1.5  # a 1 s transfer
+    ramp = t <= caught_up[0] + 1e-9
     rates = np.abs(np.diff(resumed[ramp], axis=0)) / np.diff(t[ramp])[:, None]
     acceleration = robot_limits(robot).acceleration
     # (The stamps are whole ns: 1e-6 of a 2 ms step.)
     assert np.all(rates <= acceleration * (1 + 1e-6)), np.max(rates / acceleration)
-    assert np.isclose(np.max(rates[:, 0]), acceleration[0])  # it did ramp, at the limit
+    assert np.max(rates / acceleration) > 0.999  # it did ramp, at the limit
     assert np.max(np.abs(resumed)) > 0.02  # and it drove the robot again
 
 

@@ -13,7 +13,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from mmvs_drake.bridge.command import recording_metadata
-from mmvs_drake.bridge.record import METADATA, McapRecorder, read_recording, recording_extension
+from mmvs_drake.bridge.record import (
+    EXACT_TIMES,
+    METADATA,
+    McapRecorder,
+    read_recording,
+    recording_extension,
+)
 from mmvs_drake.bridge.replay import replay
 from mmvs_drake.bridge.topics import TOPICS, type_hash
 from mmvs_drake.experiments.cli import main
@@ -64,7 +70,10 @@ def test_the_recording_is_a_ros2_mcap_of_every_topic(recorded):
     assert len(messages["/camera/features"]) == len(messages["/scan"]) == 50  # 25 fps, 2 s
     metadata = read_recording(path).metadata
     assert metadata["made_by"] == "mmvs run" and "experiment2" in metadata["scenario"]
-    assert {m.name for m in make_reader(open(path, "rb")).iter_metadata()} == {METADATA}
+    assert {m.name for m in make_reader(open(path, "rb")).iter_metadata()} == {
+        METADATA,
+        EXACT_TIMES,
+    }
 
 
 def _at(messages, t_s):
@@ -203,3 +212,25 @@ def test_mmvs_run_record_option_records_the_run(tmp_path, capsys):
     with pytest.raises(RuntimeError), run_recording(args, scenario):
         raise RuntimeError("a failed run")
     assert not list(tmp_path.glob(".*partial"))  # a failed run leaves no file but the last
+
+
+def test_the_replay_is_exact_whatever_the_run_was_advanced_by(tmp_path):
+    # AdvanceTo(0.3 + 0.3 + 0.3) stops a rounding before the events at 0.9 s: the step
+    # boundary there must not change what the recording says the loop read at 0.9 s.
+    from pydrake.systems.analysis import Simulator
+
+    from mmvs_drake.experiments.diagram import build_diagram
+
+    scenario = RunSpec("experiment2", duration_s=1.2).load()
+    path = tmp_path / "sliced.mcap"
+    with McapRecorder(path) as recorder:
+        experiment = build_diagram(scenario, extend=recording_extension(recorder))
+        simulator = Simulator(experiment.diagram)
+        experiment.set_initial_conditions(simulator.get_mutable_context())
+        simulator.Initialize()
+        t = 0.0
+        while t < 1.2 - 1e-9:
+            t += 0.3  # 0.3, 0.6, 0.8999999999999999, 1.2
+            simulator.AdvanceTo(t)
+    result = replay(read_recording(path), scenario)
+    assert np.max(np.abs(result.replayed - result.recorded)) <= 1e-12

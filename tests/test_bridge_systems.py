@@ -49,7 +49,7 @@ def test_a_ramp_moves_by_at_most_its_acceleration_and_lands_exactly():
 
 
 def test_the_gate_starts_from_the_measured_v_ramps_then_passes_through():
-    gate = CommandGate(ACCELERATION, stale_s=0.12)
+    gate = CommandGate(ACCELERATION, stale_s=0.12, transfer_s=0.05)
     fresh = np.array([0.0, 0.0])
     measured = np.array([0.2, 0.0, 0.0, 0.0, 0.0])
     target = np.array([0.5, 0.0, 0.0, 0.0, 0.0])
@@ -66,7 +66,7 @@ def test_the_gate_starts_from_the_measured_v_ramps_then_passes_through():
 
 
 def test_the_gate_ramps_to_zero_while_the_sensors_are_stale_and_back_after():
-    gate = CommandGate(ACCELERATION, stale_s=0.12)
+    gate = CommandGate(ACCELERATION, stale_s=0.12, transfer_s=0.1)
     v = np.array([0.4, 1.0, 0.0, 0.0, 0.0])
     gate.step(0.0, v, v, np.zeros(2))
     stale = np.array([0.2, 0.0])  # the newest frame is 0.2 s old
@@ -76,7 +76,17 @@ def test_the_gate_ramps_to_zero_while_the_sensors_are_stale_and_back_after():
     assert np.all(out[-1] == 0.0)
     back = [gate.step(0.2 + 0.01 * k, v, v, np.zeros(2)) for k in range(1, 20)]
     assert np.max(np.abs(np.diff(np.array(back), axis=0)) / 0.01 - ACCELERATION) <= 1e-9
-    assert np.array_equal(back[-1], v) and gate.resumes == 2
+    assert np.array_equal(back[-1], v) and gate.resumes == 1  # (none before the stop)
+
+
+def test_the_gate_ramps_a_jump_that_comes_after_its_start_within_the_transfer():
+    gate = CommandGate(ACCELERATION, stale_s=0.12, transfer_s=1.0)
+    rest, fresh = np.zeros(5), np.zeros(2)
+    for k in range(5):  # the controller holds zero until its first frame
+        gate.step(0.01 * k, rest, rest, fresh)
+    jump = np.array([0.5, 0.0, 0.0, 0.0, 0.0])
+    assert gate.step(0.05, jump, rest, fresh)[0] == pytest.approx(0.05)  # 5 m/s² · 10 ms
+    assert not gate.passing
 
 
 def test_a_timeline_gives_the_newest_value_available_at_a_time():
@@ -88,6 +98,13 @@ def test_a_timeline_gives_the_newest_value_available_at_a_time():
         line.append(15, "c")
     line.forget_before(25)
     assert line.at(30) == "b" and len(line) == 1
+    # Two values of one nanosecond (steps at 8.008 and 8.008000000000001): each reader
+    # gets the one of its own step.
+    line.append(8_008_000_000, "before the plant's step", 8.008)
+    line.append(8_008_000_000, "after it", 8.008000000000001)
+    assert line.at(8_008_000_000, 8.008) == "before the plant's step"
+    assert line.at(8_008_000_000, 8.008000000000001) == "after it"
+    assert line.at(8_008_000_000) == line.at(8_008_000_001, 8.008000001) == "after it"
 
 
 @pytest.fixture(scope="module")

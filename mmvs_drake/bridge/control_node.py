@@ -170,10 +170,15 @@ def wait_for_start(inbox: Inbox, feeder: ClockFeeder, wait_s: float) -> int:
         Nothing came within ``wait_s``.
     """
     deadline = time.monotonic() + wait_s
-    while time.monotonic() < deadline:
-        clock = feeder.feed(inbox.drain(timeout_s=0.05))
-        if clock is not None and all(feeder.timelines.has(t) for t in STATE_TOPICS):
-            return clock
+    start = None
+    while time.monotonic() < deadline and start is None:
+        for message in inbox.drain(timeout_s=0.05):  # one by one: the first such clock,
+            clock = feeder.feed([message])  # not the batch's last (the rest are fed too)
+            ready = clock is not None and all(feeder.timelines.has(t) for t in STATE_TOPICS)
+            if ready and start is None:
+                start = clock
+    if start is not None:
+        return start
     raise ValueError(
         f"no station's /clock with /odom and /joint_states within --wait {wait_s:g} s "
         "(start one with: mmvs station SCENARIO)"
@@ -206,16 +211,17 @@ def follow_clock(
     options: ControlOptions,
     end_s: float,
     echo=print,
+    stats: ControlStats | None = None,
 ) -> ControlStats:
     """Run the controller on the station's clock until ``end_s`` (see the module
-    docstring); a silence of ``stale`` wall time sends a zero command.
+    docstring), filling ``stats``; a silence of ``stale`` wall time sends a zero command.
 
     Raises
     ------
     RuntimeError
         The station was silent for ``options.silence_s``.
     """
-    stats = ControlStats()
+    stats = stats if stats is not None else ControlStats()
     start_ns = wait_for_start(inbox, feeder, options.wait_s)
     context = run.simulator.get_mutable_context()
     context.SetTime(start_ns * 1e-9)
@@ -250,9 +256,8 @@ def follow_clock(
 
 def _send_zero(run: ControlRun, t_s: float) -> None:
     """A zero command now, and the gate restarted from it (a later command ramps up)."""
-    gate = run.stream.gate
     zero = np.zeros(run.timelines.info.robot.num_v)
-    gate.command, gate.t_s, gate.passing = zero.copy(), t_s, False
+    run.stream.gate.restart(t_s, zero)
     run.stream.send(t_s, zero)
 
 
@@ -266,23 +271,31 @@ def run_control(
     inbox = link.subscribe(subscribed_topics(scenario.camera.rendered))
     feeder = ClockFeeder(run.timelines)
     echo(f"  controller {run.label}: waiting for the station (up to {options.wait_s:g} s)")
-    stats = follow_clock(run, inbox, feeder, options, scenario.duration_s, echo)
+    stats = ControlStats()
+    try:
+        follow_clock(run, inbox, feeder, options, scenario.duration_s, echo, stats)
+    finally:  # what it did, also when the station went silent
+        summary = _summary(run, stats, link)
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "control.json").write_text(json.dumps(summary, indent=2) + "\n")
+            np.savez_compressed(out / "control_signals.npz", **control_signals(run))
+    return summary
+
+
+def _summary(run: ControlRun, stats: ControlStats, link) -> dict:
     gate = run.stream.gate
-    summary = {
+    return {
         "controller": run.label,
         "start_s": stats.start_s,
         "end_s": stats.end_s,
         "commands_sent": run.stream.sent,
         "sensor_stops": gate.stops,
         "resumes": gate.resumes,
+        "resumed_at_s": gate.resumed_at_s,
         "station_silences": stats.silences,
         "messages_dropped": getattr(link, "dropped", 0),
     }
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "control.json").write_text(json.dumps(summary, indent=2) + "\n")
-        np.savez_compressed(out / "control_signals.npz", **control_signals(run))
-    return summary
 
 
 def control_signals(run: ControlRun) -> dict[str, np.ndarray]:

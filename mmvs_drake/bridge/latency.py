@@ -36,10 +36,11 @@ def camera_to_command_s(
     stamps_ns: np.ndarray,
     arrivals_s: np.ndarray,
     stage_ns: int,
+    within_s: float = 1.0,
 ) -> np.ndarray:
     """For each frame (captured at ``frames_ns``, published at ``frames_wall_s``), the wall
     time until the first arrival of a command stamped later than ``frame + stage_ns``;
-    frames no command answered are left out."""
+    frames no command answered within ``within_s`` (no controller then) are left out."""
     stamps, arrivals = np.asarray(stamps_ns), np.asarray(arrivals_s)
     order = np.argsort(stamps, kind="stable")
     stamps, arrivals = stamps[order], arrivals[order]
@@ -48,7 +49,7 @@ def camera_to_command_s(
     delays = []
     for captured, published in zip(frames_ns, frames_wall_s, strict=True):
         i = int(np.searchsorted(stamps, captured + stage_ns, side="right"))
-        if i < stamps.size:
+        if i < stamps.size and first_after[i] - published <= within_s:
             delays.append(first_after[i] - published)
     return np.array(delays)
 

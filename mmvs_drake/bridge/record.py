@@ -14,6 +14,7 @@ simulated nanoseconds. The file is written as ``.NAME.partial`` beside it and re
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,10 +24,16 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from mmvs_drake.bridge import codec
-from mmvs_drake.bridge.topics import TOPICS, schema, type_hash
+from mmvs_drake.bridge.topics import COMMAND_TOPICS, TOPICS, schema, type_hash
 
 #: The MCAP metadata record that holds the run's scenario (YAML) and what made it.
 METADATA = "mmvs_drake"
+#: The record of the exact simulated times (s, float) of the messages that share their
+#: channel's nanosecond, and of every command: channel → JSON ``{ns: [t_s, …]}``. Two
+#: steps can start within one nanosecond (a block's event at 8.008 and the plant's at
+#: 8.008000000000001, the plant stepping between them), and a step can end a rounding
+#: after an event (an ``AdvanceTo`` boundary); a replay tells them apart by these times.
+EXACT_TIMES = "mmvs_drake/exact_times"
 
 #: rosbag2's QoS of a recorded topic: reliable, volatile, keep last 10.
 QOS_PROFILE = """\
@@ -88,6 +95,8 @@ class McapRecorder:
         self._schemas: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         self.bytes: dict[str, int] = {}
+        self._last: dict[str, tuple[int, float]] = {}
+        self._exact: dict[str, dict[int, list[float]]] = {}
 
     def _channel(self, name: str, type_name: str) -> int:
         if name not in self._channels:
@@ -115,10 +124,21 @@ class McapRecorder:
 
     def __call__(self, topic: str, t_s: float, data: bytes) -> None:
         """The sink: ``topic`` of the map, under its (remapped) name."""
-        self.write(self.names[topic], TOPICS[topic].type, codec.stamp_ns(t_s), data)
+        name, ns = self.names[topic], codec.stamp_ns(t_s)
+        last = self._last.get(name)
+        exact = self._exact.setdefault(name, {})
+        if topic in COMMAND_TOPICS:  # published at a step's end, which may follow an
+            exact.setdefault(ns, []).append(float(t_s))  # event by less than a ns
+        elif last is not None and last[0] == ns:
+            exact.setdefault(ns, [last[1]]).append(float(t_s))
+        self._last[name] = (ns, float(t_s))
+        self.write(name, TOPICS[topic].type, ns, data)
 
     def close(self) -> None:
         """Finish the file and give it its name."""
+        exact = {name: json.dumps({str(ns): ts for ns, ts in times.items()})
+                 for name, times in self._exact.items() if times}  # fmt: skip
+        self._writer.add_metadata(EXACT_TIMES, exact)
         self._writer.finish()
         self._file.close()
         os.replace(self._partial, self.path)
@@ -149,12 +169,25 @@ class Recording:
     messages : topic (the map's name) → its messages as (log time ns, CDR bytes), in order.
     types : topic → its schema's type name.
     metadata : the :data:`METADATA` record (empty for a file we did not write).
+    exact_times : topic → {ns: exact times (s)} of the :data:`EXACT_TIMES` record.
     """
 
     path: Path
     messages: dict[str, list[tuple[int, bytes]]] = field(default_factory=dict)
     types: dict[str, str] = field(default_factory=dict)
     metadata: dict[str, str] = field(default_factory=dict)
+    exact_times: dict[str, dict[int, list[float]]] = field(default_factory=dict)
+
+    def exact(self, topic: str) -> list[float | None]:
+        """The exact time (s) of each of ``topic``'s messages that shares its nanosecond
+        (:data:`EXACT_TIMES`), None for the others."""
+        times, seen = self.exact_times.get(topic, {}), {}
+        out = []
+        for ns, _ in self.messages.get(topic, []):
+            k = seen.get(ns, 0)
+            seen[ns] = k + 1
+            out.append(times[ns][k] if ns in times and k < len(times[ns]) else None)
+        return out
 
     def require(self, topics, why: str) -> None:
         """Raise ``ValueError`` naming the first of ``topics`` the file lacks."""
@@ -184,6 +217,12 @@ def read_recording(path: str | Path, names: dict[str, str] | None = None) -> Rec
             for record in reader.iter_metadata():
                 if record.name == METADATA:
                     recording.metadata = dict(record.metadata)
+                elif record.name == EXACT_TIMES:
+                    exact = {wire.get(k, k): json.loads(v) for k, v in record.metadata.items()}
+                    recording.exact_times = {
+                        topic: {int(ns): ts for ns, ts in times.items()}
+                        for topic, times in exact.items()
+                    }
             for schema_record, channel, message in reader.iter_messages(log_time_order=False):
                 if channel.message_encoding != "cdr":
                     continue

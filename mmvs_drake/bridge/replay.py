@@ -4,11 +4,12 @@ The recorded messages become available at their log times
 (:class:`~mmvs_drake.bridge.timeline.SensorTimelines`); a remote station
 (:func:`~mmvs_drake.bridge.wiring.make_remote_station`) offers them as the station's
 sensor ports, with the marker detector on the recorded images (or the recorded features),
-and the controller is wired to it as in ``mmvs run``. Its ``v_ref`` is read at the log
-time of each recorded command, before that time's updates (:data:`SAMPLE_LEAD_S`), as
-the recording's publication read it. On a recording of our own run the controller reads,
-at each of its updates, what it read then, so the replayed commands equal the recorded
-ones but for what the messages round (:mod:`~mmvs_drake.bridge.codec`).
+and the controller is wired to it as in ``mmvs run``. Its ``v_ref`` is read at each
+recorded command's exact time (:data:`~mmvs_drake.bridge.record.EXACT_TIMES`; else just
+before its nanosecond, :data:`SAMPLE_LEAD_S`), as the recording's publication read it.
+On a recording of our own run the controller reads, at each of its updates, what it read
+then, so the replayed commands equal the recorded ones but for what the messages round
+(:mod:`~mmvs_drake.bridge.codec`).
 """
 
 from __future__ import annotations
@@ -118,8 +119,9 @@ def sensor_timelines(recording: Recording, scenario: Scenario, camera_input: str
     recording.require(camera, f"the camera's {camera_input}")
     timelines = SensorTimelines(info)
     for topic in (*STATE_TOPICS, *camera, "/scan", "/scan/nearest"):
-        for t_ns, data in recording.messages.get(topic, []):
-            timelines.add(topic, data, t_ns)
+        messages = recording.messages.get(topic, [])
+        for (t_ns, data), exact in zip(messages, recording.exact(topic), strict=True):
+            timelines.add(topic, data, t_ns, exact)
     return timelines
 
 
@@ -140,19 +142,19 @@ def replay(recording: Recording, scenario: Scenario, camera_input: str | None = 
     controller = choice.cls(choice.config, info).add_to(builder, remote)
     simulator = Simulator(builder.Build())
     recorded_t, recorded = command_series(recording, info.robot)
-    times = (
-        recorded_t if recorded_t.size else np.array([t for t, _ in recording.messages["/odom"]])
-    )
+    source = "/cmd_vel" if recorded_t.size else "/odom"
+    times = np.array([t for t, _ in recording.messages[source]], dtype=np.int64)
     simulator.Initialize()
     v_ref = controller.GetOutputPort("v_ref")
     context = controller.GetMyContextFromRoot(simulator.get_context())
     values, messages = [], []
-    for t_ns in times:
-        # Just before t: after every update of an earlier time, whatever the rounding of
-        # the event times (an update "at 0.03" may fall at 0.029999999999999999).
-        before = t_ns * 1e-9 - SAMPLE_LEAD_S
-        if before > simulator.get_context().get_time():
-            simulator.AdvanceTo(before)
+    for t_ns, exact in zip(times, recording.exact(source), strict=True):
+        # At the publication's exact time when the file has it, else just before its
+        # nanosecond: after every update of an earlier time, whatever the rounding of the
+        # event times (an update "at 0.03" may fall at 0.029999999999999999).
+        at = exact if exact is not None else t_ns * 1e-9 - SAMPLE_LEAD_S
+        if at > simulator.get_context().get_time():
+            simulator.AdvanceTo(at)
         values.append(v_ref.Eval(context).copy())
         twist, arm = codec.encode_commands(t_ns * 1e-9, values[-1], info.robot)
         messages += [("/cmd_vel", int(t_ns), twist), ("/arm_controller/commands", int(t_ns), arm)]

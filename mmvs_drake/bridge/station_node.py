@@ -47,14 +47,15 @@ class StationOptions:
     command_timeout_frames : the watchdog's timeout, in camera frames.
     state_rate_hz : the rate of ``/odom`` and ``/joint_states`` (None: every plant step;
         100 Hz, a joint_state_broadcaster's, by default).
-    stop_tolerance : the speed (max |v|, m/s or rad/s) below which the robot is at rest.
+    stop_tolerance : the speed (max |v|, m/s or rad/s) below which the robot is at rest
+        (1 cm/s, 0.01 rad/s).
     """
 
     realtime_factor: float = 1.0
     wait_s: float = 30.0
     command_timeout_frames: float = 3.0
     state_rate_hz: float | None = 100.0
-    stop_tolerance: float = 1e-3
+    stop_tolerance: float = 0.01
 
     def validate(self) -> None:
         for name in ("realtime_factor", "command_timeout_frames"):
@@ -127,6 +128,7 @@ class StationLog:
         return {
             "commands_received": int(commands.shape[0]),
             "frames_published": int(frames.shape[0]),
+            "frames_answered": int(delays.size),
             "camera_to_command": latency.summary_ms(delays),
             "command_age_on_arrival": latency.summary_ms(ages),
             "watchdog": self.watchdog,

@@ -95,10 +95,17 @@ class SensorPublisher(LeafSystem):
         self._due = {"state": codec.stamp_ns(t_c) % max(self._period_ns, 1),
                      "camera": codec.stamp_ns(t_c), "scan": codec.stamp_ns(t_c + 2 * h),
                      "image": codec.stamp_ns(t_c)}  # fmt: skip
+        self._last: dict[str, tuple[int, int]] = {}  # group → (its last step's ns, sample)
         self.DeclarePerStepDiscreteUpdateEvent(self._publish)
 
     def _take(self, group: str, t_ns: int, after: bool, period_ns: int) -> int | None:
-        """The sample time due at ``t_ns`` (and the next one scheduled), or None."""
+        """The sample time due at ``t_ns`` (and the next one scheduled), or None.
+
+        A sample read at its time (``after`` False) is published again by a later step
+        that starts in the same nanosecond (an ``AdvanceTo`` boundary a rounding before an
+        event: the newer value, after the event's updates, supersedes the older)."""
+        if not after and t_ns == self._last.get(group, (None,))[0]:
+            return self._last[group][1]
         due = self._due[group]
         if t_ns < due or (after and t_ns == due):
             return None
@@ -107,6 +114,7 @@ class SensorPublisher(LeafSystem):
         else:  # the first sample time after t_ns (at t_ns when published after it)
             skipped = (t_ns - due) // period_ns + (0 if after and (t_ns - due) % period_ns else 1)
             self._due[group] = due + max(skipped, 1) * period_ns
+        self._last[group] = (t_ns, due)
         return due
 
     def _publish(self, context: Context, discrete_state) -> None:
@@ -251,22 +259,27 @@ class SensorSubscriber(LeafSystem):
         vector("sensor_ages_s", 2, self._calc_ages, prerequisites_of_calc=time_only)
 
     def _at(self, context: Context, topic: str):
-        return self._timelines.timelines[topic].at(now_ns(context.get_time()))
+        t = context.get_time()
+        return self._timelines.timelines[topic].at(now_ns(t), t)
 
     def _calc_q(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._timelines.q_v(now_ns(context.get_time()))[0])
+        t = context.get_time()
+        output.SetFromVector(self._timelines.q_v(now_ns(t), t)[0])
 
     def _calc_v(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._timelines.q_v(now_ns(context.get_time()))[1])
+        t = context.get_time()
+        output.SetFromVector(self._timelines.q_v(now_ns(t), t)[1])
 
     def _calc_X_WC(self, context: Context, output: AbstractValue) -> None:
         output.set_value(self._at(context, "/camera/pose")[1])
 
     def _calc_d(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._timelines.range(now_ns(context.get_time()))[0])
+        t = context.get_time()
+        output.SetAtIndex(0, self._timelines.range(now_ns(t), t)[0])
 
     def _calc_alpha(self, context: Context, output: BasicVector) -> None:
-        output.SetAtIndex(0, self._timelines.range(now_ns(context.get_time()))[1])
+        t = context.get_time()
+        output.SetAtIndex(0, self._timelines.range(now_ns(t), t)[1])
 
     def _calc_image(self, context: Context, output: AbstractValue) -> None:
         image = output.get_mutable_value()

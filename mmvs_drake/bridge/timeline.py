@@ -28,24 +28,34 @@ class Timeline:
         self.default = default
         self.times: list[int] = []
         self.values: list = []
+        self.exact: list[float | None] = []
 
-    def append(self, available_ns: int, value) -> None:
-        """Add a value available from ``available_ns`` (not before the last one's)."""
+    def append(self, available_ns: int, value, exact_s: float | None = None) -> None:
+        """Add a value available from ``available_ns`` (not before the last one's), and
+        from ``exact_s`` within that nanosecond when several share it."""
         if self.times and available_ns < self.times[-1]:
             raise ValueError(f"a message available at {available_ns} ns after {self.times[-1]}")
         self.times.append(available_ns)
         self.values.append(value)
+        self.exact.append(exact_s)
 
-    def at(self, t_ns: int):
-        """The newest value available at ``t_ns`` (``default`` before the first)."""
+    def at(self, t_ns: int, t_s: float | None = None):
+        """The newest value available at ``t_ns`` (``default`` before the first); among
+        values of that nanosecond with exact times, the newest at ``t_s``."""
         i = bisect.bisect_right(self.times, t_ns)
+        if t_s is not None:
+            while i > 1 and self.times[i - 2] == self.times[i - 1] == t_ns:
+                exact = self.exact[i - 1]
+                if exact is None or exact <= t_s:
+                    break
+                i -= 1
         return self.values[i - 1] if i else self.default
 
     def forget_before(self, t_ns: int) -> None:
         """Drop the values that a look-up at or after ``t_ns`` can no longer return."""
         i = bisect.bisect_right(self.times, t_ns) - 1
         if i > 0:
-            del self.times[:i], self.values[:i]
+            del self.times[:i], self.values[:i], self.exact[:i]
 
     def __len__(self) -> int:
         return len(self.times)
@@ -94,31 +104,33 @@ class SensorTimelines:
         }
         return decoders[topic]()
 
-    def add(self, topic: str, data: bytes, available_ns: int) -> None:
-        """Decode a message and make it available from ``available_ns`` (topics without a
-        timeline, e.g. ``/clock``, are ignored)."""
+    def add(self, topic: str, data: bytes, available_ns: int, exact_s=None) -> None:
+        """Decode a message and make it available from ``available_ns`` (and ``exact_s``,
+        :meth:`Timeline.append`); topics without a timeline (``/clock``) are ignored."""
         if topic in self.timelines:
-            self.timelines[topic].append(available_ns, self.decode(topic, data))
+            self.timelines[topic].append(available_ns, self.decode(topic, data), exact_s)
 
     def has(self, topic: str) -> bool:
         return len(self.timelines[topic]) > 0
 
-    def q_v(self, t_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    def q_v(self, t_ns: int, t_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """q and v at ``t_ns`` (NaN before the first odometry)."""
         robot = self.info.robot
-        odom = self.timelines["/odom"].at(t_ns)
-        _, theta, theta_dot = self.timelines["/joint_states"].at(t_ns)
+        odom = self.timelines["/odom"].at(t_ns, t_s)
+        _, theta, theta_dot = self.timelines["/joint_states"].at(t_ns, t_s)
         if odom is None:
             return np.full(robot.num_q, np.nan), np.full(robot.num_v, np.nan)
         _, pose, v_platform = odom
         return np.concatenate([pose, theta]), np.concatenate([v_platform, theta_dot])
 
-    def range(self, t_ns: int) -> tuple[float, float]:
+    def range(self, t_ns: int, t_s: float | None = None) -> tuple[float, float]:
         """(d, α) at ``t_ns``: ``/scan/nearest``'s (float64) once it came, else the
         nearest beam of ``/scan``."""
         nearest = self.timelines["/scan/nearest"]
-        reading = nearest.at(t_ns) if len(nearest) else None
-        return reading[1:] if reading is not None else self.timelines["/scan"].at(t_ns)[1:]
+        reading = nearest.at(t_ns, t_s) if len(nearest) else None
+        if reading is None:
+            reading = self.timelines["/scan"].at(t_ns, t_s)
+        return reading[1:]
 
     def ages_s(self, t_ns: int) -> np.ndarray:
         """[age of the newest camera frame, age of the newest odometry] (s) at ``t_ns``,

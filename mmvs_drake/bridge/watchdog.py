@@ -7,7 +7,8 @@ stops commanding motion when the sensors stop, and a resumed command starts bump
 - Control node (:class:`CommandGate`): while the newest camera frame or odometry is older
   than ``stale_s``, the command ramps to zero at the robot's acceleration limits; when
   they are fresh again, or when the node starts, it ramps from where the robot is (its
-  measured v) to the controller's command at those limits, then passes it through.
+  measured v) to the controller's command at those limits for ``transfer_s`` at least,
+  then passes it through.
 """
 
 from __future__ import annotations
@@ -70,22 +71,31 @@ class CommandGate:
     acceleration : the robot's bounds of dv_ref/dt (num_v; ``StationInfo.limits``).
     stale_s : the age (s) of the newest camera frame or odometry beyond which the sensors
         are stale.
+    transfer_s : how long after a start or a resumption every command is ramped (a
+        controller may first hold zero, then jump when its first frame comes); after
+        it, once caught up, the controller's commands pass unchanged.
 
     Attributes
     ----------
     stops : how many times the sensors went stale.
-    resumes : how many times the command caught up with the controller's (its first
-        pass-through after a start or a stop).
+    resumes : how many times the command caught up with the controller's after a start
+        or a stop (its first pass-through); ``resumed_at_s`` when.
     """
 
-    def __init__(self, acceleration: np.ndarray, stale_s: float):
+    def __init__(self, acceleration: np.ndarray, stale_s: float, transfer_s: float = 1.0):
         self.acceleration = np.asarray(acceleration, dtype=float)
-        self.stale_s = float(stale_s)
+        self.stale_s, self.transfer_s = float(stale_s), float(transfer_s)
         self.command: np.ndarray | None = None
-        self.t_s = 0.0
+        self.t_s = self.since_s = 0.0
         self.passing = False
         self.stale = False
         self.stops = self.resumes = 0
+        self.resumed_at_s: list[float] = []
+
+    def restart(self, t_s: float, command: np.ndarray) -> None:
+        """Ramp again from ``command`` at ``t_s`` (a start, or a zero sent in a silence)."""
+        self.command, self.t_s, self.since_s = np.array(command, dtype=float), t_s, t_s
+        self.passing = False
 
     def step(
         self, t_s: float, v_ref: np.ndarray, v_measured: np.ndarray, ages_s: np.ndarray
@@ -93,21 +103,22 @@ class CommandGate:
         """The command to send at ``t_s``, given the controller's ``v_ref``, the measured
         ``v`` and the ages (s) of the newest camera frame and odometry."""
         stale = not bool(np.all(np.asarray(ages_s) <= self.stale_s))
+        if self.command is None:
+            self.restart(t_s, np.where(np.isfinite(v_measured), v_measured, 0.0))
         if stale and not self.stale:
             self.stops += 1
+        if self.stale and not stale:
+            self.since_s, self.passing = t_s, False  # fresh again: a new transfer
         self.stale = stale
-        if self.command is None:
-            self.command = np.where(np.isfinite(v_measured), v_measured, 0.0).astype(float)
-            self.t_s = t_s
         target = np.zeros_like(self.command) if stale else np.asarray(v_ref, dtype=float)
-        if stale:
-            self.passing = False
         if self.passing:
             command = target.copy()
         else:
             command = ramp_toward(self.command, target, self.acceleration, t_s - self.t_s)
-            if not stale and np.array_equal(command, target):
+            settled = t_s - self.since_s >= self.transfer_s
+            if not stale and settled and np.array_equal(command, target):
                 self.passing = True
                 self.resumes += 1
+                self.resumed_at_s.append(float(t_s))
         self.command, self.t_s = command, t_s
         return command.copy()
