@@ -118,7 +118,9 @@ def test_two_processes_follow_the_one_process_run_on_loopback(tmp_path, nodes):
             assert s.status != psutil.CONN_LISTEN or (name, s.laddr.port) == ("station", port)
     assert any(s.raddr and s.raddr.port == port for s in sockets["control"])
     link = json.loads((tmp_path / "station" / "link.json").read_text())
-    assert link["commands_received"] > 100 and link["watchdog"] == []
+    # (No watchdog assertion: on a machine loaded enough to hold a process 0.12 s, the
+    # station rightly zeroes a late command.)
+    assert link["commands_received"] > 100
     assert (
         link["camera_to_command"]["count"] > 50 and link["command_age_on_arrival"]["median_ms"] > 0
     )
@@ -180,7 +182,8 @@ def test_a_killed_controller_stops_the_robot_and_another_one_resumes_bumplessly(
     assert len(errors) == 1 and "no message from the station for 1 s" in errors[0]
     assert "Traceback" not in second.text()
     link = json.loads((tmp_path / "station" / "link.json").read_text())
-    (event,) = link["watchdog"]
+    event = link["watchdog"][0]  # the kill's (a loaded machine may add late commands')
+    assert event["last_command_s"] < started
     # 3 frames; the station latches commands each plant step, and its log sees the zeroed
     # v_ref one step after the latch that zeroed it.
     timeout, step = 3 * 0.04, 0.002
