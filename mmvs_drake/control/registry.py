@@ -3,7 +3,7 @@
 A controller is named in a scenario (``controller: !NAME {…}``), on the command line
 (``mmvs run … --controller NAME``) or in a campaign (``--controllers A,B``) by one of:
 
-- a shipped controller: :data:`BUILTIN` (``paper``, ``no_feedforward``, ``ibvs``);
+- a shipped controller: :data:`BUILTIN` (``paper``, ``no_feedforward``, ``ibvs``, ``pbvs``);
 - a controller an installed package registers in the entry-point group
   :data:`ENTRY_POINT_GROUP` (``mmvs_drake.controllers``), by its entry point's name;
 - ``module:attribute``, a :class:`~mmvs_drake.control.interface.Controller` subclass in
@@ -12,7 +12,7 @@ A controller is named in a scenario (``controller: !NAME {…}``), on the comman
 ``NAME+VARIANT`` picks one of the controller's named presets
 (:attr:`~mmvs_drake.control.interface.Controller.variants`): ``paper+fixed`` is the paper's
 law with the compensator's parameters frozen. ``adaptive``, ``fixed`` and ``none`` alone
-stay the names of ``paper+adaptive``, ``paper+fixed`` and ``paper+none``.
+are aliases of ``paper+adaptive``, ``paper+fixed`` and ``paper+none``.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import importlib
 from importlib.metadata import entry_points
 
 from mmvs_drake.control.interface import Controller
+from mmvs_drake.control.pbvs import PbvsController
 from mmvs_drake.control.visual_servo import (
     IbvsController,
     NoFeedforwardController,
@@ -32,10 +33,11 @@ BUILTIN: dict[str, type[Controller]] = {
     "paper": PaperController,
     "no_feedforward": NoFeedforwardController,
     "ibvs": IbvsController,
+    "pbvs": PbvsController,
 }
 #: The entry-point group in which an installed package registers its controllers.
 ENTRY_POINT_GROUP = "mmvs_drake.controllers"
-#: The older names: a compensator mode alone is the paper's law with it.
+#: Aliases: a compensator mode alone names the paper's law with it.
 ALIASES = {mode: f"paper+{mode}" for mode in PaperController.variants}
 #: The controller of a scenario that names none.
 DEFAULT_CONTROLLER = "paper"

@@ -8,6 +8,7 @@
     mmvs diagram SCENARIO --out FILE.svg
     mmvs compare SCENARIO [--controllers A,B,...] [--out DIR] [--set KEY=VALUE ...]
     mmvs list
+    mmvs check --robot NAME [--static]
     mmvs identify [--duration S] [--seed N] [--out FILE.yaml] ...
     mmvs bench [targets|plants|vision_geometric|vision_rendered|experiments|loop_python|all
                 [OPTIONS ...]]
@@ -48,13 +49,21 @@ def _default_out(args, suffix: str = "") -> Path:
     return Path(args.out) if args.out else Path("results") / f"{name}{suffix}"
 
 
-#: The printed metrics that exist only for a controller that offers their signals.
-_CONTROLLER_METRICS = ("chi_hat_rel_change_last5s", "rms_velocity_tracking_error")
+#: The printed metrics that exist only when their signals are logged (the controller's
+#: own, the true features).
+_CONTROLLER_METRICS = (
+    "chi_hat_rel_change_last5s",
+    "rms_velocity_tracking_error",
+    "true_final_max_abs_feature_error_px",
+    "true_rms_feature_error_px",
+)
 
 
 def _print_metrics(metrics: dict) -> None:
     keys = (
+        "true_final_max_abs_feature_error_px",
         "final_max_abs_feature_error_px",
+        "true_rms_feature_error_px",
         "rms_feature_error_px",
         "min_obstacle_clearance_m",
         "max_abs_v_ref",
@@ -71,6 +80,12 @@ def _print_metrics(metrics: dict) -> None:
             value = f"{value:.4g}"
         elif isinstance(value, list):
             value = "[" + ", ".join(f"{v:.3g}" for v in value) + "]"
+        if key == "final_max_abs_feature_error_px":
+            seen, samples = metrics["final_window_seen_samples"], metrics["final_window_samples"]
+            if seen == 0:
+                value = f"no valid sample in the last 2 s ({samples} samples)"
+            elif seen < samples:
+                value = f"{value} (over the {seen} of {samples} samples seen in the last 2 s)"
         print(f"  {key:34s} {value}")
 
 
@@ -148,13 +163,21 @@ def cmd_compare(args) -> int:
 
 
 def _robot_line(name: str) -> str:
+    """One robot of ``mmvs list``, marked NOT READY when its description does not load or
+    its last ``mmvs check`` failed (mmvs_drake.robot.check.quick_problem)."""
+    from mmvs_drake.robot.check import quick_problem
     from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
 
-    robot = load_robot(name)
+    problem = quick_problem(name)
+    mark = f"; NOT READY: {problem} (mmvs check --robot {name})" if problem else ""
+    try:
+        robot = load_robot(name)
+    except (ValueError, FileNotFoundError):
+        return f"{name} (--robot {name}){mark}"
     default = ", the default" if name == DEFAULT_ROBOT else ""
     return (
         f"{name} (--robot {name}{default}): {robot.description.description}; "
-        f"{robot.kind}, {robot.num_arm_joints} arm joints, v of {robot.num_v} entries"
+        f"{robot.kind}, {robot.num_arm_joints} arm joints, v of {robot.num_v} entries{mark}"
     )
 
 
@@ -182,6 +205,14 @@ def cmd_list(args) -> int:
     return 0
 
 
+def cmd_check(args) -> int:
+    from mmvs_drake.robot.check import check_robot
+
+    report = check_robot(args.robot, drive=not args.static)
+    print(report.text())
+    return 0 if report.ready else 1
+
+
 def cmd_identify(args) -> int:
     from mmvs_drake.robot.identification import identify_from_args
 
@@ -192,6 +223,23 @@ def cmd_bench(args) -> int:
     from mmvs_drake.benchmarks.suite import run_benchmarks
 
     return run_benchmarks(args.benchmark, args.options)
+
+
+def _add_check_parser(sub) -> None:
+    check = sub.add_parser(
+        "check",
+        help="find what would go wrong with a robot (model, limits, camera, plants)",
+        description=(
+            "Load the robot's description and model, check its joints, camera, servos, "
+            "payload and self-collisions, build both plants and run a 1 s standstill and "
+            "a 3 s drive on each; every problem names the field to fix. Ends with 'ready'."
+        ),
+    )
+    check.add_argument(
+        "--robot", required=True, metavar="NAME", help="a robot's name or description path"
+    )
+    check.add_argument("--static", action="store_true", help="skip the plants' runs")
+    check.set_defaults(func=cmd_check)
 
 
 def _add_identify_parser(sub) -> None:
@@ -213,6 +261,7 @@ BENCHMARK_NAMES = (
     "vision_rendered",
     "experiments",
     "loop_python",
+    "flips",
     "floor",
     "all",
 )
@@ -286,6 +335,7 @@ def make_parser() -> argparse.ArgumentParser:
     lst = sub.add_parser("list", help="list the scenarios, robots, controllers and cameras")
     lst.set_defaults(func=cmd_list)
 
+    _add_check_parser(sub)
     _add_identify_parser(sub)
     _add_bench_parser(sub)
     add_faults_parser(sub)

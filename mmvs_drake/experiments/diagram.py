@@ -42,6 +42,8 @@ CONTROLLER = "controller"
 #: The station's signals an experiment can log: name → its output port.
 STATION_SIGNALS = {
     "features": "features_px",
+    "features_true": "features_true_px",
+    "tag_poses_true": "tag_poses_true",
     "valid": "valid",
     "q": "q",
     "v": "v",

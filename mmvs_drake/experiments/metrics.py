@@ -34,27 +34,52 @@ def footprint_clearance(
     return np.where(inside, -depth_inside, dist_to_rect) - radius_m
 
 
-def feature_error(signals: Mapping[str, np.ndarray]) -> np.ndarray:
-    """ξ̃ = ξd − ξ (N×3, px) of the camera's features ξ = [u1, v1, v2]; NaN where the
-    features were not seen."""
-    return np.asarray(signals["xi_d"])[None, :] - np.asarray(signals["features"])[:, [0, 1, 3]]
+def feature_error(signals: Mapping[str, np.ndarray], key: str = "features") -> np.ndarray:
+    """ξ̃ = ξd − ξ (N×3, px) of the features ξ = [u1, v1, v2] logged as ``key``: the
+    camera's (``features``, NaN where not seen) or the true ones (``features_true``)."""
+    return np.asarray(signals["xi_d"])[None, :] - np.asarray(signals[key])[:, [0, 1, 3]]
 
 
-def final_max_abs_feature_error(signals: Mapping[str, np.ndarray], window_s: float = 2.0):
-    """max over the last ``window_s`` of max_i |ξ̃_i| (px); NaN if unseen there."""
+def final_max_abs_feature_error(
+    signals: Mapping[str, np.ndarray], window_s: float = 2.0, key: str = "features"
+) -> tuple[float, int, int]:
+    """max over the last ``window_s`` of max_i |ξ̃_i| (px), over the samples where all of
+    ξ was seen; with the number of those samples and of all samples in the window.
+
+    The value is NaN only when no sample of the window was seen.
+    """
     t = signals["t"]
-    last = t >= t[-1] - window_s
-    err = np.abs(feature_error(signals)[last])
-    if not np.all(np.isfinite(err)):
-        return float("nan")
-    return float(np.max(err))
+    err = np.abs(feature_error(signals, key)[t >= t[-1] - window_s])
+    seen = np.all(np.isfinite(err), axis=1)
+    value = float(np.max(err[seen])) if np.any(seen) else float("nan")
+    return value, int(np.count_nonzero(seen)), len(err)
 
 
-def rms_feature_error(signals: Mapping[str, np.ndarray]) -> float:
+def rms_feature_error(signals: Mapping[str, np.ndarray], key: str = "features") -> float:
     """RMS of ξ̃ (px) over the run and the three features (seen samples only)."""
-    err = feature_error(signals)
+    err = feature_error(signals, key)
     err = err[np.all(np.isfinite(err), axis=1)]
     return float(np.sqrt(np.mean(err**2))) if err.size else float("nan")
+
+
+def feature_error_metrics(signals: Mapping[str, np.ndarray]) -> dict:
+    """The feature-error metrics: on the camera's measured features and, when logged, on
+    the true ones (``true_…``; None when ``features_true`` is not logged)."""
+    final, seen, samples = final_max_abs_feature_error(signals)
+    out = {
+        "final_max_abs_feature_error_px": final,
+        "final_window_seen_samples": seen,
+        "final_window_samples": samples,
+        "rms_feature_error_px": rms_feature_error(signals),
+        "true_final_max_abs_feature_error_px": None,
+        "true_rms_feature_error_px": None,
+    }
+    if "features_true" in signals:
+        out["true_final_max_abs_feature_error_px"] = final_max_abs_feature_error(
+            signals, key="features_true"
+        )[0]
+        out["true_rms_feature_error_px"] = rms_feature_error(signals, "features_true")
+    return out
 
 
 def rms_velocity_tracking_error(
@@ -74,6 +99,55 @@ def chi_hat_relative_change(signals: Mapping[str, np.ndarray], window_s: float =
     t, chi = signals["t"], np.asarray(signals["chi_hat"])
     k = int(np.searchsorted(t, t[-1] - window_s))
     return float(np.linalg.norm(chi[-1] - chi[k]) / max(np.linalg.norm(chi[-1]), 1e-12))
+
+
+def pose_flip_metrics(signals: Mapping[str, np.ndarray]) -> dict:
+    """The pose flips of a controller that logs ``pose_estimate`` (the PBVS's: per frame
+    its time, the tag, the chosen IPPE solution and both solutions,
+    ``control/pbvs.py``) against the truth ``tag_poses_true`` at the frame's time
+    (``vision/pose.py``: a flip is the chosen rotation > 30° from the truth while the
+    other solution is within 5°). None where either is not logged.
+
+    ``pose_flips_per_min`` counts the controller's choices, ``pose_flips_lowest_error_per_min``
+    the frames in which IPPE's lowest-error solution would have been a flip; per minute of
+    the run. ``pose_median_rotation_error_deg``: the median angle of the chosen rotation
+    from the truth.
+    """
+    from mmvs_drake.vision.pose import is_flip, rotation_angle_deg
+
+    keys = ("pose_frames", "pose_flips", "pose_flips_per_min", "pose_flips_lowest_error_per_min",
+            "pose_median_rotation_error_deg")  # fmt: skip
+    out = dict.fromkeys(keys)
+    if "pose_estimate" not in signals or "tag_poses_true" not in signals:
+        return out
+    t, estimate = np.asarray(signals["t"]), np.asarray(signals["pose_estimate"])
+    truth = np.asarray(signals["tag_poses_true"])
+    frame_times, first = np.unique(estimate[:, 0], return_index=True)
+    chosen_flips = lowest_flips = frames = 0
+    errors = []
+    for time_s, i in zip(frame_times, first, strict=True):
+        row = estimate[i]
+        if not np.isfinite(time_s) or not np.isfinite(row[2]):
+            continue
+        k, choice = int(row[1]) - 1, int(row[2])
+        j = int(np.argmin(np.abs(t - time_s)))
+        R_true = truth[j, 12 * k : 12 * k + 9].reshape(3, 3)
+        R = [row[3 + 12 * m : 12 + 12 * m].reshape(3, 3) for m in (0, 1)]
+        frames += 1
+        errors.append(rotation_angle_deg(R[choice], R_true))
+        if not np.all(np.isfinite(R[1])):
+            continue
+        chosen_flips += is_flip(R[choice], R[1 - choice], R_true)
+        lowest_flips += is_flip(R[0], R[1], R_true)
+    minutes = max(float(t[-1] - t[0]), 1e-9) / 60.0
+    out.update(
+        pose_frames=frames,
+        pose_flips=int(chosen_flips),
+        pose_flips_per_min=chosen_flips / minutes,
+        pose_flips_lowest_error_per_min=lowest_flips / minutes,
+        pose_median_rotation_error_deg=float(np.median(errors)) if errors else float("nan"),
+    )
+    return out
 
 
 #: The logged signals :func:`compute_metrics` reads whatever the controller (the clearance
@@ -114,8 +188,7 @@ def compute_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
     max_v_ref = np.max(np.abs(signals["v_ref"]), axis=0)
     limits = robot_limits(robot).velocity + 1e-9
     metrics = {
-        "final_max_abs_feature_error_px": final_max_abs_feature_error(signals),
-        "rms_feature_error_px": rms_feature_error(signals),
+        **feature_error_metrics(signals),
         "min_obstacle_clearance_m": (
             float(np.min(clearance)) if np.all(np.isfinite(clearance)) else float("nan")
         ),
@@ -123,6 +196,7 @@ def compute_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
         "fraction_features_valid": float(np.mean(signals["xi_valid"])),
     }
     metrics.update(_controller_metrics(signals, robot))
+    metrics.update(pose_flip_metrics(signals))
     within = np.all(max_v_ref <= limits)
     if "v_c" in signals:
         within = within and np.all(np.max(np.abs(signals["v_c"]), axis=0) <= limits)

@@ -1,21 +1,14 @@
 """Kinematics of a mobile manipulator from its MultibodyPlant.
 
-``RobotKinematics(robot)`` keeps a private, continuous MultibodyPlant of the
-robot's model (no SceneGraph) and evaluates the camera pose ``X_WC(q)``, the
-camera Jacobian ``J_g(q)`` of eq. (1) and the arm's manipulability (eq. 10).
-
-``q = [x, y, ψ, θ1 … θn]`` and v is the robot's velocity: ``[u, ω, θ̇1 … θ̇n]``
-for a differential-drive platform, ``[u, v_y, ω, θ̇1 … θ̇n]`` for an
-omnidirectional one (u, v_y in the platform frame P). The plant's own
-generalized velocities are ``v_plant = [ẋ, ẏ, ψ̇, θ̇1 … θ̇n]``; the platform's
-kinematics give ``v_plant = N(q) v`` (:meth:`~mmvs_drake.robot.description.Robot.platform_map`:
-the unicycle ``ẋ = u cos ψ``, ``ẏ = u sin ψ``, ``ψ̇ = ω``, or the holonomic
-base's rotation of ``[u, v_y]`` by ψ).
-
-:meth:`RobotKinematics.camera_kinematics` is the loop's fast path: the pose,
-``J_g`` and the arm's manipulability from one setting of the plant's
-positions, N(q) applied by its platform columns (tested equal to the separate
-methods).
+``RobotKinematics(robot)`` keeps a private, continuous MultibodyPlant of the robot's model
+(no SceneGraph) and evaluates the camera pose ``X_WC(q)``, the camera Jacobian ``J_g(q)``
+of eq. (1) (rows [linear; angular], in W) and the arm's manipulability (eq. 10).
+``q = [x, y, ψ, θ1 … θn]``; v is the robot's, ``[u, ω, θ̇1 … θ̇n]`` (differential) or
+``[u, v_y, ω, θ̇1 … θ̇n]`` (omnidirectional; u, v_y in P), and the plant's
+``v_plant = [ẋ, ẏ, ψ̇, θ̇1 … θ̇n] = N(q) v``
+(:meth:`~mmvs_drake.robot.description.Robot.platform_map`).
+:meth:`RobotKinematics.camera_kinematics` computes the pose, ``J_g`` and the
+manipulability from one setting of the plant's positions, for the loop.
 """
 
 from __future__ import annotations
@@ -187,25 +180,36 @@ class RobotKinematics:
         """
         return manipulability_of(self.arm_position_jacobian(theta))
 
-    def optimal_arm_angles(self, theta1: float = 0.0) -> np.ndarray:
-        """θd = argmax w(θ) within the joint limits, found numerically.
+    @property
+    def manipulability_scales(self) -> np.ndarray:
+        """Per-joint scales s (n) of :meth:`scaled_arm_manipulability`: each joint's velocity
+        limit (m/s or rad/s), so that column j of J·diag(s) is the camera's velocity (m/s)
+        at joint j's full speed, whatever its unit."""
+        return self.joint_velocity_limits.copy()
 
-        θ1 is held at ``theta1`` (0, as the paper's): for a first joint about the
-        vertical axis w does not depend on it. The other joints are searched by
-        L-BFGS-B from several starts (the home pose, and a seeded set spread over
-        the limits, which guards against mirror branches); the best maximum is
-        returned. A small pull to the home pose (1e-4 per rad² against w relative
-        to the home pose's) selects, among equal maxima, the one nearest home (a
-        wrist's roll does not move the camera's origin). For the paper's robot
-        (shoulder-elbow 0.20 m, elbow-camera 0.20 m, both pitch angles elevations)
-        this gives θd ≈ [0, 0.6155, −1.2310] rad, close to the paper's
-        [0, 0.6065, −1.2346] for the Cyton; for husky_ur5e
-        [0, −0.6796, 1.0703, −0.2471, 1.7347, 0] rad.
+    def scaled_arm_manipulability(self, theta: np.ndarray) -> float:
+        """w of J·diag(s) (:meth:`manipulability_scales`): the volume (m³/s³) of the camera
+        velocities the joints reach at their speed limits. It mixes prismatic (m) and
+        revolute (rad) joints in one unit; for an arm of equal limits it is w times a
+        constant, with the same maximum."""
+        return manipulability_of(self.arm_position_jacobian(theta) * self.manipulability_scales)
+
+    def optimal_arm_angles(self, theta1: float = 0.0) -> np.ndarray:
+        """θd (n; rad, m) = argmax of the scaled w (:meth:`scaled_arm_manipulability`) within
+        the joint limits, the camera looking at the workspace, found numerically.
+
+        θ1 is held at ``theta1`` (w does not depend on a first joint about the vertical).
+        The other joints are searched by L-BFGS-B from the home pose and a seeded set of
+        starts; a pull to the home pose of 1e-4 per unit² (against w relative to the home
+        pose's) picks the nearest of equal maxima, and a penalty keeps the optical axis
+        within :data:`LOOK_ELEVATION_LIMIT_RAD` of the horizontal and ahead
+        (:func:`looks_at_workspace`). Values for the shipped robots:
+        docs/paper.md#theta-d-robots.
         """
         return optimal_arm_angles(self.robot, theta1, self)
 
     def _search_arm_angles(self, theta1: float) -> np.ndarray:
-        from scipy.optimize import minimize  # here: scipy.optimize costs a run ~20 MiB
+        from scipy.optimize import minimize  # here: a run without this search does not load it
 
         lower, upper = self.joint_lower_limits[1:], self.joint_upper_limits[1:]
         n = self.robot.num_arm_joints
@@ -215,13 +219,14 @@ class RobotKinematics:
         home = np.clip(
             np.asarray(self.robot.description.home_arm_angles[1:], dtype=float), lower, upper
         )
-        scale = max(self.arm_manipulability(np.concatenate([[theta1], home])), 1e-9)
+        scale = max(self.scaled_arm_manipulability(np.concatenate([[theta1], home])), 1e-9)
 
         def cost(x: np.ndarray) -> float:
             # w relative to the home pose's, and a small pull to the home pose, which picks
             # among equal maxima the nearest to home (a wrist's roll does not change w).
-            w = self.arm_manipulability(np.concatenate([[theta1], x])) / scale
-            return -w + 1e-4 * float(np.sum((x - home) ** 2))
+            theta = np.concatenate([[theta1], x])
+            w = self.scaled_arm_manipulability(theta) / scale
+            return -w + 1e-4 * float(np.sum((x - home) ** 2)) + self._look_penalty(theta)
 
         rng = np.random.default_rng(0)
         span_lo, span_hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
@@ -237,6 +242,42 @@ class RobotKinematics:
                 best = res
         return np.concatenate([[theta1], best.x])
 
+    def _look_penalty(self, theta: np.ndarray) -> float:
+        """10 per rad² of the optical axis beyond the elevation or heading limit (0 when
+        the camera looks at the workspace, :func:`looks_at_workspace`)."""
+        elevation, heading = look_direction(
+            self.X_WC(np.concatenate([[0.0, 0.0, 0.0], theta])).rotation().matrix()
+        )
+        over = max(abs(elevation) - LOOK_ELEVATION_LIMIT_RAD, 0.0)
+        behind = max(abs(heading) - LOOK_HEADING_LIMIT_RAD, 0.0)
+        return 10.0 * (over**2 + behind**2)
+
+
+#: The camera looks at the workspace, not at the floor or the sky: its optical axis within
+#: this elevation (rad) of the horizontal (docs/paper.md#theta-d-robots) ...
+LOOK_ELEVATION_LIMIT_RAD = math.radians(45.0)
+#: ... and within this bearing (rad) of the platform's forward axis.
+LOOK_HEADING_LIMIT_RAD = math.radians(45.0)
+
+
+def look_direction(R_WC: np.ndarray, psi: float = 0.0) -> tuple[float, float]:
+    """(elevation, heading) in rad of the camera's optical axis (+z of C): its angle above
+    the horizontal, and its bearing from the platform's +x (yaw ``psi``), left positive."""
+    z = np.asarray(R_WC, dtype=float)[:, 2]
+    elevation = math.asin(float(np.clip(z[2], -1.0, 1.0)))
+    heading = math.atan2(float(z[1]), float(z[0])) - psi
+    return elevation, math.atan2(math.sin(heading), math.cos(heading))
+
+
+def looks_at_workspace(R_WC: np.ndarray, psi: float = 0.0) -> bool:
+    """True if the optical axis is within :data:`LOOK_ELEVATION_LIMIT_RAD` of the
+    horizontal and :data:`LOOK_HEADING_LIMIT_RAD` of the platform's forward axis."""
+    elevation, heading = look_direction(R_WC, psi)
+    return (
+        abs(elevation) <= LOOK_ELEVATION_LIMIT_RAD + 1e-9
+        and abs(heading) <= LOOK_HEADING_LIMIT_RAD + 1e-9
+    )
+
 
 _THETA_D_CACHE: dict[tuple[str, float], np.ndarray] = {}
 
@@ -244,8 +285,8 @@ _THETA_D_CACHE: dict[tuple[str, float], np.ndarray] = {}
 def optimal_arm_angles(
     robot: Robot, theta1: float = 0.0, kinematics: RobotKinematics | None = None
 ) -> np.ndarray:
-    """θd of ``robot`` (:meth:`RobotKinematics.optimal_arm_angles`), searched once per
-    process (the search takes 0.1–1 s); its kinematics are built only for that search."""
+    """θd (n, rad) of ``robot`` (:meth:`RobotKinematics.optimal_arm_angles`), searched once
+    per process and cached; ``kinematics`` (else new ones) serve only that search."""
     key = (robot.name, float(theta1))
     if key not in _THETA_D_CACHE:
         kin = kinematics if kinematics is not None else RobotKinematics(robot)

@@ -1,74 +1,38 @@
 """Colour-marker detector: features of the target's markers from a colour image.
 
-The mathematics is :func:`detect_markers` (plain numpy + ``scipy.ndimage``);
-:class:`MarkerDetector` is the thin Drake adapter with the same output ports
-and timing as :class:`mmvs_drake.vision.camera.GeometricCamera`, so that the
-rest of the diagram does not know whether its features come from geometry or
-from rendered images.
+The mathematics is :func:`detect_markers` (numpy, and OpenCV for the image operations:
+connected components, dilation and erosion, the convex hull, the moments);
+:class:`MarkerDetector` is the thin Drake adapter with the output ports and timing of
+:class:`mmvs_drake.vision.camera.GeometricCamera`, so the rest of the diagram does not
+know whether its features come from geometry or from rendered images.
 
-Pixel convention
-----------------
-An image is an array ``(H, W, 4)`` (RGBA, uint8), row 0 at the top; the
-centre of the pixel in row ``i`` and column ``j`` is the point ``(j, i)``.
-Features are pixels from the principal point at the image centre, u right,
-v down::
+Pixels: an image is an array ``(H, W, 4)`` (RGBA, uint8), row 0 at the top, the centre
+of the pixel in row ``i`` and column ``j`` at ``(j, i)``. Features are pixels from the
+principal point at the image centre, u right, v down: ``u = j − (W − 1)/2``,
+``v = i − (H − 1)/2`` (the centre of a 640×480 image lies between the columns 319 and
+320): the convention of ``projection.project``, which ``rendered_camera.camera_info``
+gives Drake's intrinsics.
 
-    u = j − (W − 1)/2,   v = i − (H − 1)/2
+One marker:
 
-(e.g. the centre of a 640×480 image is between the columns 319 and 320).
-``rendered_camera.camera_info`` sets Drake's intrinsics so that this is the
-convention of ``projection.project``; ``tests/test_rendered_camera.py``
-checks it on rendered images.
+1. colour: a pixel belongs to marker k when the angle between its RGB vector and the
+   marker's colour is at most ``max_color_angle_deg`` and its brightest channel is at
+   least ``min_value``;
+2. blob: the largest 8-connected component of those pixels, filled to its convex hull;
+3. centroid: the area-weighted mean of the pixel centres, the pixels at the blob's edge
+   weighted by their coverage (:func:`edge_weights`), the others by 1.
 
-Detection of one marker
------------------------
-1. Colour: a pixel belongs to marker k when the angle between its RGB vector
-   and the marker's colour is at most ``max_color_angle_deg`` and its
-   brightest channel is at least ``min_value`` (a chromaticity test, so that
-   shading, which scales the RGB vector, does not matter; the brightness floor
-   keeps dark, badly quantized pixels out).
-2. Blob: the largest 8-connected component of those pixels, filled to its
-   convex hull (the image of a sphere is convex; the mast that runs into a
-   marker bites a notch out of its rim when seen from above or below, which
-   would bias the centroid by up to ≈ 1 px at 0.9 m).
-3. Centroid: the area-weighted mean of the pixel centres. Pixels inside the
-   blob weigh 1; pixels at its edge weigh their fractional coverage by the
-   marker, found by unmixing their colour between the marker's colour and the
-   local background (:func:`edge_weights`), so the centroid of an
-   anti-aliased image is sub-pixel accurate (≈ 0.01 px on synthetic discs).
-   In an image without anti-aliasing the weights are 0 or 1 and the centroid
-   is that of the binary blob (errors up to ≈ 0.2 px for a radius of 5 px).
+A marker that is not valid has NaN features. Not valid: *absent* (area below
+``min_area_px``), *leaving the image* (the blob touches the border), or, when both
+markers passed those rules, *partly occluded*: its area is below
+``min_area_fraction`` of ``π·(radius_to_separation·d12)²``, d12 the pixel distance
+between the two centroids.
 
-Validity (a marker that is not valid has NaN features)
-------------------------------------------------------
-- *absent*: the blob's area is below ``min_area_px``;
-- *leaving the image*: the blob touches the image border (a marker partly
-  outside the image has a biased centroid);
-- *partly occluded* (markers 1 and 2, when both passed the two rules above):
-  its area is below ``min_area_fraction`` of the area expected from the
-  distance between the two blobs. The markers are spheres of radius R a
-  separation Δh apart on a vertical mast, so a marker's image radius is about
-  ``(R/Δh)·d12`` where ``d12`` is the pixel distance between the two
-  centroids. Foreshortening of the mast (a camera well above or below the
-  markers) makes ``d12`` shorter and the rule more lenient, never stricter.
-  A marker that lost less than about a fifth of its area is not flagged (its
-  centroid is then off by up to ≈ 0.2 of its image radius, ≈ 1.5 px at 2 m
-  for a straight cut), and neither is a partly occluded marker whose partner
-  is not seen.
+:class:`MarkerDetector` runs :func:`track_markers`: each marker is looked for first in a
+region around its blob of the previous frame, with the same numbers as
+:func:`detect_markers` on the whole image, which stays the reference.
 
-Regions (:func:`track_markers`, what :class:`MarkerDetector` runs)
------------------------------------------------------------------
-Each marker is first looked for in a region around its blob of the previous
-frame (``region_margin_px``); the blob found there is used if it is clear of
-the region's sides, so that it is a whole blob of the image and its edge
-window lies in the region: it is then measured on the same pixels, with the
-same arithmetic, as by :func:`detect_markers`. A marker without a region (not
-valid in the previous frame), not found whole in it, or not valid, is
-searched for in the whole image. :func:`detect_markers` stays the reference.
-
-Perspective: the image of a sphere is an ellipse whose centre lies slightly
-farther from the principal point than the projection of the sphere's centre
-(:func:`sphere_image_ellipse`; below 1 px for the markers at 0.8 m or more).
+Accuracy figures and the reasons for the thresholds: docs/paper.md#detector-design.
 """
 
 from __future__ import annotations
@@ -90,30 +54,26 @@ from mmvs_drake.vision.camera import (
     pixel_noise,
 )
 
-_EIGHT_CONNECTED = np.ones((3, 3), dtype=bool)
+#: The 3×3 structuring element of 8-connected dilation and erosion.
+_KERNEL = np.ones((3, 3), dtype=np.uint8)
 #: Margin (px) of the window around a blob used by :func:`edge_weights`.
 EDGE_MARGIN_PX = 3
 
 
 @dataclass
 class DetectorParams:
-    """Thresholds of the colour-marker detector (see the module docstring).
+    """Thresholds of the colour-marker detector (why: docs/paper.md#detector-design).
 
     Attributes
     ----------
-    max_color_angle_deg : largest angle (deg) in RGB space between a pixel and
-        the marker's colour. The red bodies of the robot and the target
-        (diffuse (0.70, 0.10, 0.10) and (0.75, 0.12, 0.10)) are at about 11°
-        from the red marker's pure red, so the default 8° separates them.
+    max_color_angle_deg : largest angle (deg, < 90) in RGB space between a pixel and
+        the marker's colour.
     min_value : smallest brightest channel of a marker pixel, as a fraction of
         255 (pixels darker than this are too quantized to judge their colour).
     min_area_px : smallest blob area (px) of a valid marker.
-    min_area_fraction : smallest ratio of a marker's blob area to the area
+    min_area_fraction : smallest ratio (0…1) of a marker's blob area to the area
         ``π·(radius_to_separation·d12)²`` expected from the distance d12 (px)
-        between the blobs of markers 1 and 2; 0 disables the rule. Whole
-        markers at 0.8–2.5 m gave ratios of 0.88–2.1 in 150 random rendered
-        views (the two markers' depths differ, the mast is foreshortened), so
-        0.8 flags a marker that has lost about a fifth of its area or more.
+        between the blobs of markers 1 and 2; 0 disables the rule.
     radius_to_separation : marker radius over the distance between the
         markers' centres (``MARKER_RADIUS_M / MARKER_SEPARATION_M`` = 0.1).
     reject_border : whether a blob touching the image border is invalid.
@@ -125,12 +85,9 @@ class DetectorParams:
         of 255, for its coverage to be trusted.
     region_margin_px : margin (px) of the region around a marker's last blob
         in which :func:`track_markers` looks for it in the next frame (0: always
-        search the whole image); it must exceed ``EDGE_MARGIN_PX``. The markers
-        of Experiments I and II move at most 3 px per frame; 48 px is the image
-        motion of a camera turning at 2.2 rad/s (the platform's limit is
-        2.44 rad/s) at f = 550 px and 25 fps. A marker that leaves its region
-        is found by the full-frame search anyway: the margin sets the speed,
-        not the result.
+        search the whole image); it must exceed ``EDGE_MARGIN_PX``. It sets the
+        speed, not the result: a marker outside its region is found by the
+        full-frame search.
     """
 
     max_color_angle_deg: float = 8.0
@@ -236,10 +193,9 @@ def sphere_image_ellipse(
         a = f·sin ρ cos ρ / (cos²α − sin²ρ)   (radial semi-axis)
         b = f·sin ρ / sqrt(cos²α − sin²ρ)    (tangential semi-axis)
 
-    The filled ellipse's area centroid is its centre, which lies farther from
-    the principal point than the projection ``f·tan α`` of S by about
-    ``f·tan α·sec²α·ρ²`` (0.4 px for R = 0.03 m at 0.8 m and u = 250 px):
-    the perspective bias of a centroid detector.
+    The filled ellipse's area centroid is its centre, farther from the principal
+    point than the projection ``f·tan α`` of S: the perspective bias of a centroid
+    detector (docs/paper.md#detector-design).
 
     Parameters
     ----------
@@ -312,9 +268,10 @@ def largest_component(mask: np.ndarray) -> np.ndarray:
     """Boolean mask (H, W) of the largest 8-connected component of ``mask``.
 
     Only the bounding box of the mask's pixels is labelled (exact: every
-    component lies inside it). An empty mask gives an empty mask.
+    component lies inside it), by ``cv2.connectedComponentsWithStats``. An empty
+    mask gives an empty mask.
     """
-    from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
+    import cv2
 
     out = np.zeros_like(mask, dtype=bool)
     rows_any = np.flatnonzero(mask.any(axis=1))
@@ -323,13 +280,13 @@ def largest_component(mask: np.ndarray) -> np.ndarray:
     cols_any = np.flatnonzero(mask.any(axis=0))
     r0, r1 = rows_any[0], rows_any[-1] + 1
     c0, c1 = cols_any[0], cols_any[-1] + 1
-    crop = mask[r0:r1, c0:c1]
-    labels, count = ndimage.label(crop, structure=_EIGHT_CONNECTED)
-    if count > 1:
-        sizes = np.bincount(labels.ravel())
-        sizes[0] = 0
-        crop = labels == int(np.argmax(sizes))
-    out[r0:r1, c0:c1] = crop
+    crop = np.ascontiguousarray(mask[r0:r1, c0:c1], dtype=np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(crop, connectivity=8)
+    if count > 2:
+        largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        out[r0:r1, c0:c1] = labels == largest
+    else:
+        out[r0:r1, c0:c1] = crop.astype(bool)
     return out
 
 
@@ -398,22 +355,17 @@ def edge_weights(
     as ``p = α·ĉ + β·b``, ĉ the unit marker colour and b its *local*
     background: the first pixel beyond the ring on the way out from the
     blob's centroid (8-neighbour steps, at most ``EDGE_MARGIN_PX``). Least
-    squares in (α, β) give the coverage ``a = 1 − β`` clipped to [0, 1].
+    squares in (α, β) give the coverage ``a = 1 − β`` clipped to [0, 1]
+    (docs/paper.md#detector-design).
 
-    Shading of the marker only scales α, so it does not change a. A pixel of
-    another object next to the marker (the mast, a red body) has the colour of
-    its own outer neighbour, so it gets β ≈ 1, a ≈ 0. The unmixing is trusted
-    only when it explains the pixel (residual at most ``unmix_tolerance`` of
-    255), the marker brightness it implies, ``α/a``, is at least
-    ``min_value``, and the local background lies beyond the ring; otherwise
+    The unmixing is trusted only when it explains the pixel (residual at most
+    ``unmix_tolerance`` of 255), the marker brightness it implies, ``α/a``, is at
+    least ``min_value``, and the local background lies beyond the ring; otherwise
     the pixel keeps its binary weight (1 in the blob, 0 outside).
     """
-    from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
-
     blob = np.asarray(blob, dtype=bool)
     weights = blob.astype(np.float64)
-    dilated = ndimage.binary_dilation(blob, structure=_EIGHT_CONNECTED)
-    interior = ndimage.binary_erosion(blob, structure=_EIGHT_CONNECTED, border_value=1)
+    dilated, interior = _dilate(blob), _erode(blob, border_in_blob=True)
     ii, jj = np.nonzero(dilated & ~interior)
     if ii.size == 0:
         return weights
@@ -424,35 +376,60 @@ def edge_weights(
     return weights
 
 
+def _dilate(blob: np.ndarray) -> np.ndarray:
+    """The 8-connected dilation of ``blob`` (bool), nothing beyond the border (``cv2.dilate``)."""
+    import cv2
+
+    u8 = np.ascontiguousarray(blob, dtype=np.uint8)
+    return cv2.dilate(u8, _KERNEL, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+
+
+def _erode(blob: np.ndarray, border_in_blob: bool) -> np.ndarray:
+    """The 8-connected erosion of ``blob`` (bool), the pixels beyond the border counted in
+    the blob (``border_in_blob``) or not (``cv2.erode``)."""
+    import cv2
+
+    u8 = np.ascontiguousarray(blob, dtype=np.uint8)
+    value = 1 if border_in_blob else 0
+    return cv2.erode(u8, _KERNEL, borderType=cv2.BORDER_CONSTANT, borderValue=value).astype(bool)
+
+
 def convex_fill(blob: np.ndarray) -> np.ndarray:
     """``blob`` (h, w) bool plus the pixels whose centres lie in the convex hull of its pixels.
 
-    The image of a sphere is convex; a thin object in front of its rim (the
-    target's mast, which runs into the markers) bites a notch out of the
-    colour blob and would pull the centroid away from it. Filling the blob's
-    convex hull restores the notch (up to the tiny circular segment under the
-    hull's chord across it). A straight cut (the edge of an obstacle) leaves a
-    convex shape, which is not changed, so the area rule still sees it. A
-    digitized disc is digitally convex, so filling does not change it.
+    The image of a sphere is convex: filling restores a notch bitten out of its rim by
+    the target's mast, and leaves a straight cut (an obstacle's edge) and a digitized
+    disc unchanged (docs/paper.md#detector-design). The hull is ``cv2.convexHull`` of the
+    blob's boundary pixels; a pixel is in it when its centre is on the inner side of every
+    edge (a tolerance of 1e-9 px keeps the pixels on the hull).
     """
-    from scipy import ndimage  # here: a geometric run does not load scipy.spatial/ndimage
-    from scipy.spatial import ConvexHull, QhullError
+    import cv2
 
     blob = np.asarray(blob, dtype=bool)
-    boundary = blob & ~ndimage.binary_erosion(blob, structure=_EIGHT_CONNECTED)
+    boundary = blob & ~_erode(blob, border_in_blob=False)
     ii, jj = np.nonzero(boundary)
     if ii.size < 3 or np.ptp(ii) == 0 or np.ptp(jj) == 0:
         return blob
-    points = np.column_stack([jj, ii]).astype(float)
-    try:
-        hull = ConvexHull(points)
-    except QhullError:
+    points = np.column_stack([jj, ii]).astype(np.float32)
+    hull = cv2.convexHull(points, clockwise=False).reshape(-1, 2).astype(np.float64)
+    if len(hull) < 3:
         return blob
     r0, r1, c0, c1 = ii.min(), ii.max() + 1, jj.min(), jj.max() + 1
     gi, gj = np.mgrid[r0:r1, c0:c1]
     grid = np.column_stack([gj.ravel(), gi.ravel()]).astype(float)
-    # Facets n·x + d <= 0 inside; a small tolerance keeps pixels on the hull.
-    inside = np.all(grid @ hull.equations[:, :2].T + hull.equations[:, 2] <= 1e-9, axis=1)
+    # Edge a → b of the hull: inside where the cross product (b − a) × (x − a) has the
+    # sign of the hull's orientation (its signed area).
+    edges = np.roll(hull, -1, axis=0) - hull
+    area = 0.5 * np.sum(
+        hull[:, 0] * np.roll(hull, -1, axis=0)[:, 1] - np.roll(hull, -1, axis=0)[:, 0] * hull[:, 1]
+    )
+    sign = 1.0 if area > 0 else -1.0
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    cross = (
+        edges[None, :, 0] * (grid[:, None, 1] - hull[None, :, 1])
+        - edges[None, :, 1] * (grid[:, None, 0] - hull[None, :, 0])
+    ) / lengths[None, :]
+    inside = np.all(sign * cross >= -1e-9, axis=1)
     out = blob.copy()
     out[r0:r1, c0:c1] |= inside.reshape(gi.shape)
     return out
@@ -513,6 +490,8 @@ def component_blob(
     holds the window of the component (its box grown by ``EDGE_MARGIN_PX``,
     clipped to the image): :func:`track_markers` checks that.
     """
+    import cv2
+
     params = params if params is not None else DetectorParams()
     h, w = component.shape if image_shape is None else image_shape
     box = _box(component, origin)
@@ -534,13 +513,12 @@ def component_blob(
             weights[added] = 1.0
     else:
         weights = window.astype(np.float64)
-    total = float(weights.sum())
-    ii, jj = np.nonzero(weights)
-    ww = weights[ii, jj]
+    moments = cv2.moments(np.ascontiguousarray(weights, dtype=np.float64))
+    total = float(moments["m00"])
     centroid = np.array(
         [
-            (ww @ (jj + c0)) / total - 0.5 * (w - 1),
-            (ww @ (ii + r0)) / total - 0.5 * (h - 1),
+            moments["m10"] / total + c0 - 0.5 * (w - 1),
+            moments["m01"] / total + r0 - 0.5 * (h - 1),
         ]
     )
     return Blob(total, centroid, touches, box)
@@ -805,6 +783,7 @@ class MarkerDetector(FeatureCamera):
         )
         self._declare_frames(self._camera)
         self._regions = self.DeclareDiscreteState(np.full(4 * r, -1.0))
+        self._lens = self._camera.lens
 
     @property
     def camera_params(self) -> CameraParams:
@@ -837,5 +816,16 @@ class MarkerDetector(FeatureCamera):
             )
         else:
             features, valid = detect_markers(image.data, self._colors, self._detector)
-        features = features + pixel_noise(self._camera, self._frame_count(context))
+        noise = pixel_noise(self._camera, self._frame_count(context))
+        lens = self._lens
+        if lens is None:
+            features = features + noise
+        else:  # the noise in the lens's image, then its features in the ideal camera
+            from mmvs_drake.vision.calibration import pixels_to_features
+
+            centre = 0.5 * (np.array([self._camera.width_px, self._camera.height_px]) - 1.0)
+            pixels = features.reshape(-1, 2) + centre + noise.reshape(-1, 2)
+            features = pixels_to_features(
+                pixels, lens, self._camera.focal_px, self._camera.undistort
+            ).reshape(-1)
         self._push_frame(context, discrete_state, features, valid)

@@ -1,49 +1,32 @@
 """Rendered camera: Drake's ``RgbdSensor`` (RenderEngineVtk or Gl) + the marker detector.
 
-:func:`add_rendered_camera` adds to a diagram a colour camera rigidly attached
-to the robot's ``camera`` frame C and a :class:`MarkerDetector` fed by its
-images; the result has the output ports of ``GeometricCamera``
-(``features_px``, ``valid``, ``frame_index``) plus the colour image.
-:func:`add_kinematic_target` registers the target in its own
-MultibodyPlant whose poses come from an input port, the way the full diagram
-moves the target.
+:func:`add_rendered_camera` adds to a diagram a colour camera rigidly attached to the
+robot's ``camera`` frame C and a :class:`MarkerDetector` fed by its images; the result
+has the output ports of ``GeometricCamera`` (``features_px``, ``valid``,
+``frame_index``) plus the colour image. :func:`add_kinematic_target` registers the
+target in its own MultibodyPlant whose poses come from an input port, the way the full
+diagram moves the target.
 
-Frames and pixels
------------------
-- The sensor is Drake's own, built by ``ApplyCameraConfig`` from a
-  ``CameraConfig`` (LCM opted out) whose ``X_PB`` is the ``camera`` frame
-  itself, so the sensor's body frame B is C and ``X_BC`` is the identity. Drake's render
-  cameras and the frame C share the convention +z optical axis, +x right,
-  +y down (``CameraInfo``), so no rotation is needed.
-- Intrinsics: ``f = camera.focal_px`` for both axes and the principal point at
-  the centre of the image. RenderEngineVtk measures ``CameraInfo``'s principal
-  point from the corner of the image: pixel ``(i, j)`` (row, column) covers
-  ``[j, j + 1] × [i, i + 1]``, its centre is at ``(j + ½, i + ½)``, and the
-  image centre is ``(W/2, H/2)``, which is what :func:`camera_info` sets. In
-  the detector's pixel-index coordinates (pixel centres at integers) that is
-  ``((W − 1)/2, (H − 1)/2)``, so ``u = j − (W − 1)/2``, ``v = i − (H − 1)/2``.
-  ``tests/test_rendered_camera.py`` checks that a marker on the optical axis
-  is detected at u = v = 0 within 0.05 px. (Measured while writing this
-  module: with ``CameraInfo(W, H, fov_y)``, whose principal point is
-  ``(W/2 − ½, H/2 − ½)``, every feature comes out 0.5 px up and left.)
-- Lighting (``camera_config.default_render_engine``): a white point light at
-  the camera's origin, so that a sphere is lit symmetrically about the line of
-  sight through its centre and every pixel of its image is lit, plus a weaker
-  directional light from above so that the floor is visible. Drake's default
-  light, a directional headlight along +z of the camera, leaves a dark
-  crescent on the outer side of an off-axis marker, which pulls its centroid
-  towards the image centre (up to ≈ 0.9 px at 0.8–2.5 m, measured).
+Frames and pixels:
 
-Timing: the ``RgbdSensor`` renders on demand; the ``MarkerDetector`` samples
-its image with a periodic discrete update at ``capture_offset + k / fps``, so one image is
-rendered per frame (a ``FrameRecorder`` on ``color_image`` with the same
-period reuses the cached image). Only the colour image is rendered: the
-config asks for no depth or label image and nothing evaluates those ports.
+- The sensor is built by ``ApplyCameraConfig`` from a ``CameraConfig`` (LCM opted out)
+  whose ``X_PB`` is the ``camera`` frame, so the sensor's body frame B is C and ``X_BC``
+  is the identity: Drake's render cameras and C share +z optical axis, +x right, +y down.
+- Intrinsics: ``f = camera.focal_px`` on both axes and the principal point at
+  ``(W/2, H/2)`` in ``CameraInfo``'s coordinates (from the image corner, pixel
+  ``(i, j)`` covering ``[j, j + 1] × [i, i + 1]``), i.e. ``((W − 1)/2, (H − 1)/2)`` in
+  pixel indices: ``u = j − (W − 1)/2``, ``v = i − (H − 1)/2``, the detector's
+  convention (docs/paper.md#detector-design).
+- Lighting: :func:`~mmvs_drake.vision.camera_config.default_render_engine`.
 
-Renderer: RenderEngineVtk by default (headless, EGL); a config whose
-``renderer_class`` is the bare name ``RenderEngineGl`` gets RenderEngineGl
-with the same lights (it needs an X display), see
-:func:`~mmvs_drake.vision.camera_config.resolve_renderer`.
+Timing: the ``RgbdSensor`` renders on demand; the ``MarkerDetector`` samples its image
+with a periodic discrete update at ``capture_offset + k / fps``, so one image is
+rendered per frame (a ``FrameRecorder`` on ``color_image`` with the same period reuses
+the cached image). Only the colour image is rendered.
+
+Renderer: RenderEngineVtk by default (headless, EGL); a config whose ``renderer_class``
+is the bare name ``RenderEngineGl`` gets RenderEngineGl with the same lights (it needs
+an X display), see :func:`~mmvs_drake.vision.camera_config.resolve_renderer`.
 """
 
 from __future__ import annotations
@@ -65,6 +48,7 @@ from mmvs_drake.robot.models import MARKER_BODIES, add_target
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.camera_config import default_camera_config, resolve_renderer
 from mmvs_drake.vision.detector import DetectorParams, MarkerDetector
+from mmvs_drake.vision.markers import Markers, is_tag
 
 
 def camera_info(params: CameraParams) -> CameraInfo:
@@ -95,6 +79,15 @@ def camera_config(params: CameraParams, base: CameraConfig | None = None) -> Cam
     config.center_x, config.center_y = info.center_x(), info.center_y()
     config.fps = params.rate_hz
     config.capture_offset = params.capture_offset_s
+    lens = params.lens
+    if lens is not None:  # the lens's K, grown by the margin the distortion maps need
+        from mmvs_drake.vision.calibration import render_margin_px
+        from mmvs_drake.vision.lens import render_camera_info
+
+        info = render_camera_info(lens, render_margin_px(lens))
+        config.width, config.height = info.width(), info.height()
+        config.focal = CameraConfig.FocalLength(x=info.focal_x(), y=info.focal_y())
+        config.center_x, config.center_y = info.center_x(), info.center_y()
     return config
 
 
@@ -112,9 +105,12 @@ class RenderedCameraPorts:
     valid : output port (r), 1.0 / 0.0 per marker.
     frame_index : output port (1), index of the frame on the outputs (−1 before the first).
     color_image : output port (abstract ``ImageRgba8U``) of the sensor, rendered
-        on demand (the detector samples it at ``k / rate_hz``).
+        on demand (the detector samples it at ``k / rate_hz``); through the lens
+        (``LensDistortion``) when the camera has a calibration.
     sensor : the ``RgbdSensor``.
-    detector : the ``MarkerDetector``.
+    detector : the ``MarkerDetector`` (spheres) or ``TagDetector`` (tags).
+    tag_corners_px : output port (8r) of the tags' corners (tags only, else None).
+    lens : the ``LensDistortion`` (with a calibration, else None).
     """
 
     features_px: OutputPort
@@ -122,7 +118,9 @@ class RenderedCameraPorts:
     frame_index: OutputPort
     color_image: OutputPort
     sensor: RgbdSensor
-    detector: MarkerDetector
+    detector: object
+    tag_corners_px: OutputPort | None = None
+    lens: object = None
 
 
 def add_rendered_camera(
@@ -135,8 +133,12 @@ def add_rendered_camera(
     config: CameraConfig | None = None,
     detector_params: DetectorParams | None = None,
     name: str = "rendered_camera",
+    markers: Markers | None = None,
 ) -> RenderedCameraPorts:
-    """Adds an ``RgbdSensor`` on ``camera_frame`` (``ApplyCameraConfig``) and a ``MarkerDetector``.
+    """Adds an ``RgbdSensor`` on ``camera_frame`` (``ApplyCameraConfig``) and a detector: a
+    ``MarkerDetector`` for spheres, a ``TagDetector`` for ``markers`` that are tags; with
+    a calibration (``params.calibration``) the sensor renders at its K and a
+    ``LensDistortion`` distorts the image the detector sees.
 
     Parameters
     ----------
@@ -153,8 +155,9 @@ def add_rendered_camera(
         name (default :func:`~mmvs_drake.vision.camera_config.default_camera_config`);
         its intrinsics and timing are set from ``params`` (:func:`camera_config`),
         its ``X_PB`` to ``camera_frame``, and LCM publishing is opted out.
-    detector_params : detector thresholds (defaults if None).
+    detector_params : the spheres' detector thresholds (defaults if None).
     name : name of the detector system (``<name>_detector``).
+    markers : the target's markers (default: the paper's spheres).
     """
     params.validate()
     if isinstance(camera_frame, str):
@@ -163,25 +166,52 @@ def add_rendered_camera(
     config.X_PB = Transform(base_frame=_scoped_name(plant, camera_frame))
     config.lcm_bus = "opt_out"
     buses = ApplyLcmBusConfig({"opt_out": None}, builder)
-    ApplyCameraConfig(
-        config=config, builder=builder, lcm_buses=buses, plant=plant, scene_graph=scene_graph
-    )
+    ApplyCameraConfig(config=config, builder=builder, lcm_buses=buses, plant=plant,
+                      scene_graph=scene_graph)  # fmt: skip
     sensor = builder.GetMutableSubsystemByName(f"rgbd_sensor_{config.name}")
-    detector = builder.AddSystem(MarkerDetector(params, detector_params))
+    image, lens = _add_lens(builder, sensor.color_image_output_port(), params, name)
+    detector = builder.AddSystem(_detector(params, markers, detector_params))
     detector.set_name(f"{name}_detector")
-    builder.Connect(sensor.color_image_output_port(), detector.GetInputPort("color_image"))
+    builder.Connect(image, detector.GetInputPort("color_image"))
     return RenderedCameraPorts(
         features_px=detector.GetOutputPort("features_px"),
         valid=detector.GetOutputPort("valid"),
         frame_index=detector.GetOutputPort("frame_index"),
-        color_image=sensor.color_image_output_port(),
+        color_image=image,
         sensor=sensor,
         detector=detector,
+        tag_corners_px=detector.GetOutputPort("tag_corners_px") if is_tag(markers) else None,
+        lens=lens,
     )
 
 
+def _detector(params: CameraParams, markers, detector_params: DetectorParams | None):
+    """A ``TagDetector`` for tags, else the spheres' ``MarkerDetector``."""
+    if is_tag(markers):
+        from mmvs_drake.vision.tag_detector import TagDetector
+
+        return TagDetector(params, markers, params.lens)
+    return MarkerDetector(params, detector_params)
+
+
+def _add_lens(builder: DiagramBuilder, image: OutputPort, params: CameraParams, name: str):
+    """The lens's image port and its ``LensDistortion`` (with a calibration), else the
+    render's port and None."""
+    if params.lens is None:
+        return image, None
+    from mmvs_drake.vision.lens import LensDistortion
+
+    lens = builder.AddSystem(LensDistortion(params.lens))
+    lens.set_name(f"{name}_lens")
+    builder.Connect(image, lens.GetInputPort("pinhole_image"))
+    return lens.GetOutputPort("color_image"), lens
+
+
 def add_kinematic_target(
-    builder: DiagramBuilder, scene_graph: SceneGraph, name: str = "target_plant"
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    name: str = "target_plant",
+    markers: Markers | None = None,
 ) -> tuple[MultibodyPlant, InputPort]:
     """Registers the target in its own (kinematic) MultibodyPlant with ``scene_graph``.
 
@@ -193,6 +223,8 @@ def add_kinematic_target(
     ----------
     builder, scene_graph : the diagram under construction and its SceneGraph.
     name : name of the plant (also its SceneGraph source name: must be unique).
+    markers : the target's markers: tags replace the spheres
+        (:func:`~mmvs_drake.vision.fiducials.tag_target_sdf`); default the spheres.
 
     Returns
     -------
@@ -204,7 +236,12 @@ def add_kinematic_target(
     target_plant = MultibodyPlant(0.0)
     target_plant.set_name(name)
     target_plant.RegisterAsSourceForSceneGraph(scene_graph)
-    add_target(target_plant)
+    if is_tag(markers):
+        from mmvs_drake.vision.fiducials import tag_target_sdf
+
+        add_target(target_plant, tag_target_sdf(markers))
+    else:
+        add_target(target_plant)
     target_plant.Finalize()
     to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(target_plant))
     to_pose.set_name(f"{name}_to_pose")

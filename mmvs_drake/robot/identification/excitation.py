@@ -27,26 +27,17 @@ class ExcitationParams:
     uncorrelated), with seeded random phases. Each channel is scaled so its
     peak over one period is its amplitude, then multiplied by a smooth ramp
     ``(1 − cos(π t / ramp_s)) / 2`` over the first ``ramp_s`` seconds, so the
-    record starts at rest. The arm joint references are 0.
+    record starts at rest. The arm joint references are 0. The defaults' reasons:
+    docs/paper.md#excitation.
 
     Attributes
     ----------
-    u_amplitude_m_s : float
-        Peak |u_ref| (m/s). Default 0.5 (our choice), inside the paper's
-        robot's 0.7 m/s; a run refuses an amplitude above its robot's limit
-        (:meth:`check_robot`).
-    w_amplitude_rad_s : float
-        Peak |ω_ref| (rad/s). Default 1.5 (our choice), inside the paper's
-        robot's 2.44 rad/s.
-    base_frequency_hz : float
-        Fundamental f₀ (Hz); the signal has period 1/f₀. Default 0.05 (20 s).
-    max_frequency_hz : float
-        Highest harmonic (Hz). Default 1.2, about 2–4 times the corner
-        frequency θ4/(2π θ1) of the published Pioneer sets.
-    num_sines : int
-        Sinusoids per channel. Default 6.
-    ramp_s : float
-        Duration of the start-up ramp (s). Default 2.
+    u_amplitude_m_s : float  Peak |u_ref| (m/s), within the robot's limit (:meth:`check_robot`).
+    w_amplitude_rad_s : float  Peak |ω_ref| (rad/s), within the robot's limit.
+    base_frequency_hz : float  Fundamental f₀ (Hz); the signal has period 1/f₀.
+    max_frequency_hz : float  Highest harmonic (Hz).
+    num_sines : int  Sinusoids per channel.
+    ramp_s : float  Duration of the start-up ramp (s).
     """
 
     u_amplitude_m_s: float = 0.5
@@ -58,6 +49,20 @@ class ExcitationParams:
 
     def __post_init__(self) -> None:
         self.validate()
+
+    @staticmethod
+    def for_robot(robot: Robot) -> ExcitationParams:
+        """The defaults, each amplitude capped at 80 % of the robot's velocity limit where
+        the default would exceed it (a slow robot; the shipped faster ones keep 0.5 m/s
+        and 1.5 rad/s)."""
+        params = ExcitationParams()
+        limits = robot.description.platform_velocity_limits
+        if len(limits) >= 2:
+            if params.u_amplitude_m_s > limits[0]:
+                params.u_amplitude_m_s = 0.8 * float(limits[0])
+            if params.w_amplitude_rad_s > limits[-1]:
+                params.w_amplitude_rad_s = 0.8 * float(limits[-1])
+        return params
 
     def check_robot(self, robot: Robot, prefix: str = "excitation") -> None:
         """Raise ``ValueError`` unless ``robot`` is differential and the amplitudes are
@@ -148,7 +153,7 @@ class Excitation:
 
     def __init__(self, seed: int, params: ExcitationParams | None = None, *, robot: Robot):
         self.seed = int(seed)
-        self.params = params if params is not None else ExcitationParams()
+        self.params = params if params is not None else ExcitationParams.for_robot(robot)
         self.params.validate()
         self.num_v = robot.num_v
         self._u_sine, self._w_sine = _multisines(self.seed, self.params)
@@ -181,7 +186,7 @@ def excitation_signal(
     ----------
     t : float or (N,) time (s) from the start of the run, ≥ 0.
     seed : seed of the harmonic allotment and of the phases.
-    params : the excitation's shape; default ``ExcitationParams()``.
+    params : the excitation's shape; default ``ExcitationParams.for_robot(robot)``.
     robot : the robot (its size of v).
 
     Returns
