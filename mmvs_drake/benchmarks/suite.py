@@ -19,6 +19,7 @@ from mmvs_drake.benchmarks import (
     flips,
     floor,
     loop_python,
+    noise,
     plants,
     targets,
     vision_geometric,
@@ -69,6 +70,7 @@ BENCHMARKS: dict[str, tuple[str, Callable[[Sequence[str]], object]]] = {
         "Experiment II with every Python update skipped",
         lambda argv: floor.main(list(argv)),
     ),
+    "noise": ("true error against chatter at each noise", lambda argv: noise.main(list(argv))),
 }
 
 
