@@ -183,6 +183,10 @@ def test_bad_recordings_are_refused_in_one_line(recorded, tmp_path, capsys):
         (["replay", str(bare)], "no topic /joint_states"),
         (["replay", str(path), "--remap", "/nope=/x"], "no topic /nope"),
         (["run", "experiment2", "--duration", "0.1", "--record", str(tmp_path)], "is a folder"),
+        (
+            ["run", "experiment2", "--duration", "0.1", "--record", str(bare / "x" / "r.mcap")],
+            "bare.mcap is a file, not a folder",
+        ),
     ):
         assert main(argv) == 2
         error = capsys.readouterr().err.strip()
@@ -234,3 +238,11 @@ def test_the_replay_is_exact_whatever_the_run_was_advanced_by(tmp_path):
             simulator.AdvanceTo(t)
     result = replay(read_recording(path), scenario)
     assert np.max(np.abs(result.replayed - result.recorded)) <= 1e-12
+
+
+def test_a_recording_s_missing_folder_is_created_as_out_s_is(tmp_path):
+    from mmvs_drake.bridge.record import check_record_path
+
+    path = tmp_path / "results" / "runs" / "e2.mcap"
+    assert check_record_path(path) == path
+    assert path.parent.is_dir() and not path.exists()

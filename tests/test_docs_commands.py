@@ -137,6 +137,34 @@ COMMANDS = {
     '--vary "camera.calibration=[webcam_640x480,barrel_640x480]" '
     '--vary "q0[2]=uniform(-0.2,0.2)" '
     "--controllers paper+adaptive,ibvs+adaptive,pbvs --workers 1 --out results/real_vision": LONG,
+    # README.md and docs/bridge.md: the bridge
+    "mmvs station experiment2": (PARSE, "a server that runs until stopped: test_bridge_processes"),
+    "mmvs control experiment2 --controller ibvs": (PARSE, "a node that waits for a station"),
+    "mmvs station experiment2 --out results/station --record results/station.mcap": (
+        PARSE,
+        "a server that runs until stopped: test_bridge_processes",
+    ),
+    "mmvs control experiment2 --out results/control": (PARSE, "a node that waits for a station"),
+    "mmvs control experiment2 --controller ibvs+fixed": (PARSE, "a node that waits for a station"),
+    "mmvs run experiment2 --record results/e2.mcap": RUN,
+    "mmvs replay results/e2.mcap --controller ibvs": (
+        PARSE,
+        "it reads the recording of the command before it: tests/test_replay.py",
+    ),
+    "mmvs replay results/e2.mcap --out results/e2_replay.mcap": (
+        PARSE,
+        "it reads the recording of the command before it: tests/test_replay.py",
+    ),
+    "mmvs station experiment2 --remote --listen tls/0.0.0.0:7448 --tls-ca-file ca.pem "
+    "--tls-cert station.pem --tls-key station-key.pem": (
+        PARSE,
+        "it listens on the network, with the reader's certificates",
+    ),
+    "mmvs control experiment2 --remote --connect tls/robot.example.org:7448 "
+    "--tls-ca-file ca.pem --tls-cert control.pem --tls-key control-key.pem": (
+        PARSE,
+        "it needs the reader's robot and certificates",
+    ),
     # docs/paper.md
     "mmvs bench noise": (PARSE, "24 runs of 60 s: the trade-off table is its point"),
 }

@@ -50,7 +50,8 @@ QOS_PROFILE = """\
 
 
 def check_record_path(path: str | Path, flag: str = "--record") -> Path:
-    """The path of a recording to write: not a folder, in an existing writable folder.
+    """The path of a recording to write: not a folder; its folder is created when missing
+    (as ``--out``'s is), in the nearest existing folder, which must be writable.
 
     Raises
     ------
@@ -61,10 +62,12 @@ def check_record_path(path: str | Path, flag: str = "--record") -> Path:
     if path.is_dir():
         raise ValueError(f"{flag} {path}: is a folder; give a file, e.g. run.mcap")
     folder = path.resolve().parent
-    if not folder.is_dir():
-        raise ValueError(f"{flag} {path}: no folder {folder}")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ValueError(f"{flag} {path}: the folder {folder} is not writable")
+    existing = next(p for p in (folder, *folder.parents) if p.exists())
+    if not existing.is_dir():
+        raise ValueError(f"{flag} {path}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ValueError(f"{flag} {path}: the folder {existing} is not writable")
+    folder.mkdir(parents=True, exist_ok=True)
     return path
 
 
