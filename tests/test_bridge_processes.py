@@ -182,8 +182,9 @@ def test_a_killed_controller_stops_the_robot_and_another_one_resumes_bumplessly(
     assert len(errors) == 1 and "no message from the station for 1 s" in errors[0]
     assert "Traceback" not in second.text()
     link = json.loads((tmp_path / "station" / "link.json").read_text())
-    event = link["watchdog"][0]  # the kill's (a loaded machine may add late commands')
-    assert event["last_command_s"] < started
+    # The kill's event: the last one before the second controller started (a loaded
+    # machine may add earlier ones, for the first controller's late commands).
+    event = [e for e in link["watchdog"] if e["last_command_s"] < started][-1]
     # 3 frames; the station latches commands each plant step, and its log sees the zeroed
     # v_ref one step after the latch that zeroed it.
     timeout, step = 3 * 0.04, 0.002
