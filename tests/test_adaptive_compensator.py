@@ -1091,6 +1091,10 @@ def test_box_and_hold_parameters_are_checked():
         _checked(chi_min=[0.0, *lo[1:]])
     with pytest.raises(ValueError, match=r"adaptive\.chi_hat0 must lie in \[chi_min, chi_max\]"):
         _checked(chi_hat0=[1.5, 0.2, 0.0, 1.0, 0.0, 1.0])
+    with pytest.raises(ValueError) as raised:  # each entry outside, with its bounds, plainly
+        _checked(chi_hat0=[1.5, 0.2, 0.0, 1.0, 0.0, 1.0])
+    assert f"entries 0: 1.5 not in [{lo[0]:.6g}, {hi[0]:.6g}]:" in str(raised.value)
+    assert "np." not in str(raised.value)
     with pytest.raises(ValueError, match=r"adaptive\.hold_deceleration must have 5 entries"):
         _checked(hold_deceleration=[0.5, 1.5])
     with pytest.raises(ValueError, match=r"adaptive\.hold_deceleration must be positive"):

@@ -527,9 +527,14 @@ class AdaptiveParams:
             return
         outside = (chi0 < lo) | (chi0 > hi)
         if np.any(outside):
+            bad = np.flatnonzero(outside)
+            shown = ", ".join(
+                f"{int(k)}: {chi0[k]:.6g} not in [{lo[k]:.6g}, {hi[k]:.6g}]" for k in bad
+            )
             raise ValueError(
-                f"{prefix}.chi_hat0 must lie in [chi_min, chi_max]; entries "
-                f"{list(np.flatnonzero(outside))} are outside: {list(chi0)}"
+                f"{prefix}.chi_hat0 must lie in [chi_min, chi_max] (χ̂(0): given, or the "
+                f"reference χ times 1 + controller.initial_chi_error); entries {shown}: "
+                f"widen {prefix}.chi_min/chi_max or change the χ it starts from"
             )
 
 
