@@ -263,11 +263,19 @@ def test_missing_dot_is_a_clear_error(tmp_path, monkeypatch):
 # ----------------------------------------------------------------------------- Drake's drawing
 
 
+def _without_ids(text: str) -> list[str]:
+    """The DOT text's lines with Drake's system ids blanked, sorted."""
+    return sorted(
+        re.sub(r"(digraph _|cluster|clusters|\bs)\d+", r"\1#", ln) for ln in text.splitlines()
+    )
+
+
 def test_drakes_drawing_keeps_drakes_lines_with_its_wires_sorted():
     root = nested_diagram()
     raw = root.GetGraphvizString(max_depth=2)
     dot = drake_dot(root, max_depth=2)
-    assert sorted(dot.splitlines()) == sorted(raw.splitlines())
+    assert _without_ids(dot) == _without_ids(raw)
+    assert dot.startswith("digraph _1 {")  # renumbered from 1 in order of appearance
     runs, run = [], []  # the runs of consecutive wire lines
     for line in [*dot.splitlines(), ""]:
         if " -> " in line:
@@ -276,6 +284,15 @@ def test_drakes_drawing_keeps_drakes_lines_with_its_wires_sorted():
             runs, run = [*runs, run], []
     assert sum(map(len, runs)) == raw.count(" -> ") > 10
     assert len(runs) >= 3 and all(run == sorted(run) for run in runs)  # a run per cluster
+
+
+def test_drakes_drawing_does_not_change_when_other_systems_were_built_first():
+    first = drake_dot(nested_diagram(), max_depth=2)
+    for _ in range(3):
+        nested_diagram()  # Drake's system ids move on
+    again = nested_diagram()
+    assert again.GetGraphvizString(max_depth=2) != nested_diagram().GetGraphvizString(max_depth=2)
+    assert drake_dot(again, max_depth=2) == first
 
 
 def test_mmvs_diagram_writes_the_loop_and_drakes_drawings_named_by_the_diagram(

@@ -56,6 +56,12 @@ TITLE_PT = 16
 GREY = "#707070"
 
 _EDGE_LINE = re.compile(r"[\w:]+ -> ")
+#: The system ids in Drake's DOT names: ``digraph _7``, ``subgraph cluster7diagram``,
+#: ``clusters7in``, nodes and edge ends ``s7``, ``s7in:0:e``.
+_DOT_ID = re.compile(
+    r"(?<![\w])(_|clusters|cluster|s)(\d+)(?=diagram|subsystems|in\b|out\b|[\s:\[{;]|$)"
+)
+_ID_LINE = re.compile(r"\s*(digraph |subgraph |s\d)")
 
 Wire = tuple[int, int, int, int]  # (source block, output port, reading block, input port)
 
@@ -65,12 +71,21 @@ class DotNotFoundError(RuntimeError):
 
 
 def drake_dot(system: System, max_depth: int = 1, options: dict[str, str] | None = None) -> str:
-    """Drake's ``GetGraphvizString(max_depth, options)`` with each run of wires sorted.
+    """Drake's ``GetGraphvizString(max_depth, options)``, its system ids renumbered in the
+    order they first appear and each run of wires sorted.
 
-    Deterministic for a diagram built the same way in a fresh process (Drake's node ids
-    are the systems' ids, given in the order they are made).
+    The same drawing for the same diagram, whatever was built before it in the process
+    (Drake's ids count every system made), so a block added elsewhere leaves it unchanged.
     """
-    lines = system.GetGraphvizString(max_depth=max_depth, options=options or {}).splitlines()
+    text = system.GetGraphvizString(max_depth=max_depth, options=options or {})
+    numbers: dict[str, str] = {}
+
+    def renumber(match: re.Match) -> str:
+        return match.group(1) + numbers.setdefault(match.group(2), str(len(numbers) + 1))
+
+    lines = [
+        _DOT_ID.sub(renumber, line) if _ID_LINE.match(line) else line for line in text.splitlines()
+    ]
     runs = itertools.groupby(lines, key=lambda line: bool(_EDGE_LINE.match(line)))
     return "\n".join(ln for edges, run in runs for ln in (sorted(run) if edges else run)) + "\n"
 
