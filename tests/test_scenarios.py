@@ -404,6 +404,30 @@ def test_a_user_file_names_its_base_and_changes_only_what_it_gives(tmp_path):
         load_scenario(str(missing))
 
 
+def test_a_user_file_without_a_base_is_found_and_mmvs_run_warns_of_it(tmp_path, capsys):
+    from mmvs_drake.experiments.cli import main
+    from mmvs_drake.scenarios.scenario import unbased_file
+
+    bare, top = tmp_path / "bare.yaml", tmp_path / "top.yaml"
+    bare.write_text("duration_s: 0.05\n")
+    top.write_text("base: bare.yaml\nseed: 3\n")
+    based = tmp_path / "based.yaml"
+    based.write_text("base: experiment2\nduration_s: 0.05\n")
+    assert unbased_file([str(bare)]) == bare and unbased_file([str(top)]) == bare
+    assert unbased_file([str(based)]) is None and unbased_file(["experiment2"]) is None
+    assert unbased_file(["paper_setup", str(bare)]) is None  # laid over a shipped one
+    argv = ["run", str(top), "--plant", "reduced", "--out", str(tmp_path / "out")]
+    assert main(argv) == 0
+    warnings = [ln for ln in capsys.readouterr().err.splitlines() if "names no base" in ln]
+    assert warnings == [
+        f"mmvs: warning: {bare} names no base: it is laid over the built-in defaults alone "
+        "(no obstacle, seed 0); start it with `base: experiment2` (or another scenario of "
+        "`mmvs list`) to change only what it gives"
+    ]
+    main(["run", str(based), "--plant", "reduced", "--out", str(tmp_path / "out2")])
+    assert "names no base" not in capsys.readouterr().err
+
+
 def test_a_robots_section_applies_only_on_its_robot(tmp_path):
     path = tmp_path / "per_robot.yaml"
     path.write_text(

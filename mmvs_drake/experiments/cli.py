@@ -110,10 +110,25 @@ def _warn_if_target_out_of_view(scenario) -> None:
         print(f"mmvs: warning: {problem}", file=sys.stderr)
 
 
+def _warn_if_unbased(names: list[str]) -> None:
+    """``mmvs: warning: FILE names no base: …`` on stderr (:func:`unbased_file`)."""
+    from mmvs_drake.scenarios.scenario import unbased_file
+
+    path = unbased_file(names)
+    if path is not None:
+        print(
+            f"mmvs: warning: {path} names no base: it is laid over the built-in defaults "
+            "alone (no obstacle, seed 0); start it with `base: experiment2` (or another "
+            "scenario of `mmvs list`) to change only what it gives",
+            file=sys.stderr,
+        )
+
+
 def cmd_run(args) -> int:
     from mmvs_drake.experiments.run import check_out_dir, run_scenario
 
     scenario = _load(args)
+    _warn_if_unbased(args.scenario)
     out = check_out_dir(_default_out(args))
     _warn_if_target_out_of_view(scenario)
     camera = "rendered" if scenario.camera.rendered else "geometric"

@@ -247,6 +247,22 @@ def scenario_path(name_or_path: str, relative_to: Path | None = None) -> Path:
     return path
 
 
+def unbased_file(names: list[str]) -> Path | None:
+    """The file of the user's, the first of ``names`` or one of its bases, that names no
+    ``base``, so that the chain does not reach a shipped scenario: it is laid over the
+    built-in defaults alone, with no obstacle and seed 0, which a user rarely means. None
+    when the chain reaches a shipped scenario."""
+    path = scenario_path(names[0])
+    seen = set()
+    while path.parent.resolve() != SCENARIO_DIR.resolve() and path.resolve() not in seen:
+        seen.add(path.resolve())
+        base = pop_key(_parse(str(path), path.read_text(encoding="utf-8")), "base")
+        if base is None:
+            return path
+        path = scenario_path(_scalar(base) or "", path.parent)
+    return None
+
+
 def available_scenarios() -> list[str]:
     """Names of the scenarios shipped with the toolkit."""
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
