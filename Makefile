@@ -28,15 +28,21 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-# Everything but the full-length rendered runs and the fault catalogue (about 3 min on
-# 2 cores).
-test: lint
-	$(BIN)/python -m pytest -q -m "not long"
+# pytest-xdist's workers: one per core of the 2-core reference machine; a module's tests
+# stay on one worker (their fixtures' simulations are shared). `make test WORKERS=auto`
+# uses every core of a larger machine, `WORKERS=0` runs in this process.
+WORKERS ?= 2
+PYTEST := $(BIN)/python -m pytest -q -n $(WORKERS) --dist loadfile
 
-# Every test, the full-length rendered experiments and the fault catalogue (32 cases) on
-# each shipped robot too (what CI runs).
+# Everything but the long runs: the full-length rendered experiments, the fault catalogue
+# on every robot, the soaks (the README says how long each takes).
+test: lint
+	$(PYTEST) -m "not long"
+
+# Every test, the long ones too: the fault catalogue (32 cases) on each shipped robot
+# (what CI runs).
 test-all: lint
-	$(BIN)/python -m pytest -q
+	$(PYTEST)
 
 format: $(STAMP)
 	$(BIN)/ruff format .
