@@ -186,9 +186,12 @@ def test_a_killed_controller_stops_the_robot_and_another_one_resumes_bumplessly(
     # machine may add earlier ones, for the first controller's late commands).
     event = [e for e in link["watchdog"] if e["last_command_s"] < started][-1]
     # 3 frames; the station latches commands each plant step, and its log sees the zeroed
-    # v_ref one step after the latch that zeroed it.
-    timeout, step = 3 * 0.04, 0.002
-    assert timeout < event["timed_out_s"] - event["last_command_s"] <= timeout + 2 * step + 1e-9
+    # v_ref one step after the latch that zeroed it. The event's time is the last /cmd_vel's;
+    # the arm's part, latched from its own topic, may time out first, its last command up
+    # to a frame earlier on a loaded machine (measured: 0.112 s after the last /cmd_vel).
+    timeout, step, frame = 3 * 0.04, 0.002, 0.04
+    waited = event["timed_out_s"] - event["last_command_s"]
+    assert timeout - frame < waited <= timeout + 2 * step + 1e-9
     assert event["at_rest_s"] is not None and event["at_rest_s"] - event["last_command_s"] < 1.0
     assert event["at_rest_s"] <= started  # at rest when the second controller started
     robot = RunSpec("experiment2").load().robot_model()

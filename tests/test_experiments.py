@@ -131,7 +131,7 @@ def test_experiment2_velocity_estimate_follows_the_target():
     assert np.sqrt(np.mean(err**2)) < 0.03  # m/s, for a 0.15 m/s target seen through noise
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_without_obstacle_avoidance_the_platform_hits_the_obstacle():
     """Without the paper's avoidance the platform drives into the obstacle, unless the
     station's safety filter is on beneath it (docs/paper.md#safety-filter)."""

@@ -23,8 +23,19 @@ def test_notebook_is_committed_without_outputs(path):
             assert cell.outputs == [] and cell.execution_count is None, path.name
 
 
+#: The notebooks whose run is a soak (a Dask campaign's cluster and runs): `make test-all`.
+LONG_NOTEBOOKS = {"campaign.ipynb"}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+@pytest.mark.parametrize(
+    "path",
+    [
+        pytest.param(p, marks=pytest.mark.long) if p.name in LONG_NOTEBOOKS else p
+        for p in NOTEBOOKS
+    ],
+    ids=lambda p: p.name,
+)
 def test_notebook_runs(path, monkeypatch):
     monkeypatch.setenv("MMVS_NOTEBOOK_FAST", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")

@@ -32,7 +32,7 @@ def _check(result, robot: str, bound_px: float) -> None:
     assert first > 5 * m["final_max_abs_feature_error_px"]
 
 
-@pytest.mark.slow
+@pytest.mark.long
 def test_experiment2_on_husky_ur5e():
     """Final max |ξ̃| < 4 px, clearance > 0.1 m, within the robot's limits, and the fault
     catalogue's pass rule (finite, within the limits, clear, χ̂ in its box, not stopped,
