@@ -11,6 +11,7 @@ from scipy.stats import norm
 
 from mmvs_drake.campaigns import table
 from mmvs_drake.campaigns.report import (
+    bin_edges,
     summary_rows,
     wilson_interval,
     worst_runs,
@@ -96,6 +97,18 @@ def _made_up_rows(rng, controller, n, failures):
             }
         )
     return rows
+
+
+def test_bins_of_values_equal_to_within_rounding_are_finite():
+    # A campaign of two 0.5 s runs: the chatter of both is 1e-14 m/s, to within rounding,
+    # which numpy cannot split into 30 bins.
+    with pytest.raises(ValueError, match="Too many bins"):
+        np.histogram_bin_edges(np.array([1.0e-14, 1.0e-14 + 1e-29]), bins=30)
+    edges = bin_edges(np.array([1.0e-14, 1.0e-14 + 1e-29]))
+    assert len(edges) == 31 and edges[0] < 1.0e-14 < edges[-1] and np.all(np.diff(edges) > 0)
+    np.testing.assert_allclose(bin_edges(np.zeros(3))[[0, -1]], [-0.5, 0.5])
+    np.testing.assert_allclose(bin_edges(np.array([0.0, 3.0])), np.linspace(0.0, 3.0, 31))
+    assert bin_edges(np.array([])) == 10
 
 
 def test_report_of_a_made_up_table(tmp_path):

@@ -170,6 +170,19 @@ def save_success_figure(frame: pd.DataFrame, path: Path) -> Path:
     return path
 
 
+def bin_edges(values: np.ndarray, n: int = 30) -> np.ndarray | int:
+    """n equal bins over ``values``' range (10, numpy's default, when there is none); a range
+    too narrow for n finite bins (every run equal to within rounding, e.g. a chatter of
+    1e-14 m/s) is widened to ±0.5 % of the value, or ±0.5 about 0."""
+    if not values.size:
+        return 10
+    lo, hi = float(np.min(values)), float(np.max(values))
+    if hi - lo <= 1e-9 * max(abs(lo), abs(hi)):
+        half = 0.005 * max(abs(lo), abs(hi)) or 0.5
+        lo, hi = lo - half, hi + half
+    return np.linspace(lo, hi, n + 1)
+
+
 def save_distribution_figures(frame: pd.DataFrame, out_dir: Path) -> list[Path]:
     """Histograms and empirical CDFs of :data:`METRICS`, one curve per controller."""
     import matplotlib.pyplot as plt
@@ -183,7 +196,7 @@ def save_distribution_figures(frame: pd.DataFrame, out_dir: Path) -> list[Path]:
         )
         for ax, (column, (title, unit)) in zip(axes, METRICS.items(), strict=True):
             everything = _values(frame, column)
-            bins = np.histogram_bin_edges(everything, bins=30) if everything.size else 10
+            bins = bin_edges(everything)
             for controller in controllers:
                 values = np.sort(_values(frame[frame["controller"] == controller], column))
                 if not values.size:
