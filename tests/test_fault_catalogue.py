@@ -210,3 +210,21 @@ def test_the_catalogue_passes_on_every_robot(robot):
     assert set(failed) == OPEN_FAILURES.get(robot, set()), failed
     refused = [r for r in rows if r["name"] == "reported-payload-5kg"]
     assert refused and refused[0]["refused"]
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--robot", "nobody"], "unknown robot 'nobody'"),
+        (["--controller", "nope"], "--controller nope: unknown controller 'nope'"),
+        (["nosuch"], "unknown scenario 'nosuch'"),
+        (["--only", "no-such-case"], "--only: unknown case(s) ['no-such-case']"),
+    ],
+)
+def test_mmvs_faults_refuses_a_bad_robot_controller_or_case_before_any_run(argv, words, capsys):
+    """One line and exit 2, not a failed row per case (a robot was run case by case)."""
+    from mmvs_drake.experiments.cli import main
+
+    assert main(["faults", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("mmvs: error: ") and words in err and "\n" not in err, err

@@ -508,7 +508,12 @@ def catalogue_from_args(args) -> FaultCatalogue:
     ------
     ValueError
         A bad catalogue, or an ``--only`` case it does not have.
+    FileNotFoundError
+        An unknown scenario, robot or controller (found by loading the catalogue's base
+        once, so that it is one error, not a failed row per case).
     """
+    from mmvs_drake.experiments.run import RunSpec
+
     catalogue = load_catalogue(args.catalogue or CATALOGUE_FILE)
     if args.scenario:
         catalogue.scenario = args.scenario
@@ -516,6 +521,10 @@ def catalogue_from_args(args) -> FaultCatalogue:
         catalogue.robot = args.robot
     if args.controller:
         catalogue.controller = args.controller
+    base = list(catalogue.base_overrides)
+    RunSpec(
+        catalogue.scenario, base, robot=catalogue.robot, controller=catalogue.controller
+    ).load()
     if args.only:
         unknown = sorted(set(args.only) - {c.name for c in catalogue.cases})
         if unknown:
