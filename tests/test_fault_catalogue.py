@@ -25,10 +25,9 @@ ROBOTS = ("pioneer_cyton", "husky_ur5e", "mecanum_cyton")
 #: The cases that fail on a robot for a reason found and left open (docs/faults.md, the
 #: catalogue per robot): the long test requires exactly these to fail, so one that starts
 #: passing fails it too, and its entry goes.
-OPEN_FAILURES = {
-    # θ̇1 back-driven by the base's turn reversal to 1.060 × its limit (no-load 1.05).
-    "pioneer_cyton": {"reported-tight-fast-arc"},
-}
+#: (pioneer_cyton's reported-tight-fast-arc was one until its yaw acceleration limit came
+#: down: docs/robots.md#acceleration-limits.)
+OPEN_FAILURES: dict[str, set[str]] = {}
 
 
 def test_the_catalogue_has_each_fault_mild_and_severe_and_the_reported_cases():

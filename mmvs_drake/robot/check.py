@@ -5,8 +5,10 @@ camera mount, actuators), reads the limits in each joint's units, looks where th
 points at the home pose and at θd, finds the links in contact at the home pose, checks
 the servo gains against their design rule and the payload rating against the arm,
 verifies a published model's files against their hashes, builds both plants and runs a
-1 s standstill and a short drive on each. Every problem names the description's field to
-fix. The verdict is cached (:func:`cached_verdict`) for ``mmvs list``.
+1 s standstill and a short drive on each, and probes whether the acceleration limits let
+one channel back-drive another past its no-load speed (:mod:`mmvs_drake.robot.backdrive`).
+Every problem names the description's field to fix. The verdict is cached
+(:func:`cached_verdict`) for ``mmvs list``.
 """
 
 from __future__ import annotations
@@ -270,6 +272,8 @@ def _check_plants(robot, report: CheckReport) -> None:
                 "error", f"plants.{plant}", f"the plant does not build or run: {_one_line(err)}"
             )
             continue
+        if plant == "multibody":
+            _check_backdrive(robot, report)
         field_name = f"plants.{plant}"
         if drift > STANDSTILL_DRIFT:
             report.add(
@@ -282,6 +286,33 @@ def _check_plants(robot, report: CheckReport) -> None:
             report.add("ok", field_name, f"{STANDSTILL_S:g} s standstill, drift {drift:.2g}")
         result = run_drive(robot, plant, DRIVE_S, log_period_s=0.01)
         _judge_drive(robot, plant, result, report)
+
+
+def _check_backdrive(robot, report: CheckReport) -> None:
+    """The back-drive probes (:mod:`mmvs_drake.robot.backdrive`) on the multibody plant:
+    no channel held at its limit is pushed past its no-load speed by another's reversal."""
+    from mmvs_drake.robot import backdrive
+
+    results = backdrive.run_probes(robot)
+    names = robot.velocity_names
+    unheld = sorted({names[held] for held, _, _ in backdrive.probes(robot)[1]})
+    failed = [result for result in results if not result.passed]
+    for result in failed:
+        report.add(
+            "error",
+            "acceleration_limits",
+            f"{backdrive.describe(robot, result)}: past its no-load speed; lower the "
+            "reversing channel's acceleration limit (or stiffen the held channel's servo)",
+        )
+    if results and not failed:
+        worst = max(results, key=lambda result: result.peak_ratio / result.no_load_ratio)
+        report.add(
+            "ok",
+            "acceleration_limits",
+            f"{len(results)} back-drive probes within the no-load speeds; the closest: "
+            f"{backdrive.describe(robot, worst)}"
+            + (f" ({', '.join(unheld)}: too short a range to hold the limit)" if unheld else ""),
+        )
 
 
 def _standstill(robot, plant: str, make_robot_diagram, robot_plant_params) -> float:

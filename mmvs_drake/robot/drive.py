@@ -82,6 +82,61 @@ def drive_profile(robot: Robot, duration_s: float, sample_s: float = 0.05) -> Pi
     return PiecewisePolynomial.FirstOrderHold(times, values)
 
 
+def simulate_reference(
+    robot: Robot,
+    plant: str,
+    trajectory: PiecewisePolynomial,
+    duration_s: float,
+    log_period_s: float = 1e-3,
+    q0: np.ndarray | None = None,
+) -> dict[str, object]:
+    """Simulates ``robot``'s plant ``plant`` (its own parameters, ``robot_plant_params``)
+    driven by the velocity reference ``trajectory`` (num_v, m/s and rad/s) from rest at
+    ``q0`` (default: the home pose) for ``duration_s``.
+
+    Returns a dict with ``t`` (N), ``q`` (N×num_q), ``v`` (N×num_v), ``lateral`` (N, m/s:
+    a differential platform's side slip, from the multibody plant's state; zero for the
+    reduced plant and an omnidirectional platform), ``wall_s`` and ``cpu_s`` (the
+    simulation's, build excluded).
+    """
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    params = robot_plant_params(robot, plant)
+    ports = add_robot(builder, scene_graph, robot, params, add_scene=add_floor)
+    source = builder.AddSystem(TrajectorySource(trajectory))
+    builder.Connect(source.get_output_port(), ports.v_ref)
+    log_q = LogVectorOutput(ports.q, builder, log_period_s)
+    log_v = LogVectorOutput(ports.v, builder, log_period_s)
+    log_x = None
+    if plant == "multibody" and not robot.holonomic:
+        state_port = ports.plant.get_state_output_port(ports.instance)
+        log_x = LogVectorOutput(state_port, builder, log_period_s)
+    diagram = builder.Build()
+
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    ports.set_initial_state(context, robot.home_q() if q0 is None else q0, np.zeros(robot.num_v))
+    simulator.Initialize()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    simulator.AdvanceTo(duration_s)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+
+    t = log_q.FindLog(context).sample_times()
+    lateral = np.zeros(t.size)
+    if log_x is not None:
+        x = log_x.FindLog(context).data().T
+        nq = robot.num_q
+        lateral = lateral_velocities(x[:, :nq], x[:, nq:])
+    return {
+        "t": t,
+        "q": log_q.FindLog(context).data().T,
+        "v": log_v.FindLog(context).data().T,
+        "lateral": lateral,
+        "wall_s": wall,
+        "cpu_s": cpu,
+    }
+
+
 def run_drive(
     robot: Robot,
     plant: str = "multibody",
@@ -89,58 +144,18 @@ def run_drive(
     log_period_s: float = 1e-3,
 ) -> dict[str, object]:
     """Simulates the drive of :func:`drive_profile` on ``robot``'s plant ``plant`` (its own
-    parameters, ``robot_plant_params``) and returns what it measured.
-
-    Returns a dict with ``t`` (N), ``q`` (N×num_q), ``v`` (N×num_v), ``v_ref``
-    (N×num_v), ``lateral`` (N, m/s: a differential platform's side slip, from the multibody
-    plant's state; zero for the reduced plant and an omnidirectional platform), ``wall_s``
-    and ``cpu_s`` (the simulation's, build excluded), ``duration_s``, ``log_period_s``,
-    ``channels`` (the names of v).
+    parameters) and returns what it measured: :func:`simulate_reference`'s dict with
+    ``v_ref`` (N×num_v), ``duration_s``, ``log_period_s`` and ``channels`` (the names of v).
     """
-    description = robot
-    builder = DiagramBuilder()
-    scene_graph = builder.AddSystem(SceneGraph())
-    params = robot_plant_params(robot, plant)
-    ports = add_robot(builder, scene_graph, robot, params, add_scene=add_floor)
     profile = drive_profile(robot, duration_s)
-    source = builder.AddSystem(TrajectorySource(profile))
-    builder.Connect(source.get_output_port(), ports.v_ref)
-    log_q = LogVectorOutput(ports.q, builder, log_period_s)
-    log_v = LogVectorOutput(ports.v, builder, log_period_s)
-    log_x = None
-    if plant == "multibody" and not description.holonomic:
-        state_port = ports.plant.get_state_output_port(ports.instance)
-        log_x = LogVectorOutput(state_port, builder, log_period_s)
-    diagram = builder.Build()
-
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    ports.set_initial_state(context, description.home_q(), np.zeros(description.num_v))
-    simulator.Initialize()
-    wall0, cpu0 = time.perf_counter(), time.process_time()
-    simulator.AdvanceTo(duration_s)
-    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-
-    t = log_q.FindLog(context).sample_times()
-    q = log_q.FindLog(context).data().T
-    v = log_v.FindLog(context).data().T
-    lateral = np.zeros(t.size)
-    if log_x is not None:
-        x = log_x.FindLog(context).data().T
-        nq = description.num_q
-        lateral = lateral_velocities(x[:, :nq], x[:, nq:])
-    return {
-        "t": t,
-        "q": q,
-        "v": v,
-        "v_ref": profile.vector_values(t).T,
-        "lateral": lateral,
-        "wall_s": wall,
-        "cpu_s": cpu,
-        "duration_s": duration_s,
-        "log_period_s": log_period_s,
-        "channels": channel_names(description),
-    }
+    result = simulate_reference(robot, plant, profile, duration_s, log_period_s)
+    result.update(
+        v_ref=profile.vector_values(result["t"]).T,
+        duration_s=duration_s,
+        log_period_s=log_period_s,
+        channels=channel_names(robot),
+    )
+    return result
 
 
 def channel_names(robot: Robot) -> tuple[str, ...]:

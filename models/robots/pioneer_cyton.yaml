@@ -36,11 +36,14 @@ footprint_half_extents_m: [0.254, 0.2485]
 # ahead of P's origin, 0.30 m above the floor.
 laser: {offset_x_m: 0.20, height_m: 0.30}
 # Largest rates of change of the velocity references (m/s², rad/s²: u, ω, θ̇1..3) the
-# robot accepts, as a Pioneer's controller ramps its setpoints: 3 m/s² is about 0.3 g,
-# within the tires' traction; the yaw and joint rates' bounds keep the platform's and
-# the arm's accelerations from back-driving each other's servos past their no-load
-# speeds. Our choice: the nominal experiments stay below them (Experiment II: 2.3 m/s²).
-acceleration_limits: [5.0, 10.0, 10.0, 10.0, 10.0]
+# robot accepts, as a Pioneer's controller ramps its setpoints. u: 5 m/s², about 0.5 g,
+# near what the 60 N drive gives the robot (4.6 m/s²). ω: 4 rad/s², so that the base's
+# yaw, reversing at it, back-drives θ1 held at its limit to no more than 1.033 × it, within
+# its no-load 1.05 × (mmvs check's back-drive probes, docs/robots.md#acceleration-limits;
+# 10 rad/s² gave 1.064 ×, and 1.060 × in the fault catalogue's reported-tight-fast-arc).
+# θ̈: 10 rad/s². The nominal experiments stay far below them (Experiment II asks at most
+# 0.45 m/s², 0.31 rad/s² of the base and 1.6 rad/s² of a joint).
+acceleration_limits: [5.0, 4.0, 10.0, 10.0, 10.0]
 # The arm's pose of q0 when a scenario gives none for this robot: θd, the
 # manipulability's maximum (RobotKinematics.optimal_arm_angles).
 home_arm_angles: [0.0, 0.6155, -1.2310]
