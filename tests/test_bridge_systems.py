@@ -25,7 +25,7 @@ from mmvs_drake.experiments.run import RunSpec
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.scenarios.station import station_info
 
-ACCELERATION = robot_limits(PIONEER).acceleration  # [5, 10, 10, 10, 10]
+ACCELERATION = robot_limits(PIONEER).acceleration  # [5, 4, 10, 10, 10]
 
 
 def test_the_latch_zeroes_each_part_whose_command_is_too_old():
@@ -70,11 +70,11 @@ def test_the_gate_ramps_to_zero_while_the_sensors_are_stale_and_back_after():
     v = np.array([0.4, 1.0, 0.0, 0.0, 0.0])
     gate.step(0.0, v, v, np.zeros(2))
     stale = np.array([0.2, 0.0])  # the newest frame is 0.2 s old
-    out = [gate.step(0.01 * k, v, v, stale) for k in range(1, 20)]
+    out = [gate.step(0.01 * k, v, v, stale) for k in range(1, 30)]  # ω: 1 rad/s in 0.25 s
     assert gate.stops == 1 and not gate.passing
-    np.testing.assert_allclose(out[0], [0.35, 0.9, 0, 0, 0])
+    np.testing.assert_allclose(out[0], [0.35, 0.96, 0, 0, 0])  # 1 − 4 rad/s² · 0.01 s
     assert np.all(out[-1] == 0.0)
-    back = [gate.step(0.2 + 0.01 * k, v, v, np.zeros(2)) for k in range(1, 20)]
+    back = [gate.step(0.3 + 0.01 * k, v, v, np.zeros(2)) for k in range(1, 40)]
     assert np.max(np.abs(np.diff(np.array(back), axis=0)) / 0.01 - ACCELERATION) <= 1e-9
     assert np.array_equal(back[-1], v) and gate.resumes == 1  # (none before the stop)
 
