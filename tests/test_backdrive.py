@@ -1,7 +1,8 @@
-"""The back-drive probe (mmvs_drake/robot/backdrive.py): its references in closed form,
-and on the multibody plant the acceleration limits that pass and the one that did not
+"""The back-drive probes (mmvs_drake/robot/backdrive.py): their references in closed form,
+and on the multibody plant the acceleration limits that pass and those that did not
 (pioneer_cyton's former 10 rad/s² of yaw, which back-drove θ1 past its no-load speed in
-the fault catalogue's reported-tight-fast-arc; docs/robots.md#acceleration-limits)."""
+the fault catalogue's reported-tight-fast-arc, and its arm's former 10 rad/s², with which
+θ2 back-drove θ3; docs/robots.md#acceleration-limits)."""
 
 from pathlib import Path
 
@@ -11,6 +12,9 @@ import pytest
 from mmvs_drake.robot import backdrive, check
 from mmvs_drake.robot.description import ROBOTS_DIR, available_robots, load_robot
 from mmvs_drake.robot.limits import robot_limits
+from mmvs_drake.robot.plants import robot_plant_params
+
+PIONEER = load_robot("pioneer_cyton")
 
 
 def test_the_swing_reverses_twice_at_its_rate_and_returns_to_zero():
@@ -23,69 +27,88 @@ def test_the_swing_reverses_twice_at_its_rate_and_returns_to_zero():
     # +rate, then −rate, then +rate: two reversals, at 0.8 s (+1.2) and 1.4 s (−1.2).
     assert t[np.argmax(y)] == pytest.approx(0.8, abs=2e-3)
     assert t[np.argmin(y)] == pytest.approx(1.4, abs=2e-3)
-    held = backdrive.hold(t, -0.7, 5.0)
-    assert held[0] == 0.0 and held[-1] == -0.7
-    assert np.max(np.abs(np.diff(held))) / 1e-3 == pytest.approx(5.0)
 
 
-def test_a_probe_holds_its_channel_at_the_limit_within_the_joint_range():
-    robot = load_robot("pioneer_cyton")
-    lim = robot_limits(robot)
-    probe = backdrive.make_probe(robot, held=2, sign=-1.0, swung=(1,))  # θ̇1 under ω
-    assert probe is not None and probe.held == 2
-    assert probe.v_ref[2].min() == -lim.velocity[2] and probe.v_ref[1].max() > 0
-    assert np.all(probe.v_ref[[0, 3, 4]] == 0.0)
-    travel = -np.trapezoid(probe.v_ref[2], probe.times)
-    assert probe.q0[3] - travel >= lim.joint_lower_rad[0]
-    # θ3 from home (−1.23 rad) cannot run −1 rad/s for the probe's length: it starts higher.
-    low = backdrive.make_probe(robot, held=4, sign=-1.0, swung=(1,))
-    assert low.q0[5] > robot.home_q()[5]
-    assert low.q0[5] - np.trapezoid(-low.v_ref[4], low.times) >= lim.joint_lower_rad[2]
-    # Every joint both ways under each platform channel, and each platform channel both
-    # ways under the whole arm: 3·2·2 + 2·2.
-    made, skipped = backdrive.probes(robot)
-    assert len(made) == 16 and skipped == []
+def test_the_probes_hold_each_channel_at_its_limit_clear_of_the_joint_clamp():
+    lim = robot_limits(PIONEER)
+    clamp = robot_plant_params(PIONEER, "multibody").servo.joint_limit_gain
+    made, skipped = backdrive.probes(PIONEER)
+    # 5 channels × 2 signs × (the baseline, the 4 others one at a time, all at once).
+    assert len(made) == 60 and skipped == []
+    for probe in made:
+        held = probe.v_ref[probe.held]
+        assert np.all(held == probe.sign * lim.velocity[probe.held])  # from t = 0
+        others = [c for c in range(5) if c != probe.held]
+        assert set(probe.swung) in ({*()}, *({c} for c in others), set(others))
+        for c in probe.swung:
+            peak = np.max(probe.v_ref[c])
+            expected = 0.5 * lim.velocity[c] if c < 2 else min(0.5, 0.15 * lim.acceleration[c])
+            sampled = lim.acceleration[c] * backdrive.SAMPLE_S  # the apex falls between samples
+            assert peak == pytest.approx(expected, abs=sampled), (probe.held, c)
+        k = probe.held - 2
+        if k >= 0:  # the joint's travel stays |v|/k_clamp from both of its limits
+            end = probe.q0[3 + k] + np.trapezoid(held, probe.times)
+            room = lim.velocity[probe.held] / clamp
+            for q in (probe.q0[3 + k], end):
+                assert lim.joint_lower_rad[k] + room <= q <= lim.joint_upper_rad[k] - room
 
 
-def _pioneer_with_yaw_acceleration(tmp_path: Path, value: float):
+def _pioneer_with_accelerations(tmp_path: Path, limits: list[float]):
     text = (ROBOTS_DIR / "pioneer_cyton.yaml").read_text()
     line = next(s for s in text.splitlines() if s.startswith("acceleration_limits:"))
-    limits = [float(x) for x in line.split("[")[1].split("]")[0].split(",")]
-    limits[1] = value
-    path = tmp_path / "pioneer_yaw.yaml"
+    path = tmp_path / "pioneer_fast.yaml"
     path.write_text(
-        text.replace("name: pioneer_cyton", "name: pioneer_yaw").replace(
+        text.replace("name: pioneer_cyton", "name: pioneer_fast").replace(
             line, f"acceleration_limits: {limits}"
         )
     )
     return load_robot(str(path))
 
 
-def test_the_yaw_limit_of_ten_back_drives_theta1_and_the_check_names_the_field(tmp_path):
-    """θ1 held at +1 rad/s while the base's yaw reverses: at 10 rad/s² it reaches 1.06 ×
-    its limit, past the motors' no-load 1.05 × (as in reported-tight-fast-arc, 1.060 ×);
-    at the shipped 4 rad/s², 1.033 ×."""
-    fast = _pioneer_with_yaw_acceleration(tmp_path, 10.0)
-    result = backdrive.run_probe(fast, backdrive.make_probe(fast, 2, 1.0, (1,)))
-    assert result.no_load_ratio == pytest.approx(1.05)
-    assert result.peak_ratio == pytest.approx(1.064, abs=0.004) and not result.passed
-    shipped = load_robot("pioneer_cyton")
-    assert robot_limits(shipped).acceleration[1] == 4.0
-    result = backdrive.run_probe(shipped, backdrive.make_probe(shipped, 2, 1.0, (1,)))
-    assert result.peak_ratio == pytest.approx(1.033, abs=0.004) and result.passed
+def _pair(robot, held: int, swung: int):
+    results, _ = backdrive.run_probes(robot, lambda p: p.swung == (swung,) and p.held == held)
+    return [r for r in results if r.probe.swung]  # the + and − holds
+
+
+def test_ten_rad_per_s2_back_drove_theta1_and_theta3_and_the_check_names_the_entries(tmp_path):
+    """At the former [5, 10, 10, 10, 10]: θ1 held while the yaw reverses reaches about
+    1.06 × its limit (1.060 × in reported-tight-fast-arc) and θ3 while θ2 reverses 1.06 ×,
+    past the motors' no-load 1.05 ×; at the shipped [5, 4, 4, 4, 4] both stay within."""
+    fast = _pioneer_with_accelerations(tmp_path, [5.0, 10.0, 10.0, 10.0, 10.0])
+    yaw = _pair(fast, held=2, swung=1)
+    assert max(r.peak_ratio for r in yaw) == pytest.approx(1.063, abs=0.006)
+    assert not any(r.passed for r in yaw) and yaw[0].baseline_ratio == pytest.approx(1.0, abs=2e-3)
+    arm = _pair(fast, held=4, swung=3)
+    assert max(r.peak_ratio for r in arm) > 1.055 and not all(r.passed for r in arm)
+    shipped = robot_limits(PIONEER).acceleration.tolist()
+    assert shipped == [5.0, 4.0, 4.0, 4.0, 4.0]
+    for held, swung, at_most in ((2, 1, 1.036), (4, 3, 1.045)):
+        assert max(r.peak_ratio for r in _pair(PIONEER, held, swung)) <= at_most
     report = check.CheckReport(robot=fast.name)
     check._check_backdrive(fast, report)
-    errors = [f for f in report.findings if f.level == "error"]
-    assert [f.field for f in errors] == ["acceleration_limits"] * 2
-    assert "θ̇1 held at +its limit while ω at 10 rad/s² reverse(s): 1.06" in errors[0].message
+    errors = {f.field: f.message for f in report.findings if f.level == "error"}
+    assert {"acceleration_limits[1]", "acceleration_limits[3]"} <= set(errors)
+    message = errors["acceleration_limits[1]"]
+    assert message.startswith("θ̇1 held at ") and "while ω reverses at 10 rad/s²" in message
+    rate = float(message.split("acceleration limit at about ")[1].split(" rad/s²")[0])
+    assert 4.0 <= rate < 10.0  # the proportional estimate of a passing limit
+
+
+def test_the_passing_rate_is_the_proportional_estimate():
+    probe = backdrive.Probe(2, 1.0, (1,), np.zeros(6), np.zeros(2), np.zeros((5, 2)))
+    result = backdrive.ProbeResult(probe, peak_ratio=1.07, baseline_ratio=1.01, no_load_ratio=1.05)
+    assert backdrive.passing_rate(result, 9.0) == pytest.approx(9.0 * 0.04 / 0.06)
+    calm = backdrive.ProbeResult(probe, peak_ratio=1.0, baseline_ratio=1.0, no_load_ratio=1.05)
+    assert backdrive.passing_rate(calm, 9.0) == float("inf")
 
 
 @pytest.mark.long
 @pytest.mark.parametrize("name", sorted(available_robots()))
-def test_every_shipped_robot_passes_its_back_drive_probes(name):
+def test_every_shipped_robot_passes_its_one_channel_back_drive_probes(name):
     robot = load_robot(name)
-    results = backdrive.run_probes(robot)
-    p, n = robot.num_platform_v, robot.num_arm_joints
-    assert len(results) + len(backdrive.probes(robot)[1]) == 2 * p * (n + 1)
-    worst = max(results, key=lambda r: r.peak_ratio)
-    assert all(r.passed for r in results), backdrive.describe(robot, worst)
+    results, skipped = backdrive.run_probes(robot)
+    nv = robot.num_v
+    assert len(results) + len(skipped) == 2 * nv * (nv + 1)  # baseline, nv − 1, all
+    paired = [r for r in results if len(r.probe.swung) <= 1]
+    worst = max(paired, key=lambda r: r.peak_ratio)
+    assert all(r.passed for r in paired), backdrive.describe(robot, worst)

@@ -25,7 +25,7 @@ from mmvs_drake.experiments.run import RunSpec
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.scenarios.station import station_info
 
-ACCELERATION = robot_limits(PIONEER).acceleration  # [5, 4, 10, 10, 10]
+ACCELERATION = robot_limits(PIONEER).acceleration  # [5, 4, 4, 4, 4]
 
 
 def test_the_latch_zeroes_each_part_whose_command_is_too_old():

@@ -272,8 +272,6 @@ def _check_plants(robot, report: CheckReport) -> None:
                 "error", f"plants.{plant}", f"the plant does not build or run: {_one_line(err)}"
             )
             continue
-        if plant == "multibody":
-            _check_backdrive(robot, report)
         field_name = f"plants.{plant}"
         if drift > STANDSTILL_DRIFT:
             report.add(
@@ -285,34 +283,81 @@ def _check_plants(robot, report: CheckReport) -> None:
         else:
             report.add("ok", field_name, f"{STANDSTILL_S:g} s standstill, drift {drift:.2g}")
         result = run_drive(robot, plant, DRIVE_S, log_period_s=0.01)
+        errors = sum(f.level == "error" for f in report.findings)
         _judge_drive(robot, plant, result, report)
+        if plant == "multibody" and sum(f.level == "error" for f in report.findings) == errors:
+            _check_backdrive(robot, report)  # a plant that holds and drives
 
 
 def _check_backdrive(robot, report: CheckReport) -> None:
     """The back-drive probes (:mod:`mmvs_drake.robot.backdrive`) on the multibody plant:
-    no channel held at its limit is pushed past its no-load speed by another's reversal."""
+    no channel held at its limit goes past its no-load speed, alone (an error on the
+    servo's field) or while another channel reverses (an error on its
+    ``acceleration_limits`` entry). All the others reversing at once, in phase, is a
+    stress beyond that rule: past the no-load speed it is a warning."""
     from mmvs_drake.robot import backdrive
 
-    results = backdrive.run_probes(robot)
+    results, skipped = backdrive.run_probes(robot)
     names = robot.velocity_names
-    unheld = sorted({names[held] for held, _, _ in backdrive.probes(robot)[1]})
-    failed = [result for result in results if not result.passed]
-    for result in failed:
+    for held in sorted({held for held, _, _ in skipped}):
+        count = sum(h == held for h, _, _ in skipped)
         report.add(
-            "error",
+            "warning",
             "acceleration_limits",
-            f"{backdrive.describe(robot, result)}: past its no-load speed; lower the "
-            "reversing channel's acceleration limit (or stiffen the held channel's servo)",
+            f"{names[held]}: {count} of its probes not run, its range too short to hold its "
+            "velocity limit for their length",
         )
-    if results and not failed:
-        worst = max(results, key=lambda result: result.peak_ratio / result.no_load_ratio)
+    for result in (r for r in results if not r.passed):
+        report.add(*_backdrive_problem(robot, result, results))
+    paired = [r for r in results if len(r.probe.swung) <= 1]
+    if paired and all(r.passed for r in paired):
+        closest = max(paired, key=lambda r: r.peak_ratio / r.no_load_ratio)
         report.add(
             "ok",
             "acceleration_limits",
-            f"{len(results)} back-drive probes within the no-load speeds; the closest: "
-            f"{backdrive.describe(robot, worst)}"
-            + (f" ({', '.join(unheld)}: too short a range to hold the limit)" if unheld else ""),
+            f"{len(paired)} back-drive probes (alone, or one other channel reversing) within "
+            f"the no-load speeds; the closest: {backdrive.describe(robot, closest)}",
         )
+
+
+def _backdrive_problem(robot, result, results) -> tuple[str, str, str]:
+    """``(level, field, message)`` of a back-drive probe past its no-load speed."""
+    from mmvs_drake.robot import backdrive
+    from mmvs_drake.robot.drive import channel_names
+    from mmvs_drake.robot.limits import robot_limits
+
+    names, lim = robot.velocity_names, robot_limits(robot)
+    line, swung = backdrive.describe(robot, result), result.probe.swung
+    if not swung or result.baseline_ratio > result.no_load_ratio + 1e-9:
+        return (
+            "error",
+            "plants.multibody.servo",
+            f"{line}: its servo lets it past its no-load speed by itself (gravity, or gains "
+            "too soft for the load): stiffen that servo's gains",
+        )
+    if len(swung) == 1:
+        c = swung[0]
+        unit = channel_names(robot)[c].split("(")[1].rstrip(")")
+        rate = backdrive.passing_rate(result, float(lim.acceleration[c]))
+        return (
+            "error",
+            f"acceleration_limits[{c}]",
+            f"{line}: past its no-load speed; {names[c]}'s acceleration limit at about "
+            f"{rate:.3g} {unit}² or less would pass (if the push grows in proportion)",
+        )
+    hold = (result.probe.held, result.probe.sign)
+    same_hold = [
+        r for r in results if len(r.probe.swung) == 1 and (r.probe.held, r.probe.sign) == hold
+    ]
+    pushes = sorted(same_hold, key=lambda r: r.peak_ratio, reverse=True)[:2]
+    worst = " and ".join(
+        f"acceleration_limits[{r.probe.swung[0]}] ({names[r.probe.swung[0]]})" for r in pushes
+    )
+    return (  # several channels at once, in phase: a warning (the docstring above)
+        "warning",
+        "acceleration_limits",
+        f"{line}: past its no-load speed; those that push it most: {worst}",
+    )
 
 
 def _standstill(robot, plant: str, make_robot_diagram, robot_plant_params) -> float:

@@ -37,13 +37,14 @@ footprint_half_extents_m: [0.254, 0.2485]
 laser: {offset_x_m: 0.20, height_m: 0.30}
 # Largest rates of change of the velocity references (m/s², rad/s²: u, ω, θ̇1..3) the
 # robot accepts, as a Pioneer's controller ramps its setpoints. u: 5 m/s², about 0.5 g,
-# near what the 60 N drive gives the robot (4.6 m/s²). ω: 4 rad/s², so that the base's
-# yaw, reversing at it, back-drives θ1 held at its limit to no more than 1.033 × it, within
-# its no-load 1.05 × (mmvs check's back-drive probes, docs/robots.md#acceleration-limits;
-# 10 rad/s² gave 1.064 ×, and 1.060 × in the fault catalogue's reported-tight-fast-arc).
-# θ̈: 10 rad/s². The nominal experiments stay far below them (Experiment II asks at most
-# 0.45 m/s², 0.31 rad/s² of the base and 1.6 rad/s² of a joint).
-acceleration_limits: [5.0, 4.0, 10.0, 10.0, 10.0]
+# near what the 60 N drive gives the robot (4.6 m/s²). ω and θ̈: 4 rad/s², so that no
+# channel reversing at its limit back-drives another held at its velocity limit past its
+# no-load 1.05 × (mmvs check's back-drive probes, docs/robots.md#acceleration-limits: the
+# closest θ1 under ω, 1.033 ×; with ω and θ̈ at 10 rad/s², θ1 under ω 1.064 × (1.060 × in
+# the fault catalogue's reported-tight-fast-arc) and θ3 under θ2 1.065 ×). The nominal
+# experiments stay far below them (Experiment II asks at most 0.45 m/s², 0.31 rad/s² of
+# the base and 1.6 rad/s² of a joint).
+acceleration_limits: [5.0, 4.0, 4.0, 4.0, 4.0]
 # The arm's pose of q0 when a scenario gives none for this robot: θd, the
 # manipulability's maximum (RobotKinematics.optimal_arm_angles).
 home_arm_angles: [0.0, 0.6155, -1.2310]

@@ -50,8 +50,11 @@ footprint_half_extents_m: [0.28, 0.17]
 # The URDF's laser link: 0.004 m ahead of P's origin, 0.1664 m above the floor.
 laser: {offset_x_m: 0.004, height_m: 0.1664}
 # Rates of change of the references (m/s², rad/s²: u, ω, lift, arm, yaw, pitch), our
-# choice: a slow, light robot.
-acceleration_limits: [1.0, 3.0, 1.0, 1.0, 5.0, 5.0]
+# choice: a slow, light robot; the lift's and the arm's 0.5 m/s², so that neither
+# back-drives a wrist joint held at its velocity limit past its no-load speed (mmvs
+# check's back-drive probes, docs/robots.md#acceleration-limits: the yaw under the arm
+# 1.043 ×; at 1 m/s², 1.055 ×, and the pitch under the lift 1.056 ×).
+acceleration_limits: [1.0, 3.0, 0.5, 0.5, 5.0, 5.0]
 # Home pose: the lift at 0.6 m (the camera 0.79 m above the floor, between the target's
 # markers), the arm segment at mid-travel, the wrist yawed a quarter turn (the gripper,
 # which points along the arm's −y, turned forward) and pitched 0.2 rad up, so that the
