@@ -11,7 +11,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "mmvs_drake"
 #: top-level modules are the ground floor; the CLI (``experiments/cli.py``) is the top one,
 #: which nothing imports.
 LAYERS = (
-    "",  # mmvs_drake.checks, mmvs_drake.yaml_check
+    "",  # mmvs_drake.checks, mmvs_drake.commands, mmvs_drake.yaml_check
     "robot",
     "vision",
     "control",

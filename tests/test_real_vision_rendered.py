@@ -17,10 +17,10 @@ from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
-from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from mmvs_drake.robot.kinematics import RobotKinematics
-from mmvs_drake.robot.models import MARKER_RADIUS_M, add_floor, add_mobile_manipulator
+from mmvs_drake.robot.models import MARKER_RADIUS_M, add_floor
+from mmvs_drake.robot.plants import add_posed_robot
 from mmvs_drake.vision.calibration import project_pixels
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.detector import detect_markers, sphere_image_ellipse
@@ -88,17 +88,7 @@ def _rig(calibration: str, markers=None) -> Rig:
     kinematics = RobotKinematics(PIONEER)
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    robot = MultibodyPlant(0.0)
-    robot.RegisterAsSourceForSceneGraph(scene_graph)
-    add_mobile_manipulator(robot, PIONEER)
-    add_floor(robot)
-    robot.Finalize()
-    q = builder.AddSystem(ConstantVectorSource(Q))
-    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(robot))
-    builder.Connect(q.get_output_port(), to_pose.get_input_port())
-    builder.Connect(
-        to_pose.get_output_port(), scene_graph.get_source_pose_port(robot.get_source_id())
-    )
+    robot, _ = add_posed_robot(builder, scene_graph, PIONEER, Q, add_scene=add_floor)
     target_plant, target_input = add_kinematic_target(builder, scene_graph, markers=markers)
     target = builder.AddSystem(ConstantVectorSource(np.array([2.0, 0.0, 0.0, 0.5])))
     builder.Connect(target.get_output_port(), target_input)

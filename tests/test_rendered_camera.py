@@ -26,16 +26,15 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
-from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from mmvs_drake.robot.kinematics import RobotKinematics
 from mmvs_drake.robot.models import (
     MARKER_RADIUS_M,
     MARKER_SEPARATION_M,
     add_floor,
-    add_mobile_manipulator,
     add_obstacle,
 )
+from mmvs_drake.robot.plants import add_posed_robot
 from mmvs_drake.vision.camera import CameraParams, geometric_camera_frame_by_marker
 from mmvs_drake.vision.camera_config import (
     RENDER_ENGINES,
@@ -119,20 +118,13 @@ def rig() -> Rig:
 
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    robot = MultibodyPlant(0.0)
-    robot.set_name("robot_plant")
-    robot.RegisterAsSourceForSceneGraph(scene_graph)
-    add_mobile_manipulator(robot, PIONEER)
-    add_floor(robot)
-    # Tall enough to hide marker 2 (at camera height) but not marker 1 from 1 m in front.
-    add_obstacle(robot, OBSTACLE_XY, OBSTACLE_RADIUS, camera_height + 0.07)
-    robot.Finalize()
-    robot_q = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
-    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(robot))
-    builder.Connect(robot_q.get_output_port(), to_pose.get_input_port())
-    builder.Connect(
-        to_pose.get_output_port(), scene_graph.get_source_pose_port(robot.get_source_id())
-    )
+
+    def scene(plant):
+        add_floor(plant)
+        # Tall enough to hide marker 2 (at camera height) but not marker 1 from 1 m in front.
+        add_obstacle(plant, OBSTACLE_XY, OBSTACLE_RADIUS, camera_height + 0.07)
+
+    robot, robot_q = add_posed_robot(builder, scene_graph, PIONEER, np.zeros(6), scene)
     target_plant, target_input = add_kinematic_target(builder, scene_graph)
     target_positions = builder.AddSystem(ConstantVectorSource(np.array([2.0, 0.0, 0.0, 0.5])))
     builder.Connect(target_positions.get_output_port(), target_input)

@@ -48,14 +48,13 @@ from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
 from pydrake.geometry import SceneGraph
-from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
-from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from mmvs_drake.robot.description import DEFAULT_ROBOT, load_robot
-from mmvs_drake.robot.models import add_floor, add_mobile_manipulator
+from mmvs_drake.robot.models import add_floor
+from mmvs_drake.robot.plants import add_posed_robot
 from mmvs_drake.vision.camera import CameraParams
 from mmvs_drake.vision.camera_config import (
     RENDER_ENGINES,
@@ -97,17 +96,8 @@ def _build_scene(
 ) -> _Scene:
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    robot = MultibodyPlant(0.0)
-    robot.set_name("robot_plant")
-    robot.RegisterAsSourceForSceneGraph(scene_graph)
-    add_mobile_manipulator(robot, load_robot(DEFAULT_ROBOT))
-    add_floor(robot)
-    robot.Finalize()
-    robot_q = builder.AddSystem(ConstantVectorSource(_Q0))
-    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(robot))
-    builder.Connect(robot_q.get_output_port(), to_pose.get_input_port())
-    builder.Connect(
-        to_pose.get_output_port(), scene_graph.get_source_pose_port(robot.get_source_id())
+    robot, robot_q = add_posed_robot(
+        builder, scene_graph, load_robot(DEFAULT_ROBOT), _Q0, add_scene=add_floor
     )
     _, target_input = add_kinematic_target(builder, scene_graph, markers=markers)
     target = builder.AddSystem(ConstantVectorSource(_TARGET))

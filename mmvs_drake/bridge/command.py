@@ -23,6 +23,7 @@ import sys
 from pathlib import Path
 
 from mmvs_drake.bridge import DEFAULT_ENDPOINT
+from mmvs_drake.commands import run_command
 
 
 def add_link_arguments(p: argparse.ArgumentParser, listens: bool) -> None:
@@ -376,25 +377,8 @@ def add_bridge_parsers(sub) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m mmvs_drake.bridge station|control|replay …``: the bridge's commands
-    without the rest of the CLI's imports (the same arguments, errors and exit
-    statuses as ``mmvs``: one ``mmvs: error: …`` line, 2; a Drake error, 1; Ctrl-C, 130)."""
-    import os
-
+    without the rest of the CLI's imports (the same arguments, errors and exit statuses
+    as ``mmvs``: :func:`mmvs_drake.commands.run_command`)."""
     parser = argparse.ArgumentParser(prog="mmvs", description="the bridge's commands")
     add_bridge_parsers(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, OSError) as err:
-        if os.environ.get("MMVS_TRACEBACK"):
-            raise
-        print(f"mmvs: error: {' '.join(str(err).split())}", file=sys.stderr)
-        return 2
-    except RuntimeError as err:
-        if os.environ.get("MMVS_TRACEBACK"):
-            raise
-        print(f"mmvs: error: {' '.join(str(err).split())}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("mmvs: interrupted (Ctrl-C)", file=sys.stderr)
-        return 130
+    return run_command(parser.parse_args(argv))

@@ -32,6 +32,7 @@ from mmvs_drake.bridge.wiring import add_sensor_publisher, stage_grid
 from mmvs_drake.control.interface import StationInfo
 from mmvs_drake.control.timing import STAGES
 from mmvs_drake.experiments.diagram import SIGNAL_LOG, STATION_SIGNALS, ExperimentDiagram
+from mmvs_drake.experiments.metrics import json_safe, run_metrics
 from mmvs_drake.scenarios.scenario import Scenario
 from mmvs_drake.scenarios.station import make_station
 
@@ -309,42 +310,11 @@ def write_station_files(
         (staging / "metrics.json").write_text(json.dumps(json_safe(metrics), indent=2) + "\n")
 
 
-def json_safe(value):
-    """``value`` with NaN and inf as None and numpy scalars as Python's (JSON)."""
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, (np.floating, np.integer)):
-        value = value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
-
-
 def station_metrics(run: StationRun, signals: dict, wall_s: float, duration_s: float) -> dict:
     """``mmvs run``'s metrics of the station's signals (its received v_ref), and its
     identity; the controller's own signals are the control node's."""
-    from mmvs_drake.experiments.metrics import compute_metrics
-    from mmvs_drake.scenarios.scenario import reference_chi
-
-    s = run.experiment.scenario
-    metrics = compute_metrics(signals, s.robot_model())
-    metrics.update(
-        {
-            "sim_time_s": float(duration_s),
-            "wall_time_s": float(wall_s),
-            "realtime_factor": float(duration_s / max(wall_s, 1e-9)),
-            "scenario": s.name,
-            "robot": s.robot.name,
-            "plant": s.robot.plant_name,
-            "camera": "rendered" if s.camera.rendered else "geometric",
-            "controller": "remote (mmvs control)",
-            "seed": s.seed,
-            "chi_reference": reference_chi(s).tolist(),
-        }
-    )
-    return metrics
+    scenario = run.experiment.scenario
+    return run_metrics(signals, scenario, "remote (mmvs control)", duration_s, wall_s)
 
 
 def run_station(

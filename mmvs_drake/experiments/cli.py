@@ -30,12 +30,12 @@ The CLI is the top floor: :class:`~mmvs_drake.experiments.run.RunSpec` is the ru
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
 from mmvs_drake.bridge.command import add_bridge_parsers, add_record_argument, run_recording
 from mmvs_drake.campaigns.command import add_campaign_parsers
+from mmvs_drake.commands import run_command
 from mmvs_drake.experiments.faults import add_faults_parser
 from mmvs_drake.experiments.run import add_run_arguments, spec_from_args
 
@@ -370,34 +370,11 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: Exit status of a run stopped by Ctrl-C (128 + SIGINT, as a shell reports it).
-EXIT_INTERRUPTED = 130
-
-
-def _one_line(err: BaseException) -> str:
-    return " ".join(str(err).split()) or type(err).__name__
-
-
 def main(argv: list[str] | None = None) -> int:
-    """Runs the command of ``argv``; bad input is one line on stderr, ``mmvs: error: …``
-    (exit status 2; a Drake ``RuntimeError`` 1), Ctrl-C one line (130). The environment
-    variable ``MMVS_TRACEBACK=1`` shows the traceback instead."""
-    args = make_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except (ValueError, OSError) as err:
-        if os.environ.get("MMVS_TRACEBACK"):
-            raise
-        print(f"mmvs: error: {_one_line(err)}", file=sys.stderr)
-        return 2
-    except RuntimeError as err:
-        if os.environ.get("MMVS_TRACEBACK"):
-            raise
-        print(f"mmvs: error: {_one_line(err)} (MMVS_TRACEBACK=1 shows where)", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("mmvs: interrupted (Ctrl-C)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    """Runs the command of ``argv`` (:func:`mmvs_drake.commands.run_command`: bad input is
+    one line on stderr, ``mmvs: error: …``, exit status 2; a Drake ``RuntimeError`` 1;
+    Ctrl-C 130; ``MMVS_TRACEBACK=1`` shows the traceback instead)."""
+    return run_command(make_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -310,3 +310,48 @@ def compute_metrics(signals: Mapping[str, np.ndarray], robot: Robot) -> dict:
         within = within and np.all(np.max(np.abs(signals["v_c"]), axis=0) <= limits)
     metrics["within_velocity_limits"] = bool(within)
     return metrics
+
+
+def json_safe(value):
+    """``value`` with NaN and inf as None and numpy scalars as Python's (JSON)."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, (np.floating, np.integer)):
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def run_metrics(
+    signals: Mapping[str, np.ndarray], scenario, controller: str, duration_s: float, wall_s: float
+) -> dict:
+    """A run's ``metrics.json``: :func:`compute_metrics` of its ``signals`` and the run's
+    identity (simulated and wall time in s, the scenario, robot, plant, camera, the
+    ``controller``'s label, the seed, χ̂(0) when logged, the reference χ, the target's
+    start), JSON-safe (:func:`json_safe`)."""
+    from mmvs_drake.scenarios.scenario import reference_chi
+
+    s = scenario
+    metrics = compute_metrics(signals, s.robot_model())
+    chi_hat = signals.get("chi_hat")
+    metrics.update(
+        {
+            "sim_time_s": float(duration_s),
+            "wall_time_s": float(wall_s),
+            "realtime_factor": float(duration_s / max(wall_s, 1e-9)),
+            "scenario": s.name,
+            "robot": s.robot.name,
+            "plant": s.robot.plant_name,
+            "camera": "rendered" if s.camera.rendered else "geometric",
+            "controller": controller,
+            "seed": s.seed,
+            "chi_hat_initial": None if chi_hat is None else np.asarray(chi_hat)[0].tolist(),
+            "chi_reference": reference_chi(s).tolist(),
+            "target_initial_pose": list(map(float, s.target.initial_pose)),
+            "target_mast_height_m": float(s.target.mast_height_m),
+        }
+    )
+    return json_safe(metrics)

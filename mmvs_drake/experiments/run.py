@@ -74,8 +74,8 @@ from mmvs_drake.experiments.diagram import (
 from mmvs_drake.experiments.metrics import (
     CONTROLLER_METRIC_SIGNALS,
     METRIC_SIGNALS,
-    compute_metrics,
     footprint_clearance,
+    run_metrics,
 )
 from mmvs_drake.experiments.signals import FIGURE_SIGNALS, REPLAY_SIGNALS, missing_signals
 from mmvs_drake.scenarios.scenario import Scenario, load_scenario, reference_chi, scenario_yaml
@@ -324,18 +324,6 @@ class RunResult:
         return missing_signals(self.signals)
 
 
-def _json_safe(value):
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, (np.floating, np.integer)):
-        return _json_safe(value.item())
-    return value
-
-
 def run_scenario(
     scenario: Scenario,
     out_dir: Path | None = None,
@@ -368,26 +356,7 @@ def run_scenario(
     duration = s.duration_s if duration_s is None else duration_s
     sim = simulate(experiment, duration, progress=progress)
     signals, wall = sim.signals, sim.wall_time_s
-    metrics = compute_metrics(signals, s.robot_model())
-    chi_hat = signals.get("chi_hat")
-    metrics.update(
-        {
-            "sim_time_s": float(duration),
-            "wall_time_s": float(wall),
-            "realtime_factor": float(duration / max(wall, 1e-9)),
-            "scenario": s.name,
-            "robot": s.robot.name,
-            "plant": s.robot.plant_name,
-            "camera": "rendered" if s.camera.rendered else "geometric",
-            "controller": s.controller.label,
-            "seed": s.seed,
-            "chi_hat_initial": None if chi_hat is None else np.asarray(chi_hat)[0].tolist(),
-            "chi_reference": reference_chi(s).tolist(),
-            "target_initial_pose": list(map(float, s.target.initial_pose)),
-            "target_mast_height_m": float(s.target.mast_height_m),
-        }
-    )
-    metrics = _json_safe(metrics)
+    metrics = run_metrics(signals, s, s.controller.label, duration, wall)
     if out_dir is not None:
         with staged_out_dir(out_dir) as staging:
             _write_run_files(staging, scenario, experiment, sim, figures, replay, video_fps)

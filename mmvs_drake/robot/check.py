@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mmvs_drake.cache import cache_dir
+from mmvs_drake.commands import one_line
 
 #: Length of the standstill (s) and of the drive (s) of the check.
 STANDSTILL_S = 1.0
@@ -70,10 +71,6 @@ class CheckReport:
         return "\n".join(lines)
 
 
-def _one_line(err: BaseException) -> str:
-    return " ".join(str(err).split()) or type(err).__name__
-
-
 def check_robot(name: str, drive: bool = True) -> CheckReport:
     """Check the robot ``name`` (a shipped robot's name or a description's path).
 
@@ -86,7 +83,7 @@ def check_robot(name: str, drive: bool = True) -> CheckReport:
     try:
         robot = load_robot(name)
     except (ValueError, FileNotFoundError) as err:
-        report.add("error", "description", _one_line(err))
+        report.add("error", "description", one_line(err))
         return report
     report.robot = robot.name
     report.add("ok", "description", f"{robot.path} ({robot!r})")
@@ -101,7 +98,7 @@ def check_robot(name: str, drive: bool = True) -> CheckReport:
             if drive:
                 _check_plants(robot, report)
     for warning in caught:
-        report.add("warning", "run", _one_line(warning.message))
+        report.add("warning", "run", one_line(warning.message))
     if drive:
         _store_verdict(robot, report)
     return report
@@ -139,7 +136,7 @@ def _check_model(robot, report: CheckReport) -> bool:
     try:
         limits = robot_limits(robot)
     except (ValueError, FileNotFoundError, RuntimeError) as err:
-        report.add("error", "model", _one_line(err))
+        report.add("error", "model", one_line(err))
         return False
     joints = []
     for k, name in enumerate(robot.arm_joints):
@@ -269,7 +266,7 @@ def _check_plants(robot, report: CheckReport) -> None:
             drift = _standstill(robot, plant, make_robot_diagram, robot_plant_params)
         except (ValueError, RuntimeError) as err:
             report.add(
-                "error", f"plants.{plant}", f"the plant does not build or run: {_one_line(err)}"
+                "error", f"plants.{plant}", f"the plant does not build or run: {one_line(err)}"
             )
             continue
         if plant == "multibody":
@@ -421,7 +418,7 @@ def quick_problem(name: str) -> str:
     try:
         robot = load_robot(name)
     except (ValueError, FileNotFoundError) as err:
-        return _one_line(err)
+        return one_line(err)
     if not robot.model_file.is_file():
         return f"model: no such file {robot.model_file}"
     verdict = cached_verdict(robot)

@@ -47,6 +47,7 @@ from pydrake.systems.framework import (
     LeafSystem,
     OutputPort,
 )
+from pydrake.systems.primitives import ConstantVectorSource
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from mmvs_drake.checks import require_in, require_positive
@@ -323,6 +324,36 @@ def add_robot(
         robot=robot,
         _set_state=set_state,
     )
+
+
+def add_posed_robot(
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    robot: Robot,
+    q: np.ndarray,
+    add_scene: SceneCallback | None = None,
+) -> tuple[MultibodyPlant, ConstantVectorSource]:
+    """``robot``'s geometry held at the positions ``q`` (num_q: x, y in m, ψ and the arm's
+    joints in rad or m), with no dynamics: a scene for a camera's tests and benchmarks.
+
+    Returns the finalized kinematic-only plant ``robot_plant`` (with what ``add_scene``
+    adds to it, e.g. the floor) and the constant source of q, whose value may be changed
+    in a context.
+    """
+    plant = MultibodyPlant(0.0)
+    plant.set_name("robot_plant")
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    add_mobile_manipulator(plant, robot)
+    if add_scene is not None:
+        add_scene(plant)
+    plant.Finalize()
+    source = builder.AddSystem(ConstantVectorSource(np.asarray(q, dtype=float)))
+    to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
+    builder.Connect(source.get_output_port(), to_pose.get_input_port())
+    builder.Connect(
+        to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id())
+    )
+    return plant, source
 
 
 def make_robot_diagram(
