@@ -45,12 +45,32 @@ def test_the_probes_hold_each_channel_at_its_limit_clear_of_the_joint_clamp():
             expected = 0.5 * lim.velocity[c] if c < 2 else min(0.5, 0.15 * lim.acceleration[c])
             sampled = lim.acceleration[c] * backdrive.SAMPLE_S  # the apex falls between samples
             assert peak == pytest.approx(expected, abs=sampled), (probe.held, c)
+        same_hold = [p for p in made if (p.held, p.sign) == (probe.held, probe.sign)]
+        assert all(np.array_equal(p.q0, probe.q0) for p in same_hold)  # one pose per hold
         k = probe.held - 2
         if k >= 0:  # the joint's travel stays |v|/k_clamp from both of its limits
             end = probe.q0[3 + k] + np.trapezoid(held, probe.times)
             room = lim.velocity[probe.held] / clamp
             for q in (probe.q0[3 + k], end):
                 assert lim.joint_lower_rad[k] + room <= q <= lim.joint_upper_rad[k] - room
+
+
+def test_a_reused_diagram_gives_each_probe_what_a_fresh_one_does():
+    made, _ = backdrive.probes(PIONEER)
+    a, b = made[7], made[25]
+    reused = backdrive.Prober(PIONEER)
+    first = reused.held_speeds(a)
+    reused.held_speeds(b)
+    assert reused.held_speeds(a) == first == backdrive.Prober(PIONEER).held_speeds(a)
+
+
+def test_the_held_speed_is_measured_where_the_swings_start():
+    """θ1 turns about the vertical and keeps its limit; θ2 raised against gravity at
+    +1 rad/s slows, its drive's envelope leaving 1 − 1/1.05 of its stall torque there."""
+    results, _ = backdrive.run_probes(PIONEER, lambda p: p.swung == (0,) and p.held in (2, 3))
+    base = {(r.probe.held, r.probe.sign): r for r in results if not r.probe.swung}
+    assert base[(2, 1.0)].held_ratio == pytest.approx(1.0, abs=0.01)
+    assert base[(3, 1.0)].held_ratio < check.HELD_FRACTION
 
 
 def _pioneer_with_accelerations(tmp_path: Path, limits: list[float]):
@@ -72,34 +92,32 @@ def _pair(robot, held: int, swung: int):
 
 def test_ten_rad_per_s2_back_drove_theta1_and_theta3_and_the_check_names_the_entries(tmp_path):
     """At the former [5, 10, 10, 10, 10]: θ1 held while the yaw reverses reaches about
-    1.06 × its limit (1.060 × in reported-tight-fast-arc) and θ3 while θ2 reverses 1.06 ×,
-    past the motors' no-load 1.05 ×; at the shipped [5, 4, 4, 4, 4] both stay within."""
+    1.06 × its limit (1.060 × in reported-tight-fast-arc) and θ3 while θ2 reverses more,
+    past the motors' no-load 1.05 ×; at the shipped [4, 4, 4, 4, 4] both stay within; the
+    check names both entries with a value it measured to pass."""
     fast = _pioneer_with_accelerations(tmp_path, [5.0, 10.0, 10.0, 10.0, 10.0])
     yaw = _pair(fast, held=2, swung=1)
-    assert max(r.peak_ratio for r in yaw) == pytest.approx(1.063, abs=0.006)
+    assert max(r.peak_ratio for r in yaw) == pytest.approx(1.064, abs=0.006)
     assert not any(r.passed for r in yaw) and yaw[0].baseline_ratio == pytest.approx(1.0, abs=2e-3)
     arm = _pair(fast, held=4, swung=3)
     assert max(r.peak_ratio for r in arm) > 1.055 and not all(r.passed for r in arm)
-    shipped = robot_limits(PIONEER).acceleration.tolist()
-    assert shipped == [5.0, 4.0, 4.0, 4.0, 4.0]
-    for held, swung, at_most in ((2, 1, 1.036), (4, 3, 1.045)):
-        assert max(r.peak_ratio for r in _pair(PIONEER, held, swung)) <= at_most
+    assert robot_limits(PIONEER).acceleration.tolist() == [4.0] * 5
+    for held, swung in ((2, 1), (4, 3)):
+        assert all(r.passed for r in _pair(PIONEER, held, swung))
     report = check.CheckReport(robot=fast.name)
     check._check_backdrive(fast, report)
     errors = {f.field: f.message for f in report.findings if f.level == "error"}
-    assert {"acceleration_limits[1]", "acceleration_limits[3]"} <= set(errors)
+    assert set(errors) == {"acceleration_limits[1]", "acceleration_limits[3]"}
     message = errors["acceleration_limits[1]"]
-    assert message.startswith("θ̇1 held at ") and "while ω reverses at 10 rad/s²" in message
-    rate = float(message.split("acceleration limit at about ")[1].split(" rad/s²")[0])
-    assert 4.0 <= rate < 10.0  # the proportional estimate of a passing limit
-
-
-def test_the_passing_rate_is_the_proportional_estimate():
-    probe = backdrive.Probe(2, 1.0, (1,), np.zeros(6), np.zeros(2), np.zeros((5, 2)))
-    result = backdrive.ProbeResult(probe, peak_ratio=1.07, baseline_ratio=1.01, no_load_ratio=1.05)
-    assert backdrive.passing_rate(result, 9.0) == pytest.approx(9.0 * 0.04 / 0.06)
-    calm = backdrive.ProbeResult(probe, peak_ratio=1.0, baseline_ratio=1.0, no_load_ratio=1.05)
-    assert backdrive.passing_rate(calm, 9.0) == float("inf")
+    assert (
+        message.startswith("θ̇1 (theta1) held at ") and "while ω reverses at 10 rad/s²" in message
+    )
+    value = float(message.split("; at ")[1].split(" rad/s²")[0])
+    assert 4.0 <= value < 10.0 and message.endswith("this probe passes (measured)")
+    accel = np.array([5.0, value, 10.0, 10.0, 10.0])
+    for sign in (1.0, -1.0):  # the value does pass, both ways
+        pair = next(p for p in backdrive.hold_probes(fast, 2, sign, accel) if p.swung == (1,))
+        assert backdrive.Prober(fast).run([pair])[0].passed
 
 
 @pytest.mark.long
@@ -108,7 +126,7 @@ def test_every_shipped_robot_passes_its_one_channel_back_drive_probes(name):
     robot = load_robot(name)
     results, skipped = backdrive.run_probes(robot)
     nv = robot.num_v
-    assert len(results) + len(skipped) == 2 * nv * (nv + 1)  # baseline, nv − 1, all
+    assert len(results) == (2 * nv - len(skipped)) * (nv + 1)  # baseline, nv − 1, all
     paired = [r for r in results if len(r.probe.swung) <= 1]
     worst = max(paired, key=lambda r: r.peak_ratio)
     assert all(r.passed for r in paired), backdrive.describe(robot, worst)

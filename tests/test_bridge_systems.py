@@ -25,7 +25,7 @@ from mmvs_drake.experiments.run import RunSpec
 from mmvs_drake.robot.limits import robot_limits
 from mmvs_drake.scenarios.station import station_info
 
-ACCELERATION = robot_limits(PIONEER).acceleration  # [5, 4, 4, 4, 4]
+ACCELERATION = robot_limits(PIONEER).acceleration  # [4, 4, 4, 4, 4]
 
 
 def test_the_latch_zeroes_each_part_whose_command_is_too_old():
@@ -56,13 +56,13 @@ def test_the_gate_starts_from_the_measured_v_ramps_then_passes_through():
     first = gate.step(10.0, target, measured, fresh)
     np.testing.assert_array_equal(first, measured)  # no jump at the start
     commands = [first] + [
-        gate.step(10.0 + 0.01 * k, target, measured, fresh) for k in (1, 2, 3, 4, 5, 6, 7)
+        gate.step(10.0 + 0.01 * k, target, measured, fresh) for k in range(1, 9)
     ]
     increments = np.diff(np.array(commands)[:, 0])
-    assert np.all(increments <= 5.0 * 0.01 + 1e-12)
+    assert np.all(increments <= ACCELERATION[0] * 0.01 + 1e-12)
     assert commands[-1][0] == 0.5 and gate.passing and gate.resumes == 1
     jump = np.array([0.9, 0.0, 0.0, 0.0, 0.0])
-    np.testing.assert_array_equal(gate.step(10.08, jump, measured, fresh), jump)  # passes
+    np.testing.assert_array_equal(gate.step(10.09, jump, measured, fresh), jump)  # passes
 
 
 def test_the_gate_ramps_to_zero_while_the_sensors_are_stale_and_back_after():
@@ -72,7 +72,7 @@ def test_the_gate_ramps_to_zero_while_the_sensors_are_stale_and_back_after():
     stale = np.array([0.2, 0.0])  # the newest frame is 0.2 s old
     out = [gate.step(0.01 * k, v, v, stale) for k in range(1, 30)]  # ω: 1 rad/s in 0.25 s
     assert gate.stops == 1 and not gate.passing
-    np.testing.assert_allclose(out[0], [0.35, 0.96, 0, 0, 0])  # 1 − 4 rad/s² · 0.01 s
+    np.testing.assert_allclose(out[0], [0.36, 0.96, 0, 0, 0])  # 4 m/s², rad/s² · 0.01 s
     assert np.all(out[-1] == 0.0)
     back = [gate.step(0.3 + 0.01 * k, v, v, np.zeros(2)) for k in range(1, 40)]
     assert np.max(np.abs(np.diff(np.array(back), axis=0)) / 0.01 - ACCELERATION) <= 1e-9
@@ -85,7 +85,7 @@ def test_the_gate_ramps_a_jump_that_comes_after_its_start_within_the_transfer():
     for k in range(5):  # the controller holds zero until its first frame
         gate.step(0.01 * k, rest, rest, fresh)
     jump = np.array([0.5, 0.0, 0.0, 0.0, 0.0])
-    assert gate.step(0.05, jump, rest, fresh)[0] == pytest.approx(0.05)  # 5 m/s² · 10 ms
+    assert gate.step(0.05, jump, rest, fresh)[0] == pytest.approx(0.04)  # 4 m/s² · 10 ms
     assert not gate.passing
 
 

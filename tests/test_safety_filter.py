@@ -173,7 +173,7 @@ def test_a_joint_braking_at_its_limit_stops_before_its_position_limit():
 def test_robot_derived_gains():
     """γ = 1/(4·2τ) with τ the slowest translational time constant of the χ; d_safe the
     stopping distance from top speed at the acceleration limit."""
-    expected = {"pioneer_cyton": (0.1835 / 1.0217, 0.7, 5.0),
+    expected = {"pioneer_cyton": (0.1835 / 1.0217, 0.7, 4.0),
                 "husky_ur5e": (0.2778 / 1.0498, 1.0, 3.0),
                 "mecanum_cyton": (0.16922 / 1.0, 0.8, 3.0)}  # fmt: skip
     for name, (tau, v, a) in expected.items():
@@ -335,7 +335,7 @@ def test_the_block_passes_v_ref_and_stops_on_a_stale_input():
              "range_incidence_rad": [0.0], "frame_index": [0.0]}  # fmt: skip
     for name, value in ports.items():
         block.GetInputPort(name).FixValue(context, value)
-    v_ref = np.array([0.04, -0.04, 0.0, 0.04, 0.0])  # within a·T of rest: 0.05, 0.04, 0.04
+    v_ref = np.array([0.04, -0.04, 0.0, 0.04, 0.0])  # within a·T = 4 · 0.01 of rest
     block.GetInputPort("v_ref").FixValue(context, v_ref)
     assert block.GetOutputPort("v_cmd").Eval(context).tolist() == v_ref.tolist()
     assert block.GetOutputPort("active").Eval(context)[0] == 0.0
@@ -349,7 +349,7 @@ def test_the_block_passes_v_ref_and_stops_on_a_stale_input():
         context.SetTime(0.01 * k)
         context.SetDiscreteState(block.EvalUniquePeriodicDiscreteUpdate(context))
         assert block.GetOutputPort("stale").Eval(context)[0] == STALE_ODOMETRY
-    # Towards 0 by at most a·T per sample: 0.05 (u), 0.04 (ω and the joints) from v_ref.
+    # Towards 0 by at most a·T = 0.04 per sample from v_ref.
     np.testing.assert_allclose(block.GetOutputPort("v_cmd").Eval(context), 0.0)
     assert int(block.GetOutputPort("active").Eval(context)[0]) & STOP
     disabled = SafetyFilter(SafetyFilterParams(enabled=False), PIONEER, limits, 0.04, 8.0)

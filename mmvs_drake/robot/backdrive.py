@@ -54,8 +54,8 @@ RANGE_MARGIN = 0.02
 @dataclass(frozen=True)
 class Probe:
     """Channel ``held`` (an index of v) at ``sign`` × its velocity limit from the start, at
-    ``q0``, while the channels ``swung`` reverse at their acceleration limits (none: the
-    baseline); ``v_ref[:, 0]`` is also the initial velocity."""
+    ``q0``, while the channels ``swung`` reverse at their acceleration limits from
+    ``start_s`` (none: the baseline); ``v_ref[:, 0]`` is also the initial velocity."""
 
     held: int
     sign: float
@@ -63,15 +63,30 @@ class Probe:
     q0: np.ndarray
     times: np.ndarray
     v_ref: np.ndarray  # (num_v, N), m/s and rad/s
+    start_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class Skipped:
+    """A hold not probed: the arm joint ``held`` would travel ``travel`` (m or rad) at its
+    limit over its longest probe, and its range leaves ``room`` clear of the clamp."""
+
+    held: int
+    sign: float
+    travel: float
+    room: float
 
 
 @dataclass(frozen=True)
 class ProbeResult:
-    """A probe's held channel's peak ``|v|`` over its velocity limit, that of its baseline
-    (the same hold without swings) and its no-load ratio (the most the drive allows)."""
+    """What a probe measured, over the held channel's velocity limit: its peak ``|v|``,
+    its speed when the swings start (``held_ratio``: what the drive could hold), and the
+    peak of its baseline (the same hold, from the same pose, without swings); with its
+    no-load ratio (the most the drive allows)."""
 
     probe: Probe
     peak_ratio: float
+    held_ratio: float
     baseline_ratio: float
     no_load_ratio: float
 
@@ -91,65 +106,86 @@ def swing(times: np.ndarray, start_s: float, amplitude: float, rate: float) -> n
 
 def _start_pose(
     robot: Robot, lim: RobotLimits, held: int, sign: float, travel: float, clamp_gain: float
-) -> np.ndarray | None:
+) -> tuple[np.ndarray | None, float]:
     """The home pose with a held arm joint moved so that its ``travel`` (m or rad, in the
-    direction ``sign``) is centred on home, clear of the position-limit clamp; None when
-    its range is too short."""
+    direction ``sign``) is centred on home, clear of the position-limit clamp (None when
+    its range is too short), and the room that range leaves."""
     q0 = robot.home_q().copy()
     k = held - robot.num_platform_v
     if k < 0:
-        return q0
+        return q0, float("inf")
     lower, upper = lim.joint_lower_rad[k], lim.joint_upper_rad[k]
     span = upper - lower
     pad = lim.velocity[held] / clamp_gain + (RANGE_MARGIN * span if np.isfinite(span) else 0.0)
     low, high = lower + pad, upper - pad
     if travel > high - low:
-        return None
+        return None, float(high - low)
     first = q0[3 + k] - sign * travel / 2
     q0[3 + k] = (
         np.clip(first, low + travel, high) if sign < 0 else np.clip(first, low, high - travel)
     )
-    return q0
+    return q0, float(high - low)
 
 
-def probes(robot: Robot) -> tuple[list[Probe], list[tuple[int, float, tuple[int, ...]]]]:
-    """Every channel held at each sign of its limit: alone (the baseline, as long as the
-    longest of its probes), under each other channel's swing, and under all the others'
-    at once. Returns the probes (each held channel's baseline first) and the
-    ``(held, sign, swung)`` of those an arm joint's range cannot hold for their length."""
+def _amplitudes(robot: Robot, velocity: np.ndarray, accel: np.ndarray) -> np.ndarray:
+    """Each channel's swing amplitude (m/s, rad/s): :data:`SWING_FRACTION` of its velocity
+    limit, an arm joint's at most ``SWING_RAMP_S × accel``."""
+    amplitude = SWING_FRACTION * np.asarray(velocity, dtype=float)
+    p = robot.num_platform_v
+    amplitude[p:] = np.minimum(amplitude[p:], SWING_RAMP_S * np.asarray(accel)[p:])
+    return amplitude
+
+
+def hold_probes(
+    robot: Robot, held: int, sign: float, accel: np.ndarray | None = None
+) -> list[Probe] | Skipped:
+    """The probes of one hold, all from one pose: the baseline (as long as the longest),
+    each other channel's swing, all of them at once; ``accel`` (num_v) replaces the
+    robot's acceleration limits. :class:`Skipped` when the joint's range cannot hold it."""
     lim = robot_limits(robot)
     clamp_gain = float(robot_plant_params(robot, "multibody").servo.joint_limit_gain)
-    velocity, accel = np.asarray(lim.velocity), np.asarray(lim.acceleration)
-    amplitude = SWING_FRACTION * velocity
-    p = robot.num_platform_v
-    amplitude[p:] = np.minimum(amplitude[p:], SWING_RAMP_S * accel[p:])
+    velocity = np.asarray(lim.velocity, dtype=float)
+    accel = np.asarray(lim.acceleration if accel is None else accel, dtype=float)
+    amplitude = _amplitudes(robot, velocity, accel)
+    others = tuple(c for c in range(robot.num_v) if c != held)
+    groups = [(c,) for c in others] + [others]
+    lengths = [SETTLE_S + max(4 * amplitude[c] / accel[c] for c in g) + TAIL_S for g in groups]
+    longest = max(lengths)
+    q0, room = _start_pose(robot, lim, held, sign, velocity[held] * longest, clamp_gain)
+    if q0 is None:
+        return Skipped(held, sign, float(velocity[held] * longest), room)
+    made = []
+    for swung, length in [((), longest), *zip(groups, lengths, strict=True)]:
+        times = np.arange(0.0, length + 0.5 * SAMPLE_S, SAMPLE_S)
+        v_ref = np.zeros((robot.num_v, times.size))
+        v_ref[held] = sign * velocity[held]
+        for c in swung:
+            v_ref[c] = swing(times, SETTLE_S, amplitude[c], accel[c])
+        made.append(Probe(held, sign, swung, q0, times, v_ref, SETTLE_S))
+    return made
+
+
+def probes(robot: Robot) -> tuple[list[Probe], list[Skipped]]:
+    """:func:`hold_probes` of every channel at each sign of its limit (each hold's
+    baseline first), and the holds skipped."""
     made, skipped = [], []
     for held in range(robot.num_v):
-        others = tuple(c for c in range(robot.num_v) if c != held)
-        start = SETTLE_S
-        groups = [(c,) for c in others] + [others]
-        lengths = [start + max(4 * amplitude[c] / accel[c] for c in g) + TAIL_S for g in groups]
         for sign in (1.0, -1.0):
-            for swung, length in [((), max(lengths)), *zip(groups, lengths, strict=True)]:
-                times = np.arange(0.0, length + 0.5 * SAMPLE_S, SAMPLE_S)
-                v_ref = np.zeros((robot.num_v, times.size))
-                v_ref[held] = sign * velocity[held]
-                travel = float(np.trapezoid(np.abs(v_ref[held]), times))
-                q0 = _start_pose(robot, lim, held, sign, travel, clamp_gain)
-                if q0 is None:
-                    skipped.append((held, sign, swung))
-                    continue
-                for c in swung:
-                    v_ref[c] = swing(times, start, amplitude[c], accel[c])
-                made.append(Probe(held, sign, swung, q0, times, v_ref))
+            found = hold_probes(robot, held, sign)
+            if isinstance(found, Skipped):
+                skipped.append(found)
+            else:
+                made += found
     return made, skipped
 
 
-class _Rig:
-    """One multibody diagram of the robot whose velocity reference is replaced per probe."""
+class Prober:
+    """One multibody diagram of ``robot`` (its own parameters) whose velocity reference
+    is replaced per probe, the context reset from a default one."""
 
     def __init__(self, robot: Robot):
         self.robot = robot
+        self.limits = robot_limits(robot)
         builder = DiagramBuilder()
         scene_graph = builder.AddSystem(SceneGraph())
         params = robot_plant_params(robot, "multibody")
@@ -162,8 +198,9 @@ class _Rig:
         self.default = self.diagram.CreateDefaultContext()
         self.simulator = Simulator(self.diagram)
 
-    def peak(self, probe: Probe) -> float:
-        """The held channel's peak |v| (m/s or rad/s) over the probe."""
+    def held_speeds(self, probe: Probe) -> tuple[float, float]:
+        """The held channel's peak |v| over the probe, and its |v| at ``start_s`` (m/s or
+        rad/s)."""
         self.source.UpdateTrajectory(PiecewisePolynomial.FirstOrderHold(probe.times, probe.v_ref))
         context = self.simulator.get_mutable_context()
         context.SetTimeStateAndParametersFrom(self.default)
@@ -171,59 +208,83 @@ class _Rig:
         self.log.FindMutableLog(context).Clear()
         self.simulator.Initialize()
         self.simulator.AdvanceTo(float(probe.times[-1]))
-        return float(np.max(np.abs(self.log.FindLog(context).data()[probe.held])))
+        log = self.log.FindLog(context)
+        v = np.abs(log.data()[probe.held])
+        at_start = float(np.interp(probe.start_s, log.sample_times(), v))
+        return float(np.max(v)), at_start
+
+    def run(self, made: list[Probe]) -> list[ProbeResult]:
+        """The results of ``made`` (each hold's baseline, when there, first)."""
+        lim, results, baseline = self.limits, [], {}
+        for probe in made:
+            limit = float(lim.velocity[probe.held])
+            peak, at_start = (x / limit for x in self.held_speeds(probe))
+            key = (probe.held, probe.sign)
+            if not probe.swung:
+                baseline[key] = peak
+            no_load = float(lim.no_load_speed[probe.held]) / limit
+            results.append(
+                ProbeResult(probe, peak, at_start, baseline.get(key, float("nan")), no_load)
+            )
+        return results
+
+    def passing_limit(self, result: ProbeResult, steps: int = 8) -> float | None:
+        """The largest of ``a·(1 − k/10)``, k = 1 … ``steps`` (a the reversing channel's
+        acceleration limit), rounded to two digits, at which ``result``'s one-channel probe
+        passes, measured; None if none does (or its hold no longer fits the range)."""
+        probe = result.probe
+        (c,) = probe.swung
+        rate = float(self.limits.acceleration[c])
+        for k in range(1, steps + 1):
+            value = float(f"{rate * (1.0 - k / 10):.2g}")
+            accel = np.array(self.limits.acceleration, dtype=float)
+            accel[c] = value
+            found = hold_probes(self.robot, probe.held, probe.sign, accel)
+            if isinstance(found, Skipped):
+                return None
+            pair = next(p for p in found if p.swung == (c,))
+            if self.run([pair])[0].passed:
+                return value
+        return None
 
 
 def run_probes(
     robot: Robot, select: Callable[[Probe], bool] | None = None
-) -> tuple[list[ProbeResult], list[tuple[int, float, tuple[int, ...]]]]:
+) -> tuple[list[ProbeResult], list[Skipped]]:
     """Simulates :func:`probes` (those ``select`` keeps, and their baselines; default all)
-    on ``robot``'s multibody plant (its own parameters); returns the results (baselines
-    included) and the skipped ``(held, sign, swung)``."""
-    lim = robot_limits(robot)
+    on ``robot``'s multibody plant; returns the results (baselines included) and the
+    holds skipped."""
     made, skipped = probes(robot)
     if select is not None:
         kept = {(p.held, p.sign) for p in made if p.swung and select(p)}
         made = [p for p in made if (p.held, p.sign) in kept and (not p.swung or select(p))]
-    rig = _Rig(robot)
-    results, baseline = [], {}
-    for probe in made:
-        limit = float(lim.velocity[probe.held])
-        peak = rig.peak(probe) / limit
-        key = (probe.held, probe.sign)
-        if not probe.swung:
-            baseline[key] = peak
-        no_load = float(lim.no_load_speed[probe.held]) / limit
-        # A hold too long for its joint's range has no baseline: its shorter probes use
-        # the probe's own peak (no push is attributed).
-        results.append(ProbeResult(probe, peak, baseline.get(key, peak), no_load))
-    return results, skipped
+    return Prober(robot).run(made), skipped
 
 
-def passing_rate(result: ProbeResult, rate: float) -> float:
-    """The reversing channel's acceleration limit at which ``result``'s push (its peak over
-    its baseline) would end at the no-load speed, if the push grows in proportion to it."""
-    push = result.peak_ratio - result.baseline_ratio
-    room = result.no_load_ratio - result.baseline_ratio
-    return rate * room / push if push > 0 else float("inf")
+def channel_label(robot: Robot, c: int) -> str:
+    """``θ̇3 (elbow_joint)`` for an arm joint, the platform channel's name otherwise."""
+    name = robot.velocity_names[c]
+    k = c - robot.num_platform_v
+    return f"{name} ({robot.arm_joints[k]})" if k >= 0 else name
 
 
 def describe(robot: Robot, result: ProbeResult) -> str:
     """One line: which channel, held where, under which swing, peaked at what."""
-    names = robot.velocity_names
     lim = robot_limits(robot)
     units = [name[name.index("(") + 1 : -1] for name in channel_names(robot)]
     probe = result.probe
     side = "+" if probe.sign > 0 else "−"
-    held = f"{names[probe.held]} held at {side}{lim.velocity[probe.held]:g} {units[probe.held]}"
+    h = probe.held
+    held = f"{channel_label(robot, h)} held at {side}{lim.velocity[h]:g} {units[h]}"
     if not probe.swung:
         under = "alone"
     elif len(probe.swung) == 1:
         c = probe.swung[0]
-        under = f"while {names[c]} reverses at {lim.acceleration[c]:g} {units[c]}²"
+        under = f"while {channel_label(robot, c)} reverses at {lim.acceleration[c]:g} {units[c]}²"
     else:
         under = "while all the other channels reverse at their limits"
+    alone = "" if not probe.swung else f"alone {result.baseline_ratio:.3f} ×, "
     return (
         f"{held} {under}: {result.peak_ratio:.3f} × its limit "
-        f"(alone {result.baseline_ratio:.3f} ×, no-load {result.no_load_ratio:.3g} ×)"
+        f"({alone}no-load {result.no_load_ratio:.3g} ×)"
     )

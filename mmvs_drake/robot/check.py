@@ -286,75 +286,117 @@ def _check_plants(robot, report: CheckReport) -> None:
             _check_backdrive(robot, report)  # a plant that holds and drives
 
 
+#: A held channel slower than this fraction of its limit when the swings start is named:
+#: its drive cannot hold the limit there (the envelope leaves 1 − 1/no_load of its stall
+#: effort at the limit), so its probes test it at that speed.
+HELD_FRACTION = 0.98
+
+
 def _check_backdrive(robot, report: CheckReport) -> None:
     """The back-drive probes (:mod:`mmvs_drake.robot.backdrive`) on the multibody plant:
     no channel held at its limit goes past its no-load speed, alone (an error on the
-    servo's field) or while another channel reverses (an error on its
-    ``acceleration_limits`` entry). All the others reversing at once, in phase, is a
-    stress beyond that rule: past the no-load speed it is a warning."""
+    servo's field) or while another channel reverses (an error on that channel's
+    ``acceleration_limits`` entry, with a measured value that passes). All the others
+    reversing at once, in phase, is a stress beyond that rule: past the no-load speed it
+    is a warning, as are the holds not probed and those the drive cannot keep."""
     from mmvs_drake.robot import backdrive
+    from mmvs_drake.robot.drive import channel_names
 
-    results, skipped = backdrive.run_probes(robot)
-    names = robot.velocity_names
-    for held in sorted({held for held, _, _ in skipped}):
-        count = sum(h == held for h, _, _ in skipped)
+    prober = backdrive.Prober(robot)
+    made, skipped = backdrive.probes(robot)
+    results = prober.run(made)
+    units = [name[name.index("(") + 1 : -1].removesuffix("/s") for name in channel_names(robot)]
+    for s in skipped:
+        unit, side = units[s.held], "+" if s.sign > 0 else "−"
         report.add(
             "warning",
-            "acceleration_limits",
-            f"{names[held]}: {count} of its probes not run, its range too short to hold its "
-            "velocity limit for their length",
+            "backdrive",
+            f"{backdrive.channel_label(robot, s.held)} not held at {side}its limit: its "
+            f"longest probe travels {s.travel:.2f} {unit}, its range leaves "
+            f"{max(s.room, 0.0):.2f} {unit} clear of the position clamp",
         )
-    for result in (r for r in results if not r.passed):
-        report.add(*_backdrive_problem(robot, result, results))
+    for r in results:
+        if not r.probe.swung and r.held_ratio < HELD_FRACTION:
+            h, side = r.probe.held, "+" if r.probe.sign > 0 else "−"
+            report.add(
+                "warning",
+                "backdrive",
+                f"{backdrive.channel_label(robot, h)} cannot keep {side}its limit: "
+                f"{r.held_ratio:.2f} × it when the swings start (its drive's effort at the "
+                "limit does not carry the load); its probes test it there",
+            )
+    _report_failures(robot, prober, results, report)
     paired = [r for r in results if len(r.probe.swung) <= 1]
+    together = [r for r in results if len(r.probe.swung) > 1]
     if paired and all(r.passed for r in paired):
         closest = max(paired, key=lambda r: r.peak_ratio / r.no_load_ratio)
+        most = max((r.peak_ratio for r in together), default=float("nan"))
         report.add(
             "ok",
             "acceleration_limits",
             f"{len(paired)} back-drive probes (alone, or one other channel reversing) within "
-            f"the no-load speeds; the closest: {backdrive.describe(robot, closest)}",
+            f"the no-load speeds; the closest: {backdrive.describe(robot, closest)}; "
+            f"all at once, at most {most:.3f} ×",
         )
 
 
-def _backdrive_problem(robot, result, results) -> tuple[str, str, str]:
-    """``(level, field, message)`` of a back-drive probe past its no-load speed."""
+def _report_failures(robot, prober, results, report: CheckReport) -> None:
+    """The errors and warnings of the probes past their no-load speeds, one error per
+    field (the worst probe, the smallest passing value measured)."""
     from mmvs_drake.robot import backdrive
     from mmvs_drake.robot.drive import channel_names
-    from mmvs_drake.robot.limits import robot_limits
 
-    names, lim = robot.velocity_names, robot_limits(robot)
-    line, swung = backdrive.describe(robot, result), result.probe.swung
-    if not swung or result.baseline_ratio > result.no_load_ratio + 1e-9:
-        return (
-            "error",
-            "plants.multibody.servo",
-            f"{line}: its servo lets it past its no-load speed by itself (gravity, or gains "
-            "too soft for the load): stiffen that servo's gains",
+    units = [name[name.index("(") + 1 : -1] for name in channel_names(robot)]
+    worst: dict[str, tuple] = {}
+    for r in (r for r in results if not r.passed):
+        swung, line = r.probe.swung, backdrive.describe(robot, r)
+        if not swung or not r.baseline_ratio <= r.no_load_ratio + 1e-9:
+            if not swung:
+                report.add(
+                    "error",
+                    "plants.multibody.servo",
+                    f"{line}: its servo lets it past its no-load speed by itself (gravity, "
+                    "or gains too soft for the load): stiffen that servo's gains",
+                )
+        elif len(swung) == 1:
+            c = swung[0]
+            value = prober.passing_limit(r)
+            field_name = f"acceleration_limits[{c}]"
+            best = worst.get(field_name)
+            if best is None or r.peak_ratio > best[0].peak_ratio:
+                smallest = value if best is None else _smaller(value, best[1])
+                worst[field_name] = (r, smallest, line)
+            else:
+                worst[field_name] = (best[0], _smaller(value, best[1]), best[2])
+        else:
+            pushes = sorted(
+                (
+                    (o.peak_ratio - o.baseline_ratio, o.probe.swung[0])
+                    for o in results
+                    if len(o.probe.swung) == 1
+                    and (o.probe.held, o.probe.sign) == (r.probe.held, r.probe.sign)
+                ),
+                reverse=True,
+            )[:3]
+            shown = ", ".join(f"{backdrive.channel_label(robot, c)} +{d:.3f}" for d, c in pushes)
+            report.add(
+                "warning",
+                "backdrive",
+                f"{line}: past its no-load speed; each alone pushes it by {shown}",
+            )
+    for field_name, (r, value, line) in worst.items():
+        c = r.probe.swung[0]
+        fix = (
+            f"at {value:g} {units[c]}² this probe passes (measured)"
+            if value is not None
+            else "no value down to a fifth of it passes: stiffen the held channel's servo"
         )
-    if len(swung) == 1:
-        c = swung[0]
-        unit = channel_names(robot)[c].split("(")[1].rstrip(")")
-        rate = backdrive.passing_rate(result, float(lim.acceleration[c]))
-        return (
-            "error",
-            f"acceleration_limits[{c}]",
-            f"{line}: past its no-load speed; {names[c]}'s acceleration limit at about "
-            f"{rate:.3g} {unit}² or less would pass (if the push grows in proportion)",
-        )
-    hold = (result.probe.held, result.probe.sign)
-    same_hold = [
-        r for r in results if len(r.probe.swung) == 1 and (r.probe.held, r.probe.sign) == hold
-    ]
-    pushes = sorted(same_hold, key=lambda r: r.peak_ratio, reverse=True)[:2]
-    worst = " and ".join(
-        f"acceleration_limits[{r.probe.swung[0]}] ({names[r.probe.swung[0]]})" for r in pushes
-    )
-    return (  # several channels at once, in phase: a warning (the docstring above)
-        "warning",
-        "acceleration_limits",
-        f"{line}: past its no-load speed; those that push it most: {worst}",
-    )
+        report.add("error", field_name, f"{line}: past its no-load speed; {fix}")
+
+
+def _smaller(a: float | None, b: float | None) -> float | None:
+    """The smaller of two passing values, None (nothing passes) winning."""
+    return None if a is None or b is None else min(a, b)
 
 
 def _standstill(robot, plant: str, make_robot_diagram, robot_plant_params) -> float:

@@ -45,12 +45,12 @@ footprint_half_extents_m: [0.495, 0.335]
 laser: {offset_x_m: 0.45, height_m: 0.30}
 # Rates of change of the velocity references (m/s², rad/s²: u, ω, six joint rates).
 # u, ω: Clearpath's husky_control limits (3.0 m/s², 6.0 rad/s²). Joints, our choice
-# (UR does not publish acceleration limits): 2 rad/s², so that no joint reversing at it
+# (UR does not publish acceleration limits): 1.5 rad/s², so that no joint reversing at it
 # back-drives another held at its velocity limit past its no-load speed (mmvs check's
-# back-drive probes, docs/robots.md#acceleration-limits: the elbow under the shoulder
-# lift 1.046 ×, its gravity alone 1.039 ×; 10 rad/s² gave 1.106 ×). Experiment II asks
-# at most 0.47 rad/s² of a joint.
-acceleration_limits: [3.0, 6.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
+# back-drive probes, docs/robots.md#acceleration-limits: the closest the shoulder lift
+# under u, 1.048 ×, its gravity alone 1.039 ×; at 10 rad/s², the elbow under the shoulder
+# lift 1.115 ×). Experiment II asks at most 0.47 rad/s² of a joint.
+acceleration_limits: [3.0, 6.0, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5]
 # Home pose (rad; [0, -75, 90, -15, 90, 0] deg, our choice): upper arm 75° above the
 # horizontal, elbow at 90° (the elbow's best-conditioned angle, sin = 1), wrist_1 =
 # −(shoulder_lift + elbow) keeps wrist_2's axis vertical, wrist_2 = 90° (far from

@@ -29,13 +29,13 @@ footprint_half_extents_m: [0.29, 0.19]
 laser: {offset_x_m: 0.26, height_m: 0.12}
 # u̇, v̇_y (m/s²): below the stall acceleration less the resistance,
 # (80 − 6 − 4·0.8)/21.75 = 3.3 m/s² (v_y, the harder channel), so a reference ramping at the
-# limit can be followed: 3.0. ω̇, θ̈ (rad/s²): 3, far below what the drive could
-# (τ/I_P = 30/0.866 = 35), so that no channel reversing at its limit back-drives another
-# held at its velocity limit past its no-load speed (mmvs check's back-drive probes,
-# docs/robots.md#acceleration-limits: the closest θ1 under v_y, 1.045 ×; with ω̇ and θ̈ at
-# 10, θ1 under ω 1.079 × and θ3 under θ2 1.123 ×). Experiment II asks at most 0.25 m/s²,
-# 0.22 rad/s² of the base and 1.45 rad/s² of a joint.
-acceleration_limits: [3.0, 3.0, 3.0, 3.0, 3.0, 3.0]
+# limit can be followed: 3.0. ω̇ (rad/s²): 3, far below what the drive could (τ/I_P =
+# 30/0.866 = 35); θ̈ (rad/s²): 2.5. So no channel reversing at its limit back-drives
+# another held at its velocity limit past its no-load speed (mmvs check's back-drive
+# probes, docs/robots.md#acceleration-limits: the closest θ2 under u, 1.049 ×; with ω̇ and
+# θ̈ at 10, θ3 under θ2 1.130 × and θ1 under ω 1.079 ×). Experiment II asks at most
+# 0.25 m/s², 0.22 rad/s² of the base and 1.45 rad/s² of a joint.
+acceleration_limits: [3.0, 3.0, 3.0, 2.5, 2.5, 2.5]
 # The arm's pose when a scenario gives no q0 for this robot (our choice): the upper arm
 # 0.35 rad up and the forearm level (θ2 + θ3 = 0), so the camera looks forward,
 # horizontally, 0.64 m above the floor, as a target placed from ξ(0) needs (at θd,

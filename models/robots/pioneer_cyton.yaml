@@ -36,15 +36,15 @@ footprint_half_extents_m: [0.254, 0.2485]
 # ahead of P's origin, 0.30 m above the floor.
 laser: {offset_x_m: 0.20, height_m: 0.30}
 # Largest rates of change of the velocity references (m/s², rad/s²: u, ω, θ̇1..3) the
-# robot accepts, as a Pioneer's controller ramps its setpoints. u: 5 m/s², about 0.5 g,
-# near what the 60 N drive gives the robot (4.6 m/s²). ω and θ̈: 4 rad/s², so that no
-# channel reversing at its limit back-drives another held at its velocity limit past its
-# no-load 1.05 × (mmvs check's back-drive probes, docs/robots.md#acceleration-limits: the
-# closest θ1 under ω, 1.033 ×; with ω and θ̈ at 10 rad/s², θ1 under ω 1.064 × (1.060 × in
-# the fault catalogue's reported-tight-fast-arc) and θ3 under θ2 1.065 ×). The nominal
+# robot accepts, as a Pioneer's controller ramps its setpoints: 4 for every channel (u:
+# 0.4 g, within what the 60 N drive gives the robot, 4.6 m/s²), so that no channel
+# reversing at its limit back-drives another held at its velocity limit past its no-load
+# 1.05 × (mmvs check's back-drive probes, docs/robots.md#acceleration-limits: the closest
+# θ2 under u, 1.047 ×; at the former [5, 10, 10, 10, 10], θ3 under θ2 1.078 × and θ1
+# under ω 1.064 ×, 1.060 × in the fault catalogue's reported-tight-fast-arc). The nominal
 # experiments stay far below them (Experiment II asks at most 0.45 m/s², 0.31 rad/s² of
 # the base and 1.6 rad/s² of a joint).
-acceleration_limits: [5.0, 4.0, 4.0, 4.0, 4.0]
+acceleration_limits: [4.0, 4.0, 4.0, 4.0, 4.0]
 # The arm's pose of q0 when a scenario gives none for this robot: θd, the
 # manipulability's maximum (RobotKinematics.optimal_arm_angles).
 home_arm_angles: [0.0, 0.6155, -1.2310]

@@ -53,7 +53,7 @@ laser: {offset_x_m: 0.004, height_m: 0.1664}
 # choice: a slow, light robot; the lift's and the arm's 0.5 m/s², so that neither
 # back-drives a wrist joint held at its velocity limit past its no-load speed (mmvs
 # check's back-drive probes, docs/robots.md#acceleration-limits: the yaw under the arm
-# 1.043 ×; at 1 m/s², 1.055 ×, and the pitch under the lift 1.056 ×).
+# 1.043 ×; at 1 m/s², 1.054 ×, and the pitch under the lift 1.056 ×).
 acceleration_limits: [1.0, 3.0, 0.5, 0.5, 5.0, 5.0]
 # Home pose: the lift at 0.6 m (the camera 0.79 m above the floor, between the target's
 # markers), the arm segment at mid-travel, the wrist yawed a quarter turn (the gripper,
