@@ -55,9 +55,7 @@ def test_the_gate_starts_from_the_measured_v_ramps_then_passes_through():
     target = np.array([0.5, 0.0, 0.0, 0.0, 0.0])
     first = gate.step(10.0, target, measured, fresh)
     np.testing.assert_array_equal(first, measured)  # no jump at the start
-    commands = [first] + [
-        gate.step(10.0 + 0.01 * k, target, measured, fresh) for k in range(1, 9)
-    ]
+    commands = [first] + [gate.step(10.0 + 0.01 * k, target, measured, fresh) for k in range(1, 9)]
     increments = np.diff(np.array(commands)[:, 0])
     assert np.all(increments <= ACCELERATION[0] * 0.01 + 1e-12)
     assert commands[-1][0] == 0.5 and gate.passing and gate.resumes == 1
