@@ -21,17 +21,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import SceneGraph
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from mmvs_drake.robot.description import Robot
-from mmvs_drake.robot.drive import channel_names
+from mmvs_drake.robot.drive import ReferenceRig, channel_units
 from mmvs_drake.robot.limits import RobotLimits, robot_limits
-from mmvs_drake.robot.models import add_floor
-from mmvs_drake.robot.plants import add_robot, robot_plant_params
+from mmvs_drake.robot.plants import robot_plant_params
 
 #: Time (s) the held channel keeps its limit (from the start, the servos' integrators
 #: holding it there) before the swings, and after them.
@@ -180,38 +175,21 @@ def probes(robot: Robot) -> tuple[list[Probe], list[Skipped]]:
 
 
 class Prober:
-    """One multibody diagram of ``robot`` (its own parameters) whose velocity reference
-    is replaced per probe, the context reset from a default one."""
+    """The probes' runs on one :class:`~mmvs_drake.robot.drive.ReferenceRig` of ``robot``'s
+    multibody plant (its own parameters), v logged every :data:`LOG_S`."""
 
     def __init__(self, robot: Robot):
         self.robot = robot
         self.limits = robot_limits(robot)
-        builder = DiagramBuilder()
-        scene_graph = builder.AddSystem(SceneGraph())
-        params = robot_plant_params(robot, "multibody")
-        self.ports = add_robot(builder, scene_graph, robot, params, add_scene=add_floor)
-        rest = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.zeros((robot.num_v, 2)))
-        self.source = builder.AddSystem(TrajectorySource(rest))
-        builder.Connect(self.source.get_output_port(), self.ports.v_ref)
-        self.log = LogVectorOutput(self.ports.v, builder, LOG_S)
-        self.diagram = builder.Build()
-        self.default = self.diagram.CreateDefaultContext()
-        self.simulator = Simulator(self.diagram)
+        self.rig = ReferenceRig(robot, "multibody", LOG_S)
 
     def held_speeds(self, probe: Probe) -> tuple[float, float]:
         """The held channel's peak |v| over the probe, and its |v| at ``start_s`` (m/s or
         rad/s)."""
-        self.source.UpdateTrajectory(PiecewisePolynomial.FirstOrderHold(probe.times, probe.v_ref))
-        context = self.simulator.get_mutable_context()
-        context.SetTimeStateAndParametersFrom(self.default)
-        self.ports.set_initial_state(context, probe.q0, probe.v_ref[:, 0])
-        self.log.FindMutableLog(context).Clear()
-        self.simulator.Initialize()
-        self.simulator.AdvanceTo(float(probe.times[-1]))
-        log = self.log.FindLog(context)
-        v = np.abs(log.data()[probe.held])
-        at_start = float(np.interp(probe.start_s, log.sample_times(), v))
-        return float(np.max(v)), at_start
+        trajectory = PiecewisePolynomial.FirstOrderHold(probe.times, probe.v_ref)
+        result = self.rig.run(trajectory, float(probe.times[-1]), probe.q0, probe.v_ref[:, 0])
+        v = np.abs(result["v"][:, probe.held])
+        return float(np.max(v)), float(np.interp(probe.start_s, result["t"], v))
 
     def run(self, made: list[Probe]) -> list[ProbeResult]:
         """The results of ``made`` (each hold's baseline, when there, first)."""
@@ -271,7 +249,7 @@ def channel_label(robot: Robot, c: int) -> str:
 def describe(robot: Robot, result: ProbeResult) -> str:
     """One line: which channel, held where, under which swing, peaked at what."""
     lim = robot_limits(robot)
-    units = [name[name.index("(") + 1 : -1] for name in channel_names(robot)]
+    units = [f"{unit}/s" for unit in channel_units(robot)]
     probe = result.probe
     side = "+" if probe.sign > 0 else "−"
     h = probe.held

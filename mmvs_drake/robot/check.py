@@ -280,10 +280,8 @@ def _check_plants(robot, report: CheckReport) -> None:
         else:
             report.add("ok", field_name, f"{STANDSTILL_S:g} s standstill, drift {drift:.2g}")
         result = run_drive(robot, plant, DRIVE_S, log_period_s=0.01)
-        errors = sum(f.level == "error" for f in report.findings)
-        _judge_drive(robot, plant, result, report)
-        if plant == "multibody" and sum(f.level == "error" for f in report.findings) == errors:
-            _check_backdrive(robot, report)  # a plant that holds and drives
+        if _judge_drive(robot, plant, result, report) and plant == "multibody":
+            _check_backdrive(robot, report)  # a plant that drives
 
 
 #: A held channel slower than this fraction of its limit when the swings start is named:
@@ -300,12 +298,12 @@ def _check_backdrive(robot, report: CheckReport) -> None:
     reversing at once, in phase, is a stress beyond that rule: past the no-load speed it
     is a warning, as are the holds not probed and those the drive cannot keep."""
     from mmvs_drake.robot import backdrive
-    from mmvs_drake.robot.drive import channel_names
+    from mmvs_drake.robot.drive import channel_units
 
     prober = backdrive.Prober(robot)
     made, skipped = backdrive.probes(robot)
     results = prober.run(made)
-    units = [name[name.index("(") + 1 : -1].removesuffix("/s") for name in channel_names(robot)]
+    units = channel_units(robot)
     for s in skipped:
         unit, side = units[s.held], "+" if s.sign > 0 else "−"
         report.add(
@@ -341,40 +339,36 @@ def _check_backdrive(robot, report: CheckReport) -> None:
 
 
 def _report_failures(robot, prober, results, report: CheckReport) -> None:
-    """The errors and warnings of the probes past their no-load speeds, one error per
-    field (the worst probe, the smallest passing value measured)."""
+    """The errors and warnings of the probes past their no-load speeds: a baseline's on the
+    servo; one error per ``acceleration_limits`` entry (its worst probe, the smallest
+    passing value measured); a warning per all-at-once probe, with each channel's push.
+    A probe whose baseline already failed adds nothing to its baseline's error."""
     from mmvs_drake.robot import backdrive
-    from mmvs_drake.robot.drive import channel_names
+    from mmvs_drake.robot.drive import channel_units
 
-    units = [name[name.index("(") + 1 : -1] for name in channel_names(robot)]
-    worst: dict[str, tuple] = {}
-    for r in (r for r in results if not r.passed):
-        swung, line = r.probe.swung, backdrive.describe(robot, r)
-        if not swung or not r.baseline_ratio <= r.no_load_ratio + 1e-9:
-            if not swung:
-                report.add(
-                    "error",
-                    "plants.multibody.servo",
-                    f"{line}: its servo lets it past its no-load speed by itself (gravity, "
-                    "or gains too soft for the load): stiffen that servo's gains",
-                )
-        elif len(swung) == 1:
-            c = swung[0]
-            value = prober.passing_limit(r)
-            field_name = f"acceleration_limits[{c}]"
-            best = worst.get(field_name)
-            if best is None or r.peak_ratio > best[0].peak_ratio:
-                smallest = value if best is None else _smaller(value, best[1])
-                worst[field_name] = (r, smallest, line)
-            else:
-                worst[field_name] = (best[0], _smaller(value, best[1]), best[2])
+    units = channel_units(robot)
+    failed = [r for r in results if not r.passed]
+    base_failed = {(r.probe.held, r.probe.sign) for r in failed if not r.probe.swung}
+    by_entry: dict[int, list] = {}
+    for r in failed:
+        hold, line = (r.probe.held, r.probe.sign), backdrive.describe(robot, r)
+        if not r.probe.swung:
+            report.add(
+                "error",
+                "plants.multibody.servo",
+                f"{line}: its servo lets it past its no-load speed by itself (gravity, or "
+                "gains too soft for the load): stiffen that servo's gains",
+            )
+        elif hold in base_failed:
+            continue
+        elif len(r.probe.swung) == 1:
+            by_entry.setdefault(r.probe.swung[0], []).append(r)
         else:
             pushes = sorted(
                 (
                     (o.peak_ratio - o.baseline_ratio, o.probe.swung[0])
                     for o in results
-                    if len(o.probe.swung) == 1
-                    and (o.probe.held, o.probe.sign) == (r.probe.held, r.probe.sign)
+                    if len(o.probe.swung) == 1 and (o.probe.held, o.probe.sign) == hold
                 ),
                 reverse=True,
             )[:3]
@@ -384,19 +378,20 @@ def _report_failures(robot, prober, results, report: CheckReport) -> None:
                 "backdrive",
                 f"{line}: past its no-load speed; each alone pushes it by {shown}",
             )
-    for field_name, (r, value, line) in worst.items():
-        c = r.probe.swung[0]
+    for c, entry in by_entry.items():
+        worst = max(entry, key=lambda r: r.peak_ratio)
+        values = [prober.passing_limit(r) for r in entry]
+        value = None if None in values else min(values)
         fix = (
-            f"at {value:g} {units[c]}² this probe passes (measured)"
+            f"at {value:g} {units[c]}/s² this probe passes (measured)"
             if value is not None
             else "no value down to a fifth of it passes: stiffen the held channel's servo"
         )
-        report.add("error", field_name, f"{line}: past its no-load speed; {fix}")
-
-
-def _smaller(a: float | None, b: float | None) -> float | None:
-    """The smaller of two passing values, None (nothing passes) winning."""
-    return None if a is None or b is None else min(a, b)
+        report.add(
+            "error",
+            f"acceleration_limits[{c}]",
+            f"{backdrive.describe(robot, worst)}: past its no-load speed; {fix}",
+        )
 
 
 def _standstill(robot, plant: str, make_robot_diagram, robot_plant_params) -> float:
@@ -415,7 +410,9 @@ def _standstill(robot, plant: str, make_robot_diagram, robot_plant_params) -> fl
     return float(np.max(np.abs(q - q0)))
 
 
-def _judge_drive(robot, plant: str, result: dict, report: CheckReport) -> None:
+def _judge_drive(robot, plant: str, result: dict, report: CheckReport) -> bool:
+    """Reports the drive (an error if a joint jammed or the state is not finite); True if
+    it passed."""
     from mmvs_drake.robot.limits import robot_limits
 
     t, q, v_ref = result["t"], result["q"], result["v_ref"]
@@ -438,13 +435,13 @@ def _judge_drive(robot, plant: str, result: dict, report: CheckReport) -> None:
             "jammed by contact between the robot's links, a limit or an overload: "
             "self_collision_filter, the servo gains, the effort limits)",
         )
-    else:
-        report.add(
-            "ok",
-            f"plants.{plant}",
-            f"{DRIVE_S:g} s drive: {distance:.2f} m driven, every arm joint followed its "
-            "references",
-        )
+        return False
+    report.add(
+        "ok",
+        f"plants.{plant}",
+        f"{DRIVE_S:g} s drive: {distance:.2f} m driven, every arm joint followed its references",
+    )
+    return True
 
 
 # --------------------------------------------------------------------------------------

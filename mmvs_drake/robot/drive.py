@@ -82,59 +82,77 @@ def drive_profile(robot: Robot, duration_s: float, sample_s: float = 0.05) -> Pi
     return PiecewisePolynomial.FirstOrderHold(times, values)
 
 
-def simulate_reference(
-    robot: Robot,
-    plant: str,
-    trajectory: PiecewisePolynomial,
-    duration_s: float,
-    log_period_s: float = 1e-3,
-    q0: np.ndarray | None = None,
-) -> dict[str, object]:
-    """Simulates ``robot``'s plant ``plant`` (its own parameters, ``robot_plant_params``)
-    driven by the velocity reference ``trajectory`` (num_v, m/s and rad/s) from rest at
-    ``q0`` (default: the home pose) for ``duration_s``.
+class ReferenceRig:
+    """``robot``'s plant ``plant`` (its own parameters, ``robot_plant_params``) on a floor,
+    driven by a velocity reference that :meth:`run` replaces, the context reset from a
+    default one each time; q, v (and a differential multibody platform's state) logged
+    every ``log_period_s``. One build serves many runs (the back-drive probes)."""
 
-    Returns a dict with ``t`` (N), ``q`` (N×num_q), ``v`` (N×num_v), ``lateral`` (N, m/s:
-    a differential platform's side slip, from the multibody plant's state; zero for the
-    reduced plant and an omnidirectional platform), ``wall_s`` and ``cpu_s`` (the
-    simulation's, build excluded).
-    """
-    builder = DiagramBuilder()
-    scene_graph = builder.AddSystem(SceneGraph())
-    params = robot_plant_params(robot, plant)
-    ports = add_robot(builder, scene_graph, robot, params, add_scene=add_floor)
-    source = builder.AddSystem(TrajectorySource(trajectory))
-    builder.Connect(source.get_output_port(), ports.v_ref)
-    log_q = LogVectorOutput(ports.q, builder, log_period_s)
-    log_v = LogVectorOutput(ports.v, builder, log_period_s)
-    log_x = None
-    if plant == "multibody" and not robot.holonomic:
-        state_port = ports.plant.get_state_output_port(ports.instance)
-        log_x = LogVectorOutput(state_port, builder, log_period_s)
-    diagram = builder.Build()
+    def __init__(self, robot: Robot, plant: str, log_period_s: float = 1e-3):
+        self.robot = robot
+        builder = DiagramBuilder()
+        scene_graph = builder.AddSystem(SceneGraph())
+        params = robot_plant_params(robot, plant)
+        self.ports = add_robot(builder, scene_graph, robot, params, add_scene=add_floor)
+        rest = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.zeros((robot.num_v, 2)))
+        self.source = builder.AddSystem(TrajectorySource(rest))
+        builder.Connect(self.source.get_output_port(), self.ports.v_ref)
+        self.logs = [
+            LogVectorOutput(self.ports.q, builder, log_period_s),
+            LogVectorOutput(self.ports.v, builder, log_period_s),
+        ]
+        if plant == "multibody" and not robot.holonomic:
+            state_port = self.ports.plant.get_state_output_port(self.ports.instance)
+            self.logs.append(LogVectorOutput(state_port, builder, log_period_s))
+        self.diagram = builder.Build()
+        self.default = self.diagram.CreateDefaultContext()
+        self.simulator = Simulator(self.diagram)
 
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    ports.set_initial_state(context, robot.home_q() if q0 is None else q0, np.zeros(robot.num_v))
-    simulator.Initialize()
-    wall0, cpu0 = time.perf_counter(), time.process_time()
-    simulator.AdvanceTo(duration_s)
-    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    def run(
+        self,
+        trajectory: PiecewisePolynomial,
+        duration_s: float,
+        q0: np.ndarray | None = None,
+        v0: np.ndarray | None = None,
+    ) -> dict[str, object]:
+        """Simulates ``duration_s`` driven by ``trajectory`` (num_v, m/s and rad/s) from
+        ``q0`` (default: the home pose) at ``v0`` (default: rest; the servos' integrators
+        preset to hold it).
 
-    t = log_q.FindLog(context).sample_times()
-    lateral = np.zeros(t.size)
-    if log_x is not None:
-        x = log_x.FindLog(context).data().T
-        nq = robot.num_q
-        lateral = lateral_velocities(x[:, :nq], x[:, nq:])
-    return {
-        "t": t,
-        "q": log_q.FindLog(context).data().T,
-        "v": log_v.FindLog(context).data().T,
-        "lateral": lateral,
-        "wall_s": wall,
-        "cpu_s": cpu,
-    }
+        Returns a dict with ``t`` (N), ``q`` (N×num_q), ``v`` (N×num_v), ``lateral`` (N,
+        m/s: a differential platform's side slip, from the multibody plant's state; zero
+        for the reduced plant and an omnidirectional platform), ``wall_s`` and ``cpu_s``
+        (the simulation's, build excluded).
+        """
+        robot = self.robot
+        self.source.UpdateTrajectory(trajectory)
+        context = self.simulator.get_mutable_context()
+        context.SetTimeStateAndParametersFrom(self.default)
+        self.ports.set_initial_state(
+            context,
+            robot.home_q() if q0 is None else q0,
+            np.zeros(robot.num_v) if v0 is None else v0,
+        )
+        logs = [log.FindMutableLog(context) for log in self.logs]
+        for log in logs:
+            log.Clear()
+        self.simulator.Initialize()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        self.simulator.AdvanceTo(duration_s)
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+        t = np.array(logs[0].sample_times())
+        lateral = np.zeros(t.size)
+        if len(logs) == 3:
+            x = logs[2].data().T
+            lateral = lateral_velocities(x[:, : robot.num_q], x[:, robot.num_q :])
+        return {
+            "t": t,
+            "q": np.array(logs[0].data().T),
+            "v": np.array(logs[1].data().T),
+            "lateral": lateral,
+            "wall_s": wall,
+            "cpu_s": cpu,
+        }
 
 
 def run_drive(
@@ -144,11 +162,11 @@ def run_drive(
     log_period_s: float = 1e-3,
 ) -> dict[str, object]:
     """Simulates the drive of :func:`drive_profile` on ``robot``'s plant ``plant`` (its own
-    parameters) and returns what it measured: :func:`simulate_reference`'s dict with
+    parameters) and returns what it measured: :meth:`ReferenceRig.run`'s dict with
     ``v_ref`` (N×num_v), ``duration_s``, ``log_period_s`` and ``channels`` (the names of v).
     """
     profile = drive_profile(robot, duration_s)
-    result = simulate_reference(robot, plant, profile, duration_s, log_period_s)
+    result = ReferenceRig(robot, plant, log_period_s).run(profile, duration_s)
     result.update(
         v_ref=profile.vector_values(result["t"]).T,
         duration_s=duration_s,
@@ -158,13 +176,22 @@ def run_drive(
     return result
 
 
+def channel_units(robot: Robot) -> tuple[str, ...]:
+    """The unit of each entry of v's position, ``("m", "rad", …)`` (a prismatic joint's
+    m); its rate is that per second."""
+    return (
+        ("m",) * (robot.num_platform_v - 1)
+        + ("rad",)
+        + tuple(robot_limits(robot).joint_position_units)
+    )
+
+
 def channel_names(robot: Robot) -> tuple[str, ...]:
     """Names with units of the entries of v, e.g. ``("u (m/s)", "ω (rad/s)", …)``; a
     prismatic joint's rate in m/s."""
-    units = ["m/s"] * (robot.num_platform_v - 1) + ["rad/s"]
-    units += [f"{unit}/s" for unit in robot_limits(robot).joint_position_units]
     return tuple(
-        f"{name} ({unit})" for name, unit in zip(robot.velocity_names, units, strict=True)
+        f"{name} ({unit}/s)"
+        for name, unit in zip(robot.velocity_names, channel_units(robot), strict=True)
     )
 
 
